@@ -1,0 +1,33 @@
+# impactgen: two commands on a fresh machine (python3, venv, a C compiler).
+#   make run    set up .venv and run the main job on the built-in models
+#   make test   set up .venv and run ruff, mypy and the test suite
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.impactgen-installed
+
+.PHONY: run test lint typecheck unit setup clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml constraints.txt
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[test]'
+	@touch $@
+
+run: $(STAMP)
+	$(BIN)/impactgen run
+
+lint: $(STAMP)
+	$(BIN)/ruff check derive verify impactgen tests
+
+typecheck: $(STAMP)
+	$(BIN)/mypy
+
+unit: $(STAMP)
+	$(BIN)/pytest
+
+test: lint typecheck unit
+
+clean:
+	rm -rf $(VENV) build *.egg-info .mypy_cache .pytest_cache .ruff_cache

@@ -1,0 +1,301 @@
+"""Whitelist parser from model-file strings to SymPy expressions.
+
+Model files are data, never code: this module does not call ``eval``,
+``exec``, ``sympify`` or ``parse_expr`` on file content.  A string is parsed
+by Python's ``ast`` module (which builds a syntax tree and runs nothing), and
+the tree is walked iteratively; every node must be one of
+
+* a number literal (``int`` or finite ``float``; decimals become exact
+  rationals, ``0.1 -> 1/10``),
+* a declared name, each of which becomes a plain real ``sympy.Symbol`` even
+  where SymPy gives the name a meaning (``I``, ``E``, ``N``, ``S``, ``beta``,
+  ``gamma`` ...), or the constant ``pi``,
+* ``+ - * / **``, unary ``-``/``+`` and parentheses,
+* a call of one of the whitelisted functions in :data:`FUNCTIONS` with its
+  fixed number of positional arguments.
+
+Everything else (attribute access, subscripts, lambdas, strings, keyword
+arguments, comprehensions, comparisons, unknown names or functions) is
+rejected with an error naming the file, the key and the offending token.
+
+Resource limits keep a hostile file from exhausting memory or time:
+:data:`MAX_CHARS` characters, :data:`MAX_DEPTH` levels of nesting,
+:data:`MAX_NODES` syntax nodes, numeric exponents of magnitude at most
+:data:`MAX_EXPONENT`, and literals of at most :data:`MAX_LITERAL_DIGITS`
+digits.
+"""
+
+from __future__ import annotations
+
+import ast
+import keyword
+import math
+import re
+from collections.abc import Callable, Mapping
+
+import sympy as sp
+
+from derive.errors import ExpressionError, ExpressionLimitError, UnknownNameError, UnsafeExpressionError
+
+MAX_CHARS = 4000
+MAX_DEPTH = 40
+MAX_NODES = 2000
+MAX_EXPONENT = 64
+MAX_LITERAL_DIGITS = 40
+
+#: Whitelisted functions: name -> (SymPy constructor, number of arguments).
+FUNCTIONS: dict[str, tuple[Callable[..., sp.Expr], int]] = {
+    "sin": (sp.sin, 1),
+    "cos": (sp.cos, 1),
+    "tan": (sp.tan, 1),
+    "asin": (sp.asin, 1),
+    "acos": (sp.acos, 1),
+    "atan": (sp.atan, 1),
+    "atan2": (sp.atan2, 2),
+    "sinh": (sp.sinh, 1),
+    "cosh": (sp.cosh, 1),
+    "tanh": (sp.tanh, 1),
+    "exp": (sp.exp, 1),
+    "log": (sp.log, 1),
+    "sqrt": (sp.sqrt, 1),
+    "Abs": (sp.Abs, 1),
+}
+
+#: Names that are not available for coordinates, controls or parameters.
+RESERVED = frozenset(FUNCTIONS) | {"pi"}
+
+_IDENTIFIER = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+
+
+def check_identifier(name: str) -> str | None:
+    """Return why ``name`` cannot be a declared name, or None if it can."""
+    if not _IDENTIFIER.match(name):
+        return "must start with a letter and contain only letters, digits and '_'"
+    if keyword.iskeyword(name) or keyword.issoftkeyword(name):
+        return "is a Python keyword, which the expression syntax cannot use as a name"
+    if name in RESERVED:
+        return "is reserved for a function or constant of the expression syntax"
+    return None
+
+
+def real_symbol(name: str) -> sp.Symbol:
+    """The canonical SymPy symbol impactgen uses for a declared name."""
+    return sp.Symbol(name, real=True)
+
+
+_BINOPS: dict[type[ast.operator], str] = {
+    ast.Add: "+",
+    ast.Sub: "-",
+    ast.Mult: "*",
+    ast.Div: "/",
+    ast.Pow: "**",
+}
+
+
+def _describe(node: ast.AST, text: str) -> str:
+    """A short token for an error message: the source segment or the node type."""
+    seg = ast.get_source_segment(text, node)
+    if seg is None:
+        seg = type(node).__name__
+    if len(seg) > 60:
+        seg = seg[:57] + "..."
+    return seg
+
+
+def _forbidden(node: ast.AST) -> str:
+    kinds: dict[type[ast.AST], str] = {
+        ast.Attribute: "attribute access",
+        ast.Subscript: "subscript",
+        ast.Lambda: "lambda",
+        ast.ListComp: "comprehension",
+        ast.GeneratorExp: "comprehension",
+        ast.SetComp: "comprehension",
+        ast.DictComp: "comprehension",
+        ast.Compare: "comparison",
+        ast.BoolOp: "boolean operator",
+        ast.IfExp: "conditional expression",
+        ast.NamedExpr: "assignment expression",
+        ast.Starred: "starred argument",
+        ast.JoinedStr: "string",
+        ast.List: "list",
+        ast.Tuple: "tuple",
+        ast.Dict: "dict",
+        ast.Set: "set",
+        ast.Await: "await",
+        ast.Yield: "yield",
+        ast.YieldFrom: "yield",
+    }
+    for cls, label in kinds.items():
+        if isinstance(node, cls):
+            return label
+    return type(node).__name__
+
+
+def _literal(value: object, token: str, fail: Callable[[type[ExpressionError], str], ExpressionError]) -> sp.Expr:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        kind = "string" if isinstance(value, str | bytes) else type(value).__name__
+        raise fail(UnsafeExpressionError, f"{kind} literal {token!r} is not allowed")
+    if isinstance(value, int):
+        if len(str(abs(value))) > MAX_LITERAL_DIGITS:
+            raise fail(ExpressionLimitError, f"integer literal {token[:20]}... has more than {MAX_LITERAL_DIGITS} digits")
+        return sp.Integer(value)
+    if not math.isfinite(value):
+        raise fail(ExpressionLimitError, f"number literal {token!r} is not finite")
+    # repr() of a float is the shortest string that round-trips, i.e. the
+    # literal as written for ordinary decimals; Rational makes it exact.
+    return sp.Rational(repr(value))
+
+
+def _digits(x: sp.Expr) -> float:
+    """log10 of the magnitude of a rational number (0 for zero)."""
+    r = sp.Rational(x)
+    if r == 0:
+        return 0.0
+    return max(len(str(abs(r.p))), len(str(r.q)))
+
+
+def parse_expression(
+    text: object,
+    names: Mapping[str, sp.Symbol],
+    *,
+    key: str,
+    source: str | None = None,
+    model: str | None = None,
+    hint: str | None = None,
+) -> sp.Expr:
+    """Parse one expression string with the whitelist grammar.
+
+    Args:
+        text: the string from the model file (anything else is a type error).
+        names: the names allowed here, mapped to their symbols.
+        key: where the string sits in the file, e.g. ``"guards[0].h"``.
+        source: the file, for error messages.
+        model: the model name, for error messages.
+        hint: appended to unknown-name errors (e.g. which names are allowed).
+
+    Returns:
+        The SymPy expression.
+
+    Raises:
+        UnsafeExpressionError, UnknownNameError, ExpressionLimitError, ExpressionError.
+    """
+    part = f"key '{key}'"
+
+    def fail(cls: type[ExpressionError], msg: str) -> ExpressionError:
+        return cls(msg, model=model, part=part, source=source)
+
+    if not isinstance(text, str):
+        raise fail(ExpressionError, f"expected an expression string, got {type(text).__name__}")
+    if len(text) > MAX_CHARS:
+        raise fail(ExpressionLimitError, f"expression has {len(text)} characters; the limit is {MAX_CHARS}")
+    if not text.strip():
+        raise fail(ExpressionError, "expression is empty")
+    # Nesting is bounded before the parser sees the text, so that neither
+    # CPython's parser nor SymPy recurses deeply on hostile input.
+    depth = 0
+    for ch in text:
+        if ch in "([{":
+            depth += 1
+            if depth > MAX_DEPTH:
+                raise fail(ExpressionLimitError, f"expression nests deeper than {MAX_DEPTH} levels")
+        elif ch in ")]}":
+            depth -= 1
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+    except SyntaxError as exc:
+        msg = exc.msg if exc.msg else "invalid syntax"
+        col = f" at column {exc.offset}" if exc.offset else ""
+        raise fail(ExpressionError, f"syntax error{col}: {msg}") from None
+    except (RecursionError, MemoryError, ValueError):
+        raise fail(ExpressionLimitError, "expression is too deeply nested or too large") from None
+    src = text.strip()
+
+    # Iterative post-order walk with an explicit depth bound.
+    count = 0
+    stack: list[tuple[ast.AST, int, bool]] = [(tree.body, 1, False)]
+    values: dict[int, sp.Expr] = {}
+    while stack:
+        node, level, expanded = stack.pop()
+        if level > MAX_DEPTH:
+            raise fail(ExpressionLimitError, f"expression nests deeper than {MAX_DEPTH} levels")
+        if not expanded:
+            count += 1
+            if count > MAX_NODES:
+                raise fail(ExpressionLimitError, f"expression has more than {MAX_NODES} syntax nodes")
+            children: list[ast.AST]
+            if isinstance(node, ast.BinOp):
+                if type(node.op) not in _BINOPS:
+                    raise fail(UnsafeExpressionError, f"operator in {_describe(node, src)!r} is not allowed; use + - * / **")
+                children = [node.left, node.right]
+            elif isinstance(node, ast.UnaryOp):
+                if not isinstance(node.op, ast.USub | ast.UAdd):
+                    raise fail(UnsafeExpressionError, f"operator in {_describe(node, src)!r} is not allowed")
+                children = [node.operand]
+            elif isinstance(node, ast.Call):
+                if not isinstance(node.func, ast.Name):
+                    raise fail(UnsafeExpressionError, f"call of {_describe(node.func, src)!r} is not allowed; only {', '.join(FUNCTIONS)} may be called")
+                fname = node.func.id
+                if fname not in FUNCTIONS:
+                    raise fail(UnsafeExpressionError, f"call of undeclared function {fname!r}; allowed functions are {', '.join(FUNCTIONS)}")
+                if node.keywords:
+                    raise fail(UnsafeExpressionError, f"keyword arguments in {_describe(node, src)!r} are not allowed")
+                arity = FUNCTIONS[fname][1]
+                if len(node.args) != arity:
+                    raise fail(ExpressionError, f"{fname} takes {arity} argument{'s' if arity > 1 else ''}, got {len(node.args)}")
+                children = list(node.args)
+            elif isinstance(node, ast.Constant):
+                values[id(node)] = _literal(node.value, _describe(node, src), fail)
+                continue
+            elif isinstance(node, ast.Name):
+                name = node.id
+                if name in names:
+                    values[id(node)] = names[name]
+                elif name == "pi":
+                    values[id(node)] = sp.pi
+                elif name in FUNCTIONS:
+                    raise fail(ExpressionError, f"function {name!r} used without arguments")
+                else:
+                    extra = f"; {hint}" if hint else ""
+                    raise fail(UnknownNameError, f"unknown name {name!r}{extra}")
+                continue
+            else:
+                raise fail(UnsafeExpressionError, f"{_forbidden(node)} {_describe(node, src)!r} is not allowed")
+            stack.append((node, level, True))
+            for child in reversed(children):
+                stack.append((child, level + 1, False))
+            continue
+
+        # Children are done: build this node.
+        if isinstance(node, ast.BinOp):
+            a, b = values.pop(id(node.left)), values.pop(id(node.right))
+            op = type(node.op)
+            if op is ast.Add:
+                values[id(node)] = a + b
+            elif op is ast.Sub:
+                values[id(node)] = a - b
+            elif op is ast.Mult:
+                values[id(node)] = a * b
+            elif op is ast.Div:
+                if b == 0:
+                    raise fail(ExpressionError, f"division by zero in {_describe(node, src)!r}")
+                values[id(node)] = a / b
+            else:
+                if b.is_number:
+                    if not b.is_real or not b.is_finite:
+                        raise fail(ExpressionError, f"exponent in {_describe(node, src)!r} is not a finite real number")
+                    if abs(float(b)) > MAX_EXPONENT:
+                        raise fail(ExpressionLimitError, f"exponent in {_describe(node, src)!r} exceeds the limit |p| <= {MAX_EXPONENT}")
+                    if a.is_Rational and b.is_Integer and _digits(a) * abs(int(b)) > 4 * MAX_LITERAL_DIGITS:
+                        raise fail(ExpressionLimitError, f"power {_describe(node, src)!r} has too many digits")
+                values[id(node)] = a**b
+        elif isinstance(node, ast.UnaryOp):
+            v = values.pop(id(node.operand))
+            values[id(node)] = -v if isinstance(node.op, ast.USub) else v
+        else:
+            assert isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+            args = [values.pop(id(a)) for a in node.args]
+            values[id(node)] = FUNCTIONS[node.func.id][0](*args)
+    result = values[id(tree.body)]
+    if result.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
+        raise fail(ExpressionError, "expression evaluates to an infinite or undefined value")
+    return result

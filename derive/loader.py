@@ -1,0 +1,229 @@
+"""TOML model files -> :class:`derive.ImpactModel`.
+
+The file format (documented in README.md, "Model files")::
+
+    name = "bouncing_disk"                 # required, identifier
+    description = "..."                    # optional
+    coordinates = ["x", "y", "theta"]      # required, non-empty
+    controls = ["u", "v"]                  # optional guard controls u(t)
+    lagrangian = "m/2*(x_dot**2 + y_dot**2) + I/2*theta_dot**2 - m*g*y"
+
+    [parameters]                           # optional; name = default, in vector order
+    m = 1.0
+
+    [[guards]]                             # required, at least one
+    name = "table"
+    h = "x*sin(u) - y*cos(u) + R + v"      # impact when h reaches 0 from h < 0
+
+    [[guards.constraints]]                 # optional constraint 1-forms on the guard
+    x = "cos(u)"                           # coefficient of dx (string or number)
+
+    [[symmetries]]                         # optional
+    name = "rotation"
+    generator = { theta = "1" }            # components of xi_Q (string or number)
+
+Strings are parsed only by :func:`derive.expr.parse_expression` (a
+whitelist over Python's ``ast``); nothing in the file is executed.  Unknown
+keys are rejected, so a typo never silently drops part of a model.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Mapping
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import sympy as sp
+
+from derive.errors import ModelError, ModelFileError, SchemaError
+from derive.expr import parse_expression, real_symbol
+from derive.model import Guard, ImpactModel, Symmetry, _Context, check_names, velocity_name
+
+#: Largest model file accepted, in bytes.
+MAX_FILE_BYTES = 256 * 1024
+
+TOP_KEYS = {
+    "name": True,
+    "description": False,
+    "coordinates": True,
+    "controls": False,
+    "lagrangian": True,
+    "parameters": False,
+    "guards": True,
+    "symmetries": False,
+}
+GUARD_KEYS = {"name": True, "h": True, "constraints": False}
+SYMMETRY_KEYS = {"name": True, "generator": True}
+
+
+def builtin_names() -> list[str]:
+    """Names of the built-in models shipped in ``derive/models``."""
+    root = resources.files("derive.models")
+    return sorted(p.name[: -len(".toml")] for p in root.iterdir() if p.name.endswith(".toml"))
+
+
+def builtin_path(name: str) -> str:
+    """The packaged TOML text's location for a built-in model (for messages)."""
+    return f"derive/models/{name}.toml"
+
+
+def load_builtin(name: str) -> ImpactModel:
+    """Load a built-in model by name."""
+    if name not in builtin_names():
+        raise ModelFileError(f"unknown built-in model {name!r}; built-in models are {', '.join(builtin_names())}")
+    text = resources.files("derive.models").joinpath(f"{name}.toml").read_text(encoding="utf-8")
+    return loads(text, source=builtin_path(name))
+
+
+def load(spec: str | Path) -> ImpactModel:
+    """Load a model given a built-in name or a path to a TOML file."""
+    s = str(spec)
+    if isinstance(spec, str) and s in builtin_names():
+        return load_builtin(s)
+    path = Path(s)
+    if not path.exists():
+        hint = "" if s.endswith(".toml") else f"; built-in models are {', '.join(builtin_names())}"
+        raise ModelFileError(f"no built-in model or file named {s!r}{hint}")
+    if not path.is_file():
+        raise ModelFileError(f"{s!r} is not a file")
+    try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise ModelFileError(f"file is {size} bytes; the limit is {MAX_FILE_BYTES}", source=s)
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ModelFileError(f"cannot read file: {exc.strerror}", source=s) from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ModelFileError("file is not UTF-8 text", source=s) from None
+    return loads(text, source=s)
+
+
+def loads(text: str, source: str | None = None) -> ImpactModel:
+    """Load a model from TOML text."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelFileError(f"invalid TOML: {exc}", source=source) from None
+    return from_dict(data, source=source)
+
+
+def _check_keys(table: Mapping[str, Any], spec: Mapping[str, bool], where: str, ctx: _Context) -> None:
+    for key, required in spec.items():
+        if required and key not in table:
+            raise ctx.err(SchemaError, f"missing required key '{key}'", where)
+    for key in table:
+        if key not in spec:
+            raise ctx.err(SchemaError, f"unknown key '{key}'; allowed keys are {', '.join(spec)}", where)
+
+
+def _str_list(value: object, key: str, ctx: _Context) -> list[str]:
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ctx.err(SchemaError, "expected a list of strings", f"key '{key}'")
+    return list(value)
+
+
+def _table_list(value: object, key: str, ctx: _Context) -> list[dict[str, Any]]:
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        raise ctx.err(SchemaError, f"expected an array of tables ([[{key}]])", f"key '{key}'")
+    return list(value)
+
+
+def from_dict(data: Mapping[str, Any], source: str | None = None) -> ImpactModel:
+    """Build a model from parsed TOML data (a dict), validating the schema."""
+    name = data.get("name")
+    ctx = _Context(model=name if isinstance(name, str) else "?", source=source)
+    _check_keys(data, TOP_KEYS, "top level", ctx)
+    if not isinstance(name, str):
+        raise ctx.err(SchemaError, "expected a string", "key 'name'")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ctx.err(SchemaError, "expected a string", "key 'description'")
+    coordinates = _str_list(data["coordinates"], "coordinates", ctx)
+    controls = _str_list(data.get("controls", []), "controls", ctx)
+    params = data.get("parameters", {})
+    if not isinstance(params, dict):
+        raise ctx.err(SchemaError, "expected a table of name = default value", "key 'parameters'")
+    check_names(coordinates, controls, list(params), ctx)
+
+    def sym(names: list[str]) -> dict[str, sp.Symbol]:
+        return {n: real_symbol(n) for n in names}
+
+    q, u, p = sym(coordinates), sym(controls), sym(list(params))
+    qd = sym([velocity_name(c) for c in coordinates])
+    lag_names = {**q, **qd, **p}
+    guard_names = {**q, **u, **p}
+    gen_names = {**q, **p}
+
+    def expr(value: object, key: str, names: Mapping[str, sp.Symbol], hint: str) -> sp.Expr:
+        if isinstance(value, bool):
+            raise ctx.err(SchemaError, "expected an expression string or a number, got a boolean", f"key '{key}'")
+        if isinstance(value, int | float):
+            return parse_expression(repr(value), names, key=key, source=source, model=ctx.model)
+        return parse_expression(value, names, key=key, source=source, model=ctx.model, hint=hint)
+
+    if not isinstance(data["lagrangian"], str):
+        raise ctx.err(SchemaError, "expected an expression string", "key 'lagrangian'")
+    lagrangian = expr(
+        data["lagrangian"],
+        "lagrangian",
+        lag_names,
+        "the Lagrangian may use coordinates, their velocities (q_dot) and parameters; controls enter only through guards",
+    )
+
+    guards = []
+    for i, g in enumerate(_table_list(data["guards"], "guards", ctx)):
+        where = f"guards[{i}]"
+        _check_keys(g, GUARD_KEYS, where, ctx)
+        if not isinstance(g["name"], str):
+            raise ctx.err(SchemaError, "expected a string", f"key '{where}.name'")
+        if not isinstance(g["h"], str):
+            raise ctx.err(SchemaError, "expected an expression string", f"key '{where}.h'")
+        hint = "a guard may use coordinates, controls and parameters"
+        h = expr(g["h"], f"{where}.h", guard_names, hint)
+        forms = []
+        for k, form in enumerate(_table_list(g.get("constraints", []), f"{where}.constraints", ctx)):
+            coeffs: dict[str, sp.Expr] = {}
+            for coord, value in form.items():
+                key = f"{where}.constraints[{k}].{coord}"
+                if coord not in q:
+                    # Reported by the model as a ConstraintError naming the coordinate.
+                    coeffs[coord] = sp.Integer(0)
+                    continue
+                coeffs[coord] = expr(value, key, guard_names, "constraint coefficients may use coordinates, controls and parameters")
+            forms.append(coeffs)
+        guards.append(Guard(name=g["name"], h=h, constraints=tuple(forms)))
+
+    symmetries = []
+    for i, s in enumerate(_table_list(data.get("symmetries", []), "symmetries", ctx)):
+        where = f"symmetries[{i}]"
+        _check_keys(s, SYMMETRY_KEYS, where, ctx)
+        if not isinstance(s["name"], str):
+            raise ctx.err(SchemaError, "expected a string", f"key '{where}.name'")
+        gen = s["generator"]
+        if not isinstance(gen, dict):
+            raise ctx.err(SchemaError, "expected an inline table of coordinate = component", f"key '{where}.generator'")
+        comps: dict[str, sp.Expr] = {}
+        for coord, value in gen.items():
+            comps[coord] = sp.Integer(0) if coord not in q else expr(
+                value, f"{where}.generator.{coord}", gen_names, "generator components may use coordinates and parameters"
+            )
+        symmetries.append(Symmetry(name=s["name"], generator=comps))
+
+    try:
+        return ImpactModel(
+            name=name,
+            coordinates=coordinates,
+            lagrangian=lagrangian,
+            parameters=params,
+            controls=controls,
+            guards=guards,
+            symmetries=symmetries,
+            description=description,
+            source=source,
+        )
+    except ModelError as exc:
+        raise exc.with_context(model=name, source=source) from None

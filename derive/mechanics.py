@@ -1,0 +1,227 @@
+"""Lagrangian mechanics of a natural system (paper 1, Definition 1 and §II).
+
+A natural Lagrangian is
+
+    L(q, q_dot) = 1/2 q_dot^T M(q) q_dot - V(q)            (paper 1, Def. 1)
+
+with M symmetric positive definite.  :func:`natural_split` recovers M and V
+from L without expanding L:
+
+    M = d^2 L / d q_dot^2 (the Hessian; it must not depend on q_dot),
+    V = -L(q, 0),
+    dL/dq_dot (q, 0) = 0 (no terms linear in the velocities).
+
+The Euler–Lagrange equations are formed from Jacobians of the kinetic energy
+T = 1/2 q_dot^T M q_dot and the momentum p = M q_dot, never by differentiating
+L with respect to time symbolically:
+
+    M(q) q_ddot + c(q, q_dot) + grad V(q) = 0,
+    c = (dp/dq) q_dot - dT/dq                                  (Christoffel terms)
+
+and q_ddot = f(q, q_dot) = M^{-1}(-c - grad V) is formed symbolically only when
+that is cheap (M diagonal, constant, or of size <= 3); otherwise generated
+code solves M x = b numerically.
+
+For a one-parameter symmetry with infinitesimal generator xi_Q (paper 1 §II.A):
+
+    J(v)      = g(v, xi_Q)   = xi_Q^T M q_dot     momentum map,
+    I_locked  = g(xi_Q, xi_Q) = xi_Q^T M xi_Q      locked inertia tensor,
+    A(v)      = I_locked^{-1} J(v)                 mechanical connection.
+
+For the planar disk (paper 1, Example 1) with xi_Q = d/dtheta: J = I theta_dot,
+A = theta_dot.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+
+import sympy as sp
+
+#: Above this size q_ddot is not formed symbolically (unless M is diagonal or constant).
+SYMBOLIC_SOLVE_MAX_N = 3
+
+
+def natural_split(
+    lagrangian: sp.Expr, velocities: Sequence[sp.Symbol]
+) -> tuple[sp.ImmutableMatrix, sp.Expr, sp.ImmutableMatrix]:
+    """Split L into the mass matrix, the potential and the linear-term residue.
+
+    Args:
+        lagrangian: L(q, q_dot, p).
+        velocities: the n velocity symbols, in coordinate order.
+
+    Returns:
+        ``(M, V, b)``: M (n x n) the Hessian of L in the velocities, V = -L(q, 0),
+        and b (n x 1) = dL/dq_dot at q_dot = 0, which is zero for a natural L.
+        The caller validates that M does not depend on the velocities and b = 0.
+    """
+    zero = {v: 0 for v in velocities}
+    grad = [sp.diff(lagrangian, v) for v in velocities]
+    n = len(velocities)
+    rows = [[sp.diff(grad[i], velocities[j]) if j >= i else None for j in range(n)] for i in range(n)]
+    mass = sp.zeros(n, n)
+    for i in range(n):
+        for j in range(i, n):
+            mass[i, j] = rows[i][j]
+            mass[j, i] = rows[i][j]
+    b = sp.Matrix([g.xreplace(zero) for g in grad])
+    potential = -lagrangian.xreplace(zero)
+    return sp.ImmutableMatrix(mass), potential, sp.ImmutableMatrix(b)
+
+
+def _is_zero_matrix(m: sp.MatrixBase) -> bool:
+    return all(e == 0 for e in m)
+
+
+@dataclass(frozen=True)
+class SymmetryData:
+    """Momentum map, locked inertia and mechanical connection of one symmetry.
+
+    Attributes:
+        name: the symmetry's name from the model.
+        generator: (n x 1) infinitesimal generator xi_Q(q).
+        momentum_map: J = xi_Q^T M q_dot (paper 1 §II.A).
+        locked_inertia: I = xi_Q^T M xi_Q.
+        connection: A = J / I.
+        lagrangian_variation: the change of L along the lifted generator
+            (zero iff L is invariant).
+        guard_variations: per guard name, dh(xi_Q) (zero iff h is invariant).
+    """
+
+    name: str
+    generator: sp.ImmutableMatrix
+    momentum_map: sp.Expr
+    locked_inertia: sp.Expr
+    connection: sp.Expr
+    lagrangian_variation: sp.Expr
+    guard_variations: tuple[tuple[str, sp.Expr], ...]
+
+
+class Mechanics:
+    """Euler–Lagrange data of a natural Lagrangian, computed lazily and cached.
+
+    Args:
+        coordinates: q (n symbols).
+        velocities: q_dot (n symbols).
+        mass_matrix: M(q) (n x n).
+        potential: V(q).
+
+    All properties are SymPy objects; nothing is simplified blindly.
+    """
+
+    def __init__(
+        self,
+        coordinates: Sequence[sp.Symbol],
+        velocities: Sequence[sp.Symbol],
+        mass_matrix: sp.ImmutableMatrix,
+        potential: sp.Expr,
+    ) -> None:
+        self.q = sp.ImmutableMatrix(list(coordinates))
+        self.qd = sp.ImmutableMatrix(list(velocities))
+        self.n = len(coordinates)
+        self._mass = mass_matrix
+        self._potential = potential
+
+    @property
+    def mass_matrix(self) -> sp.ImmutableMatrix:
+        """M(q), (n x n), symmetric positive definite."""
+        return self._mass
+
+    @property
+    def potential(self) -> sp.Expr:
+        """V(q)."""
+        return self._potential
+
+    @cached_property
+    def momentum(self) -> sp.ImmutableMatrix:
+        """p = dL/dq_dot = M q_dot, (n x 1)."""
+        return sp.ImmutableMatrix(self._mass * self.qd)
+
+    @cached_property
+    def kinetic_energy(self) -> sp.Expr:
+        """T = 1/2 q_dot^T M q_dot."""
+        return sp.Rational(1, 2) * (self.qd.T * self.momentum)[0, 0]
+
+    @cached_property
+    def energy(self) -> sp.Expr:
+        """E = T + V (paper 1: E_L)."""
+        return self.kinetic_energy + self._potential
+
+    @cached_property
+    def potential_gradient(self) -> sp.ImmutableMatrix:
+        """grad V = dV/dq, (n x 1)."""
+        return sp.ImmutableMatrix([sp.diff(self._potential, qi) for qi in self.q])
+
+    @cached_property
+    def coriolis(self) -> sp.ImmutableMatrix:
+        """c(q, q_dot) = (dp/dq) q_dot - dT/dq, (n x 1), quadratic in q_dot."""
+        if all(not e.has(*self.q) for e in self._mass):
+            return sp.ImmutableMatrix.zeros(self.n, 1)
+        dp_dq = self.momentum.jacobian(self.q)
+        dT_dq = sp.Matrix([sp.diff(self.kinetic_energy, qi) for qi in self.q])
+        return sp.ImmutableMatrix(dp_dq * self.qd - dT_dq)
+
+    @cached_property
+    def forcing(self) -> sp.ImmutableMatrix:
+        """The right-hand side F of M q_ddot = F, i.e. F = -c - grad V, (n x 1)."""
+        return sp.ImmutableMatrix(-self.coriolis - self.potential_gradient)
+
+    def eom_residual(self, accelerations: Sequence[sp.Expr]) -> sp.ImmutableMatrix:
+        """M q_ddot + c + grad V for given accelerations (zero on solutions)."""
+        a = sp.Matrix(list(accelerations))
+        return sp.ImmutableMatrix(self._mass * a + self.coriolis + self.potential_gradient)
+
+    @cached_property
+    def mass_is_constant(self) -> bool:
+        """True when M does not depend on q (the flights are then polynomial if V is linear)."""
+        return all(not e.has(*self.q) for e in self._mass)
+
+    @cached_property
+    def accelerations(self) -> sp.ImmutableMatrix | None:
+        """q_ddot = f(q, q_dot), (n x 1), or None where a symbolic solve is not tractable."""
+        m = self._mass
+        f = self.forcing
+        if m.is_diagonal():
+            return sp.ImmutableMatrix([f[i] / m[i, i] for i in range(self.n)])
+        if self.mass_is_constant or self.n <= SYMBOLIC_SOLVE_MAX_N:
+            return sp.ImmutableMatrix(sp.Matrix(m).LUsolve(sp.Matrix(f)))
+        return None
+
+    def symmetry(
+        self,
+        name: str,
+        generator: sp.ImmutableMatrix,
+        lagrangian: sp.Expr,
+        guards: Sequence[tuple[str, sp.Expr]],
+    ) -> SymmetryData:
+        """Momentum map, locked inertia and connection of a one-parameter symmetry.
+
+        Args:
+            name: the symmetry's name.
+            generator: xi_Q(q), (n x 1).
+            lagrangian: L, used for the invariance variation.
+            guards: (name, h) pairs, for their invariance variations.
+        """
+        xi = sp.Matrix(generator)
+        m = self._mass
+        j = (xi.T * m * self.qd)[0, 0]
+        locked = (xi.T * m * xi)[0, 0]
+        # Lifted generator on TQ: (xi, (d xi/dq) q_dot).
+        xi_dot = xi.jacobian(self.q) * self.qd
+        dl = sum(
+            (sp.diff(lagrangian, self.q[i]) * xi[i] + sp.diff(lagrangian, self.qd[i]) * xi_dot[i] for i in range(self.n)),
+            sp.Integer(0),
+        )
+        gv = tuple((g, sum((sp.diff(h, self.q[i]) * xi[i] for i in range(self.n)), sp.Integer(0))) for g, h in guards)
+        return SymmetryData(
+            name=name,
+            generator=sp.ImmutableMatrix(xi),
+            momentum_map=j,
+            locked_inertia=locked,
+            connection=sp.cancel(j / locked),
+            lagrangian_variation=dl,
+            guard_variations=gv,
+        )

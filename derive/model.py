@@ -1,0 +1,564 @@
+"""The impact model: coordinates, natural Lagrangian, guards, constraints, symmetries.
+
+An impact system (paper 1 §I) is the data (Q, L, h): a natural Lagrangian
+L = 1/2 q_dot^T M(q) q_dot - V(q) (paper 1, Def. 1) and guards h(q, u) whose
+zero level set is where impacts happen, reached from h < 0 (paper 1, eq. 2).
+Guards may depend on controls u(t) (moving guards, paper 1 eq. 5 and §IV), and
+may carry constraint 1-forms eta^i = sum_j a_ij(q, u) dq_j that act only at
+impact (paper 1, Definition 4).  Symmetries are one-parameter group actions
+given by their infinitesimal generator xi_Q (paper 1, Def. 2).
+
+:class:`ImpactModel` is the Python form of a model; :mod:`derive.loader` turns a
+TOML file into exactly the same object.  Construction validates everything and
+raises a :class:`derive.errors.ModelError` subclass naming the part that is
+wrong; non-invariant symmetries produce entries in :attr:`ImpactModel.warnings`.
+
+Names.  Every declared name becomes ``sympy.Symbol(name, real=True)``.  The
+velocity of coordinate ``q`` is ``q_dot``; the rate of control ``u`` is
+``u_dot``.  User expressions are re-keyed by symbol *name*, so the Python API
+accepts symbols with any assumptions.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+import sympy as sp
+from sympy.core.function import AppliedUndef
+
+from derive import sampling
+from derive.errors import (
+    ConstraintError,
+    GuardError,
+    LinearVelocityTermError,
+    MassMatrixError,
+    ModelError,
+    NameConflictError,
+    NonQuadraticKineticError,
+    SchemaError,
+    SymmetryError,
+    UnknownNameError,
+    VelocityDependentPotentialError,
+)
+from derive.expr import FUNCTIONS, check_identifier, real_symbol
+from derive.mechanics import Mechanics, SymmetryData, natural_split
+
+ExprLike = sp.Expr | int | float
+NameLike = str | sp.Symbol
+
+
+def _name(x: NameLike) -> str:
+    return x if isinstance(x, str) else x.name
+
+
+def velocity_name(name: str) -> str:
+    """The velocity name of a coordinate (or the rate name of a control)."""
+    return f"{name}_dot"
+
+
+@dataclass(frozen=True)
+class Guard:
+    """An impact surface h(q, u, p) = 0, reached from h < 0 (paper 1, eq. 2).
+
+    Args:
+        name: identifier, unique in the model.
+        h: the guard function.
+        constraints: constraint 1-forms on the guard (paper 1, Def. 4), each a
+            mapping from coordinate (name or symbol) to its coefficient; missing
+            coordinates have coefficient 0.
+    """
+
+    name: str
+    h: ExprLike
+    constraints: tuple[Mapping[NameLike, ExprLike], ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "constraints", tuple(self.constraints))
+
+
+@dataclass(frozen=True)
+class Symmetry:
+    """A one-parameter symmetry given by its infinitesimal generator xi_Q.
+
+    Args:
+        name: identifier, unique in the model.
+        generator: mapping from coordinate to the component of xi_Q (missing: 0).
+    """
+
+    name: str
+    generator: Mapping[NameLike, ExprLike]
+
+
+@dataclass(frozen=True)
+class ResolvedGuard:
+    """A validated guard in canonical symbols.
+
+    Attributes:
+        name: the guard's name.
+        h: h(q, u, p).
+        dh: (1 x n) row of dh/dq.
+        dh_du: (1 x n_u) row of dh/du.
+        constraints: (k x n) matrix whose rows are the constraint forms (k may be 0).
+    """
+
+    name: str
+    h: sp.Expr
+    dh: sp.ImmutableMatrix
+    dh_du: sp.ImmutableMatrix
+    constraints: sp.ImmutableMatrix
+
+
+@dataclass
+class _Context:
+    model: str
+    source: str | None
+
+    def err(self, cls: type[ModelError], msg: str, part: str | None = None) -> ModelError:
+        return cls(msg, model=self.model, part=part, source=self.source)
+
+
+def _finite_real(value: object) -> float | None:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return None
+    f = float(value)
+    return f if np.isfinite(f) else None
+
+
+def _fmt_point(names: Sequence[str], values: np.ndarray) -> str:
+    return ", ".join(f"{n}={v:.4g}" for n, v in zip(names, values, strict=True))
+
+
+@dataclass(frozen=True)
+class _Spec:
+    """Raw constructor input, kept for the canonical form and hashing."""
+
+    name: str
+    coordinates: tuple[str, ...]
+    controls: tuple[str, ...]
+    parameters: tuple[tuple[str, float], ...]
+    description: str = field(default="")
+
+
+class ImpactModel:
+    """A validated impact model (paper 1 §I–IV).
+
+    Args:
+        name: identifier; prefixes every generated C symbol.
+        coordinates: q, names or symbols (at least one).
+        lagrangian: L(q, q_dot, p); velocities are the symbols ``<q>_dot``.
+        parameters: parameter name -> default value; the order is the
+            parameter vector's order.
+        controls: guard controls u (functions of time chosen by the user).
+        guards: at least one :class:`Guard`.
+        symmetries: optional :class:`Symmetry` generators.
+        description: free text.
+        source: the file the model came from (for error messages).
+
+    Raises:
+        ModelError: a subclass naming the problem (see :mod:`derive.errors`).
+    """
+
+    def __init__(
+        self,
+        name: str,
+        coordinates: Sequence[NameLike],
+        lagrangian: ExprLike,
+        parameters: Mapping[NameLike, float] | None = None,
+        controls: Sequence[NameLike] = (),
+        guards: Sequence[Guard] = (),
+        symmetries: Sequence[Symmetry] = (),
+        description: str = "",
+        source: str | None = None,
+    ) -> None:
+        ctx = _Context(model=name if isinstance(name, str) else "?", source=source)
+        self._ctx = ctx
+        if not isinstance(name, str) or not name:
+            raise ctx.err(SchemaError, "the model name must be a non-empty string", "key 'name'")
+        why = check_identifier(name)
+        if why:
+            raise ctx.err(NameConflictError, f"model name {name!r} {why}; it prefixes generated C symbols", "key 'name'")
+        params = dict(parameters or {})
+        coord_names = [_name(c) for c in coordinates]
+        control_names = [_name(c) for c in controls]
+        param_names = [_name(p) for p in params]
+        check_names(coord_names, control_names, param_names, ctx)
+
+        self.name = name
+        self.description = description
+        self.source = source
+        self.coordinates: tuple[sp.Symbol, ...] = tuple(real_symbol(n) for n in coord_names)
+        self.velocities: tuple[sp.Symbol, ...] = tuple(real_symbol(velocity_name(n)) for n in coord_names)
+        self.controls: tuple[sp.Symbol, ...] = tuple(real_symbol(n) for n in control_names)
+        self.control_rates: tuple[sp.Symbol, ...] = tuple(real_symbol(velocity_name(n)) for n in control_names)
+        self.parameters: tuple[sp.Symbol, ...] = tuple(real_symbol(n) for n in param_names)
+        defaults: dict[sp.Symbol, float] = {}
+        for pname, value in zip(param_names, params.values(), strict=True):
+            f = _finite_real(value)
+            if f is None:
+                raise ctx.err(SchemaError, f"default value {value!r} is not a finite number", f"parameter '{pname}'")
+            defaults[real_symbol(pname)] = f
+        self.defaults: Mapping[sp.Symbol, float] = defaults
+        self.warnings: list[str] = []
+        #: symmetry name -> {"lagrangian" or guard name -> invariant?} (numerical check, 1e-9).
+        self.invariance: dict[str, dict[str, bool]] = {}
+
+        self._names: dict[str, sp.Symbol] = {s.name: s for s in (*self.coordinates, *self.velocities, *self.controls, *self.parameters)}
+        self._spec = _Spec(name, tuple(coord_names), tuple(control_names), tuple((p.name, defaults[p]) for p in self.parameters), description)
+
+        q, qd, u, p = set(self.coordinates), set(self.velocities), set(self.controls), set(self.parameters)
+        self.lagrangian = self._canon(lagrangian, q | qd | p, "lagrangian", "the Lagrangian may use coordinates, their velocities (q_dot) and parameters; controls enter only through guards")
+        mass, potential = self._natural(self.lagrangian)
+        self.mechanics = Mechanics(self.coordinates, self.velocities, mass, potential)
+        self._check_mass_matrix()
+
+        if not guards:
+            raise ctx.err(SchemaError, "at least one guard is required (key 'guards')", "key 'guards'")
+        seen: set[str] = set()
+        resolved = []
+        for i, g in enumerate(guards):
+            if not isinstance(g, Guard):
+                raise ctx.err(SchemaError, f"expected a derive.Guard, got {type(g).__name__}", f"guards[{i}]")
+            why = check_identifier(g.name) if isinstance(g.name, str) else "must be a string"
+            if why:
+                raise ctx.err(NameConflictError, f"guard name {g.name!r} {why}", f"guards[{i}]")
+            if g.name in seen:
+                raise ctx.err(NameConflictError, f"duplicate guard name {g.name!r}", f"guards[{i}]")
+            seen.add(g.name)
+            resolved.append(self._resolve_guard(g, q | u | p))
+        self.guards: tuple[ResolvedGuard, ...] = tuple(resolved)
+        for rg in self.guards:
+            self._check_guard(rg)
+
+        seen = set()
+        self._symmetry_input: list[tuple[str, sp.ImmutableMatrix]] = []
+        for i, s in enumerate(symmetries):
+            if not isinstance(s, Symmetry):
+                raise ctx.err(SchemaError, f"expected a derive.Symmetry, got {type(s).__name__}", f"symmetries[{i}]")
+            why = check_identifier(s.name) if isinstance(s.name, str) else "must be a string"
+            if why:
+                raise ctx.err(NameConflictError, f"symmetry name {s.name!r} {why}", f"symmetries[{i}]")
+            if s.name in seen:
+                raise ctx.err(NameConflictError, f"duplicate symmetry name {s.name!r}", f"symmetries[{i}]")
+            seen.add(s.name)
+            xi = self._form_vector(s.generator, q | p, f"symmetry '{s.name}'", SymmetryError, "generator components may use coordinates and parameters")
+            if all(e == 0 for e in xi):
+                raise ctx.err(SymmetryError, "the generator is identically zero", f"symmetry '{s.name}'")
+            self._symmetry_input.append((s.name, xi))
+        self._check_symmetries()
+
+    # ------------------------------------------------------------------ names
+
+    def _canon(self, expr: object, allowed: set[sp.Symbol], part: str, hint: str) -> sp.Expr:
+        """Re-key ``expr`` onto canonical symbols and check which names it uses."""
+        ctx = self._ctx
+        if isinstance(expr, bool) or not isinstance(expr, sp.Basic | int | float):
+            raise ctx.err(SchemaError, f"expected a SymPy expression or number, got {type(expr).__name__}", part)
+        if isinstance(expr, sp.Basic):
+            e = expr
+        elif isinstance(expr, int):
+            e = sp.Integer(expr)
+        else:
+            if not np.isfinite(expr):
+                raise ctx.err(SchemaError, f"number {expr!r} is not finite", part)
+            e = sp.Rational(repr(expr))
+        if not isinstance(e, sp.Expr):
+            raise ctx.err(SchemaError, f"expected a scalar expression, got {type(e).__name__}", part)
+        if e.has(AppliedUndef) or e.has(sp.Derivative) or e.has(sp.Integral):
+            raise ctx.err(SchemaError, "undefined functions, derivatives and integrals are not supported; write the expression explicitly", part)
+        funcs = {type(f).__name__ for f in e.atoms(sp.Function)}
+        unknown_funcs = funcs - set(FUNCTIONS) - {"re", "im", "sign", "Heaviside", "Max", "Min"}
+        if unknown_funcs:
+            raise ctx.err(SchemaError, f"unsupported function(s) {sorted(unknown_funcs)}; allowed are {', '.join(FUNCTIONS)}", part)
+        if e.has(sp.I) or e.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
+            raise ctx.err(SchemaError, "the expression is not a finite real expression", part)
+        allowed_names = {s.name: s for s in allowed}
+        mapping = {}
+        for s in e.free_symbols:
+            assert isinstance(s, sp.Symbol)
+            if s.name not in allowed_names:
+                raise ctx.err(UnknownNameError, f"unknown name {s.name!r}; {hint}", part)
+            mapping[s] = allowed_names[s.name]
+        return e.xreplace(mapping)
+
+    def _form_vector(
+        self, components: object, allowed: set[sp.Symbol], part: str, cls: type[ModelError], hint: str
+    ) -> sp.ImmutableMatrix:
+        """A mapping coordinate -> expression as an (n x 1) column."""
+        ctx = self._ctx
+        if not isinstance(components, Mapping):
+            raise ctx.err(SchemaError, f"expected a mapping from coordinate to coefficient, got {type(components).__name__}", part)
+        coord_names = [c.name for c in self.coordinates]
+        col = [sp.Integer(0)] * len(coord_names)
+        for key, value in components.items():
+            kname = _name(key) if isinstance(key, str | sp.Symbol) else repr(key)
+            if kname not in coord_names:
+                raise ctx.err(cls, f"names unknown coordinate {kname!r}; coordinates are {', '.join(coord_names)}", part)
+            col[coord_names.index(kname)] = self._canon(value, allowed, f"{part}, coefficient of {kname!r}", hint)
+        return sp.ImmutableMatrix(col)
+
+    # -------------------------------------------------------------- Lagrangian
+
+    def _natural(self, lag: sp.Expr) -> tuple[sp.ImmutableMatrix, sp.Expr]:
+        ctx = self._ctx
+        vs = self.velocities
+        vset = set(vs)
+        for term in sp.Add.make_args(lag):
+            if not term.free_symbols & vset:
+                continue
+            if not term.is_polynomial(*vs):
+                raise ctx.err(
+                    VelocityDependentPotentialError,
+                    f"velocity-dependent potential: term '{term}' is not a polynomial in the velocities; "
+                    "a natural Lagrangian is 1/2 q_dot^T M(q) q_dot - V(q)",
+                    "key 'lagrangian'",
+                )
+        mass, potential, linear = natural_split(lag, vs)
+        if any(e.free_symbols & vset for e in mass):
+            bad = [t for t in sp.Add.make_args(lag) if t.free_symbols & vset and sp.Poly(t, *vs).total_degree() > 2]
+            which = f"term '{bad[0]}' has degree {sp.Poly(bad[0], *vs).total_degree()}" if bad else "its velocity Hessian depends on the velocities"
+            raise ctx.err(
+                NonQuadraticKineticError,
+                f"kinetic energy is not a quadratic form in the velocities: {which}",
+                "key 'lagrangian'",
+            )
+        nonzero = [e for e in linear if sp.expand(e) != 0]
+        if nonzero and self._numerically_nonzero(linear):
+            terms = [str(t) for t in sp.Add.make_args(sp.expand(lag)) if t.free_symbols & vset and sp.Poly(t, *vs).total_degree() == 1]
+            shown = ", ".join(f"'{t}'" for t in terms[:3]) or f"dL/dq_dot at q_dot=0 is {list(linear)}"
+            raise ctx.err(
+                LinearVelocityTermError,
+                f"terms linear in the velocities ({shown}); a natural Lagrangian has none (no gyroscopic or magnetic terms)",
+                "key 'lagrangian'",
+            )
+        return mass, potential
+
+    def _numerically_nonzero(self, column: sp.ImmutableMatrix) -> bool:
+        args = [*self.coordinates, *self.parameters]
+        f = sampling.numeric(args, column)
+        gen = sampling.rng(f"{self.name}:linear")
+        pvals = [self.defaults[p] for p in self.parameters]
+        for qv in sampling.sample_configurations(len(self.coordinates), 8, gen):
+            val = f(*qv, *pvals)
+            if np.any(np.abs(val[np.isfinite(val)]) > 1e-12) or not np.all(np.isfinite(val)):
+                return True
+        return False
+
+    def _check_mass_matrix(self) -> None:
+        ctx = self._ctx
+        args = [*self.coordinates, *self.parameters]
+        f = sampling.numeric(args, self.mechanics.mass_matrix)
+        pvals = [self.defaults[p] for p in self.parameters]
+        gen = sampling.rng(f"{self.name}:mass")
+        names = [c.name for c in self.coordinates]
+        for qv in sampling.sample_configurations(len(names), sampling.N_SAMPLES, gen):
+            m = f(*qv, *pvals).reshape(len(names), len(names))
+            lam = sampling.min_eigenvalue(m)
+            scale = max(1.0, float(np.abs(m).max())) if np.all(np.isfinite(m)) else 1.0
+            if not np.isfinite(lam) or lam <= 1e-12 * scale:
+                what = "is not finite" if not np.isfinite(lam) else f"has smallest eigenvalue {lam:.3g}"
+                raise ctx.err(
+                    MassMatrixError,
+                    f"the mass matrix M = {list(self.mechanics.mass_matrix.tolist())} is not symmetric positive definite "
+                    f"at the default parameters: at {_fmt_point(names, qv)} it {what}",
+                    "key 'lagrangian'",
+                )
+
+    # ------------------------------------------------------------------ guards
+
+    def _resolve_guard(self, g: Guard, allowed: set[sp.Symbol]) -> ResolvedGuard:
+        part = f"guard '{g.name}'"
+        h = self._canon(g.h, allowed, f"{part}, h", "a guard may use coordinates, controls and parameters")
+        dh = sp.ImmutableMatrix([[sp.diff(h, qi) for qi in self.coordinates]])
+        dh_du = sp.ImmutableMatrix([[sp.diff(h, ui) for ui in self.controls]]) if self.controls else sp.ImmutableMatrix.zeros(1, 0)
+        rows = []
+        for k, form in enumerate(g.constraints):
+            col = self._form_vector(form, allowed, f"{part}, constraints[{k}]", ConstraintError, "constraint coefficients may use coordinates, controls and parameters")
+            if all(e == 0 for e in col):
+                raise self._ctx.err(ConstraintError, f"constraint form {k} is identically zero", part)
+            rows.append(list(col))
+        n = len(self.coordinates)
+        cons = sp.ImmutableMatrix(rows) if rows else sp.ImmutableMatrix.zeros(0, n)
+        return ResolvedGuard(name=g.name, h=h, dh=dh, dh_du=dh_du, constraints=cons)
+
+    def _check_guard(self, g: ResolvedGuard) -> None:
+        ctx = self._ctx
+        part = f"guard '{g.name}'"
+        names = [c.name for c in self.coordinates]
+        if not g.h.free_symbols & set(self.coordinates):
+            raise ctx.err(GuardError, f"h = {g.h} does not depend on the coordinates ({', '.join(names)})", part)
+        if all(e == 0 for e in g.dh):
+            raise ctx.err(GuardError, f"dh vanishes identically for h = {g.h}, so zero is not a regular value", part)
+        n = len(names)
+        k = g.constraints.rows
+        if k + 1 > n:
+            raise ctx.err(
+                ConstraintError,
+                f"{k} constraint forms together with dh exceed the {n} coordinates, so they are linearly dependent",
+                part,
+            )
+        args = [*self.coordinates, *self.controls, *self.parameters]
+        hf = sampling.numeric(args, g.h)
+        gf = sampling.numeric(args, g.dh)
+        cf = sampling.numeric(args, g.constraints) if k else None
+        pvals = [self.defaults[p] for p in self.parameters]
+        gen = sampling.rng(f"{self.name}:{g.name}:guard")
+        starts = sampling.sample_configurations(n, sampling.N_SAMPLES, gen)
+        typical = [float(np.linalg.norm(gf(*qv, *np.zeros(len(self.controls)), *pvals))) for qv in starts]
+        typical_norm = float(np.nanmedian(typical)) if typical else 1.0
+        if not np.isfinite(typical_norm) or typical_norm == 0.0:
+            typical_norm = 1.0
+        found = 0
+        for idx, qv in enumerate(starts):
+            uv = np.zeros(len(self.controls)) if idx % 2 == 0 else gen.uniform(-0.5, 0.5, len(self.controls))
+
+            def hq(x: np.ndarray, uv: np.ndarray = uv) -> float:
+                return float(hf(*x, *uv, *pvals))
+
+            def gq(x: np.ndarray, uv: np.ndarray = uv) -> np.ndarray:
+                return gf(*x, *uv, *pvals).reshape(-1)
+
+            z = sampling.project_to_zero_set(hq, gq, qv)
+            if z is None:
+                continue
+            found += 1
+            grad = gq(z)
+            ctrl = f" with {_fmt_point([c.name for c in self.controls], uv)}" if self.controls else ""
+            if not np.all(np.isfinite(grad)) or float(np.linalg.norm(grad)) <= sampling.REGULAR_TOL * typical_norm:
+                raise ctx.err(
+                    GuardError,
+                    f"zero is not a regular value of h = {g.h}: dh vanishes on the zero set at {_fmt_point(names, z)}{ctrl}",
+                    part,
+                )
+            if cf is not None:
+                forms = cf(*z, *uv, *pvals).reshape(k, n)
+                if not np.all(np.isfinite(forms)):
+                    continue
+                if sampling.rank_deficient(forms):
+                    raise ctx.err(
+                        ConstraintError,
+                        f"the constraint forms {g.constraints.tolist()} are linearly dependent at {_fmt_point(names, z)}{ctrl}",
+                        part,
+                    )
+                if sampling.rank_deficient(np.vstack([grad.reshape(1, n), forms])):
+                    raise ctx.err(
+                        ConstraintError,
+                        f"the constraint forms {g.constraints.tolist()} are dependent on dh = {list(g.dh)} on the guard, "
+                        f"at {_fmt_point(names, z)}{ctrl}; a form along dh vanishes after projection onto the guard",
+                        part,
+                    )
+        if found == 0:
+            self.warnings.append(
+                f"guard '{g.name}': no point of the zero set h = 0 was found near the sampled configurations "
+                "at the default parameters; regularity and constraint independence were not checked"
+            )
+
+    # -------------------------------------------------------------- symmetries
+
+    def _check_symmetries(self) -> None:
+        """Fill :attr:`invariance`; a non-invariant L or guard is a warning, not an error."""
+        if not self._symmetry_input:
+            return
+        args = [*self.coordinates, *self.velocities, *self.controls, *self.parameters]
+        pvals = [self.defaults[p] for p in self.parameters]
+        gen = sampling.rng(f"{self.name}:symmetry")
+        n, nu = len(self.coordinates), len(self.controls)
+        pts = [(gen.uniform(-1.5, 1.5, n), gen.normal(size=n), gen.uniform(-0.5, 0.5, nu)) for _ in range(12)]
+        for data in self.symmetries:
+            flags: dict[str, bool] = {}
+            checks = [("lagrangian", "the Lagrangian", data.lagrangian_variation)]
+            checks += [(g, f"guard '{g}'", v) for g, v in data.guard_variations]
+            for key, what, variation in checks:
+                flags[key] = True
+                if variation == 0:
+                    continue
+                f = sampling.numeric(args, variation)
+                worst = max(abs(float(f(*qv, *vv, *uv, *pvals))) for qv, vv, uv in pts)
+                if not np.isfinite(worst) or worst > 1e-9:
+                    flags[key] = False
+                    self.warnings.append(
+                        f"symmetry '{data.name}' does not leave {what} invariant "
+                        f"(its variation along the generator is {variation}); its momentum map is not conserved"
+                    )
+            self.invariance[data.name] = flags
+
+    @cached_property
+    def symmetries(self) -> tuple[SymmetryData, ...]:
+        """Momentum map, locked inertia and connection of each declared symmetry."""
+        guards = [(g.name, g.h) for g in self.guards]
+        return tuple(self.mechanics.symmetry(name, xi, self.lagrangian, guards) for name, xi in self._symmetry_input)
+
+    # ----------------------------------------------------------------- access
+
+    def guard(self, name: str) -> ResolvedGuard:
+        """The guard called ``name``."""
+        for g in self.guards:
+            if g.name == name:
+                return g
+        raise KeyError(f"model '{self.name}' has no guard {name!r}; guards are {[g.name for g in self.guards]}")
+
+    def symbol(self, name: str) -> sp.Symbol:
+        """The canonical symbol of a declared name (coordinate, velocity, control or parameter)."""
+        return self._names[name]
+
+    @property
+    def parameter_values(self) -> list[float]:
+        """Default parameter values in parameter-vector order."""
+        return [self.defaults[p] for p in self.parameters]
+
+    def canonical(self) -> dict[str, Any]:
+        """A JSON-serialisable canonical description (SymPy ``srepr`` of every expression)."""
+        return {
+            "name": self.name,
+            "coordinates": list(self._spec.coordinates),
+            "controls": list(self._spec.controls),
+            "parameters": [[n, v] for n, v in self._spec.parameters],
+            "lagrangian": sp.srepr(self.lagrangian),
+            "guards": [
+                {"name": g.name, "h": sp.srepr(g.h), "constraints": sp.srepr(g.constraints)} for g in self.guards
+            ],
+            "symmetries": [{"name": n, "generator": sp.srepr(xi)} for n, xi in self._symmetry_input],
+        }
+
+    @cached_property
+    def hash(self) -> str:
+        """SHA-256 of :meth:`canonical`; identical models have identical hashes."""
+        blob = json.dumps(self.canonical(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(blob.encode()).hexdigest()
+
+    def __repr__(self) -> str:
+        return f"ImpactModel({self.name!r}, coordinates={[c.name for c in self.coordinates]}, guards={[g.name for g in self.guards]})"
+
+
+def check_names(coordinates: Sequence[str], controls: Sequence[str], parameters: Sequence[str], ctx: _Context) -> None:
+    """Validate declared names: identifiers, no duplicates, no clash with velocities.
+
+    Raises:
+        SchemaError: the coordinate list is empty or a name is not a string.
+        NameConflictError: a name is invalid, reserved, or used twice.
+    """
+    if not coordinates:
+        raise ctx.err(SchemaError, "the coordinate list is empty; declare at least one coordinate", "key 'coordinates'")
+    seen: dict[str, str] = {}
+    for kind, names in (("coordinates", coordinates), ("controls", controls), ("parameters", parameters)):
+        for n in names:
+            if not isinstance(n, str):
+                raise ctx.err(SchemaError, f"names must be strings, got {n!r}", f"key '{kind}'")
+            why = check_identifier(n)
+            if why:
+                raise ctx.err(NameConflictError, f"name {n!r} {why}", f"key '{kind}'")
+            if n.endswith("_dot"):
+                raise ctx.err(
+                    NameConflictError,
+                    f"name {n!r} ends in '_dot', which is reserved for velocities and control rates",
+                    f"key '{kind}'",
+                )
+            if n in seen:
+                where = "twice in" if seen[n] == kind else f"in both {seen[n]} and"
+                raise ctx.err(NameConflictError, f"name {n!r} is declared {where} {kind}", f"key '{kind}'")
+            seen[n] = kind

@@ -1,0 +1,1 @@
+"""Built-in models, shipped as TOML files (see derive.loader for the format)."""

@@ -1,0 +1,80 @@
+"""Model zoo: models built in Python, shared by tests, benchmarks and examples.
+
+The built-in TOML models (``derive/models``) are the paper's systems; the
+functions here build families of models of any size, the way PyDy's
+``pydy/models.py`` does, to exercise the Python API and to benchmark
+derivation on larger systems.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from derive.model import Guard, ImpactModel, Symmetry
+
+
+def n_link_pendulum(n: int) -> ImpactModel:
+    """A planar chain of n point masses on massless rods, hanging from a pivot.
+
+    Coordinates ``q1..qn`` are absolute link angles from the downward vertical;
+    link i has length ``l_i`` and carries mass ``m_i`` at its end.  The guard
+    ``floor`` is reached when the tip drops to depth ``d`` below the pivot:
+    h = sum_i l_i cos(q_i) - d.
+
+    Args:
+        n: number of links (>= 1).
+
+    Returns:
+        The model; its Lagrangian is
+        L = sum_i m_i/2 |v_i|^2 - g sum_i m_i y_i with y_i = -sum_{j<=i} l_j cos q_j.
+    """
+    if n < 1:
+        raise ValueError("n_link_pendulum needs n >= 1")
+    q = sp.symbols(f"q1:{n + 1}", real=True)
+    qd = [sp.Symbol(f"q{i + 1}_dot", real=True) for i in range(n)]
+    m = [sp.Symbol(f"m{i + 1}", real=True) for i in range(n)]
+    length = [sp.Symbol(f"l{i + 1}", real=True) for i in range(n)]
+    g, d = sp.symbols("g d", real=True)
+    x = y = vx = vy = sp.Integer(0)
+    lagrangian = sp.Integer(0)
+    for i in range(n):
+        x += length[i] * sp.sin(q[i])
+        y -= length[i] * sp.cos(q[i])
+        vx += length[i] * sp.cos(q[i]) * qd[i]
+        vy += length[i] * sp.sin(q[i]) * qd[i]
+        lagrangian += m[i] / 2 * (vx**2 + vy**2) - m[i] * g * y
+    params: dict[sp.Symbol, float] = {}
+    for i in range(n):
+        params[m[i]] = 1.0 + 0.25 * i
+        params[length[i]] = 1.0 - 0.1 * i
+    params[g] = 9.81
+    params[d] = 0.8 * sum(1.0 - 0.1 * i for i in range(n))
+    floor = Guard(name="floor", h=sum((length[i] * sp.cos(q[i]) for i in range(n)), sp.Integer(0)) - d)
+    return ImpactModel(
+        name=f"pendulum_{n}",
+        coordinates=list(q),
+        lagrangian=lagrangian,
+        parameters=params,
+        guards=[floor],
+        description=f"{n}-link planar pendulum whose tip strikes a floor",
+    )
+
+
+def free_disk(with_gravity: bool = True) -> ImpactModel:
+    """The planar disk of paper 1, Example 1, on a fixed horizontal table.
+
+    Built through the Python API (the TOML twin is ``bouncing_disk`` with the
+    controls fixed), it checks that both model forms agree.
+    """
+    x, y, th = sp.symbols("x y theta", real=True)
+    xd, yd, thd = sp.symbols("x_dot y_dot theta_dot", real=True)
+    m, r, inertia, g = sp.symbols("m R I g", real=True)
+    lagrangian = m / 2 * (xd**2 + yd**2) + inertia / 2 * thd**2 - (m * g * y if with_gravity else 0)
+    return ImpactModel(
+        name="free_disk",
+        coordinates=[x, y, th],
+        lagrangian=lagrangian,
+        parameters={m: 1.0, r: 0.1, inertia: 0.005, g: 9.81},
+        guards=[Guard("table", -y + r, constraints=({x: 1, th: r},))],
+        symmetries=[Symmetry("rotation", {th: 1})],
+    )

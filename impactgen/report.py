@@ -1,0 +1,103 @@
+"""Human-readable text for models and their mechanics (used by the CLI).
+
+Printing lives here, not in ``derive``, which stays pure mathematics.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from derive import ImpactModel
+
+
+def _e(expr: sp.Basic) -> str:
+    return sp.sstr(expr)
+
+
+def _matrix(m: sp.MatrixBase, indent: str = "    ") -> str:
+    rows = [[_e(e) for e in m.row(i)] for i in range(m.rows)]
+    if not rows:
+        return f"{indent}(none)"
+    widths = [max(len(r[j]) for r in rows) for j in range(m.cols)]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+    return "\n".join(f"{indent}[ {line} ]" for line in lines)
+
+
+def summary_line(model: ImpactModel) -> str:
+    """One line: name, sizes, guards and symmetries."""
+    guards = ", ".join(f"{g.name} ({g.constraints.rows} constraint{'s' if g.constraints.rows != 1 else ''})" for g in model.guards)
+    syms = ", ".join(s.name for s in model.symmetries) or "none"
+    return (
+        f"{model.name}: n_q={len(model.coordinates)} n_u={len(model.controls)} n_p={len(model.parameters)}; "
+        f"guards: {guards}; symmetries: {syms}"
+    )
+
+
+def equations_of_motion(model: ImpactModel) -> list[str]:
+    """The Euler–Lagrange equations, one line per coordinate."""
+    mech = model.mechanics
+    lines = []
+    acc = mech.accelerations
+    if acc is not None:
+        for qi, a in zip(model.coordinates, acc, strict=True):
+            lines.append(f"    {qi.name}_ddot = {_e(a)}")
+    else:
+        lines.append("    M(q) q_ddot = F(q, q_dot), solved numerically (M is not diagonal and n > 3):")
+        for qi, f in zip(model.coordinates, mech.forcing, strict=True):
+            lines.append(f"    F[{qi.name}] = {_e(f)}")
+    return lines
+
+
+def show(model: ImpactModel) -> str:
+    """Everything derived about a model, as text."""
+    mech = model.mechanics
+    out = [f"model {model.name}" + (f"  ({model.source})" if model.source else "")]
+    if model.description:
+        out.append(f"  {model.description}")
+    out.append("")
+    out.append("coordinates q:  " + ", ".join(c.name for c in model.coordinates))
+    out.append("velocities:     " + ", ".join(v.name for v in model.velocities))
+    out.append("controls u:     " + (", ".join(c.name for c in model.controls) or "(none)"))
+    out.append("parameters p:")
+    for p in model.parameters:
+        out.append(f"    {p.name} = {model.defaults[p]!r}")
+    out.append("")
+    out.append(f"Lagrangian  L = {_e(model.lagrangian)}")
+    out.append("mass matrix M(q) =")
+    out.append(_matrix(mech.mass_matrix))
+    out.append(f"potential   V(q) = {_e(mech.potential)}")
+    out.append(f"energy      E = {_e(mech.energy)}")
+    out.append("")
+    out.append("equations of motion  M(q) q_ddot + c(q, q_dot) + grad V(q) = 0:")
+    out.append("  c(q, q_dot) = " + ("0" if all(e == 0 for e in mech.coriolis) else ""))
+    if any(e != 0 for e in mech.coriolis):
+        out.append(_matrix(mech.coriolis))
+    out.append("  grad V = [" + ", ".join(_e(e) for e in mech.potential_gradient) + "]")
+    out.extend(equations_of_motion(model))
+    out.append("")
+    for g in model.guards:
+        out.append(f"guard {g.name}:  h = {_e(g.h)}   (impact when h reaches 0 from h < 0)")
+        out.append("    dh/dq = [" + ", ".join(_e(e) for e in g.dh) + "]")
+        if g.dh_du.cols:
+            out.append("    dh/du = [" + ", ".join(_e(e) for e in g.dh_du) + "]")
+        if g.constraints.rows:
+            coords = [c.name for c in model.coordinates]
+            for k in range(g.constraints.rows):
+                terms = " + ".join(f"({_e(a)}) d{c}" for a, c in zip(g.constraints.row(k), coords, strict=True) if a != 0)
+                out.append(f"    constraint eta^{k + 1} = {terms}")
+        out.append("")
+    for s in model.symmetries:
+        comps = ", ".join(f"{c.name}: {_e(x)}" for c, x in zip(model.coordinates, s.generator, strict=True) if x != 0)
+        out.append(f"symmetry {s.name}:  xi_Q = {{{comps}}}")
+        out.append(f"    momentum map      J = {_e(s.momentum_map)}")
+        out.append(f"    locked inertia    I_locked = {_e(s.locked_inertia)}")
+        out.append(f"    connection        A = {_e(s.connection)}")
+        flags = model.invariance[s.name]
+        out.append(f"    L invariant: {'yes' if flags['lagrangian'] else 'no (see warnings)'}")
+        for gname, _ in s.guard_variations:
+            out.append(f"    guard {gname} invariant: {'yes' if flags[gname] else 'no (see warnings)'}")
+        out.append("")
+    if model.warnings:
+        out.append("warnings:")
+        out.extend(f"    - {w}" for w in model.warnings)
+    return "\n".join(out).rstrip() + "\n"

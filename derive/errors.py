@@ -44,9 +44,7 @@ class ModelError(Exception):
         prefix = ": ".join(where)
         return f"{prefix}: {self.message}" if prefix else self.message
 
-    def with_context(
-        self, *, model: str | None = None, source: str | None = None
-    ) -> ModelError:
+    def with_context(self, *, model: str | None = None, source: str | None = None) -> ModelError:
         """Return a copy of this error with the model name and source filled in."""
         err = type(self)(
             self.message,

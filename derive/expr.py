@@ -137,7 +137,9 @@ def _literal(value: object, token: str, fail: Callable[[type[ExpressionError], s
         raise fail(UnsafeExpressionError, f"{kind} literal {token!r} is not allowed")
     if isinstance(value, int):
         if len(str(abs(value))) > MAX_LITERAL_DIGITS:
-            raise fail(ExpressionLimitError, f"integer literal {token[:20]}... has more than {MAX_LITERAL_DIGITS} digits")
+            raise fail(
+                ExpressionLimitError, f"integer literal {token[:20]}... has more than {MAX_LITERAL_DIGITS} digits"
+            )
         return sp.Integer(value)
     if not math.isfinite(value):
         raise fail(ExpressionLimitError, f"number literal {token!r} is not finite")
@@ -225,7 +227,9 @@ def parse_expression(
             children: list[ast.AST]
             if isinstance(node, ast.BinOp):
                 if type(node.op) not in _BINOPS:
-                    raise fail(UnsafeExpressionError, f"operator in {_describe(node, src)!r} is not allowed; use + - * / **")
+                    raise fail(
+                        UnsafeExpressionError, f"operator in {_describe(node, src)!r} is not allowed; use + - * / **"
+                    )
                 children = [node.left, node.right]
             elif isinstance(node, ast.UnaryOp):
                 if not isinstance(node.op, ast.USub | ast.UAdd):
@@ -233,15 +237,25 @@ def parse_expression(
                 children = [node.operand]
             elif isinstance(node, ast.Call):
                 if not isinstance(node.func, ast.Name):
-                    raise fail(UnsafeExpressionError, f"call of {_describe(node.func, src)!r} is not allowed; only {', '.join(FUNCTIONS)} may be called")
+                    what = _forbidden(node.func) if isinstance(node.func, ast.Attribute | ast.Subscript) else "call of"
+                    raise fail(
+                        UnsafeExpressionError,
+                        f"{what} {_describe(node.func, src)!r} is not allowed; only {', '.join(FUNCTIONS)} may be called",
+                    )
                 fname = node.func.id
                 if fname not in FUNCTIONS:
-                    raise fail(UnsafeExpressionError, f"call of undeclared function {fname!r}; allowed functions are {', '.join(FUNCTIONS)}")
+                    raise fail(
+                        UnsafeExpressionError,
+                        f"call of undeclared function {fname!r}; allowed functions are {', '.join(FUNCTIONS)}",
+                    )
                 if node.keywords:
                     raise fail(UnsafeExpressionError, f"keyword arguments in {_describe(node, src)!r} are not allowed")
                 arity = FUNCTIONS[fname][1]
                 if len(node.args) != arity:
-                    raise fail(ExpressionError, f"{fname} takes {arity} argument{'s' if arity > 1 else ''}, got {len(node.args)}")
+                    raise fail(
+                        ExpressionError,
+                        f"{fname} takes {arity} argument{'s' if arity > 1 else ''}, got {len(node.args)}",
+                    )
                 children = list(node.args)
             elif isinstance(node, ast.Constant):
                 values[id(node)] = _literal(node.value, _describe(node, src), fail)
@@ -261,8 +275,11 @@ def parse_expression(
             else:
                 raise fail(UnsafeExpressionError, f"{_forbidden(node)} {_describe(node, src)!r} is not allowed")
             stack.append((node, level, True))
+            # Chains of + - * / build flat SymPy sums and products, so only
+            # calls, unary operators and powers count as nesting.
+            flat = isinstance(node, ast.BinOp) and not isinstance(node.op, ast.Pow)
             for child in reversed(children):
-                stack.append((child, level + 1, False))
+                stack.append((child, level if flat else level + 1, False))
             continue
 
         # Children are done: build this node.
@@ -284,7 +301,10 @@ def parse_expression(
                     if not b.is_real or not b.is_finite:
                         raise fail(ExpressionError, f"exponent in {_describe(node, src)!r} is not a finite real number")
                     if abs(float(b)) > MAX_EXPONENT:
-                        raise fail(ExpressionLimitError, f"exponent in {_describe(node, src)!r} exceeds the limit |p| <= {MAX_EXPONENT}")
+                        raise fail(
+                            ExpressionLimitError,
+                            f"exponent in {_describe(node, src)!r} exceeds the limit |p| <= {MAX_EXPONENT}",
+                        )
                     if a.is_Rational and b.is_Integer and _digits(a) * abs(int(b)) > 4 * MAX_LITERAL_DIGITS:
                         raise fail(ExpressionLimitError, f"power {_describe(node, src)!r} has too many digits")
                 values[id(node)] = a**b

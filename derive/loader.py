@@ -193,7 +193,9 @@ def from_dict(data: Mapping[str, Any], source: str | None = None) -> ImpactModel
                     # Reported by the model as a ConstraintError naming the coordinate.
                     coeffs[coord] = sp.Integer(0)
                     continue
-                coeffs[coord] = expr(value, key, guard_names, "constraint coefficients may use coordinates, controls and parameters")
+                coeffs[coord] = expr(
+                    value, key, guard_names, "constraint coefficients may use coordinates, controls and parameters"
+                )
             forms.append(coeffs)
         guards.append(Guard(name=g["name"], h=h, constraints=tuple(forms)))
 
@@ -208,8 +210,15 @@ def from_dict(data: Mapping[str, Any], source: str | None = None) -> ImpactModel
             raise ctx.err(SchemaError, "expected an inline table of coordinate = component", f"key '{where}.generator'")
         comps: dict[str, sp.Expr] = {}
         for coord, value in gen.items():
-            comps[coord] = sp.Integer(0) if coord not in q else expr(
-                value, f"{where}.generator.{coord}", gen_names, "generator components may use coordinates and parameters"
+            comps[coord] = (
+                sp.Integer(0)
+                if coord not in q
+                else expr(
+                    value,
+                    f"{where}.generator.{coord}",
+                    gen_names,
+                    "generator components may use coordinates and parameters",
+                )
             )
         symmetries.append(Symmetry(name=s["name"], generator=comps))
 

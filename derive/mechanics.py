@@ -212,7 +212,10 @@ class Mechanics:
         # Lifted generator on TQ: (xi, (d xi/dq) q_dot).
         xi_dot = xi.jacobian(self.q) * self.qd
         dl = sum(
-            (sp.diff(lagrangian, self.q[i]) * xi[i] + sp.diff(lagrangian, self.qd[i]) * xi_dot[i] for i in range(self.n)),
+            (
+                sp.diff(lagrangian, self.q[i]) * xi[i] + sp.diff(lagrangian, self.qd[i]) * xi_dot[i]
+                for i in range(self.n)
+            ),
             sp.Integer(0),
         )
         gv = tuple((g, sum((sp.diff(h, self.q[i]) * xi[i] for i in range(self.n)), sp.Integer(0))) for g, h in guards)

@@ -26,7 +26,7 @@ import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import Any, TypeAlias
 
 import numpy as np
 import sympy as sp
@@ -49,8 +49,8 @@ from derive.errors import (
 from derive.expr import FUNCTIONS, check_identifier, real_symbol
 from derive.mechanics import Mechanics, SymmetryData, natural_split
 
-ExprLike = sp.Expr | int | float
-NameLike = str | sp.Symbol
+ExprLike: TypeAlias = "sp.Expr | int | float"
+NameLike: TypeAlias = "str | sp.Symbol"
 
 
 def _name(x: NameLike) -> str:
@@ -182,7 +182,9 @@ class ImpactModel:
             raise ctx.err(SchemaError, "the model name must be a non-empty string", "key 'name'")
         why = check_identifier(name)
         if why:
-            raise ctx.err(NameConflictError, f"model name {name!r} {why}; it prefixes generated C symbols", "key 'name'")
+            raise ctx.err(
+                NameConflictError, f"model name {name!r} {why}; it prefixes generated C symbols", "key 'name'"
+            )
         params = dict(parameters or {})
         coord_names = [_name(c) for c in coordinates]
         control_names = [_name(c) for c in controls]
@@ -208,11 +210,24 @@ class ImpactModel:
         #: symmetry name -> {"lagrangian" or guard name -> invariant?} (numerical check, 1e-9).
         self.invariance: dict[str, dict[str, bool]] = {}
 
-        self._names: dict[str, sp.Symbol] = {s.name: s for s in (*self.coordinates, *self.velocities, *self.controls, *self.parameters)}
-        self._spec = _Spec(name, tuple(coord_names), tuple(control_names), tuple((p.name, defaults[p]) for p in self.parameters), description)
+        self._names: dict[str, sp.Symbol] = {
+            s.name: s for s in (*self.coordinates, *self.velocities, *self.controls, *self.parameters)
+        }
+        self._spec = _Spec(
+            name,
+            tuple(coord_names),
+            tuple(control_names),
+            tuple((p.name, defaults[p]) for p in self.parameters),
+            description,
+        )
 
         q, qd, u, p = set(self.coordinates), set(self.velocities), set(self.controls), set(self.parameters)
-        self.lagrangian = self._canon(lagrangian, q | qd | p, "lagrangian", "the Lagrangian may use coordinates, their velocities (q_dot) and parameters; controls enter only through guards")
+        self.lagrangian = self._canon(
+            lagrangian,
+            q | qd | p,
+            "lagrangian",
+            "the Lagrangian may use coordinates, their velocities (q_dot) and parameters; controls enter only through guards",
+        )
         mass, potential = self._natural(self.lagrangian)
         self.mechanics = Mechanics(self.coordinates, self.velocities, mass, potential)
         self._check_mass_matrix()
@@ -246,7 +261,13 @@ class ImpactModel:
             if s.name in seen:
                 raise ctx.err(NameConflictError, f"duplicate symmetry name {s.name!r}", f"symmetries[{i}]")
             seen.add(s.name)
-            xi = self._form_vector(s.generator, q | p, f"symmetry '{s.name}'", SymmetryError, "generator components may use coordinates and parameters")
+            xi = self._form_vector(
+                s.generator,
+                q | p,
+                f"symmetry '{s.name}'",
+                SymmetryError,
+                "generator components may use coordinates and parameters",
+            )
             if all(e == 0 for e in xi):
                 raise ctx.err(SymmetryError, "the generator is identically zero", f"symmetry '{s.name}'")
             self._symmetry_input.append((s.name, xi))
@@ -270,11 +291,19 @@ class ImpactModel:
         if not isinstance(e, sp.Expr):
             raise ctx.err(SchemaError, f"expected a scalar expression, got {type(e).__name__}", part)
         if e.has(AppliedUndef) or e.has(sp.Derivative) or e.has(sp.Integral):
-            raise ctx.err(SchemaError, "undefined functions, derivatives and integrals are not supported; write the expression explicitly", part)
+            raise ctx.err(
+                SchemaError,
+                "undefined functions, derivatives and integrals are not supported; write the expression explicitly",
+                part,
+            )
         funcs = {type(f).__name__ for f in e.atoms(sp.Function)}
         unknown_funcs = funcs - set(FUNCTIONS) - {"re", "im", "sign", "Heaviside", "Max", "Min"}
         if unknown_funcs:
-            raise ctx.err(SchemaError, f"unsupported function(s) {sorted(unknown_funcs)}; allowed are {', '.join(FUNCTIONS)}", part)
+            raise ctx.err(
+                SchemaError,
+                f"unsupported function(s) {sorted(unknown_funcs)}; allowed are {', '.join(FUNCTIONS)}",
+                part,
+            )
         if e.has(sp.I) or e.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
             raise ctx.err(SchemaError, "the expression is not a finite real expression", part)
         allowed_names = {s.name: s for s in allowed}
@@ -292,13 +321,17 @@ class ImpactModel:
         """A mapping coordinate -> expression as an (n x 1) column."""
         ctx = self._ctx
         if not isinstance(components, Mapping):
-            raise ctx.err(SchemaError, f"expected a mapping from coordinate to coefficient, got {type(components).__name__}", part)
+            raise ctx.err(
+                SchemaError, f"expected a mapping from coordinate to coefficient, got {type(components).__name__}", part
+            )
         coord_names = [c.name for c in self.coordinates]
         col = [sp.Integer(0)] * len(coord_names)
         for key, value in components.items():
             kname = _name(key) if isinstance(key, str | sp.Symbol) else repr(key)
             if kname not in coord_names:
-                raise ctx.err(cls, f"names unknown coordinate {kname!r}; coordinates are {', '.join(coord_names)}", part)
+                raise ctx.err(
+                    cls, f"names unknown coordinate {kname!r}; coordinates are {', '.join(coord_names)}", part
+                )
             col[coord_names.index(kname)] = self._canon(value, allowed, f"{part}, coefficient of {kname!r}", hint)
         return sp.ImmutableMatrix(col)
 
@@ -321,7 +354,11 @@ class ImpactModel:
         mass, potential, linear = natural_split(lag, vs)
         if any(e.free_symbols & vset for e in mass):
             bad = [t for t in sp.Add.make_args(lag) if t.free_symbols & vset and sp.Poly(t, *vs).total_degree() > 2]
-            which = f"term '{bad[0]}' has degree {sp.Poly(bad[0], *vs).total_degree()}" if bad else "its velocity Hessian depends on the velocities"
+            which = (
+                f"term '{bad[0]}' has degree {sp.Poly(bad[0], *vs).total_degree()}"
+                if bad
+                else "its velocity Hessian depends on the velocities"
+            )
             raise ctx.err(
                 NonQuadraticKineticError,
                 f"kinetic energy is not a quadratic form in the velocities: {which}",
@@ -329,7 +366,11 @@ class ImpactModel:
             )
         nonzero = [e for e in linear if sp.expand(e) != 0]
         if nonzero and self._numerically_nonzero(linear):
-            terms = [str(t) for t in sp.Add.make_args(sp.expand(lag)) if t.free_symbols & vset and sp.Poly(t, *vs).total_degree() == 1]
+            terms = [
+                str(t)
+                for t in sp.Add.make_args(sp.expand(lag))
+                if t.free_symbols & vset and sp.Poly(t, *vs).total_degree() == 1
+            ]
             shown = ", ".join(f"'{t}'" for t in terms[:3]) or f"dL/dq_dot at q_dot=0 is {list(linear)}"
             raise ctx.err(
                 LinearVelocityTermError,
@@ -375,10 +416,20 @@ class ImpactModel:
         part = f"guard '{g.name}'"
         h = self._canon(g.h, allowed, f"{part}, h", "a guard may use coordinates, controls and parameters")
         dh = sp.ImmutableMatrix([[sp.diff(h, qi) for qi in self.coordinates]])
-        dh_du = sp.ImmutableMatrix([[sp.diff(h, ui) for ui in self.controls]]) if self.controls else sp.ImmutableMatrix.zeros(1, 0)
+        dh_du = (
+            sp.ImmutableMatrix([[sp.diff(h, ui) for ui in self.controls]])
+            if self.controls
+            else sp.ImmutableMatrix.zeros(1, 0)
+        )
         rows = []
         for k, form in enumerate(g.constraints):
-            col = self._form_vector(form, allowed, f"{part}, constraints[{k}]", ConstraintError, "constraint coefficients may use coordinates, controls and parameters")
+            col = self._form_vector(
+                form,
+                allowed,
+                f"{part}, constraints[{k}]",
+                ConstraintError,
+                "constraint coefficients may use coordinates, controls and parameters",
+            )
             if all(e == 0 for e in col):
                 raise self._ctx.err(ConstraintError, f"constraint form {k} is identically zero", part)
             rows.append(list(col))

@@ -39,12 +39,16 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     names = args.models or builtin_names()
-    print(f"impactgen: main job on {len(names)} model(s)")
+    # Load and derive everything before printing, so that a bad model yields
+    # one error message and no partial summary.
+    derived: list[tuple[ImpactModel, float]] = []
     for name in names:
         t0 = time.perf_counter()
-        model: ImpactModel = load(name)
+        model = load(name)
         _ = model.mechanics.forcing, model.mechanics.accelerations, model.symmetries
-        dt = time.perf_counter() - t0
+        derived.append((model, time.perf_counter() - t0))
+    print(f"impactgen: main job on {len(derived)} model(s)")
+    for model, dt in derived:
         print()
         print(f"== {report.summary_line(model)}")
         print(f"   loaded, validated and derived in {dt:.2f} s; model hash {model.hash[:16]}")

@@ -25,7 +25,9 @@ def _matrix(m: sp.MatrixBase, indent: str = "    ") -> str:
 
 def summary_line(model: ImpactModel) -> str:
     """One line: name, sizes, guards and symmetries."""
-    guards = ", ".join(f"{g.name} ({g.constraints.rows} constraint{'s' if g.constraints.rows != 1 else ''})" for g in model.guards)
+    guards = ", ".join(
+        f"{g.name} ({g.constraints.rows} constraint{'s' if g.constraints.rows != 1 else ''})" for g in model.guards
+    )
     syms = ", ".join(s.name for s in model.symmetries) or "none"
     return (
         f"{model.name}: n_q={len(model.coordinates)} n_u={len(model.controls)} n_p={len(model.parameters)}; "
@@ -83,7 +85,9 @@ def show(model: ImpactModel) -> str:
         if g.constraints.rows:
             coords = [c.name for c in model.coordinates]
             for k in range(g.constraints.rows):
-                terms = " + ".join(f"({_e(a)}) d{c}" for a, c in zip(g.constraints.row(k), coords, strict=True) if a != 0)
+                terms = " + ".join(
+                    f"({_e(a)}) d{c}" for a, c in zip(g.constraints.row(k), coords, strict=True) if a != 0
+                )
                 out.append(f"    constraint eta^{k + 1} = {terms}")
         out.append("")
     for s in model.symmetries:

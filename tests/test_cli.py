@@ -1,0 +1,93 @@
+"""The command line: every command, --help, and clean errors (exit 2, no traceback)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BAD = Path(__file__).parent / "bad_models"
+
+
+def run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "impactgen", *args], capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.parametrize("cmd", [[], ["models"], ["show"], ["run"]])
+def test_help(cmd: list[str]) -> None:
+    r = run(*cmd, "--help")
+    assert r.returncode == 0
+    assert r.stdout.startswith("usage: impactgen")
+
+
+def test_models_lists_builtins() -> None:
+    r = run("models")
+    assert r.returncode == 0
+    names = [line.split(":")[0] for line in r.stdout.splitlines()]
+    assert names == ["bouncing_disk", "disk_on_parabola", "wedge_billiard"]
+
+
+def test_show_disk() -> None:
+    r = run("show", "bouncing_disk")
+    assert r.returncode == 0, r.stderr
+    out = r.stdout
+    for needle in [
+        "coordinates q:  x, y, theta",
+        "    I = 0.005",
+        "    [ m  0  0 ]",
+        "potential   V(q) = g*m*y",
+        "y_ddot = -g",
+        "guard table:  h = R + v + x*sin(u) - y*cos(u)",
+        "constraint eta^1 = (cos(u)) dx + (sin(u)) dy + (R) dtheta",
+        "momentum map      J = I*theta_dot",
+        "connection        A = theta_dot",
+    ]:
+        assert needle in out, needle
+
+
+def test_show_file_path(tmp_path: Path) -> None:
+    f = tmp_path / "pend.toml"
+    f.write_text(
+        'name = "pend"\ncoordinates = ["phi"]\nlagrangian = "l**2*phi_dot**2/2 + g*l*cos(phi)"\n'
+        '[parameters]\nl = 1.0\ng = 9.81\n[[guards]]\nname = "wall"\nh = "phi - 1"\n'
+    )
+    r = run("show", str(f))
+    assert r.returncode == 0, r.stderr
+    assert "phi_ddot = -g*sin(phi)/l" in r.stdout
+
+
+def test_run_summarises_every_builtin() -> None:
+    r = run("run")
+    assert r.returncode == 0, r.stderr
+    for name in ["bouncing_disk", "disk_on_parabola", "wedge_billiard"]:
+        assert f"== {name}:" in r.stdout
+    assert "symmetry rotation: J = I*theta_dot" in r.stdout
+
+
+@pytest.mark.parametrize(
+    "args, phrase",
+    [
+        (["show", str(BAD / "linear_velocity.toml")], "terms linear in the velocities"),
+        (["show", str(BAD / "hostile_injection.toml")], "attribute access"),
+        (["show", str(BAD / "invalid_toml.toml")], "invalid TOML"),
+        (["show", "no_such_model"], "no built-in model or file named 'no_such_model'"),
+        (["run", "no_such_model"], "no built-in model or file named 'no_such_model'"),
+    ],
+)
+def test_model_errors_exit_2_without_traceback(args: list[str], phrase: str) -> None:
+    r = run(*args)
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr
+    assert phrase in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    assert r.stdout == ""
+
+
+@pytest.mark.parametrize("args", [["frobnicate"], ["show"], ["models", "extra"], []])
+def test_usage_errors_exit_2(args: list[str]) -> None:
+    r = run(*args)
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr
+    assert "usage: impactgen" in r.stderr

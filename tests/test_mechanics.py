@@ -1,0 +1,161 @@
+"""The Lagrangian core against sympy.physics.mechanics and against ODE integration."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sympy as sp
+from scipy.integrate import solve_ivp
+from sympy.physics.mechanics import LagrangesMethod, dynamicsymbols
+
+import derive
+from derive.expr import real_symbol
+from derive.model import ImpactModel
+from derive.zoo import n_link_pendulum
+
+
+def _models() -> list[ImpactModel]:
+    return [derive.load_builtin(n) for n in derive.builtin_names()] + [n_link_pendulum(n) for n in (2, 3, 4)]
+
+
+MODELS = _models()
+
+
+def _lagranges_method(model: ImpactModel) -> tuple[sp.Matrix, sp.Matrix]:
+    """Mass matrix and forcing from sympy.physics.mechanics, back in impactgen's symbols."""
+    t = dynamicsymbols._t
+    qt = [dynamicsymbols(q.name + "_t") for q in model.coordinates]
+    to_t = {q: f for q, f in zip(model.coordinates, qt, strict=True)}
+    to_t.update({v: f.diff(t) for v, f in zip(model.velocities, qt, strict=True)})
+    lm = LagrangesMethod(model.lagrangian.xreplace(to_t), qt)
+    lm.form_lagranges_equations()
+    back = {f.diff(t): v for v, f in zip(model.velocities, qt, strict=True)}
+    back_q = dict(zip(qt, model.coordinates, strict=True))
+    mass = lm.mass_matrix.xreplace(back).xreplace(back_q)
+    forcing = lm.forcing.xreplace(back).xreplace(back_q)
+    return mass, forcing
+
+
+@pytest.mark.parametrize("model", MODELS, ids=lambda m: m.name)
+def test_equations_match_lagranges_method(model: ImpactModel) -> None:
+    mass, forcing = _lagranges_method(model)
+    mech = model.mechanics
+    assert (sp.expand(sp.Matrix(mech.mass_matrix) - mass)) == sp.zeros(*mass.shape)
+    assert sp.expand(sp.Matrix(mech.forcing) - forcing) == sp.zeros(*forcing.shape)
+    # And numerically, as an independent reading of the same comparison.
+    args = [*model.coordinates, *model.velocities, *model.parameters]
+    ours = sp.lambdify(args, sp.Matrix.hstack(mech.mass_matrix, mech.forcing))
+    theirs = sp.lambdify(args, sp.Matrix.hstack(mass, forcing))
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        vals = [*rng.uniform(-2, 2, 2 * len(model.coordinates)), *model.parameter_values]
+        np.testing.assert_allclose(ours(*vals), theirs(*vals), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("model", MODELS, ids=lambda m: m.name)
+def test_eom_residual_vanishes_on_accelerations(model: ImpactModel) -> None:
+    mech = model.mechanics
+    acc = mech.accelerations
+    if acc is None:
+        assert len(model.coordinates) > 3 and not mech.mass_matrix.is_diagonal()
+        return
+    res = mech.eom_residual(list(acc))
+    args = [*model.coordinates, *model.velocities, *model.parameters]
+    f = sp.lambdify(args, res)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        vals = [*rng.uniform(-2, 2, 2 * len(model.coordinates)), *model.parameter_values]
+        assert np.max(np.abs(f(*vals))) < 1e-10
+
+
+@pytest.mark.parametrize("n", [2, 3, 4])
+def test_pendulum_flow_conserves_energy(n: int) -> None:
+    """Integrate M q'' = F with SciPy (numerical solve of M) and check E is conserved."""
+    model = n_link_pendulum(n)
+    mech = model.mechanics
+    args = [*model.coordinates, *model.velocities, *model.parameters]
+    mf = sp.lambdify(args, sp.Matrix.hstack(mech.mass_matrix, mech.forcing))
+    ef = sp.lambdify(args, mech.energy)
+    p = model.parameter_values
+
+    def rhs(_t: float, s: np.ndarray) -> np.ndarray:
+        a = np.asarray(mf(*s, *p), dtype=float)
+        return np.concatenate([s[n:], np.linalg.solve(a[:, :n], a[:, n])])
+
+    s0 = np.concatenate([np.linspace(0.3, 0.9, n), np.linspace(-0.5, 0.5, n)])
+    sol = solve_ivp(rhs, (0, 3), s0, rtol=1e-11, atol=1e-12)
+    assert sol.success
+    e = [ef(*s, *p) for s in sol.y.T]
+    assert max(e) - min(e) < 1e-8 * max(1.0, abs(e[0]))
+
+
+def test_disk_momentum_map_is_I_theta_dot() -> None:
+    """Paper 1, Example 1: J = I theta_dot, A = theta_dot."""
+    for name in ("bouncing_disk", "disk_on_parabola"):
+        (rot,) = derive.load_builtin(name).symmetries
+        inertia, thd = real_symbol("I"), real_symbol("theta_dot")
+        assert rot.momentum_map == inertia * thd
+        assert rot.locked_inertia == inertia
+        assert rot.connection == thd
+        assert rot.lagrangian_variation == 0
+        assert dict(rot.guard_variations) == {"table" if name == "bouncing_disk" else "surface": 0}
+
+
+def test_translation_symmetry_of_a_free_particle() -> None:
+    """A second symmetry case: x-translation of the wedge ball, J = x_dot, not guard-invariant."""
+    text = """name = "ball"
+coordinates = ["x", "y"]
+lagrangian = "m*(x_dot**2 + y_dot**2)/2 - m*g*y"
+[parameters]
+m = 2.0
+g = 9.81
+[[guards]]
+name = "floor"
+h = "-y"
+[[guards]]
+name = "wall"
+h = "x - 1"
+[[symmetries]]
+name = "shift"
+generator = { x = "1" }
+"""
+    model = derive.loads(text)
+    (shift,) = model.symmetries
+    m, xd = real_symbol("m"), real_symbol("x_dot")
+    assert shift.momentum_map == m * xd
+    assert shift.connection == xd
+    assert model.invariance["shift"] == {"lagrangian": True, "floor": True, "wall": False}
+
+
+def test_rotation_symmetry_with_configuration_dependent_generator() -> None:
+    """Rotation about the origin of a central-force particle: J = x y_dot - y x_dot."""
+    text = """name = "central"
+coordinates = ["x", "y"]
+lagrangian = "(x_dot**2 + y_dot**2)/2 - k*(x**2 + y**2)/2"
+[parameters]
+k = 1.0
+[[guards]]
+name = "ring"
+h = "x**2 + y**2 - 4"
+[[symmetries]]
+name = "rotation"
+generator = { x = "-y", y = "x" }
+"""
+    model = derive.loads(text)
+    (rot,) = model.symmetries
+    x, y, xd, yd = (real_symbol(n) for n in ["x", "y", "x_dot", "y_dot"])
+    assert sp.expand(rot.momentum_map - (x * yd - y * xd)) == 0
+    assert sp.expand(rot.locked_inertia - (x**2 + y**2)) == 0
+    assert sp.expand(rot.lagrangian_variation) == 0
+    assert model.invariance["rotation"] == {"lagrangian": True, "ring": True}
+    assert model.warnings == []
+
+
+def test_energy_and_potential() -> None:
+    m = derive.load_builtin("bouncing_disk")
+    mass, g, y, inertia = (real_symbol(n) for n in ["m", "g", "y", "I"])
+    xd, yd, thd = (real_symbol(n) for n in ["x_dot", "y_dot", "theta_dot"])
+    assert m.mechanics.potential == mass * g * y
+    assert sp.expand(m.mechanics.energy - (mass * (xd**2 + yd**2) / 2 + inertia * thd**2 / 2 + mass * g * y)) == 0
+    assert m.mechanics.mass_is_constant
+    assert not n_link_pendulum(2).mechanics.mass_is_constant

@@ -15,6 +15,9 @@ The file format (documented in README.md, "Model files")::
     name = "table"
     h = "x*sin(u) - y*cos(u) + R + v"      # impact when h reaches 0 from h < 0
 
+    law = "energy"                         # optional: "energy" (default) or "newton"
+    restitution = 0.8                      # with law = "newton": e in [0, 1]
+
     [[guards.constraints]]                 # optional constraint 1-forms on the guard
     x = "cos(u)"                           # coefficient of dx (string or number)
 
@@ -54,7 +57,7 @@ TOP_KEYS = {
     "guards": True,
     "symmetries": False,
 }
-GUARD_KEYS = {"name": True, "h": True, "constraints": False}
+GUARD_KEYS = {"name": True, "h": True, "constraints": False, "law": False, "restitution": False}
 SYMMETRY_KEYS = {"name": True, "generator": True}
 
 
@@ -197,7 +200,13 @@ def from_dict(data: Mapping[str, Any], source: str | None = None) -> ImpactModel
                     value, key, guard_names, "constraint coefficients may use coordinates, controls and parameters"
                 )
             forms.append(coeffs)
-        guards.append(Guard(name=g["name"], h=h, constraints=tuple(forms)))
+        law = g.get("law", "energy")
+        if not isinstance(law, str):
+            raise ctx.err(SchemaError, "expected a string ('energy' or 'newton')", f"key '{where}.law'")
+        restitution = None
+        if "restitution" in g:
+            restitution = expr(g["restitution"], f"{where}.restitution", p, "the restitution may use parameters only")
+        guards.append(Guard(name=g["name"], h=h, constraints=tuple(forms), law=law, restitution=restitution))
 
     symmetries = []
     for i, s in enumerate(_table_list(data.get("symmetries", []), "symmetries", ctx)):

@@ -57,6 +57,10 @@ def _name(x: NameLike) -> str:
     return x if isinstance(x, str) else x.name
 
 
+#: Impact laws a guard may declare (``law`` key).
+LAWS = ("energy", "newton")
+
+
 def velocity_name(name: str) -> str:
     """The velocity name of a coordinate (or the rate name of a control)."""
     return f"{name}_dot"
@@ -72,11 +76,17 @@ class Guard:
         constraints: constraint 1-forms on the guard (paper 1, Def. 4), each a
             mapping from coordinate (name or symbol) to its coefficient; missing
             coordinates have coefficient 0.
+        law: ``"energy"`` (default: the paper's energy balance, eqs. 3, 5, 9, 10)
+            or ``"newton"`` (restitution of the normal relative velocity).
+        restitution: for ``law="newton"``, the coefficient e in [0, 1]: a number
+            or an expression in the parameters.
     """
 
     name: str
     h: ExprLike
     constraints: tuple[Mapping[NameLike, ExprLike], ...] = ()
+    law: str = "energy"
+    restitution: ExprLike | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "constraints", tuple(self.constraints))
@@ -105,6 +115,8 @@ class ResolvedGuard:
         dh: (1 x n) row of dh/dq.
         dh_du: (1 x n_u) row of dh/du.
         constraints: (k x n) matrix whose rows are the constraint forms (k may be 0).
+        law: ``"energy"`` or ``"newton"``.
+        restitution: e for the Newton law (None for the energy law).
     """
 
     name: str
@@ -112,6 +124,8 @@ class ResolvedGuard:
     dh: sp.ImmutableMatrix
     dh_du: sp.ImmutableMatrix
     constraints: sp.ImmutableMatrix
+    law: str = "energy"
+    restitution: sp.Expr | None = None
 
 
 @dataclass
@@ -435,7 +449,27 @@ class ImpactModel:
             rows.append(list(col))
         n = len(self.coordinates)
         cons = sp.ImmutableMatrix(rows) if rows else sp.ImmutableMatrix.zeros(0, n)
-        return ResolvedGuard(name=g.name, h=h, dh=dh, dh_du=dh_du, constraints=cons)
+        if g.law not in LAWS:
+            raise self._ctx.err(SchemaError, f"unknown law {g.law!r}; use one of {', '.join(LAWS)}", part)
+        e: sp.Expr | None = None
+        if g.law == "newton":
+            if g.restitution is None:
+                raise self._ctx.err(SchemaError, "law 'newton' needs a restitution coefficient in [0, 1]", part)
+            e = self._canon(
+                g.restitution, set(self.parameters), f"{part}, restitution", "the restitution may use parameters only"
+            )
+            val = (
+                float(e.xreplace(dict(self.defaults)).evalf())
+                if e.free_symbols <= set(self.parameters)
+                else float("nan")
+            )
+            if not (0.0 <= val <= 1.0):
+                raise self._ctx.err(
+                    SchemaError, f"restitution {e} = {val:.6g} at the default parameters is not in [0, 1]", part
+                )
+        elif g.restitution is not None:
+            raise self._ctx.err(SchemaError, "a restitution coefficient needs law = 'newton'", part)
+        return ResolvedGuard(name=g.name, h=h, dh=dh, dh_du=dh_du, constraints=cons, law=g.law, restitution=e)
 
     def _check_guard(self, g: ResolvedGuard) -> None:
         ctx = self._ctx
@@ -571,7 +605,14 @@ class ImpactModel:
             "parameters": [[n, v] for n, v in self._spec.parameters],
             "lagrangian": sp.srepr(self.lagrangian),
             "guards": [
-                {"name": g.name, "h": sp.srepr(g.h), "constraints": sp.srepr(g.constraints)} for g in self.guards
+                {
+                    "name": g.name,
+                    "h": sp.srepr(g.h),
+                    "constraints": sp.srepr(g.constraints),
+                    "law": g.law,
+                    "restitution": None if g.restitution is None else sp.srepr(g.restitution),
+                }
+                for g in self.guards
             ],
             "symmetries": [{"name": n, "generator": sp.srepr(xi)} for n, xi in self._symmetry_input],
         }

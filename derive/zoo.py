@@ -13,6 +13,29 @@ import sympy as sp
 from derive.model import Guard, ImpactModel, Symmetry
 
 
+def _chain(n: int) -> tuple[list[sp.Symbol], sp.Expr, dict[sp.Symbol, float], sp.Expr, sp.Expr]:
+    """Coordinates, Lagrangian, parameter defaults and tip position of an n-link chain."""
+    q = [sp.Symbol(f"q{i + 1}", real=True) for i in range(n)]
+    qd = [sp.Symbol(f"q{i + 1}_dot", real=True) for i in range(n)]
+    m = [sp.Symbol(f"m{i + 1}", real=True) for i in range(n)]
+    length = [sp.Symbol(f"l{i + 1}", real=True) for i in range(n)]
+    g = sp.Symbol("g", real=True)
+    x = y = vx = vy = sp.Integer(0)
+    lagrangian = sp.Integer(0)
+    for i in range(n):
+        x += length[i] * sp.sin(q[i])
+        y -= length[i] * sp.cos(q[i])
+        vx += length[i] * sp.cos(q[i]) * qd[i]
+        vy += length[i] * sp.sin(q[i]) * qd[i]
+        lagrangian += m[i] / 2 * (vx**2 + vy**2) - m[i] * g * y
+    params: dict[sp.Symbol, float] = {}
+    for i in range(n):
+        params[m[i]] = 1.0 + 0.25 * i
+        params[length[i]] = 1.0 - 0.1 * i
+    params[g] = 9.81
+    return q, lagrangian, params, x, y
+
+
 def n_link_pendulum(n: int) -> ImpactModel:
     """A planar chain of n point masses on massless rods, hanging from a pivot.
 
@@ -30,33 +53,63 @@ def n_link_pendulum(n: int) -> ImpactModel:
     """
     if n < 1:
         raise ValueError("n_link_pendulum needs n >= 1")
-    q = sp.symbols(f"q1:{n + 1}", real=True)
-    qd = [sp.Symbol(f"q{i + 1}_dot", real=True) for i in range(n)]
-    m = [sp.Symbol(f"m{i + 1}", real=True) for i in range(n)]
-    length = [sp.Symbol(f"l{i + 1}", real=True) for i in range(n)]
-    g, d = sp.symbols("g d", real=True)
-    x = y = vx = vy = sp.Integer(0)
-    lagrangian = sp.Integer(0)
-    for i in range(n):
-        x += length[i] * sp.sin(q[i])
-        y -= length[i] * sp.cos(q[i])
-        vx += length[i] * sp.cos(q[i]) * qd[i]
-        vy += length[i] * sp.sin(q[i]) * qd[i]
-        lagrangian += m[i] / 2 * (vx**2 + vy**2) - m[i] * g * y
-    params: dict[sp.Symbol, float] = {}
-    for i in range(n):
-        params[m[i]] = 1.0 + 0.25 * i
-        params[length[i]] = 1.0 - 0.1 * i
-    params[g] = 9.81
+    q, lagrangian, params, _, tip_y = _chain(n)
+    d = sp.Symbol("d", real=True)
     params[d] = 0.8 * sum(1.0 - 0.1 * i for i in range(n))
-    floor = Guard(name="floor", h=sum((length[i] * sp.cos(q[i]) for i in range(n)), sp.Integer(0)) - d)
+    floor = Guard(name="floor", h=-tip_y - d)
     return ImpactModel(
         name=f"pendulum_{n}",
-        coordinates=list(q),
+        coordinates=q,
         lagrangian=lagrangian,
         parameters=params,
         guards=[floor],
         description=f"{n}-link planar pendulum whose tip strikes a floor",
+    )
+
+
+def double_pendulum_wall() -> ImpactModel:
+    """A double pendulum whose tip strikes a vertical wall at x = w (a moving-guard control).
+
+    Not in the papers: a dense, configuration-dependent M(q) exercises the
+    general (non-diagonal) reset path.  h = l1 sin q1 + l2 sin q2 - w.
+    """
+    q, lagrangian, params, tip_x, _ = _chain(2)
+    w = sp.Symbol("w", real=True)
+    return ImpactModel(
+        name="double_pendulum_wall",
+        coordinates=q,
+        controls=[w],
+        lagrangian=lagrangian,
+        parameters=params,
+        guards=[Guard(name="wall", h=tip_x - w)],
+        description="double pendulum striking a wall at x = w",
+    )
+
+
+def dumbbell() -> ImpactModel:
+    """A planar dumbbell whose end strikes a floor at height v and sticks (no slip) at impact.
+
+    Not in the papers.  Coordinates: centre (x, y) and angle phi; two point
+    masses m/2 at distance l/2 from the centre, so the inertia is m l^2/4.  The
+    end at (x + l/2 cos phi, y + l/2 sin phi) strikes the floor y = v:
+    h = v - y - l/2 sin(phi).  The no-slip form d(x + l/2 cos phi) =
+    dx - l/2 sin(phi) dphi is *not* M-orthogonal to dh, so its lift
+    eta_g = eta o pi_g differs from eta (unlike the paper's disk).
+    """
+    x, y, phi, v = sp.symbols("x y phi v", real=True)
+    xd, yd, phid = sp.symbols("x_dot y_dot phi_dot", real=True)
+    m, length, g = sp.symbols("m l g", real=True)
+    inertia = m * length**2 / 4
+    lagrangian = m / 2 * (xd**2 + yd**2) + inertia / 2 * phid**2 - m * g * y
+    h = v - y - length / 2 * sp.sin(phi)
+    return ImpactModel(
+        name="dumbbell",
+        coordinates=[x, y, phi],
+        controls=[v],
+        lagrangian=lagrangian,
+        parameters={m: 1.5, length: 0.6, g: 9.81},
+        guards=[Guard(name="floor", h=h, constraints=({x: 1, phi: -length / 2 * sp.sin(phi)},))],
+        description="dumbbell whose end strikes a floor and does not slip",
     )
 
 

@@ -19,6 +19,7 @@ from collections.abc import Sequence
 
 from derive import ImpactModel, builtin_names, load
 from derive.errors import ModelError
+from derive.impact import ResetLaw, resets
 from impactgen import report
 
 EXIT_MODEL_ERROR = 2
@@ -41,14 +42,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     names = args.models or builtin_names()
     # Load and derive everything before printing, so that a bad model yields
     # one error message and no partial summary.
-    derived: list[tuple[ImpactModel, float]] = []
+    derived: list[tuple[ImpactModel, dict[str, ResetLaw], float]] = []
     for name in names:
         t0 = time.perf_counter()
         model = load(name)
         _ = model.mechanics.forcing, model.mechanics.accelerations, model.symmetries
-        derived.append((model, time.perf_counter() - t0))
+        laws = resets(model)
+        derived.append((model, laws, time.perf_counter() - t0))
     print(f"impactgen: main job on {len(derived)} model(s)")
-    for model, dt in derived:
+    for model, laws, dt in derived:
         print()
         print(f"== {report.summary_line(model)}")
         print(f"   loaded, validated and derived in {dt:.2f} s; model hash {model.hash[:16]}")
@@ -57,6 +59,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print("   " + line)
         for s in model.symmetries:
             print(f"   symmetry {s.name}: J = {s.momentum_map}, connection A = {s.connection}")
+        for gname, law in laws.items():
+            print(
+                f"   reset {gname}: {law.kind} ({law.law}), {law.lam.rows} multiplier(s) lam, q_dot^+ {law.op_count()} ops"
+            )
         for w in model.warnings:
             print(f"   warning: {w}")
     return 0
@@ -77,7 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "show",
         help="pretty-print a model's mechanics",
-        description="Print coordinates, parameters, guards, M, V, the equations of motion and symmetry data.",
+        description="Print coordinates, parameters, guards, M, V, the equations of motion, the reset laws and symmetry data.",
     )
     p.add_argument("model", metavar="MODEL", help="a built-in model name or a path to a TOML model file")
     p.set_defaults(func=_cmd_show)
@@ -85,7 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "run",
         help="run the main job on the built-in models",
-        description="Load and validate every built-in model (or the given ones), derive its mechanics and print a summary.",
+        description="Load and validate every built-in model (or the given ones), derive its mechanics and reset laws, and print a summary.",
     )
     p.add_argument("models", metavar="MODEL", nargs="*", help="models to run (default: all built-in models)")
     p.set_defaults(func=_cmd_run)

@@ -8,6 +8,13 @@ from __future__ import annotations
 import sympy as sp
 
 from derive import ImpactModel
+from derive.impact import KINDS, ResetLaw, derive_reset
+
+_KIND_REF = {
+    "elastic": "Weierstrass–Erdmann, paper 1 eqs. (3)-(4)",
+    "moving": "moving guard, paper 1 eq. (5) / (10)",
+    "constrained": "symmetry-breaking constrained impact, paper 1 Def. 4, eqs. (9)-(10)",
+}
 
 
 def _e(expr: sp.Basic) -> str:
@@ -50,6 +57,30 @@ def equations_of_motion(model: ImpactModel) -> list[str]:
     return lines
 
 
+def reset_law(law: ResetLaw, model: ImpactModel) -> list[str]:
+    """The derived reset law of one guard, as lines of text."""
+    rule = "energy balance" if law.law == "energy" else f"Newton restitution e = {_e(law.restitution)}"
+    out = [f"  reset ({law.kind}: {_KIND_REF[law.kind]}; {rule}):"]
+    out.append(f"    impact condition  sigma^- = dh(q_dot) + h_u u_dot = {_e(law.approach_rate)} > 0")
+    out.append(f"    guard rate        b = h_u u_dot = {_e(law.guard_rate)}")
+    out.append(f"    dh(grad h)        gamma = {_e(law.gamma)}")
+    if law.lam.rows:
+        coords = [c.name for c in model.coordinates]
+        for i in range(law.lifted_constraints.rows):
+            terms = " + ".join(
+                f"({_e(a)}) d{c}" for a, c in zip(law.lifted_constraints.row(i), coords, strict=True) if a != 0
+            )
+            out.append(f"    lifted form       eta_g^{i + 1} = {terms}")
+        out.append(f"    Gram matrix       G = {_e(law.gram.tolist())}")
+        for i, lam in enumerate(law.lam):
+            out.append(f"    lam_{i + 1} = {_e(lam)}")
+    out.append(f"    eps = {_e(law.eps)}")
+    for v, e in zip(model.velocities, law.qd_plus, strict=True):
+        out.append(f"    {v.name}^+ = {_e(e)}")
+    out.append(f"    (q_dot^+ has {law.op_count()} operations before CSE)")
+    return out
+
+
 def show(model: ImpactModel) -> str:
     """Everything derived about a model, as text."""
     mech = model.mechanics
@@ -89,6 +120,12 @@ def show(model: ImpactModel) -> str:
                     f"({_e(a)}) d{c}" for a, c in zip(g.constraints.row(k), coords, strict=True) if a != 0
                 )
                 out.append(f"    constraint eta^{k + 1} = {terms}")
+        law = derive_reset(model, g.name)
+        out.extend(reset_law(law, model))
+        if law.kind != "elastic":
+            out.append(
+                f"  other laws for this guard: {', '.join(k for k in KINDS if k != law.kind)} (derive.impact.derive_reset)"
+            )
         out.append("")
     for s in model.symmetries:
         comps = ", ".join(f"{c.name}: {_e(x)}" for c, x in zip(model.coordinates, s.generator, strict=True) if x != 0)

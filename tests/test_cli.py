@@ -43,6 +43,10 @@ def test_show_disk() -> None:
         "constraint eta^1 = (cos(u)) dx + (sin(u)) dy + (R) dtheta",
         "momentum map      J = I*theta_dot",
         "connection        A = theta_dot",
+        "reset (constrained: symmetry-breaking constrained impact, paper 1 Def. 4, eqs. (9)-(10); energy balance):",
+        "impact condition  sigma^- = dh(q_dot) + h_u u_dot = u_dot*(x*cos(u) + y*sin(u)) + v_dot + x_dot*sin(u) - y_dot*cos(u) > 0",
+        "Gram matrix       G = [[1/m + R**2/I]]",
+        "theta_dot^+ = theta_dot + R*(-R*theta_dot - x_dot*cos(u) - y_dot*sin(u))/(I*(1/m + R**2/I))",
     ]:
         assert needle in out, needle
 
@@ -58,12 +62,25 @@ def test_show_file_path(tmp_path: Path) -> None:
     assert "phi_ddot = -g*sin(phi)/l" in r.stdout
 
 
+def test_show_gram_singular_exits_2(tmp_path: Path) -> None:
+    f = tmp_path / "bowl.toml"
+    f.write_text(
+        'name = "bowl"\ncoordinates = ["x", "y"]\nlagrangian = "(x_dot**2 + y_dot**2)/2"\n'
+        '[[guards]]\nname = "bowl"\nh = "x**2 + y**2 + 1"\n[[guards.constraints]]\nx = "x"\ny = "y"\n'
+    )
+    r = run("show", str(f))
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "guard 'bowl'" in r.stderr and "Gram matrix" in r.stderr
+
+
 def test_run_summarises_every_builtin() -> None:
     r = run("run")
     assert r.returncode == 0, r.stderr
     for name in ["bouncing_disk", "disk_on_parabola", "wedge_billiard"]:
         assert f"== {name}:" in r.stdout
     assert "symmetry rotation: J = I*theta_dot" in r.stdout
+    assert "reset table: constrained (energy), 1 multiplier(s) lam" in r.stdout
+    assert "reset right: moving (energy), 0 multiplier(s) lam" in r.stdout
 
 
 @pytest.mark.parametrize(

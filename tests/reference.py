@@ -1,0 +1,162 @@
+"""Independent numerical references for the tests (no closed forms from derive.impact).
+
+* :func:`raw_data` evaluates the model's *raw* data at a state: M, dh, h_u u_dot and
+  the constraint forms, straight from the model (not from the reset law).
+* :func:`lift` forms eta_g = eta o pi_g with NumPy (paper 1 §III).
+* :func:`solve_impulse` solves the raw impulse equations of paper 1, eq. (10), with
+  the unknowns (q_dot^+, eps, lam) by SciPy's generic root finder started away
+  from the answer, and keeps the root that separates from the guard.
+* :func:`sample_impacts` draws seeded approaching states on a guard.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+from scipy.optimize import root
+
+from derive import sampling
+from derive.model import ImpactModel
+
+
+@dataclass
+class Raw:
+    mass: np.ndarray  # (n, n)
+    a: np.ndarray  # (n,) dh
+    b: float  # h_u . u_dot
+    forms: np.ndarray  # (k, n)
+
+
+class RawModel:
+    """Lambdified raw model data (mass matrix, dh, h_u, constraint forms) for one guard."""
+
+    def __init__(self, model: ImpactModel, guard: str) -> None:
+        g = model.guard(guard)
+        self.model, self.guard = model, g
+        args = [*model.coordinates, *model.controls, *model.parameters]
+        self.n, self.k, self.nu = len(model.coordinates), g.constraints.rows, len(model.controls)
+        self._m = sp.lambdify(args, model.mechanics.mass_matrix)
+        self._a = sp.lambdify(args, g.dh)
+        self._hu = sp.lambdify(args, g.dh_du) if self.nu else None
+        self._c = sp.lambdify(args, g.constraints) if self.k else None
+        self._h = sp.lambdify(args, g.h)
+        self._e = sp.lambdify([*model.coordinates, *model.velocities, *model.parameters], model.mechanics.energy)
+
+    def at(self, q: np.ndarray, u: np.ndarray, ud: np.ndarray, p: np.ndarray) -> Raw:
+        args = (*q, *u, *p)
+        mass = np.asarray(self._m(*args), dtype=float).reshape(self.n, self.n)
+        a = np.asarray(self._a(*args), dtype=float).reshape(self.n)
+        b = float(np.asarray(self._hu(*args), dtype=float).reshape(self.nu) @ ud) if self._hu else 0.0
+        forms = np.asarray(self._c(*args), dtype=float).reshape(self.k, self.n) if self._c else np.zeros((0, self.n))
+        return Raw(mass, a, b, forms)
+
+    def h(self, q: np.ndarray, u: np.ndarray, p: np.ndarray) -> float:
+        return float(self._h(*q, *u, *p))
+
+    def energy(self, q: np.ndarray, qd: np.ndarray, p: np.ndarray) -> float:
+        return float(self._e(*q, *qd, *p))
+
+
+def lift(raw: Raw) -> np.ndarray:
+    """eta_g = eta o pi_g, pi_g the M-orthogonal projection onto ker dh (paper 1 §III)."""
+    grad = np.linalg.solve(raw.mass, raw.a)
+    proj = np.eye(len(raw.a)) - np.outer(grad, raw.a) / (raw.a @ grad)
+    return raw.forms @ proj
+
+
+def solve_impulse(
+    raw: Raw, qd_minus: np.ndarray, restitution: float | None = None
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """Solve M(v+ - v-) = eps dh + C_g^T lam, C_g v+ = 0, and the energy balance
+    -E+ + E- = eps b (or Newton's sigma+ = -e sigma-), for the separating root.
+
+    Returns:
+        (qd_plus, eps, lam).
+    """
+    n = len(qd_minus)
+    cg = lift(raw)
+    k = cg.shape[0]
+    m, a, b = raw.mass, raw.a, raw.b
+    e_minus = 0.5 * qd_minus @ m @ qd_minus
+    sigma_minus = a @ qd_minus + b
+    scale = max(1.0, float(np.abs(qd_minus).max()))
+
+    def equations(z: np.ndarray) -> np.ndarray:
+        v, eps, lam = z[:n], z[n], z[n + 1 :]
+        impulse = m @ (v - qd_minus) - eps * a - cg.T @ lam
+        cons = cg @ v
+        if restitution is None:
+            last = (0.5 * v @ m @ v - e_minus + eps * b) / scale
+        else:
+            last = a @ v + b + restitution * sigma_minus
+        return np.concatenate([impulse, cons, [last]])
+
+    rng = np.random.default_rng(0)
+    # Generic starts, none taken from the closed form: velocity reversal, rest,
+    # the Euclidean mirror image of q_dot^- in dh and random perturbations of
+    # it, each with multipliers of several sizes and signs.  The equations have
+    # two roots (the energy balance is quadratic).  A converged root that does
+    # not separate is deflated away (Farrell, Birkisson & Funke 2015: solve
+    # F(z) * prod_i (1/|z - z_i|^2 + 1) = 0), which pushes later solves to the
+    # other root without knowing where it is.
+    mirror = qd_minus - 2 * (a @ qd_minus) / (a @ a) * a  # Euclidean, not the metric reflection
+    velocities = [-qd_minus, np.zeros(n), mirror] + [mirror + rng.normal(size=n) * scale for _ in range(3)]
+    found: list[np.ndarray] = []
+
+    def deflated(z: np.ndarray) -> np.ndarray:
+        factor = 1.0
+        for zi in found:
+            factor *= 1.0 / max(float(np.sum((z - zi) ** 2)), 1e-300) + 1.0
+        return equations(z) * factor
+
+    for v0 in velocities:
+        for eps0 in (-1.0, -10.0, 1.0, -100.0):
+            for method in ("hybr", "lm"):
+                z0 = np.concatenate([v0, [eps0 * scale], np.zeros(k)])
+                z = root(deflated, z0, method=method, options={"xtol": 1e-15}).x
+                if np.max(np.abs(equations(z))) > 1e-11 * scale:
+                    continue
+                if a @ z[:n] + b < 0:
+                    return z[:n], float(z[n]), z[n + 1 :]
+                if all(np.max(np.abs(z - zi)) > 1e-8 * scale for zi in found):
+                    found.append(z.copy())
+    raise AssertionError("the generic solver found no separating root")
+
+
+def sample_impacts(
+    model: ImpactModel, guard: str, count: int, *, seed: int, moving: bool = True, u_scale: float = 0.4
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """Seeded approaching states (q, qd_minus, u, u_dot) on the guard at default parameters."""
+    raw = RawModel(model, guard)
+    p = np.array(model.parameter_values)
+    rng = np.random.default_rng(seed)
+    g = model.guard(guard)
+    args = [*model.coordinates, *model.controls, *model.parameters]
+    gf = sp.lambdify(args, g.dh)
+    out: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+    n, nu = raw.n, raw.nu
+    attempts = 0
+    while len(out) < count:
+        attempts += 1
+        assert attempts < 50 * count, "could not sample approaching states"
+        u = rng.uniform(-u_scale, u_scale, nu)
+        q0 = rng.uniform(-1.0, 1.0, n)
+
+        def hq(x: np.ndarray, u: np.ndarray = u) -> float:
+            return raw.h(x, u, p)
+
+        def gq(x: np.ndarray, u: np.ndarray = u) -> np.ndarray:
+            return np.asarray(gf(*x, *u, *p), dtype=float).reshape(-1)
+
+        q = sampling.project_to_zero_set(hq, gq, q0)
+        if q is None or abs(hq(q)) > 1e-12:
+            continue
+        qd = rng.normal(size=n) * 2.0
+        ud = rng.normal(size=nu) * 0.5 if moving else np.zeros(nu)
+        r = raw.at(q, u, ud, p)
+        if r.a @ qd + r.b <= 0.05:
+            continue
+        out.append((q, qd, u, ud))
+    return out

@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.impactgen-installed
 
-.PHONY: run test lint typecheck unit setup clean
+.PHONY: run test lint typecheck unit setup clean bench
 
 setup: $(STAMP)
 
@@ -19,7 +19,7 @@ run: $(STAMP)
 	$(BIN)/impactgen run
 
 lint: $(STAMP)
-	$(BIN)/ruff check derive verify impactgen tests
+	$(BIN)/ruff check derive verify impactgen tests benchmarks
 
 typecheck: $(STAMP)
 	$(BIN)/mypy
@@ -31,3 +31,6 @@ test: lint typecheck unit
 
 clean:
 	rm -rf $(VENV) build *.egg-info .mypy_cache .pytest_cache .ruff_cache
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/reset_size.py

@@ -68,6 +68,7 @@ through :func:`tidy`; no blind ``simplify`` is run on the final expressions.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
@@ -108,15 +109,22 @@ def tidy(expr: sp.Expr, max_ops: int = TIDY_MAX_OPS) -> sp.Expr:
     return best
 
 
-def _tidy_matrix(m: sp.MatrixBase) -> sp.ImmutableMatrix:
-    return sp.ImmutableMatrix(m.rows, m.cols, [tidy(e) for e in m])
+def _keep(expr: sp.Expr, max_ops: int = TIDY_MAX_OPS) -> sp.Expr:
+    """The no-simplification stand-in for :func:`tidy` (used to measure what tidy buys)."""
+    return expr
+
+
+def _tidy_matrix(m: sp.MatrixBase, t: Callable[[sp.Expr], sp.Expr] = tidy) -> sp.ImmutableMatrix:
+    return sp.ImmutableMatrix(m.rows, m.cols, [t(e) for e in m])
 
 
 #: Up to this size a dense M is inverted through its adjugate (det M then cancels from q_dot^+).
 ADJUGATE_MAX_N = 4
 
 
-def scaled_solve(mass: sp.MatrixBase, rhs: sp.MatrixBase) -> tuple[sp.Matrix, sp.Expr]:
+def scaled_solve(
+    mass: sp.MatrixBase, rhs: sp.MatrixBase, t: Callable[[sp.Expr], sp.Expr] = tidy
+) -> tuple[sp.Matrix, sp.Expr]:
     """(Y, s) with M^{-1} rhs = Y / s, without a general symbolic inverse.
 
     Diagonal M: Y = rhs / diag(M), s = 1.  Dense M up to :data:`ADJUGATE_MAX_N`:
@@ -127,7 +135,7 @@ def scaled_solve(mass: sp.MatrixBase, rhs: sp.MatrixBase) -> tuple[sp.Matrix, sp
         return sp.Matrix(rhs.rows, rhs.cols, lambda i, j: rhs[i, j] / mass[i, i]), sp.Integer(1)
     if mass.rows <= ADJUGATE_MAX_N:
         m = sp.Matrix(mass)
-        return m.adjugate(method="berkowitz") * sp.Matrix(rhs), tidy(m.det(method="berkowitz"))
+        return m.adjugate(method="berkowitz") * sp.Matrix(rhs), t(m.det(method="berkowitz"))
     return sp.Matrix(mass).LUsolve(sp.Matrix(rhs)), sp.Integer(1)
 
 
@@ -196,7 +204,7 @@ def default_kind(guard: ResolvedGuard, model: ImpactModel) -> Kind:
     return "elastic"
 
 
-def derive_reset(model: ImpactModel, guard: str, kind: Kind | None = None) -> ResetLaw:
+def derive_reset(model: ImpactModel, guard: str, kind: Kind | None = None, *, simplify: bool = True) -> ResetLaw:
     """Derive the reset law of one guard in closed form.
 
     Args:
@@ -205,6 +213,8 @@ def derive_reset(model: ImpactModel, guard: str, kind: Kind | None = None) -> Re
         kind: ``"elastic"`` drops constraints and guard motion (eq. 4);
             ``"moving"`` keeps guard motion, drops constraints (eqs. 5/10);
             ``"constrained"`` keeps both (eqs. 9/10).  Default: :func:`default_kind`.
+        simplify: apply :func:`tidy` to the small intermediate scalars (default);
+            ``False`` exists to measure what the targeted simplification buys.
 
     Returns:
         The :class:`ResetLaw`; the guard's ``law``/``restitution`` select the
@@ -214,6 +224,7 @@ def derive_reset(model: ImpactModel, guard: str, kind: Kind | None = None) -> Re
         ConstraintError: the constraint Gram matrix is singular.
     """
     g = model.guard(guard)
+    t = tidy if simplify else _keep
     kind = kind or default_kind(g, model)
     if kind not in KINDS:
         raise ModelError(f"unknown reset kind {kind!r}; use one of {', '.join(KINDS)}", model=model.name)
@@ -228,18 +239,18 @@ def derive_reset(model: ImpactModel, guard: str, kind: Kind | None = None) -> Re
     )
     # Scaled quantities (hats): Y = s grad h, gamma_hat = s gamma, Z = s M^-1 C_g^T,
     # G_hat = s G, lam = s lam_hat, eps = s eps_hat.  The scale s cancels from q_dot^+.
-    y_hat, scale = scaled_solve(mass, a.T)
-    gamma_hat = tidy((a * y_hat)[0, 0])
+    y_hat, scale = scaled_solve(mass, a.T, t)
+    gamma_hat = t((a * y_hat)[0, 0])
     sigma = (a * qd)[0, 0] + b
 
     cons = sp.Matrix(g.constraints) if kind == "constrained" else sp.zeros(0, n)
     k = cons.rows
     if k:
-        c_grad = _tidy_matrix(cons * y_hat)
-        c_g = _tidy_matrix(cons - c_grad * a / gamma_hat) if any(e != 0 for e in c_grad) else sp.ImmutableMatrix(cons)
-        z_hat, _ = scaled_solve(mass, sp.Matrix(c_g).T)
-        gram_hat = _tidy_matrix(sp.Matrix(c_g) * z_hat)
-        det = tidy(gram_hat.det(method="berkowitz"))
+        c_grad = _tidy_matrix(cons * y_hat, t)
+        c_g = _tidy_matrix(cons - c_grad * a / gamma_hat, t) if any(e != 0 for e in c_grad) else sp.ImmutableMatrix(cons)
+        z_hat, _ = scaled_solve(mass, sp.Matrix(c_g).T, t)
+        gram_hat = _tidy_matrix(sp.Matrix(c_g) * z_hat, t)
+        det = t(gram_hat.det(method="berkowitz"))
         if det == 0:
             forms = [list(g.constraints.row(i)) for i in range(k)]
             raise ConstraintError(
@@ -278,7 +289,7 @@ def derive_reset(model: ImpactModel, guard: str, kind: Kind | None = None) -> Re
     eps = scale * eps_hat
     lam = scale * lam_hat
     grad = y_hat / scale
-    gamma = tidy(gamma_hat / scale)
+    gamma = t(gamma_hat / scale)
     if g.law == "newton":
         # E^+ - E^- = 1/2 (q_dot^+ - q_dot^-)^T M (q_dot^+ + q_dot^-), evaluated in closed form.
         dv = sp.Matrix(qd_plus) - qd

@@ -395,3 +395,20 @@ def test_reset_law_records_inputs() -> None:
     assert (
         sp.expand(law.guard_rate - ((S("x") * sp.cos(S("u")) + S("y") * sp.sin(S("u"))) * S("u_dot") + S("v_dot"))) == 0
     )
+
+
+def test_remark1_criterion_is_eta_of_generator() -> None:
+    """Paper 1, Remark 1 blames symmetry breaking on a non-invariant constraint distribution.
+
+    The disk's distribution is invariant under theta-shifts (its coefficients do
+    not depend on theta), yet J = I theta_dot changes.  The jump is
+    J^+ - J^- = eps dh(xi_Q) + lam . eta_g(xi_Q) = lam . eta_g(xi_Q) for an
+    invariant guard, so J is preserved for every impact iff eta_g(xi_Q) = 0.
+    """
+    (rot,) = DISK.symmetries
+    assert all(sp.diff(c, S("theta")) == 0 for c in DISK.guards[0].constraints)  # D is theta-invariant
+    sub = dict(zip(DISK.velocities, DISK_LAW.qd_plus, strict=True))
+    jump = rot.momentum_map.xreplace(sub) - rot.momentum_map
+    predicted = (DISK_LAW.lam.T * DISK_LAW.lifted_constraints * rot.generator)[0, 0]
+    assert sp.simplify(jump - predicted) == 0
+    assert (DISK_LAW.lifted_constraints * rot.generator)[0, 0] == S("R")  # eta_g(xi_Q) = R != 0

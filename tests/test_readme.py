@@ -28,3 +28,15 @@ def test_readme_disk_block_is_the_builtin_file() -> None:
     toml = re.search(r"```toml\n(.*?)```", README, flags=re.S)
     assert toml is not None
     assert toml.group(1) == (ROOT / "derive" / "models" / "bouncing_disk.toml").read_text()
+
+
+def test_text_blocks_are_real_show_output() -> None:
+    from derive import load
+    from impactgen.report import show
+
+    out = show(load("bouncing_disk"))
+    blocks = re.findall(r"```text\n(.*?)```", README, flags=re.S)
+    assert blocks
+    for block in blocks:
+        for line in block.splitlines():
+            assert line in out.splitlines(), line

@@ -247,7 +247,9 @@ def derive_reset(model: ImpactModel, guard: str, kind: Kind | None = None, *, si
     k = cons.rows
     if k:
         c_grad = _tidy_matrix(cons * y_hat, t)
-        c_g = _tidy_matrix(cons - c_grad * a / gamma_hat, t) if any(e != 0 for e in c_grad) else sp.ImmutableMatrix(cons)
+        c_g = (
+            _tidy_matrix(cons - c_grad * a / gamma_hat, t) if any(e != 0 for e in c_grad) else sp.ImmutableMatrix(cons)
+        )
         z_hat, _ = scaled_solve(mass, sp.Matrix(c_g).T, t)
         gram_hat = _tidy_matrix(sp.Matrix(c_g) * z_hat, t)
         det = t(gram_hat.det(method="berkowitz"))

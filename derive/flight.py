@@ -1,0 +1,129 @@
+"""Flight maps: the flow between impacts and the time to each guard.
+
+**Closed-form flows.**  When M is constant and the generalised force is constant
+(grad V does not depend on q), the Euler–Lagrange equations
+M q_ddot + grad V = 0 have the polynomial flow
+
+    q(t) = q0 + q_dot0 t + 1/2 a t^2,   q_dot(t) = q_dot0 + a t,   a = -M^{-1} grad V,
+
+which covers the ballistic flights of both papers (paper 1 §V; paper 2 §II and
+Appendix).  Controls u are held constant during a flight: tables and edges are
+stationary between control updates (paper 2, eq. 2: F1 depends on mu[k-1], mu[k]).
+
+**Time to a guard.**  h(q(t), u) is then a polynomial in t.  For degree <= 2,
+h = c0 + c1 t + c2 t^2 with c0 = h(q0) < 0 in flight, and the first crossing of
+h = 0 from below is
+
+    t* = -2 c0 / (c1 + sqrt(D)),   D = c1^2 - 4 c0 c2,
+
+valid when D >= 0 and c1 + sqrt(D) > 0 (the rationalised root is stable as
+c2 -> 0).  At t* the approach rate is dh/dt = sqrt(D) > 0; D = 0 is a grazing
+contact (a double root).  A flight that starts on the same guard (h(q0) = 0,
+leaving with c1 < 0) returns at t* = -c1 / c2 if c2 > 0, with rate -c1
+(paper 2, Appendix: t_c = 2 V_n(0)/g for F1).  With several guards the first
+one reached wins (the F1/F2 selection of paper 2).  Higher degrees are solved
+numerically from the same polynomial coefficients.
+
+Statuses (:mod:`derive.evaluate`): OK, NO_IMPACT ("never reaches a guard"),
+GRAZING (double root, or dh(q_dot) = 0 at the hit) and DOMAIN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import sympy as sp
+
+from derive.model import ImpactModel
+
+
+def time_symbol(model: ImpactModel) -> sp.Symbol:
+    """A real symbol for flight time that no declared name uses."""
+    name = "t"
+    while True:
+        try:
+            model.symbol(name)
+        except KeyError:
+            return sp.Symbol(name, real=True)
+        name += "_"
+
+
+@dataclass(frozen=True)
+class GuardTime:
+    """Time-to-guard data for one guard under the closed-form flow.
+
+    Attributes:
+        guard: the guard's name.
+        coeffs: polynomial coefficients (c0, c1, ..., c_d) of h(q(t), u) in t.
+        degree: d (<= 2 gives closed-form times).
+        disc: D = c1^2 - 4 c0 c2 (degree 2), c1^2 (degree 1).
+        t_hit: first crossing time from h < 0 (None when degree > 2).
+        t_return: first return time for a flight that starts on this guard (c0 = 0).
+    """
+
+    guard: str
+    coeffs: tuple[sp.Expr, ...]
+    degree: int
+    disc: sp.Expr | None
+    t_hit: sp.Expr | None
+    t_return: sp.Expr | None
+
+
+class ClosedFormFlow:
+    """The polynomial flow of a ballistic model and its guard times.
+
+    Args:
+        model: a model with constant M and constant grad V (see :func:`is_ballistic`).
+    """
+
+    def __init__(self, model: ImpactModel) -> None:
+        if not is_ballistic(model):
+            raise ValueError(f"model '{model.name}': the flow is not polynomial (M or grad V depends on q)")
+        self.model = model
+        self.t = time_symbol(model)
+        mech = model.mechanics
+        acc = mech.accelerations
+        assert acc is not None  # constant M is always solvable
+        self.acceleration = sp.ImmutableMatrix(acc)
+        q0, qd0, t = sp.Matrix(model.coordinates), sp.Matrix(model.velocities), self.t
+        self.q_t = sp.ImmutableMatrix(q0 + qd0 * t + self.acceleration * t**2 / 2)
+        self.qd_t = sp.ImmutableMatrix(qd0 + self.acceleration * t)
+
+    def at_time(self, tau: sp.Expr) -> tuple[sp.ImmutableMatrix, sp.ImmutableMatrix]:
+        """(q(tau), q_dot(tau)) in terms of the initial state."""
+        return self.q_t.xreplace({self.t: tau}), self.qd_t.xreplace({self.t: tau})
+
+    @cached_property
+    def guard_times(self) -> dict[str, GuardTime]:
+        """Per guard, the time-to-guard polynomial and its closed-form roots."""
+        out = {}
+        t = self.t
+        sub = dict(zip(self.model.coordinates, self.q_t, strict=True))
+        for g in self.model.guards:
+            ht = sp.expand(g.h.xreplace(sub))
+            poly = sp.Poly(ht, t) if ht.has(t) else None
+            if poly is None:
+                coeffs: tuple[sp.Expr, ...] = (ht,)
+            else:
+                coeffs = tuple(sp.factor_terms(c) for c in reversed(poly.all_coeffs()))
+            degree = len(coeffs) - 1
+            disc = t_hit = t_return = None
+            if degree == 2:
+                c0, c1, c2 = coeffs
+                disc = c1**2 - 4 * c0 * c2
+                t_hit = -2 * c0 / (c1 + sp.sqrt(disc))
+                t_return = -c1 / c2
+            elif degree == 1:
+                c0, c1 = coeffs
+                disc = c1**2
+                t_hit = -c0 / c1
+            out[g.name] = GuardTime(g.name, coeffs, degree, disc, t_hit, t_return)
+        return out
+
+
+def is_ballistic(model: ImpactModel) -> bool:
+    """True when the flow is polynomial in time: constant M and constant grad V."""
+    mech = model.mechanics
+    q = set(model.coordinates)
+    return mech.mass_is_constant and all(not (e.free_symbols & q) for e in mech.potential_gradient)

@@ -1,0 +1,577 @@
+"""Poincaré maps: flights composed with resets, with Jacobians through the impact time.
+
+**Section.**  By default the discrete state is the post-impact state on a guard
+G, reduced by the guard equation: one coordinate c (chosen where h is linear in
+it, or named by the user) is eliminated by solving h_G(q, u) = 0, so
+x = (q without c, q_dot).  ``sequence=None`` instead uses the full state (q, q_dot)
+on the union of the guards ("first guard hit").
+
+**Controls per impact.**  The step to impact j uses that impact's controls
+w_j = (u_j, u_dot_j): u_j places the guards during the flight (held constant,
+:mod:`derive.flight`) and u_dot_j enters the reset (paper 1 eq. 10).  The
+state x_k is lifted with the previous impact's controls u_k, so a step is
+x_{k+1} = P(x_k, u_k, w_{k+1}), as in paper 2 eq. (2): F1(x[k-1], mu[k-1], mu[k]).
+
+**Jacobians.**  For closed-form flights the flight Jacobian is symbolic, by the
+chain rule through the impact time (implicit function theorem): with
+H(z0, u) = h(q(t*; z0), u) = 0 and rate r = dh(q_dot(t*)),
+
+    dt*/dz0 = -(dh(q(t*)) dq(t*)/dz0) / r,    dt*/du = -h_u(q(t*), u) / r,
+    dz(t*)/dz0 = dz/dz0 |_{t*} + f(z(t*)) dt*/dz0,
+
+then multiplied by the symbolic Jacobians of the reset and the section lift.
+Other flows use the same formula with the state-transition matrix Phi of the
+variational equations (:mod:`derive.integrate`) in place of dz/dz0, i.e. the
+saltation form (I - f h_z / (h_z f)) Phi.
+
+Statuses: OK, NO_IMPACT ("never reaches a guard"), DOMAIN (non-finite input,
+or a state off the section), GRAZING (the hit is tangential) and OTHER_GUARD (a
+fixed guard sequence is broken: another guard is hit first).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+import sympy as sp
+
+from derive import integrate
+from derive.errors import ModelError
+from derive.evaluate import DOMAIN, NO_IMPACT, OK, ResetEvaluator
+from derive.flight import ClosedFormFlow, is_ballistic
+from derive.impact import Kind, ResetLaw, derive_reset
+from derive.model import ImpactModel
+
+GRAZING = 3
+OTHER_GUARD = 4
+
+#: Relative size of dh/dt at the hit below which the contact counts as grazing.
+GRAZING_TOL = 1e-9
+
+
+def _compile(args: Sequence[sp.Symbol], exprs: sp.MatrixBase | Sequence[sp.Expr]) -> Callable[..., np.ndarray]:
+    f = sp.lambdify(
+        list(args),
+        sp.Matrix(exprs) if not isinstance(exprs, sp.MatrixBase) else exprs,
+        modules="numpy",
+        cse=True,
+        dummify=True,
+    )
+
+    def call(*vals: float) -> np.ndarray:
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return np.asarray(f(*vals), dtype=float)
+
+    return call
+
+
+# ---------------------------------------------------------------- sections
+
+
+@dataclass(frozen=True)
+class Section:
+    """A Poincaré section: post-impact states on one guard, reduced by h = 0.
+
+    Attributes:
+        guard: the guard.
+        eliminate: the coordinate solved from h = 0.
+        solution: its value on the guard, in the other coordinates, controls and parameters.
+        state: the reduced state symbols (other coordinates, then all velocities).
+    """
+
+    guard: str
+    eliminate: sp.Symbol
+    solution: sp.Expr
+    state: tuple[sp.Symbol, ...]
+
+
+def make_section(model: ImpactModel, guard: str, eliminate: str | None = None) -> Section:
+    """The section on ``guard`` eliminating ``eliminate`` (default: where h is linear
+    with the largest coefficient at q = 0, u = 0 and the default parameters)."""
+    g = model.guard(guard)
+    candidates = []
+    for c in model.coordinates:
+        coef = sp.diff(g.h, c)
+        if coef == 0 or sp.diff(coef, c) != 0:
+            continue
+        at0 = coef.xreplace({**{q: 0 for q in model.coordinates}, **{u: 0 for u in model.controls}, **model.defaults})
+        size = abs(float(at0)) if at0.is_number else 0.0
+        candidates.append((c, coef, size))
+    if eliminate is not None:
+        match = [cand for cand in candidates if cand[0].name == eliminate]
+        if not match:
+            raise ModelError(
+                f"cannot eliminate {eliminate!r} from guard '{guard}': h must be linear in it "
+                f"(candidates: {[c[0].name for c in candidates]})",
+                model=model.name,
+            )
+        c, coef, _ = match[0]
+    else:
+        usable = [cand for cand in candidates if cand[2] > 0]
+        if not usable:
+            raise ModelError(
+                f"guard '{guard}' is not linear in any coordinate with a nonzero coefficient; "
+                "use the full-state section (sequence=None)",
+                model=model.name,
+            )
+        c, coef, _ = max(usable, key=lambda cand: cand[2])
+    rest = g.h.xreplace({c: 0})
+    solution = sp.cancel(-rest / coef)
+    state = tuple(q for q in model.coordinates if q != c) + model.velocities
+    return Section(guard, c, solution, state)
+
+
+# ----------------------------------------------------------------- flights
+
+
+@dataclass
+class FlightResult:
+    """The first guard reached by a flight.
+
+    Attributes:
+        status: OK, NO_IMPACT, GRAZING or DOMAIN.
+        message: why, when not OK.
+        guard: the guard reached.
+        t: the flight time.
+        q, qd: (n) the pre-impact state.
+        jac_z: (2n x 2n) d(q, q_dot)(t*)/d(q0, q_dot0), when requested.
+        jac_u: (2n x n_u) d(q, q_dot)(t*)/du, when requested.
+    """
+
+    status: int
+    message: str = ""
+    guard: str | None = None
+    t: float | None = None
+    q: np.ndarray | None = None
+    qd: np.ndarray | None = None
+    jac_z: np.ndarray | None = None
+    jac_u: np.ndarray | None = None
+
+
+def first_crossing(coeffs: np.ndarray, on_guard: bool) -> tuple[float, float] | None:
+    """First t > 0 where c0 + c1 t + c2 t^2 (+ ...) crosses 0 from below; (t, rate) or None.
+
+    ``on_guard`` marks a flight that starts on this guard (c0 = 0 up to rounding).
+    """
+    c = np.array(coeffs, dtype=float)
+    if on_guard:
+        c[0] = min(c[0], 0.0)
+    deg = len(c) - 1
+    while deg > 0 and c[deg] == 0.0:
+        deg -= 1
+    c0 = c[0]
+    if deg == 0:
+        return None
+    if deg == 1:
+        c1 = c[1]
+        return (-c0 / c1, c1) if c1 > 0 and c0 <= 0 else None
+    if deg == 2:
+        c1, c2 = c[1], c[2]
+        disc = c1 * c1 - 4.0 * c0 * c2
+        if disc < 0.0:
+            return None
+        sq = np.sqrt(disc)
+        # The two algebraically equal forms of the root, each used where it is stable.
+        if c1 >= 0.0:
+            den = c1 + sq
+            if den <= 0.0:
+                return None
+            t = -2.0 * c0 / den
+        else:
+            if c2 <= 0.0:
+                return None
+            t = (-c1 + sq) / (2.0 * c2)
+        return (t, sq) if t > 0.0 or (t == 0.0 and not on_guard) else None
+    roots = np.roots(c[: deg + 1][::-1])
+    best = None
+    dc = np.polynomial.polynomial.polyder(c[: deg + 1])
+    for r in roots:
+        if abs(r.imag) > 1e-12 * max(1.0, abs(r.real)) or r.real <= 1e-14:
+            continue
+        rate = float(np.polynomial.polynomial.polyval(r.real, dc))
+        if rate >= 0 and (best is None or r.real < best[0]):
+            best = (float(r.real), rate)
+    return best
+
+
+class FlightEvaluator:
+    """First-guard-hit flight map of a model, with its Jacobian.
+
+    Closed-form flows (:func:`derive.flight.is_ballistic`) use the guard-time
+    polynomials and the symbolic IFT Jacobian; other flows integrate numerically
+    (:mod:`derive.integrate`) with the variational equations.
+
+    Args:
+        model: the model.
+        t_max: a numerical flight that has not hit a guard by then "never reaches a guard".
+    """
+
+    def __init__(self, model: ImpactModel, t_max: float = 50.0) -> None:
+        self.model = model
+        self.t_max = t_max
+        self.n, self.nu = len(model.coordinates), len(model.controls)
+        self.closed = is_ballistic(model)
+        q, qd, u, p = model.coordinates, model.velocities, model.controls, model.parameters
+        self._h = {g.name: _compile([*q, *u, *p], [g.h]) for g in model.guards}
+        self._dh = {g.name: _compile([*q, *u, *p], g.dh) for g in model.guards}
+        self._hu = {g.name: _compile([*q, *u, *p], g.dh_du) for g in model.guards} if self.nu else {}
+        if self.closed:
+            self.flow = ClosedFormFlow(model)
+            self._coeffs = {
+                name: _compile([*q, *qd, *u, *p], list(gt.coeffs)) for name, gt in self.flow.guard_times.items()
+            }
+            self._acc = _compile(list(p), self.flow.acceleration)
+        else:
+            rhs = sp.Matrix([*qd, *self._accelerations(model)])
+            z = [*q, *qd]
+            self._f = _compile([*z, *p], rhs)
+            self._df = _compile([*z, *p], rhs.jacobian(z))
+
+    @staticmethod
+    def _accelerations(model: ImpactModel) -> list[sp.Expr]:
+        acc = model.mechanics.accelerations
+        if acc is not None:
+            return list(acc)
+        # Dense M beyond the symbolic-solve size: solve numerically inside the RHS instead.
+        raise ModelError(
+            "numerical flights need q_ddot in closed form (M diagonal, constant or n <= 3)", model=model.name
+        )
+
+    def guard_value(self, guard: str, q: np.ndarray, u: np.ndarray, p: np.ndarray) -> float:
+        """h_guard(q, u)."""
+        return float(self._h[guard](*q, *u, *p).reshape(-1)[0])
+
+    def __call__(
+        self,
+        q0: np.ndarray,
+        qd0: np.ndarray,
+        u: np.ndarray,
+        p: np.ndarray,
+        *,
+        start_guard: str | None = None,
+        jacobian: bool = False,
+    ) -> FlightResult:
+        """Fly from (q0, q_dot0) with controls u until the first guard is reached."""
+        q0, qd0, u, p = (np.asarray(a, dtype=float).reshape(-1) for a in (q0, qd0, u, p))
+        for name, arr in (("q", q0), ("qd", qd0), ("u", u), ("p", p)):
+            if not np.all(np.isfinite(arr)):
+                return FlightResult(DOMAIN, f"non-finite input {name} = {arr.tolist()}")
+        scale = 1.0 + float(np.abs(q0).max(initial=0.0))
+        for g in self.model.guards:
+            hv = self.guard_value(g.name, q0, u, p)
+            tol = 1e-9 * scale if g.name == start_guard else 0.0
+            if hv > tol:
+                return FlightResult(DOMAIN, f"the state is beyond guard '{g.name}' (h = {hv:.6g} > 0)")
+        if self.closed:
+            return self._closed(q0, qd0, u, p, start_guard, jacobian)
+        return self._numeric(q0, qd0, u, p, start_guard, jacobian)
+
+    # closed form --------------------------------------------------------
+    def _closed(
+        self, q0: np.ndarray, qd0: np.ndarray, u: np.ndarray, p: np.ndarray, start: str | None, jacobian: bool
+    ) -> FlightResult:
+        best: tuple[float, float, str] | None = None
+        for name, fn in self._coeffs.items():
+            c = fn(*q0, *qd0, *u, *p).reshape(-1)
+            if not np.all(np.isfinite(c)):
+                return FlightResult(DOMAIN, f"the time to guard '{name}' is not finite")
+            hit = first_crossing(c, on_guard=(name == start))
+            if hit is not None and (best is None or hit[0] < best[0]):
+                best = (hit[0], hit[1], name)
+        if best is None:
+            return FlightResult(NO_IMPACT, "never reaches a guard")
+        t, rate, name = best
+        acc = self._acc(*p).reshape(-1)
+        q1 = q0 + qd0 * t + 0.5 * acc * t * t
+        qd1 = qd0 + acc * t
+        res = FlightResult(OK, "", name, t, q1, qd1)
+        if rate <= GRAZING_TOL * (1.0 + float(np.abs(qd1).max())):
+            res.status, res.message = GRAZING, f"grazing contact with guard '{name}' (dh/dt = {rate:.3g} at the hit)"
+            return res
+        if jacobian:
+            n = self.n
+            # dz(t)/dz0 of the polynomial flow.
+            dz = np.block([[np.eye(n), t * np.eye(n)], [np.zeros((n, n)), np.eye(n)]])
+            self._through_impact(res, dz, np.concatenate([qd1, acc]), name, u, p)
+        return res
+
+    def _through_impact(
+        self, res: FlightResult, dz: np.ndarray, f1: np.ndarray, guard: str, u: np.ndarray, p: np.ndarray
+    ) -> None:
+        """Jacobian through the impact time (implicit function theorem / saltation form)."""
+        assert res.q is not None and res.qd is not None
+        n = self.n
+        a = self._dh[guard](*res.q, *u, *p).reshape(-1)
+        hz = np.concatenate([a, np.zeros(n)])
+        rate = float(hz @ f1)
+        dt_dz = -(hz @ dz) / rate
+        res.jac_z = dz + np.outer(f1, dt_dz)
+        if self.nu:
+            hu = self._hu[guard](*res.q, *u, *p).reshape(-1)
+            res.jac_u = np.outer(f1, -hu / rate)
+        else:
+            res.jac_u = np.zeros((2 * n, 0))
+
+    # numerical ----------------------------------------------------------
+    def _numeric(
+        self, q0: np.ndarray, qd0: np.ndarray, u: np.ndarray, p: np.ndarray, start: str | None, jacobian: bool
+    ) -> FlightResult:
+        n = self.n
+        names = [g.name for g in self.model.guards]
+
+        def f(z: np.ndarray) -> np.ndarray:
+            base = self._f(*z[: 2 * n], *p).reshape(-1)
+            if not jacobian:
+                return base
+            phi = z[2 * n :].reshape(2 * n, 2 * n)
+            return np.concatenate([base, (self._df(*z[: 2 * n], *p) @ phi).reshape(-1)])
+
+        def guard_fn(name: str) -> Callable[[np.ndarray], float]:
+            return lambda z: self.guard_value(name, z[:n], u, p)
+
+        z0 = np.concatenate([q0, qd0] + ([np.eye(2 * n).reshape(-1)] if jacobian else []))
+        try:
+            ev = integrate.integrate_to_event(f, z0, [guard_fn(nm) for nm in names], n_state=2 * n, t_max=self.t_max)
+        except FloatingPointError:
+            return FlightResult(DOMAIN, "the flow is not finite")
+        if ev.index < 0:
+            return FlightResult(NO_IMPACT, f"never reaches a guard (integrated to t = {self.t_max:g})")
+        name = names[ev.index]
+        q1, qd1 = ev.z[:n].copy(), ev.z[n : 2 * n].copy()
+        res = FlightResult(OK, "", name, ev.t, q1, qd1)
+        f1 = self._f(*q1, *qd1, *p).reshape(-1)
+        a = self._dh[name](*q1, *u, *p).reshape(-1)
+        if abs(float(a @ qd1)) <= GRAZING_TOL * (1.0 + float(np.abs(qd1).max())):
+            res.status, res.message = GRAZING, f"grazing contact with guard '{name}'"
+            return res
+        if jacobian:
+            self._through_impact(res, ev.z[2 * n :].reshape(2 * n, 2 * n), f1, name, u, p)
+        return res
+
+
+# --------------------------------------------------------------- resets
+
+
+class _CompiledReset:
+    """A reset law with its value and its Jacobian in (q, q_dot^-, u, u_dot)."""
+
+    def __init__(self, law: ResetLaw, defaults: Sequence[float]) -> None:
+        self.law = law
+        self.evaluate = ResetEvaluator(law, defaults)
+
+    @cached_property
+    def jacobian(self) -> Callable[..., np.ndarray]:
+        law = self.law
+        wrt = [*law.q, *law.qd_minus, *law.u, *law.u_dot]
+        return _compile(law.args, law.qd_plus.jacobian(wrt))
+
+
+# -------------------------------------------------------------- Poincaré
+
+
+@dataclass
+class PoincareResult:
+    """One Poincaré step (a whole guard sequence).
+
+    Attributes:
+        status, message: as for flights and resets.
+        x: the next discrete state.
+        guards: the guards hit, in order.
+        times: the flight times.
+        jac_x: d x_next / d x.
+        jac_u_prev: d x_next / d u_prev (the controls the state was lifted with).
+        jac_controls: per impact j, d x_next / d (u_j, u_dot_j).
+    """
+
+    status: int
+    message: str = ""
+    x: np.ndarray | None = None
+    guards: list[str] = field(default_factory=list)
+    times: list[float] = field(default_factory=list)
+    jac_x: np.ndarray | None = None
+    jac_u_prev: np.ndarray | None = None
+    jac_controls: list[np.ndarray] = field(default_factory=list)
+
+
+class PoincareMap:
+    """Poincaré map over a fixed cyclic guard sequence, or "first guard hit".
+
+    Args:
+        model: the model.
+        sequence: guards hit in order; the section is post-impact on the last one.
+            ``None``: one impact on whichever guard is hit first, full state (q, q_dot).
+        eliminate: the coordinate solved from the section guard (see :func:`make_section`).
+        kinds: per guard, the reset kind (default: :func:`derive.impact.default_kind`).
+        t_max: limit for numerical flights.
+    """
+
+    def __init__(
+        self,
+        model: ImpactModel,
+        sequence: Sequence[str] | None = None,
+        *,
+        eliminate: str | None = None,
+        kinds: dict[str, Kind] | None = None,
+        t_max: float = 50.0,
+    ) -> None:
+        self.model = model
+        names = [g.name for g in model.guards]
+        if sequence is not None:
+            if not sequence:
+                raise ModelError("a guard sequence needs at least one guard", model=model.name)
+            for g in sequence:
+                if g not in names:
+                    raise ModelError(f"unknown guard {g!r} in the sequence; guards are {names}", model=model.name)
+        self.sequence = list(sequence) if sequence is not None else None
+        self.section = make_section(model, self.sequence[-1], eliminate) if self.sequence else None
+        self.flight = FlightEvaluator(model, t_max)
+        kinds = kinds or {}
+        self.resets = {g: _CompiledReset(derive_reset(model, g, kinds.get(g)), model.parameter_values) for g in names}
+        self.n, self.nu = len(model.coordinates), len(model.controls)
+        q, u, p = model.coordinates, model.controls, model.parameters
+        if self.section is not None:
+            sec = self.section
+            full = [sec.solution if c == sec.eliminate else c for c in q] + list(model.velocities)
+            self._lift = _compile([*sec.state, *u, *p], full)
+            self._lift_jac = _compile([*sec.state, *u, *p], sp.Matrix(full).jacobian([*sec.state, *u]))
+            self._keep = [i for i, c in enumerate(q) if c != sec.eliminate] + list(range(self.n, 2 * self.n))
+
+    @property
+    def state_names(self) -> list[str]:
+        """Names of the discrete state's components."""
+        if self.section is not None:
+            return [s.name for s in self.section.state]
+        return [s.name for s in (*self.model.coordinates, *self.model.velocities)]
+
+    @property
+    def dim(self) -> int:
+        """Dimension of the discrete state."""
+        return len(self.state_names)
+
+    def lift(self, x: np.ndarray, u_prev: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """The full state (q, q_dot) of a section state."""
+        if self.section is None:
+            return np.asarray(x, dtype=float)
+        return self._lift(*x, *u_prev, *p).reshape(-1)
+
+    def __call__(
+        self,
+        x: Sequence[float] | np.ndarray,
+        u_prev: Sequence[float] | np.ndarray | None,
+        controls: Sequence[tuple[Sequence[float] | np.ndarray, Sequence[float] | np.ndarray]],
+        p: Sequence[float] | np.ndarray | None = None,
+        *,
+        jacobian: bool = False,
+    ) -> PoincareResult:
+        """One pass through the guard sequence.
+
+        Args:
+            x: the discrete state (:attr:`state_names`).
+            u_prev: the controls at the impact that produced x (length n_u).
+            controls: per impact, (u, u_dot); as many as the sequence (one for "first guard hit").
+            p: parameters (default: the model's defaults).
+            jacobian: also return the Jacobians.
+        """
+        n, nu = self.n, self.nu
+        steps = len(self.sequence) if self.sequence else 1
+        xv = np.asarray(x, dtype=float).reshape(-1)
+        if xv.size != self.dim:
+            raise ValueError(f"x: expected {self.dim} values ({', '.join(self.state_names)}), got {xv.size}")
+        up = np.zeros(nu) if u_prev is None and nu == 0 else np.asarray(u_prev, dtype=float).reshape(-1)
+        if up.size != nu:
+            raise ValueError(f"u_prev: expected {nu} values, got {up.size}")
+        if len(controls) != steps:
+            raise ValueError(f"controls: expected {steps} (u, u_dot) pairs, got {len(controls)}")
+        pv = np.asarray(self.model.parameter_values if p is None else p, dtype=float).reshape(-1)
+        ws = []
+        for j, (u, ud) in enumerate(controls):
+            uv, udv = np.asarray(u, dtype=float).reshape(-1), np.asarray(ud, dtype=float).reshape(-1)
+            if uv.size != nu or udv.size != nu:
+                raise ValueError(f"controls[{j}]: expected u and u_dot of length {nu}")
+            ws.append((uv, udv))
+        for name, arr in [("x", xv), ("u_prev", up), ("p", pv)] + [
+            (f"controls[{j}]", np.concatenate(w)) for j, w in enumerate(ws)
+        ]:
+            if not np.all(np.isfinite(arr)):
+                return PoincareResult(DOMAIN, f"non-finite input {name} = {arr.tolist()}")
+
+        z = self.lift(xv, up, pv)
+        if not np.all(np.isfinite(z)):
+            return PoincareResult(DOMAIN, "the section state cannot be lifted (non-finite coordinate on the guard)")
+        start = self._start_guard(z, up, pv)
+        if isinstance(start, PoincareResult):
+            return start
+        if jacobian:
+            if self.section is not None:
+                lj = self._lift_jac(*xv, *up, *pv).reshape(2 * n, self.dim + nu)
+                dz_dx, dz_dup = lj[:, : self.dim], lj[:, self.dim :]
+            else:
+                dz_dx, dz_dup = np.eye(2 * n), np.zeros((2 * n, nu))
+            dz_dw: list[np.ndarray] = []
+        out = PoincareResult(OK)
+        for j, (uv, udv) in enumerate(ws):
+            fl = self.flight(z[:n], z[n:], uv, pv, start_guard=start, jacobian=jacobian)
+            if fl.status != OK:
+                return PoincareResult(fl.status, fl.message, guards=out.guards, times=out.times)
+            assert fl.guard is not None and fl.q is not None and fl.qd is not None and fl.t is not None
+            if self.sequence is not None and fl.guard != self.sequence[j]:
+                return PoincareResult(
+                    OTHER_GUARD,
+                    f"impact {j + 1} hits guard '{fl.guard}' before '{self.sequence[j]}'",
+                    guards=[*out.guards, fl.guard],
+                    times=[*out.times, fl.t],
+                )
+            reset = self.resets[fl.guard]
+            rr = reset.evaluate(fl.q, fl.qd, uv, udv, pv)
+            if rr.status != OK or rr.qd_plus is None:
+                return PoincareResult(rr.status, rr.message, guards=[*out.guards, fl.guard], times=[*out.times, fl.t])
+            out.guards.append(fl.guard)
+            out.times.append(fl.t)
+            if jacobian:
+                assert fl.jac_z is not None and fl.jac_u is not None
+                rj = reset.jacobian(*fl.q, *fl.qd, *uv, *udv, *pv).reshape(n, 2 * n + 2 * nu)
+                # d z+ / d(z-, u, u_dot): positions pass through, velocities reset.
+                dr_dz = np.vstack([np.hstack([np.eye(n), np.zeros((n, n))]), rj[:, : 2 * n]])
+                dr_du = np.vstack([np.zeros((n, nu)), rj[:, 2 * n : 2 * n + nu]])
+                dr_dud = np.vstack([np.zeros((n, nu)), rj[:, 2 * n + nu :]])
+                step_z = dr_dz @ fl.jac_z
+                step_u = dr_dz @ fl.jac_u + dr_du
+                dz_dx = step_z @ dz_dx
+                dz_dup = step_z @ dz_dup
+                dz_dw = [step_z @ m for m in dz_dw] + [np.hstack([step_u, dr_dud])]
+            z = np.concatenate([fl.q, rr.qd_plus])
+            start = fl.guard
+        keep = self._keep if self.section is not None else list(range(2 * n))
+        out.x = z[keep]
+        if jacobian:
+            out.jac_x = dz_dx[keep]
+            out.jac_u_prev = dz_dup[keep]
+            out.jac_controls = [m[keep] for m in dz_dw]
+        return out
+
+    def _start_guard(self, z: np.ndarray, u_prev: np.ndarray, p: np.ndarray) -> str | PoincareResult:
+        n = self.n
+        scale = 1.0 + float(np.abs(z[:n]).max())
+        if self.section is not None:
+            name = self.section.guard
+        else:
+            on = [
+                g.name
+                for g in self.model.guards
+                if abs(self.flight.guard_value(g.name, z[:n], u_prev, p)) <= 1e-9 * scale
+            ]
+            if not on:
+                return PoincareResult(DOMAIN, "the state is off the section: it lies on no guard (|h| > 1e-9)")
+            name = on[0]
+        a = self.flight._dh[name](*z[:n], *u_prev, *p).reshape(-1)
+        if not float(a @ z[n:]) < 0.0:
+            return PoincareResult(
+                DOMAIN,
+                f"the state is off the section: it does not leave guard '{name}' (dh(q_dot) = {float(a @ z[n:]):.3g} >= 0)",
+            )
+        return name

@@ -225,7 +225,7 @@ class ImpactModel:
         self.invariance: dict[str, dict[str, bool]] = {}
 
         self._names: dict[str, sp.Symbol] = {
-            s.name: s for s in (*self.coordinates, *self.velocities, *self.controls, *self.parameters)
+            s.name: s for s in (*self.coordinates, *self.velocities, *self.controls, *self.control_rates, *self.parameters)
         }
         self._spec = _Spec(
             name,
@@ -588,7 +588,7 @@ class ImpactModel:
         raise KeyError(f"model '{self.name}' has no guard {name!r}; guards are {[g.name for g in self.guards]}")
 
     def symbol(self, name: str) -> sp.Symbol:
-        """The canonical symbol of a declared name (coordinate, velocity, control or parameter)."""
+        """The canonical symbol of a declared name (coordinate, velocity, control, control rate or parameter)."""
         return self._names[name]
 
     @property

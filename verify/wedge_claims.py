@@ -1,0 +1,519 @@
+"""Paper 2's equations checked against the derivation (derive.wedge) and the exact simulator.
+
+Each function returns a :class:`verify.claims.Claim`; :func:`claims` returns
+them all.  Symbolic checks compare the derived expression with the printed one
+by ``sympy.simplify`` of the difference; numeric checks run the independent
+simulator :mod:`verify.wedge_sim` at seeded random states.
+
+Conventions (see derive/wedge.py): right-handed edge frames, V_n > 0 after a
+right-edge impact; the paper's mu is the counter-clockwise rotation of the
+impacted edge (= -mu_r on the right edge, +mu_l on the left).
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+import sympy as sp
+
+from derive.wedge import WedgeDerivation
+from verify import wedge_sim
+from verify.claims import Claim
+
+SEED = 20261213
+
+
+@cache
+def derivation() -> WedgeDerivation:
+    """The shared derivation (symbolic work is done once)."""
+    return WedgeDerivation()
+
+
+def _zero(expr: sp.Expr | sp.MatrixBase) -> bool:
+    e = sp.simplify(expr)
+    if isinstance(e, sp.MatrixBase):
+        return all(sp.simplify(x) == 0 for x in e)
+    return bool(e == 0)
+
+
+def flight_F1() -> Claim:
+    w = derivation()
+    f1 = w.F1
+    ok = _zero(f1["V_r"] - (w.V_r - 2 * sp.Abs(w.V_n))) and _zero(f1["V_n"] + w.V_n) and _zero(f1["E"] - w.E)
+    return Claim(
+        "paper2.eq4.flight_F1",
+        "paper2",
+        "eq. (4), F1; Appendix",
+        "same edge: V_n^-[k+1] = -V_n[k], V_r^-[k+1] = V_r[k] - 2|V_n[k]|, E^-[k+1] = E[k]",
+        "confirmed-symbolic" if ok else "refuted",
+        "closed-form flight of the wedge_billiard model from the right edge back to it "
+        f"(t_c = {f1['t_c']}), expressed in V_r = v_r/cos(theta), V_n = v_n/sin(theta); "
+        "the difference with the printed map simplifies to 0",
+        f"(V_r^-, V_n^-, E^-) = ({f1['V_r']}, {f1['V_n']}, {f1['E']})",
+    )
+
+
+def flight_time_F1() -> Claim:
+    w = derivation()
+    t = w.F1["t_c"]
+    ok = _zero(t - 2 * w.V_n / w.g)
+    return Claim(
+        "paper2.appendix.flight_time_F1",
+        "paper2",
+        "Appendix, flight map F1",
+        "t_c = (2/q) V_n(0)",
+        "corrected" if ok else "refuted",
+        "the derived same-edge flight time is t_c = 2 V_n(0)/g: the printed 'q' is a typo for g "
+        "(the same q-for-g typo appears in eq. (10) and in t[k+2] - t[k] = (2/q)|V_n[k]|)",
+        str(t),
+    )
+
+
+def flight_F2() -> Claim:
+    w = derivation()
+    a = w.alpha
+    f2 = w.F2
+    paper_sq = 4 * w.E + 2 * (1 - a**2) / (1 + a**2) ** 2 * (sp.Abs(w.V_n) - w.V_r) ** 2 - w.V_n**2
+    ok_sq = _zero(f2["V_n_squared"] - paper_sq)
+    # In the left frame the pre-impact V_n^- is the non-negative square root, so |V_n^-| = V_n^-.
+    ok_r = _zero(f2["V_r"] - (sp.Abs(w.V_n) - w.V_r - f2["V_n"]))
+    ok_e = _zero(f2["E"] - w.E)
+    mirror = w.F2_from("left")
+    ok_m = _zero(mirror["V_n_squared"] - f2["V_n_squared"]) and _zero(mirror["V_r"] - f2["V_r"])
+    ok = ok_sq and ok_r and ok_e and ok_m
+    return Claim(
+        "paper2.eq4.flight_F2",
+        "paper2",
+        "eq. (4), F2; Appendix eqs. (17)-(21)",
+        "other edge: V_n^-[k+1]^2 = 4E + 2(1-alpha^2)/(1+alpha^2)^2 (|V_n| - V_r)^2 - V_n^2, "
+        "V_r^-[k+1] = |V_n| - V_r - |V_n^-[k+1]|, E^- = E",
+        "confirmed-symbolic" if ok else "refuted",
+        "closed-form flight from the right edge to the first crossing of the left guard, in the left "
+        "edge's frame, with R eliminated through the energy (1); both printed relations and energy "
+        "conservation simplify to 0, and the flight from the left edge gives the same map (mirror)",
+        f"V_n^-[k+1]^2 = {sp.factor(f2['V_n_squared'])}",
+    )
+
+
+def _f1_selection_counts(n_states: int) -> tuple[int, int, str]:
+    """Compare the printed F1 condition with the exact first-edge selection."""
+    rng = np.random.default_rng(SEED)
+    mismatches, checked, example = 0, 0, ""
+    for theta_deg in (30.0, 45.0, 60.0):
+        th = np.radians(theta_deg)
+        e_r, e_n = np.array([np.sin(th), np.cos(th)]), np.array([-np.cos(th), np.sin(th)])
+        for _ in range(n_states // 3):
+            big_r = rng.uniform(0.05, 3.0)
+            vr, vn = rng.normal() * 2, abs(rng.normal()) * 2 + 1e-3
+            p = big_r * np.cos(th) * e_r
+            v = vr * np.cos(th) * e_r + vn * np.sin(th) * e_n
+            energy = 0.5 * float(v @ v) + float(p[1])
+            cond = 2 * energy - vn**2 * np.sin(th) ** 2 - (vr - 2 * vn) ** 2 * np.cos(th) ** 2
+            if abs(cond) < 1e-9:
+                continue
+            hit = wedge_sim.fly(p, v, g=1.0, theta=th, mu_r=0.0, mu_l=0.0, start="right")
+            assert hit is not None
+            checked += 1
+            if (cond >= 0) != (hit[0] == "right"):
+                mismatches += 1
+                if not example:
+                    example = f"theta = {theta_deg:g} deg, R = {big_r:.6g}, V_r = {vr:.6g}, V_n = {vn:.6g}: condition {cond:.4g}, exact next edge '{hit[0]}'"
+    return checked, mismatches, example
+
+
+def F1_condition(n_states: int = 30_000) -> Claim:
+    w = derivation()
+    th = w.theta
+    paper = (2 * w.E - w.V_n**2 * sp.sin(th) ** 2 - (w.V_r - 2 * sp.Abs(w.V_n)) ** 2 * sp.cos(th) ** 2) / (2 * w.g)
+    ok_sym = _zero(w.F1["y"] - paper)
+    checked, bad, example = _f1_selection_counts(n_states)
+    verdict = "confirmed-numeric" if ok_sym and bad == 0 else "refuted"
+    evidence = (
+        f"the height of the next same-edge impact point, y[k+1] = {w.F1['y']}, equals the printed expression "
+        f"({'symbolically' if ok_sym else 'NOT'}); the selection 'F1 iff the condition >= 0' agrees with the "
+        f"exact simulator's first edge at {checked - bad} of {checked} random post-impact states "
+        "(theta = 30, 45, 60 deg, seeded)"
+    )
+    if bad:
+        evidence += f"; counterexample: {example}"
+    return Claim(
+        "paper2.eq4.F1_condition",
+        "paper2",
+        "below eq. (4)",
+        "F1 applies iff 2 g y[k+1] = 2E - V_n^2 sin^2(theta) - (V_r - 2|V_n|)^2 cos^2(theta) >= 0, else F2",
+        verdict,
+        evidence,
+        f"2*g*y[k+1] = {sp.simplify(2 * w.g * w.F1['y'])}",
+    )
+
+
+def impact_rule() -> Claim:
+    w = derivation()
+    ok = _zero(w.elastic_rule - sp.Matrix([w.V_r, w.V_n]))
+    return Claim(
+        "paper2.eq5.impact_rule",
+        "paper2",
+        "eq. (5)",
+        "V_r^+ = V_r^-, V_n^+ = -V_n^-",
+        "confirmed-symbolic" if ok else "refuted",
+        "the elastic Weierstrass–Erdmann reset of the model's right guard (paper 1 eq. 4), applied to "
+        "V^- = (V_r, -V_n) in the edge frame, gives (V_r, V_n)",
+        str(list(w.elastic_rule)),
+    )
+
+
+def momentum_control() -> Claim:
+    w = derivation()
+    rule = w.momentum_rule
+    ok = _zero(rule[1] - (w.V_n + 2 / w.alpha * w.R * w.mu_dot)) and _zero(rule[0] - w.V_r)
+    return Claim(
+        "paper2.eq6.momentum_control",
+        "paper2",
+        "eq. (6)",
+        "V_n^+ = -V_n^- + (2/alpha) R mu_dot, R = r / cos(theta)",
+        "confirmed-symbolic" if ok else "refuted",
+        "the moving-guard reset (paper 1 eq. 10) of the model's right guard at mu_r = 0 with rate "
+        "mu_r_dot = -mu_dot (the paper's mu turns the edge counter-clockwise; the model's mu_r opens "
+        "the wedge, i.e. turns the right edge clockwise); V_r is unchanged",
+        f"V^+ = {list(rule)}",
+    )
+
+
+def _paper_eq7(w: WedgeDerivation, v_minus: sp.Matrix) -> sp.Matrix:
+    return w.J * v_minus + w.M(-w.mu) * sp.Matrix([0, 2 * w.R / w.alpha]) * w.mu_dot
+
+
+def _eq7_counterexample(w: WedgeDerivation, derived: sp.MatrixBase, paper: sp.MatrixBase) -> str:
+    vals = {w.mu: sp.Rational(3, 10), w.mu_dot: 1, w.R: 1, w.alpha: 1, w.V_r: 0, w.V_n: 1, w.E: 2}
+    d = [float(x.xreplace(vals)) for x in derived]
+    p = [float(x.xreplace(vals)) for x in paper]
+    return f"at mu = 0.3, mu_dot = 1, R = 1, alpha = 1, V^- = (0, -1): derived V^+ = ({d[0]:.6f}, {d[1]:.6f}), printed ({p[0]:.6f}, {p[1]:.6f})"
+
+
+def small_angle_impact() -> Claim:
+    w = derivation()
+    derived = w.small_angle_rule
+    paper = _paper_eq7(w, sp.Matrix([w.V_r, -w.V_n]))
+    corrected = w.J * sp.Matrix([w.V_r, -w.V_n]) + sp.cos(w.mu) * w.M(-w.mu) * sp.Matrix([0, 2 * w.R / w.alpha]) * w.mu_dot
+    exact = _zero(derived - paper)
+    fixed = _zero(derived - corrected)
+    at_rest = _zero((derived - paper).xreplace({w.mu_dot: 0}))
+    left = w.reset_scaled("left", w.mu, w.mu_dot)
+    left_fixed = _zero(left - (w.J * sp.Matrix([w.V_r, w.V_n]) + sp.cos(w.mu) * w.M(-w.mu) * sp.Matrix([0, 2 * w.R / w.alpha]) * w.mu_dot))
+    verdict = "confirmed-symbolic" if exact else "refuted"
+    evidence = (
+        "derived: the moving-guard reset with the edge's guard rotated by mu, the impact point left on "
+        "the nominal edge (paper 2, Fig. 2 right). "
+        + (
+            ""
+            if exact
+            else "The printed mu_dot term (0, (2/alpha) R mu_dot) inside M(mu)(...) is wrong beyond first order in mu: "
+            "the rotated edge's normal velocity at the nominal impact point r e_r is r cos(mu) mu_dot, so the "
+            "correct rule is M(mu) V^+ = diag(1, -1) M(mu) V^- + (0, (2/alpha) R cos(mu) mu_dot)"
+            f" ({'verified symbolically' if fixed else 'NOT verified'} on the right edge, "
+            f"{'and' if left_fixed else 'but NOT'} on the left edge with mu = +mu_l); "
+            f"the two agree when mu_dot = 0 ({'yes' if at_rest else 'no'}) and to first order in mu. "
+            "(The printed rule is what one gets by taking the edge velocity at the point r e_r(mu) of the "
+            "rotated edge instead of at the nominal impact point the model assumes.) "
+            + _eq7_counterexample(w, derived, paper)
+        )
+    )
+    return Claim(
+        "paper2.eq7.small_angle_impact",
+        "paper2",
+        "eq. (7)",
+        "M(mu) V^+ = diag(1, -1) M(mu) V^- + (0, (2/alpha) R) mu_dot",
+        verdict,
+        evidence,
+        f"V^+ = {list(derived)}",
+    )
+
+
+def J_matrix() -> Claim:
+    w = derivation()
+    a, mu = w.alpha, w.mu
+    printed = sp.Matrix([[sp.cos(2 * mu), a * sp.sin(2 * mu)], [sp.sin(2 * mu) / a, -sp.cos(2 * mu)]])
+    ok = _zero(w.J - printed)
+    return Claim(
+        "paper2.eq9.J_matrix",
+        "paper2",
+        "below eq. (9)",
+        "J(mu) = M(-mu) diag(1, -1) M(mu) = [[cos 2mu, alpha sin 2mu], [sin 2mu / alpha, -cos 2mu]]",
+        "confirmed-symbolic" if ok else "refuted",
+        "the product formed from the printed M(mu) simplifies to the printed J(mu); it is also the "
+        "mu_dot = 0 part of the derived rule (7)",
+        str(w.J.tolist()),
+    )
+
+
+def _controlled_map(edge_map: str) -> Claim:
+    w = derivation()
+    if edge_map == "same":
+        f = w.F1
+        v_minus = sp.Matrix([f["V_r"], f["V_n"]])  # (V_r - 2V_n, -V_n) on the right edge
+        derived = w.reset_scaled("right", w.mu, w.mu_dot, v_minus[0], v_minus[1])
+        printed = _paper_eq7(w, sp.Matrix([w.V_r - 2 * sp.Abs(w.V_n), -w.V_n]))
+        ident, where, name = "paper2.eq8.controlled_map_same_edge", "eq. (8)", "same edge"
+        statement = "V[k+1] = J(mu) (V_r - 2|V_n|, -V_n) + (2/alpha) (-R alpha sin mu, R cos mu) mu_dot[k+1]"
+    else:
+        f = w.F2
+        v_minus = sp.Matrix([f["V_r"], f["V_n"]])  # pre-impact on the left edge, left frame
+        derived = w.reset_scaled("left", w.mu, w.mu_dot, v_minus[0], v_minus[1])
+        f1 = f["V_n"]  # = sqrt of the printed f1^2 (paper2.eq4.flight_F2), non-negative
+        printed = _paper_eq7(w, sp.Matrix([sp.Abs(w.V_n) - w.V_r - f1, f1 * sp.sign(w.V_n)]))
+        ident, where, name = "paper2.eq9.controlled_map_other_edge", "eq. (9)", "other edge"
+        statement = "V[k+1] = J(mu) (|V_n| - V_r - f1, f1 sign(V_n)) + (2/alpha) (-R alpha sin mu, R cos mu) mu_dot[k+1]"
+    diff = sp.simplify(derived - printed)
+    at_rest = _zero(diff.xreplace({w.mu_dot: 0}))
+    corrected_term = (sp.cos(w.mu) - 1) * w.M(-w.mu) * sp.Matrix([0, 2 * w.R / w.alpha]) * w.mu_dot
+    fixed = _zero(diff - corrected_term)
+    ok = _zero(diff)
+    evidence = (
+        f"composition of the derived {name} flight with the derived rule (7) "
+        f"({'on the right edge' if edge_map == 'same' else 'on the left edge, mu = +mu_l'}). "
+    )
+    if not ok:
+        evidence += (
+            f"With mu_dot = 0 it equals the printed map ({'yes' if at_rest else 'NO'}); the mu_dot term inherits "
+            "the error of eq. (7): it is (2/alpha) R cos(mu) (-alpha sin mu, cos mu) mu_dot, not "
+            f"(2/alpha) R (-alpha sin mu, cos mu) mu_dot ({'verified symbolically' if fixed else 'NOT verified'})."
+        )
+    return Claim(ident, "paper2", where, statement, "confirmed-symbolic" if ok else "refuted", evidence, f"V[k+1] = {list(derived)}")
+
+
+def controlled_map_same_edge() -> Claim:
+    return _controlled_map("same")
+
+
+def controlled_map_other_edge() -> Claim:
+    return _controlled_map("other")
+
+
+def energy_update() -> Claim:
+    w = derivation()
+    vr_m, vn_m, vr_p, vn_p = sp.symbols("V_r_minus V_n_minus V_r_plus V_n_plus", real=True)
+    model_e = w.model.mechanics.energy
+    e_minus = model_e.xreplace(w.state("right", w.R, vr_m, vn_m))
+    e_plus = model_e.xreplace(w.state("right", w.R, vr_p, vn_p))
+    a = w.alpha
+    printed = a**2 / (1 + a**2) * (vn_p**2 - vn_m**2) / 2 + (vr_p**2 - vr_m**2) / (2 * (1 + a**2))
+    ok = _zero(w.to_alpha(e_plus - e_minus) - printed)
+    return Claim(
+        "paper2.energy_update",
+        "paper2",
+        "below eq. (9)",
+        "E[k+1] = E[k] + 1/2 alpha^2/(1+alpha^2) (V_n[k+1]^2 - V_n^-^2) + 1/2 1/(1+alpha^2) (V_r[k+1]^2 - V_r^-^2)",
+        "confirmed-symbolic" if ok else "refuted",
+        "the model's energy at the (unchanged) impact point before and after the impact, in the scaled "
+        "velocities; the difference equals the printed update",
+        str(sp.simplify(w.to_alpha(e_plus - e_minus))),
+    )
+
+
+def B_tilde() -> Claim:
+    w = derivation()
+    printed = sp.Matrix([[-1, 1, -1], [0, 0, 1], [0, 1, 0]])
+    ok = w.B_tilde.shape == (3, 3) and w.B_tilde == printed
+    return Claim(
+        "paper2.sec3.B_tilde",
+        "paper2",
+        "§III",
+        "for alpha = 1, Z[k+1] = B~ Z[k] with Z = (V_r[k], |V_n[k]|, |V_n[k-1]|), B~ = [[-1, 1, -1], [0, 0, 1], [0, 1, 0]]",
+        "confirmed-symbolic" if ok else "refuted",
+        "from the derived F2 at alpha = 1, f1 = sqrt(4E - V_n^2); |V_n[k+1]| = f1[k] = |V_n[k-1]| "
+        "(so 4E = |V_n[k]|^2 + |V_n[k-1]|^2); the map is linear in Z and its matrix is the printed B~",
+        str(w.B_tilde.tolist()),
+    )
+
+
+def B_tilde_eigenvalues() -> Claim:
+    w = derivation()
+    b = w.B_tilde
+    eig = b.eigenvals()
+    geo = {lam: len((b - lam * sp.eye(3)).nullspace()) for lam in eig}
+    ok = eig == {-1: 2, 1: 1} and geo[-1] == 1
+    return Claim(
+        "paper2.sec3.B_tilde_eigenvalues",
+        "paper2",
+        "§III",
+        "all period-one orbits are unstable because B~ has an eigenvalue of (algebraic) multiplicity 2 on the unit circle",
+        "confirmed-symbolic" if ok else "refuted",
+        f"eigenvalues {eig} (algebraic multiplicities), geometric multiplicities {geo}: the double "
+        "eigenvalue -1 has a single eigenvector, so B~ has a 2x2 Jordan block on the unit circle and "
+        "perturbations grow linearly; a double eigenvalue alone would not imply instability, the "
+        "missing eigenvector does",
+        f"charpoly = {sp.factor(b.charpoly().as_expr())}",
+    )
+
+
+def period_one_family() -> Claim:
+    w = derivation()
+    b = w.B_tilde
+    null = (b - sp.eye(3)).nullspace()
+    ok_fp = len(null) == 1 and list(null[0]) == [0, 1, 1]
+    f1_fixed = sp.solve(sp.Eq(w.square_f1.xreplace({w.V_n: w.V_n}), w.V_n), w.E)
+    ok_e = f1_fixed == [w.V_n**2 / 2]
+    return Claim(
+        "paper2.sec3.period_one_family",
+        "paper2",
+        "§III",
+        "fixed points of B~ are Z = (0, V_n, V_n): a one-parameter family with E = V_n^2/2",
+        "confirmed-symbolic" if ok_fp and ok_e else "refuted",
+        f"nullspace of B~ - I: {[list(v) for v in null]}; f1 = V_n gives E = {f1_fixed}",
+        "Z = (0, V_n, V_n), E = V_n**2/2",
+    )
+
+
+def period_two_family() -> Claim:
+    w = derivation()
+    b2 = w.B_tilde**2
+    null = (b2 - sp.eye(3)).nullspace()
+    span_ok = sp.Matrix.hstack(*null).rank() == 2 and all((b2 - sp.eye(3)) * v == sp.zeros(3, 1) for v in null)
+    contains = sp.Matrix([[1, 0, 0], [0, 1, 1]]).T
+    ok_fp = span_ok and sp.Matrix.hstack(*null, contains).rank() == 2
+    jordan_block = len(null) < 3  # eigenvalue 1 with algebraic multiplicity 3 but fewer eigenvectors
+    return Claim(
+        "paper2.sec3.period_two_family",
+        "paper2",
+        "§III",
+        "fixed points of B~^2 are Z = (V_r, V_n, V_n): a two-parameter family, all unstable",
+        "confirmed-symbolic" if ok_fp and jordan_block else "refuted",
+        f"B~^2 = {b2.tolist()}; its fixed points span {{(1,0,0), (0,1,1)}}; eigenvalue 1 has algebraic "
+        f"multiplicity 3 and {len(null)} eigenvectors, so a Jordan block makes them unstable (linear growth)",
+        "Z = (V_r, V_n, V_n)",
+    )
+
+
+def phase() -> Claim:
+    w = derivation()
+    ok = _zero(w.square_phase)
+    return Claim(
+        "paper2.eq10.phase",
+        "paper2",
+        "eq. (10)",
+        "V_r[k] - |V_n[k-1]| = -q (t[k] - t[k-1]) = -q phi[k]",
+        "corrected" if ok else "refuted",
+        "for alpha = 1 the derived F2 flight time t_c satisfies g t_c = |V_n[k-1]| - V_r[k]: true with g "
+        "in place of the printed q (a typo, as in the Appendix)",
+        f"g*t_c - (|V_n[k-1]| - V_r[k]) = {w.square_phase}",
+    )
+
+
+def phase_update() -> Claim:
+    w = derivation()
+    vr, a, b = sp.symbols("V_r a b", real=True)  # V_r[k], |V_n[k]|, |V_n[k-1]|
+    z = sp.Matrix([vr, a, b])
+    z2 = w.B_tilde**2 * z
+    g = w.g
+    phi_k = (b - vr) / g  # eq. (10) at k
+    phi_k2 = (z2[2] - z2[0]) / g  # eq. (10) at k+2: (|V_n[k+1]| - V_r[k+2]) / g
+    ok = _zero(phi_k2 - (phi_k + 2 / g * (a - b)))
+    return Claim(
+        "paper2.eq11.phase_update",
+        "paper2",
+        "eq. (11)",
+        "phi[k+2] = phi[k] + (2/g)(|V_n[k]| - |V_n[k-1]|)",
+        "confirmed-symbolic" if ok else "refuted",
+        "from B~^2 and the (corrected) phase relation (10)",
+        str(sp.simplify(phi_k2)),
+    )
+
+
+def energy_preserving_map() -> Claim:
+    """Eq. (14): two uncontrolled F2 flights then the derived rule (7) with mu_dot = 0, alpha = 1."""
+    w = derivation()
+    sub1 = {w.alpha: 1}
+    f2 = w.F2
+    # k (right, post) -> k+1 (left): pre-impact left-frame velocity, elastic reset.
+    vr1 = f2["V_r"].xreplace(sub1)
+    f1 = sp.sqrt(f2["V_n_squared"].xreplace(sub1))
+    # k+1 (left, post: V_r1, -f1) -> k+2 (right): the same F2 map with |V_n| = f1 (mirror).
+    back = w.F2_from("left")
+    vr2 = sp.simplify(back["V_r"].xreplace(sub1).xreplace({w.V_r: vr1, w.V_n: f1}))
+    vn2 = -sp.sqrt(sp.expand(back["V_n_squared"].xreplace(sub1).xreplace({w.V_r: vr1, w.V_n: f1})))
+    after = w.reset_scaled("right", w.mu, sp.Integer(0), vr2, vn2).xreplace(sub1)
+    c, s = sp.cos(2 * w.mu), sp.sin(2 * w.mu)
+    m2 = sp.Matrix([[c, s], [-s, c]])  # M(2 mu) at alpha = 1
+    printed = m2 * sp.Matrix([w.V_n, w.V_r - 2 * sp.Abs(w.V_n) + 2 * sp.sqrt(4 * w.E - w.V_n**2)])
+    derived = sp.Matrix([after[1], after[0]])
+    # |V_n^-[k+2]| = sqrt(4E - f1^2) = V_n needs 4E >= V_n^2 (f1 real), i.e. the flight exists.
+    ok = _zero((derived - printed).xreplace({w.E: (w.V_n**2 + sp.Symbol("s", positive=True) ** 2) / 4}))
+    return Claim(
+        "paper2.eq14.energy_preserving_map",
+        "paper2",
+        "eq. (14)",
+        "(V_n[k+2], V_r[k+2]) = M(2 mu) (V_n[k], V_r[k] - 2|V_n[k]| + 2 sqrt(4E - V_n[k]^2)) on the actuated edge",
+        "confirmed-symbolic" if ok else "refuted",
+        "composition of the derived F2 (right to left), the elastic rule (5), F2 (left to right) and the "
+        "derived rule (7) with mu_dot = 0 at alpha = 1 (exact for the small-angle model: the cos(mu) "
+        "defect of (7) multiplies mu_dot only)",
+        f"(V_n, V_r)[k+2] = {[sp.simplify(e) for e in derived]}",
+    )
+
+
+def pi_model(n_states: int = 2000) -> Claim:
+    """Eq. (12) on the exact square billiard with mu = 0 and momentum control on both edges."""
+    rng = np.random.default_rng(SEED + 12)
+    th = np.pi / 4
+    worst = 0.0
+    checked = 0
+    for _ in range(n_states):
+        big_r = rng.uniform(0.3, 2.0)
+        vr, vn = rng.normal(), abs(rng.normal()) + 0.5
+        e_r, e_n = np.array([np.sin(th), np.cos(th)]), np.array([-np.cos(th), np.sin(th)])
+        p = big_r * np.cos(th) * e_r
+        v = vr * np.cos(th) * e_r + vn * np.sin(th) * e_n
+        mdl, mdr = rng.normal() * 0.1, rng.normal() * 0.1  # paper mu_dot on the left, right edge
+        h1 = wedge_sim.step(p, v, g=1.0, theta=th, mu_r=0.0, mu_l=0.0, mu_l_dot=mdl, start="right")
+        n_left = wedge_sim.normals(th, 0.0, 0.0)["left"]
+        # A receding edge can leave the ball moving outward after the impact; with the
+        # edges held between impacts that state has no next impact (outside the map).
+        if h1 is None or h1.edge != "left" or float(h1.v_plus @ n_left) >= 0:
+            continue
+        h2 = wedge_sim.step(h1.p, h1.v_plus, g=1.0, theta=th, mu_r=0.0, mu_l=0.0, mu_r_dot=-mdr, start="left")
+        if h2 is None or h2.edge != "right" or h2.p[1] <= 0:
+            continue
+        r2 = float(np.linalg.norm(h2.p)) / np.cos(th)
+        vn2 = float(h2.v_plus @ e_n) / np.sin(th)
+        predicted = vn + 2 * r2 * mdr  # V_n[k+2] = V_n[k] + 2 R[k+2] mu_dot[k+2]
+        worst = max(worst, abs(vn2 - predicted) / max(1.0, abs(predicted)))
+        checked += 1
+    ok = worst <= 1e-12 and checked > n_states // 4
+    return Claim(
+        "paper2.eq12.pi_model",
+        "paper2",
+        "eq. (12)",
+        "with mu = 0: V_n[k+2] = V_n[k] + 2 R[k+2] mu_dot[k+2] (and likewise on the other edge); "
+        "phi[k+2] = phi[k] + (2/g)(|V_n[k]| - |V_n[k-1]|)",
+        "confirmed-numeric" if ok else "refuted",
+        f"exact simulator of the square billiard with moving edges, {checked} seeded alternating impact "
+        f"pairs with random mu_dot on both edges: max relative deviation {'<= 1e-12' if ok else f'{worst:.3g}'} "
+        "(the momentum control changes only the impacted edge's oscillator); the phase line is eq. (11)",
+        "V_n[k+2] = V_n[k] + 2*R[k+2]*mu_dot[k+2]",
+    )
+
+
+def claims() -> list[Claim]:
+    """Every paper-2 claim checked by the flight-map issue, in paper order."""
+    return [
+        flight_F1(),
+        flight_time_F1(),
+        flight_F2(),
+        F1_condition(),
+        impact_rule(),
+        momentum_control(),
+        small_angle_impact(),
+        controlled_map_same_edge(),
+        controlled_map_other_edge(),
+        J_matrix(),
+        energy_update(),
+        B_tilde(),
+        B_tilde_eigenvalues(),
+        period_one_family(),
+        period_two_family(),
+        phase(),
+        phase_update(),
+        pi_model(),
+        energy_preserving_map(),
+    ]

@@ -225,7 +225,8 @@ class ImpactModel:
         self.invariance: dict[str, dict[str, bool]] = {}
 
         self._names: dict[str, sp.Symbol] = {
-            s.name: s for s in (*self.coordinates, *self.velocities, *self.controls, *self.control_rates, *self.parameters)
+            s.name: s
+            for s in (*self.coordinates, *self.velocities, *self.controls, *self.control_rates, *self.parameters)
         }
         self._spec = _Spec(
             name,

@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
+import numpy.typing as npt
 import sympy as sp
 
 from derive import integrate
@@ -248,10 +249,10 @@ class FlightEvaluator:
 
     def __call__(
         self,
-        q0: np.ndarray,
-        qd0: np.ndarray,
-        u: np.ndarray,
-        p: np.ndarray,
+        q0: npt.ArrayLike,
+        qd0: npt.ArrayLike,
+        u: npt.ArrayLike,
+        p: npt.ArrayLike,
         *,
         start_guard: str | None = None,
         jacobian: bool = False,

@@ -83,8 +83,12 @@ class WedgeDerivation:
         self.flow = ClosedFormFlow(self.model)
         th = self.theta
         self.frames = {
-            "right": Frame("right", sp.ImmutableMatrix([sp.sin(th), sp.cos(th)]), sp.ImmutableMatrix([-sp.cos(th), sp.sin(th)])),
-            "left": Frame("left", sp.ImmutableMatrix([-sp.sin(th), sp.cos(th)]), sp.ImmutableMatrix([-sp.cos(th), -sp.sin(th)])),
+            "right": Frame(
+                "right", sp.ImmutableMatrix([sp.sin(th), sp.cos(th)]), sp.ImmutableMatrix([-sp.cos(th), sp.sin(th)])
+            ),
+            "left": Frame(
+                "left", sp.ImmutableMatrix([-sp.sin(th), sp.cos(th)]), sp.ImmutableMatrix([-sp.cos(th), -sp.sin(th)])
+            ),
         }
 
     # ------------------------------------------------------------- helpers
@@ -137,16 +141,19 @@ class WedgeDerivation:
         return t, sp.ImmutableMatrix(q.xreplace(at0)), sp.ImmutableMatrix(v.xreplace(at0))
 
     def F2_from(self, start: str) -> dict[str, sp.Expr]:
-        """F2 from ``start`` to the other edge, in the target's frame (R eliminated through E)."""
+        """F2 from ``start`` to the other edge, in the target's frame (R eliminated through E):
+        t_c, V_r^-, V_n^-, (V_n^-)^2 in alpha and E, and E^-."""
         target = "left" if start == "right" else "right"
         t, q, v = self._flight(target, start)
         vr, vn = self.scaled_velocity(target, v)
         sub = {self.R: self.R_of_E}
+        e_minus = self.model.mechanics.energy.xreplace({self.x: q[0], self.y: q[1], self.xd: v[0], self.yd: v[1]})
         return {
             "t_c": self.to_alpha(t.xreplace(sub)),
             "V_r": self.to_alpha(vr.xreplace(sub)),
             "V_n": self.to_alpha(vn.xreplace(sub)),
             "V_n_squared": sp.expand(self.to_alpha((vn**2).xreplace(sub))),
+            "E": sp.simplify(e_minus.xreplace(sub)),
         }
 
     # ------------------------------------------------------------ flights
@@ -166,18 +173,8 @@ class WedgeDerivation:
 
     @cached_property
     def F2(self) -> dict[str, sp.Expr]:
-        """Other-edge flight (eq. 4, F2) in the left frame: t_c, V_r^-, V_n^- and (V_n^-)^2 in alpha, E."""
-        t, q, v = self._flight("left")
-        vr, vn = self.scaled_velocity("left", v)
-        sub = {self.R: self.R_of_E}
-        e_minus = self.model.mechanics.energy.xreplace({self.x: q[0], self.y: q[1], self.xd: v[0], self.yd: v[1]})
-        return {
-            "t_c": self.to_alpha(t.xreplace(sub)),
-            "V_r": self.to_alpha(vr.xreplace(sub)),
-            "V_n": self.to_alpha(vn.xreplace(sub)),
-            "V_n_squared": sp.expand(self.to_alpha((vn**2).xreplace(sub))),
-            "E": sp.simplify(e_minus.xreplace(sub)),
-        }
+        """Other-edge flight (eq. 4, F2) from the right edge, in the left frame (see :meth:`F2_from`)."""
+        return self.F2_from("right")
 
     # -------------------------------------------------------------- resets
     def reset_scaled(
@@ -250,7 +247,11 @@ class WedgeDerivation:
         vr_next = sp.simplify(self.F2["V_r"].xreplace(sub))
         z = sp.Matrix([self.V_r, a, b])
         z_next = sp.Matrix([vr_next, sp.simplify(f1), a])
-        return sp.simplify(z_next.jacobian(z)) if sp.simplify(z_next - z_next.jacobian(z) * z) == sp.zeros(3, 1) else sp.Matrix([])
+        return (
+            sp.simplify(z_next.jacobian(z))
+            if sp.simplify(z_next - z_next.jacobian(z) * z) == sp.zeros(3, 1)
+            else sp.Matrix([])
+        )
 
     @cached_property
     def square_phase(self) -> sp.Expr:

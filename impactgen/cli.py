@@ -19,7 +19,9 @@ from collections.abc import Sequence
 
 from derive import ImpactModel, builtin_names, load
 from derive.errors import ModelError
+from derive.flight import is_ballistic
 from derive.impact import ResetLaw, resets
+from derive.poincare import make_section
 from impactgen import report
 
 EXIT_MODEL_ERROR = 2
@@ -63,6 +65,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print(
                 f"   reset {gname}: {law.kind} ({law.law}), {law.lam.rows} multiplier(s) lam, q_dot^+ {law.op_count()} ops"
             )
+        flight = "closed form (quadratic guard times)" if is_ballistic(model) else "numerical (Dormand–Prince, events)"
+        print(f"   flight: {flight}")
+        for g in model.guards:
+            try:
+                sec = make_section(model, g.name)
+                state = ", ".join(s.name for s in sec.state)
+                print(f"   Poincaré section on {g.name}: eliminate {sec.eliminate.name}, state ({state})")
+            except ModelError as exc:
+                print(f"   Poincaré section on {g.name}: full state ({exc.message})")
         for w in model.warnings:
             print(f"   warning: {w}")
     return 0

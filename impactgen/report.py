@@ -7,8 +7,10 @@ from __future__ import annotations
 
 import sympy as sp
 
-from derive import ImpactModel
+from derive import ImpactModel, load_builtin
+from derive.flight import ClosedFormFlow, is_ballistic
 from derive.impact import KINDS, ResetLaw, derive_reset
+from derive.integrate import ATOL, RTOL
 
 _KIND_REF = {
     "elastic": "Weierstrass–Erdmann, paper 1 eqs. (3)-(4)",
@@ -81,6 +83,54 @@ def reset_law(law: ResetLaw, model: ImpactModel) -> list[str]:
     return out
 
 
+def flights(model: ImpactModel) -> list[str]:
+    """The flight map: closed-form flow and guard-time polynomials, or the numerical method."""
+    if not is_ballistic(model):
+        return [
+            "flight: numerical (Dormand–Prince 5(4) with event location, "
+            f"rtol = {RTOL:g}, atol = {ATOL:g}; Jacobians from the variational equations)"
+        ]
+    flow = ClosedFormFlow(model)
+    t = flow.t
+    out = ["flight: closed form (constant M and grad V), controls held constant during the flight"]
+    for qi, e in zip(model.coordinates, flow.q_t, strict=True):
+        out.append(f"    {qi.name}(t) = {_e(e)}")
+    for name, gt in flow.guard_times.items():
+        poly = " + ".join(
+            f"({_e(c)})*{t}**{i}" if i > 1 else (f"({_e(c)})*{t}" if i == 1 else f"({_e(c)})")
+            for i, c in enumerate(gt.coeffs)
+        )
+        out.append(f"  time to guard {name}: first root t > 0 of {poly} = 0")
+        if gt.t_return is not None:
+            out.append(f"    return to {name} after leaving it: t = {_e(gt.t_return)}")
+    return out
+
+
+def wedge_maps() -> list[str]:
+    """Paper 2's maps derived from the wedge model, with the verdicts on the printed equations."""
+    from derive.wedge import WedgeDerivation
+    from verify.wedge_claims import claims
+
+    w = WedgeDerivation()
+    out = ["paper 2 in its variables (V_r = v_r/cos(theta), V_n = v_n/sin(theta), E; alpha = tan(theta)):"]
+    out.append(
+        f"  F1 (same edge):  t_c = {_e(w.F1['t_c'])},  V_r^- = {_e(w.F1['V_r'])},  V_n^- = {_e(w.F1['V_n'])},  E^- = E"
+    )
+    out.append(f"    applies while 2 g y[k+1] = {_e(sp.simplify(2 * w.g * w.F1['y']))} >= 0")
+    out.append(f"  F2 (other edge): (V_n^-)^2 = {_e(sp.factor(w.F2['V_n_squared']))}")
+    out.append(f"    V_r^- = {_e(w.F2['V_r'])}")
+    out.append(f"  impact (5):  V^+ = {_e(list(w.elastic_rule))}   for V^- = (V_r, -V_n)")
+    out.append(f"  momentum control (6):  V^+ = {_e(list(w.momentum_rule))}")
+    out.append(f"  small angle (7), derived:  V^+ = {_e(list(w.small_angle_rule))}")
+    out.append(f"  J(mu) = {_e(w.J.tolist())}")
+    out.append(f"  square wedge (alpha = 1): B~ = {_e(w.B_tilde.tolist())}, eigenvalues {w.B_tilde.eigenvals()}")
+    out.append("  the exact map (edge rotated by mu): derive.poincare.PoincareMap(model, ['left', 'right'])")
+    out.append("verdicts on paper 2 (verify.wedge_claims):")
+    for c in claims():
+        out.append(f"  {c.id}: {c.verdict}")
+    return out
+
+
 def show(model: ImpactModel) -> str:
     """Everything derived about a model, as text."""
     mech = model.mechanics
@@ -107,6 +157,8 @@ def show(model: ImpactModel) -> str:
         out.append(_matrix(mech.coriolis))
     out.append("  grad V = [" + ", ".join(_e(e) for e in mech.potential_gradient) + "]")
     out.extend(equations_of_motion(model))
+    out.append("")
+    out.extend(flights(model))
     out.append("")
     for g in model.guards:
         out.append(f"guard {g.name}:  h = {_e(g.h)}   (impact when h reaches 0 from h < 0)")
@@ -137,6 +189,9 @@ def show(model: ImpactModel) -> str:
         out.append(f"    L invariant: {'yes' if flags['lagrangian'] else 'no (see warnings)'}")
         for gname, _ in s.guard_variations:
             out.append(f"    guard {gname} invariant: {'yes' if flags[gname] else 'no (see warnings)'}")
+        out.append("")
+    if model.name == "wedge_billiard" and model.hash == load_builtin("wedge_billiard").hash:
+        out.extend(wedge_maps())
         out.append("")
     if model.warnings:
         out.append("warnings:")

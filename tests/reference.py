@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -160,3 +161,57 @@ def sample_impacts(
             continue
         out.append((q, qd, u, ud))
     return out
+
+
+def rk4_event_batch(
+    rhs: Callable[[np.ndarray], np.ndarray],
+    guard: Callable[[np.ndarray], np.ndarray],
+    z0: np.ndarray,
+    *,
+    dt: float = 2e-3,
+    t_max: float = 20.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Classical RK4 on a batch of states (rows of z0) until guard(z) crosses 0 from below.
+
+    The event is bracketed between steps and refined by bisection on the RK4
+    sub-step from the bracket's start (60 halvings), independently for each row.
+    States that start on the guard (h = 0) must first go below it.
+
+    Returns:
+        (t_hit, z_hit); rows that never hit have t_hit = nan.
+    """
+
+    def step(z: np.ndarray, h: np.ndarray | float) -> np.ndarray:
+        hh = np.asarray(h).reshape(-1, 1) if np.ndim(h) else h
+        k1 = rhs(z)
+        k2 = rhs(z + 0.5 * hh * k1)
+        k3 = rhs(z + 0.5 * hh * k2)
+        k4 = rhs(z + hh * k3)
+        return z + hh / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+    m = z0.shape[0]
+    z = z0.copy()
+    t = 0.0
+    prev = guard(z)
+    t_hit = np.full(m, np.nan)
+    z_hit = np.full_like(z0, np.nan)
+    active = np.ones(m, dtype=bool)
+    while t < t_max and active.any():
+        z_new = step(z, dt)
+        cur = guard(z_new)
+        crossed = active & (prev < 0) & (cur >= 0)
+        if crossed.any():
+            idx = np.nonzero(crossed)[0]
+            lo, hi = np.zeros(idx.size), np.full(idx.size, dt)
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                val = guard(step(z[idx], mid))
+                below = val < 0
+                lo = np.where(below, mid, lo)
+                hi = np.where(below, hi, mid)
+            tau = 0.5 * (lo + hi)
+            t_hit[idx] = t + tau
+            z_hit[idx] = step(z[idx], tau)
+            active[idx] = False
+        z, prev, t = z_new, cur, t + dt
+    return t_hit, z_hit

@@ -195,12 +195,17 @@ def small_angle_impact() -> Claim:
     w = derivation()
     derived = w.small_angle_rule
     paper = _paper_eq7(w, sp.Matrix([w.V_r, -w.V_n]))
-    corrected = w.J * sp.Matrix([w.V_r, -w.V_n]) + sp.cos(w.mu) * w.M(-w.mu) * sp.Matrix([0, 2 * w.R / w.alpha]) * w.mu_dot
+    corrected = (
+        w.J * sp.Matrix([w.V_r, -w.V_n]) + sp.cos(w.mu) * w.M(-w.mu) * sp.Matrix([0, 2 * w.R / w.alpha]) * w.mu_dot
+    )
     exact = _zero(derived - paper)
     fixed = _zero(derived - corrected)
     at_rest = _zero((derived - paper).xreplace({w.mu_dot: 0}))
     left = w.reset_scaled("left", w.mu, w.mu_dot)
-    left_fixed = _zero(left - (w.J * sp.Matrix([w.V_r, w.V_n]) + sp.cos(w.mu) * w.M(-w.mu) * sp.Matrix([0, 2 * w.R / w.alpha]) * w.mu_dot))
+    left_fixed = _zero(
+        left
+        - (w.J * sp.Matrix([w.V_r, w.V_n]) + sp.cos(w.mu) * w.M(-w.mu) * sp.Matrix([0, 2 * w.R / w.alpha]) * w.mu_dot)
+    )
     verdict = "confirmed-symbolic" if exact else "refuted"
     evidence = (
         "derived: the moving-guard reset with the edge's guard rotated by mu, the impact point left on "
@@ -263,7 +268,9 @@ def _controlled_map(edge_map: str) -> Claim:
         f1 = f["V_n"]  # = sqrt of the printed f1^2 (paper2.eq4.flight_F2), non-negative
         printed = _paper_eq7(w, sp.Matrix([sp.Abs(w.V_n) - w.V_r - f1, f1 * sp.sign(w.V_n)]))
         ident, where, name = "paper2.eq9.controlled_map_other_edge", "eq. (9)", "other edge"
-        statement = "V[k+1] = J(mu) (|V_n| - V_r - f1, f1 sign(V_n)) + (2/alpha) (-R alpha sin mu, R cos mu) mu_dot[k+1]"
+        statement = (
+            "V[k+1] = J(mu) (|V_n| - V_r - f1, f1 sign(V_n)) + (2/alpha) (-R alpha sin mu, R cos mu) mu_dot[k+1]"
+        )
     diff = sp.simplify(derived - printed)
     at_rest = _zero(diff.xreplace({w.mu_dot: 0}))
     corrected_term = (sp.cos(w.mu) - 1) * w.M(-w.mu) * sp.Matrix([0, 2 * w.R / w.alpha]) * w.mu_dot
@@ -279,7 +286,15 @@ def _controlled_map(edge_map: str) -> Claim:
             "the error of eq. (7): it is (2/alpha) R cos(mu) (-alpha sin mu, cos mu) mu_dot, not "
             f"(2/alpha) R (-alpha sin mu, cos mu) mu_dot ({'verified symbolically' if fixed else 'NOT verified'})."
         )
-    return Claim(ident, "paper2", where, statement, "confirmed-symbolic" if ok else "refuted", evidence, f"V[k+1] = {list(derived)}")
+    return Claim(
+        ident,
+        "paper2",
+        where,
+        statement,
+        "confirmed-symbolic" if ok else "refuted",
+        evidence,
+        f"V[k+1] = {list(derived)}",
+    )
 
 
 def controlled_map_same_edge() -> Claim:
@@ -494,6 +509,68 @@ def pi_model(n_states: int = 2000) -> Claim:
     )
 
 
+def _small_angle_samples(mu: float, n_states: int, theta: float = np.pi / 4) -> tuple[float, np.ndarray]:
+    """Exact vs small-angle map for one right-edge impact from the left edge.
+
+    The exact map flies to the really rotated right edge (paper mu = -mu_r) and
+    reflects there (the exact simulator); the approximate map flies to the
+    nominal edge and applies the derived rule (7) with mu_dot = 0, i.e. J(mu)
+    (paper 2 eqs. 7-9).  Returns the max relative state error of V = (V_r, V_n)
+    and, per state, |approximate - exact change| / |exact change| of the
+    control's effect V(mu) - V(0).
+    """
+    w = derivation()
+    rng = np.random.default_rng(SEED + 7)
+    alpha = np.tan(theta)
+    e_r, e_n = np.array([np.sin(theta), np.cos(theta)]), np.array([-np.cos(theta), np.sin(theta)])
+    scale = np.array([np.cos(theta), np.sin(theta)])
+    j = np.asarray(sp.lambdify([w.mu, w.alpha], w.J)(mu, alpha), dtype=float)
+    worst, ratios = 0.0, list[float]()
+    d_l = np.array([-np.sin(theta), np.cos(theta)])
+    n_l = wedge_sim.normals(theta, 0.0, 0.0)["left"]
+    while len(ratios) < n_states:
+        p = rng.uniform(0.3, 2.0) * np.cos(theta) * d_l
+        v = rng.normal(size=2)
+        if v @ n_l >= -0.2:
+            continue
+        exact = wedge_sim.step(p, v, g=1.0, theta=theta, mu_r=-mu, mu_l=0.0, start="left")
+        base = wedge_sim.step(p, v, g=1.0, theta=theta, mu_r=0.0, mu_l=0.0, start="left")
+        if exact is None or base is None or exact.edge != "right" or base.edge != "right":
+            continue
+
+        def scaled(vel: np.ndarray) -> np.ndarray:
+            return np.array([vel @ e_r, vel @ e_n]) / scale
+
+        approx = j @ scaled(base.v_minus)
+        ex, ex0 = scaled(exact.v_plus), scaled(base.v_plus)
+        worst = max(worst, float(np.max(np.abs(approx - ex))) / max(1.0, float(np.max(np.abs(ex)))))
+        ratios.append(float(np.linalg.norm((approx - ex0) - (ex - ex0)) / np.linalg.norm(ex - ex0)))
+    return worst, np.array(ratios)
+
+
+def small_angle_accuracy() -> Claim:
+    errs = {m: _small_angle_samples(m, 300)[0] for m in (0.01, 0.03, 0.1)}
+    _, ratios = _small_angle_samples(1e-3, 500)
+    med, p90 = float(np.median(ratios)), float(np.percentile(ratios, 90))
+    table = ", ".join(f"|mu| = {m:g}: {e:.2e}" for m, e in errs.items())
+    refuted = med > 0.05
+    return Claim(
+        "paper2.sec2.small_angle_model",
+        "paper2",
+        "§II, Fig. 2",
+        "for |mu| << theta the displacement of the impact point can be neglected: the flight maps stay "
+        "those of the uncontrolled wedge and mu only rotates the impact frame",
+        "refuted" if refuted else "confirmed-numeric",
+        "exact controlled map (the edge really rotated, exact simulator) against the small-angle map "
+        f"(nominal flight, then J(mu)), theta = 45 deg, 300 seeded impacts per angle: max relative state error {table}, "
+        "i.e. first order in mu, the same order as the control's own effect. At mu = 1e-3 the small-angle map's "
+        f"change V(mu) - V(0) misses the exact change by a median {med:.0%} (90th percentile {p90:.0%}) of its size "
+        "over 500 impacts: the neglected displacement of the impact point (which shifts the impact time and the "
+        "pre-impact velocity at first order) enters dV^+/dmu, so the model's control Jacobian is wrong at first order",
+        table,
+    )
+
+
 def claims() -> list[Claim]:
     """Every paper-2 claim checked by the flight-map issue, in paper order."""
     return [
@@ -516,4 +593,5 @@ def claims() -> list[Claim]:
         phase_update(),
         pi_model(),
         energy_preserving_map(),
+        small_angle_accuracy(),
     ]

@@ -390,6 +390,16 @@ def test_flight_statuses() -> None:
     # Grazing: the ball rolls along a horizontal table without gravity.
     r = fe([0.0, 0.1, 0.0], [1.0, 0.0, 0.0], [0, 0], no_g, start_guard="table")
     assert r.status in (NO_IMPACT, GRAZING)
+    # A control that makes the guard unreachable: the table turned past vertical
+    # (u = 2 rad) overhangs; a ball moving away from its underside falls away for ever.
+    u_over = 2.0
+    away = -np.array([np.sin(u_over), -np.cos(u_over), 0.0])
+    r = fe([-1.0, 0.0, 0.0], away, [u_over, 0.0], pv)
+    assert r.status == NO_IMPACT and r.message == "never reaches a guard"
+    pm = PoincareMap(DISK, None)
+    on_table = [-pv[1] / np.sin(u_over), 0.0, 0.0]
+    r2 = pm([*on_table, *away], [u_over, 0.0], [([u_over, 0.0], [0.0, 0.0])])
+    assert r2.status == NO_IMPACT and "never reaches a guard" in r2.message
     # A double root: with gravity pointing up (g = -2) a ball falling at 1 onto the
     # parabola's vertex stops exactly on the surface (c0 = -1/4, c1 = 1, c2 = -1, D = 0).
     pf = FlightEvaluator(PARABOLA)

@@ -1,5 +1,7 @@
-"""impactgen's verification package.
+"""impactgen's verification package: independent references and the papers' claims.
 
-Cross-backend checks and the papers' claims table arrive with the
-verification issue; at this stage the checks live in ``tests/``.
+* :mod:`verify.wedge_sim` — an exact geometric simulator of the wedge billiard (NumPy only);
+* :mod:`verify.casadi_bridge` — SymPy expressions rebuilt as CasADi graphs for AD checks;
+* :mod:`verify.claims` — the claim record and the verdict vocabulary;
+* :mod:`verify.wedge_claims` — paper 2's equations checked against the derivation.
 """

@@ -121,6 +121,37 @@ class ClosedFormFlow:
             out[g.name] = GuardTime(g.name, coeffs, degree, disc, t_hit, t_return)
         return out
 
+    def flight_jacobian(self, guard: str) -> tuple[sp.ImmutableMatrix, sp.ImmutableMatrix]:
+        """Symbolic Jacobian of the flight to ``guard`` through the impact time (IFT).
+
+        With z = (q, q_dot), the flow z(t; z0), the hit condition h(q(t*), u) = 0 and
+        the rate r = dh(q(t*)) q_dot(t*):
+
+            dt*/dz0 = -(h_z dz/dz0) / r,   dt*/du = -h_u / r,
+            dz(t*)/dz0 = dz/dz0 + f dt*/dz0,   dz(t*)/du = f dt*/du,   f = (q_dot(t*), a).
+
+        Returns:
+            (d z(t*)/d z0 (2n x 2n), d z(t*)/du (2n x n_u)) in the initial state, the
+            controls, the parameters and the flight-time symbol :attr:`t` (set t = t*).
+        """
+        model, t = self.model, self.t
+        g = model.guard(guard)
+        n = len(model.coordinates)
+        at_t = dict(zip(model.coordinates, self.q_t, strict=True))
+        dh = sp.Matrix(g.dh).xreplace(at_t)
+        f1 = sp.Matrix([*self.qd_t, *self.acceleration])
+        dz = sp.Matrix(sp.BlockMatrix([[sp.eye(n), t * sp.eye(n)], [sp.zeros(n, n), sp.eye(n)]]))
+        hz = sp.Matrix.hstack(dh, sp.zeros(1, n))
+        rate = (dh * sp.Matrix(self.qd_t))[0, 0]
+        dt_dz = -(hz * dz) / rate
+        jac_z = dz + f1 * dt_dz
+        if model.controls:
+            hu = sp.Matrix(g.dh_du).xreplace(at_t)
+            jac_u = f1 * (-hu / rate)
+        else:
+            jac_u = sp.zeros(2 * n, 0)
+        return sp.ImmutableMatrix(jac_z), sp.ImmutableMatrix(jac_u)
+
 
 def is_ballistic(model: ImpactModel) -> bool:
     """True when the flow is polynomial in time: constant M and constant grad V."""

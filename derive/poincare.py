@@ -227,6 +227,11 @@ class FlightEvaluator:
                 name: _compile([*q, *qd, *u, *p], list(gt.coeffs)) for name, gt in self.flow.guard_times.items()
             }
             self._acc = _compile(list(p), self.flow.acceleration)
+            t = self.flow.t
+            self._jac: dict[str, Callable[..., np.ndarray]] = {}
+            for g in model.guards:
+                jz, ju = self.flow.flight_jacobian(g.name)
+                self._jac[g.name] = _compile([*q, *qd, *u, *p, t], sp.Matrix.hstack(jz, ju))
         else:
             rhs = sp.Matrix([*qd, *self._accelerations(model)])
             z = [*q, *qd]
@@ -296,15 +301,15 @@ class FlightEvaluator:
             return res
         if jacobian:
             n = self.n
-            # dz(t)/dz0 of the polynomial flow.
-            dz = np.block([[np.eye(n), t * np.eye(n)], [np.zeros((n, n)), np.eye(n)]])
-            self._through_impact(res, dz, np.concatenate([qd1, acc]), name, u, p)
+            jac = self._jac[name](*q0, *qd0, *u, *p, t).reshape(2 * n, 2 * n + self.nu)
+            res.jac_z, res.jac_u = jac[:, : 2 * n], jac[:, 2 * n :]
         return res
 
     def _through_impact(
         self, res: FlightResult, dz: np.ndarray, f1: np.ndarray, guard: str, u: np.ndarray, p: np.ndarray
     ) -> None:
-        """Jacobian through the impact time (implicit function theorem / saltation form)."""
+        """Numerical flights: the Jacobian through the impact time with the STM ``dz``
+        (the saltation form; the closed-form twin is ClosedFormFlow.flight_jacobian)."""
         assert res.q is not None and res.qd is not None
         n = self.n
         a = self._dh[guard](*res.q, *u, *p).reshape(-1)

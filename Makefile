@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.impactgen-installed
 
-.PHONY: run test lint typecheck unit setup clean bench
+.PHONY: run test lint typecheck unit setup clean bench regen check-generated
 
 setup: $(STAMP)
 
@@ -27,10 +27,16 @@ typecheck: $(STAMP)
 unit: $(STAMP)
 	$(BIN)/pytest
 
-test: lint typecheck unit
+test: lint typecheck check-generated unit
 
 clean:
 	rm -rf $(VENV) build *.egg-info .mypy_cache .pytest_cache .ruff_cache
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/reset_size.py
+
+regen: $(STAMP)
+	$(BIN)/impactgen regen
+
+check-generated: $(STAMP)
+	$(BIN)/impactgen regen --check

@@ -282,11 +282,17 @@ class FlightEvaluator:
         self, q0: np.ndarray, qd0: np.ndarray, u: np.ndarray, p: np.ndarray, start: str | None, jacobian: bool
     ) -> FlightResult:
         best: tuple[float, float, str] | None = None
+        scale = 1.0 + float(np.abs(q0).max(initial=0.0))
         for name, fn in self._coeffs.items():
             c = fn(*q0, *qd0, *u, *p).reshape(-1)
             if not np.all(np.isfinite(c)):
                 return FlightResult(DOMAIN, f"the time to guard '{name}' is not finite")
-            hit = first_crossing(c, on_guard=(name == start))
+            # The flight starts on its guard only if that guard has not moved (same controls).
+            on_guard = name == start and abs(c[0]) <= 1e-9 * scale
+            if on_guard and c[1] >= 0.0:
+                # On its guard and not leaving it (with the guard held still): no flight.
+                return FlightResult(DOMAIN, f"the state on guard '{name}' does not leave it (dh(q_dot) = {c[1]:.3g} >= 0)")
+            hit = first_crossing(c, on_guard=on_guard)
             if hit is not None and (best is None or hit[0] < best[0]):
                 best = (hit[0], hit[1], name)
         if best is None:

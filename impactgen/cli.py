@@ -4,7 +4,10 @@ Commands:
 
 * ``impactgen models`` — list the built-in models;
 * ``impactgen show MODEL`` — pretty-print a model (built-in name or TOML path);
-* ``impactgen run`` — the main job on the built-in models (``make run``).
+* ``impactgen run`` — the main job on the built-in models (``make run``);
+* ``impactgen derive MODEL --out DIR`` — generate C and CasADi code;
+* ``impactgen build DIR`` — compile generated C into ``DIR/libNAME.so``;
+* ``impactgen regen [--check]`` — rewrite (or check) ``generated/``.
 
 A model error prints one message naming the model and the offending part and
 exits with status 2; usage errors also exit with 2 (argparse's convention).
@@ -16,6 +19,7 @@ import argparse
 import sys
 import time
 from collections.abc import Sequence
+from pathlib import Path
 
 from derive import ImpactModel, builtin_names, load
 from derive.errors import ModelError
@@ -79,6 +83,58 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_derive(args: argparse.Namespace) -> int:
+    from impactgen import codegen
+
+    model = load(args.model)
+    files = codegen.render(model)
+    try:
+        codegen.write_atomic(files, Path(args.out))
+    except FileExistsError as exc:
+        print(f"impactgen: error: {exc}", file=sys.stderr)
+        return EXIT_MODEL_ERROR
+    print(f"wrote {len(files)} files for {model.name} to {args.out}")
+    return 0
+
+
+def _cmd_build(args: argparse.Namespace) -> int:
+    from verify.cbuild import BuildError, build
+
+    try:
+        lib = build(Path(args.directory))
+    except BuildError as exc:
+        print(f"impactgen: error: {exc}", file=sys.stderr)
+        return EXIT_MODEL_ERROR
+    print(f"built {lib}")
+    return 0
+
+
+def _cmd_regen(args: argparse.Namespace) -> int:
+    from impactgen import codegen
+
+    out = Path(args.out)
+    problems: list[str] = []
+    for name in builtin_names():
+        files = codegen.render(load(name))
+        if args.check:
+            problems += codegen.compare(files, out / name)
+        else:
+            codegen.write_atomic(files, out / name)
+    if args.check:
+        known = set(builtin_names()) | {"verification", "README.md"}
+        for extra in sorted(p.name for p in out.iterdir()) if out.is_dir() else []:
+            if extra not in known:
+                problems.append(f"stale (not generated any more): {out / extra}")
+        if problems:
+            print("\n".join(problems), file=sys.stderr)
+            print(f"impactgen: {out} is stale; run 'make regen' and commit the result", file=sys.stderr)
+            return 1
+        print(f"{out} is current ({len(builtin_names())} models)")
+        return 0
+    print(f"regenerated {out} for {len(builtin_names())} models")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for tests and documentation)."""
     parser = argparse.ArgumentParser(
@@ -106,6 +162,32 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("models", metavar="MODEL", nargs="*", help="models to run (default: all built-in models)")
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser(
+        "derive",
+        help="generate C and CasADi code for a model",
+        description="Write NAME.h, NAME.c, NAME_casadi.py, casadi/*.casadi and manifest.json into DIR (atomically).",
+    )
+    p.add_argument("model", metavar="MODEL", help="a built-in model name or a path to a TOML model file")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (new, empty, or earlier impactgen output)")
+    p.set_defaults(func=_cmd_derive)
+
+    p = sub.add_parser(
+        "build",
+        help="compile a generated directory into DIR/libNAME.so",
+        description="Compile DIR/NAME.c with -std=c99 -Wall -Wextra -Werror -pedantic -O2 into DIR/libNAME.so.",
+    )
+    p.add_argument("directory", metavar="DIR", help="a directory written by 'impactgen derive'")
+    p.set_defaults(func=_cmd_build)
+
+    p = sub.add_parser(
+        "regen",
+        help="regenerate generated/ for the built-in models (make regen)",
+        description="Rewrite generated/<model>/ for every built-in model, or with --check compare without writing.",
+    )
+    p.add_argument("--out", default="generated", metavar="DIR", help="the generated directory (default: generated)")
+    p.add_argument("--check", action="store_true", help="only compare; exit 1 with a diff when anything differs")
+    p.set_defaults(func=_cmd_regen)
     return parser
 
 

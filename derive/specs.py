@@ -1,0 +1,352 @@
+"""Function specs: language-neutral descriptions of every function impactgen emits.
+
+A :class:`FunctionSpec` names a function, its ordered inputs (each an array of
+symbols) and outputs (each an array of expressions), its documentation and the
+equation it implements.  Emitters (``impactgen.codegen``: C and CasADi) print
+the expressions and lay them out with templates; nothing here prints code.
+
+Kinds (the control flow an emitter wraps around the expressions):
+
+* ``expr``: outputs are closed-form expressions of the inputs; ``checks``
+  (expression, status) pairs return ``status`` when the expression is <= 0
+  (e.g. the reset's impact condition sigma^- > 0, paper 1 eq. 2).
+* ``flight``: closed-form flight (:mod:`derive.flight`): for each candidate
+  guard the coefficients (c0, c1, c2) of h(q(t), u); the first upward crossing
+  t* is found at run time and the outputs are expressions in the inputs and
+  the time symbol ``t``.
+* ``poincare``: one Poincaré step from the section of a guard back to it
+  (:mod:`derive.poincare`): the lift z0(x, u_prev) is an intermediate
+  ``stage``, the flight is as for ``flight`` (in z0), and the outputs (the
+  reduced post-impact state, or its Jacobians) are expressions in the inputs,
+  z0 and t.  The Jacobians are derived symbolically with t as an independent
+  symbol and the implicit function theorem dt/dw = -(dH/dw)/(dH/dt) for the hit
+  condition H(w, t) = h(q(t; z0(w)), u) = 0.
+
+Transforms return new specs and leave the original unchanged (as SymForce's
+``with_jacobians``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import sympy as sp
+
+from derive.flight import ClosedFormFlow, is_ballistic
+from derive.impact import ResetLaw, derive_reset
+from derive.model import ImpactModel
+from derive.poincare import make_section
+
+
+@dataclass(frozen=True)
+class Input:
+    """An input array: its C name, its symbols in order, and a description."""
+
+    name: str
+    symbols: tuple[sp.Symbol, ...]
+    doc: str
+
+    @property
+    def size(self) -> int:
+        return len(self.symbols)
+
+
+@dataclass(frozen=True)
+class Output:
+    """An output array: its C name, its expressions (row-major for matrices), and a description."""
+
+    name: str
+    exprs: tuple[sp.Expr, ...]
+    doc: str
+    shape: tuple[int, int] = (0, 0)
+
+    @property
+    def size(self) -> int:
+        return len(self.exprs)
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """A guard a flight may reach: its index and the coefficients of h(q(t), u) in t."""
+
+    index: int
+    guard: str
+    coeffs: tuple[sp.Expr, sp.Expr, sp.Expr]
+    h: sp.Expr
+
+
+@dataclass(frozen=True)
+class FunctionSpec:
+    """One emitted function.
+
+    Attributes:
+        name: the full C symbol (``{model}_{guard}_{what}``).
+        kind: ``expr``, ``flight`` or ``poincare`` (see the module docstring).
+        inputs: ordered input arrays.
+        outputs: output arrays.
+        doc: one-paragraph description.
+        equation: the equation it implements (paper references).
+        checks: (expression, status) pairs; the status is returned when the expression is <= 0.
+        t: the flight-time symbol (flight and poincare kinds).
+        candidates: guards a flight may reach (flight and poincare kinds).
+        target: for poincare, the index of the guard the step must reach.
+        stage: for poincare, intermediate (symbol, expression) assignments (the lift z0).
+        post_checks: checks evaluated after the flight (in t), e.g. the approach condition.
+        batch: also emit a ``_batch`` variant looping over rows.
+        reports_guard: a first-guard flight, which also returns the index of the guard reached.
+    """
+
+    name: str
+    kind: str
+    inputs: tuple[Input, ...]
+    outputs: tuple[Output, ...]
+    doc: str
+    equation: str
+    checks: tuple[tuple[sp.Expr, str], ...] = ()
+    t: sp.Symbol | None = None
+    candidates: tuple[Candidate, ...] = ()
+    target: int | None = None
+    stage: tuple[tuple[sp.Symbol, sp.Expr], ...] = ()
+    post_checks: tuple[tuple[sp.Expr, str], ...] = ()
+    batch: bool = False
+    reports_guard: bool = field(default=False)
+
+    def with_batch(self) -> FunctionSpec:
+        """The same spec, also emitted as a row-major batch function."""
+        return replace(self, batch=True)
+
+    def op_count(self) -> int:
+        """Operations in the outputs (SymPy ``count_ops``, before CSE)."""
+        return int(sum(sp.count_ops(e) for o in self.outputs for e in o.exprs))
+
+
+def _inputs(model: ImpactModel, names: str) -> tuple[Input, ...]:
+    """Standard inputs by letter: q, d (q_dot), m (qd_minus), u, r (u_dot), p."""
+    table = {
+        "q": Input("q", model.coordinates, f"({len(model.coordinates)}) coordinates"),
+        "d": Input("qd", model.velocities, f"({len(model.velocities)}) velocities"),
+        "m": Input("qd_minus", model.velocities, f"({len(model.velocities)}) pre-impact velocities"),
+        "u": Input("u", model.controls, f"({len(model.controls)}) controls (NULL if none)"),
+        "r": Input("ud", model.control_rates, f"({len(model.controls)}) control rates u_dot (NULL if none)"),
+        "p": Input("p", model.parameters, f"({len(model.parameters)}) parameters"),
+    }
+    return tuple(table[c] for c in names)
+
+
+def model_specs(model: ImpactModel) -> list[FunctionSpec]:
+    """Every function emitted for a model, in a stable order."""
+    specs = [eom_spec(model), energy_spec(model)]
+    for g in model.guards:
+        specs.append(guard_h_spec(model, g.name))
+        specs.append(reset_spec(derive_reset(model, g.name), model).with_batch())
+    if is_ballistic(model):
+        flow = ClosedFormFlow(model)
+        for g in model.guards:
+            specs.append(flight_spec(model, flow, g.name))
+        specs.append(flight_spec(model, flow, None))
+        for g in model.guards:
+            try:
+                make_section(model, g.name)
+            except Exception:  # a guard not linear in any coordinate has no reduced section
+                continue
+            specs.extend(poincare_specs(model, flow, g.name))
+    return specs
+
+
+def eom_spec(model: ImpactModel) -> FunctionSpec:
+    mech = model.mechanics
+    acc = mech.accelerations
+    if acc is None:
+        raise NotImplementedError("eom for dense M with n > 3 needs the numerical-solve emitter")
+    return FunctionSpec(
+        name=f"{model.name}_eom",
+        kind="expr",
+        inputs=_inputs(model, "qdp"),
+        outputs=(Output("qdd", tuple(acc), f"({len(acc)}) accelerations q_ddot"),),
+        doc="Accelerations of the flow between impacts.",
+        equation="M(q) q_ddot + c(q, q_dot) + grad V(q) = 0 (Euler–Lagrange; paper 1 §V)",
+    )
+
+
+def energy_spec(model: ImpactModel) -> FunctionSpec:
+    return FunctionSpec(
+        name=f"{model.name}_energy",
+        kind="expr",
+        inputs=_inputs(model, "qdp"),
+        outputs=(Output("E", (model.mechanics.energy,), "(1) energy E = T + V"),),
+        doc="Total energy.",
+        equation="E = 1/2 q_dot^T M(q) q_dot + V(q) (paper 1, E_L)",
+    )
+
+
+def guard_h_spec(model: ImpactModel, guard: str) -> FunctionSpec:
+    g = model.guard(guard)
+    return FunctionSpec(
+        name=f"{model.name}_{guard}_h",
+        kind="expr",
+        inputs=_inputs(model, "qup"),
+        outputs=(Output("h", (g.h,), "(1) guard value; impacts happen when h reaches 0 from h < 0"),),
+        doc=f"Guard function of '{guard}'.",
+        equation="h(q, u) (paper 1, eq. 2)",
+    )
+
+
+def reset_spec(law: ResetLaw, model: ImpactModel) -> FunctionSpec:
+    ref = {
+        "elastic": "paper 1 eq. (4)",
+        "moving": "paper 1 eq. (5)/(10)",
+        "constrained": "paper 1 Def. 4, eqs. (9)-(10)",
+    }[law.kind]
+    return FunctionSpec(
+        name=f"{model.name}_{law.guard}_reset",
+        kind="expr",
+        inputs=_inputs(model, "qmurp"),
+        outputs=(Output("qd_plus", tuple(law.qd_plus), f"({len(law.qd_plus)}) post-impact velocity, {ref}"),),
+        doc=f"Reset law of guard '{law.guard}' ({law.kind}, {law.law} law). Returns IMPACTGEN_NO_IMPACT "
+        "when the state does not approach the guard.",
+        equation=f"q_dot^+ = Delta(q, q_dot^-, u, u_dot), {ref}",
+        checks=((law.approach_rate, "IMPACTGEN_NO_IMPACT"),),
+    )
+
+
+def _candidates(model: ImpactModel, flow: ClosedFormFlow, guards: list[str], sub: dict[sp.Symbol, sp.Expr] | None = None) -> tuple[Candidate, ...]:
+    names = [g.name for g in model.guards]
+    out = []
+    for name in guards:
+        gt = flow.guard_times[name]
+        if gt.degree != 2:
+            raise NotImplementedError(f"guard '{name}': h(q(t)) has degree {gt.degree}; the C emitter handles 2")
+        c = tuple(e if sub is None else e.xreplace(sub) for e in gt.coeffs)
+        h = model.guard(name).h
+        out.append(Candidate(names.index(name), name, (c[0], c[1], c[2]), h if sub is None else h.xreplace(sub)))
+    return tuple(out)
+
+
+def flight_spec(model: ImpactModel, flow: ClosedFormFlow, guard: str | None) -> FunctionSpec:
+    """Closed-form flight to one guard, or (guard=None) to the first guard reached."""
+    guards = [g.name for g in model.guards] if guard is None else [guard]
+    q1, qd1 = flow.q_t, flow.qd_t
+    n = len(model.coordinates)
+    outputs = (
+        Output("t_hit", (flow.t,), "(1) flight time"),
+        Output("q1", tuple(q1), f"({n}) configuration at the hit"),
+        Output("qd1", tuple(qd1), f"({n}) pre-impact velocity at the hit"),
+    )
+    name = f"{model.name}_flight" if guard is None else f"{model.name}_{guard}_flight"
+    doc = (
+        "Closed-form flight to the first guard reached (index in *guard)."
+        if guard is None
+        else f"Closed-form flight to guard '{guard}' (other guards ignored)."
+    )
+    n_u, n_q = len(model.controls), len(model.coordinates)
+    ins = (
+        Input("q0", model.coordinates, f"({n_q}) initial configuration"),
+        Input("qd0", model.velocities, f"({n_q}) initial velocity"),
+        Input("u", model.controls, f"({n_u}) controls, held constant (NULL if none)"),
+        Input("p", model.parameters, f"({len(model.parameters)}) parameters"),
+    )
+    return FunctionSpec(
+        name=name,
+        kind="flight",
+        inputs=ins,
+        outputs=outputs,
+        doc=doc + " Controls are held constant during the flight. A start on a guard (|h| <= 1e-12 (1 + |q|))"
+        " leaves it; a start beyond a guard (h > 0) is IMPACTGEN_DOMAIN; never reaching it is IMPACTGEN_NO_IMPACT;"
+        " a tangential hit is IMPACTGEN_GRAZING.",
+        equation="q(t) = q0 + q_dot0 t + a t^2/2; t* = first upward root of h(q(t), u) (paper 2, Appendix)",
+        t=flow.t,
+        candidates=_candidates(model, flow, guards),
+        reports_guard=guard is None,
+    )
+
+
+def poincare_specs(model: ImpactModel, flow: ClosedFormFlow, guard: str) -> list[FunctionSpec]:
+    """The return map to ``guard`` and its Jacobians (x and controls)."""
+    sec = make_section(model, guard)
+    law = derive_reset(model, guard)
+    n = len(model.coordinates)
+    t = flow.t
+    x_syms = tuple(sp.Symbol(f"x_{s.name}", real=True) for s in sec.state)
+    uprev = tuple(sp.Symbol(f"{u.name}_prev", real=True) for u in model.controls)
+    z0 = tuple(sp.Symbol(f"z0_{i}", real=True) for i in range(2 * n))
+    # The lift: the section state (other coordinates, velocities) and the eliminated coordinate.
+    to_x = dict(zip(sec.state, x_syms, strict=True))
+    to_prev = dict(zip(model.controls, uprev, strict=True))
+    full = [sec.solution if c == sec.eliminate else c for c in model.coordinates] + list(model.velocities)
+    lift = [sp.sympify(e).xreplace(to_prev).xreplace(to_x) for e in full]
+    to_z0 = dict(zip([*model.coordinates, *model.velocities], z0, strict=True))
+    cands = _candidates(model, flow, [g.name for g in model.guards], to_z0)
+    target = [g.name for g in model.guards].index(guard)
+    q1 = [e.xreplace(to_z0) for e in flow.q_t]
+    qd1 = [e.xreplace(to_z0) for e in flow.qd_t]
+    at_hit = {**dict(zip(model.coordinates, q1, strict=True)), **dict(zip(model.velocities, qd1, strict=True))}
+    qd_plus = [e.xreplace(at_hit) for e in law.qd_plus]
+    post = [*q1, *qd_plus]
+    keep = [i for i, c in enumerate(model.coordinates) if c != sec.eliminate] + list(range(n, 2 * n))
+    x_next = [post[i] for i in keep]
+    sigma = law.approach_rate.xreplace(at_hit)
+    ins = (
+        Input("x", x_syms, f"({len(x_syms)}) section state ({', '.join(s.name for s in sec.state)}), post-impact on '{guard}'"),
+        Input("u_prev", uprev, f"({len(uprev)}) controls at the impact that produced x (NULL if none)"),
+        Input("u", model.controls, f"({len(model.controls)}) controls during the flight and at the next impact (NULL if none)"),
+        Input("ud", model.control_rates, f"({len(model.controls)}) control rates at the next impact (NULL if none)"),
+        Input("p", model.parameters, f"({len(model.parameters)}) parameters"),
+    )
+    stage = tuple(zip(z0, lift, strict=True))
+    leaving = -(sp.Matrix(model.guard(guard).dh) * sp.Matrix(model.velocities))[0, 0]
+    leaving = leaving.xreplace(to_prev).xreplace(to_z0)
+    base = FunctionSpec(
+        name=f"{model.name}_{guard}_poincare",
+        kind="poincare",
+        inputs=ins,
+        outputs=(Output("x_next", tuple(x_next), f"({len(x_next)}) next section state"),),
+        doc=f"Return map to guard '{guard}': lift x with u_prev ({sec.eliminate.name} solved from h = 0), fly with u "
+        f"held constant, reset with (u, ud). The flight must reach '{guard}' first (else IMPACTGEN_OTHER_GUARD).",
+        equation="x[k+1] = P(x[k], u[k], u[k+1], u_dot[k+1]) (paper 2, eq. 2-3)",
+        checks=((leaving.xreplace(dict(stage)), "IMPACTGEN_DOMAIN"),),
+        t=t,
+        candidates=cands,
+        target=target,
+        stage=stage,
+        post_checks=((sigma, "IMPACTGEN_NO_IMPACT"),),
+    )
+    # Jacobians: F(w, t) with t free, H(w, t) = h(q(t; z0(w)), u) = 0 defines t(w).
+    w_x = list(x_syms)
+    w_u = [*uprev, *model.controls, *model.control_rates]
+    sub_stage = dict(stage)
+    f_full = sp.Matrix([e.xreplace(sub_stage) for e in x_next])
+    hit = cands[target]
+    h_t = sum((c * t**k for k, c in enumerate(hit.coeffs)), sp.Integer(0)).xreplace(sub_stage)
+    dh_dt = sp.diff(h_t, t)
+    f_t = f_full.diff(t)
+
+    def jac(ws: list[sp.Symbol]) -> sp.Matrix:
+        if not ws:
+            return sp.zeros(len(x_next), 0)
+        dh_dw = sp.Matrix([[sp.diff(h_t, w) for w in ws]])
+        return f_full.jacobian(ws) - f_t * dh_dw / dh_dt
+
+    jx, ju = jac(w_x), jac(w_u)
+    d = len(x_next)
+    return [
+        base,
+        replace(
+            base,
+            name=f"{model.name}_{guard}_poincare_jac_x",
+            outputs=(Output("J", tuple(jx), f"({d}x{d}) row-major d x_next / d x", (d, d)),),
+            doc=f"Jacobian of {model.name}_{guard}_poincare with respect to x (implicit function theorem through t*).",
+        ),
+        replace(
+            base,
+            name=f"{model.name}_{guard}_poincare_jac_u",
+            outputs=(
+                Output(
+                    "J",
+                    tuple(ju),
+                    f"({d}x{len(w_u)}) row-major d x_next / d (u_prev, u, ud)",
+                    (d, len(w_u)),
+                ),
+            ),
+            doc=f"Jacobian of {model.name}_{guard}_poincare with respect to (u_prev, u, ud).",
+        ),
+    ]

@@ -71,7 +71,7 @@ class ResetEvaluator:
         defaults: default parameter values (used when ``p`` is not given).
     """
 
-    def __init__(self, law: ResetLaw, defaults: Sequence[float] | None = None) -> None:
+    def __init__(self, law: ResetLaw, defaults: Sequence[float] | np.ndarray | None = None) -> None:
         self.law = law
         self.defaults = None if defaults is None else np.asarray(defaults, dtype=float)
         out = sp.Matrix([*law.qd_plus, law.eps, *law.lam, law.approach_rate, law.separation_rate])

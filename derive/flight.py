@@ -56,7 +56,7 @@ class GuardTime:
     Attributes:
         guard: the guard's name.
         coeffs: polynomial coefficients (c0, c1, ..., c_d) of h(q(t), u) in t.
-        degree: d (<= 2 gives closed-form times).
+        degree: d (<= 2 gives closed-form times; -1: h(q(t)) is not a polynomial in t).
         disc: D = c1^2 - 4 c0 c2 (degree 2), c1^2 (degree 1).
         t_hit: first crossing time from h < 0 (None when degree > 2).
         t_return: first return time for a flight that starts on this guard (c0 = 0).
@@ -102,6 +102,10 @@ class ClosedFormFlow:
         sub = dict(zip(self.model.coordinates, self.q_t, strict=True))
         for g in self.model.guards:
             ht = sp.expand(g.h.xreplace(sub))
+            if not ht.is_polynomial(t):
+                # e.g. sin(phi(t)): the flow is closed-form but the hit time is not.
+                out[g.name] = GuardTime(g.name, (), -1, None, None, None)
+                continue
             poly = sp.Poly(ht, t) if ht.has(t) else None
             if poly is None:
                 coeffs: tuple[sp.Expr, ...] = (ht,)
@@ -151,6 +155,15 @@ class ClosedFormFlow:
         else:
             jac_u = sp.zeros(2 * n, 0)
         return sp.ImmutableMatrix(jac_z), sp.ImmutableMatrix(jac_u)
+
+
+def polynomial_guard_times(model: ImpactModel, max_degree: int | None = None) -> bool:
+    """True when the flow is polynomial and every guard's h(q(t)) is a polynomial in t
+    (of degree at most ``max_degree``, if given): the flight map is then closed-form."""
+    if not is_ballistic(model):
+        return False
+    times = ClosedFormFlow(model).guard_times.values()
+    return all(gt.degree >= 0 and (max_degree is None or gt.degree <= max_degree) for gt in times)
 
 
 def is_ballistic(model: ImpactModel) -> bool:

@@ -25,6 +25,9 @@ The file format (documented in README.md, "Model files")::
     name = "rotation"
     generator = { theta = "1" }            # components of xi_Q (string or number)
 
+    [domain]                               # optional: where validation samples q
+    r = [0.5, 2.0]                         # (default [-1.5, 1.5] for every coordinate)
+
 Strings are parsed only by :func:`derive.expr.parse_expression` (a
 whitelist over Python's ``ast``); nothing in the file is executed.  Unknown
 keys are rejected, so a typo never silently drops part of a model.
@@ -56,6 +59,7 @@ TOP_KEYS = {
     "parameters": False,
     "guards": True,
     "symmetries": False,
+    "domain": False,
 }
 GUARD_KEYS = {"name": True, "h": True, "constraints": False, "law": False, "restitution": False}
 SYMMETRY_KEYS = {"name": True, "generator": True}
@@ -231,6 +235,9 @@ def from_dict(data: Mapping[str, Any], source: str | None = None) -> ImpactModel
             )
         symmetries.append(Symmetry(name=s["name"], generator=comps))
 
+    domain = data.get("domain", {})
+    if not isinstance(domain, dict):
+        raise ctx.err(SchemaError, "expected a table of coordinate = [lo, hi]", "key 'domain'")
     try:
         return ImpactModel(
             name=name,
@@ -242,6 +249,7 @@ def from_dict(data: Mapping[str, Any], source: str | None = None) -> ImpactModel
             symmetries=symmetries,
             description=description,
             source=source,
+            domain=domain,
         )
     except ModelError as exc:
         raise exc.with_context(model=name, source=source) from None

@@ -173,6 +173,9 @@ class ImpactModel:
         symmetries: optional :class:`Symmetry` generators.
         description: free text.
         source: the file the model came from (for error messages).
+        domain: optional coordinate ranges (lo, hi) where validation samples
+            configurations (default [-1.5, 1.5]); use it to avoid coordinate
+            singularities such as r = 0 in polar coordinates.
 
     Raises:
         ModelError: a subclass naming the problem (see :mod:`derive.errors`).
@@ -189,6 +192,7 @@ class ImpactModel:
         symmetries: Sequence[Symmetry] = (),
         description: str = "",
         source: str | None = None,
+        domain: Mapping[NameLike, tuple[float, float]] | None = None,
     ) -> None:
         ctx = _Context(model=name if isinstance(name, str) else "?", source=source)
         self._ctx = ctx
@@ -221,6 +225,19 @@ class ImpactModel:
             defaults[real_symbol(pname)] = f
         self.defaults: Mapping[sp.Symbol, float] = defaults
         self.warnings: list[str] = []
+        self.bounds = np.array([[-1.5, 1.5]] * len(coord_names))
+        for key, rng_ in (domain or {}).items():
+            kname = _name(key)
+            if kname not in coord_names:
+                raise ctx.err(SchemaError, f"names unknown coordinate {kname!r}", "key 'domain'")
+            ok = isinstance(rng_, Sequence) and len(rng_) == 2 and all(_finite_real(v) is not None for v in rng_)
+            if not ok or not float(rng_[0]) < float(rng_[1]):
+                raise ctx.err(
+                    SchemaError,
+                    f"range of {kname!r} must be [lo, hi] with finite lo < hi, got {rng_!r}",
+                    "key 'domain'",
+                )
+            self.bounds[coord_names.index(kname)] = [float(rng_[0]), float(rng_[1])]
         #: symmetry name -> {"lagrangian" or guard name -> invariant?} (numerical check, 1e-9).
         self.invariance: dict[str, dict[str, bool]] = {}
 
@@ -399,7 +416,7 @@ class ImpactModel:
         f = sampling.numeric(args, column)
         gen = sampling.rng(f"{self.name}:linear")
         pvals = [self.defaults[p] for p in self.parameters]
-        for qv in sampling.sample_configurations(len(self.coordinates), 8, gen):
+        for qv in sampling.sample_configurations(len(self.coordinates), 8, gen, self.bounds):
             val = f(*qv, *pvals)
             if np.any(np.abs(val[np.isfinite(val)]) > 1e-12) or not np.all(np.isfinite(val)):
                 return True
@@ -412,7 +429,7 @@ class ImpactModel:
         pvals = [self.defaults[p] for p in self.parameters]
         gen = sampling.rng(f"{self.name}:mass")
         names = [c.name for c in self.coordinates]
-        for qv in sampling.sample_configurations(len(names), sampling.N_SAMPLES, gen):
+        for qv in sampling.sample_configurations(len(names), sampling.N_SAMPLES, gen, self.bounds):
             m = f(*qv, *pvals).reshape(len(names), len(names))
             lam = sampling.min_eigenvalue(m)
             scale = max(1.0, float(np.abs(m).max())) if np.all(np.isfinite(m)) else 1.0
@@ -494,7 +511,7 @@ class ImpactModel:
         cf = sampling.numeric(args, g.constraints) if k else None
         pvals = [self.defaults[p] for p in self.parameters]
         gen = sampling.rng(f"{self.name}:{g.name}:guard")
-        starts = sampling.sample_configurations(n, sampling.N_SAMPLES, gen)
+        starts = sampling.sample_configurations(n, sampling.N_SAMPLES, gen, self.bounds)
         typical = [float(np.linalg.norm(gf(*qv, *np.zeros(len(self.controls)), *pvals))) for qv in starts]
         typical_norm = float(np.nanmedian(typical)) if typical else 1.0
         if not np.isfinite(typical_norm) or typical_norm == 0.0:
@@ -554,7 +571,10 @@ class ImpactModel:
         pvals = [self.defaults[p] for p in self.parameters]
         gen = sampling.rng(f"{self.name}:symmetry")
         n, nu = len(self.coordinates), len(self.controls)
-        pts = [(gen.uniform(-1.5, 1.5, n), gen.normal(size=n), gen.uniform(-0.5, 0.5, nu)) for _ in range(12)]
+        pts = [
+            (gen.uniform(self.bounds[:, 0], self.bounds[:, 1]), gen.normal(size=n), gen.uniform(-0.5, 0.5, nu))
+            for _ in range(12)
+        ]
         for data in self.symmetries:
             flags: dict[str, bool] = {}
             checks = [("lagrangian", "the Lagrangian", data.lagrangian_variation)]
@@ -616,6 +636,7 @@ class ImpactModel:
                 for g in self.guards
             ],
             "symmetries": [{"name": n, "generator": sp.srepr(xi)} for n, xi in self._symmetry_input],
+            **({"domain": self.bounds.tolist()} if np.any(self.bounds != [-1.5, 1.5]) else {}),
         }
 
     @cached_property

@@ -43,7 +43,7 @@ import sympy as sp
 from derive import integrate
 from derive.errors import ModelError
 from derive.evaluate import DOMAIN, NO_IMPACT, OK, ResetEvaluator
-from derive.flight import ClosedFormFlow, is_ballistic
+from derive.flight import ClosedFormFlow, polynomial_guard_times
 from derive.impact import Kind, ResetLaw, derive_reset
 from derive.model import ImpactModel
 
@@ -216,7 +216,7 @@ class FlightEvaluator:
         self.model = model
         self.t_max = t_max
         self.n, self.nu = len(model.coordinates), len(model.controls)
-        self.closed = is_ballistic(model)
+        self.closed = polynomial_guard_times(model)
         q, qd, u, p = model.coordinates, model.velocities, model.controls, model.parameters
         self._h = {g.name: _compile([*q, *u, *p], [g.h]) for g in model.guards}
         self._dh = {g.name: _compile([*q, *u, *p], g.dh) for g in model.guards}
@@ -291,7 +291,9 @@ class FlightEvaluator:
             on_guard = name == start and abs(c[0]) <= 1e-9 * scale
             if on_guard and c[1] >= 0.0:
                 # On its guard and not leaving it (with the guard held still): no flight.
-                return FlightResult(DOMAIN, f"the state on guard '{name}' does not leave it (dh(q_dot) = {c[1]:.3g} >= 0)")
+                return FlightResult(
+                    DOMAIN, f"the state on guard '{name}' does not leave it (dh(q_dot) = {c[1]:.3g} >= 0)"
+                )
             hit = first_crossing(c, on_guard=on_guard)
             if hit is not None and (best is None or hit[0] < best[0]):
                 best = (hit[0], hit[1], name)

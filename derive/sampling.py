@@ -52,10 +52,17 @@ def rng(tag: str) -> np.random.Generator:
     return np.random.default_rng([SEED, *tag.encode()])
 
 
-def sample_configurations(n: int, count: int, gen: np.random.Generator, scale: float = 1.5) -> np.ndarray:
-    """``count`` configurations: the origin, then uniform in [-scale, scale]^n."""
-    pts = gen.uniform(-scale, scale, size=(count, n))
-    pts[0] = 0.0
+def sample_configurations(
+    n: int, count: int, gen: np.random.Generator, bounds: np.ndarray | None = None, scale: float = 1.5
+) -> np.ndarray:
+    """``count`` configurations: the box centre, then uniform in the box.
+
+    Args:
+        bounds: (n x 2) lower and upper bounds per coordinate (default [-scale, scale]).
+    """
+    box = np.array([[-scale, scale]] * n) if bounds is None else np.asarray(bounds, dtype=float)
+    pts = gen.uniform(box[:, 0], box[:, 1], size=(count, n))
+    pts[0] = box.mean(axis=1)
     return pts
 
 

@@ -32,7 +32,7 @@ from dataclasses import dataclass, field, replace
 
 import sympy as sp
 
-from derive.flight import ClosedFormFlow, is_ballistic
+from derive.flight import ClosedFormFlow, polynomial_guard_times
 from derive.impact import ResetLaw, derive_reset
 from derive.model import ImpactModel
 from derive.poincare import make_section
@@ -59,10 +59,11 @@ class Output:
     exprs: tuple[sp.Expr, ...]
     doc: str
     shape: tuple[int, int] = (0, 0)
+    length: int = -1  # for outputs computed at run time (no expressions): their size
 
     @property
     def size(self) -> int:
-        return len(self.exprs)
+        return len(self.exprs) if self.length < 0 else self.length
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,10 @@ class FunctionSpec:
         post_checks: checks evaluated after the flight (in t), e.g. the approach condition.
         batch: also emit a ``_batch`` variant looping over rows.
         reports_guard: a first-guard flight, which also returns the index of the guard reached.
+        mass, forcing: kind ``solve`` (and ``rk_flight`` with a dense M): M (row-major) and F of
+            M q_ddot = F, solved at run time by a small Cholesky factorisation.
+        rhs: kind ``rk_flight``: the accelerations q_ddot(q, q_dot) when they are in closed form.
+        guard_h: kind ``rk_flight``: every guard's h(q, u).
     """
 
     name: str
@@ -110,6 +115,10 @@ class FunctionSpec:
     post_checks: tuple[tuple[sp.Expr, str], ...] = ()
     batch: bool = False
     reports_guard: bool = field(default=False)
+    mass: tuple[sp.Expr, ...] = ()
+    forcing: tuple[sp.Expr, ...] = ()
+    rhs: tuple[sp.Expr, ...] = ()
+    guard_h: tuple[sp.Expr, ...] = ()
 
     def with_batch(self) -> FunctionSpec:
         """The same spec, also emitted as a row-major batch function."""
@@ -139,7 +148,9 @@ def model_specs(model: ImpactModel) -> list[FunctionSpec]:
     for g in model.guards:
         specs.append(guard_h_spec(model, g.name))
         specs.append(reset_spec(derive_reset(model, g.name), model).with_batch())
-    if is_ballistic(model):
+    if not polynomial_guard_times(model, max_degree=2):
+        specs.append(rk_flight_spec(model))
+    else:
         flow = ClosedFormFlow(model)
         for g in model.guards:
             specs.append(flight_spec(model, flow, g.name))
@@ -156,8 +167,19 @@ def model_specs(model: ImpactModel) -> list[FunctionSpec]:
 def eom_spec(model: ImpactModel) -> FunctionSpec:
     mech = model.mechanics
     acc = mech.accelerations
+    n = len(model.coordinates)
     if acc is None:
-        raise NotImplementedError("eom for dense M with n > 3 needs the numerical-solve emitter")
+        # Dense M beyond the symbolic-solve size: M q_ddot = F solved numerically (Cholesky).
+        return FunctionSpec(
+            name=f"{model.name}_eom",
+            kind="solve",
+            inputs=_inputs(model, "qdp"),
+            outputs=(Output("qdd", (), f"({n}) accelerations q_ddot", length=n),),
+            doc="Accelerations of the flow between impacts, from a Cholesky solve of M(q) q_ddot = F.",
+            equation="M(q) q_ddot = -c(q, q_dot) - grad V(q) (Euler–Lagrange)",
+            mass=tuple(mech.mass_matrix),
+            forcing=tuple(mech.forcing),
+        )
     return FunctionSpec(
         name=f"{model.name}_eom",
         kind="expr",
@@ -209,7 +231,9 @@ def reset_spec(law: ResetLaw, model: ImpactModel) -> FunctionSpec:
     )
 
 
-def _candidates(model: ImpactModel, flow: ClosedFormFlow, guards: list[str], sub: dict[sp.Symbol, sp.Expr] | None = None) -> tuple[Candidate, ...]:
+def _candidates(
+    model: ImpactModel, flow: ClosedFormFlow, guards: list[str], sub: dict[sp.Symbol, sp.Expr] | None = None
+) -> tuple[Candidate, ...]:
     names = [g.name for g in model.guards]
     out = []
     for name in guards:
@@ -260,6 +284,45 @@ def flight_spec(model: ImpactModel, flow: ClosedFormFlow, guard: str | None) -> 
     )
 
 
+#: Fixed step and horizon of the generated Runge–Kutta flight (documented in the header).
+RK_STEP = 1e-3
+RK_T_MAX = 100.0
+
+
+def rk_flight_spec(model: ImpactModel) -> FunctionSpec:
+    """First-guard flight of a non-polynomial flow: classical RK4 with a fixed step
+    :data:`RK_STEP`, events bracketed between steps and refined by 60 bisections of an
+    RK4 sub-step from the bracket's start (time resolution ~1e-18 relative to the step)."""
+    mech = model.mechanics
+    n, n_u = len(model.coordinates), len(model.controls)
+    acc = mech.accelerations
+    ins = (
+        Input("q0", model.coordinates, f"({n}) initial configuration"),
+        Input("qd0", model.velocities, f"({n}) initial velocity"),
+        Input("u", model.controls, f"({n_u}) controls, held constant (NULL if none)"),
+        Input("p", model.parameters, f"({len(model.parameters)}) parameters"),
+    )
+    outs = (
+        Output("t_hit", (), "(1) flight time", length=1),
+        Output("q1", (), f"({n}) configuration at the hit", length=n),
+        Output("qd1", (), f"({n}) pre-impact velocity at the hit", length=n),
+    )
+    return FunctionSpec(
+        name=f"{model.name}_flight",
+        kind="rk_flight",
+        inputs=ins,
+        outputs=outs,
+        doc=f"Numerical flight to the first guard reached: RK4, fixed step {RK_STEP:g}, horizon {RK_T_MAX:g} "
+        "(IMPACTGEN_NO_IMPACT beyond it), event location by bisection (global error O(step^4)).",
+        equation="z' = (q_dot, q_ddot(q, q_dot)); first upward crossing of some h(q, u) = 0",
+        reports_guard=True,
+        rhs=tuple(acc) if acc is not None else (),
+        mass=tuple(mech.mass_matrix) if acc is None else (),
+        forcing=tuple(mech.forcing) if acc is None else (),
+        guard_h=tuple(g.h for g in model.guards),
+    )
+
+
 def poincare_specs(model: ImpactModel, flow: ClosedFormFlow, guard: str) -> list[FunctionSpec]:
     """The return map to ``guard`` and its Jacobians (x and controls)."""
     sec = make_section(model, guard)
@@ -286,9 +349,17 @@ def poincare_specs(model: ImpactModel, flow: ClosedFormFlow, guard: str) -> list
     x_next = [post[i] for i in keep]
     sigma = law.approach_rate.xreplace(at_hit)
     ins = (
-        Input("x", x_syms, f"({len(x_syms)}) section state ({', '.join(s.name for s in sec.state)}), post-impact on '{guard}'"),
+        Input(
+            "x",
+            x_syms,
+            f"({len(x_syms)}) section state ({', '.join(s.name for s in sec.state)}), post-impact on '{guard}'",
+        ),
         Input("u_prev", uprev, f"({len(uprev)}) controls at the impact that produced x (NULL if none)"),
-        Input("u", model.controls, f"({len(model.controls)}) controls during the flight and at the next impact (NULL if none)"),
+        Input(
+            "u",
+            model.controls,
+            f"({len(model.controls)}) controls during the flight and at the next impact (NULL if none)",
+        ),
         Input("ud", model.control_rates, f"({len(model.controls)}) control rates at the next impact (NULL if none)"),
         Input("p", model.parameters, f"({len(model.parameters)}) parameters"),
     )

@@ -23,7 +23,7 @@ from pathlib import Path
 
 from derive import ImpactModel, builtin_names, load
 from derive.errors import ModelError
-from derive.flight import is_ballistic
+from derive.flight import polynomial_guard_times
 from derive.impact import ResetLaw, resets
 from derive.poincare import make_section
 from impactgen import report
@@ -69,7 +69,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print(
                 f"   reset {gname}: {law.kind} ({law.law}), {law.lam.rows} multiplier(s) lam, q_dot^+ {law.op_count()} ops"
             )
-        flight = "closed form (quadratic guard times)" if is_ballistic(model) else "numerical (Dormand–Prince, events)"
+        flight = (
+            "closed form (polynomial guard times)"
+            if polynomial_guard_times(model)
+            else "numerical (Dormand–Prince, events)"
+        )
         print(f"   flight: {flight}")
         for g in model.guards:
             try:
@@ -169,7 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Write NAME.h, NAME.c, NAME_casadi.py, casadi/*.casadi and manifest.json into DIR (atomically).",
     )
     p.add_argument("model", metavar="MODEL", help="a built-in model name or a path to a TOML model file")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory (new, empty, or earlier impactgen output)")
+    p.add_argument(
+        "--out", required=True, metavar="DIR", help="output directory (new, empty, or earlier impactgen output)"
+    )
     p.set_defaults(func=_cmd_derive)
 
     p = sub.add_parser(

@@ -8,7 +8,7 @@ from __future__ import annotations
 import sympy as sp
 
 from derive import ImpactModel, load_builtin
-from derive.flight import ClosedFormFlow, is_ballistic
+from derive.flight import ClosedFormFlow, polynomial_guard_times
 from derive.impact import KINDS, ResetLaw, derive_reset
 from derive.integrate import ATOL, RTOL
 
@@ -85,7 +85,7 @@ def reset_law(law: ResetLaw, model: ImpactModel) -> list[str]:
 
 def flights(model: ImpactModel) -> list[str]:
     """The flight map: closed-form flow and guard-time polynomials, or the numerical method."""
-    if not is_ballistic(model):
+    if not polynomial_guard_times(model):
         return [
             "flight: numerical (Dormand–Prince 5(4) with event location, "
             f"rtol = {RTOL:g}, atol = {ATOL:g}; Jacobians from the variational equations)"

@@ -10,6 +10,7 @@ import subprocess
 import sys
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -55,7 +56,7 @@ def _casadi_module(directory: Path, name: str) -> ModuleType:
     return mod
 
 
-def _rel(a: np.ndarray, b: np.ndarray) -> float:
+def _rel(a: Any, b: Any) -> float:
     a, b = np.asarray(a, dtype=float).ravel(), np.asarray(b, dtype=float).ravel()
     return float(np.max(np.abs(a - b)) / max(1.0, float(np.max(np.abs(b)))))
 
@@ -184,7 +185,12 @@ def _driver(man: dict) -> str:
         lines.append(f"        s = {f['name']}({', '.join(args)});")
         lines.append("        count += s;")
         if f["batch"]:
-            bargs = ["2"] + [f"in[{i}]" for i in range(len(f["inputs"]))] + [f"out[{j}]" for j in range(len(f["outputs"]))] + ["(int *)&out[7][0]"]
+            bargs = (
+                ["2"]
+                + [f"in[{i}]" for i in range(len(f["inputs"]))]
+                + [f"out[{j}]" for j in range(len(f["outputs"]))]
+                + ["(int *)&out[7][0]"]
+            )
             lines.append(f"        s = {f['name']}_batch({', '.join(bargs)});")
             lines.append("        count += s;")
     lines += ["    }", '    printf("%d\\n", count);', "    return 0;", "}"]
@@ -197,7 +203,20 @@ def test_sanitizer_clean_on_hostile_inputs(generated: dict[str, Path], name: str
     man = json.loads((generated[name] / "manifest.json").read_text())
     (tmp_path / "driver.c").write_text(_driver(man))
     exe = tmp_path / "driver"
-    cmd = [str(CC), "-std=c99", *SANITIZE_FLAGS, "-O1", "-g", "-I", str(generated[name]), str(tmp_path / "driver.c"), str(generated[name] / f"{name}.c"), "-o", str(exe), "-lm"]
+    cmd = [
+        str(CC),
+        "-std=c99",
+        *SANITIZE_FLAGS,
+        "-O1",
+        "-g",
+        "-I",
+        str(generated[name]),
+        str(tmp_path / "driver.c"),
+        str(generated[name] / f"{name}.c"),
+        "-o",
+        str(exe),
+        "-lm",
+    ]
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0 and "asan" in r.stderr.lower():
         pytest.skip(f"sanitizer runtime unavailable: {r.stderr[:200]}")
@@ -245,7 +264,9 @@ def test_batch_rows_and_statuses(libs: dict[str, CLibrary]) -> None:
     v[7] = -v[7]
     ud[7] = -ud[7]
     v[11, 0] = np.nan
-    first, outs, status = libs["bouncing_disk"].call_batch("bouncing_disk_table_reset", q, v, u, ud, model.parameter_values)
+    first, outs, status = libs["bouncing_disk"].call_batch(
+        "bouncing_disk_table_reset", q, v, u, ud, model.parameter_values
+    )
     assert first == NO_IMPACT
     assert status[7] == NO_IMPACT and status[11] == 2 and np.sum(status != OK) == 2
     assert np.all(np.isnan(outs["qd_plus"][[7, 11]])) and not np.any(np.isnan(outs["qd_plus"][status == OK]))
@@ -303,6 +324,7 @@ def test_flight_and_poincare_agree(generated: dict[str, Path], libs: dict[str, C
             assert _rel(ca_j.ravel(), jx.outputs["J"]) <= 1e-12
             if nu:
                 ju = lib.call(f"{name}_{g.name}_poincare_jac_u", xs, u, un, ud2, p)
+                assert py.jac_u_prev is not None
                 ref_u = np.hstack([py.jac_u_prev, py.jac_controls[0]])
                 assert ju.status == OK and _rel(ju.outputs["J"].reshape(ref_u.shape), ref_u) <= 1e-9
             del x
@@ -319,7 +341,11 @@ def test_casadi_codegen_matches_once(generated: dict[str, Path], libs: dict[str,
     cg.add(f)
     cg.generate(str(tmp_path) + "/")
     so = tmp_path / "cg_reset.so"
-    r = subprocess.run([str(CC), "-O2", "-fPIC", "-shared", str(tmp_path / "cg_reset.c"), "-o", str(so), "-lm"], capture_output=True, text=True)
+    r = subprocess.run(
+        [str(CC), "-O2", "-fPIC", "-shared", str(tmp_path / "cg_reset.c"), "-o", str(so), "-lm"],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr
     ext = ca.external(f.name(), str(so))
     model = derive.load_builtin(name)
@@ -327,3 +353,98 @@ def test_casadi_codegen_matches_once(generated: dict[str, Path], libs: dict[str,
     for q, v, u, ud in sample_impacts(model, "table", 100, seed=5):
         ours = libs[name].call(f"{name}_table_reset", q, v, u, ud, p).outputs["qd_plus"]
         assert _rel(np.array(ext(q, v, u, ud, p)).ravel(), ours) <= 1e-12
+
+
+NEW_MODEL = """name = "bowl"
+description = "a bead in a circular bowl (not a built-in model): non-polynomial flow"
+coordinates = ["phi", "r"]
+lagrangian = "m/2*(r_dot**2 + r**2*phi_dot**2) - m*g*(-r*cos(phi)) - k/2*(r - L)**2"
+
+[parameters]
+m = 1.0
+g = 9.81
+k = 50.0
+L = 1.0
+
+[[guards]]
+name = "rim"
+h = "phi - 1.2"
+
+[domain]            # polar coordinates are singular at r = 0
+r = [0.5, 1.5]
+"""
+
+
+@needs_cc
+def test_cli_derive_and_build_a_new_model(tmp_path: Path) -> None:
+    """A new TOML model through the CLI; its RK flight against the Dormand–Prince evaluator."""
+    src = tmp_path / "bowl.toml"
+    src.write_text(NEW_MODEL)
+    out = tmp_path / "out"
+    r = subprocess.run(
+        [sys.executable, "-m", "impactgen", "derive", str(src), "--out", str(out)], capture_output=True, text=True
+    )
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run([sys.executable, "-m", "impactgen", "build", str(out)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert (out / "libbowl.so").is_file()
+    lib = CLibrary(out)
+    model = derive.load(str(src))
+    fe = FlightEvaluator(model)
+    assert not fe.closed
+    p = np.array(model.parameter_values)
+    rng = np.random.default_rng(2)
+    assert model.mechanics.accelerations is not None
+    acc = __import__("sympy").lambdify(
+        [*model.coordinates, *model.velocities, *model.parameters], list(model.mechanics.accelerations)
+    )
+    hits = 0
+    for _ in range(20):
+        q = np.array([rng.uniform(0.3, 1.0), rng.uniform(0.8, 1.2)])
+        v = np.array([rng.uniform(4.0, 6.0), rng.normal()])  # fast enough to swing up to the rim
+        e = lib.call("bowl_eom", q, v, p)
+        assert e.status == OK and _rel(e.outputs["qdd"], np.array(acc(*q, *v, *p), dtype=float)) <= 1e-12
+        c = lib.call("bowl_flight", q, v, [], p)
+        ref = fe(q, v, [], p)
+        assert c.status == ref.status
+        if ref.status == OK:
+            got = np.concatenate([c.outputs["t_hit"], c.outputs["q1"], c.outputs["qd1"]])
+            assert _rel(got, np.concatenate([[ref.t], ref.q, ref.qd])) <= 1e-8
+            hits += 1
+    assert hits >= 15
+    # Re-deriving into the same directory replaces it; a bad model leaves it intact.
+    before = (out / "bowl.c").read_bytes()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(NEW_MODEL.replace('name = "bowl"', 'name = "bowl"\nbogus = 1'))
+    r = subprocess.run(
+        [sys.executable, "-m", "impactgen", "derive", str(bad), "--out", str(out)], capture_output=True, text=True
+    )
+    assert r.returncode == 2 and "unknown key 'bogus'" in r.stderr and "Traceback" not in r.stderr
+    assert (out / "bowl.c").read_bytes() == before
+    r = subprocess.run([sys.executable, "-m", "impactgen", "build", str(tmp_path)], capture_output=True, text=True)
+    assert r.returncode == 2 and "no manifest.json" in r.stderr
+
+
+@needs_cc
+def test_dense_mass_matrix_solves_numerically(tmp_path: Path) -> None:
+    """A 4-link pendulum: no symbolic inverse; eom and the RK flight use a Cholesky solve."""
+    from derive.zoo import n_link_pendulum
+
+    model = n_link_pendulum(4)
+    assert model.mechanics.accelerations is None
+    codegen.write_atomic(codegen.render(model), tmp_path / "p4")
+    lib = CLibrary(tmp_path / "p4", build(tmp_path / "p4"))
+    args = [*model.coordinates, *model.velocities, *model.parameters]
+    mf = __import__("sympy").lambdify(
+        args, __import__("sympy").Matrix.hstack(model.mechanics.mass_matrix, model.mechanics.forcing)
+    )
+    p = np.array(model.parameter_values)
+    rng = np.random.default_rng(4)
+    fe = FlightEvaluator(model, t_max=20.0) if model.mechanics.accelerations is not None else None
+    assert fe is None  # the Python evaluator needs closed-form accelerations; C does not
+    for _ in range(20):
+        q, v = rng.uniform(-1, 1, 4), rng.normal(size=4)
+        res = lib.call("pendulum_4_eom", q, v, p)
+        a = np.asarray(mf(*q, *v, *p), dtype=float)
+        assert res.status == OK and _rel(res.outputs["qdd"], np.linalg.solve(a[:, :4], a[:, 4])) <= 1e-12
+    assert "pendulum_4_flight" in lib.functions

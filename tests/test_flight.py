@@ -387,9 +387,9 @@ def test_flight_statuses() -> None:
     no_g[3] = 0.0
     r = fe([0.0, 1.0, 0.0], [0.0, 1.0, 0.0], [0, 0], no_g)
     assert r.status == NO_IMPACT and r.message == "never reaches a guard"
-    # Grazing: the ball rolls along a horizontal table without gravity.
+    # Sliding along the table (dh(q_dot) = 0) does not leave it: no flight from there.
     r = fe([0.0, 0.1, 0.0], [1.0, 0.0, 0.0], [0, 0], no_g, start_guard="table")
-    assert r.status in (NO_IMPACT, GRAZING)
+    assert r.status == DOMAIN and "does not leave it" in r.message
     # A control that makes the guard unreachable: the table turned past vertical
     # (u = 2 rad) overhangs; a ball moving away from its underside falls away for ever.
     u_over = 2.0

@@ -51,7 +51,6 @@ static double impactgen_rate_scale(double c0, double c1, double c2)
 {
     return 1.0 + fabs(c1) + 2.0 * sqrt(fabs(c0 * c2));
 }
-
 int bouncing_disk_eom(const double *q, const double *qd, const double *p, double *qdd)
 {
     double r_[3];

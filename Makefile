@@ -34,6 +34,7 @@ clean:
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/reset_size.py
+	$(BIN)/python benchmarks/codegen_bench.py
 
 regen: $(STAMP)
 	$(BIN)/impactgen regen

@@ -16,6 +16,7 @@ exits with status 2; usage errors also exit with 2 (argparse's convention).
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from collections.abc import Sequence
@@ -84,7 +85,38 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 print(f"   Poincaré section on {g.name}: full state ({exc.message})")
         for w in model.warnings:
             print(f"   warning: {w}")
+    _run_codegen([m for m, _, _ in derived])
     return 0
+
+
+def _run_codegen(models: list[ImpactModel]) -> None:
+    """The code-generation part of the main job: render, compile, and compare with generated/."""
+    import tempfile
+
+    from impactgen import codegen
+    from verify.cbuild import BuildError, build, compiler
+
+    print()
+    print("== generated code")
+    with tempfile.TemporaryDirectory() as tmp:
+        for model in models:
+            files = codegen.render(model)
+            out = Path(tmp) / model.name
+            codegen.write_atomic(files, out)
+            n_fn = len(json.loads(files["manifest.json"])["functions"])
+            committed = Path("generated") / model.name
+            state = ""
+            if committed.is_dir():
+                state = "; generated/ is current" if not codegen.compare(files, committed) else "; generated/ is STALE (make regen)"
+            if compiler() is None:
+                print(f"   {model.name}: {n_fn} functions, {len(files)} files (no C compiler: not built){state}")
+                continue
+            try:
+                t0 = time.perf_counter()
+                build(out)
+                print(f"   {model.name}: {n_fn} functions, {len(files)} files, compiled warning-free in {time.perf_counter() - t0:.2f} s{state}")
+            except BuildError as exc:
+                print(f"   {model.name}: build FAILED: {exc}")
 
 
 def _cmd_derive(args: argparse.Namespace) -> int:

@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml constraints.txt
 	@touch $@
 
 run: $(STAMP)
-	$(BIN)/impactgen run
+	$(BIN)/impactgen run --verify
 
 lint: $(STAMP)
 	$(BIN)/ruff check derive verify impactgen tests benchmarks

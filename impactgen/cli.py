@@ -7,7 +7,8 @@ Commands:
 * ``impactgen run`` — the main job on the built-in models (``make run``);
 * ``impactgen derive MODEL --out DIR`` — generate C and CasADi code;
 * ``impactgen build DIR`` — compile generated C into ``DIR/libNAME.so``;
-* ``impactgen regen [--check]`` — rewrite (or check) ``generated/``.
+* ``impactgen regen [--check]`` — rewrite (or check) ``generated/``;
+* ``impactgen verify [MODEL ...]`` — the verification report.
 
 A model error prints one message naming the model and the offending part and
 exits with status 2; usage errors also exit with 2 (argparse's convention).
@@ -86,6 +87,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
         for w in model.warnings:
             print(f"   warning: {w}")
     _run_codegen([m for m, _, _ in derived])
+    if args.verify:
+        print()
+        print("== verification (impactgen verify)")
+        return _cmd_verify(argparse.Namespace(models=[], out="generated/verification", states=1000))
     return 0
 
 
@@ -107,14 +112,20 @@ def _run_codegen(models: list[ImpactModel]) -> None:
             committed = Path("generated") / model.name
             state = ""
             if committed.is_dir():
-                state = "; generated/ is current" if not codegen.compare(files, committed) else "; generated/ is STALE (make regen)"
+                state = (
+                    "; generated/ is current"
+                    if not codegen.compare(files, committed)
+                    else "; generated/ is STALE (make regen)"
+                )
             if compiler() is None:
                 print(f"   {model.name}: {n_fn} functions, {len(files)} files (no C compiler: not built){state}")
                 continue
             try:
                 t0 = time.perf_counter()
                 build(out)
-                print(f"   {model.name}: {n_fn} functions, {len(files)} files, compiled warning-free in {time.perf_counter() - t0:.2f} s{state}")
+                print(
+                    f"   {model.name}: {n_fn} functions, {len(files)} files, compiled warning-free in {time.perf_counter() - t0:.2f} s{state}"
+                )
             except BuildError as exc:
                 print(f"   {model.name}: build FAILED: {exc}")
 
@@ -171,6 +182,21 @@ def _cmd_regen(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from impactgen import codegen
+    from verify import report as vr
+
+    names = args.models or builtin_names()
+    for name in names:
+        load(name)  # a bad model fails here, with one message, before any work
+    rep = vr.run(names, n_states=args.states)
+    out = Path(args.out)
+    codegen.write_atomic(vr.files(rep), out, require_manifest=False)
+    print(vr.summary(rep))
+    print(f"wrote {out / 'REPORT.md'} and {out / 'report.json'}")
+    return 0 if rep.passed else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for tests and documentation)."""
     parser = argparse.ArgumentParser(
@@ -197,6 +223,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Load and validate every built-in model (or the given ones), derive its mechanics and reset laws, and print a summary.",
     )
     p.add_argument("models", metavar="MODEL", nargs="*", help="models to run (default: all built-in models)")
+    p.add_argument(
+        "--verify", action="store_true", help="also run 'impactgen verify' on the built-in models (make run does)"
+    )
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser(
@@ -217,6 +246,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("directory", metavar="DIR", help="a directory written by 'impactgen derive'")
     p.set_defaults(func=_cmd_build)
+
+    p = sub.add_parser(
+        "verify",
+        help="check every paper claim and the agreement of every generated function",
+        description="Write generated/verification/REPORT.md and report.json; exit 1 if a cross-backend check fails.",
+    )
+    p.add_argument("models", metavar="MODEL", nargs="*", help="models (default: all built-in models)")
+    p.add_argument("--out", default="generated/verification", metavar="DIR", help="report directory")
+    p.add_argument(
+        "--states", type=int, default=1000, metavar="N", help="random valid states per function (default 1000)"
+    )
+    p.set_defaults(func=_cmd_verify)
 
     p = sub.add_parser(
         "regen",

@@ -434,13 +434,14 @@ def _load_module(text: str, name: str) -> Any:
     return module
 
 
-def write_atomic(files: dict[str, bytes], out: Path) -> None:
+def write_atomic(files: dict[str, bytes], out: Path, *, require_manifest: bool = True) -> None:
     """Write files into ``out`` atomically: build a sibling temporary directory, then swap.
 
     A failure while rendering or writing leaves any previous ``out`` untouched.
     """
     out = out.resolve()
-    if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not (out / "manifest.json").is_file())):
+    ours = (out / "manifest.json").is_file() or (not require_manifest and (out / "report.json").is_file())
+    if out.exists() and (not out.is_dir() or (any(out.iterdir()) and not ours)):
         raise FileExistsError(
             f"{out} exists and was not written by impactgen (no manifest.json); choose a new or empty directory"
         )

@@ -21,8 +21,8 @@ from derive.evaluate import NO_IMPACT, OK, ResetEvaluator
 from derive.impact import derive_reset
 from derive.poincare import FlightEvaluator, PoincareMap
 from impactgen import codegen
-from tests.reference import sample_impacts
 from verify.cbuild import SANITIZE_FLAGS, STRICT_FLAGS, CLibrary, build, compiler
+from verify.reference import sample_impacts
 
 ROOT = Path(__file__).resolve().parent.parent
 NAMES = derive.builtin_names()

@@ -15,9 +15,9 @@ from derive.evaluate import DOMAIN, NO_IMPACT, OK
 from derive.flight import ClosedFormFlow, is_ballistic
 from derive.impact import derive_reset
 from derive.poincare import GRAZING, OTHER_GUARD, FlightEvaluator, PoincareMap, first_crossing, make_section
-from tests.reference import rk4_event_batch
 from verify import wedge_sim
 from verify.casadi_bridge import casadi_callable, sx
+from verify.reference import rk4_event_batch
 
 WEDGE = derive.load_builtin("wedge_billiard")
 DISK = derive.load_builtin("bouncing_disk")
@@ -165,7 +165,7 @@ def test_disk_flights_match_ode_with_event_location(model: derive.ImpactModel) -
     z0 = np.column_stack([x, y, th, vel])
     rhs, _ = _ode_rhs(model)
 
-    def g(z: np.ndarray) -> np.ndarray:
+    def g(z: np.ndarray, _rows: np.ndarray) -> np.ndarray:
         return np.asarray(hfun(z[:, 0], z[:, 1], z[:, 2], *u, *pv), dtype=float) * np.ones(z.shape[0])
 
     t_ref, z_ref = rk4_event_batch(rhs, g, z0, dt=2e-3, t_max=5.0)

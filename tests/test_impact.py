@@ -14,7 +14,7 @@ from derive.evaluate import DOMAIN, NO_IMPACT, OK, ResetEvaluator
 from derive.expr import real_symbol
 from derive.impact import ResetLaw, derive_reset
 from derive.model import Guard, ImpactModel, Symmetry
-from tests.reference import RawModel, lift, sample_impacts, solve_impulse
+from verify.reference import RawModel, lift, sample_impacts, solve_impulse
 
 S = real_symbol
 DISK = derive.load_builtin("bouncing_disk")

@@ -65,7 +65,8 @@ def flight_time_F1() -> Claim:
         "t_c = (2/q) V_n(0)",
         "corrected" if ok else "refuted",
         "the derived same-edge flight time is t_c = 2 V_n(0)/g: the printed 'q' is a typo for g "
-        "(the same q-for-g typo appears in eq. (10) and in t[k+2] - t[k] = (2/q)|V_n[k]|)",
+        "(the same q-for-g typo appears in eq. (10) and in t[k+2] - t[k] = (2/q)|V_n[k]|; it may be an "
+        "artefact of the text version of the paper)",
         str(t),
     )
 
@@ -571,6 +572,7 @@ def small_angle_accuracy() -> Claim:
     )
 
 
+@cache
 def claims() -> list[Claim]:
     """Every paper-2 claim checked by the flight-map issue, in paper order."""
     return [

@@ -1,4 +1,4 @@
-"""Independent numerical references for the tests (no closed forms from derive.impact).
+"""Independent numerical references (no closed forms from derive.impact), for verify and the tests.
 
 * :func:`raw_data` evaluates the model's *raw* data at a state: M, dh, h_u u_dot and
   the constraint forms, straight from the model (not from the reset law).
@@ -112,17 +112,22 @@ def solve_impulse(
             factor *= 1.0 / max(float(np.sum((z - zi) ** 2)), 1e-300) + 1.0
         return equations(z) * factor
 
-    for v0 in velocities:
-        for eps0 in (-1.0, -10.0, 1.0, -100.0):
-            for method in ("hybr", "lm"):
-                z0 = np.concatenate([v0, [eps0 * scale], np.zeros(k)])
-                z = root(deflated, z0, method=method, options={"xtol": 1e-15}).x
-                if np.max(np.abs(equations(z))) > 1e-11 * scale:
-                    continue
-                if a @ z[:n] + b < 0:
-                    return z[:n], float(z[n]), z[n + 1 :]
-                if all(np.max(np.abs(z - zi)) > 1e-8 * scale for zi in found):
-                    found.append(z.copy())
+    # Multipliers are momenta: their size follows the velocities and the guard's own rate b.
+    eps_scale = max(scale, abs(b)) * max(1.0, float(np.abs(m).max()))
+    # The last family of starts follows the impulse equation's structure (v = v^- + eps M^-1 dh
+    # for a trial eps), which is where a first guess of a mechanics solver would go; none is the answer.
+    along = np.linalg.solve(m, a)
+    starts = [(v0, e0) for v0 in velocities for e0 in (-1.0, -10.0, 1.0, -100.0, -3.0)]
+    starts += [(qd_minus + e0 * eps_scale * along / float(a @ along), e0) for e0 in (-0.5, -2.0, -5.0, -20.0)]
+    for (v0, eps0), method in ((st, mth) for st in starts for mth in ("hybr", "lm")):
+        z0 = np.concatenate([v0, [eps0 * eps_scale], np.zeros(k)])
+        z = root(deflated, z0, method=method, options={"xtol": 1e-15}).x
+        if np.max(np.abs(equations(z))) > 1e-11 * scale:
+            continue
+        if a @ z[:n] + b < 0:
+            return z[:n], float(z[n]), z[n + 1 :]
+        if all(np.max(np.abs(z - zi)) > 1e-8 * scale for zi in found):
+            found.append(z.copy())
     raise AssertionError("the generic solver found no separating root")
 
 
@@ -165,13 +170,16 @@ def sample_impacts(
 
 def rk4_event_batch(
     rhs: Callable[[np.ndarray], np.ndarray],
-    guard: Callable[[np.ndarray], np.ndarray],
+    guard: Callable[[np.ndarray, np.ndarray], np.ndarray],
     z0: np.ndarray,
     *,
     dt: float = 2e-3,
     t_max: float = 20.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Classical RK4 on a batch of states (rows of z0) until guard(z) crosses 0 from below.
+    """Classical RK4 on a batch of states (rows of z0) until guard(z, rows) crosses 0 from below.
+
+    ``guard(z, rows)`` evaluates the guard for the given rows of the batch (``rows``
+    indexes z0), so that per-row data such as controls can follow the rows.
 
     The event is bracketed between steps and refined by bisection on the RK4
     sub-step from the bracket's start (60 halvings), independently for each row.
@@ -192,20 +200,24 @@ def rk4_event_batch(
     m = z0.shape[0]
     z = z0.copy()
     t = 0.0
-    prev = guard(z)
+    everyone = np.arange(m)
+    prev = guard(z, everyone)
+    # A row that starts on the guard (h = 0 up to rounding) counts as just below it, so that
+    # a return within the first step is still bracketed (bisection then finds t* > 0).
+    prev = np.where(np.abs(prev) <= 1e-12, -1e-300, prev)
     t_hit = np.full(m, np.nan)
     z_hit = np.full_like(z0, np.nan)
     active = np.ones(m, dtype=bool)
     while t < t_max and active.any():
         z_new = step(z, dt)
-        cur = guard(z_new)
+        cur = guard(z_new, everyone)
         crossed = active & (prev < 0) & (cur >= 0)
         if crossed.any():
             idx = np.nonzero(crossed)[0]
             lo, hi = np.zeros(idx.size), np.full(idx.size, dt)
             for _ in range(60):
                 mid = 0.5 * (lo + hi)
-                val = guard(step(z[idx], mid))
+                val = guard(step(z[idx], mid), idx)
                 below = val < 0
                 lo = np.where(below, mid, lo)
                 hi = np.where(below, hi, mid)

@@ -1,0 +1,97 @@
+"""The verification report: every listed claim present with its established verdict, and the
+committed generated/verification/ report current."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from impactgen.cli import main
+from tests.test_wedge import EXPECTED as PAPER2_DERIVED
+from verify import report as vr
+from verify.claims import VERDICTS
+
+ROOT = Path(__file__).resolve().parent.parent
+COMMITTED = ROOT / "generated" / "verification"
+
+PAPER1 = {
+    "paper1.eq4.elastic_reset": "confirmed-symbolic",
+    "paper1.eq5.moving_guard": "confirmed-numeric",
+    "paper1.ex1.momentum_map": "corrected",
+    "paper1.eq7.momentum_preserved": "confirmed-symbolic",
+    "paper1.sec3.rolling_condition": "corrected",
+    "paper1.eq9.constrained_reset": "confirmed-symbolic",
+    "paper1.remark1.symmetry_breaking": "refuted",
+    "paper1.sec5.reset_u0": "confirmed-symbolic",
+    "paper1.sec5.rotation_change_of_variables": "confirmed-numeric",
+    "paper1.fig1.spin_changes": "confirmed-symbolic",
+    "paper1.sec6.not_volume_preserving": "confirmed-symbolic",
+    "paper1.fig5.stable_limit_cycle": "pending",
+}
+PAPER2_OTHER = {
+    "paper2.sec6.mirror_law": "confirmed-symbolic",
+    "paper2.eq13.stability_region": "pending",
+    "paper2.eq15.stabilizable_except_Vr0": "pending",
+    "paper2.eq15.low_gain_basin": "pending",
+    "paper2.eq15.stabilizing_epsilon": "pending",
+    "paper2.fig4.simulation": "pending",
+}
+EXPECTED = {**PAPER1, **PAPER2_DERIVED, **PAPER2_OTHER}
+
+
+@pytest.fixture(scope="module")
+def claims() -> dict[str, vr.Claim]:
+    return {c.id: c for c in vr.all_claims()}
+
+
+def test_every_listed_claim_is_present(claims: dict[str, vr.Claim]) -> None:
+    assert set(vr.REQUIRED_IDS) <= set(claims)
+    assert set(claims) == set(EXPECTED), "a claim appeared or disappeared; update EXPECTED deliberately"
+
+
+def test_every_verdict(claims: dict[str, vr.Claim]) -> None:
+    for cid, verdict in EXPECTED.items():
+        c = claims[cid]
+        assert c.verdict == verdict, f"{cid}: {c.verdict}: {c.evidence}"
+        assert c.verdict in VERDICTS and c.statement and c.where and c.evidence
+        if verdict in ("corrected", "refuted"):
+            assert len(c.evidence) > 80  # the entry states the fix or the counterexample
+
+
+def test_paper1_findings_are_stated(claims: dict[str, vr.Claim]) -> None:
+    assert "x_dot = -R theta_dot" in claims["paper1.sec3.rolling_condition"].evidence
+    assert "eta_g(xi_Q) = R" in claims["paper1.remark1.symmetry_breaking"].evidence
+    assert (
+        "det" not in claims["paper1.sec6.not_volume_preserving"].evidence
+        or "-1" in claims["paper1.sec6.not_volume_preserving"].evidence
+    )
+
+
+def test_committed_report_is_current(claims: dict[str, vr.Claim]) -> None:
+    """generated/verification/ equals a fresh run: claims exactly, agreement up to the error
+    digits (which may differ between machines; every check must still pass)."""
+    committed = json.loads((COMMITTED / "report.json").read_text())
+    assert committed["claims"] == [c.as_dict() for c in claims.values()], "stale report: run 'impactgen verify'"
+    fresh = vr.agreement(["bouncing_disk", "disk_on_parabola", "wedge_billiard"], n_states=1000)
+    assert all(a.ok for a in fresh), [a.as_dict() for a in fresh if not a.ok]
+    key = [(a["model"], a["function"], tuple(a["backends"]), a["states"], a["passed"]) for a in committed["agreement"]]
+    assert key == [(a.model, a.function, tuple(a.backends), a.states, a.ok) for a in fresh]
+    assert all(a.states >= 1000 for a in fresh)
+    text = (COMMITTED / "REPORT.md").read_text()
+    for cid in vr.REQUIRED_IDS:
+        assert f"### {cid}" in text
+
+
+def test_cli_verify_writes_the_report(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["verify", "wedge_billiard", "--states", "30", "--out", str(tmp_path / "v")])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "refuted   paper2.eq7.small_angle_impact" in out and "functions agree" in out
+    data = json.loads((tmp_path / "v" / "report.json").read_text())
+    assert {"claims", "agreement"} <= set(data)
+    assert all(set(a) >= {"model", "function", "backends", "states", "max_rel_error"} for a in data["agreement"])
+    assert all(
+        set(c) == {"id", "paper", "where", "statement", "verdict", "evidence", "derived"} for c in data["claims"]
+    )

@@ -1,0 +1,463 @@
+"""Cross-backend agreement of every generated function of a model.
+
+For each emitted function, at seeded random valid states, four evaluations are
+compared:
+
+* ``mpmath``: the spec's SymPy expressions evaluated with mpmath at 30 digits
+  (flight times found at 30 digits by the same root selection);
+* ``c``: the compiled generated C (verify.cbuild);
+* ``casadi``: the generated CasADi functions;
+* ``reference``: an independent numerical reference: the generic solve of the raw
+  impulse equations (paper 1 eq. 10) for resets, RK4 with bisection event location
+  for flights and Poincaré maps (then the raw-impulse solve for the reset), and for
+  Jacobians central finite differences of the C map and CasADi automatic
+  differentiation of the CasADi map.
+
+Errors are relative, max |a - b| / max(1, |b|), against the mpmath value (or the
+reference).  Thresholds: 1e-10 between mpmath, C and CasADi; 1e-8 against the ODE
+reference (RK4, step 2e-3, whose global error is ~1e-11 on these flows); 1e-6
+against finite differences (step 1e-6).  Reported errors are rounded up to a
+power of ten ("<= 1e-13") so the committed report does not depend on rounding
+noise that varies between machines.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+
+import casadi as ca
+import mpmath
+import numpy as np
+import sympy as sp
+
+from derive.evaluate import OK, ResetEvaluator
+from derive.impact import derive_reset
+from derive.model import ImpactModel
+from derive.specs import FunctionSpec
+from impactgen.codegen import emitted_specs
+from verify.cbuild import CLibrary
+from verify.reference import RawModel, rk4_event_batch, sample_impacts, solve_impulse
+
+DPS = 30
+TOL = 1e-10
+TOL_ODE = 1e-8
+TOL_FD = 1e-6
+
+
+def bound(err: float) -> str:
+    """An error as a machine-independent bound: the next power of ten."""
+    if not math.isfinite(err):
+        return "not finite"
+    if err == 0.0:
+        return "0"
+    return f"<= 1e{math.ceil(math.log10(err)):d}"
+
+
+def _rel(a: Any, b: Any) -> float:
+    """Max relative error; a non-finite value counts as an infinite error (never as 0)."""
+    a = np.asarray(a, dtype=float).ravel()
+    b = np.asarray(b, dtype=float).ravel()
+    if not b.size:
+        return 0.0
+    if a.shape != b.shape or not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        return float("inf")
+    return float(np.max(np.abs(a - b)) / max(1.0, float(np.max(np.abs(b)))))
+
+
+@dataclass
+class Agreement:
+    """One function's agreement record (report.json's ``agreement`` list)."""
+
+    model: str
+    function: str
+    backends: list[str]
+    states: int
+    errors: dict[str, float] = field(default_factory=dict)  # "a vs b" -> max relative error
+    limits: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def max_rel_error(self) -> dict[str, str]:
+        return {k: bound(v) for k, v in self.errors.items()}
+
+    @property
+    def ok(self) -> bool:
+        return all(self.errors[k] <= self.limits[k] for k in self.errors)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "model": self.model,
+            "function": self.function,
+            "backends": self.backends,
+            "states": self.states,
+            "max_rel_error": self.max_rel_error,
+            "passed": self.ok,
+        }
+
+
+class _MP:
+    """mpmath evaluation of a spec at 30 digits."""
+
+    def __init__(self, spec: FunctionSpec) -> None:
+        self.spec = spec
+        sub = dict(spec.stage)
+        ins = [s for a in spec.inputs for s in a.symbols]
+        args = ins + ([spec.t] if spec.t is not None else [])
+        outs = [e.xreplace(sub) for o in spec.outputs for e in o.exprs]
+        self._out = sp.lambdify(args, outs, modules="mpmath", cse=True, dummify=True)
+        self._cands: Any = None
+        if spec.candidates:
+            coeffs = [e.xreplace(sub) for c in spec.candidates for e in c.coeffs]
+            self._cands = sp.lambdify(ins, coeffs, modules="mpmath", cse=True, dummify=True)
+
+    def __call__(self, values: Any, target: int | None = None) -> list[Any]:
+        with mpmath.workdps(DPS):
+            vals = [mpmath.mpf(float(v)) for v in values]
+            if self._cands is None:
+                return list(self._out(*vals))
+            c = self._cands(*vals)
+            best = None
+            for j, cand in enumerate(self.spec.candidates):
+                if target is not None and cand.index != target:
+                    continue
+                c0, c1, c2 = c[3 * j], c[3 * j + 1], c[3 * j + 2]
+                disc = c1 * c1 - 4 * c0 * c2
+                if disc < 0:
+                    continue
+                sq = mpmath.sqrt(disc)
+                t = -2 * c0 / (c1 + sq) if c1 >= 0 else (-c1 + sq) / (2 * c2)
+                if t > 0 and (best is None or t < best):
+                    best = t
+            assert best is not None
+            return list(self._out(*vals, best))
+
+
+def _casadi_module(directory: Path, name: str) -> ModuleType:
+    spec = importlib.util.spec_from_file_location(f"_verify_{name}", directory / f"{name}_casadi.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _flat(outputs: dict[str, np.ndarray]) -> np.ndarray:
+    return np.concatenate([np.ravel(v) for v in outputs.values()])
+
+
+def _casadi_call(f: ca.Function, args: Sequence[Any]) -> np.ndarray:
+    res = f(*args)
+    res = res if isinstance(res, tuple | list) else [res]
+    return np.concatenate([np.array(r, dtype=float).ravel() for r in res])
+
+
+def check_model(
+    model: ImpactModel, directory: Path, lib: CLibrary, *, n_states: int = 1000, seed: int = 20261213
+) -> list[Agreement]:
+    """Agreement records for every emitted function of ``model`` (generated into ``directory``)."""
+    cas = _casadi_module(directory, model.name).functions()
+    p = np.array(model.parameter_values)
+    rng = np.random.default_rng(seed)
+    out: list[Agreement] = []
+    specs = {s.name: s for s in emitted_specs(model)}
+
+    # Valid impact states per guard, shared by the functions of that guard; functions
+    # that reject some (e.g. a return map that reaches the other edge first) draw more.
+    cache: dict[tuple[str, int], list] = {}
+
+    def impacts_batch(guard: str, k: int) -> list:
+        if (guard, k) not in cache:
+            cache[(guard, k)] = sample_impacts(model, guard, n_states, seed=seed + 7919 * k)
+        return cache[(guard, k)]
+
+    impacts = {g.name: impacts_batch(g.name, 0) for g in model.guards}
+
+    def record(name: str, backends: list[str], states: int, errs: dict[str, float], limits: dict[str, float]) -> None:
+        out.append(Agreement(model.name, name, backends, states, errs, limits))
+
+    for name, spec in specs.items():
+        if spec.kind not in ("expr", "flight", "poincare"):
+            continue  # solve / rk_flight: not produced by closed-form models (checked in tests)
+        mp = _MP(spec)
+        if spec.kind == "expr":
+            guard = next((g.name for g in model.guards if name.startswith(f"{model.name}_{g.name}_")), None)
+            e_c, e_ca, e_ref, count = 0.0, 0.0, 0.0, 0
+            if name.endswith("_reset"):
+                assert guard is not None
+                raw = RawModel(model, guard)
+                for q, v, u, ud in impacts[guard]:
+                    args = [q, v, u, ud, p]
+                    ref_mp = np.array([float(x) for x in mp(np.concatenate(args))])
+                    c = lib.call(name, *args)
+                    assert c.status == OK
+                    e_c = max(e_c, _rel(_flat(c.outputs), ref_mp))
+                    e_ca = max(e_ca, _rel(_casadi_call(cas[name], args), ref_mp))
+                    vp, _, _ = solve_impulse(raw.at(q, u, ud, p), v)
+                    e_ref = max(e_ref, _rel(vp, ref_mp))
+                    count += 1
+                record(
+                    name,
+                    ["mpmath", "c", "casadi", "raw-impulse-solve"],
+                    count,
+                    {"c vs mpmath": e_c, "casadi vs mpmath": e_ca, "raw-impulse-solve vs mpmath": e_ref},
+                    {"c vs mpmath": TOL, "casadi vs mpmath": TOL, "raw-impulse-solve vs mpmath": TOL},
+                )
+                continue
+            for _ in range(n_states):
+                args = [rng.uniform(-1.5, 1.5, a.size) if a.name != "p" else p for a in spec.inputs]
+                ref_mp = np.array([float(x) for x in mp(np.concatenate(args))])
+                c = lib.call(name, *args)
+                assert c.status == OK
+                e_c = max(e_c, _rel(_flat(c.outputs), ref_mp))
+                e_ca = max(e_ca, _rel(_casadi_call(cas[name], args), ref_mp))
+                count += 1
+            record(
+                name,
+                ["mpmath", "c", "casadi"],
+                count,
+                {"c vs mpmath": e_c, "casadi vs mpmath": e_ca},
+                {"c vs mpmath": TOL, "casadi vs mpmath": TOL},
+            )
+        elif spec.kind == "flight":
+            targets = [c.guard for c in spec.candidates]
+            start = targets[0]
+            reset = ResetEvaluator(derive_reset(model, start), p)
+            ins: list[tuple] = []
+            for k in range(30):
+                for q, v, u, ud in impacts_batch(start, k):
+                    rr = reset(q, v, u, ud)
+                    assert rr.qd_plus is not None
+                    if lib.call(name, q, rr.qd_plus, u, p).status == OK:
+                        ins.append((q, rr.qd_plus, u))
+                if len(ins) >= n_states:
+                    break
+            ins = ins[:n_states]
+            e_c = e_ca = 0.0
+            mp_vals = []
+            for q, vp, u in ins:
+                ref_mp = np.array([float(x) for x in mp(np.concatenate([q, vp, u, p]))])
+                mp_vals.append(ref_mp)
+                e_c = max(e_c, _rel(_flat(lib.call(name, q, vp, u, p).outputs), ref_mp))
+                e_ca = max(e_ca, _rel(_casadi_call(cas[name], [q, vp, u, p]), ref_mp))
+            e_ode = _ode_flight_error(model, targets, ins, mp_vals, p)
+            record(
+                name,
+                ["mpmath", "c", "casadi", "ode-rk4-events"],
+                len(ins),
+                {"c vs mpmath": e_c, "casadi vs mpmath": e_ca, "ode vs mpmath": e_ode},
+                {"c vs mpmath": TOL, "casadi vs mpmath": TOL, "ode vs mpmath": TOL_ODE},
+            )
+        else:
+            out.extend(_check_poincare(model, spec, mp, lib, cas, impacts_batch, n_states, p, rng))
+    return out
+
+
+def _ode_flight_error(
+    model: ImpactModel, targets: list[str], ins: list[tuple], mp_vals: list[np.ndarray], p: np.ndarray
+) -> float:
+    """RK4 with bisection event location against the mpmath flight (first of ``targets``)."""
+    if not ins:
+        return 0.0
+    n = len(model.coordinates)
+    assert model.mechanics.accelerations is not None
+    acc = sp.lambdify([*model.coordinates, *model.velocities, *model.parameters], list(model.mechanics.accelerations))
+    hs = [sp.lambdify([*model.coordinates, *model.controls, *model.parameters], model.guard(t).h) for t in targets]
+    z0 = np.array([np.concatenate([q, v]) for q, v, _ in ins])
+    us = np.array([u for _, _, u in ins]) if model.controls else np.zeros((len(ins), 0))
+
+    def rhs(z: np.ndarray) -> np.ndarray:
+        a = acc(*z.T, *p)
+        cols = [np.broadcast_to(np.asarray(c, dtype=float), z.shape[:1]) for c in a]
+        return np.hstack([z[:, n:], np.stack(cols, axis=1)])
+
+    def guard(z: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        ur = us[rows].T
+        vals = np.stack(
+            [np.broadcast_to(np.asarray(h(*z[:, :n].T, *ur, *p), dtype=float), z.shape[:1]) for h in hs], axis=1
+        )
+        return vals.max(axis=1)  # inside all guards iff max < 0
+
+    # Integrate long enough for the longest flight (a GUARD_flight ignores the other guards,
+    # so some flights are long); the horizon is a bound, not used in the comparison.
+    horizon = 1.1 * max(float(r[0]) for r in mp_vals) + 1.0
+    t_hit, z_hit = rk4_event_batch(rhs, guard, z0, dt=2e-3, t_max=horizon)
+    worst = 0.0
+    for i, ref in enumerate(mp_vals):
+        worst = max(worst, _rel(np.concatenate([[t_hit[i]], z_hit[i]]), ref))
+    return worst
+
+
+def _check_poincare(
+    model: ImpactModel,
+    spec: FunctionSpec,
+    mp: _MP,
+    lib: CLibrary,
+    cas: dict[str, ca.Function],
+    impacts_batch: Callable[[str, int], list],
+    n_states: int,
+    p: np.ndarray,
+    rng: np.random.Generator,
+) -> list[Agreement]:
+    from derive.poincare import PoincareMap
+
+    assert spec.target is not None
+    guard = model.guards[spec.target].name
+    pm = PoincareMap(model, [guard])
+    sec = pm.section
+    assert sec is not None
+    keep = [i for i, c in enumerate(model.coordinates) if c != sec.eliminate]
+    reset = ResetEvaluator(derive_reset(model, guard), p)
+    nu = len(model.controls)
+    base_name = spec.name.rsplit("_jac_", 1)[0]
+    is_jac = spec.name.endswith(("_jac_x", "_jac_u"))
+    states: list[list] = []
+    for k in range(60):
+        for q, v, u, ud in impacts_batch(guard, k):
+            rr = reset(q, v, u, ud)
+            assert rr.qd_plus is not None
+            x = np.concatenate([q[keep], rr.qd_plus])
+            # The next impact's controls differ from the previous ones, so that the map is
+            # smooth in every control (at equal controls it is one-sided in u_prev).
+            u_next = u + rng.uniform(-0.02, 0.02, nu)
+            args = [x, u, u_next, rng.normal(size=nu) * 0.2, p]
+            if lib.call(spec.name, *args).status != OK:
+                continue
+            if is_jac and not np.all(
+                np.isfinite(_fd_jacobian(lib, base_name, args, "x" if spec.name.endswith("_jac_x") else "u"))
+            ):
+                continue  # a finite-difference neighbour leaves the map's domain
+            states.append(args)
+        if len(states) >= n_states:
+            break
+    states = states[:n_states]
+    e_c = e_ca = e_fd = e_ad = 0.0
+    for args in states:
+        ref_mp = np.array([float(v) for v in mp(np.concatenate(args), target=spec.target)])
+        c = lib.call(spec.name, *args)
+        e_c = max(e_c, _rel(_flat(c.outputs), ref_mp))
+        e_ca = max(e_ca, _rel(_casadi_call(cas[spec.name], args), ref_mp))
+        if is_jac:
+            wrt = "x" if spec.name.endswith("_jac_x") else "u"
+            e_fd = max(e_fd, _rel(_fd_jacobian(lib, base_name, args, wrt), ref_mp))
+            e_ad = max(e_ad, _rel(_ad_jacobian(cas[base_name], args, wrt), ref_mp))
+    if is_jac:
+        return [
+            Agreement(
+                model.name,
+                spec.name,
+                ["mpmath", "c", "casadi", "finite-differences", "casadi-ad"],
+                len(states),
+                {
+                    "c vs mpmath": e_c,
+                    "casadi vs mpmath": e_ca,
+                    "central differences of C vs mpmath": e_fd,
+                    "casadi AD vs mpmath": e_ad,
+                },
+                {
+                    "c vs mpmath": TOL,
+                    "casadi vs mpmath": TOL,
+                    "central differences of C vs mpmath": TOL_FD,
+                    "casadi AD vs mpmath": TOL,
+                },
+            )
+        ]
+    e_ode = _ode_poincare_error(
+        model,
+        guard,
+        states,
+        [np.array([float(v) for v in mp(np.concatenate(a), target=spec.target)]) for a in states],
+        sec,
+        p,
+    )
+    return [
+        Agreement(
+            model.name,
+            spec.name,
+            ["mpmath", "c", "casadi", "ode-rk4-events+raw-impulse-solve"],
+            len(states),
+            {"c vs mpmath": e_c, "casadi vs mpmath": e_ca, "ode+raw solve vs mpmath": e_ode},
+            {"c vs mpmath": TOL, "casadi vs mpmath": TOL, "ode+raw solve vs mpmath": TOL_ODE},
+        )
+    ]
+
+
+def _fd_jacobian(lib: CLibrary, name: str, args: list, wrt: str, step: float = 1e-6) -> np.ndarray:
+    def f(a: list) -> np.ndarray:
+        r = lib.call(name, *a)
+        return _flat(r.outputs) if r.status == OK else np.full(sum(np.size(v) for v in r.outputs.values()), np.nan)
+
+    cols = []
+    if wrt == "x":
+        idx = [0]
+    else:
+        idx = [1, 2, 3]
+    for k in idx:
+        for i in range(np.size(args[k])):
+            plus = [np.array(a, dtype=float).copy() for a in args]
+            minus = [np.array(a, dtype=float).copy() for a in args]
+            plus[k][i] += step
+            minus[k][i] -= step
+            cols.append((f(plus) - f(minus)) / (2 * step))
+    return np.column_stack(cols).ravel()
+
+
+def _ad_jacobian(f: ca.Function, args: list, wrt: str) -> np.ndarray:
+    syms = [ca.SX.sym(f"a{i}", np.size(a)) for i, a in enumerate(args)]
+    outx = f(*syms)
+    ws = [syms[0]] if wrt == "x" else [syms[1], syms[2], syms[3]]
+    jac = ca.jacobian(outx, ca.vertcat(*ws))
+    g = ca.Function("g", syms, [jac])
+    return np.array(g(*args), dtype=float).ravel()
+
+
+def _ode_poincare_error(
+    model: ImpactModel, guard: str, states: list, mp_vals: list[np.ndarray], sec: Any, p: np.ndarray
+) -> float:
+    """Lift, RK4 flight with events to the guard (all states in one batch), raw-impulse
+    reset, reduce; against mpmath."""
+    if not states:
+        return 0.0
+    n = len(model.coordinates)
+    lift = sp.lambdify(
+        [*sec.state, *model.controls, *model.parameters],
+        [sec.solution if c == sec.eliminate else c for c in model.coordinates] + list(model.velocities),
+    )
+    raw = RawModel(model, guard)
+    assert model.mechanics.accelerations is not None
+    acc = sp.lambdify([*model.coordinates, *model.velocities, *model.parameters], list(model.mechanics.accelerations))
+    h = sp.lambdify([*model.coordinates, *model.controls, *model.parameters], model.guard(guard).h)
+    keep = [i for i, c in enumerate(model.coordinates) if c != sec.eliminate] + list(range(n, 2 * n))
+    z0 = np.array([np.array(lift(*a[0], *a[1], *p), dtype=float) for a in states])
+    us = np.array([np.asarray(a[2], dtype=float) for a in states]).reshape(len(states), -1)
+
+    def rhs(z: np.ndarray) -> np.ndarray:
+        a = acc(*z.T, *p)
+        cols = [np.broadcast_to(np.asarray(c, dtype=float), z.shape[:1]) for c in a]
+        return np.hstack([z[:, n:], np.stack(cols, axis=1)])
+
+    def g(z: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(np.asarray(h(*z[:, :n].T, *us[rows].T, *p), dtype=float), z.shape[:1]).copy()
+
+    t_hit, z_hit = rk4_event_batch(rhs, g, z0, dt=2e-3, t_max=20.0)
+    worst = 0.0
+    for i, (args, ref) in enumerate(zip(states, mp_vals, strict=True)):
+        if not np.isfinite(t_hit[i]):
+            return float("inf")
+        q1, v1 = z_hit[i, :n], z_hit[i, n:]
+        vp, _, _ = solve_impulse(raw.at(q1, args[2], args[3], p), v1)
+        worst = max(worst, _rel(np.concatenate([q1, vp])[keep], ref))
+    return worst
+
+
+def compiled(directory: Path) -> CLibrary:
+    """Build (if needed) and load the library of a generated directory."""
+    from verify.cbuild import build
+
+    return CLibrary(directory, build(directory))
+
+
+Check = Callable[[], list[Agreement]]

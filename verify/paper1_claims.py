@@ -1,0 +1,340 @@
+"""Paper 1's equations and claims checked against the derivation (derive.impact).
+
+Each function returns a :class:`verify.claims.Claim`.  Symbolic checks simplify
+the difference between the derived and the printed expression (with m, I, R
+positive where a square root needs it); numeric checks use seeded states and
+the independent raw-impulse solve of :mod:`verify.reference`.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+import sympy as sp
+
+import derive
+from derive.evaluate import OK, ResetEvaluator
+from derive.expr import real_symbol
+from derive.impact import ResetLaw, derive_reset
+from derive.model import ImpactModel
+from verify.agreement import bound
+from verify.claims import Claim
+from verify.reference import RawModel, sample_impacts, solve_impulse
+
+S = real_symbol
+
+
+@cache
+def disk() -> ImpactModel:
+    return derive.load_builtin("bouncing_disk")
+
+
+@cache
+def disk_law(kind: str | None = None) -> ResetLaw:
+    return derive_reset(disk(), "table", kind)  # type: ignore[arg-type]
+
+
+def _positive(expr: sp.Expr) -> sp.Expr:
+    return expr.xreplace({S(n): sp.Symbol(n, positive=True) for n in ("m", "I", "R")})
+
+
+def elastic_reset() -> Claim:
+    ok_all = []
+    for name in derive.builtin_names():
+        model = derive.load_builtin(name)
+        for g in model.guards:
+            law = derive_reset(model, g.name, "elastic")
+            m = sp.Matrix(model.mechanics.mass_matrix)
+            a = sp.Matrix(g.dh)
+            grad = m.LUsolve(a.T)
+            v = sp.Matrix(model.velocities)
+            printed = v - 2 * (a * v)[0, 0] / (a * grad)[0, 0] * grad
+            ok_all.append(all(sp.simplify(x) == 0 for x in (sp.Matrix(law.qd_plus) - printed)))
+    return Claim(
+        "paper1.eq4.elastic_reset",
+        "paper1",
+        "eqs. (3)-(4)",
+        "for a natural Lagrangian the Weierstrass–Erdmann conditions give Delta(v) = v - 2 dh(v)/dh(grad h) grad h",
+        "confirmed-symbolic" if all(ok_all) else "refuted",
+        f"the reset derived from the impulse equations and the energy balance (derive/impact.py) equals eq. (4) built "
+        f"from M^-1 dh^T, symbolically, for all {len(ok_all)} guards of the built-in models; it is an involution and "
+        "conserves energy (tests/test_impact.py)",
+        f"disk: {list(disk_law('elastic').qd_plus)}",
+    )
+
+
+def momentum_preserved() -> Claim:
+    results = []
+    for name in ("bouncing_disk", "disk_on_parabola"):
+        model = derive.load_builtin(name)
+        for sym in model.symmetries:
+            for g in model.guards:
+                law = derive_reset(model, g.name, "elastic")
+                sub = dict(zip(model.velocities, law.qd_plus, strict=True))
+                results.append(
+                    sp.simplify(sym.momentum_map.xreplace(sub) - sym.momentum_map) == 0
+                    and sp.simplify(sym.connection.xreplace(sub) - sym.connection) == 0
+                )
+    return Claim(
+        "paper1.eq7.momentum_preserved",
+        "paper1",
+        "eq. (7), Definition 3",
+        "for a G-invariant guard the elastic reset preserves the momentum map and the connection",
+        "confirmed-symbolic" if all(results) else "refuted",
+        "J = I theta_dot and A = theta_dot are unchanged by the elastic reset of the table and of the parabola "
+        "(both rotation-invariant), symbolically; also for J = x y_dot - y x_dot at a circular guard (tests)",
+        "J(Delta(v)) - J(v) = 0",
+    )
+
+
+def constrained_reset() -> Claim:
+    law = disk_law()
+    model = disk()
+    m = sp.Matrix(model.mechanics.mass_matrix)
+    v = sp.Matrix(model.velocities)
+    vp = sp.Matrix(law.qd_plus)
+    a = sp.Matrix(model.guards[0].dh)
+    impulse = m * (vp - v) - law.eps * a.T - law.lifted_constraints.T * law.lam
+    constraint = law.lifted_constraints * vp
+    e = model.mechanics.energy
+    balance = e.xreplace(dict(zip(model.velocities, law.qd_plus, strict=True))) - e + law.eps * law.guard_rate
+    ok_sym = all(sp.simplify(x) == 0 for x in impulse) and all(sp.simplify(x) == 0 for x in constraint)
+    ok_bal = sp.simplify(_positive(sp.expand(balance))) == 0
+    raw = RawModel(model, "table")
+    ev = ResetEvaluator(law, model.parameter_values)
+    p = np.array(model.parameter_values)
+    worst = 0.0
+    for q, qd, u, ud in sample_impacts(model, "table", 1000, seed=11):
+        r = ev(q, qd, u, ud)
+        assert r.status == OK and r.qd_plus is not None
+        ref, _, _ = solve_impulse(raw.at(q, u, ud, p), qd)
+        worst = max(worst, float(np.max(np.abs(r.qd_plus - ref)) / max(1.0, float(np.max(np.abs(ref))))))
+    ok = ok_sym and ok_bal and worst <= 1e-10
+    return Claim(
+        "paper1.eq9.constrained_reset",
+        "paper1",
+        "Definition 4, eqs. (9)-(10); §V impact law",
+        "M(v+ - v-) = eps dh + lam eta_g, eta_g(v+) = 0, -E+ + E- = eps (dh/du) u_dot",
+        "confirmed-symbolic" if ok else "refuted",
+        "the closed form (lam = -G^-1 eta_g(v-), eps the separating root of the energy quadratic) satisfies the "
+        f"impulse equation, the constraint and the energy balance of the disk identically ({'yes' if ok_sym and ok_bal else 'no'}); "
+        f"a generic root finder on the raw equations agrees at 1,000 states with u_dot != 0 (max rel. error {bound(worst)})",
+        f"theta_dot+ = {law.qd_plus[2]}",
+    )
+
+
+def reset_u0() -> Claim:
+    law = disk_law()
+    m, inertia, r = S("m"), S("I"), S("R")
+    x, xd, yd, thd = S("x"), S("x_dot"), S("y_dot"), S("theta_dot")
+    ud, vd = S("u_dot"), S("v_dot")
+    px, py, pth = m * xd, m * yd, inertia * thd
+    printed = [
+        r * m / (inertia + m * r**2) * (r * px - pth),
+        sp.sqrt(
+            px**2
+            + (py - m * (ud * x + vd)) ** 2
+            + m / inertia * pth**2
+            - m / (inertia + m * r**2) * (r * px - pth) ** 2
+        )
+        + m * (ud * x + vd),
+        inertia / (inertia + m * r**2) * (pth - r * px),
+    ]
+    ours = [m * law.qd_plus[0], m * law.qd_plus[1], inertia * law.qd_plus[2]]
+    at0 = {S("u"): 0}
+    ok = all(
+        sp.simplify(_positive(sp.simplify(o.xreplace(at0)) - pr)) == 0 for o, pr in zip(ours, printed, strict=True)
+    )
+    return Claim(
+        "paper1.sec5.reset_u0",
+        "paper1",
+        "§V, closed forms for u = 0",
+        "p_x+ = Rm/(I + mR^2) (R p_x - p_theta), p_y+ = sqrt(...) + m(u_dot x + v_dot), p_theta+ = I/(I + mR^2)(p_theta - R p_x)",
+        "confirmed-symbolic" if ok else "refuted",
+        "the derived constrained reset at u = 0, with its u_dot and v_dot terms, minus the printed forms simplifies to 0 "
+        "(m, I, R > 0)",
+        f"p_theta+ = {sp.simplify(ours[2].xreplace(at0))}",
+    )
+
+
+def rotation_change_of_variables(n_states: int = 1000) -> Claim:
+    law = disk_law()
+    model = disk()
+    u = S("u")
+    still = {S("u_dot"): 0, S("v_dot"): 0}
+    args = [*model.coordinates, *model.velocities, u, S("v"), *model.parameters]
+    f = sp.lambdify(args, law.qd_plus.xreplace(still))
+    rng = np.random.default_rng(11)
+    p = model.parameter_values
+    worst, done = 0.0, 0
+    while done < n_states:
+        q = rng.uniform(-1, 1, 3)
+        v = rng.normal(size=3) * 2
+        uu = rng.uniform(-1.2, 1.2)
+        if v[0] * np.sin(uu) - v[1] * np.cos(uu) <= 0:
+            continue
+        rot = np.array([[np.cos(uu), -np.sin(uu)], [np.sin(uu), np.cos(uu)]])
+        local = np.concatenate([rot.T @ v[:2], v[2:]])
+        at0 = np.asarray(f(*q, *local, 0.0, 0.0, *p), dtype=float).ravel()
+        predicted = np.concatenate([rot @ at0[:2], at0[2:]])
+        got = np.asarray(f(*q, *v, uu, 0.0, *p), dtype=float).ravel()
+        worst = max(worst, float(np.max(np.abs(got - predicted)) / max(1.0, float(np.max(np.abs(got))))))
+        done += 1
+    return Claim(
+        "paper1.sec5.rotation_change_of_variables",
+        "paper1",
+        "§V",
+        "with u_dot = v_dot = 0 the reset for u != 0 follows from the u = 0 one by a rotational change of variables",
+        "confirmed-numeric" if worst <= 1e-12 else "refuted",
+        f"Delta_u(v) = R(u) Delta_0(R(u)^T v) on (x_dot, y_dot), theta_dot unchanged, at {n_states} random approaching "
+        f"states (max rel. error {bound(worst)})",
+        "Delta_u = R(u) o Delta_0 o R(u)^T",
+    )
+
+
+def spin_changes() -> Claim:
+    law = disk_law()
+    change = sp.simplify(law.qd_plus[2] - S("theta_dot"))
+    ev = ResetEvaluator(law, disk().parameter_values)
+    r = ev([0.0, 0.1, 0.0], [1.0, -2.0, 0.0], [0.0, 0.0], [0.0, 0.0])
+    ok = change != 0 and r.qd_plus is not None and abs(r.qd_plus[2]) > 0
+    return Claim(
+        "paper1.fig1.spin_changes",
+        "paper1",
+        "Fig. 1, Remark 1",
+        "with the rolling constraint at impact the spin changes: omega- != omega+",
+        "confirmed-symbolic" if ok else "refuted",
+        f"theta_dot+ - theta_dot- = {change} (not identically 0); a disk dropped without spin at x_dot = 1 leaves with "
+        f"theta_dot+ = {r.qd_plus[2] if r.qd_plus is not None else float('nan'):.6g}; the elastic law keeps theta_dot",
+        str(change),
+    )
+
+
+def not_volume_preserving() -> Claim:
+    model = disk()
+    v = list(model.velocities)
+    det_c = sp.simplify(_positive(sp.Matrix(disk_law().qd_plus).jacobian(v).det()))
+    det_e = sp.simplify(sp.Matrix(disk_law("elastic").qd_plus).jacobian(v).det())
+    ok = det_c == 0 and det_e == -1
+    return Claim(
+        "paper1.sec6.not_volume_preserving",
+        "paper1",
+        "§VI",
+        "the constrained impact law (9) is not volume-preserving, unlike the slippery law (5)",
+        "confirmed-symbolic" if ok else "refuted",
+        f"the velocity Jacobian determinant of the constrained disk reset is {det_c}: every post-impact velocity "
+        "satisfies eta_g(v+) = 0, so the map collapses one dimension; the elastic reset's is "
+        f"{det_e} (a reflection: volume-preserving, orientation-reversing, so |det| = 1 rather than det = 1)",
+        f"det = {det_c} (constrained), {det_e} (elastic)",
+    )
+
+
+def rolling_sign() -> Claim:
+    g = disk().guards[0]
+    form = g.constraints.row(0)
+    ok = form[0].xreplace({S("u"): 0}) == 1 and form[2] == S("R")
+    return Claim(
+        "paper1.sec3.rolling_condition",
+        "paper1",
+        "§III",
+        "rolling without slipping is x_dot = R theta_dot",
+        "corrected" if ok else "refuted",
+        "the paper's own form eta~ = R dtheta + cos(u) dx + sin(u) dy (§V) vanishes at u = 0 for x_dot = -R theta_dot "
+        "(theta counter-clockwise); the text's x_dot = R theta_dot has the sign of a clockwise theta. impactgen uses "
+        "the form, and the §V closed forms agree with it",
+        "x_dot = -R*theta_dot",
+    )
+
+
+def remark1_cause() -> Claim:
+    model = disk()
+    (rot,) = model.symmetries
+    law = disk_law()
+    invariant = all(sp.diff(c, S("theta")) == 0 for c in model.guards[0].constraints)
+    sub = dict(zip(model.velocities, law.qd_plus, strict=True))
+    jump = sp.simplify(rot.momentum_map.xreplace(sub) - rot.momentum_map)
+    predicted = (law.lam.T * law.lifted_constraints * rot.generator)[0, 0]
+    ok = invariant and jump != 0 and sp.simplify(jump - predicted) == 0
+    return Claim(
+        "paper1.remark1.symmetry_breaking",
+        "paper1",
+        "Remark 1",
+        "if the constraint distribution D is not invariant under the group action, the momentum map is no longer preserved",
+        "refuted" if ok else "confirmed-symbolic",
+        "as an explanation of the symmetry breaking this misses the mechanism: the disk's distribution is invariant "
+        "under theta-shifts (its coefficients do not depend on theta), yet J = I theta_dot jumps. For a G-invariant "
+        "guard J+ - J- = lam . eta_g(xi_Q), so J is preserved at every impact iff eta_g(xi_Q) = 0; for the disk "
+        f"eta_g(xi_Q) = R. Counterexample: the built-in disk, J+ - J- = {jump}",
+        "J+ - J- = lam*eta_g(xi_Q)",
+    )
+
+
+def moving_guard_energy() -> Claim:
+    model = disk()
+    law = disk_law("moving")
+    ev = ResetEvaluator(law, model.parameter_values)
+    raw = RawModel(model, "table")
+    p = np.array(model.parameter_values)
+    worst = 0.0
+    for q, qd, u, ud in sample_impacts(model, "table", 500, seed=5):
+        r = ev(q, qd, u, ud)
+        assert r.qd_plus is not None and r.eps is not None
+        de = raw.energy(q, r.qd_plus, p) - raw.energy(q, qd, p)
+        worst = max(worst, abs(de + r.eps * raw.at(q, u, ud, p).b) / max(1.0, abs(de)))
+    return Claim(
+        "paper1.eq5.moving_guard",
+        "paper1",
+        "eq. (5), controlled form (10)",
+        "with a moving guard the reset satisfies -E+ + E- = eps (dh/du) u_dot: energy is injected or removed",
+        "confirmed-numeric" if worst <= 1e-10 else "refuted",
+        f"the derived moving-guard reset of the table at 500 random states with u_dot != 0: max |E+ - E- + eps h_u u_dot| "
+        f"relative {bound(worst)}",
+        "E+ - E- = -eps*h_u*u_dot",
+    )
+
+
+def momentum_map_example() -> Claim:
+    (rot,) = disk().symmetries
+    ok = rot.momentum_map == S("I") * S("theta_dot") and rot.connection == S("theta_dot")
+    return Claim(
+        "paper1.ex1.momentum_map",
+        "paper1",
+        "Example 1",
+        "for the planar disk J = I theta_dot and A = theta_dot",
+        "corrected" if ok else "refuted",
+        "derived J = xi_Q^T M q_dot = I theta_dot and A = J / (xi_Q^T M xi_Q) = theta_dot; the text reads "
+        "'I(x, y, theta; x_dot, y_dot, theta) = I theta', a typo for J(...; theta_dot) = I theta_dot (the lost "
+        "J and dots may be an artefact of the text version of the paper)",
+        f"J = {rot.momentum_map}, A = {rot.connection}",
+    )
+
+
+def stable_limit_cycle() -> Claim:
+    return Claim(
+        "paper1.fig5.stable_limit_cycle",
+        "paper1",
+        "Fig. 5, §VI",
+        "the ball bouncing on the parabola appears to have an exponentially stable limit cycle",
+        "pending",
+        "filled in by the stability-analysis issue (#7)",
+    )
+
+
+@cache
+def claims() -> list[Claim]:
+    """Every paper-1 claim, in paper order."""
+    return [
+        elastic_reset(),
+        moving_guard_energy(),
+        momentum_map_example(),
+        momentum_preserved(),
+        rolling_sign(),
+        constrained_reset(),
+        remark1_cause(),
+        reset_u0(),
+        rotation_change_of_variables(),
+        spin_changes(),
+        not_volume_preserving(),
+        stable_limit_cycle(),
+    ]

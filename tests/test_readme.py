@@ -40,3 +40,28 @@ def test_text_blocks_are_real_show_output() -> None:
     for block in blocks:
         for line in block.splitlines():
             assert line in out.splitlines(), line
+
+
+def test_findings_counts_match_the_committed_report() -> None:
+    import json
+    from collections import Counter
+
+    report = json.loads((ROOT / "generated" / "verification" / "report.json").read_text())
+    counts = Counter(c["verdict"] for c in report["claims"])
+    m = re.search(
+        r"Findings \((\d+) claims: (\d+) confirmed symbolically, (\d+) numerically, (\d+) corrected, (\d+) refuted,\s+(\d+) pending",
+        README,
+    )
+    assert m is not None
+    total, sym, num, cor, ref, pen = (int(g) for g in m.groups())
+    assert (total, sym, num, cor, ref, pen) == (
+        len(report["claims"]),
+        counts["confirmed-symbolic"],
+        counts["confirmed-numeric"],
+        counts["corrected"],
+        counts["refuted"],
+        counts["pending"],
+    )
+    for c in report["claims"]:
+        if c["verdict"] in ("corrected", "refuted"):
+            assert c["id"] in json.dumps(report)  # listed in the report

@@ -168,7 +168,7 @@ def _cmd_regen(args: argparse.Namespace) -> int:
         else:
             codegen.write_atomic(files, out / name)
     if args.check:
-        known = set(builtin_names()) | {"verification", "README.md"}
+        known = set(builtin_names()) | {"verification", "figures", "README.md"}
         for extra in sorted(p.name for p in out.iterdir()) if out.is_dir() else []:
             if extra not in known:
                 problems.append(f"stale (not generated any more): {out / extra}")
@@ -195,6 +195,56 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     print(vr.summary(rep))
     print(f"wrote {out / 'REPORT.md'} and {out / 'report.json'}")
     return 0 if rep.passed else 1
+
+
+def _cmd_stability(args: argparse.Namespace) -> int:
+    import sympy as sp
+
+    from verify.figures import region_svg
+    from verify.stability_claims import pi_analysis
+
+    model = load(args.model)
+    if model.name != "wedge_billiard" or args.law != "pi":
+        print(
+            f"impactgen: error: model '{model.name}', law '{args.law}': only the PI law (13) of the square wedge "
+            "billiard is analysed so far (impactgen stability wedge_billiard --law pi)",
+            file=sys.stderr,
+        )
+        return EXIT_MODEL_ERROR
+    a = pi_analysis()
+    pi = a["pi"]
+    print("PI law (13) on model (12), paper 2 §IV (state phi[k], V_n[k], V_n[k-1]):")
+    print(f"  A = {pi.A.tolist()}")
+    print(f"  det(zI - A) = {sp.factor(pi.region.charpoly)}")
+    print(f"  eigenvalues: {[sp.simplify(e) for e in pi.region.eigenvalues]}")
+    print(f"  Jury conditions: {pi.region.text}")
+    print("  simplified:      0 < k_P < 1 and 0 < k_I < k_P/2")
+    print("  paper's region:  0 < k_P < 1 and 0 < k_I < (1 - k_P)/2")
+    print(f"  grid cross-check (eigenvalue moduli): {a['checked'] - a['bad']}/{a['checked']} points agree")
+    print("  exact moving-edge billiard from a perturbed orbit:")
+    for (kp, ki), (inside, paper, res) in a["sims"].items():
+        print(
+            f"    k_P = {kp:<4} k_I = {ki:<5} derived {'in ' if inside else 'out'}  paper {'in ' if paper else 'out'}  -> {res}"
+        )
+    f_in = sp.lambdify([pi.k_P, pi.k_I], pi.simple_region)
+    # The paper's stated region 0 < k_P < 1, 0 < k_I < (1 - k_P)/2 is the triangle with these corners.
+    svg = region_svg(lambda x, y: bool(f_in(x, y)), [(0.0, 0.0), (1.0, 0.0), (0.0, 0.5)])
+    out = Path(args.figures)
+    files = {"pi_region.svg": svg.encode()}
+    if out.exists() and any(out.iterdir()) and not (out / "pi_region.svg").exists():
+        print(f"impactgen: error: {out} holds files impactgen did not write", file=sys.stderr)
+        return EXIT_MODEL_ERROR
+    _write_figures(files, out)
+    print(f"wrote {out / 'pi_region.svg'}")
+    return 0
+
+
+def _write_figures(files: dict[str, bytes], out: Path) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    for name, data in files.items():
+        tmp = out / f".{name}.tmp"
+        tmp.write_bytes(data)
+        tmp.replace(out / name)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -258,6 +308,17 @@ def build_parser() -> argparse.ArgumentParser:
         "--states", type=int, default=1000, metavar="N", help="random valid states per function (default 1000)"
     )
     p.set_defaults(func=_cmd_verify)
+
+    p = sub.add_parser(
+        "stability",
+        help="symbolic stability analysis of a feedback law",
+        description="Print the linearisation, the exact stability region (Jury conditions), its numerical cross-checks, "
+        "and save the region plot to generated/figures/.",
+    )
+    p.add_argument("model", metavar="MODEL", help="a built-in model name or a TOML path")
+    p.add_argument("--law", default="pi", choices=["pi"], help="the feedback law (pi: paper 2 eq. 13)")
+    p.add_argument("--figures", default="generated/figures", metavar="DIR", help="where the plot goes")
+    p.set_defaults(func=_cmd_stability)
 
     p = sub.add_parser(
         "regen",

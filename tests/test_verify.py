@@ -32,7 +32,7 @@ PAPER1 = {
 }
 PAPER2_OTHER = {
     "paper2.sec6.mirror_law": "confirmed-symbolic",
-    "paper2.eq13.stability_region": "pending",
+    "paper2.eq13.stability_region": "refuted",
     "paper2.eq15.stabilizable_except_Vr0": "pending",
     "paper2.eq15.low_gain_basin": "pending",
     "paper2.eq15.stabilizing_epsilon": "pending",

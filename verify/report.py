@@ -16,7 +16,7 @@ from typing import Any
 
 import derive
 from impactgen import codegen
-from verify import paper1_claims, paper2_pending, wedge_claims
+from verify import paper1_claims, paper2_pending, stability_claims, wedge_claims
 from verify.agreement import TOL, TOL_FD, TOL_ODE, Agreement, check_model, compiled
 from verify.claims import Claim
 
@@ -76,7 +76,13 @@ class Report:
 
 def all_claims() -> list[Claim]:
     """Paper 1, then paper 2 (derived, then the pending stability claims)."""
-    return [*paper1_claims.claims(), *wedge_claims.claims(), paper2_pending.mirror_law(), *paper2_pending.pending()]
+    return [
+        *paper1_claims.claims(),
+        *wedge_claims.claims(),
+        *stability_claims.claims(),
+        paper2_pending.mirror_law(),
+        *paper2_pending.pending(),
+    ]
 
 
 def agreement(models: list[str], n_states: int = 1000) -> list[Agreement]:

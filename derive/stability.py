@@ -1,0 +1,145 @@
+"""Symbolic stability analysis of discrete maps (Poincaré maps and feedback laws).
+
+For a linearisation x[k+1] = A(k) x[k] with symbolic parameters and gains k:
+
+* :func:`jury_conditions` — the Schur–Cohn / Jury conditions for all roots of a
+  real polynomial p(z) = z^n + a_{n-1} z^{n-1} + ... + a_0 to lie in |z| < 1, as
+  explicit inequalities in the coefficients (the Jury table: p(1) > 0,
+  (-1)^n p(-1) > 0 and |first column| conditions of the reduced rows);
+* :func:`stability_region` — those conditions for det(zI - A), simplified where
+  SymPy can, returned as a SymPy boolean and as a string ``sympy.sympify`` parses;
+* :func:`controllability` — the rank of [B, AB, ...] and the parameter values
+  where it drops (from the vanishing of the maximal minors);
+* :func:`check_region` — the numerical cross-check: eigenvalues on a grid of
+  gains against the derived region.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+
+
+def jury_conditions(poly: sp.Poly) -> list[sp.Rel]:
+    """Strict inequalities equivalent to: every root of ``poly`` has modulus < 1.
+
+    Args:
+        poly: a polynomial in one variable with real (symbolic) coefficients, leading
+            coefficient positive (it is normalised to be monic).
+
+    Returns:
+        The Jury conditions: p(1) > 0, (-1)^n p(-1) > 0, and for the Jury table rows
+        |b_0| < |b_n| (as b_n^2 - b_0^2 > 0), for degrees >= 2.
+    """
+    z = poly.gens[0]
+    n = poly.degree()
+    lead = poly.LC()
+    asc = [c / lead for c in reversed(poly.all_coeffs())]  # a_0, ..., a_n = 1
+    p = sum((c * z**i for i, c in enumerate(asc)), sp.Integer(0))
+    conds: list[sp.Rel] = [sp.factor(p.subs(z, 1)) > 0, sp.factor((-1) ** n * p.subs(z, -1)) > 0]
+    if n >= 2:
+        conds.append(sp.factor(asc[-1] ** 2 - asc[0] ** 2) > 0)
+    cur = asc
+    while len(cur) > 3:
+        m = len(cur) - 1
+        # Jury table: b_k = a_0 a_k - a_m a_{m-k}; require |b_0| > |b_{m-1}|.
+        nxt = [sp.expand(cur[0] * cur[k] - cur[m] * cur[m - k]) for k in range(m)]
+        conds.append(sp.factor(nxt[0] ** 2 - nxt[-1] ** 2) > 0)
+        cur = nxt
+    return conds
+
+
+@dataclass(frozen=True)
+class Region:
+    """A derived stability region.
+
+    Attributes:
+        condition: the SymPy boolean (strict inequalities in the gains).
+        text: ``str`` of it in SymPy syntax; ``sympy.sympify(text)`` rebuilds it.
+        charpoly: det(zI - A).
+        eigenvalues: the eigenvalues of A (symbolic, where SymPy finds them).
+    """
+
+    condition: sp.Basic
+    text: str
+    charpoly: sp.Expr
+    eigenvalues: tuple[sp.Expr, ...]
+
+
+def _factors(cp: sp.Poly) -> list[sp.Poly]:
+    """Irreducible factors of the characteristic polynomial over its coefficient domain."""
+    out = []
+    for f, mult in sp.factor_list(cp.as_expr(), cp.gens[0])[1]:
+        out.extend([sp.Poly(f, cp.gens[0])] * mult)
+    return out
+
+
+def stability_region(a: sp.MatrixBase, z: sp.Symbol | None = None) -> Region:
+    """Exponential stability region of x[k+1] = A x[k]: every eigenvalue in |z| < 1.
+
+    The characteristic polynomial is factored first, so the Jury conditions are
+    taken per factor (smaller, and exactly as strong).
+    """
+    z = z or sp.Symbol("z")
+    cp = sp.Poly(sp.Matrix(a).charpoly(z).as_expr(), z)
+    conds: list[sp.Rel] = []
+    for f in _factors(cp):
+        if f.degree() == 0:
+            continue
+        conds.extend(jury_conditions(f))
+    cond = sp.simplify(sp.And(*conds))
+    eig = tuple(sp.Matrix(a).eigenvals().keys())
+    return Region(cond, sp.sstr(cond), cp.as_expr(), eig)
+
+
+def check_region(
+    a: sp.MatrixBase,
+    region: sp.Basic,
+    gains: Sequence[sp.Symbol],
+    grid: Sequence[np.ndarray],
+    fixed: dict[sp.Symbol, float] | None = None,
+) -> tuple[int, int]:
+    """Compare the region with eigenvalue moduli on a grid: (points checked, disagreements).
+
+    Points within 1e-6 of the region's boundary (spectral radius within 1e-6 of 1)
+    are skipped.
+    """
+    fixed = fixed or {}
+    fa = sp.lambdify(list(gains), sp.Matrix(a).xreplace(fixed), "numpy")
+    fr = sp.lambdify(list(gains), region.xreplace(fixed) if isinstance(region, sp.Basic) else region, "numpy")
+    checked = bad = 0
+    for point in itertools.product(*grid):
+        rho = float(np.max(np.abs(np.linalg.eigvals(np.asarray(fa(*point), dtype=float)))))
+        if abs(rho - 1.0) < 1e-6:
+            continue
+        checked += 1
+        if bool(fr(*point)) != (rho < 1.0):
+            bad += 1
+    return checked, bad
+
+
+def controllability(a: sp.MatrixBase, b: sp.MatrixBase) -> tuple[int, list[sp.Expr]]:
+    """Generic rank of [B, AB, ..., A^{n-1}B] and the expressions whose zeros drop it.
+
+    Returns:
+        (rank for generic parameters, the maximal minors' common factors; the rank
+        drops where all of them vanish).
+    """
+    a, b = sp.Matrix(a), sp.Matrix(b)
+    n = a.rows
+    blocks = [b]
+    for _ in range(n - 1):
+        blocks.append(a * blocks[-1])
+    ctrb = sp.Matrix.hstack(*blocks)
+    rank = ctrb.rank(simplify=True)
+    minors = []
+    for cols in itertools.combinations(range(ctrb.cols), n):
+        d = sp.factor(ctrb[:, list(cols)].det())
+        if d != 0:
+            minors.append(d)
+    common = sp.gcd_list(minors) if minors else sp.Integer(0)
+    return rank, [sp.factor(common)]

@@ -1,0 +1,77 @@
+"""derive.stability: Jury conditions, regions, controllability; the PI law (13) on the exact billiard."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sympy as sp
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from derive.stability import check_region, controllability, jury_conditions, stability_region
+from derive.wedge_control import PIControl
+from verify.pi_control import Orbit, simulate
+
+Z = sp.Symbol("z")
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-2.5, 2.5, allow_nan=False), min_size=1, max_size=4))
+def test_jury_matches_numerical_roots(coeffs: list[float]) -> None:
+    poly = sp.Poly(Z ** len(coeffs) + sum(sp.Float(c) * Z**i for i, c in enumerate(coeffs)), Z)
+    rho = float(np.max(np.abs(np.roots([1.0, *reversed(coeffs)]))))
+    if abs(rho - 1.0) < 1e-6:
+        return
+    conds = jury_conditions(poly)
+    assert all(bool(c) for c in conds) == (rho < 1.0)
+
+
+def test_pi_linearisation_and_exact_region() -> None:
+    pi = PIControl()
+    g = pi.g
+    assert pi.A == sp.Matrix([[1, 2 / g, 2 / g], [-2 * g * pi.k_I, 1 - 2 * pi.k_P, 0], [0, 0, 1 - 2 * pi.k_P]])
+    region = pi.region
+    assert sp.sympify(region.text) is not None  # parses back
+    f_full = sp.lambdify([pi.k_P, pi.k_I], region.condition)
+    f_simple = sp.lambdify([pi.k_P, pi.k_I], pi.simple_region)
+    for kp in np.linspace(-0.5, 1.5, 81):
+        for ki in np.linspace(-0.5, 1.0, 61):
+            assert bool(f_full(kp, ki)) == bool(f_simple(kp, ki))
+    checked, bad = check_region(
+        pi.A, region.condition, [pi.k_P, pi.k_I], [np.linspace(-0.5, 1.5, 21), np.linspace(-0.5, 1.0, 16)], {g: 1.0}
+    )
+    assert checked > 300 and bad == 0
+
+
+@pytest.mark.parametrize(
+    "k_p, k_i, expected",
+    [
+        (0.5, 0.1, "converges"),
+        (0.8, 0.3, "converges"),
+        (0.2, 0.3, "diverges"),
+        (0.5, 0.3, "diverges"),
+        (1.2, 0.1, "diverges"),
+        (0.5, -0.05, "diverges"),
+    ],
+)
+def test_exact_billiard_follows_the_derived_region(k_p: float, k_i: float, expected: str) -> None:
+    """Inside the derived region the exact moving-edge billiard converges; outside it says 'diverges' (never NaN)."""
+    assert simulate(k_p, k_i, Orbit()) == expected
+
+
+def test_controllability_rank_drop() -> None:
+    a_sym = sp.Symbol("a", real=True)
+    a = sp.Matrix([[1, a_sym], [0, 1]])
+    b = sp.Matrix([0, 1])
+    rank, drop = controllability(a, b)
+    assert rank == 2 and sp.simplify(drop[0].xreplace({a_sym: 0})) == 0
+    rank0, _ = controllability(a.xreplace({a_sym: 0}), b)
+    assert rank0 == 1
+
+
+def test_square_billiard_family_is_unstable() -> None:
+    """Paper 2 §III: B~ has the double eigenvalue -1 with one eigenvector (a Jordan block)."""
+    b = sp.Matrix([[-1, 1, -1], [0, 0, 1], [0, 1, 0]])
+    region = stability_region(b)
+    assert region.condition == sp.false
+    assert len((b + sp.eye(3)).nullspace()) == 1

@@ -1,0 +1,86 @@
+"""The PI law (13) on the exact square billiard (moving edges, mu = 0), simulated.
+
+Independent of the linearisation: the exact simulator (:mod:`verify.wedge_sim`)
+flies the ball between the real edges and reflects it at the edge turning with
+the law's mu_dot at every impact.  A run converges when the orbit's deviation
+falls below 1e-8 and "diverges" when it grows past 1e3 times the initial
+perturbation, the impacts stop alternating, or a guard is no longer reached.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from verify import wedge_sim
+
+TH = np.pi / 4
+E_R = {"right": np.array([np.sin(TH), np.cos(TH)]), "left": np.array([-np.sin(TH), np.cos(TH)])}
+E_N = {"right": np.array([-np.cos(TH), np.sin(TH)]), "left": np.array([-np.cos(TH), -np.sin(TH)])}
+
+
+@dataclass(frozen=True)
+class Orbit:
+    """A period-two orbit of the square billiard (g, V_bar = |V_n|, phi_bar)."""
+
+    g: float = 1.0
+    V_bar: float = 2.0
+    phi_bar: float = 1.5
+
+    @property
+    def V_r(self) -> float:
+        return self.V_bar - self.g * self.phi_bar  # eq. (10) on the orbit (V_r alternates sign)
+
+    @property
+    def R_bar(self) -> float:
+        return (self.V_bar**2 - self.V_r**2) / (2 * self.g)
+
+
+def simulate(
+    k_p: float, k_i: float, orbit: Orbit, perturbation: float = 1e-3, impacts: int = 600, seed: int = 0
+) -> str:
+    """Run the exact controlled billiard from a perturbed orbit: 'converges' or 'diverges'."""
+    rng = np.random.default_rng(seed)
+    g, vb, rb, phib = orbit.g, orbit.V_bar, orbit.R_bar, orbit.phi_bar
+    d = rng.normal(size=3) * perturbation
+    # Post-impact state on the right edge, with the previous left impact's V_n and the phase.
+    vr, vn = orbit.V_r + d[0], vb + d[1]
+    p = rb * np.cos(TH) * E_R["right"]
+    v = vr * np.cos(TH) * E_R["right"] + vn * np.sin(TH) * E_N["right"]
+    edge = "right"
+    hist = {"right": (vn, phib + d[2]), "left": (-vb, phib)}  # (V_n, phi) at the last impact on each edge
+    t_prev_gap = phib + d[2]
+    size0 = float(np.linalg.norm(d))
+    for _ in range(impacts):
+        target = "left" if edge == "right" else "right"
+        vn_old, phi_old = hist[target]
+        if target == "right":  # the edge of impact k+2: PI
+            mud = -(k_p / rb) * (vn_old - vb) - (g * k_i / rb) * (phi_old - phib)
+        else:  # the other edge: P only, about -V_bar
+            mud = -(k_p / rb) * (vn_old + vb)
+        hit = wedge_sim.step(
+            p,
+            v,
+            g=g,
+            theta=TH,
+            mu_r=0.0,
+            mu_l=0.0,
+            mu_r_dot=-mud if target == "right" else 0.0,
+            mu_l_dot=mud if target == "left" else 0.0,
+            start=edge,
+        )
+        if hit is None or hit.edge != target or hit.p[1] <= 0:
+            return "diverges"
+        if float(hit.v_plus @ wedge_sim.normals(TH, 0.0, 0.0)[target]) >= 0:
+            return "diverges"
+        t_prev_gap = hit.t
+        vn_new = float(hit.v_plus @ E_N[target]) / np.sin(TH)
+        hist[target] = (vn_new, t_prev_gap)
+        p, v, edge = hit.p, hit.v_plus, target
+        dev = abs(hist["right"][0] - vb) + abs(hist["left"][0] + vb) + abs(hist["right"][1] - phib)
+        if not np.isfinite(dev) or dev > 1e3 * max(size0, 1e-12):
+            return "diverges"
+        if dev < 1e-8:
+            return "converges"
+    return "converges" if dev < 1e-2 * size0 else "diverges"

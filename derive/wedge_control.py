@@ -72,3 +72,61 @@ class PIControl:
     def paper_region(self) -> sp.Basic:
         """The paper's stated condition below (13)."""
         return sp.And(self.k_P > 0, self.k_P < 1, self.k_I > 0, self.k_I < (1 - self.k_P) / 2)
+
+
+class EnergyPreserving:
+    """The energy-preserving law (15) on the angle-controlled map (14), alpha = 1.
+
+    Map (14), one edge actuated, mu_dot = 0, with V_n > 0 on that edge:
+
+        (V_n, V_r)[k+2] = M(2 mu) (V_n, V_r - 2|V_n| + 2 sqrt(4E - V_n^2)),
+        M(2 mu) = [[cos 2mu, sin 2mu], [-sin 2mu, cos 2mu]],
+
+    equilibria V_n = sqrt(2E), any V_r, mu = 0; law (15):
+    mu = -eps sign(V_r_bar) ((V_n - V_n_bar) - eps sign(V_n_bar)(V_r - V_r_bar)).
+    """
+
+    def __init__(self) -> None:
+        self.V_n, self.V_r, self.mu = sp.symbols("V_n V_r mu", real=True)
+        self.E = sp.Symbol("E", positive=True)
+        self.epsilon = sp.Symbol("epsilon", positive=True)
+        self.V_n_bar = sp.Symbol("V_n_bar", positive=True)
+        self.V_r_bar = sp.Symbol("V_r_bar", real=True)
+
+    def step(self, mu: sp.Expr) -> sp.Matrix:
+        c, s = sp.cos(2 * mu), sp.sin(2 * mu)
+        w = self.V_r - 2 * self.V_n + 2 * sp.sqrt(4 * self.E - self.V_n**2)
+        return sp.Matrix([[c, s], [-s, c]]) * sp.Matrix([self.V_n, w])
+
+    @cached_property
+    def AB(self) -> tuple[sp.Matrix, sp.Matrix]:
+        """Open-loop linearisation at (V_n_bar, V_r_bar), mu = 0, on the energy level E = V_n_bar^2/2."""
+        x = [self.V_n, self.V_r]
+        f = self.step(self.mu)
+        at = {self.V_n: self.V_n_bar, self.V_r: self.V_r_bar, self.mu: 0, self.E: self.V_n_bar**2 / 2}
+        a = sp.simplify(f.jacobian(x).xreplace(at))
+        b = sp.simplify(f.diff(self.mu).xreplace(at))
+        return a, b
+
+    def gain(self, sign_r: int) -> sp.Matrix:
+        """The law (15) as a row K (mu = K (x - x_bar)), for sign(V_r_bar) = sign_r, sign(V_n_bar) = +1."""
+        eps = self.epsilon
+        return sp.Matrix([[-eps * sign_r, eps**2 * sign_r]])
+
+    def closed_loop(self, sign_r: int) -> sp.Matrix:
+        a, b = self.AB
+        return sp.simplify(a + b * self.gain(sign_r))
+
+    def epsilon_interval(self, v_n_bar: sp.Expr, v_r_bar: sp.Expr) -> sp.Set:
+        """The set of eps > 0 that makes the closed loop exponentially stable (Jury, degree 2:
+        1 - tr + det > 0, 1 + tr + det > 0, |det| < 1), solved exactly in eps."""
+        sign_r = 1 if v_r_bar > 0 else -1
+        acl = self.closed_loop(sign_r).xreplace({self.V_n_bar: v_n_bar, self.V_r_bar: v_r_bar})
+        tr, det = sp.expand(acl.trace()), sp.expand(acl.det())
+        eps = sp.Symbol("eps_", real=True)
+        conds = [1 - tr + det > 0, 1 + tr + det > 0, 1 - det > 0, 1 + det > 0]
+        out: sp.Set = sp.Interval.open(0, sp.oo)
+        for c in conds:
+            c = c.xreplace({self.epsilon: eps})
+            out = out.intersect(sp.solve_univariate_inequality(c, eps, relational=False))
+        return sp.simplify(out)

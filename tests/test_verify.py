@@ -33,10 +33,10 @@ PAPER1 = {
 PAPER2_OTHER = {
     "paper2.sec6.mirror_law": "confirmed-symbolic",
     "paper2.eq13.stability_region": "refuted",
-    "paper2.eq15.stabilizable_except_Vr0": "pending",
-    "paper2.eq15.low_gain_basin": "pending",
-    "paper2.eq15.stabilizing_epsilon": "pending",
-    "paper2.fig4.simulation": "pending",
+    "paper2.eq15.stabilizable_except_Vr0": "confirmed-symbolic",
+    "paper2.eq15.low_gain_basin": "refuted",
+    "paper2.eq15.stabilizing_epsilon": "confirmed-symbolic",
+    "paper2.fig4.simulation": "confirmed-numeric",
 }
 EXPECTED = {**PAPER1, **PAPER2_DERIVED, **PAPER2_OTHER}
 
@@ -49,6 +49,7 @@ def claims() -> dict[str, vr.Claim]:
 def test_every_listed_claim_is_present(claims: dict[str, vr.Claim]) -> None:
     assert set(vr.REQUIRED_IDS) <= set(claims)
     assert set(claims) == set(EXPECTED), "a claim appeared or disappeared; update EXPECTED deliberately"
+    assert len(claims) == len(vr.all_claims()), "a claim id appears twice"
 
 
 def test_every_verdict(claims: dict[str, vr.Claim]) -> None:
@@ -93,5 +94,7 @@ def test_cli_verify_writes_the_report(tmp_path: Path, capsys: pytest.CaptureFixt
     assert {"claims", "agreement"} <= set(data)
     assert all(set(a) >= {"model", "function", "backends", "states", "max_rel_error"} for a in data["agreement"])
     assert all(
-        set(c) == {"id", "paper", "where", "statement", "verdict", "evidence", "derived"} for c in data["claims"]
+        set(c) >= {"id", "paper", "where", "statement", "verdict", "evidence", "derived"} for c in data["claims"]
     )
+    eps = next(c for c in data["claims"] if c["id"] == "paper2.eq15.stabilizing_epsilon")
+    assert eps["epsilon_interval"][0] == 0.0 and 0.16 < eps["epsilon_interval"][1] < 0.17

@@ -13,7 +13,8 @@ The verdicts (issue 6's vocabulary):
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 VERDICTS = ("confirmed-symbolic", "confirmed-numeric", "corrected", "refuted", "not-checkable", "pending")
 
@@ -30,6 +31,7 @@ class Claim:
         verdict: one of :data:`VERDICTS`.
         evidence: how it was checked; for corrections and refutations, exactly what is wrong.
         derived: the derived expression in SymPy string syntax, if there is one.
+        extra: further machine-readable results (e.g. ``epsilon_interval``), merged into the record.
     """
 
     id: str
@@ -39,11 +41,22 @@ class Claim:
     verdict: str
     evidence: str
     derived: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.verdict not in VERDICTS:
             raise ValueError(f"claim {self.id}: unknown verdict {self.verdict!r}")
 
-    def as_dict(self) -> dict[str, str]:
+    def as_dict(self) -> dict[str, Any]:
         """The record as plain data (for report.json)."""
-        return asdict(self)
+        out: dict[str, Any] = {
+            "id": self.id,
+            "paper": self.paper,
+            "where": self.where,
+            "statement": self.statement,
+            "verdict": self.verdict,
+            "evidence": self.evidence,
+            "derived": self.derived,
+        }
+        out.update(self.extra)
+        return out

@@ -1,4 +1,4 @@
-"""Paper 2 claims that belong to the stability issue (#7), plus the mirror law (§VI)."""
+"""Paper 2 §VI: the mirror-law implementation of the discrete control laws."""
 
 from __future__ import annotations
 
@@ -28,33 +28,3 @@ def mirror_law() -> Claim:
         "F_mudot being small, which is a modelling statement, not checked here",
         f"mu[n+2] = {mu_hit}",
     )
-
-
-def pending() -> list[Claim]:
-    """The stability claims, to be filled in by issue #7."""
-    items = [
-        (
-            "paper2.eq13.stability_region",
-            "eq. (13)",
-            "the PI law is exponentially stabilising for 0 < k_P < 1, 0 < k_I < (1 - k_P)/2",
-        ),
-        (
-            "paper2.eq15.stabilizable_except_Vr0",
-            "eq. (15)",
-            "the linearised energy-preserving model is stabilisable except at V_r = 0",
-        ),
-        ("paper2.eq15.low_gain_basin", "§V", "lowering the gain epsilon enlarges the basin of attraction"),
-        (
-            "paper2.eq15.stabilizing_epsilon",
-            "eq. (15)",
-            "the low-gain law (15) stabilises the period-two orbit for small epsilon > 0",
-        ),
-        (
-            "paper2.fig4.simulation",
-            "Fig. 4",
-            "the orbit |V_n| = sqrt(11), V_r = -1.7 is stabilised from V_r[0] = -|V_n[0]| = -3.25",
-        ),
-    ]
-    return [
-        Claim(i, "paper2", w, st, "pending", "filled in by the stability-analysis issue (#7)") for i, w, st in items
-    ]

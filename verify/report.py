@@ -75,13 +75,12 @@ class Report:
 
 
 def all_claims() -> list[Claim]:
-    """Paper 1, then paper 2 (derived, then the pending stability claims)."""
+    """Paper 1, then paper 2 (maps, stability, mirror law)."""
     return [
         *paper1_claims.claims(),
         *wedge_claims.claims(),
         *stability_claims.claims(),
         paper2_pending.mirror_law(),
-        *paper2_pending.pending(),
     ]
 
 

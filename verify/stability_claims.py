@@ -65,5 +65,142 @@ def stability_region() -> Claim:
     )
 
 
+E_ORBIT, VR_ORBIT = sp.Rational(11, 2), sp.Rational(-17, 10)  # paper 2, simulation: |V_n| = sqrt(11), V_r = -1.7
+
+
+@cache
+def energy_analysis() -> dict[str, Any]:
+    from derive.stability import controllability
+    from derive.wedge_control import EnergyPreserving
+    from verify.energy_control import approximate, exact
+
+    ep = EnergyPreserving()
+    a, b = ep.AB
+    rank, drop = controllability(a, b)
+    acl = ep.closed_loop(-1)
+    eig = [sp.simplify(e) for e in acl.eigenvals()]
+    iv = ep.epsilon_interval(sp.sqrt(2 * E_ORBIT), VR_ORBIT)
+    e_f, vr_f = float(E_ORBIT), float(VR_ORBIT)
+    vnb = float(sp.sqrt(2 * E_ORBIT))
+    sims = {
+        eps: (
+            bool(approximate(np.array([vnb + 0.05]), np.array([vr_f + 0.05]), e_f, eps, vr_f)[0]),
+            exact(vnb + 0.05, vr_f + 0.05, e_f, eps, vr_f),
+        )
+        for eps in (0.05, 0.1, 0.15, 0.2)
+    }
+    vn, vr = np.meshgrid(np.linspace(0.05, np.sqrt(4 * e_f), 50), np.linspace(-np.sqrt(4 * e_f), np.sqrt(4 * e_f), 50))
+    mask = vn**2 + vr**2 <= 4 * e_f
+    basin = {
+        eps: float(approximate(vn[mask], vr[mask], e_f, eps, vr_f).mean()) for eps in (0.01, 0.02, 0.05, 0.1, 0.15)
+    }
+    fig4 = {
+        eps: (
+            bool(approximate(np.array([3.25]), np.array([-3.25]), e_f, eps, vr_f)[0]),
+            exact(3.25, -3.25, e_f, eps, vr_f),
+        )
+        for eps in (0.05, 0.1)
+    }
+    return {
+        "ep": ep,
+        "A": a,
+        "B": b,
+        "rank": rank,
+        "drop": drop,
+        "acl": acl,
+        "eig": eig,
+        "interval": iv,
+        "sims": sims,
+        "basin": basin,
+        "n_basin": int(mask.sum()),
+        "fig4": fig4,
+    }
+
+
+def stabilizable_except_vr0() -> Claim:
+    a = energy_analysis()
+    ep = a["ep"]
+    ok = a["rank"] == 2 and sp.simplify(a["drop"][0] + 16 * ep.V_r_bar**2) == 0
+    return Claim(
+        "paper2.eq15.stabilizable_except_Vr0",
+        "paper2",
+        "§V, eq. (14)",
+        "except for V_r_bar = 0 the linearised system (14) is stabilisable",
+        "confirmed-symbolic" if ok else "refuted",
+        f"linearising (14) at (V_n_bar, V_r_bar), mu = 0: A = {a['A'].tolist()}, B = {a['B'].tolist()}; "
+        f"det[B, AB] = {a['drop'][0]}, so (A, B) is controllable iff V_r_bar != 0; at V_r_bar = 0 the mode "
+        "delta V_n' = delta V_n (eigenvalue 1) is untouched by mu, so the linearisation is not stabilisable there",
+        str(a["drop"][0]),
+    )
+
+
+def stabilizing_epsilon() -> Claim:
+    a = energy_analysis()
+    iv = a["interval"]
+    lo, hi = float(iv.start), float(iv.end)
+    sims = "; ".join(
+        f"eps = {e}: map (14) {'converges' if s[0] else 'does not converge'}, exact billiard {s[1]}"
+        for e, s in a["sims"].items()
+    )
+    ok = lo == 0.0 and 0.1 < hi < 0.2 and a["sims"][0.05][0] and a["sims"][0.15][0] and not a["sims"][0.2][0]
+    return Claim(
+        "paper2.eq15.stabilizing_epsilon",
+        "paper2",
+        "eq. (15), simulation section",
+        "the low-gain law (15) stabilises the orbit |V_n_bar| = sqrt(11), V_r_bar = -1.7 for small eps > 0",
+        "confirmed-symbolic" if ok else "refuted",
+        f"closed-loop eigenvalues of (14)+(15) (sign V_r_bar = -1): {a['eig']}; the Jury conditions hold exactly for "
+        f"eps in {iv} = ({lo:.6f}, {hi:.6f}) (in general eps < -V_r_bar/(V_n_bar - 4 V_r_bar) for V_r_bar < 0). "
+        f"Simulations from a 0.05 perturbation: {sims}. The exact billiard (the edge really rotated) still converges "
+        "at eps = 0.2, outside the interval: the interval belongs to the small-angle model, whose control Jacobian "
+        "is wrong at first order (paper2.sec2.small_angle_model)",
+        f"(epsilon > 0) & (epsilon < {sp.sstr(iv.end)})",
+        {"epsilon_interval": [lo, hi]},
+    )
+
+
+def low_gain_basin() -> Claim:
+    a = energy_analysis()
+    basin = a["basin"]
+    table = ", ".join(f"eps = {e}: {100 * f:.1f}%" for e, f in basin.items())
+    eps = sorted(basin)
+    monotone = all(basin[eps[i]] >= basin[eps[i + 1]] for i in range(len(eps) - 1))
+    return Claim(
+        "paper2.eq15.low_gain_basin",
+        "paper2",
+        "§V",
+        "lowering the gain eps results in a larger basin of attraction",
+        "confirmed-numeric" if monotone else "refuted",
+        f"map (14) with law (15), no saturation, orbit V_n_bar = sqrt(11), V_r_bar = -1.7: fraction of a 50 x 50 grid "
+        f"of initial (V_n, V_r) on the energy level (V_n > 0, V_n^2 + V_r^2 <= 4E, {a['n_basin']} points) that "
+        f"converges: {table}. "
+        + (
+            "The basin grows as eps decreases."
+            if monotone
+            else "It is not monotone: below eps ~ 0.05 the basin shrinks again (the open-loop drift of the Jordan "
+            "block, delta V_r' = delta V_r - 4 delta V_n, carries states out of the map's domain before the weak "
+            "control acts). Counterexample: eps = 0.02 has a smaller basin than eps = 0.05."
+        ),
+        table,
+    )
+
+
+def fig4_simulation() -> Claim:
+    a = energy_analysis()
+    f = a["fig4"]
+    ok = f[0.05][0] and f[0.05][1] == "converges"
+    return Claim(
+        "paper2.fig4.simulation",
+        "paper2",
+        "Fig. 4, simulation section",
+        "from V_r[0] = -|V_n[0]| = -3.25 both the approximate map (14) and the exact map converge to |V_n| = sqrt(11), V_r = -1.7",
+        "confirmed-numeric" if ok else "refuted",
+        "the paper does not give eps; with eps = 0.05 (inside the stabilising interval) the map (14) "
+        f"{'converges' if f[0.05][0] else 'does not converge'} and the exact billiard {f[0.05][1]}; with eps = 0.1 the map "
+        f"(14) {'converges' if f[0.1][0] else 'does not converge'} from this initial condition while the exact billiard {f[0.1][1]}",
+        "",
+    )
+
+
 def claims() -> list[Claim]:
-    return [stability_region()]
+    return [stability_region(), stabilizable_except_vr0(), stabilizing_epsilon(), low_gain_basin(), fig4_simulation()]

@@ -28,7 +28,7 @@ PAPER1 = {
     "paper1.sec5.rotation_change_of_variables": "confirmed-numeric",
     "paper1.fig1.spin_changes": "confirmed-symbolic",
     "paper1.sec6.not_volume_preserving": "confirmed-symbolic",
-    "paper1.fig5.stable_limit_cycle": "pending",
+    "paper1.fig5.stable_limit_cycle": "confirmed-numeric",
 }
 PAPER2_OTHER = {
     "paper2.sec6.mirror_law": "confirmed-symbolic",
@@ -59,6 +59,15 @@ def test_every_verdict(claims: dict[str, vr.Claim]) -> None:
         assert c.verdict in VERDICTS and c.statement and c.where and c.evidence
         if verdict in ("corrected", "refuted"):
             assert len(c.evidence) > 80  # the entry states the fix or the counterexample
+
+
+def test_limit_cycle_record(claims: dict[str, vr.Claim]) -> None:
+    c = claims["paper1.fig5.stable_limit_cycle"].as_dict()
+    assert c["period"] == 2 and len(c["impact_x"]) == 2
+    assert abs(c["impact_x"][0] + c["impact_x"][1]) < 1e-6  # symmetric about the vertex
+    moduli = c["multiplier_moduli"]
+    assert len(moduli) == 4 and abs(moduli[-1] - 1.0) < 1e-9 and max(moduli[:-1]) < 1.0
+    assert "energy direction" in c["evidence"]
 
 
 def test_paper1_findings_are_stated(claims: dict[str, vr.Claim]) -> None:

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field, replace
 
 import sympy as sp
 
+from derive.errors import ModelError
 from derive.flight import ClosedFormFlow, polynomial_guard_times
 from derive.impact import ResetLaw, derive_reset
 from derive.model import ImpactModel
@@ -158,7 +159,7 @@ def model_specs(model: ImpactModel) -> list[FunctionSpec]:
         for g in model.guards:
             try:
                 make_section(model, g.name)
-            except Exception:  # a guard not linear in any coordinate has no reduced section
+            except ModelError:  # a guard not linear in any coordinate has no reduced section
                 continue
             specs.extend(poincare_specs(model, flow, g.name))
     return specs

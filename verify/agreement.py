@@ -459,5 +459,3 @@ def compiled(directory: Path) -> CLibrary:
 
     return CLibrary(directory, build(directory))
 
-
-Check = Callable[[], list[Agreement]]

@@ -75,3 +75,15 @@ def test_square_billiard_family_is_unstable() -> None:
     region = stability_region(b)
     assert region.condition == sp.false
     assert len((b + sp.eye(3)).nullspace()) == 1
+
+
+def test_general_wedge_symmetric_orbit() -> None:
+    """(d): elliptic below 45 deg, parabolic at 45 deg, hyperbolic above; multiplier 1 is the energy."""
+    from verify.general_wedge import classify, multipliers
+
+    for deg, kind in [(20, "elliptic"), (40, "elliptic"), (45, "parabolic"), (50, "hyperbolic"), (70, "hyperbolic")]:
+        mult, trace = multipliers(np.radians(deg))
+        assert classify(trace) == kind
+        assert np.min(np.abs(mult - 1.0)) < 1e-9  # the energy direction
+        others = sorted(mult, key=lambda m: abs(m - 1.0))[1:]
+        assert abs(abs(others[0] * others[1]) - 1.0) < 1e-9  # a reciprocal pair

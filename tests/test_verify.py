@@ -37,6 +37,7 @@ PAPER2_OTHER = {
     "paper2.eq15.low_gain_basin": "refuted",
     "paper2.eq15.stabilizing_epsilon": "confirmed-symbolic",
     "paper2.fig4.simulation": "confirmed-numeric",
+    "paper2.sec1.wedge_regimes": "confirmed-numeric",
 }
 EXPECTED = {**PAPER1, **PAPER2_DERIVED, **PAPER2_OTHER}
 

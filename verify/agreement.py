@@ -458,4 +458,3 @@ def compiled(directory: Path) -> CLibrary:
     from verify.cbuild import build
 
     return CLibrary(directory, build(directory))
-

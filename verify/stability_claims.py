@@ -202,5 +202,40 @@ def fig4_simulation() -> Claim:
     )
 
 
+def symmetric_orbit() -> Claim:
+    from verify.general_wedge import classify, multipliers
+
+    kinds = {}
+    for deg in range(2, 89):
+        _, tr = multipliers(np.radians(deg))
+        kinds[deg] = classify(tr, tol=1e-9)
+    below = {kinds[d] for d in kinds if d < 45}
+    above = {kinds[d] for d in kinds if d > 45}
+    ok = below == {"elliptic"} and kinds[45] == "parabolic" and above == {"hyperbolic"}
+    samples = ", ".join(f"{d} deg: {multipliers(np.radians(d))[1]:.4f}" for d in (20, 30, 40, 45, 50, 60, 70))
+    return Claim(
+        "paper2.sec1.wedge_regimes",
+        "paper2",
+        "§I",
+        "for theta < 45 deg the wedge has stable (and chaotic) motion, for theta > 45 deg it appears completely "
+        "chaotic, and theta = 45 deg is integrable",
+        "confirmed-numeric" if ok else "refuted",
+        "the symmetric period-one orbit (perpendicular strikes on both edges, r = s^2 cos(theta)/g) through the "
+        "Poincaré map over (left, right) with its symbolic Jacobian: multipliers 1 (energy) and a reciprocal pair; "
+        "the pair's trace is "
+        f"{samples}; the orbit is elliptic (linearly stable) at every sampled angle 2..44 deg, parabolic at 45 deg "
+        "(triple multiplier 1) and hyperbolic at 46..88 deg: consistent with the claim (stable islands exist only "
+        "below 45 deg; the chaotic part is not checked)",
+        "elliptic for theta < pi/4, parabolic at pi/4, hyperbolic for theta > pi/4",
+    )
+
+
 def claims() -> list[Claim]:
-    return [stability_region(), stabilizable_except_vr0(), stabilizing_epsilon(), low_gain_basin(), fig4_simulation()]
+    return [
+        stability_region(),
+        stabilizable_except_vr0(),
+        stabilizing_epsilon(),
+        low_gain_basin(),
+        fig4_simulation(),
+        symmetric_orbit(),
+    ]

@@ -3,13 +3,11 @@ and agreement between C, CasADi and the Python evaluators of derive."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import re
 import subprocess
 import sys
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import casadi as ca
@@ -21,6 +19,7 @@ from derive.evaluate import NO_IMPACT, OK, ResetEvaluator
 from derive.impact import derive_reset
 from derive.poincare import FlightEvaluator, PoincareMap
 from impactgen import codegen
+from verify.agreement import casadi_module
 from verify.cbuild import SANITIZE_FLAGS, STRICT_FLAGS, CLibrary, build, compiler
 from verify.reference import sample_impacts
 
@@ -46,14 +45,6 @@ def libs(generated: dict[str, Path]) -> dict[str, CLibrary]:
     if CC is None:
         pytest.skip("no C compiler")
     return {name: CLibrary(d, build(d)) for name, d in generated.items()}
-
-
-def _casadi_module(directory: Path, name: str) -> ModuleType:
-    spec = importlib.util.spec_from_file_location(f"gen_{name}", directory / f"{name}_casadi.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 def _rel(a: Any, b: Any) -> float:
@@ -234,7 +225,7 @@ def test_sanitizer_clean_on_hostile_inputs(generated: dict[str, Path], name: str
 def test_reset_c_casadi_python_agree(generated: dict[str, Path], libs: dict[str, CLibrary], name: str) -> None:
     model = derive.load_builtin(name)
     lib = libs[name]
-    cas = _casadi_module(generated[name], name).functions()
+    cas = casadi_module(generated[name], name).functions()
     p = np.array(model.parameter_values)
     for g in model.guards:
         fname = f"{name}_{g.name}_reset"
@@ -279,7 +270,7 @@ def test_batch_rows_and_statuses(libs: dict[str, CLibrary]) -> None:
 def test_flight_and_poincare_agree(generated: dict[str, Path], libs: dict[str, CLibrary], name: str) -> None:
     model = derive.load_builtin(name)
     lib = libs[name]
-    cas = _casadi_module(generated[name], name).functions()
+    cas = casadi_module(generated[name], name).functions()
     p = np.array(model.parameter_values)
     fe = FlightEvaluator(model)
     rng = np.random.default_rng(9)

@@ -17,7 +17,7 @@ from derive.impact import derive_reset
 from derive.poincare import GRAZING, OTHER_GUARD, FlightEvaluator, PoincareMap, first_crossing, make_section
 from verify import wedge_sim
 from verify.casadi_bridge import casadi_callable, sx
-from verify.reference import rk4_event_batch
+from verify.reference import batched_rhs, rk4_event_batch
 
 WEDGE = derive.load_builtin("wedge_billiard")
 DISK = derive.load_builtin("bouncing_disk")
@@ -123,21 +123,6 @@ def test_wedge_poincare_matches_exact_simulator(theta_deg: float) -> None:
     assert worst <= 1e-12, worst
 
 
-def _ode_rhs(model: derive.ImpactModel) -> tuple:
-    args = [*model.coordinates, *model.velocities, *model.parameters]
-    assert model.mechanics.accelerations is not None
-    acc = sp.lambdify(args, list(model.mechanics.accelerations))
-    pv = model.parameter_values
-    n = len(model.coordinates)
-
-    def rhs(z: np.ndarray) -> np.ndarray:
-        a = acc(*z.T, *pv)
-        cols = [np.broadcast_to(np.asarray(c, dtype=float), z.shape[:1]) for c in a]
-        return np.hstack([z[:, n:], np.stack(cols, axis=1)])
-
-    return rhs, n
-
-
 @pytest.mark.parametrize("model", [DISK, PARABOLA], ids=lambda m: m.name)
 def test_disk_flights_match_ode_with_event_location(model: derive.ImpactModel) -> None:
     """10,000 post-impact states: closed-form flight vs RK4 with bisection event location."""
@@ -163,7 +148,7 @@ def test_disk_flights_match_ode_with_event_location(model: derive.ImpactModel) -
     sig = np.sum(a * vel, axis=1)
     vel = vel - np.where(sig > -0.2, sig + 0.5, 0.0)[:, None] * a / np.sum(a * a, axis=1)[:, None]
     z0 = np.column_stack([x, y, th, vel])
-    rhs, _ = _ode_rhs(model)
+    rhs = batched_rhs(model, pv)
 
     def g(z: np.ndarray, _rows: np.ndarray) -> np.ndarray:
         return np.asarray(hfun(z[:, 0], z[:, 1], z[:, 2], *u, *pv), dtype=float) * np.ones(z.shape[0])

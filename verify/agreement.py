@@ -42,7 +42,7 @@ from derive.model import ImpactModel
 from derive.specs import FunctionSpec
 from impactgen.codegen import emitted_specs
 from verify.cbuild import CLibrary
-from verify.reference import RawModel, rk4_event_batch, sample_impacts, solve_impulse
+from verify.reference import RawModel, batched_rhs, rk4_event_batch, sample_impacts, solve_impulse
 
 DPS = 30
 TOL = 1e-10
@@ -137,7 +137,8 @@ class _MP:
             return list(self._out(*vals, best))
 
 
-def _casadi_module(directory: Path, name: str) -> ModuleType:
+def casadi_module(directory: Path, name: str) -> ModuleType:
+    """Import the generated NAME_casadi.py of a generated directory."""
     spec = importlib.util.spec_from_file_location(f"_verify_{name}", directory / f"{name}_casadi.py")
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
@@ -159,7 +160,7 @@ def check_model(
     model: ImpactModel, directory: Path, lib: CLibrary, *, n_states: int = 1000, seed: int = 20261213
 ) -> list[Agreement]:
     """Agreement records for every emitted function of ``model`` (generated into ``directory``)."""
-    cas = _casadi_module(directory, model.name).functions()
+    cas = casadi_module(directory, model.name).functions()
     p = np.array(model.parameter_values)
     rng = np.random.default_rng(seed)
     out: list[Agreement] = []
@@ -263,16 +264,10 @@ def _ode_flight_error(
     if not ins:
         return 0.0
     n = len(model.coordinates)
-    assert model.mechanics.accelerations is not None
-    acc = sp.lambdify([*model.coordinates, *model.velocities, *model.parameters], list(model.mechanics.accelerations))
+    rhs = batched_rhs(model, p)
     hs = [sp.lambdify([*model.coordinates, *model.controls, *model.parameters], model.guard(t).h) for t in targets]
     z0 = np.array([np.concatenate([q, v]) for q, v, _ in ins])
     us = np.array([u for _, _, u in ins]) if model.controls else np.zeros((len(ins), 0))
-
-    def rhs(z: np.ndarray) -> np.ndarray:
-        a = acc(*z.T, *p)
-        cols = [np.broadcast_to(np.asarray(c, dtype=float), z.shape[:1]) for c in a]
-        return np.hstack([z[:, n:], np.stack(cols, axis=1)])
 
     def guard(z: np.ndarray, rows: np.ndarray) -> np.ndarray:
         ur = us[rows].T
@@ -427,17 +422,11 @@ def _ode_poincare_error(
         [sec.solution if c == sec.eliminate else c for c in model.coordinates] + list(model.velocities),
     )
     raw = RawModel(model, guard)
-    assert model.mechanics.accelerations is not None
-    acc = sp.lambdify([*model.coordinates, *model.velocities, *model.parameters], list(model.mechanics.accelerations))
+    rhs = batched_rhs(model, p)
     h = sp.lambdify([*model.coordinates, *model.controls, *model.parameters], model.guard(guard).h)
     keep = [i for i, c in enumerate(model.coordinates) if c != sec.eliminate] + list(range(n, 2 * n))
     z0 = np.array([np.array(lift(*a[0], *a[1], *p), dtype=float) for a in states])
     us = np.array([np.asarray(a[2], dtype=float) for a in states]).reshape(len(states), -1)
-
-    def rhs(z: np.ndarray) -> np.ndarray:
-        a = acc(*z.T, *p)
-        cols = [np.broadcast_to(np.asarray(c, dtype=float), z.shape[:1]) for c in a]
-        return np.hstack([z[:, n:], np.stack(cols, axis=1)])
 
     def g(z: np.ndarray, rows: np.ndarray) -> np.ndarray:
         return np.broadcast_to(np.asarray(h(*z[:, :n].T, *us[rows].T, *p), dtype=float), z.shape[:1]).copy()

@@ -12,17 +12,24 @@ and hyperbolic above.
 
 from __future__ import annotations
 
+from functools import cache
+
 import numpy as np
 
 import derive
 from derive.poincare import PoincareMap
 
 
+@cache
+def _map() -> PoincareMap:
+    """The (left, right) Poincaré map of the wedge; theta is a parameter, so one map serves every angle."""
+    return PoincareMap(derive.load_builtin("wedge_billiard"), ["left", "right"])
+
+
 def multipliers(theta: float, s: float = 1.0) -> tuple[np.ndarray, float]:
     """Multipliers of the symmetric period-one orbit at wedge angle theta, and the pair's trace."""
-    model = derive.load_builtin("wedge_billiard")
-    g = model.parameter_values[0]
-    pm = PoincareMap(model, ["left", "right"])
+    pm = _map()
+    g = pm.model.parameter_values[0]
     r = s * s * np.cos(theta) / g
     y = r * np.cos(theta)
     v = s * np.array([-np.cos(theta), np.sin(theta)])

@@ -11,7 +11,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -166,6 +166,23 @@ def sample_impacts(
             continue
         out.append((q, qd, u, ud))
     return out
+
+
+def batched_rhs(model: ImpactModel, p: Sequence[float] | np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
+    """z' = (q_dot, q_ddot(q, q_dot)) for a batch of states (rows of z), from the model's
+    closed-form accelerations at parameters p."""
+    acc_exprs = model.mechanics.accelerations
+    if acc_exprs is None:
+        raise ValueError(f"model '{model.name}': the batched reference needs closed-form accelerations")
+    acc = sp.lambdify([*model.coordinates, *model.velocities, *model.parameters], list(acc_exprs))
+    n = len(model.coordinates)
+    pv = list(p)
+
+    def rhs(z: np.ndarray) -> np.ndarray:
+        cols = [np.broadcast_to(np.asarray(c, dtype=float), z.shape[:1]) for c in acc(*z.T, *pv)]
+        return np.hstack([z[:, n:], np.stack(cols, axis=1)])
+
+    return rhs
 
 
 def rk4_event_batch(

@@ -205,14 +205,12 @@ def fig4_simulation() -> Claim:
 def symmetric_orbit() -> Claim:
     from verify.general_wedge import classify, multipliers
 
-    kinds = {}
-    for deg in range(2, 89):
-        _, tr = multipliers(np.radians(deg))
-        kinds[deg] = classify(tr, tol=1e-9)
+    traces = {deg: multipliers(np.radians(deg))[1] for deg in range(2, 89)}
+    kinds = {deg: classify(tr, tol=1e-9) for deg, tr in traces.items()}
     below = {kinds[d] for d in kinds if d < 45}
     above = {kinds[d] for d in kinds if d > 45}
     ok = below == {"elliptic"} and kinds[45] == "parabolic" and above == {"hyperbolic"}
-    samples = ", ".join(f"{d} deg: {multipliers(np.radians(d))[1]:.4f}" for d in (20, 30, 40, 45, 50, 60, 70))
+    samples = ", ".join(f"{d} deg: {traces[d]:.4f}" for d in (20, 30, 40, 45, 50, 60, 70))
     return Claim(
         "paper2.sec1.wedge_regimes",
         "paper2",

@@ -473,6 +473,14 @@ class PoincareMap:
             return np.asarray(x, dtype=float)
         return self._lift(*x, *u_prev, *p).reshape(-1)
 
+    def lift_jacobian(self, x: np.ndarray, u_prev: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """d(q, q_dot)/dx of :meth:`lift`, (2n x dim)."""
+        if self.section is None:
+            return np.eye(2 * self.n)
+        return np.asarray(self._lift_jac(*x, *u_prev, *p), dtype=float).reshape(2 * self.n, self.dim + self.nu)[
+            :, : self.dim
+        ]
+
     def __call__(
         self,
         x: Sequence[float] | np.ndarray,

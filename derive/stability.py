@@ -11,7 +11,16 @@ For a linearisation x[k+1] = A(k) x[k] with symbolic parameters and gains k:
 * :func:`controllability` — the rank of [B, AB, ...] and the parameter values
   where it drops (from the vanishing of the maximal minors);
 * :func:`check_region` — the numerical cross-check: eigenvalues on a grid of
-  gains against the derived region.
+  gains against the derived region;
+* :func:`fixed_points` — fixed points of P^n solved symbolically, reported as
+  families with their dimension (paper 2 §III: B~ has a one-parameter family,
+  B~^2 a two-parameter one), and :func:`linearise` — the Jacobian there and its
+  characteristic polynomial.
+
+Where SymPy cannot solve, the numerical half (:mod:`derive.orbits`, re-exported
+here) finds periodic orbits by damped Newton on P^n(x) - x with the map's
+Jacobian, reports conserved-quantity multipliers and judges stability on the
+level set (paper 1 §VI, Fig. 5).
 """
 
 from __future__ import annotations
@@ -22,6 +31,57 @@ from dataclasses import dataclass
 
 import numpy as np
 import sympy as sp
+
+from derive.orbits import (
+    AnalysisError,
+    ConservedQuantity,
+    MapFailure,
+    NoFixedPointError,
+    PeriodicOrbit,
+    ReducedPoincare,
+    Step,
+    Trajectory,
+    conserved_along,
+    cyclic_coordinates,
+    detect_period,
+    find_periodic_orbit,
+    orbit_from_trajectory,
+    perturbation_test,
+    poincare_step,
+    release,
+    settle_index,
+    simulate,
+)
+
+__all__ = [
+    "AnalysisError",
+    "ConservedQuantity",
+    "FixedPointFamily",
+    "MapFailure",
+    "NoFixedPointError",
+    "PeriodicOrbit",
+    "ReducedPoincare",
+    "Region",
+    "Step",
+    "Trajectory",
+    "check_region",
+    "compose",
+    "conserved_along",
+    "controllability",
+    "cyclic_coordinates",
+    "detect_period",
+    "find_periodic_orbit",
+    "fixed_points",
+    "jury_conditions",
+    "linearise",
+    "orbit_from_trajectory",
+    "perturbation_test",
+    "poincare_step",
+    "release",
+    "settle_index",
+    "simulate",
+    "stability_region",
+]
 
 
 def jury_conditions(poly: sp.Poly) -> list[sp.Rel]:
@@ -143,3 +203,71 @@ def controllability(a: sp.MatrixBase, b: sp.MatrixBase) -> tuple[int, list[sp.Ex
             minors.append(d)
     common = sp.gcd_list(minors) if minors else sp.Integer(0)
     return rank, [sp.factor(common)]
+
+
+# ----------------------------------------------------------------- symbolic fixed points
+
+
+def compose(step: sp.MatrixBase, x: Sequence[sp.Symbol], n: int) -> sp.Matrix:
+    """P^n for a symbolic map x -> step(x)."""
+    out = sp.Matrix(list(x))
+    for _ in range(n):
+        out = sp.Matrix(step).xreplace(dict(zip(x, out, strict=True)))
+    return sp.expand(out)
+
+
+@dataclass(frozen=True)
+class FixedPointFamily:
+    """The fixed points of P^n, solved symbolically.
+
+    Attributes:
+        period: n.
+        solutions: each a mapping from some state symbols to expressions in the others.
+        free: per solution, the state symbols it leaves free (the family's parameters).
+        dimension: the largest family dimension (0: isolated fixed points only).
+    """
+
+    period: int
+    solutions: tuple[dict[sp.Symbol, sp.Expr], ...]
+    free: tuple[tuple[sp.Symbol, ...], ...]
+    dimension: int
+
+    def describe(self, x: Sequence[sp.Symbol]) -> str:
+        parts = []
+        for sol, free in zip(self.solutions, self.free, strict=True):
+            point = ", ".join(sp.sstr(sol.get(s, s)) for s in x)
+            kind = f"a {len(free)}-parameter family (free: {', '.join(map(str, free))})" if free else "isolated"
+            parts.append(f"({point}): {kind}")
+        return "; ".join(parts) if parts else "no fixed points"
+
+
+def fixed_points(step: sp.MatrixBase, x: Sequence[sp.Symbol], period: int = 1) -> FixedPointFamily:
+    """All fixed points of P^n where SymPy can solve P^n(x) = x.
+
+    Raises:
+        AnalysisError: SymPy cannot solve the system (use :func:`find_periodic_orbit`).
+    """
+    x = list(x)
+    eqs = list(compose(step, x, period) - sp.Matrix(x))
+    try:
+        sols = sp.solve(eqs, x, dict=True)
+    except NotImplementedError as exc:
+        raise AnalysisError(
+            f"SymPy cannot solve P^{period}(x) = x symbolically ({exc}); use the numerical "
+            "derive.stability.find_periodic_orbit from a guess"
+        ) from None
+    if all(e == 0 for e in eqs):  # P^n is the identity: every state is fixed
+        sols = [{}]
+    free = tuple(tuple(s for s in x if s not in sol) for sol in sols)
+    dim = max((len(f) for f in free), default=0)
+    return FixedPointFamily(period, tuple(sols), free, dim)
+
+
+def linearise(
+    step: sp.MatrixBase, x: Sequence[sp.Symbol], point: dict[sp.Symbol, sp.Expr], z: sp.Symbol | None = None
+) -> tuple[sp.Matrix, sp.Expr]:
+    """The Jacobian of the map at a (symbolic) fixed point and det(zI - A), factored."""
+    z = z or sp.Symbol("z")
+    full = {s: point.get(s, s) for s in x}
+    a = sp.simplify(sp.Matrix(step).jacobian(list(x)).xreplace(full))
+    return a, sp.factor(a.charpoly(z).as_expr())

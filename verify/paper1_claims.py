@@ -314,24 +314,31 @@ def stable_limit_cycle() -> Claim:
     from verify.limit_cycle import analyse
 
     lc = analyse()
+    orbit = lc.orbit
     moduli = sorted(float(abs(m)) for m in lc.multipliers)
-    others = [float(abs(m)) for m in lc.multipliers if abs(m - lc.energy_multiplier) > 1e-9]
-    stable = max(others) < 1.0
+    level = sorted(float(abs(m)) for m in orbit.level_multipliers)
+    _, quotient, grad_drift = orbit.conserved[0]
+    stable = orbit.spectral_radius_on_level < 1.0 and lc.perturbed == "converges"
     return Claim(
         "paper1.fig5.stable_limit_cycle",
         "paper1",
         "Fig. 5, §VI",
         "the ball bouncing on the parabola appears to have an exponentially stable limit cycle",
         "confirmed-numeric" if stable else "refuted",
-        f"disk_on_parabola (default parameters) released from rest at (x, y) = (0.3, 1.0): after {lc.settle_bounces} "
-        f"bounces it is within 1e-6 of a period-{lc.period} orbit, located by Newton on P^{lc.period}(s) - s (residual "
-        f"{'< 1e-13' if lc.residual < 1e-13 else f'{lc.residual:.1e}'}), impacts at x = "
+        f"disk_on_parabola (default parameters) released from rest at (x, y) = (0.3, 1.0), theta_dot = 0, simulated "
+        f"with the uncontrolled Poincaré map (theta is cyclic and dropped; the energy stays constant to "
+        f"{lc.energy_drift:.1e} along the run): after {lc.settle_bounces} bounces it is within 1e-6 of a "
+        f"period-{lc.period} orbit, located by damped Newton on P^{lc.period}(s) - s on the release's energy level "
+        f"(residual {'< 1e-13' if lc.residual < 1e-13 else f'{lc.residual:.1e}'}), impacts at x = "
         f"{', '.join(f'{x:.6f}' for x in lc.impact_x)}, with x_dot = {lc.state[1]:.6f}, y_dot = {lc.state[2]:.6f} and "
-        f"theta_dot = 0 (the settled disk does not spin at these parameters). Multipliers of P^{lc.period} on "
-        "(x, x_dot, y_dot, theta_dot) (theta is cyclic and dropped): moduli "
-        f"{', '.join(f'{m:.6f}' for m in moduli)}; the multiplier 1 is the energy direction (the constrained law "
-        "conserves energy on a fixed guard), the 0 is the dimension the rolling constraint removes at each impact, and "
-        f"the remaining pair has modulus {max(others):.6f} < 1: exponentially stable on its energy level",
+        f"theta_dot = {abs(lc.state[3]):.0f} (the settled disk does not spin at these parameters). Multipliers of "
+        f"P^{lc.period} on ({', '.join(lc.names)}): moduli {', '.join(f'{m:.6f}' for m in moduli)}. The energy "
+        f"direction: grad E is a left eigenvector (|grad E DP - grad E| = {grad_drift:.1e}) with quotient multiplier "
+        f"{quotient.real:.12f}, and the orbits form a {orbit.family_dimension}-parameter family across energy levels. "
+        f"On the energy level the multipliers have moduli {', '.join(f'{m:.6f}' for m in level)} (the 0 is the "
+        "dimension the rolling constraint removes at each impact; the complex pair spirals in), spectral radius "
+        f"{orbit.spectral_radius_on_level:.6f} < 1: exponentially stable on its energy level. The exact map from a "
+        f"1e-4 perturbation along the level {lc.perturbed}",
         f"period {lc.period}, impact_x = {[round(x, 6) for x in lc.impact_x]}",
         {
             "period": lc.period,

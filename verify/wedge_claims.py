@@ -363,12 +363,27 @@ def B_tilde_eigenvalues() -> Claim:
     )
 
 
+def _z_symbols() -> list[sp.Symbol]:
+    return list(sp.symbols("V_r V_n V_n_prev", real=True))  # Z = (V_r[k], |V_n[k]|, |V_n[k-1]|)
+
+
 def period_one_family() -> Claim:
+    from derive.stability import fixed_points
+
     w = derivation()
-    b = w.B_tilde
-    null = (b - sp.eye(3)).nullspace()
-    ok_fp = len(null) == 1 and list(null[0]) == [0, 1, 1]
-    f1_fixed = sp.solve(sp.Eq(w.square_f1.xreplace({w.V_n: w.V_n}), w.V_n), w.E)
+    z = _z_symbols()
+    fam = fixed_points(w.B_tilde * sp.Matrix(z), z, 1)
+    _, vn, vp = z
+    ok_fp = (
+        fam.dimension == 1
+        and len(fam.solutions) == 1
+        and sp.Matrix(z).xreplace(fam.solutions[0])
+        in (
+            sp.Matrix([0, vn, vn]),
+            sp.Matrix([0, vp, vp]),
+        )
+    )
+    f1_fixed = sp.solve(sp.Eq(w.square_f1, w.V_n), w.E)
     ok_e = f1_fixed == [w.V_n**2 / 2]
     return Claim(
         "paper2.sec3.period_one_family",
@@ -376,27 +391,53 @@ def period_one_family() -> Claim:
         "§III",
         "fixed points of B~ are Z = (0, V_n, V_n): a one-parameter family with E = V_n^2/2",
         "confirmed-symbolic" if ok_fp and ok_e else "refuted",
-        f"nullspace of B~ - I: {[list(v) for v in null]}; f1 = V_n gives E = {f1_fixed}",
+        f"derive.stability.fixed_points(B~ Z, Z = (V_r, V_n, V_n_prev)): {fam.describe(z)}, family dimension "
+        f"{fam.dimension}; f1 = V_n gives E = {f1_fixed}",
         "Z = (0, V_n, V_n), E = V_n**2/2",
     )
 
 
+def _billiard_period_two() -> tuple[int, int, str]:
+    """Newton on the real billiard's two-impact Poincaré map (theta = 45 deg) near a period-two orbit."""
+    from derive.stability import find_periodic_orbit, poincare_step
+
+    rp = poincare_step(derivation().model, ["left", "right"])
+    th = np.pi / 4
+    r, vr, vn = 1.3, 0.4, 1.1  # a post-impact state on the right edge (not on an orbit)
+    x0 = np.array([r * np.cos(th), vr * np.sin(th) - vn * np.cos(th), vr * np.cos(th) + vn * np.sin(th)])
+    orbit = find_periodic_orbit(rp.step, x0, 1, [rp.energy])
+    return orbit.family_dimension, orbit.level_family_dimension, orbit.verdict
+
+
 def period_two_family() -> Claim:
+    from derive.stability import fixed_points
+
     w = derivation()
+    z = _z_symbols()
     b2 = w.B_tilde**2
+    fam = fixed_points(b2 * sp.Matrix(z), z, 1)
+    fam_b = fixed_points(w.B_tilde * sp.Matrix(z), z, 2)
+    vr, vn, vp = z
+    ok_fp = (
+        fam.dimension == 2
+        and fam_b.dimension == 2
+        and sp.Matrix(z).xreplace(fam.solutions[0]) in (sp.Matrix([vr, vn, vn]), sp.Matrix([vr, vp, vp]))
+    )
     null = (b2 - sp.eye(3)).nullspace()
-    span_ok = sp.Matrix.hstack(*null).rank() == 2 and all((b2 - sp.eye(3)) * v == sp.zeros(3, 1) for v in null)
-    contains = sp.Matrix([[1, 0, 0], [0, 1, 1]]).T
-    ok_fp = span_ok and sp.Matrix.hstack(*null, contains).rank() == 2
     jordan_block = len(null) < 3  # eigenvalue 1 with algebraic multiplicity 3 but fewer eigenvectors
+    dim, dim_level, verdict = _billiard_period_two()
+    ok_num = dim == 2 and dim_level == 1
     return Claim(
         "paper2.sec3.period_two_family",
         "paper2",
         "§III",
         "fixed points of B~^2 are Z = (V_r, V_n, V_n): a two-parameter family, all unstable",
-        "confirmed-symbolic" if ok_fp and jordan_block else "refuted",
-        f"B~^2 = {b2.tolist()}; its fixed points span {{(1,0,0), (0,1,1)}}; eigenvalue 1 has algebraic "
-        f"multiplicity 3 and {len(null)} eigenvectors, so a Jordan block makes them unstable (linear growth)",
+        "confirmed-symbolic" if ok_fp and jordan_block and ok_num else "refuted",
+        f"B~^2 = {b2.tolist()}; derive.stability.fixed_points: {fam.describe(z)} (the same from P^2 with P = B~), "
+        f"family dimension {fam.dimension}; eigenvalue 1 has algebraic multiplicity 3 and {len(null)} eigenvectors, "
+        "so a Jordan block makes them unstable (linear growth). Cross-check on the real billiard (45 deg, two-impact "
+        "Poincaré map, damped Newton from a state off any orbit, energy level kept): a family of dimension "
+        f"{dim} ({dim_level} on the energy level), {verdict}",
         "Z = (V_r, V_n, V_n)",
     )
 

@@ -1,0 +1,531 @@
+"""Periodic orbits of discrete maps: simulation, damped Newton, multipliers, conserved quantities.
+
+The numerical half of :mod:`derive.stability` (which re-exports everything here).
+A map is a :data:`Step`: ``x -> (P(x), DP(x))``, for instance a Poincaré map of
+:mod:`derive.poincare` with its symbolic IFT Jacobian (:func:`poincare_step`).
+
+* :func:`simulate` iterates the map; a failed step or a blow-up ends the run with
+  "diverges" and the reason, never a NaN.
+* :func:`find_periodic_orbit` solves P^n(x) - x = 0 by damped Gauss–Newton with the
+  map's Jacobian, from a user's guess or the end of a simulated trajectory
+  (:func:`orbit_from_trajectory`, which also reads the period off the trajectory).
+  With conserved quantities H_i the fixed points are never isolated (they come in
+  families across the levels of H), so the levels of the guess are appended as
+  equations H_i(x) = H_i(guess).  No convergence raises :class:`NoFixedPointError`
+  with the residual reached.
+* **Families.** Every direction v in ker(DP^n - I) is tested by re-solving with the
+  extra equation v.(x - x*) = h: the fixed point is reported as a family of the
+  dimension of the directions along which a nearby fixed point exists (one per
+  conserved quantity at least; paper 2 §III's B~^2 family is two-dimensional).
+* **Conserved quantities.** For H with H(P(x)) = H(x), grad H(x*) DP^n = grad H(x*),
+  so ker grad H (the tangent space of the energy level) is invariant.  The
+  multipliers on the level are the eigenvalues of DP^n restricted to it; the
+  quotient multiplier (grad H DP^n u / grad H u, = 1) is the energy direction.
+  Stability is judged on the level: paper 1 §VI, Fig. 5.
+* :func:`perturbation_test` runs the exact nonlinear map from perturbed orbit points
+  (perturbed along the level) and says "converges" or "diverges" (or "neutral").
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import sympy as sp
+
+from derive.errors import ModelError
+from derive.model import ImpactModel
+
+#: A map with its Jacobian: x -> (P(x), dP/dx).  Raises :class:`MapFailure` where it is undefined.
+Step = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+class MapFailure(Exception):
+    """The map is undefined at the given state (no impact, grazing, off the section...)."""
+
+
+class AnalysisError(ModelError):
+    """A stability analysis cannot produce its result for this model and input."""
+
+
+class NoFixedPointError(AnalysisError):
+    """Newton found no fixed point of P^n; the message names the residual reached."""
+
+
+@dataclass(frozen=True)
+class ConservedQuantity:
+    """A function H of the discrete state that the map preserves (e.g. the energy).
+
+    Attributes:
+        name: shown in reports (``"energy"``).
+        value: H(x).
+        gradient: dH/dx(x).
+    """
+
+    name: str
+    value: Callable[[np.ndarray], float]
+    gradient: Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A simulated run: the states and how it ended ("ok" or "diverges: <reason>")."""
+
+    states: np.ndarray
+    status: str
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+
+@dataclass(frozen=True)
+class PeriodicOrbit:
+    """A periodic orbit of a map and its linear stability.
+
+    Attributes:
+        period: n, the number of map steps.
+        points: the n orbit points, (n x d).
+        monodromy: D(P^n) at points[0], (d x d).
+        multipliers: its eigenvalues.
+        residual: max |P^n(x) - x| at the solution.
+        family_dimension: number of directions along which nearby fixed points of P^n
+            exist (0: isolated).
+        family_directions: those directions (rows, unit vectors).
+        level_family_dimension: the family's dimension within the level set of the
+            conserved quantities (family directions tangent to it).
+        conserved: per conserved quantity, (name, quotient multiplier, max |grad H DP^n - grad H|).
+        level_multipliers: the multipliers on the common level set of the conserved
+            quantities (all multipliers when there are none).
+        iterations: Newton iterations used.
+    """
+
+    period: int
+    points: np.ndarray
+    monodromy: np.ndarray
+    multipliers: np.ndarray
+    residual: float
+    family_dimension: int
+    family_directions: np.ndarray
+    level_family_dimension: int = 0
+    conserved: list[tuple[str, complex, float]] = field(default_factory=list)
+    level_multipliers: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    iterations: int = 0
+
+    @property
+    def spectral_radius_on_level(self) -> float:
+        return float(np.max(np.abs(self.level_multipliers))) if self.level_multipliers.size else 0.0
+
+    @property
+    def verdict(self) -> str:
+        """ "exponentially stable", "unstable" or "not exponentially stable (multiplier on |z| = 1)" on the level.
+
+        Moduli within 1e-6 of 1 count as on the unit circle: repeated multipliers (Jordan
+        blocks, as on the square billiard's families) are computed only to ~sqrt(machine eps).
+        """
+        rho = self.spectral_radius_on_level
+        if rho < 1.0 - 1e-6:
+            return "exponentially stable" + (" on its level set" if self.conserved else "")
+        if rho > 1.0 + 1e-6:
+            return "unstable"
+        return "not exponentially stable (a multiplier on the unit circle)"
+
+
+def _iterate(step: Step, x: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """P^n(x), its Jacobian and the intermediate points x, P(x), ..., P^{n-1}(x)."""
+    jac = np.eye(x.size)
+    pts = []
+    for _ in range(n):
+        pts.append(x)
+        x, j = step(x)
+        jac = j @ jac
+    return x, jac, pts
+
+
+def simulate(step: Step, x0: Sequence[float] | np.ndarray, n: int, blowup: float = 1e8) -> Trajectory:
+    """Iterate the map n times from x0 (stops early with "diverges: <reason>")."""
+    x = np.asarray(x0, dtype=float).reshape(-1)
+    states = [x]
+    status = "ok"
+    for k in range(n):
+        try:
+            x, _ = step(x)
+        except MapFailure as exc:
+            status = f"diverges: step {k + 1}: {exc}"
+            break
+        if not np.all(np.isfinite(x)) or float(np.max(np.abs(x))) > blowup:
+            status = f"diverges: step {k + 1}: the state left every bound (|x| > {blowup:g})"
+            break
+        states.append(x)
+    return Trajectory(np.array(states), status)
+
+
+def detect_period(states: np.ndarray, max_period: int = 12, tol: float = 1e-6) -> int | None:
+    """The smallest n <= max_period with the trajectory's tail repeating after n steps."""
+    if len(states) < 2 * max_period + 2:
+        max_period = max(1, (len(states) - 2) // 2)
+    last = states[-1]
+    scale = 1.0 + float(np.max(np.abs(last)))
+    for n in range(1, max_period + 1):
+        if all(np.max(np.abs(states[-1 - j] - states[-1 - j - n])) < tol * scale for j in range(n)):
+            return n
+    return None
+
+
+def _solve(
+    step: Step,
+    x0: np.ndarray,
+    period: int,
+    extra: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
+    tol: float,
+    max_iter: int,
+) -> tuple[np.ndarray, float, int]:
+    """Damped Gauss–Newton on [P^n(x) - x; extra(x)] = 0.  Returns (x, residual, iterations)."""
+
+    def system(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        fx, jac, _ = _iterate(step, x, period)
+        e, de = extra(x)
+        return np.concatenate([fx - x, e]), np.vstack([jac - np.eye(x.size), de])
+
+    x = x0.copy()
+    try:
+        r, jr = system(x)
+    except MapFailure as exc:
+        raise NoFixedPointError(f"no fixed point of P^{period} found: the map fails at the start ({exc})") from None
+    norm = float(np.max(np.abs(r)))
+    for it in range(1, max_iter + 1):
+        if norm < tol:
+            return x, norm, it - 1
+        dx = np.linalg.lstsq(jr, -r, rcond=None)[0]
+        t = 1.0
+        while t > 1e-6:  # backtracking: accept the first step that reduces the residual
+            try:
+                xn = x + t * dx
+                rn, jn = system(xn)
+                nn = float(np.max(np.abs(rn)))
+                if np.isfinite(nn) and nn < norm:
+                    break
+            except MapFailure:
+                pass
+            t /= 2
+        else:
+            break
+        x, r, jr, norm = xn, rn, jn, nn
+    if norm < tol:
+        return x, norm, max_iter
+    raise NoFixedPointError(
+        f"no fixed point of P^{period} found: damped Newton stalled at residual {norm:.3g} "
+        f"(tolerance {tol:g}) near x = {np.array2string(x, precision=6)}"
+    )
+
+
+def _levels(conserved: Sequence[ConservedQuantity], ref: np.ndarray) -> Callable[[np.ndarray], tuple]:
+    targets = [c.value(ref) for c in conserved]
+
+    def extra(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if not conserved:
+            return np.zeros(0), np.zeros((0, x.size))
+        return (
+            np.array([c.value(x) - t for c, t in zip(conserved, targets, strict=True)]),
+            np.vstack([c.gradient(x) for c in conserved]),
+        )
+
+    return extra
+
+
+def find_periodic_orbit(
+    step: Step,
+    guess: Sequence[float] | np.ndarray,
+    period: int = 1,
+    conserved: Sequence[ConservedQuantity] = (),
+    tol: float = 1e-11,
+    max_iter: int = 50,
+    family_step: float = 1e-4,
+) -> PeriodicOrbit:
+    """A periodic orbit of ``step`` near ``guess``, its multipliers and its family.
+
+    Args:
+        step: the map with its Jacobian.
+        guess: a state near the orbit.
+        period: n (P^n(x) = x).
+        conserved: quantities the map preserves; the guess's levels are kept.
+        tol: residual tolerance (max norm).
+        max_iter: Newton iterations.
+        family_step: offset used to test each direction of ker(DP^n - I).
+
+    Raises:
+        NoFixedPointError: Newton does not converge; the message has the residual.
+    """
+    if period < 1:
+        raise AnalysisError(f"the period must be a positive number of map steps, got {period}")
+    x0 = np.asarray(guess, dtype=float).reshape(-1)
+    if not np.all(np.isfinite(x0)):
+        raise AnalysisError(f"the initial guess has non-finite entries: {x0.tolist()}")
+    x, res, its = _solve(step, x0, period, _levels(conserved, x0), tol, max_iter)
+    _, mono, pts = _iterate(step, x, period)
+    mult = np.linalg.eigvals(mono)
+    dirs = _family(step, x, period, mono, family_step, tol)
+    grads = [c.gradient(x) for c in conserved]
+    info, level = _split_conserved(mono, grads, [c.name for c in conserved])
+    fam = np.array(dirs).reshape(len(dirs), x.size)
+    on_level = len(dirs)
+    if dirs and grads:
+        g = np.vstack(grads)
+        on_level -= int(np.linalg.matrix_rank(fam @ g.T, tol=1e-6 * max(1.0, float(np.max(np.abs(g))))))
+    return PeriodicOrbit(period, np.array(pts), mono, mult, res, len(dirs), fam, on_level, info, level, its)
+
+
+def _family(step: Step, x: np.ndarray, period: int, mono: np.ndarray, h: float, tol: float) -> list[np.ndarray]:
+    """Directions of ker(DP^n - I) along which a fixed point exists at offset h (re-solved by Newton)."""
+    d = x.size
+    _, s, vt = np.linalg.svd(mono - np.eye(d))
+    scale = max(1.0, float(s[0]) if s.size else 1.0)
+    kernel = [vt[i] for i in range(d) if s[i] < 1e-7 * scale]
+    found = []
+    span = max(1.0, float(np.max(np.abs(x))))
+    for v in kernel:
+        target = x + h * span * v
+
+        def pin(y: np.ndarray, v: np.ndarray = v, target: np.ndarray = target) -> tuple[np.ndarray, np.ndarray]:
+            return np.array([v @ (y - target)]), v.reshape(1, -1)
+
+        try:
+            y, _, _ = _solve(step, target, period, pin, max(tol, 1e-10), 30)
+        except NoFixedPointError:
+            continue
+        if abs(v @ (y - x)) > 0.5 * h * span:
+            found.append(v)
+    return found
+
+
+def _split_conserved(
+    mono: np.ndarray, grads: Sequence[np.ndarray], names: Sequence[str]
+) -> tuple[list[tuple[str, complex, float]], np.ndarray]:
+    """Quotient multipliers of the conserved directions and the multipliers on the level set."""
+    if not grads:
+        return [], np.linalg.eigvals(mono)
+    g = np.vstack(grads)
+    _, s, vt = np.linalg.svd(g)
+    rank = int(np.sum(s > 1e-12 * max(1.0, float(s[0]))))
+    basis = vt[rank:].T  # orthonormal basis of ker grad H: the tangent space of the level set
+    level = np.linalg.eigvals(basis.T @ mono @ basis) if basis.size else np.zeros(0)
+    info = []
+    for name, gr in zip(names, grads, strict=True):
+        drift = float(np.max(np.abs(gr @ mono - gr)))
+        u = gr / float(gr @ gr)  # any u with grad H . u != 0
+        info.append((name, complex(gr @ mono @ u / (gr @ u)), drift))
+    return info, level
+
+
+def orbit_from_trajectory(
+    step: Step,
+    trajectory: Trajectory,
+    conserved: Sequence[ConservedQuantity] = (),
+    max_period: int = 12,
+    tol: float = 1e-11,
+) -> PeriodicOrbit:
+    """The periodic orbit a simulated trajectory settles on: period from its tail, then Newton."""
+    if not trajectory.ok:
+        raise NoFixedPointError(f"the simulation did not settle: it {trajectory.status}")
+    states = trajectory.states
+    for coarse in (1e-6, 1e-4, 1e-2):
+        period = detect_period(states, max_period, coarse)
+        if period is not None:
+            break
+    else:
+        step_sizes = np.max(np.abs(np.diff(states[-2 * max_period :], axis=0)), axis=1)
+        raise NoFixedPointError(
+            f"the simulated trajectory does not repeat with a period <= {max_period} (last step sizes "
+            f"{step_sizes.min():.3g}..{step_sizes.max():.3g}); simulate longer or give a guess and a period"
+        )
+    return find_periodic_orbit(step, states[-1], period, conserved, tol)
+
+
+def settle_index(trajectory: Trajectory, orbit: PeriodicOrbit, tol: float = 1e-6) -> int:
+    """The first step at which the trajectory is within tol of the orbit (len(states) if never)."""
+    for k, st in enumerate(trajectory.states):
+        if min(float(np.max(np.abs(st - p))) for p in orbit.points) < tol:
+            return k
+    return len(trajectory.states)
+
+
+def perturbation_test(
+    step: Step,
+    orbit: PeriodicOrbit,
+    size: float = 1e-4,
+    periods: int = 2000,
+    seed: int = 0,
+    conserved: Sequence[ConservedQuantity] = (),
+) -> str:
+    """Run the exact map from a perturbed orbit point: "converges", "diverges" or "neutral".
+
+    The perturbation lies in the tangent space of the level set of the conserved
+    quantities and has no component along the family directions (moving along the
+    family is not a perturbation off the orbit).  "converges": the residual
+    |P^n(x) - x| falls below 1e-3 of its initial value; "diverges": the map fails,
+    or the distance from the orbit grows past 1e3 times the perturbation.
+    """
+    rng = np.random.default_rng(seed)
+    x0 = orbit.points[0]
+    d = x0.size
+    cons = np.vstack([c.gradient(x0) for c in conserved] + list(orbit.family_directions)).reshape(-1, d)
+    v = rng.normal(size=d)
+    if cons.size:
+        q, _ = np.linalg.qr(cons.T)
+        v = v - q @ (q.T @ v)
+    v *= size / float(np.linalg.norm(v))
+    x = x0 + v
+
+    def residual(y: np.ndarray) -> float:
+        return float(np.max(np.abs(_iterate(step, y, orbit.period)[0] - y)))
+
+    try:
+        r0 = residual(x)
+        for _ in range(periods):
+            for _ in range(orbit.period):
+                x, _ = step(x)
+            dist = min(float(np.linalg.norm(x - p)) for p in orbit.points)
+            if not np.isfinite(dist) or dist > 1e3 * size:
+                return "diverges"
+            if residual(x) < 1e-3 * r0:
+                return "converges"
+    except MapFailure:
+        return "diverges"
+    return "neutral"
+
+
+# ----------------------------------------------------------------- Poincaré maps of models
+
+
+def cyclic_coordinates(model: ImpactModel) -> list[str]:
+    """Coordinates absent from M, V, every guard and every constraint form.
+
+    The Poincaré map then commutes with translations of them (a symmetry of the
+    whole hybrid system), so they can be dropped from the discrete state.
+    """
+    mech = model.mechanics
+    used: set[sp.Symbol] = set(mech.mass_matrix.free_symbols) | set(mech.potential.free_symbols)
+    for g in model.guards:
+        used |= g.h.free_symbols | g.constraints.free_symbols
+    return [c.name for c in model.coordinates if c not in used]
+
+
+@dataclass(frozen=True)
+class ReducedPoincare:
+    """A model's Poincaré map as a :data:`Step` on a reduced state (cyclic coordinates dropped).
+
+    Attributes:
+        step: the map.
+        names: the reduced state's components.
+        keep: their indices in the section state.
+        dropped: the cyclic coordinates left out (set to 0 when lifting).
+        energy: the energy E = T + V as a function of the reduced state.
+        full: the section state of a reduced state.
+        guard: the section's guard (the last of the sequence).
+    """
+
+    step: Step
+    names: list[str]
+    keep: list[int]
+    dropped: list[str]
+    energy: ConservedQuantity
+    full: Callable[[np.ndarray], np.ndarray]
+    guard: str
+
+
+def poincare_step(
+    model: ImpactModel,
+    sequence: Sequence[str] | None = None,
+    drop_cyclic: bool = True,
+    parameters: Sequence[float] | None = None,
+) -> ReducedPoincare:
+    """The uncontrolled (u = u_dot = 0) Poincaré map of ``model`` over ``sequence``, as a Step.
+
+    The default sequence is the model's first guard.  Cyclic coordinates
+    (:func:`cyclic_coordinates`) that are part of the section state are dropped.
+    """
+    from derive.poincare import PoincareMap
+
+    seq = list(sequence) if sequence is not None else [model.guards[0].name]
+    pm = PoincareMap(model, seq)
+    names_all = pm.state_names
+    dropped = [c for c in cyclic_coordinates(model) if c in names_all] if drop_cyclic else []
+    keep = [i for i, nm in enumerate(names_all) if nm not in dropped]
+    nu = len(model.controls)
+    zero = np.zeros(nu)
+    ctrl = [(zero, zero)] * len(seq)
+    p = np.asarray(model.parameter_values if parameters is None else parameters, dtype=float)
+
+    def full(x: np.ndarray) -> np.ndarray:
+        out = np.zeros(len(names_all))
+        out[keep] = x
+        return out
+
+    def step(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        res = pm(full(x), zero, ctrl, p, jacobian=True)
+        if res.status != 0 or res.x is None or res.jac_x is None:
+            raise MapFailure(res.message or f"status {res.status}")
+        return res.x[keep], res.jac_x[np.ix_(keep, keep)]
+
+    syms = [*model.coordinates, *model.velocities]
+    e_expr = model.mechanics.energy.xreplace(
+        model.defaults if parameters is None else dict(zip(model.parameters, p, strict=True))
+    )
+    grad = [sp.diff(e_expr, s) for s in syms]
+    f_e = sp.lambdify(syms, e_expr, "numpy")
+    f_g = sp.lambdify(syms, grad, "numpy")
+
+    def e_val(x: np.ndarray) -> float:
+        return float(f_e(*pm.lift(full(x), zero, p)))
+
+    def e_grad(x: np.ndarray) -> np.ndarray:
+        z = pm.lift(full(x), zero, p)
+        dz = pm.lift_jacobian(full(x), zero, p)
+        return (np.asarray(f_g(*z), dtype=float).reshape(1, -1) @ dz)[0, keep]
+
+    return ReducedPoincare(
+        step, [names_all[i] for i in keep], keep, dropped, ConservedQuantity("energy", e_val, e_grad), full, seq[-1]
+    )
+
+
+def conserved_along(q: ConservedQuantity, trajectory: Trajectory, rtol: float = 1e-9) -> tuple[bool, float]:
+    """Whether q is constant along a simulated trajectory (relative drift below rtol), and the drift."""
+    vals = np.array([q.value(x) for x in trajectory.states])
+    drift = float(np.max(np.abs(vals - vals[0])))
+    return drift <= rtol * max(1.0, abs(float(vals[0]))), drift
+
+
+def release(model: ImpactModel, reduced: ReducedPoincare, q0: Sequence[float]) -> np.ndarray:
+    """The reduced section state after the first impact of a release from rest at q0 (u = 0).
+
+    Raises:
+        AnalysisError: q0 has the wrong length or is non-finite, or the released system
+            never reaches the section's guard, or the first impact is on another guard.
+    """
+    from derive.evaluate import ResetEvaluator
+    from derive.impact import derive_reset
+    from derive.poincare import FlightEvaluator, make_section
+
+    names = [c.name for c in model.coordinates]
+    q = np.asarray(q0, dtype=float).reshape(-1)
+    if q.size != len(names):
+        raise AnalysisError(f"a release point needs {len(names)} coordinates ({', '.join(names)}), got {q.size}")
+    if not np.all(np.isfinite(q)):
+        raise AnalysisError(f"the release point has non-finite coordinates: {q.tolist()}")
+    p = np.asarray(model.parameter_values, dtype=float)
+    nu = len(model.controls)
+    fl = FlightEvaluator(model)(q, np.zeros(len(names)), np.zeros(nu), p)
+    if fl.status != 0 or fl.q is None or fl.qd is None:
+        raise AnalysisError(f"released from rest at {dict(zip(names, q.tolist(), strict=True))}: {fl.message}")
+    guard = reduced.guard
+    section = make_section(model, guard)
+    if fl.guard != guard:
+        raise AnalysisError(
+            f"released from rest, the system first hits guard '{fl.guard}', not the section's '{guard}'"
+        )
+    r = ResetEvaluator(derive_reset(model, guard), p)(fl.q, fl.qd, np.zeros(nu), np.zeros(nu))
+    if r.qd_plus is None:
+        raise AnalysisError(f"the first impact after the release fails: {r.message}")
+    z = dict(zip([*model.coordinates, *model.velocities], [*fl.q, *r.qd_plus], strict=True))
+    return np.array([z[s] for s in section.state])[reduced.keep]

@@ -8,7 +8,9 @@ Commands:
 * ``impactgen derive MODEL --out DIR`` — generate C and CasADi code;
 * ``impactgen build DIR`` — compile generated C into ``DIR/libNAME.so``;
 * ``impactgen regen [--check]`` — rewrite (or check) ``generated/``;
-* ``impactgen verify [MODEL ...]`` — the verification report.
+* ``impactgen verify [MODEL ...]`` — the verification report;
+* ``impactgen stability MODEL [--law none|pi|energy]`` — orbits and stability
+  (:mod:`impactgen.stability_cli`).
 
 A model error prints one message naming the model and the offending part and
 exits with status 2; usage errors also exit with 2 (argparse's convention).
@@ -198,53 +200,9 @@ def _cmd_verify(args: argparse.Namespace) -> int:
 
 
 def _cmd_stability(args: argparse.Namespace) -> int:
-    import sympy as sp
+    from impactgen import stability_cli
 
-    from verify.figures import region_svg
-    from verify.stability_claims import pi_analysis
-
-    model = load(args.model)
-    if model.name != "wedge_billiard" or args.law != "pi":
-        print(
-            f"impactgen: error: model '{model.name}', law '{args.law}': only the PI law (13) of the square wedge "
-            "billiard is analysed so far (impactgen stability wedge_billiard --law pi)",
-            file=sys.stderr,
-        )
-        return EXIT_MODEL_ERROR
-    a = pi_analysis()
-    pi = a["pi"]
-    print("PI law (13) on model (12), paper 2 §IV (state phi[k], V_n[k], V_n[k-1]):")
-    print(f"  A = {pi.A.tolist()}")
-    print(f"  det(zI - A) = {sp.factor(pi.region.charpoly)}")
-    print(f"  eigenvalues: {[sp.simplify(e) for e in pi.region.eigenvalues]}")
-    print(f"  Jury conditions: {pi.region.text}")
-    print("  simplified:      0 < k_P < 1 and 0 < k_I < k_P/2")
-    print("  paper's region:  0 < k_P < 1 and 0 < k_I < (1 - k_P)/2")
-    print(f"  grid cross-check (eigenvalue moduli): {a['checked'] - a['bad']}/{a['checked']} points agree")
-    print("  exact moving-edge billiard from a perturbed orbit:")
-    for (kp, ki), (inside, paper, res) in a["sims"].items():
-        print(
-            f"    k_P = {kp:<4} k_I = {ki:<5} derived {'in ' if inside else 'out'}  paper {'in ' if paper else 'out'}  -> {res}"
-        )
-    f_in = sp.lambdify([pi.k_P, pi.k_I], pi.simple_region)
-    # The paper's stated region 0 < k_P < 1, 0 < k_I < (1 - k_P)/2 is the triangle with these corners.
-    svg = region_svg(lambda x, y: bool(f_in(x, y)), [(0.0, 0.0), (1.0, 0.0), (0.0, 0.5)])
-    out = Path(args.figures)
-    files = {"pi_region.svg": svg.encode()}
-    if out.exists() and any(out.iterdir()) and not (out / "pi_region.svg").exists():
-        print(f"impactgen: error: {out} holds files impactgen did not write", file=sys.stderr)
-        return EXIT_MODEL_ERROR
-    _write_figures(files, out)
-    print(f"wrote {out / 'pi_region.svg'}")
-    return 0
-
-
-def _write_figures(files: dict[str, bytes], out: Path) -> None:
-    out.mkdir(parents=True, exist_ok=True)
-    for name, data in files.items():
-        tmp = out / f".{name}.tmp"
-        tmp.write_bytes(data)
-        tmp.replace(out / name)
+    return stability_cli.run(load(args.model), args)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -311,13 +269,27 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser(
         "stability",
-        help="symbolic stability analysis of a feedback law",
-        description="Print the linearisation, the exact stability region (Jury conditions), its numerical cross-checks, "
-        "and save the region plot to generated/figures/.",
+        help="periodic orbits and their stability; feedback-law stability regions",
+        description="--law none: simulate the uncontrolled Poincaré map, locate the periodic orbit by Newton, print its "
+        "multipliers (conserved directions split off), family dimension and verdict. --law pi / energy (wedge_billiard): "
+        "paper 2's laws (13) and (15): linearisation, exact stability region (Jury conditions), cross-checks, basins; "
+        "the (k_P, k_I) plot goes to --figures.",
     )
     p.add_argument("model", metavar="MODEL", help="a built-in model name or a TOML path")
-    p.add_argument("--law", default="pi", choices=["pi"], help="the feedback law (pi: paper 2 eq. 13)")
-    p.add_argument("--figures", default="generated/figures", metavar="DIR", help="where the plot goes")
+    p.add_argument(
+        "--law",
+        default="none",
+        choices=["none", "pi", "energy"],
+        help="none: uncontrolled orbits (default); pi: paper 2 eq. (13); energy: paper 2 eq. (15)",
+    )
+    p.add_argument("--start", metavar="X,...", help="--law none: the section state to start from")
+    p.add_argument("--release", metavar="Q,...", help="--law none: positions to release from rest")
+    p.add_argument("--sequence", metavar="G,...", help="--law none: the guard sequence of one map step")
+    p.add_argument("--period", type=int, metavar="N", help="--law none: Newton on P^N from the run's last state")
+    p.add_argument("--bounces", type=int, default=3000, metavar="N", help="--law none: map steps to simulate")
+    p.add_argument("--gains", metavar="K_P,K_I", help="--law pi: run the exact billiard at these gains")
+    p.add_argument("--epsilon", metavar="EPS", help="--law energy: run both maps at this gain")
+    p.add_argument("--figures", default="generated/figures", metavar="DIR", help="where the (k_P, k_I) plot goes")
     p.set_defaults(func=_cmd_stability)
 
     p = sub.add_parser(

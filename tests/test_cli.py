@@ -117,5 +117,59 @@ def test_stability_command(tmp_path: Path) -> None:
     assert "k_P = 0.2  k_I = 0.3   derived out  paper in   -> diverges" in r.stdout
     svg = (tmp_path / "fig" / "pi_region.svg").read_text()
     assert svg.startswith("<?xml") and "<polygon" in svg and svg.count("<rect") > 100
-    r = run("stability", "bouncing_disk")
-    assert r.returncode == 2 and "only the PI law" in r.stderr and "Traceback" not in r.stderr
+    assert "basin estimate" in r.stdout and "(k_P, k_I) = (0.2, 0.3): 0.05: 0%" in r.stdout
+
+
+def test_stability_uncontrolled_orbits() -> None:
+    r = run("stability", "disk_on_parabola")
+    assert r.returncode == 0, r.stderr
+    for needle in [
+        "cyclic coordinates dropped (absent from M, V, guards and constraints): theta",
+        "periodic orbit: period 2 (map steps)",
+        "point 0: x = 0.570088",
+        "energy direction: multiplier 1.0000000000",
+        "multipliers on the energy level: 0.000000, 0.988658, 0.988658",
+        "verdict: exponentially stable on its level set (spectral radius 0.988658)",
+        "along the level: converges",
+    ]:
+        assert needle in r.stdout, needle
+    r = run("stability", "wedge_billiard")
+    assert r.returncode == 0, r.stderr
+    assert "period 2: (V_r, V_n_prev, V_n_prev): a 2-parameter family" in r.stdout
+    assert "a family of fixed points of P^1 of dimension 2 (1 within the level set)" in r.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "out", "err"),
+    [
+        (
+            ["wedge_billiard", "--law", "pi", "--gains", "0.9,0.6"],
+            "outside the derived region; exact billiard from a 1e-3 perturbation: diverges",
+            "",
+        ),
+        (
+            ["wedge_billiard", "--law", "energy", "--epsilon", "0.05"],
+            "the map (14) converges, the exact billiard converges",
+            "",
+        ),
+        (
+            ["disk_on_parabola", "--release", "0.3,1.0,0", "--period", "3"],
+            "",
+            "no fixed point of P^3 found: damped Newton stalled at residual",
+        ),
+        (["disk_on_parabola", "--start", "1,2"], "", "--start: expected 4 numbers, got 2"),
+        (["disk_on_parabola", "--release", "0.3,nan,0"], "", "--release: 'nan' is not finite"),
+        (["disk_on_parabola", "--bounces", "0"], "", "--bounces must be at least 1"),
+        (["bouncing_disk"], "", "give a start: --start with the section state (x, x_dot, y_dot, theta_dot)"),
+        (["bouncing_disk", "--law", "pi"], "", "law 'pi' is paper 2's law for the square wedge billiard"),
+        (["wedge_billiard", "--law", "pi", "--gains", "0.5"], "", "--gains: expected 2 numbers, got 1"),
+        (["wedge_billiard", "--law", "energy", "--epsilon", "-1"], "", "law (15) needs eps > 0"),
+    ],
+)
+def test_stability_inputs(args: list[str], out: str, err: str) -> None:
+    r = run("stability", *args)
+    assert "Traceback" not in r.stderr and "nan" not in r.stdout.lower()
+    if err:
+        assert r.returncode == 2 and err in r.stderr, r.stderr
+    else:
+        assert r.returncode == 0 and out in r.stdout, r.stdout + r.stderr

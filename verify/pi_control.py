@@ -84,3 +84,17 @@ def simulate(
         if dev < 1e-8:
             return "converges"
     return "converges" if dev < 1e-2 * size0 else "diverges"
+
+
+BASIN_SIZES = (0.05, 0.1, 0.2, 0.4, 0.8)
+BASIN_GAINS = ((0.5, 0.1), (0.3, 0.05), (0.8, 0.3), (0.5, 0.2), (0.2, 0.3))
+
+
+def basin(
+    k_p: float, k_i: float, orbit: Orbit, sizes: tuple[float, ...] = BASIN_SIZES, seeds: int = 40
+) -> dict[float, float]:
+    """Fraction of random perturbations (normal, scale ``size`` in (V_r, V_n, phi)) the exact billiard recovers from."""
+    return {
+        size: sum(simulate(k_p, k_i, orbit, size, seed=s) == "converges" for s in range(seeds)) / seeds
+        for size in sizes
+    }

@@ -11,7 +11,7 @@ import sympy as sp
 from derive.stability import check_region
 from derive.wedge_control import PIControl
 from verify.claims import Claim
-from verify.pi_control import Orbit, simulate
+from verify.pi_control import BASIN_GAINS, Orbit, basin, simulate
 
 
 @cache
@@ -33,7 +33,25 @@ def pi_analysis() -> dict[str, Any]:
             bool(sp.lambdify([pi.k_P, pi.k_I], pi.paper_region)(kp, ki)),
             simulate(kp, ki, orbit),
         )
-    return {"pi": pi, "checked": checked, "bad": bad, "same": same, "points": len(pts), "sims": sims, "orbit": orbit}
+    basins = {gains: basin(*gains, orbit) for gains in BASIN_GAINS}
+    return {
+        "pi": pi,
+        "checked": checked,
+        "bad": bad,
+        "same": same,
+        "points": len(pts),
+        "sims": sims,
+        "orbit": orbit,
+        "basins": basins,
+    }
+
+
+def basin_table(basins: dict[tuple[float, float], dict[float, float]]) -> str:
+    """One line per gain pair: the recovered fraction at each perturbation size."""
+    return "; ".join(
+        f"(k_P, k_I) = {g}: " + ", ".join(f"{size}: {100 * f:.0f}%" for size, f in row.items())
+        for g, row in basins.items()
+    )
 
 
 def stability_region() -> Claim:
@@ -60,8 +78,11 @@ def stability_region() -> Claim:
         f"agree with the region at {a['checked'] - a['bad']}/{a['checked']} points. The paper's bound (1 - k_P)/2 is "
         f"wrong: the decoupled mode has eigenvalue 1 - 2 k_P and the (phi, V_n) block has characteristic polynomial "
         "z^2 - (2 - 2k_P) z + 1 - 2k_P + 4 k_I, whose |z| < 1 needs k_I < k_P/2. The exact moving-edge billiard "
-        f"(orbit V_bar = {orbit.V_bar}, phi_bar = {orbit.phi_bar}, g = {orbit.g}, perturbation 1e-3) confirms it: {lines}",
+        f"(orbit V_bar = {orbit.V_bar}, phi_bar = {orbit.phi_bar}, g = {orbit.g}, perturbation 1e-3) confirms it: {lines}. "
+        "Basin estimate on the exact billiard (fraction of 40 random perturbations of (V_r, V_n, phi) of each normal "
+        f"scale that converge): {basin_table(a['basins'])}",
         "(k_P > 0) & (k_P < 1) & (k_I > 0) & (k_I < k_P/2)",
+        {"basin": {f"{kp},{ki}": {str(s): f for s, f in row.items()} for (kp, ki), row in a["basins"].items()}},
     )
 
 

@@ -206,3 +206,21 @@ def test_limit_cycle_against_raw_integration() -> None:
     assert lc.orbit.spectral_radius_on_level == pytest.approx(0.988658, abs=1e-6)
     assert lc.energy_multiplier == pytest.approx(1.0, abs=1e-9)
     assert lc.perturbed == "converges"
+
+
+def test_general_wedge_orbit_found_by_newton_is_the_perpendicular_one() -> None:
+    """At theta = 30 deg Newton from a perturbed guess lands on the symmetric orbit: velocity along the
+    edge normal and r = s^2 cos(theta)/g on the guess's energy level, elliptic (multipliers on |z| = 1)."""
+    th = np.radians(30.0)
+    disk = derive.load_builtin("wedge_billiard")
+    rp = poincare_step(disk, ["left", "right"], parameters=[1.0, th])
+    r = np.cos(th)  # s = 1
+    guess = np.array([r * np.cos(th) + 0.02, -np.cos(th) + 0.03, np.sin(th) - 0.02])
+    orbit = find_periodic_orbit(rp.step, guess, 1, [rp.energy])
+    y, vx, vy = orbit.points[0]
+    s = float(np.hypot(vx, vy))
+    assert np.allclose([vx, vy], s * np.array([-np.cos(th), np.sin(th)]), atol=1e-9)
+    assert y == pytest.approx(s * s * np.cos(th) ** 2, abs=1e-9)  # y = r cos(theta), r = s^2 cos(theta)/g
+    assert orbit.family_dimension == 1 and orbit.level_family_dimension == 0
+    assert np.allclose(np.abs(orbit.level_multipliers), 1.0, atol=1e-9)
+    assert "unit circle" in orbit.verdict

@@ -65,3 +65,33 @@ def test_findings_counts_match_the_committed_report() -> None:
     for c in report["claims"]:
         if c["verdict"] in ("corrected", "refuted"):
             assert c["id"] in json.dumps(report)  # listed in the report
+
+
+def test_stability_numbers_come_from_the_report() -> None:
+    """Each stability number the README states is in the committed report's evidence (which tests/test_verify.py
+    keeps current)."""
+    import json
+
+    report = json.loads((ROOT / "generated" / "verification" / "report.json").read_text())
+    claims = {c["id"]: c for c in report["claims"]}
+    section = README[README.index("## Stability") : README.index("## Command line")]
+    pairs = [
+        ("settles after 2,654 bounces", "paper1.fig5.stable_limit_cycle", "after 2654 bounces"),
+        ("x = ±0.570088", "paper1.fig5.stable_limit_cycle", "x = 0.570088, -0.570088"),
+        ("moduli 0, 0.988658, 0.988658, 1", "paper1.fig5.stable_limit_cycle", "0.000000, 0.988658, 0.988658, 1.000000"),
+        ("quotient multiplier 1.000000000000", "paper1.fig5.stable_limit_cycle", "quotient multiplier 1.000000000000"),
+        ("energy constant to 2e-13", "paper1.fig5.stable_limit_cycle", "constant to 2.2e-13"),
+        ("a family of dimension 2 (1 within the energy level)", "paper2.sec3.period_two_family", "dimension 2 (1 on"),
+        ("≈ 0.168040", "paper2.eq15.stabilizing_epsilon", "(0.000000, 0.168040)"),
+        ("1.8% at ε = 0.01", "paper2.eq15.low_gain_basin", "eps = 0.01: 1.8%"),
+        ("4.8% at 0.05", "paper2.eq15.low_gain_basin", "eps = 0.05: 4.8%"),
+        ("1.5% at 0.15", "paper2.eq15.low_gain_basin", "eps = 0.15: 1.5%"),
+    ]
+    for readme_text, cid, evidence in pairs:
+        assert readme_text in section, readme_text
+        assert evidence in claims[cid]["evidence"], (cid, evidence)
+    basin = claims["paper2.eq13.stability_region"]["basin"]
+    at_08 = [row["0.8"] for gains, row in basin.items() if gains != "0.2,0.3"]
+    assert "falling to 35–48% at 0.8" in section
+    assert (round(100 * min(at_08)), round(100 * max(at_08))) == (35, 48)
+    assert "0% at (0.2, 0.3)" in section and max(basin["0.2,0.3"].values()) == 0.0

@@ -87,3 +87,12 @@ def test_general_wedge_symmetric_orbit() -> None:
         assert np.min(np.abs(mult - 1.0)) < 1e-9  # the energy direction
         others = sorted(mult, key=lambda m: abs(m - 1.0))[1:]
         assert abs(abs(others[0] * others[1]) - 1.0) < 1e-9  # a reciprocal pair
+
+
+def test_pi_basin_estimate() -> None:
+    """The basin estimate: small perturbations always recover inside the region, never outside it."""
+    from verify.pi_control import basin
+
+    inside = basin(0.5, 0.1, Orbit(), sizes=(0.05,), seeds=10)
+    outside = basin(0.2, 0.3, Orbit(), sizes=(0.05, 0.4), seeds=10)
+    assert inside == {0.05: 1.0} and outside == {0.05: 0.0, 0.4: 0.0}

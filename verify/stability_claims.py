@@ -101,6 +101,17 @@ def energy_analysis() -> dict[str, Any]:
     acl = ep.closed_loop(-1)
     eig = [sp.simplify(e) for e in acl.eigenvals()]
     iv = ep.epsilon_interval(sp.sqrt(2 * E_ORBIT), VR_ORBIT)
+    # Cross-checks: eigenvalue moduli of the closed loop on a grid of eps against the interval,
+    # and the numerical rank of [B, AB] at sampled (V_n_bar, V_r_bar), V_r_bar = 0 included.
+    orbit_vals = {ep.V_n_bar: sp.sqrt(2 * E_ORBIT), ep.V_r_bar: VR_ORBIT}
+    eps_grid = [np.linspace(0.002, 0.5, 250)]
+    eps_checked, eps_bad = check_region(acl.xreplace(orbit_vals), iv.as_relational(ep.epsilon), [ep.epsilon], eps_grid)
+    f_ctrb = sp.lambdify([ep.V_n_bar, ep.V_r_bar], sp.Matrix.hstack(b, a * b))
+    rank_samples = {
+        (vn_s, vr_s): int(np.linalg.matrix_rank(np.asarray(f_ctrb(vn_s, vr_s), dtype=float), tol=1e-12))
+        for vn_s in (0.5, 2.0, 3.3)
+        for vr_s in (-1.7, 0.0, 0.9)
+    }
     e_f, vr_f = float(E_ORBIT), float(VR_ORBIT)
     vnb = float(sp.sqrt(2 * E_ORBIT))
     sims = {
@@ -131,6 +142,8 @@ def energy_analysis() -> dict[str, Any]:
         "acl": acl,
         "eig": eig,
         "interval": iv,
+        "eps_check": (eps_checked, eps_bad),
+        "rank_samples": rank_samples,
         "sims": sims,
         "basin": basin,
         "n_basin": int(mask.sum()),
@@ -141,7 +154,10 @@ def energy_analysis() -> dict[str, Any]:
 def stabilizable_except_vr0() -> Claim:
     a = energy_analysis()
     ep = a["ep"]
-    ok = a["rank"] == 2 and sp.simplify(a["drop"][0] + 16 * ep.V_r_bar**2) == 0
+    ranks = a["rank_samples"]
+    numeric_ok = all(r == (1 if vr == 0.0 else 2) for (_, vr), r in ranks.items())
+    ok = a["rank"] == 2 and sp.simplify(a["drop"][0] + 16 * ep.V_r_bar**2) == 0 and numeric_ok
+    samples = ", ".join(f"{k}: {r}" for k, r in ranks.items())
     return Claim(
         "paper2.eq15.stabilizable_except_Vr0",
         "paper2",
@@ -150,7 +166,8 @@ def stabilizable_except_vr0() -> Claim:
         "confirmed-symbolic" if ok else "refuted",
         f"linearising (14) at (V_n_bar, V_r_bar), mu = 0: A = {a['A'].tolist()}, B = {a['B'].tolist()}; "
         f"det[B, AB] = {a['drop'][0]}, so (A, B) is controllable iff V_r_bar != 0; at V_r_bar = 0 the mode "
-        "delta V_n' = delta V_n (eigenvalue 1) is untouched by mu, so the linearisation is not stabilisable there",
+        "delta V_n' = delta V_n (eigenvalue 1) is untouched by mu, so the linearisation is not stabilisable there. "
+        f"Numerical rank of [B, AB] at sampled (V_n_bar, V_r_bar): {samples}",
         str(a["drop"][0]),
     )
 
@@ -163,7 +180,15 @@ def stabilizing_epsilon() -> Claim:
         f"eps = {e}: map (14) {'converges' if s[0] else 'does not converge'}, exact billiard {s[1]}"
         for e, s in a["sims"].items()
     )
-    ok = lo == 0.0 and 0.1 < hi < 0.2 and a["sims"][0.05][0] and a["sims"][0.15][0] and not a["sims"][0.2][0]
+    checked, bad = a["eps_check"]
+    ok = (
+        lo == 0.0
+        and 0.1 < hi < 0.2
+        and bad == 0
+        and a["sims"][0.05][0]
+        and a["sims"][0.15][0]
+        and not a["sims"][0.2][0]
+    )
     return Claim(
         "paper2.eq15.stabilizing_epsilon",
         "paper2",
@@ -171,7 +196,9 @@ def stabilizing_epsilon() -> Claim:
         "the low-gain law (15) stabilises the orbit |V_n_bar| = sqrt(11), V_r_bar = -1.7 for small eps > 0",
         "confirmed-symbolic" if ok else "refuted",
         f"closed-loop eigenvalues of (14)+(15) (sign V_r_bar = -1): {a['eig']}; the Jury conditions hold exactly for "
-        f"eps in {iv} = ({lo:.6f}, {hi:.6f}) (in general eps < -V_r_bar/(V_n_bar - 4 V_r_bar) for V_r_bar < 0). "
+        f"eps in {iv} = ({lo:.6f}, {hi:.6f}) (in general eps < -V_r_bar/(V_n_bar - 4 V_r_bar) for V_r_bar < 0); "
+        f"closed-loop eigenvalue moduli on 250 values of eps in [0.002, 0.5] agree with the interval at "
+        f"{checked - bad}/{checked}. "
         f"Simulations from a 0.05 perturbation: {sims}. The exact billiard (the edge really rotated) still converges "
         "at eps = 0.2, outside the interval: the interval belongs to the small-angle model, whose control Jacobian "
         "is wrong at first order (paper2.sec2.small_angle_model)",

@@ -35,6 +35,7 @@ clean:
 bench: $(STAMP)
 	$(BIN)/python benchmarks/reset_size.py
 	$(BIN)/python benchmarks/codegen_bench.py
+	$(BIN)/python benchmarks/stability_bench.py
 
 regen: $(STAMP)
 	$(BIN)/impactgen regen

@@ -423,6 +423,7 @@ class ReducedPoincare:
         energy: the energy E = T + V as a function of the reduced state.
         full: the section state of a reduced state.
         guard: the section's guard (the last of the sequence).
+        sequence: the guards of one map step.
     """
 
     step: Step
@@ -432,6 +433,7 @@ class ReducedPoincare:
     energy: ConservedQuantity
     full: Callable[[np.ndarray], np.ndarray]
     guard: str
+    sequence: list[str]
 
 
 def poincare_step(
@@ -485,7 +487,14 @@ def poincare_step(
         return (np.asarray(f_g(*z), dtype=float).reshape(1, -1) @ dz)[0, keep]
 
     return ReducedPoincare(
-        step, [names_all[i] for i in keep], keep, dropped, ConservedQuantity("energy", e_val, e_grad), full, seq[-1]
+        step,
+        [names_all[i] for i in keep],
+        keep,
+        dropped,
+        ConservedQuantity("energy", e_val, e_grad),
+        full,
+        seq[-1],
+        seq,
     )
 
 

@@ -287,6 +287,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sequence", metavar="G,...", help="--law none: the guard sequence of one map step")
     p.add_argument("--period", type=int, metavar="N", help="--law none: Newton on P^N from the run's last state")
     p.add_argument("--bounces", type=int, default=3000, metavar="N", help="--law none: map steps to simulate")
+    p.add_argument(
+        "--backend",
+        default="python",
+        choices=["python", "c"],
+        help="--law none: evaluate the map symbolically (python) or by freshly generated, compiled C (c)",
+    )
     p.add_argument("--gains", metavar="K_P,K_I", help="--law pi: run the exact billiard at these gains")
     p.add_argument("--epsilon", metavar="EPS", help="--law energy: run both maps at this gain")
     p.add_argument("--figures", default="generated/figures", metavar="DIR", help="where the (k_P, k_I) plot goes")

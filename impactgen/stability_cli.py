@@ -25,7 +25,7 @@ import numpy as np
 
 from derive import ImpactModel
 from derive.errors import ModelError
-from derive.stability import AnalysisError
+from derive.stability import AnalysisError, ReducedPoincare, Step
 
 #: Built-in starts for ``--law none`` (positions released from rest).
 DEFAULT_RELEASE = {"disk_on_parabola": [0.3, 1.0, 0.0]}
@@ -59,7 +59,40 @@ def _moduli(m: np.ndarray) -> str:
 
 
 def orbit_report(model: ImpactModel, args: argparse.Namespace) -> int:
-    """--law none: the uncontrolled orbit analysis of any model."""
+    """--law none: the uncontrolled orbit analysis of any model (--backend c: on freshly generated, compiled C)."""
+    if args.backend == "c":
+        import tempfile
+
+        with tempfile.TemporaryDirectory(prefix="impactgen-stability-") as tmp:
+            return _orbit_report(model, args, Path(tmp))
+    return _orbit_report(model, args, None)
+
+
+def _c_step(model: ImpactModel, rp: ReducedPoincare, tmp: Path) -> Step:
+    from impactgen import codegen
+    from verify.cbuild import BuildError, CLibrary, build, compiler
+    from verify.cbuild import poincare_step as c_poincare_step
+
+    if compiler() is None:
+        raise AnalysisError("--backend c needs a C compiler (cc, gcc or clang on PATH, or $CC)")
+    if rp.sequence != [rp.guard]:
+        raise AnalysisError(
+            f"--backend c: the generated code has single-impact Poincaré maps only, not the sequence {rp.sequence}"
+        )
+    out = tmp / model.name
+    codegen.write_atomic(codegen.render(model), out)
+    try:
+        build(out)
+    except BuildError as exc:
+        raise AnalysisError(f"--backend c: the generated code does not compile: {exc}") from None
+    lib = CLibrary(out)
+    name = f"{model.name}_{rp.guard}_poincare"
+    if name not in lib.functions:
+        raise AnalysisError(f"--backend c: no generated {name} (models without closed-form flights have none)")
+    return c_poincare_step(lib, rp, model.parameter_values)
+
+
+def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None) -> int:
     from derive.stability import (
         conserved_along,
         find_periodic_orbit,
@@ -71,13 +104,18 @@ def orbit_report(model: ImpactModel, args: argparse.Namespace) -> int:
         simulate,
     )
 
-    if model.name == "wedge_billiard" and args.sequence is None:
-        _square_families()
     seq = [s.strip() for s in args.sequence.split(",")] if args.sequence else None
     if model.name == "wedge_billiard" and seq is None:
         seq = ["left", "right"]
     rp = poincare_step(model, seq)
-    print(f"uncontrolled Poincaré map of '{model.name}' on guard '{rp.guard}' (u = 0), state ({', '.join(rp.names)})")
+    step = rp.step if tmp is None else _c_step(model, rp, tmp)
+    if model.name == "wedge_billiard" and args.sequence is None:
+        _square_families()
+    backend = "the symbolic map (Python)" if tmp is None else "the generated C code, compiled"
+    print(
+        f"uncontrolled Poincaré map of '{model.name}' on guard '{rp.guard}' (u = 0), state ({', '.join(rp.names)}); "
+        f"evaluated by {backend}"
+    )
     if rp.dropped:
         print(f"  cyclic coordinates dropped (absent from M, V, guards and constraints): {', '.join(rp.dropped)}")
     if args.start is not None and args.release is not None:
@@ -108,7 +146,7 @@ def orbit_report(model: ImpactModel, args: argparse.Namespace) -> int:
         raise AnalysisError(f"give a start: --start with the section state ({names}) or --release with positions")
     if args.bounces < 1:
         raise AnalysisError(f"--bounces must be at least 1, got {args.bounces}")
-    traj = simulate(rp.step, x0, args.bounces)
+    traj = simulate(step, x0, args.bounces)
     print(f"  start: {origin}; section state {_fmt(x0)}")
     conserved, drift = conserved_along(rp.energy, traj)
     cons = [rp.energy] if conserved else []
@@ -120,11 +158,11 @@ def orbit_report(model: ImpactModel, args: argparse.Namespace) -> int:
     if args.period is not None:
         start = x0 if guess else traj.states[-1]
         print(f"  Newton on P^{args.period} from {'the start' if guess else 'the last state of the run'}")
-        orbit = find_periodic_orbit(rp.step, start, args.period, cons)
+        orbit = find_periodic_orbit(step, start, args.period, cons)
     else:
         if not traj.ok:
             raise AnalysisError(f"the run from the start {traj.status}; give --period N to run Newton anyway")
-        orbit = orbit_from_trajectory(rp.step, traj, cons)
+        orbit = orbit_from_trajectory(step, traj, cons)
     print(f"periodic orbit: period {orbit.period} (map steps), Newton residual {orbit.residual:.2e}")
     for k, p in enumerate(orbit.points):
         print(f"  point {k}: " + ", ".join(f"{n} = {v:.6f}" for n, v in zip(rp.names, p, strict=True)))
@@ -147,7 +185,7 @@ def orbit_report(model: ImpactModel, args: argparse.Namespace) -> int:
     else:
         print("  isolated fixed point of P^n")
     print(f"verdict: {orbit.verdict} (spectral radius {orbit.spectral_radius_on_level:.6f})")
-    print(f"exact map from a 1e-4 perturbation along the level: {perturbation_test(rp.step, orbit, conserved=cons)}")
+    print(f"exact map from a 1e-4 perturbation along the level: {perturbation_test(step, orbit, conserved=cons)}")
     return 0
 
 

@@ -8,10 +8,11 @@ ODE with the generic impulse solve of verify.reference.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import sympy as sp
-from scipy.integrate import solve_ivp
 
 import derive
 from derive.stability import (
@@ -166,28 +167,14 @@ def test_cyclic_coordinates_and_release_errors() -> None:
 
 def _raw_two_bounces(disk: derive.ImpactModel, s: np.ndarray) -> np.ndarray:
     """Two bounces of the disk on the parabola by SciPy event integration and the generic impulse solve."""
-    from verify.reference import RawModel, solve_impulse
+    from verify.reference import raw_bounce
 
     p = dict(zip([q.name for q in disk.parameters], disk.parameter_values, strict=True))
-    kappa, big_r, g = p["kappa"], p["R"], p["g"]
-    raw = RawModel(disk, "surface")
-    pv = np.array(disk.parameter_values)
-    x = s[0]
-    z = np.array([x, kappa * x * x + big_r, 0.0, *s[1:]])
-
-    def rhs(_t: float, z: np.ndarray) -> np.ndarray:
-        return np.array([z[3], z[4], z[5], 0.0, -g, 0.0])
-
-    def hit(_t: float, z: np.ndarray) -> float:
-        return kappa * z[0] ** 2 + big_r - z[1]
-
-    hit.terminal, hit.direction = True, 1.0  # type: ignore[attr-defined]
+    bounce = raw_bounce(disk, "surface")
+    q, qd = np.array([s[0], p["kappa"] * s[0] ** 2 + p["R"], 0.0]), s[1:]  # on y = kappa x^2 + R
     for _ in range(2):
-        sol = solve_ivp(rhs, (0.0, 10.0), z, events=hit, rtol=1e-13, atol=1e-13)
-        zm = sol.y_events[0][0]
-        qd_plus, _, _ = solve_impulse(raw.at(zm[:3], np.zeros(0), np.zeros(0), pv), zm[3:])
-        z = np.concatenate([zm[:3], qd_plus])
-    return np.array([z[0], *z[3:]])
+        q, qd = bounce(q, qd)
+    return np.array([q[0], *qd])
 
 
 def test_limit_cycle_against_raw_integration() -> None:
@@ -224,3 +211,28 @@ def test_general_wedge_orbit_found_by_newton_is_the_perpendicular_one() -> None:
     assert orbit.family_dimension == 1 and orbit.level_family_dimension == 0
     assert np.allclose(np.abs(orbit.level_multipliers), 1.0, atol=1e-9)
     assert "unit circle" in orbit.verdict
+
+
+@pytest.mark.skipif(__import__("verify.cbuild").cbuild.compiler() is None, reason="no C compiler")
+def test_orbit_on_generated_c_matches_the_symbolic_map(tmp_path: Path) -> None:
+    """The same analysis on the compiled generated code (another backend) finds the same orbit and multipliers."""
+    from impactgen import codegen
+    from verify.cbuild import CLibrary, build
+    from verify.cbuild import poincare_step as c_step
+
+    disk = derive.load_builtin("disk_on_parabola")
+    rp = poincare_step(disk)
+    codegen.write_atomic(codegen.render(disk), tmp_path / "g")
+    build(tmp_path / "g")
+    step = c_step(CLibrary(tmp_path / "g"), rp, disk.parameter_values)
+    x0 = release(disk, rp, [0.3, 1.0, 0.0])
+    for x in (x0, x0 + 0.01):
+        (xa, ja), (xb, jb) = rp.step(x), step(x)
+        assert np.max(np.abs(xa - xb)) < 1e-12 and np.max(np.abs(ja - jb)) < 1e-9
+    orbit_c = orbit_from_trajectory(step, simulate(step, x0, 3000), [rp.energy])
+    orbit_py = orbit_from_trajectory(rp.step, simulate(rp.step, x0, 3000), [rp.energy])
+    assert orbit_c.period == orbit_py.period == 2
+    assert np.max(np.abs(orbit_c.points - orbit_py.points)) < 1e-9
+    assert sorted(abs(orbit_c.level_multipliers)) == pytest.approx(sorted(abs(orbit_py.level_multipliers)), abs=1e-9)
+    with pytest.raises(MapFailure, match="IMPACTGEN_NO_IMPACT|IMPACTGEN_DOMAIN"):
+        step(np.array([0.3, 0.0, -1.0, 0.0]))  # moving into the parabola: no flight to the next impact

@@ -20,6 +20,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from derive.stability import MapFailure, ReducedPoincare, Step
+from impactgen.codegen import STATUS
+
 STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic")
 SANITIZE_FLAGS = ("-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-fno-sanitize-recover=all")
 
@@ -137,3 +140,32 @@ class CLibrary:
         buffers.append(status.ctypes.data_as(ctypes.POINTER(ctypes.c_int)))
         first = int(fn(ctypes.c_size_t(n), *buffers))
         return first, outs, status
+
+
+def poincare_step(lib: CLibrary, reduced: ReducedPoincare, parameters: Sequence[float]) -> Step:
+    """The compiled ``<model>_<guard>_poincare`` and ``..._jac_x`` as a :data:`derive.stability.Step`
+    on ``reduced``'s state (u = 0), for orbit analysis on the generated code.
+
+    A nonzero C status raises :class:`derive.stability.MapFailure` naming the status.
+    """
+    base = f"{lib.model}_{reduced.guard}_poincare"
+    if base not in lib.functions:
+        raise ValueError(f"the library has no {base} (single-guard section maps only)")
+    sizes = {i["name"]: i["size"] for i in lib.functions[base]["inputs"]}
+    zeros = [np.zeros(sizes[k]) for k in ("u_prev", "u", "ud")]
+    params = np.asarray(parameters, dtype=float)
+    keep = reduced.keep
+    names = {v: k for k, v in STATUS.items()}
+
+    def step(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        full = reduced.full(x)
+        r = lib.call(base, full, *zeros, params)
+        if r.status != 0:
+            raise MapFailure(f"{base} returned {names.get(r.status, r.status)}")
+        j = lib.call(f"{base}_jac_x", full, *zeros, params)
+        if j.status != 0:
+            raise MapFailure(f"{base}_jac_x returned {names.get(j.status, j.status)}")
+        d = full.size
+        return r.outputs["x_next"][keep], j.outputs["J"].reshape(d, d)[np.ix_(keep, keep)]
+
+    return step

@@ -244,3 +244,38 @@ def rk4_event_batch(
             active[idx] = False
         z, prev, t = z_new, cur, t + dt
     return t_hit, z_hit
+
+
+def raw_bounce(
+    model: ImpactModel, guard: str, tol: float = 1e-13
+) -> Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """One flight and impact with no closed forms: SciPy ``solve_ivp`` with event location on the
+    guard (h crossing 0 upward, u = 0) and :func:`solve_impulse`.  Returns (q, qd) -> (q_hit, qd_plus).
+
+    The start may lie on the guard (a post-impact state): the event only fires on an upward crossing.
+    """
+    from scipy.integrate import solve_ivp
+
+    p = np.array(model.parameter_values)
+    rhs_batch = batched_rhs(model, p)
+    raw = RawModel(model, guard)
+    n, nu = len(model.coordinates), len(model.controls)
+    u0 = np.zeros(nu)
+
+    def rhs(_t: float, z: np.ndarray) -> np.ndarray:
+        return rhs_batch(z[None, :])[0]
+
+    def hit(_t: float, z: np.ndarray) -> float:
+        return raw.h(z[:n], u0, p)
+
+    hit.terminal, hit.direction = True, 1.0  # type: ignore[attr-defined]
+
+    def bounce(q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        sol = solve_ivp(rhs, (0.0, 100.0), np.concatenate([q, qd]), events=hit, rtol=tol, atol=tol)
+        if not sol.y_events[0].size:
+            raise ValueError(f"no impact on guard '{guard}' within t = 100")
+        zm = sol.y_events[0][0]
+        qd_plus, _, _ = solve_impulse(raw.at(zm[:n], u0, u0, p), zm[n:])
+        return zm[:n], qd_plus
+
+    return bounce

@@ -114,6 +114,11 @@ class PeriodicOrbit:
     iterations: int = 0
 
     @property
+    def charpoly(self) -> np.ndarray:
+        """Coefficients of det(zI - DP^n), highest power first (real parts: the monodromy is real)."""
+        return np.real(np.poly(self.monodromy))
+
+    @property
     def spectral_radius_on_level(self) -> float:
         return float(np.max(np.abs(self.level_multipliers))) if self.level_multipliers.size else 0.0
 
@@ -441,16 +446,19 @@ def poincare_step(
     sequence: Sequence[str] | None = None,
     drop_cyclic: bool = True,
     parameters: Sequence[float] | None = None,
+    eliminate: str | None = None,
 ) -> ReducedPoincare:
     """The uncontrolled (u = u_dot = 0) Poincaré map of ``model`` over ``sequence``, as a Step.
 
-    The default sequence is the model's first guard.  Cyclic coordinates
-    (:func:`cyclic_coordinates`) that are part of the section state are dropped.
+    The default sequence is the model's first guard; ``eliminate`` chooses the
+    coordinate solved from the section guard (:func:`derive.poincare.make_section`).
+    Cyclic coordinates (:func:`cyclic_coordinates`) that are part of the section
+    state are dropped.
     """
     from derive.poincare import PoincareMap
 
     seq = list(sequence) if sequence is not None else [model.guards[0].name]
-    pm = PoincareMap(model, seq)
+    pm = PoincareMap(model, seq, eliminate=eliminate)
     names_all = pm.state_names
     dropped = [c for c in cyclic_coordinates(model) if c in names_all] if drop_cyclic else []
     keep = [i for i, nm in enumerate(names_all) if nm not in dropped]

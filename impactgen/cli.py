@@ -285,6 +285,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--start", metavar="X,...", help="--law none: the section state to start from")
     p.add_argument("--release", metavar="Q,...", help="--law none: positions to release from rest")
     p.add_argument("--sequence", metavar="G,...", help="--law none: the guard sequence of one map step")
+    p.add_argument("--eliminate", metavar="COORD", help="--law none: the coordinate solved from the section guard")
     p.add_argument("--period", type=int, metavar="N", help="--law none: Newton on P^N from the run's last state")
     p.add_argument("--bounces", type=int, default=3000, metavar="N", help="--law none: map steps to simulate")
     p.add_argument(

@@ -5,7 +5,8 @@
   from rest; ``disk_on_parabola`` defaults to paper 1 Fig. 5's (0.3, 1.0, 0)),
   detect the period, Newton, multipliers with conserved quantities split off,
   family dimension, the verdict on the level set and a perturbation run
-  (:mod:`derive.stability`).  On ``wedge_billiard`` it first prints paper 2 §III's
+  (:mod:`derive.stability`); ``--eliminate`` chooses the section's eliminated
+  coordinate and ``--backend c`` runs it all on freshly generated, compiled C.  On ``wedge_billiard`` it first prints paper 2 §III's
   symbolic families of B~ and B~^2.
 * ``--law pi`` (``wedge_billiard``): paper 2 eqs. (12)-(13), the exact region, its
   cross-checks, the basin estimate and the (k_P, k_I) plot; ``--gains k_P,k_I``
@@ -107,7 +108,7 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
     seq = [s.strip() for s in args.sequence.split(",")] if args.sequence else None
     if model.name == "wedge_billiard" and seq is None:
         seq = ["left", "right"]
-    rp = poincare_step(model, seq)
+    rp = poincare_step(model, seq, eliminate=args.eliminate)
     step = rp.step if tmp is None else _c_step(model, rp, tmp)
     if model.name == "wedge_billiard" and args.sequence is None:
         _square_families()
@@ -168,6 +169,7 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
         print(f"  point {k}: " + ", ".join(f"{n} = {v:.6f}" for n, v in zip(rp.names, p, strict=True)))
     if traj.ok and not guess:
         print(f"  the run is within 1e-6 of the orbit after {settle_index(traj, orbit)} map steps")
+    print(f"  det(zI - DP^{orbit.period}) coefficients (z^{orbit.points.shape[1]} first): {_fmt(orbit.charpoly)}")
     print(f"  multipliers of P^{orbit.period}: moduli {_moduli(orbit.multipliers)}")
     for name, quotient, gdrift in orbit.conserved:
         print(

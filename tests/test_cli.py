@@ -129,6 +129,7 @@ def test_stability_uncontrolled_orbits() -> None:
         "point 0: x = 0.570088",
         "energy direction: multiplier 1.0000000000",
         "multipliers on the energy level: 0.000000, 0.988658, 0.988658",
+        "det(zI - DP^2) coefficients (z^4 first): [1, -2.79906, 2.7765, -0.977444,",
         "verdict: exponentially stable on its level set (spectral radius 0.988658)",
         "along the level: converges",
     ]:
@@ -162,6 +163,21 @@ def test_stability_uncontrolled_orbits() -> None:
         (["disk_on_parabola", "--bounces", "0"], "", "--bounces must be at least 1"),
         (["bouncing_disk"], "", "give a start: --start with the section state (x, x_dot, y_dot, theta_dot)"),
         (["bouncing_disk", "--law", "pi"], "", "law 'pi' is paper 2's law for the square wedge billiard"),
+        (
+            ["disk_on_parabola", "--eliminate", "x"],
+            "",
+            "cannot eliminate 'x' from guard 'surface': h must be linear in it",
+        ),
+        (
+            ["wedge_billiard", "--backend", "c"],
+            "",
+            "single-impact Poincaré maps only, not the sequence ['left', 'right']",
+        ),
+        (
+            ["disk_on_parabola", "--backend", "c"],
+            "verdict: exponentially stable on its level set (spectral radius 0.988658)",
+            "",
+        ),
         (["wedge_billiard", "--law", "pi", "--gains", "0.5"], "", "--gains: expected 2 numbers, got 1"),
         (["wedge_billiard", "--law", "energy", "--epsilon", "-1"], "", "law (15) needs eps > 0"),
     ],

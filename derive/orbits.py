@@ -186,7 +186,10 @@ def _solve(
     tol: float,
     max_iter: int,
 ) -> tuple[np.ndarray, float, int]:
-    """Damped Gauss–Newton on [P^n(x) - x; extra(x)] = 0.  Returns (x, residual, iterations)."""
+    """Damped Gauss–Newton on [P^n(x) - x; extra(x)] = 0.  Returns (x, residual, iterations).
+
+    ``tol`` is relative to the size of the state: the residual must fall below tol (1 + max|x0|).
+    """
 
     def system(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         fx, jac, _ = _iterate(step, x, period)
@@ -194,6 +197,7 @@ def _solve(
         return np.concatenate([fx - x, e]), np.vstack([jac - np.eye(x.size), de])
 
     x = x0.copy()
+    tol = tol * (1.0 + float(np.max(np.abs(x0))))
     try:
         r, jr = system(x)
     except MapFailure as exc:
@@ -255,7 +259,7 @@ def find_periodic_orbit(
         guess: a state near the orbit.
         period: n (P^n(x) = x).
         conserved: quantities the map preserves; the guess's levels are kept.
-        tol: residual tolerance (max norm).
+        tol: residual tolerance (max norm, relative to 1 + max|guess|).
         max_iter: Newton iterations.
         family_step: offset used to test each direction of ker(DP^n - I).
 

@@ -271,3 +271,125 @@ def linearise(
     full = {s: point.get(s, s) for s in x}
     a = sp.simplify(sp.Matrix(step).jacobian(list(x)).xreplace(full))
     return a, sp.factor(a.charpoly(z).as_expr())
+
+
+# ----------------------------------------------------------------- simplifying regions
+
+
+def _positive_form(rel: sp.Basic) -> sp.Expr:
+    """``expr`` with rel <=> expr > 0 (strict relations only)."""
+    if isinstance(rel, sp.StrictGreaterThan):
+        return sp.expand(rel.lhs - rel.rhs)
+    if isinstance(rel, sp.StrictLessThan):
+        return sp.expand(rel.rhs - rel.lhs)
+    raise ValueError(f"not a strict inequality: {rel}")
+
+
+def _linear_pieces(expr: sp.Expr, gains: Sequence[sp.Symbol]) -> list[list[sp.Expr]] | None:
+    """expr > 0 as a disjunction of conjunctions of linear forms > 0, or None if a factor is not linear."""
+    const, factors = sp.factor_list(expr, *gains)
+    if not factors:
+        return [[]] if const > 0 else []
+    lin = []
+    for f, mult in factors:
+        if mult % 2 == 0 or sp.Poly(f, *gains).total_degree() != 1:
+            return None  # even powers (f != 0) and nonlinear factors are left alone
+        lin.append(f)
+    out = []
+    for signs in itertools.product((1, -1), repeat=len(lin)):
+        if np.prod(signs) * (1 if const > 0 else -1) > 0:
+            out.append([s * f for s, f in zip(signs, lin, strict=True)])
+    return out
+
+
+def _lp_rows(forms: Sequence[sp.Expr], gains: Sequence[sp.Symbol]) -> tuple[np.ndarray, np.ndarray]:
+    """Rows (a, c) with form = a . gains + c."""
+    a = np.array([[float(sp.diff(f, g)) for g in gains] for f in forms], dtype=float).reshape(len(forms), len(gains))
+    c = np.array([float(f.xreplace(dict.fromkeys(gains, 0))) for f in forms], dtype=float)
+    return a, c
+
+
+def _interior_slack(forms: Sequence[sp.Expr], gains: Sequence[sp.Symbol]) -> float:
+    """max t such that every form >= t somewhere (t capped at 1); > 0 iff the open polyhedron is non-empty."""
+    from scipy.optimize import linprog
+
+    if not forms:
+        return 1.0
+    a, c = _lp_rows(forms, gains)
+    n = len(gains)
+    # variables (x, t): maximise t subject to -(a x + c) + t <= 0
+    res = linprog(
+        np.r_[np.zeros(n), -1.0],
+        A_ub=np.hstack([-a, np.ones((len(forms), 1))]),
+        b_ub=c,
+        bounds=[(None, None)] * n + [(None, 1.0)],
+        method="highs",
+    )
+    return float(-res.fun) if res.status == 0 else -np.inf
+
+
+def _redundant(form: sp.Expr, others: Sequence[sp.Expr], gains: Sequence[sp.Symbol]) -> bool:
+    """Whether form >= 0 on the closure of {others > 0} (then form > 0 adds nothing to the open set)."""
+    from scipy.optimize import linprog
+
+    a, c = _lp_rows([form], gains)
+    if others:
+        ao, co = _lp_rows(others, gains)
+        res = linprog(a[0], A_ub=-ao, b_ub=co, bounds=[(None, None)] * len(gains), method="highs")
+    else:
+        return bool(np.all(a == 0) and c[0] > 0)
+    return res.status == 0 and float(res.fun) + c[0] >= -1e-12
+
+
+def _as_bound(form: sp.Expr, gains: Sequence[sp.Symbol]) -> sp.Rel:
+    """form > 0 written as a bound on the last gain it contains (k_I < k_P/2, k_P > 0, ...)."""
+    for g in reversed(gains):
+        b = sp.diff(form, g)
+        if b != 0:
+            rhs = sp.simplify(-(form - b * g) / b)
+            return g > rhs if b > 0 else g < rhs
+    return sp.Gt(form, 0)
+
+
+def simplify_region(condition: sp.Basic, gains: Sequence[sp.Symbol]) -> sp.Basic:
+    """Simplify a conjunction of strict inequalities whose sides factor into forms linear in the gains.
+
+    Each product condition c f_1 ... f_m > 0 is split into its sign patterns, the
+    resulting polyhedra are intersected, empty ones dropped (an LP for an interior
+    point) and inequalities implied by the others removed (an LP per inequality);
+    every remaining form is written as a bound on one gain.  Conditions that are not
+    products of linear factors are kept as they are.  The LPs are numerical, so the
+    result is cross-checked against ``condition`` by the callers (:func:`check_region`
+    style grids); it is returned as a SymPy boolean.
+    """
+    rels = list(condition.args) if isinstance(condition, sp.And) else [condition]
+    kept: list[sp.Basic] = []
+    dnf: list[list[sp.Expr]] = [[]]
+    for rel in rels:
+        pieces = _linear_pieces(_positive_form(rel), gains) if isinstance(rel, sp.Rel) else None
+        if pieces is None:
+            kept.append(rel)
+            continue
+        dnf = [conj + piece for conj in dnf for piece in pieces]
+    terms = []
+    for conj in dnf:
+        forms: list[sp.Expr] = []
+        for f in conj:  # de-duplicate forms equal up to a positive factor
+            scale = max(abs(sp.diff(f, g)) for g in gains) or 1
+            nf = sp.expand(f / scale)
+            if nf not in forms:
+                forms.append(nf)
+        if _interior_slack(forms, gains) <= 1e-12:
+            continue
+        changed = True
+        while changed:
+            changed = False
+            for f in forms:
+                rest = [o for o in forms if o is not f]
+                if _redundant(f, rest, gains):
+                    forms = rest
+                    changed = True
+                    break
+        terms.append(sp.And(*[_as_bound(f, gains) for f in forms]))
+    region = sp.Or(*terms) if terms else sp.false
+    return sp.And(region, *kept)

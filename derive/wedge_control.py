@@ -21,7 +21,7 @@ from functools import cached_property
 
 import sympy as sp
 
-from derive.stability import Region, stability_region
+from derive.stability import Region, simplify_region, stability_region
 
 
 class PIControl:
@@ -65,8 +65,10 @@ class PIControl:
 
     @cached_property
     def simple_region(self) -> sp.Basic:
-        """The region in its simplest form, 0 < k_P < 1 and 0 < k_I < k_P/2 (checked equal in the tests)."""
-        return sp.And(self.k_P > 0, self.k_P < 1, self.k_I > 0, self.k_I < self.k_P / 2)
+        """:attr:`region` simplified by :func:`derive.stability.simplify_region` (the Jury conditions split
+        into linear pieces, redundant ones removed): 0 < k_I < k_P/2, k_P < 1.  Cross-checked against the raw
+        Jury conditions on a grid in the tests and the report."""
+        return simplify_region(self.region.condition, [self.k_P, self.k_I])
 
     @cached_property
     def paper_region(self) -> sp.Basic:

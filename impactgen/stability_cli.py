@@ -105,6 +105,8 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
         simulate,
     )
 
+    if args.start is not None and args.release is not None:
+        raise AnalysisError("give either --start or --release, not both")
     seq = [s.strip() for s in args.sequence.split(",")] if args.sequence else None
     if model.name == "wedge_billiard" and seq is None:
         seq = ["left", "right"]
@@ -119,8 +121,6 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
     )
     if rp.dropped:
         print(f"  cyclic coordinates dropped (absent from M, V, guards and constraints): {', '.join(rp.dropped)}")
-    if args.start is not None and args.release is not None:
-        raise AnalysisError("give either --start or --release, not both")
     guess = False  # Newton from the start itself (a user's guess) rather than from the run's end
     if args.start is not None:
         x0 = np.array(parse_numbers(args.start, "--start", len(rp.names)))
@@ -185,7 +185,7 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
             + (f" ({orbit.level_family_dimension} within the level set)" if orbit.conserved else "")
         )
     else:
-        print("  isolated fixed point of P^n")
+        print(f"  isolated fixed point of P^{orbit.period}")
     print(f"verdict: {orbit.verdict} (spectral radius {orbit.spectral_radius_on_level:.6f})")
     print(f"exact map from a 1e-4 perturbation along the level: {perturbation_test(step, orbit, conserved=cons)}")
     return 0
@@ -237,7 +237,7 @@ def pi_report(args: argparse.Namespace) -> int:
     print(f"  det(zI - A) = {sp.factor(pi.region.charpoly)}")
     print(f"  eigenvalues: {[sp.simplify(e) for e in pi.region.eigenvalues]}")
     print(f"  Jury conditions: {pi.region.text}")
-    print("  simplified:      0 < k_P < 1 and 0 < k_I < k_P/2")
+    print(f"  simplified:      {sp.sstr(pi.simple_region)}   (i.e. 0 < k_I < k_P/2, k_P < 1)")
     print("  paper's region:  0 < k_P < 1 and 0 < k_I < (1 - k_P)/2")
     print(f"  grid cross-check (eigenvalue moduli): {a['checked'] - a['bad']}/{a['checked']} points agree")
     print("  exact moving-edge billiard from a perturbed orbit:")

@@ -113,7 +113,7 @@ def test_usage_errors_exit_2(args: list[str]) -> None:
 def test_stability_command(tmp_path: Path) -> None:
     r = run("stability", "wedge_billiard", "--law", "pi", "--figures", str(tmp_path / "fig"))
     assert r.returncode == 0, r.stderr
-    assert "simplified:      0 < k_P < 1 and 0 < k_I < k_P/2" in r.stdout
+    assert "simplified:      (k_I > 0) & (k_P < 1) & (k_I < k_P/2)" in r.stdout
     assert "k_P = 0.2  k_I = 0.3   derived out  paper in   -> diverges" in r.stdout
     svg = (tmp_path / "fig" / "pi_region.svg").read_text()
     assert svg.startswith("<?xml") and "<polygon" in svg and svg.count("<rect") > 100

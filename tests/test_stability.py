@@ -96,3 +96,35 @@ def test_pi_basin_estimate() -> None:
     inside = basin(0.5, 0.1, Orbit(), sizes=(0.05,), seeds=10)
     outside = basin(0.2, 0.3, Orbit(), sizes=(0.05, 0.4), seeds=10)
     assert inside == {0.05: 1.0} and outside == {0.05: 0.0, 0.4: 0.0}
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.tuples(st.integers(-3, 3), st.integers(-3, 3), st.integers(-4, 4)), min_size=1, max_size=5),
+    st.lists(st.tuples(st.integers(-2, 2), st.integers(-2, 2), st.integers(-3, 3)), min_size=0, max_size=2),
+)
+def test_simplify_region_is_equivalent(
+    linear: list[tuple[int, int, int]], products: list[tuple[int, int, int]]
+) -> None:
+    """simplify_region returns the same open set as its input (random linear and product-of-linear conditions)."""
+    from derive.stability import simplify_region
+
+    x, y = sp.symbols("x y", real=True)
+    conds = [a * x + b * y + c > 0 for a, b, c in linear if (a, b) != (0, 0)]
+    conds += [(a * x + b * y + c) * (a * x + b * y + c + 1) < 0 for a, b, c in products if (a, b) != (0, 0)]
+    if not conds:
+        return
+    original = sp.And(*conds)
+    simple = simplify_region(original, [x, y])
+    f_o, f_s = sp.lambdify([x, y], original), sp.lambdify([x, y], simple)
+    margin = sp.lambdify([x, y], [c.lhs - c.rhs for c in conds])
+    rng = np.random.default_rng(len(linear) * 7 + len(products))
+    for px, py in rng.uniform(-6, 6, size=(300, 2)):
+        if min(abs(float(m)) for m in margin(px, py)) < 1e-6:
+            continue  # on a boundary
+        assert bool(f_o(px, py)) == bool(f_s(px, py)), (original, simple, px, py)
+
+
+def test_pi_region_simplifies_to_the_minimal_description() -> None:
+    pi = PIControl()
+    assert pi.simple_region == sp.And(pi.k_I > 0, pi.k_P < 1, pi.k_I < pi.k_P / 2)

@@ -108,3 +108,16 @@ def test_cli_verify_writes_the_report(tmp_path: Path, capsys: pytest.CaptureFixt
     )
     eps = next(c for c in data["claims"] if c["id"] == "paper2.eq15.stabilizing_epsilon")
     assert eps["epsilon_interval"][0] == 0.0 and 0.16 < eps["epsilon_interval"][1] < 0.17
+
+
+def test_region_claims_parse_back_in_the_papers_symbols(claims: dict[str, vr.Claim]) -> None:
+    import sympy as sp
+
+    region = sp.sympify(claims["paper2.eq13.stability_region"].derived)
+    assert {s.name for s in region.free_symbols} == {"k_P", "k_I"}
+    k_p, k_i = sp.symbols("k_P k_I")
+    assert bool(region.subs({k_p: 0.5, k_i: 0.2})) and not bool(region.subs({k_p: 0.2, k_i: 0.3}))
+    eps_region = sp.sympify(claims["paper2.eq15.stabilizing_epsilon"].derived)
+    assert {s.name for s in eps_region.free_symbols} == {"epsilon"}
+    eps = sp.Symbol("epsilon")
+    assert bool(eps_region.subs(eps, 0.1)) and not bool(eps_region.subs(eps, 0.2))

@@ -74,14 +74,15 @@ def stability_region() -> Claim:
         "refuted" if refuted else ("confirmed-numeric" if agree else "not-checkable"),
         "reading (13) exactly as printed (P on both edges about +-V_bar, I on the edge of impact k+2), the Jacobian of "
         f"(12)-(13) is {pi.A.tolist()}; its Jury conditions give the exact region {pi.region.text}, which equals "
-        f"0 < k_P < 1, 0 < k_I < k_P/2 ({a['same']}/{a['points']} grid points agree); eigenvalue moduli on a 41 x 31 grid "
+        f"{sp.sstr(pi.simple_region)} after derive.stability.simplify_region (i.e. 0 < k_I < k_P/2 with k_P < 1; "
+        f"{a['same']}/{a['points']} grid points agree with the raw Jury conditions); eigenvalue moduli on a 41 x 31 grid "
         f"agree with the region at {a['checked'] - a['bad']}/{a['checked']} points. The paper's bound (1 - k_P)/2 is "
         f"wrong: the decoupled mode has eigenvalue 1 - 2 k_P and the (phi, V_n) block has characteristic polynomial "
         "z^2 - (2 - 2k_P) z + 1 - 2k_P + 4 k_I, whose |z| < 1 needs k_I < k_P/2. The exact moving-edge billiard "
         f"(orbit V_bar = {orbit.V_bar}, phi_bar = {orbit.phi_bar}, g = {orbit.g}, perturbation 1e-3) confirms it: {lines}. "
         "Basin estimate on the exact billiard (fraction of 40 random perturbations of (V_r, V_n, phi) of each normal "
         f"scale that converge): {basin_table(a['basins'])}",
-        "(k_P > 0) & (k_P < 1) & (k_I > 0) & (k_I < k_P/2)",
+        sp.sstr(pi.simple_region),
         {"basin": {f"{kp},{ki}": {str(s): f for s, f in row.items()} for (kp, ki), row in a["basins"].items()}},
     )
 

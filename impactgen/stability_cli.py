@@ -213,7 +213,7 @@ def _square_families() -> None:
 def pi_report(args: argparse.Namespace) -> int:
     import sympy as sp
 
-    from verify.figures import region_svg
+    from verify.figures import pi_region_svg
     from verify.pi_control import simulate
     from verify.stability_claims import basin_table, pi_analysis
 
@@ -248,9 +248,7 @@ def pi_report(args: argparse.Namespace) -> int:
     print("  basin estimate (fraction of 40 random perturbations of each scale that converge):")
     for line in basin_table(a["basins"]).split("; "):
         print(f"    {line}")
-    f_in = sp.lambdify([pi.k_P, pi.k_I], pi.simple_region)
-    # The paper's stated region 0 < k_P < 1, 0 < k_I < (1 - k_P)/2 is the triangle with these corners.
-    svg = region_svg(lambda x, y: bool(f_in(x, y)), [(0.0, 0.0), (1.0, 0.0), (0.0, 0.5)])
+    svg = pi_region_svg()
     out = Path(args.figures)
     if out.exists() and any(out.iterdir()) and not (out / "pi_region.svg").exists():
         raise AnalysisError(f"{out} holds files impactgen did not write")

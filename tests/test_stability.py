@@ -128,3 +128,12 @@ def test_simplify_region_is_equivalent(
 def test_pi_region_simplifies_to_the_minimal_description() -> None:
     pi = PIControl()
     assert pi.simple_region == sp.And(pi.k_I > 0, pi.k_P < 1, pi.k_I < pi.k_P / 2)
+
+
+def test_committed_region_figure_is_current() -> None:
+    from pathlib import Path
+
+    from verify.figures import pi_region_svg
+
+    committed = Path(__file__).parent.parent / "generated" / "figures" / "pi_region.svg"
+    assert committed.read_text() == pi_region_svg(), "stale figure: run 'impactgen stability wedge_billiard --law pi'"

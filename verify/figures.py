@@ -57,3 +57,15 @@ def region_svg(
     out.append(f'<text x="14" y="{pad + h / 2}" font-size="12" font-family="sans-serif">k_I</text>')
     out.append("</svg>")
     return "\n".join(out) + "\n"
+
+
+def pi_region_svg() -> str:
+    """generated/figures/pi_region.svg: the derived PI region (paper 2 eq. 13) shaded, the paper's outlined."""
+    import sympy as sp
+
+    from derive.wedge_control import PIControl
+
+    pi = PIControl()
+    f_in = sp.lambdify([pi.k_P, pi.k_I], pi.simple_region)
+    # The paper's stated region 0 < k_P < 1, 0 < k_I < (1 - k_P)/2 is the triangle with these corners.
+    return region_svg(lambda x, y: bool(f_in(x, y)), [(0.0, 0.0), (1.0, 0.0), (0.0, 0.5)])

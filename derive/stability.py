@@ -8,6 +8,8 @@ For a linearisation x[k+1] = A(k) x[k] with symbolic parameters and gains k:
   (-1)^n p(-1) > 0 and |first column| conditions of the reduced rows);
 * :func:`stability_region` — those conditions for det(zI - A), simplified where
   SymPy can, returned as a SymPy boolean and as a string ``sympy.sympify`` parses;
+  :func:`simplify_region` reduces conditions that factor into linear forms in the
+  gains to their minimal description (paper 2 eq. 13: 0 < k_I < k_P/2, k_P < 1);
 * :func:`controllability` — the rank of [B, AB, ...] and the parameter values
   where it drops (from the vanishing of the maximal minors);
 * :func:`check_region` — the numerical cross-check: eigenvalues on a grid of
@@ -79,6 +81,7 @@ __all__ = [
     "poincare_step",
     "release",
     "settle_index",
+    "simplify_region",
     "simulate",
     "stability_region",
 ]

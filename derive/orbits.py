@@ -129,6 +129,8 @@ class PeriodicOrbit:
         Moduli within 1e-6 of 1 count as on the unit circle: repeated multipliers (Jordan
         blocks, as on the square billiard's families) are computed only to ~sqrt(machine eps).
         """
+        if self.conserved and self.level_multipliers.size == 0:
+            return "trivially stable on its level set (the level set within the section is the orbit itself)"
         rho = self.spectral_radius_on_level
         if rho < 1.0 - 1e-6:
             return "exponentially stable" + (" on its level set" if self.conserved else "")
@@ -383,6 +385,8 @@ def perturbation_test(
     if cons.size:
         q, _ = np.linalg.qr(cons.T)
         v = v - q @ (q.T @ v)
+    if float(np.linalg.norm(v)) < 1e-12:
+        return "no transverse direction"
     v *= size / float(np.linalg.norm(v))
     x = x0 + v
 
@@ -510,8 +514,13 @@ def poincare_step(
     )
 
 
-def conserved_along(q: ConservedQuantity, trajectory: Trajectory, rtol: float = 1e-9) -> tuple[bool, float]:
-    """Whether q is constant along a simulated trajectory (relative drift below rtol), and the drift."""
+def conserved_along(q: ConservedQuantity, trajectory: Trajectory, rtol: float = 1e-7) -> tuple[bool, float]:
+    """Whether q is constant along a simulated trajectory (relative drift below rtol), and the drift.
+
+    The default admits the accumulated error of numerical flights (Dormand–Prince at
+    rtol 1e-12 over thousands of steps); energy-changing impacts (moving guards,
+    restitution < 1) change E by far more per step.
+    """
     vals = np.array([q.value(x) for x in trajectory.states])
     drift = float(np.max(np.abs(vals - vals[0])))
     return drift <= rtol * max(1.0, abs(float(vals[0]))), drift

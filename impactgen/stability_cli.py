@@ -176,9 +176,8 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
             f"  {name} direction: multiplier {quotient.real:.12f} (grad {name} is a left eigenvector to {gdrift:.1e})"
         )
     if orbit.conserved:
-        print(
-            f"  multipliers on the {', '.join(c[0] for c in orbit.conserved)} level: {_moduli(orbit.level_multipliers)}"
-        )
+        on_level = _moduli(orbit.level_multipliers) if orbit.level_multipliers.size else "none (a 0-dimensional level)"
+        print(f"  multipliers on the {', '.join(c[0] for c in orbit.conserved)} level: {on_level}")
     if orbit.family_dimension:
         print(
             f"  not isolated: a family of fixed points of P^{orbit.period} of dimension {orbit.family_dimension}"
@@ -186,7 +185,8 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
         )
     else:
         print(f"  isolated fixed point of P^{orbit.period}")
-    print(f"verdict: {orbit.verdict} (spectral radius {orbit.spectral_radius_on_level:.6f})")
+    radius = f" (spectral radius {orbit.spectral_radius_on_level:.6f})" if orbit.level_multipliers.size else ""
+    print(f"verdict: {orbit.verdict}{radius}")
     print(f"exact map from a 1e-4 perturbation along the level: {perturbation_test(step, orbit, conserved=cons)}")
     return 0
 

@@ -189,3 +189,37 @@ def test_stability_inputs(args: list[str], out: str, err: str) -> None:
         assert r.returncode == 2 and err in r.stderr, r.stderr
     else:
         assert r.returncode == 0 and out in r.stdout, r.stdout + r.stderr
+
+
+PENDULUM = """name = "pendulum_wall"
+coordinates = ["th"]
+lagrangian = "th_dot**2/2 + g*cos(th)"
+
+[parameters]
+g = 1.0
+w = 0.3
+
+[[guards]]
+name = "wall"
+h = "th - w"
+"""
+
+
+def test_stability_of_a_user_model_with_numerical_flights(tmp_path: Path) -> None:
+    """A pendulum against a wall (no closed-form flight: Dormand-Prince events): the one-dimensional section
+    leaves nothing on the energy level, and the command says so instead of dividing by zero."""
+    path = tmp_path / "pendulum.toml"
+    path.write_text(PENDULUM)
+    r = run("stability", str(path), "--release", "-0.5", "--bounces", "200")
+    assert r.returncode == 0, r.stderr
+    for needle in [
+        "state (th_dot)",
+        "energy along the run: conserved",
+        "multipliers on the energy level: none (a 0-dimensional level)",
+        "a family of fixed points of P^1 of dimension 1 (0 within the level set)",
+        "verdict: trivially stable on its level set",
+        "along the level: no transverse direction",
+    ]:
+        assert needle in r.stdout, needle
+    r = run("stability", str(path), "--start", "1.0")
+    assert r.returncode == 2 and "the state is off the section: it does not leave guard 'wall'" in r.stderr

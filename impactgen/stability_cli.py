@@ -107,6 +107,10 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
 
     if args.start is not None and args.release is not None:
         raise AnalysisError("give either --start or --release, not both")
+    if args.bounces < 1:
+        raise AnalysisError(f"--bounces must be at least 1, got {args.bounces}")
+    if args.period is not None and args.period < 1:
+        raise AnalysisError(f"--period must be a positive number of map steps, got {args.period}")
     seq = [s.strip() for s in args.sequence.split(",")] if args.sequence else None
     if model.name == "wedge_billiard" and seq is None:
         seq = ["left", "right"]
@@ -145,8 +149,6 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
     else:
         names = ", ".join(rp.names)
         raise AnalysisError(f"give a start: --start with the section state ({names}) or --release with positions")
-    if args.bounces < 1:
-        raise AnalysisError(f"--bounces must be at least 1, got {args.bounces}")
     traj = simulate(step, x0, args.bounces)
     print(f"  start: {origin}; section state {_fmt(x0)}")
     conserved, drift = conserved_along(rp.energy, traj)

@@ -90,6 +90,9 @@ def test_stability_numbers_come_from_the_report() -> None:
     for readme_text, cid, evidence in pairs:
         assert readme_text in section, readme_text
         assert evidence in claims[cid]["evidence"], (cid, evidence)
+    fig6 = claims["paper1.fig6.spin_direction"]["evidence"]
+    assert "the spin changes sign 191 times" in README and "changes sign 191 times" in fig6
+    assert "counter-clockwise (+13.67 rad/s)" in README and "theta_dot = +13.6736 rad/s" in fig6
     basin = claims["paper2.eq13.stability_region"]["basin"]
     at_08 = [row["0.8"] for gains, row in basin.items() if gains != "0.2,0.3"]
     assert "falling to 35–48% at 0.8" in section

@@ -29,6 +29,7 @@ PAPER1 = {
     "paper1.fig1.spin_changes": "confirmed-symbolic",
     "paper1.sec6.not_volume_preserving": "confirmed-symbolic",
     "paper1.fig5.stable_limit_cycle": "confirmed-numeric",
+    "paper1.fig6.spin_direction": "refuted",
 }
 PAPER2_OTHER = {
     "paper2.sec6.mirror_law": "confirmed-symbolic",

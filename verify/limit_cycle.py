@@ -39,6 +39,7 @@ class LimitCycle:
     energy_drift: float
     settle_bounces: int
     perturbed: str
+    spins: np.ndarray  # theta_dot after each impact of the run
 
     @property
     def period(self) -> int:
@@ -78,4 +79,39 @@ def analyse(start: tuple[float, float] = (0.3, 1.0), bounces: int = 3000) -> Lim
         drift,
         settle_index(traj, orbit),
         perturbation_test(rp.step, orbit, conserved=[rp.energy]),
+        traj.states[:, rp.names.index("theta_dot")],
     )
+
+
+#: The mirror x -> -x, theta -> -theta on the reduced state (x, x_dot, y_dot, theta_dot).
+MIRROR = np.array([-1.0, -1.0, 1.0, -1.0])
+
+
+def mirror_defect(lc: LimitCycle, samples: int = 20, seed: int = 0) -> tuple[float, float]:
+    """(max |P(S x) - S P(x)| over states of the run, max |orbit point 1 - S orbit point 0|)."""
+    model = derive.load_builtin("disk_on_parabola")
+    rp = poincare_step(model)
+    rng = np.random.default_rng(seed)
+    traj = simulate(rp.step, release(model, rp, [0.3, 1.0, 0.0]), 50)
+    worst = 0.0
+    for x in traj.states[rng.choice(len(traj.states), size=min(samples, len(traj.states)), replace=False)]:
+        worst = max(worst, float(np.max(np.abs(rp.step(MIRROR * x)[0] - MIRROR * rp.step(x)[0]))))
+    pts = lc.orbit.points
+    return worst, float(np.max(np.abs(pts[1] - MIRROR * pts[0]))) if len(pts) == 2 else float("inf")
+
+
+#: Releases from rest for the scan of paper 1 Fig. 6's claim (x0, y0), all above the parabola.
+SCAN = ((-0.9, 1.5), (-0.6, 0.8), (-0.3, 1.5), (0.15, 0.8), (0.6, 0.8), (0.9, 1.5))
+
+
+def release_scan(bounces: int = 4000) -> list[tuple[tuple[float, float], int, float, float]]:
+    """Per release in :data:`SCAN`: (release, period, max |theta_dot| on the settled orbit, its spectral radius)."""
+    model = derive.load_builtin("disk_on_parabola")
+    rp = poincare_step(model)
+    iw = rp.names.index("theta_dot")
+    out = []
+    for x0, y0 in SCAN:
+        traj = simulate(rp.step, release(model, rp, [x0, y0, 0.0]), bounces)
+        orbit = orbit_from_trajectory(rp.step, traj, [rp.energy])
+        out.append(((x0, y0), orbit.period, float(np.max(np.abs(orbit.points[:, iw]))), orbit.spectral_radius_on_level))
+    return out

@@ -348,6 +348,49 @@ def stable_limit_cycle() -> Claim:
     )
 
 
+def spin_direction() -> Claim:
+    from verify.limit_cycle import analyse, mirror_defect, release_scan
+
+    lc = analyse()
+    commute, symmetric = mirror_defect(lc)
+    w = lc.spins
+    signs = np.sign(w[np.abs(w) > 1e-9])
+    changes = int(np.sum(signs[1:] != signs[:-1]))
+    settled = float(np.max(np.abs(lc.orbit.points[:, lc.names.index("theta_dot")])))
+    scan = release_scan()
+    all_zero = all(spin < 1e-8 for _, _, spin, _ in scan)
+    scan_text = "; ".join(
+        f"({x0}, {y0}): period {per}, max |theta_dot| {'< 1e-8' if spin < 1e-8 else f'{spin:.1e}'}"
+        for (x0, y0), per, spin, _ in scan
+    )
+    # The steady-state half decides the verdict; the initial direction depends on the sign convention.
+    refuted = w[0] > 0 and settled < 1e-8 and all_zero and changes > 0 and commute < 1e-9 and symmetric < 1e-9
+    return Claim(
+        "paper1.fig6.spin_direction",
+        "paper1",
+        "Fig. 6",
+        "on the Fig. 5 trajectory the ball begins rotating clockwise while its steady-state behaviour is "
+        "counter-clockwise rotation",
+        "refuted" if refuted else "not-checkable",
+        "the paper gives no parameters; at the built-in disk_on_parabola parameters and the release of "
+        "paper1.fig5.stable_limit_cycle (theta counter-clockwise, as in the paper's rolling form "
+        "R dtheta + cos u dx + sin u dy, so x_dot = -R theta_dot): the first impact gives theta_dot = "
+        f"{w[0]:+.4f} rad/s, counter-clockwise (the disk hits the rising slope and leaves towards the vertex; read "
+        "with the text's printed rule x_dot = R theta_dot, i.e. theta clockwise, see paper1.sec3.rolling_condition, "
+        "the same motion is 'clockwise', so the first half of the statement may be a sign convention); the spin "
+        f"then changes sign {changes} times in {len(w) - 1} bounces while it decays with the complex multiplier pair "
+        f"(modulus {lc.orbit.spectral_radius_on_level:.6f} per two bounces), and the settled orbit has |theta_dot| "
+        f"{'< 1e-8' if settled < 1e-8 else f'= {settled:.1e}'}: no steady rotation in either direction. Structurally "
+        "the mirror S: (x, x_dot, y_dot, theta_dot) -> (-x, -x_dot, y_dot, -theta_dot) commutes with the map "
+        f"(|P(S x) - S P(x)| {'< 1e-9' if commute < 1e-9 else f'= {commute:.1e}'} on 20 states of the run) and the "
+        f"settled orbit's second point is S of its first ({'< 1e-9' if symmetric < 1e-9 else f'{symmetric:.1e}'}), so "
+        "its spins are w and -w: a one-signed steady spin would need an asymmetric orbit. Releases from rest elsewhere all settle on spin-free "
+        f"period-2 orbits: {scan_text}. A slowly decaying, sign-changing spin can look one-signed over a finite "
+        "window of a plot, which may be what the figure shows",
+        f"theta_dot after the first impact = {w[0]:+.4f}; settled spin 0",
+    )
+
+
 @cache
 def claims() -> list[Claim]:
     """Every paper-1 claim, in paper order."""
@@ -364,4 +407,5 @@ def claims() -> list[Claim]:
         spin_changes(),
         not_volume_preserving(),
         stable_limit_cycle(),
+        spin_direction(),
     ]

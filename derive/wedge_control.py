@@ -21,7 +21,7 @@ from functools import cached_property
 
 import sympy as sp
 
-from derive.stability import Region, simplify_region, stability_region
+from derive.stability import FixedPointFamily, Region, fixed_points, simplify_region, stability_region
 
 
 class PIControl:
@@ -49,7 +49,12 @@ class PIControl:
 
     @cached_property
     def equilibrium(self) -> dict[sp.Symbol, sp.Expr]:
-        return {self.phi: self.phi_bar, self.Va: self.V_bar, self.Vb: -self.V_bar}
+        """The fixed point of :attr:`step`, solved by :func:`derive.stability.fixed_points`:
+        (phi_bar, V_bar, -V_bar), isolated."""
+        fam = fixed_points(self.step, [self.phi, self.Va, self.Vb])
+        if fam.dimension != 0 or len(fam.solutions) != 1:
+            raise AssertionError(f"the PI map (12)-(13) should have one isolated fixed point: {fam.solutions}")
+        return dict(fam.solutions[0])
 
     @cached_property
     def A(self) -> sp.Matrix:
@@ -99,6 +104,11 @@ class EnergyPreserving:
         c, s = sp.cos(2 * mu), sp.sin(2 * mu)
         w = self.V_r - 2 * self.V_n + 2 * sp.sqrt(4 * self.E - self.V_n**2)
         return sp.Matrix([[c, s], [-s, c]]) * sp.Matrix([self.V_n, w])
+
+    @cached_property
+    def equilibria(self) -> FixedPointFamily:
+        """Fixed points of (14) at mu = 0 (:func:`derive.stability.fixed_points`): V_n = sqrt(2E), V_r free."""
+        return fixed_points(self.step(sp.Integer(0)), [self.V_n, self.V_r])
 
     @cached_property
     def AB(self) -> tuple[sp.Matrix, sp.Matrix]:

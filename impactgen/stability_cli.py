@@ -235,6 +235,7 @@ def pi_report(args: argparse.Namespace) -> int:
     a = pi_analysis()
     pi = a["pi"]
     print("PI law (13) on model (12), paper 2 §IV (state phi[k], V_n[k], V_n[k-1]):")
+    print(f"  fixed point (derive.stability.fixed_points): {sp.sstr(pi.equilibrium)}, isolated")
     print(f"  A = {pi.A.tolist()}")
     print(f"  det(zI - A) = {sp.factor(pi.region.charpoly)}")
     print(f"  eigenvalues: {[sp.simplify(e) for e in pi.region.eigenvalues]}")
@@ -287,6 +288,8 @@ def energy_report(args: argparse.Namespace) -> int:
         return 0
     a = energy_analysis()
     print("energy-preserving law (15) on map (14), paper 2 §V (state V_n, V_r; one edge actuated by mu):")
+    ep = a["ep"]
+    print(f"  fixed points at mu = 0: {ep.equilibria.describe([ep.V_n, ep.V_r])}")
     print(f"  open loop at (V_n_bar, V_r_bar), mu = 0: A = {a['A'].tolist()}, B = {a['B'].tolist()}")
     print(f"  controllability: rank {a['rank']}; det[B, AB] = {a['drop'][0]} (rank drops at V_r_bar = 0)")
     print(f"  closed-loop eigenvalues (sign V_r_bar = -1): {a['eig']}")

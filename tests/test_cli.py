@@ -223,3 +223,17 @@ def test_stability_of_a_user_model_with_numerical_flights(tmp_path: Path) -> Non
         assert needle in r.stdout, needle
     r = run("stability", str(path), "--start", "1.0")
     assert r.returncode == 2 and "the state is off the section: it does not leave guard 'wall'" in r.stderr
+
+
+def test_closed_pipe_is_not_a_traceback() -> None:
+    """`impactgen ... | head` : the reader goes away before the output is written."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "impactgen", "models"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stdout is not None and proc.stderr is not None
+    proc.stdout.close()
+    err = proc.stderr.read()
+    assert proc.wait(timeout=300) == 141 and "Traceback" not in err, err

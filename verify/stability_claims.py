@@ -72,7 +72,8 @@ def stability_region() -> Claim:
         "eqs. (12)-(13), §IV",
         "the PI law (13) makes the equilibrium of (12) exponentially stable for 0 < k_P < 1 and 0 < k_I < (1 - k_P)/2",
         "refuted" if refuted else ("confirmed-numeric" if agree else "not-checkable"),
-        "reading (13) exactly as printed (P on both edges about +-V_bar, I on the edge of impact k+2), the Jacobian of "
+        "reading (13) exactly as printed (P on both edges about +-V_bar, I on the edge of impact k+2), the map's "
+        f"fixed point (derive.stability.fixed_points) is {sp.sstr(pi.equilibrium)}, isolated; the Jacobian there of "
         f"(12)-(13) is {pi.A.tolist()}; its Jury conditions give the exact region {pi.region.text}, which equals "
         f"{sp.sstr(pi.simple_region)} after derive.stability.simplify_region (i.e. 0 < k_I < k_P/2 with k_P < 1; "
         f"{a['same']}/{a['points']} grid points agree with the raw Jury conditions); eigenvalue moduli on a 41 x 31 grid "
@@ -157,7 +158,9 @@ def stabilizable_except_vr0() -> Claim:
     ep = a["ep"]
     ranks = a["rank_samples"]
     numeric_ok = all(r == (1 if vr == 0.0 else 2) for (_, vr), r in ranks.items())
-    ok = a["rank"] == 2 and sp.simplify(a["drop"][0] + 16 * ep.V_r_bar**2) == 0 and numeric_ok
+    eq = ep.equilibria
+    ok_eq = eq.dimension == 1 and eq.solutions == ({ep.V_n: sp.sqrt(2 * ep.E)},)
+    ok = a["rank"] == 2 and sp.simplify(a["drop"][0] + 16 * ep.V_r_bar**2) == 0 and numeric_ok and ok_eq
     samples = ", ".join(f"{k}: {r}" for k, r in ranks.items())
     return Claim(
         "paper2.eq15.stabilizable_except_Vr0",
@@ -165,6 +168,7 @@ def stabilizable_except_vr0() -> Claim:
         "§V, eq. (14)",
         "except for V_r_bar = 0 the linearised system (14) is stabilisable",
         "confirmed-symbolic" if ok else "refuted",
+        f"fixed points of (14) at mu = 0 (derive.stability.fixed_points): {eq.describe([ep.V_n, ep.V_r])}; "
         f"linearising (14) at (V_n_bar, V_r_bar), mu = 0: A = {a['A'].tolist()}, B = {a['B'].tolist()}; "
         f"det[B, AB] = {a['drop'][0]}, so (A, B) is controllable iff V_r_bar != 0; at V_r_bar = 0 the mode "
         "delta V_n' = delta V_n (eigenvalue 1) is untouched by mu, so the linearisation is not stabilisable there. "

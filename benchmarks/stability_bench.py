@@ -3,7 +3,8 @@
 Measured side by side in one run, from the same release state (disk_on_parabola, (0.3, 1.0)):
 
 * ``python``: derive.stability.poincare_step, the symbolic map and IFT Jacobian, lambdified;
-* ``c``: the same map generated as C (impactgen.codegen), compiled at -O2, called through ctypes;
+* ``c``: the same map generated as C (impactgen.codegen), compiled at -O2, called through ctypes
+  (verify.cbuild.poincare_step: signatures and buffers set up once);
 * ``scipy-raw``: what one would write without impactgen: SciPy ``solve_ivp`` with event
   location (rtol = atol = 1e-12) and the generic impulse solve of verify.reference per bounce,
   no Jacobian (so it cannot run Newton; it is timed per map step only).
@@ -109,8 +110,8 @@ def main() -> int:
     lines += [
         "",
         f"After {RAW_STEPS} steps the scipy-raw and python states differ by {agree:.1e} (max abs). The c row is "
-        "dominated by the Python side (two ctypes calls per step through verify.cbuild.CLibrary, which "
-        "allocates its buffers per call), not by the generated arithmetic, which takes tens of nanoseconds per call "
+        "mostly the Python side of each step (two ctypes calls with preallocated buffers, the state reduction "
+        "and simulate's bookkeeping), not the generated arithmetic, which takes tens of nanoseconds per call "
         "(see the per-function table above).",
         "",
     ]

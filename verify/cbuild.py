@@ -146,26 +146,46 @@ def poincare_step(lib: CLibrary, reduced: ReducedPoincare, parameters: Sequence[
     """The compiled ``<model>_<guard>_poincare`` and ``..._jac_x`` as a :data:`derive.stability.Step`
     on ``reduced``'s state (u = 0), for orbit analysis on the generated code.
 
-    A nonzero C status raises :class:`derive.stability.MapFailure` naming the status.
+    The ctypes signatures and buffers are set up once (a step is two C calls and two
+    copies).  A nonzero C status raises :class:`derive.stability.MapFailure` naming it.
     """
     base = f"{lib.model}_{reduced.guard}_poincare"
     if base not in lib.functions:
         raise ValueError(f"the library has no {base} (single-guard section maps only)")
-    sizes = {i["name"]: i["size"] for i in lib.functions[base]["inputs"]}
+    spec = lib.functions[base]
+    if [i["name"] for i in spec["inputs"]] != ["x", "u_prev", "u", "ud", "p"]:
+        raise ValueError(f"{base}: unexpected inputs {[i['name'] for i in spec['inputs']]}")
+    sizes = {i["name"]: i["size"] for i in spec["inputs"]}
+    dptr = ctypes.POINTER(ctypes.c_double)
+    fns = [getattr(lib.lib, base), getattr(lib.lib, f"{base}_jac_x")]
+    for fn in fns:
+        fn.restype = ctypes.c_int
+        fn.argtypes = [dptr] * 6
+    d = sizes["x"]
+    x_in, x_out, j_out = np.zeros(d), np.zeros(d), np.zeros(d * d)
     zeros = [np.zeros(sizes[k]) for k in ("u_prev", "u", "ud")]
-    params = np.asarray(parameters, dtype=float)
+    params = np.ascontiguousarray(np.asarray(parameters, dtype=float))
+    if params.size != sizes["p"]:
+        raise ValueError(f"{base}: expected {sizes['p']} parameters, got {params.size}")
+
+    def ptr(a: np.ndarray) -> Any:
+        return a.ctypes.data_as(dptr) if a.size else None
+
+    common = [ptr(x_in), *(ptr(z) for z in zeros), ptr(params)]
+    out_value, out_jac = ptr(x_out), ptr(j_out)
     keep = reduced.keep
+    idx = np.ix_(keep, keep)
     names = {v: k for k, v in STATUS.items()}
 
     def step(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        full = reduced.full(x)
-        r = lib.call(base, full, *zeros, params)
-        if r.status != 0:
-            raise MapFailure(f"{base} returned {names.get(r.status, r.status)}")
-        j = lib.call(f"{base}_jac_x", full, *zeros, params)
-        if j.status != 0:
-            raise MapFailure(f"{base}_jac_x returned {names.get(j.status, j.status)}")
-        d = full.size
-        return r.outputs["x_next"][keep], j.outputs["J"].reshape(d, d)[np.ix_(keep, keep)]
+        x_in[:] = reduced.full(x)
+        status = fns[0](*common, out_value)
+        if status != 0:
+            raise MapFailure(f"{base} returned {names.get(status, status)}")
+        status = fns[1](*common, out_jac)
+        if status != 0:
+            raise MapFailure(f"{base}_jac_x returned {names.get(status, status)}")
+        return x_out[keep], j_out.reshape(d, d)[idx]
 
+    step.buffers = (x_in, x_out, j_out, zeros, params)  # type: ignore[attr-defined]  # keep them alive
     return step

@@ -67,6 +67,7 @@ __all__ = [
     "Step",
     "Trajectory",
     "check_region",
+    "closed_loop_with_memory",
     "compose",
     "conserved_along",
     "controllability",
@@ -74,6 +75,7 @@ __all__ = [
     "detect_period",
     "find_periodic_orbit",
     "fixed_points",
+    "gain_intervals",
     "jury_conditions",
     "linearise",
     "orbit_from_trajectory",
@@ -396,3 +398,60 @@ def simplify_region(condition: sp.Basic, gains: Sequence[sp.Symbol]) -> sp.Basic
         terms.append(sp.And(*[_as_bound(f, gains) for f in forms]))
     region = sp.Or(*terms) if terms else sp.false
     return sp.And(region, *kept)
+
+
+def gain_intervals(condition: sp.Basic, gain: sp.Symbol, upper: float = 1e6) -> list[tuple[float, float]]:
+    """The open intervals of gain > 0 where a conjunction of polynomial inequalities in one gain holds.
+
+    For numerical coefficients (a linearisation evaluated on an orbit), where an exact
+    ``solve_univariate_inequality`` is impractical: the breakpoints are the positive real
+    roots of every condition's polynomial (NumPy), and each piece between breakpoints is
+    kept when the condition holds at its midpoint.  Adjacent kept pieces are merged.
+    Roots below 1e-12 count as 0 (a multiplier 1 at zero gain makes p(1) vanish there).
+    """
+    rels = list(condition.args) if isinstance(condition, sp.And) else [condition]
+    polys = [sp.Poly(sp.expand(r.lhs - r.rhs), gain) for r in rels]
+    cuts = {0.0, upper}
+    for p in polys:
+        if p.degree() < 1:
+            continue
+        for root in np.roots([float(c) for c in p.all_coeffs()]):
+            if abs(root.imag) < 1e-9 * max(1.0, abs(root.real)) and 1e-12 < root.real < upper:
+                cuts.add(float(root.real))
+    edges = sorted(cuts)
+    f = sp.lambdify([gain], sp.And(*rels), "numpy")
+    out: list[tuple[float, float]] = []
+    for lo, hi in itertools.pairwise(edges):
+        if hi - lo < 1e-15 or not bool(f(0.5 * (lo + hi))):
+            continue
+        if out and out[-1][1] == lo:
+            out[-1] = (out[-1][0], hi)
+        else:
+            out.append((lo, hi))
+    return out
+
+
+def closed_loop_with_memory(
+    a: sp.MatrixBase | np.ndarray,
+    b_prev: sp.MatrixBase | np.ndarray,
+    b_next: sp.MatrixBase | np.ndarray,
+    k: sp.MatrixBase,
+) -> sp.Matrix:
+    """The closed loop of x[k+1] = A x[k] + B_prev u[k] + B_next u[k+1] under u[k+1] = K x[k].
+
+    This is a Poincaré map whose state was lifted with the previous impact's control
+    (:mod:`derive.poincare`: x_{k+1} = P(x_k, u_k, w_{k+1})).  The state becomes (x, u):
+    [[A + B_next K, B_prev], [K, 0]].  Numerical arrays are converted to exact rationals
+    (their binary values), so :func:`stability_region` works on polynomials.
+    """
+
+    def exact(m: sp.MatrixBase | np.ndarray) -> sp.Matrix:
+        if isinstance(m, np.ndarray):
+            m2 = np.atleast_2d(m)
+            return sp.Matrix(m2.shape[0], m2.shape[1], [sp.Rational(float(v)) for v in m2.ravel()])
+        return sp.Matrix(m)
+
+    a_, bp, bn, k_ = exact(a), exact(b_prev), exact(b_next), sp.Matrix(k)
+    top = sp.Matrix.hstack(a_ + bn * k_, bp)
+    bottom = sp.Matrix.hstack(k_, sp.zeros(k_.rows, bp.cols))
+    return sp.Matrix.vstack(top, bottom)

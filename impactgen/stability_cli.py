@@ -297,6 +297,13 @@ def energy_report(args: argparse.Namespace) -> int:
     print(
         f"  stabilising eps for |V_n_bar| = sqrt(11), V_r_bar = -1.7: {iv} = ({float(iv.start):.6f}, {float(iv.end):.6f})"
     )
+    ex_lin = a["exact"]
+    print(
+        "  on the exact billiard (derive's Poincaré Jacobians, previous-mu memory): d/d mu_prev = "
+        f"{_fmt(ex_lin['B_prev'].ravel())}, d/d mu_next = {_fmt(ex_lin['B_next'].ravel())}; stabilising eps: "
+        + ", ".join(f"({lo:.6f}, {hi:.6f})" for lo, hi in ex_lin["intervals"])
+        + f"; exact runs: eps = 0.19 {ex_lin['sims'][0.19]}, eps = 0.25 {ex_lin['sims'][0.25]}"
+    )
     for eps, (approx_ok, ex) in a["sims"].items():
         print(f"    eps = {eps:<5} map (14) {'converges' if approx_ok else 'diverges '}  exact billiard {ex}")
     print("  basin on the energy level (fraction of a 50 x 50 grid of (V_n, V_r) that converges):")

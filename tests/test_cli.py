@@ -149,6 +149,11 @@ def test_stability_uncontrolled_orbits() -> None:
             "",
         ),
         (
+            ["wedge_billiard", "--law", "energy"],
+            "stabilising eps: (0.000000, 0.220393); exact runs: eps = 0.19 converges",
+            "",
+        ),
+        (
             ["wedge_billiard", "--law", "energy", "--epsilon", "0.05"],
             "the map (14) converges, the exact billiard converges",
             "",

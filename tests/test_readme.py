@@ -83,6 +83,13 @@ def test_stability_numbers_come_from_the_report() -> None:
         ("energy constant to 2e-13", "paper1.fig5.stable_limit_cycle", "constant to 2.2e-13"),
         ("a family of dimension 2 (1 within the energy level)", "paper2.sec3.period_two_family", "dimension 2 (1 on"),
         ("≈ 0.168040", "paper2.eq15.stabilizing_epsilon", "(0.000000, 0.168040)"),
+        ("0 < ε < 0.220393", "paper2.eq15.stabilizing_epsilon", "eps in (0.000000, 0.220393)"),
+        ("(−4.62263, −5.41062)", "paper2.eq15.stabilizing_epsilon", "d/d mu_next = [[-4.62263], [-5.41062]]"),
+        (
+            "ε = 0.19 converges, 0.25 diverges",
+            "paper2.eq15.stabilizing_epsilon",
+            "eps = 0.19 converges, eps = 0.25 diverges",
+        ),
         ("1.8% at ε = 0.01", "paper2.eq15.low_gain_basin", "eps = 0.01: 1.8%"),
         ("4.8% at 0.05", "paper2.eq15.low_gain_basin", "eps = 0.05: 4.8%"),
         ("1.5% at 0.15", "paper2.eq15.low_gain_basin", "eps = 0.15: 1.5%"),

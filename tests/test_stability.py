@@ -137,3 +137,35 @@ def test_committed_region_figure_is_current() -> None:
 
     committed = Path(__file__).parent.parent / "generated" / "figures" / "pi_region.svg"
     assert committed.read_text() == pi_region_svg(), "stale figure: run 'impactgen stability wedge_billiard --law pi'"
+
+
+def test_gain_intervals_match_known_roots() -> None:
+    from derive.stability import gain_intervals
+
+    e = sp.Symbol("e", positive=True)
+    # (e - 1)(e - 3) > 0 and e < 5: (0, 1) and (3, 5); a float coefficient keeps it numerical.
+    cond = sp.And(sp.Float(1.0) * (e - 1) * (e - 3) > 0, e < 5)
+    got = gain_intervals(cond, e)
+    assert len(got) == 2 and got[0] == pytest.approx((0.0, 1.0)) and got[1] == pytest.approx((3.0, 5.0))
+
+
+def test_exact_billiard_linearisation_matches_finite_differences() -> None:
+    """Law (15) on the exact billiard: derive's Poincaré Jacobians against central differences of the
+    independent simulator, and the memory closed loop's interval against eigenvalues and exact runs."""
+    from derive.stability import closed_loop_with_memory, gain_intervals
+    from derive.wedge_control import EnergyPreserving
+    from verify.energy_control import exact, exact_linearisation, fd_linearisation
+
+    vn, vr, energy = np.sqrt(11.0), -1.7, 5.5
+    a, b_prev, b_next = exact_linearisation(energy, vn, vr)
+    assert np.max(np.abs(np.hstack([a, b_prev, b_next]) - fd_linearisation(energy, vn, vr))) < 1e-7
+    ep = EnergyPreserving()
+    acl = closed_loop_with_memory(a, b_prev, b_next, ep.gain(-1))
+    ((lo, hi),) = gain_intervals(stability_region(acl).condition, ep.epsilon)
+    assert lo == 0.0 and 0.2 < hi < 0.25
+    f = sp.lambdify([ep.epsilon], acl)
+    for eps in (0.5 * hi, 0.95 * hi, 1.05 * hi):
+        rho = np.max(np.abs(np.linalg.eigvals(np.asarray(f(eps), dtype=float))))
+        assert (rho < 1) == (eps < hi)
+    assert exact(vn + 0.05, vr + 0.05, energy, 0.19, vr) == "converges"
+    assert exact(vn + 0.05, vr + 0.05, energy, 0.25, vr) == "diverges"

@@ -70,3 +70,60 @@ def exact(vn0: float, vr0: float, energy: float, eps: float, vr_bar: float, pair
         if abs(vn - vn_bar) + abs(vr - vr_bar) < 1e-6:
             return "converges"
     return "diverges"
+
+
+def _frames() -> tuple[np.ndarray, np.ndarray]:
+    """d(x_dot, y_dot)/d(V_n, V_r) and d(V_n, V_r)/d(x_dot, y_dot) in the fixed frame (paper 2's scaling)."""
+    to_v = np.column_stack([np.sin(TH) * E_N, np.cos(TH) * E_R])
+    return to_v, np.linalg.inv(to_v)
+
+
+def exact_linearisation(energy: float, vn_bar: float, vr_bar: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(A, B_prev, B_next) of the exact billiard's pair map in (V_n, V_r) at the orbit, mu = 0.
+
+    The pair map: post-impact (V_n, V_r) on the actuated edge, which the previous law
+    value mu_prev has rotated, fly to the left edge and back with the edge at mu_next.
+    Built from derive's two-impact Poincaré map of ``wedge_billiard`` and its symbolic
+    IFT Jacobians (jac_x, jac_u_prev, jac_controls); the section state is
+    (y, x_dot, y_dot) with y = (E - |v|^2/2)/g on the energy level.
+    """
+    import derive
+    from derive.poincare import PoincareMap
+
+    pm = PoincareMap(derive.load_builtin("wedge_billiard"), ["left", "right"])
+    g = float(pm.model.parameter_values[0])
+    to_v, to_s = _frames()
+    v = to_v @ np.array([vn_bar, vr_bar])
+    z = np.array([(energy - 0.5 * v @ v) / g, *v])
+    zero = np.zeros(2)
+    res = pm(z, zero, [(zero, zero), (zero, zero)], jacobian=True)
+    if res.x is None or res.jac_x is None or res.jac_u_prev is None or np.max(np.abs(res.x - z)) > 1e-10:
+        raise RuntimeError(f"({vn_bar}, {vr_bar}) is not a fixed point of the uncontrolled pair map: {res.message}")
+    d_in = np.vstack([-(v @ to_v) / g, to_v])  # d z / d(V_n, V_r)
+    a = to_s @ res.jac_x[1:] @ d_in
+    # mu_r = -mu (the paper's mu is counter-clockwise); both impacts of the pair see mu_next.
+    b_prev = to_s @ -res.jac_u_prev[1:, :1]
+    b_next = to_s @ -(res.jac_controls[0][1:, :1] + res.jac_controls[1][1:, :1])
+    return a, b_prev, b_next
+
+
+def pair_map(s: np.ndarray, energy: float) -> np.ndarray:
+    """The same pair map by the exact simulator: s = (V_n, V_r, mu_prev, mu_next) -> (V_n, V_r)."""
+    vn, vr, mu_prev, mu_next = s
+    to_v, to_s = _frames()
+    v = to_v @ np.array([vn, vr])
+    edge = np.array([np.sin(TH - mu_prev), np.cos(TH - mu_prev)])  # the right edge at mu_r = -mu_prev
+    p = (energy - 0.5 * v @ v) / edge[1] * edge  # g = 1
+    left = wedge_sim.step(p, v, g=1.0, theta=TH, mu_r=-mu_next, mu_l=0.0, start="right")
+    if left is None:
+        raise RuntimeError("the pair map is undefined here (no left impact)")
+    right = wedge_sim.step(left.p, left.v_plus, g=1.0, theta=TH, mu_r=-mu_next, mu_l=0.0, start="left")
+    if right is None:
+        raise RuntimeError("the pair map is undefined here (no right impact)")
+    return to_s @ right.v_plus
+
+
+def fd_linearisation(energy: float, vn_bar: float, vr_bar: float, h: float = 1e-6) -> np.ndarray:
+    """Central differences of :func:`pair_map` at the orbit: columns d/d(V_n, V_r, mu_prev, mu_next)."""
+    s0 = np.array([vn_bar, vr_bar, 0.0, 0.0])
+    return np.column_stack([(pair_map(s0 + h * e, energy) - pair_map(s0 - h * e, energy)) / (2 * h) for e in np.eye(4)])

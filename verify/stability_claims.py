@@ -9,6 +9,7 @@ import numpy as np
 import sympy as sp
 
 from derive.stability import check_region
+from derive.stability import stability_region as jury_region
 from derive.wedge_control import PIControl
 from verify.claims import Claim
 from verify.pi_control import BASIN_GAINS, Orbit, basin, simulate
@@ -91,6 +92,36 @@ def stability_region() -> Claim:
 E_ORBIT, VR_ORBIT = sp.Rational(11, 2), sp.Rational(-17, 10)  # paper 2, simulation: |V_n| = sqrt(11), V_r = -1.7
 
 
+def exact_billiard_interval(ep: Any, energy: float, vn_bar: float, vr_bar: float) -> dict[str, Any]:
+    """Law (15) on the exact billiard's linearisation (derive's Poincaré Jacobians, the mu_prev memory
+    included), its stabilising eps intervals, the finite-difference cross-check and exact simulations."""
+    from derive.stability import closed_loop_with_memory, gain_intervals
+    from verify.energy_control import exact, exact_linearisation, fd_linearisation
+
+    a, b_prev, b_next = exact_linearisation(energy, vn_bar, vr_bar)
+    fd = fd_linearisation(energy, vn_bar, vr_bar)
+    fd_err = float(np.max(np.abs(np.hstack([a, b_prev, b_next]) - fd)))
+    acl = closed_loop_with_memory(a, b_prev, b_next, ep.gain(1 if vr_bar > 0 else -1))
+    region = jury_region(acl)
+    intervals = gain_intervals(region.condition, ep.epsilon)
+    f_rho = sp.lambdify([ep.epsilon], acl, "numpy")
+    grid = np.linspace(0.002, 0.5, 250)
+    rho = [float(np.max(np.abs(np.linalg.eigvals(np.asarray(f_rho(e), dtype=float))))) for e in grid]
+    inside = [any(lo < e < hi for lo, hi in intervals) for e in grid]
+    agree = sum((r < 1) == i for r, i in zip(rho, inside, strict=True) if abs(r - 1) > 1e-6)
+    checked = sum(abs(r - 1) > 1e-6 for r in rho)
+    sims = {e: exact(vn_bar + 0.05, vr_bar + 0.05, energy, e, vr_bar) for e in (0.19, 0.25)}
+    return {
+        "A": a,
+        "B_prev": b_prev,
+        "B_next": b_next,
+        "fd_err": fd_err,
+        "intervals": intervals,
+        "grid": (agree, checked),
+        "sims": sims,
+    }
+
+
 @cache
 def energy_analysis() -> dict[str, Any]:
     from derive.stability import controllability
@@ -116,6 +147,7 @@ def energy_analysis() -> dict[str, Any]:
     }
     e_f, vr_f = float(E_ORBIT), float(VR_ORBIT)
     vnb = float(sp.sqrt(2 * E_ORBIT))
+    exact_lin = exact_billiard_interval(ep, e_f, vnb, vr_f)
     sims = {
         eps: (
             bool(approximate(np.array([vnb + 0.05]), np.array([vr_f + 0.05]), e_f, eps, vr_f)[0]),
@@ -145,6 +177,7 @@ def energy_analysis() -> dict[str, Any]:
         "eig": eig,
         "interval": iv,
         "eps_check": (eps_checked, eps_bad),
+        "exact": exact_lin,
         "rank_samples": rank_samples,
         "sims": sims,
         "basin": basin,
@@ -177,6 +210,10 @@ def stabilizable_except_vr0() -> Claim:
     )
 
 
+def _rounded(m: np.ndarray) -> str:
+    return str([[float(f"{round(v, 9):.6g}") + 0.0 for v in row] for row in np.atleast_2d(m).tolist()])
+
+
 def stabilizing_epsilon() -> Claim:
     a = energy_analysis()
     iv = a["interval"]
@@ -186,6 +223,8 @@ def stabilizing_epsilon() -> Claim:
         for e, s in a["sims"].items()
     )
     checked, bad = a["eps_check"]
+    ex = a["exact"]
+    fd_text = "< 1e-8" if ex["fd_err"] < 1e-8 else f"{ex['fd_err']:.1e}"
     ok = (
         lo == 0.0
         and 0.1 < hi < 0.2
@@ -193,6 +232,7 @@ def stabilizing_epsilon() -> Claim:
         and a["sims"][0.05][0]
         and a["sims"][0.15][0]
         and not a["sims"][0.2][0]
+        and ex["fd_err"] < 1e-6
     )
     return Claim(
         "paper2.eq15.stabilizing_epsilon",
@@ -206,9 +246,20 @@ def stabilizing_epsilon() -> Claim:
         f"{checked - bad}/{checked}. "
         f"Simulations from a 0.05 perturbation: {sims}. The exact billiard (the edge really rotated) still converges "
         "at eps = 0.2, outside the interval: the interval belongs to the small-angle model, whose control Jacobian "
-        "is wrong at first order (paper2.sec2.small_angle_model)",
+        "is wrong at first order (paper2.sec2.small_angle_model). On the exact billiard itself (derive's two-impact "
+        "Poincaré map of wedge_billiard and its IFT Jacobians in (V_n, V_r); the section state is lifted with the "
+        "previous mu, so the loop has that memory): "
+        f"A = {_rounded(ex['A'])}, d/d mu_prev = {_rounded(ex['B_prev'])}, d/d mu_next = {_rounded(ex['B_next'])} "
+        f"(central differences of the exact simulator agree to {fd_text}); the model (14) has B = (2 V_r_bar, "
+        "-2 V_n_bar) and no mu_prev term. With law (15) the Jury conditions of the 3 x 3 closed loop hold for eps in "
+        f"{', '.join(f'({a_:.6f}, {b_:.6f})' for a_, b_ in ex['intervals'])} (eigenvalue moduli on 250 values of eps "
+        f"agree at {ex['grid'][0]}/{ex['grid'][1]}); exact simulations: eps = 0.19 {ex['sims'][0.19]}, eps = 0.25 "
+        f"{ex['sims'][0.25]}",
         f"(epsilon > 0) & (epsilon < {sp.sstr(iv.end)})",
-        {"epsilon_interval": [lo, hi]},
+        {
+            "epsilon_interval": [lo, hi],
+            "epsilon_interval_exact_billiard": [round(v, 6) for v in ex["intervals"][0]] if ex["intervals"] else [],
+        },
     )
 
 

@@ -281,17 +281,20 @@ def linearise(
 # ----------------------------------------------------------------- simplifying regions
 
 
-def _positive_form(rel: sp.Basic) -> sp.Expr:
-    """``expr`` with rel <=> expr > 0 (strict relations only)."""
+def _positive_form(rel: sp.Basic) -> sp.Expr | None:
+    """``expr`` with rel <=> expr > 0, or None for anything but a strict inequality."""
     if isinstance(rel, sp.StrictGreaterThan):
         return sp.expand(rel.lhs - rel.rhs)
     if isinstance(rel, sp.StrictLessThan):
         return sp.expand(rel.rhs - rel.lhs)
-    raise ValueError(f"not a strict inequality: {rel}")
+    return None
 
 
-def _linear_pieces(expr: sp.Expr, gains: Sequence[sp.Symbol]) -> list[list[sp.Expr]] | None:
-    """expr > 0 as a disjunction of conjunctions of linear forms > 0, or None if a factor is not linear."""
+def _linear_pieces(expr: sp.Expr | None, gains: Sequence[sp.Symbol]) -> list[list[sp.Expr]] | None:
+    """expr > 0 as a disjunction of conjunctions of linear forms > 0, or None if a factor is not
+    linear in the gains with numerical coefficients (such conditions are kept as they are)."""
+    if expr is None or not expr.free_symbols <= set(gains) or not expr.is_polynomial(*gains):
+        return None
     const, factors = sp.factor_list(expr, *gains)
     if not factors:
         return [[]] if const > 0 else []
@@ -410,7 +413,14 @@ def gain_intervals(condition: sp.Basic, gain: sp.Symbol, upper: float = 1e6) -> 
     Roots below 1e-12 count as 0 (a multiplier 1 at zero gain makes p(1) vanish there).
     """
     rels = list(condition.args) if isinstance(condition, sp.And) else [condition]
-    polys = [sp.Poly(sp.expand(r.lhs - r.rhs), gain) for r in rels]
+    polys = []
+    for r in rels:
+        if not isinstance(r, sp.Rel):
+            raise AnalysisError(f"gain_intervals needs inequalities, got {r}")
+        diff = sp.expand(r.lhs - r.rhs)
+        if not diff.free_symbols <= {gain} or not diff.is_polynomial(gain):
+            raise AnalysisError(f"gain_intervals needs polynomial inequalities in {gain} alone, got {r}")
+        polys.append(sp.Poly(diff, gain))
     cuts = {0.0, upper}
     for p in polys:
         if p.degree() < 1:

@@ -169,3 +169,16 @@ def test_exact_billiard_linearisation_matches_finite_differences() -> None:
         assert (rho < 1) == (eps < hi)
     assert exact(vn + 0.05, vr + 0.05, energy, 0.19, vr) == "converges"
     assert exact(vn + 0.05, vr + 0.05, energy, 0.25, vr) == "diverges"
+
+
+def test_region_helpers_leave_what_they_cannot_handle() -> None:
+    from derive.stability import AnalysisError, gain_intervals, simplify_region
+
+    x, y, c = sp.symbols("x y c", real=True)
+    cond = sp.And(x > 0, x < 1, x**2 + y**2 < 4, c * x + y > 0, y >= 0)
+    out = simplify_region(cond, [x, y])
+    assert {x**2 + y**2 < 4, c * x + y > 0, y >= 0} <= set(out.args)  # kept as they are
+    with pytest.raises(AnalysisError, match="polynomial inequalities in x alone"):
+        gain_intervals(sp.And(x > 0, sp.sqrt(x) < 2), x)
+    with pytest.raises(AnalysisError, match="alone"):
+        gain_intervals(sp.And(x > 0, c * x < 2), x)

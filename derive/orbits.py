@@ -30,12 +30,16 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 import sympy as sp
 
 from derive.errors import ModelError
 from derive.model import ImpactModel
+
+if TYPE_CHECKING:
+    from derive.poincare import PoincareMap
 
 #: A map with its Jacobian: x -> (P(x), dP/dx).  Raises :class:`MapFailure` where it is undefined.
 Step = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -390,19 +394,20 @@ def perturbation_test(
     v *= size / float(np.linalg.norm(v))
     x = x0 + v
 
-    def residual(y: np.ndarray) -> float:
-        return float(np.max(np.abs(_iterate(step, y, orbit.period)[0] - y)))
-
     try:
-        r0 = residual(x)
-        for _ in range(periods):
+        prev, r0 = x, None
+        for _ in range(periods + 1):
             for _ in range(orbit.period):
                 x, _ = step(x)
+            residual = float(np.max(np.abs(x - prev)))  # |P^n(prev) - prev|, from the run itself
+            if r0 is None:
+                r0 = residual
+            elif residual < 1e-3 * r0:
+                return "converges"
             dist = min(float(np.linalg.norm(x - p)) for p in orbit.points)
             if not np.isfinite(dist) or dist > 1e3 * size:
                 return "diverges"
-            if residual(x) < 1e-3 * r0:
-                return "converges"
+            prev = x
     except MapFailure:
         return "diverges"
     return "neutral"
@@ -437,6 +442,7 @@ class ReducedPoincare:
         full: the section state of a reduced state.
         guard: the section's guard (the last of the sequence).
         sequence: the guards of one map step.
+        poincare: the underlying map (its flight evaluator, compiled resets and section).
     """
 
     step: Step
@@ -447,6 +453,7 @@ class ReducedPoincare:
     full: Callable[[np.ndarray], np.ndarray]
     guard: str
     sequence: list[str]
+    poincare: PoincareMap
 
 
 def poincare_step(
@@ -511,6 +518,7 @@ def poincare_step(
         full,
         seq[-1],
         seq,
+        pm,
     )
 
 
@@ -533,29 +541,26 @@ def release(model: ImpactModel, reduced: ReducedPoincare, q0: Sequence[float]) -
         AnalysisError: q0 has the wrong length or is non-finite, or the released system
             never reaches the section's guard, or the first impact is on another guard.
     """
-    from derive.evaluate import ResetEvaluator
-    from derive.impact import derive_reset
-    from derive.poincare import FlightEvaluator, make_section
-
     names = [c.name for c in model.coordinates]
     q = np.asarray(q0, dtype=float).reshape(-1)
     if q.size != len(names):
         raise AnalysisError(f"a release point needs {len(names)} coordinates ({', '.join(names)}), got {q.size}")
     if not np.all(np.isfinite(q)):
         raise AnalysisError(f"the release point has non-finite coordinates: {q.tolist()}")
+    pm = reduced.poincare
     p = np.asarray(model.parameter_values, dtype=float)
-    nu = len(model.controls)
-    fl = FlightEvaluator(model)(q, np.zeros(len(names)), np.zeros(nu), p)
+    zero = np.zeros(len(model.controls))
+    fl = pm.flight(q, np.zeros(len(names)), zero, p)
     if fl.status != 0 or fl.q is None or fl.qd is None:
         raise AnalysisError(f"released from rest at {dict(zip(names, q.tolist(), strict=True))}: {fl.message}")
     guard = reduced.guard
-    section = make_section(model, guard)
     if fl.guard != guard:
         raise AnalysisError(
             f"released from rest, the system first hits guard '{fl.guard}', not the section's '{guard}'"
         )
-    r = ResetEvaluator(derive_reset(model, guard), p)(fl.q, fl.qd, np.zeros(nu), np.zeros(nu))
+    r = pm.resets[guard].evaluate(fl.q, fl.qd, zero, zero, p)
     if r.qd_plus is None:
         raise AnalysisError(f"the first impact after the release fails: {r.message}")
+    assert pm.section is not None
     z = dict(zip([*model.coordinates, *model.velocities], [*fl.q, *r.qd_plus], strict=True))
-    return np.array([z[s] for s in section.state])[reduced.keep]
+    return np.array([z[s] for s in pm.section.state])[reduced.keep]

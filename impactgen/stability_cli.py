@@ -275,8 +275,9 @@ def energy_report(args: argparse.Namespace) -> int:
         (eps,) = parse_numbers(args.epsilon, "--epsilon", 1)
         if eps <= 0:
             raise AnalysisError(f"--epsilon: law (15) needs eps > 0, got {eps}")
-        a = energy_analysis()
-        iv = a["interval"]
+        from derive.wedge_control import EnergyPreserving
+
+        iv = EnergyPreserving().epsilon_interval(sp.sqrt(2 * E_ORBIT), VR_ORBIT)  # the interval only, not the grids
         inside = bool(iv.contains(sp.Float(eps)))
         ok = bool(approximate(np.array([vnb + 0.05]), np.array([vr_f + 0.05]), e_f, eps, vr_f)[0])
         print(

@@ -8,6 +8,8 @@ ODE with the generic impulse solve of verify.reference.
 
 from __future__ import annotations
 
+import functools
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -165,12 +167,17 @@ def test_cyclic_coordinates_and_release_errors() -> None:
         release(disk, rp, [0.3, -5.0, 0.0])  # below the parabola
 
 
-def _raw_two_bounces(disk: derive.ImpactModel, s: np.ndarray) -> np.ndarray:
-    """Two bounces of the disk on the parabola by SciPy event integration and the generic impulse solve."""
+@functools.cache
+def _raw_bounce(disk: derive.ImpactModel) -> Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
     from verify.reference import raw_bounce
 
+    return raw_bounce(disk, "surface")
+
+
+def _raw_two_bounces(disk: derive.ImpactModel, s: np.ndarray) -> np.ndarray:
+    """Two bounces of the disk on the parabola by SciPy event integration and the generic impulse solve."""
     p = dict(zip([q.name for q in disk.parameters], disk.parameter_values, strict=True))
-    bounce = raw_bounce(disk, "surface")
+    bounce = _raw_bounce(disk)
     q, qd = np.array([s[0], p["kappa"] * s[0] ** 2 + p["R"], 0.0]), s[1:]  # on y = kappa x^2 + R
     for _ in range(2):
         q, qd = bounce(q, qd)

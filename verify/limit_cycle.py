@@ -13,12 +13,15 @@ perturbation run of the exact map.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cache
 
 import numpy as np
 
 import derive
+from derive import ImpactModel
 from derive.stability import (
     PeriodicOrbit,
+    ReducedPoincare,
     conserved_along,
     orbit_from_trajectory,
     perturbation_test,
@@ -62,9 +65,17 @@ class LimitCycle:
         return self.orbit.conserved[0][1]
 
 
-def analyse(start: tuple[float, float] = (0.3, 1.0), bounces: int = 3000) -> LimitCycle:
+@cache
+def _disk() -> tuple[ImpactModel, ReducedPoincare]:
+    """The model and its reduced Poincaré map, built once for every analysis here."""
     model = derive.load_builtin("disk_on_parabola")
-    rp = poincare_step(model)
+    return model, poincare_step(model)
+
+
+@cache
+def analyse(start: tuple[float, float] = (0.3, 1.0), bounces: int = 3000) -> LimitCycle:
+    """The settled orbit from a release (cached: the Fig. 5 and Fig. 6 claims share one run)."""
+    model, rp = _disk()
     x0 = release(model, rp, [start[0], start[1], 0.0])
     traj = simulate(rp.step, x0, bounces)
     conserved, drift = conserved_along(rp.energy, traj)
@@ -89,8 +100,7 @@ MIRROR = np.array([-1.0, -1.0, 1.0, -1.0])
 
 def mirror_defect(lc: LimitCycle, samples: int = 20, seed: int = 0) -> tuple[float, float]:
     """(max |P(S x) - S P(x)| over states of the run, max |orbit point 1 - S orbit point 0|)."""
-    model = derive.load_builtin("disk_on_parabola")
-    rp = poincare_step(model)
+    model, rp = _disk()
     rng = np.random.default_rng(seed)
     traj = simulate(rp.step, release(model, rp, [0.3, 1.0, 0.0]), 50)
     worst = 0.0
@@ -106,8 +116,7 @@ SCAN = ((-0.9, 1.5), (-0.6, 0.8), (-0.3, 1.5), (0.15, 0.8), (0.6, 0.8), (0.9, 1.
 
 def release_scan(bounces: int = 4000) -> list[tuple[tuple[float, float], int, float, float]]:
     """Per release in :data:`SCAN`: (release, period, max |theta_dot| on the settled orbit, its spectral radius)."""
-    model = derive.load_builtin("disk_on_parabola")
-    rp = poincare_step(model)
+    model, rp = _disk()
     iw = rp.names.index("theta_dot")
     out = []
     for x0, y0 in SCAN:

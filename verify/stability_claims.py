@@ -24,6 +24,7 @@ def pi_analysis() -> dict[str, Any]:
     checked, bad = check_region(pi.A, reg.condition, [pi.k_P, pi.k_I], grid, {pi.g: 1.0})
     f_full = sp.lambdify([pi.k_P, pi.k_I], reg.condition)
     f_simple = sp.lambdify([pi.k_P, pi.k_I], pi.simple_region)
+    f_paper = sp.lambdify([pi.k_P, pi.k_I], pi.paper_region)
     pts = [(kp, ki) for kp in np.linspace(-0.5, 1.5, 81) for ki in np.linspace(-0.5, 1.0, 61)]
     same = sum(bool(f_full(kp, ki)) == bool(f_simple(kp, ki)) for kp, ki in pts)
     orbit = Orbit()
@@ -31,7 +32,7 @@ def pi_analysis() -> dict[str, Any]:
     for kp, ki in [(0.5, 0.1), (0.3, 0.05), (0.8, 0.3), (0.9, 0.4), (0.2, 0.3), (0.1, 0.4), (0.5, 0.3), (1.2, 0.1)]:
         sims[(kp, ki)] = (
             bool(f_simple(kp, ki)),
-            bool(sp.lambdify([pi.k_P, pi.k_I], pi.paper_region)(kp, ki)),
+            bool(f_paper(kp, ki)),
             simulate(kp, ki, orbit),
         )
     basins = {gains: basin(*gains, orbit) for gains in BASIN_GAINS}

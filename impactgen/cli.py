@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -31,8 +32,28 @@ from derive.flight import polynomial_guard_times
 from derive.impact import ResetLaw, resets
 from derive.poincare import make_section
 from impactgen import report
+from impactgen.output import OutputError, check_output_dir
 
 EXIT_MODEL_ERROR = 2
+#: Exit status of an internal error (a bug in impactgen, not in the input).
+EXIT_INTERNAL = 3
+VERIFY_OUT = "generated/verification"
+
+
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
+    return value
+
+
+def _os_message(exc: OSError) -> str:
+    where = f"{exc.filename}: " if exc.filename else ""
+    return f"{where}{exc.strerror or exc}"
 
 
 def _cmd_models(args: argparse.Namespace) -> int:
@@ -50,6 +71,8 @@ def _cmd_show(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     names = args.models or builtin_names()
+    if args.verify:
+        check_output_dir(VERIFY_OUT)
     # Load and derive everything before printing, so that a bad model yields
     # one error message and no partial summary.
     derived: list[tuple[ImpactModel, dict[str, ResetLaw], float]] = []
@@ -92,7 +115,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.verify:
         print()
         print("== verification (impactgen verify)")
-        return _cmd_verify(argparse.Namespace(models=[], out="generated/verification", states=1000))
+        return _cmd_verify(argparse.Namespace(models=[], out=VERIFY_OUT, states=1000))
     return 0
 
 
@@ -135,13 +158,12 @@ def _run_codegen(models: list[ImpactModel]) -> None:
 def _cmd_derive(args: argparse.Namespace) -> int:
     from impactgen import codegen
 
+    check_output_dir(args.out)  # before the derivation, which can take minutes
     model = load(args.model)
     files = codegen.render(model)
-    try:
-        codegen.write_atomic(files, Path(args.out))
-    except FileExistsError as exc:
-        print(f"impactgen: error: {exc}", file=sys.stderr)
-        return EXIT_MODEL_ERROR
+    notes = codegen.write_atomic(files, Path(args.out))
+    for note in notes:
+        print(f"impactgen: note: {note}", file=sys.stderr)
     print(f"wrote {len(files)} files for {model.name} to {args.out}")
     return 0
 
@@ -163,6 +185,9 @@ def _cmd_regen(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     problems: list[str] = []
+    if not args.check:
+        for name in builtin_names():
+            check_output_dir(out / name)
     for name in builtin_names():
         files = codegen.render(load(name))
         if args.check:
@@ -189,11 +214,11 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     from verify import report as vr
 
     names = args.models or builtin_names()
+    out = check_output_dir(args.out)  # before the verification, which takes minutes
     for name in names:
         load(name)  # a bad model fails here, with one message, before any work
     rep = vr.run(names, n_states=args.states)
-    out = Path(args.out)
-    codegen.write_atomic(vr.files(rep), out, require_manifest=False)
+    codegen.write_atomic(vr.files(rep), out)
     print(vr.summary(rep))
     print(f"wrote {out / 'REPORT.md'} and {out / 'report.json'}")
     return 0 if rep.passed else 1
@@ -263,7 +288,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("models", metavar="MODEL", nargs="*", help="models (default: all built-in models)")
     p.add_argument("--out", default="generated/verification", metavar="DIR", help="report directory")
     p.add_argument(
-        "--states", type=int, default=1000, metavar="N", help="random valid states per function (default 1000)"
+        "--states", type=positive_int, default=1000, metavar="N", help="random valid states per function (default 1000)"
     )
     p.set_defaults(func=_cmd_verify)
 
@@ -286,8 +311,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--release", metavar="Q,...", help="--law none: positions to release from rest")
     p.add_argument("--sequence", metavar="G,...", help="--law none: the guard sequence of one map step")
     p.add_argument("--eliminate", metavar="COORD", help="--law none: the coordinate solved from the section guard")
-    p.add_argument("--period", type=int, metavar="N", help="--law none: Newton on P^N from the run's last state")
-    p.add_argument("--bounces", type=int, default=3000, metavar="N", help="--law none: map steps to simulate")
+    p.add_argument(
+        "--period", type=positive_int, metavar="N", help="--law none: Newton on P^N from the run's last state"
+    )
+    p.add_argument("--bounces", type=positive_int, default=3000, metavar="N", help="--law none: map steps to simulate")
     p.add_argument(
         "--backend",
         default="python",
@@ -321,16 +348,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ModelError as exc:
         print(f"impactgen: error: {exc}", file=sys.stderr)
         return EXIT_MODEL_ERROR
-    except KeyboardInterrupt:
-        print("impactgen: interrupted", file=sys.stderr)
-        return 130
+    except OutputError as exc:
+        print(f"impactgen: error: {exc}", file=sys.stderr)
+        return EXIT_MODEL_ERROR
     except BrokenPipeError:
         # The reader went away (e.g. `impactgen stability ... | head`): stop quietly, as cat does.
-        import os
-
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 141
+    except OSError as exc:
+        print(f"impactgen: error: {_os_message(exc)}", file=sys.stderr)
+        return EXIT_MODEL_ERROR
+    except (UnicodeError, json.JSONDecodeError, KeyError) as exc:
+        # Decoding errors of files the user named and missing keys in their data.
+        if os.environ.get("IMPACTGEN_TRACEBACK"):
+            raise
+        print(f"impactgen: error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return EXIT_MODEL_ERROR
+    except Exception as exc:
+        if os.environ.get("IMPACTGEN_TRACEBACK"):
+            raise
+        print(
+            f"impactgen: internal error ({type(exc).__name__}: {str(exc)[:300]}); "
+            "rerun with IMPACTGEN_TRACEBACK=1 for the traceback and report it",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL
+    except KeyboardInterrupt:
+        print("impactgen: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -27,6 +27,7 @@ import numpy as np
 from derive import ImpactModel
 from derive.errors import ModelError
 from derive.stability import AnalysisError, ReducedPoincare, Step
+from impactgen.output import check_output_dir, with_manifest, write_atomic
 
 #: Built-in starts for ``--law none`` (positions released from rest).
 DEFAULT_RELEASE = {"disk_on_parabola": [0.3, 1.0, 0.0]}
@@ -215,7 +216,6 @@ def _square_families() -> None:
 def pi_report(args: argparse.Namespace) -> int:
     import sympy as sp
 
-    from verify.figures import pi_region_svg
     from verify.pi_control import simulate
     from verify.stability_claims import basin_table, pi_analysis
 
@@ -232,6 +232,7 @@ def pi_report(args: argparse.Namespace) -> int:
             f"exact billiard from a 1e-3 perturbation: {res}"
         )
         return 0
+    check_output_dir(args.figures)  # before the analysis, not after it
     a = pi_analysis()
     pi = a["pi"]
     print("PI law (13) on model (12), paper 2 §IV (state phi[k], V_n[k], V_n[k-1]):")
@@ -251,16 +252,17 @@ def pi_report(args: argparse.Namespace) -> int:
     print("  basin estimate (fraction of 40 random perturbations of each scale that converge):")
     for line in basin_table(a["basins"]).split("; "):
         print(f"    {line}")
-    svg = pi_region_svg()
     out = Path(args.figures)
-    if out.exists() and any(out.iterdir()) and not (out / "pi_region.svg").exists():
-        raise AnalysisError(f"{out} holds files impactgen did not write")
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = out / ".pi_region.svg.tmp"
-    tmp.write_text(svg)
-    tmp.replace(out / "pi_region.svg")
+    write_atomic(figure_files(), out)
     print(f"wrote {out / 'pi_region.svg'}")
     return 0
+
+
+def figure_files() -> dict[str, bytes]:
+    """The figures directory (``--figures``): the (k_P, k_I) plot and the manifest that marks it as impactgen's."""
+    from verify.figures import pi_region_svg
+
+    return with_manifest({"pi_region.svg": pi_region_svg().encode()}, content="figures (impactgen stability)")
 
 
 def energy_report(args: argparse.Namespace) -> int:

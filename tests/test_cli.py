@@ -165,7 +165,7 @@ def test_stability_uncontrolled_orbits() -> None:
         ),
         (["disk_on_parabola", "--start", "1,2"], "", "--start: expected 4 numbers, got 2"),
         (["disk_on_parabola", "--release", "0.3,nan,0"], "", "--release: 'nan' is not finite"),
-        (["disk_on_parabola", "--bounces", "0"], "", "--bounces must be at least 1"),
+        (["disk_on_parabola", "--bounces", "0"], "", "argument --bounces: 0 must be at least 1"),
         (["bouncing_disk"], "", "give a start: --start with the section state (x, x_dot, y_dot, theta_dot)"),
         (["bouncing_disk", "--law", "pi"], "", "law 'pi' is paper 2's law for the square wedge billiard"),
         (

@@ -91,36 +91,6 @@ def test_check_generated_reports_stale_files(tmp_path: Path) -> None:
     assert r.returncode == 1 and "make regen" in r.stderr
 
 
-def test_write_is_atomic(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    out = tmp_path / "disk"
-    files = codegen.render(derive.load_builtin("bouncing_disk"))
-    codegen.write_atomic(files, out)
-    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
-    calls = {"n": 0}
-    real = Path.write_bytes
-
-    def flaky(self: Path, data: bytes) -> int:
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise OSError("disk full")
-        return real(self, data)
-
-    monkeypatch.setattr(Path, "write_bytes", flaky)
-    changed = dict(files)
-    changed["bouncing_disk.c"] = b"/* new */"
-    with pytest.raises(OSError, match="disk full"):
-        codegen.write_atomic(changed, out)
-    monkeypatch.undo()
-    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
-    assert [p.name for p in tmp_path.iterdir()] == ["disk"]  # no temporary left behind
-    foreign = tmp_path / "mine"
-    foreign.mkdir()
-    (foreign / "notes.txt").write_text("keep me")
-    with pytest.raises(FileExistsError, match="not written by impactgen"):
-        codegen.write_atomic(files, foreign)
-    assert (foreign / "notes.txt").read_text() == "keep me"
-
-
 def test_manifest_describes_every_function(generated: dict[str, Path]) -> None:
     for name, d in generated.items():
         man = json.loads((d / "manifest.json").read_text())

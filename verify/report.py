@@ -159,10 +159,16 @@ def markdown(report: Report) -> str:
 
 
 def files(report: Report) -> dict[str, bytes]:
-    return {
-        "REPORT.md": markdown(report).encode(),
-        "report.json": (json.dumps(report.as_json(), indent=2) + "\n").encode(),
-    }
+    """The report directory's files, with the impactgen manifest that marks it as impactgen's output."""
+    from impactgen.output import with_manifest
+
+    return with_manifest(
+        {
+            "REPORT.md": markdown(report).encode(),
+            "report.json": (json.dumps(report.as_json(), indent=2) + "\n").encode(),
+        },
+        content="verification report (impactgen verify)",
+    )
 
 
 def summary(report: Report) -> str:

@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.impactgen-installed
 
-.PHONY: run test lint typecheck unit setup clean bench regen check-generated
+.PHONY: run test lint typecheck unit setup clean bench fuzz regen check-generated
 
 setup: $(STAMP)
 
@@ -36,6 +36,10 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/reset_size.py
 	$(BIN)/python benchmarks/codegen_bench.py
 	$(BIN)/python benchmarks/stability_bench.py
+
+# The long run of the model fuzzer (tests/test_fuzz.py runs a short one); results in docs/reliability.md.
+fuzz: $(STAMP)
+	$(BIN)/python -m verify.fuzz --cases 6000 --seed 1 --report docs/reliability.md
 
 regen: $(STAMP)
 	$(BIN)/impactgen regen

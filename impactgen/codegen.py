@@ -61,12 +61,70 @@ def environment() -> jinja2.Environment:
 # ------------------------------------------------------------------ printers
 
 
+def _double_literal(value: int | float) -> str:
+    """A C double literal for an exact integer or a float: ``3.0``, or the correctly
+    rounded shortest round-trip decimal (``1.1805916207174113e+21``); overflow is ``HUGE_VAL``."""
+    if isinstance(value, int):
+        if abs(value) < 2**53:
+            return f"{value}.0"
+        try:
+            value = float(value)  # correctly rounded
+        except OverflowError:
+            return "HUGE_VAL" if value > 0 else "(-HUGE_VAL)"
+    if value != value or value in (float("inf"), float("-inf")):
+        return "HUGE_VAL" if value > 0 else ("(-HUGE_VAL)" if value < 0 else "NAN")
+    text = repr(float(value))
+    return text if any(c in text for c in ".e") else text + ".0"
+
+
+def _exact_quotient(p: int, q: int) -> float | None:
+    """p / q correctly rounded (Python's int true division), or None on overflow."""
+    try:
+        return p / q
+    except OverflowError:
+        return None
+
+
 class CPrinter(C99CodePrinter):
-    """C99 printer: symbols to array elements, small integer powers as products, pi as a literal."""
+    """C99 printer: symbols to array elements, small integer powers as products, pi as a literal.
+
+    Every numeric literal is printed as a double (``2.0``, ``1.0/3.0``, or a correctly
+    rounded 17-significant-digit decimal), so no integer constant can exceed a C
+    integer type (2**64 used to print as an integer constant).
+    """
 
     def __init__(self, names: dict[sp.Symbol, str]) -> None:
         super().__init__()
         self._names = names
+
+    def _print_Integer(self, expr: sp.Integer) -> str:
+        return _double_literal(int(expr.p))
+
+    def _print_Rational(self, expr: sp.Rational) -> str:
+        p, q = int(expr.p), int(expr.q)
+        if q == 1:
+            return _double_literal(p)
+        if abs(p) < 2**53 and q < 2**53:
+            return f"{_double_literal(p)}/{_double_literal(q)}"
+        v = _exact_quotient(p, q)
+        if v is None:
+            return "HUGE_VAL" if p > 0 else "(-HUGE_VAL)"
+        return _double_literal(v)
+
+    def _print_Float(self, expr: sp.Float) -> str:
+        return _double_literal(float(expr))
+
+    def _print_Zero(self, expr: sp.Expr) -> str:
+        return "0.0"
+
+    def _print_One(self, expr: sp.Expr) -> str:
+        return "1.0"
+
+    def _print_NegativeOne(self, expr: sp.Expr) -> str:
+        return "-1.0"
+
+    def _print_Half(self, expr: sp.Expr) -> str:
+        return "1.0/2.0"
 
     def _print_Symbol(self, expr: sp.Symbol) -> str:
         if expr in self._names:
@@ -136,8 +194,22 @@ class CasadiPrinter(PythonCodePrinter):
             return f"(1/ca.sqrt({self._print(base)}))"
         return str(super()._print_Pow(expr, rational=rational))
 
+    def _print_Integer(self, expr: sp.Integer) -> str:
+        # CasADi cannot take Python integers beyond 64 bits (TypeError): large ones become floats.
+        p = int(expr.p)
+        return str(p) if abs(p) < 2**31 else repr(float(p))
+
     def _print_Rational(self, expr: sp.Rational) -> str:
-        return f"({expr.p}/{expr.q})"
+        p, q = int(expr.p), int(expr.q)
+        if q == 1:
+            return self._print_Integer(sp.Integer(p))
+        if abs(p) < 2**31 and q < 2**31:
+            return f"({p}/{q})"
+        v = _exact_quotient(p, q)
+        return f"({v!r})" if v is not None else ("(float('inf'))" if p > 0 else "(-float('inf'))")
+
+    def _print_Float(self, expr: sp.Float) -> str:
+        return repr(float(expr))
 
 
 @dataclass(frozen=True)

@@ -198,6 +198,8 @@ def check_output_dir(out: str | os.PathLike[str]) -> Path:
 
 def _check_path(out: str | os.PathLike[str]) -> Path:
     """The path checks of :func:`check_output_dir`, without the ownership check."""
+    if not os.fspath(out):
+        raise OutputError("the output directory is an empty string; give a directory name")
     path = Path(os.path.abspath(os.fspath(out)))
     real = Path(os.path.realpath(path))
     for root in FORBIDDEN_ROOTS:

@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +32,9 @@ from impactgen.output import check_output_dir, with_manifest, write_atomic
 
 #: Built-in starts for ``--law none`` (positions released from rest).
 DEFAULT_RELEASE = {"disk_on_parabola": [0.3, 1.0, 0.0]}
+#: Bounds on the work one command line can ask for (Newton on P^N costs N map steps per iteration).
+MAX_PERIOD = 1000
+MAX_BOUNCES = 1_000_000
 #: The wedge's default start: a post-impact state on the right edge, off every orbit (r, V_r, V_n at 45 deg).
 WEDGE_START = (1.3, 0.4, 1.1)
 
@@ -110,8 +114,10 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
         raise AnalysisError("give either --start or --release, not both")
     if args.bounces < 1:
         raise AnalysisError(f"--bounces must be at least 1, got {args.bounces}")
-    if args.period is not None and args.period < 1:
-        raise AnalysisError(f"--period must be a positive number of map steps, got {args.period}")
+    if args.period is not None and not 1 <= args.period <= MAX_PERIOD:
+        raise AnalysisError(f"--period must be between 1 and {MAX_PERIOD} map steps, got {args.period}")
+    if args.bounces > MAX_BOUNCES:
+        raise AnalysisError(f"--bounces must be at most {MAX_BOUNCES}, got {args.bounces}")
     seq = [s.strip() for s in args.sequence.split(",")] if args.sequence else None
     if model.name == "wedge_billiard" and seq is None:
         seq = ["left", "right"]
@@ -315,7 +321,16 @@ def energy_report(args: argparse.Namespace) -> int:
 
 
 def run(model: ImpactModel, args: argparse.Namespace) -> int:
-    """Dispatch on --law; errors become one message on stderr and exit status 2."""
+    """Dispatch on --law; errors become one message on stderr and exit status 2.
+
+    Floating-point warnings are silenced: a run that overflows ends as "diverges", which is the answer.
+    """
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return _run(model, args)
+
+
+def _run(model: ImpactModel, args: argparse.Namespace) -> int:
     try:
         if args.law == "none":
             return orbit_report(model, args)

@@ -113,22 +113,30 @@ def _read_manifest(path: Path) -> dict[str, str] | None:
     return dict(files)
 
 
-def _listing(directory: Path) -> tuple[list[str], list[str]]:
-    """Relative paths of the regular files under ``directory``, and of anything else (symlinks, devices ...)."""
+def _listing(directory: Path) -> tuple[list[str], list[str], list[str]]:
+    """Relative paths under ``directory``: regular files, subdirectories, and anything else
+    (symlinks, devices, sockets, unreadable directories)."""
     files: list[str] = []
+    subdirs: list[str] = []
     other: list[str] = []
-    for root, dirs, names in os.walk(directory, followlinks=False):
+
+    def unreadable(exc: OSError) -> None:
+        other.append(str(Path(str(exc.filename)).relative_to(directory)) if exc.filename else str(directory))
+
+    for root, dirs, names in os.walk(directory, followlinks=False, onerror=unreadable):
         base = Path(root)
         for d in list(dirs):
             if (base / d).is_symlink():
                 other.append(str((base / d).relative_to(directory)))
                 dirs.remove(d)
+            else:
+                subdirs.append(str((base / d).relative_to(directory)))
         for n in names:
             p = base / n
             rel = str(p.relative_to(directory))
             mode = p.lstat().st_mode
             (files if stat.S_ISREG(mode) else other).append(rel)
-    return sorted(files), sorted(other)
+    return sorted(files), sorted(subdirs), sorted(other)
 
 
 def foreign_files(directory: Path) -> list[str]:
@@ -140,15 +148,15 @@ def foreign_files(directory: Path) -> list[str]:
         return []
     if directory.is_symlink() or not directory.is_dir():
         return [f"{directory} is not a directory"]
-    files, other = _listing(directory)
-    if not files and not other:
+    files, subdirs, other = _listing(directory)
+    if not files and not other and not subdirs:
         return []
     listed = _read_manifest(directory / MANIFEST)
     if listed is None:
         why = "not an impactgen manifest" if MANIFEST in files else None
         return [
             f"{rel} (no impactgen {MANIFEST} lists it)" if rel != MANIFEST else f"{rel} ({why})" for rel in files
-        ] + [f"{rel} (not a regular file)" for rel in other]
+        ] + [f"{rel} (not a regular file)" for rel in other + subdirs]
     owned = dict(listed)
     owned[MANIFEST] = ""
     built = _read_manifest(directory / BUILD_MANIFEST)
@@ -156,6 +164,8 @@ def foreign_files(directory: Path) -> list[str]:
         owned.update(built)
         owned[BUILD_MANIFEST] = ""
     problems = [f"{rel} (not a regular file)" for rel in other]
+    implied = {str(parent) for rel in owned for parent in Path(rel).parents if str(parent) != "."}
+    problems += [f"{rel}/ (a directory impactgen did not make)" for rel in subdirs if rel not in implied]
     for rel in files:
         if _TMP_FILE.match(rel):
             continue  # a temporary of write_file_atomic cut short: ours by its name

@@ -75,6 +75,17 @@ def test_files_added_to_or_edited_in_real_output_are_kept(tmp_path: Path) -> Non
     with pytest.raises(OutputError, match=r"model\.c \(changed since impactgen wrote it\)"):
         write_atomic(files("v2"), out)
     assert snapshot(out) == before
+    (out / "model.c").write_bytes(files("v1")["model.c"])
+    (out / "casadi" / "mine").mkdir()
+    with pytest.raises(OutputError, match=r"casadi/mine/ \(a directory impactgen did not make\)"):
+        write_atomic(files("v2"), out)
+    assert (out / "casadi" / "mine").is_dir()
+    (out / "casadi" / "mine").rmdir()
+    (out / "link.c").symlink_to(out / "model.c")
+    with pytest.raises(OutputError, match=r"link\.c \(not a regular file\)"):
+        write_atomic(files("v2"), out)
+    (out / "link.c").unlink()
+    write_atomic(files("v2"), out)
     # A manifest of another generator, and a symlink, are foreign too.
     other = tmp_path / "other"
     other.mkdir()

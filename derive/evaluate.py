@@ -1,15 +1,17 @@
 """Numerical evaluation of derived reset laws, with explicit status codes.
 
-A reset law is defined only on the impact set: the state must approach the
-guard, sigma^- = dh(q_dot^-) + h_u . u_dot > 0 (paper 1, eq. 2 and eq. 10).
-:class:`ResetEvaluator` compiles a :class:`derive.impact.ResetLaw` with
-``lambdify`` and returns a :class:`ResetResult` whose ``status`` follows the C
-ABI of the generated code:
+A reset law is defined only on the impact set: the state must lie on the
+guard, |h(q, u)| / (1 + max|q|) < GUARD_TOL (:mod:`derive.tolerances`, the same
+test as the generated C), and approach it, sigma^- = dh(q_dot^-) + h_u . u_dot > 0
+(paper 1, eq. 2 and eq. 10).  :class:`ResetEvaluator` compiles a
+:class:`derive.impact.ResetLaw` with ``lambdify`` and returns a
+:class:`ResetResult` whose ``status`` follows the C ABI of the generated code:
 
 * ``OK`` (0): q_dot^+ is returned and separates from the guard (sigma^+ < 0;
   sigma^+ = 0 up to rounding for a plastic Newton impact, e = 0);
-* ``NO_IMPACT`` (1): the state does not approach the guard; no velocity is returned;
-* ``DOMAIN`` (2): a non-finite input, or a result outside the formula's domain.
+* ``NO_IMPACT`` (1): the state (on the guard) does not approach it; no velocity is returned;
+* ``DOMAIN`` (2): a non-finite input, a state that is not on the guard, or a
+  result outside the formula's domain.
 
 It never returns a NaN velocity or a velocity that does not separate.  Wrong
 argument lengths raise ``ValueError`` naming the argument.
@@ -25,6 +27,7 @@ import numpy as np
 import sympy as sp
 
 from derive.impact import ResetLaw
+from derive.tolerances import GUARD_TOL, relative_guard_value
 
 OK = 0
 NO_IMPACT = 1
@@ -66,14 +69,29 @@ def _vector(name: str, value: Sequence[float] | np.ndarray | None, size: int) ->
 class ResetEvaluator:
     """Evaluate a reset law numerically (a Python reference for the generated code).
 
+    A state that is not on the guard (``|h(q, u)| / (1 + max|q|) >= GUARD_TOL``,
+    :mod:`derive.tolerances`) is ``DOMAIN``, as in the generated ``NAME_GUARD_reset``.
+
     Args:
         law: the derived law.
         defaults: default parameter values (used when ``p`` is not given).
+        guard_h: the guard function h(q, u, p) of ``law.guard`` (``model.guard(name).h``).
+            :class:`derive.impact.ResetLaw` does not carry h; without it (and without a
+            ``law.h`` attribute) the on-guard condition cannot be checked and only the
+            approach condition is.
     """
 
-    def __init__(self, law: ResetLaw, defaults: Sequence[float] | np.ndarray | None = None) -> None:
+    def __init__(
+        self,
+        law: ResetLaw,
+        defaults: Sequence[float] | np.ndarray | None = None,
+        *,
+        guard_h: sp.Expr | None = None,
+    ) -> None:
         self.law = law
         self.defaults = None if defaults is None else np.asarray(defaults, dtype=float)
+        h = guard_h if guard_h is not None else getattr(law, "h", None)
+        self._h = None if h is None else sp.lambdify(list(law.args), h, modules="numpy", dummify=True)
         out = sp.Matrix([*law.qd_plus, law.eps, *law.lam, law.approach_rate, law.separation_rate])
         self._f = sp.lambdify(list(law.args), out, modules="numpy", cse=True, dummify=True)
         self._sigma = sp.lambdify(list(law.args), law.approach_rate, modules="numpy", dummify=True)
@@ -102,6 +120,14 @@ class ResetEvaluator:
         args = (*qv, *vv, *uv, *udv, *pv)
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore", RuntimeWarning)
+            if self._h is not None:
+                h_rel = relative_guard_value(float(self._h(*args)), qv)
+                if not abs(h_rel) < GUARD_TOL:
+                    return ResetResult(
+                        DOMAIN,
+                        f"the state is not on guard '{law.guard}' (|h| / (1 + max|q|) = {abs(h_rel):.3g}, "
+                        f"on the guard below {GUARD_TOL:.3g})",
+                    )
             sigma = float(self._sigma(*args))
             if not np.isfinite(sigma):
                 return ResetResult(DOMAIN, "the approach rate dh(q_dot) + h_u u_dot is not finite")

@@ -18,14 +18,19 @@ h = 0 from below is
 
 valid when D >= 0 and c1 + sqrt(D) > 0 (the rationalised root is stable as
 c2 -> 0).  At t* the approach rate is dh/dt = sqrt(D) > 0; D = 0 is a grazing
-contact (a double root).  A flight that starts on the same guard (h(q0) = 0,
-leaving with c1 < 0) returns at t* = -c1 / c2 if c2 > 0, with rate -c1
-(paper 2, Appendix: t_c = 2 V_n(0)/g for F1).  With several guards the first
-one reached wins (the F1/F2 selection of paper 2).  Higher degrees are solved
-numerically from the same polynomial coefficients.
+contact (a double root).  A flight that starts on a guard (|h(q0)| / (1 + max|q0|)
+< GUARD_TOL, :mod:`derive.tolerances`; then c0 := 0) and leaves it (c1 < 0)
+returns at t* = -c1 / c2 if c2 > 0, with rate -c1 (paper 2, Appendix:
+t_c = 2 V_n(0)/g for F1).  With several guards the first one reached wins (the
+F1/F2 selection of paper 2).  Higher degrees are solved numerically from the
+same polynomial coefficients.
 
 Statuses (:mod:`derive.evaluate`): OK, NO_IMPACT ("never reaches a guard"),
-GRAZING (double root, or dh(q_dot) = 0 at the hit) and DOMAIN.
+GRAZING (a contact whose normal rate is at most GRAZING_TOL (1 + |c1| +
+2 sqrt|c0 c2|): a double root up to that tolerance, or a tangential start on a
+guard) and DOMAIN (non-finite input, a start beyond a guard, or a start on a
+guard moving into it, where the reset applies first).  The thresholds are those
+of :mod:`derive.tolerances`, shared with the generated C.
 """
 
 from __future__ import annotations

@@ -25,8 +25,11 @@ variational equations (:mod:`derive.integrate`) in place of dz/dz0, i.e. the
 saltation form (I - f h_z / (h_z f)) Phi.
 
 Statuses: OK, NO_IMPACT ("never reaches a guard"), DOMAIN (non-finite input,
-or a state off the section), GRAZING (the hit is tangential) and OTHER_GUARD (a
-fixed guard sequence is broken: another guard is hit first).
+a state beyond a guard, or a state off the section), GRAZING (the hit is
+tangential) and OTHER_GUARD (a fixed guard sequence is broken: another guard is
+hit first).  "On", "beyond" and "grazing" are defined once, in
+:mod:`derive.tolerances`, for every backend: a start on a guard is exactly on it;
+one moving into it is DOMAIN (the reset applies first), one tangent to it GRAZING.
 """
 
 from __future__ import annotations
@@ -46,12 +49,10 @@ from derive.evaluate import DOMAIN, NO_IMPACT, OK, ResetEvaluator
 from derive.flight import ClosedFormFlow, polynomial_guard_times
 from derive.impact import Kind, ResetLaw, derive_reset
 from derive.model import ImpactModel
+from derive.tolerances import GRAZING_TOL, GUARD_TOL, beyond_guard, grazing_threshold, on_guard
 
 GRAZING = 3
 OTHER_GUARD = 4
-
-#: Relative size of dh/dt at the hit below which the contact counts as grazing.
-GRAZING_TOL = 1e-9
 
 
 def _compile(args: Sequence[sp.Symbol], exprs: sp.MatrixBase | Sequence[sp.Expr]) -> Callable[..., np.ndarray]:
@@ -155,26 +156,46 @@ class FlightResult:
 
 
 def first_crossing(coeffs: np.ndarray, on_guard: bool) -> tuple[float, float] | None:
-    """First t > 0 where c0 + c1 t + c2 t^2 (+ ...) crosses 0 from below; (t, rate) or None.
+    """First contact t >= 0 of c0 + c1 t + c2 t^2 (+ ...) = 0 from below; (t, rate) or None.
 
-    ``on_guard`` marks a flight that starts on this guard (c0 = 0 up to rounding).
+    The rules of :mod:`derive.tolerances`, mirrored by ``impactgen_first_crossing`` in the
+    generated C:
+
+    * ``on_guard`` (the start is on this guard): c0 := 0.  Unless the state clearly leaves
+      (c1 <= -GRAZING_TOL * S), the contact is at t = 0 with rate |c1| (GRAZING when
+      |c1| <= GRAZING_TOL * S; a state moving into the guard, c1 > GRAZING_TOL * S, is a
+      DOMAIN error that :class:`FlightEvaluator` reports before asking); a leaving state
+      returns at t = -c1 / c2 (c2 > 0).
+    * off the guard (c0 < 0): the first upward root; a double root up to the tolerance,
+      |D| <= (GRAZING_TOL * S)^2 with D < 0, is a touch at t = -c1 / (2 c2) with rate 0.
+
+    The rate is dh/dt at the contact (sqrt(D) for the quadratic); the caller compares it
+    with :func:`derive.tolerances.grazing_threshold` of the same (clamped) coefficients.
     """
     c = np.array(coeffs, dtype=float)
     if on_guard:
-        c[0] = min(c[0], 0.0)
+        c[0] = 0.0
     deg = len(c) - 1
     while deg > 0 and c[deg] == 0.0:
         deg -= 1
     c0 = c[0]
-    if deg == 0:
+    if deg == 0 and not on_guard:
         return None
-    if deg == 1:
-        c1 = c[1]
-        return (-c0 / c1, c1) if c1 > 0 and c0 <= 0 else None
-    if deg == 2:
-        c1, c2 = c[1], c[2]
+    if deg <= 2:
+        c1 = c[1] if deg >= 1 else 0.0
+        c2 = c[2] if deg == 2 else 0.0
+        tol_r = grazing_threshold(c0, c1, c2)
+        if on_guard:
+            if c1 > -tol_r:
+                return (0.0, abs(c1))
+            return (-c1 / c2, -c1) if c2 > 0.0 else None
+        if deg == 1:
+            return (-c0 / c1, c1) if c1 > 0 and c0 <= 0 else None
         disc = c1 * c1 - 4.0 * c0 * c2
         if disc < 0.0:
+            # A near miss within rounding of a touch (the parabola's maximum, in the future).
+            if disc >= -tol_r * tol_r and c1 > 0.0 and c2 < 0.0:
+                return (-c1 / (2.0 * c2), 0.0)
             return None
         sq = np.sqrt(disc)
         # The two algebraically equal forms of the root, each used where it is stable.
@@ -187,7 +208,11 @@ def first_crossing(coeffs: np.ndarray, on_guard: bool) -> tuple[float, float] | 
             if c2 <= 0.0:
                 return None
             t = (-c1 + sq) / (2.0 * c2)
-        return (t, sq) if t > 0.0 or (t == 0.0 and not on_guard) else None
+        return (t, sq) if t >= 0.0 else None
+    if on_guard:
+        c1 = c[1]
+        if c1 > -GRAZING_TOL * (1.0 + abs(c1)):
+            return (0.0, abs(c1))
     roots = np.roots(c[: deg + 1][::-1])
     best = None
     dc = np.polynomial.polynomial.polyder(c[: deg + 1])
@@ -262,49 +287,63 @@ class FlightEvaluator:
         start_guard: str | None = None,
         jacobian: bool = False,
     ) -> FlightResult:
-        """Fly from (q0, q_dot0) with controls u until the first guard is reached."""
+        """Fly from (q0, q_dot0) with controls u until the first guard is reached.
+
+        Every guard is tested with the rules of :mod:`derive.tolerances` (beyond: DOMAIN; on:
+        treated as exactly on it; on it and moving into it: DOMAIN, the reset applies first;
+        on it and tangent: GRAZING at t = 0).  ``start_guard``
+        is accepted for compatibility and does not change the result: the generated C has no
+        such input, and the backends must agree.
+        """
+        del start_guard
         q0, qd0, u, p = (np.asarray(a, dtype=float).reshape(-1) for a in (q0, qd0, u, p))
         for name, arr in (("q", q0), ("qd", qd0), ("u", u), ("p", p)):
             if not np.all(np.isfinite(arr)):
                 return FlightResult(DOMAIN, f"non-finite input {name} = {arr.tolist()}")
-        scale = 1.0 + float(np.abs(q0).max(initial=0.0))
+        on: set[str] = set()
         for g in self.model.guards:
             hv = self.guard_value(g.name, q0, u, p)
-            tol = 1e-9 * scale if g.name == start_guard else 0.0
-            if hv > tol:
-                return FlightResult(DOMAIN, f"the state is beyond guard '{g.name}' (h = {hv:.6g} > 0)")
+            if not np.isfinite(hv) or beyond_guard(hv, q0):
+                return FlightResult(
+                    DOMAIN,
+                    f"the state is beyond guard '{g.name}' (h = {hv:.6g} > 0): h / (1 + max|q|) >= {GUARD_TOL:.3g}",
+                )
+            if on_guard(hv, q0):
+                on.add(g.name)
         if self.closed:
-            return self._closed(q0, qd0, u, p, start_guard, jacobian)
-        return self._numeric(q0, qd0, u, p, start_guard, jacobian)
+            return self._closed(q0, qd0, u, p, on, jacobian)
+        return self._numeric(q0, qd0, u, p, on, jacobian)
 
     # closed form --------------------------------------------------------
     def _closed(
-        self, q0: np.ndarray, qd0: np.ndarray, u: np.ndarray, p: np.ndarray, start: str | None, jacobian: bool
+        self, q0: np.ndarray, qd0: np.ndarray, u: np.ndarray, p: np.ndarray, on: set[str], jacobian: bool
     ) -> FlightResult:
-        best: tuple[float, float, str] | None = None
-        scale = 1.0 + float(np.abs(q0).max(initial=0.0))
+        best: tuple[float, float, float, str] | None = None
         for name, fn in self._coeffs.items():
             c = fn(*q0, *qd0, *u, *p).reshape(-1)
             if not np.all(np.isfinite(c)):
                 return FlightResult(DOMAIN, f"the time to guard '{name}' is not finite")
-            # The flight starts on its guard only if that guard has not moved (same controls).
-            on_guard = name == start and abs(c[0]) <= 1e-9 * scale
-            if on_guard and c[1] >= 0.0:
-                # On its guard and not leaving it (with the guard held still): no flight.
+            cc = np.zeros(3)
+            cc[: min(3, c.size)] = c[:3]
+            if name in on:
+                cc[0] = 0.0
+            tol_r = grazing_threshold(cc[0], cc[1], cc[2])
+            if name in on and cc[1] > tol_r:
                 return FlightResult(
-                    DOMAIN, f"the state on guard '{name}' does not leave it (dh(q_dot) = {c[1]:.3g} >= 0)"
+                    DOMAIN,
+                    f"the state on guard '{name}' moves into it (dh(q_dot) = {cc[1]:.3g}): apply the reset first",
                 )
-            hit = first_crossing(c, on_guard=on_guard)
+            hit = first_crossing(c, on_guard=name in on)
             if hit is not None and (best is None or hit[0] < best[0]):
-                best = (hit[0], hit[1], name)
+                best = (hit[0], hit[1], tol_r, name)
         if best is None:
             return FlightResult(NO_IMPACT, "never reaches a guard")
-        t, rate, name = best
+        t, rate, tol_r, name = best
         acc = self._acc(*p).reshape(-1)
         q1 = q0 + qd0 * t + 0.5 * acc * t * t
         qd1 = qd0 + acc * t
         res = FlightResult(OK, "", name, t, q1, qd1)
-        if rate <= GRAZING_TOL * (1.0 + float(np.abs(qd1).max())):
+        if rate <= tol_r:
             res.status, res.message = GRAZING, f"grazing contact with guard '{name}' (dh/dt = {rate:.3g} at the hit)"
             return res
         if jacobian:
@@ -333,10 +372,27 @@ class FlightEvaluator:
 
     # numerical ----------------------------------------------------------
     def _numeric(
-        self, q0: np.ndarray, qd0: np.ndarray, u: np.ndarray, p: np.ndarray, start: str | None, jacobian: bool
+        self, q0: np.ndarray, qd0: np.ndarray, u: np.ndarray, p: np.ndarray, on: set[str], jacobian: bool
     ) -> FlightResult:
         n = self.n
         names = [g.name for g in self.model.guards]
+        # A start on a guard that does not leave it (derive.tolerances): moving into it is
+        # DOMAIN, tangent is GRAZING at t = 0; the rate scale of a numerical flight is
+        # S = 1 + |dh(q_dot)|.
+        for name in names:
+            if name not in on:
+                continue
+            rate0 = float(self._dh[name](*q0, *u, *p).reshape(-1) @ qd0)
+            tol_r = GRAZING_TOL * (1.0 + abs(rate0))
+            if rate0 > tol_r:
+                return FlightResult(
+                    DOMAIN,
+                    f"the state on guard '{name}' moves into it (dh(q_dot) = {rate0:.3g}): apply the reset first",
+                )
+            if rate0 > -tol_r:
+                return FlightResult(
+                    GRAZING, f"grazing contact with guard '{name}' at the start", name, 0.0, q0.copy(), qd0.copy()
+                )
 
         def f(z: np.ndarray) -> np.ndarray:
             base = self._f(*z[: 2 * n], *p).reshape(-1)
@@ -360,7 +416,8 @@ class FlightEvaluator:
         res = FlightResult(OK, "", name, ev.t, q1, qd1)
         f1 = self._f(*q1, *qd1, *p).reshape(-1)
         a = self._dh[name](*q1, *u, *p).reshape(-1)
-        if abs(float(a @ qd1)) <= GRAZING_TOL * (1.0 + float(np.abs(qd1).max())):
+        rate = float(a @ qd1)
+        if abs(rate) <= GRAZING_TOL * (1.0 + abs(rate)):
             res.status, res.message = GRAZING, f"grazing contact with guard '{name}'"
             return res
         if jacobian:
@@ -374,9 +431,9 @@ class FlightEvaluator:
 class _CompiledReset:
     """A reset law with its value and its Jacobian in (q, q_dot^-, u, u_dot)."""
 
-    def __init__(self, law: ResetLaw, defaults: Sequence[float]) -> None:
+    def __init__(self, law: ResetLaw, defaults: Sequence[float], guard_h: sp.Expr) -> None:
         self.law = law
-        self.evaluate = ResetEvaluator(law, defaults)
+        self.evaluate = ResetEvaluator(law, defaults, guard_h=guard_h)
 
     @cached_property
     def jacobian(self) -> Callable[..., np.ndarray]:
@@ -445,7 +502,10 @@ class PoincareMap:
         self.section = make_section(model, self.sequence[-1], eliminate) if self.sequence else None
         self.flight = FlightEvaluator(model, t_max)
         kinds = kinds or {}
-        self.resets = {g: _CompiledReset(derive_reset(model, g, kinds.get(g)), model.parameter_values) for g in names}
+        self.resets = {
+            g: _CompiledReset(derive_reset(model, g, kinds.get(g)), model.parameter_values, model.guard(g).h)
+            for g in names
+        }
         self.n, self.nu = len(model.coordinates), len(model.controls)
         q, u, p = model.coordinates, model.controls, model.parameters
         if self.section is not None:
@@ -578,22 +638,25 @@ class PoincareMap:
 
     def _start_guard(self, z: np.ndarray, u_prev: np.ndarray, p: np.ndarray) -> str | PoincareResult:
         n = self.n
-        scale = 1.0 + float(np.abs(z[:n]).max())
         if self.section is not None:
             name = self.section.guard
         else:
             on = [
-                g.name
-                for g in self.model.guards
-                if abs(self.flight.guard_value(g.name, z[:n], u_prev, p)) <= 1e-9 * scale
+                g.name for g in self.model.guards if on_guard(self.flight.guard_value(g.name, z[:n], u_prev, p), z[:n])
             ]
             if not on:
-                return PoincareResult(DOMAIN, "the state is off the section: it lies on no guard (|h| > 1e-9)")
+                return PoincareResult(
+                    DOMAIN,
+                    f"the state is off the section: it lies on no guard (|h| / (1 + max|q|) >= {GUARD_TOL:.3g})",
+                )
             name = on[0]
         a = self.flight._dh[name](*z[:n], *u_prev, *p).reshape(-1)
-        if not float(a @ z[n:]) < 0.0:
+        rate = float(a @ z[n:])
+        # Clearly entering the guard is off the section; a tangent state (|dh(q_dot)| within the
+        # grazing tolerance, derive.tolerances) is on it and its flight is GRAZING.
+        if not rate < GRAZING_TOL * (1.0 + abs(rate)):
             return PoincareResult(
                 DOMAIN,
-                f"the state is off the section: it does not leave guard '{name}' (dh(q_dot) = {float(a @ z[n:]):.3g} >= 0)",
+                f"the state is off the section: it does not leave guard '{name}' (dh(q_dot) = {rate:.3g} > 0)",
             )
         return name

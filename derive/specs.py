@@ -9,7 +9,13 @@ Kinds (the control flow an emitter wraps around the expressions):
 
 * ``expr``: outputs are closed-form expressions of the inputs; ``checks``
   (expression, status) pairs return ``status`` when the expression is <= 0
-  (e.g. the reset's impact condition sigma^- > 0, paper 1 eq. 2).
+  (e.g. the reset's on-guard condition GUARD_TOL - |h| / (1 + max|q|) > 0 and its
+  impact condition sigma^- > 0, paper 1 eq. 2).
+
+Tolerances (:mod:`derive.tolerances`) reach the generated code from here only:
+``NAME_tolerances`` (:func:`tolerances_spec`) returns (GUARD_TOL, GRAZING_TOL) and
+the flight and Poincaré code calls it; the resets' and Poincaré maps' on-guard
+checks print the same constant into their check expressions.
 * ``flight``: closed-form flight (:mod:`derive.flight`): for each candidate
   guard the coefficients (c0, c1, c2) of h(q(t), u); the first upward crossing
   t* is found at run time and the outputs are expressions in the inputs and
@@ -37,6 +43,7 @@ from derive.flight import ClosedFormFlow, polynomial_guard_times
 from derive.impact import ResetLaw, derive_reset
 from derive.model import ImpactModel
 from derive.poincare import make_section
+from derive.tolerances import GRAZING_TOL, GUARD_TOL, on_guard_margin, symbolic_relative_guard_value
 
 
 @dataclass(frozen=True)
@@ -69,7 +76,12 @@ class Output:
 
 @dataclass(frozen=True)
 class Candidate:
-    """A guard a flight may reach: its index and the coefficients of h(q(t), u) in t."""
+    """A guard a flight may reach: its index and the coefficients of h(q(t), u) in t.
+
+    ``h`` is the *relative* guard value at the start, h(q0, u) / (1 + max_i |q0_i|)
+    (:func:`derive.tolerances.symbolic_relative_guard_value`), which the emitted code
+    compares with GUARD_TOL (on the guard iff |h| < GUARD_TOL, beyond iff h >= GUARD_TOL).
+    """
 
     index: int
     guard: str
@@ -145,7 +157,7 @@ def _inputs(model: ImpactModel, names: str) -> tuple[Input, ...]:
 
 def model_specs(model: ImpactModel) -> list[FunctionSpec]:
     """Every function emitted for a model, in a stable order."""
-    specs = [eom_spec(model), energy_spec(model)]
+    specs = [tolerances_spec(model), eom_spec(model), energy_spec(model)]
     for g in model.guards:
         specs.append(guard_h_spec(model, g.name))
         specs.append(reset_spec(derive_reset(model, g.name), model).with_batch())
@@ -163,6 +175,25 @@ def model_specs(model: ImpactModel) -> list[FunctionSpec]:
                 continue
             specs.extend(poincare_specs(model, flow, g.name))
     return specs
+
+
+def tolerances_spec(model: ImpactModel) -> FunctionSpec:
+    """``NAME_tolerances``: the constants of :mod:`derive.tolerances`, read by the generated flights."""
+    return FunctionSpec(
+        name=f"{model.name}_tolerances",
+        kind="expr",
+        inputs=(),
+        outputs=(
+            Output(
+                "tol",
+                (sp.Float(GUARD_TOL), sp.Float(GRAZING_TOL)),
+                "(2) GUARD_TOL (on a guard iff |h| / (1 + max|q|) < GUARD_TOL, beyond it iff >= GUARD_TOL) and "
+                "GRAZING_TOL (a contact with normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) is grazing)",
+            ),
+        ),
+        doc="The guard and grazing tolerances that every generated function uses (derive/tolerances.py).",
+        equation="on guard: |h(q, u)| < GUARD_TOL (1 + max|q|); grazing: dh/dt <= GRAZING_TOL S (README)",
+    )
 
 
 def eom_spec(model: ImpactModel) -> FunctionSpec:
@@ -225,10 +256,14 @@ def reset_spec(law: ResetLaw, model: ImpactModel) -> FunctionSpec:
         kind="expr",
         inputs=_inputs(model, "qmurp"),
         outputs=(Output("qd_plus", tuple(law.qd_plus), f"({len(law.qd_plus)}) post-impact velocity, {ref}"),),
-        doc=f"Reset law of guard '{law.guard}' ({law.kind}, {law.law} law). Returns IMPACTGEN_NO_IMPACT "
-        "when the state does not approach the guard.",
+        doc=f"Reset law of guard '{law.guard}' ({law.kind}, {law.law} law). Returns IMPACTGEN_DOMAIN when the "
+        "state is not on the guard (|h(q, u)| / (1 + max|q|) >= GUARD_TOL, see NAME_tolerances) and "
+        "IMPACTGEN_NO_IMPACT when it does not approach it.",
         equation=f"q_dot^+ = Delta(q, q_dot^-, u, u_dot), {ref}",
-        checks=((law.approach_rate, "IMPACTGEN_NO_IMPACT"),),
+        checks=(
+            (on_guard_margin(model.guard(law.guard).h, model.coordinates), "IMPACTGEN_DOMAIN"),
+            (law.approach_rate, "IMPACTGEN_NO_IMPACT"),
+        ),
     )
 
 
@@ -242,8 +277,10 @@ def _candidates(
         if gt.degree != 2:
             raise NotImplementedError(f"guard '{name}': h(q(t)) has degree {gt.degree}; the C emitter handles 2")
         c = tuple(e if sub is None else e.xreplace(sub) for e in gt.coeffs)
-        h = model.guard(name).h
-        out.append(Candidate(names.index(name), name, (c[0], c[1], c[2]), h if sub is None else h.xreplace(sub)))
+        h_rel = symbolic_relative_guard_value(model.guard(name).h, model.coordinates)
+        out.append(
+            Candidate(names.index(name), name, (c[0], c[1], c[2]), h_rel if sub is None else h_rel.xreplace(sub))
+        )
     return tuple(out)
 
 
@@ -275,9 +312,12 @@ def flight_spec(model: ImpactModel, flow: ClosedFormFlow, guard: str | None) -> 
         kind="flight",
         inputs=ins,
         outputs=outputs,
-        doc=doc + " Controls are held constant during the flight. A start on a guard (|h| <= 1e-12 (1 + |q|))"
-        " leaves it; a start beyond a guard (h > 0) is IMPACTGEN_DOMAIN; never reaching it is IMPACTGEN_NO_IMPACT;"
-        " a tangential hit is IMPACTGEN_GRAZING.",
+        doc=doc + " Controls are held constant during the flight. A start beyond a guard"
+        " (h / (1 + max|q0|) >= GUARD_TOL, see NAME_tolerances) is IMPACTGEN_DOMAIN; a start on a guard"
+        " (|h| / (1 + max|q0|) < GUARD_TOL) is exactly on it: moving into it (dh(qd0) > GRAZING_TOL S) is"
+        " IMPACTGEN_DOMAIN (apply the reset first), tangent to it is IMPACTGEN_GRAZING; never reaching a guard"
+        " is IMPACTGEN_NO_IMPACT; a contact with normal rate <= GRAZING_TOL S, S = 1 + |c1| + 2 sqrt|c0 c2|,"
+        " is IMPACTGEN_GRAZING.",
         equation="q(t) = q0 + q_dot0 t + a t^2/2; t* = first upward root of h(q(t), u) (paper 2, Appendix)",
         t=flow.t,
         candidates=_candidates(model, flow, guards),
@@ -349,6 +389,8 @@ def poincare_specs(model: ImpactModel, flow: ClosedFormFlow, guard: str) -> list
     keep = [i for i, c in enumerate(model.coordinates) if c != sec.eliminate] + list(range(n, 2 * n))
     x_next = [post[i] for i in keep]
     sigma = law.approach_rate.xreplace(at_hit)
+    # The reset's own on-guard check at the hit (always true after a flight, up to rounding).
+    on_hit = on_guard_margin(model.guard(guard).h, model.coordinates).xreplace(at_hit)
     ins = (
         Input(
             "x",
@@ -365,7 +407,10 @@ def poincare_specs(model: ImpactModel, flow: ClosedFormFlow, guard: str) -> list
         Input("p", model.parameters, f"({len(model.parameters)}) parameters"),
     )
     stage = tuple(zip(z0, lift, strict=True))
-    leaving = -(sp.Matrix(model.guard(guard).dh) * sp.Matrix(model.velocities))[0, 0]
+    # Off the section iff clearly entering the guard: dh(q_dot) >= GRAZING_TOL (1 + |dh(q_dot)|)
+    # (derive.tolerances; a tangent state is on the section and its flight is GRAZING).
+    rate = (sp.Matrix(model.guard(guard).dh) * sp.Matrix(model.velocities))[0, 0]
+    leaving = sp.Float(GRAZING_TOL) * (1 + sp.Abs(rate)) - rate
     leaving = leaving.xreplace(to_prev).xreplace(to_z0)
     base = FunctionSpec(
         name=f"{model.name}_{guard}_poincare",
@@ -373,14 +418,15 @@ def poincare_specs(model: ImpactModel, flow: ClosedFormFlow, guard: str) -> list
         inputs=ins,
         outputs=(Output("x_next", tuple(x_next), f"({len(x_next)}) next section state"),),
         doc=f"Return map to guard '{guard}': lift x with u_prev ({sec.eliminate.name} solved from h = 0), fly with u "
-        f"held constant, reset with (u, ud). The flight must reach '{guard}' first (else IMPACTGEN_OTHER_GUARD).",
+        f"held constant, reset with (u, ud). The flight must reach '{guard}' first (else IMPACTGEN_OTHER_GUARD); "
+        "starts on or beyond a guard and grazing follow NAME_flight (derive/tolerances.py).",
         equation="x[k+1] = P(x[k], u[k], u[k+1], u_dot[k+1]) (paper 2, eq. 2-3)",
         checks=((leaving.xreplace(dict(stage)), "IMPACTGEN_DOMAIN"),),
         t=t,
         candidates=cands,
         target=target,
         stage=stage,
-        post_checks=((sigma, "IMPACTGEN_NO_IMPACT"),),
+        post_checks=((on_hit, "IMPACTGEN_DOMAIN"), (sigma, "IMPACTGEN_NO_IMPACT")),
     )
     # Jacobians: F(w, t) with t free, H(w, t) = h(q(t; z0(w)), u) = 0 defines t(w).
     w_x = list(x_syms)

@@ -372,9 +372,13 @@ def test_flight_statuses() -> None:
     no_g[3] = 0.0
     r = fe([0.0, 1.0, 0.0], [0.0, 1.0, 0.0], [0, 0], no_g)
     assert r.status == NO_IMPACT and r.message == "never reaches a guard"
-    # Sliding along the table (dh(q_dot) = 0) does not leave it: no flight from there.
+    # Sliding along the table (dh(q_dot) = 0) is a tangential contact at the start
+    # (derive/tolerances.py): GRAZING at t = 0.
     r = fe([0.0, 0.1, 0.0], [1.0, 0.0, 0.0], [0, 0], no_g, start_guard="table")
-    assert r.status == DOMAIN and "does not leave it" in r.message
+    assert r.status == GRAZING and r.t == 0.0 and "grazing" in r.message
+    # On the table and moving into it: in the impact set, not the flow set: DOMAIN (reset first).
+    r = fe([0.0, 0.1, 0.0], [0.3, -1.0, 0.0], [0, 0], pv)
+    assert r.status == DOMAIN and "moves into it" in r.message
     # A control that makes the guard unreachable: the table turned past vertical
     # (u = 2 rad) overhangs; a ball moving away from its underside falls away for ever.
     u_over = 2.0

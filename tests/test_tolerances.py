@@ -18,6 +18,7 @@ from derive.impact import derive_reset
 from derive.poincare import GRAZING, FlightEvaluator, PoincareMap, make_section
 from derive.tolerances import GRAZING_TOL, GUARD_TOL, config_scale
 from impactgen import codegen
+from verify.agreement import casadi_module
 from verify.cbuild import CLibrary, build, compiler
 from verify.reference import sample_impacts
 
@@ -77,6 +78,9 @@ class Backends:
 
     def __init__(self, model: derive.ImpactModel, lib: CLibrary) -> None:
         self.model, self.lib = model, lib
+        self.casadi = {
+            n: f for n, f in casadi_module(lib.directory, model.name).functions().items() if n.endswith("_flight")
+        }
         self.p = np.array(model.parameter_values)
         self.flight = FlightEvaluator(model)
         self.resets = {g.name: ResetEvaluator(derive_reset(model, g.name), self.p, guard_h=g.h) for g in model.guards}
@@ -93,12 +97,21 @@ class Backends:
         py = self.flight(q, v, u, p)
         c = self.lib.call(f"{self.model.name}_flight", q, v, u, p)
         assert c.status == py.status, (q.tolist(), v.tolist(), u.tolist(), c.status, py.status, py.message)
+        ca_fn = self.casadi.get(f"{self.model.name}_flight")
+        ca_t = float(ca_fn(q, v, u, p)[0]) if ca_fn is not None else None
         if py.status == OK:
             assert py.t is not None and py.q is not None and py.qd is not None
             assert self.model.guards[c.guard].name == py.guard  # type: ignore[index]
             got = np.concatenate([c.outputs["t_hit"], c.outputs["q1"], c.outputs["qd1"]])
             assert _rel(got, [py.t, *py.q, *py.qd]) <= 1e-12
+            if ca_t is not None:  # CasADi has no status, but the same time
+                assert _rel([ca_t], [py.t]) <= 1e-12, (q.tolist(), v.tolist(), ca_t, py.t)
         else:
+            if ca_t is not None and py.status in (DOMAIN, NO_IMPACT) and np.all(np.isfinite([*q, *v, *u])):
+                # No flight: CasADi's time is infinite (a start beyond a guard is the caller's to check).
+                h_rel = [self.flight.guard_value(g.name, q, u, p) / config_scale(q) for g in self.model.guards]
+                if max(h_rel) < GUARD_TOL:
+                    assert ca_t == np.inf, (q.tolist(), v.tolist(), ca_t, py.status)
             assert np.all(np.isnan(c.outputs["t_hit"]))  # outputs untouched unless OK
         if len(self.model.guards) == 1:  # the single-guard flight is the same map
             g = self.model.guards[0].name

@@ -24,6 +24,7 @@ noise that varies between machines.
 from __future__ import annotations
 
 import importlib.util
+import sys
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -138,11 +139,19 @@ class _MP:
 
 
 def casadi_module(directory: Path, name: str) -> ModuleType:
-    """Import the generated NAME_casadi.py of a generated directory."""
+    """Import the generated NAME_casadi.py of a generated directory.
+
+    No byte code is written: a ``__pycache__`` in the directory would make it no longer
+    impactgen's unchanged output (impactgen.output), and the next derive would refuse it.
+    """
     spec = importlib.util.spec_from_file_location(f"_verify_{name}", directory / f"{name}_casadi.py")
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    before, sys.dont_write_bytecode = sys.dont_write_bytecode, True
+    try:
+        spec.loader.exec_module(mod)
+    finally:
+        sys.dont_write_bytecode = before
     return mod
 
 

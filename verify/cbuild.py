@@ -157,6 +157,7 @@ class CLibrary:
 
     def __init__(self, directory: Path, library: Path | None = None) -> None:
         directory = Path(directory)
+        self.directory = directory
         self.manifest: dict[str, Any] = json.loads((directory / "manifest.json").read_text())
         self.model = self.manifest["model"]
         self.lib = ctypes.CDLL(str(library or directory / f"lib{self.model}.so"))

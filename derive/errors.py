@@ -116,3 +116,48 @@ class ConstraintError(ModelError):
 class SymmetryError(ModelError):
     """A symmetry generator is malformed (unknown coordinate, velocity-dependent
     or identically zero).  Non-invariance is only a warning."""
+
+
+class MassConditioningError(MassMatrixError):
+    """The mass matrix is positive definite but so badly conditioned at the default
+    parameters that double-precision arithmetic cannot use it."""
+
+
+class NumericRangeError(ModelError):
+    """A number (literal, parameter default, domain bound) or a constant subexpression
+    is outside the range impactgen evaluates reliably, or is not a finite real."""
+
+
+class BudgetExceededError(ModelError):
+    """A validation or derivation step exceeded its wall-clock budget (see derive.budget)."""
+
+
+class DerivationError(ModelError):
+    """An unexpected failure inside the derivation (a SymPy, NumPy or arithmetic error),
+    reported at the boundary of :mod:`derive` with the model part it concerns.
+
+    Attributes:
+        original: the original exception's type name (``"TypeError"`` ...).
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        model: str | None = None,
+        part: str | None = None,
+        source: str | None = None,
+        original: str | None = None,
+    ) -> None:
+        self.original = original
+        super().__init__(message, model=model, part=part, source=source)
+
+    def with_context(self, *, model: str | None = None, source: str | None = None) -> ModelError:
+        """Return a copy of this error with the model name and source filled in."""
+        return DerivationError(
+            self.message,
+            model=self.model or model,
+            part=self.part,
+            source=self.source or source,
+            original=self.original,
+        )

@@ -23,6 +23,18 @@ Resource limits keep a hostile file from exhausting memory or time:
 :data:`MAX_NODES` syntax nodes, numeric exponents of magnitude at most
 :data:`MAX_EXPONENT`, and literals of at most :data:`MAX_LITERAL_DIGITS`
 digits.
+
+Numeric limits keep SymPy's exact arithmetic and double-precision code
+generation well defined: a non-zero literal must have magnitude in
+[:data:`MIN_LITERAL`, :data:`MAX_LITERAL`] (1e-30 to 1e30; every SI-unit model
+we know fits, e.g. a micro-scale inertia of 1e-13 kg m^2), and every numeric
+constant of the parsed expression, after exact arithmetic on literals (``10**40``),
+must be zero or of magnitude in [1e-100, 1e100] (:data:`MAX_CONSTANT`).  Constant
+exponents are checked numerically (mpmath via ``evalf`` at bounded precision),
+never through SymPy's assumption system.  Function calls nest at most
+:data:`MAX_CALL_DEPTH` deep, hyperbolic functions within each other at most
+:data:`MAX_HYPERBOLIC_DEPTH` deep.  Declared names are at most
+:data:`MAX_NAME_LENGTH` characters.
 """
 
 from __future__ import annotations
@@ -35,13 +47,31 @@ from collections.abc import Callable, Mapping
 
 import sympy as sp
 
-from derive.errors import ExpressionError, ExpressionLimitError, UnknownNameError, UnsafeExpressionError
+from derive import budget as budget_mod
+from derive.budget import budget, shorten, step_error
+from derive.errors import ExpressionError, ExpressionLimitError, ModelError, UnknownNameError, UnsafeExpressionError
 
 MAX_CHARS = 4000
 MAX_DEPTH = 40
 MAX_NODES = 2000
 MAX_EXPONENT = 64
 MAX_LITERAL_DIGITS = 40
+#: Smallest and largest magnitude of a non-zero number literal.
+MIN_LITERAL = 1e-30
+MAX_LITERAL = 1e30
+#: Largest magnitude (and reciprocal of the smallest) of a numeric constant after exact arithmetic.
+MAX_CONSTANT = 1e100
+#: Deepest nesting of function calls (``tanh(tanh(...))``): SymPy's derivatives and
+#: assumption queries grow steeply with it.
+MAX_CALL_DEPTH = 10
+#: Deepest nesting of sinh, cosh and tanh within each other: SymPy's ``tanh._eval_is_real``
+#: is exponential in it (five nested tanh of a square root took minutes to substitute into).
+MAX_HYPERBOLIC_DEPTH = 4
+HYPERBOLIC = frozenset({"sinh", "cosh", "tanh"})
+#: Longest declared name (model, guard, symmetry, coordinate, control, parameter).
+MAX_NAME_LENGTH = 64
+#: Decimal digits used to evaluate constant subexpressions numerically.
+EVAL_DIGITS = 30
 
 #: Whitelisted functions: name -> (SymPy constructor, number of arguments).
 FUNCTIONS: dict[str, tuple[Callable[..., sp.Expr], int]] = {
@@ -64,12 +94,18 @@ FUNCTIONS: dict[str, tuple[Callable[..., sp.Expr], int]] = {
 #: Names that are not available for coordinates, controls or parameters.
 RESERVED = frozenset(FUNCTIONS) | {"pi"}
 
-_IDENTIFIER = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+_IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 
 
 def check_identifier(name: str) -> str | None:
-    """Return why ``name`` cannot be a declared name, or None if it can."""
-    if not _IDENTIFIER.match(name):
+    """Return why ``name`` cannot be a declared name, or None if it can.
+
+    The whole string must match (``re.fullmatch``: a trailing newline is not
+    accepted) and it is at most :data:`MAX_NAME_LENGTH` characters long.
+    """
+    if len(name) > MAX_NAME_LENGTH:
+        return f"is {len(name)} characters long; names are limited to {MAX_NAME_LENGTH} characters"
+    if not _IDENTIFIER.fullmatch(name):
         return "must start with a letter and contain only letters, digits and '_'"
     if keyword.iskeyword(name) or keyword.issoftkeyword(name):
         return "is a Python keyword, which the expression syntax cannot use as a name"
@@ -140,12 +176,46 @@ def _literal(value: object, token: str, fail: Callable[[type[ExpressionError], s
             raise fail(
                 ExpressionLimitError, f"integer literal {token[:20]}... has more than {MAX_LITERAL_DIGITS} digits"
             )
+        if value != 0 and abs(value) > MAX_LITERAL:
+            raise fail(
+                ExpressionLimitError,
+                f"integer literal {token[:24]!r} has magnitude above the limit {MAX_LITERAL:g}; "
+                "rescale the model's units",
+            )
         return sp.Integer(value)
     if not math.isfinite(value):
         raise fail(ExpressionLimitError, f"number literal {token!r} is not finite")
+    if value != 0.0 and not (MIN_LITERAL <= abs(value) <= MAX_LITERAL):
+        raise fail(
+            ExpressionLimitError,
+            f"number literal {token!r} is outside the range {MIN_LITERAL:g} <= |x| <= {MAX_LITERAL:g} "
+            "(or exactly 0); rescale the model's units",
+        )
     # repr() of a float is the shortest string that round-trips, i.e. the
     # literal as written for ordinary decimals; Rational makes it exact.
     return sp.Rational(repr(value))
+
+
+def constant_value(expr: sp.Expr, digits: int = EVAL_DIGITS) -> complex | None:
+    """The numerical value of a constant expression (no free symbols), or None.
+
+    Evaluated by mpmath through ``evalf`` at ``digits`` decimal digits (bounded
+    precision, no assumption queries).  None means "could not be evaluated to a
+    number".  Overflow gives an infinite component.
+    """
+    try:
+        v = expr.evalf(digits)
+        re_, im_ = v.as_real_imag()
+        return complex(float(re_), float(im_))
+    except (TypeError, ValueError, ArithmeticError, AttributeError):
+        return None
+
+
+def is_finite_real(value: complex | None, rel: float = 1e-12) -> bool:
+    """True for a finite value whose imaginary part is rounding noise."""
+    if value is None or not (math.isfinite(value.real) and math.isfinite(value.imag)):
+        return False
+    return abs(value.imag) <= rel * max(1.0, abs(value.real))
 
 
 def _digits(x: sp.Expr) -> float:
@@ -166,6 +236,56 @@ def parse_expression(
     hint: str | None = None,
 ) -> sp.Expr:
     """Parse one expression string with the whitelist grammar.
+
+    Runs within a :data:`derive.budget.STEP_SECONDS` budget; an unexpected
+    failure while building the SymPy expression becomes an ExpressionError
+    naming the key (never a bare SymPy or arithmetic exception).
+
+    Args:
+        text: the string from the model file (anything else is a type error).
+        names: the names allowed here, mapped to their symbols.
+        key: where the string sits in the file, e.g. ``"guards[0].h"``.
+        source: the file, for error messages.
+        model: the model name, for error messages.
+        hint: appended to unknown-name errors (e.g. which names are allowed).
+
+    Returns:
+        The SymPy expression.
+
+    Raises:
+        UnsafeExpressionError, UnknownNameError, ExpressionLimitError, ExpressionError,
+        BudgetExceededError.
+    """
+    part = f"key '{key}'"
+    shown = shorten(text) if isinstance(text, str) else ""
+
+    def overrun(seconds: float) -> ModelError:
+        return step_error(seconds, model=model, part=part, what=f"parsing {shown!r}", source=source)
+
+    try:
+        with budget(budget_mod.STEP_SECONDS, overrun):
+            return _parse(text, names, key=key, source=source, model=model, hint=hint)
+    except ModelError:
+        raise
+    except (Exception, RecursionError) as exc:
+        raise ExpressionError(
+            f"cannot build {shown!r}: {type(exc).__name__}: {shorten(str(exc), 160)}",
+            model=model,
+            part=part,
+            source=source,
+        ) from None
+
+
+def _parse(
+    text: object,
+    names: Mapping[str, sp.Symbol],
+    *,
+    key: str,
+    source: str | None = None,
+    model: str | None = None,
+    hint: str | None = None,
+) -> sp.Expr:
+    """Parse one expression string with the whitelist grammar (see :func:`parse_expression`).
 
     Args:
         text: the string from the model file (anything else is a type error).
@@ -214,10 +334,10 @@ def parse_expression(
 
     # Iterative post-order walk with an explicit depth bound.
     count = 0
-    stack: list[tuple[ast.AST, int, bool]] = [(tree.body, 1, False)]
+    stack: list[tuple[ast.AST, int, bool, int, int]] = [(tree.body, 1, False, 0, 0)]
     values: dict[int, sp.Expr] = {}
     while stack:
-        node, level, expanded = stack.pop()
+        node, level, expanded, calls, hyper = stack.pop()
         if level > MAX_DEPTH:
             raise fail(ExpressionLimitError, f"expression nests deeper than {MAX_DEPTH} levels")
         if not expanded:
@@ -274,12 +394,29 @@ def parse_expression(
                 continue
             else:
                 raise fail(UnsafeExpressionError, f"{_forbidden(node)} {_describe(node, src)!r} is not allowed")
-            stack.append((node, level, True))
+            stack.append((node, level, True, calls, hyper))
+            if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in HYPERBOLIC:
+                hyper += 1
+                if hyper > MAX_HYPERBOLIC_DEPTH:
+                    raise fail(
+                        ExpressionLimitError,
+                        f"hyperbolic functions ({', '.join(sorted(HYPERBOLIC))}) nest deeper than "
+                        f"{MAX_HYPERBOLIC_DEPTH} levels (in {_describe(node, src)!r}); SymPy's realness checks "
+                        "of nested tanh grow exponentially",
+                    )
+            if isinstance(node, ast.Call):
+                calls += 1
+                if calls > MAX_CALL_DEPTH:
+                    raise fail(
+                        ExpressionLimitError,
+                        f"function calls nest deeper than {MAX_CALL_DEPTH} levels "
+                        f"(in {_describe(node, src)!r}); SymPy's cost grows steeply with function nesting",
+                    )
             # Chains of + - * / build flat SymPy sums and products, so only
             # calls, unary operators and powers count as nesting.
             flat = isinstance(node, ast.BinOp) and not isinstance(node.op, ast.Pow)
             for child in reversed(children):
-                stack.append((child, level if flat else level + 1, False))
+                stack.append((child, level if flat else level + 1, False, calls, hyper))
             continue
 
         # Children are done: build this node.
@@ -297,10 +434,12 @@ def parse_expression(
                     raise fail(ExpressionError, f"division by zero in {_describe(node, src)!r}")
                 values[id(node)] = a / b
             else:
-                if b.is_number:
-                    if not b.is_real or not b.is_finite:
+                if not b.free_symbols:
+                    bval = complex(int(b.p) / int(b.q)) if b.is_Rational else constant_value(b)
+                    if bval is None or not is_finite_real(bval):
                         raise fail(ExpressionError, f"exponent in {_describe(node, src)!r} is not a finite real number")
-                    if abs(float(b)) > MAX_EXPONENT:
+                    bnum = bval.real
+                    if abs(bnum) > MAX_EXPONENT:
                         raise fail(
                             ExpressionLimitError,
                             f"exponent in {_describe(node, src)!r} exceeds the limit |p| <= {MAX_EXPONENT}",
@@ -318,4 +457,17 @@ def parse_expression(
     result = values[id(tree.body)]
     if result.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
         raise fail(ExpressionError, "expression evaluates to an infinite or undefined value")
+    for num in result.atoms(sp.Rational):
+        if num != 0 and not (1 / MAX_CONSTANT <= abs(num) <= MAX_CONSTANT):
+            raise fail(
+                ExpressionLimitError,
+                f"the constant {_short_number(num)} (after exact arithmetic on the literals) is outside "
+                f"{1 / MAX_CONSTANT:g} <= |c| <= {MAX_CONSTANT:g}; rescale the model's units",
+            )
     return result
+
+
+def _short_number(num: sp.Rational) -> str:
+    """A bounded rendering of a possibly huge rational for messages."""
+    text = str(num)
+    return text if len(text) <= 30 else f"~{float(sp.Float(num, 5)):.3g}"

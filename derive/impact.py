@@ -64,17 +64,43 @@ keeps |sigma^+| = sigma^- and so loses Q/2 (plus (1 - e^2) gamma^-1 sigma^-^2 / 
 
 Simplification is targeted: only small scalars (gamma, C grad h, G, det G) go
 through :func:`tidy`; no blind ``simplify`` is run on the final expressions.
+
+**Bounded cost.**  :func:`tidy` decides from the expression's structure alone
+whether each candidate is affordable: ``trigsimp(expand(e))`` only when the
+expanded form has at most :data:`TIDY_MAX_TERMS` terms (estimated without
+expanding), every function is sin, cos or tan of a linear argument (with
+hyperbolic functions trigsimp factors polynomials for minutes), and ``cancel`` only when
+the expression has at most :data:`TIDY_MAX_FUNCTIONS` distinct function
+applications and no power that would make a polynomial of huge degree
+(``sin(u)**(1/512)``, ``x**40``).  Within those bounds SymPy's own running time
+still varies with the process's hash seed (set iteration order): one trigsimp
+of a 78-operation expression took 0.4 s or 24 s depending on PYTHONHASHSEED.
+So each candidate also runs under a :data:`TIDY_CANDIDATE_SECONDS` budget and is
+abandoned (its input kept) when it runs over.  This is the one place where
+timing can change a derived form.  The built-in models' slowest candidate takes
+0.6 s, far below the budget.  Each reset derivation also runs inside a
+:data:`derive.budget.DERIVE_SECONDS` budget as a backstop.
+
+**Boundary.**  :func:`derive_reset` and :func:`resets` are a boundary of
+``derive``: a ModelError passes through unchanged; any other exception
+(TypeError, ZeroDivisionError, OverflowError, PolynomialError, RecursionError ...)
+becomes a :class:`derive.errors.DerivationError` naming the guard and the
+original exception.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
 import sympy as sp
 
-from derive.errors import ConstraintError, ModelError
+from derive import budget as budget_mod
+from derive.budget import budget, shorten, step_error
+from derive.errors import BudgetExceededError, ConstraintError, DerivationError, ModelError
+from derive.mechanics import is_diagonal
 from derive.model import ImpactModel, ResolvedGuard
 
 Kind = Literal["elastic", "moving", "constrained"]
@@ -82,26 +108,122 @@ KINDS: tuple[Kind, ...] = ("elastic", "moving", "constrained")
 
 #: Expressions with more operations than this are not passed to trigsimp.
 TIDY_MAX_OPS = 300
+#: trigsimp(expand(e)) is tried only when the expansion has at most this many terms.
+TIDY_MAX_TERMS = 200
+#: cancel and trigsimp are tried only with at most this many distinct function applications.
+TIDY_MAX_FUNCTIONS = 12
+
+
+#: A single simplification candidate in :func:`tidy` that runs longer than this is
+#: abandoned (its input is kept).  The built-in models' slowest candidate takes 0.6 s.
+TIDY_CANDIDATE_SECONDS = 5.0
+
+
+class _SkipCandidate(BudgetExceededError):
+    """Internal: one tidy candidate ran over :data:`TIDY_CANDIDATE_SECONDS`."""
+
+    @classmethod
+    def make(cls, seconds: float) -> ModelError:
+        return cls(f"a simplification ran over {seconds:g} s")
+
+
+def expanded_terms(expr: sp.Basic, cap: int = 10**6) -> int:
+    """An upper estimate of the number of terms of ``expand(expr)``, computed without expanding.
+
+    Sums add, products multiply, an integer power +-n of a k-term base gives
+    C(k + n - 1, n) terms (denominators count too: ``cancel`` expands them);
+    anything else counts as one term.  Saturates at ``cap``.
+    """
+    memo: dict[sp.Basic, int] = {}
+
+    def count(e: sp.Basic) -> int:
+        if e in memo:
+            return memo[e]
+        if e.is_Add:
+            r = min(cap, sum(count(a) for a in e.args))
+        elif e.is_Mul:
+            r = 1
+            for a in e.args:
+                r = min(cap, r * count(a))
+        elif e.is_Pow and e.args[1].is_Integer and int(e.args[1]) != 0:
+            k, n = count(e.args[0]), abs(int(e.args[1]))
+            r = cap if n > 64 else min(cap, math.comb(k + n - 1, n))
+        else:
+            r = 1
+        memo[e] = r
+        return r
+
+    return count(expr)
+
+
+#: trigsimp is tried only when every function is one of these, applied to a linear argument.
+TRIGSIMP_FUNCTIONS = (sp.sin, sp.cos, sp.tan)
+
+
+def _trigsimp_affordable(expr: sp.Basic) -> bool:
+    """trigsimp's cost is bounded for sin/cos/tan of linear arguments (the guards' angles);
+    with hyperbolic functions, exp or nonlinear arguments it factors polynomials for minutes."""
+    for f in expr.atoms(sp.Function):
+        if not isinstance(f, TRIGSIMP_FUNCTIONS):
+            return False
+        arg = f.args[0]
+        if arg.has(sp.Function) or any(
+            not (
+                t.is_Symbol
+                or t.is_Number
+                or (t.is_Mul and len(t.args) == 2 and t.args[0].is_Number and t.args[1].is_Symbol)
+            )
+            for t in sp.Add.make_args(arg)
+        ):
+            return False
+    return True
+
+
+def _polynomial_friendly(expr: sp.Basic) -> bool:
+    """False when a power would give the polynomial algorithms (cancel, factor) huge degrees:
+    an exponent that is not an integer with denominator <= 2, or an integer beyond 16."""
+    for p in expr.atoms(sp.Pow):
+        e = p.exp
+        if not e.free_symbols and e.is_Rational:
+            if int(e.q) > 2 or abs(int(e.p)) > 16:
+                return False
+        elif not p.base.is_Symbol or p.base.is_Number:
+            return False
+    return True
+
+
+def _nested_functions(expr: sp.Basic) -> bool:
+    """True when a function application appears inside another one's argument."""
+    return any(any(a.has(sp.Function) for a in f.args) for f in expr.atoms(sp.Function))
 
 
 def tidy(expr: sp.Expr, max_ops: int = TIDY_MAX_OPS) -> sp.Expr:
     """Targeted simplification of a small scalar: the smallest of a few cheap forms.
 
     Tries ``cancel``, ``trigsimp`` and ``factor_terms`` (each only when the input is
-    small) and keeps whichever has the fewest operations; large inputs are
-    returned unchanged, so this never blows up.
+    small: see the module docstring, "Bounded cost") and keeps whichever has the
+    fewest operations; large inputs are returned unchanged, so this never blows up.
     """
     expr = sp.sympify(expr)
-    if expr.is_number or expr.is_Symbol:
+    if not expr.free_symbols or expr.is_Symbol:
         return expr
     ops = sp.count_ops(expr)
     if ops > max_ops:
         return expr
     best, best_ops = expr, ops
-    for f in (sp.cancel, lambda e: sp.trigsimp(sp.expand(e)), sp.factor_terms):
+    n_funcs = len(expr.atoms(sp.Function))
+    nested = _nested_functions(expr)
+    candidates: list[Callable[[sp.Expr], sp.Expr]] = []
+    if n_funcs <= TIDY_MAX_FUNCTIONS and expanded_terms(expr) <= TIDY_MAX_TERMS and _polynomial_friendly(expr):
+        candidates.append(sp.cancel)
+        if not nested and _trigsimp_affordable(expr):
+            candidates.append(lambda e: sp.trigsimp(sp.expand(e)))
+    candidates.append(sp.factor_terms)
+    for f in candidates:
         try:
-            cand = f(best)
-        except (sp.PolynomialError, NotImplementedError, TypeError, ValueError):
+            with budget(TIDY_CANDIDATE_SECONDS, _SkipCandidate.make):
+                cand = f(best)
+        except (sp.PolynomialError, NotImplementedError, TypeError, ValueError, _SkipCandidate):
             continue
         c_ops = sp.count_ops(cand)
         if c_ops < best_ops or (c_ops == best_ops and cand == 0):
@@ -131,7 +253,7 @@ def scaled_solve(
     Y = adj(M) rhs and s = det M (Berkowitz, division free), so that s cancels
     from every homogeneous ratio in the reset law.  Larger: an LU solve, s = 1.
     """
-    if mass.is_diagonal():
+    if is_diagonal(mass):
         return sp.Matrix(rhs.rows, rhs.cols, lambda i, j: rhs[i, j] / mass[i, i]), sp.Integer(1)
     if mass.rows <= ADJUGATE_MAX_N:
         m = sp.Matrix(mass)
@@ -222,7 +344,38 @@ def derive_reset(model: ImpactModel, guard: str, kind: Kind | None = None, *, si
 
     Raises:
         ConstraintError: the constraint Gram matrix is singular.
+        BudgetExceededError: the derivation exceeded :data:`derive.budget.DERIVE_SECONDS`.
+        DerivationError: any other failure of the derivation, naming the guard.
     """
+    part = f"guard '{guard}'"
+
+    def overrun(seconds: float) -> ModelError:
+        return step_error(
+            seconds,
+            model=model.name,
+            part=part,
+            what=f"deriving the {kind or 'default'} reset law",
+            source=model.source,
+        )
+
+    model.guard(guard)  # an unknown guard name is a KeyError (API misuse), before the boundary
+    try:
+        with budget(budget_mod.DERIVE_SECONDS, overrun):
+            return _derive_reset(model, guard, kind, simplify=simplify)
+    except ModelError:
+        raise
+    except (Exception, RecursionError) as exc:
+        raise DerivationError(
+            f"deriving the reset law failed with {type(exc).__name__}: {shorten(str(exc), 200)}",
+            model=model.name,
+            part=part,
+            source=model.source,
+            original=type(exc).__name__,
+        ) from None
+
+
+def _derive_reset(model: ImpactModel, guard: str, kind: Kind | None, *, simplify: bool) -> ResetLaw:
+    """The body of :func:`derive_reset` (no boundary)."""
     g = model.guard(guard)
     t = tidy if simplify else _keep
     kind = kind or default_kind(g, model)
@@ -253,7 +406,7 @@ def derive_reset(model: ImpactModel, guard: str, kind: Kind | None = None, *, si
         z_hat, _ = scaled_solve(mass, sp.Matrix(c_g).T, t)
         gram_hat = _tidy_matrix(sp.Matrix(c_g) * z_hat, t)
         det = t(gram_hat.det(method="berkowitz"))
-        if det == 0:
+        if structurally_or_numerically_zero(det, model):
             forms = [list(g.constraints.row(i)) for i in range(k)]
             raise ConstraintError(
                 f"the constraint Gram matrix eta_g M^-1 eta_g^T of the forms {forms} is singular "
@@ -322,6 +475,16 @@ def derive_reset(model: ImpactModel, guard: str, kind: Kind | None = None, *, si
         energy_change=energy_change,
         separation_rate=separation,
     )
+
+
+def structurally_or_numerically_zero(expr: sp.Expr, model: ImpactModel) -> bool:
+    """``expr == 0`` structurally, or a constant that evaluates to 0 (no assumption queries)."""
+    if expr == 0:
+        return True
+    if expr.free_symbols:
+        return False
+    z = complex(sp.N(expr, 30))
+    return z == 0
 
 
 def resets(model: ImpactModel) -> dict[str, ResetLaw]:

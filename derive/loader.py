@@ -31,6 +31,11 @@ The file format (documented in README.md, "Model files")::
 Strings are parsed only by :func:`derive.expr.parse_expression` (a
 whitelist over Python's ``ast``); nothing in the file is executed.  Unknown
 keys are rejected, so a typo never silently drops part of a model.
+
+:func:`from_dict` (and so :func:`load` and :func:`loads`) is a boundary of
+``derive``: every failure is a :class:`derive.errors.ModelError`; an unexpected
+exception becomes a :class:`derive.errors.DerivationError` naming the key being
+read.
 """
 
 from __future__ import annotations
@@ -43,7 +48,8 @@ from typing import Any
 
 import sympy as sp
 
-from derive.errors import ModelError, ModelFileError, SchemaError
+from derive.budget import shorten
+from derive.errors import DerivationError, ModelError, ModelFileError, SchemaError
 from derive.expr import parse_expression, real_symbol
 from derive.model import Guard, ImpactModel, Symmetry, _Context, check_names, velocity_name
 
@@ -140,7 +146,31 @@ def _table_list(value: object, key: str, ctx: _Context) -> list[dict[str, Any]]:
 
 
 def from_dict(data: Mapping[str, Any], source: str | None = None) -> ImpactModel:
-    """Build a model from parsed TOML data (a dict), validating the schema."""
+    """Build a model from parsed TOML data (a dict), validating the schema.
+
+    Raises:
+        ModelError: a subclass naming the model, the key and the fix; never another exception.
+    """
+    where = ["top level"]
+    name = data.get("name") if isinstance(data, Mapping) else None
+    try:
+        return _from_dict(data, source, where)
+    except ModelError:
+        raise
+    except (Exception, RecursionError) as exc:
+        raise DerivationError(
+            f"loading failed with {type(exc).__name__}: {shorten(str(exc), 200)}",
+            model=name if isinstance(name, str) else "?",
+            part=where[-1],
+            source=source,
+            original=type(exc).__name__,
+        ) from None
+
+
+def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -> ImpactModel:
+    """The body of :func:`from_dict`; ``where_[-1]`` tracks the key being read."""
+    if not isinstance(data, Mapping):
+        raise SchemaError("expected a table at the top level", source=source)
     name = data.get("name")
     ctx = _Context(model=name if isinstance(name, str) else "?", source=source)
     _check_keys(data, TOP_KEYS, "top level", ctx)
@@ -166,6 +196,7 @@ def from_dict(data: Mapping[str, Any], source: str | None = None) -> ImpactModel
     gen_names = {**q, **p}
 
     def expr(value: object, key: str, names: Mapping[str, sp.Symbol], hint: str) -> sp.Expr:
+        where_.append(f"key '{key}'")
         if isinstance(value, bool):
             raise ctx.err(SchemaError, "expected an expression string or a number, got a boolean", f"key '{key}'")
         if isinstance(value, int | float):

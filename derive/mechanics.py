@@ -30,6 +30,11 @@ For a one-parameter symmetry with infinitesimal generator xi_Q (paper 1 §II.A):
 
 For the planar disk (paper 1, Example 1) with xi_Q = d/dtheta: J = I theta_dot,
 A = theta_dot.
+
+Cost.  Nothing here asks SymPy's assumption system about user expressions:
+"is M diagonal" and LU pivoting test structural zeros (``e == 0``), and the
+connection is ``cancel``-ed only when J and the locked inertia are small
+(:data:`CANCEL_MAX_OPS`), so nested functions in a generator cannot blow up.
 """
 
 from __future__ import annotations
@@ -42,6 +47,27 @@ import sympy as sp
 
 #: Above this size q_ddot is not formed symbolically (unless M is diagonal or constant).
 SYMBOLIC_SOLVE_MAX_N = 3
+#: The connection J / I_locked is cancelled only when both have at most this many operations.
+CANCEL_MAX_OPS = 200
+
+
+def structurally_zero(e: sp.Basic) -> bool:
+    """A zero test with no assumption queries (``e == 0`` compares structure only)."""
+    return bool(e == 0)
+
+
+def is_diagonal(m: sp.MatrixBase) -> bool:
+    """True when every off-diagonal entry is structurally zero (no assumption queries)."""
+    return all(structurally_zero(m[i, j]) for i in range(m.rows) for j in range(m.cols) if i != j)
+
+
+def _cheap_cancel(num: sp.Expr, den: sp.Expr) -> sp.Expr:
+    """num / den, cancelled when both are small and free of nested functions."""
+    if sp.count_ops(num) > CANCEL_MAX_OPS or sp.count_ops(den) > CANCEL_MAX_OPS:
+        return num / den
+    if any(f.args and any(a.has(sp.Function) for a in f.args) for f in (num / den).atoms(sp.Function)):
+        return num / den
+    return sp.cancel(num / den)
 
 
 def natural_split(
@@ -184,10 +210,10 @@ class Mechanics:
         """q_ddot = f(q, q_dot), (n x 1), or None where a symbolic solve is not tractable."""
         m = self._mass
         f = self.forcing
-        if m.is_diagonal():
+        if is_diagonal(m):
             return sp.ImmutableMatrix([f[i] / m[i, i] for i in range(self.n)])
         if self.mass_is_constant or self.n <= SYMBOLIC_SOLVE_MAX_N:
-            return sp.ImmutableMatrix(sp.Matrix(m).LUsolve(sp.Matrix(f)))
+            return sp.ImmutableMatrix(sp.Matrix(m).LUsolve(sp.Matrix(f), iszerofunc=structurally_zero))
         return None
 
     def symmetry(
@@ -224,7 +250,7 @@ class Mechanics:
             generator=sp.ImmutableMatrix(xi),
             momentum_map=j,
             locked_inertia=locked,
-            connection=sp.cancel(j / locked),
+            connection=_cheap_cancel(j, locked),
             lagrangian_variation=dl,
             guard_variations=gv,
         )

@@ -13,6 +13,19 @@ TOML file into exactly the same object.  Construction validates everything and
 raises a :class:`derive.errors.ModelError` subclass naming the part that is
 wrong; non-invariant symmetries produce entries in :attr:`ImpactModel.warnings`.
 
+Bounded cost and one clean error.  Every validation step (the Lagrangian, the
+mass matrix, each guard, each symmetry) runs inside a wall-clock budget of
+:data:`derive.budget.STEP_SECONDS` that ends in a BudgetExceededError naming the
+part; no step asks SymPy's assumption system about a user expression where a
+numeric check serves (numbers are evaluated by :mod:`derive.sampling`'s tape or
+by mpmath at bounded precision).  Construction is a boundary of ``derive``: any
+unexpected exception (TypeError, OverflowError, LinAlgError, RecursionError ...)
+becomes a :class:`derive.errors.DerivationError` naming the part being validated.
+Numbers are limited: parameter defaults and domain bounds must be zero or of
+magnitude in [1e-30, 1e30] (:data:`derive.expr.MIN_LITERAL`, ``MAX_LITERAL``),
+and every constant or parameter-only subexpression must be a finite real at the
+default parameters (``acos(2)`` is rejected).
+
 Names.  Every declared name becomes ``sympy.Symbol(name, real=True)``.  The
 velocity of coordinate ``q`` is ``q_dot``; the rate of control ``u`` is
 ``u_dot``.  User expressions are re-keyed by symbol *name*, so the Python API
@@ -23,7 +36,8 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Any, TypeAlias
@@ -32,21 +46,26 @@ import numpy as np
 import sympy as sp
 from sympy.core.function import AppliedUndef
 
+from derive import budget as budget_mod
 from derive import sampling
+from derive.budget import budget, shorten, step_error
 from derive.errors import (
     ConstraintError,
+    DerivationError,
     GuardError,
     LinearVelocityTermError,
+    MassConditioningError,
     MassMatrixError,
     ModelError,
     NameConflictError,
     NonQuadraticKineticError,
+    NumericRangeError,
     SchemaError,
     SymmetryError,
     UnknownNameError,
     VelocityDependentPotentialError,
 )
-from derive.expr import FUNCTIONS, check_identifier, real_symbol
+from derive.expr import FUNCTIONS, MAX_CONSTANT, MAX_LITERAL, MIN_LITERAL, check_identifier, real_symbol
 from derive.mechanics import Mechanics, SymmetryData, natural_split
 
 ExprLike: TypeAlias = "sp.Expr | int | float"
@@ -140,8 +159,19 @@ class _Context:
 def _finite_real(value: object) -> float | None:
     if isinstance(value, bool) or not isinstance(value, int | float):
         return None
-    f = float(value)
+    try:
+        f = float(value)
+    except OverflowError:
+        return None
     return f if np.isfinite(f) else None
+
+
+def _in_range(f: float) -> bool:
+    """Zero, or a magnitude within [MIN_LITERAL, MAX_LITERAL]."""
+    return f == 0.0 or MIN_LITERAL <= abs(f) <= MAX_LITERAL
+
+
+_RANGE = f"{MIN_LITERAL:g} <= |x| <= {MAX_LITERAL:g} (or exactly 0)"
 
 
 def _fmt_point(names: Sequence[str], values: np.ndarray) -> str:
@@ -196,6 +226,49 @@ class ImpactModel:
     ) -> None:
         ctx = _Context(model=name if isinstance(name, str) else "?", source=source)
         self._ctx = ctx
+        self._part = "key 'name'"
+        try:
+            self._build(
+                name, coordinates, lagrangian, parameters, controls, guards, symmetries, description, source, domain
+            )
+        except ModelError:
+            raise
+        except (Exception, RecursionError) as exc:
+            raise DerivationError(
+                f"validation failed with {type(exc).__name__}: {shorten(str(exc), 200)}; "
+                "this model part is outside what impactgen can evaluate (simplify it or rescale its numbers)",
+                model=ctx.model,
+                part=self._part,
+                source=source,
+                original=type(exc).__name__,
+            ) from None
+
+    @contextmanager
+    def _step(self, part: str, what: str) -> Iterator[None]:
+        """One validation step: records the part (for the boundary) and bounds its wall-clock time."""
+        self._part = part
+        ctx = self._ctx
+
+        def overrun(seconds: float) -> ModelError:
+            return step_error(seconds, model=ctx.model, part=part, what=what, source=ctx.source)
+
+        with budget(budget_mod.STEP_SECONDS, overrun):
+            yield
+
+    def _build(
+        self,
+        name: str,
+        coordinates: Sequence[NameLike],
+        lagrangian: ExprLike,
+        parameters: Mapping[NameLike, float] | None,
+        controls: Sequence[NameLike],
+        guards: Sequence[Guard],
+        symmetries: Sequence[Symmetry],
+        description: str,
+        source: str | None,
+        domain: Mapping[NameLike, tuple[float, float]] | None,
+    ) -> None:
+        ctx = self._ctx
         if not isinstance(name, str) or not name:
             raise ctx.err(SchemaError, "the model name must be a non-empty string", "key 'name'")
         why = check_identifier(name)
@@ -222,6 +295,12 @@ class ImpactModel:
             f = _finite_real(value)
             if f is None:
                 raise ctx.err(SchemaError, f"default value {value!r} is not a finite number", f"parameter '{pname}'")
+            if not _in_range(f):
+                raise ctx.err(
+                    NumericRangeError,
+                    f"default value {f!r} is outside {_RANGE}; rescale the model's units",
+                    f"parameter '{pname}'",
+                )
             defaults[real_symbol(pname)] = f
         self.defaults: Mapping[sp.Symbol, float] = defaults
         self.warnings: list[str] = []
@@ -230,14 +309,26 @@ class ImpactModel:
             kname = _name(key)
             if kname not in coord_names:
                 raise ctx.err(SchemaError, f"names unknown coordinate {kname!r}", "key 'domain'")
-            ok = isinstance(rng_, Sequence) and len(rng_) == 2 and all(_finite_real(v) is not None for v in rng_)
+            ok = (
+                isinstance(rng_, Sequence)
+                and not isinstance(rng_, str)
+                and len(rng_) == 2
+                and all(_finite_real(v) is not None for v in rng_)
+            )
             if not ok or not float(rng_[0]) < float(rng_[1]):
                 raise ctx.err(
                     SchemaError,
                     f"range of {kname!r} must be [lo, hi] with finite lo < hi, got {rng_!r}",
                     "key 'domain'",
                 )
-            self.bounds[coord_names.index(kname)] = [float(rng_[0]), float(rng_[1])]
+            lo, hi = float(rng_[0]), float(rng_[1])
+            if not (_in_range(lo) and _in_range(hi)) or not np.isfinite(hi - lo):
+                raise ctx.err(
+                    NumericRangeError,
+                    f"range of {kname!r} is [{lo!r}, {hi!r}]; its bounds must be within {_RANGE}",
+                    "key 'domain'",
+                )
+            self.bounds[coord_names.index(kname)] = [lo, hi]
         #: symmetry name -> {"lagrangian" or guard name -> invariant?} (numerical check, 1e-9).
         self.invariance: dict[str, dict[str, bool]] = {}
 
@@ -254,15 +345,20 @@ class ImpactModel:
         )
 
         q, qd, u, p = set(self.coordinates), set(self.velocities), set(self.controls), set(self.parameters)
-        self.lagrangian = self._canon(
-            lagrangian,
-            q | qd | p,
-            "lagrangian",
-            "the Lagrangian may use coordinates, their velocities (q_dot) and parameters; controls enter only through guards",
-        )
-        mass, potential = self._natural(self.lagrangian)
-        self.mechanics = Mechanics(self.coordinates, self.velocities, mass, potential)
-        self._check_mass_matrix()
+        with self._step("key 'lagrangian'", f"validating the Lagrangian L = {shorten(lagrangian)}"):
+            self.lagrangian = self._canon(
+                lagrangian,
+                q | qd | p,
+                "lagrangian",
+                "the Lagrangian may use coordinates, their velocities (q_dot) and parameters; controls enter only through guards",
+            )
+            mass, potential = self._natural(self.lagrangian)
+            self.mechanics = Mechanics(self.coordinates, self.velocities, mass, potential)
+            self._check_somewhere_finite(
+                potential, [*self.coordinates], "key 'lagrangian'", "the potential V = -L(q, 0)"
+            )
+        with self._step("key 'lagrangian'", f"checking the mass matrix of L = {shorten(self.lagrangian)}"):
+            self._check_mass_matrix()
 
         if not guards:
             raise ctx.err(SchemaError, "at least one guard is required (key 'guards')", "key 'guards'")
@@ -277,10 +373,12 @@ class ImpactModel:
             if g.name in seen:
                 raise ctx.err(NameConflictError, f"duplicate guard name {g.name!r}", f"guards[{i}]")
             seen.add(g.name)
-            resolved.append(self._resolve_guard(g, q | u | p))
+            with self._step(f"guard '{g.name}'", f"validating h = {shorten(g.h)}"):
+                resolved.append(self._resolve_guard(g, q | u | p))
         self.guards: tuple[ResolvedGuard, ...] = tuple(resolved)
         for rg in self.guards:
-            self._check_guard(rg)
+            with self._step(f"guard '{rg.name}'", f"checking that zero is a regular value of h = {shorten(rg.h)}"):
+                self._check_guard(rg)
 
         seen = set()
         self._symmetry_input: list[tuple[str, sp.ImmutableMatrix]] = []
@@ -293,17 +391,22 @@ class ImpactModel:
             if s.name in seen:
                 raise ctx.err(NameConflictError, f"duplicate symmetry name {s.name!r}", f"symmetries[{i}]")
             seen.add(s.name)
-            xi = self._form_vector(
-                s.generator,
-                q | p,
-                f"symmetry '{s.name}'",
-                SymmetryError,
-                "generator components may use coordinates and parameters",
-            )
-            if all(e == 0 for e in xi):
-                raise ctx.err(SymmetryError, "the generator is identically zero", f"symmetry '{s.name}'")
+            spart = f"symmetry '{s.name}'"
+            with self._step(spart, f"validating the generator {shorten(s.generator)}"):
+                xi = self._form_vector(
+                    s.generator,
+                    q | p,
+                    spart,
+                    SymmetryError,
+                    "generator components may use coordinates and parameters",
+                )
+                if all(e == 0 for e in xi):
+                    raise ctx.err(SymmetryError, "the generator is identically zero", spart)
+                self._check_somewhere_finite(xi, [*self.coordinates], spart, "the generator")
             self._symmetry_input.append((s.name, xi))
-        self._check_symmetries()
+        names_ = ", ".join(n for n, _ in self._symmetry_input)
+        with self._step(f"symmetries ({names_})" if names_ else "symmetries", "computing momentum maps and invariance"):
+            self._check_symmetries()
 
     # ------------------------------------------------------------------ names
 
@@ -319,6 +422,10 @@ class ImpactModel:
         else:
             if not np.isfinite(expr):
                 raise ctx.err(SchemaError, f"number {expr!r} is not finite", part)
+            if not _in_range(expr):
+                raise ctx.err(
+                    NumericRangeError, f"number {expr!r} is outside {_RANGE}; rescale the model's units", part
+                )
             e = sp.Rational(repr(expr))
         if not isinstance(e, sp.Expr):
             raise ctx.err(SchemaError, f"expected a scalar expression, got {type(e).__name__}", part)
@@ -338,6 +445,14 @@ class ImpactModel:
             )
         if e.has(sp.I) or e.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
             raise ctx.err(SchemaError, "the expression is not a finite real expression", part)
+        for num in e.atoms(sp.Number):
+            if num != 0 and not (1 / MAX_CONSTANT <= abs(float(num)) <= MAX_CONSTANT):
+                raise ctx.err(
+                    NumericRangeError,
+                    f"the constant {float(num):.3g} is outside {1 / MAX_CONSTANT:g} <= |c| <= {MAX_CONSTANT:g}; "
+                    "rescale the model's units",
+                    part,
+                )
         allowed_names = {s.name: s for s in allowed}
         mapping = {}
         for s in e.free_symbols:
@@ -345,7 +460,43 @@ class ImpactModel:
             if s.name not in allowed_names:
                 raise ctx.err(UnknownNameError, f"unknown name {s.name!r}; {hint}", part)
             mapping[s] = allowed_names[s.name]
-        return e.xreplace(mapping)
+        e = e.xreplace(mapping)
+        bad = sampling.constant_violation(e, self.parameters, [self.defaults[p] for p in self.parameters])
+        if bad is not None:
+            kind = "constant" if not bad.free_symbols else "parameter-only"
+            raise ctx.err(
+                NumericRangeError,
+                f"the {kind} subexpression {shorten(bad)} is not a finite real number at the default parameters; "
+                "every function argument must lie in its real domain (e.g. acos needs |x| <= 1, log needs x > 0)",
+                part,
+            )
+        return e
+
+    def _check_somewhere_finite(
+        self, expr: sp.Expr | sp.MatrixBase, args: Sequence[sp.Symbol], part: str, what: str
+    ) -> None:
+        """Reject an expression that is non-finite or non-real at every sampled configuration."""
+        if isinstance(expr, sp.MatrixBase):
+            if all(not e.free_symbols for e in expr):
+                return
+        elif not expr.free_symbols:
+            return
+        full = [*args, *self.controls, *self.parameters]
+        f = sampling.numeric(full, expr)
+        gen = sampling.rng(f"{self.name}:{part}:finite")
+        pvals = [self.defaults[p] for p in self.parameters]
+        nu = len(self.controls)
+        for k, qv in enumerate(sampling.sample_configurations(len(args), 12, gen, self.bounds)):
+            uv = np.zeros(nu) if k % 2 == 0 else gen.uniform(-0.5, 0.5, nu)
+            if np.all(np.isfinite(f(*qv, *uv, *pvals))):
+                return
+        raise ctx_err(
+            self._ctx,
+            NumericRangeError,
+            f"{what} {shorten(expr)} is not a finite real number at any of 12 sampled configurations "
+            f"in the domain {self.bounds.tolist()} at the default parameters; check its domain or add a [domain] table",
+            part,
+        )
 
     def _form_vector(
         self, components: object, allowed: set[sp.Symbol], part: str, cls: type[ModelError], hint: str
@@ -396,7 +547,8 @@ class ImpactModel:
                 f"kinetic energy is not a quadratic form in the velocities: {which}",
                 "key 'lagrangian'",
             )
-        nonzero = [e for e in linear if sp.expand(e) != 0]
+        # Structural zero first, then numbers: no expand() of user expressions.
+        nonzero = [e for e in linear if e != 0]
         if nonzero and self._numerically_nonzero(linear):
             terms = [
                 str(t)
@@ -429,15 +581,25 @@ class ImpactModel:
         pvals = [self.defaults[p] for p in self.parameters]
         gen = sampling.rng(f"{self.name}:mass")
         names = [c.name for c in self.coordinates]
+        shown = shorten(list(self.mechanics.mass_matrix.tolist()), 300)
         for qv in sampling.sample_configurations(len(names), sampling.N_SAMPLES, gen, self.bounds):
             m = f(*qv, *pvals).reshape(len(names), len(names))
-            lam = sampling.min_eigenvalue(m)
-            scale = max(1.0, float(np.abs(m).max())) if np.all(np.isfinite(m)) else 1.0
-            if not np.isfinite(lam) or lam <= 1e-12 * scale:
-                what = "is not finite" if not np.isfinite(lam) else f"has smallest eigenvalue {lam:.3g}"
+            rep = sampling.spd_report(m)
+            if rep.verdict == "ill-conditioned":
+                raise ctx.err(
+                    MassConditioningError,
+                    f"the mass matrix M = {shown} is positive definite but ill-conditioned at the default parameters: "
+                    f"at {_fmt_point(names, qv)} the condition number of D^-1/2 M D^-1/2 (D = diag M) is "
+                    f"{rep.condition:.3g}, above the limit {sampling.COND_LIMIT:g}; "
+                    "rescale or decouple the coordinates",
+                    "key 'lagrangian'",
+                )
+            if rep.verdict != "ok":
+                lam = rep.min_eigenvalue
+                what = "is not finite" if rep.verdict == "not finite" else f"has smallest eigenvalue {lam:.3g}"
                 raise ctx.err(
                     MassMatrixError,
-                    f"the mass matrix M = {list(self.mechanics.mass_matrix.tolist())} is not symmetric positive definite "
+                    f"the mass matrix M = {shown} is not symmetric positive definite "
                     f"at the default parameters: at {_fmt_point(names, qv)} it {what}",
                     "key 'lagrangian'",
                 )
@@ -476,11 +638,10 @@ class ImpactModel:
             e = self._canon(
                 g.restitution, set(self.parameters), f"{part}, restitution", "the restitution may use parameters only"
             )
-            val = (
-                float(e.xreplace(dict(self.defaults)).evalf())
-                if e.free_symbols <= set(self.parameters)
-                else float("nan")
-            )
+            val = float("nan")
+            if e.free_symbols <= set(self.parameters):
+                z = complex(sampling.numeric(list(self.parameters), e)(*[self.defaults[p] for p in self.parameters]))
+                val = z.real if z.imag == 0 else float("nan")
             if not (0.0 <= val <= 1.0):
                 raise self._ctx.err(
                     SchemaError, f"restitution {e} = {val:.6g} at the default parameters is not in [0, 1]", part
@@ -512,6 +673,23 @@ class ImpactModel:
         pvals = [self.defaults[p] for p in self.parameters]
         gen = sampling.rng(f"{self.name}:{g.name}:guard")
         starts = sampling.sample_configurations(n, sampling.N_SAMPLES, gen, self.bounds)
+        self._check_somewhere_finite(g.h, [*self.coordinates], part, "h =")
+        if self.controls:
+            # u = 0 is the nominal control: validation, the Poincare section and the generated
+            # code's defaults evaluate guards there, so h and dh must be finite at u = 0.
+            zero_u = np.zeros(len(self.controls))
+            probe = sampling.sample_configurations(n, 12, sampling.rng(f"{self.name}:{g.name}:u0"), self.bounds)
+            if not any(
+                np.isfinite(float(hf(*qv, *zero_u, *pvals))) and np.all(np.isfinite(gf(*qv, *zero_u, *pvals)))
+                for qv in probe
+            ):
+                raise ctx.err(
+                    GuardError,
+                    f"h = {shorten(g.h)} or dh is not finite at the nominal controls "
+                    f"{', '.join(c.name for c in self.controls)} = 0 at any of 12 sampled configurations; "
+                    "a guard must be defined at u = 0 (do not divide by a control)",
+                    part,
+                )
         typical = [float(np.linalg.norm(gf(*qv, *np.zeros(len(self.controls)), *pvals))) for qv in starts]
         typical_norm = float(np.nanmedian(typical)) if typical else 1.0
         if not np.isfinite(typical_norm) or typical_norm == 0.0:
@@ -647,6 +825,11 @@ class ImpactModel:
 
     def __repr__(self) -> str:
         return f"ImpactModel({self.name!r}, coordinates={[c.name for c in self.coordinates]}, guards={[g.name for g in self.guards]})"
+
+
+def ctx_err(ctx: _Context, cls: type[ModelError], msg: str, part: str | None = None) -> ModelError:
+    """``ctx.err`` as a function (for helpers that hold only the context)."""
+    return ctx.err(cls, msg, part)
 
 
 def check_names(coordinates: Sequence[str], controls: Sequence[str], parameters: Sequence[str], ctx: _Context) -> None:

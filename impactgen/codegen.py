@@ -31,6 +31,7 @@ from sympy.printing.pycode import PythonCodePrinter
 import impactgen
 from derive.model import ImpactModel
 from derive.specs import RK_STEP, RK_T_MAX, FunctionSpec, model_specs
+from derive.tolerances import GUARD_TOL
 from impactgen.output import compare, write_atomic  # re-exported: callers write through codegen
 
 __all__ = ["compare", "render", "write_atomic"]
@@ -126,6 +127,16 @@ class CPrinter(C99CodePrinter):
     def _print_Half(self, expr: sp.Expr) -> str:
         return "1.0/2.0"
 
+    def _print_Exp1(self, expr: sp.Expr) -> str:
+        return "2.71828182845904523536"  # M_E is POSIX, not C99
+
+    def _print_DiracDelta(self, expr: sp.Expr) -> str:
+        return "0.0"  # zero away from a point of measure zero (derivatives of sign, Heaviside)
+
+    def _print_Heaviside(self, expr: sp.Expr) -> str:
+        a = self._print(expr.args[0])
+        return f"(0.5*(double)(((({a}) > 0) - (({a}) < 0)) + 1))"
+
     def _print_Symbol(self, expr: sp.Symbol) -> str:
         if expr in self._names:
             return self._names[expr]
@@ -185,6 +196,31 @@ class CasadiPrinter(PythonCodePrinter):
 
     def _print_Pi(self, expr: sp.Expr) -> str:
         return "ca.pi"
+
+    def _print_Exp1(self, expr: sp.Expr) -> str:
+        return "2.718281828459045"
+
+    # Python's conditional expressions cannot branch on a symbolic SX value: use CasADi's own.
+    def _print_sign(self, expr: sp.Expr) -> str:
+        return f"ca.sign({self._print(expr.args[0])})"
+
+    def _print_Heaviside(self, expr: sp.Expr) -> str:
+        return f"(0.5*(1 + ca.sign({self._print(expr.args[0])})))"
+
+    def _print_DiracDelta(self, expr: sp.Expr) -> str:
+        return "0"
+
+    def _print_Max(self, expr: sp.Expr) -> str:
+        out = self._print(expr.args[0])
+        for a in expr.args[1:]:
+            out = f"ca.fmax({out}, {self._print(a)})"
+        return out
+
+    def _print_Min(self, expr: sp.Expr) -> str:
+        out = self._print(expr.args[0])
+        for a in expr.args[1:]:
+            out = f"ca.fmin({out}, {self._print(a)})"
+        return out
 
     def _print_Pow(self, expr: sp.Pow, rational: bool = False) -> str:
         base, exp = expr.args
@@ -371,9 +407,16 @@ def casadi_function(spec: FunctionSpec) -> dict[str, Any]:
             "post_temps": [],
         }
     _, cands_e, _, outs_e = _substituted(spec)
-    pre = cse_block([e for c in cands_e for e in c[:3]], printer, "a")
+    # (c0, c1, c2, h_rel) per candidate: h_rel decides "on the guard" as in every backend (derive.tolerances).
+    pre = cse_block([e for c in cands_e for e in c], printer, "a")
     cands = [
-        {"index": c.index, "c0": pre.results[3 * j], "c1": pre.results[3 * j + 1], "c2": pre.results[3 * j + 2]}
+        {
+            "index": c.index,
+            "c0": pre.results[4 * j],
+            "c1": pre.results[4 * j + 1],
+            "c2": pre.results[4 * j + 2],
+            "h": pre.results[4 * j + 3],
+        }
         for j, c in enumerate(spec.candidates)
     ]
     post = cse_block([e for o in outs_e for e in o], printer, "b")
@@ -444,6 +487,7 @@ def render(model: ImpactModel) -> dict[str, bytes]:
         "c_functions": c_funcs,
         "has_closed_flight": any(s.kind in ("flight", "poincare") for s in specs),
         "has_solve": any(s.kind == "solve" or (s.kind == "rk_flight" and s.mass) for s in specs),
+        "guard_tol": repr(GUARD_TOL),
         "rk_step": repr(RK_STEP),
         "rk_steps": round(RK_T_MAX / RK_STEP),
         "casadi_functions": ca_funcs,

@@ -24,8 +24,8 @@ noise that varies between machines.
 from __future__ import annotations
 
 import importlib.util
-import sys
 import math
+import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path

@@ -5,13 +5,27 @@
 
 #include "bouncing_disk.h"
 
-/* First t > 0 where c0 + c1 t + c2 t^2 crosses 0 from below (derive/flight.py).
- * on_guard: the flight starts on this guard (c0 = 0 up to rounding). */
-static int impactgen_first_crossing(double c0, double c1, double c2, int on_guard, double *t, double *rate)
+/* First contact t >= 0 of c0 + c1 t + c2 t^2 = 0 from below (derive/poincare.py first_crossing,
+ * rules of derive/tolerances.py). on_guard: the start is on this guard (the caller passes c0 = 0);
+ * tol_r: the grazing threshold GRAZING_TOL * S of these coefficients. On the guard, a state that does
+ * not clearly leave (c1 > -tol_r) is a contact at t = 0 (the caller has already returned DOMAIN for
+ * c1 > tol_r, a state moving into the guard); a leaving one returns at -c1 / c2. Off the
+ * guard, a near miss within tol_r of a double root (D < 0) is a touch at -c1 / (2 c2), rate 0. */
+static int impactgen_first_crossing(double c0, double c1, double c2, int on_guard, double tol_r, double *t, double *rate)
 {
     double disc, sq, tt;
-    if (on_guard && c0 > 0.0) {
-        c0 = 0.0;
+    if (on_guard) {
+        if (c1 > -tol_r) {
+            *t = 0.0;
+            *rate = fabs(c1);
+            return 1;
+        }
+        if (c2 > 0.0) {
+            *t = -c1 / c2;
+            *rate = -c1;
+            return 1;
+        }
+        return 0;
     }
     if (c2 == 0.0) {
         if (c1 > 0.0 && c0 <= 0.0) {
@@ -23,6 +37,11 @@ static int impactgen_first_crossing(double c0, double c1, double c2, int on_guar
     }
     disc = c1 * c1 - 4.0 * c0 * c2;
     if (disc < 0.0) {
+        if (disc >= -tol_r * tol_r && c1 > 0.0 && c2 < 0.0) {
+            *t = -c1 / (2.0 * c2);
+            *rate = 0.0;
+            return 1;
+        }
         return 0;
     }
     sq = sqrt(disc);
@@ -38,7 +57,7 @@ static int impactgen_first_crossing(double c0, double c1, double c2, int on_guar
         }
         tt = (-c1 + sq) / (2.0 * c2);
     }
-    if (tt > 0.0 || (tt == 0.0 && !on_guard)) {
+    if (tt >= 0.0) {
         *t = tt;
         *rate = sq;
         return 1;
@@ -46,11 +65,30 @@ static int impactgen_first_crossing(double c0, double c1, double c2, int on_guar
     return 0;
 }
 
-/* Relative size used for the grazing test: dh/dt at the hit against the coefficients' scale. */
+/* The rate scale S = 1 + |c1| + 2 sqrt|c0 c2| of the grazing test (derive/tolerances.py rate_scale). */
 static double impactgen_rate_scale(double c0, double c1, double c2)
 {
     return 1.0 + fabs(c1) + 2.0 * sqrt(fabs(c0 * c2));
 }
+int bouncing_disk_tolerances(double *tol)
+{
+    double r_[2];
+    int i_;
+    {
+        r_[0] = 9.313225746154785e-10;
+        r_[1] = 1.1920928955078125e-07;
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(r_[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        tol[i_] = r_[0 + i_];
+    }
+    return IMPACTGEN_OK;
+}
+
 int bouncing_disk_eom(const double *q, const double *qd, const double *p, double *qdd)
 {
     double r_[3];
@@ -71,9 +109,9 @@ int bouncing_disk_eom(const double *q, const double *qd, const double *p, double
         }
     }
     {
-        r_[0] = 0;
+        r_[0] = 0.0;
         r_[1] = -p[3];
-        r_[2] = 0;
+        r_[2] = 0.0;
     }
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -194,6 +232,9 @@ int bouncing_disk_table_reset(const double *q, const double *qd_minus, const dou
         const double a8 = a5*a7;
         const double a9 = a4*a8;
         const double a10 = -a2 - sqrt(((a2)*(a2)) + ((a3)*(a3))*a8);
+        if (!(9.313225746154785e-10 - fabs(p[1] + a0*q[0] - a1*q[1] + u[1])/(fmax(fabs(q[2]), fmax(fabs(q[0]), fabs(q[1]))) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
         if (!(a2 > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
@@ -230,8 +271,8 @@ int bouncing_disk_table_flight(const double *q0, const double *qd0, const double
 {
     double r_[7];
     int i_;
-    double scale_ = 1.0;
-    double best_t_ = 0.0, best_rate_ = 0.0, best_scale_ = 1.0;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(q0[i_])) {
@@ -253,27 +294,31 @@ int bouncing_disk_table_flight(const double *q0, const double *qd0, const double
             return IMPACTGEN_DOMAIN;
         }
     }
-    for (i_ = 0; i_ < 3; ++i_) {
-        scale_ = fmax(scale_, 1.0 + fabs(q0[i_]));
-    }
+    (void)bouncing_disk_tolerances(tol_);
     {
         const double a0 = sin(u[0]);
         const double a1 = cos(u[0]);
         const double a2 = p[1] + a0*q0[0] - a1*q0[1] + u[1];
         {
-            const double c0_ = a2, c1_ = a0*qd0[0] - a1*qd0[1], c2_ = (1.0/2.0)*a1*p[3], h_ = a2;
-            const int on_guard_ = fabs(h_) <= 1e-12 * scale_;
+            /* guard table: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a2/(fmax(fabs(q0[2]), fmax(fabs(q0[0]), fabs(q0[1]))) + 1.0);
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a2), c1_ = a0*qd0[0] - a1*qd0[1], c2_ = (1.0/2.0)*a1*p[3];
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard table */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard table and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard table and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 0;
             }
         }
@@ -281,8 +326,8 @@ int bouncing_disk_table_flight(const double *q0, const double *qd0, const double
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
-    if (best_rate_ <= 1e-9 * best_scale_) {
-        return IMPACTGEN_GRAZING;
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
@@ -315,8 +360,8 @@ int bouncing_disk_flight(const double *q0, const double *qd0, const double *u, c
 {
     double r_[7];
     int i_;
-    double scale_ = 1.0;
-    double best_t_ = 0.0, best_rate_ = 0.0, best_scale_ = 1.0;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(q0[i_])) {
@@ -338,27 +383,31 @@ int bouncing_disk_flight(const double *q0, const double *qd0, const double *u, c
             return IMPACTGEN_DOMAIN;
         }
     }
-    for (i_ = 0; i_ < 3; ++i_) {
-        scale_ = fmax(scale_, 1.0 + fabs(q0[i_]));
-    }
+    (void)bouncing_disk_tolerances(tol_);
     {
         const double a0 = sin(u[0]);
         const double a1 = cos(u[0]);
         const double a2 = p[1] + a0*q0[0] - a1*q0[1] + u[1];
         {
-            const double c0_ = a2, c1_ = a0*qd0[0] - a1*qd0[1], c2_ = (1.0/2.0)*a1*p[3], h_ = a2;
-            const int on_guard_ = fabs(h_) <= 1e-12 * scale_;
+            /* guard table: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a2/(fmax(fabs(q0[2]), fmax(fabs(q0[0]), fabs(q0[1]))) + 1.0);
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a2), c1_ = a0*qd0[0] - a1*qd0[1], c2_ = (1.0/2.0)*a1*p[3];
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard table */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard table and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard table and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 0;
             }
         }
@@ -366,8 +415,8 @@ int bouncing_disk_flight(const double *q0, const double *qd0, const double *u, c
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
-    if (best_rate_ <= 1e-9 * best_scale_) {
-        return IMPACTGEN_GRAZING;
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
@@ -401,8 +450,8 @@ int bouncing_disk_table_poincare(const double *x, const double *u_prev, const do
 {
     double r_[5];
     int i_;
-    double scale_ = 1.0;
-    double best_t_ = 0.0, best_rate_ = 0.0, best_scale_ = 1.0;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1;
     for (i_ = 0; i_ < 5; ++i_) {
         if (!isfinite(x[i_])) {
@@ -429,32 +478,39 @@ int bouncing_disk_table_poincare(const double *x, const double *u_prev, const do
             return IMPACTGEN_DOMAIN;
         }
     }
-    for (i_ = 0; i_ < 5; ++i_) {
-        scale_ = fmax(scale_, 1.0 + fabs(x[i_]));
-    }
+    (void)bouncing_disk_tolerances(tol_);
     {
-        const double a0 = sin(u_prev[0]);
-        const double a1 = cos(u_prev[0]);
-        const double a2 = sin(u[0]);
-        const double a3 = cos(u[0]);
-        const double a4 = p[1] + a2*x[0] + u[1] - a3*(p[1] + a0*x[0] + u_prev[1])/a1;
-        if (!(-a0*x[2] + a1*x[3] > 0.0)) {
+        const double a0 = cos(u_prev[0]);
+        const double a1 = a0*x[3];
+        const double a2 = sin(u_prev[0]);
+        const double a3 = a2*x[2];
+        const double a4 = sin(u[0]);
+        const double a5 = cos(u[0]);
+        const double a6 = (p[1] + a2*x[0] + u_prev[1])/a0;
+        const double a7 = p[1] + a4*x[0] - a5*a6 + u[1];
+        if (!(a1 - a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
-            const double c0_ = a4, c1_ = a2*x[2] - a3*x[3], c2_ = (1.0/2.0)*a3*p[3], h_ = a4;
-            const int on_guard_ = 1 && fabs(h_) <= 1e-9 * scale_;
+            /* guard table: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a7/(fmax(fabs(a6), fmax(fabs(x[1]), fabs(x[0]))) + 1.0);
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a7), c1_ = a4*x[2] - a5*x[3], c2_ = (1.0/2.0)*a5*p[3];
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard table */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard table and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard table and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 0;
             }
         }
@@ -462,35 +518,40 @@ int bouncing_disk_table_poincare(const double *x, const double *u_prev, const do
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
     if (best_ != 0) {
         return IMPACTGEN_OTHER_GUARD;
-    }
-    if (best_rate_ <= 1e-9 * best_scale_) {
-        return IMPACTGEN_GRAZING;
     }
     {
         const double t_hit_ = best_t_;
         const double b0 = sin(u[0]);
-        const double b1 = cos(u[0]);
-        const double b2 = p[3]*t_hit_ - x[3];
-        const double b3 = -b2;
-        const double b4 = t_hit_*x[2] + x[0];
-        const double b5 = b0*x[2] - b1*b3 + ud[0]*(b0*(-1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*x[3] + (p[1] + u_prev[1] + x[0]*sin(u_prev[0]))/cos(u_prev[0])) + b1*b4) + ud[1];
-        const double b6 = p[1]*x[4] + b0*b3 + b1*x[2];
-        const double b7 = -b6;
-        const double b8 = (1.0/((p[0])));
-        const double b9 = (1.0/((p[2])));
-        const double b10 = (1.0/((((p[1])*(p[1]))*b9 + b8)));
-        const double b11 = b10*b8;
-        const double b12 = -b5 - sqrt(b11*((b6)*(b6)) + ((b5)*(b5)));
-        if (!(b5 > 0.0)) {
+        const double b1 = t_hit_*x[2] + x[0];
+        const double b2 = cos(u[0]);
+        const double b3 = -1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*x[3] + (p[1] + u_prev[1] + x[0]*sin(u_prev[0]))/cos(u_prev[0]);
+        const double b4 = t_hit_*x[4] + x[1];
+        const double b5 = p[3]*t_hit_ - x[3];
+        const double b6 = -b5;
+        const double b7 = b0*x[2] - b2*b6 + ud[0]*(b0*b3 + b1*b2) + ud[1];
+        const double b8 = p[1]*x[4] + b0*b6 + b2*x[2];
+        const double b9 = -b8;
+        const double b10 = (1.0/((p[0])));
+        const double b11 = (1.0/((p[2])));
+        const double b12 = (1.0/((((p[1])*(p[1]))*b11 + b10)));
+        const double b13 = b10*b12;
+        const double b14 = -b7 - sqrt(b13*((b8)*(b8)) + ((b7)*(b7)));
+        if (!(9.313225746154785e-10 - fabs(p[1] + b0*b1 - b2*b3 + u[1])/(fmax(fabs(b1), fmax(fabs(b3), fabs(b4))) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(b7 > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b4;
-        r_[1] = t_hit_*x[4] + x[1];
-        r_[2] = b0*b12 + b1*b11*b7 + x[2];
-        r_[3] = b0*b10*b7*b8 - b1*b12 - b2;
-        r_[4] = p[1]*b10*b7*b9 + x[4];
+        r_[0] = b1;
+        r_[1] = b4;
+        r_[2] = b0*b14 + b13*b2*b9 + x[2];
+        r_[3] = b0*b10*b12*b9 - b14*b2 - b5;
+        r_[4] = p[1]*b11*b12*b9 + x[4];
     }
     for (i_ = 0; i_ < 5; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -507,8 +568,8 @@ int bouncing_disk_table_poincare_jac_x(const double *x, const double *u_prev, co
 {
     double r_[25];
     int i_;
-    double scale_ = 1.0;
-    double best_t_ = 0.0, best_rate_ = 0.0, best_scale_ = 1.0;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1;
     for (i_ = 0; i_ < 5; ++i_) {
         if (!isfinite(x[i_])) {
@@ -535,32 +596,39 @@ int bouncing_disk_table_poincare_jac_x(const double *x, const double *u_prev, co
             return IMPACTGEN_DOMAIN;
         }
     }
-    for (i_ = 0; i_ < 5; ++i_) {
-        scale_ = fmax(scale_, 1.0 + fabs(x[i_]));
-    }
+    (void)bouncing_disk_tolerances(tol_);
     {
-        const double a0 = sin(u_prev[0]);
-        const double a1 = cos(u_prev[0]);
-        const double a2 = sin(u[0]);
-        const double a3 = cos(u[0]);
-        const double a4 = p[1] + a2*x[0] + u[1] - a3*(p[1] + a0*x[0] + u_prev[1])/a1;
-        if (!(-a0*x[2] + a1*x[3] > 0.0)) {
+        const double a0 = cos(u_prev[0]);
+        const double a1 = a0*x[3];
+        const double a2 = sin(u_prev[0]);
+        const double a3 = a2*x[2];
+        const double a4 = sin(u[0]);
+        const double a5 = cos(u[0]);
+        const double a6 = (p[1] + a2*x[0] + u_prev[1])/a0;
+        const double a7 = p[1] + a4*x[0] - a5*a6 + u[1];
+        if (!(a1 - a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
-            const double c0_ = a4, c1_ = a2*x[2] - a3*x[3], c2_ = (1.0/2.0)*a3*p[3], h_ = a4;
-            const int on_guard_ = 1 && fabs(h_) <= 1e-9 * scale_;
+            /* guard table: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a7/(fmax(fabs(a6), fmax(fabs(x[1]), fabs(x[0]))) + 1.0);
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a7), c1_ = a4*x[2] - a5*x[3], c2_ = (1.0/2.0)*a5*p[3];
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard table */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard table and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard table and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 0;
             }
         }
@@ -568,90 +636,96 @@ int bouncing_disk_table_poincare_jac_x(const double *x, const double *u_prev, co
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
     if (best_ != 0) {
         return IMPACTGEN_OTHER_GUARD;
-    }
-    if (best_rate_ <= 1e-9 * best_scale_) {
-        return IMPACTGEN_GRAZING;
     }
     {
         const double t_hit_ = best_t_;
         const double b0 = sin(u[0]);
-        const double b1 = b0*x[2];
-        const double b2 = cos(u[0]);
-        const double b3 = p[3]*t_hit_;
-        const double b4 = -b3 + x[3];
-        const double b5 = t_hit_*x[2];
-        const double b6 = (1.0/((cos(u_prev[0]))));
-        const double b7 = sin(u_prev[0]);
-        const double b8 = b1 - b2*b4 + ud[0]*(b0*(b6*(p[1] + b7*x[0] + u_prev[1]) - 1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*x[3]) + b2*(b5 + x[0])) + ud[1];
-        const double b9 = b2*b3;
-        const double b10 = (1.0/((b1 - b2*x[3] + b9)));
-        const double b11 = b6*b7;
-        const double b12 = b10*(b0 - b11*b2);
-        const double b13 = b10*b5;
-        const double b14 = b10*t_hit_;
-        const double b15 = b14*x[4];
-        const double b16 = ud[0]*(b0*b11 + b2);
-        const double b17 = b0*b4 + b2*x[2];
-        const double b18 = p[1]*x[4] + b17;
-        const double b19 = (1.0/((p[0])));
-        const double b20 = (1.0/((p[2])));
-        const double b21 = ((p[1])*(p[1]))*b20;
-        const double b22 = (1.0/((b19 + b21)));
-        const double b23 = b19*b22;
-        const double b24 = pow(((b18)*(b18))*b23 + ((b8)*(b8)), -1.0/2.0);
-        const double b25 = -b16*b24*b8 - b16;
-        const double b26 = b2*p[3];
-        const double b27 = b17*ud[0];
-        const double b28 = b18*b23;
-        const double b29 = b0*b28;
-        const double b30 = -b24*(-b29*p[3] + (1.0/2.0)*b8*(2*b26 + 2*b27)) - b26 - b27;
-        const double b31 = b0*b23*b26 + b0*b30;
-        const double b32 = t_hit_*ud[0];
-        const double b33 = 2*b0;
-        const double b34 = 2*b2;
-        const double b35 = (1.0/2.0)*b8;
-        const double b36 = -b0 - b2*b32 - b24*(b2*b28 + b35*(b32*b34 + b33));
-        const double b37 = b14*b31;
-        const double b38 = b2*b23;
-        const double b39 = b0*b38;
-        const double b40 = -b0*b32 + b2 - b24*(b29 + b35*(b32*b33 - b34));
-        const double b41 = ((b0)*(b0));
-        const double b42 = b19*b22*b41*p[3] - b2*b30 - p[3];
-        const double b43 = b14*b42;
-        const double b44 = p[1]*b0;
-        const double b45 = b20*b22;
-        const double b46 = b44*b45;
-        const double b47 = p[1]*b45;
-        if (!(b8 > 0.0)) {
+        const double b1 = t_hit_*x[2];
+        const double b2 = b1 + x[0];
+        const double b3 = cos(u[0]);
+        const double b4 = (1.0/((cos(u_prev[0]))));
+        const double b5 = sin(u_prev[0]);
+        const double b6 = b4*(p[1] + b5*x[0] + u_prev[1]) - 1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*x[3];
+        const double b7 = t_hit_*x[4];
+        const double b8 = b0*x[2];
+        const double b9 = p[3]*t_hit_;
+        const double b10 = -b9 + x[3];
+        const double b11 = -b10*b3 + b8 + ud[0]*(b0*b6 + b2*b3) + ud[1];
+        const double b12 = b3*b9;
+        const double b13 = (1.0/((b12 - b3*x[3] + b8)));
+        const double b14 = b4*b5;
+        const double b15 = b13*(b0 - b14*b3);
+        const double b16 = b1*b13;
+        const double b17 = b13*b7;
+        const double b18 = ud[0]*(b0*b14 + b3);
+        const double b19 = b0*b10 + b3*x[2];
+        const double b20 = p[1]*x[4] + b19;
+        const double b21 = (1.0/((p[0])));
+        const double b22 = (1.0/((p[2])));
+        const double b23 = ((p[1])*(p[1]))*b22;
+        const double b24 = (1.0/((b21 + b23)));
+        const double b25 = b21*b24;
+        const double b26 = pow(((b11)*(b11)) + ((b20)*(b20))*b25, -1.0/2.0);
+        const double b27 = -b11*b18*b26 - b18;
+        const double b28 = b3*p[3];
+        const double b29 = b19*ud[0];
+        const double b30 = b20*b25;
+        const double b31 = b0*b30;
+        const double b32 = -b26*((1.0/2.0)*b11*(2.0*b28 + 2.0*b29) - b31*p[3]) - b28 - b29;
+        const double b33 = b0*b25*b28 + b0*b32;
+        const double b34 = t_hit_*ud[0];
+        const double b35 = 2.0*b0;
+        const double b36 = 2.0*b3;
+        const double b37 = (1.0/2.0)*b11;
+        const double b38 = -b0 - b26*(b3*b30 + b37*(b34*b36 + b35)) - b3*b34;
+        const double b39 = b13*t_hit_;
+        const double b40 = b33*b39;
+        const double b41 = b25*b3;
+        const double b42 = b0*b41;
+        const double b43 = -b0*b34 - b26*(b31 + b37*(b34*b35 - b36)) + b3;
+        const double b44 = ((b0)*(b0));
+        const double b45 = b21*b24*b44*p[3] - b3*b32 - p[3];
+        const double b46 = b39*b45;
+        const double b47 = p[1]*b0;
+        const double b48 = b22*b24;
+        const double b49 = b47*b48;
+        const double b50 = p[1]*b48;
+        if (!(9.313225746154785e-10 - fabs(p[1] + b0*b2 - b3*b6 + u[1])/(fmax(fabs(b2), fmax(fabs(b6), fabs(b7 + x[1]))) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(b11 > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = -b12*x[2] + 1;
-        r_[1] = 0;
-        r_[2] = -b0*b13 + t_hit_;
-        r_[3] = b13*b2;
-        r_[4] = 0;
-        r_[5] = -b12*x[4];
-        r_[6] = 1;
-        r_[7] = -b0*b15;
-        r_[8] = b15*b2;
+        r_[0] = -b15*x[2] + 1.0;
+        r_[1] = 0.0;
+        r_[2] = -b0*b16 + t_hit_;
+        r_[3] = b16*b3;
+        r_[4] = 0.0;
+        r_[5] = -b15*x[4];
+        r_[6] = 1.0;
+        r_[7] = -b0*b17;
+        r_[8] = b17*b3;
         r_[9] = t_hit_;
-        r_[10] = b0*b25 - b12*b31;
-        r_[11] = 0;
-        r_[12] = b0*b36 - b0*b37 - ((b2)*(b2))*b23 + 1;
-        r_[13] = b0*b40 + b2*b37 - b39;
-        r_[14] = -p[1]*b24*b29 - p[1]*b38;
-        r_[15] = -b12*b42 - b2*b25;
-        r_[16] = 0;
-        r_[17] = -b0*b43 - b2*b36 - b39;
-        r_[18] = -b2*b40 + b2*b43 - b23*b41 + 1;
-        r_[19] = p[1]*b18*b19*b2*b22*b24 - b23*b44;
-        r_[20] = -b12*b46*p[3];
-        r_[21] = 0;
-        r_[22] = -b10*b3*b41*b47 - b2*b47;
-        r_[23] = b10*b46*b9 - b46;
-        r_[24] = -b21*b22 + 1;
+        r_[10] = b0*b27 - b15*b33;
+        r_[11] = 0.0;
+        r_[12] = b0*b38 - b0*b40 - b25*((b3)*(b3)) + 1.0;
+        r_[13] = b0*b43 + b3*b40 - b42;
+        r_[14] = -p[1]*b26*b31 - p[1]*b41;
+        r_[15] = -b15*b45 - b27*b3;
+        r_[16] = 0.0;
+        r_[17] = -b0*b46 - b3*b38 - b42;
+        r_[18] = -b25*b44 - b3*b43 + b3*b46 + 1.0;
+        r_[19] = p[1]*b20*b21*b24*b26*b3 - b25*b47;
+        r_[20] = -b15*b49*p[3];
+        r_[21] = 0.0;
+        r_[22] = -b13*b44*b50*b9 - b3*b50;
+        r_[23] = b12*b13*b49 - b49;
+        r_[24] = -b23*b24 + 1.0;
     }
     for (i_ = 0; i_ < 25; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -668,8 +742,8 @@ int bouncing_disk_table_poincare_jac_u(const double *x, const double *u_prev, co
 {
     double r_[30];
     int i_;
-    double scale_ = 1.0;
-    double best_t_ = 0.0, best_rate_ = 0.0, best_scale_ = 1.0;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1;
     for (i_ = 0; i_ < 5; ++i_) {
         if (!isfinite(x[i_])) {
@@ -696,32 +770,39 @@ int bouncing_disk_table_poincare_jac_u(const double *x, const double *u_prev, co
             return IMPACTGEN_DOMAIN;
         }
     }
-    for (i_ = 0; i_ < 5; ++i_) {
-        scale_ = fmax(scale_, 1.0 + fabs(x[i_]));
-    }
+    (void)bouncing_disk_tolerances(tol_);
     {
-        const double a0 = sin(u_prev[0]);
-        const double a1 = cos(u_prev[0]);
-        const double a2 = sin(u[0]);
-        const double a3 = cos(u[0]);
-        const double a4 = p[1] + a2*x[0] + u[1] - a3*(p[1] + a0*x[0] + u_prev[1])/a1;
-        if (!(-a0*x[2] + a1*x[3] > 0.0)) {
+        const double a0 = cos(u_prev[0]);
+        const double a1 = a0*x[3];
+        const double a2 = sin(u_prev[0]);
+        const double a3 = a2*x[2];
+        const double a4 = sin(u[0]);
+        const double a5 = cos(u[0]);
+        const double a6 = (p[1] + a2*x[0] + u_prev[1])/a0;
+        const double a7 = p[1] + a4*x[0] - a5*a6 + u[1];
+        if (!(a1 - a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
-            const double c0_ = a4, c1_ = a2*x[2] - a3*x[3], c2_ = (1.0/2.0)*a3*p[3], h_ = a4;
-            const int on_guard_ = 1 && fabs(h_) <= 1e-9 * scale_;
+            /* guard table: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a7/(fmax(fabs(a6), fmax(fabs(x[1]), fabs(x[0]))) + 1.0);
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a7), c1_ = a4*x[2] - a5*x[3], c2_ = (1.0/2.0)*a5*p[3];
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard table */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard table and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard table and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 0;
             }
         }
@@ -729,106 +810,110 @@ int bouncing_disk_table_poincare_jac_u(const double *x, const double *u_prev, co
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
     if (best_ != 0) {
         return IMPACTGEN_OTHER_GUARD;
     }
-    if (best_rate_ <= 1e-9 * best_scale_) {
-        return IMPACTGEN_GRAZING;
-    }
     {
         const double t_hit_ = best_t_;
-        const double b0 = cos(u[0]);
+        const double b0 = sin(u[0]);
         const double b1 = t_hit_*x[2] + x[0];
-        const double b2 = b0*b1;
-        const double b3 = sin(u[0]);
-        const double b4 = (1.0/2.0)*p[3]*((t_hit_)*(t_hit_));
-        const double b5 = cos(u_prev[0]);
-        const double b6 = (1.0/((b5)));
-        const double b7 = sin(u_prev[0]);
-        const double b8 = p[1] + b7*x[0] + u_prev[1];
-        const double b9 = b6*b8;
-        const double b10 = -b4 + b9 + t_hit_*x[3];
-        const double b11 = b10*b3;
-        const double b12 = b11 + b2;
-        const double b13 = b3*x[2];
-        const double b14 = p[3]*t_hit_;
-        const double b15 = -b14 + x[3];
-        const double b16 = -b0*b15 + b13;
-        const double b17 = b12*ud[0] + b16 + ud[1];
-        const double b18 = b0*x[0];
-        const double b19 = b7*b8/((b5)*(b5));
-        const double b20 = -b0*b19 - b18;
-        const double b21 = (1.0/((b0*b14 - b0*x[3] + b13)));
-        const double b22 = b21*x[2];
-        const double b23 = b0*x[2];
-        const double b24 = b21*b6;
-        const double b25 = b18 - b3*b4 + b3*b9 + t_hit_*(b23 + b3*x[3]);
-        const double b26 = b21*x[4];
-        const double b27 = b0*b6;
-        const double b28 = b3*ud[0];
-        const double b29 = b28*(b19 + x[0]);
-        const double b30 = b15*b3;
-        const double b31 = b23 + b30;
-        const double b32 = p[1]*x[4] + b31;
-        const double b33 = (1.0/((p[0])));
-        const double b34 = (1.0/((p[2])));
-        const double b35 = (1.0/((((p[1])*(p[1]))*b34 + b33)));
-        const double b36 = b33*b35;
-        const double b37 = sqrt(((b17)*(b17)) + ((b32)*(b32))*b36);
-        const double b38 = (1.0/((b37)));
-        const double b39 = b17*b38;
-        const double b40 = -b29*b39 - b29;
-        const double b41 = b0*p[3];
-        const double b42 = b3*b41;
-        const double b43 = b31*ud[0];
-        const double b44 = -b38*((1.0/2.0)*b17*(2*b41 + 2*b43) - b3*b32*b36*p[3]) - b41 - b43;
-        const double b45 = b21*(b3*b44 + b36*b42);
-        const double b46 = b28*b6;
-        const double b47 = -b39*b46 - b46;
-        const double b48 = b16*b36;
-        const double b49 = -b32*b36;
-        const double b50 = -b17 - b37;
-        const double b51 = ud[0]*(b0*b10 - b1*b3);
-        const double b52 = -b31 - b38*((1.0/2.0)*b17*(2*b23 + 2*b30 + 2*b51) + (1.0/2.0)*b32*b36*(2*b0*b15 - 2*b13)) - b51;
-        const double b53 = -b12 - 1.0/2.0*b39*(2*b11 + 2*b2);
-        const double b54 = -b39 - 1;
-        const double b55 = -b0*b44 + ((b3)*(b3))*b33*b35*p[3] - p[3];
-        const double b56 = b21*b55;
-        const double b57 = p[1]*b34*b35;
-        const double b58 = b21*b3*b57*p[3];
-        if (!(b17 > 0.0)) {
+        const double b2 = cos(u[0]);
+        const double b3 = (1.0/2.0)*p[3]*((t_hit_)*(t_hit_));
+        const double b4 = cos(u_prev[0]);
+        const double b5 = (1.0/((b4)));
+        const double b6 = sin(u_prev[0]);
+        const double b7 = p[1] + b6*x[0] + u_prev[1];
+        const double b8 = b5*b7;
+        const double b9 = -b3 + b8 + t_hit_*x[3];
+        const double b10 = b0*b1 - b2*b9;
+        const double b11 = b1*b2;
+        const double b12 = b0*b9;
+        const double b13 = b11 + b12;
+        const double b14 = b0*x[2];
+        const double b15 = p[3]*t_hit_;
+        const double b16 = -b15 + x[3];
+        const double b17 = b14 - b16*b2;
+        const double b18 = b13*ud[0] + b17 + ud[1];
+        const double b19 = b2*x[0];
+        const double b20 = b6*b7/((b4)*(b4));
+        const double b21 = -b19 - b2*b20;
+        const double b22 = (1.0/((b14 + b15*b2 - b2*x[3])));
+        const double b23 = b22*x[2];
+        const double b24 = b2*x[2];
+        const double b25 = b22*b5;
+        const double b26 = -b0*b3 + b0*b8 + b19 + t_hit_*(b0*x[3] + b24);
+        const double b27 = b22*x[4];
+        const double b28 = b2*b5;
+        const double b29 = b0*ud[0];
+        const double b30 = b29*(b20 + x[0]);
+        const double b31 = b0*b16;
+        const double b32 = b24 + b31;
+        const double b33 = p[1]*x[4] + b32;
+        const double b34 = (1.0/((p[0])));
+        const double b35 = (1.0/((p[2])));
+        const double b36 = (1.0/((((p[1])*(p[1]))*b35 + b34)));
+        const double b37 = b34*b36;
+        const double b38 = sqrt(((b18)*(b18)) + ((b33)*(b33))*b37);
+        const double b39 = (1.0/((b38)));
+        const double b40 = b18*b39;
+        const double b41 = -b30*b40 - b30;
+        const double b42 = b2*p[3];
+        const double b43 = b0*b42;
+        const double b44 = b32*ud[0];
+        const double b45 = -b39*(-b0*b33*b37*p[3] + (1.0/2.0)*b18*(2.0*b42 + 2.0*b44)) - b42 - b44;
+        const double b46 = b22*(b0*b45 + b37*b43);
+        const double b47 = b29*b5;
+        const double b48 = -b40*b47 - b47;
+        const double b49 = b17*b37;
+        const double b50 = -b33*b37;
+        const double b51 = -b18 - b38;
+        const double b52 = -b10*ud[0];
+        const double b53 = -b32 - b39*((1.0/2.0)*b18*(2.0*b24 + 2.0*b31 + 2.0*b52) + (1.0/2.0)*b33*b37*(-2.0*b14 + 2.0*b16*b2)) - b52;
+        const double b54 = -b13 - 1.0/2.0*b40*(2.0*b11 + 2.0*b12);
+        const double b55 = -b40 - 1.0;
+        const double b56 = ((b0)*(b0))*b34*b36*p[3] - b2*b45 - p[3];
+        const double b57 = b22*b56;
+        const double b58 = p[1]*b35*b36;
+        const double b59 = b0*b22*b58*p[3];
+        if (!(9.313225746154785e-10 - fabs(p[1] + b10 + u[1])/(fmax(fabs(b1), fmax(fabs(b9), fabs(t_hit_*x[4] + x[1]))) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(b18 > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = -b20*b22;
-        r_[1] = b23*b24;
-        r_[2] = -b22*b25;
-        r_[3] = -b22;
-        r_[4] = 0;
-        r_[5] = 0;
-        r_[6] = -b20*b26;
-        r_[7] = b26*b27;
-        r_[8] = -b25*b26;
-        r_[9] = -b26;
-        r_[10] = 0;
-        r_[11] = 0;
-        r_[12] = -b20*b45 + b3*b40;
-        r_[13] = b27*b45 + b3*b47;
-        r_[14] = b0*b48 + b0*b50 - b25*b45 - b3*b49 + b3*b52;
-        r_[15] = -b45;
-        r_[16] = b3*b53;
-        r_[17] = b3*b54;
-        r_[18] = -b0*b40 - b20*b56;
-        r_[19] = b0*b21*b55*b6 - b0*b47;
-        r_[20] = b0*b49 - b0*b52 - b25*b56 + b3*b48 + b3*b50;
-        r_[21] = -b56;
-        r_[22] = -b0*b53;
-        r_[23] = -b0*b54;
-        r_[24] = -b20*b58;
-        r_[25] = b24*b42*b57;
-        r_[26] = p[1]*b16*b34*b35 - b25*b58;
-        r_[27] = -b58;
-        r_[28] = 0;
-        r_[29] = 0;
+        r_[0] = -b21*b23;
+        r_[1] = b24*b25;
+        r_[2] = -b23*b26;
+        r_[3] = -b23;
+        r_[4] = 0.0;
+        r_[5] = 0.0;
+        r_[6] = -b21*b27;
+        r_[7] = b27*b28;
+        r_[8] = -b26*b27;
+        r_[9] = -b27;
+        r_[10] = 0.0;
+        r_[11] = 0.0;
+        r_[12] = b0*b41 - b21*b46;
+        r_[13] = b0*b48 + b28*b46;
+        r_[14] = -b0*b50 + b0*b53 + b2*b49 + b2*b51 - b26*b46;
+        r_[15] = -b46;
+        r_[16] = b0*b54;
+        r_[17] = b0*b55;
+        r_[18] = -b2*b41 - b21*b57;
+        r_[19] = b2*b22*b5*b56 - b2*b48;
+        r_[20] = b0*b49 + b0*b51 + b2*b50 - b2*b53 - b26*b57;
+        r_[21] = -b57;
+        r_[22] = -b2*b54;
+        r_[23] = -b2*b55;
+        r_[24] = -b21*b59;
+        r_[25] = b25*b43*b58;
+        r_[26] = p[1]*b17*b35*b36 - b26*b59;
+        r_[27] = -b59;
+        r_[28] = 0.0;
+        r_[29] = 0.0;
     }
     for (i_ = 0; i_ < 30; ++i_) {
         if (!isfinite(r_[i_])) {

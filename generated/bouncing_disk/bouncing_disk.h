@@ -12,6 +12,14 @@
  * is IMPACTGEN_OK if every row is OK, else the status of the first failing row.
  * Every function returns a status; outputs are untouched unless it is IMPACTGEN_OK.
  * No allocation, no globals: every function is thread-safe.
+ *
+ * Tolerances (derive/tolerances.py; bouncing_disk_tolerances returns them): with
+ * s = 1 + max|q_i|, a state is on a guard iff |h(q, u)| / s < GUARD_TOL and beyond it
+ * (IMPACTGEN_DOMAIN) iff h(q, u) / s >= GUARD_TOL. Resets require a state on their guard.
+ * A flight treats a start on a guard as exactly on it; if it moves into the guard the flight
+ * is IMPACTGEN_DOMAIN (the reset applies first). A contact whose normal rate is at most
+ * GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|), with c0 + c1 t + c2 t^2 = h(q(t), u), is
+ * IMPACTGEN_GRAZING (a tangential start on a guard included, at t = 0).
  */
 #ifndef BOUNCING_DISK_H
 #define BOUNCING_DISK_H
@@ -27,13 +35,20 @@
 #define IMPACTGEN_OK 0
 #define IMPACTGEN_NO_IMPACT 1   /* reset: not approaching the guard; flight: guard never reached */
 #define IMPACTGEN_DOMAIN 2      /* non-finite input, or a result outside the formula's domain */
-#define IMPACTGEN_GRAZING 3     /* flight: tangential contact (double root, dh(qd) = 0 at the hit) */
+#define IMPACTGEN_GRAZING 3     /* flight: tangential contact (double root or tiny dh(qd) at the contact) */
 #define IMPACTGEN_OTHER_GUARD 4 /* Poincare map: another guard is reached first */
 #endif
 
 #ifdef __cplusplus
 extern "C" {
 #endif
+
+/*
+ * bouncing_disk_tolerances: The guard and grazing tolerances that every generated function uses (derive/tolerances.py).
+ * Implements: on guard: |h(q, u)| < GUARD_TOL (1 + max|q|); grazing: dh/dt <= GRAZING_TOL S (README)
+ *   tol (out): (2) GUARD_TOL (on a guard iff |h| / (1 + max|q|) < GUARD_TOL, beyond it iff >= GUARD_TOL) and GRAZING_TOL (a contact with normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) is grazing)
+ */
+int bouncing_disk_tolerances(double *tol);
 
 /*
  * bouncing_disk_eom: Accelerations of the flow between impacts.
@@ -66,7 +81,7 @@ int bouncing_disk_energy(const double *q, const double *qd, const double *p, dou
 int bouncing_disk_table_h(const double *q, const double *u, const double *p, double *h);
 
 /*
- * bouncing_disk_table_reset: Reset law of guard 'table' (constrained, energy law). Returns IMPACTGEN_NO_IMPACT when the state does not approach the guard.
+ * bouncing_disk_table_reset: Reset law of guard 'table' (constrained, energy law). Returns IMPACTGEN_DOMAIN when the state is not on the guard (|h(q, u)| / (1 + max|q|) >= GUARD_TOL, see NAME_tolerances) and IMPACTGEN_NO_IMPACT when it does not approach it.
  * Implements: q_dot^+ = Delta(q, q_dot^-, u, u_dot), paper 1 Def. 4, eqs. (9)-(10)
  *   q: (3) coordinates
  *   qd_minus: (3) pre-impact velocities
@@ -79,7 +94,7 @@ int bouncing_disk_table_reset(const double *q, const double *qd_minus, const dou
 int bouncing_disk_table_reset_batch(size_t n, const double *q, const double *qd_minus, const double *u, const double *ud, const double *p, double *qd_plus, int *status);
 
 /*
- * bouncing_disk_table_flight: Closed-form flight to guard 'table' (other guards ignored). Controls are held constant during the flight. A start on a guard (|h| <= 1e-12 (1 + |q|)) leaves it; a start beyond a guard (h > 0) is IMPACTGEN_DOMAIN; never reaching it is IMPACTGEN_NO_IMPACT; a tangential hit is IMPACTGEN_GRAZING.
+ * bouncing_disk_table_flight: Closed-form flight to guard 'table' (other guards ignored). Controls are held constant during the flight. A start beyond a guard (h / (1 + max|q0|) >= GUARD_TOL, see NAME_tolerances) is IMPACTGEN_DOMAIN; a start on a guard (|h| / (1 + max|q0|) < GUARD_TOL) is exactly on it: moving into it (dh(qd0) > GRAZING_TOL S) is IMPACTGEN_DOMAIN (apply the reset first), tangent to it is IMPACTGEN_GRAZING; never reaching a guard is IMPACTGEN_NO_IMPACT; a contact with normal rate <= GRAZING_TOL S, S = 1 + |c1| + 2 sqrt|c0 c2|, is IMPACTGEN_GRAZING.
  * Implements: q(t) = q0 + q_dot0 t + a t^2/2; t* = first upward root of h(q(t), u) (paper 2, Appendix)
  *   q0: (3) initial configuration
  *   qd0: (3) initial velocity
@@ -92,7 +107,7 @@ int bouncing_disk_table_reset_batch(size_t n, const double *q, const double *qd_
 int bouncing_disk_table_flight(const double *q0, const double *qd0, const double *u, const double *p, double *t_hit, double *q1, double *qd1);
 
 /*
- * bouncing_disk_flight: Closed-form flight to the first guard reached (index in *guard). Controls are held constant during the flight. A start on a guard (|h| <= 1e-12 (1 + |q|)) leaves it; a start beyond a guard (h > 0) is IMPACTGEN_DOMAIN; never reaching it is IMPACTGEN_NO_IMPACT; a tangential hit is IMPACTGEN_GRAZING.
+ * bouncing_disk_flight: Closed-form flight to the first guard reached (index in *guard). Controls are held constant during the flight. A start beyond a guard (h / (1 + max|q0|) >= GUARD_TOL, see NAME_tolerances) is IMPACTGEN_DOMAIN; a start on a guard (|h| / (1 + max|q0|) < GUARD_TOL) is exactly on it: moving into it (dh(qd0) > GRAZING_TOL S) is IMPACTGEN_DOMAIN (apply the reset first), tangent to it is IMPACTGEN_GRAZING; never reaching a guard is IMPACTGEN_NO_IMPACT; a contact with normal rate <= GRAZING_TOL S, S = 1 + |c1| + 2 sqrt|c0 c2|, is IMPACTGEN_GRAZING.
  * Implements: q(t) = q0 + q_dot0 t + a t^2/2; t* = first upward root of h(q(t), u) (paper 2, Appendix)
  *   q0: (3) initial configuration
  *   qd0: (3) initial velocity
@@ -106,7 +121,7 @@ int bouncing_disk_table_flight(const double *q0, const double *qd0, const double
 int bouncing_disk_flight(const double *q0, const double *qd0, const double *u, const double *p, double *t_hit, double *q1, double *qd1, int *guard);
 
 /*
- * bouncing_disk_table_poincare: Return map to guard 'table': lift x with u_prev (y solved from h = 0), fly with u held constant, reset with (u, ud). The flight must reach 'table' first (else IMPACTGEN_OTHER_GUARD).
+ * bouncing_disk_table_poincare: Return map to guard 'table': lift x with u_prev (y solved from h = 0), fly with u held constant, reset with (u, ud). The flight must reach 'table' first (else IMPACTGEN_OTHER_GUARD); starts on or beyond a guard and grazing follow NAME_flight (derive/tolerances.py).
  * Implements: x[k+1] = P(x[k], u[k], u[k+1], u_dot[k+1]) (paper 2, eq. 2-3)
  *   x: (5) section state (x, theta, x_dot, y_dot, theta_dot), post-impact on 'table'
  *   u_prev: (2) controls at the impact that produced x (NULL if none)

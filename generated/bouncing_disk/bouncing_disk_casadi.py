@@ -5,11 +5,27 @@ CasADi functions of model bouncing_disk (model hash 8e6e956ae02de2cb466608f2ab3f
 Each function takes the same inputs as the C function of the same name and
 returns the formula's values; unlike the C ABI it returns no status (CasADi
 functions are pure expression graphs), so validity (approach, flight
-existence) is the caller's to check, e.g. with the C library.
+existence) is the caller's to check, e.g. with the C library.  Flights use the
+same tolerance as the C and Python backends: a start on a guard moving into it,
+and a guard with no flight time t > 0, give t_hit = inf.
 """
 
 import casadi as ca
 
+#: On a guard iff |h(q, u)| / (1 + max|q|) < GUARD_TOL (derive/tolerances.py; the C reads NAME_tolerances).
+GUARD_TOL = 9.313225746154785e-10
+
+
+def bouncing_disk_tolerances():
+    """The guard and grazing tolerances that every generated function uses (derive/tolerances.py)."""
+    out_tol = ca.vertcat(9.313225746154785e-10, 1.1920928955078125e-07)
+    return ca.Function(
+        "bouncing_disk_tolerances",
+        [],
+        [out_tol],
+        [],
+        ["tol"],
+    )
 
 def bouncing_disk_eom():
     """Accelerations of the flow between impacts."""
@@ -55,7 +71,7 @@ def bouncing_disk_table_h():
     )
 
 def bouncing_disk_table_reset():
-    """Reset law of guard 'table' (constrained, energy law). Returns IMPACTGEN_NO_IMPACT when the state does not approach the guard."""
+    """Reset law of guard 'table' (constrained, energy law). Returns IMPACTGEN_DOMAIN when the state is not on the guard (|h(q, u)| / (1 + max|q|) >= GUARD_TOL, see NAME_tolerances) and IMPACTGEN_NO_IMPACT when it does not approach it."""
     q = ca.SX.sym("q", 3)
     qd_minus = ca.SX.sym("qd_minus", 3)
     u = ca.SX.sym("u", 2)
@@ -82,23 +98,31 @@ def bouncing_disk_table_reset():
     )
 
 def bouncing_disk_table_flight():
-    """Closed-form flight to guard 'table' (other guards ignored). Controls are held constant during the flight. A start on a guard (|h| <= 1e-12 (1 + |q|)) leaves it; a start beyond a guard (h > 0) is IMPACTGEN_DOMAIN; never reaching it is IMPACTGEN_NO_IMPACT; a tangential hit is IMPACTGEN_GRAZING."""
+    """Closed-form flight to guard 'table' (other guards ignored). Controls are held constant during the flight. A start beyond a guard (h / (1 + max|q0|) >= GUARD_TOL, see NAME_tolerances) is IMPACTGEN_DOMAIN; a start on a guard (|h| / (1 + max|q0|) < GUARD_TOL) is exactly on it: moving into it (dh(qd0) > GRAZING_TOL S) is IMPACTGEN_DOMAIN (apply the reset first), tangent to it is IMPACTGEN_GRAZING; never reaching a guard is IMPACTGEN_NO_IMPACT; a contact with normal rate <= GRAZING_TOL S, S = 1 + |c1| + 2 sqrt|c0 c2|, is IMPACTGEN_GRAZING."""
     q0 = ca.SX.sym("q0", 3)
     qd0 = ca.SX.sym("qd0", 3)
     u = ca.SX.sym("u", 2)
     p = ca.SX.sym("p", 4)
     a0 = ca.sin(u[0])
     a1 = ca.cos(u[0])
-    times = []
-    c0, c1, c2 = p[1] + a0*q0[0] - a1*q0[1] + u[1], a0*qd0[0] - a1*qd0[1], ((1/2))*a1*p[3]
+    a2 = p[1] + a0*q0[0] - a1*q0[1] + u[1]
+    times, into = [], []
+    c0, c1, c2 = a2, a0*qd0[0] - a1*qd0[1], ((1/2))*a1*p[3]
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a2/(ca.fmax(ca.fmax(ca.fabs(q0[2]), ca.fabs(q0[0])), ca.fabs(q0[1])) + 1)) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
     t_hit = times[0]
     for t_other in times[1:]:
         t_hit = ca.fmin(t_hit, t_other)
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
     out_t_hit = ca.vertcat(t_hit)
     out_q1 = ca.vertcat(t_hit*qd0[0] + q0[0], -(1/2)*p[3]*t_hit**2 + t_hit*qd0[1] + q0[1], t_hit*qd0[2] + q0[2])
     out_qd1 = ca.vertcat(qd0[0], -p[3]*t_hit + qd0[1], qd0[2])
@@ -111,23 +135,31 @@ def bouncing_disk_table_flight():
     )
 
 def bouncing_disk_flight():
-    """Closed-form flight to the first guard reached (index in *guard). Controls are held constant during the flight. A start on a guard (|h| <= 1e-12 (1 + |q|)) leaves it; a start beyond a guard (h > 0) is IMPACTGEN_DOMAIN; never reaching it is IMPACTGEN_NO_IMPACT; a tangential hit is IMPACTGEN_GRAZING."""
+    """Closed-form flight to the first guard reached (index in *guard). Controls are held constant during the flight. A start beyond a guard (h / (1 + max|q0|) >= GUARD_TOL, see NAME_tolerances) is IMPACTGEN_DOMAIN; a start on a guard (|h| / (1 + max|q0|) < GUARD_TOL) is exactly on it: moving into it (dh(qd0) > GRAZING_TOL S) is IMPACTGEN_DOMAIN (apply the reset first), tangent to it is IMPACTGEN_GRAZING; never reaching a guard is IMPACTGEN_NO_IMPACT; a contact with normal rate <= GRAZING_TOL S, S = 1 + |c1| + 2 sqrt|c0 c2|, is IMPACTGEN_GRAZING."""
     q0 = ca.SX.sym("q0", 3)
     qd0 = ca.SX.sym("qd0", 3)
     u = ca.SX.sym("u", 2)
     p = ca.SX.sym("p", 4)
     a0 = ca.sin(u[0])
     a1 = ca.cos(u[0])
-    times = []
-    c0, c1, c2 = p[1] + a0*q0[0] - a1*q0[1] + u[1], a0*qd0[0] - a1*qd0[1], ((1/2))*a1*p[3]
+    a2 = p[1] + a0*q0[0] - a1*q0[1] + u[1]
+    times, into = [], []
+    c0, c1, c2 = a2, a0*qd0[0] - a1*qd0[1], ((1/2))*a1*p[3]
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a2/(ca.fmax(ca.fmax(ca.fabs(q0[2]), ca.fabs(q0[0])), ca.fabs(q0[1])) + 1)) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
     t_hit = times[0]
     for t_other in times[1:]:
         t_hit = ca.fmin(t_hit, t_other)
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
     out_t_hit = ca.vertcat(t_hit)
     out_q1 = ca.vertcat(t_hit*qd0[0] + q0[0], -(1/2)*p[3]*t_hit**2 + t_hit*qd0[1] + q0[1], t_hit*qd0[2] + q0[2])
     out_qd1 = ca.vertcat(qd0[0], -p[3]*t_hit + qd0[1], qd0[2])
@@ -140,7 +172,7 @@ def bouncing_disk_flight():
     )
 
 def bouncing_disk_table_poincare():
-    """Return map to guard 'table': lift x with u_prev (y solved from h = 0), fly with u held constant, reset with (u, ud). The flight must reach 'table' first (else IMPACTGEN_OTHER_GUARD)."""
+    """Return map to guard 'table': lift x with u_prev (y solved from h = 0), fly with u held constant, reset with (u, ud). The flight must reach 'table' first (else IMPACTGEN_OTHER_GUARD); starts on or beyond a guard and grazing follow NAME_flight (derive/tolerances.py)."""
     x = ca.SX.sym("x", 5)
     u_prev = ca.SX.sym("u_prev", 2)
     u = ca.SX.sym("u", 2)
@@ -148,14 +180,23 @@ def bouncing_disk_table_poincare():
     p = ca.SX.sym("p", 4)
     a0 = ca.sin(u[0])
     a1 = ca.cos(u[0])
-    times = []
-    c0, c1, c2 = p[1] + a0*x[0] - a1*(p[1] + u_prev[1] + x[0]*ca.sin(u_prev[0]))/ca.cos(u_prev[0]) + u[1], a0*x[2] - a1*x[3], ((1/2))*a1*p[3]
+    a2 = (p[1] + u_prev[1] + x[0]*ca.sin(u_prev[0]))/ca.cos(u_prev[0])
+    a3 = p[1] + a0*x[0] - a1*a2 + u[1]
+    times, into = [], []
+    c0, c1, c2 = a3, a0*x[2] - a1*x[3], ((1/2))*a1*p[3]
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a3/(ca.fmax(ca.fmax(ca.fabs(a2), ca.fabs(x[1])), ca.fabs(x[0])) + 1)) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
     t_hit = times[0]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
     b0 = t_hit*x[2] + x[0]
     b1 = ca.cos(u[0])
     b2 = ca.sin(u[0])
@@ -187,14 +228,23 @@ def bouncing_disk_table_poincare_jac_x():
     p = ca.SX.sym("p", 4)
     a0 = ca.sin(u[0])
     a1 = ca.cos(u[0])
-    times = []
-    c0, c1, c2 = p[1] + a0*x[0] - a1*(p[1] + u_prev[1] + x[0]*ca.sin(u_prev[0]))/ca.cos(u_prev[0]) + u[1], a0*x[2] - a1*x[3], ((1/2))*a1*p[3]
+    a2 = (p[1] + u_prev[1] + x[0]*ca.sin(u_prev[0]))/ca.cos(u_prev[0])
+    a3 = p[1] + a0*x[0] - a1*a2 + u[1]
+    times, into = [], []
+    c0, c1, c2 = a3, a0*x[2] - a1*x[3], ((1/2))*a1*p[3]
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a3/(ca.fmax(ca.fmax(ca.fabs(a2), ca.fabs(x[1])), ca.fabs(x[0])) + 1)) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
     t_hit = times[0]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
     b0 = ca.sin(u[0])
     b1 = b0*x[2]
     b2 = ca.cos(u[0])
@@ -260,14 +310,23 @@ def bouncing_disk_table_poincare_jac_u():
     p = ca.SX.sym("p", 4)
     a0 = ca.sin(u[0])
     a1 = ca.cos(u[0])
-    times = []
-    c0, c1, c2 = p[1] + a0*x[0] - a1*(p[1] + u_prev[1] + x[0]*ca.sin(u_prev[0]))/ca.cos(u_prev[0]) + u[1], a0*x[2] - a1*x[3], ((1/2))*a1*p[3]
+    a2 = (p[1] + u_prev[1] + x[0]*ca.sin(u_prev[0]))/ca.cos(u_prev[0])
+    a3 = p[1] + a0*x[0] - a1*a2 + u[1]
+    times, into = [], []
+    c0, c1, c2 = a3, a0*x[2] - a1*x[3], ((1/2))*a1*p[3]
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a3/(ca.fmax(ca.fmax(ca.fabs(a2), ca.fabs(x[1])), ca.fabs(x[0])) + 1)) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
     t_hit = times[0]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
     b0 = ca.cos(u[0])
     b1 = b0*x[0]
     b2 = ca.sin(u_prev[0])
@@ -340,6 +399,7 @@ def bouncing_disk_table_poincare_jac_u():
 def functions():
     """Every function of the model, by name."""
     return {
+        "bouncing_disk_tolerances": bouncing_disk_tolerances(),
         "bouncing_disk_eom": bouncing_disk_eom(),
         "bouncing_disk_energy": bouncing_disk_energy(),
         "bouncing_disk_table_h": bouncing_disk_table_h(),

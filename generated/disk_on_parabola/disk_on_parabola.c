@@ -5,13 +5,27 @@
 
 #include "disk_on_parabola.h"
 
-/* First t > 0 where c0 + c1 t + c2 t^2 crosses 0 from below (derive/flight.py).
- * on_guard: the flight starts on this guard (c0 = 0 up to rounding). */
-static int impactgen_first_crossing(double c0, double c1, double c2, int on_guard, double *t, double *rate)
+/* First contact t >= 0 of c0 + c1 t + c2 t^2 = 0 from below (derive/poincare.py first_crossing,
+ * rules of derive/tolerances.py). on_guard: the start is on this guard (the caller passes c0 = 0);
+ * tol_r: the grazing threshold GRAZING_TOL * S of these coefficients. On the guard, a state that does
+ * not clearly leave (c1 > -tol_r) is a contact at t = 0 (the caller has already returned DOMAIN for
+ * c1 > tol_r, a state moving into the guard); a leaving one returns at -c1 / c2. Off the
+ * guard, a near miss within tol_r of a double root (D < 0) is a touch at -c1 / (2 c2), rate 0. */
+static int impactgen_first_crossing(double c0, double c1, double c2, int on_guard, double tol_r, double *t, double *rate)
 {
     double disc, sq, tt;
-    if (on_guard && c0 > 0.0) {
-        c0 = 0.0;
+    if (on_guard) {
+        if (c1 > -tol_r) {
+            *t = 0.0;
+            *rate = fabs(c1);
+            return 1;
+        }
+        if (c2 > 0.0) {
+            *t = -c1 / c2;
+            *rate = -c1;
+            return 1;
+        }
+        return 0;
     }
     if (c2 == 0.0) {
         if (c1 > 0.0 && c0 <= 0.0) {
@@ -23,6 +37,11 @@ static int impactgen_first_crossing(double c0, double c1, double c2, int on_guar
     }
     disc = c1 * c1 - 4.0 * c0 * c2;
     if (disc < 0.0) {
+        if (disc >= -tol_r * tol_r && c1 > 0.0 && c2 < 0.0) {
+            *t = -c1 / (2.0 * c2);
+            *rate = 0.0;
+            return 1;
+        }
         return 0;
     }
     sq = sqrt(disc);
@@ -38,7 +57,7 @@ static int impactgen_first_crossing(double c0, double c1, double c2, int on_guar
         }
         tt = (-c1 + sq) / (2.0 * c2);
     }
-    if (tt > 0.0 || (tt == 0.0 && !on_guard)) {
+    if (tt >= 0.0) {
         *t = tt;
         *rate = sq;
         return 1;
@@ -46,11 +65,30 @@ static int impactgen_first_crossing(double c0, double c1, double c2, int on_guar
     return 0;
 }
 
-/* Relative size used for the grazing test: dh/dt at the hit against the coefficients' scale. */
+/* The rate scale S = 1 + |c1| + 2 sqrt|c0 c2| of the grazing test (derive/tolerances.py rate_scale). */
 static double impactgen_rate_scale(double c0, double c1, double c2)
 {
     return 1.0 + fabs(c1) + 2.0 * sqrt(fabs(c0 * c2));
 }
+int disk_on_parabola_tolerances(double *tol)
+{
+    double r_[2];
+    int i_;
+    {
+        r_[0] = 9.313225746154785e-10;
+        r_[1] = 1.1920928955078125e-07;
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(r_[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        tol[i_] = r_[0 + i_];
+    }
+    return IMPACTGEN_OK;
+}
+
 int disk_on_parabola_eom(const double *q, const double *qd, const double *p, double *qdd)
 {
     double r_[3];
@@ -71,9 +109,9 @@ int disk_on_parabola_eom(const double *q, const double *qd, const double *p, dou
         }
     }
     {
-        r_[0] = 0;
+        r_[0] = 0.0;
         r_[1] = -p[3];
-        r_[2] = 0;
+        r_[2] = 0.0;
     }
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -171,24 +209,28 @@ int disk_on_parabola_surface_reset(const double *q, const double *qd_minus, cons
         }
     }
     {
-        const double a0 = 2*p[4]*q[0];
-        const double a1 = a0*qd_minus[0] - qd_minus[1];
-        const double a2 = 4*((p[4])*(p[4]))*((q[0])*(q[0])) + 1;
-        const double a3 = pow(a2, -1.0/2.0);
-        const double a4 = p[1]*qd_minus[2] + a0*a3*qd_minus[1] + a3*qd_minus[0];
-        const double a5 = -a4;
-        const double a6 = (1.0/((p[0])));
-        const double a7 = (1.0/((p[2])));
-        const double a8 = (1.0/((((p[1])*(p[1]))*a7 + a6)));
-        const double a9 = a6*a8;
-        const double a10 = a3*a5*a9;
-        const double a11 = (-a1 - sqrt(((a1)*(a1)) + a2*((a4)*(a4))*a9))/a2;
-        if (!(a1 > 0.0)) {
+        const double a0 = ((q[0])*(q[0]));
+        const double a1 = 2.0*p[4]*q[0];
+        const double a2 = a1*qd_minus[0] - qd_minus[1];
+        const double a3 = 4.0*a0*((p[4])*(p[4])) + 1.0;
+        const double a4 = pow(a3, -1.0/2.0);
+        const double a5 = p[1]*qd_minus[2] + a1*a4*qd_minus[1] + a4*qd_minus[0];
+        const double a6 = -a5;
+        const double a7 = (1.0/((p[0])));
+        const double a8 = (1.0/((p[2])));
+        const double a9 = (1.0/((((p[1])*(p[1]))*a8 + a7)));
+        const double a10 = a7*a9;
+        const double a11 = a10*a4*a6;
+        const double a12 = (-a2 - sqrt(a10*a3*((a5)*(a5)) + ((a2)*(a2))))/a3;
+        if (!(9.313225746154785e-10 - fabs(p[1] + a0*p[4] - q[1])/(fmax(fabs(q[2]), fmax(fabs(q[0]), fabs(q[1]))) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(a2 > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = a0*a11 + a10 + qd_minus[0];
-        r_[1] = a0*a10 - a11 + qd_minus[1];
-        r_[2] = p[1]*a5*a7*a8 + qd_minus[2];
+        r_[0] = a1*a12 + a11 + qd_minus[0];
+        r_[1] = a1*a11 - a12 + qd_minus[1];
+        r_[2] = p[1]*a6*a8*a9 + qd_minus[2];
     }
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -219,8 +261,8 @@ int disk_on_parabola_surface_flight(const double *q0, const double *qd0, const d
 {
     double r_[7];
     int i_;
-    double scale_ = 1.0;
-    double best_t_ = 0.0, best_rate_ = 0.0, best_scale_ = 1.0;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(q0[i_])) {
@@ -238,25 +280,29 @@ int disk_on_parabola_surface_flight(const double *q0, const double *qd0, const d
             return IMPACTGEN_DOMAIN;
         }
     }
-    for (i_ = 0; i_ < 3; ++i_) {
-        scale_ = fmax(scale_, 1.0 + fabs(q0[i_]));
-    }
+    (void)disk_on_parabola_tolerances(tol_);
     {
         const double a0 = p[1] + p[4]*((q0[0])*(q0[0])) - q0[1];
         {
-            const double c0_ = a0, c1_ = 2*p[4]*q0[0]*qd0[0] - qd0[1], c2_ = (1.0/2.0)*p[3] + p[4]*((qd0[0])*(qd0[0])), h_ = a0;
-            const int on_guard_ = fabs(h_) <= 1e-12 * scale_;
+            /* guard surface: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a0/(fmax(fabs(q0[2]), fmax(fabs(q0[0]), fabs(q0[1]))) + 1.0);
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a0), c1_ = 2.0*p[4]*q0[0]*qd0[0] - qd0[1], c2_ = (1.0/2.0)*p[3] + p[4]*((qd0[0])*(qd0[0]));
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard surface */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard surface and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard surface and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 0;
             }
         }
@@ -264,8 +310,8 @@ int disk_on_parabola_surface_flight(const double *q0, const double *qd0, const d
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
-    if (best_rate_ <= 1e-9 * best_scale_) {
-        return IMPACTGEN_GRAZING;
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
@@ -298,8 +344,8 @@ int disk_on_parabola_flight(const double *q0, const double *qd0, const double *u
 {
     double r_[7];
     int i_;
-    double scale_ = 1.0;
-    double best_t_ = 0.0, best_rate_ = 0.0, best_scale_ = 1.0;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(q0[i_])) {
@@ -317,25 +363,29 @@ int disk_on_parabola_flight(const double *q0, const double *qd0, const double *u
             return IMPACTGEN_DOMAIN;
         }
     }
-    for (i_ = 0; i_ < 3; ++i_) {
-        scale_ = fmax(scale_, 1.0 + fabs(q0[i_]));
-    }
+    (void)disk_on_parabola_tolerances(tol_);
     {
         const double a0 = p[1] + p[4]*((q0[0])*(q0[0])) - q0[1];
         {
-            const double c0_ = a0, c1_ = 2*p[4]*q0[0]*qd0[0] - qd0[1], c2_ = (1.0/2.0)*p[3] + p[4]*((qd0[0])*(qd0[0])), h_ = a0;
-            const int on_guard_ = fabs(h_) <= 1e-12 * scale_;
+            /* guard surface: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a0/(fmax(fabs(q0[2]), fmax(fabs(q0[0]), fabs(q0[1]))) + 1.0);
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a0), c1_ = 2.0*p[4]*q0[0]*qd0[0] - qd0[1], c2_ = (1.0/2.0)*p[3] + p[4]*((qd0[0])*(qd0[0]));
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard surface */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard surface and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard surface and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 0;
             }
         }
@@ -343,8 +393,8 @@ int disk_on_parabola_flight(const double *q0, const double *qd0, const double *u
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
-    if (best_rate_ <= 1e-9 * best_scale_) {
-        return IMPACTGEN_GRAZING;
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
@@ -378,8 +428,8 @@ int disk_on_parabola_surface_poincare(const double *x, const double *u_prev, con
 {
     double r_[5];
     int i_;
-    double scale_ = 1.0;
-    double best_t_ = 0.0, best_rate_ = 0.0, best_scale_ = 1.0;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1;
     for (i_ = 0; i_ < 5; ++i_) {
         if (!isfinite(x[i_])) {
@@ -394,28 +444,33 @@ int disk_on_parabola_surface_poincare(const double *x, const double *u_prev, con
             return IMPACTGEN_DOMAIN;
         }
     }
-    for (i_ = 0; i_ < 5; ++i_) {
-        scale_ = fmax(scale_, 1.0 + fabs(x[i_]));
-    }
+    (void)disk_on_parabola_tolerances(tol_);
     {
-        const double a0 = 2*p[4]*x[0]*x[2] - x[3];
-        if (!(-a0 > 0.0)) {
+        const double a0 = 2.0*p[4]*x[0]*x[2];
+        const double a1 = a0 - x[3];
+        if (!(-a0 + x[3] + 1.1920928955078125e-07*fabs(a1) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
-            const double c0_ = 0, c1_ = a0, c2_ = (1.0/2.0)*p[3] + p[4]*((x[2])*(x[2])), h_ = 0;
-            const int on_guard_ = 1 && fabs(h_) <= 1e-9 * scale_;
+            /* guard surface: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = 0.0;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (0.0), c1_ = a1, c2_ = (1.0/2.0)*p[3] + p[4]*((x[2])*(x[2]));
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard surface */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard surface and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard surface and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 0;
             }
         }
@@ -423,35 +478,43 @@ int disk_on_parabola_surface_poincare(const double *x, const double *u_prev, con
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
     if (best_ != 0) {
         return IMPACTGEN_OTHER_GUARD;
     }
-    if (best_rate_ <= 1e-9 * best_scale_) {
-        return IMPACTGEN_GRAZING;
-    }
     {
         const double t_hit_ = best_t_;
-        const double b0 = t_hit_*x[2] + x[0];
-        const double b1 = 2*b0*p[4];
-        const double b2 = p[3]*t_hit_ - x[3];
-        const double b3 = b1*x[2] + b2;
-        const double b4 = 4*((b0)*(b0))*((p[4])*(p[4])) + 1;
-        const double b5 = pow(b4, -1.0/2.0);
-        const double b6 = p[1]*x[4] - b1*b2*b5 + b5*x[2];
-        const double b7 = -b6;
-        const double b8 = (1.0/((p[0])));
-        const double b9 = (1.0/((p[2])));
-        const double b10 = (1.0/((((p[1])*(p[1]))*b9 + b8)));
-        const double b11 = b10*b8;
-        const double b12 = (-b3 - sqrt(b11*b4*((b6)*(b6)) + ((b3)*(b3))))/b4;
-        if (!(b3 > 0.0)) {
+        const double b0 = t_hit_*x[3];
+        const double b1 = (1.0/2.0)*p[3]*((t_hit_)*(t_hit_));
+        const double b2 = p[4]*((x[0])*(x[0]));
+        const double b3 = t_hit_*x[2] + x[0];
+        const double b4 = ((b3)*(b3));
+        const double b5 = t_hit_*x[4] + x[1];
+        const double b6 = 2.0*b3*p[4];
+        const double b7 = p[3]*t_hit_ - x[3];
+        const double b8 = b6*x[2] + b7;
+        const double b9 = 4.0*b4*((p[4])*(p[4])) + 1.0;
+        const double b10 = pow(b9, -1.0/2.0);
+        const double b11 = p[1]*x[4] - b10*b6*b7 + b10*x[2];
+        const double b12 = -b11;
+        const double b13 = (1.0/((p[0])));
+        const double b14 = (1.0/((p[2])));
+        const double b15 = (1.0/((((p[1])*(p[1]))*b14 + b13)));
+        const double b16 = b13*b15;
+        const double b17 = (-b8 - sqrt(((b11)*(b11))*b16*b9 + ((b8)*(b8))))/b9;
+        if (!(9.313225746154785e-10 - fabs(b0 - b1 + b2 - b4*p[4])/(fmax(fabs(b3), fmax(fabs(b5), fabs(p[1] + b0 - b1 + b2))) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(b8 > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b0;
-        r_[1] = t_hit_*x[4] + x[1];
-        r_[2] = b1*b12 + b11*b5*b7 + x[2];
-        r_[3] = 2*b0*b10*b5*b7*b8*p[4] - b12 - b2;
-        r_[4] = p[1]*b10*b7*b9 + x[4];
+        r_[0] = b3;
+        r_[1] = b5;
+        r_[2] = b10*b12*b16 + b17*b6 + x[2];
+        r_[3] = 2.0*b10*b12*b13*b15*b3*p[4] - b17 - b7;
+        r_[4] = p[1]*b12*b14*b15 + x[4];
     }
     for (i_ = 0; i_ < 5; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -468,8 +531,8 @@ int disk_on_parabola_surface_poincare_jac_x(const double *x, const double *u_pre
 {
     double r_[25];
     int i_;
-    double scale_ = 1.0;
-    double best_t_ = 0.0, best_rate_ = 0.0, best_scale_ = 1.0;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1;
     for (i_ = 0; i_ < 5; ++i_) {
         if (!isfinite(x[i_])) {
@@ -484,28 +547,33 @@ int disk_on_parabola_surface_poincare_jac_x(const double *x, const double *u_pre
             return IMPACTGEN_DOMAIN;
         }
     }
-    for (i_ = 0; i_ < 5; ++i_) {
-        scale_ = fmax(scale_, 1.0 + fabs(x[i_]));
-    }
+    (void)disk_on_parabola_tolerances(tol_);
     {
-        const double a0 = 2*p[4]*x[0]*x[2] - x[3];
-        if (!(-a0 > 0.0)) {
+        const double a0 = 2.0*p[4]*x[0]*x[2];
+        const double a1 = a0 - x[3];
+        if (!(-a0 + x[3] + 1.1920928955078125e-07*fabs(a1) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
-            const double c0_ = 0, c1_ = a0, c2_ = (1.0/2.0)*p[3] + p[4]*((x[2])*(x[2])), h_ = 0;
-            const int on_guard_ = 1 && fabs(h_) <= 1e-9 * scale_;
+            /* guard surface: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = 0.0;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (0.0), c1_ = a1, c2_ = (1.0/2.0)*p[3] + p[4]*((x[2])*(x[2]));
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard surface */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard surface and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard surface and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 0;
             }
         }
@@ -513,134 +581,143 @@ int disk_on_parabola_surface_poincare_jac_x(const double *x, const double *u_pre
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
     if (best_ != 0) {
         return IMPACTGEN_OTHER_GUARD;
     }
-    if (best_rate_ <= 1e-9 * best_scale_) {
-        return IMPACTGEN_GRAZING;
-    }
     {
         const double t_hit_ = best_t_;
-        const double b0 = t_hit_*x[2];
-        const double b1 = b0 + x[0];
-        const double b2 = 2*p[4];
-        const double b3 = b2*x[2];
-        const double b4 = -x[3];
-        const double b5 = b4 + p[3]*t_hit_;
-        const double b6 = b1*b3 + b5;
-        const double b7 = 2*x[0];
-        const double b8 = b7*p[4];
-        const double b9 = ((x[2])*(x[2]));
-        const double b10 = b9*p[4];
-        const double b11 = 2*t_hit_;
-        const double b12 = (1.0/((b11*(b10 + (1.0/2.0)*p[3]) + b4 + b8*x[2])));
-        const double b13 = b12*(b3*((t_hit_)*(t_hit_)) + b8*t_hit_);
-        const double b14 = b0*b12;
-        const double b15 = b14*b2;
-        const double b16 = b12*t_hit_;
-        const double b17 = ((p[4])*(p[4]));
-        const double b18 = ((b1)*(b1));
-        const double b19 = 4*b17;
-        const double b20 = b18*b19;
-        const double b21 = b20 + 1;
-        const double b22 = pow(b21, -3.0/2.0);
-        const double b23 = b17*b22;
-        const double b24 = 2*b23;
-        const double b25 = 2*b0;
-        const double b26 = b25 + b7;
-        const double b27 = sqrt(b21);
-        const double b28 = (1.0/((b27)));
-        const double b29 = b28*x[2];
-        const double b30 = -b5;
-        const double b31 = 2*b28*p[4];
-        const double b32 = b30*b31;
-        const double b33 = p[1]*x[4] + b1*b32 + b29;
-        const double b34 = -b33;
-        const double b35 = (1.0/((p[0])));
-        const double b36 = (1.0/((p[2])));
-        const double b37 = ((p[1])*(p[1]))*b36;
-        const double b38 = (1.0/((b35 + b37)));
-        const double b39 = b35*b38;
-        const double b40 = b34*b39;
-        const double b41 = b26*b40;
-        const double b42 = b26*x[2];
-        const double b43 = ((p[4])*(p[4])*(p[4]));
-        const double b44 = b1*b43;
-        const double b45 = b22*b30;
-        const double b46 = b26*b44*b45;
-        const double b47 = b24*b42 - b32 + 4*b46;
-        const double b48 = (1.0/((b21)));
-        const double b49 = ((b33)*(b33));
-        const double b50 = b21*b39;
-        const double b51 = sqrt(b49*b50 + ((b6)*(b6)));
-        const double b52 = -b51 - b6;
-        const double b53 = (1.0/((b21)*(b21)));
-        const double b54 = b52*b53;
-        const double b55 = (1.0/((b51)));
-        const double b56 = b39*b49;
-        const double b57 = b19*b22;
-        const double b58 = (1.0/2.0)*b33*b50;
-        const double b59 = -b3 - b55*(2*b17*b26*b56 + b3*b6 + b58*(4*b28*b30*p[4] - b42*b57 - 8*b46));
-        const double b60 = b1*x[2];
-        const double b61 = b40*b57;
-        const double b62 = b48*b52;
-        const double b63 = 2*p[3];
-        const double b64 = b1*b9;
-        const double b65 = 8*x[2];
-        const double b66 = b18*b43;
-        const double b67 = b45*b66;
-        const double b68 = b1*b28*b63*p[4] - b2*b29*b30 + b57*b64 + b65*b67;
-        const double b69 = b28*b39;
-        const double b70 = 16*x[2];
-        const double b71 = b54*b66;
-        const double b72 = (1.0/2.0)*b6;
-        const double b73 = b19*b56;
-        const double b74 = 4*p[4];
-        const double b75 = b1*b74;
-        const double b76 = 8*b23;
-        const double b77 = b48*(-2*b10 - b55*(b58*(4*b28*b30*p[4]*x[2] - b28*b75*p[3] - b64*b76 - b67*b70) + b60*b73 + b72*(4*b10 + b63)) - p[3]);
-        const double b78 = b1*b2;
-        const double b79 = b3*b62 - b60*b61 + b68*b69 - b70*b71 + b77*b78;
-        const double b80 = b1*t_hit_;
-        const double b81 = b0*b1;
-        const double b82 = b67*t_hit_;
-        const double b83 = -b28 - b32*t_hit_ + b57*b81 + 8*b82;
-        const double b84 = b48*(-b25*p[4] - b55*(b58*(4*b28*b30*p[4]*t_hit_ + 2*b28 - b76*b81 - 16*b82) + b72*(b0*b74 + b75) + b73*b80) - b78);
-        const double b85 = b39*b48;
-        const double b86 = b48*(-b55*(2*b1*b27*b33*b35*b38*p[4] - b6) + 1);
-        const double b87 = b22*b40*b66;
-        const double b88 = 8*b1*b17*b52*b53*x[2] + 2*b1*b28*b35*b38*b68*p[4] + 2*b28*b34*b35*b38*p[4]*x[2] - b65*b87 - b77 - p[3];
-        const double b89 = b1*b31;
-        const double b90 = p[1]*b36*b38;
-        const double b91 = b68*b90;
-        if (!(b6 > 0.0)) {
+        const double b0 = t_hit_*x[3];
+        const double b1 = ((t_hit_)*(t_hit_));
+        const double b2 = (1.0/2.0)*p[3];
+        const double b3 = b1*b2;
+        const double b4 = p[4]*((x[0])*(x[0]));
+        const double b5 = t_hit_*x[2];
+        const double b6 = b5 + x[0];
+        const double b7 = ((b6)*(b6));
+        const double b8 = t_hit_*x[4];
+        const double b9 = 2.0*p[4];
+        const double b10 = b9*x[2];
+        const double b11 = -x[3];
+        const double b12 = b11 + p[3]*t_hit_;
+        const double b13 = b10*b6 + b12;
+        const double b14 = 2.0*x[0];
+        const double b15 = b14*p[4];
+        const double b16 = ((x[2])*(x[2]));
+        const double b17 = b16*p[4];
+        const double b18 = 2.0*t_hit_;
+        const double b19 = (1.0/((b11 + b15*x[2] + b18*(b17 + b2))));
+        const double b20 = b19*(b1*b10 + b15*t_hit_);
+        const double b21 = b19*b5;
+        const double b22 = b19*b8;
+        const double b23 = ((p[4])*(p[4]));
+        const double b24 = 4.0*b23;
+        const double b25 = b24*b7;
+        const double b26 = b25 + 1.0;
+        const double b27 = pow(b26, -3.0/2.0);
+        const double b28 = b23*b27;
+        const double b29 = 2.0*b28;
+        const double b30 = 2.0*b5;
+        const double b31 = b14 + b30;
+        const double b32 = sqrt(b26);
+        const double b33 = (1.0/((b32)));
+        const double b34 = b33*x[2];
+        const double b35 = -b12;
+        const double b36 = 2.0*b33*p[4];
+        const double b37 = b35*b36;
+        const double b38 = p[1]*x[4] + b34 + b37*b6;
+        const double b39 = -b38;
+        const double b40 = (1.0/((p[0])));
+        const double b41 = (1.0/((p[2])));
+        const double b42 = ((p[1])*(p[1]))*b41;
+        const double b43 = (1.0/((b40 + b42)));
+        const double b44 = b40*b43;
+        const double b45 = b39*b44;
+        const double b46 = b31*b45;
+        const double b47 = b31*x[2];
+        const double b48 = ((p[4])*(p[4])*(p[4]));
+        const double b49 = b48*b6;
+        const double b50 = b27*b35;
+        const double b51 = b31*b49*b50;
+        const double b52 = b29*b47 - b37 + 4.0*b51;
+        const double b53 = (1.0/((b26)));
+        const double b54 = ((b38)*(b38));
+        const double b55 = b26*b44;
+        const double b56 = sqrt(((b13)*(b13)) + b54*b55);
+        const double b57 = -b13 - b56;
+        const double b58 = (1.0/((b26)*(b26)));
+        const double b59 = b57*b58;
+        const double b60 = (1.0/((b56)));
+        const double b61 = b44*b54;
+        const double b62 = b24*b27;
+        const double b63 = (1.0/2.0)*b38*b55;
+        const double b64 = -b10 - b60*(b10*b13 + 2.0*b23*b31*b61 + b63*(4.0*b33*b35*p[4] - b47*b62 - 8.0*b51));
+        const double b65 = b6*x[2];
+        const double b66 = b45*b62;
+        const double b67 = b53*b57;
+        const double b68 = 2.0*p[3];
+        const double b69 = b16*b6;
+        const double b70 = 8.0*x[2];
+        const double b71 = b48*b7;
+        const double b72 = b50*b71;
+        const double b73 = b33*b6*b68*p[4] - b34*b35*b9 + b62*b69 + b70*b72;
+        const double b74 = b33*b44;
+        const double b75 = 16.0*x[2];
+        const double b76 = b59*b71;
+        const double b77 = (1.0/2.0)*b13;
+        const double b78 = b24*b61;
+        const double b79 = 4.0*p[4];
+        const double b80 = b6*b79;
+        const double b81 = 8.0*b28;
+        const double b82 = b53*(-2.0*b17 - b60*(b63*(4.0*b33*b35*p[4]*x[2] - b33*b80*p[3] - b69*b81 - b72*b75) + b65*b78 + b77*(4.0*b17 + b68)) - p[3]);
+        const double b83 = b6*b9;
+        const double b84 = b10*b67 - b65*b66 + b73*b74 - b75*b76 + b82*b83;
+        const double b85 = b21*b9;
+        const double b86 = b6*t_hit_;
+        const double b87 = b5*b6;
+        const double b88 = b72*t_hit_;
+        const double b89 = -b33 - b37*t_hit_ + b62*b87 + 8.0*b88;
+        const double b90 = b53*(-b30*p[4] - b60*(b63*(4.0*b33*b35*p[4]*t_hit_ + 2.0*b33 - b81*b87 - 16.0*b88) + b77*(b5*b79 + b80) + b78*b86) - b83);
+        const double b91 = b44*b53;
+        const double b92 = b53*(-b60*(-b13 + 2.0*b32*b38*b40*b43*b6*p[4]) + 1.0);
+        const double b93 = b27*b45*b71;
+        const double b94 = 8.0*b23*b57*b58*b6*x[2] + 2.0*b33*b39*b40*b43*p[4]*x[2] + 2.0*b33*b40*b43*b6*b73*p[4] - b70*b93 - b82 - p[3];
+        const double b95 = b36*b6;
+        const double b96 = p[1]*b41*b43;
+        const double b97 = b73*b96;
+        if (!(9.313225746154785e-10 - fabs(b0 - b3 + b4 - b7*p[4])/(fmax(fabs(b6), fmax(fabs(b8 + x[1]), fabs(p[1] + b0 - b3 + b4))) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(b13 > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = -b10*b11*b12 + 1;
-        r_[1] = 0;
-        r_[2] = -b13*x[2] + t_hit_;
-        r_[3] = b14;
-        r_[4] = 0;
-        r_[5] = -b15*x[4];
-        r_[6] = 1;
-        r_[7] = -b13*x[4];
-        r_[8] = b16*x[4];
+        r_[0] = -b17*b18*b19 + 1.0;
+        r_[1] = 0.0;
+        r_[2] = -b20*x[2] + t_hit_;
+        r_[3] = b21;
+        r_[4] = 0.0;
+        r_[5] = -b10*b22;
+        r_[6] = 1.0;
+        r_[7] = -b20*x[4];
+        r_[8] = b22;
         r_[9] = t_hit_;
-        r_[10] = 2*b1*b48*b59*p[4] - b15*b79 - b24*b41 - 8*b26*b44*b54 + b28*b35*b38*b47 + 2*b48*b52*p[4];
-        r_[11] = 0;
-        r_[12] = b11*b62*p[4] - b13*b79 - b61*b80 + b69*b83 - 16*b71*t_hit_ + b78*b84 + 1;
-        r_[13] = b16*b79 - b78*b85 + b78*b86;
-        r_[14] = -p[1]*b33*b39*b55*b78 - p[1]*b69;
-        r_[15] = 2*b1*b28*b35*b38*b47*p[4] - b15*b88 + 4*b17*b26*b52*b53 - 4*b22*b41*b44 + 2*b28*b34*b35*b38*p[4] - b48*b59;
-        r_[16] = 0;
-        r_[17] = 8*b1*b17*b52*b53*t_hit_ + 2*b1*b28*b35*b38*b83*p[4] - b13*b88 + 2*b28*b34*b35*b38*p[4]*t_hit_ - b84 - 8*b87*t_hit_;
-        r_[18] = b12*b88*t_hit_ - b20*b85 - b86 + 1;
-        r_[19] = p[1]*b33*b35*b38*b55 - p[1]*b39*b89;
-        r_[20] = p[1]*b36*b38*b47 - b15*b91;
-        r_[21] = 0;
-        r_[22] = p[1]*b36*b38*b83 - b13*b91;
-        r_[23] = p[1]*b12*b36*b38*b68*t_hit_ - b89*b90;
-        r_[24] = -b37*b38 + 1;
+        r_[10] = -b29*b46 - 8.0*b31*b49*b59 + b33*b40*b43*b52 + 2.0*b53*b57*p[4] + 2.0*b53*b6*b64*p[4] - b84*b85;
+        r_[11] = 0.0;
+        r_[12] = b18*b67*p[4] - b20*b84 - b66*b86 + b74*b89 - 16.0*b76*t_hit_ + b83*b90 + 1.0;
+        r_[13] = b19*b84*t_hit_ - b83*b91 + b83*b92;
+        r_[14] = -p[1]*b38*b44*b60*b83 - p[1]*b74;
+        r_[15] = 4.0*b23*b31*b57*b58 - 4.0*b27*b46*b49 + 2.0*b33*b39*b40*b43*p[4] + 2.0*b33*b40*b43*b52*b6*p[4] - b53*b64 - b85*b94;
+        r_[16] = 0.0;
+        r_[17] = -b20*b94 + 8.0*b23*b57*b58*b6*t_hit_ + 2.0*b33*b39*b40*b43*p[4]*t_hit_ + 2.0*b33*b40*b43*b6*b89*p[4] - b90 - 8.0*b93*t_hit_;
+        r_[18] = b19*b94*t_hit_ - b25*b91 - b92 + 1.0;
+        r_[19] = p[1]*b38*b40*b43*b60 - p[1]*b44*b95;
+        r_[20] = p[1]*b41*b43*b52 - b85*b97;
+        r_[21] = 0.0;
+        r_[22] = p[1]*b41*b43*b89 - b20*b97;
+        r_[23] = p[1]*b19*b41*b43*b73*t_hit_ - b95*b96;
+        r_[24] = -b42*b43 + 1.0;
     }
     for (i_ = 0; i_ < 25; ++i_) {
         if (!isfinite(r_[i_])) {

@@ -5,13 +5,27 @@
 
 #include "wedge_billiard.h"
 
-/* First t > 0 where c0 + c1 t + c2 t^2 crosses 0 from below (derive/flight.py).
- * on_guard: the flight starts on this guard (c0 = 0 up to rounding). */
-static int impactgen_first_crossing(double c0, double c1, double c2, int on_guard, double *t, double *rate)
+/* First contact t >= 0 of c0 + c1 t + c2 t^2 = 0 from below (derive/poincare.py first_crossing,
+ * rules of derive/tolerances.py). on_guard: the start is on this guard (the caller passes c0 = 0);
+ * tol_r: the grazing threshold GRAZING_TOL * S of these coefficients. On the guard, a state that does
+ * not clearly leave (c1 > -tol_r) is a contact at t = 0 (the caller has already returned DOMAIN for
+ * c1 > tol_r, a state moving into the guard); a leaving one returns at -c1 / c2. Off the
+ * guard, a near miss within tol_r of a double root (D < 0) is a touch at -c1 / (2 c2), rate 0. */
+static int impactgen_first_crossing(double c0, double c1, double c2, int on_guard, double tol_r, double *t, double *rate)
 {
     double disc, sq, tt;
-    if (on_guard && c0 > 0.0) {
-        c0 = 0.0;
+    if (on_guard) {
+        if (c1 > -tol_r) {
+            *t = 0.0;
+            *rate = fabs(c1);
+            return 1;
+        }
+        if (c2 > 0.0) {
+            *t = -c1 / c2;
+            *rate = -c1;
+            return 1;
+        }
+        return 0;
     }
     if (c2 == 0.0) {
         if (c1 > 0.0 && c0 <= 0.0) {
@@ -23,6 +37,11 @@ static int impactgen_first_crossing(double c0, double c1, double c2, int on_guar
     }
     disc = c1 * c1 - 4.0 * c0 * c2;
     if (disc < 0.0) {
+        if (disc >= -tol_r * tol_r && c1 > 0.0 && c2 < 0.0) {
+            *t = -c1 / (2.0 * c2);
+            *rate = 0.0;
+            return 1;
+        }
         return 0;
     }
     sq = sqrt(disc);
@@ -38,7 +57,7 @@ static int impactgen_first_crossing(double c0, double c1, double c2, int on_guar
         }
         tt = (-c1 + sq) / (2.0 * c2);
     }
-    if (tt > 0.0 || (tt == 0.0 && !on_guard)) {
+    if (tt >= 0.0) {
         *t = tt;
         *rate = sq;
         return 1;
@@ -46,11 +65,30 @@ static int impactgen_first_crossing(double c0, double c1, double c2, int on_guar
     return 0;
 }
 
-/* Relative size used for the grazing test: dh/dt at the hit against the coefficients' scale. */
+/* The rate scale S = 1 + |c1| + 2 sqrt|c0 c2| of the grazing test (derive/tolerances.py rate_scale). */
 static double impactgen_rate_scale(double c0, double c1, double c2)
 {
     return 1.0 + fabs(c1) + 2.0 * sqrt(fabs(c0 * c2));
 }
+int wedge_billiard_tolerances(double *tol)
+{
+    double r_[2];
+    int i_;
+    {
+        r_[0] = 9.313225746154785e-10;
+        r_[1] = 1.1920928955078125e-07;
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(r_[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        tol[i_] = r_[0 + i_];
+    }
+    return IMPACTGEN_OK;
+}
+
 int wedge_billiard_eom(const double *q, const double *qd, const double *p, double *qdd)
 {
     double r_[2];
@@ -71,7 +109,7 @@ int wedge_billiard_eom(const double *q, const double *qd, const double *p, doubl
         }
     }
     {
-        r_[0] = 0;
+        r_[0] = 0.0;
         r_[1] = -p[0];
     }
     for (i_ = 0; i_ < 2; ++i_) {
@@ -184,15 +222,18 @@ int wedge_billiard_right_reset(const double *q, const double *qd_minus, const do
     {
         const double a0 = u[0] + p[1];
         const double a1 = cos(a0);
-        const double a2 = a1*qd_minus[0];
-        const double a3 = sin(a0);
-        const double a4 = ud[0]*(-a1*q[1] - a3*q[0]);
-        const double a5 = -2*a2 + 2*a3*qd_minus[1] - 2*a4;
-        if (!(a2 - a3*qd_minus[1] + a4 > 0.0)) {
+        const double a2 = sin(a0);
+        const double a3 = a1*qd_minus[0];
+        const double a4 = ud[0]*(-a1*q[1] - a2*q[0]);
+        const double a5 = 2.0*a2*qd_minus[1] - 2.0*a3 - 2.0*a4;
+        if (!(9.313225746154785e-10 - fabs(a1*q[0] - a2*q[1])/(fmax(fabs(q[0]), fabs(q[1])) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(-a2*qd_minus[1] + a3 + a4 > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
         r_[0] = a1*a5 + qd_minus[0];
-        r_[1] = -a3*a5 + qd_minus[1];
+        r_[1] = -a2*a5 + qd_minus[1];
     }
     for (i_ = 0; i_ < 2; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -285,16 +326,19 @@ int wedge_billiard_left_reset(const double *q, const double *qd_minus, const dou
     {
         const double a0 = u[1] + p[1];
         const double a1 = cos(a0);
-        const double a2 = a1*qd_minus[0];
-        const double a3 = sin(a0);
-        const double a4 = a3*qd_minus[1];
-        const double a5 = -a1*q[1] + a3*q[0];
-        const double a6 = 2*a2 + 2*a4 - 2*a5*ud[1];
-        if (!(-a2 - a4 + a5*ud[1] > 0.0)) {
+        const double a2 = sin(a0);
+        const double a3 = a1*qd_minus[0];
+        const double a4 = a2*qd_minus[1];
+        const double a5 = -a1*q[1] + a2*q[0];
+        const double a6 = 2.0*a3 + 2.0*a4 - 2.0*a5*ud[1];
+        if (!(9.313225746154785e-10 - fabs(a1*q[0] + a2*q[1])/(fmax(fabs(q[0]), fabs(q[1])) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(-a3 - a4 + a5*ud[1] > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
         r_[0] = -a1*a6 + qd_minus[0];
-        r_[1] = -a3*a6 + qd_minus[1];
+        r_[1] = -a2*a6 + qd_minus[1];
     }
     for (i_ = 0; i_ < 2; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -325,8 +369,8 @@ int wedge_billiard_right_flight(const double *q0, const double *qd0, const doubl
 {
     double r_[5];
     int i_;
-    double scale_ = 1.0;
-    double best_t_ = 0.0, best_rate_ = 0.0, best_scale_ = 1.0;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1;
     for (i_ = 0; i_ < 2; ++i_) {
         if (!isfinite(q0[i_])) {
@@ -348,28 +392,32 @@ int wedge_billiard_right_flight(const double *q0, const double *qd0, const doubl
             return IMPACTGEN_DOMAIN;
         }
     }
-    for (i_ = 0; i_ < 2; ++i_) {
-        scale_ = fmax(scale_, 1.0 + fabs(q0[i_]));
-    }
+    (void)wedge_billiard_tolerances(tol_);
     {
         const double a0 = u[0] + p[1];
         const double a1 = cos(a0);
         const double a2 = sin(a0);
         const double a3 = a1*q0[0] - a2*q0[1];
         {
-            const double c0_ = a3, c1_ = a1*qd0[0] - a2*qd0[1], c2_ = (1.0/2.0)*a2*p[0], h_ = a3;
-            const int on_guard_ = fabs(h_) <= 1e-12 * scale_;
+            /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a3/(fmax(fabs(q0[0]), fabs(q0[1])) + 1.0);
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a3), c1_ = a1*qd0[0] - a2*qd0[1], c2_ = (1.0/2.0)*a2*p[0];
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard right */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard right and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 0;
             }
         }
@@ -377,8 +425,8 @@ int wedge_billiard_right_flight(const double *q0, const double *qd0, const doubl
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
-    if (best_rate_ <= 1e-9 * best_scale_) {
-        return IMPACTGEN_GRAZING;
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
@@ -409,8 +457,8 @@ int wedge_billiard_left_flight(const double *q0, const double *qd0, const double
 {
     double r_[5];
     int i_;
-    double scale_ = 1.0;
-    double best_t_ = 0.0, best_rate_ = 0.0, best_scale_ = 1.0;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1;
     for (i_ = 0; i_ < 2; ++i_) {
         if (!isfinite(q0[i_])) {
@@ -432,28 +480,32 @@ int wedge_billiard_left_flight(const double *q0, const double *qd0, const double
             return IMPACTGEN_DOMAIN;
         }
     }
-    for (i_ = 0; i_ < 2; ++i_) {
-        scale_ = fmax(scale_, 1.0 + fabs(q0[i_]));
-    }
+    (void)wedge_billiard_tolerances(tol_);
     {
         const double a0 = u[1] + p[1];
         const double a1 = cos(a0);
         const double a2 = sin(a0);
         const double a3 = a1*q0[0] + a2*q0[1];
         {
-            const double c0_ = -a3, c1_ = -a1*qd0[0] - a2*qd0[1], c2_ = (1.0/2.0)*a2*p[0], h_ = -a3;
-            const int on_guard_ = fabs(h_) <= 1e-12 * scale_;
+            /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = -a3/(fmax(fabs(q0[0]), fabs(q0[1])) + 1.0);
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (-a3), c1_ = -a1*qd0[0] - a2*qd0[1], c2_ = (1.0/2.0)*a2*p[0];
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard left */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard left and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 1;
             }
         }
@@ -461,8 +513,8 @@ int wedge_billiard_left_flight(const double *q0, const double *qd0, const double
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
-    if (best_rate_ <= 1e-9 * best_scale_) {
-        return IMPACTGEN_GRAZING;
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
@@ -493,8 +545,8 @@ int wedge_billiard_flight(const double *q0, const double *qd0, const double *u, 
 {
     double r_[5];
     int i_;
-    double scale_ = 1.0;
-    double best_t_ = 0.0, best_rate_ = 0.0, best_scale_ = 1.0;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1;
     for (i_ = 0; i_ < 2; ++i_) {
         if (!isfinite(q0[i_])) {
@@ -516,50 +568,61 @@ int wedge_billiard_flight(const double *q0, const double *qd0, const double *u, 
             return IMPACTGEN_DOMAIN;
         }
     }
-    for (i_ = 0; i_ < 2; ++i_) {
-        scale_ = fmax(scale_, 1.0 + fabs(q0[i_]));
-    }
+    (void)wedge_billiard_tolerances(tol_);
     {
         const double a0 = u[0] + p[1];
         const double a1 = cos(a0);
         const double a2 = sin(a0);
         const double a3 = a1*q0[0] - a2*q0[1];
         const double a4 = (1.0/2.0)*p[0];
-        const double a5 = u[1] + p[1];
-        const double a6 = cos(a5);
-        const double a7 = sin(a5);
-        const double a8 = a6*q0[0] + a7*q0[1];
+        const double a5 = (1.0/((fmax(fabs(q0[0]), fabs(q0[1])) + 1.0)));
+        const double a6 = u[1] + p[1];
+        const double a7 = cos(a6);
+        const double a8 = sin(a6);
+        const double a9 = a7*q0[0] + a8*q0[1];
         {
-            const double c0_ = a3, c1_ = a1*qd0[0] - a2*qd0[1], c2_ = a2*a4, h_ = a3;
-            const int on_guard_ = fabs(h_) <= 1e-12 * scale_;
+            /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a3*a5;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a3), c1_ = a1*qd0[0] - a2*qd0[1], c2_ = a2*a4;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard right */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard right and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 0;
             }
         }
         {
-            const double c0_ = -a8, c1_ = -a6*qd0[0] - a7*qd0[1], c2_ = a4*a7, h_ = -a8;
-            const int on_guard_ = fabs(h_) <= 1e-12 * scale_;
+            /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = -a5*a9;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (-a9), c1_ = -a7*qd0[0] - a8*qd0[1], c2_ = a4*a8;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard left */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard left and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 1;
             }
         }
@@ -567,8 +630,8 @@ int wedge_billiard_flight(const double *q0, const double *qd0, const double *u, 
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
-    if (best_rate_ <= 1e-9 * best_scale_) {
-        return IMPACTGEN_GRAZING;
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
@@ -600,8 +663,8 @@ int wedge_billiard_right_poincare(const double *x, const double *u_prev, const d
 {
     double r_[3];
     int i_;
-    double scale_ = 1.0;
-    double best_t_ = 0.0, best_rate_ = 0.0, best_scale_ = 1.0;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(x[i_])) {
@@ -628,57 +691,71 @@ int wedge_billiard_right_poincare(const double *x, const double *u_prev, const d
             return IMPACTGEN_DOMAIN;
         }
     }
-    for (i_ = 0; i_ < 3; ++i_) {
-        scale_ = fmax(scale_, 1.0 + fabs(x[i_]));
-    }
+    (void)wedge_billiard_tolerances(tol_);
     {
         const double a0 = u_prev[0] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = sin(a0);
-        const double a3 = u[0] + p[1];
-        const double a4 = sin(a3);
-        const double a5 = cos(a3);
-        const double a6 = (1.0/((a1)));
-        const double a7 = a2*a5*a6*x[0] - a4*x[0];
-        const double a8 = (1.0/2.0)*p[0];
-        const double a9 = u[1] + p[1];
-        const double a10 = sin(a9);
-        const double a11 = cos(a9);
-        const double a12 = -a10*x[0] - a11*a2*a6*x[0];
-        if (!(-a1*x[1] + a2*x[2] > 0.0)) {
+        const double a1 = sin(a0);
+        const double a2 = a1*x[2];
+        const double a3 = cos(a0);
+        const double a4 = a3*x[1];
+        const double a5 = u[0] + p[1];
+        const double a6 = sin(a5);
+        const double a7 = cos(a5);
+        const double a8 = (1.0/((a3)));
+        const double a9 = a1*a7*a8*x[0] - a6*x[0];
+        const double a10 = (1.0/2.0)*p[0];
+        const double a11 = a1*a8*x[0];
+        const double a12 = (1.0/((fmax(fabs(a11), fabs(x[0])) + 1.0)));
+        const double a13 = u[1] + p[1];
+        const double a14 = sin(a13);
+        const double a15 = cos(a13);
+        const double a16 = -a11*a15 - a14*x[0];
+        if (!(a2 - a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
-            const double c0_ = a7, c1_ = -a4*x[2] + a5*x[1], c2_ = a4*a8, h_ = a7;
-            const int on_guard_ = 1 && fabs(h_) <= 1e-9 * scale_;
+            /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a12*a9;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a7*x[1], c2_ = a10*a6;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard right */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard right and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 0;
             }
         }
         {
-            const double c0_ = a12, c1_ = -a10*x[2] - a11*x[1], c2_ = a10*a8, h_ = a12;
-            const int on_guard_ = 0 && fabs(h_) <= 1e-9 * scale_;
+            /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a12*a16;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a16), c1_ = -a14*x[2] - a15*x[1], c2_ = a10*a14;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard left */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard left and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 1;
             }
         }
@@ -686,30 +763,34 @@ int wedge_billiard_right_poincare(const double *x, const double *u_prev, const d
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
     if (best_ != 0) {
         return IMPACTGEN_OTHER_GUARD;
     }
-    if (best_rate_ <= 1e-9 * best_scale_) {
-        return IMPACTGEN_GRAZING;
-    }
     {
         const double t_hit_ = best_t_;
-        const double b0 = u[0] + p[1];
-        const double b1 = cos(b0);
-        const double b2 = b1*x[1];
-        const double b3 = sin(b0);
-        const double b4 = p[0]*t_hit_ - x[2];
-        const double b5 = -b4;
-        const double b6 = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
-        const double b7 = u_prev[0] + p[1];
-        const double b8 = ud[0]*(-b1*b6 - b3*(t_hit_*x[1] + x[0]*sin(b7)/cos(b7)));
-        const double b9 = -2*b2 + 2*b3*b5 - 2*b8;
-        if (!(b2 - b3*b5 + b8 > 0.0)) {
+        const double b0 = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
+        const double b1 = u_prev[0] + p[1];
+        const double b2 = t_hit_*x[1] + x[0]*sin(b1)/cos(b1);
+        const double b3 = u[0] + p[1];
+        const double b4 = sin(b3);
+        const double b5 = cos(b3);
+        const double b6 = b5*x[1];
+        const double b7 = p[0]*t_hit_ - x[2];
+        const double b8 = -b7;
+        const double b9 = ud[0]*(-b0*b5 - b2*b4);
+        const double b10 = 2.0*b4*b8 - 2.0*b6 - 2.0*b9;
+        if (!(9.313225746154785e-10 - fabs(b0*b4 - b2*b5)/(fmax(fabs(b0), fabs(b2)) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(-b4*b8 + b6 + b9 > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b6;
-        r_[1] = b1*b9 + x[1];
-        r_[2] = -b3*b9 - b4;
+        r_[0] = b0;
+        r_[1] = b10*b5 + x[1];
+        r_[2] = -b10*b4 - b7;
     }
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -726,8 +807,8 @@ int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, c
 {
     double r_[9];
     int i_;
-    double scale_ = 1.0;
-    double best_t_ = 0.0, best_rate_ = 0.0, best_scale_ = 1.0;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(x[i_])) {
@@ -754,57 +835,71 @@ int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, c
             return IMPACTGEN_DOMAIN;
         }
     }
-    for (i_ = 0; i_ < 3; ++i_) {
-        scale_ = fmax(scale_, 1.0 + fabs(x[i_]));
-    }
+    (void)wedge_billiard_tolerances(tol_);
     {
         const double a0 = u_prev[0] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = sin(a0);
-        const double a3 = u[0] + p[1];
-        const double a4 = sin(a3);
-        const double a5 = cos(a3);
-        const double a6 = (1.0/((a1)));
-        const double a7 = a2*a5*a6*x[0] - a4*x[0];
-        const double a8 = (1.0/2.0)*p[0];
-        const double a9 = u[1] + p[1];
-        const double a10 = sin(a9);
-        const double a11 = cos(a9);
-        const double a12 = -a10*x[0] - a11*a2*a6*x[0];
-        if (!(-a1*x[1] + a2*x[2] > 0.0)) {
+        const double a1 = sin(a0);
+        const double a2 = a1*x[2];
+        const double a3 = cos(a0);
+        const double a4 = a3*x[1];
+        const double a5 = u[0] + p[1];
+        const double a6 = sin(a5);
+        const double a7 = cos(a5);
+        const double a8 = (1.0/((a3)));
+        const double a9 = a1*a7*a8*x[0] - a6*x[0];
+        const double a10 = (1.0/2.0)*p[0];
+        const double a11 = a1*a8*x[0];
+        const double a12 = (1.0/((fmax(fabs(a11), fabs(x[0])) + 1.0)));
+        const double a13 = u[1] + p[1];
+        const double a14 = sin(a13);
+        const double a15 = cos(a13);
+        const double a16 = -a11*a15 - a14*x[0];
+        if (!(a2 - a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
-            const double c0_ = a7, c1_ = -a4*x[2] + a5*x[1], c2_ = a4*a8, h_ = a7;
-            const int on_guard_ = 1 && fabs(h_) <= 1e-9 * scale_;
+            /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a12*a9;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a7*x[1], c2_ = a10*a6;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard right */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard right and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 0;
             }
         }
         {
-            const double c0_ = a12, c1_ = -a10*x[2] - a11*x[1], c2_ = a10*a8, h_ = a12;
-            const int on_guard_ = 0 && fabs(h_) <= 1e-9 * scale_;
+            /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a12*a16;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a16), c1_ = -a14*x[2] - a15*x[1], c2_ = a10*a14;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard left */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard left and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 1;
             }
         }
@@ -812,52 +907,57 @@ int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, c
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
     if (best_ != 0) {
         return IMPACTGEN_OTHER_GUARD;
     }
-    if (best_rate_ <= 1e-9 * best_scale_) {
-        return IMPACTGEN_GRAZING;
-    }
     {
         const double t_hit_ = best_t_;
-        const double b0 = u[0] + p[1];
-        const double b1 = cos(b0);
-        const double b2 = b1*x[1];
-        const double b3 = sin(b0);
-        const double b4 = p[0]*t_hit_;
-        const double b5 = -b4 + x[2];
-        const double b6 = b3*b5;
-        const double b7 = u_prev[0] + p[1];
-        const double b8 = (1.0/((cos(b7))));
-        const double b9 = sin(b7);
-        const double b10 = b8*b9;
-        const double b11 = (1.0/((b2 + b3*b4 - b3*x[2])));
-        const double b12 = b11*(b1*b8*b9 - b3);
-        const double b13 = b1*b5;
-        const double b14 = b11*t_hit_;
-        const double b15 = -b1 - b10*b3;
-        const double b16 = 2*b1;
-        const double b17 = b16*ud[0];
-        const double b18 = 2*b3;
-        const double b19 = -b18*p[0] - 2*ud[0]*(-b13 - b3*x[1]);
-        const double b20 = b18*ud[0];
-        const double b21 = -b16 + b20*t_hit_;
-        const double b22 = b17*t_hit_ + b18;
-        const double b23 = b19*b3;
-        const double b24 = -b23 - p[0];
-        const double b25 = b14*b24;
-        if (!(b2 - b6 + ud[0]*(-b1*(-1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0]) - b3*(b10*x[0] + t_hit_*x[1])) > 0.0)) {
+        const double b0 = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
+        const double b1 = u_prev[0] + p[1];
+        const double b2 = (1.0/((cos(b1))));
+        const double b3 = sin(b1);
+        const double b4 = b2*b3;
+        const double b5 = b4*x[0] + t_hit_*x[1];
+        const double b6 = u[0] + p[1];
+        const double b7 = sin(b6);
+        const double b8 = cos(b6);
+        const double b9 = b8*x[1];
+        const double b10 = p[0]*t_hit_;
+        const double b11 = -b10 + x[2];
+        const double b12 = b11*b7;
+        const double b13 = (1.0/((b10*b7 - b7*x[2] + b9)));
+        const double b14 = b13*(b2*b3*b8 - b7);
+        const double b15 = b11*b8;
+        const double b16 = b13*t_hit_;
+        const double b17 = -b4*b7 - b8;
+        const double b18 = 2.0*b8;
+        const double b19 = b18*ud[0];
+        const double b20 = 2.0*b7;
+        const double b21 = -b20*p[0] - 2.0*ud[0]*(-b15 - b7*x[1]);
+        const double b22 = b20*ud[0];
+        const double b23 = -b18 + b22*t_hit_;
+        const double b24 = b19*t_hit_ + b20;
+        const double b25 = b21*b7;
+        const double b26 = -b25 - p[0];
+        const double b27 = b16*b26;
+        if (!(9.313225746154785e-10 - fabs(b0*b7 - b5*b8)/(fmax(fabs(b0), fabs(b5)) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(-b12 + b9 + ud[0]*(-b0*b8 - b5*b7) > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = -b12*b5 + 1;
-        r_[1] = -b13*b14;
-        r_[2] = b14*b6 + t_hit_;
-        r_[3] = -b1*b12*b19 - b15*b17;
-        r_[4] = -((b1)*(b1))*b14*b19 + b1*b21 + 1;
-        r_[5] = b1*b14*b23 + b1*b22;
-        r_[6] = -b12*b24 + b15*b20;
-        r_[7] = -b1*b25 - b21*b3;
-        r_[8] = -b22*b3 + b25*b3 + 1;
+        r_[0] = -b11*b14 + 1.0;
+        r_[1] = -b15*b16;
+        r_[2] = b12*b16 + t_hit_;
+        r_[3] = -b14*b21*b8 - b17*b19;
+        r_[4] = -b16*b21*((b8)*(b8)) + b23*b8 + 1.0;
+        r_[5] = b16*b25*b8 + b24*b8;
+        r_[6] = -b14*b26 + b17*b22;
+        r_[7] = -b23*b7 - b27*b8;
+        r_[8] = -b24*b7 + b27*b7 + 1.0;
     }
     for (i_ = 0; i_ < 9; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -874,8 +974,8 @@ int wedge_billiard_right_poincare_jac_u(const double *x, const double *u_prev, c
 {
     double r_[18];
     int i_;
-    double scale_ = 1.0;
-    double best_t_ = 0.0, best_rate_ = 0.0, best_scale_ = 1.0;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(x[i_])) {
@@ -902,57 +1002,71 @@ int wedge_billiard_right_poincare_jac_u(const double *x, const double *u_prev, c
             return IMPACTGEN_DOMAIN;
         }
     }
-    for (i_ = 0; i_ < 3; ++i_) {
-        scale_ = fmax(scale_, 1.0 + fabs(x[i_]));
-    }
+    (void)wedge_billiard_tolerances(tol_);
     {
         const double a0 = u_prev[0] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = sin(a0);
-        const double a3 = u[0] + p[1];
-        const double a4 = sin(a3);
-        const double a5 = cos(a3);
-        const double a6 = (1.0/((a1)));
-        const double a7 = a2*a5*a6*x[0] - a4*x[0];
-        const double a8 = (1.0/2.0)*p[0];
-        const double a9 = u[1] + p[1];
-        const double a10 = sin(a9);
-        const double a11 = cos(a9);
-        const double a12 = -a10*x[0] - a11*a2*a6*x[0];
-        if (!(-a1*x[1] + a2*x[2] > 0.0)) {
+        const double a1 = sin(a0);
+        const double a2 = a1*x[2];
+        const double a3 = cos(a0);
+        const double a4 = a3*x[1];
+        const double a5 = u[0] + p[1];
+        const double a6 = sin(a5);
+        const double a7 = cos(a5);
+        const double a8 = (1.0/((a3)));
+        const double a9 = a1*a7*a8*x[0] - a6*x[0];
+        const double a10 = (1.0/2.0)*p[0];
+        const double a11 = a1*a8*x[0];
+        const double a12 = (1.0/((fmax(fabs(a11), fabs(x[0])) + 1.0)));
+        const double a13 = u[1] + p[1];
+        const double a14 = sin(a13);
+        const double a15 = cos(a13);
+        const double a16 = -a11*a15 - a14*x[0];
+        if (!(a2 - a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
-            const double c0_ = a7, c1_ = -a4*x[2] + a5*x[1], c2_ = a4*a8, h_ = a7;
-            const int on_guard_ = 1 && fabs(h_) <= 1e-9 * scale_;
+            /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a12*a9;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a7*x[1], c2_ = a10*a6;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard right */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard right and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 0;
             }
         }
         {
-            const double c0_ = a12, c1_ = -a10*x[2] - a11*x[1], c2_ = a10*a8, h_ = a12;
-            const int on_guard_ = 0 && fabs(h_) <= 1e-9 * scale_;
+            /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a12*a16;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a16), c1_ = -a14*x[2] - a15*x[1], c2_ = a10*a14;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard left */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard left and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 1;
             }
         }
@@ -960,68 +1074,72 @@ int wedge_billiard_right_poincare_jac_u(const double *x, const double *u_prev, c
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
     if (best_ != 0) {
         return IMPACTGEN_OTHER_GUARD;
     }
-    if (best_rate_ <= 1e-9 * best_scale_) {
-        return IMPACTGEN_GRAZING;
-    }
     {
         const double t_hit_ = best_t_;
-        const double b0 = u[0] + p[1];
-        const double b1 = cos(b0);
-        const double b2 = b1*x[1];
-        const double b3 = sin(b0);
-        const double b4 = p[0]*t_hit_;
-        const double b5 = -b4 + x[2];
-        const double b6 = (1.0/2.0)*p[0]*((t_hit_)*(t_hit_));
-        const double b7 = -b6 + t_hit_*x[2] + x[0];
-        const double b8 = b1*b7;
-        const double b9 = u_prev[0] + p[1];
-        const double b10 = sin(b9);
-        const double b11 = cos(b9);
-        const double b12 = b10*x[0]/b11;
-        const double b13 = b12 + t_hit_*x[1];
-        const double b14 = b13*b3;
-        const double b15 = ud[0]*(-b14 - b8);
-        const double b16 = b1*x[0];
-        const double b17 = ((b10)*(b10))/((b11)*(b11));
-        const double b18 = b16*b17 + b16;
-        const double b19 = (1.0/((b2 + b3*b4 - b3*x[2])));
-        const double b20 = b19*b5;
-        const double b21 = b3*x[1];
-        const double b22 = b1*b6 - b12*b3 - b16 + t_hit_*(-b1*x[2] - b21);
-        const double b23 = b17*x[0] + x[0];
-        const double b24 = 2*b3;
-        const double b25 = b1*b5;
-        const double b26 = 2*ud[0];
-        const double b27 = -b24*p[0] - b26*(-b21 - b25);
-        const double b28 = b1*b19*b27;
-        const double b29 = -2*b15 - 2*b2 + 2*b3*b5;
-        const double b30 = 2*b21 + 2*b25 - b26*(-b1*b13 + b3*b7);
-        const double b31 = 2*b14 + 2*b8;
-        const double b32 = b19*(-b27*b3 - p[0]);
-        if (!(b15 + b2 - b3*b5 > 0.0)) {
+        const double b0 = (1.0/2.0)*p[0]*((t_hit_)*(t_hit_));
+        const double b1 = -b0 + t_hit_*x[2] + x[0];
+        const double b2 = u_prev[0] + p[1];
+        const double b3 = sin(b2);
+        const double b4 = cos(b2);
+        const double b5 = b3*x[0]/b4;
+        const double b6 = b5 + t_hit_*x[1];
+        const double b7 = u[0] + p[1];
+        const double b8 = sin(b7);
+        const double b9 = cos(b7);
+        const double b10 = -b1*b8 + b6*b9;
+        const double b11 = b9*x[1];
+        const double b12 = p[0]*t_hit_;
+        const double b13 = -b12 + x[2];
+        const double b14 = b1*b9;
+        const double b15 = b6*b8;
+        const double b16 = ud[0]*(-b14 - b15);
+        const double b17 = b9*x[0];
+        const double b18 = ((b3)*(b3))/((b4)*(b4));
+        const double b19 = b17*b18 + b17;
+        const double b20 = (1.0/((b11 + b12*b8 - b8*x[2])));
+        const double b21 = b13*b20;
+        const double b22 = b8*x[1];
+        const double b23 = b0*b9 - b17 - b5*b8 + t_hit_*(-b22 - b9*x[2]);
+        const double b24 = b18*x[0] + x[0];
+        const double b25 = 2.0*b8;
+        const double b26 = b13*b9;
+        const double b27 = 2.0*ud[0];
+        const double b28 = -b25*p[0] - b27*(-b22 - b26);
+        const double b29 = b20*b28*b9;
+        const double b30 = -2.0*b11 + 2.0*b13*b8 - 2.0*b16;
+        const double b31 = b10*b27 + 2.0*b22 + 2.0*b26;
+        const double b32 = 2.0*b14 + 2.0*b15;
+        const double b33 = b20*(-b28*b8 - p[0]);
+        if (!(9.313225746154785e-10 - fabs(b10)/(fmax(fabs(b1), fabs(b6)) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(b11 - b13*b8 + b16 > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = -b18*b20;
-        r_[1] = 0;
-        r_[2] = -b20*b22;
-        r_[3] = 0;
-        r_[4] = 0;
-        r_[5] = 0;
-        r_[6] = b1*b23*b24*ud[0] - b18*b28;
-        r_[7] = 0;
-        r_[8] = b1*b30 - b22*b28 - b29*b3;
-        r_[9] = 0;
-        r_[10] = b1*b31;
-        r_[11] = 0;
-        r_[12] = -b18*b32 - b23*b26*((b3)*(b3));
-        r_[13] = 0;
-        r_[14] = -b1*b29 - b22*b32 - b3*b30;
-        r_[15] = 0;
-        r_[16] = -b3*b31;
-        r_[17] = 0;
+        r_[0] = -b19*b21;
+        r_[1] = 0.0;
+        r_[2] = -b21*b23;
+        r_[3] = 0.0;
+        r_[4] = 0.0;
+        r_[5] = 0.0;
+        r_[6] = -b19*b29 + b24*b25*b9*ud[0];
+        r_[7] = 0.0;
+        r_[8] = -b23*b29 - b30*b8 + b31*b9;
+        r_[9] = 0.0;
+        r_[10] = b32*b9;
+        r_[11] = 0.0;
+        r_[12] = -b19*b33 - b24*b27*((b8)*(b8));
+        r_[13] = 0.0;
+        r_[14] = -b23*b33 - b30*b9 - b31*b8;
+        r_[15] = 0.0;
+        r_[16] = -b32*b8;
+        r_[17] = 0.0;
     }
     for (i_ = 0; i_ < 18; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -1038,8 +1156,8 @@ int wedge_billiard_left_poincare(const double *x, const double *u_prev, const do
 {
     double r_[3];
     int i_;
-    double scale_ = 1.0;
-    double best_t_ = 0.0, best_rate_ = 0.0, best_scale_ = 1.0;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(x[i_])) {
@@ -1066,57 +1184,70 @@ int wedge_billiard_left_poincare(const double *x, const double *u_prev, const do
             return IMPACTGEN_DOMAIN;
         }
     }
-    for (i_ = 0; i_ < 3; ++i_) {
-        scale_ = fmax(scale_, 1.0 + fabs(x[i_]));
-    }
+    (void)wedge_billiard_tolerances(tol_);
     {
         const double a0 = u_prev[1] + p[1];
         const double a1 = cos(a0);
         const double a2 = sin(a0);
-        const double a3 = u[0] + p[1];
-        const double a4 = sin(a3);
-        const double a5 = cos(a3);
-        const double a6 = (1.0/((a1)));
-        const double a7 = -a2*a5*a6*x[0] - a4*x[0];
-        const double a8 = (1.0/2.0)*p[0];
-        const double a9 = u[1] + p[1];
-        const double a10 = sin(a9);
-        const double a11 = cos(a9);
-        const double a12 = -a10*x[0] + a11*a2*a6*x[0];
-        if (!(a1*x[1] + a2*x[2] > 0.0)) {
+        const double a3 = a1*x[1] + a2*x[2];
+        const double a4 = u[0] + p[1];
+        const double a5 = sin(a4);
+        const double a6 = cos(a4);
+        const double a7 = (1.0/((a1)));
+        const double a8 = a2*a7*x[0];
+        const double a9 = -a5*x[0] - a6*a8;
+        const double a10 = (1.0/2.0)*p[0];
+        const double a11 = (1.0/((fmax(fabs(a8), fabs(x[0])) + 1.0)));
+        const double a12 = u[1] + p[1];
+        const double a13 = sin(a12);
+        const double a14 = cos(a12);
+        const double a15 = -a13*x[0] + a14*a2*a7*x[0];
+        if (!(a3 + 1.1920928955078125e-07*fabs(a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
-            const double c0_ = a7, c1_ = -a4*x[2] + a5*x[1], c2_ = a4*a8, h_ = a7;
-            const int on_guard_ = 0 && fabs(h_) <= 1e-9 * scale_;
+            /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a11*a9;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a5*x[2] + a6*x[1], c2_ = a10*a5;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard right */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard right and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 0;
             }
         }
         {
-            const double c0_ = a12, c1_ = -a10*x[2] - a11*x[1], c2_ = a10*a8, h_ = a12;
-            const int on_guard_ = 1 && fabs(h_) <= 1e-9 * scale_;
+            /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a11*a15;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a15), c1_ = -a13*x[2] - a14*x[1], c2_ = a10*a13;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard left */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard left and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 1;
             }
         }
@@ -1124,30 +1255,34 @@ int wedge_billiard_left_poincare(const double *x, const double *u_prev, const do
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
     if (best_ != 1) {
         return IMPACTGEN_OTHER_GUARD;
     }
-    if (best_rate_ <= 1e-9 * best_scale_) {
-        return IMPACTGEN_GRAZING;
-    }
     {
         const double t_hit_ = best_t_;
-        const double b0 = u[1] + p[1];
-        const double b1 = cos(b0);
-        const double b2 = b1*x[1];
-        const double b3 = sin(b0);
-        const double b4 = p[0]*t_hit_ - x[2];
-        const double b5 = -b3*b4;
-        const double b6 = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
-        const double b7 = u_prev[1] + p[1];
-        const double b8 = -b1*b6 + b3*(t_hit_*x[1] - x[0]*sin(b7)/cos(b7));
-        const double b9 = 2*b2 + 2*b5 - 2*b8*ud[1];
-        if (!(-b2 - b5 + b8*ud[1] > 0.0)) {
+        const double b0 = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
+        const double b1 = u_prev[1] + p[1];
+        const double b2 = t_hit_*x[1] - x[0]*sin(b1)/cos(b1);
+        const double b3 = u[1] + p[1];
+        const double b4 = sin(b3);
+        const double b5 = cos(b3);
+        const double b6 = b5*x[1];
+        const double b7 = p[0]*t_hit_ - x[2];
+        const double b8 = -b4*b7;
+        const double b9 = -b0*b5 + b2*b4;
+        const double b10 = 2.0*b6 + 2.0*b8 - 2.0*b9*ud[1];
+        if (!(9.313225746154785e-10 - fabs(b0*b4 + b2*b5)/(fmax(fabs(b0), fabs(b2)) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(-b6 - b8 + b9*ud[1] > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b6;
-        r_[1] = -b1*b9 + x[1];
-        r_[2] = -b3*b9 - b4;
+        r_[0] = b0;
+        r_[1] = -b10*b5 + x[1];
+        r_[2] = -b10*b4 - b7;
     }
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -1164,8 +1299,8 @@ int wedge_billiard_left_poincare_jac_x(const double *x, const double *u_prev, co
 {
     double r_[9];
     int i_;
-    double scale_ = 1.0;
-    double best_t_ = 0.0, best_rate_ = 0.0, best_scale_ = 1.0;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(x[i_])) {
@@ -1192,57 +1327,70 @@ int wedge_billiard_left_poincare_jac_x(const double *x, const double *u_prev, co
             return IMPACTGEN_DOMAIN;
         }
     }
-    for (i_ = 0; i_ < 3; ++i_) {
-        scale_ = fmax(scale_, 1.0 + fabs(x[i_]));
-    }
+    (void)wedge_billiard_tolerances(tol_);
     {
         const double a0 = u_prev[1] + p[1];
         const double a1 = cos(a0);
         const double a2 = sin(a0);
-        const double a3 = u[0] + p[1];
-        const double a4 = sin(a3);
-        const double a5 = cos(a3);
-        const double a6 = (1.0/((a1)));
-        const double a7 = -a2*a5*a6*x[0] - a4*x[0];
-        const double a8 = (1.0/2.0)*p[0];
-        const double a9 = u[1] + p[1];
-        const double a10 = sin(a9);
-        const double a11 = cos(a9);
-        const double a12 = -a10*x[0] + a11*a2*a6*x[0];
-        if (!(a1*x[1] + a2*x[2] > 0.0)) {
+        const double a3 = a1*x[1] + a2*x[2];
+        const double a4 = u[0] + p[1];
+        const double a5 = sin(a4);
+        const double a6 = cos(a4);
+        const double a7 = (1.0/((a1)));
+        const double a8 = a2*a7*x[0];
+        const double a9 = -a5*x[0] - a6*a8;
+        const double a10 = (1.0/2.0)*p[0];
+        const double a11 = (1.0/((fmax(fabs(a8), fabs(x[0])) + 1.0)));
+        const double a12 = u[1] + p[1];
+        const double a13 = sin(a12);
+        const double a14 = cos(a12);
+        const double a15 = -a13*x[0] + a14*a2*a7*x[0];
+        if (!(a3 + 1.1920928955078125e-07*fabs(a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
-            const double c0_ = a7, c1_ = -a4*x[2] + a5*x[1], c2_ = a4*a8, h_ = a7;
-            const int on_guard_ = 0 && fabs(h_) <= 1e-9 * scale_;
+            /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a11*a9;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a5*x[2] + a6*x[1], c2_ = a10*a5;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard right */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard right and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 0;
             }
         }
         {
-            const double c0_ = a12, c1_ = -a10*x[2] - a11*x[1], c2_ = a10*a8, h_ = a12;
-            const int on_guard_ = 1 && fabs(h_) <= 1e-9 * scale_;
+            /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a11*a15;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a15), c1_ = -a13*x[2] - a14*x[1], c2_ = a10*a13;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard left */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard left and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 1;
             }
         }
@@ -1250,50 +1398,55 @@ int wedge_billiard_left_poincare_jac_x(const double *x, const double *u_prev, co
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
     if (best_ != 1) {
         return IMPACTGEN_OTHER_GUARD;
     }
-    if (best_rate_ <= 1e-9 * best_scale_) {
-        return IMPACTGEN_GRAZING;
-    }
     {
         const double t_hit_ = best_t_;
-        const double b0 = u[1] + p[1];
-        const double b1 = cos(b0);
-        const double b2 = b1*x[1];
-        const double b3 = sin(b0);
-        const double b4 = -p[0]*t_hit_ + x[2];
-        const double b5 = b3*b4;
-        const double b6 = u_prev[1] + p[1];
-        const double b7 = (1.0/((cos(b6))));
-        const double b8 = sin(b6);
-        const double b9 = b7*b8;
-        const double b10 = (1.0/((-b2 + b3*p[0]*t_hit_ - b3*x[2])));
-        const double b11 = b10*(b1*b7*b8 - b3);
-        const double b12 = b1*b4;
-        const double b13 = b10*t_hit_;
-        const double b14 = -b1 - b3*b9;
-        const double b15 = 2*b1*ud[1];
-        const double b16 = 2*b3;
-        const double b17 = -b16*p[0] - 2*ud[1]*(-b12 + b3*x[1]);
-        const double b18 = b16*ud[1];
-        const double b19 = 2*b1 - b18*t_hit_;
-        const double b20 = b15*t_hit_ + b16;
-        const double b21 = b17*b3;
-        const double b22 = -b21 - p[0];
-        const double b23 = b13*b22;
-        if (!(-b2 - b5 + ud[1]*(-b1*(-1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0]) + b3*(-b9*x[0] + t_hit_*x[1])) > 0.0)) {
+        const double b0 = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
+        const double b1 = u_prev[1] + p[1];
+        const double b2 = (1.0/((cos(b1))));
+        const double b3 = sin(b1);
+        const double b4 = b2*b3;
+        const double b5 = -b4*x[0] + t_hit_*x[1];
+        const double b6 = u[1] + p[1];
+        const double b7 = sin(b6);
+        const double b8 = cos(b6);
+        const double b9 = b8*x[1];
+        const double b10 = -p[0]*t_hit_ + x[2];
+        const double b11 = b10*b7;
+        const double b12 = (1.0/((b7*p[0]*t_hit_ - b7*x[2] - b9)));
+        const double b13 = b12*(b2*b3*b8 - b7);
+        const double b14 = b10*b8;
+        const double b15 = b12*t_hit_;
+        const double b16 = -b4*b7 - b8;
+        const double b17 = 2.0*b8*ud[1];
+        const double b18 = 2.0*b7;
+        const double b19 = -b18*p[0] - 2.0*ud[1]*(-b14 + b7*x[1]);
+        const double b20 = b18*ud[1];
+        const double b21 = -b20*t_hit_ + 2.0*b8;
+        const double b22 = b17*t_hit_ + b18;
+        const double b23 = b19*b7;
+        const double b24 = -b23 - p[0];
+        const double b25 = b15*b24;
+        if (!(9.313225746154785e-10 - fabs(b0*b7 + b5*b8)/(fmax(fabs(b0), fabs(b5)) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(-b11 - b9 + ud[1]*(-b0*b8 + b5*b7) > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = -b11*b4 + 1;
-        r_[1] = b12*b13;
-        r_[2] = b13*b5 + t_hit_;
-        r_[3] = b1*b11*b17 + b14*b15;
-        r_[4] = -((b1)*(b1))*b13*b17 - b1*b19 + 1;
-        r_[5] = -b1*b13*b21 - b1*b20;
-        r_[6] = -b11*b22 + b14*b18;
-        r_[7] = b1*b23 - b19*b3;
-        r_[8] = -b20*b3 + b23*b3 + 1;
+        r_[0] = -b10*b13 + 1.0;
+        r_[1] = b14*b15;
+        r_[2] = b11*b15 + t_hit_;
+        r_[3] = b13*b19*b8 + b16*b17;
+        r_[4] = -b15*b19*((b8)*(b8)) - b21*b8 + 1.0;
+        r_[5] = -b15*b23*b8 - b22*b8;
+        r_[6] = -b13*b24 + b16*b20;
+        r_[7] = -b21*b7 + b25*b8;
+        r_[8] = -b22*b7 + b25*b7 + 1.0;
     }
     for (i_ = 0; i_ < 9; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -1310,8 +1463,8 @@ int wedge_billiard_left_poincare_jac_u(const double *x, const double *u_prev, co
 {
     double r_[18];
     int i_;
-    double scale_ = 1.0;
-    double best_t_ = 0.0, best_rate_ = 0.0, best_scale_ = 1.0;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(x[i_])) {
@@ -1338,57 +1491,70 @@ int wedge_billiard_left_poincare_jac_u(const double *x, const double *u_prev, co
             return IMPACTGEN_DOMAIN;
         }
     }
-    for (i_ = 0; i_ < 3; ++i_) {
-        scale_ = fmax(scale_, 1.0 + fabs(x[i_]));
-    }
+    (void)wedge_billiard_tolerances(tol_);
     {
         const double a0 = u_prev[1] + p[1];
         const double a1 = cos(a0);
         const double a2 = sin(a0);
-        const double a3 = u[0] + p[1];
-        const double a4 = sin(a3);
-        const double a5 = cos(a3);
-        const double a6 = (1.0/((a1)));
-        const double a7 = -a2*a5*a6*x[0] - a4*x[0];
-        const double a8 = (1.0/2.0)*p[0];
-        const double a9 = u[1] + p[1];
-        const double a10 = sin(a9);
-        const double a11 = cos(a9);
-        const double a12 = -a10*x[0] + a11*a2*a6*x[0];
-        if (!(a1*x[1] + a2*x[2] > 0.0)) {
+        const double a3 = a1*x[1] + a2*x[2];
+        const double a4 = u[0] + p[1];
+        const double a5 = sin(a4);
+        const double a6 = cos(a4);
+        const double a7 = (1.0/((a1)));
+        const double a8 = a2*a7*x[0];
+        const double a9 = -a5*x[0] - a6*a8;
+        const double a10 = (1.0/2.0)*p[0];
+        const double a11 = (1.0/((fmax(fabs(a8), fabs(x[0])) + 1.0)));
+        const double a12 = u[1] + p[1];
+        const double a13 = sin(a12);
+        const double a14 = cos(a12);
+        const double a15 = -a13*x[0] + a14*a2*a7*x[0];
+        if (!(a3 + 1.1920928955078125e-07*fabs(a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
-            const double c0_ = a7, c1_ = -a4*x[2] + a5*x[1], c2_ = a4*a8, h_ = a7;
-            const int on_guard_ = 0 && fabs(h_) <= 1e-9 * scale_;
+            /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a11*a9;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a5*x[2] + a6*x[1], c2_ = a10*a5;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard right */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard right and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 0;
             }
         }
         {
-            const double c0_ = a12, c1_ = -a10*x[2] - a11*x[1], c2_ = a10*a8, h_ = a12;
-            const int on_guard_ = 1 && fabs(h_) <= 1e-9 * scale_;
+            /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a11*a15;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a15), c1_ = -a13*x[2] - a14*x[1], c2_ = a10*a13;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
-            if (!on_guard_ && h_ > 0.0) {
+            if (!isfinite(h_) || h_ >= tol_[0]) {
                 return IMPACTGEN_DOMAIN; /* beyond guard left */
             }
-            if (on_guard_ && c1_ >= 0.0) {
-                return IMPACTGEN_DOMAIN; /* on guard left and not leaving it */
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
             }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
-                best_scale_ = impactgen_rate_scale(c0_, c1_, c2_);
+                best_tol_ = tol_r_;
                 best_ = 1;
             }
         }
@@ -1396,66 +1562,70 @@ int wedge_billiard_left_poincare_jac_u(const double *x, const double *u_prev, co
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
     if (best_ != 1) {
         return IMPACTGEN_OTHER_GUARD;
     }
-    if (best_rate_ <= 1e-9 * best_scale_) {
-        return IMPACTGEN_GRAZING;
-    }
     {
         const double t_hit_ = best_t_;
-        const double b0 = u[1] + p[1];
-        const double b1 = cos(b0);
-        const double b2 = b1*x[1];
-        const double b3 = sin(b0);
-        const double b4 = -p[0]*t_hit_ + x[2];
-        const double b5 = b3*b4;
-        const double b6 = (1.0/2.0)*p[0]*((t_hit_)*(t_hit_));
-        const double b7 = -b6 + t_hit_*x[2] + x[0];
-        const double b8 = u_prev[1] + p[1];
-        const double b9 = sin(b8);
-        const double b10 = cos(b8);
-        const double b11 = b9*x[0]/b10;
-        const double b12 = -b11 + t_hit_*x[1];
-        const double b13 = b12*b3;
-        const double b14 = -b1*b7 + b13;
-        const double b15 = b1*x[0];
-        const double b16 = ((b9)*(b9))/((b10)*(b10));
-        const double b17 = b15*b16 + b15;
-        const double b18 = (1.0/((-b2 + b3*p[0]*t_hit_ - b3*x[2])));
-        const double b19 = b18*b4;
-        const double b20 = b3*x[1];
-        const double b21 = b1*b6 - b11*b3 - b15 + t_hit_*(-b1*x[2] + b20);
-        const double b22 = -b16*x[0] - x[0];
-        const double b23 = 2*b3;
-        const double b24 = 2*ud[1];
-        const double b25 = -b23*p[0] - b24*(-b1*b4 + b20);
-        const double b26 = b1*b18*b25;
-        const double b27 = -2*b14*ud[1] + 2*b2 + 2*b5;
-        const double b28 = 2*b1*b4 - 2*b20 - b24*(b1*b12 + b3*b7);
-        const double b29 = 2*b1*b7 - 2*b13;
-        const double b30 = b18*(-b25*b3 - p[0]);
-        if (!(b14*ud[1] - b2 - b5 > 0.0)) {
+        const double b0 = (1.0/2.0)*p[0]*((t_hit_)*(t_hit_));
+        const double b1 = -b0 + t_hit_*x[2] + x[0];
+        const double b2 = u_prev[1] + p[1];
+        const double b3 = sin(b2);
+        const double b4 = cos(b2);
+        const double b5 = b3*x[0]/b4;
+        const double b6 = -b5 + t_hit_*x[1];
+        const double b7 = u[1] + p[1];
+        const double b8 = sin(b7);
+        const double b9 = cos(b7);
+        const double b10 = b1*b8 + b6*b9;
+        const double b11 = b9*x[1];
+        const double b12 = -p[0]*t_hit_ + x[2];
+        const double b13 = b12*b8;
+        const double b14 = b6*b8;
+        const double b15 = -b1*b9 + b14;
+        const double b16 = b9*x[0];
+        const double b17 = ((b3)*(b3))/((b4)*(b4));
+        const double b18 = b16*b17 + b16;
+        const double b19 = (1.0/((-b11 + b8*p[0]*t_hit_ - b8*x[2])));
+        const double b20 = b12*b19;
+        const double b21 = b8*x[1];
+        const double b22 = b0*b9 - b16 - b5*b8 + t_hit_*(b21 - b9*x[2]);
+        const double b23 = -b17*x[0] - x[0];
+        const double b24 = 2.0*b8;
+        const double b25 = 2.0*ud[1];
+        const double b26 = -b24*p[0] - b25*(-b12*b9 + b21);
+        const double b27 = b19*b26*b9;
+        const double b28 = 2.0*b11 + 2.0*b13 - 2.0*b15*ud[1];
+        const double b29 = -b10*b25 + 2.0*b12*b9 - 2.0*b21;
+        const double b30 = 2.0*b1*b9 - 2.0*b14;
+        const double b31 = b19*(-b26*b8 - p[0]);
+        if (!(9.313225746154785e-10 - fabs(b10)/(fmax(fabs(b1), fabs(b6)) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(-b11 - b13 + b15*ud[1] > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = 0;
-        r_[1] = -b17*b19;
-        r_[2] = 0;
-        r_[3] = -b19*b21;
-        r_[4] = 0;
-        r_[5] = 0;
-        r_[6] = 0;
-        r_[7] = b1*b22*b23*ud[1] + b17*b26;
-        r_[8] = 0;
-        r_[9] = -b1*b28 + b21*b26 + b27*b3;
-        r_[10] = 0;
-        r_[11] = -b1*b29;
-        r_[12] = 0;
-        r_[13] = -b17*b30 + b22*b24*((b3)*(b3));
-        r_[14] = 0;
-        r_[15] = -b1*b27 - b21*b30 - b28*b3;
-        r_[16] = 0;
-        r_[17] = -b29*b3;
+        r_[0] = 0.0;
+        r_[1] = -b18*b20;
+        r_[2] = 0.0;
+        r_[3] = -b20*b22;
+        r_[4] = 0.0;
+        r_[5] = 0.0;
+        r_[6] = 0.0;
+        r_[7] = b18*b27 + b23*b24*b9*ud[1];
+        r_[8] = 0.0;
+        r_[9] = b22*b27 + b28*b8 - b29*b9;
+        r_[10] = 0.0;
+        r_[11] = -b30*b9;
+        r_[12] = 0.0;
+        r_[13] = -b18*b31 + b23*b25*((b8)*(b8));
+        r_[14] = 0.0;
+        r_[15] = -b22*b31 - b28*b9 - b29*b8;
+        r_[16] = 0.0;
+        r_[17] = -b30*b8;
     }
     for (i_ = 0; i_ < 18; ++i_) {
         if (!isfinite(r_[i_])) {

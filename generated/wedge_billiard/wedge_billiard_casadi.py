@@ -5,11 +5,27 @@ CasADi functions of model wedge_billiard (model hash acf6c9b73a0d61dd4da9edf3ded
 Each function takes the same inputs as the C function of the same name and
 returns the formula's values; unlike the C ABI it returns no status (CasADi
 functions are pure expression graphs), so validity (approach, flight
-existence) is the caller's to check, e.g. with the C library.
+existence) is the caller's to check, e.g. with the C library.  Flights use the
+same tolerance as the C and Python backends: a start on a guard moving into it,
+and a guard with no flight time t > 0, give t_hit = inf.
 """
 
 import casadi as ca
 
+#: On a guard iff |h(q, u)| / (1 + max|q|) < GUARD_TOL (derive/tolerances.py; the C reads NAME_tolerances).
+GUARD_TOL = 9.313225746154785e-10
+
+
+def wedge_billiard_tolerances():
+    """The guard and grazing tolerances that every generated function uses (derive/tolerances.py)."""
+    out_tol = ca.vertcat(9.313225746154785e-10, 1.1920928955078125e-07)
+    return ca.Function(
+        "wedge_billiard_tolerances",
+        [],
+        [out_tol],
+        [],
+        ["tol"],
+    )
 
 def wedge_billiard_eom():
     """Accelerations of the flow between impacts."""
@@ -55,7 +71,7 @@ def wedge_billiard_right_h():
     )
 
 def wedge_billiard_right_reset():
-    """Reset law of guard 'right' (moving, energy law). Returns IMPACTGEN_NO_IMPACT when the state does not approach the guard."""
+    """Reset law of guard 'right' (moving, energy law). Returns IMPACTGEN_DOMAIN when the state is not on the guard (|h(q, u)| / (1 + max|q|) >= GUARD_TOL, see NAME_tolerances) and IMPACTGEN_NO_IMPACT when it does not approach it."""
     q = ca.SX.sym("q", 2)
     qd_minus = ca.SX.sym("qd_minus", 2)
     u = ca.SX.sym("u", 2)
@@ -90,7 +106,7 @@ def wedge_billiard_left_h():
     )
 
 def wedge_billiard_left_reset():
-    """Reset law of guard 'left' (moving, energy law). Returns IMPACTGEN_NO_IMPACT when the state does not approach the guard."""
+    """Reset law of guard 'left' (moving, energy law). Returns IMPACTGEN_DOMAIN when the state is not on the guard (|h(q, u)| / (1 + max|q|) >= GUARD_TOL, see NAME_tolerances) and IMPACTGEN_NO_IMPACT when it does not approach it."""
     q = ca.SX.sym("q", 2)
     qd_minus = ca.SX.sym("qd_minus", 2)
     u = ca.SX.sym("u", 2)
@@ -110,7 +126,7 @@ def wedge_billiard_left_reset():
     )
 
 def wedge_billiard_right_flight():
-    """Closed-form flight to guard 'right' (other guards ignored). Controls are held constant during the flight. A start on a guard (|h| <= 1e-12 (1 + |q|)) leaves it; a start beyond a guard (h > 0) is IMPACTGEN_DOMAIN; never reaching it is IMPACTGEN_NO_IMPACT; a tangential hit is IMPACTGEN_GRAZING."""
+    """Closed-form flight to guard 'right' (other guards ignored). Controls are held constant during the flight. A start beyond a guard (h / (1 + max|q0|) >= GUARD_TOL, see NAME_tolerances) is IMPACTGEN_DOMAIN; a start on a guard (|h| / (1 + max|q0|) < GUARD_TOL) is exactly on it: moving into it (dh(qd0) > GRAZING_TOL S) is IMPACTGEN_DOMAIN (apply the reset first), tangent to it is IMPACTGEN_GRAZING; never reaching a guard is IMPACTGEN_NO_IMPACT; a contact with normal rate <= GRAZING_TOL S, S = 1 + |c1| + 2 sqrt|c0 c2|, is IMPACTGEN_GRAZING."""
     q0 = ca.SX.sym("q0", 2)
     qd0 = ca.SX.sym("qd0", 2)
     u = ca.SX.sym("u", 2)
@@ -118,16 +134,24 @@ def wedge_billiard_right_flight():
     a0 = u[0] + p[1]
     a1 = ca.cos(a0)
     a2 = ca.sin(a0)
-    times = []
-    c0, c1, c2 = a1*q0[0] - a2*q0[1], a1*qd0[0] - a2*qd0[1], ((1/2))*a2*p[0]
+    a3 = a1*q0[0] - a2*q0[1]
+    times, into = [], []
+    c0, c1, c2 = a3, a1*qd0[0] - a2*qd0[1], ((1/2))*a2*p[0]
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a3/(ca.fmax(ca.fabs(q0[0]), ca.fabs(q0[1])) + 1)) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
     t_hit = times[0]
     for t_other in times[1:]:
         t_hit = ca.fmin(t_hit, t_other)
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
     out_t_hit = ca.vertcat(t_hit)
     out_q1 = ca.vertcat(t_hit*qd0[0] + q0[0], -(1/2)*p[0]*t_hit**2 + t_hit*qd0[1] + q0[1])
     out_qd1 = ca.vertcat(qd0[0], -p[0]*t_hit + qd0[1])
@@ -140,7 +164,7 @@ def wedge_billiard_right_flight():
     )
 
 def wedge_billiard_left_flight():
-    """Closed-form flight to guard 'left' (other guards ignored). Controls are held constant during the flight. A start on a guard (|h| <= 1e-12 (1 + |q|)) leaves it; a start beyond a guard (h > 0) is IMPACTGEN_DOMAIN; never reaching it is IMPACTGEN_NO_IMPACT; a tangential hit is IMPACTGEN_GRAZING."""
+    """Closed-form flight to guard 'left' (other guards ignored). Controls are held constant during the flight. A start beyond a guard (h / (1 + max|q0|) >= GUARD_TOL, see NAME_tolerances) is IMPACTGEN_DOMAIN; a start on a guard (|h| / (1 + max|q0|) < GUARD_TOL) is exactly on it: moving into it (dh(qd0) > GRAZING_TOL S) is IMPACTGEN_DOMAIN (apply the reset first), tangent to it is IMPACTGEN_GRAZING; never reaching a guard is IMPACTGEN_NO_IMPACT; a contact with normal rate <= GRAZING_TOL S, S = 1 + |c1| + 2 sqrt|c0 c2|, is IMPACTGEN_GRAZING."""
     q0 = ca.SX.sym("q0", 2)
     qd0 = ca.SX.sym("qd0", 2)
     u = ca.SX.sym("u", 2)
@@ -148,16 +172,24 @@ def wedge_billiard_left_flight():
     a0 = u[1] + p[1]
     a1 = ca.cos(a0)
     a2 = ca.sin(a0)
-    times = []
-    c0, c1, c2 = -a1*q0[0] - a2*q0[1], -a1*qd0[0] - a2*qd0[1], ((1/2))*a2*p[0]
+    a3 = a1*q0[0] + a2*q0[1]
+    times, into = [], []
+    c0, c1, c2 = -a3, -a1*qd0[0] - a2*qd0[1], ((1/2))*a2*p[0]
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(-a3/(ca.fmax(ca.fabs(q0[0]), ca.fabs(q0[1])) + 1)) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
     t_hit = times[0]
     for t_other in times[1:]:
         t_hit = ca.fmin(t_hit, t_other)
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
     out_t_hit = ca.vertcat(t_hit)
     out_q1 = ca.vertcat(t_hit*qd0[0] + q0[0], -(1/2)*p[0]*t_hit**2 + t_hit*qd0[1] + q0[1])
     out_qd1 = ca.vertcat(qd0[0], -p[0]*t_hit + qd0[1])
@@ -170,7 +202,7 @@ def wedge_billiard_left_flight():
     )
 
 def wedge_billiard_flight():
-    """Closed-form flight to the first guard reached (index in *guard). Controls are held constant during the flight. A start on a guard (|h| <= 1e-12 (1 + |q|)) leaves it; a start beyond a guard (h > 0) is IMPACTGEN_DOMAIN; never reaching it is IMPACTGEN_NO_IMPACT; a tangential hit is IMPACTGEN_GRAZING."""
+    """Closed-form flight to the first guard reached (index in *guard). Controls are held constant during the flight. A start beyond a guard (h / (1 + max|q0|) >= GUARD_TOL, see NAME_tolerances) is IMPACTGEN_DOMAIN; a start on a guard (|h| / (1 + max|q0|) < GUARD_TOL) is exactly on it: moving into it (dh(qd0) > GRAZING_TOL S) is IMPACTGEN_DOMAIN (apply the reset first), tangent to it is IMPACTGEN_GRAZING; never reaching a guard is IMPACTGEN_NO_IMPACT; a contact with normal rate <= GRAZING_TOL S, S = 1 + |c1| + 2 sqrt|c0 c2|, is IMPACTGEN_GRAZING."""
     q0 = ca.SX.sym("q0", 2)
     qd0 = ca.SX.sym("qd0", 2)
     u = ca.SX.sym("u", 2)
@@ -178,26 +210,41 @@ def wedge_billiard_flight():
     a0 = u[0] + p[1]
     a1 = ca.cos(a0)
     a2 = ca.sin(a0)
-    a3 = ((1/2))*p[0]
-    a4 = u[1] + p[1]
-    a5 = ca.cos(a4)
-    a6 = ca.sin(a4)
-    times = []
-    c0, c1, c2 = a1*q0[0] - a2*q0[1], a1*qd0[0] - a2*qd0[1], a2*a3
+    a3 = a1*q0[0] - a2*q0[1]
+    a4 = ((1/2))*p[0]
+    a5 = 1/(ca.fmax(ca.fabs(q0[0]), ca.fabs(q0[1])) + 1)
+    a6 = u[1] + p[1]
+    a7 = ca.cos(a6)
+    a8 = ca.sin(a6)
+    a9 = a7*q0[0] + a8*q0[1]
+    times, into = [], []
+    c0, c1, c2 = a3, a1*qd0[0] - a2*qd0[1], a2*a4
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a3*a5) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = -a5*q0[0] - a6*q0[1], -a5*qd0[0] - a6*qd0[1], a3*a6
+    c0, c1, c2 = -a9, -a7*qd0[0] - a8*qd0[1], a4*a8
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(-a5*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
     t_hit = times[0]
     for t_other in times[1:]:
         t_hit = ca.fmin(t_hit, t_other)
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
     out_t_hit = ca.vertcat(t_hit)
     out_q1 = ca.vertcat(t_hit*qd0[0] + q0[0], -(1/2)*p[0]*t_hit**2 + t_hit*qd0[1] + q0[1])
     out_qd1 = ca.vertcat(qd0[0], -p[0]*t_hit + qd0[1])
@@ -210,7 +257,7 @@ def wedge_billiard_flight():
     )
 
 def wedge_billiard_right_poincare():
-    """Return map to guard 'right': lift x with u_prev (x solved from h = 0), fly with u held constant, reset with (u, ud). The flight must reach 'right' first (else IMPACTGEN_OTHER_GUARD)."""
+    """Return map to guard 'right': lift x with u_prev (x solved from h = 0), fly with u held constant, reset with (u, ud). The flight must reach 'right' first (else IMPACTGEN_OTHER_GUARD); starts on or beyond a guard and grazing follow NAME_flight (derive/tolerances.py)."""
     x = ca.SX.sym("x", 3)
     u_prev = ca.SX.sym("u_prev", 2)
     u = ca.SX.sym("u", 2)
@@ -222,24 +269,40 @@ def wedge_billiard_right_poincare():
     a3 = ca.sin(a2)
     a4 = ca.cos(a0)
     a5 = 1/ca.cos(a2)
-    a6 = ((1/2))*p[0]
-    a7 = u[1] + p[1]
-    a8 = ca.sin(a7)
-    a9 = ca.cos(a7)
-    times = []
-    c0, c1, c2 = -a1*x[0] + a3*a4*a5*x[0], -a1*x[2] + a4*x[1], a1*a6
+    a6 = -a1*x[0] + a3*a4*a5*x[0]
+    a7 = ((1/2))*p[0]
+    a8 = a3*a5*x[0]
+    a9 = 1/(ca.fmax(ca.fabs(a8), ca.fabs(x[0])) + 1)
+    a10 = u[1] + p[1]
+    a11 = ca.sin(a10)
+    a12 = ca.cos(a10)
+    a13 = -a11*x[0] - a12*a8
+    times, into = [], []
+    c0, c1, c2 = a6, -a1*x[2] + a4*x[1], a1*a7
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a6*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = -a3*a5*a9*x[0] - a8*x[0], -a8*x[2] - a9*x[1], a6*a8
+    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a7
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a13*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
     t_hit = times[0]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
     b0 = -(1/2)*p[0]*t_hit**2 + t_hit*x[2] + x[0]
     b1 = u[0] + p[1]
     b2 = ca.cos(b1)
@@ -269,24 +332,40 @@ def wedge_billiard_right_poincare_jac_x():
     a3 = ca.sin(a2)
     a4 = ca.cos(a0)
     a5 = 1/ca.cos(a2)
-    a6 = ((1/2))*p[0]
-    a7 = u[1] + p[1]
-    a8 = ca.sin(a7)
-    a9 = ca.cos(a7)
-    times = []
-    c0, c1, c2 = -a1*x[0] + a3*a4*a5*x[0], -a1*x[2] + a4*x[1], a1*a6
+    a6 = -a1*x[0] + a3*a4*a5*x[0]
+    a7 = ((1/2))*p[0]
+    a8 = a3*a5*x[0]
+    a9 = 1/(ca.fmax(ca.fabs(a8), ca.fabs(x[0])) + 1)
+    a10 = u[1] + p[1]
+    a11 = ca.sin(a10)
+    a12 = ca.cos(a10)
+    a13 = -a11*x[0] - a12*a8
+    times, into = [], []
+    c0, c1, c2 = a6, -a1*x[2] + a4*x[1], a1*a7
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a6*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = -a3*a5*a9*x[0] - a8*x[0], -a8*x[2] - a9*x[1], a6*a8
+    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a7
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a13*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
     t_hit = times[0]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
     b0 = p[0]*t_hit
     b1 = -b0 + x[2]
     b2 = u[0] + p[1]
@@ -333,24 +412,40 @@ def wedge_billiard_right_poincare_jac_u():
     a3 = ca.sin(a2)
     a4 = ca.cos(a0)
     a5 = 1/ca.cos(a2)
-    a6 = ((1/2))*p[0]
-    a7 = u[1] + p[1]
-    a8 = ca.sin(a7)
-    a9 = ca.cos(a7)
-    times = []
-    c0, c1, c2 = -a1*x[0] + a3*a4*a5*x[0], -a1*x[2] + a4*x[1], a1*a6
+    a6 = -a1*x[0] + a3*a4*a5*x[0]
+    a7 = ((1/2))*p[0]
+    a8 = a3*a5*x[0]
+    a9 = 1/(ca.fmax(ca.fabs(a8), ca.fabs(x[0])) + 1)
+    a10 = u[1] + p[1]
+    a11 = ca.sin(a10)
+    a12 = ca.cos(a10)
+    a13 = -a11*x[0] - a12*a8
+    times, into = [], []
+    c0, c1, c2 = a6, -a1*x[2] + a4*x[1], a1*a7
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a6*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = -a3*a5*a9*x[0] - a8*x[0], -a8*x[2] - a9*x[1], a6*a8
+    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a7
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a13*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
     t_hit = times[0]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
     b0 = u[0] + p[1]
     b1 = ca.cos(b0)
     b2 = b1*x[0]
@@ -393,7 +488,7 @@ def wedge_billiard_right_poincare_jac_u():
     )
 
 def wedge_billiard_left_poincare():
-    """Return map to guard 'left': lift x with u_prev (x solved from h = 0), fly with u held constant, reset with (u, ud). The flight must reach 'left' first (else IMPACTGEN_OTHER_GUARD)."""
+    """Return map to guard 'left': lift x with u_prev (x solved from h = 0), fly with u held constant, reset with (u, ud). The flight must reach 'left' first (else IMPACTGEN_OTHER_GUARD); starts on or beyond a guard and grazing follow NAME_flight (derive/tolerances.py)."""
     x = ca.SX.sym("x", 3)
     u_prev = ca.SX.sym("u_prev", 2)
     u = ca.SX.sym("u", 2)
@@ -403,26 +498,42 @@ def wedge_billiard_left_poincare():
     a1 = ca.sin(a0)
     a2 = ca.cos(a0)
     a3 = u_prev[1] + p[1]
-    a4 = 1/ca.cos(a3)
-    a5 = ca.sin(a3)
-    a6 = ((1/2))*p[0]
-    a7 = u[1] + p[1]
-    a8 = ca.sin(a7)
-    a9 = ca.cos(a7)
-    times = []
-    c0, c1, c2 = -a1*x[0] - a2*a4*a5*x[0], -a1*x[2] + a2*x[1], a1*a6
+    a4 = ca.sin(a3)
+    a5 = 1/ca.cos(a3)
+    a6 = a4*a5*x[0]
+    a7 = -a1*x[0] - a2*a6
+    a8 = ((1/2))*p[0]
+    a9 = 1/(ca.fmax(ca.fabs(a6), ca.fabs(x[0])) + 1)
+    a10 = u[1] + p[1]
+    a11 = ca.sin(a10)
+    a12 = ca.cos(a10)
+    a13 = -a11*x[0] + a12*a4*a5*x[0]
+    times, into = [], []
+    c0, c1, c2 = a7, -a1*x[2] + a2*x[1], a1*a8
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a7*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = a4*a5*a9*x[0] - a8*x[0], -a8*x[2] - a9*x[1], a6*a8
+    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a8
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a13*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
     t_hit = times[1]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
     b0 = -(1/2)*p[0]*t_hit**2 + t_hit*x[2] + x[0]
     b1 = u[1] + p[1]
     b2 = ca.cos(b1)
@@ -450,26 +561,42 @@ def wedge_billiard_left_poincare_jac_x():
     a1 = ca.sin(a0)
     a2 = ca.cos(a0)
     a3 = u_prev[1] + p[1]
-    a4 = 1/ca.cos(a3)
-    a5 = ca.sin(a3)
-    a6 = ((1/2))*p[0]
-    a7 = u[1] + p[1]
-    a8 = ca.sin(a7)
-    a9 = ca.cos(a7)
-    times = []
-    c0, c1, c2 = -a1*x[0] - a2*a4*a5*x[0], -a1*x[2] + a2*x[1], a1*a6
+    a4 = ca.sin(a3)
+    a5 = 1/ca.cos(a3)
+    a6 = a4*a5*x[0]
+    a7 = -a1*x[0] - a2*a6
+    a8 = ((1/2))*p[0]
+    a9 = 1/(ca.fmax(ca.fabs(a6), ca.fabs(x[0])) + 1)
+    a10 = u[1] + p[1]
+    a11 = ca.sin(a10)
+    a12 = ca.cos(a10)
+    a13 = -a11*x[0] + a12*a4*a5*x[0]
+    times, into = [], []
+    c0, c1, c2 = a7, -a1*x[2] + a2*x[1], a1*a8
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a7*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = a4*a5*a9*x[0] - a8*x[0], -a8*x[2] - a9*x[1], a6*a8
+    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a8
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a13*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
     t_hit = times[1]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
     b0 = -p[0]*t_hit + x[2]
     b1 = u[1] + p[1]
     b2 = ca.cos(b1)
@@ -512,26 +639,42 @@ def wedge_billiard_left_poincare_jac_u():
     a1 = ca.sin(a0)
     a2 = ca.cos(a0)
     a3 = u_prev[1] + p[1]
-    a4 = 1/ca.cos(a3)
-    a5 = ca.sin(a3)
-    a6 = ((1/2))*p[0]
-    a7 = u[1] + p[1]
-    a8 = ca.sin(a7)
-    a9 = ca.cos(a7)
-    times = []
-    c0, c1, c2 = -a1*x[0] - a2*a4*a5*x[0], -a1*x[2] + a2*x[1], a1*a6
+    a4 = ca.sin(a3)
+    a5 = 1/ca.cos(a3)
+    a6 = a4*a5*x[0]
+    a7 = -a1*x[0] - a2*a6
+    a8 = ((1/2))*p[0]
+    a9 = 1/(ca.fmax(ca.fabs(a6), ca.fabs(x[0])) + 1)
+    a10 = u[1] + p[1]
+    a11 = ca.sin(a10)
+    a12 = ca.cos(a10)
+    a13 = -a11*x[0] + a12*a4*a5*x[0]
+    times, into = [], []
+    c0, c1, c2 = a7, -a1*x[2] + a2*x[1], a1*a8
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a7*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = a4*a5*a9*x[0] - a8*x[0], -a8*x[2] - a9*x[1], a6*a8
+    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a8
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a13*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
     t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
     t_hit = times[1]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
     b0 = u[1] + p[1]
     b1 = ca.cos(b0)
     b2 = b1*x[0]
@@ -574,6 +717,7 @@ def wedge_billiard_left_poincare_jac_u():
 def functions():
     """Every function of the model, by name."""
     return {
+        "wedge_billiard_tolerances": wedge_billiard_tolerances(),
         "wedge_billiard_eom": wedge_billiard_eom(),
         "wedge_billiard_energy": wedge_billiard_energy(),
         "wedge_billiard_right_h": wedge_billiard_right_h(),

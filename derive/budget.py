@@ -18,8 +18,11 @@ exist only in the main thread, so off the main thread (and on platforms without
 
 The budgets are backstops: impactgen's own limits (literal ranges, expansion
 size estimates in derive.impact) keep realistic and adversarial inputs far
-below them, so output never depends on the machine's speed unless a budget
-actually expires, and then the result is an error, never a different answer.
+below them, and an expired budget is an error, never a different answer.  The one
+exception is the per-candidate limit of ``derive.impact.tidy``
+(``TIDY_CANDIDATE_SECONDS``): a simplification candidate that runs over is skipped,
+so on a very slow machine the *form* of a derived law (never its value) could
+differ; the built-in models' slowest candidate takes about 0.6 s of the 5 s.
 """
 
 from __future__ import annotations

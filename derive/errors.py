@@ -161,3 +161,7 @@ class DerivationError(ModelError):
             source=self.source or source,
             original=self.original,
         )
+
+
+class UnsupportedModelError(ModelError):
+    """A valid model uses something impactgen does not support yet; the message says what, in one line."""

@@ -75,10 +75,7 @@ class ResetEvaluator:
     Args:
         law: the derived law.
         defaults: default parameter values (used when ``p`` is not given).
-        guard_h: the guard function h(q, u, p) of ``law.guard`` (``model.guard(name).h``).
-            :class:`derive.impact.ResetLaw` does not carry h; without it (and without a
-            ``law.h`` attribute) the on-guard condition cannot be checked and only the
-            approach condition is.
+        guard_h: the guard function h(q, u, p) of ``law.guard``; default ``law.h``.
     """
 
     def __init__(
@@ -90,8 +87,8 @@ class ResetEvaluator:
     ) -> None:
         self.law = law
         self.defaults = None if defaults is None else np.asarray(defaults, dtype=float)
-        h = guard_h if guard_h is not None else getattr(law, "h", None)
-        self._h = None if h is None else sp.lambdify(list(law.args), h, modules="numpy", dummify=True)
+        h = guard_h if guard_h is not None else law.h
+        self._h = sp.lambdify(list(law.args), h, modules="numpy", dummify=True)
         out = sp.Matrix([*law.qd_plus, law.eps, *law.lam, law.approach_rate, law.separation_rate])
         self._f = sp.lambdify(list(law.args), out, modules="numpy", cse=True, dummify=True)
         self._sigma = sp.lambdify(list(law.args), law.approach_rate, modules="numpy", dummify=True)
@@ -120,14 +117,13 @@ class ResetEvaluator:
         args = (*qv, *vv, *uv, *udv, *pv)
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore", RuntimeWarning)
-            if self._h is not None:
-                h_rel = relative_guard_value(float(self._h(*args)), qv)
-                if not abs(h_rel) < GUARD_TOL:
-                    return ResetResult(
-                        DOMAIN,
-                        f"the state is not on guard '{law.guard}' (|h| / (1 + max|q|) = {abs(h_rel):.3g}, "
-                        f"on the guard below {GUARD_TOL:.3g})",
-                    )
+            h_rel = relative_guard_value(float(self._h(*args)), qv)
+            if not abs(h_rel) < GUARD_TOL:
+                return ResetResult(
+                    DOMAIN,
+                    f"the state is not on guard '{law.guard}' (|h| / (1 + max|q|) = {abs(h_rel):.3g}, "
+                    f"on the guard below {GUARD_TOL:.3g})",
+                )
             sigma = float(self._sigma(*args))
             if not np.isfinite(sigma):
                 return ResetResult(DOMAIN, "the approach rate dh(q_dot) + h_u u_dot is not finite")

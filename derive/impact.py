@@ -283,6 +283,8 @@ class ResetLaw:
         gram: (k x k) G = C_g M^{-1} C_g^T.
         energy_change: E^+ - E^- = -eps b for the energy law (general formula for Newton).
         separation_rate: sigma^+ = dh(q_dot^+) + b, < 0 after a valid impact.
+        h: the guard function h(q, u, p): the law is defined only where it vanishes
+            (to :data:`derive.tolerances.GUARD_TOL`).
     """
 
     model: str
@@ -306,6 +308,7 @@ class ResetLaw:
     gram: sp.ImmutableMatrix
     energy_change: sp.Expr
     separation_rate: sp.Expr
+    h: sp.Expr
 
     @property
     def args(self) -> tuple[sp.Symbol, ...]:
@@ -473,6 +476,7 @@ def _derive_reset(model: ImpactModel, guard: str, kind: Kind | None, *, simplify
         lifted_constraints=sp.ImmutableMatrix(c_g),
         gram=sp.ImmutableMatrix(gram),
         energy_change=energy_change,
+        h=g.h,
         separation_rate=separation,
     )
 

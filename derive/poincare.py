@@ -102,7 +102,11 @@ def make_section(model: ImpactModel, guard: str, eliminate: str | None = None) -
         if coef == 0 or sp.diff(coef, c) != 0:
             continue
         at0 = coef.xreplace({**{q: 0 for q in model.coordinates}, **{u: 0 for u in model.controls}, **model.defaults})
-        size = abs(float(at0)) if at0.is_number else 0.0
+        size = 0.0
+        if not at0.free_symbols:
+            # The coefficient at q = 0 may be infinite or complex there (h = x/y - 1): then it only ranks last.
+            z = complex(sp.N(at0, 15)) if at0.is_number else complex("nan")
+            size = abs(z.real) if np.isfinite(z.real) and abs(z.imag) <= 1e-12 * (1.0 + abs(z.real)) else 0.0
         candidates.append((c, coef, size))
     if eliminate is not None:
         match = [cand for cand in candidates if cand[0].name == eliminate]

@@ -38,7 +38,8 @@ from dataclasses import dataclass, field, replace
 
 import sympy as sp
 
-from derive.errors import ModelError
+from derive.budget import budget, shorten, step_error
+from derive.errors import DerivationError, ModelError, UnsupportedModelError
 from derive.flight import ClosedFormFlow, polynomial_guard_times
 from derive.impact import ResetLaw, derive_reset
 from derive.model import ImpactModel
@@ -155,8 +156,42 @@ def _inputs(model: ImpactModel, names: str) -> tuple[Input, ...]:
     return tuple(table[c] for c in names)
 
 
+#: Seconds allowed for all the function specs of one model (a backstop: see derive.budget).
+SPECS_SECONDS = 300.0
+
+
 def model_specs(model: ImpactModel) -> list[FunctionSpec]:
-    """Every function emitted for a model, in a stable order."""
+    """Every function emitted for a model, in a stable order.
+
+    This is a boundary of :mod:`derive`: a failure that is not a :class:`ModelError` becomes a
+    :class:`DerivationError` naming the model, and the whole step has a :data:`SPECS_SECONDS` budget.
+
+    Raises:
+        ModelError: a subclass naming the part (UnsupportedModelError for what is not supported yet,
+            BudgetExceededError, DerivationError).
+    """
+
+    def overrun(seconds: float) -> ModelError:
+        return step_error(
+            seconds, model=model.name, part="code generation", what="forming the function specs", source=model.source
+        )
+
+    try:
+        with budget(SPECS_SECONDS, overrun):
+            return _model_specs(model)
+    except ModelError:
+        raise
+    except (Exception, RecursionError) as exc:
+        raise DerivationError(
+            f"forming the function specs failed with {type(exc).__name__}: {shorten(str(exc), 200)}",
+            model=model.name,
+            part="code generation",
+            source=model.source,
+            original=type(exc).__name__,
+        ) from None
+
+
+def _model_specs(model: ImpactModel) -> list[FunctionSpec]:
     specs = [tolerances_spec(model), eom_spec(model), energy_spec(model)]
     for g in model.guards:
         specs.append(guard_h_spec(model, g.name))
@@ -275,7 +310,13 @@ def _candidates(
     for name in guards:
         gt = flow.guard_times[name]
         if gt.degree != 2:
-            raise NotImplementedError(f"guard '{name}': h(q(t)) has degree {gt.degree}; the C emitter handles 2")
+            raise UnsupportedModelError(
+                f"h along a flight, h(q(t), u), has degree {gt.degree} in t; closed-form flights of other degrees "
+                "are not supported yet (a guard linear in time, such as a vertical wall under gravity)",
+                model=model.name,
+                part=f"guard '{name}'",
+                source=model.source,
+            )
         c = tuple(e if sub is None else e.xreplace(sub) for e in gt.coeffs)
         h_rel = symbolic_relative_guard_value(model.guard(name).h, model.coordinates)
         out.append(

@@ -288,3 +288,69 @@ def test_loader_boundary_for_odd_data() -> None:
         derive.loader.from_dict(data)
     with pytest.raises(errors.SchemaError):
         derive.loader.from_dict(["not", "a", "table"])  # type: ignore[arg-type]
+
+
+WALL = """
+name = "ball_and_wall"
+coordinates = ["x", "y"]
+lagrangian = "m/2*(x_dot**2 + y_dot**2) - m*g*y"
+
+[parameters]
+m = 1.0
+g = 9.81
+d = 2.0
+
+[[guards]]
+name = "wall"
+h = "x - d"
+"""
+
+
+def test_unsupported_flight_degree_is_one_clear_error(tmp_path: Path) -> None:
+    """A guard linear in time (a vertical wall under gravity) is not supported by code generation
+    yet: one UnsupportedModelError naming the guard, and the CLI prints one line (exit 2)."""
+    import sys
+
+    from derive.specs import model_specs
+
+    model = derive.loads(WALL)
+    with pytest.raises(errors.UnsupportedModelError, match=r"guard 'wall'.*degree 1 in t.*not supported yet"):
+        model_specs(model)
+    path = tmp_path / "wall.toml"
+    path.write_text(WALL)
+    r = subprocess.run(
+        [sys.executable, "-m", "impactgen", "derive", str(path), "--out", str(tmp_path / "out")],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "not supported yet" in r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "out").exists()
+
+
+def test_unexpected_failure_in_specs_becomes_a_derivation_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    import derive.specs as specs
+
+    def broken(model: ImpactModel) -> object:
+        raise ZeroDivisionError("boom")
+
+    monkeypatch.setattr(specs, "eom_spec", broken)
+    with pytest.raises(errors.DerivationError, match="ZeroDivisionError: boom") as exc:
+        specs.model_specs(derive.load_builtin("wedge_billiard"))
+    assert exc.value.part == "code generation" and exc.value.original == "ZeroDivisionError"
+
+
+def test_every_reset_evaluator_checks_the_guard() -> None:
+    """ResetLaw carries h, so a ResetEvaluator built from the law alone returns DOMAIN off the guard."""
+    from derive.evaluate import DOMAIN, OK, ResetEvaluator
+    from verify.reference import sample_impacts
+
+    model = derive.load_builtin("bouncing_disk")
+    law = derive.impact.derive_reset(model, "table")
+    assert law.h == model.guard("table").h
+    ev = ResetEvaluator(law, model.parameter_values)
+    q, v, u, ud = sample_impacts(model, "table", 1, seed=3)[0]
+    assert ev(q, v, u, ud).status == OK
+    off = np.array(q, dtype=float) + np.array([0.0, 5.0, 0.0])  # 5 above the table
+    res = ev(off, v, u, ud)
+    assert res.status == DOMAIN and "not on guard 'table'" in res.message

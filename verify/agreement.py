@@ -192,6 +192,8 @@ def check_model(
     for name, spec in specs.items():
         if spec.kind not in ("expr", "flight", "poincare"):
             continue  # solve / rk_flight: not produced by closed-form models (checked in tests)
+        if not spec.inputs:
+            continue  # constants (NAME_tolerances): compared bit for bit in tests/test_tolerances.py
         mp = _MP(spec)
         if spec.kind == "expr":
             guard = next((g.name for g in model.guards if name.startswith(f"{model.name}_{g.name}_")), None)

@@ -189,6 +189,8 @@ def per_function(tmp: Path) -> list[dict[str, Any]]:
     rows: list[dict[str, Any]] = []
     for mdir in sorted(p for p in (ROOT / "generated").iterdir() if (p / "manifest.json").is_file()):
         man = json.loads((mdir / "manifest.json").read_text())
+        if "model" not in man:
+            continue  # the report and figures directories carry manifests too
         name = man["model"]
         calls = []
         for fn in man["functions"]:
@@ -265,18 +267,26 @@ def main() -> int:
         "",
         f"Calls that did not return OK: {res['bad']} (of {3 * PASSES * N_STATES:,}).",
         "",
+        "The generated reset does more than the other two: it checks every input for finiteness and that the",
+        "state is on the guard (|h| / (1 + max|q|) < GUARD_TOL, derive/tolerances.py; one more evaluation of h);",
+        "the hand-written one checks the approach and a finite result only, the CasADi transcription nothing.",
+        "",
         "Why the naive CasADi transcription is not 10x slower: CasADi's SX builds a scalar expression",
         "graph, so `ca.inv` of the disk's diagonal 3x3 mass matrix is three reciprocals (the zeros are",
         "structural), products with structural zeros vanish, and its code generator emits straight-line",
-        "code with shared subexpressions. What is left is about 20% extra work (a second evaluation of",
-        "sin/cos, the projection's divisions, the general quadratic formula). For this model the target",
+        f"code with shared subexpressions. Here it takes {ns['casadi_naive'] / ns['generated']:.2f}x the generated "
+        "reset's time (its extra work: a second evaluation of",
+        "sin/cos, the projection's divisions, the general quadratic formula; against the generated code's checks).",
+        "For this model the target",
         "is not met and would only be met against a transcription that defeats SX (dense run-time linear",
         "algebra in MX), which would not be a fair 'first attempt'. The generated code's advantage grows",
         "with dense mass matrices, where impactgen cancels det M from q_dot^+ (derive/impact.py).",
         "",
         "Every emitted function, on 256 random inputs in [-1, 1] (default parameters) cycled 200 times: ns per call, the",
         "fraction of calls returning OK (early exits such as 'no impact' are part of the mix), and the",
-        "operation count before CSE; and the compile time of each generated file:",
+        "operation count before CSE; and the compile time of each generated file. Random inputs are almost",
+        "never on a guard, so the `_reset` rows time the on-guard check's early DOMAIN exit; the reset on",
+        "valid states is timed above:",
         "",
         "| model | function | ops | ns/call | OK fraction |",
         "|---|---|---:|---:|---:|",

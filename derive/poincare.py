@@ -101,7 +101,13 @@ def make_section(model: ImpactModel, guard: str, eliminate: str | None = None) -
         coef = sp.diff(g.h, c)
         if coef == 0 or sp.diff(coef, c) != 0:
             continue
-        at0 = coef.xreplace({**{q: 0 for q in model.coordinates}, **{u: 0 for u in model.controls}, **model.defaults})
+        # Values as SymPy numbers: xreplace of a bare symbol (h = k*x - y: coef = k) returns the value itself.
+        point = {
+            **{q: sp.Integer(0) for q in model.coordinates},
+            **{u: sp.Integer(0) for u in model.controls},
+            **{p: sp.Float(v) for p, v in model.defaults.items()},
+        }
+        at0 = sp.sympify(coef.xreplace(point))
         size = 0.0
         if not at0.free_symbols:
             # The coefficient at q = 0 may be infinite or complex there (h = x/y - 1): then it only ranks last.

@@ -40,6 +40,7 @@ never through SymPy's assumption system.  Function calls nest at most
 from __future__ import annotations
 
 import ast
+import difflib
 import keyword
 import math
 import re
@@ -389,7 +390,8 @@ def _parse(
                 elif name in FUNCTIONS:
                     raise fail(ExpressionError, f"function {name!r} used without arguments")
                 else:
-                    extra = f"; {hint}" if hint else ""
+                    close = difflib.get_close_matches(name, [*names, "pi", *FUNCTIONS], n=1, cutoff=0.75)
+                    extra = (f"; did you mean '{close[0]}'?" if close else "") + (f"; {hint}" if hint else "")
                     raise fail(UnknownNameError, f"unknown name {name!r}{extra}")
                 continue
             else:

@@ -40,8 +40,9 @@ read.
 
 from __future__ import annotations
 
+import difflib
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -124,13 +125,24 @@ def loads(text: str, source: str | None = None) -> ImpactModel:
     return from_dict(data, source=source)
 
 
+def did_you_mean(word: str, choices: Iterable[str]) -> str:
+    """``"; did you mean 'x'?"`` for the closest choice within a small edit distance, else ``""``."""
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.75)
+    return f"; did you mean '{close[0]}'?" if close else ""
+
+
 def _check_keys(table: Mapping[str, Any], spec: Mapping[str, bool], where: str, ctx: _Context) -> None:
+    # Unknown keys first: a mistyped table ([[guard]]) is named as such, not as a missing [[guards]].
+    for key in table:
+        if key not in spec:
+            raise ctx.err(
+                SchemaError,
+                f"unknown key '{key}'{did_you_mean(key, spec)}; allowed keys are {', '.join(spec)}",
+                where,
+            )
     for key, required in spec.items():
         if required and key not in table:
             raise ctx.err(SchemaError, f"missing required key '{key}'", where)
-    for key in table:
-        if key not in spec:
-            raise ctx.err(SchemaError, f"unknown key '{key}'; allowed keys are {', '.join(spec)}", where)
 
 
 def _str_list(value: object, key: str, ctx: _Context) -> list[str]:

@@ -61,8 +61,15 @@ def equations_of_motion(model: ImpactModel) -> list[str]:
 
 def reset_law(law: ResetLaw, model: ImpactModel) -> list[str]:
     """The derived reset law of one guard, as lines of text."""
-    rule = "energy balance" if law.law == "energy" else f"Newton restitution e = {_e(law.restitution)}"
-    out = [f"  reset ({law.kind}: {_KIND_REF[law.kind]}; {rule}):"]
+    if law.law == "energy":
+        out = [f"  reset ({law.kind}: {_KIND_REF[law.kind]}; energy balance):"]
+    else:
+        # Newton's law replaces the energy balance: not the paper's (Weierstrass–Erdmann) law.
+        what = {"elastic": "fixed guard", "moving": "moving guard", "constrained": "with constraint forms"}[law.kind]
+        out = [
+            f"  reset (Newton's restitution law, {what}: dh(q_dot^+) + b = -e (dh(q_dot^-) + b), "
+            f"e = {_e(law.restitution)}; impulse along dh{' and the lifted forms' if law.kind == 'constrained' else ''}):"
+        ]
     out.append(f"    impact condition  sigma^- = dh(q_dot) + h_u u_dot = {_e(law.approach_rate)} > 0")
     out.append(f"    guard rate        b = h_u u_dot = {_e(law.guard_rate)}")
     out.append(f"    dh(grad h)        gamma = {_e(law.gamma)}")

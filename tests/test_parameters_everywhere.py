@@ -69,3 +69,14 @@ def test_parameter_in_every_numeric_position(tmp_path: Path, variant: str) -> No
     c = lib.call("incline_slope_poincare", x0, [], [], [], model.parameter_values)
     assert c.status == 0
     assert np.allclose(c.outputs["x_next"], step.x, rtol=1e-12, atol=1e-12)
+
+
+def test_show_names_newtons_law() -> None:
+    """A Newton guard is labelled with Newton's rule, not as the paper's Weierstrass–Erdmann law."""
+    from impactgen.report import show
+
+    text = show(derive.loads(INCLINE.format(**VARIANTS["restitution parameter"])))
+    assert "reset (Newton's restitution law, fixed guard" in text and "e = e" in text
+    assert "Weierstrass" not in text
+    disk = show(derive.load_builtin("bouncing_disk"))
+    assert "reset (constrained: symmetry-breaking constrained impact" in disk and "; energy balance):" in disk

@@ -81,8 +81,21 @@ def test_forbidden_constructs(text: str, phrase: str) -> None:
 
 
 def test_unknown_name_names_token_and_hint() -> None:
-    with pytest.raises(UnknownNameError, match=r"unknown name 'zeta'; use x"):
-        parse_expression("x + zeta", NAMES, key="k", hint="use x")
+    with pytest.raises(UnknownNameError, match=r"unknown name 'thetaa'; did you mean 'theta'\?; use x"):
+        parse_expression("x + thetaa", NAMES, key="k", hint="use x")
+    with pytest.raises(UnknownNameError, match=r"unknown name 'omega'; use x$"):
+        parse_expression("x + omega", NAMES, key="k", hint="use x")
+
+
+def test_a_mistyped_table_is_named_with_a_suggestion() -> None:
+    from derive import loads
+    from derive.errors import SchemaError
+
+    text = 'name = "a"\ncoordinates = ["y"]\nlagrangian = "y_dot**2/2 - y"\n[[guard]]\nname = "f"\nh = "-y"\n'
+    with pytest.raises(SchemaError, match=r"unknown key 'guard'; did you mean 'guards'\?"):
+        loads(text)
+    with pytest.raises(SchemaError, match=r"unknown key 'colour'; allowed keys"):
+        loads(text.replace("[[guard]]", "colour = 1\n[[guards]]"))
 
 
 @pytest.mark.parametrize(

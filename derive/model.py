@@ -733,6 +733,20 @@ class ImpactModel:
                         f"at {_fmt_point(names, z)}{ctrl}; a form along dh vanishes after projection onto the guard",
                         part,
                     )
+        # The sign convention: the admissible side is h < 0 (impact when h reaches 0 from below). Many
+        # walking papers write the opposite (foot height h > 0); a guard that has a zero set but is
+        # positive everywhere in the domain is almost surely written that way, and would make every
+        # state "beyond the guard". (Without a zero set the warning below applies.)
+        values = [float(hf(*qv, *np.zeros(len(self.controls)), *pvals)) for qv in starts]
+        if found and values and all(np.isfinite(v) and v > 0 for v in values):
+            raise ctx.err(
+                GuardError,
+                f"h = {shorten(g.h)} is positive at all {len(values)} sampled configurations of the domain; "
+                "impactgen's convention is h < 0 on the admissible side (the impact happens when h reaches 0 "
+                "from below): if h > 0 is your admissible side, write h with the opposite sign, or set [domain] "
+                "to where the motion happens",
+                part,
+            )
         if found == 0:
             self.warnings.append(
                 f"guard '{g.name}': no point of the zero set h = 0 was found near the sampled configurations "

@@ -50,7 +50,14 @@ import sympy as sp
 
 from derive import budget as budget_mod
 from derive.budget import budget, shorten, step_error
-from derive.errors import ExpressionError, ExpressionLimitError, ModelError, UnknownNameError, UnsafeExpressionError
+from derive.errors import (
+    ExpressionError,
+    ExpressionLimitError,
+    ModelError,
+    NumericRangeError,
+    UnknownNameError,
+    UnsafeExpressionError,
+)
 
 MAX_CHARS = 4000
 MAX_DEPTH = 40
@@ -455,7 +462,21 @@ def _parse(
         else:
             assert isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
             args = [values.pop(id(a)) for a in node.args]
-            values[id(node)] = FUNCTIONS[node.func.id][0](*args)
+            value = FUNCTIONS[node.func.id][0](*args)
+            infinite = value.has(sp.zoo, sp.nan, sp.oo, -sp.oo)  # reported below as infinite or undefined
+            if not value.free_symbols and not value.is_Rational and not infinite:
+                # A constant call that is not a finite real (acos(2), sqrt(atan(-pi/2))) is rejected
+                # here, before SymPy's evaluation of the calls around it works on complex constants
+                # (which can take minutes when they nest). derive.model checks parameter constants.
+                if not is_finite_real(constant_value(value)):
+                    raise NumericRangeError(
+                        f"the constant subexpression {shorten(str(value), 60)} is not a finite real number "
+                        "at the default parameters (nor at any: it depends on none)",
+                        model=model,
+                        part=part,
+                        source=source,
+                    )
+            values[id(node)] = value
     result = values[id(tree.body)]
     if result.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
         raise fail(ExpressionError, "expression evaluates to an infinite or undefined value")

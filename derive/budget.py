@@ -35,7 +35,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from types import FrameType
 
-from derive.errors import BudgetExceededError, ModelError
+from derive.errors import BudgetExceededError, DerivationError, ModelError
 
 #: Seconds allowed for one validation step of a model (one guard, the mass matrix, ...).
 STEP_SECONDS = 10.0
@@ -159,3 +159,39 @@ def _safe_str(obj: object) -> str:
     except (RecursionError, ValueError, TypeError):
         return f"<{type(obj).__name__}>"
     return s
+
+
+@contextmanager
+def boundary(
+    wrap: Callable[[BaseException], ModelError],
+    *,
+    seconds: float | None = None,
+    overrun: Callable[[float], ModelError] | None = None,
+) -> Iterator[None]:
+    """A boundary of :mod:`derive`: ModelErrors pass unchanged, any other failure becomes ``wrap(exc)``.
+
+    With ``seconds`` and ``overrun`` the body also runs under :func:`budget`.
+    """
+    try:
+        if seconds is not None and overrun is not None:
+            with budget(seconds, overrun):
+                yield
+        else:
+            yield
+    except ModelError:
+        raise
+    except (Exception, RecursionError) as exc:
+        raise wrap(exc) from None
+
+
+def derivation_error(
+    doing: str, exc: BaseException, *, model: str | None, part: str, source: str | None, advice: str = ""
+) -> DerivationError:
+    """``"<doing> failed with <type>: <message>[; advice]"``, naming the model part and the original type."""
+    return DerivationError(
+        f"{doing} failed with {type(exc).__name__}: {shorten(str(exc), 200)}{advice}",
+        model=model,
+        part=part,
+        source=source,
+        original=type(exc).__name__,
+    )

@@ -49,7 +49,7 @@ from collections.abc import Callable, Mapping
 import sympy as sp
 
 from derive import budget as budget_mod
-from derive.budget import budget, shorten, step_error
+from derive.budget import boundary, shorten, step_error
 from derive.errors import (
     ExpressionError,
     ExpressionLimitError,
@@ -270,18 +270,12 @@ def parse_expression(
     def overrun(seconds: float) -> ModelError:
         return step_error(seconds, model=model, part=part, what=f"parsing {shown!r}", source=source)
 
-    try:
-        with budget(budget_mod.STEP_SECONDS, overrun):
-            return _parse(text, names, key=key, source=source, model=model, hint=hint)
-    except ModelError:
-        raise
-    except (Exception, RecursionError) as exc:
-        raise ExpressionError(
-            f"cannot build {shown!r}: {type(exc).__name__}: {shorten(str(exc), 160)}",
-            model=model,
-            part=part,
-            source=source,
-        ) from None
+    def wrap(exc: BaseException) -> ModelError:
+        msg = f"cannot build {shown!r}: {type(exc).__name__}: {shorten(str(exc), 160)}"
+        return ExpressionError(msg, model=model, part=part, source=source)
+
+    with boundary(wrap, seconds=budget_mod.STEP_SECONDS, overrun=overrun):
+        return _parse(text, names, key=key, source=source, model=model, hint=hint)
 
 
 def _parse(
@@ -293,22 +287,7 @@ def _parse(
     model: str | None = None,
     hint: str | None = None,
 ) -> sp.Expr:
-    """Parse one expression string with the whitelist grammar (see :func:`parse_expression`).
-
-    Args:
-        text: the string from the model file (anything else is a type error).
-        names: the names allowed here, mapped to their symbols.
-        key: where the string sits in the file, e.g. ``"guards[0].h"``.
-        source: the file, for error messages.
-        model: the model name, for error messages.
-        hint: appended to unknown-name errors (e.g. which names are allowed).
-
-    Returns:
-        The SymPy expression.
-
-    Raises:
-        UnsafeExpressionError, UnknownNameError, ExpressionLimitError, ExpressionError.
-    """
+    """The body of :func:`parse_expression` (same arguments; no budget, no boundary)."""
     part = f"key '{key}'"
 
     def fail(cls: type[ExpressionError], msg: str) -> ExpressionError:

@@ -98,8 +98,8 @@ from typing import Literal
 import sympy as sp
 
 from derive import budget as budget_mod
-from derive.budget import budget, shorten, step_error
-from derive.errors import BudgetExceededError, ConstraintError, DerivationError, ModelError
+from derive.budget import boundary, budget, derivation_error, step_error
+from derive.errors import BudgetExceededError, ConstraintError, ModelError
 from derive.mechanics import is_diagonal
 from derive.model import ImpactModel, ResolvedGuard
 
@@ -362,19 +362,12 @@ def derive_reset(model: ImpactModel, guard: str, kind: Kind | None = None, *, si
         )
 
     model.guard(guard)  # an unknown guard name is a KeyError (API misuse), before the boundary
-    try:
-        with budget(budget_mod.DERIVE_SECONDS, overrun):
-            return _derive_reset(model, guard, kind, simplify=simplify)
-    except ModelError:
-        raise
-    except (Exception, RecursionError) as exc:
-        raise DerivationError(
-            f"deriving the reset law failed with {type(exc).__name__}: {shorten(str(exc), 200)}",
-            model=model.name,
-            part=part,
-            source=model.source,
-            original=type(exc).__name__,
-        ) from None
+    with boundary(
+        lambda exc: derivation_error("deriving the reset law", exc, model=model.name, part=part, source=model.source),
+        seconds=budget_mod.DERIVE_SECONDS,
+        overrun=overrun,
+    ):
+        return _derive_reset(model, guard, kind, simplify=simplify)
 
 
 def _derive_reset(model: ImpactModel, guard: str, kind: Kind | None, *, simplify: bool) -> ResetLaw:

@@ -49,8 +49,8 @@ from typing import Any
 
 import sympy as sp
 
-from derive.budget import shorten
-from derive.errors import DerivationError, ModelError, ModelFileError, SchemaError
+from derive.budget import boundary, derivation_error
+from derive.errors import ModelError, ModelFileError, SchemaError
 from derive.expr import parse_expression, real_symbol
 from derive.model import Guard, ImpactModel, Symmetry, _Context, check_names, velocity_name
 
@@ -165,18 +165,9 @@ def from_dict(data: Mapping[str, Any], source: str | None = None) -> ImpactModel
     """
     where = ["top level"]
     name = data.get("name") if isinstance(data, Mapping) else None
-    try:
+    model = name if isinstance(name, str) else "?"
+    with boundary(lambda exc: derivation_error("loading", exc, model=model, part=where[-1], source=source)):
         return _from_dict(data, source, where)
-    except ModelError:
-        raise
-    except (Exception, RecursionError) as exc:
-        raise DerivationError(
-            f"loading failed with {type(exc).__name__}: {shorten(str(exc), 200)}",
-            model=name if isinstance(name, str) else "?",
-            part=where[-1],
-            source=source,
-            original=type(exc).__name__,
-        ) from None
 
 
 def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -> ImpactModel:

@@ -48,10 +48,9 @@ from sympy.core.function import AppliedUndef
 
 from derive import budget as budget_mod
 from derive import sampling
-from derive.budget import budget, shorten, step_error
+from derive.budget import boundary, budget, derivation_error, shorten, step_error
 from derive.errors import (
     ConstraintError,
-    DerivationError,
     GuardError,
     LinearVelocityTermError,
     MassConditioningError,
@@ -227,21 +226,15 @@ class ImpactModel:
         ctx = _Context(model=name if isinstance(name, str) else "?", source=source)
         self._ctx = ctx
         self._part = "key 'name'"
-        try:
+        advice = "; this model part is outside what impactgen can evaluate (simplify it or rescale its numbers)"
+        with boundary(
+            lambda exc: derivation_error(
+                "validation", exc, model=ctx.model, part=self._part, source=source, advice=advice
+            )
+        ):
             self._build(
                 name, coordinates, lagrangian, parameters, controls, guards, symmetries, description, source, domain
             )
-        except ModelError:
-            raise
-        except (Exception, RecursionError) as exc:
-            raise DerivationError(
-                f"validation failed with {type(exc).__name__}: {shorten(str(exc), 200)}; "
-                "this model part is outside what impactgen can evaluate (simplify it or rescale its numbers)",
-                model=ctx.model,
-                part=self._part,
-                source=source,
-                original=type(exc).__name__,
-            ) from None
 
     @contextmanager
     def _step(self, part: str, what: str) -> Iterator[None]:

@@ -38,8 +38,8 @@ from dataclasses import dataclass, field, replace
 
 import sympy as sp
 
-from derive.budget import budget, shorten, step_error
-from derive.errors import DerivationError, ModelError, UnsupportedModelError
+from derive.budget import boundary, derivation_error, step_error
+from derive.errors import ModelError, UnsupportedModelError
 from derive.flight import ClosedFormFlow, polynomial_guard_times
 from derive.impact import ResetLaw, derive_reset
 from derive.model import ImpactModel
@@ -176,19 +176,14 @@ def model_specs(model: ImpactModel) -> list[FunctionSpec]:
             seconds, model=model.name, part="code generation", what="forming the function specs", source=model.source
         )
 
-    try:
-        with budget(SPECS_SECONDS, overrun):
-            return _model_specs(model)
-    except ModelError:
-        raise
-    except (Exception, RecursionError) as exc:
-        raise DerivationError(
-            f"forming the function specs failed with {type(exc).__name__}: {shorten(str(exc), 200)}",
-            model=model.name,
-            part="code generation",
-            source=model.source,
-            original=type(exc).__name__,
-        ) from None
+    with boundary(
+        lambda exc: derivation_error(
+            "forming the function specs", exc, model=model.name, part="code generation", source=model.source
+        ),
+        seconds=SPECS_SECONDS,
+        overrun=overrun,
+    ):
+        return _model_specs(model)
 
 
 def _model_specs(model: ImpactModel) -> list[FunctionSpec]:

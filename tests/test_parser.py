@@ -7,7 +7,13 @@ import sympy as sp
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from derive.errors import ExpressionError, ExpressionLimitError, UnknownNameError, UnsafeExpressionError
+from derive.errors import (
+    ExpressionError,
+    ExpressionLimitError,
+    NumericRangeError,
+    UnknownNameError,
+    UnsafeExpressionError,
+)
 from derive.expr import FUNCTIONS, MAX_CHARS, MAX_DEPTH, parse_expression, real_symbol
 
 NAMES = {n: real_symbol(n) for n in ["x", "y", "theta", "I", "E", "N", "S", "beta", "gamma", "Q", "O", "x_dot"]}
@@ -208,4 +214,20 @@ def test_matches_sympy_on_trusted_text(text: str) -> None:
     except ExpressionError as exc:
         assert "division by zero" in str(exc) or "undefined" in str(exc)
         return
+    except NumericRangeError as exc:
+        # The parser refuses a constant subexpression that is not a finite real
+        # number (sqrt of a negative constant, for example); SymPy's own
+        # evaluation of the same text must then contain one.
+        assert "not a finite real" in str(exc) or "magnitude" in str(exc)
+        assert _has_nonreal_constant(expected) or "magnitude" in str(exc), (text, expected)
+        return
     assert sp.simplify(got - expected) == 0
+
+
+def _has_nonreal_constant(expr: sp.Expr) -> bool:
+    for sub in sp.preorder_traversal(expr):
+        if isinstance(sub, sp.Expr) and sub.is_number:
+            value = complex(sub.evalf(30))
+            if value.imag != 0 or value != value or abs(value) == float("inf"):
+                return True
+    return False

@@ -38,8 +38,10 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/stability_bench.py
 
 # The long run of the model fuzzer (tests/test_fuzz.py runs a short one); results in docs/reliability.md.
+# Then the property tests with fresh random examples (make test runs them derandomized).
 fuzz: $(STAMP)
 	$(BIN)/python -m verify.fuzz --cases 6000 --seed 1 --report docs/reliability.md
+	IMPACTGEN_HYPOTHESIS_PROFILE=explore IMPACTGEN_HYPOTHESIS_SCALE=10 $(BIN)/pytest -q -p no:cacheprovider tests/test_parser.py tests/test_impact.py tests/test_stability.py
 
 regen: $(STAMP)
 	$(BIN)/impactgen regen

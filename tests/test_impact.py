@@ -14,6 +14,7 @@ from derive.evaluate import DOMAIN, NO_IMPACT, OK, ResetEvaluator
 from derive.expr import real_symbol
 from derive.impact import ResetLaw, derive_reset
 from derive.model import Guard, ImpactModel, Symmetry
+from tests.examples import examples
 from verify.reference import RawModel, lift, sample_impacts, solve_impulse
 
 S = real_symbol
@@ -248,7 +249,7 @@ def _rational(x: object) -> sp.Rational:
     return sp.Rational(round(float(x) * 1000), 1000)  # type: ignore[arg-type]
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=examples(30), deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(_linear_systems(), st.integers(0, 2**31 - 1))
 def test_property_random_spd_linear_guards(system: tuple[np.ndarray, np.ndarray, np.ndarray, float], seed: int) -> None:
     """Random constant SPD M, linear moving guard h = a.q + w, random constant forms."""

@@ -15,6 +15,7 @@ from derive.errors import (
     UnsafeExpressionError,
 )
 from derive.expr import FUNCTIONS, MAX_CHARS, MAX_DEPTH, parse_expression, real_symbol
+from tests.examples import examples
 
 NAMES = {n: real_symbol(n) for n in ["x", "y", "theta", "I", "E", "N", "S", "beta", "gamma", "Q", "O", "x_dot"]}
 
@@ -197,7 +198,7 @@ def _exprs(draw: st.DrawFn, depth: int = 0) -> str:
     return f"({a}) {kind} ({b})"
 
 
-@settings(max_examples=150, deadline=None)
+@settings(max_examples=examples(150), deadline=None)
 @given(_exprs())
 def test_matches_sympy_on_trusted_text(text: str) -> None:
     # sympify is used here only on text the test generated itself, to check

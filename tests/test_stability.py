@@ -10,12 +10,13 @@ from hypothesis import strategies as st
 
 from derive.stability import check_region, controllability, jury_conditions, stability_region
 from derive.wedge_control import PIControl
+from tests.examples import examples
 from verify.pi_control import Orbit, simulate
 
 Z = sp.Symbol("z")
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=examples(200), deadline=None)
 @given(st.lists(st.floats(-2.5, 2.5, allow_nan=False), min_size=1, max_size=4))
 def test_jury_matches_numerical_roots(coeffs: list[float]) -> None:
     poly = sp.Poly(Z ** len(coeffs) + sum(sp.Float(c) * Z**i for i, c in enumerate(coeffs)), Z)
@@ -98,7 +99,7 @@ def test_pi_basin_estimate() -> None:
     assert inside == {0.05: 1.0} and outside == {0.05: 0.0, 0.4: 0.0}
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=examples(60), deadline=None)
 @given(
     st.lists(st.tuples(st.integers(-3, 3), st.integers(-3, 3), st.integers(-4, 4)), min_size=1, max_size=5),
     st.lists(st.tuples(st.integers(-2, 2), st.integers(-2, 2), st.integers(-3, 3)), min_size=0, max_size=2),

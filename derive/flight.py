@@ -22,8 +22,12 @@ contact (a double root).  A flight that starts on a guard (|h(q0)| / (1 + max|q0
 < GUARD_TOL, :mod:`derive.tolerances`; then c0 := 0) and leaves it (c1 < 0)
 returns at t* = -c1 / c2 if c2 > 0, with rate -c1 (paper 2, Appendix:
 t_c = 2 V_n(0)/g for F1).  With several guards the first one reached wins (the
-F1/F2 selection of paper 2).  Higher degrees are solved numerically from the
-same polynomial coefficients.
+F1/F2 selection of paper 2).  Degrees 0 and 1 are the same formulas with
+c2 = 0 (a vertical wall under gravity, two bodies colliding on a line: t* = -c0 / c1
+for c1 > 0); degree 0 is a guard the flight never reaches (or, started on it, a
+tangential contact).  Degrees 3 to MAX_POLY_DEGREE (a circle or an ellipse under
+gravity has degree 4) are solved by exact root isolation of the same polynomial
+(:mod:`derive.polyroots`, mirrored by the generated C).
 
 Statuses (:mod:`derive.evaluate`): OK, NO_IMPACT ("never reaches a guard"),
 GRAZING (a contact whose normal rate is at most GRAZING_TOL (1 + |c1| +

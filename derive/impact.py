@@ -54,13 +54,66 @@ Special cases (each derived by the same code, selected by ``kind``):
   q_dot^+ = q_dot^- - 2 sigma^-/gamma grad h; the energy changes by -eps b.
 * ``constrained`` (Definition 4, eqs. 9–10): the general case above.
 
-**Newton law** (``law = "newton"``, restitution e in [0, 1]): the energy balance is
-replaced by sigma^+ = -e sigma^-, so eps = -(1 + e) sigma^-/gamma and lam is the
-same.  Without constraints and with e = 1 it coincides with the energy law.  With
-constraints the two differ: enforcing eta_g removes the kinetic energy Q/2 of the
-constrained tangential motion; the energy law returns it to the normal rebound
-(|sigma^+| = sqrt(sigma^-^2 + gamma Q) > sigma^-), while Newton's law with e = 1
-keeps |sigma^+| = sigma^- and so loses Q/2 (plus (1 - e^2) gamma^-1 sigma^-^2 / 2).
+**Newton law with sticking** (``law = "newton"``, restitution e in [0, 1]).  The
+energy balance of eq. (9)/(10) is replaced by Newton's rule for the normal rate and
+every declared form holds, *raw*, on the post-impact velocity:
+
+    M (q_dot^+ - q_dot^-) = eps a^T + C_g^T lam                 (impulse, same as eq. 9)
+    a q_dot^+ + b = -e (a q_dot^- + b)                          (sigma^+ = -e sigma^-)
+    C q_dot^+ = 0                                               (no slip after impact)
+
+*Which rows carry the impulse.*  The rows [a; C_g] = T [a; C] with T = [[1, 0],
+[-c/gamma, I]] (c = C grad h, a k-vector) span the same space as [a; C], so the
+impulse, and with it q_dot^+, does not depend on the choice: writing
+eps a^T + C_g^T lam = eps_raw a^T + C^T lam gives the same lam and
+
+    eps_raw = eps - (c . lam) / gamma.
+
+The lifted rows are kept because they decouple the unknowns (C_g grad h = 0, a M^-1
+C_g^T = 0), so ResetLaw.eps and ResetLaw.lam keep their meaning for both laws:
+
+    eps = -(1 + e) sigma^- / gamma,
+    G lam = -C_g q_dot^- + (c / gamma) (e sigma^- + b),      G = C_g M^-1 C_g^T,
+    q_dot^+ = q_dot^- + eps grad h + M^-1 C_g^T lam.
+
+(From C q_dot^+ = C_g q_dot^+ + (c / gamma) a q_dot^+ and a q_dot^+ = -e sigma^- - b.)
+Where C grad h = 0 (the paper's disk on the table and on the parabola) the extra
+term vanishes and the law is the plain "Newton with lifted forms", C_g q_dot^+ = 0;
+with c != 0 (a rod whose end strikes a rough floor) that older law let the
+contact point slip by (c / gamma) a q_dot^+ after impact, which this law forbids.
+For e = 0 on a stationary guard (b = 0) both laws coincide.  With a moving guard
+and e = 0 they differ by M^-1 C_g^T G^-1 c b / gamma: the raw forms hold.
+
+Without constraints and with e = 1 the Newton law coincides with the energy law
+(also for a moving guard: eps = -2 sigma^-/gamma in both).  With constraints they
+differ: the energy law returns the constrained tangential energy Q/2 to the normal
+rebound (|sigma^+| = sqrt(sigma^-^2 + gamma Q) > sigma^-), Newton's keeps
+|sigma^+| = e sigma^-.
+
+*Energy of Newton with sticking* (stationary guard).  Split q_dot M-orthogonally into
+ker A (A = [a; C], untouched by the impulse) and range M^-1 A^T; the kinetic energy
+of the latter is 1/2 (A q_dot)^T W (A q_dot) with W = (A M^-1 A^T)^-1, so
+
+    E^+ - E^- = 1/2 e^2 sigma^-^2 W_aa - 1/2 r^T W r,     r = A q_dot^- = (sigma^-, C q_dot^-).
+
+Minimising r^T W r over C q_dot^- gives sigma^-^2 / gamma (the Schur complement of
+W^-1), and W_aa = 1 / (gamma - kappa) with kappa = c^T G_0^-1 c, G_0 = C M^-1 C^T.
+Hence the largest energy change over the states of one configuration is
+1/2 sigma^-^2 (e^2 / (gamma - kappa) - 1 / gamma): the law never gains energy iff
+e^2 <= 1 - kappa / gamma.  With c = 0 (kappa = 0) that is every e <= 1; with c != 0
+and e near 1 some approaching states *gain* energy (tests/test_newton_laws.py).
+
+**Simultaneous impacts** (:func:`derive_simultaneous_reset`; paper 1 treats one guard
+only).  Guards i = 1 .. m reached at the same instant each get their own impulse:
+with A = [a_1; ...; a_m; C_1; ...; C_m] (raw forms),
+
+    M (q_dot^+ - q_dot^-) = A^T mu,      (A M^-1 A^T) mu = (-(1 + e_i) sigma_i^-, -C q_dot^-),
+
+i.e. a_i q_dot^+ + b_i = -e_i (a_i q_dot^- + b_i) and C_i q_dot^+ = 0 for every guard,
+with e_i = 1 for an energy-law guard (energy conserving for stationary guards
+without forms; the proof is in the function's docstring).  With one guard it is
+the Newton law above (P = -eps_raw).  It is defined only where every normal
+impulse P_i = -mu_i is >= 0.
 
 Simplification is targeted: only small scalars (gamma, C grad h, G, det G) go
 through :func:`tidy`; no blind ``simplify`` is run on the final expressions.
@@ -95,11 +148,13 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
+import numpy as np
 import sympy as sp
 
 from derive import budget as budget_mod
+from derive import sampling
 from derive.budget import boundary, budget, derivation_error, step_error
-from derive.errors import BudgetExceededError, ConstraintError, ModelError
+from derive.errors import BudgetExceededError, ConstraintError, ModelError, SchemaError
 from derive.mechanics import is_diagonal
 from derive.model import ImpactModel, ResolvedGuard
 
@@ -343,7 +398,8 @@ def derive_reset(model: ImpactModel, guard: str, kind: Kind | None = None, *, si
 
     Returns:
         The :class:`ResetLaw`; the guard's ``law``/``restitution`` select the
-        energy balance or Newton's rule.
+        energy balance or Newton's rule (with constraint forms: Newton with sticking,
+        the raw forms hold after impact; module docstring).
 
     Raises:
         ConstraintError: the constraint Gram matrix is singular.
@@ -412,6 +468,11 @@ def _derive_reset(model: ImpactModel, guard: str, kind: Kind | None, *, simplify
                 source=model.source,
             )
         cv = sp.Matrix(c_g) * qd
+        if g.law == "newton" and any(x != 0 for x in c_grad):
+            # Newton with sticking: the raw forms hold, C q_dot^+ = 0, so the lifted forms take
+            # C_g q_dot^+ = (c / gamma)(e sigma^- + b) (module docstring); c / gamma = c_grad / gamma_hat.
+            assert g.restitution is not None
+            cv = cv - c_grad * ((g.restitution * sigma + b) / gamma_hat)
         if k == 1:
             lam_hat = sp.Matrix([-cv[0] / gram_hat[0, 0]])
             gamma_q = gamma_hat * cv[0] ** 2 / gram_hat[0, 0]
@@ -487,3 +548,236 @@ def structurally_or_numerically_zero(expr: sp.Expr, model: ImpactModel) -> bool:
 def resets(model: ImpactModel) -> dict[str, ResetLaw]:
     """The default reset law of every guard, by guard name."""
     return {g.name: derive_reset(model, g.name) for g in model.guards}
+
+
+# ------------------------------------------------------------- simultaneous impacts
+
+
+@dataclass(frozen=True)
+class SimultaneousReset:
+    """The reset law of m >= 1 guards reached at the same instant (see :func:`derive_simultaneous_reset`).
+
+    Stacked rows, guard by guard order: A = [a_1; ...; a_m; C_1; ...; C_m] ((m + K) x n,
+    K = sum of the guards' numbers of forms).  The impulse is
+
+        M (q_dot^+ - q_dot^-) = -sum_i P_i a_i^T + sum_j lam_j C_j^T,
+
+    so P_i > 0 is a push of guard i back into h_i < 0.
+
+    Attributes:
+        model: the model's name.
+        guards: the guards' names, in the order of every per-guard output.
+        laws: each guard's declared law (``"energy"`` guards use e = 1 here).
+        restitutions: (m) the e_i used (1 for energy-law guards).
+        q, qd_minus, u, u_dot, p: the input symbols, as in :class:`ResetLaw`.
+        qd_plus: (n x 1) post-impact velocity.
+        impulses: (m x 1) normal impulses P_i.  The law applies only where every
+            P_i >= 0; a negative P_i would pull, i.e. that guard does not stay in
+            contact, and the caller reports ``IMPACTGEN_SIMULTANEOUS`` instead.
+        form_impulses: (K x 1) multipliers lam_j of the raw forms.
+        form_guards: (K) the guard each form row belongs to.
+        approach_rates: (m x 1) sigma_i^- = a_i q_dot^- + b_i (each > 0 at a simultaneous impact).
+        separation_rates: (m x 1) sigma_i^+ = a_i q_dot^+ + b_i (= -e_i sigma_i^- by construction).
+        guard_rates: (m x 1) b_i = h_i,u . u_dot.
+        stacked: the matrix A above.
+        h: (m) the guard functions (the law is defined only where all vanish).
+        energy_change: E^+ - E^- = 1/2 mu^T (r + A q_dot^-), mu = (-P, lam), r = A q_dot^+.
+    """
+
+    model: str
+    guards: tuple[str, ...]
+    laws: tuple[str, ...]
+    restitutions: tuple[sp.Expr, ...]
+    q: tuple[sp.Symbol, ...]
+    qd_minus: tuple[sp.Symbol, ...]
+    u: tuple[sp.Symbol, ...]
+    u_dot: tuple[sp.Symbol, ...]
+    p: tuple[sp.Symbol, ...]
+    qd_plus: sp.ImmutableMatrix
+    impulses: sp.ImmutableMatrix
+    form_impulses: sp.ImmutableMatrix
+    form_guards: tuple[str, ...]
+    approach_rates: sp.ImmutableMatrix
+    separation_rates: sp.ImmutableMatrix
+    guard_rates: sp.ImmutableMatrix
+    stacked: sp.ImmutableMatrix
+    h: tuple[sp.Expr, ...]
+    energy_change: sp.Expr
+
+    @property
+    def args(self) -> tuple[sp.Symbol, ...]:
+        """All inputs in ABI order: q, q_dot^-, u, u_dot, p (as :attr:`ResetLaw.args`)."""
+        return (*self.q, *self.qd_minus, *self.u, *self.u_dot, *self.p)
+
+    def op_count(self) -> int:
+        """Total SymPy operation count of q_dot^+ and the impulses (before CSE)."""
+        return int(sum(sp.count_ops(e) for e in (*self.qd_plus, *self.impulses)))
+
+
+#: Up to this many stacked rows the simultaneous system (A M^-1 A^T) mu = rhs is solved as
+#: adj(K) rhs / det K (Berkowitz, division free; det K is tidied and tested for zero); beyond, by LU.
+SIMULTANEOUS_ADJUGATE_MAX = 3
+
+#: Random configurations at which the stacked rows are tested for dependence.
+SIMULTANEOUS_PROBES = 8
+
+
+def derive_simultaneous_reset(
+    model: ImpactModel, guards: tuple[str, ...], *, simplify: bool = True
+) -> SimultaneousReset:
+    """The reset law of several guards reached at the same instant (a simultaneous impact).
+
+    Every guard gets its own impulse; each guard's normal rate obeys Newton's rule and
+    every declared form of every guard holds, raw, after the impact:
+
+        M (q_dot^+ - q_dot^-) = A^T mu,          mu = (-P_1, ..., -P_m, lam)
+        a_i q_dot^+ + b_i = -e_i (a_i q_dot^- + b_i)      (i = 1 .. m)
+        C_i q_dot^+ = 0                                    (every guard's forms)
+
+    with e_i the guard's restitution, and e_i = 1 for an energy-law guard.  Closed form:
+    (A M^-1 A^T) mu = r - A q_dot^-, r - A q_dot^- = (-(1 + e_i) sigma_i^-, -C q_dot^-).
+
+    *Energy.*  E^+ - E^- = 1/2 (q_dot^+ - q_dot^-)^T M (q_dot^+ + q_dot^-)
+    = 1/2 mu^T A (q_dot^+ + q_dot^-), and a_i (q_dot^+ + q_dot^-) = (1 - e_i) sigma_i^- - 2 b_i, so
+
+        E^+ - E^- = -1/2 sum_i P_i ((1 - e_i) sigma_i^- - 2 b_i) + 1/2 lam . (C q_dot^-).
+
+    For stationary guards without forms and e_i = 1 (energy-law guards) every term
+    vanishes: the law conserves energy, as paper 1's eqs. (3)-(4) do for one guard.
+    With forms the energy law's balance (eq. 9) is *not* imposed (it has no unique
+    generalisation to several guards); the forms' impulses do the work
+    1/2 lam . (C q_dot^-), which has no fixed sign (see the module docstring on
+    Newton with sticking).  With one guard the law is :func:`derive_reset`'s Newton
+    law (with sticking), and for an energy-law guard without forms its energy law.
+
+    The law is defined only where every P_i >= 0 (a contact can push, not pull) and
+    every sigma_i^- > 0; the caller checks both (a negative P_i: the guards do not all
+    stay in contact, status IMPACTGEN_SIMULTANEOUS).
+
+    Args:
+        model: the impact model.
+        guards: the names of the guards hit together (at least one, no repeats).
+        simplify: :func:`tidy` the small intermediate scalars (default).
+
+    Raises:
+        SchemaError: an empty set, a repeated or unknown guard name.
+        ConstraintError: the stacked differentials and forms are linearly dependent
+            (more rows than coordinates, a zero determinant, or rank deficient at
+            every probed configuration).
+        BudgetExceededError, DerivationError: as :func:`derive_reset`.
+    """
+    names = tuple(guards) if isinstance(guards, tuple | list) else (guards,)
+    part = f"simultaneous guards {', '.join(repr(n) for n in names)}"
+    known = [g.name for g in model.guards]
+    if not names:
+        raise SchemaError("a simultaneous impact needs at least one guard name", model=model.name, part=part)
+    for nm in names:
+        if not isinstance(nm, str) or nm not in known:
+            raise SchemaError(
+                f"model has no guard {nm!r}; guards are {', '.join(known)}",
+                model=model.name,
+                part=part,
+                source=model.source,
+            )
+    if len(set(names)) != len(names):
+        raise SchemaError("a guard is named twice", model=model.name, part=part, source=model.source)
+
+    def overrun(seconds: float) -> ModelError:
+        return step_error(
+            seconds, model=model.name, part=part, what="deriving the simultaneous reset law", source=model.source
+        )
+
+    with boundary(
+        lambda exc: derivation_error(
+            "deriving the simultaneous reset law", exc, model=model.name, part=part, source=model.source
+        ),
+        seconds=budget_mod.DERIVE_SECONDS,
+        overrun=overrun,
+    ):
+        return _derive_simultaneous(model, names, part, simplify=simplify)
+
+
+def _derive_simultaneous(model: ImpactModel, names: tuple[str, ...], part: str, *, simplify: bool) -> SimultaneousReset:
+    """The body of :func:`derive_simultaneous_reset` (no boundary)."""
+    t = tidy if simplify else _keep
+    gs = [model.guard(nm) for nm in names]
+    mass = model.mechanics.mass_matrix
+    qd = sp.Matrix(model.velocities)
+    n, m = len(model.coordinates), len(gs)
+    rates = [sum((g.dh_du[i] * model.control_rates[i] for i in range(len(model.controls))), sp.Integer(0)) for g in gs]
+    es = [g.restitution if g.law == "newton" and g.restitution is not None else sp.Integer(1) for g in gs]
+    rows = [list(g.dh) for g in gs]
+    form_guards: list[str] = []
+    for g in gs:
+        for i in range(g.constraints.rows):
+            rows.append(list(g.constraints.row(i)))
+            form_guards.append(g.name)
+    size = len(rows)
+    dependent = (
+        f"the guards' differentials and forms are linearly dependent ({m} differentials and "
+        f"{size - m} forms stacked on {n} coordinates)"
+    )
+    if size > n:
+        raise ConstraintError(dependent, model=model.name, part=part, source=model.source)
+    stacked = sp.Matrix(rows)
+    _check_independent(model, stacked, part, dependent)
+    y_hat, scale = scaled_solve(mass, stacked.T, t)  # M^-1 A^T = Y / s
+    k_hat = _tidy_matrix(stacked * y_hat, t)  # s A M^-1 A^T
+    sigmas = [(sp.Matrix(g.dh) * qd)[0, 0] + b for g, b in zip(gs, rates, strict=True)]
+    aqd = stacked * qd
+    rhs = sp.Matrix([-(1 + e) * sg for e, sg in zip(es, sigmas, strict=True)] + [-aqd[j] for j in range(m, size)])
+    if size <= SIMULTANEOUS_ADJUGATE_MAX:
+        det = t(sp.Matrix(k_hat).det(method="berkowitz"))
+        if structurally_or_numerically_zero(det, model):
+            raise ConstraintError(dependent, model=model.name, part=part, source=model.source)
+        mu_hat = sp.Matrix(k_hat).adjugate(method="berkowitz") * rhs / det
+    else:
+        mu_hat = sp.Matrix(k_hat).LUsolve(rhs)
+    qd_plus = sp.ImmutableMatrix(qd + y_hat * mu_hat)
+    mu = scale * mu_hat
+    target = [-e * sg - b for e, sg, b in zip(es, sigmas, rates, strict=True)] + [sp.Integer(0)] * (size - m)
+    energy = sp.Rational(1, 2) * sum((mu[j] * (target[j] + aqd[j]) for j in range(size)), sp.Integer(0))
+    separation = [(sp.Matrix(g.dh) * qd_plus)[0, 0] + b for g, b in zip(gs, rates, strict=True)]
+    return SimultaneousReset(
+        model=model.name,
+        guards=names,
+        laws=tuple(g.law for g in gs),
+        restitutions=tuple(es),
+        q=model.coordinates,
+        qd_minus=model.velocities,
+        u=model.controls,
+        u_dot=model.control_rates,
+        p=model.parameters,
+        qd_plus=qd_plus,
+        impulses=sp.ImmutableMatrix([-mu[i] for i in range(m)]),
+        form_impulses=sp.ImmutableMatrix(size - m, 1, [mu[j] for j in range(m, size)]),
+        form_guards=tuple(form_guards),
+        approach_rates=sp.ImmutableMatrix(sigmas),
+        separation_rates=sp.ImmutableMatrix(separation),
+        guard_rates=sp.ImmutableMatrix(rates),
+        stacked=sp.ImmutableMatrix(stacked),
+        h=tuple(g.h for g in gs),
+        energy_change=energy,
+    )
+
+
+def _check_independent(model: ImpactModel, stacked: sp.Matrix, part: str, message: str) -> None:
+    """ConstraintError when the stacked rows are rank deficient at every probed configuration
+    (:data:`SIMULTANEOUS_PROBES` seeded points of the model's domain, default parameters, random
+    controls); points where a row is not finite are skipped."""
+    args = [*model.coordinates, *model.controls, *model.parameters]
+    f = sampling.numeric(args, stacked)
+    gen = sampling.rng(f"{model.name}:{part}:simultaneous")
+    pts = sampling.sample_configurations(len(model.coordinates), SIMULTANEOUS_PROBES, gen, model.bounds)
+    pv = model.parameter_values
+    finite = 0
+    for qv in pts:
+        uv = gen.uniform(-0.5, 0.5, len(model.controls))
+        rows = np.asarray(f(*qv, *uv, *pv), dtype=float).reshape(stacked.shape)
+        if not np.all(np.isfinite(rows)):
+            continue
+        finite += 1
+        if not sampling.rank_deficient(rows):
+            return
+    if finite:
+        raise ConstraintError(message, model=model.name, part=part, source=model.source)

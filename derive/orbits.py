@@ -22,6 +22,23 @@ A map is a :data:`Step`: ``x -> (P(x), DP(x))``, for instance a Poincaré map of
   multipliers on the level are the eigenvalues of DP^n restricted to it; the
   quotient multiplier (grad H DP^n u / grad H u, = 1) is the energy direction.
   Stability is judged on the level: paper 1 §VI, Fig. 5.
+* **Constraints.** A map on the full state z = (q, q_dot) of a guard G (the section of
+  :mod:`derive.return_maps`, for guards that are linear in no coordinate) keeps h_G(q) = 0
+  as an equation of Newton's method (``constraints``).  Its image lies in the tangent space
+  T of {h_G = 0}, so grad h_G is a left eigenvector of DP^n for the multiplier 0: that
+  multiplier is trivial (it belongs to no perturbation of the orbit on the section) and is
+  reported apart; the multipliers of the orbit are those of DP^n restricted to T (an
+  invariant subspace), and the conserved quantities are split off within T.
+* **Newton tolerance.** The default (``tol=None``, :func:`newton_tolerance`) is
+  tol = max(1e-11, 64 u kappa), relative to 1 + max|x| (capped at 1e-6), where
+  kappa = sum_{k=0..n} ||D(P^(n-k))(x_k)||_2 (>= 1 + ||DP^n||) is the amplification into
+  P^n(x) - x of an error made in step k (k = 0: the rounding of x), and u is the relative accuracy of one map evaluation: the
+  machine epsilon for closed-form flights, the Dormand–Prince tolerance 1e-12 for numerical
+  ones.  The computed residual at the exact orbit is sum_k D(P^(n-k)) delta_k with
+  |delta_k| <~ c u (1 + |x_k|), c the few dozen operations of a step: 64 u kappa is that
+  floor with a margin, so Newton is not asked for digits the map does not have (a correct
+  Jacobian on a numerical-flight map stalls near 1e-10, which a fixed 1e-11 refused), and
+  well-conditioned closed-form maps keep the old 1e-11.
 * :func:`perturbation_test` runs the exact nonlinear map from perturbed orbit points
   (perturbed along the level) and says "converges" or "diverges" (or "neutral").
 """
@@ -35,6 +52,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import sympy as sp
 
+from derive import integrate
 from derive.errors import ModelError
 from derive.model import ImpactModel
 
@@ -43,6 +61,12 @@ if TYPE_CHECKING:
 
 #: A map with its Jacobian: x -> (P(x), dP/dx).  Raises :class:`MapFailure` where it is undefined.
 Step = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+#: Relative accuracy of one closed-form map evaluation (machine epsilon).
+EPS = float(np.finfo(float).eps)
+#: The floor and the cap of the default Newton tolerance (relative to 1 + max|x|).
+TOL_FLOOR = 1e-11
+TOL_CAP = 1e-6
 
 
 class MapFailure(Exception):
@@ -101,8 +125,17 @@ class PeriodicOrbit:
             conserved quantities (family directions tangent to it).
         conserved: per conserved quantity, (name, quotient multiplier, max |grad H DP^n - grad H|).
         level_multipliers: the multipliers on the common level set of the conserved
-            quantities (all multipliers when there are none).
+            quantities (all multipliers when there are none), within the tangent space of the
+            constraints when there are constraints.
         iterations: Newton iterations used.
+        constraints: per constraint c(x) = 0 kept by Newton (the section guard of a full-state
+            section), (name, quotient multiplier, max |grad c DP^n - m grad c|): the trivial
+            multiplier of the direction across the constraint (0 for a section guard).
+        tangent_multipliers: the multipliers of DP^n restricted to the tangent space of the
+            constraints (all multipliers when there are none).
+        tolerance: the residual tolerance Newton was held to (absolute).
+        conditioning: kappa of :func:`newton_tolerance` at the guess (0 when not estimated).
+        guards: the guards hit along one period, when the map reports them (else empty).
     """
 
     period: int
@@ -116,6 +149,11 @@ class PeriodicOrbit:
     conserved: list[tuple[str, complex, float]] = field(default_factory=list)
     level_multipliers: np.ndarray = field(default_factory=lambda: np.zeros(0))
     iterations: int = 0
+    constraints: list[tuple[str, complex, float]] = field(default_factory=list)
+    tangent_multipliers: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    tolerance: float = 0.0
+    conditioning: float = 0.0
+    guards: list[str] = field(default_factory=list)
 
     @property
     def charpoly(self) -> np.ndarray:
@@ -231,22 +269,59 @@ def _solve(
         return x, norm, max_iter
     raise NoFixedPointError(
         f"no fixed point of P^{period} found: damped Newton stalled at residual {norm:.3g} "
-        f"(tolerance {tol:g}) near x = {np.array2string(x, precision=6)}"
+        f"(tolerance {tol:.3g}) near x = {np.array2string(x, precision=6)}"
     )
 
 
-def _levels(conserved: Sequence[ConservedQuantity], ref: np.ndarray) -> Callable[[np.ndarray], tuple]:
-    targets = [c.value(ref) for c in conserved]
+def _levels(
+    conserved: Sequence[ConservedQuantity], ref: np.ndarray, constraints: Sequence[ConservedQuantity] = ()
+) -> Callable[[np.ndarray], tuple]:
+    """Extra equations: c(x) = 0 per constraint, H(x) = H(ref) per conserved quantity."""
+    targets = [0.0] * len(constraints) + [c.value(ref) for c in conserved]
+    eqs = [*constraints, *conserved]
 
     def extra(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        if not conserved:
+        if not eqs:
             return np.zeros(0), np.zeros((0, x.size))
         return (
-            np.array([c.value(x) - t for c, t in zip(conserved, targets, strict=True)]),
-            np.vstack([c.gradient(x) for c in conserved]),
+            np.array([c.value(x) - t for c, t in zip(eqs, targets, strict=True)]),
+            np.vstack([c.gradient(x) for c in eqs]),
         )
 
     return extra
+
+
+def newton_tolerance(
+    step: Step, x: Sequence[float] | np.ndarray, period: int = 1, roundoff: float = EPS
+) -> tuple[float, float]:
+    """The default Newton tolerance at ``x`` and the conditioning estimate behind it: (tol, kappa).
+
+    tol = min(TOL_CAP, max(TOL_FLOOR, 64 roundoff kappa)), relative to 1 + max|x|, with
+    kappa = sum_{k=0..n} ||D(P^(n-k))(x_k)||_2 (x_0 = x): an error delta_k in the k-th of the n
+    steps (k = 0: the rounding of x itself) reaches P^n(x) - x multiplied by the Jacobian of the
+    remaining steps, so the residual
+    cannot be computed more accurately than about sum_k ||D(P^(n-k))|| |delta_k|, and
+    |delta_k| <~ c roundoff (1 + |x_k|) for the few dozen operations c of one step (64 covers c
+    with a margin).  ``roundoff`` is the relative accuracy of one evaluation: machine epsilon
+    for closed-form maps, the integrator tolerance for numerical flights.  A map that fails at
+    x gives (TOL_FLOOR, 0).
+    """
+    z = np.asarray(x, dtype=float).reshape(-1)
+    jacs = []
+    try:
+        for _ in range(period):
+            z, j = step(z)
+            jacs.append(j)
+    except MapFailure:
+        return TOL_FLOOR, 0.0
+    tail = np.eye(z.size)
+    kappa = 0.0
+    for j in reversed(jacs):  # tail = D(P^(n-k)) at x_k, for k = n, n-1, ..., 1
+        kappa += float(np.linalg.norm(tail, 2))
+        tail = tail @ j
+    kappa += float(np.linalg.norm(tail, 2))  # k = 0: the rounding of x itself, through DP^n
+    kappa = kappa if np.isfinite(kappa) else 1.0 / EPS
+    return min(TOL_CAP, max(TOL_FLOOR, 64.0 * roundoff * kappa)), kappa
 
 
 def find_periodic_orbit(
@@ -254,9 +329,12 @@ def find_periodic_orbit(
     guess: Sequence[float] | np.ndarray,
     period: int = 1,
     conserved: Sequence[ConservedQuantity] = (),
-    tol: float = 1e-11,
+    tol: float | None = None,
     max_iter: int = 50,
     family_step: float = 1e-4,
+    *,
+    constraints: Sequence[ConservedQuantity] = (),
+    roundoff: float = EPS,
 ) -> PeriodicOrbit:
     """A periodic orbit of ``step`` near ``guess``, its multipliers and its family.
 
@@ -265,9 +343,14 @@ def find_periodic_orbit(
         guess: a state near the orbit.
         period: n (P^n(x) = x).
         conserved: quantities the map preserves; the guess's levels are kept.
-        tol: residual tolerance (max norm, relative to 1 + max|guess|).
+        tol: residual tolerance (max norm, relative to 1 + max|guess|); None: the default of
+            :func:`newton_tolerance` (scaled to the map's conditioning).
         max_iter: Newton iterations.
         family_step: offset used to test each direction of ker(DP^n - I).
+        constraints: functions c with c(x) = 0 on the section (the section guard of a
+            full-state section); kept as equations, and the multipliers are reported on
+            their tangent space (``value`` is c, ``gradient`` its gradient).
+        roundoff: relative accuracy of one map evaluation, for the default tolerance.
 
     Raises:
         NoFixedPointError: Newton does not converge; the message has the residual.
@@ -277,18 +360,69 @@ def find_periodic_orbit(
     x0 = np.asarray(guess, dtype=float).reshape(-1)
     if not np.all(np.isfinite(x0)):
         raise AnalysisError(f"the initial guess has non-finite entries: {x0.tolist()}")
-    x, res, its = _solve(step, x0, period, _levels(conserved, x0), tol, max_iter)
+    kappa = 0.0
+    if tol is None:
+        tol, kappa = newton_tolerance(step, x0, period, roundoff)
+    scale = 1.0 + float(np.max(np.abs(x0)))
+    x, res, its = _solve(step, x0, period, _levels(conserved, x0, constraints), tol, max_iter)
     _, mono, pts = _iterate(step, x, period)
     mult = np.linalg.eigvals(mono)
     dirs = _family(step, x, period, mono, family_step, tol)
     grads = [c.gradient(x) for c in conserved]
-    info, level = _split_conserved(mono, grads, [c.name for c in conserved])
+    names = [c.name for c in conserved]
+    trivial: list[tuple[str, complex, float]] = []
+    if constraints:
+        cgrads = [c.gradient(x) for c in constraints]
+        trivial = _quotients(mono, cgrads, [c.name for c in constraints], None)
+        basis = _kernel_basis(np.vstack(cgrads))  # the tangent space of the constraints: invariant
+        restricted = basis.T @ mono @ basis
+        tangent = np.linalg.eigvals(restricted) if basis.size else np.zeros(0)
+        info, level = _split_conserved(restricted, [g @ basis for g in grads], names)
+    else:
+        tangent = mult
+        info, level = _split_conserved(mono, grads, names)
     fam = np.array(dirs).reshape(len(dirs), x.size)
     on_level = len(dirs)
     if dirs and grads:
         g = np.vstack(grads)
         on_level -= int(np.linalg.matrix_rank(fam @ g.T, tol=1e-6 * max(1.0, float(np.max(np.abs(g))))))
-    return PeriodicOrbit(period, np.array(pts), mono, mult, res, len(dirs), fam, on_level, info, level, its)
+    return PeriodicOrbit(
+        period,
+        np.array(pts),
+        mono,
+        mult,
+        res,
+        len(dirs),
+        fam,
+        on_level,
+        info,
+        level,
+        its,
+        trivial,
+        tangent,
+        tol * scale,
+        kappa,
+    )
+
+
+def _kernel_basis(g: np.ndarray) -> np.ndarray:
+    """An orthonormal basis (columns) of ker g."""
+    _, s, vt = np.linalg.svd(g)
+    rank = int(np.sum(s > 1e-12 * max(1.0, float(s[0])))) if s.size else 0
+    return vt[rank:].T
+
+
+def _quotients(
+    mono: np.ndarray, grads: Sequence[np.ndarray], names: Sequence[str], expected: float | None
+) -> list[tuple[str, complex, float]]:
+    """Per left eigenvector candidate gr: (name, gr DP u / gr u, max |gr DP - m gr|), m = expected or the quotient."""
+    out = []
+    for name, gr in zip(names, grads, strict=True):
+        u = gr / float(gr @ gr)  # any u with grad . u != 0
+        quotient = complex(gr @ mono @ u / (gr @ u))
+        m = quotient.real if expected is None else expected
+        out.append((name, quotient, float(np.max(np.abs(gr @ mono - m * gr)))))
+    return out
 
 
 def _family(step: Step, x: np.ndarray, period: int, mono: np.ndarray, h: float, tol: float) -> list[np.ndarray]:
@@ -320,17 +454,9 @@ def _split_conserved(
     """Quotient multipliers of the conserved directions and the multipliers on the level set."""
     if not grads:
         return [], np.linalg.eigvals(mono)
-    g = np.vstack(grads)
-    _, s, vt = np.linalg.svd(g)
-    rank = int(np.sum(s > 1e-12 * max(1.0, float(s[0]))))
-    basis = vt[rank:].T  # orthonormal basis of ker grad H: the tangent space of the level set
+    basis = _kernel_basis(np.vstack(grads))  # orthonormal basis of ker grad H: the tangent space of the level set
     level = np.linalg.eigvals(basis.T @ mono @ basis) if basis.size else np.zeros(0)
-    info = []
-    for name, gr in zip(names, grads, strict=True):
-        drift = float(np.max(np.abs(gr @ mono - gr)))
-        u = gr / float(gr @ gr)  # any u with grad H . u != 0
-        info.append((name, complex(gr @ mono @ u / (gr @ u)), drift))
-    return info, level
+    return _quotients(mono, grads, names, 1.0), level
 
 
 def orbit_from_trajectory(
@@ -338,9 +464,13 @@ def orbit_from_trajectory(
     trajectory: Trajectory,
     conserved: Sequence[ConservedQuantity] = (),
     max_period: int = 12,
-    tol: float = 1e-11,
+    tol: float | None = None,
+    *,
+    constraints: Sequence[ConservedQuantity] = (),
+    roundoff: float = EPS,
 ) -> PeriodicOrbit:
-    """The periodic orbit a simulated trajectory settles on: period from its tail, then Newton."""
+    """The periodic orbit a simulated trajectory settles on: period from its tail, then Newton
+    (``tol``, ``constraints``, ``roundoff``: as for :func:`find_periodic_orbit`)."""
     if not trajectory.ok:
         raise NoFixedPointError(f"the simulation did not settle: it {trajectory.status}")
     states = trajectory.states
@@ -354,7 +484,7 @@ def orbit_from_trajectory(
             f"the simulated trajectory does not repeat with a period <= {max_period} (last step sizes "
             f"{step_sizes.min():.3g}..{step_sizes.max():.3g}); simulate longer or give a guess and a period"
         )
-    return find_periodic_orbit(step, states[-1], period, conserved, tol)
+    return find_periodic_orbit(step, states[-1], period, conserved, tol, constraints=constraints, roundoff=roundoff)
 
 
 def settle_index(trajectory: Trajectory, orbit: PeriodicOrbit, tol: float = 1e-6) -> int:
@@ -372,19 +502,23 @@ def perturbation_test(
     periods: int = 2000,
     seed: int = 0,
     conserved: Sequence[ConservedQuantity] = (),
+    constraints: Sequence[ConservedQuantity] = (),
 ) -> str:
     """Run the exact map from a perturbed orbit point: "converges", "diverges" or "neutral".
 
     The perturbation lies in the tangent space of the level set of the conserved
     quantities and has no component along the family directions (moving along the
-    family is not a perturbation off the orbit).  "converges": the residual
+    family is not a perturbation off the orbit), and in the tangent space of the
+    ``constraints`` (a full-state section's guard).  "converges": the residual
     |P^n(x) - x| falls below 1e-3 of its initial value; "diverges": the map fails,
     or the distance from the orbit grows past 1e3 times the perturbation.
     """
     rng = np.random.default_rng(seed)
     x0 = orbit.points[0]
     d = x0.size
-    cons = np.vstack([c.gradient(x0) for c in conserved] + list(orbit.family_directions)).reshape(-1, d)
+    cons = np.vstack([c.gradient(x0) for c in (*constraints, *conserved)] + list(orbit.family_directions)).reshape(
+        -1, d
+    )
     v = rng.normal(size=d)
     if cons.size:
         q, _ = np.linalg.qr(cons.T)
@@ -443,6 +577,8 @@ class ReducedPoincare:
         guard: the section's guard (the last of the sequence).
         sequence: the guards of one map step.
         poincare: the underlying map (its flight evaluator, compiled resets and section).
+        roundoff: relative accuracy of one evaluation (machine epsilon for closed-form
+            flights, the integrator tolerance for numerical ones): see :func:`newton_tolerance`.
     """
 
     step: Step
@@ -454,6 +590,7 @@ class ReducedPoincare:
     guard: str
     sequence: list[str]
     poincare: PoincareMap
+    roundoff: float = EPS
 
 
 def poincare_step(
@@ -519,6 +656,7 @@ def poincare_step(
         seq[-1],
         seq,
         pm,
+        EPS if pm.flight.closed else integrate.RTOL,
     )
 
 

@@ -49,7 +49,8 @@ from derive.evaluate import DOMAIN, NO_IMPACT, OK, ResetEvaluator
 from derive.flight import ClosedFormFlow, polynomial_guard_times
 from derive.impact import Kind, ResetLaw, derive_reset
 from derive.model import ImpactModel
-from derive.tolerances import GRAZING_TOL, GUARD_TOL, beyond_guard, grazing_threshold, on_guard
+from derive.polyroots import MAX_POLY_DEGREE, first_contact
+from derive.tolerances import GRAZING_TOL, GUARD_TOL, beyond_guard, on_guard
 
 GRAZING = 3
 OTHER_GUARD = 4
@@ -168,71 +169,12 @@ class FlightResult:
 def first_crossing(coeffs: np.ndarray, on_guard: bool) -> tuple[float, float] | None:
     """First contact t >= 0 of c0 + c1 t + c2 t^2 (+ ...) = 0 from below; (t, rate) or None.
 
-    The rules of :mod:`derive.tolerances`, mirrored by ``impactgen_first_crossing`` in the
-    generated C:
-
-    * ``on_guard`` (the start is on this guard): c0 := 0.  Unless the state clearly leaves
-      (c1 <= -GRAZING_TOL * S), the contact is at t = 0 with rate |c1| (GRAZING when
-      |c1| <= GRAZING_TOL * S; a state moving into the guard, c1 > GRAZING_TOL * S, is a
-      DOMAIN error that :class:`FlightEvaluator` reports before asking); a leaving state
-      returns at t = -c1 / c2 (c2 > 0).
-    * off the guard (c0 < 0): the first upward root; a double root up to the tolerance,
-      |D| <= (GRAZING_TOL * S)^2 with D < 0, is a touch at t = -c1 / (2 c2) with rate 0.
-
-    The rate is dh/dt at the contact (sqrt(D) for the quadratic); the caller compares it
-    with :func:`derive.tolerances.grazing_threshold` of the same (clamped) coefficients.
+    Degrees <= 2 by the closed forms, higher degrees by exact root isolation; the rules
+    (on the guard, grazing, touches) are those of :mod:`derive.polyroots`, mirrored by
+    ``impactgen_first_crossing`` and ``impactgen_poly_crossing`` in the generated C.
     """
-    c = np.array(coeffs, dtype=float)
-    if on_guard:
-        c[0] = 0.0
-    deg = len(c) - 1
-    while deg > 0 and c[deg] == 0.0:
-        deg -= 1
-    c0 = c[0]
-    if deg == 0 and not on_guard:
-        return None
-    if deg <= 2:
-        c1 = c[1] if deg >= 1 else 0.0
-        c2 = c[2] if deg == 2 else 0.0
-        tol_r = grazing_threshold(c0, c1, c2)
-        if on_guard:
-            if c1 > -tol_r:
-                return (0.0, abs(c1))
-            return (-c1 / c2, -c1) if c2 > 0.0 else None
-        if deg == 1:
-            return (-c0 / c1, c1) if c1 > 0 and c0 <= 0 else None
-        disc = c1 * c1 - 4.0 * c0 * c2
-        if disc < 0.0:
-            # A near miss within rounding of a touch (the parabola's maximum, in the future).
-            if disc >= -tol_r * tol_r and c1 > 0.0 and c2 < 0.0:
-                return (-c1 / (2.0 * c2), 0.0)
-            return None
-        sq = np.sqrt(disc)
-        # The two algebraically equal forms of the root, each used where it is stable.
-        if c1 >= 0.0:
-            den = c1 + sq
-            if den <= 0.0:
-                return None
-            t = -2.0 * c0 / den
-        else:
-            if c2 <= 0.0:
-                return None
-            t = (-c1 + sq) / (2.0 * c2)
-        return (t, sq) if t >= 0.0 else None
-    if on_guard:
-        c1 = c[1]
-        if c1 > -GRAZING_TOL * (1.0 + abs(c1)):
-            return (0.0, abs(c1))
-    roots = np.roots(c[: deg + 1][::-1])
-    best = None
-    dc = np.polynomial.polynomial.polyder(c[: deg + 1])
-    for r in roots:
-        if abs(r.imag) > 1e-12 * max(1.0, abs(r.real)) or r.real <= 1e-14:
-            continue
-        rate = float(np.polynomial.polynomial.polyval(r.real, dc))
-        if rate >= 0 and (best is None or r.real < best[0]):
-            best = (float(r.real), rate)
-    return best
+    hit = first_contact(np.asarray(coeffs, dtype=float).reshape(-1).tolist(), on_guard)
+    return None if hit is None else (hit[0], hit[1])
 
 
 class FlightEvaluator:
@@ -251,7 +193,7 @@ class FlightEvaluator:
         self.model = model
         self.t_max = t_max
         self.n, self.nu = len(model.coordinates), len(model.controls)
-        self.closed = polynomial_guard_times(model)
+        self.closed = polynomial_guard_times(model, max_degree=MAX_POLY_DEGREE)
         q, qd, u, p = model.coordinates, model.velocities, model.controls, model.parameters
         self._h = {g.name: _compile([*q, *u, *p], [g.h]) for g in model.guards}
         self._dh = {g.name: _compile([*q, *u, *p], g.dh) for g in model.guards}
@@ -333,19 +275,15 @@ class FlightEvaluator:
             c = fn(*q0, *qd0, *u, *p).reshape(-1)
             if not np.all(np.isfinite(c)):
                 return FlightResult(DOMAIN, f"the time to guard '{name}' is not finite")
-            cc = np.zeros(3)
-            cc[: min(3, c.size)] = c[:3]
-            if name in on:
-                cc[0] = 0.0
-            tol_r = grazing_threshold(cc[0], cc[1], cc[2])
-            if name in on and cc[1] > tol_r:
+            c1 = float(c[1]) if c.size > 1 else 0.0
+            if name in on and c1 > GRAZING_TOL * (1.0 + abs(c1)):
                 return FlightResult(
                     DOMAIN,
-                    f"the state on guard '{name}' moves into it (dh(q_dot) = {cc[1]:.3g}): apply the reset first",
+                    f"the state on guard '{name}' moves into it (dh(q_dot) = {c1:.3g}): apply the reset first",
                 )
-            hit = first_crossing(c, on_guard=name in on)
+            hit = first_contact(c.tolist(), on_guard=name in on)
             if hit is not None and (best is None or hit[0] < best[0]):
-                best = (hit[0], hit[1], tol_r, name)
+                best = (hit[0], hit[1], hit[2], name)
         if best is None:
             return FlightResult(NO_IMPACT, "never reaches a guard")
         t, rate, tol_r, name = best

@@ -17,9 +17,13 @@ Tolerances (:mod:`derive.tolerances`) reach the generated code from here only:
 the flight and Poincaré code calls it; the resets' and Poincaré maps' on-guard
 checks print the same constant into their check expressions.
 * ``flight``: closed-form flight (:mod:`derive.flight`): for each candidate
-  guard the coefficients (c0, c1, c2) of h(q(t), u); the first upward crossing
-  t* is found at run time and the outputs are expressions in the inputs and
-  the time symbol ``t``.
+  guard the coefficients of h(q(t), u) in t, (c0, c1, c2) for degrees 0 to 2 (a
+  guard linear in t, such as a vertical wall under gravity, has c2 = 0; paper 2,
+  Appendix, for the quadratic) and (c0, ..., c_d) for degrees 3 to
+  MAX_POLY_DEGREE (a circle or an ellipse under gravity: d = 4), whose first
+  contact the emitted code finds by root isolation (:mod:`derive.polyroots`);
+  the first upward crossing t* is found at run time and the outputs are
+  expressions in the inputs and the time symbol ``t``.
 * ``poincare``: one Poincaré step from the section of a guard back to it
   (:mod:`derive.poincare`): the lift z0(x, u_prev) is an intermediate
   ``stage``, the flight is as for ``flight`` (in z0), and the outputs (the
@@ -44,6 +48,7 @@ from derive.flight import ClosedFormFlow, polynomial_guard_times
 from derive.impact import ResetLaw, derive_reset
 from derive.model import ImpactModel
 from derive.poincare import make_section
+from derive.polyroots import MAX_POLY_DEGREE
 from derive.tolerances import GRAZING_TOL, GUARD_TOL, on_guard_margin, symbolic_relative_guard_value
 
 
@@ -86,8 +91,13 @@ class Candidate:
 
     index: int
     guard: str
-    coeffs: tuple[sp.Expr, sp.Expr, sp.Expr]
+    coeffs: tuple[sp.Expr, ...]  # (c0, c1, c2) for degrees <= 2, (c0, ..., c_d) for d >= 3
     h: sp.Expr
+
+    @property
+    def degree(self) -> int:
+        """2 for the closed-form quadratic (degrees 0-2), d >= 3 for root isolation (derive/polyroots.py)."""
+        return len(self.coeffs) - 1
 
 
 @dataclass(frozen=True)
@@ -191,7 +201,7 @@ def _model_specs(model: ImpactModel) -> list[FunctionSpec]:
     for g in model.guards:
         specs.append(guard_h_spec(model, g.name))
         specs.append(reset_spec(derive_reset(model, g.name), model).with_batch())
-    if not polynomial_guard_times(model, max_degree=2):
+    if not polynomial_guard_times(model, max_degree=MAX_POLY_DEGREE):
         specs.append(rk_flight_spec(model))
     else:
         flow = ClosedFormFlow(model)
@@ -304,19 +314,20 @@ def _candidates(
     out = []
     for name in guards:
         gt = flow.guard_times[name]
-        if gt.degree != 2:
+        if not 0 <= gt.degree <= MAX_POLY_DEGREE:
             raise UnsupportedModelError(
-                f"h along a flight, h(q(t), u), has degree {gt.degree} in t; closed-form flights of other degrees "
-                "are not supported yet (a guard linear in time, such as a vertical wall under gravity)",
+                f"h along a flight, h(q(t), u), has degree {gt.degree} in t; closed-form flights handle degrees "
+                f"0 to {MAX_POLY_DEGREE}",
                 model=model.name,
                 part=f"guard '{name}'",
                 source=model.source,
             )
-        c = tuple(e if sub is None else e.xreplace(sub) for e in gt.coeffs)
+        # Degrees 0 and 1 are the quadratic with zero leading coefficients (c2 = 0: a wall
+        # reached at a constant rate; c1 = c2 = 0: a guard the flight never reaches or stays on).
+        coeffs = tuple(gt.coeffs) + (sp.Integer(0),) * max(0, 3 - len(gt.coeffs))
+        c = tuple(e if sub is None else e.xreplace(sub) for e in coeffs)
         h_rel = symbolic_relative_guard_value(model.guard(name).h, model.coordinates)
-        out.append(
-            Candidate(names.index(name), name, (c[0], c[1], c[2]), h_rel if sub is None else h_rel.xreplace(sub))
-        )
+        out.append(Candidate(names.index(name), name, c, h_rel if sub is None else h_rel.xreplace(sub)))
     return tuple(out)
 
 

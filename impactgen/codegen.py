@@ -30,6 +30,8 @@ from sympy.printing.pycode import PythonCodePrinter
 
 import impactgen
 from derive.model import ImpactModel
+from derive.polyroots import MAX_ITERATIONS as POLY_ITERATIONS
+from derive.polyroots import MAX_POLY_DEGREE
 from derive.specs import RK_STEP, RK_T_MAX, FunctionSpec, model_specs
 from derive.tolerances import GUARD_TOL
 from impactgen.output import compare, write_atomic  # re-exported: callers write through codegen
@@ -351,9 +353,12 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         checks = [(r, st) for r, (_, st) in zip(pre.results, checks_e, strict=False)]
         rest = pre.results[len(checks_e) :]
         cands = []
-        for j, cand in enumerate(spec.candidates):
-            c0, c1, c2, h = rest[4 * j : 4 * j + 4]
-            cands.append({"index": cand.index, "guard": cand.guard, "c0": c0, "c1": c1, "c2": c2, "h": h})
+        pos_c = 0
+        for cand in spec.candidates:
+            k = len(cand.coeffs)
+            codes, h = rest[pos_c : pos_c + k], rest[pos_c + k]
+            pos_c += k + 1
+            cands.append({"index": cand.index, "guard": cand.guard, "coeffs": codes, "degree": cand.degree, "h": h})
         post = cse_block([c for c, _ in post_e] + out_flat, printer, "b")
         post_checks = [(r, st) for r, (_, st) in zip(post.results, post_e, strict=False)]
         values = post.results[len(post_e) :]
@@ -461,8 +466,10 @@ def emitted_specs(model: ImpactModel) -> list[FunctionSpec]:
 
 
 def casadi_specs(specs: list[FunctionSpec]) -> list[FunctionSpec]:
-    """Specs with a CasADi counterpart (the numerical RK flight has none: no event location)."""
-    return [s for s in specs if s.kind != "rk_flight"]
+    """Specs with a CasADi counterpart: the numerical RK flight has none (no event location), and
+    neither have flights and Poincaré maps through a guard of degree >= 3 in t (root isolation
+    is a loop, which a CasADi expression graph cannot hold; the C functions have them)."""
+    return [s for s in specs if s.kind != "rk_flight" and all(c.degree <= 2 for c in s.candidates)]
 
 
 def render(model: ImpactModel) -> dict[str, bytes]:
@@ -486,6 +493,9 @@ def render(model: ImpactModel) -> dict[str, bytes]:
         "status": STATUS,
         "c_functions": c_funcs,
         "has_closed_flight": any(s.kind in ("flight", "poincare") for s in specs),
+        "has_poly_flight": any(c.degree > 2 for s in specs for c in s.candidates),
+        "max_poly_degree": MAX_POLY_DEGREE,
+        "poly_iterations": POLY_ITERATIONS,
         "has_solve": any(s.kind == "solve" or (s.kind == "rk_flight" and s.mass) for s in specs),
         "guard_tol": repr(GUARD_TOL),
         "rk_step": repr(RK_STEP),

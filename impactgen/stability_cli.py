@@ -6,8 +6,23 @@
   detect the period, Newton, multipliers with conserved quantities split off,
   family dimension, the verdict on the level set and a perturbation run
   (:mod:`derive.stability`); ``--eliminate`` chooses the section's eliminated
-  coordinate and ``--backend c`` runs it all on freshly generated, compiled C.  On ``wedge_billiard`` it first prints paper 2 §III's
-  symbolic families of B~ and B~^2.
+  coordinate and ``--backend c`` runs it all on freshly generated, compiled C (models whose
+  generated code has no Poincaré function for the section, and full-state sections, fall
+  back to the symbolic map, with a note).  On ``wedge_billiard`` it first prints paper 2
+  §III's symbolic families of B~ and B~^2.
+* ``--section full`` (automatic when the section guard is linear in no coordinate, e.g. a
+  pendulum's tip against a wall or a point mass in a curved container): the state is the
+  whole post-impact (q, q_dot); h(q) = 0 is an equation of Newton's method, the trivial
+  multiplier 0 of the direction off the guard is printed apart and the orbit's multipliers
+  are those on the guard's tangent space (:mod:`derive.return_maps`).
+* ``--sequence any`` (the default for models with several guards, except the wedge): one map
+  step is the next impact, whatever guard; the orbit's guard sequence is printed.
+* ``--tol``: Newton's relative residual tolerance; the default max(1e-11, 64 u kappa) follows
+  the map's conditioning (:func:`derive.orbits.newton_tolerance`).
+* A run that ends before ``--bounces`` steps is named by
+  :func:`derive.return_maps.classify_ending` — Zeno (with the accumulation time), persistent
+  contact, no further impact, grazing, divergence, a broken guard sequence, a failing map —
+  and, without ``--period``, exits with status 2 and that one line.
 * ``--law pi`` (``wedge_billiard``): paper 2 eqs. (12)-(13), the exact region, its
   cross-checks, the basin estimate and the (k_P, k_I) plot; ``--gains k_P,k_I``
   runs the exact billiard at those gains.
@@ -21,13 +36,34 @@ import argparse
 import math
 import sys
 import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from derive import ImpactModel
 from derive.errors import ModelError
-from derive.stability import AnalysisError, ReducedPoincare, Step
+from derive.orbits import ConservedQuantity
+from derive.return_maps import (
+    BROKEN_SEQUENCE,
+    COMPLETED,
+    DIVERGES,
+    FAILS,
+    GRAZES,
+    NO_FURTHER_IMPACT,
+    PERSISTENT_CONTACT,
+    ZENO,
+    FullSection,
+    Impacts,
+    acceleration_function,
+    full_section_needed,
+    normal_acceleration,
+    reduced_advance,
+    release_full,
+    simulate_impacts,
+)
+from derive.stability import AnalysisError, MapFailure, ReducedPoincare, Step
 from impactgen.output import check_output_dir, with_manifest, write_atomic
 
 #: Built-in starts for ``--law none`` (positions released from rest).
@@ -74,7 +110,9 @@ def orbit_report(model: ImpactModel, args: argparse.Namespace) -> int:
     return _orbit_report(model, args, None)
 
 
-def _c_step(model: ImpactModel, rp: ReducedPoincare, tmp: Path) -> Step:
+def _c_step(model: ImpactModel, rp: ReducedPoincare, tmp: Path) -> Step | None:
+    """The compiled Poincaré step, or None (with a note) when the generated C has none for this model."""
+    from derive.errors import UnsupportedModelError
     from impactgen import codegen
     from verify.cbuild import BuildError, CLibrary, build, compiler
     from verify.cbuild import poincare_step as c_poincare_step
@@ -86,7 +124,12 @@ def _c_step(model: ImpactModel, rp: ReducedPoincare, tmp: Path) -> Step:
             f"--backend c: the generated code has single-impact Poincaré maps only, not the sequence {rp.sequence}"
         )
     out = tmp / model.name
-    codegen.write_atomic(codegen.render(model), out)
+    try:
+        files = codegen.render(model)
+    except UnsupportedModelError as exc:
+        print(f"  --backend c: no generated code for this model ({exc.message}); using the symbolic map instead")
+        return None
+    codegen.write_atomic(files, out)
     try:
         build(out)
     except BuildError as exc:
@@ -94,8 +137,115 @@ def _c_step(model: ImpactModel, rp: ReducedPoincare, tmp: Path) -> Step:
     lib = CLibrary(out)
     name = f"{model.name}_{rp.guard}_poincare"
     if name not in lib.functions:
-        raise AnalysisError(f"--backend c: no generated {name} (models without closed-form flights have none)")
+        print(
+            f"  --backend c: the generated code has no {name} (models without closed-form flights have none); "
+            "using the symbolic map instead"
+        )
+        return None
     return c_poincare_step(lib, rp, model.parameter_values)
+
+
+@dataclass
+class _Map:
+    """What the report needs of either section: the step, its state, and how to run it without Jacobians."""
+
+    step: Step
+    names: list[str]
+    energy: ConservedQuantity
+    roundoff: float
+    advance: Callable[[np.ndarray], tuple[Impacts, np.ndarray | None]]
+    normal_acceleration: Callable[[np.ndarray, str], float]
+    constraints: Callable[[np.ndarray], list[ConservedQuantity]]
+    guards_along: Callable[[np.ndarray, int], list[str]]
+    release: Callable[[list[float]], np.ndarray]
+    full: FullSection | None = None
+    reduced: ReducedPoincare | None = None
+
+
+def _choose_map(model: ImpactModel, args: argparse.Namespace) -> tuple[_Map, str]:
+    """The section (reduced or full state) and the guard sequence from --section, --sequence and --eliminate."""
+    from derive.stability import poincare_step, release
+
+    text = args.sequence.strip() if args.sequence else None
+    any_guard = text is not None and text.lower() == "any"
+    seq = [s.strip() for s in text.split(",")] if text and not any_guard else None
+    if model.name == "wedge_billiard" and text is None:
+        seq = ["left", "right"]
+    section = args.section
+    if any_guard and section == "reduced":
+        raise AnalysisError("--sequence any (the next impact, whatever guard) needs --section full or auto")
+    if args.eliminate is not None and (section == "full" or any_guard):
+        raise AnalysisError(
+            "--eliminate chooses the reduced section's coordinate; the full-state section keeps them all"
+        )
+    last = (seq or [model.guards[0].name])[-1]
+    why = ""
+    full = section == "full" or any_guard
+    if any_guard:
+        why = "--sequence any"
+    elif section == "full":
+        why = "--section full"
+    elif args.eliminate is None and last in [g.name for g in model.guards] and full_section_needed(model, last):
+        if section == "reduced":
+            raise AnalysisError(
+                f"--section reduced: guard '{last}' is linear in no coordinate, so none can be eliminated; "
+                "use --section full (or auto)"
+            )
+        full = True
+        why = f"guard '{last}' is linear in no coordinate, so none can be eliminated"
+    elif section == "auto" and seq is None and len(model.guards) > 1:
+        full = True
+        why = f"{len(model.guards)} guards and no --sequence: one step is the next impact, whatever guard"
+    if full:
+        fs = FullSection(model, seq)
+        p = fs.p
+
+        def guard_of(x: np.ndarray) -> list[ConservedQuantity]:
+            return [fs.constraint(fs.section_guard(x))]
+
+        m = _Map(
+            fs.step,
+            fs.names,
+            fs.energy,
+            fs.roundoff,
+            fs.advance,
+            fs.normal_acceleration,
+            guard_of,
+            fs.guards_along,
+            lambda q0: release_full(model, fs, q0),
+            full=fs,
+        )
+        return m, why
+    rp = poincare_step(model, seq, eliminate=args.eliminate)
+    p = np.asarray(model.parameter_values, dtype=float)
+    acc = acceleration_function(model, p)
+    return (
+        _Map(
+            rp.step,
+            rp.names,
+            rp.energy,
+            rp.roundoff,
+            reduced_advance(rp),
+            lambda z, g: normal_acceleration(model, p, z, g, acc),
+            lambda x: [],
+            lambda x, n: rp.sequence * n,
+            lambda q0: release(model, rp, q0),
+            reduced=rp,
+        ),
+        why,
+    )
+
+
+#: The advice after each ending of a run that leaves no orbit to analyse.
+ENDING_ADVICE = {
+    ZENO: "no periodic orbit: the motion comes to rest on the guard",
+    PERSISTENT_CONTACT: "no periodic orbit of the impact map",
+    NO_FURTHER_IMPACT: "no periodic orbit of the impact map",
+    GRAZES: "give --period N to run Newton anyway",
+    DIVERGES: "give --period N to run Newton anyway",
+    BROKEN_SEQUENCE: "use --sequence any for the next impact, whatever guard",
+    FAILS: "give --period N to run Newton anyway",
+}
 
 
 def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None) -> int:
@@ -104,8 +254,6 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
         find_periodic_orbit,
         orbit_from_trajectory,
         perturbation_test,
-        poincare_step,
-        release,
         settle_index,
         simulate,
     )
@@ -118,34 +266,67 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
         raise AnalysisError(f"--period must be between 1 and {MAX_PERIOD} map steps, got {args.period}")
     if args.bounces > MAX_BOUNCES:
         raise AnalysisError(f"--bounces must be at most {MAX_BOUNCES}, got {args.bounces}")
-    seq = [s.strip() for s in args.sequence.split(",")] if args.sequence else None
-    if model.name == "wedge_billiard" and seq is None:
-        seq = ["left", "right"]
-    rp = poincare_step(model, seq, eliminate=args.eliminate)
-    step = rp.step if tmp is None else _c_step(model, rp, tmp)
+    tol = getattr(args, "tol", None)
+    if tol is not None and not (math.isfinite(tol) and 0.0 < tol < 1e-2):
+        raise AnalysisError(f"--tol must be a number in (0, 0.01) (relative to 1 + max|x|), got {tol}")
+    rmap, why = _choose_map(model, args)
+    step = rmap.step
+    if tmp is not None:
+        if rmap.reduced is None:
+            print(
+                "  --backend c: the generated code has Poincaré maps on reduced sections only; "
+                "the full-state section uses the symbolic map"
+            )
+            tmp = None
+        else:
+            c_step = _c_step(model, rmap.reduced, tmp)
+            if c_step is None:
+                tmp = None
+            else:
+                step = c_step
     if model.name == "wedge_billiard" and args.sequence is None:
         _square_families()
     backend = "the symbolic map (Python)" if tmp is None else "the generated C code, compiled"
-    print(
-        f"uncontrolled Poincaré map of '{model.name}' on guard '{rp.guard}' (u = 0), state ({', '.join(rp.names)}); "
-        f"evaluated by {backend}"
-    )
-    if rp.dropped:
-        print(f"  cyclic coordinates dropped (absent from M, V, guards and constraints): {', '.join(rp.dropped)}")
+    names = ", ".join(rmap.names)
+    if rmap.full is not None:
+        fs = rmap.full
+        what = (
+            "one step is the next impact, whatever guard"
+            if fs.sequence is None
+            else f"one step hits the guards {', '.join(fs.sequence)}"
+        )
+        print(
+            f"uncontrolled impact map of '{model.name}' on the full post-impact state ({names}) (u = 0): {what}; "
+            f"evaluated by {backend}"
+        )
+        print(f"  full-state section ({why}): the section guard's h(q) = 0 is kept as an equation of Newton's method")
+        dropped = fs.dropped
+    else:
+        rp = rmap.reduced
+        assert rp is not None
+        print(
+            f"uncontrolled Poincaré map of '{model.name}' on guard '{rp.guard}' (u = 0), state ({names}); "
+            f"evaluated by {backend}"
+        )
+        dropped = rp.dropped
+    if dropped:
+        print(f"  cyclic coordinates dropped (absent from M, V, guards and constraints): {', '.join(dropped)}")
     guess = False  # Newton from the start itself (a user's guess) rather than from the run's end
     if args.start is not None:
-        x0 = np.array(parse_numbers(args.start, "--start", len(rp.names)))
+        x0 = np.array(parse_numbers(args.start, "--start", len(rmap.names)))
+        if rmap.full is not None:
+            _check_on_guard(rmap.full, x0)
         origin = f"--start {_fmt(x0)}"
         guess = args.period is not None
     elif args.release is not None:
         q0 = parse_numbers(args.release, "--release")
-        x0 = release(model, rp, q0)
+        x0 = rmap.release(q0)
         origin = f"released from rest at {q0}"
     elif model.name in DEFAULT_RELEASE:
         q0 = DEFAULT_RELEASE[model.name]
-        x0 = release(model, rp, q0)
+        x0 = rmap.release(q0)
         origin = f"released from rest at {q0} (the built-in start)"
-    elif model.name == "wedge_billiard":
+    elif model.name == "wedge_billiard" and rmap.reduced is not None:
         # The uncontrolled square billiard does not settle (its orbits come in neutral families),
         # so its built-in start is a guess for Newton on P (the two-impact map), not a run's start.
         r, vr, vn = WEDGE_START
@@ -154,32 +335,72 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
         origin = f"the built-in guess r = {r}, V_r = {vr}, V_n = {vn} on the right edge (Newton on P^1)"
         guess, args.period = True, args.period or 1
     else:
-        names = ", ".join(rp.names)
         raise AnalysisError(f"give a start: --start with the section state ({names}) or --release with positions")
-    traj = simulate(step, x0, args.bounces)
+    run = simulate_impacts(
+        rmap.advance,
+        x0,
+        args.bounces,
+        normal_acceleration=rmap.normal_acceleration,
+        energy=rmap.energy.value,
+    )
+    if tmp is None:
+        traj = run.trajectory
+    else:  # the run on the compiled map; the Python walk only names a failure
+        traj = simulate(step, x0, args.bounces)
+        if traj.ok:
+            run = replace(run, ending=replace(run.ending, kind=COMPLETED))
     print(f"  start: {origin}; section state {_fmt(x0)}")
-    conserved, drift = conserved_along(rp.energy, traj)
-    cons = [rp.energy] if conserved else []
+    conserved, drift = conserved_along(rmap.energy, traj)
+    cons = [rmap.energy] if conserved else []
     print(
         f"  energy along the run: {'conserved' if conserved else 'not conserved'} (max drift {drift:.2e}); "
         + ("the orbit is sought on the start's energy level" if conserved else "no conserved quantity is used")
     )
-    print(f"  simulated {len(traj.states) - 1} map steps: {traj.status}")
+    ending = run.ending
+    print(f"  simulated {len(traj.states) - 1} map steps: {'ok' if traj.ok else ending.summary}")
     if args.period is not None:
         start = x0 if guess else traj.states[-1]
         print(f"  Newton on P^{args.period} from {'the start' if guess else 'the last state of the run'}")
-        orbit = find_periodic_orbit(step, start, args.period, cons)
+        orbit = find_periodic_orbit(
+            step, start, args.period, cons, tol, constraints=rmap.constraints(start), roundoff=rmap.roundoff
+        )
     else:
         if not traj.ok:
-            raise AnalysisError(f"the run from the start {traj.status}; give --period N to run Newton anyway")
-        orbit = orbit_from_trajectory(step, traj, cons)
-    print(f"periodic orbit: period {orbit.period} (map steps), Newton residual {orbit.residual:.2e}")
-    for k, p in enumerate(orbit.points):
-        print(f"  point {k}: " + ", ".join(f"{n} = {v:.6f}" for n, v in zip(rp.names, p, strict=True)))
+            if ending.ok:  # the compiled map failed where the Python walk did not
+                raise AnalysisError(f"the run from the start {traj.status}; give --period N to run Newton anyway")
+            advice = ENDING_ADVICE[ending.kind]
+            if "dying out" in ending.summary:
+                advice = "no periodic orbit: the motion is dying out"
+            raise AnalysisError(f"the run from the start ends: {ending.summary}; {advice}")
+        orbit = orbit_from_trajectory(
+            step, traj, cons, tol=tol, constraints=rmap.constraints(traj.states[-1]), roundoff=rmap.roundoff
+        )
+    guards = rmap.guards_along(orbit.points[0], orbit.period)
+    print(
+        f"periodic orbit: period {orbit.period} (map steps), Newton residual {orbit.residual:.2e} "
+        f"(tolerance {orbit.tolerance:.2e}"
+        + (f", conditioning kappa = {orbit.conditioning:.3g}" if orbit.conditioning else "")
+        + ")"
+    )
+    if rmap.full is not None:
+        print(f"  guards hit along one period: {', '.join(guards)}")
+    for k, pt in enumerate(orbit.points):
+        print(f"  point {k}: " + ", ".join(f"{n} = {v:.6f}" for n, v in zip(rmap.names, pt, strict=True)))
     if traj.ok and not guess:
-        print(f"  the run is within 1e-6 of the orbit after {settle_index(traj, orbit)} map steps")
+        settled = settle_index(traj, orbit)
+        if settled < len(traj.states):
+            print(f"  the run is within 1e-6 of the orbit after {settled} map steps")
+        else:
+            print(f"  the run does not come within 1e-6 of the orbit in {len(traj.states) - 1} map steps")
     print(f"  det(zI - DP^{orbit.period}) coefficients (z^{orbit.points.shape[1]} first): {_fmt(orbit.charpoly)}")
     print(f"  multipliers of P^{orbit.period}: moduli {_moduli(orbit.multipliers)}")
+    for name, quotient, cdrift in orbit.constraints:
+        print(
+            f"  trivial multiplier {abs(quotient):.6f}: the direction off the section ({name}: h = 0 is kept by "
+            f"Newton, grad h is a left eigenvector to {cdrift:.1e}); it is no perturbation of the orbit"
+        )
+    if orbit.constraints:
+        print(f"  multipliers on the section (the guard's tangent space): moduli {_moduli(orbit.tangent_multipliers)}")
     for name, quotient, gdrift in orbit.conserved:
         print(
             f"  {name} direction: multiplier {quotient.real:.12f} (grad {name} is a left eigenvector to {gdrift:.1e})"
@@ -196,8 +417,40 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
         print(f"  isolated fixed point of P^{orbit.period}")
     radius = f" (spectral radius {orbit.spectral_radius_on_level:.6f})" if orbit.level_multipliers.size else ""
     print(f"verdict: {orbit.verdict}{radius}")
-    print(f"exact map from a 1e-4 perturbation along the level: {perturbation_test(step, orbit, conserved=cons)}")
+    # The perturbation run needs no Jacobians; it has at most --bounces periods, and numerical
+    # flights (~0.1 s a step) get 200 periods at most, not 2000.
+    value_step = step if tmp is not None else _values_only(rmap.advance)
+    periods = min(2000 if rmap.roundoff <= 1e-15 else 200, args.bounces)
+    ptest = perturbation_test(
+        value_step, orbit, periods=periods, conserved=cons, constraints=rmap.constraints(orbit.points[0])
+    )
+    print(f"exact map from a 1e-4 perturbation along the level: {ptest} (runs of at most {periods} periods)")
     return 0
+
+
+def _values_only(advance: Callable[[np.ndarray], tuple[Impacts, np.ndarray | None]]) -> Step:
+    """A Step without its Jacobian (for runs that only need the map's values)."""
+    empty = np.zeros((0, 0))
+
+    def step(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        imp, nxt = advance(x)
+        if nxt is None:
+            raise MapFailure(imp.message or f"status {imp.status}")
+        return nxt, empty
+
+    return step
+
+
+def _check_on_guard(fs: FullSection, x: np.ndarray) -> None:
+    """A full-section --start must lie on a guard (it is then projected onto it exactly)."""
+    z = fs.full(x)
+    guard = fs.section_guard(x)
+    h = fs.guard_value(guard, z[: fs.n])
+    if not abs(h) <= 1e-6 * (1.0 + float(np.max(np.abs(z[: fs.n])))):
+        raise AnalysisError(
+            f"--start: a full-section state is a post-impact state on a guard; this one is off guard '{guard}' "
+            f"(h = {h:.3g})"
+        )
 
 
 def _square_families() -> None:

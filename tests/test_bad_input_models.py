@@ -290,42 +290,31 @@ def test_loader_boundary_for_odd_data() -> None:
         derive.loader.from_dict(["not", "a", "table"])  # type: ignore[arg-type]
 
 
-WALL = """
-name = "ball_and_wall"
+HIGH_DEGREE = """
+name = "high_degree_guard"
 coordinates = ["x", "y"]
 lagrangian = "m/2*(x_dot**2 + y_dot**2) - m*g*y"
 
 [parameters]
 m = 1.0
 g = 9.81
-d = 2.0
 
 [[guards]]
-name = "wall"
-h = "x - d"
+name = "curve"
+h = "y**9 - x - 1"
 """
 
 
-def test_unsupported_flight_degree_is_one_clear_error(tmp_path: Path) -> None:
-    """A guard linear in time (a vertical wall under gravity) is not supported by code generation
-    yet: one UnsupportedModelError naming the guard, and the CLI prints one line (exit 2)."""
-    import sys
-
+def test_guard_degree_beyond_root_isolation_falls_back_to_the_numerical_flight() -> None:
+    """Degree 18 in t (y**9 under gravity) is beyond MAX_POLY_DEGREE: the model still derives, and
+    its flight is the documented numerical (RK4) flight, not a silently wrong closed form."""
+    from derive.polyroots import MAX_POLY_DEGREE
     from derive.specs import model_specs
 
-    model = derive.loads(WALL)
-    with pytest.raises(errors.UnsupportedModelError, match=r"guard 'wall'.*degree 1 in t.*not supported yet"):
-        model_specs(model)
-    path = tmp_path / "wall.toml"
-    path.write_text(WALL)
-    r = subprocess.run(
-        [sys.executable, "-m", "impactgen", "derive", str(path), "--out", str(tmp_path / "out")],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "not supported yet" in r.stderr
-    assert "Traceback" not in r.stderr and not (tmp_path / "out").exists()
+    assert MAX_POLY_DEGREE < 18
+    kinds = {s.name: s.kind for s in model_specs(derive.loads(HIGH_DEGREE))}
+    assert kinds["high_degree_guard_flight"] == "rk_flight"
+    assert "high_degree_guard_curve_flight" not in kinds
 
 
 def test_unexpected_failure_in_specs_becomes_a_derivation_error(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -8,7 +8,9 @@ compared:
 * ``c``: the compiled generated C (verify.cbuild);
 * ``casadi``: the generated CasADi functions;
 * ``reference``: an independent numerical reference: the generic solve of the raw
-  impulse equations (paper 1 eq. 10) for resets, RK4 with bisection event location
+  impulse equations of the law the guard declares for resets (paper 1 eq. 10 for
+  the energy law; Newton's rule with the raw forms held for a Newton guard:
+  verify.reference.reference_reset), RK4 with bisection event location
   for flights and Poincaré maps (then the raw-impulse solve for the reset), and for
   Jacobians central finite differences of the C map and CasADi automatic
   differentiation of the CasADi map.
@@ -41,9 +43,10 @@ from derive.evaluate import OK, ResetEvaluator
 from derive.impact import derive_reset
 from derive.model import ImpactModel
 from derive.specs import FunctionSpec
+from derive.tolerances import GUARD_TOL
 from impactgen.codegen import emitted_specs
 from verify.cbuild import CLibrary
-from verify.reference import RawModel, batched_rhs, rk4_event_batch, sample_impacts, solve_impulse
+from verify.reference import RawModel, batched_rhs, reference_reset, rk4_event_batch, sample_impacts
 
 DPS = 30
 TOL = 1e-10
@@ -113,7 +116,7 @@ class _MP:
         self._out = sp.lambdify(args, outs, modules="mpmath", cse=True, dummify=True)
         self._cands: Any = None
         if spec.candidates:
-            coeffs = [e.xreplace(sub) for c in spec.candidates for e in c.coeffs]
+            coeffs = [e.xreplace(sub) for c in spec.candidates for e in (*c.coeffs, c.h)]
             self._cands = sp.lambdify(ins, coeffs, modules="mpmath", cse=True, dummify=True)
 
     def __call__(self, values: Any, target: int | None = None) -> list[Any]:
@@ -123,19 +126,51 @@ class _MP:
                 return list(self._out(*vals))
             c = self._cands(*vals)
             best = None
-            for j, cand in enumerate(self.spec.candidates):
+            pos = 0
+            for cand in self.spec.candidates:
+                k = len(cand.coeffs)
+                coeffs, h_rel, pos = list(c[pos : pos + k]), c[pos + k], pos + k + 1
                 if target is not None and cand.index != target:
                     continue
-                c0, c1, c2 = c[3 * j], c[3 * j + 1], c[3 * j + 2]
-                disc = c1 * c1 - 4 * c0 * c2
-                if disc < 0:
-                    continue
-                sq = mpmath.sqrt(disc)
-                t = -2 * c0 / (c1 + sq) if c1 >= 0 else (-c1 + sq) / (2 * c2)
-                if t > 0 and (best is None or t < best):
+                if abs(h_rel) < GUARD_TOL:  # a start on the guard is exactly on it (derive.tolerances)
+                    coeffs = coeffs[1:]  # p(t) / t
+                t = _mp_first_root(coeffs)
+                if t is not None and (best is None or t < best):
                     best = t
             assert best is not None
             return list(self._out(*vals, best))
+
+
+def _mp_first_root(c: list[Any]) -> Any:
+    """The first root t > 0 where sum c_k t^k (c0 < 0) rises through 0, at DPS digits: the closed
+    forms for degrees 1 and 2 and mpmath's polyroots (all complex roots, then the smallest positive
+    real one with a positive slope) for higher degrees, independent of derive/polyroots.py."""
+    while len(c) > 1 and c[-1] == 0:
+        c = c[:-1]
+    d = len(c) - 1
+    if d == 0:
+        return None
+    if d == 1:
+        t = -c[0] / c[1]
+        return t if t > 0 else None
+    if d == 2:
+        c0, c1, c2 = c
+        disc = c1 * c1 - 4 * c0 * c2
+        if disc < 0:
+            return None
+        sq = mpmath.sqrt(disc)
+        t = -2 * c0 / (c1 + sq) if c1 >= 0 else (-c1 + sq) / (2 * c2)
+        return t if t > 0 else None
+    roots = mpmath.polyroots(c[::-1], maxsteps=200, extraprec=2 * DPS * 4)
+    slope = [k * c[k] for k in range(1, d + 1)]
+    best = None
+    for r in roots:
+        if abs(mpmath.im(r)) > mpmath.mpf(10) ** (-DPS // 2) or mpmath.re(r) <= 0:
+            continue
+        t = mpmath.re(r)
+        if mpmath.polyval(slope[::-1], t) > 0 and (best is None or t < best):
+            best = t
+    return best
 
 
 def casadi_module(directory: Path, name: str) -> ModuleType:
@@ -208,7 +243,7 @@ def check_model(
                     assert c.status == OK
                     e_c = max(e_c, _rel(_flat(c.outputs), ref_mp))
                     e_ca = max(e_ca, _rel(_casadi_call(cas[name], args), ref_mp))
-                    vp, _, _ = solve_impulse(raw.at(q, u, ud, p), v)
+                    vp, _, _ = reference_reset(raw, q, v, u, ud, p)  # the law the guard declares
                     e_ref = max(e_ref, _rel(vp, ref_mp))
                     count += 1
                 record(
@@ -254,15 +289,16 @@ def check_model(
                 ref_mp = np.array([float(x) for x in mp(np.concatenate([q, vp, u, p]))])
                 mp_vals.append(ref_mp)
                 e_c = max(e_c, _rel(_flat(lib.call(name, q, vp, u, p).outputs), ref_mp))
-                e_ca = max(e_ca, _rel(_casadi_call(cas[name], [q, vp, u, p]), ref_mp))
+                if name in cas:
+                    e_ca = max(e_ca, _rel(_casadi_call(cas[name], [q, vp, u, p]), ref_mp))
             e_ode = _ode_flight_error(model, targets, ins, mp_vals, p)
-            record(
-                name,
-                ["mpmath", "c", "casadi", "ode-rk4-events"],
-                len(ins),
-                {"c vs mpmath": e_c, "casadi vs mpmath": e_ca, "ode vs mpmath": e_ode},
-                {"c vs mpmath": TOL, "casadi vs mpmath": TOL, "ode vs mpmath": TOL_ODE},
-            )
+            # Flights through a guard of degree >= 3 in t have no CasADi twin (codegen.casadi_specs).
+            errs = {"c vs mpmath": e_c, "ode vs mpmath": e_ode}
+            tols = {"c vs mpmath": TOL, "ode vs mpmath": TOL_ODE}
+            if name in cas:
+                errs["casadi vs mpmath"], tols["casadi vs mpmath"] = e_ca, TOL
+            backends = ["mpmath", "c", *(["casadi"] if name in cas else []), "ode-rk4-events"]
+            record(name, backends, len(ins), errs, tols)
         else:
             out.extend(_check_poincare(model, spec, mp, lib, cas, impacts_batch, n_states, p, rng))
     return out
@@ -345,11 +381,29 @@ def _check_poincare(
         ref_mp = np.array([float(v) for v in mp(np.concatenate(args), target=spec.target)])
         c = lib.call(spec.name, *args)
         e_c = max(e_c, _rel(_flat(c.outputs), ref_mp))
-        e_ca = max(e_ca, _rel(_casadi_call(cas[spec.name], args), ref_mp))
+        if spec.name in cas:
+            e_ca = max(e_ca, _rel(_casadi_call(cas[spec.name], args), ref_mp))
         if is_jac:
             wrt = "x" if spec.name.endswith("_jac_x") else "u"
             e_fd = max(e_fd, _rel(_fd_jacobian(lib, base_name, args, wrt), ref_mp))
-            e_ad = max(e_ad, _rel(_ad_jacobian(cas[base_name], args, wrt), ref_mp))
+            if base_name in cas:
+                e_ad = max(e_ad, _rel(_ad_jacobian(cas[base_name], args, wrt), ref_mp))
+    if spec.name not in cas:
+        # A return map through a guard of degree >= 3 in t has no CasADi twin (codegen.casadi_specs).
+        errs = {"c vs mpmath": e_c}
+        tols = {"c vs mpmath": TOL}
+        if is_jac:
+            errs["central differences of C vs mpmath"], tols["central differences of C vs mpmath"] = e_fd, TOL_FD
+        return [
+            Agreement(
+                model.name,
+                spec.name,
+                ["mpmath", "c", *(["finite-differences"] if is_jac else [])],
+                len(states),
+                errs,
+                tols,
+            )
+        ]
     if is_jac:
         return [
             Agreement(
@@ -448,7 +502,7 @@ def _ode_poincare_error(
         if not np.isfinite(t_hit[i]):
             return float("inf")
         q1, v1 = z_hit[i, :n], z_hit[i, n:]
-        vp, _, _ = solve_impulse(raw.at(q1, args[2], args[3], p), v1)
+        vp, _, _ = reference_reset(raw, q1, v1, args[2], args[3], p)
         worst = max(worst, _rel(np.concatenate([q1, vp])[keep], ref))
     return worst
 

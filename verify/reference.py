@@ -5,7 +5,15 @@
 * :func:`lift` forms eta_g = eta o pi_g with NumPy (paper 1 §III).
 * :func:`solve_impulse` solves the raw impulse equations of paper 1, eq. (10), with
   the unknowns (q_dot^+, eps, lam) by SciPy's generic root finder started away
-  from the answer, and keeps the root that separates from the guard.
+  from the answer, and keeps the root that separates from the guard.  With a
+  restitution e it solves Newton's law with sticking instead: the same impulse,
+  a q_dot^+ + b = -e (a q_dot^- + b) and the *raw* forms C q_dot^+ = 0
+  (derive.impact's module docstring); the impulse may be carried by the lifted
+  or the raw rows (``rows``), which must give the same q_dot^+.
+* :func:`reference_reset` picks the law the guard declares (:meth:`RawModel.restitution`).
+* :func:`solve_simultaneous` solves the raw stacked equations of a simultaneous
+  impact (derive.impact.derive_simultaneous_reset) as one linear system in
+  (q_dot^+, impulses) with NumPy's least squares, never through the closed form.
 * :func:`sample_impacts` draws seeded approaching states on a guard.
 """
 
@@ -44,6 +52,7 @@ class RawModel:
         self._c = sp.lambdify(args, g.constraints) if self.k else None
         self._h = sp.lambdify(args, g.h)
         self._e = sp.lambdify([*model.coordinates, *model.velocities, *model.parameters], model.mechanics.energy)
+        self._rest = None if g.restitution is None else sp.lambdify(list(model.parameters), g.restitution)
 
     def at(self, q: np.ndarray, u: np.ndarray, ud: np.ndarray, p: np.ndarray) -> Raw:
         args = (*q, *u, *p)
@@ -59,6 +68,10 @@ class RawModel:
     def energy(self, q: np.ndarray, qd: np.ndarray, p: np.ndarray) -> float:
         return float(self._e(*q, *qd, *p))
 
+    def restitution(self, p: np.ndarray | Sequence[float]) -> float | None:
+        """The guard's restitution e at parameters p (Newton's law), or None (the energy law)."""
+        return None if self._rest is None else float(self._rest(*p))
+
 
 def lift(raw: Raw) -> np.ndarray:
     """eta_g = eta o pi_g, pi_g the M-orthogonal projection onto ker dh (paper 1 §III)."""
@@ -68,14 +81,24 @@ def lift(raw: Raw) -> np.ndarray:
 
 
 def solve_impulse(
-    raw: Raw, qd_minus: np.ndarray, restitution: float | None = None
+    raw: Raw, qd_minus: np.ndarray, restitution: float | None = None, *, rows: str = "lifted"
 ) -> tuple[np.ndarray, float, np.ndarray]:
-    """Solve M(v+ - v-) = eps dh + C_g^T lam, C_g v+ = 0, and the energy balance
-    -E+ + E- = eps b (or Newton's sigma+ = -e sigma-), for the separating root.
+    """Solve the raw impact equations at one state for the post-impact velocity.
+
+    Energy law (``restitution`` None, paper 1 eq. 10): M(v+ - v-) = eps dh + C_g^T lam,
+    C_g v+ = 0 and -E+ + E- = eps b, for the separating root.
+
+    Newton's law with sticking (``restitution`` e): the same impulse, dh(v+) + b = -e sigma-
+    and the raw forms C v+ = 0.  The impulse is carried by the lifted rows C_g
+    (``rows="lifted"``, the convention of derive.impact.ResetLaw.eps) or by the raw rows C
+    (``rows="raw"``, the physical contact impulse); both span the same space with dh, so
+    v+ and lam agree and eps_raw = eps_lifted - (C grad h) . lam / gamma.
 
     Returns:
         (qd_plus, eps, lam).
     """
+    if rows not in ("lifted", "raw"):
+        raise ValueError(f"rows must be 'lifted' or 'raw', got {rows!r}")
     n = len(qd_minus)
     cg = lift(raw)
     k = cg.shape[0]
@@ -83,11 +106,14 @@ def solve_impulse(
     e_minus = 0.5 * qd_minus @ m @ qd_minus
     sigma_minus = a @ qd_minus + b
     scale = max(1.0, float(np.abs(qd_minus).max()))
+    newton = restitution is not None
+    carry = raw.forms if newton and rows == "raw" else cg
+    held = raw.forms if newton else cg
 
     def equations(z: np.ndarray) -> np.ndarray:
         v, eps, lam = z[:n], z[n], z[n + 1 :]
-        impulse = m @ (v - qd_minus) - eps * a - cg.T @ lam
-        cons = cg @ v
+        impulse = m @ (v - qd_minus) - eps * a - carry.T @ lam
+        cons = held @ v
         if restitution is None:
             last = (0.5 * v @ m @ v - e_minus + eps * b) / scale
         else:
@@ -97,11 +123,12 @@ def solve_impulse(
     rng = np.random.default_rng(0)
     # Generic starts, none taken from the closed form: velocity reversal, rest,
     # the Euclidean mirror image of q_dot^- in dh and random perturbations of
-    # it, each with multipliers of several sizes and signs.  The equations have
-    # two roots (the energy balance is quadratic).  A converged root that does
-    # not separate is deflated away (Farrell, Birkisson & Funke 2015: solve
+    # it, each with multipliers of several sizes and signs.  The energy law's
+    # equations have two roots (the energy balance is quadratic).  A converged root
+    # that does not separate is deflated away (Farrell, Birkisson & Funke 2015: solve
     # F(z) * prod_i (1/|z - z_i|^2 + 1) = 0), which pushes later solves to the
-    # other root without knowing where it is.
+    # other root without knowing where it is.  Newton's law is linear: its one root
+    # is taken as found (with e = 0 it does not separate, sigma+ = 0).
     mirror = qd_minus - 2 * (a @ qd_minus) / (a @ a) * a  # Euclidean, not the metric reflection
     velocities = [-qd_minus, np.zeros(n), mirror] + [mirror + rng.normal(size=n) * scale for _ in range(3)]
     found: list[np.ndarray] = []
@@ -124,11 +151,73 @@ def solve_impulse(
         z = root(deflated, z0, method=method, options={"xtol": 1e-15}).x
         if np.max(np.abs(equations(z))) > 1e-11 * scale:
             continue
-        if a @ z[:n] + b < 0:
+        if newton or a @ z[:n] + b < 0:
             return z[:n], float(z[n]), z[n + 1 :]
         if all(np.max(np.abs(z - zi)) > 1e-8 * scale for zi in found):
             found.append(z.copy())
     raise AssertionError("the generic solver found no separating root")
+
+
+def reference_reset(
+    raw_model: RawModel, q: np.ndarray, qd_minus: np.ndarray, u: np.ndarray, u_dot: np.ndarray, p: np.ndarray
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """:func:`solve_impulse` for the law the guard declares (energy, or Newton with its e at p)."""
+    return solve_impulse(raw_model.at(q, u, u_dot, p), qd_minus, raw_model.restitution(p))
+
+
+@dataclass
+class SimultaneousSolution:
+    """The generic solve of a simultaneous impact (:func:`solve_simultaneous`).
+
+    Attributes:
+        qd_plus: (n) post-impact velocity.
+        impulses: (m) normal impulses P_i (> 0 pushes back into h_i < 0).
+        form_impulses: (K) multipliers of the raw forms, guard by guard.
+        defined: every P_i >= -tol: the law applies (else the guards do not all stay in contact).
+    """
+
+    qd_plus: np.ndarray
+    impulses: np.ndarray
+    form_impulses: np.ndarray
+    defined: bool
+
+
+def solve_simultaneous(
+    raws: Sequence[Raw], qd_minus: np.ndarray, restitutions: Sequence[float | None], tol: float = 1e-12
+) -> SimultaneousSolution:
+    """Solve the raw stacked equations of a simultaneous impact as one linear system.
+
+    Unknowns (v+, P, lam); equations M (v+ - v-) + sum_i P_i a_i - sum_j lam_j C_j = 0,
+    a_i v+ + b_i = -e_i (a_i v- + b_i) for every guard (e_i = 1 where ``restitutions[i]``
+    is None, an energy-law guard) and C_i v+ = 0 for every guard's raw forms.  The
+    (n + m + K)-square system is solved by ``numpy.linalg.lstsq``; a rank-deficient
+    system raises ValueError.
+    """
+    n = len(qd_minus)
+    m = len(raws)
+    mass = raws[0].mass
+    a = np.array([r.a for r in raws]).reshape(m, n)
+    forms = np.vstack([r.forms for r in raws]) if m else np.zeros((0, n))
+    kk = forms.shape[0]
+    es = np.array([1.0 if e is None else float(e) for e in restitutions])
+    sig = a @ qd_minus + np.array([r.b for r in raws])
+    bs = np.array([r.b for r in raws])
+    size = n + m + kk
+    big = np.zeros((size, size))
+    rhs = np.zeros(size)
+    big[:n, :n] = mass
+    big[:n, n : n + m] = a.T
+    big[:n, n + m :] = -forms.T
+    rhs[:n] = mass @ qd_minus
+    big[n : n + m, :n] = a
+    rhs[n : n + m] = -es * sig - bs
+    big[n + m :, :n] = forms
+    sol, _, rank, _ = np.linalg.lstsq(big, rhs, rcond=None)
+    if rank < size:
+        raise ValueError("the stacked differentials and forms are linearly dependent at this state")
+    impulses = sol[n : n + m]
+    scale = max(1.0, float(np.abs(impulses).max()))
+    return SimultaneousSolution(sol[:n], impulses, sol[n + m :], bool(np.all(impulses >= -tol * scale)))
 
 
 def sample_impacts(
@@ -275,7 +364,7 @@ def raw_bounce(
         if not sol.y_events[0].size:
             raise ValueError(f"no impact on guard '{guard}' within t = 100")
         zm = sol.y_events[0][0]
-        qd_plus, _, _ = solve_impulse(raw.at(zm[:n], u0, u0, p), zm[n:])
+        qd_plus, _, _ = reference_reset(raw, zm[:n], zm[n:], u0, u0, p)
         return zm[:n], qd_plus
 
     return bounce

@@ -153,7 +153,7 @@ def markdown(report: Report) -> str:
     for a in report.agreement:
         errs = "; ".join(f"{k}: {v}" for k, v in a.max_rel_error.items())
         lines.append(
-            f"| {a.model} | `{a.function}` | {a.states} | {', '.join(a.backends)} | {errs} | {'yes' if a.ok else '**NO**'} |"
+            f"| {a.model} | `{a.function}` | {a.states} | {', '.join(a.backends)} | {errs} | {'not exercised' if a.states == 0 else ('yes' if a.ok else '**NO**')} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -186,10 +186,20 @@ def summary(report: Report) -> str:
     for c in report.claims:
         if c.verdict in ("corrected", "refuted"):
             lines.append(f"  {c.verdict:9s} {c.id}")
+    # A function no sampled state exercises (a wall's return map: a flight from a vertical wall
+    # never comes back to it first) is not counted as agreeing: it is listed as not exercised.
+    idle = [a for a in report.agreement if a.states == 0]
+    checked = [a for a in report.agreement if a.states > 0]
     lines.append(
-        f"agreement: {len(report.agreement) - len(failed)}/{len(report.agreement)} functions agree "
-        f"(mpmath, C, CasADi, independent references; >= {min((a.states for a in report.agreement), default=0)} states each)"
+        f"agreement: {len([a for a in checked if a.ok])}/{len(checked)} functions agree "
+        f"(mpmath, C, CasADi, independent references; >= {min((a.states for a in checked), default=0)} states each)"
     )
     for a in failed:
         lines.append(f"  FAILED {a.model} {a.function}: {a.max_rel_error}")
+    if idle:
+        lines.append(
+            f"  not exercised ({len(idle)}): "
+            + ", ".join(a.function for a in idle)
+            + " (no sampled state reaches these functions' guard first; nothing was compared)"
+        )
     return "\n".join(lines)

@@ -54,6 +54,13 @@ from derive.tolerances import GRAZING_TOL, GUARD_TOL, beyond_guard, on_guard
 
 GRAZING = 3
 OTHER_GUARD = 4
+#: A start on a guard with zero normal velocity whose acceleration pushes into it: persistent
+#: contact, which is not a flight (the constrained motion that follows is not simulated yet).
+CONTACT = 5
+#: Two or more guards reached at the same instant (every guard the hit configuration is on,
+#: |h| / (1 + max|q|) < GUARD_TOL, and approaches): the one-guard resets do not apply; the Python
+#: maps apply derive.impact.derive_simultaneous_reset where it is defined.
+SIMULTANEOUS = 6
 
 
 def _compile(args: Sequence[sp.Symbol], exprs: sp.MatrixBase | Sequence[sp.Expr]) -> Callable[..., np.ndarray]:
@@ -147,9 +154,11 @@ class FlightResult:
     """The first guard reached by a flight.
 
     Attributes:
-        status: OK, NO_IMPACT, GRAZING or DOMAIN.
+        status: OK, NO_IMPACT, GRAZING, CONTACT, SIMULTANEOUS or DOMAIN.
         message: why, when not OK.
-        guard: the guard reached.
+        guard: the guard reached (the first of ``simultaneous`` for SIMULTANEOUS).
+        simultaneous: for SIMULTANEOUS, every guard reached at t (in model order); the hit
+            state (t, q, qd) is filled in as for OK.
         t: the flight time.
         q, qd: (n) the pre-impact state.
         jac_z: (2n x 2n) d(q, q_dot)(t*)/d(q0, q_dot0), when requested.
@@ -164,6 +173,7 @@ class FlightResult:
     qd: np.ndarray | None = None
     jac_z: np.ndarray | None = None
     jac_u: np.ndarray | None = None
+    simultaneous: tuple[str, ...] = ()
 
 
 def first_crossing(coeffs: np.ndarray, on_guard: bool) -> tuple[float, float] | None:
@@ -198,6 +208,7 @@ class FlightEvaluator:
         self._h = {g.name: _compile([*q, *u, *p], [g.h]) for g in model.guards}
         self._dh = {g.name: _compile([*q, *u, *p], g.dh) for g in model.guards}
         self._hu = {g.name: _compile([*q, *u, *p], g.dh_du) for g in model.guards} if self.nu else {}
+        self._hess: dict[str, Callable[..., np.ndarray]] = {}
         if self.closed:
             self.flow = ClosedFormFlow(model)
             self._coeffs = {
@@ -224,6 +235,17 @@ class FlightEvaluator:
         raise ModelError(
             "numerical flights need q_ddot in closed form (M diagonal, constant or n <= 3)", model=model.name
         )
+
+    def _normal_acceleration(self, guard: str, q: np.ndarray, qd: np.ndarray, u: np.ndarray, p: np.ndarray) -> float:
+        """d2h/dt2 along the flow at (q, q_dot): q_dot^T (d2h/dq2) q_dot + dh q_ddot (controls held)."""
+        if guard not in self._hess:
+            g = self.model.guard(guard)
+            hess = sp.hessian(g.h, self.model.coordinates)
+            self._hess[guard] = _compile([*self.model.coordinates, *self.model.controls, *self.model.parameters], hess)
+        n = self.n
+        hess_v = np.asarray(self._hess[guard](*q, *u, *p), dtype=float).reshape(n, n)
+        qdd = self._f(*q, *qd, *p).reshape(-1)[n:]
+        return float(qd @ hess_v @ qd + self._dh[guard](*q, *u, *p).reshape(-1) @ qdd)
 
     def guard_value(self, guard: str, q: np.ndarray, u: np.ndarray, p: np.ndarray) -> float:
         """h_guard(q, u)."""
@@ -271,19 +293,34 @@ class FlightEvaluator:
         self, q0: np.ndarray, qd0: np.ndarray, u: np.ndarray, p: np.ndarray, on: set[str], jacobian: bool
     ) -> FlightResult:
         best: tuple[float, float, float, str] | None = None
+        contact: FlightResult | None = None
         for name, fn in self._coeffs.items():
             c = fn(*q0, *qd0, *u, *p).reshape(-1)
             if not np.all(np.isfinite(c)):
                 return FlightResult(DOMAIN, f"the time to guard '{name}' is not finite")
             c1 = float(c[1]) if c.size > 1 else 0.0
-            if name in on and c1 > GRAZING_TOL * (1.0 + abs(c1)):
+            c2 = float(c[2]) if c.size > 2 else 0.0
+            tol0 = GRAZING_TOL * (1.0 + abs(c1))
+            if name in on and c1 > tol0:
                 return FlightResult(
                     DOMAIN,
                     f"the state on guard '{name}' moves into it (dh(q_dot) = {c1:.3g}): apply the reset first",
                 )
+            if name in on and abs(c1) <= tol0 and c2 > tol0 and contact is None:
+                contact = FlightResult(
+                    CONTACT,
+                    f"persistent contact with guard '{name}': zero normal velocity (dh(q_dot) = {c1:.3g}) and an "
+                    f"acceleration into it (d2h/dt2 = {2 * c2:.3g}); this is not a flight",
+                    name,
+                    0.0,
+                    q0.copy(),
+                    qd0.copy(),
+                )
             hit = first_contact(c.tolist(), on_guard=name in on)
             if hit is not None and (best is None or hit[0] < best[0]):
                 best = (hit[0], hit[1], hit[2], name)
+        if contact is not None:  # after every guard's DOMAIN checks, as the generated C
+            return contact
         if best is None:
             return FlightResult(NO_IMPACT, "never reaches a guard")
         t, rate, tol_r, name = best
@@ -294,11 +331,37 @@ class FlightEvaluator:
         if rate <= tol_r:
             res.status, res.message = GRAZING, f"grazing contact with guard '{name}' (dh/dt = {rate:.3g} at the hit)"
             return res
+        if self._simultaneous(res, u, p, tol_r):
+            return res
         if jacobian:
             n = self.n
             jac = self._jac[name](*q0, *qd0, *u, *p, t).reshape(2 * n, 2 * n + self.nu)
             res.jac_z, res.jac_u = jac[:, : 2 * n], jac[:, 2 * n :]
         return res
+
+    def _simultaneous(self, res: FlightResult, u: np.ndarray, p: np.ndarray, tol_r: float) -> bool:
+        """Mark ``res`` SIMULTANEOUS when the hit configuration is also on another guard that the
+        state approaches (rate above the contact's grazing tolerance ``tol_r``)."""
+        assert res.q is not None and res.qd is not None and res.guard is not None
+        others = []
+        for g in self.model.guards:
+            if g.name == res.guard:
+                continue
+            hv = self.guard_value(g.name, res.q, u, p)
+            if on_guard(hv, res.q):
+                rate = float(self._dh[g.name](*res.q, *u, *p).reshape(-1) @ res.qd)
+                if rate > tol_r:
+                    others.append(g.name)
+        if not others:
+            return False
+        names = [g.name for g in self.model.guards]
+        together = tuple(sorted([res.guard, *others], key=names.index))
+        res.status, res.simultaneous = SIMULTANEOUS, together
+        res.message = (
+            f"guards {', '.join(repr(g) for g in together)} are reached at the same instant t = {res.t:.6g} "
+            "(each |h| / (1 + max|q|) < GUARD_TOL, each approached): a simultaneous impact"
+        )
+        return True
 
     def _through_impact(
         self, res: FlightResult, dz: np.ndarray, f1: np.ndarray, guard: str, u: np.ndarray, p: np.ndarray
@@ -338,6 +401,17 @@ class FlightEvaluator:
                     f"the state on guard '{name}' moves into it (dh(q_dot) = {rate0:.3g}): apply the reset first",
                 )
             if rate0 > -tol_r:
+                acc0 = self._normal_acceleration(name, q0, qd0, u, p)
+                if acc0 > tol_r:
+                    return FlightResult(
+                        CONTACT,
+                        f"persistent contact with guard '{name}': zero normal velocity (dh(q_dot) = {rate0:.3g}) "
+                        f"and an acceleration into it (d2h/dt2 = {acc0:.3g}); this is not a flight",
+                        name,
+                        0.0,
+                        q0.copy(),
+                        qd0.copy(),
+                    )
                 return FlightResult(
                     GRAZING, f"grazing contact with guard '{name}' at the start", name, 0.0, q0.copy(), qd0.copy()
                 )
@@ -367,6 +441,8 @@ class FlightEvaluator:
         rate = float(a @ qd1)
         if abs(rate) <= GRAZING_TOL * (1.0 + abs(rate)):
             res.status, res.message = GRAZING, f"grazing contact with guard '{name}'"
+            return res
+        if self._simultaneous(res, u, p, GRAZING_TOL * (1.0 + abs(rate))):
             return res
         if jacobian:
             self._through_impact(res, ev.z[2 * n :].reshape(2 * n, 2 * n), f1, name, u, p)
@@ -455,6 +531,7 @@ class PoincareMap:
             for g in names
         }
         self.n, self.nu = len(model.coordinates), len(model.controls)
+        self._simultaneous: dict[tuple[str, ...], Callable[..., tuple[np.ndarray, np.ndarray]]] = {}
         q, u, p = model.coordinates, model.controls, model.parameters
         if self.section is not None:
             sec = self.section
@@ -546,7 +623,30 @@ class PoincareMap:
         out = PoincareResult(OK)
         for j, (uv, udv) in enumerate(ws):
             fl = self.flight(z[:n], z[n:], uv, pv, start_guard=start, jacobian=jacobian)
+            if fl.status == SIMULTANEOUS and not jacobian and (self.sequence is None or len(self.sequence) == 1):
+                assert fl.q is not None and fl.qd is not None and fl.t is not None
+                if self.sequence is not None and self.sequence[0] not in fl.simultaneous:
+                    return PoincareResult(
+                        OTHER_GUARD, fl.message, guards=[*out.guards, *fl.simultaneous], times=[*out.times, fl.t]
+                    )
+                law = self.simultaneous_law(fl.simultaneous)
+                qd_plus, impulses = law(fl.q, fl.qd, uv, udv, pv)
+                if not (np.all(np.isfinite(qd_plus)) and np.all(impulses >= 0.0)):
+                    return PoincareResult(
+                        SIMULTANEOUS,
+                        fl.message + f"; the simultaneous law does not apply (normal impulses {impulses.tolist()}: "
+                        "a negative one would pull)",
+                        guards=[*out.guards, *fl.simultaneous],
+                        times=[*out.times, fl.t],
+                    )
+                out.guards.append("+".join(fl.simultaneous))
+                out.times.append(fl.t)
+                z = np.concatenate([fl.q, qd_plus])
+                start = fl.simultaneous[0]
+                continue
             if fl.status != OK:
+                if fl.status == SIMULTANEOUS and jacobian:
+                    fl.message += "; the map is not differentiable through a simultaneous impact"
                 return PoincareResult(fl.status, fl.message, guards=out.guards, times=out.times)
             assert fl.guard is not None and fl.q is not None and fl.qd is not None and fl.t is not None
             if self.sequence is not None and fl.guard != self.sequence[j]:
@@ -583,6 +683,27 @@ class PoincareMap:
             out.jac_u_prev = dz_dup[keep]
             out.jac_controls = [m[keep] for m in dz_dw]
         return out
+
+    def simultaneous_law(
+        self, guards: tuple[str, ...]
+    ) -> Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+        """(q, q_dot^-, u, u_dot, p) -> (q_dot^+, normal impulses) of the stacked law of ``guards``
+        (:func:`derive.impact.derive_simultaneous_reset`), derived once per set of guards."""
+        if guards not in self._simultaneous:
+            from derive.impact import derive_simultaneous_reset
+
+            law = derive_simultaneous_reset(self.model, guards)
+            fn = _compile(law.args, [*law.qd_plus, *law.impulses])
+            n = self.n
+
+            def evaluate(
+                q: np.ndarray, qd: np.ndarray, u: np.ndarray, ud: np.ndarray, p: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
+                v = np.asarray(fn(*q, *qd, *u, *ud, *p), dtype=float).reshape(-1)
+                return v[:n], v[n:]
+
+            self._simultaneous[guards] = evaluate
+        return self._simultaneous[guards]
 
     def _start_guard(self, z: np.ndarray, u_prev: np.ndarray, p: np.ndarray) -> str | PoincareResult:
         n = self.n

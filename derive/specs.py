@@ -123,6 +123,9 @@ class FunctionSpec:
             M q_ddot = F, solved at run time by a small Cholesky factorisation.
         rhs: kind ``rk_flight``: the accelerations q_ddot(q, q_dot) when they are in closed form.
         guard_h: kind ``rk_flight``: every guard's h(q, u).
+        at_hit: flight and poincare kinds with several candidates: per candidate (index, relative
+            guard value h(q(t), u) / (1 + max|q(t)|), rate dh(q(t)) q_dot(t)) at the hit time t; a hit
+            that is also on another candidate it approaches is IMPACTGEN_SIMULTANEOUS.
     """
 
     name: str
@@ -143,6 +146,7 @@ class FunctionSpec:
     forcing: tuple[sp.Expr, ...] = ()
     rhs: tuple[sp.Expr, ...] = ()
     guard_h: tuple[sp.Expr, ...] = ()
+    at_hit: tuple[tuple[int, sp.Expr, sp.Expr], ...] = ()
 
     def with_batch(self) -> FunctionSpec:
         """The same spec, also emitted as a row-major batch function."""
@@ -331,6 +335,25 @@ def _candidates(
     return tuple(out)
 
 
+def _at_hit(
+    model: ImpactModel, flow: ClosedFormFlow, guards: list[str], sub: dict[sp.Symbol, sp.Expr] | None = None
+) -> tuple[tuple[int, sp.Expr, sp.Expr], ...]:
+    """Per candidate guard: (index, h_rel, rate) at the flight's end, in the flight-time symbol."""
+    if len(guards) < 2:
+        return ()
+    names = [g.name for g in model.guards]
+    at_t = dict(zip(model.coordinates, flow.q_t, strict=True))
+    out = []
+    for name in guards:
+        g = model.guard(name)
+        h_rel = symbolic_relative_guard_value(g.h.xreplace(at_t), list(flow.q_t))
+        rate = (sp.Matrix(g.dh).xreplace(at_t) * sp.Matrix(flow.qd_t))[0, 0]
+        if sub is not None:
+            h_rel, rate = h_rel.xreplace(sub), rate.xreplace(sub)
+        out.append((names.index(name), h_rel, rate))
+    return tuple(out)
+
+
 def flight_spec(model: ImpactModel, flow: ClosedFormFlow, guard: str | None) -> FunctionSpec:
     """Closed-form flight to one guard, or (guard=None) to the first guard reached."""
     guards = [g.name for g in model.guards] if guard is None else [guard]
@@ -369,6 +392,7 @@ def flight_spec(model: ImpactModel, flow: ClosedFormFlow, guard: str | None) -> 
         t=flow.t,
         candidates=_candidates(model, flow, guards),
         reports_guard=guard is None,
+        at_hit=_at_hit(model, flow, guards),
     )
 
 
@@ -472,6 +496,7 @@ def poincare_specs(model: ImpactModel, flow: ClosedFormFlow, guard: str) -> list
         t=t,
         candidates=cands,
         target=target,
+        at_hit=_at_hit(model, flow, [g.name for g in model.guards], to_z0),
         stage=stage,
         post_checks=((on_hit, "IMPACTGEN_DOMAIN"), (sigma, "IMPACTGEN_NO_IMPACT")),
     )

@@ -38,10 +38,23 @@ cannot tell from a touch).  GRAZING_TOL is a few times sqrt(eps): the computed
 sqrt(D) near a double root carries an error of about sqrt(3 eps) S, so a smaller
 threshold would let rounding decide between GRAZING, OK and NO_IMPACT.
 
+**Persistent contact.**  A tangential start (|c1| <= GRAZING_TOL * S) that the flow
+accelerates into the guard (c2 > GRAZING_TOL * S, i.e. d2h/dt2 > 0; for numerical flights
+the rate after one step, or d2h/dt2 from the Hessian of h in Python) is CONTACT in every
+backend: the state stays on the guard (a ball at rest on the floor, the end of a plastic
+sticking impact), which is not a flight.  A tangential start the flow pulls away is GRAZING.
+
 **Zeno.**  A Newton ball (restitution e < 1) leaves the floor with rates
 v_k = e^k v_0; its run ends at the first flight that starts on the guard with
-v_k <= GRAZING_TOL (1 + v_k): that flight is GRAZING, in every backend at the
-same bounce, since the test reads the same double c1 = dh(q_dot).
+v_k <= GRAZING_TOL (1 + v_k): gravity then holds it there, so that flight is CONTACT,
+in every backend at the same bounce, since the test reads the same double c1 = dh(q_dot).
+
+**Simultaneous impacts.**  A hit whose configuration is also on another guard
+(|h_rel| < GUARD_TOL there) that the state approaches (rate above the hit's grazing
+tolerance) is SIMULTANEOUS: two guards reached within about GUARD_TOL s_q / rate of
+each other.  No backend orders them; the Python maps apply the stacked law
+(:func:`derive.impact.derive_simultaneous_reset`) where its impulses are all
+non-negative, and report SIMULTANEOUS otherwise.
 
 Both constants are powers of two (exact in every printed form):
 GUARD_TOL = 2^-30 ~ 9.3e-10 (2^22 ulps of the scale: far above the rounding of a

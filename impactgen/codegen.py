@@ -46,6 +46,8 @@ STATUS = {
     "IMPACTGEN_DOMAIN": 2,
     "IMPACTGEN_GRAZING": 3,
     "IMPACTGEN_OTHER_GUARD": 4,
+    "IMPACTGEN_CONTACT": 5,
+    "IMPACTGEN_SIMULTANEOUS": 6,
 }
 
 
@@ -292,6 +294,7 @@ def _substituted(
     checks = [(s(c), st) for c, st in spec.checks]
     cands = [tuple(s(e) for e in (*c.coeffs, c.h)) for c in spec.candidates]
     post = [(s(c), st) for c, st in spec.post_checks]
+    post += [(s(e), f"at_hit:{k}") for k, (_, h_rel, rate) in enumerate(spec.at_hit) for e in (h_rel, rate)]
     outs = [tuple(s(e) for e in o.exprs) for o in spec.outputs]
     return checks, cands, post, outs
 
@@ -339,6 +342,7 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         values: list[str] = []
         post = Block([], [])
         post_checks: list[tuple[str, str]] = []
+        at_hit: list[dict[str, Any]] = []
         cands: list[dict[str, Any]] = []
     elif spec.kind == "expr":
         # One block: the checks share subexpressions with the outputs.
@@ -347,6 +351,7 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         values = pre.results[len(checks_e) :]
         post = Block([], [])
         post_checks = []
+        at_hit = []
         cands = []
     else:
         pre = cse_block([c for c, _ in checks_e] + [e for c in cands_e for e in c], printer, "a")
@@ -360,7 +365,12 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
             pos_c += k + 1
             cands.append({"index": cand.index, "guard": cand.guard, "coeffs": codes, "degree": cand.degree, "h": h})
         post = cse_block([c for c, _ in post_e] + out_flat, printer, "b")
-        post_checks = [(r, st) for r, (_, st) in zip(post.results, post_e, strict=False)]
+        both = [(r, st) for r, (_, st) in zip(post.results, post_e, strict=False)]
+        post_checks = [(r, st) for r, st in both if not st.startswith("at_hit:")]
+        hit_vals = [r for r, st in both if st.startswith("at_hit:")]
+        at_hit = [
+            {"index": idx, "h": hit_vals[2 * k], "rate": hit_vals[2 * k + 1]} for k, (idx, _, _) in enumerate(spec.at_hit)
+        ]
         values = post.results[len(post_e) :]
     outs, pos = [], 0
     for o in spec.outputs:
@@ -380,6 +390,7 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         "target": spec.target,
         "post_temps": post.temps,
         "post_checks": post_checks,
+        "at_hit": at_hit,
         "batch": spec.batch,
         "multi": spec.reports_guard,
         "ops": spec.op_count(),

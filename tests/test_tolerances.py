@@ -15,7 +15,7 @@ import sympy as sp
 import derive
 from derive.evaluate import DOMAIN, NO_IMPACT, OK, ResetEvaluator
 from derive.impact import derive_reset
-from derive.poincare import GRAZING, FlightEvaluator, PoincareMap, make_section
+from derive.poincare import CONTACT, GRAZING, FlightEvaluator, PoincareMap, make_section
 from derive.tolerances import GRAZING_TOL, GUARD_TOL, config_scale
 from impactgen import codegen
 from verify.agreement import casadi_module
@@ -199,7 +199,9 @@ def test_near_guard_grid_flight_and_reset(libs: dict[str, CLibrary], name: str) 
     assert seen[("off", "into", "reset")] == {DOMAIN}  # a reset needs a state on its guard
     assert seen[("on", "into", "reset")] == {OK} and seen[("on", "out", "reset")] == {NO_IMPACT}
     assert seen[("on", "tangent", "reset")] <= {NO_IMPACT, OK}  # dh(v) = 0 up to rounding
-    assert seen[("on", "tangent", "flight")] == {GRAZING}  # tangential start: grazing at t = 0
+    # A tangential start that gravity accelerates into the guard (every built-in model's guards):
+    # persistent contact, not a flight (a tangential start the flow pulls away is GRAZING at t = 0).
+    assert seen[("on", "tangent", "flight")] == {CONTACT}
     if len(model.guards) == 1:
         assert seen[("on", "into", "flight")] == {DOMAIN}  # in the impact set: the reset applies first
         assert seen[("off", "into", "flight")] == {OK}  # hits within ~1e-9 of the start
@@ -244,7 +246,8 @@ def test_near_guard_grid_poincare(libs: dict[str, CLibrary], name: str) -> None:
                     ud = rng.normal(size=nu) * 0.2
                     st, _ = be.compare_poincare(g.name, np.concatenate([q[keep], v]), u, un, ud)
                     statuses.add(st)
-    assert OK in statuses and DOMAIN in statuses and GRAZING in statuses
+    # Tangent section states under gravity are persistent contacts (CONTACT), in both backends.
+    assert OK in statuses and DOMAIN in statuses and CONTACT in statuses
 
 
 def test_near_double_root(libs: dict[str, CLibrary]) -> None:
@@ -274,7 +277,9 @@ def _zeno_steps(v0: float, e: float) -> int:
 @pytest.mark.parametrize("e", [0.5, 0.8])
 def test_zeno_run_ends_at_the_same_bounce(libs: dict[str, CLibrary], e: float) -> None:
     """A Newton ball dropped from 1 m: the Poincaré maps (Python and C) and the flight + reset
-    chains (Python and C) all stop with GRAZING at the same bounce, with the same states before."""
+    chains (Python and C) all stop at the same bounce, with the same states before, with CONTACT: the
+    last rebound is below the grazing tolerance and gravity holds the ball on the floor (persistent
+    contact, issue 12: one status in every backend)."""
     name = f"newton_ball_{str(e).replace('.', '')}"
     be = Backends(MODELS[name], libs[name])
     v0 = float(np.sqrt(2.0 * 9.81))
@@ -290,7 +295,7 @@ def test_zeno_run_ends_at_the_same_bounce(libs: dict[str, CLibrary], e: float) -
             break
         assert nxt is not None and nxt[0] == pytest.approx(e * x[0], rel=1e-12)
         x, k = nxt, k + 1
-    assert (k, st) == (expected, GRAZING)
+    assert (k, st) == (expected, CONTACT)
 
     # Flight + reset chains from a drop at rest (the first flight is the fall).
     q, v, steps, chain_c = np.array([1.0]), np.array([0.0]), 0, (np.array([1.0]), np.array([0.0]))
@@ -311,7 +316,7 @@ def test_zeno_run_ends_at_the_same_bounce(libs: dict[str, CLibrary], e: float) -
         assert _rel([*chain_c[0], *chain_c[1]], [*q, *v]) <= 1e-12
         steps += 1
     # The fall and `expected - 1` bounces; the next flight starts on the floor tangentially.
-    assert (steps, fs) == (expected, GRAZING)
+    assert (steps, fs) == (expected, CONTACT)
 
 
 def test_numerical_flight_statuses_agree(tmp_path: Path) -> None:
@@ -341,5 +346,5 @@ def test_numerical_flight_statuses_agree(tmp_path: Path) -> None:
                     assert abs(c.outputs["t_hit"][0] - py.t) <= 1e-6 * max(1.0, py.t)
                 band = "on" if abs(off) < 1e-9 else ("beyond" if off > 0 else "off")
                 seen.setdefault((band, kind), set()).add(py.status)
-    assert seen[("on", "into")] == {DOMAIN} and seen[("on", "tangent")] == {GRAZING}
+    assert seen[("on", "into")] == {DOMAIN} and seen[("on", "tangent")] == {CONTACT}  # gravity holds it there
     assert seen[("beyond", "out")] == {DOMAIN} and seen[("off", "into")] == {OK}

@@ -273,7 +273,7 @@ int bouncing_disk_table_flight(const double *q0, const double *qd0, const double
     int i_;
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1;
+    int best_ = -1, contact_ = 0;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(q0[i_])) {
             return IMPACTGEN_DOMAIN;
@@ -315,6 +315,9 @@ int bouncing_disk_table_flight(const double *q0, const double *qd0, const double
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard table and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard table, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -322,6 +325,9 @@ int bouncing_disk_table_flight(const double *q0, const double *qd0, const double
                 best_ = 0;
             }
         }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
@@ -362,7 +368,7 @@ int bouncing_disk_flight(const double *q0, const double *qd0, const double *u, c
     int i_;
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1;
+    int best_ = -1, contact_ = 0;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(q0[i_])) {
             return IMPACTGEN_DOMAIN;
@@ -404,6 +410,9 @@ int bouncing_disk_flight(const double *q0, const double *qd0, const double *u, c
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard table and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard table, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -411,6 +420,9 @@ int bouncing_disk_flight(const double *q0, const double *qd0, const double *u, c
                 best_ = 0;
             }
         }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
@@ -452,7 +464,7 @@ int bouncing_disk_table_poincare(const double *x, const double *u_prev, const do
     int i_;
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1;
+    int best_ = -1, contact_ = 0;
     for (i_ = 0; i_ < 5; ++i_) {
         if (!isfinite(x[i_])) {
             return IMPACTGEN_DOMAIN;
@@ -507,6 +519,9 @@ int bouncing_disk_table_poincare(const double *x, const double *u_prev, const do
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard table and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard table, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -514,6 +529,9 @@ int bouncing_disk_table_poincare(const double *x, const double *u_prev, const do
                 best_ = 0;
             }
         }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
@@ -570,7 +588,7 @@ int bouncing_disk_table_poincare_jac_x(const double *x, const double *u_prev, co
     int i_;
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1;
+    int best_ = -1, contact_ = 0;
     for (i_ = 0; i_ < 5; ++i_) {
         if (!isfinite(x[i_])) {
             return IMPACTGEN_DOMAIN;
@@ -625,6 +643,9 @@ int bouncing_disk_table_poincare_jac_x(const double *x, const double *u_prev, co
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard table and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard table, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -632,6 +653,9 @@ int bouncing_disk_table_poincare_jac_x(const double *x, const double *u_prev, co
                 best_ = 0;
             }
         }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
@@ -744,7 +768,7 @@ int bouncing_disk_table_poincare_jac_u(const double *x, const double *u_prev, co
     int i_;
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1;
+    int best_ = -1, contact_ = 0;
     for (i_ = 0; i_ < 5; ++i_) {
         if (!isfinite(x[i_])) {
             return IMPACTGEN_DOMAIN;
@@ -799,6 +823,9 @@ int bouncing_disk_table_poincare_jac_u(const double *x, const double *u_prev, co
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard table and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard table, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -806,6 +833,9 @@ int bouncing_disk_table_poincare_jac_u(const double *x, const double *u_prev, co
                 best_ = 0;
             }
         }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;

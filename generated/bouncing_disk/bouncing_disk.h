@@ -19,7 +19,13 @@
  * A flight treats a start on a guard as exactly on it; if it moves into the guard the flight
  * is IMPACTGEN_DOMAIN (the reset applies first). A contact whose normal rate is at most
  * GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|), with c0 + c1 t + c2 t^2 = h(q(t), u), is
- * IMPACTGEN_GRAZING (a tangential start on a guard included, at t = 0).
+ * IMPACTGEN_GRAZING (a tangential start on a guard included, at t = 0), unless the flow
+ * accelerates the tangential start into the guard (c2 > that tolerance): IMPACTGEN_CONTACT, a
+ * persistent contact (e.g. after a plastic sticking impact), which is not a flight.
+ * A hit that is also on another guard (|h| / s < GUARD_TOL at the hit) that it approaches is
+ * IMPACTGEN_SIMULTANEOUS (first-guard flights and Poincare maps; a NAME_GUARD_flight ignores the
+ * other guards): the one-guard resets do not apply, and the C library has no stacked law yet
+ * (the Python maps apply derive.impact.derive_simultaneous_reset).
  */
 #ifndef BOUNCING_DISK_H
 #define BOUNCING_DISK_H
@@ -37,6 +43,8 @@
 #define IMPACTGEN_DOMAIN 2      /* non-finite input, or a result outside the formula's domain */
 #define IMPACTGEN_GRAZING 3     /* flight: tangential contact (double root or tiny dh(qd) at the contact) */
 #define IMPACTGEN_OTHER_GUARD 4 /* Poincare map: another guard is reached first */
+#define IMPACTGEN_CONTACT 5     /* flight: a start on a guard, tangent to it and accelerated into it (persistent contact, not a flight) */
+#define IMPACTGEN_SIMULTANEOUS 6 /* flight, Poincare map: two or more guards reached at the same instant */
 #endif
 
 #ifdef __cplusplus

@@ -263,7 +263,7 @@ int disk_on_parabola_surface_flight(const double *q0, const double *qd0, const d
     int i_;
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1;
+    int best_ = -1, contact_ = 0;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(q0[i_])) {
             return IMPACTGEN_DOMAIN;
@@ -299,6 +299,9 @@ int disk_on_parabola_surface_flight(const double *q0, const double *qd0, const d
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard surface and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard surface, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -306,6 +309,9 @@ int disk_on_parabola_surface_flight(const double *q0, const double *qd0, const d
                 best_ = 0;
             }
         }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
@@ -346,7 +352,7 @@ int disk_on_parabola_flight(const double *q0, const double *qd0, const double *u
     int i_;
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1;
+    int best_ = -1, contact_ = 0;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(q0[i_])) {
             return IMPACTGEN_DOMAIN;
@@ -382,6 +388,9 @@ int disk_on_parabola_flight(const double *q0, const double *qd0, const double *u
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard surface and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard surface, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -389,6 +398,9 @@ int disk_on_parabola_flight(const double *q0, const double *qd0, const double *u
                 best_ = 0;
             }
         }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
@@ -430,7 +442,7 @@ int disk_on_parabola_surface_poincare(const double *x, const double *u_prev, con
     int i_;
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1;
+    int best_ = -1, contact_ = 0;
     for (i_ = 0; i_ < 5; ++i_) {
         if (!isfinite(x[i_])) {
             return IMPACTGEN_DOMAIN;
@@ -467,6 +479,9 @@ int disk_on_parabola_surface_poincare(const double *x, const double *u_prev, con
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard surface and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard surface, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -474,6 +489,9 @@ int disk_on_parabola_surface_poincare(const double *x, const double *u_prev, con
                 best_ = 0;
             }
         }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
@@ -533,7 +551,7 @@ int disk_on_parabola_surface_poincare_jac_x(const double *x, const double *u_pre
     int i_;
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1;
+    int best_ = -1, contact_ = 0;
     for (i_ = 0; i_ < 5; ++i_) {
         if (!isfinite(x[i_])) {
             return IMPACTGEN_DOMAIN;
@@ -570,6 +588,9 @@ int disk_on_parabola_surface_poincare_jac_x(const double *x, const double *u_pre
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard surface and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard surface, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -577,6 +598,9 @@ int disk_on_parabola_surface_poincare_jac_x(const double *x, const double *u_pre
                 best_ = 0;
             }
         }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;

@@ -371,7 +371,7 @@ int wedge_billiard_right_flight(const double *q0, const double *qd0, const doubl
     int i_;
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1;
+    int best_ = -1, contact_ = 0;
     for (i_ = 0; i_ < 2; ++i_) {
         if (!isfinite(q0[i_])) {
             return IMPACTGEN_DOMAIN;
@@ -414,6 +414,9 @@ int wedge_billiard_right_flight(const double *q0, const double *qd0, const doubl
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard right, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -421,6 +424,9 @@ int wedge_billiard_right_flight(const double *q0, const double *qd0, const doubl
                 best_ = 0;
             }
         }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
@@ -459,7 +465,7 @@ int wedge_billiard_left_flight(const double *q0, const double *qd0, const double
     int i_;
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1;
+    int best_ = -1, contact_ = 0;
     for (i_ = 0; i_ < 2; ++i_) {
         if (!isfinite(q0[i_])) {
             return IMPACTGEN_DOMAIN;
@@ -502,6 +508,9 @@ int wedge_billiard_left_flight(const double *q0, const double *qd0, const double
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard left, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -509,6 +518,9 @@ int wedge_billiard_left_flight(const double *q0, const double *qd0, const double
                 best_ = 1;
             }
         }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
@@ -547,7 +559,7 @@ int wedge_billiard_flight(const double *q0, const double *qd0, const double *u, 
     int i_;
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1;
+    int best_ = -1, contact_ = 0;
     for (i_ = 0; i_ < 2; ++i_) {
         if (!isfinite(q0[i_])) {
             return IMPACTGEN_DOMAIN;
@@ -596,6 +608,9 @@ int wedge_billiard_flight(const double *q0, const double *qd0, const double *u, 
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard right, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -619,6 +634,9 @@ int wedge_billiard_flight(const double *q0, const double *qd0, const double *u, 
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard left, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -626,6 +644,9 @@ int wedge_billiard_flight(const double *q0, const double *qd0, const double *u, 
                 best_ = 1;
             }
         }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
@@ -635,11 +656,32 @@ int wedge_billiard_flight(const double *q0, const double *qd0, const double *u, 
     }
     {
         const double t_hit_ = best_t_;
+        const double b0 = t_hit_*qd0[0] + q0[0];
+        const double b1 = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*qd0[1] + q0[1];
+        const double b2 = (1.0/((fmax(fabs(b0), fabs(b1)) + 1.0)));
+        const double b3 = u[0] + p[1];
+        const double b4 = cos(b3);
+        const double b5 = sin(b3);
+        const double b6 = -p[0]*t_hit_ + qd0[1];
+        const double b7 = u[1] + p[1];
+        const double b8 = cos(b7);
+        const double b9 = sin(b7);
+        /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
+        int n_at_ = 0;
+        if (best_ != 0 && fabs(b2*(b0*b4 - b1*b5)) < tol_[0] && (b4*qd0[0] - b5*b6) > best_tol_) {
+            ++n_at_;
+        }
+        if (best_ != 1 && fabs(b2*(-b0*b8 - b1*b9)) < tol_[0] && (-b6*b9 - b8*qd0[0]) > best_tol_) {
+            ++n_at_;
+        }
+        if (n_at_ > 0) {
+            return IMPACTGEN_SIMULTANEOUS;
+        }
         r_[0] = t_hit_;
-        r_[1] = t_hit_*qd0[0] + q0[0];
-        r_[2] = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*qd0[1] + q0[1];
+        r_[1] = b0;
+        r_[2] = b1;
         r_[3] = qd0[0];
-        r_[4] = -p[0]*t_hit_ + qd0[1];
+        r_[4] = b6;
     }
     for (i_ = 0; i_ < 5; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -665,7 +707,7 @@ int wedge_billiard_right_poincare(const double *x, const double *u_prev, const d
     int i_;
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1;
+    int best_ = -1, contact_ = 0;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(x[i_])) {
             return IMPACTGEN_DOMAIN;
@@ -729,6 +771,9 @@ int wedge_billiard_right_poincare(const double *x, const double *u_prev, const d
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard right, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -752,6 +797,9 @@ int wedge_billiard_right_poincare(const double *x, const double *u_prev, const d
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard left, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -760,37 +808,58 @@ int wedge_billiard_right_poincare(const double *x, const double *u_prev, const d
             }
         }
     }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
         return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
-    if (best_ != 0) {
-        return IMPACTGEN_OTHER_GUARD;
-    }
     {
         const double t_hit_ = best_t_;
         const double b0 = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
         const double b1 = u_prev[0] + p[1];
         const double b2 = t_hit_*x[1] + x[0]*sin(b1)/cos(b1);
-        const double b3 = u[0] + p[1];
-        const double b4 = sin(b3);
-        const double b5 = cos(b3);
-        const double b6 = b5*x[1];
-        const double b7 = p[0]*t_hit_ - x[2];
-        const double b8 = -b7;
-        const double b9 = ud[0]*(-b0*b5 - b2*b4);
-        const double b10 = 2.0*b4*b8 - 2.0*b6 - 2.0*b9;
-        if (!(9.313225746154785e-10 - fabs(b0*b4 - b2*b5)/(fmax(fabs(b0), fabs(b2)) + 1.0) > 0.0)) {
+        const double b3 = (1.0/((fmax(fabs(b0), fabs(b2)) + 1.0)));
+        const double b4 = u[0] + p[1];
+        const double b5 = sin(b4);
+        const double b6 = cos(b4);
+        const double b7 = -b0*b5 + b2*b6;
+        const double b8 = ud[0]*(-b0*b6 - b2*b5);
+        const double b9 = b6*x[1];
+        const double b10 = p[0]*t_hit_ - x[2];
+        const double b11 = -b10;
+        const double b12 = -b11*b5 + b9;
+        const double b13 = u[1] + p[1];
+        const double b14 = sin(b13);
+        const double b15 = cos(b13);
+        const double b16 = 2.0*b11*b5 - 2.0*b8 - 2.0*b9;
+        /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
+        int n_at_ = 0, target_at_ = best_ == 0;
+        if (best_ != 0 && fabs(b3*b7) < tol_[0] && (b12) > best_tol_) {
+            ++n_at_;
+            target_at_ = 1;
+        }
+        if (best_ != 1 && fabs(b3*(-b0*b14 - b15*b2)) < tol_[0] && (-b11*b14 - b15*x[1]) > best_tol_) {
+            ++n_at_;
+        }
+        if (!target_at_) {
+            return IMPACTGEN_OTHER_GUARD;
+        }
+        if (n_at_ > 0) {
+            return IMPACTGEN_SIMULTANEOUS;
+        }
+        if (!(-b3*fabs(b7) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(-b4*b8 + b6 + b9 > 0.0)) {
+        if (!(b12 + b8 > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
         r_[0] = b0;
-        r_[1] = b10*b5 + x[1];
-        r_[2] = -b10*b4 - b7;
+        r_[1] = b16*b6 + x[1];
+        r_[2] = -b10 - b16*b5;
     }
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -809,7 +878,7 @@ int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, c
     int i_;
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1;
+    int best_ = -1, contact_ = 0;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(x[i_])) {
             return IMPACTGEN_DOMAIN;
@@ -873,6 +942,9 @@ int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, c
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard right, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -896,6 +968,9 @@ int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, c
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard left, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -904,14 +979,14 @@ int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, c
             }
         }
     }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
         return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
-    }
-    if (best_ != 0) {
-        return IMPACTGEN_OTHER_GUARD;
     }
     {
         const double t_hit_ = best_t_;
@@ -921,43 +996,64 @@ int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, c
         const double b3 = sin(b1);
         const double b4 = b2*b3;
         const double b5 = b4*x[0] + t_hit_*x[1];
-        const double b6 = u[0] + p[1];
-        const double b7 = sin(b6);
-        const double b8 = cos(b6);
-        const double b9 = b8*x[1];
-        const double b10 = p[0]*t_hit_;
-        const double b11 = -b10 + x[2];
-        const double b12 = b11*b7;
-        const double b13 = (1.0/((b10*b7 - b7*x[2] + b9)));
-        const double b14 = b13*(b2*b3*b8 - b7);
-        const double b15 = b11*b8;
-        const double b16 = b13*t_hit_;
-        const double b17 = -b4*b7 - b8;
-        const double b18 = 2.0*b8;
-        const double b19 = b18*ud[0];
-        const double b20 = 2.0*b7;
-        const double b21 = -b20*p[0] - 2.0*ud[0]*(-b15 - b7*x[1]);
-        const double b22 = b20*ud[0];
-        const double b23 = -b18 + b22*t_hit_;
-        const double b24 = b19*t_hit_ + b20;
-        const double b25 = b21*b7;
-        const double b26 = -b25 - p[0];
-        const double b27 = b16*b26;
-        if (!(9.313225746154785e-10 - fabs(b0*b7 - b5*b8)/(fmax(fabs(b0), fabs(b5)) + 1.0) > 0.0)) {
+        const double b6 = (1.0/((fmax(fabs(b0), fabs(b5)) + 1.0)));
+        const double b7 = u[0] + p[1];
+        const double b8 = sin(b7);
+        const double b9 = cos(b7);
+        const double b10 = -b0*b8 + b5*b9;
+        const double b11 = b9*x[1];
+        const double b12 = p[0]*t_hit_;
+        const double b13 = -b12 + x[2];
+        const double b14 = b13*b8;
+        const double b15 = b11 - b14;
+        const double b16 = u[1] + p[1];
+        const double b17 = sin(b16);
+        const double b18 = cos(b16);
+        const double b19 = (1.0/((b11 + b12*b8 - b8*x[2])));
+        const double b20 = b19*(b2*b3*b9 - b8);
+        const double b21 = b13*b9;
+        const double b22 = b19*t_hit_;
+        const double b23 = -b4*b8 - b9;
+        const double b24 = 2.0*b9;
+        const double b25 = b24*ud[0];
+        const double b26 = 2.0*b8;
+        const double b27 = -b26*p[0] - 2.0*ud[0]*(-b21 - b8*x[1]);
+        const double b28 = b26*ud[0];
+        const double b29 = -b24 + b28*t_hit_;
+        const double b30 = b25*t_hit_ + b26;
+        const double b31 = b27*b8;
+        const double b32 = -b31 - p[0];
+        const double b33 = b22*b32;
+        /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
+        int n_at_ = 0, target_at_ = best_ == 0;
+        if (best_ != 0 && fabs(b10*b6) < tol_[0] && (b15) > best_tol_) {
+            ++n_at_;
+            target_at_ = 1;
+        }
+        if (best_ != 1 && fabs(b6*(-b0*b17 - b18*b5)) < tol_[0] && (-b13*b17 - b18*x[1]) > best_tol_) {
+            ++n_at_;
+        }
+        if (!target_at_) {
+            return IMPACTGEN_OTHER_GUARD;
+        }
+        if (n_at_ > 0) {
+            return IMPACTGEN_SIMULTANEOUS;
+        }
+        if (!(-b6*fabs(b10) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(-b12 + b9 + ud[0]*(-b0*b8 - b5*b7) > 0.0)) {
+        if (!(b15 + ud[0]*(-b0*b9 - b5*b8) > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = -b11*b14 + 1.0;
-        r_[1] = -b15*b16;
-        r_[2] = b12*b16 + t_hit_;
-        r_[3] = -b14*b21*b8 - b17*b19;
-        r_[4] = -b16*b21*((b8)*(b8)) + b23*b8 + 1.0;
-        r_[5] = b16*b25*b8 + b24*b8;
-        r_[6] = -b14*b26 + b17*b22;
-        r_[7] = -b23*b7 - b27*b8;
-        r_[8] = -b24*b7 + b27*b7 + 1.0;
+        r_[0] = -b13*b20 + 1.0;
+        r_[1] = -b21*b22;
+        r_[2] = b14*b22 + t_hit_;
+        r_[3] = -b20*b27*b9 - b23*b25;
+        r_[4] = -b22*b27*((b9)*(b9)) + b29*b9 + 1.0;
+        r_[5] = b22*b31*b9 + b30*b9;
+        r_[6] = -b20*b32 + b23*b28;
+        r_[7] = -b29*b8 - b33*b9;
+        r_[8] = -b30*b8 + b33*b8 + 1.0;
     }
     for (i_ = 0; i_ < 9; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -976,7 +1072,7 @@ int wedge_billiard_right_poincare_jac_u(const double *x, const double *u_prev, c
     int i_;
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1;
+    int best_ = -1, contact_ = 0;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(x[i_])) {
             return IMPACTGEN_DOMAIN;
@@ -1040,6 +1136,9 @@ int wedge_billiard_right_poincare_jac_u(const double *x, const double *u_prev, c
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard right, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -1063,6 +1162,9 @@ int wedge_billiard_right_poincare_jac_u(const double *x, const double *u_prev, c
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard left, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -1071,14 +1173,14 @@ int wedge_billiard_right_poincare_jac_u(const double *x, const double *u_prev, c
             }
         }
     }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
         return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
-    }
-    if (best_ != 0) {
-        return IMPACTGEN_OTHER_GUARD;
     }
     {
         const double t_hit_ = best_t_;
@@ -1089,56 +1191,76 @@ int wedge_billiard_right_poincare_jac_u(const double *x, const double *u_prev, c
         const double b4 = cos(b2);
         const double b5 = b3*x[0]/b4;
         const double b6 = b5 + t_hit_*x[1];
-        const double b7 = u[0] + p[1];
-        const double b8 = sin(b7);
-        const double b9 = cos(b7);
-        const double b10 = -b1*b8 + b6*b9;
-        const double b11 = b9*x[1];
-        const double b12 = p[0]*t_hit_;
-        const double b13 = -b12 + x[2];
-        const double b14 = b1*b9;
-        const double b15 = b6*b8;
-        const double b16 = ud[0]*(-b14 - b15);
-        const double b17 = b9*x[0];
-        const double b18 = ((b3)*(b3))/((b4)*(b4));
-        const double b19 = b17*b18 + b17;
-        const double b20 = (1.0/((b11 + b12*b8 - b8*x[2])));
-        const double b21 = b13*b20;
-        const double b22 = b8*x[1];
-        const double b23 = b0*b9 - b17 - b5*b8 + t_hit_*(-b22 - b9*x[2]);
-        const double b24 = b18*x[0] + x[0];
-        const double b25 = 2.0*b8;
-        const double b26 = b13*b9;
-        const double b27 = 2.0*ud[0];
-        const double b28 = -b25*p[0] - b27*(-b22 - b26);
-        const double b29 = b20*b28*b9;
-        const double b30 = -2.0*b11 + 2.0*b13*b8 - 2.0*b16;
-        const double b31 = b10*b27 + 2.0*b22 + 2.0*b26;
-        const double b32 = 2.0*b14 + 2.0*b15;
-        const double b33 = b20*(-b28*b8 - p[0]);
-        if (!(9.313225746154785e-10 - fabs(b10)/(fmax(fabs(b1), fabs(b6)) + 1.0) > 0.0)) {
+        const double b7 = (1.0/((fmax(fabs(b1), fabs(b6)) + 1.0)));
+        const double b8 = u[0] + p[1];
+        const double b9 = sin(b8);
+        const double b10 = cos(b8);
+        const double b11 = -b1*b9 + b10*b6;
+        const double b12 = b1*b10;
+        const double b13 = b6*b9;
+        const double b14 = ud[0]*(-b12 - b13);
+        const double b15 = b10*x[1];
+        const double b16 = p[0]*t_hit_;
+        const double b17 = -b16 + x[2];
+        const double b18 = b15 - b17*b9;
+        const double b19 = u[1] + p[1];
+        const double b20 = sin(b19);
+        const double b21 = cos(b19);
+        const double b22 = b10*x[0];
+        const double b23 = ((b3)*(b3))/((b4)*(b4));
+        const double b24 = b22*b23 + b22;
+        const double b25 = (1.0/((b15 + b16*b9 - b9*x[2])));
+        const double b26 = b17*b25;
+        const double b27 = b9*x[1];
+        const double b28 = b0*b10 - b22 - b5*b9 + t_hit_*(-b10*x[2] - b27);
+        const double b29 = b23*x[0] + x[0];
+        const double b30 = 2.0*b9;
+        const double b31 = b10*b17;
+        const double b32 = 2.0*ud[0];
+        const double b33 = -b30*p[0] - b32*(-b27 - b31);
+        const double b34 = b10*b25*b33;
+        const double b35 = -2.0*b14 - 2.0*b15 + 2.0*b17*b9;
+        const double b36 = b11*b32 + 2.0*b27 + 2.0*b31;
+        const double b37 = 2.0*b12 + 2.0*b13;
+        const double b38 = b25*(-b33*b9 - p[0]);
+        /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
+        int n_at_ = 0, target_at_ = best_ == 0;
+        if (best_ != 0 && fabs(b11*b7) < tol_[0] && (b18) > best_tol_) {
+            ++n_at_;
+            target_at_ = 1;
+        }
+        if (best_ != 1 && fabs(b7*(-b1*b20 - b21*b6)) < tol_[0] && (-b17*b20 - b21*x[1]) > best_tol_) {
+            ++n_at_;
+        }
+        if (!target_at_) {
+            return IMPACTGEN_OTHER_GUARD;
+        }
+        if (n_at_ > 0) {
+            return IMPACTGEN_SIMULTANEOUS;
+        }
+        if (!(-b7*fabs(b11) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b11 - b13*b8 + b16 > 0.0)) {
+        if (!(b14 + b18 > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = -b19*b21;
+        r_[0] = -b24*b26;
         r_[1] = 0.0;
-        r_[2] = -b21*b23;
+        r_[2] = -b26*b28;
         r_[3] = 0.0;
         r_[4] = 0.0;
         r_[5] = 0.0;
-        r_[6] = -b19*b29 + b24*b25*b9*ud[0];
+        r_[6] = b10*b29*b30*ud[0] - b24*b34;
         r_[7] = 0.0;
-        r_[8] = -b23*b29 - b30*b8 + b31*b9;
+        r_[8] = b10*b36 - b28*b34 - b35*b9;
         r_[9] = 0.0;
-        r_[10] = b32*b9;
+        r_[10] = b10*b37;
         r_[11] = 0.0;
-        r_[12] = -b19*b33 - b24*b27*((b8)*(b8));
+        r_[12] = -b24*b38 - b29*b32*((b9)*(b9));
         r_[13] = 0.0;
-        r_[14] = -b23*b33 - b30*b9 - b31*b8;
+        r_[14] = -b10*b35 - b28*b38 - b36*b9;
         r_[15] = 0.0;
-        r_[16] = -b32*b8;
+        r_[16] = -b37*b9;
         r_[17] = 0.0;
     }
     for (i_ = 0; i_ < 18; ++i_) {
@@ -1158,7 +1280,7 @@ int wedge_billiard_left_poincare(const double *x, const double *u_prev, const do
     int i_;
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1;
+    int best_ = -1, contact_ = 0;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(x[i_])) {
             return IMPACTGEN_DOMAIN;
@@ -1221,6 +1343,9 @@ int wedge_billiard_left_poincare(const double *x, const double *u_prev, const do
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard right, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -1244,6 +1369,9 @@ int wedge_billiard_left_poincare(const double *x, const double *u_prev, const do
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard left, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -1252,37 +1380,59 @@ int wedge_billiard_left_poincare(const double *x, const double *u_prev, const do
             }
         }
     }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
         return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
-    if (best_ != 1) {
-        return IMPACTGEN_OTHER_GUARD;
-    }
     {
         const double t_hit_ = best_t_;
         const double b0 = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
         const double b1 = u_prev[1] + p[1];
         const double b2 = t_hit_*x[1] - x[0]*sin(b1)/cos(b1);
-        const double b3 = u[1] + p[1];
-        const double b4 = sin(b3);
-        const double b5 = cos(b3);
-        const double b6 = b5*x[1];
-        const double b7 = p[0]*t_hit_ - x[2];
-        const double b8 = -b4*b7;
-        const double b9 = -b0*b5 + b2*b4;
-        const double b10 = 2.0*b6 + 2.0*b8 - 2.0*b9*ud[1];
-        if (!(9.313225746154785e-10 - fabs(b0*b4 + b2*b5)/(fmax(fabs(b0), fabs(b2)) + 1.0) > 0.0)) {
+        const double b3 = (1.0/((fmax(fabs(b0), fabs(b2)) + 1.0)));
+        const double b4 = u[1] + p[1];
+        const double b5 = sin(b4);
+        const double b6 = cos(b4);
+        const double b7 = b0*b5 + b2*b6;
+        const double b8 = -b0*b6 + b2*b5;
+        const double b9 = b6*x[1];
+        const double b10 = p[0]*t_hit_ - x[2];
+        const double b11 = -b10;
+        const double b12 = b11*b5;
+        const double b13 = b12 + b9;
+        const double b14 = u[0] + p[1];
+        const double b15 = sin(b14);
+        const double b16 = cos(b14);
+        const double b17 = 2.0*b12 - 2.0*b8*ud[1] + 2.0*b9;
+        /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
+        int n_at_ = 0, target_at_ = best_ == 1;
+        if (best_ != 0 && fabs(b3*(-b0*b15 + b16*b2)) < tol_[0] && (-b11*b15 + b16*x[1]) > best_tol_) {
+            ++n_at_;
+        }
+        if (best_ != 1 && fabs(-b3*b7) < tol_[0] && (-b13) > best_tol_) {
+            ++n_at_;
+            target_at_ = 1;
+        }
+        if (!target_at_) {
+            return IMPACTGEN_OTHER_GUARD;
+        }
+        if (n_at_ > 0) {
+            return IMPACTGEN_SIMULTANEOUS;
+        }
+        if (!(-b3*fabs(b7) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(-b6 - b8 + b9*ud[1] > 0.0)) {
+        if (!(-b13 + b8*ud[1] > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
         r_[0] = b0;
-        r_[1] = -b10*b5 + x[1];
-        r_[2] = -b10*b4 - b7;
+        r_[1] = -b17*b6 + x[1];
+        r_[2] = -b10 - b17*b5;
     }
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -1301,7 +1451,7 @@ int wedge_billiard_left_poincare_jac_x(const double *x, const double *u_prev, co
     int i_;
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1;
+    int best_ = -1, contact_ = 0;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(x[i_])) {
             return IMPACTGEN_DOMAIN;
@@ -1364,6 +1514,9 @@ int wedge_billiard_left_poincare_jac_x(const double *x, const double *u_prev, co
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard right, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -1387,6 +1540,9 @@ int wedge_billiard_left_poincare_jac_x(const double *x, const double *u_prev, co
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard left, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -1395,14 +1551,14 @@ int wedge_billiard_left_poincare_jac_x(const double *x, const double *u_prev, co
             }
         }
     }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
         return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
-    }
-    if (best_ != 1) {
-        return IMPACTGEN_OTHER_GUARD;
     }
     {
         const double t_hit_ = best_t_;
@@ -1412,41 +1568,62 @@ int wedge_billiard_left_poincare_jac_x(const double *x, const double *u_prev, co
         const double b3 = sin(b1);
         const double b4 = b2*b3;
         const double b5 = -b4*x[0] + t_hit_*x[1];
-        const double b6 = u[1] + p[1];
-        const double b7 = sin(b6);
-        const double b8 = cos(b6);
-        const double b9 = b8*x[1];
-        const double b10 = -p[0]*t_hit_ + x[2];
-        const double b11 = b10*b7;
-        const double b12 = (1.0/((b7*p[0]*t_hit_ - b7*x[2] - b9)));
-        const double b13 = b12*(b2*b3*b8 - b7);
-        const double b14 = b10*b8;
-        const double b15 = b12*t_hit_;
-        const double b16 = -b4*b7 - b8;
-        const double b17 = 2.0*b8*ud[1];
-        const double b18 = 2.0*b7;
-        const double b19 = -b18*p[0] - 2.0*ud[1]*(-b14 + b7*x[1]);
-        const double b20 = b18*ud[1];
-        const double b21 = -b20*t_hit_ + 2.0*b8;
-        const double b22 = b17*t_hit_ + b18;
-        const double b23 = b19*b7;
-        const double b24 = -b23 - p[0];
-        const double b25 = b15*b24;
-        if (!(9.313225746154785e-10 - fabs(b0*b7 + b5*b8)/(fmax(fabs(b0), fabs(b5)) + 1.0) > 0.0)) {
+        const double b6 = (1.0/((fmax(fabs(b0), fabs(b5)) + 1.0)));
+        const double b7 = u[1] + p[1];
+        const double b8 = sin(b7);
+        const double b9 = cos(b7);
+        const double b10 = b0*b8 + b5*b9;
+        const double b11 = b9*x[1];
+        const double b12 = -p[0]*t_hit_ + x[2];
+        const double b13 = b12*b8;
+        const double b14 = b11 + b13;
+        const double b15 = u[0] + p[1];
+        const double b16 = sin(b15);
+        const double b17 = cos(b15);
+        const double b18 = (1.0/((-b11 + b8*p[0]*t_hit_ - b8*x[2])));
+        const double b19 = b18*(b2*b3*b9 - b8);
+        const double b20 = b12*b9;
+        const double b21 = b18*t_hit_;
+        const double b22 = -b4*b8 - b9;
+        const double b23 = 2.0*b9*ud[1];
+        const double b24 = 2.0*b8;
+        const double b25 = -b24*p[0] - 2.0*ud[1]*(-b20 + b8*x[1]);
+        const double b26 = b24*ud[1];
+        const double b27 = -b26*t_hit_ + 2.0*b9;
+        const double b28 = b23*t_hit_ + b24;
+        const double b29 = b25*b8;
+        const double b30 = -b29 - p[0];
+        const double b31 = b21*b30;
+        /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
+        int n_at_ = 0, target_at_ = best_ == 1;
+        if (best_ != 0 && fabs(b6*(-b0*b16 + b17*b5)) < tol_[0] && (-b12*b16 + b17*x[1]) > best_tol_) {
+            ++n_at_;
+        }
+        if (best_ != 1 && fabs(-b10*b6) < tol_[0] && (-b14) > best_tol_) {
+            ++n_at_;
+            target_at_ = 1;
+        }
+        if (!target_at_) {
+            return IMPACTGEN_OTHER_GUARD;
+        }
+        if (n_at_ > 0) {
+            return IMPACTGEN_SIMULTANEOUS;
+        }
+        if (!(-b6*fabs(b10) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(-b11 - b9 + ud[1]*(-b0*b8 + b5*b7) > 0.0)) {
+        if (!(-b14 + ud[1]*(-b0*b9 + b5*b8) > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = -b10*b13 + 1.0;
-        r_[1] = b14*b15;
-        r_[2] = b11*b15 + t_hit_;
-        r_[3] = b13*b19*b8 + b16*b17;
-        r_[4] = -b15*b19*((b8)*(b8)) - b21*b8 + 1.0;
-        r_[5] = -b15*b23*b8 - b22*b8;
-        r_[6] = -b13*b24 + b16*b20;
-        r_[7] = -b21*b7 + b25*b8;
-        r_[8] = -b22*b7 + b25*b7 + 1.0;
+        r_[0] = -b12*b19 + 1.0;
+        r_[1] = b20*b21;
+        r_[2] = b13*b21 + t_hit_;
+        r_[3] = b19*b25*b9 + b22*b23;
+        r_[4] = -b21*b25*((b9)*(b9)) - b27*b9 + 1.0;
+        r_[5] = -b21*b29*b9 - b28*b9;
+        r_[6] = -b19*b30 + b22*b26;
+        r_[7] = -b27*b8 + b31*b9;
+        r_[8] = -b28*b8 + b31*b8 + 1.0;
     }
     for (i_ = 0; i_ < 9; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -1465,7 +1642,7 @@ int wedge_billiard_left_poincare_jac_u(const double *x, const double *u_prev, co
     int i_;
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1;
+    int best_ = -1, contact_ = 0;
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(x[i_])) {
             return IMPACTGEN_DOMAIN;
@@ -1528,6 +1705,9 @@ int wedge_billiard_left_poincare_jac_u(const double *x, const double *u_prev, co
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard right, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -1551,6 +1731,9 @@ int wedge_billiard_left_poincare_jac_u(const double *x, const double *u_prev, co
             if (on_guard_ && c1_ > tol_r_) {
                 return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
             }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard left, tangent, accelerated into it: persistent contact */
+            }
             if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
                 best_t_ = t_c_;
                 best_rate_ = rate_c_;
@@ -1559,14 +1742,14 @@ int wedge_billiard_left_poincare_jac_u(const double *x, const double *u_prev, co
             }
         }
     }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
     if (best_ < 0) {
         return IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
         return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
-    }
-    if (best_ != 1) {
-        return IMPACTGEN_OTHER_GUARD;
     }
     {
         const double t_hit_ = best_t_;
@@ -1577,55 +1760,75 @@ int wedge_billiard_left_poincare_jac_u(const double *x, const double *u_prev, co
         const double b4 = cos(b2);
         const double b5 = b3*x[0]/b4;
         const double b6 = -b5 + t_hit_*x[1];
-        const double b7 = u[1] + p[1];
-        const double b8 = sin(b7);
-        const double b9 = cos(b7);
-        const double b10 = b1*b8 + b6*b9;
-        const double b11 = b9*x[1];
-        const double b12 = -p[0]*t_hit_ + x[2];
-        const double b13 = b12*b8;
-        const double b14 = b6*b8;
-        const double b15 = -b1*b9 + b14;
-        const double b16 = b9*x[0];
-        const double b17 = ((b3)*(b3))/((b4)*(b4));
-        const double b18 = b16*b17 + b16;
-        const double b19 = (1.0/((-b11 + b8*p[0]*t_hit_ - b8*x[2])));
-        const double b20 = b12*b19;
-        const double b21 = b8*x[1];
-        const double b22 = b0*b9 - b16 - b5*b8 + t_hit_*(b21 - b9*x[2]);
-        const double b23 = -b17*x[0] - x[0];
-        const double b24 = 2.0*b8;
-        const double b25 = 2.0*ud[1];
-        const double b26 = -b24*p[0] - b25*(-b12*b9 + b21);
-        const double b27 = b19*b26*b9;
-        const double b28 = 2.0*b11 + 2.0*b13 - 2.0*b15*ud[1];
-        const double b29 = -b10*b25 + 2.0*b12*b9 - 2.0*b21;
-        const double b30 = 2.0*b1*b9 - 2.0*b14;
-        const double b31 = b19*(-b26*b8 - p[0]);
-        if (!(9.313225746154785e-10 - fabs(b10)/(fmax(fabs(b1), fabs(b6)) + 1.0) > 0.0)) {
+        const double b7 = (1.0/((fmax(fabs(b1), fabs(b6)) + 1.0)));
+        const double b8 = u[1] + p[1];
+        const double b9 = sin(b8);
+        const double b10 = cos(b8);
+        const double b11 = b1*b9 + b10*b6;
+        const double b12 = b6*b9;
+        const double b13 = -b1*b10 + b12;
+        const double b14 = b10*x[1];
+        const double b15 = -p[0]*t_hit_ + x[2];
+        const double b16 = b15*b9;
+        const double b17 = b14 + b16;
+        const double b18 = u[0] + p[1];
+        const double b19 = sin(b18);
+        const double b20 = cos(b18);
+        const double b21 = b10*x[0];
+        const double b22 = ((b3)*(b3))/((b4)*(b4));
+        const double b23 = b21*b22 + b21;
+        const double b24 = (1.0/((-b14 + b9*p[0]*t_hit_ - b9*x[2])));
+        const double b25 = b15*b24;
+        const double b26 = b9*x[1];
+        const double b27 = b0*b10 - b21 - b5*b9 + t_hit_*(-b10*x[2] + b26);
+        const double b28 = -b22*x[0] - x[0];
+        const double b29 = 2.0*b9;
+        const double b30 = 2.0*ud[1];
+        const double b31 = -b29*p[0] - b30*(-b10*b15 + b26);
+        const double b32 = b10*b24*b31;
+        const double b33 = -2.0*b13*ud[1] + 2.0*b14 + 2.0*b16;
+        const double b34 = 2.0*b10*b15 - b11*b30 - 2.0*b26;
+        const double b35 = 2.0*b1*b10 - 2.0*b12;
+        const double b36 = b24*(-b31*b9 - p[0]);
+        /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
+        int n_at_ = 0, target_at_ = best_ == 1;
+        if (best_ != 0 && fabs(b7*(-b1*b19 + b20*b6)) < tol_[0] && (-b15*b19 + b20*x[1]) > best_tol_) {
+            ++n_at_;
+        }
+        if (best_ != 1 && fabs(-b11*b7) < tol_[0] && (-b17) > best_tol_) {
+            ++n_at_;
+            target_at_ = 1;
+        }
+        if (!target_at_) {
+            return IMPACTGEN_OTHER_GUARD;
+        }
+        if (n_at_ > 0) {
+            return IMPACTGEN_SIMULTANEOUS;
+        }
+        if (!(-b7*fabs(b11) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(-b11 - b13 + b15*ud[1] > 0.0)) {
+        if (!(b13*ud[1] - b17 > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
         r_[0] = 0.0;
-        r_[1] = -b18*b20;
+        r_[1] = -b23*b25;
         r_[2] = 0.0;
-        r_[3] = -b20*b22;
+        r_[3] = -b25*b27;
         r_[4] = 0.0;
         r_[5] = 0.0;
         r_[6] = 0.0;
-        r_[7] = b18*b27 + b23*b24*b9*ud[1];
+        r_[7] = b10*b28*b29*ud[1] + b23*b32;
         r_[8] = 0.0;
-        r_[9] = b22*b27 + b28*b8 - b29*b9;
+        r_[9] = -b10*b34 + b27*b32 + b33*b9;
         r_[10] = 0.0;
-        r_[11] = -b30*b9;
+        r_[11] = -b10*b35;
         r_[12] = 0.0;
-        r_[13] = -b18*b31 + b23*b25*((b8)*(b8));
+        r_[13] = -b23*b36 + b28*b30*((b9)*(b9));
         r_[14] = 0.0;
-        r_[15] = -b22*b31 - b28*b9 - b29*b8;
+        r_[15] = -b10*b33 - b27*b36 - b34*b9;
         r_[16] = 0.0;
-        r_[17] = -b30*b8;
+        r_[17] = -b35*b9;
     }
     for (i_ = 0; i_ < 18; ++i_) {
         if (!isfinite(r_[i_])) {

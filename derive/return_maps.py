@@ -87,10 +87,7 @@ from derive.orbits import (
     Trajectory,
     cyclic_coordinates,
 )
-from derive.poincare import GRAZING, OTHER_GUARD, PoincareMap, make_section
-
-#: The flight evaluator's status for persistent contact, where the running version has one.
-CONTACT: int | None = getattr(_poincare, "CONTACT", None)
+from derive.poincare import CONTACT, GRAZING, OTHER_GUARD, SIMULTANEOUS, PoincareMap, make_section
 
 COMPLETED = "completed"
 ZENO = "zeno"
@@ -141,7 +138,22 @@ def _walk(
     times: list[float] = []
     for j in range(len(sequence) if sequence else 1):
         fl = pm.flight(z[:n], z[n:], zero, p, jacobian=jacobian)
+        if fl.status == SIMULTANEOUS and not jacobian and (sequence is None or sequence[j] in fl.simultaneous):
+            # Two or more guards at once: the stacked law (derive.impact.derive_simultaneous_reset)
+            # where its normal impulses are all non-negative; never one guard after another.
+            assert fl.q is not None and fl.qd is not None and fl.t is not None
+            qd_plus, impulses = pm.simultaneous_law(fl.simultaneous)(fl.q, fl.qd, zero, zero, p)
+            if not (np.all(np.isfinite(qd_plus)) and np.all(impulses >= 0.0)):
+                msg = f"{fl.message}; the simultaneous law does not apply (normal impulses {impulses.tolist()})"
+                return Impacts(SIMULTANEOUS, msg, None, guards, times, fl.guard, fl.t, z, "reset"), None
+            guards.append("+".join(fl.simultaneous))
+            times.append(fl.t)
+            z = np.concatenate([fl.q, qd_plus])
+            continue
         if fl.status != OK:
+            if fl.status == SIMULTANEOUS:
+                msg = f"{fl.message}; the map is not differentiable through a simultaneous impact"
+                return Impacts(fl.status, msg, None, guards, times, fl.guard, fl.t, z), None
             return Impacts(fl.status, fl.message, None, guards, times, fl.guard, fl.t, z), None
         assert fl.guard is not None and fl.q is not None and fl.qd is not None and fl.t is not None
         if sequence is not None and fl.guard != sequence[j]:

@@ -514,7 +514,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     out = check_output_dir(args.out)  # before the verification, which takes minutes
     for name in names:
         load(name)  # a bad model fails here, with one message, before any work
-    rep = vr.run(names, n_states=args.states)
+    claims = args.claims if args.claims is not None else (not args.models or any(n in builtin_names() for n in names))
+    rep = vr.run(names, n_states=args.states, claims=claims)
     codegen.write_atomic(vr.files(rep), out)
     print(vr.summary(rep))
     print(f"wrote {out / 'REPORT.md'} and {out / 'report.json'}")
@@ -594,6 +595,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="generated/verification", metavar="DIR", help="report directory")
     p.add_argument(
         "--states", type=positive_int, default=1000, metavar="N", help="random valid states per function (default 1000)"
+    )
+    p.add_argument(
+        "--claims",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="also re-check the papers' claims (about 90 s, independent of MODEL); default: only when no MODEL or a "
+        "built-in model is named",
     )
     p.set_defaults(func=_cmd_verify)
 

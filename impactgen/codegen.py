@@ -369,7 +369,8 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         post_checks = [(r, st) for r, st in both if not st.startswith("at_hit:")]
         hit_vals = [r for r, st in both if st.startswith("at_hit:")]
         at_hit = [
-            {"index": idx, "h": hit_vals[2 * k], "rate": hit_vals[2 * k + 1]} for k, (idx, _, _) in enumerate(spec.at_hit)
+            {"index": idx, "h": hit_vals[2 * k], "rate": hit_vals[2 * k + 1]}
+            for k, (idx, _, _) in enumerate(spec.at_hit)
         ]
         values = post.results[len(post_e) :]
     outs, pos = [], 0

@@ -1,8 +1,9 @@
 """Independent references for the acceptance corpus (tests/models/, tests/test_corpus.py).
 
 Nothing here uses impactgen's derivations: a model file is read with ``tomllib``, its
-strings are turned into SymPy expressions by ``sympy.sympify`` with every declared name
-bound to a real symbol (our own test files, so reading them this way is safe), and
+strings are turned into SymPy expressions by impactgen's whitelist parser
+(:func:`derive.expr.parse_expression`: reading text only, no mechanics; model files are
+never executed) with every declared name bound to a real symbol, and
 
 * the flight is the Euler–Lagrange ODE formed here from the Lagrangian,
   d/dt dL/dq_dot - dL/dq = 0, i.e. M(q) q_ddot = dL/dq - (d(dL/dq_dot)/dq) q_dot with
@@ -33,6 +34,8 @@ import numpy.typing as npt
 import sympy as sp
 from scipy.integrate import solve_ivp
 from scipy.optimize import root
+
+from derive.expr import parse_expression
 
 
 def rel_err(a: Any, b: Any) -> float:
@@ -76,7 +79,7 @@ class Reference:
         p = [table[c] for c in self.param_names]
 
         def parse(text: object) -> sp.Expr:
-            return sp.sympify(str(text), locals=table)
+            return parse_expression(str(text), table, key="corpus", source=str(path))
 
         lag = parse(data["lagrangian"])
         n = len(q)

@@ -14,10 +14,10 @@ conditions.  Two closed results: Galperin's collision counts (31 for M/m = 100, 
 for 10^4) and the Zeno accumulation time of a Newton ball.
 
 Cost: the commands run as subprocesses, two at a time, once per module
-(:func:`runs`); each model is derived and built once.  ``verify`` recomputes every
-paper claim (about 90 s, independent of the model, asserted by tests/test_verify.py)
-before the model's agreement checks; here the claims are stubbed out in the
-subprocess (:data:`VERIFY_SHIM`) and the command is otherwise the real one.
+(:func:`runs`); each model is derived and built once.  ``impactgen verify MODEL`` on a
+user's model file checks its generated functions only (the papers' claims, about 90 s
+and independent of the model, run with ``--claims`` or for built-in models; they are
+asserted by tests/test_verify.py).
 """
 
 from __future__ import annotations
@@ -44,15 +44,6 @@ from verify.cbuild import CLibrary, compiler
 MODELS = Path(__file__).parent / "models"
 OK = "ok"
 COMMANDS = ("show", "derive", "build", "verify", "stability")
-
-#: ``impactgen verify`` with the model-independent paper claims stubbed (they take ~90 s per call).
-VERIFY_SHIM = (
-    "import sys\n"
-    "import verify.report\n"
-    "verify.report.all_claims = lambda: []\n"
-    "from impactgen.cli import main\n"
-    "sys.exit(main(sys.argv[1:]))\n"
-)
 
 
 @dataclass(frozen=True)
@@ -96,7 +87,7 @@ PLANS: dict[str, Plan] = {
     "rod_rough_floor": Plan(stability=("--release=0,1,0.3", "--bounces", "50"), expect={"stability": NOT_APPROACHING}),
     "rod_flat_landing": Plan(
         stability=("--release=0,1,0", "--bounces", "20"),
-        expect={"stability": "moves into it"},
+        expect={"stability": "not differentiable through a simultaneous impact"},
         why="released flat, both ends strike at once (a simultaneous impact)",
     ),
     "incline_point": Plan(why="bounces down the slope for ever: no orbit"),
@@ -207,7 +198,7 @@ def _jobs(name: str, out: Path) -> list[tuple[str, list[tuple[str, list[str], st
     jobs.append((f"{name}:show", [("show", ["show", model], None)]))
     if "verify" not in plan.excluded:
         verify = ["verify", model, "--states", "2", "--out", str(out / f"{name}-verify")]
-        jobs.append((f"{name}:verify", [("verify", verify, VERIFY_SHIM)]))
+        jobs.append((f"{name}:verify", [("verify", verify, None)]))
     if plan.stability is not None and "stability" not in plan.excluded:
         jobs.append((f"{name}:stability", [("stability", ["stability", model, *plan.stability], None)]))
     return jobs
@@ -500,29 +491,25 @@ def test_newton_ball_impact_times_accumulate(libraries: dict[str, CLibrary]) -> 
 
 
 def test_flat_landing_is_simultaneous_and_symmetric(libraries: dict[str, CLibrary]) -> None:
-    """A rod dropped flat reaches both guards at t = sqrt(2 y0/g).  Resolving every guard that is
-    still approached at that instant (one after another, or at once where the library reports
-    IMPACTGEN_SIMULTANEOUS) must give the symmetric elastic answer: straight up, no spin."""
+    """A rod dropped flat reaches both guards at t = sqrt(2 y0/g): the generated C reports
+    IMPACTGEN_SIMULTANEOUS (never one end after the other), the Python map applies the stacked
+    law and the rod leaves straight up with no spin, as the symmetric elastic answer says."""
+    from derive.poincare import SIMULTANEOUS, FlightEvaluator, PoincareMap
+
     lib = library(libraries, "rod_flat_landing")
     status = lib.manifest["abi"]["status"]
-    p = np.array([1.0, 1.0, 9.81])  # (m, l, g)
+    model = derive.load(str(path_of("rod_flat_landing")))
+    p = np.array(model.parameter_values)
+    assert [s.name for s in model.parameters] == ["m", "l", "g"]
     y0 = 1.0
     c = lib.call("rod_flat_landing_flight", [0.0, y0, 0.0], [0.0, 0.0, 0.0], [], p)
-    allowed = {status["IMPACTGEN_OK"], status.get("IMPACTGEN_SIMULTANEOUS", -1)}
-    assert c.status in allowed, f"flight status {c.status}"
-    if c.status != status["IMPACTGEN_OK"]:
-        return  # the simultaneous law's own entry points are checked where they are defined
-    t = float(c.outputs["t_hit"][0])
-    assert abs(t - np.sqrt(2 * y0 / p[2])) < 1e-12
-    q, qd = c.outputs["q1"], c.outputs["qd1"]
-    for guard in ("end_a", "end_b"):
-        assert abs(lib.call(f"rod_flat_landing_{guard}_h", q, [], p).outputs["h"][0]) < 1e-12
-    for _ in range(10):  # at most a few sequential resets before neither end approaches
-        moved = False
-        for guard in ("end_a", "end_b"):
-            r = lib.call(f"rod_flat_landing_{guard}_reset", q, qd, [], [], p)
-            if r.status == status["IMPACTGEN_OK"]:
-                qd, moved = r.outputs["qd_plus"], True
-        if not moved:
-            break
-    assert rel_err(qd, [0.0, np.sqrt(2 * p[2] * y0), 0.0]) < 1e-12, qd
+    assert c.status == status["IMPACTGEN_SIMULTANEOUS"], f"flight status {c.status}"
+    fl = FlightEvaluator(model)(np.array([0.0, y0, 0.0]), np.zeros(3), [], p)
+    assert fl.status == SIMULTANEOUS and fl.simultaneous == ("end_a", "end_b")
+    assert fl.t is not None and abs(fl.t - np.sqrt(2 * y0 / p[2])) < 1e-9
+    assert fl.q is not None and fl.qd is not None
+    # From the floor (both ends on it) leaving straight up: the next impact is both ends again.
+    v = np.sqrt(2 * p[2] * y0)
+    step = PoincareMap(model, None)(np.array([0.0, 0.0, 0.0, 0.0, v, 0.0]), [], [([], [])])
+    assert step.status == 0 and step.x is not None and step.guards == ["end_a+end_b"], step.message
+    assert rel_err(step.x[3:], [0.0, v, 0.0]) < 1e-9, step.x  # straight up again, no spin

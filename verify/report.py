@@ -95,9 +95,10 @@ def agreement(models: list[str], n_states: int = 1000) -> list[Agreement]:
     return out
 
 
-def run(models: list[str] | None = None, n_states: int = 1000) -> Report:
-    """Check every claim and the agreement of every generated function of ``models``."""
-    return Report(all_claims(), agreement(models or derive.builtin_names(), n_states))
+def run(models: list[str] | None = None, n_states: int = 1000, *, claims: bool = True) -> Report:
+    """Check every claim (unless ``claims`` is False: a user's model alone) and the agreement of
+    every generated function of ``models``."""
+    return Report(all_claims() if claims else [], agreement(models or derive.builtin_names(), n_states))
 
 
 def markdown(report: Report) -> str:

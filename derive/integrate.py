@@ -127,12 +127,23 @@ def integrate_to_event(
 
 
 def _refine(f: Rhs, z: np.ndarray, step: float, g: Callable[[np.ndarray], float]) -> tuple[float, np.ndarray]:
-    """Locate the root of g(RK(z, tau)) in (0, step] by the Illinois method."""
+    """Locate the root of g(RK(z, tau)) in (0, step] by the Illinois method.
+
+    A step that starts on the guard (g(z) = 0 up to rounding: a flight leaving it after an
+    impact) and returns to it within the same step has a second root at tau ~ 0, which the
+    bracket [0, step] would find first; the bracket then starts at the step's lowest sampled
+    point of g instead (the motion first leaves the guard, then comes back)."""
     a, fa = 0.0, g(z)
     b, z_b = step, dp_step(f, z, step)[0]
     fb = g(z_b)
     if fb == 0.0:
         return b, z_b
+    if abs(fa) <= 1e-12 * (1.0 + float(np.abs(z).max())):
+        for k in range(1, 33):
+            tau = step * k / 33.0
+            g_tau = g(dp_step(f, z, tau)[0])
+            if g_tau < fa:
+                a, fa = tau, g_tau
     side = 0
     c, z_c = b, z_b
     for _ in range(100):

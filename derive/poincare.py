@@ -136,7 +136,7 @@ def make_section(model: ImpactModel, guard: str, eliminate: str | None = None) -
         if not usable:
             raise ModelError(
                 f"guard '{guard}' is not linear in any coordinate with a nonzero coefficient; "
-                "use the full-state section (sequence=None)",
+                "use the full-state section (derive.return_maps.FullSection; impactgen stability --section full)",
                 model=model.name,
             )
         c, coef, _ = max(usable, key=lambda cand: cand[2])

@@ -1,11 +1,14 @@
 """Human-readable text for models and their mechanics (used by the CLI).
 
-Printing lives here, not in ``derive``, which stays pure mathematics.
+Printing lives here, not in ``derive``, which stays pure mathematics.  Every expression goes through a
+:class:`ShowFormat`: ``sympy.sstr`` in full, or (``impactgen show`` without ``--full``) bounded, so that a
+large model prints its sizes and truncated forms instead of megabytes.
 """
 
 from __future__ import annotations
 
 import sympy as sp
+from sympy.printing.precedence import PRECEDENCE, precedence
 
 from derive import ImpactModel, load_builtin
 from derive.flight import ClosedFormFlow, polynomial_guard_times
@@ -19,17 +22,182 @@ _KIND_REF = {
 }
 
 
-def _e(expr: sp.Basic) -> str:
-    return sp.sstr(expr)
+def _e(obj: object) -> str:
+    """``obj`` in full: ``sympy.sstr``."""
+    return str(sp.sstr(obj))
 
 
-def _matrix(m: sp.MatrixBase, indent: str = "    ") -> str:
-    rows = [[_e(e) for e in m.row(i)] for i in range(m.rows)]
+#: ``impactgen show`` prints an expression in full when its text has at most this many characters; a longer
+#: one is cut to its first :data:`SHOW_PREFIX_CHARS` characters and a "[truncated: ...]" marker (``--full``: never cut).
+SHOW_MAX_CHARS = 400
+#: Characters of a cut expression printed before the truncation marker.
+SHOW_PREFIX_CHARS = 200
+#: Above this many nodes counted as a tree (what a printer walks; shared subexpressions count once per use),
+#: ``show`` does not form an expression's text at all: the prefix comes from a bounded printer that stops
+#: after :data:`SHOW_PREFIX_CHARS` characters and follows SymPy's argument order, and SymPy's ``count_ops``
+#: (whose cost is the tree size, exponential in the depth of sharing) is not called.
+SHOW_MAX_TREE = 2_000
+#: The bounded printer hands subexpressions of at most this many tree nodes to ``sympy.sstr``.
+_PREFIX_LEAF_TREE = 64
+
+
+class _Enough(Exception):
+    """Raised by the bounded printer once it has its prefix."""
+
+
+class ShowFormat:
+    """The expression printer of ``impactgen show``: ``sympy.sstr``, bounded unless ``full``.
+
+    Sizes are counted on the expression's DAG (each distinct subexpression once), memoised, in time linear in
+    the DAG; the text of an expression is formed only when its tree has at most :data:`SHOW_MAX_TREE` nodes.
+    """
+
+    def __init__(self, *, full: bool = False) -> None:
+        self.full = full
+        self._tree: dict[sp.Basic, int] = {}
+
+    def tree_size(self, expr: sp.Basic) -> int:
+        """Nodes of ``expr`` counted as a tree (a shared subexpression once per occurrence), in DAG time."""
+        memo = self._tree
+        stack: list[tuple[sp.Basic, bool]] = [(expr, False)]
+        while stack:
+            node, ready = stack.pop()
+            if node in memo:
+                continue
+            if ready:
+                memo[node] = 1 + sum(memo[a] for a in node.args)
+                continue
+            stack.append((node, True))
+            stack.extend((a, False) for a in node.args if a not in memo)
+        return memo[expr]
+
+    @staticmethod
+    def dag_size(*exprs: sp.Basic) -> int:
+        """Distinct subexpressions (DAG nodes) of ``exprs`` together."""
+        seen: set[sp.Basic] = set()
+        stack = list(exprs)
+        while stack:
+            node = stack.pop()
+            if node not in seen:
+                seen.add(node)
+                stack.extend(a for a in node.args if a not in seen)
+        return len(seen)
+
+    def __call__(self, obj: object) -> str:
+        if self.full:
+            return _e(obj)
+        if isinstance(obj, list):
+            return "[" + ", ".join(self(x) for x in obj) + "]"
+        if not isinstance(obj, sp.Basic):
+            return _e(obj)
+        tree = self.tree_size(obj)
+        if tree <= SHOW_MAX_TREE:
+            text = _e(obj)
+            if len(text) <= SHOW_MAX_CHARS:
+                return text
+            return (
+                f"{text[:SHOW_PREFIX_CHARS]} … [truncated: {len(text):,} characters, "
+                f"a DAG of {self.dag_size(obj):,} nodes; impactgen show --full]"
+            )
+        return (
+            f"{self.prefix(obj)} … [truncated: a DAG of {self.dag_size(obj):,} nodes, {tree:,} as a tree; "
+            "impactgen show --full]"
+        )
+
+    def prefix(self, expr: sp.Basic, limit: int = SHOW_PREFIX_CHARS) -> str:
+        """The first ``limit`` characters of ``expr`` in SymPy's argument order, in time bounded by ``limit``."""
+        parts: list[str] = []
+        length = 0
+
+        def emit(text: str) -> None:
+            nonlocal length
+            parts.append(text)
+            length += len(text)
+            if length >= limit:
+                raise _Enough
+
+        def product(factors: tuple[sp.Basic, ...], *, negate: bool) -> None:
+            coeff = factors[0] if factors[0].is_Number else None
+            rest = factors[1:] if coeff is not None else factors
+            if coeff is not None and negate:
+                coeff = -coeff
+            if coeff is not None and coeff.is_negative:
+                emit("-")
+                coeff = -coeff
+            elif coeff is None and negate:
+                emit("-")
+            if coeff is not None and coeff != 1:
+                emit(f"{sp.sstr(coeff)}*")
+            for i, a in enumerate(rest):
+                if i:
+                    emit("*")
+                walk(a, PRECEDENCE["Mul"])
+
+        def walk(node: sp.Basic, outer: int) -> None:
+            paren = precedence(node) < outer
+            if paren:
+                emit("(")
+            if not node.args or self.tree_size(node) <= _PREFIX_LEAF_TREE:
+                emit(str(sp.sstr(node)))
+            elif isinstance(node, sp.Add):
+                for i, a in enumerate(node.args):
+                    negative = i > 0 and isinstance(a, sp.Mul) and a.args[0].is_Number and a.args[0].is_negative
+                    if i:
+                        emit(" - " if negative else " + ")
+                    if not negative:
+                        walk(a, PRECEDENCE["Add"])
+                    elif self.tree_size(a) <= _PREFIX_LEAF_TREE:
+                        emit(str(sp.sstr(-a)))
+                    else:
+                        product(a.args, negate=True)
+            elif isinstance(node, sp.Mul):
+                product(node.args, negate=False)
+            elif isinstance(node, sp.Pow) and node.exp == sp.S.Half:
+                emit("sqrt(")
+                walk(node.base, 0)
+                emit(")")
+            elif isinstance(node, sp.Pow):
+                walk(node.base, PRECEDENCE["Pow"] + 1)
+                emit("**")
+                walk(node.exp, PRECEDENCE["Pow"] + 1)
+            else:
+                emit(f"{type(node).__name__}(")
+                for i, a in enumerate(node.args):
+                    if i:
+                        emit(", ")
+                    walk(a, 0)
+                emit(")")
+            if paren:
+                emit(")")
+
+        try:
+            walk(expr, 0)
+        except _Enough:
+            pass
+        except RecursionError:  # a pathologically deep expression: print what was reached
+            pass
+        return "".join(parts)[:limit]
+
+
+def _full(fmt: ShowFormat | None) -> ShowFormat:
+    """``fmt``, or (``None``) the printer that prints everything in full."""
+    return fmt if fmt is not None else ShowFormat(full=True)
+
+
+def _matrix(m: sp.MatrixBase, fmt: ShowFormat | None = None, indent: str = "    ") -> str:
+    fmt = _full(fmt)
+    rows = [[fmt(e) for e in m.row(i)] for i in range(m.rows)]
     if not rows:
         return f"{indent}(none)"
     widths = [max(len(r[j]) for r in rows) for j in range(m.cols)]
     lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
     return "\n".join(f"{indent}[ {line} ]" for line in lines)
+
+
+def _forms(rows: sp.MatrixBase, k: int, model: ImpactModel, fmt: ShowFormat) -> str:
+    """Row ``k`` of ``rows`` as a one-form in the coordinates: ``(a) dq1 + (b) dq2 ...`` (zero terms left out)."""
+    coords = [c.name for c in model.coordinates]
+    return " + ".join(f"({fmt(a)}) d{c}" for a, c in zip(rows.row(k), coords, strict=True) if a != 0)
 
 
 def summary_line(model: ImpactModel) -> str:
@@ -44,23 +212,29 @@ def summary_line(model: ImpactModel) -> str:
     )
 
 
-def equations_of_motion(model: ImpactModel) -> list[str]:
-    """The Euler–Lagrange equations, one line per coordinate."""
+def equations_of_motion(model: ImpactModel, fmt: ShowFormat | None = None) -> list[str]:
+    """The Euler–Lagrange equations, one line per coordinate (expressions through ``fmt``; default: in full)."""
+    fmt = _full(fmt)
     mech = model.mechanics
     lines = []
     acc = mech.accelerations
     if acc is not None:
         for qi, a in zip(model.coordinates, acc, strict=True):
-            lines.append(f"    {qi.name}_ddot = {_e(a)}")
+            lines.append(f"    {qi.name}_ddot = {fmt(a)}")
     else:
         lines.append("    M(q) q_ddot = F(q, q_dot), solved numerically (M is not diagonal and n > 3):")
         for qi, f in zip(model.coordinates, mech.forcing, strict=True):
-            lines.append(f"    F[{qi.name}] = {_e(f)}")
+            lines.append(f"    F[{qi.name}] = {fmt(f)}")
     return lines
 
 
-def reset_law(law: ResetLaw, model: ImpactModel) -> list[str]:
-    """The derived reset law of one guard, as lines of text."""
+def reset_law(law: ResetLaw, model: ImpactModel, fmt: ShowFormat | None = None) -> list[str]:
+    """The derived reset law of one guard, as lines of text (expressions through ``fmt``; default: in full).
+
+    Bounded, a law whose q_dot^+ is larger than :data:`SHOW_MAX_TREE` tree nodes gets its sizes instead of
+    ``count_ops``.
+    """
+    fmt = _full(fmt)
     if law.law == "energy":
         out = [f"  reset ({law.kind}: {_KIND_REF[law.kind]}; energy balance):"]
     else:
@@ -68,48 +242,52 @@ def reset_law(law: ResetLaw, model: ImpactModel) -> list[str]:
         what = {"elastic": "fixed guard", "moving": "moving guard", "constrained": "with constraint forms"}[law.kind]
         out = [
             f"  reset (Newton's restitution law, {what}: dh(q_dot^+) + b = -e (dh(q_dot^-) + b), "
-            f"e = {_e(law.restitution)}; impulse along dh{' and the lifted forms' if law.kind == 'constrained' else ''}):"
+            f"e = {fmt(law.restitution)}; impulse along dh{' and the lifted forms' if law.kind == 'constrained' else ''}):"
         ]
-    out.append(f"    impact condition  sigma^- = dh(q_dot) + h_u u_dot = {_e(law.approach_rate)} > 0")
-    out.append(f"    guard rate        b = h_u u_dot = {_e(law.guard_rate)}")
-    out.append(f"    dh(grad h)        gamma = {_e(law.gamma)}")
+    out.append(f"    impact condition  sigma^- = dh(q_dot) + h_u u_dot = {fmt(law.approach_rate)} > 0")
+    out.append(f"    guard rate        b = h_u u_dot = {fmt(law.guard_rate)}")
+    out.append(f"    dh(grad h)        gamma = {fmt(law.gamma)}")
     if law.lam.rows:
-        coords = [c.name for c in model.coordinates]
         for i in range(law.lifted_constraints.rows):
-            terms = " + ".join(
-                f"({_e(a)}) d{c}" for a, c in zip(law.lifted_constraints.row(i), coords, strict=True) if a != 0
-            )
-            out.append(f"    lifted form       eta_g^{i + 1} = {terms}")
-        out.append(f"    Gram matrix       G = {_e(law.gram.tolist())}")
+            out.append(f"    lifted form       eta_g^{i + 1} = {_forms(law.lifted_constraints, i, model, fmt)}")
+        out.append(f"    Gram matrix       G = {fmt(law.gram.tolist())}")
         for i, lam in enumerate(law.lam):
-            out.append(f"    lam_{i + 1} = {_e(lam)}")
-    out.append(f"    eps = {_e(law.eps)}")
+            out.append(f"    lam_{i + 1} = {fmt(lam)}")
+    out.append(f"    eps = {fmt(law.eps)}")
     for v, e in zip(model.velocities, law.qd_plus, strict=True):
-        out.append(f"    {v.name}^+ = {_e(e)}")
-    out.append(f"    (q_dot^+ has {law.op_count()} operations before CSE)")
+        out.append(f"    {v.name}^+ = {fmt(e)}")
+    if fmt.full or sum(fmt.tree_size(e) for e in law.qd_plus) <= SHOW_MAX_TREE:
+        out.append(f"    (q_dot^+ has {law.op_count()} operations before CSE)")
+    else:
+        out.append(
+            f"    (q_dot^+ is a DAG of {fmt.dag_size(*law.qd_plus):,} nodes before CSE, "
+            f"{sum(fmt.tree_size(e) for e in law.qd_plus):,} as a tree; count_ops only with --full)"
+        )
     return out
 
 
-def flights(model: ImpactModel) -> list[str]:
-    """The flight map: closed-form flow and guard-time polynomials, or the numerical method."""
+def flights(model: ImpactModel, fmt: ShowFormat | None = None) -> list[str]:
+    """The flight map: closed-form flow and guard-time polynomials, or the numerical method (expressions through
+    ``fmt``; default: in full)."""
     if not polynomial_guard_times(model):
         return [
             "flight: numerical (Dormand–Prince 5(4) with event location, "
             f"rtol = {RTOL:g}, atol = {ATOL:g}; Jacobians from the variational equations)"
         ]
+    fmt = _full(fmt)
     flow = ClosedFormFlow(model)
     t = flow.t
     out = ["flight: closed form (constant M and grad V), controls held constant during the flight"]
     for qi, e in zip(model.coordinates, flow.q_t, strict=True):
-        out.append(f"    {qi.name}(t) = {_e(e)}")
+        out.append(f"    {qi.name}(t) = {fmt(e)}")
     for name, gt in flow.guard_times.items():
         poly = " + ".join(
-            f"({_e(c)})*{t}**{i}" if i > 1 else (f"({_e(c)})*{t}" if i == 1 else f"({_e(c)})")
+            f"({fmt(c)})*{t}**{i}" if i > 1 else (f"({fmt(c)})*{t}" if i == 1 else f"({fmt(c)})")
             for i, c in enumerate(gt.coeffs)
         )
         out.append(f"  time to guard {name}: first root t > 0 of {poly} = 0")
         if gt.t_return is not None:
-            out.append(f"    return to {name} after leaving it: t = {_e(gt.t_return)}")
+            out.append(f"    return to {name} after leaving it: t = {fmt(gt.t_return)}")
     return out
 
 
@@ -138,8 +316,14 @@ def wedge_maps() -> list[str]:
     return out
 
 
-def show(model: ImpactModel) -> str:
-    """Everything derived about a model, as text."""
+def show(model: ImpactModel, *, full: bool = False) -> str:
+    """Everything derived about a model, as text: what ``impactgen show`` prints.
+
+    Unless ``full``, an expression longer than :data:`SHOW_MAX_CHARS` characters is cut (see :class:`ShowFormat`);
+    with ``full``, or when nothing is that long, every expression is ``sympy.sstr``'s text.  Paper 2's maps
+    (:func:`wedge_maps`, fixed and short) are always printed in full.
+    """
+    fmt = ShowFormat(full=full)
     mech = model.mechanics
     out = [f"model {model.name}" + (f"  ({model.source})" if model.source else "")]
     if model.description:
@@ -152,46 +336,41 @@ def show(model: ImpactModel) -> str:
     for p in model.parameters:
         out.append(f"    {p.name} = {model.defaults[p]!r}")
     out.append("")
-    out.append(f"Lagrangian  L = {_e(model.lagrangian)}")
+    out.append(f"Lagrangian  L = {fmt(model.lagrangian)}")
     out.append("mass matrix M(q) =")
-    out.append(_matrix(mech.mass_matrix))
-    out.append(f"potential   V(q) = {_e(mech.potential)}")
-    out.append(f"energy      E = {_e(mech.energy)}")
+    out.append(_matrix(mech.mass_matrix, fmt))
+    out.append(f"potential   V(q) = {fmt(mech.potential)}")
+    out.append(f"energy      E = {fmt(mech.energy)}")
     out.append("")
     out.append("equations of motion  M(q) q_ddot + c(q, q_dot) + grad V(q) = 0:")
     out.append("  c(q, q_dot) = " + ("0" if all(e == 0 for e in mech.coriolis) else ""))
     if any(e != 0 for e in mech.coriolis):
-        out.append(_matrix(mech.coriolis))
-    out.append("  grad V = [" + ", ".join(_e(e) for e in mech.potential_gradient) + "]")
-    out.extend(equations_of_motion(model))
+        out.append(_matrix(mech.coriolis, fmt))
+    out.append("  grad V = [" + ", ".join(fmt(e) for e in mech.potential_gradient) + "]")
+    out.extend(equations_of_motion(model, fmt))
     out.append("")
-    out.extend(flights(model))
+    out.extend(flights(model, fmt))
     out.append("")
     for g in model.guards:
-        out.append(f"guard {g.name}:  h = {_e(g.h)}   (impact when h reaches 0 from h < 0)")
-        out.append("    dh/dq = [" + ", ".join(_e(e) for e in g.dh) + "]")
+        out.append(f"guard {g.name}:  h = {fmt(g.h)}   (impact when h reaches 0 from h < 0)")
+        out.append("    dh/dq = [" + ", ".join(fmt(e) for e in g.dh) + "]")
         if g.dh_du.cols:
-            out.append("    dh/du = [" + ", ".join(_e(e) for e in g.dh_du) + "]")
-        if g.constraints.rows:
-            coords = [c.name for c in model.coordinates]
-            for k in range(g.constraints.rows):
-                terms = " + ".join(
-                    f"({_e(a)}) d{c}" for a, c in zip(g.constraints.row(k), coords, strict=True) if a != 0
-                )
-                out.append(f"    constraint eta^{k + 1} = {terms}")
+            out.append("    dh/du = [" + ", ".join(fmt(e) for e in g.dh_du) + "]")
+        for k in range(g.constraints.rows):
+            out.append(f"    constraint eta^{k + 1} = {_forms(g.constraints, k, model, fmt)}")
         law = derive_reset(model, g.name)
-        out.extend(reset_law(law, model))
+        out.extend(reset_law(law, model, fmt))
         if law.kind != "elastic":
             out.append(
                 f"  other laws for this guard: {', '.join(k for k in KINDS if k != law.kind)} (derive.impact.derive_reset)"
             )
         out.append("")
     for s in model.symmetries:
-        comps = ", ".join(f"{c.name}: {_e(x)}" for c, x in zip(model.coordinates, s.generator, strict=True) if x != 0)
+        comps = ", ".join(f"{c.name}: {fmt(x)}" for c, x in zip(model.coordinates, s.generator, strict=True) if x != 0)
         out.append(f"symmetry {s.name}:  xi_Q = {{{comps}}}")
-        out.append(f"    momentum map      J = {_e(s.momentum_map)}")
-        out.append(f"    locked inertia    I_locked = {_e(s.locked_inertia)}")
-        out.append(f"    connection        A = {_e(s.connection)}")
+        out.append(f"    momentum map      J = {fmt(s.momentum_map)}")
+        out.append(f"    locked inertia    I_locked = {fmt(s.locked_inertia)}")
+        out.append(f"    connection        A = {fmt(s.connection)}")
         flags = model.invariance[s.name]
         out.append(f"    L invariant: {'yes' if flags['lagrangian'] else 'no (see warnings)'}")
         for gname, _ in s.guard_variations:

@@ -95,7 +95,11 @@ def integrate_to_event(
         The :class:`Event`.
     """
     t, z = 0.0, z0.astype(float).copy()
-    h_vals = [g(z) for g in guards]
+    # A start on a guard (|h| at rounding level: a flight leaving it after an impact) counts as
+    # just inside it, so that a return within the first step is a crossing even when the
+    # projection left h = +1e-17.
+    h_vals = [-0.0 if abs(v) <= _on_guard_scale(z) else v for v in (g(z) for g in guards)]
+    h_vals = [-1e-300 if v == 0.0 else v for v in h_vals]
     step = min(1e-3, t_max / 64)
     h_max = t_max / 64
     while t < t_max:
@@ -126,6 +130,11 @@ def integrate_to_event(
     return Event(-1, t, z)
 
 
+def _on_guard_scale(z: np.ndarray) -> float:
+    """|h| at most this counts as a start on the guard for event location (rounding level)."""
+    return 1e-12 * (1.0 + float(np.abs(z).max()))
+
+
 def _refine(f: Rhs, z: np.ndarray, step: float, g: Callable[[np.ndarray], float]) -> tuple[float, np.ndarray]:
     """Locate the root of g(RK(z, tau)) in (0, step] by the Illinois method.
 
@@ -138,12 +147,22 @@ def _refine(f: Rhs, z: np.ndarray, step: float, g: Callable[[np.ndarray], float]
     fb = g(z_b)
     if fb == 0.0:
         return b, z_b
-    if abs(fa) <= 1e-12 * (1.0 + float(np.abs(z).max())):
+    if abs(fa) <= _on_guard_scale(z):
         for k in range(1, 33):
             tau = step * k / 33.0
             g_tau = g(dp_step(f, z, tau)[0])
             if g_tau < fa:
                 a, fa = tau, g_tau
+        tau = step / 33.0
+        for _ in range(60):  # a bump shorter than the first sample: look closer to the start
+            if fa < 0.0:
+                break
+            tau *= 0.5
+            g_tau = g(dp_step(f, z, tau)[0])
+            if g_tau < 0.0:
+                a, fa = tau, g_tau
+        if fa >= 0.0:
+            return 0.0, z.copy()  # it never leaves: a contact at the start (the caller tests the rate)
     side = 0
     c, z_c = b, z_b
     for _ in range(100):

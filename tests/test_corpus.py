@@ -75,7 +75,6 @@ class Plan:
 
 ZENO = "Zeno: the impacts accumulate"
 NO_REPEAT = "does not repeat with a period"
-NOT_APPROACHING = "is not approaching guard 'end_a'"
 
 PLANS: dict[str, Plan] = {
     "wall_point_mass": Plan(why="no periodic orbit: after the wall it falls for ever"),
@@ -83,8 +82,8 @@ PLANS: dict[str, Plan] = {
     "disk_wall_smooth": Plan(why="no periodic orbit"),
     "two_masses_walls": Plan(why="e < 1 between the beads; from rest nothing moves"),
     "galperin": Plan(why="finitely many collisions (the closed count), no orbit"),
-    "rod_smooth_floor": Plan(stability=("--release=0,1,0.3", "--bounces", "50"), expect={"stability": NOT_APPROACHING}),
-    "rod_rough_floor": Plan(stability=("--release=0,1,0.3", "--bounces", "50"), expect={"stability": NOT_APPROACHING}),
+    "rod_smooth_floor": Plan(stability=("--release=0,1,0.3", "--bounces", "50"), expect={"stability": ZENO}),
+    "rod_rough_floor": Plan(stability=("--release=0,1,0.3", "--bounces", "50"), expect={"stability": ZENO}),
     "rod_flat_landing": Plan(
         stability=("--release=0,1,0", "--bounces", "20"),
         expect={"stability": "not differentiable through a simultaneous impact"},

@@ -261,7 +261,10 @@ def test_double_pendulum_endings(tmp_path: Path, capsys: pytest.CaptureFixture[s
     """Restitution 0.5 against a wall left of the hanging position (w = -0.2): the pendulum leans on it
     and the impacts accumulate; against a wall right of it (w = 0.5, e = 0.2) the swing dies out below it."""
     rc, out, err = cli(tmp_path, capsys, chain_wall(2, -0.2, NEWTON.format(e=0.5)), "--release=-0.3,-0.3")
-    one_line_error(rc, out, err, "Zeno: the impacts accumulate", "t_inf ~ 5.54")
+    # Flight durations halve (r = e = 0.5): the impacts accumulate at t_inf ~ 1.9986. (Before the
+    # event location bracketed returns within one step from the step's lowest point, a spurious
+    # root at t ~ 0 let the tip pass through the wall for 2.86 s and put t_inf at 5.54.)
+    one_line_error(rc, out, err, "Zeno: the impacts accumulate", "ratio r = 0.4998", "t_inf ~ 1.9986")
     model = loaded(chain_wall(2, 0.5, NEWTON.format(e=0.2)))
     fs = FullSection(model, t_max=5.0)
     run = simulate_impacts(fs.advance, release_full(model, fs, [-0.5, -0.37]), 50, energy=fs.energy.value)

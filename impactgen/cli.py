@@ -23,7 +23,7 @@ import json
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from derive import ImpactModel, builtin_names, load
@@ -39,6 +39,18 @@ EXIT_MODEL_ERROR = 2
 #: Exit status of an internal error (a bug in impactgen, not in the input).
 EXIT_INTERNAL = 3
 VERIFY_OUT = "generated/verification"
+#: ``impactgen verify MODEL`` on a user's model file writes here by default (never into generated/).
+USER_VERIFY_OUT = "verification"
+
+
+def _progress_printer() -> Callable[[str], None]:
+    """One overwritten status line on a terminal (``\r``), cleared at the end by the caller's output."""
+
+    def show(text: str) -> None:
+        sys.stderr.write("\r\033[K" + text[:100])
+        sys.stderr.flush()
+
+    return show
 
 
 def positive_int(text: str) -> int:
@@ -116,7 +128,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.verify:
         print()
         print("== verification (impactgen verify)")
-        return _cmd_verify(argparse.Namespace(models=[], out=VERIFY_OUT, states=1000))
+        return _cmd_verify(argparse.Namespace(models=[], out=VERIFY_OUT, states=1000, claims=None))
     return 0
 
 
@@ -215,11 +227,17 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     from verify import report as vr
 
     names = args.models or builtin_names()
-    out = check_output_dir(args.out)  # before the verification, which takes minutes
+    builtins = not args.models or all(n in builtin_names() for n in names)
+    # The repository's own report directory only for the built-in models; a user's model
+    # writes to ./verification unless --out says otherwise.
+    out = check_output_dir(args.out or (VERIFY_OUT if builtins else USER_VERIFY_OUT))
     for name in names:
         load(name)  # a bad model fails here, with one message, before any work
     claims = args.claims if args.claims is not None else (not args.models or any(n in builtin_names() for n in names))
-    rep = vr.run(names, n_states=args.states, claims=claims)
+    progress = _progress_printer() if sys.stderr.isatty() else None
+    rep = vr.run(names, n_states=args.states, claims=claims, progress=progress)
+    if progress is not None:
+        sys.stderr.write("\r\033[K")
     codegen.write_atomic(vr.files(rep), out)
     print(vr.summary(rep))
     print(f"wrote {out / 'REPORT.md'} and {out / 'report.json'}")
@@ -296,7 +314,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="Write generated/verification/REPORT.md and report.json; exit 1 if a cross-backend check fails.",
     )
     p.add_argument("models", metavar="MODEL", nargs="*", help="models (default: all built-in models)")
-    p.add_argument("--out", default="generated/verification", metavar="DIR", help="report directory")
+    p.add_argument(
+        "--out",
+        default=None,
+        metavar="DIR",
+        help=f"report directory (default: {VERIFY_OUT} for the built-in models, ./{USER_VERIFY_OUT} for a model file)",
+    )
     p.add_argument(
         "--states", type=positive_int, default=1000, metavar="N", help="random valid states per function (default 1000)"
     )

@@ -86,8 +86,18 @@ class Agreement:
     limits: dict[str, float] = field(default_factory=dict)
 
     @property
-    def max_rel_error(self) -> dict[str, str]:
+    def rounded(self) -> dict[str, str]:
+        """Per backend pair, the error as the next power of ten (for REPORT.md only)."""
         return {k: bound(v) for k, v in self.errors.items()}
+
+    @property
+    def max_rel_error(self) -> float | None:
+        """The largest relative error over every backend pair of the row (None: not exercised, or
+        a non-finite error, which fails the row)."""
+        vals = list(self.errors.values())
+        if self.states == 0 or not vals or not all(math.isfinite(v) for v in vals):
+            return None
+        return max(vals)
 
     @property
     def ok(self) -> bool:
@@ -100,6 +110,8 @@ class Agreement:
             "backends": self.backends,
             "states": self.states,
             "max_rel_error": self.max_rel_error,
+            "pairs": {k: (v if math.isfinite(v) else None) for k, v in self.errors.items()} if self.states else {},
+            "limits": dict(self.limits),
             "passed": self.ok,
         }
 
@@ -201,7 +213,13 @@ def _casadi_call(f: ca.Function, args: Sequence[Any]) -> np.ndarray:
 
 
 def check_model(
-    model: ImpactModel, directory: Path, lib: CLibrary, *, n_states: int = 1000, seed: int = 20261213
+    model: ImpactModel,
+    directory: Path,
+    lib: CLibrary,
+    *,
+    n_states: int = 1000,
+    seed: int = 20261213,
+    progress: Callable[[str], None] | None = None,
 ) -> list[Agreement]:
     """Agreement records for every emitted function of ``model`` (generated into ``directory``)."""
     cas = casadi_module(directory, model.name).functions()
@@ -224,7 +242,9 @@ def check_model(
     def record(name: str, backends: list[str], states: int, errs: dict[str, float], limits: dict[str, float]) -> None:
         out.append(Agreement(model.name, name, backends, states, errs, limits))
 
-    for name, spec in specs.items():
+    for k, (name, spec) in enumerate(specs.items()):
+        if progress is not None:
+            progress(f"verify {model.name}: {name} ({k + 1}/{len(specs)})")
         if spec.kind not in ("expr", "flight", "poincare"):
             continue  # solve / rk_flight: not produced by closed-form models (checked in tests)
         if not spec.inputs:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import tempfile
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -84,21 +85,34 @@ def all_claims() -> list[Claim]:
     ]
 
 
-def agreement(models: list[str], n_states: int = 1000) -> list[Agreement]:
+def agreement(
+    models: list[str], n_states: int = 1000, progress: Callable[[str], None] | None = None
+) -> list[Agreement]:
     out: list[Agreement] = []
     with tempfile.TemporaryDirectory() as tmp:
         for name in models:
             model = derive.load(name)
             d = Path(tmp) / model.name
+            if progress is not None:
+                progress(f"verify {model.name}: generating and compiling")
             codegen.write_atomic(codegen.render(model), d)
-            out.extend(check_model(model, d, compiled(d), n_states=n_states))
+            out.extend(check_model(model, d, compiled(d), n_states=n_states, progress=progress))
     return out
 
 
-def run(models: list[str] | None = None, n_states: int = 1000, *, claims: bool = True) -> Report:
+def run(
+    models: list[str] | None = None,
+    n_states: int = 1000,
+    *,
+    claims: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> Report:
     """Check every claim (unless ``claims`` is False: a user's model alone) and the agreement of
-    every generated function of ``models``."""
-    return Report(all_claims() if claims else [], agreement(models or derive.builtin_names(), n_states))
+    every generated function of ``models``; ``progress`` receives one line per step."""
+    if claims and progress is not None:
+        progress("verify: the papers' claims (about 90 s)")
+    checked = all_claims() if claims else []
+    return Report(checked, agreement(models or derive.builtin_names(), n_states, progress))
 
 
 def markdown(report: Report) -> str:
@@ -152,7 +166,7 @@ def markdown(report: Report) -> str:
         "|---|---|---:|---|---|---|",
     ]
     for a in report.agreement:
-        errs = "; ".join(f"{k}: {v}" for k, v in a.max_rel_error.items())
+        errs = "; ".join(f"{k}: {v}" for k, v in a.rounded.items())
         lines.append(
             f"| {a.model} | `{a.function}` | {a.states} | {', '.join(a.backends)} | {errs} | {'not exercised' if a.states == 0 else ('yes' if a.ok else '**NO**')} |"
         )
@@ -196,7 +210,7 @@ def summary(report: Report) -> str:
         f"(mpmath, C, CasADi, independent references; >= {min((a.states for a in checked), default=0)} states each)"
     )
     for a in failed:
-        lines.append(f"  FAILED {a.model} {a.function}: {a.max_rel_error}")
+        lines.append(f"  FAILED {a.model} {a.function}: {a.rounded}")
     if idle:
         lines.append(
             f"  not exercised ({len(idle)}): "

@@ -21,9 +21,9 @@ PAPER1 = {
     "paper1.eq5.moving_guard": "confirmed-numeric",
     "paper1.ex1.momentum_map": "corrected",
     "paper1.eq7.momentum_preserved": "confirmed-symbolic",
-    "paper1.sec3.rolling_condition": "corrected",
+    "paper1.sec3.rolling_condition": "confirmed-symbolic",
     "paper1.eq9.constrained_reset": "confirmed-symbolic",
-    "paper1.remark1.symmetry_breaking": "refuted",
+    "paper1.remark1.symmetry_breaking": "confirmed-symbolic",
     "paper1.sec5.reset_u0": "confirmed-symbolic",
     "paper1.sec5.rotation_change_of_variables": "confirmed-numeric",
     "paper1.fig1.spin_changes": "confirmed-symbolic",
@@ -35,12 +35,30 @@ PAPER2_OTHER = {
     "paper2.sec6.mirror_law": "confirmed-symbolic",
     "paper2.eq13.stability_region": "refuted",
     "paper2.eq15.stabilizable_except_Vr0": "confirmed-symbolic",
-    "paper2.eq15.low_gain_basin": "refuted",
+    "paper2.eq15.low_gain_basin": "confirmed-numeric",
     "paper2.eq15.stabilizing_epsilon": "confirmed-symbolic",
     "paper2.fig4.simulation": "confirmed-numeric",
     "paper2.sec1.wedge_regimes": "confirmed-numeric",
 }
-EXPECTED = {**PAPER1, **PAPER2_DERIVED, **PAPER2_OTHER}
+#: Issue 13's added claims (their evidence is asserted in tests/test_paper*_extra_claims*.py).
+ISSUE13 = {
+    "paper1.sec5.py_rate_terms": "confirmed-symbolic",
+    "paper1.fig3.controllability_map": "pending",
+    "paper1.fig3.features": "pending",
+    "paper1.sec6.slippery_no_stable_orbits": "confirmed-numeric",
+    "paper2.appendix.F2_steps": "corrected",
+    "paper2.sec3.decoupling": "corrected",
+    "paper2.sec3.period_ratio": "refuted",
+    "paper2.sec4.equilibrium_range": "confirmed-symbolic",
+    "paper2.eq2.flight_depends_on_both_mu": "confirmed-numeric",
+    "paper2.sim.vertical_drop": "confirmed-symbolic",
+    "paper2.sec4.pi_low_gain": "refuted",
+    "paper2.sec4.impact_times_only": "confirmed-symbolic",
+    "paper2.sec5.vr_bound": "confirmed-symbolic",
+    "paper2.sec5.saturation": "confirmed-symbolic",
+    "paper2.sec6.mirror_rate": "corrected",
+}
+EXPECTED = {**PAPER1, **PAPER2_DERIVED, **PAPER2_OTHER, **ISSUE13}
 
 
 @pytest.fixture(scope="module")
@@ -100,7 +118,7 @@ def test_cli_verify_writes_the_report(tmp_path: Path, capsys: pytest.CaptureFixt
     rc = main(["verify", "wedge_billiard", "--states", "30", "--out", str(tmp_path / "v")])
     out = capsys.readouterr().out
     assert rc == 0
-    assert "refuted   paper2.eq7.small_angle_impact" in out and "functions agree" in out
+    assert "refuted   paper2.eq13.stability_region" in out and "functions agree" in out
     data = json.loads((tmp_path / "v" / "report.json").read_text())
     assert {"claims", "agreement"} <= set(data)
     assert all(set(a) >= {"model", "function", "backends", "states", "max_rel_error"} for a in data["agreement"])

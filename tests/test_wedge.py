@@ -19,9 +19,9 @@ EXPECTED = {
     "paper2.eq4.F1_condition": "confirmed-numeric",
     "paper2.eq5.impact_rule": "confirmed-symbolic",
     "paper2.eq6.momentum_control": "confirmed-symbolic",
-    "paper2.eq7.small_angle_impact": "refuted",
-    "paper2.eq8.controlled_map_same_edge": "refuted",
-    "paper2.eq9.controlled_map_other_edge": "refuted",
+    "paper2.eq7.small_angle_impact": "confirmed-symbolic",
+    "paper2.eq8.controlled_map_same_edge": "confirmed-symbolic",
+    "paper2.eq9.controlled_map_other_edge": "confirmed-symbolic",
     "paper2.eq9.J_matrix": "confirmed-symbolic",
     "paper2.energy_update": "confirmed-symbolic",
     "paper2.sec3.B_tilde": "confirmed-symbolic",
@@ -52,7 +52,8 @@ def test_every_verdict(claims: dict[str, wedge_claims.Claim]) -> None:
 def test_records_are_machine_readable(claims: dict[str, wedge_claims.Claim]) -> None:
     blob = json.dumps([c.as_dict() for c in claims.values()])
     back = json.loads(blob)
-    assert {tuple(sorted(d)) for d in back} == {("derived", "evidence", "id", "paper", "statement", "verdict", "where")}
+    base = ("derived", "evidence", "id", "paper", "statement", "verdict", "where")
+    assert {tuple(sorted(set(d) - {"judged"})) for d in back} == {base}  # judged: how the rules were applied
 
 
 def test_refutations_state_the_correction(claims: dict[str, wedge_claims.Claim]) -> None:

@@ -234,17 +234,54 @@ def rolling_sign() -> Claim:
     g = disk().guards[0]
     form = g.constraints.row(0)
     ok = form[0].xreplace({S("u"): 0}) == 1 and form[2] == S("R")
+    # The rule at u = 0 under both orientations of theta: the form's kernel, and the form with theta -> -theta.
+    xd, td, r = S("x_dot"), S("theta_dot"), S("R")
+    ccw = sp.solve(sp.Eq(form[0].xreplace({S("u"): 0}) * xd + form[2] * td, 0), xd)
+    cw = sp.solve(sp.Eq(form[0].xreplace({S("u"): 0}) * xd - form[2] * td, 0), xd)
+    holds_cw = ok and cw == [r * td]
     return Claim(
         "paper1.sec3.rolling_condition",
         "paper1",
         "§III",
         "rolling without slipping is x_dot = R theta_dot",
-        "corrected" if ok else "refuted",
-        "the paper's own form eta~ = R dtheta + cos(u) dx + sin(u) dy (§V) vanishes at u = 0 for x_dot = -R theta_dot "
-        "(theta counter-clockwise); the text's x_dot = R theta_dot has the sign of a clockwise theta. impactgen uses "
-        "the form, and the §V closed forms agree with it",
+        "confirmed-symbolic" if holds_cw else ("corrected" if ok else "refuted"),
+        "reading: theta measured clockwise (the usual rolling convention: a disk rolling towards +x turns "
+        "clockwise); §III and Example 1 do not fix the orientation of theta, and under this reading the printed rule "
+        f"is exact (the form's kernel with theta -> -theta at u = 0: x_dot = {cw[0] if cw else '?'}). The paper's own "
+        "form eta~ = R dtheta + cos(u) dx + sin(u) dy (§V) fixes the opposite orientation: it vanishes at u = 0 for "
+        f"x_dot = {sp.sstr(ccw[0]) if ccw else '?'}".replace("-R*theta_dot", "-R theta_dot")
+        + " (theta counter-clockwise). So §III and §V use opposite orientations of theta; the rule itself is not "
+        "wrong. impactgen uses the §V form, and the §V closed forms (paper1.sec5.reset_u0) agree with it",
         "x_dot = -R*theta_dot",
+        judged={
+            "reading": "theta clockwise-positive in §III (exact); theta counter-clockwise as in the §V form gives "
+            "x_dot = -R theta_dot (the same rolling condition in the other orientation)",
+            "consistency": "paper1.sec5.reset_u0 and paper1.eq9.constrained_reset use the §V form (theta "
+            "counter-clockwise); paper1.fig6.spin_direction states its spins in both orientations",
+        },
     )
+
+
+def _table_reset_jump(coeffs: tuple[sp.Expr, sp.Expr, sp.Expr, sp.Expr]) -> tuple[sp.Expr, bool]:
+    """A disk-like body (x, y, z, theta), mass matrix diag(m, m, m, I), on the table y = 0 with one rolling-type
+    constraint a_x dx + a_z dz + a_theta dtheta on the table (coefficients ``coeffs[:3]`` may depend on theta)
+    and the slick normal impulse: (J+ - J-, whether the distribution ker(eta) is invariant under theta-shifts).
+
+    The impulse equations of paper 1 eq. (9) with u_dot = 0: M (v+ - v-) = eps dh + lam eta_g; dh = dy is
+    M-orthogonal to eta_g (no dy component), so lam = -eta_g(v-) / (eta_g M^-1 eta_g^T) and J+ - J- =
+    lam eta_g(d/dtheta)."""
+    ax, az, at, _ = coeffs
+    m, inertia = sp.Symbol("m", positive=True), sp.Symbol("I", positive=True)
+    xd, zd, td = sp.symbols("x_dot z_dot theta_dot", real=True)
+    eta = sp.Matrix([ax, 0, az, at])
+    minv = sp.diag(1 / m, 1 / m, 1 / m, 1 / inertia)
+    v = sp.Matrix([xd, 0, zd, td])
+    lam = -(eta.T * v)[0] / (eta.T * minv * eta)[0]
+    jump = sp.simplify(lam * at)  # J = I theta_dot; I (theta_dot+ - theta_dot-) = lam * eta_theta
+    th = sp.Symbol("theta", real=True)
+    ratios = [sp.simplify(c / next(d for d in (ax, az, at) if d != 0)) for c in (ax, az, at)]
+    invariant = all(sp.diff(q, th) == 0 for q in ratios)
+    return jump, invariant
 
 
 def remark1_cause() -> Claim:
@@ -255,18 +292,44 @@ def remark1_cause() -> Claim:
     sub = dict(zip(model.velocities, law.qd_plus, strict=True))
     jump = sp.simplify(rot.momentum_map.xreplace(sub) - rot.momentum_map)
     predicted = (law.lam.T * law.lifted_constraints * rot.generator)[0, 0]
-    ok = invariant and jump != 0 and sp.simplify(jump - predicted) == 0
+    converse_fails = invariant and jump != 0 and sp.simplify(jump - predicted) == 0
+    th, r = sp.Symbol("theta", real=True), sp.Symbol("R", positive=True)
+    # As stated: a D that is not invariant, J jumps (the guarantee reading holds).
+    jump_a, inv_a = _table_reset_jump((2 + sp.cos(th), sp.Integer(0), r, sp.Integer(0)))
+    # Strict reading: every non-invariant D breaks J; counterexample with eta(xi_Q) = 0.
+    jump_b, inv_b = _table_reset_jump((sp.Integer(1), 2 + sp.cos(th), sp.Integer(0), sp.Integer(0)))
+    stated_holds = not inv_a and jump_a != 0
+    strict_fails = not inv_b and jump_b == 0
+    verdict = "confirmed-symbolic" if stated_holds else "refuted"
     return Claim(
         "paper1.remark1.symmetry_breaking",
         "paper1",
         "Remark 1",
         "if the constraint distribution D is not invariant under the group action, the momentum map is no longer preserved",
-        "refuted" if ok else "confirmed-symbolic",
-        "as an explanation of the symmetry breaking this misses the mechanism: the disk's distribution is invariant "
-        "under theta-shifts (its coefficients do not depend on theta), yet J = I theta_dot jumps. For a G-invariant "
-        "guard J+ - J- = lam . eta_g(xi_Q), so J is preserved at every impact iff eta_g(xi_Q) = 0; for the disk "
-        f"eta_g(xi_Q) = R. Counterexample: the built-in disk, J+ - J- = {jump}",
+        verdict,
+        "reading: '(7) is no longer true' read as 'no longer guaranteed': invariance of D is what the proof of (7) "
+        "uses, and without it (7) can fail. Checked as stated (if D is not invariant then J can jump): the disk on "
+        "the table with the non-invariant constraint eta = (2 + cos theta) dx + R dtheta "
+        f"({'not invariant' if not inv_a else 'INVARIANT'} under theta-shifts) has J+ - J- = {jump_a} "
+        f"({'not 0: holds' if stated_holds else '0'}). The strict reading (every non-invariant D breaks J) fails: "
+        f"eta = dx + (2 + cos theta) dz for a body with a third translation z is not invariant, yet J+ - J- = {jump_b} "
+        f"({'counterexample' if strict_fails else 'not a counterexample'}), because eta(xi_Q) = 0. The converse (an "
+        f"invariant D preserves J) fails too{'' if converse_fails else ' (NOT reproduced)'}: the disk's own "
+        "distribution is invariant under theta-shifts (its coefficients do not depend on theta), yet J = I theta_dot "
+        "jumps. The mechanism: for a G-invariant guard J+ - J- = lam . eta_g(xi_Q), so J is preserved at every "
+        "impact iff eta_g(xi_Q) = 0; for the disk eta_g(xi_Q) = R, J+ - J- = "
+        f"{jump}. So the remark is true as stated, but non-invariance of D is neither necessary nor sufficient for "
+        "the symmetry breaking the paper uses",
         "J+ - J- = lam*eta_g(xi_Q)",
+        judged={
+            "reading": "'no longer true' = 'no longer guaranteed' (holds: a non-invariant D with a jump of J); the "
+            "strict reading 'never preserved when D is not invariant' fails (eta = dx + (2 + cos theta) dz)",
+            "direction": "as stated (not invariant => (7) can fail): holds, example eta = (2 + cos theta) dx + R dtheta; "
+            "strictly (not invariant => J jumps always): counterexample eta = dx + (2 + cos theta) dz; converse "
+            "(invariant => preserved): fails, the built-in disk (invariant D, J+ - J- != 0)",
+            "consistency": "paper1.eq7.momentum_preserved (elastic resets, no constraint) and paper1.fig1.spin_changes "
+            "(the disk's jump) agree with the mechanism lam . eta_g(xi_Q)",
+        },
     )
 
 
@@ -307,6 +370,11 @@ def momentum_map_example() -> Claim:
         "'I(x, y, theta; x_dot, y_dot, theta) = I theta', a typo for J(...; theta_dot) = I theta_dot (the lost "
         "J and dots may be an artefact of the text version of the paper)",
         f"J = {rot.momentum_map}, A = {rot.connection}",
+        judged={
+            "reading": "the printed 'I(x, y, theta; x_dot, y_dot, theta) = I theta' has no reading as a momentum map "
+            "(I theta is not linear in the velocities); the corrected term: J(x, y, theta; x_dot, y_dot, theta_dot) "
+            "= I theta_dot",
+        },
     )
 
 
@@ -340,12 +408,65 @@ def stable_limit_cycle() -> Claim:
         f"{orbit.spectral_radius_on_level:.6f} < 1: exponentially stable on its energy level. The exact map from a "
         f"1e-4 perturbation along the level {lc.perturbed}",
         f"period {lc.period}, impact_x = {[round(x, 6) for x in lc.impact_x]}",
-        {
+        judged={
+            "range": "confirmed at the built-in parameters (m, R, I, g, kappa) = (1, 0.1, 0.005, 9.81, 1) and the "
+            "release (0.3, 1.0) ('appears to have' claims existence, so one parameter set suffices); other releases "
+            "and parameter sets: paper1.fig6.spin_direction",
+        },
+        extra={
             "period": lc.period,
             "impact_x": [round(x, 6) for x in lc.impact_x],
             "multiplier_moduli": [round(m, 6) for m in moduli],
         },
     )
+
+
+#: Fig. 6's unstated parameters, scanned: disk radius R, inertia ratio I/(m R^2) (uniform disk 1/2, ring 1) and the
+#: parabola's curvature kappa (m and g only set the units); the release is from rest above x = 0.3.
+SPIN_SCAN = tuple((r, ratio, kappa) for r in (0.05, 0.2) for ratio in (0.5, 1.0) for kappa in (0.5, 1.0, 2.0))
+
+
+def spin_parameter_scan(bounces: int = 1200, tail: int = 200) -> list[dict[str, float]]:
+    """Per parameter set of :data:`SPIN_SCAN`: the first spin, and over the last ``tail`` bounces the largest
+    |theta_dot|, the fraction of positive spins, and whether the spin is one-signed and non-zero (a steady rotation)."""
+    from derive.orbits import MapFailure, poincare_step, simulate
+
+    model = derive.load_builtin("disk_on_parabola")
+    names = [str(p) for p in model.parameters]
+    zero = np.zeros(len(model.controls))
+    out = []
+    for r, ratio, kappa in SPIN_SCAN:
+        vals = dict(zip(names, model.parameter_values, strict=True)) | {"R": r, "I": ratio * r * r, "kappa": kappa}
+        vals["I"] *= vals["m"]
+        p = np.array([vals[n] for n in names])
+        rp = poincare_step(model, parameters=p.tolist())
+        pm = rp.poincare
+        assert pm.section is not None
+        q0 = np.array([0.3, kappa * 0.09 + r + 0.7, 0.0])
+        fl = pm.flight(q0, np.zeros(3), zero, p)
+        assert fl.q is not None and fl.qd is not None
+        res = pm.resets[rp.guard].evaluate(fl.q, fl.qd, zero, zero, p)
+        assert res.qd_plus is not None
+        z = dict(zip([*model.coordinates, *model.velocities], [*fl.q, *res.qd_plus], strict=True))
+        x0 = np.array([z[sym] for sym in pm.section.state])[rp.keep]
+        try:
+            w = simulate(rp.step, x0, bounces).states[:, rp.names.index("theta_dot")]
+        except MapFailure:
+            continue
+        t = w[-tail:]
+        steady = bool(np.all(np.abs(t) > 1e-6) and (np.all(t > 0) or np.all(t < 0)))
+        out.append(
+            {
+                "R": r,
+                "I_ratio": ratio,
+                "kappa": kappa,
+                "first": float(w[0]),
+                "tail_max": float(np.max(np.abs(t))),
+                "tail_positive": float(np.mean(t > 0)),
+                "steady": float(steady),
+            }
+        )
+    return out
 
 
 def spin_direction() -> Claim:
@@ -363,8 +484,30 @@ def spin_direction() -> Claim:
         f"({x0}, {y0}): period {per}, max |theta_dot| {'< 1e-8' if spin < 1e-8 else f'{spin:.1e}'}"
         for (x0, y0), per, spin, _ in scan
     )
+    pscan = spin_parameter_scan()
+    steady_any = any(row["steady"] for row in pscan)
+    settled_sets = [row for row in pscan if row["tail_max"] < 1e-8]
+    moving_sets = [row for row in pscan if row["tail_max"] >= 1e-8]
+    tail_med = float(np.median([row["tail_max"] for row in pscan])) if pscan else float("nan")
+    tail_worst = max((row["tail_max"] for row in pscan), default=float("nan"))
+    first_pos = sum(row["first"] > 0 for row in pscan)
+    pscan_text = "; ".join(
+        f"(R, I/mR^2, kappa) = ({row['R']}, {row['I_ratio']}, {row['kappa']}): first {row['first']:+.2f}, tail max "
+        f"|theta_dot| {row['tail_max']:.1e}"
+        + ("" if row["tail_max"] < 1e-8 else f", {100 * row['tail_positive']:.0f}% positive")
+        for row in pscan
+    )
     # The steady-state half decides the verdict; the initial direction depends on the sign convention.
-    refuted = w[0] > 0 and settled < 1e-8 and all_zero and changes > 0 and commute < 1e-9 and symmetric < 1e-9
+    refuted = (
+        w[0] > 0
+        and settled < 1e-8
+        and all_zero
+        and changes > 0
+        and commute < 1e-9
+        and symmetric < 1e-9
+        and len(pscan) == len(SPIN_SCAN)
+        and not steady_any
+    )
     return Claim(
         "paper1.fig6.spin_direction",
         "paper1",
@@ -386,8 +529,27 @@ def spin_direction() -> Claim:
         f"settled orbit's second point is S of its first ({'< 1e-9' if symmetric < 1e-9 else f'{symmetric:.1e}'}), so "
         "its spins are w and -w: a one-signed steady spin would need an asymmetric orbit. Releases from rest elsewhere all settle on spin-free "
         f"period-2 orbits: {scan_text}. A slowly decaying, sign-changing spin can look one-signed over a finite "
-        "window of a plot, which may be what the figure shows",
+        "window of a plot, which may be what the figure shows. The paper gives no parameters, so they were "
+        f"scanned: R in {{0.05, 0.1, 0.2}}, I/(m R^2) in {{1/2 (uniform disk), 1 (ring)}}, kappa in {{0.5, 1, 2}} "
+        f"(m and g only set units), release from rest above x = 0.3, {len(pscan)} sets beside the default, 1200 "
+        f"bounces each, last 200 examined: {pscan_text}. {len(settled_sets)} sets settle spin-free, "
+        f"{len(moving_sets)} are still spinning with both signs (no set ends in a one-signed steady spin: "
+        f"{'none' if not steady_any else 'SOME DO'}); tail max |theta_dot| median {tail_med:.1e}, worst "
+        f"{tail_worst:.1e}; the first spin is positive (counter-clockwise in the §V orientation, clockwise in the "
+        f"§III one) in {first_pos} of {len(pscan)}. The steady-state half fails across the scanned range, the mirror "
+        "argument for every parameter set (the parabola y = kappa x^2 is symmetric for every kappa)",
         f"theta_dot after the first impact = {w[0]:+.4f}; settled spin 0",
+        judged={
+            "range": "R in {0.05, 0.1, 0.2}, I/(m R^2) in {1/2, 1}, kappa in {0.5, 1, 2}, releases from rest at "
+            "(x, y) in {(0.3, 1.0), (-0.9, 1.5), (-0.6, 0.8), (-0.3, 1.5), (0.15, 0.8), (0.6, 0.8), (0.9, 1.5)} "
+            f"at the defaults; a one-signed steady spin occurs nowhere in the scan "
+            f"({'none' if not steady_any else 'found'})",
+            "reading": "spin read in both orientations of theta: counter-clockwise as in the §V form and clockwise as "
+            "in §III's x_dot = R theta_dot (paper1.sec3.rolling_condition); 'steady-state counter-clockwise rotation' "
+            "read as a one-signed, non-vanishing spin on the settled motion, which fails in either orientation",
+            "typical": f"tail max |theta_dot| over the parameter scan: median {tail_med:.1e}, worst {tail_worst:.1e}",
+            "consistency": "paper1.fig5.stable_limit_cycle: the same run, settled orbit with theta_dot = 0",
+        },
     )
 
 

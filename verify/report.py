@@ -17,9 +17,18 @@ from typing import Any
 
 import derive
 from impactgen import codegen
-from verify import paper1_claims, paper2_pending, stability_claims, wedge_claims
+from verify import (
+    paper1_claims,
+    paper1_extra_claims,
+    paper2_extra_claims_a,
+    paper2_extra_claims_b,
+    paper2_pending,
+    stability_claims,
+    wedge_claims,
+)
 from verify.agreement import TOL, TOL_FD, TOL_ODE, Agreement, check_model, compiled
 from verify.claims import Claim
+from verify.rules import RULES
 
 #: Every claim id the report must carry (issue #6); more may be added, none removed.
 REQUIRED_IDS = (
@@ -54,6 +63,22 @@ REQUIRED_IDS = (
     "paper2.eq15.stabilizing_epsilon",
     "paper2.sec6.mirror_law",
     "paper2.fig4.simulation",
+    # issue 13, item 2
+    "paper1.fig3.controllability_map",
+    "paper1.fig3.features",
+    "paper1.sec6.slippery_no_stable_orbits",
+    "paper1.sec5.py_rate_terms",
+    "paper2.appendix.F2_steps",
+    "paper2.sec3.decoupling",
+    "paper2.sec3.period_ratio",
+    "paper2.sec4.equilibrium_range",
+    "paper2.sec4.pi_low_gain",
+    "paper2.sec4.impact_times_only",
+    "paper2.sec5.vr_bound",
+    "paper2.sec5.saturation",
+    "paper2.sec6.mirror_rate",
+    "paper2.sim.vertical_drop",
+    "paper2.eq2.flight_depends_on_both_mu",
 )
 
 
@@ -79,9 +104,12 @@ def all_claims() -> list[Claim]:
     """Paper 1, then paper 2 (maps, stability, mirror law)."""
     return [
         *paper1_claims.claims(),
+        *paper1_extra_claims.claims(),
         *wedge_claims.claims(),
         *stability_claims.claims(),
         paper2_pending.mirror_law(),
+        *paper2_extra_claims_a.claims(),
+        *paper2_extra_claims_b.claims(),
     ]
 
 
@@ -124,6 +152,8 @@ def markdown(report: Report) -> str:
         "corrected (true after the stated typo fix), refuted (with a counterexample), pending (a later issue).",
         "A refuted claim is a result about the paper, not a failure of impactgen.",
         "",
+        *RULES.rstrip("\n").split("\n"),
+        "",
         "## Summary",
         "",
     ]
@@ -152,6 +182,8 @@ def markdown(report: Report) -> str:
                 f"- **verdict:** `{c.verdict}`",
                 f"- **evidence:** {c.evidence}",
             ]
+            for key, value in c.judged.items():
+                lines.append(f"- **judged ({key}):** {value}")
             if c.derived:
                 lines.append(f"- **derived:** `{c.derived}`")
             lines.append("")

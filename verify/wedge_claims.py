@@ -68,6 +68,11 @@ def flight_time_F1() -> Claim:
         "(the same q-for-g typo appears in eq. (10) and in t[k+2] - t[k] = (2/q)|V_n[k]|; it may be an "
         "artefact of the text version of the paper)",
         str(t),
+        judged={
+            "reading": "q is defined nowhere in the paper; read as the gravitational acceleration g the formula holds "
+            "exactly (the corrected term: g in place of q); no other reading gives a flight time",
+            "consistency": "the same q-for-g reading corrects paper2.eq10.phase",
+        },
     )
 
 
@@ -192,6 +197,27 @@ def _eq7_counterexample(w: WedgeDerivation, derived: sp.MatrixBase, paper: sp.Ma
     return f"at mu = 0.3, mu_dot = 1, R = 1, alpha = 1, V^- = (0, -1): derived V^+ = ({d[0]:.6f}, {d[1]:.6f}), printed ({p[0]:.6f}, {p[1]:.6f})"
 
 
+#: Where the readings of the mu_dot term of eqs. (7)-(9) are stated (paper2.eq7.small_angle_impact).
+R_READING = (
+    "R(t[k]) read as the impact point's distance from the vertex measured along the impacted, rotated edge "
+    "(the edge velocity is that of the rotated edge at the point a distance r from the vertex, normal "
+    "component r mu_dot); readings tried: (a) this one, exact; (b) the edge velocity at the nominal impact "
+    "point r e_r of Fig. 2 (right), normal component r cos(mu) mu_dot, which differs from the printed term by "
+    "the factor cos(mu), i.e. at second order in mu"
+)
+ORDER_7 = (
+    "small-angle model (|mu| << theta, impact-point displacement neglected): the printed rule and reading (b) "
+    "agree at orders 0 and 1 in mu and differ at order 2 ((1 - cos mu)(2/alpha) R mu_dot = O(mu^2) mu_dot), "
+    "below the model's own first-order error (paper2.sec2.small_angle_model)"
+)
+
+
+def _order2(diff: sp.MatrixBase, mu: sp.Symbol) -> bool:
+    """Whether ``diff`` vanishes to first order in mu (and not identically)."""
+    first = all(sp.simplify(sp.series(x, mu, 0, 2).removeO()) == 0 for x in diff)
+    return first and not _zero(diff)
+
+
 def small_angle_impact() -> Claim:
     w = derivation()
     derived = w.small_angle_rule
@@ -199,31 +225,39 @@ def small_angle_impact() -> Claim:
     corrected = (
         w.J * sp.Matrix([w.V_r, -w.V_n]) + sp.cos(w.mu) * w.M(-w.mu) * sp.Matrix([0, 2 * w.R / w.alpha]) * w.mu_dot
     )
+    along = {w.R: w.R / sp.cos(w.mu)}  # the nominal point's along-edge coordinate on the rotated edge is r cos(mu)
     exact = _zero(derived - paper)
+    exact_along = _zero(derived.xreplace(along) - paper)
     fixed = _zero(derived - corrected)
     at_rest = _zero((derived - paper).xreplace({w.mu_dot: 0}))
+    second = _order2(derived - paper, w.mu)
     left = w.reset_scaled("left", w.mu, w.mu_dot)
+    left_printed = w.J * sp.Matrix([w.V_r, w.V_n]) + w.M(-w.mu) * sp.Matrix([0, 2 * w.R / w.alpha]) * w.mu_dot
     left_fixed = _zero(
         left
         - (w.J * sp.Matrix([w.V_r, w.V_n]) + sp.cos(w.mu) * w.M(-w.mu) * sp.Matrix([0, 2 * w.R / w.alpha]) * w.mu_dot)
     )
-    verdict = "confirmed-symbolic" if exact else "refuted"
+    left_along = _zero(left.xreplace(along) - left_printed)
+    if exact or (exact_along and left_along):
+        verdict = "confirmed-symbolic"
+    else:
+        verdict = "confirmed-numeric" if second and at_rest else "refuted"
+    rel = ", ".join(f"mu = {m:g}: {1 - np.cos(m):.1e}" for m in (0.01, 0.1, 0.3))
     evidence = (
-        "derived: the moving-guard reset with the edge's guard rotated by mu, the impact point left on "
-        "the nominal edge (paper 2, Fig. 2 right). "
-        + (
-            ""
-            if exact
-            else "The printed mu_dot term (0, (2/alpha) R mu_dot) inside M(mu)(...) is wrong beyond first order in mu: "
-            "the rotated edge's normal velocity at the nominal impact point r e_r is r cos(mu) mu_dot, so the "
-            "correct rule is M(mu) V^+ = diag(1, -1) M(mu) V^- + (0, (2/alpha) R cos(mu) mu_dot)"
-            f" ({'verified symbolically' if fixed else 'NOT verified'} on the right edge, "
-            f"{'and' if left_fixed else 'but NOT'} on the left edge with mu = +mu_l); "
-            f"the two agree when mu_dot = 0 ({'yes' if at_rest else 'no'}) and to first order in mu. "
-            "(The printed rule is what one gets by taking the edge velocity at the point r e_r(mu) of the "
-            "rotated edge instead of at the nominal impact point the model assumes.) "
-            + _eq7_counterexample(w, derived, paper)
-        )
+        "derived: the moving-guard reset with the edge's guard rotated by mu (paper 2, Fig. 2 right). "
+        "Reading: R(t[k]) is the impact point's distance from the vertex along the impacted, rotated edge, whose "
+        "normal velocity there is r mu_dot; with it the printed rule holds exactly (the derived rule with "
+        f"R -> R/cos(mu): {'verified symbolically' if exact_along else 'NOT verified'} on the right edge, "
+        f"{'and' if left_along else 'but NOT'} on the left edge with mu = +mu_l). Reading tried besides: the edge "
+        "velocity at the nominal impact point r e_r, where the rotated edge's normal velocity is r cos(mu) mu_dot, "
+        "giving M(mu) V^+ = diag(1, -1) M(mu) V^- + (0, (2/alpha) R cos(mu) mu_dot)"
+        f" ({'verified symbolically' if fixed else 'NOT verified'} on the right edge, "
+        f"{'and' if left_fixed else 'but NOT'} on the left edge with mu = +mu_l); it agrees with the printed rule "
+        f"when mu_dot = 0 ({'yes' if at_rest else 'no'}) and to first order in mu "
+        f"({'yes' if second else 'no'}: the difference (1 - cos mu)(2/alpha) R mu_dot is second order), inside "
+        "the small-angle model's own first-order error (paper2.sec2.small_angle_model), so it does not refute "
+        f"the model's rule. Relative size of that difference in the mu_dot term, 1 - cos(mu): {rel}; at the "
+        + _eq7_counterexample(w, derived, paper).replace("at mu = 0.3", "large angle mu = 0.3", 1)
     )
     return Claim(
         "paper2.eq7.small_angle_impact",
@@ -233,6 +267,13 @@ def small_angle_impact() -> Claim:
         verdict,
         evidence,
         f"V^+ = {list(derived)}",
+        judged={
+            "reading": R_READING,
+            "order": ORDER_7,
+            "consistency": "paper2.eq8.controlled_map_same_edge and paper2.eq9.controlled_map_other_edge compose "
+            "this rule under the same reading; paper2.eq14.energy_preserving_map uses it with mu_dot = 0 (the same "
+            "under every reading); paper2.sec2.small_angle_model judges the model itself against the exact billiard",
+        },
     )
 
 
@@ -277,24 +318,40 @@ def _controlled_map(edge_map: str) -> Claim:
     corrected_term = (sp.cos(w.mu) - 1) * w.M(-w.mu) * sp.Matrix([0, 2 * w.R / w.alpha]) * w.mu_dot
     fixed = _zero(diff - corrected_term)
     ok = _zero(diff)
+    along = _zero(derived.xreplace({w.R: w.R / sp.cos(w.mu)}) - printed)
+    second = _order2(diff, w.mu)
     evidence = (
         f"composition of the derived {name} flight with the derived rule (7) "
         f"({'on the right edge' if edge_map == 'same' else 'on the left edge, mu = +mu_l'}). "
     )
     if not ok:
         evidence += (
-            f"With mu_dot = 0 it equals the printed map ({'yes' if at_rest else 'NO'}); the mu_dot term inherits "
-            "the error of eq. (7): it is (2/alpha) R cos(mu) (-alpha sin mu, cos mu) mu_dot, not "
-            f"(2/alpha) R (-alpha sin mu, cos mu) mu_dot ({'verified symbolically' if fixed else 'NOT verified'})."
+            "Reading (as paper2.eq7.small_angle_impact): R[k+1] is the impact point's distance from the vertex "
+            "along the rotated edge; with it the composition equals the printed map exactly "
+            f"({'verified symbolically' if along else 'NOT verified'}). "
+            f"With mu_dot = 0 it equals the printed map ({'yes' if at_rest else 'NO'}) under every reading; with "
+            "the edge velocity taken at the nominal impact point the mu_dot term is "
+            "(2/alpha) R cos(mu) (-alpha sin mu, cos mu) mu_dot instead of (2/alpha) R (-alpha sin mu, cos mu) "
+            f"mu_dot ({'verified symbolically' if fixed else 'NOT verified'}), equal to first order in mu "
+            f"({'yes' if second else 'no'}): a second-order difference inside the small-angle model's own error."
         )
+    if ok or along:
+        verdict = "confirmed-symbolic"
+    else:
+        verdict = "confirmed-numeric" if second and at_rest else "refuted"
     return Claim(
         ident,
         "paper2",
         where,
         statement,
-        "confirmed-symbolic" if ok else "refuted",
+        verdict,
         evidence,
         f"V[k+1] = {list(derived)}",
+        judged={
+            "reading": R_READING,
+            "order": ORDER_7,
+            "consistency": "built from paper2.eq7.small_angle_impact under the same reading of R",
+        },
     )
 
 
@@ -454,6 +511,11 @@ def phase() -> Claim:
         "for alpha = 1 the derived F2 flight time t_c satisfies g t_c = |V_n[k-1]| - V_r[k]: true with g "
         "in place of the printed q (a typo, as in the Appendix)",
         f"g*t_c - (|V_n[k-1]| - V_r[k]) = {w.square_phase}",
+        judged={
+            "reading": "q read as g (as in paper2.appendix.flight_time_F1): exact, the corrected term is g phi[k] in "
+            "place of q phi[k]; phi[k] = t[k] - t[k-1] is the F2 flight time",
+            "consistency": "paper2.eq11.phase_update builds on this relation with g",
+        },
     )
 
 
@@ -503,9 +565,13 @@ def energy_preserving_map() -> Claim:
         "(V_n[k+2], V_r[k+2]) = M(2 mu) (V_n[k], V_r[k] - 2|V_n[k]| + 2 sqrt(4E - V_n[k]^2)) on the actuated edge",
         "confirmed-symbolic" if ok else "refuted",
         "composition of the derived F2 (right to left), the elastic rule (5), F2 (left to right) and the "
-        "derived rule (7) with mu_dot = 0 at alpha = 1 (exact for the small-angle model: the cos(mu) "
-        "defect of (7) multiplies mu_dot only)",
+        "derived rule (7) with mu_dot = 0 at alpha = 1 (exact for the small-angle model: with mu_dot = 0 "
+        "rule (7) is the same under every reading of R, see paper2.eq7.small_angle_impact)",
         f"(V_n, V_r)[k+2] = {[sp.simplify(e) for e in derived]}",
+        judged={
+            "consistency": "uses paper2.eq7.small_angle_impact at mu_dot = 0 (confirmed there); whether the "
+            "small-angle model approximates the real billiard is paper2.sec2.small_angle_model",
+        },
     )
 
 
@@ -551,7 +617,7 @@ def pi_model(n_states: int = 2000) -> Claim:
     )
 
 
-def _small_angle_samples(mu: float, n_states: int, theta: float = np.pi / 4) -> tuple[float, np.ndarray]:
+def _small_angle_samples(mu: float, n_states: int, theta: float = np.pi / 4) -> tuple[float, np.ndarray, np.ndarray]:
     """Exact vs small-angle map for one right-edge impact from the left edge.
 
     The exact map flies to the really rotated right edge (paper mu = -mu_r) and
@@ -559,7 +625,7 @@ def _small_angle_samples(mu: float, n_states: int, theta: float = np.pi / 4) -> 
     nominal edge and applies the derived rule (7) with mu_dot = 0, i.e. J(mu)
     (paper 2 eqs. 7-9).  Returns the max relative state error of V = (V_r, V_n)
     and, per state, |approximate - exact change| / |exact change| of the
-    control's effect V(mu) - V(0).
+    control's effect V(mu) - V(0) and the relative state error.
     """
     w = derivation()
     rng = np.random.default_rng(SEED + 7)
@@ -567,7 +633,7 @@ def _small_angle_samples(mu: float, n_states: int, theta: float = np.pi / 4) -> 
     e_r, e_n = np.array([np.sin(theta), np.cos(theta)]), np.array([-np.cos(theta), np.sin(theta)])
     scale = np.array([np.cos(theta), np.sin(theta)])
     j = np.asarray(sp.lambdify([w.mu, w.alpha], w.J)(mu, alpha), dtype=float)
-    worst, ratios = 0.0, list[float]()
+    worst, ratios, errs = 0.0, list[float](), list[float]()
     d_l = np.array([-np.sin(theta), np.cos(theta)])
     n_l = wedge_sim.normals(theta, 0.0, 0.0)["left"]
     while len(ratios) < n_states:
@@ -585,16 +651,22 @@ def _small_angle_samples(mu: float, n_states: int, theta: float = np.pi / 4) -> 
 
         approx = j @ scaled(base.v_minus)
         ex, ex0 = scaled(exact.v_plus), scaled(base.v_plus)
-        worst = max(worst, float(np.max(np.abs(approx - ex))) / max(1.0, float(np.max(np.abs(ex)))))
+        err = float(np.max(np.abs(approx - ex))) / max(1.0, float(np.max(np.abs(ex))))
+        worst = max(worst, err)
+        errs.append(err)
         ratios.append(float(np.linalg.norm((approx - ex0) - (ex - ex0)) / np.linalg.norm(ex - ex0)))
-    return worst, np.array(ratios)
+    return worst, np.array(ratios), np.array(errs)
 
 
 def small_angle_accuracy() -> Claim:
-    errs = {m: _small_angle_samples(m, 300)[0] for m in (0.01, 0.03, 0.1)}
-    _, ratios = _small_angle_samples(1e-3, 500)
+    runs = {m: _small_angle_samples(m, 300) for m in (0.01, 0.03, 0.1)}
+    errs = {m: r[0] for m, r in runs.items()}
+    meds = {m: float(np.median(r[2])) for m, r in runs.items()}
+    _, ratios, _ = _small_angle_samples(1e-3, 500)
     med, p90 = float(np.median(ratios)), float(np.percentile(ratios, 90))
     table = ", ".join(f"|mu| = {m:g}: {e:.2e}" for m, e in errs.items())
+    med_table = ", ".join(f"{m:g}: {e:.2e}" for m, e in meds.items())
+    slopes = ", ".join(f"{meds[m] / m:.2f}" for m in meds)
     refuted = med > 0.05
     return Claim(
         "paper2.sec2.small_angle_model",
@@ -604,12 +676,32 @@ def small_angle_accuracy() -> Claim:
         "those of the uncontrolled wedge and mu only rotates the impact frame",
         "refuted" if refuted else "confirmed-numeric",
         "exact controlled map (the edge really rotated, exact simulator) against the small-angle map "
-        f"(nominal flight, then J(mu)), theta = 45 deg, 300 seeded impacts per angle: max relative state error {table}, "
-        "i.e. first order in mu, the same order as the control's own effect. At mu = 1e-3 the small-angle map's "
+        f"(nominal flight, then J(mu)), theta = 45 deg, 300 seeded impacts per angle: max relative state error {table} "
+        f"(medians {med_table}; median / |mu| = {slopes}), i.e. first order in mu, the same order as the control's "
+        "own effect. At mu = 1e-3 the small-angle map's "
         f"change V(mu) - V(0) misses the exact change by a median {med:.0%} (90th percentile {p90:.0%}) of its size "
         "over 500 impacts: the neglected displacement of the impact point (which shifts the impact time and the "
-        "pre-impact velocity at first order) enters dV^+/dmu, so the model's control Jacobian is wrong at first order",
+        "pre-impact velocity at first order) enters dV^+/dmu, so the model's control Jacobian is wrong at first order. "
+        "Judged at the model's own order: the model is exact at order 0 (mu = 0, as the paper says) and is used "
+        "for the first-order effect of mu (its linearisations design (15)); the neglected displacement is of that "
+        "same first order, so the statement that it can be neglected fails at the model's own order, not only "
+        "beyond it (the resulting control law still stabilises the exact billiard: paper2.eq15.stabilizing_epsilon, "
+        "paper2.fig4.simulation)",
         table,
+        judged={
+            "reading": "'can be neglected' read as: the model's error is of higher order in mu than the effect it "
+            "retains (the deflection J(mu), first order); the weaker reading 'the error vanishes as mu -> 0' holds "
+            "(error O(mu)) but says nothing about the control's first-order effect the model is built for",
+            "order": "agree at order 0 in mu (exact at mu = 0); differ at order 1: median state error / |mu| "
+            f"= {slopes} at |mu| = 0.01, 0.03, 0.1, and the first-order control effect dV/dmu is missed by a "
+            f"median {med:.0%} (90th percentile {p90:.0%})",
+            "range": "theta = 45 deg (the paper's square billiard, where all its designs live); seeded states with "
+            "R in [0.3, 2] and random velocities; |mu| in {0.001, 0.01, 0.03, 0.1}",
+            "typical": f"median control-effect miss {med:.0%} beside the 90th percentile {p90:.0%}; median state "
+            f"errors {med_table} beside the maxima {table}",
+            "consistency": "paper2.eq7/eq8/eq9 judge the model's rule within the model (confirmed); this claim "
+            "judges the model against the exact billiard",
+        },
     )
 
 

@@ -1,0 +1,79 @@
+"""The extra paper-1 claims (verify.paper1_extra_claims): verdicts and key evidence."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from verify.claims import VERDICTS, Claim
+from verify.paper1_extra_claims import claims
+
+EXPECTED = {
+    "paper1.sec5.py_rate_terms": "confirmed-symbolic",
+    "paper1.fig3.controllability_map": "pending",
+    "paper1.fig3.features": "pending",
+    "paper1.sec6.slippery_no_stable_orbits": "confirmed-numeric",
+}
+
+
+@pytest.fixture(scope="module")
+def by_id() -> dict[str, Claim]:
+    return {c.id: c for c in claims()}
+
+
+def test_ids_and_verdicts(by_id: dict[str, Claim]) -> None:
+    assert {k: c.verdict for k, c in by_id.items()} == EXPECTED
+    for c in by_id.values():
+        assert c.verdict in VERDICTS
+        assert c.paper == "paper1"
+        assert c.judged["reading"]
+        assert set(c.judged) <= {"reading", "order", "range", "direction"}
+
+
+def test_py_rate_terms(by_id: dict[str, Claim]) -> None:
+    c = by_id["paper1.sec5.py_rate_terms"]
+    assert c.derived == (
+        "p_y+ = m*(u_dot*x + v_dot + sqrt((I*(R*theta_dot + x_dot)**2 + (I + R**2*m)*(u_dot*x + v_dot - y_dot)**2)"
+        "/(I + R**2*m)))"
+    )
+    assert "(no)" not in c.evidence
+    assert "it is 2*m" in c.evidence
+    assert c.extra["coef_u_dot"].endswith("+ m*x")
+
+
+def test_controllability_map_pending(by_id: dict[str, Claim]) -> None:
+    c = by_id["paper1.fig3.controllability_map"]
+    rng = json.loads(c.judged["range"])
+    assert rng["theta_f"] == [0.0, 2 * math.pi, 100]
+    assert rng["T"] == [0.1, 1.5, 40]
+    assert rng["table_angle_guess"] == [0.0, math.pi]
+    assert "Not yet done" in c.evidence
+
+
+def test_features_zero_bounce(by_id: dict[str, Claim]) -> None:
+    c = by_id["paper1.fig3.features"]
+    z = c.extra["zero_bounce"]
+    assert z["quartic_theta_max"] == pytest.approx((1e-2 / 50) ** 0.25, abs=1e-6)
+    assert z["quartic_T_max"] == pytest.approx(math.sqrt(2 * (1e-2) ** 0.25 / 9.81), abs=1e-6)
+    assert z["quadratic_theta_max"] == pytest.approx(math.sqrt(1e-2 / 50), abs=1e-6)
+    assert (z["quartic_grid_points"], z["quartic_grid_T_rows"], z["quartic_grid_theta_cols"]) == (10, 5, 2)
+    assert z["quadratic_grid_points"] == 2
+    assert z["quartic_grid_points_near_2pi"] == z["quadratic_grid_points_near_2pi"] == 0
+    assert z["quartic_grid_points_identified"] == 20 and z["quadratic_grid_points_identified"] == 4
+
+
+def test_slippery_no_stable_orbits(by_id: dict[str, Claim]) -> None:
+    c = by_id["paper1.sec6.slippery_no_stable_orbits"]
+    a = c.extra["slippery"]
+    assert a["parabola_states"] == 200
+    assert a["parabola_det_worst"] < 1e-12
+    assert a["table_raw_det_median"] > 1e-2  # the raw determinant is not 1 for a moving guard ...
+    assert a["table_weighted_worst"] < 1e-6  # ... but the flux-weighted one is
+    for name in ("parabola_orbit_product", "table_top_product", "table_bottom_product"):
+        assert a[name] == pytest.approx(1.0, abs=1e-6)
+    for name in ("table_top_moduli", "table_bottom_moduli"):
+        assert max(a[name]) > 1.0
+    assert a["parabola_orbit_defect"] < 1e-12 and a["table_top_defect"] < 1e-9
+    assert a["table_law"] == "2*v_dot - y_dot"

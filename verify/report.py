@@ -12,6 +12,7 @@ import tempfile
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 from typing import Any
 
@@ -101,8 +102,14 @@ class Report:
 
 
 def all_claims() -> list[Claim]:
-    """Paper 1, then paper 2 (maps, stability, mirror law)."""
-    return [
+    """Paper 1, then paper 2 (maps, stability, mirror law).  Computed once per process (about
+    80 s; the claims are deterministic and the records immutable); a fresh list each call."""
+    return list(_all_claims())
+
+
+@cache
+def _all_claims() -> tuple[Claim, ...]:
+    return (
         *paper1_claims.claims(),
         *paper1_extra_claims.claims(),
         *wedge_claims.claims(),
@@ -110,7 +117,7 @@ def all_claims() -> list[Claim]:
         paper2_pending.mirror_law(),
         *paper2_extra_claims_a.claims(),
         *paper2_extra_claims_b.claims(),
-    ]
+    )
 
 
 def agreement(

@@ -672,6 +672,21 @@ def conserved_along(q: ConservedQuantity, trajectory: Trajectory, rtol: float = 
     return drift <= rtol * max(1.0, abs(float(vals[0]))), drift
 
 
+def release_point(model: ImpactModel, q0: Sequence[float]) -> np.ndarray:
+    """q0 as a checked configuration of ``model``.
+
+    Raises:
+        AnalysisError: q0 has the wrong length or is non-finite.
+    """
+    names = [c.name for c in model.coordinates]
+    q = np.asarray(q0, dtype=float).reshape(-1)
+    if q.size != len(names):
+        raise AnalysisError(f"a release point needs {len(names)} coordinates ({', '.join(names)}), got {q.size}")
+    if not np.all(np.isfinite(q)):
+        raise AnalysisError(f"the release point has non-finite coordinates: {q.tolist()}")
+    return q
+
+
 def release(model: ImpactModel, reduced: ReducedPoincare, q0: Sequence[float]) -> np.ndarray:
     """The reduced section state after the first impact of a release from rest at q0 (u = 0).
 
@@ -680,11 +695,7 @@ def release(model: ImpactModel, reduced: ReducedPoincare, q0: Sequence[float]) -
             never reaches the section's guard, or the first impact is on another guard.
     """
     names = [c.name for c in model.coordinates]
-    q = np.asarray(q0, dtype=float).reshape(-1)
-    if q.size != len(names):
-        raise AnalysisError(f"a release point needs {len(names)} coordinates ({', '.join(names)}), got {q.size}")
-    if not np.all(np.isfinite(q)):
-        raise AnalysisError(f"the release point has non-finite coordinates: {q.tolist()}")
+    q = release_point(model, q0)
     pm = reduced.poincare
     p = np.asarray(model.parameter_values, dtype=float)
     zero = np.zeros(len(model.controls))

@@ -49,7 +49,7 @@ from derive.evaluate import DOMAIN, NO_IMPACT, OK, ResetEvaluator
 from derive.flight import ClosedFormFlow, polynomial_guard_times
 from derive.impact import Kind, ResetLaw, derive_reset
 from derive.model import ImpactModel
-from derive.polyroots import MAX_POLY_DEGREE, first_contact
+from derive.polyroots import MAX_POLY_DEGREE, poly_first_contact
 from derive.tolerances import GRAZING_TOL, GUARD_TOL, beyond_guard, on_guard
 
 GRAZING = 3
@@ -183,7 +183,7 @@ def first_crossing(coeffs: np.ndarray, on_guard: bool) -> tuple[float, float] | 
     (on the guard, grazing, touches) are those of :mod:`derive.polyroots`, mirrored by
     ``impactgen_first_crossing`` and ``impactgen_poly_crossing`` in the generated C.
     """
-    hit = first_contact(np.asarray(coeffs, dtype=float).reshape(-1).tolist(), on_guard)
+    hit = poly_first_contact(np.asarray(coeffs, dtype=float).reshape(-1).tolist(), on_guard)
     return None if hit is None else (hit[0], hit[1])
 
 
@@ -316,7 +316,7 @@ class FlightEvaluator:
                     q0.copy(),
                     qd0.copy(),
                 )
-            hit = first_contact(c.tolist(), on_guard=name in on)
+            hit = poly_first_contact(c.tolist(), on_guard=name in on)
             if hit is not None and (best is None or hit[0] < best[0]):
                 best = (hit[0], hit[1], hit[2], name)
         if contact is not None:  # after every guard's DOMAIN checks, as the generated C

@@ -234,9 +234,3 @@ def quadratic_first_contact(c0: float, c1: float, c2: float, on_guard: bool) -> 
             return None
         t = (-c1 + sq) / (2.0 * c2)
     return (t, sq) if t >= 0.0 else None
-
-
-def first_contact(coeffs: Sequence[float], on_guard: bool) -> tuple[float, float, float] | None:
-    """(t, rate, tolerance) of the first contact for a guard polynomial of any degree
-    (:func:`poly_first_contact`, which takes the quadratic closed forms for degree <= 2)."""
-    return poly_first_contact(coeffs, on_guard)

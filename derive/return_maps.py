@@ -86,6 +86,7 @@ from derive.orbits import (
     Step,
     Trajectory,
     cyclic_coordinates,
+    release_point,
 )
 from derive.poincare import CONTACT, GRAZING, OTHER_GUARD, SIMULTANEOUS, PoincareMap, make_section
 
@@ -240,13 +241,9 @@ class FullSection:
         self.names = [all_names[i] for i in self.keep]
         self.roundoff = EPS if self.poincare.flight.closed else integrate.RTOL
         q, u, p = model.coordinates, model.controls, model.parameters
-        self._h: dict[str, Callable[..., np.ndarray]] = {}
-        self._dh: dict[str, Callable[..., np.ndarray]] = {}
-        self._hess: dict[str, Callable[..., np.ndarray]] = {}
-        for g in model.guards:
-            self._h[g.name] = _poincare._compile([*q, *u, *p], [g.h])
-            self._dh[g.name] = _poincare._compile([*q, *u, *p], [sp.diff(g.h, c) for c in q])
-            self._hess[g.name] = _poincare._compile([*q, *u, *p], sp.hessian(g.h, q))
+        # h and dh in (q, u, p) are the flight evaluator's; the Hessian is for the projection.
+        self._h, self._dh = self.poincare.flight._h, self.poincare.flight._dh
+        self._hess = {g.name: _poincare._compile([*q, *u, *p], sp.hessian(g.h, q)) for g in model.guards}
         subs = dict(zip(model.parameters, self.p, strict=True))
         e_expr = model.mechanics.energy.xreplace(subs)
         syms = [*model.coordinates, *model.velocities]
@@ -429,11 +426,7 @@ def release_full(model: ImpactModel, fs: FullSection, q0: Sequence[float]) -> np
             reaches a guard, or (fixed sequence) its first impact is not on the section's guard.
     """
     names = [c.name for c in model.coordinates]
-    q = np.asarray(q0, dtype=float).reshape(-1)
-    if q.size != len(names):
-        raise AnalysisError(f"a release point needs {len(names)} coordinates ({', '.join(names)}), got {q.size}")
-    if not np.all(np.isfinite(q)):
-        raise AnalysisError(f"the release point has non-finite coordinates: {q.tolist()}")
+    q = release_point(model, q0)
     imp, _ = _walk(fs.poincare, np.concatenate([q, np.zeros(len(names))]), None, fs.p, False)
     if imp.status != OK or imp.z is None:
         raise AnalysisError(f"released from rest at {dict(zip(names, q.tolist(), strict=True))}: {imp.message}")

@@ -24,10 +24,25 @@ def law(vn: np.ndarray, vr: np.ndarray, eps: float, vn_bar: float, vr_bar: float
     return -eps * np.sign(vr_bar) * ((vn - vn_bar) - eps * np.sign(vn_bar) * (vr - vr_bar))
 
 
-def approximate(
-    vn0: np.ndarray, vr0: np.ndarray, energy: float, eps: float, vr_bar: float, steps: int = 20000
+def saturated(
+    vn: np.ndarray, vr: np.ndarray, eps: float, vn_bar: float, vr_bar: float, mu_bar: float = np.inf
 ) -> np.ndarray:
-    """Iterate (14) with (15); returns True where the state converged to (sqrt(2E), V_r_bar)."""
+    """Law (15) saturated at |mu| <= mu_bar (mu_bar = inf: the law itself, unchanged bit for bit)."""
+    return np.clip(law(vn, vr, eps, vn_bar, vr_bar), -mu_bar, mu_bar)
+
+
+def approximate(
+    vn0: np.ndarray,
+    vr0: np.ndarray,
+    energy: float,
+    eps: float,
+    vr_bar: float,
+    steps: int = 20000,
+    *,
+    mu_bar: float = np.inf,
+) -> np.ndarray:
+    """Iterate (14) with (15) (saturated at mu_bar, if given); returns True where the state
+    converged to (sqrt(2E), V_r_bar)."""
     vn_bar = np.sqrt(2 * energy)
     vn, vr = vn0.astype(float).copy(), vr0.astype(float).copy()
     alive = np.ones(vn.shape, dtype=bool)
@@ -35,7 +50,7 @@ def approximate(
     for _ in range(steps):
         disc = 4 * energy - vn**2
         alive &= (disc >= 0) & (vn > 0) & np.isfinite(vn) & np.isfinite(vr)
-        mu = law(vn, vr, eps, vn_bar, vr_bar)
+        mu = saturated(vn, vr, eps, vn_bar, vr_bar, mu_bar)
         w = vr - 2 * vn + 2 * np.sqrt(np.where(alive, disc, 0.0))
         c, s = np.cos(2 * mu), np.sin(2 * mu)
         vn, vr = np.where(alive, c * vn + s * w, vn), np.where(alive, -s * vn + c * w, vr)
@@ -45,8 +60,11 @@ def approximate(
     return done & alive
 
 
-def exact(vn0: float, vr0: float, energy: float, eps: float, vr_bar: float, pairs: int = 4000) -> str:
-    """The exact billiard from a post-impact state on the actuated (right) edge: converges/diverges."""
+def exact(
+    vn0: float, vr0: float, energy: float, eps: float, vr_bar: float, pairs: int = 4000, *, mu_bar: float = np.inf
+) -> str:
+    """The exact billiard from a post-impact state on the actuated (right) edge, with law (15)
+    (saturated at mu_bar, if given): converges/diverges."""
     vn_bar = np.sqrt(2 * energy)
     g = 1.0
     big_r = (2 * energy - 0.5 * (vr0**2 + vn0**2)) / g  # eq. (1) at alpha = 1 with N = 0
@@ -56,7 +74,7 @@ def exact(vn0: float, vr0: float, energy: float, eps: float, vr_bar: float, pair
     v = vr0 * np.cos(TH) * E_R + vn0 * np.sin(TH) * E_N
     vn, vr = vn0, vr0
     for _ in range(pairs):
-        mu = float(law(np.array(vn), np.array(vr), eps, vn_bar, vr_bar))
+        mu = float(saturated(np.array(vn), np.array(vr), eps, vn_bar, vr_bar, mu_bar))
         left = wedge_sim.step(p, v, g=g, theta=TH, mu_r=-mu, mu_l=0.0, start="right")
         if left is None or left.edge != "left":
             return "diverges"

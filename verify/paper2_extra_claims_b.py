@@ -3,7 +3,7 @@ for law (15), its saturation, and the mirror law's approximation of mu_dot.
 
 Verdicts follow issue 13: strongest reading first, approximate models judged at their own order, unstated
 parameters judged over stated ranges (``extra["judged"]``).  Exact billiard runs use :mod:`verify.wedge_sim`
-(through :func:`verify.pi_control.simulate` and a saturated copy of :func:`verify.energy_control.exact`) at a
+(through :func:`verify.pi_control.simulate` and :func:`verify.energy_control.exact` with its saturation) at a
 handful of points only; everything else is closed form or the vectorised small-angle map (14).
 """
 
@@ -16,11 +16,9 @@ import numpy as np
 import sympy as sp
 
 from derive.wedge_control import EnergyPreserving, PIControl
-from verify import wedge_sim
+from verify import pi_control, wedge_sim
 from verify.claims import Claim
-from verify.energy_control import E_N as E_N_RIGHT
-from verify.energy_control import E_R as E_R_RIGHT
-from verify.energy_control import law
+from verify.energy_control import approximate, exact
 from verify.pi_control import E_N, E_R, TH, Orbit, simulate
 
 
@@ -251,34 +249,13 @@ def _recorded_pi_run(
 ) -> dict[str, np.ndarray]:
     """The exact billiard under law (13), as in :func:`verify.pi_control.simulate`, recording every impact:
     absolute time, edge (+1 right = PI edge, -1 left), signed post-impact V_n, R = |p|/cos(theta) and mu_dot."""
-    rng = np.random.default_rng(seed)
-    g, vb, rb, phib = orbit.g, orbit.V_bar, orbit.R_bar, orbit.phi_bar
-    d = rng.normal(size=3) * perturbation
-    vr, vn = orbit.V_r + d[0], vb + d[1]
-    p = rb * np.cos(TH) * E_R["right"]
-    v = vr * np.cos(TH) * E_R["right"] + vn * np.sin(TH) * E_N["right"]
+    p, v, hist, _ = pi_control.start(orbit, perturbation, seed)
     edge = "right"
-    hist = {"right": (vn, phib + d[2]), "left": (-vb, phib)}
     t = 0.0
     rec: dict[str, list[float]] = {"t": [], "edge": [], "V": [], "R": [], "mud": [], "law_V": [], "law_phi": []}
     for _ in range(impacts):
-        target = "left" if edge == "right" else "right"
-        vn_old, phi_old = hist[target]
-        if target == "right":
-            mud = -(k_p / rb) * (vn_old - vb) - (g * k_i / rb) * (phi_old - phib)
-        else:
-            mud = -(k_p / rb) * (vn_old + vb)
-        hit = wedge_sim.step(
-            p,
-            v,
-            g=g,
-            theta=TH,
-            mu_r=0.0,
-            mu_l=0.0,
-            mu_r_dot=-mud if target == "right" else 0.0,
-            mu_l_dot=mud if target == "left" else 0.0,
-            start=edge,
-        )
+        vn_old, phi_old = hist["left" if edge == "right" else "right"]
+        hit, target, mud = pi_control.controlled_impact(p, v, edge, hist, k_p, k_i, orbit)
         if hit is None or hit.edge != target:
             raise RuntimeError("impacts stopped alternating in the recorded run")
         t += hit.t
@@ -416,7 +393,6 @@ def vr_bound_analysis() -> dict[str, Any]:
         sgn = 1 if vrb > 0 else -1
         ok = [e_ for e_ in eps_grid if _rho_cl(acl[sgn], e_, vnb, vrb) < 1 - 1e-12]
         stab[f] = (float(min(ok)), float(max(ok))) if ok else None
-    from verify.energy_control import exact
 
     exact_runs = {f: exact(vnb + 0.02, f * vnb + 0.02, E_SIM, 0.1, f * vnb) for f in (-0.95, 0.95)}
     ends = {
@@ -490,57 +466,18 @@ SAT_EPS = (0.05, 0.1)
 VR_SIM = -1.7
 
 
-def sat_law(vn: np.ndarray, vr: np.ndarray, eps: float, vn_bar: float, vr_bar: float, mu_bar: float) -> np.ndarray:
-    return np.clip(law(vn, vr, eps, vn_bar, vr_bar), -mu_bar, mu_bar)
-
-
 def approximate_sat(
     vn0: np.ndarray, vr0: np.ndarray, energy: float, eps: float, vr_bar: float, mu_bar: float, steps: int = 20000
 ) -> np.ndarray:
-    """Map (14) with the saturated law (15); as :func:`verify.energy_control.approximate`."""
-    vn_bar = np.sqrt(2 * energy)
-    vn, vr = vn0.astype(float).copy(), vr0.astype(float).copy()
-    alive = np.ones(vn.shape, dtype=bool)
-    done = np.zeros(vn.shape, dtype=bool)
-    for _ in range(steps):
-        disc = 4 * energy - vn**2
-        alive &= (disc >= 0) & (vn > 0) & np.isfinite(vn) & np.isfinite(vr)
-        mu = sat_law(vn, vr, eps, vn_bar, vr_bar, mu_bar)
-        w = vr - 2 * vn + 2 * np.sqrt(np.where(alive, disc, 0.0))
-        c, s = np.cos(2 * mu), np.sin(2 * mu)
-        vn, vr = np.where(alive, c * vn + s * w, vn), np.where(alive, -s * vn + c * w, vr)
-        done |= alive & (np.abs(vn - vn_bar) + np.abs(vr - vr_bar) < 1e-6)
-        if np.all(done | ~alive):
-            break
-    return done & alive
+    """Map (14) with the saturated law (15): :func:`verify.energy_control.approximate`."""
+    return approximate(vn0, vr0, energy, eps, vr_bar, steps, mu_bar=mu_bar)
 
 
 def exact_sat(
     vn0: float, vr0: float, energy: float, eps: float, vr_bar: float, mu_bar: float, pairs: int = 4000
 ) -> str:
     """:func:`verify.energy_control.exact` with the saturated law (the right edge really rotated by -mu)."""
-    vn_bar = np.sqrt(2 * energy)
-    big_r = 2 * energy - 0.5 * (vr0**2 + vn0**2)  # g = 1
-    if big_r <= 0:
-        return "diverges"
-    p = big_r * np.cos(TH) * E_R_RIGHT
-    v = vr0 * np.cos(TH) * E_R_RIGHT + vn0 * np.sin(TH) * E_N_RIGHT
-    vn, vr = vn0, vr0
-    for _ in range(pairs):
-        mu = float(sat_law(np.array(vn), np.array(vr), eps, vn_bar, vr_bar, mu_bar))
-        left = wedge_sim.step(p, v, g=1.0, theta=TH, mu_r=-mu, mu_l=0.0, start="right")
-        if left is None or left.edge != "left":
-            return "diverges"
-        right = wedge_sim.step(left.p, left.v_plus, g=1.0, theta=TH, mu_r=-mu, mu_l=0.0, start="left")
-        if right is None or right.edge != "right" or right.p[1] <= 0:
-            return "diverges"
-        p, v = right.p, right.v_plus
-        vr, vn = float(v @ E_R_RIGHT) / np.cos(TH), float(v @ E_N_RIGHT) / np.sin(TH)
-        if not np.isfinite(vn) or vn <= 0:
-            return "diverges"
-        if abs(vn - vn_bar) + abs(vr - vr_bar) < 1e-6:
-            return "converges"
-    return "diverges"
+    return exact(vn0, vr0, energy, eps, vr_bar, pairs, mu_bar=mu_bar)
 
 
 @cache

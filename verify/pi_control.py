@@ -10,6 +10,7 @@ perturbation, the impacts stop alternating, or a guard is no longer reached.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -37,46 +38,59 @@ class Orbit:
         return (self.V_bar**2 - self.V_r**2) / (2 * self.g)
 
 
+def start(orbit: Orbit, perturbation: float, seed: int) -> tuple[np.ndarray, np.ndarray, dict, np.ndarray]:
+    """A perturbed post-impact state on the right edge: (p, v, hist, d), hist[edge] = (V_n, phi) at the
+    last impact on each edge, d the perturbation of (V_r, V_n, phi)."""
+    rng = np.random.default_rng(seed)
+    d = rng.normal(size=3) * perturbation
+    vr, vn = orbit.V_r + d[0], orbit.V_bar + d[1]
+    p = orbit.R_bar * np.cos(TH) * E_R["right"]
+    v = vr * np.cos(TH) * E_R["right"] + vn * np.sin(TH) * E_N["right"]
+    hist = {"right": (vn, orbit.phi_bar + d[2]), "left": (-orbit.V_bar, orbit.phi_bar)}
+    return p, v, hist, d
+
+
+def controlled_impact(
+    p: np.ndarray, v: np.ndarray, edge: str, hist: dict, k_p: float, k_i: float, orbit: Orbit
+) -> tuple[Any, str, float]:
+    """The next impact under law (13): (wedge_sim hit or None, target edge, mu_dot used)."""
+    g, vb, rb, phib = orbit.g, orbit.V_bar, orbit.R_bar, orbit.phi_bar
+    target = "left" if edge == "right" else "right"
+    vn_old, phi_old = hist[target]
+    if target == "right":  # the edge of impact k+2: PI
+        mud = -(k_p / rb) * (vn_old - vb) - (g * k_i / rb) * (phi_old - phib)
+    else:  # the other edge: P only, about -V_bar
+        mud = -(k_p / rb) * (vn_old + vb)
+    hit = wedge_sim.step(
+        p,
+        v,
+        g=g,
+        theta=TH,
+        mu_r=0.0,
+        mu_l=0.0,
+        mu_r_dot=-mud if target == "right" else 0.0,
+        mu_l_dot=mud if target == "left" else 0.0,
+        start=edge,
+    )
+    return hit, target, mud
+
+
 def simulate(
     k_p: float, k_i: float, orbit: Orbit, perturbation: float = 1e-3, impacts: int = 600, seed: int = 0
 ) -> str:
     """Run the exact controlled billiard from a perturbed orbit: 'converges' or 'diverges'."""
-    rng = np.random.default_rng(seed)
-    g, vb, rb, phib = orbit.g, orbit.V_bar, orbit.R_bar, orbit.phi_bar
-    d = rng.normal(size=3) * perturbation
-    # Post-impact state on the right edge, with the previous left impact's V_n and the phase.
-    vr, vn = orbit.V_r + d[0], vb + d[1]
-    p = rb * np.cos(TH) * E_R["right"]
-    v = vr * np.cos(TH) * E_R["right"] + vn * np.sin(TH) * E_N["right"]
+    vb, phib = orbit.V_bar, orbit.phi_bar
+    p, v, hist, d = start(orbit, perturbation, seed)
     edge = "right"
-    hist = {"right": (vn, phib + d[2]), "left": (-vb, phib)}  # (V_n, phi) at the last impact on each edge
-    t_prev_gap = phib + d[2]
     size0 = float(np.linalg.norm(d))
     for _ in range(impacts):
-        target = "left" if edge == "right" else "right"
-        vn_old, phi_old = hist[target]
-        if target == "right":  # the edge of impact k+2: PI
-            mud = -(k_p / rb) * (vn_old - vb) - (g * k_i / rb) * (phi_old - phib)
-        else:  # the other edge: P only, about -V_bar
-            mud = -(k_p / rb) * (vn_old + vb)
-        hit = wedge_sim.step(
-            p,
-            v,
-            g=g,
-            theta=TH,
-            mu_r=0.0,
-            mu_l=0.0,
-            mu_r_dot=-mud if target == "right" else 0.0,
-            mu_l_dot=mud if target == "left" else 0.0,
-            start=edge,
-        )
+        hit, target, _ = controlled_impact(p, v, edge, hist, k_p, k_i, orbit)
         if hit is None or hit.edge != target or hit.p[1] <= 0:
             return "diverges"
         if float(hit.v_plus @ wedge_sim.normals(TH, 0.0, 0.0)[target]) >= 0:
             return "diverges"
-        t_prev_gap = hit.t
         vn_new = float(hit.v_plus @ E_N[target]) / np.sin(TH)
-        hist[target] = (vn_new, t_prev_gap)
+        hist[target] = (vn_new, hit.t)
         p, v, edge = hit.p, hit.v_plus, target
         dev = abs(hist["right"][0] - vb) + abs(hist["left"][0] + vb) + abs(hist["right"][1] - phib)
         if not np.isfinite(dev) or dev > 1e3 * max(size0, 1e-12):

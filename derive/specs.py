@@ -518,14 +518,26 @@ def poincare_specs(model: ImpactModel, flow: ClosedFormFlow, guard: str) -> list
 
     jx, ju = jac(w_x), jac(w_u)
     d = len(x_next)
-    return [
+    w_all = [*w_x, *w_u]
+    # The return time t*(w) and its gradient -(dH/dw) / (dH/dt): what a shooting problem over
+    # several impacts needs besides the maps (a controllability sweep composes them over bounces).
+    grad_t = tuple(-sp.diff(h_t, w) / dh_dt for w in w_all)
+    timed = replace(
         base,
+        name=f"{model.name}_{guard}_poincare_time",
+        outputs=(Output("t_return", (t,), f"(1) flight time t* from the lifted x to the impact on '{guard}'"),),
+        doc=f"Return time of {model.name}_{guard}_poincare: the flight time t* from the lifted section state to "
+        "the next impact (same statuses as the map).",
+        equation="t* with h(q(t*; z0(x, u_prev)), u) = 0, the first crossing (paper 2, eq. 2)",
+    )
+    return [
+        base.with_batch(),
         replace(
             base,
             name=f"{model.name}_{guard}_poincare_jac_x",
             outputs=(Output("J", tuple(jx), f"({d}x{d}) row-major d x_next / d x", (d, d)),),
             doc=f"Jacobian of {model.name}_{guard}_poincare with respect to x (implicit function theorem through t*).",
-        ),
+        ).with_batch(),
         replace(
             base,
             name=f"{model.name}_{guard}_poincare_jac_u",
@@ -538,5 +550,20 @@ def poincare_specs(model: ImpactModel, flow: ClosedFormFlow, guard: str) -> list
                 ),
             ),
             doc=f"Jacobian of {model.name}_{guard}_poincare with respect to (u_prev, u, ud).",
-        ),
+        ).with_batch(),
+        timed.with_batch(),
+        replace(
+            timed,
+            name=f"{model.name}_{guard}_poincare_time_grad",
+            outputs=(
+                Output(
+                    "g",
+                    grad_t,
+                    f"(1x{len(w_all)}) row-major d t* / d (x, u_prev, u, ud)",
+                    (1, len(w_all)),
+                ),
+            ),
+            doc=f"Gradient of {model.name}_{guard}_poincare_time with respect to (x, u_prev, u, ud) (implicit "
+            "function theorem through t*).",
+        ).with_batch(),
     ]

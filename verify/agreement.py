@@ -374,8 +374,16 @@ def _check_poincare(
     keep = [i for i, c in enumerate(model.coordinates) if c != sec.eliminate]
     reset = ResetEvaluator(derive_reset(model, guard), p)
     nu = len(model.controls)
-    base_name = spec.name.rsplit("_jac_", 1)[0]
-    is_jac = spec.name.endswith(("_jac_x", "_jac_u"))
+    # The map, its Jacobians (jac_x, jac_u), its return time and the time's gradient (in x and
+    # the controls): the derivatives are checked against central differences of their base.
+    if spec.name.endswith("_time_grad"):
+        base_name, wrt = spec.name.removesuffix("_grad"), "xu"
+    elif spec.name.endswith(("_jac_x", "_jac_u")):
+        base_name, wrt = spec.name.rsplit("_jac_", 1)[0], spec.name[-1]
+    else:
+        base_name, wrt = spec.name, ""
+    is_jac = bool(wrt)
+    is_time = spec.name.endswith(("_time", "_time_grad"))
     states: list[list] = []
     for k in range(60):
         for q, v, u, ud in impacts_batch(guard, k):
@@ -388,9 +396,7 @@ def _check_poincare(
             args = [x, u, u_next, rng.normal(size=nu) * 0.2, p]
             if lib.call(spec.name, *args).status != OK:
                 continue
-            if is_jac and not np.all(
-                np.isfinite(_fd_jacobian(lib, base_name, args, "x" if spec.name.endswith("_jac_x") else "u"))
-            ):
+            if is_jac and not np.all(np.isfinite(_fd_jacobian(lib, base_name, args, wrt))):
                 continue  # a finite-difference neighbour leaves the map's domain
             states.append(args)
         if len(states) >= n_states:
@@ -404,7 +410,6 @@ def _check_poincare(
         if spec.name in cas:
             e_ca = max(e_ca, _rel(_casadi_call(cas[spec.name], args), ref_mp))
         if is_jac:
-            wrt = "x" if spec.name.endswith("_jac_x") else "u"
             e_fd = max(e_fd, _rel(_fd_jacobian(lib, base_name, args, wrt), ref_mp))
             if base_name in cas:
                 e_ad = max(e_ad, _rel(_ad_jacobian(cas[base_name], args, wrt), ref_mp))
@@ -452,53 +457,69 @@ def _check_poincare(
         [np.array([float(v) for v in mp(np.concatenate(a), target=spec.target)]) for a in states],
         sec,
         p,
+        time=is_time,
+    )
+    method, key = (
+        ("ode-rk4-events", "ode event time vs mpmath")
+        if is_time
+        else ("ode-rk4-events+raw-impulse-solve", "ode+raw solve vs mpmath")
     )
     return [
         Agreement(
             model.name,
             spec.name,
-            ["mpmath", "c", "casadi", "ode-rk4-events+raw-impulse-solve"],
+            ["mpmath", "c", "casadi", method],
             len(states),
-            {"c vs mpmath": e_c, "casadi vs mpmath": e_ca, "ode+raw solve vs mpmath": e_ode},
-            {"c vs mpmath": TOL, "casadi vs mpmath": TOL, "ode+raw solve vs mpmath": TOL_ODE},
+            {"c vs mpmath": e_c, "casadi vs mpmath": e_ca, key: e_ode},
+            {"c vs mpmath": TOL, "casadi vs mpmath": TOL, key: TOL_ODE},
         )
     ]
 
 
 def _fd_jacobian(lib: CLibrary, name: str, args: list, wrt: str, step: float = 1e-6) -> np.ndarray:
+    """Central differences of the C function ``name``, Richardson-extrapolated over the steps h and
+    h/2 ((4 D(h/2) - D(h)) / 3, truncation O(h^4)), so that the check is not limited by the third
+    derivatives near grazing flights."""
+
     def f(a: list) -> np.ndarray:
         r = lib.call(name, *a)
         return _flat(r.outputs) if r.status == OK else np.full(sum(np.size(v) for v in r.outputs.values()), np.nan)
 
+    def central(k: int, i: int, h: float) -> np.ndarray:
+        plus = [np.array(a, dtype=float).copy() for a in args]
+        minus = [np.array(a, dtype=float).copy() for a in args]
+        plus[k][i] += h
+        minus[k][i] -= h
+        return (f(plus) - f(minus)) / (2 * h)
+
     cols = []
-    if wrt == "x":
-        idx = [0]
-    else:
-        idx = [1, 2, 3]
+    idx = {"x": [0], "u": [1, 2, 3], "xu": [0, 1, 2, 3]}[wrt]
     for k in idx:
         for i in range(np.size(args[k])):
-            plus = [np.array(a, dtype=float).copy() for a in args]
-            minus = [np.array(a, dtype=float).copy() for a in args]
-            plus[k][i] += step
-            minus[k][i] -= step
-            cols.append((f(plus) - f(minus)) / (2 * step))
+            cols.append((4 * central(k, i, step / 2) - central(k, i, step)) / 3)
     return np.column_stack(cols).ravel()
 
 
 def _ad_jacobian(f: ca.Function, args: list, wrt: str) -> np.ndarray:
     syms = [ca.SX.sym(f"a{i}", np.size(a)) for i, a in enumerate(args)]
     outx = f(*syms)
-    ws = [syms[0]] if wrt == "x" else [syms[1], syms[2], syms[3]]
+    ws = [syms[i] for i in {"x": [0], "u": [1, 2, 3], "xu": [0, 1, 2, 3]}[wrt]]
     jac = ca.jacobian(outx, ca.vertcat(*ws))
     g = ca.Function("g", syms, [jac])
     return np.array(g(*args), dtype=float).ravel()
 
 
 def _ode_poincare_error(
-    model: ImpactModel, guard: str, states: list, mp_vals: list[np.ndarray], sec: Any, p: np.ndarray
+    model: ImpactModel,
+    guard: str,
+    states: list,
+    mp_vals: list[np.ndarray],
+    sec: Any,
+    p: np.ndarray,
+    time: bool = False,
 ) -> float:
     """Lift, RK4 flight with events to the guard (all states in one batch), raw-impulse
-    reset, reduce; against mpmath."""
+    reset, reduce; against mpmath (``time``: the event time against the return time)."""
     if not states:
         return 0.0
     n = len(model.coordinates)
@@ -521,6 +542,9 @@ def _ode_poincare_error(
     for i, (args, ref) in enumerate(zip(states, mp_vals, strict=True)):
         if not np.isfinite(t_hit[i]):
             return float("inf")
+        if time:
+            worst = max(worst, _rel(np.array([t_hit[i]]), ref))
+            continue
         q1, v1 = z_hit[i, :n], z_hit[i, n:]
         vp, _, _ = reference_reset(raw, q1, v1, args[2], args[3], p)
         worst = max(worst, _rel(np.concatenate([q1, vp])[keep], ref))

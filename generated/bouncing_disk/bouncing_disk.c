@@ -582,6 +582,20 @@ int bouncing_disk_table_poincare(const double *x, const double *u_prev, const do
     return IMPACTGEN_OK;
 }
 
+int bouncing_disk_table_poincare_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = bouncing_disk_table_poincare(x + k * 5, u_prev + k * 2, u + k * 2, ud + k * 2, p, x_next + k * 5);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
+}
+
 int bouncing_disk_table_poincare_jac_x(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J)
 {
     double r_[25];
@@ -760,6 +774,20 @@ int bouncing_disk_table_poincare_jac_x(const double *x, const double *u_prev, co
         J[i_] = r_[0 + i_];
     }
     return IMPACTGEN_OK;
+}
+
+int bouncing_disk_table_poincare_jac_x_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = bouncing_disk_table_poincare_jac_x(x + k * 5, u_prev + k * 2, u + k * 2, ud + k * 2, p, J + k * 25);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
 }
 
 int bouncing_disk_table_poincare_jac_u(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J)
@@ -954,5 +982,286 @@ int bouncing_disk_table_poincare_jac_u(const double *x, const double *u_prev, co
         J[i_] = r_[0 + i_];
     }
     return IMPACTGEN_OK;
+}
+
+int bouncing_disk_table_poincare_jac_u_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = bouncing_disk_table_poincare_jac_u(x + k * 5, u_prev + k * 2, u + k * 2, ud + k * 2, p, J + k * 30);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
+}
+
+int bouncing_disk_table_poincare_time(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *t_return)
+{
+    double r_[1];
+    int i_;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
+    int best_ = -1, contact_ = 0;
+    for (i_ = 0; i_ < 5; ++i_) {
+        if (!isfinite(x[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(u_prev[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(u[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(ud[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 4; ++i_) {
+        if (!isfinite(p[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    (void)bouncing_disk_tolerances(tol_);
+    {
+        const double a0 = cos(u_prev[0]);
+        const double a1 = a0*x[3];
+        const double a2 = sin(u_prev[0]);
+        const double a3 = a2*x[2];
+        const double a4 = sin(u[0]);
+        const double a5 = cos(u[0]);
+        const double a6 = (p[1] + a2*x[0] + u_prev[1])/a0;
+        const double a7 = p[1] + a4*x[0] - a5*a6 + u[1];
+        if (!(a1 - a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        {
+            /* guard table: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a7/(fmax(fabs(a6), fmax(fabs(x[1]), fabs(x[0]))) + 1.0);
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a7), c1_ = a4*x[2] - a5*x[3], c2_ = (1.0/2.0)*a5*p[3];
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard table */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard table and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard table, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 0;
+            }
+        }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
+    if (best_ < 0) {
+        return IMPACTGEN_NO_IMPACT;
+    }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
+    if (best_ != 0) {
+        return IMPACTGEN_OTHER_GUARD;
+    }
+    {
+        const double t_hit_ = best_t_;
+        const double b0 = sin(u[0]);
+        const double b1 = t_hit_*x[2] + x[0];
+        const double b2 = cos(u[0]);
+        const double b3 = -1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*x[3] + (p[1] + u_prev[1] + x[0]*sin(u_prev[0]))/cos(u_prev[0]);
+        if (!(9.313225746154785e-10 - fabs(p[1] + b0*b1 - b2*b3 + u[1])/(fmax(fabs(b1), fmax(fabs(b3), fabs(t_hit_*x[4] + x[1]))) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(b0*x[2] - b2*(-p[3]*t_hit_ + x[3]) + ud[0]*(b0*b3 + b1*b2) + ud[1] > 0.0)) {
+            return IMPACTGEN_NO_IMPACT;
+        }
+        r_[0] = t_hit_;
+    }
+    for (i_ = 0; i_ < 1; ++i_) {
+        if (!isfinite(r_[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 1; ++i_) {
+        t_return[i_] = r_[0 + i_];
+    }
+    return IMPACTGEN_OK;
+}
+
+int bouncing_disk_table_poincare_time_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *t_return, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = bouncing_disk_table_poincare_time(x + k * 5, u_prev + k * 2, u + k * 2, ud + k * 2, p, t_return + k * 1);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
+}
+
+int bouncing_disk_table_poincare_time_grad(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g)
+{
+    double r_[11];
+    int i_;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
+    int best_ = -1, contact_ = 0;
+    for (i_ = 0; i_ < 5; ++i_) {
+        if (!isfinite(x[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(u_prev[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(u[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(ud[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 4; ++i_) {
+        if (!isfinite(p[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    (void)bouncing_disk_tolerances(tol_);
+    {
+        const double a0 = cos(u_prev[0]);
+        const double a1 = a0*x[3];
+        const double a2 = sin(u_prev[0]);
+        const double a3 = a2*x[2];
+        const double a4 = sin(u[0]);
+        const double a5 = cos(u[0]);
+        const double a6 = (p[1] + a2*x[0] + u_prev[1])/a0;
+        const double a7 = p[1] + a4*x[0] - a5*a6 + u[1];
+        if (!(a1 - a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        {
+            /* guard table: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a7/(fmax(fabs(a6), fmax(fabs(x[1]), fabs(x[0]))) + 1.0);
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a7), c1_ = a4*x[2] - a5*x[3], c2_ = (1.0/2.0)*a5*p[3];
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard table */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard table and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard table, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 0;
+            }
+        }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
+    if (best_ < 0) {
+        return IMPACTGEN_NO_IMPACT;
+    }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
+    if (best_ != 0) {
+        return IMPACTGEN_OTHER_GUARD;
+    }
+    {
+        const double t_hit_ = best_t_;
+        const double b0 = sin(u[0]);
+        const double b1 = t_hit_*x[2] + x[0];
+        const double b2 = cos(u[0]);
+        const double b3 = ((t_hit_)*(t_hit_));
+        const double b4 = cos(u_prev[0]);
+        const double b5 = (1.0/((b4)));
+        const double b6 = sin(u_prev[0]);
+        const double b7 = p[1] + b6*x[0] + u_prev[1];
+        const double b8 = b5*b7;
+        const double b9 = -1.0/2.0*b3*p[3] + b8 + t_hit_*x[3];
+        const double b10 = b0*x[2];
+        const double b11 = p[3]*t_hit_;
+        const double b12 = (1.0/((b10 + b11*b2 - b2*x[3])));
+        const double b13 = b12*t_hit_;
+        const double b14 = b2*x[0];
+        if (!(9.313225746154785e-10 - fabs(p[1] + b0*b1 - b2*b9 + u[1])/(fmax(fabs(b1), fmax(fabs(b9), fabs(t_hit_*x[4] + x[1]))) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(b10 - b2*(-b11 + x[3]) + ud[0]*(b0*b9 + b1*b2) + ud[1] > 0.0)) {
+            return IMPACTGEN_NO_IMPACT;
+        }
+        r_[0] = b12*(-b0 + b2*b5*b6);
+        r_[1] = 0.0;
+        r_[2] = -b0*b13;
+        r_[3] = b13*b2;
+        r_[4] = 0.0;
+        r_[5] = b12*(b14 + b2*b6*b7/((b4)*(b4)));
+        r_[6] = b12*b2*b5;
+        r_[7] = b12*((1.0/2.0)*b0*b3*p[3] - b0*b8 - b14 - t_hit_*(b0*x[3] + b2*x[2]));
+        r_[8] = -b12;
+        r_[9] = 0.0;
+        r_[10] = 0.0;
+    }
+    for (i_ = 0; i_ < 11; ++i_) {
+        if (!isfinite(r_[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 11; ++i_) {
+        g[i_] = r_[0 + i_];
+    }
+    return IMPACTGEN_OK;
+}
+
+int bouncing_disk_table_poincare_time_grad_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = bouncing_disk_table_poincare_time_grad(x + k * 5, u_prev + k * 2, u + k * 2, ud + k * 2, p, g + k * 11);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
 }
 

@@ -139,6 +139,7 @@ int bouncing_disk_flight(const double *q0, const double *qd0, const double *u, c
  *   x_next (out): (5) next section state
  */
 int bouncing_disk_table_poincare(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next);
+int bouncing_disk_table_poincare_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, int *status);
 
 /*
  * bouncing_disk_table_poincare_jac_x: Jacobian of bouncing_disk_table_poincare with respect to x (implicit function theorem through t*).
@@ -151,6 +152,7 @@ int bouncing_disk_table_poincare(const double *x, const double *u_prev, const do
  *   J (out): (5x5) row-major d x_next / d x
  */
 int bouncing_disk_table_poincare_jac_x(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J);
+int bouncing_disk_table_poincare_jac_x_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J, int *status);
 
 /*
  * bouncing_disk_table_poincare_jac_u: Jacobian of bouncing_disk_table_poincare with respect to (u_prev, u, ud).
@@ -163,6 +165,33 @@ int bouncing_disk_table_poincare_jac_x(const double *x, const double *u_prev, co
  *   J (out): (5x6) row-major d x_next / d (u_prev, u, ud)
  */
 int bouncing_disk_table_poincare_jac_u(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J);
+int bouncing_disk_table_poincare_jac_u_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J, int *status);
+
+/*
+ * bouncing_disk_table_poincare_time: Return time of bouncing_disk_table_poincare: the flight time t* from the lifted section state to the next impact (same statuses as the map).
+ * Implements: t* with h(q(t*; z0(x, u_prev)), u) = 0, the first crossing (paper 2, eq. 2)
+ *   x: (5) section state (x, theta, x_dot, y_dot, theta_dot), post-impact on 'table'
+ *   u_prev: (2) controls at the impact that produced x (NULL if none)
+ *   u: (2) controls during the flight and at the next impact (NULL if none)
+ *   ud: (2) control rates at the next impact (NULL if none)
+ *   p: (4) parameters
+ *   t_return (out): (1) flight time t* from the lifted x to the impact on 'table'
+ */
+int bouncing_disk_table_poincare_time(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *t_return);
+int bouncing_disk_table_poincare_time_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *t_return, int *status);
+
+/*
+ * bouncing_disk_table_poincare_time_grad: Gradient of bouncing_disk_table_poincare_time with respect to (x, u_prev, u, ud) (implicit function theorem through t*).
+ * Implements: t* with h(q(t*; z0(x, u_prev)), u) = 0, the first crossing (paper 2, eq. 2)
+ *   x: (5) section state (x, theta, x_dot, y_dot, theta_dot), post-impact on 'table'
+ *   u_prev: (2) controls at the impact that produced x (NULL if none)
+ *   u: (2) controls during the flight and at the next impact (NULL if none)
+ *   ud: (2) control rates at the next impact (NULL if none)
+ *   p: (4) parameters
+ *   g (out): (1x11) row-major d t* / d (x, u_prev, u, ud)
+ */
+int bouncing_disk_table_poincare_time_grad(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g);
+int bouncing_disk_table_poincare_time_grad_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g, int *status);
 
 #ifdef __cplusplus
 }

@@ -395,6 +395,85 @@ def bouncing_disk_table_poincare_jac_u():
         ["J"],
     )
 
+def bouncing_disk_table_poincare_time():
+    """Return time of bouncing_disk_table_poincare: the flight time t* from the lifted section state to the next impact (same statuses as the map)."""
+    x = ca.SX.sym("x", 5)
+    u_prev = ca.SX.sym("u_prev", 2)
+    u = ca.SX.sym("u", 2)
+    ud = ca.SX.sym("ud", 2)
+    p = ca.SX.sym("p", 4)
+    a0 = ca.sin(u[0])
+    a1 = ca.cos(u[0])
+    a2 = (p[1] + u_prev[1] + x[0]*ca.sin(u_prev[0]))/ca.cos(u_prev[0])
+    a3 = p[1] + a0*x[0] - a1*a2 + u[1]
+    times, into = [], []
+    c0, c1, c2 = a3, a0*x[2] - a1*x[3], ((1/2))*a1*p[3]
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a3/(ca.fmax(ca.fmax(ca.fabs(a2), ca.fabs(x[1])), ca.fabs(x[0])) + 1)) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    t_hit = times[0]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
+    out_t_return = ca.vertcat(t_hit)
+    return ca.Function(
+        "bouncing_disk_table_poincare_time",
+        [x, u_prev, u, ud, p],
+        [out_t_return],
+        ["x", "u_prev", "u", "ud", "p"],
+        ["t_return"],
+    )
+
+def bouncing_disk_table_poincare_time_grad():
+    """Gradient of bouncing_disk_table_poincare_time with respect to (x, u_prev, u, ud) (implicit function theorem through t*)."""
+    x = ca.SX.sym("x", 5)
+    u_prev = ca.SX.sym("u_prev", 2)
+    u = ca.SX.sym("u", 2)
+    ud = ca.SX.sym("ud", 2)
+    p = ca.SX.sym("p", 4)
+    a0 = ca.sin(u[0])
+    a1 = ca.cos(u[0])
+    a2 = (p[1] + u_prev[1] + x[0]*ca.sin(u_prev[0]))/ca.cos(u_prev[0])
+    a3 = p[1] + a0*x[0] - a1*a2 + u[1]
+    times, into = [], []
+    c0, c1, c2 = a3, a0*x[2] - a1*x[3], ((1/2))*a1*p[3]
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a3/(ca.fmax(ca.fmax(ca.fabs(a2), ca.fabs(x[1])), ca.fabs(x[0])) + 1)) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    t_hit = times[0]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
+    b0 = ca.sin(u[0])
+    b1 = ca.sin(u_prev[0])
+    b2 = ca.cos(u[0])
+    b3 = ca.cos(u_prev[0])
+    b4 = 1/b3
+    b5 = b2*t_hit
+    b6 = 1/(b0*x[2] - b2*x[3] + b5*p[3])
+    b7 = b2*x[0]
+    b8 = p[1] + b1*x[0] + u_prev[1]
+    out_g = ca.vertcat(b6*(-b0 + b1*b2*b4), 0, -b0*b6*t_hit, b5*b6, 0, b6*(b1*b2*b8/b3**2 + b7), b2*b4*b6, b6*(-b0*b4*b8 + ((1/2))*b0*p[3]*t_hit**2 - b7 - t_hit*(b0*x[3] + b2*x[2])), -b6, 0, 0)
+    return ca.Function(
+        "bouncing_disk_table_poincare_time_grad",
+        [x, u_prev, u, ud, p],
+        [out_g],
+        ["x", "u_prev", "u", "ud", "p"],
+        ["g"],
+    )
+
 
 def functions():
     """Every function of the model, by name."""
@@ -409,4 +488,6 @@ def functions():
         "bouncing_disk_table_poincare": bouncing_disk_table_poincare(),
         "bouncing_disk_table_poincare_jac_x": bouncing_disk_table_poincare_jac_x(),
         "bouncing_disk_table_poincare_jac_u": bouncing_disk_table_poincare_jac_u(),
+        "bouncing_disk_table_poincare_time": bouncing_disk_table_poincare_time(),
+        "bouncing_disk_table_poincare_time_grad": bouncing_disk_table_poincare_time_grad(),
     }

@@ -545,6 +545,20 @@ int disk_on_parabola_surface_poincare(const double *x, const double *u_prev, con
     return IMPACTGEN_OK;
 }
 
+int disk_on_parabola_surface_poincare_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = disk_on_parabola_surface_poincare(x + k * 5, u_prev, u, ud, p, x_next + k * 5);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
+}
+
 int disk_on_parabola_surface_poincare_jac_x(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J)
 {
     double r_[25];
@@ -752,5 +766,241 @@ int disk_on_parabola_surface_poincare_jac_x(const double *x, const double *u_pre
         J[i_] = r_[0 + i_];
     }
     return IMPACTGEN_OK;
+}
+
+int disk_on_parabola_surface_poincare_jac_x_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = disk_on_parabola_surface_poincare_jac_x(x + k * 5, u_prev, u, ud, p, J + k * 25);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
+}
+
+int disk_on_parabola_surface_poincare_time(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *t_return)
+{
+    double r_[1];
+    int i_;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
+    int best_ = -1, contact_ = 0;
+    for (i_ = 0; i_ < 5; ++i_) {
+        if (!isfinite(x[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    (void)u_prev;
+    (void)u;
+    (void)ud;
+    for (i_ = 0; i_ < 5; ++i_) {
+        if (!isfinite(p[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    (void)disk_on_parabola_tolerances(tol_);
+    {
+        const double a0 = 2.0*p[4]*x[0]*x[2];
+        const double a1 = a0 - x[3];
+        if (!(-a0 + x[3] + 1.1920928955078125e-07*fabs(a1) + 1.1920928955078125e-07 > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        {
+            /* guard surface: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = 0.0;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (0.0), c1_ = a1, c2_ = (1.0/2.0)*p[3] + p[4]*((x[2])*(x[2]));
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard surface */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard surface and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard surface, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 0;
+            }
+        }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
+    if (best_ < 0) {
+        return IMPACTGEN_NO_IMPACT;
+    }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
+    if (best_ != 0) {
+        return IMPACTGEN_OTHER_GUARD;
+    }
+    {
+        const double t_hit_ = best_t_;
+        const double b0 = t_hit_*x[3];
+        const double b1 = (1.0/2.0)*p[3]*((t_hit_)*(t_hit_));
+        const double b2 = p[4]*((x[0])*(x[0]));
+        const double b3 = t_hit_*x[2] + x[0];
+        if (!(9.313225746154785e-10 - fabs(b0 - b1 + b2 - ((b3)*(b3))*p[4])/(fmax(fabs(b3), fmax(fabs(t_hit_*x[4] + x[1]), fabs(p[1] + b0 - b1 + b2))) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(2.0*b3*p[4]*x[2] + p[3]*t_hit_ - x[3] > 0.0)) {
+            return IMPACTGEN_NO_IMPACT;
+        }
+        r_[0] = t_hit_;
+    }
+    for (i_ = 0; i_ < 1; ++i_) {
+        if (!isfinite(r_[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 1; ++i_) {
+        t_return[i_] = r_[0 + i_];
+    }
+    return IMPACTGEN_OK;
+}
+
+int disk_on_parabola_surface_poincare_time_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *t_return, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = disk_on_parabola_surface_poincare_time(x + k * 5, u_prev, u, ud, p, t_return + k * 1);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
+}
+
+int disk_on_parabola_surface_poincare_time_grad(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g)
+{
+    double r_[5];
+    int i_;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
+    int best_ = -1, contact_ = 0;
+    for (i_ = 0; i_ < 5; ++i_) {
+        if (!isfinite(x[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    (void)u_prev;
+    (void)u;
+    (void)ud;
+    for (i_ = 0; i_ < 5; ++i_) {
+        if (!isfinite(p[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    (void)disk_on_parabola_tolerances(tol_);
+    {
+        const double a0 = 2.0*p[4]*x[0]*x[2];
+        const double a1 = a0 - x[3];
+        if (!(-a0 + x[3] + 1.1920928955078125e-07*fabs(a1) + 1.1920928955078125e-07 > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        {
+            /* guard surface: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = 0.0;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (0.0), c1_ = a1, c2_ = (1.0/2.0)*p[3] + p[4]*((x[2])*(x[2]));
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard surface */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard surface and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard surface, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 0;
+            }
+        }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
+    if (best_ < 0) {
+        return IMPACTGEN_NO_IMPACT;
+    }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
+    if (best_ != 0) {
+        return IMPACTGEN_OTHER_GUARD;
+    }
+    {
+        const double t_hit_ = best_t_;
+        const double b0 = t_hit_*x[3];
+        const double b1 = ((t_hit_)*(t_hit_));
+        const double b2 = (1.0/2.0)*p[3];
+        const double b3 = b1*b2;
+        const double b4 = p[4]*((x[0])*(x[0]));
+        const double b5 = t_hit_*x[2];
+        const double b6 = b5 + x[0];
+        const double b7 = -x[3];
+        const double b8 = 2.0*p[4];
+        const double b9 = b8*x[2];
+        const double b10 = 2.0*t_hit_;
+        const double b11 = (1.0/((b10*(b2 + p[4]*((x[2])*(x[2]))) + b7 + b9*x[0])));
+        if (!(9.313225746154785e-10 - fabs(b0 - b3 + b4 - ((b6)*(b6))*p[4])/(fmax(fabs(b6), fmax(fabs(t_hit_*x[4] + x[1]), fabs(p[1] + b0 - b3 + b4))) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(b6*b9 + b7 + p[3]*t_hit_ > 0.0)) {
+            return IMPACTGEN_NO_IMPACT;
+        }
+        r_[0] = -b11*b5*b8;
+        r_[1] = 0.0;
+        r_[2] = b11*(-b1*b9 - b10*p[4]*x[0]);
+        r_[3] = b11*t_hit_;
+        r_[4] = 0.0;
+    }
+    for (i_ = 0; i_ < 5; ++i_) {
+        if (!isfinite(r_[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 5; ++i_) {
+        g[i_] = r_[0 + i_];
+    }
+    return IMPACTGEN_OK;
+}
+
+int disk_on_parabola_surface_poincare_time_grad_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = disk_on_parabola_surface_poincare_time_grad(x + k * 5, u_prev, u, ud, p, g + k * 5);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
 }
 

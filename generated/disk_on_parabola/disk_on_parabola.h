@@ -139,6 +139,7 @@ int disk_on_parabola_flight(const double *q0, const double *qd0, const double *u
  *   x_next (out): (5) next section state
  */
 int disk_on_parabola_surface_poincare(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next);
+int disk_on_parabola_surface_poincare_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, int *status);
 
 /*
  * disk_on_parabola_surface_poincare_jac_x: Jacobian of disk_on_parabola_surface_poincare with respect to x (implicit function theorem through t*).
@@ -151,6 +152,33 @@ int disk_on_parabola_surface_poincare(const double *x, const double *u_prev, con
  *   J (out): (5x5) row-major d x_next / d x
  */
 int disk_on_parabola_surface_poincare_jac_x(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J);
+int disk_on_parabola_surface_poincare_jac_x_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J, int *status);
+
+/*
+ * disk_on_parabola_surface_poincare_time: Return time of disk_on_parabola_surface_poincare: the flight time t* from the lifted section state to the next impact (same statuses as the map).
+ * Implements: t* with h(q(t*; z0(x, u_prev)), u) = 0, the first crossing (paper 2, eq. 2)
+ *   x: (5) section state (x, theta, x_dot, y_dot, theta_dot), post-impact on 'surface'
+ *   u_prev: (0) controls at the impact that produced x (NULL if none)
+ *   u: (0) controls during the flight and at the next impact (NULL if none)
+ *   ud: (0) control rates at the next impact (NULL if none)
+ *   p: (5) parameters
+ *   t_return (out): (1) flight time t* from the lifted x to the impact on 'surface'
+ */
+int disk_on_parabola_surface_poincare_time(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *t_return);
+int disk_on_parabola_surface_poincare_time_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *t_return, int *status);
+
+/*
+ * disk_on_parabola_surface_poincare_time_grad: Gradient of disk_on_parabola_surface_poincare_time with respect to (x, u_prev, u, ud) (implicit function theorem through t*).
+ * Implements: t* with h(q(t*; z0(x, u_prev)), u) = 0, the first crossing (paper 2, eq. 2)
+ *   x: (5) section state (x, theta, x_dot, y_dot, theta_dot), post-impact on 'surface'
+ *   u_prev: (0) controls at the impact that produced x (NULL if none)
+ *   u: (0) controls during the flight and at the next impact (NULL if none)
+ *   ud: (0) control rates at the next impact (NULL if none)
+ *   p: (5) parameters
+ *   g (out): (1x5) row-major d t* / d (x, u_prev, u, ud)
+ */
+int disk_on_parabola_surface_poincare_time_grad(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g);
+int disk_on_parabola_surface_poincare_time_grad_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g, int *status);
 
 #ifdef __cplusplus
 }

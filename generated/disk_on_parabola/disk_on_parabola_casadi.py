@@ -335,6 +335,74 @@ def disk_on_parabola_surface_poincare_jac_x():
         ["J"],
     )
 
+def disk_on_parabola_surface_poincare_time():
+    """Return time of disk_on_parabola_surface_poincare: the flight time t* from the lifted section state to the next impact (same statuses as the map)."""
+    x = ca.SX.sym("x", 5)
+    u_prev = ca.SX.sym("u_prev", 0)
+    u = ca.SX.sym("u", 0)
+    ud = ca.SX.sym("ud", 0)
+    p = ca.SX.sym("p", 5)
+    times, into = [], []
+    c0, c1, c2 = 0, 2*p[4]*x[0]*x[2] - x[3], ((1/2))*p[3] + p[4]*x[2]**2
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(0) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    t_hit = times[0]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
+    out_t_return = ca.vertcat(t_hit)
+    return ca.Function(
+        "disk_on_parabola_surface_poincare_time",
+        [x, u_prev, u, ud, p],
+        [out_t_return],
+        ["x", "u_prev", "u", "ud", "p"],
+        ["t_return"],
+    )
+
+def disk_on_parabola_surface_poincare_time_grad():
+    """Gradient of disk_on_parabola_surface_poincare_time with respect to (x, u_prev, u, ud) (implicit function theorem through t*)."""
+    x = ca.SX.sym("x", 5)
+    u_prev = ca.SX.sym("u_prev", 0)
+    u = ca.SX.sym("u", 0)
+    ud = ca.SX.sym("ud", 0)
+    p = ca.SX.sym("p", 5)
+    times, into = [], []
+    c0, c1, c2 = 0, 2*p[4]*x[0]*x[2] - x[3], ((1/2))*p[3] + p[4]*x[2]**2
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(0) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    t_hit = times[0]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
+    b0 = p[4]*x[0]
+    b1 = 2*x[2]
+    b2 = 2*t_hit
+    b3 = 1/(b0*b1 + b2*(((1/2))*p[3] + p[4]*x[2]**2) - x[3])
+    b4 = b3*t_hit
+    b5 = b1*p[4]
+    out_g = ca.vertcat(-b4*b5, 0, b3*(-b0*b2 - b5*t_hit**2), b4, 0)
+    return ca.Function(
+        "disk_on_parabola_surface_poincare_time_grad",
+        [x, u_prev, u, ud, p],
+        [out_g],
+        ["x", "u_prev", "u", "ud", "p"],
+        ["g"],
+    )
+
 
 def functions():
     """Every function of the model, by name."""
@@ -348,4 +416,6 @@ def functions():
         "disk_on_parabola_flight": disk_on_parabola_flight(),
         "disk_on_parabola_surface_poincare": disk_on_parabola_surface_poincare(),
         "disk_on_parabola_surface_poincare_jac_x": disk_on_parabola_surface_poincare_jac_x(),
+        "disk_on_parabola_surface_poincare_time": disk_on_parabola_surface_poincare_time(),
+        "disk_on_parabola_surface_poincare_time_grad": disk_on_parabola_surface_poincare_time_grad(),
     }

@@ -872,6 +872,20 @@ int wedge_billiard_right_poincare(const double *x, const double *u_prev, const d
     return IMPACTGEN_OK;
 }
 
+int wedge_billiard_right_poincare_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = wedge_billiard_right_poincare(x + k * 3, u_prev + k * 2, u + k * 2, ud + k * 2, p, x_next + k * 3);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
+}
+
 int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J)
 {
     double r_[9];
@@ -1064,6 +1078,20 @@ int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, c
         J[i_] = r_[0 + i_];
     }
     return IMPACTGEN_OK;
+}
+
+int wedge_billiard_right_poincare_jac_x_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = wedge_billiard_right_poincare_jac_x(x + k * 3, u_prev + k * 2, u + k * 2, ud + k * 2, p, J + k * 9);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
 }
 
 int wedge_billiard_right_poincare_jac_u(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J)
@@ -1274,6 +1302,396 @@ int wedge_billiard_right_poincare_jac_u(const double *x, const double *u_prev, c
     return IMPACTGEN_OK;
 }
 
+int wedge_billiard_right_poincare_jac_u_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = wedge_billiard_right_poincare_jac_u(x + k * 3, u_prev + k * 2, u + k * 2, ud + k * 2, p, J + k * 18);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
+}
+
+int wedge_billiard_right_poincare_time(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *t_return)
+{
+    double r_[1];
+    int i_;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
+    int best_ = -1, contact_ = 0;
+    for (i_ = 0; i_ < 3; ++i_) {
+        if (!isfinite(x[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(u_prev[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(u[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(ud[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(p[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    (void)wedge_billiard_tolerances(tol_);
+    {
+        const double a0 = u_prev[0] + p[1];
+        const double a1 = sin(a0);
+        const double a2 = a1*x[2];
+        const double a3 = cos(a0);
+        const double a4 = a3*x[1];
+        const double a5 = u[0] + p[1];
+        const double a6 = sin(a5);
+        const double a7 = cos(a5);
+        const double a8 = (1.0/((a3)));
+        const double a9 = a1*a7*a8*x[0] - a6*x[0];
+        const double a10 = (1.0/2.0)*p[0];
+        const double a11 = a1*a8*x[0];
+        const double a12 = (1.0/((fmax(fabs(a11), fabs(x[0])) + 1.0)));
+        const double a13 = u[1] + p[1];
+        const double a14 = sin(a13);
+        const double a15 = cos(a13);
+        const double a16 = -a11*a15 - a14*x[0];
+        if (!(a2 - a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        {
+            /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a12*a9;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a7*x[1], c2_ = a10*a6;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard right */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard right, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 0;
+            }
+        }
+        {
+            /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a12*a16;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a16), c1_ = -a14*x[2] - a15*x[1], c2_ = a10*a14;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard left */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard left, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 1;
+            }
+        }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
+    if (best_ < 0) {
+        return IMPACTGEN_NO_IMPACT;
+    }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
+    {
+        const double t_hit_ = best_t_;
+        const double b0 = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
+        const double b1 = u_prev[0] + p[1];
+        const double b2 = t_hit_*x[1] + x[0]*sin(b1)/cos(b1);
+        const double b3 = (1.0/((fmax(fabs(b0), fabs(b2)) + 1.0)));
+        const double b4 = u[0] + p[1];
+        const double b5 = sin(b4);
+        const double b6 = cos(b4);
+        const double b7 = -b0*b5 + b2*b6;
+        const double b8 = -p[0]*t_hit_ + x[2];
+        const double b9 = -b5*b8 + b6*x[1];
+        const double b10 = u[1] + p[1];
+        const double b11 = sin(b10);
+        const double b12 = cos(b10);
+        /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
+        int n_at_ = 0, target_at_ = best_ == 0;
+        if (best_ != 0 && fabs(b3*b7) < tol_[0] && (b9) > best_tol_) {
+            ++n_at_;
+            target_at_ = 1;
+        }
+        if (best_ != 1 && fabs(b3*(-b0*b11 - b12*b2)) < tol_[0] && (-b11*b8 - b12*x[1]) > best_tol_) {
+            ++n_at_;
+        }
+        if (!target_at_) {
+            return IMPACTGEN_OTHER_GUARD;
+        }
+        if (n_at_ > 0) {
+            return IMPACTGEN_SIMULTANEOUS;
+        }
+        if (!(-b3*fabs(b7) + 9.313225746154785e-10 > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(b9 + ud[0]*(-b0*b6 - b2*b5) > 0.0)) {
+            return IMPACTGEN_NO_IMPACT;
+        }
+        r_[0] = t_hit_;
+    }
+    for (i_ = 0; i_ < 1; ++i_) {
+        if (!isfinite(r_[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 1; ++i_) {
+        t_return[i_] = r_[0 + i_];
+    }
+    return IMPACTGEN_OK;
+}
+
+int wedge_billiard_right_poincare_time_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *t_return, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = wedge_billiard_right_poincare_time(x + k * 3, u_prev + k * 2, u + k * 2, ud + k * 2, p, t_return + k * 1);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
+}
+
+int wedge_billiard_right_poincare_time_grad(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g)
+{
+    double r_[9];
+    int i_;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
+    int best_ = -1, contact_ = 0;
+    for (i_ = 0; i_ < 3; ++i_) {
+        if (!isfinite(x[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(u_prev[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(u[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(ud[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(p[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    (void)wedge_billiard_tolerances(tol_);
+    {
+        const double a0 = u_prev[0] + p[1];
+        const double a1 = sin(a0);
+        const double a2 = a1*x[2];
+        const double a3 = cos(a0);
+        const double a4 = a3*x[1];
+        const double a5 = u[0] + p[1];
+        const double a6 = sin(a5);
+        const double a7 = cos(a5);
+        const double a8 = (1.0/((a3)));
+        const double a9 = a1*a7*a8*x[0] - a6*x[0];
+        const double a10 = (1.0/2.0)*p[0];
+        const double a11 = a1*a8*x[0];
+        const double a12 = (1.0/((fmax(fabs(a11), fabs(x[0])) + 1.0)));
+        const double a13 = u[1] + p[1];
+        const double a14 = sin(a13);
+        const double a15 = cos(a13);
+        const double a16 = -a11*a15 - a14*x[0];
+        if (!(a2 - a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        {
+            /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a12*a9;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a7*x[1], c2_ = a10*a6;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard right */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard right, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 0;
+            }
+        }
+        {
+            /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a12*a16;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a16), c1_ = -a14*x[2] - a15*x[1], c2_ = a10*a14;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard left */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard left, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 1;
+            }
+        }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
+    if (best_ < 0) {
+        return IMPACTGEN_NO_IMPACT;
+    }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
+    {
+        const double t_hit_ = best_t_;
+        const double b0 = (1.0/2.0)*p[0]*((t_hit_)*(t_hit_));
+        const double b1 = -b0 + t_hit_*x[2] + x[0];
+        const double b2 = u_prev[0] + p[1];
+        const double b3 = cos(b2);
+        const double b4 = (1.0/((b3)));
+        const double b5 = sin(b2);
+        const double b6 = b4*b5;
+        const double b7 = b6*x[0] + t_hit_*x[1];
+        const double b8 = (1.0/((fmax(fabs(b1), fabs(b7)) + 1.0)));
+        const double b9 = u[0] + p[1];
+        const double b10 = sin(b9);
+        const double b11 = cos(b9);
+        const double b12 = -b1*b10 + b11*b7;
+        const double b13 = b11*x[1];
+        const double b14 = p[0]*t_hit_;
+        const double b15 = -b14 + x[2];
+        const double b16 = -b10*b15 + b13;
+        const double b17 = u[1] + p[1];
+        const double b18 = sin(b17);
+        const double b19 = cos(b17);
+        const double b20 = (1.0/((b10*b14 - b10*x[2] + b13)));
+        const double b21 = b20*t_hit_;
+        const double b22 = b11*x[0];
+        /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
+        int n_at_ = 0, target_at_ = best_ == 0;
+        if (best_ != 0 && fabs(b12*b8) < tol_[0] && (b16) > best_tol_) {
+            ++n_at_;
+            target_at_ = 1;
+        }
+        if (best_ != 1 && fabs(b8*(-b1*b18 - b19*b7)) < tol_[0] && (-b15*b18 - b19*x[1]) > best_tol_) {
+            ++n_at_;
+        }
+        if (!target_at_) {
+            return IMPACTGEN_OTHER_GUARD;
+        }
+        if (n_at_ > 0) {
+            return IMPACTGEN_SIMULTANEOUS;
+        }
+        if (!(-b8*fabs(b12) + 9.313225746154785e-10 > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(b16 + ud[0]*(-b1*b11 - b10*b7) > 0.0)) {
+            return IMPACTGEN_NO_IMPACT;
+        }
+        r_[0] = b20*(b10 - b11*b6);
+        r_[1] = -b11*b21;
+        r_[2] = b10*b21;
+        r_[3] = b20*(-b22 - b22*((b5)*(b5))/((b3)*(b3)));
+        r_[4] = 0.0;
+        r_[5] = b20*(-b0*b11 + b10*b4*b5*x[0] + b22 - t_hit_*(-b10*x[1] - b11*x[2]));
+        r_[6] = 0.0;
+        r_[7] = 0.0;
+        r_[8] = 0.0;
+    }
+    for (i_ = 0; i_ < 9; ++i_) {
+        if (!isfinite(r_[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 9; ++i_) {
+        g[i_] = r_[0 + i_];
+    }
+    return IMPACTGEN_OK;
+}
+
+int wedge_billiard_right_poincare_time_grad_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = wedge_billiard_right_poincare_time_grad(x + k * 3, u_prev + k * 2, u + k * 2, ud + k * 2, p, g + k * 9);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
+}
+
 int wedge_billiard_left_poincare(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next)
 {
     double r_[3];
@@ -1443,6 +1861,20 @@ int wedge_billiard_left_poincare(const double *x, const double *u_prev, const do
         x_next[i_] = r_[0 + i_];
     }
     return IMPACTGEN_OK;
+}
+
+int wedge_billiard_left_poincare_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = wedge_billiard_left_poincare(x + k * 3, u_prev + k * 2, u + k * 2, ud + k * 2, p, x_next + k * 3);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
 }
 
 int wedge_billiard_left_poincare_jac_x(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J)
@@ -1634,6 +2066,20 @@ int wedge_billiard_left_poincare_jac_x(const double *x, const double *u_prev, co
         J[i_] = r_[0 + i_];
     }
     return IMPACTGEN_OK;
+}
+
+int wedge_billiard_left_poincare_jac_x_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = wedge_billiard_left_poincare_jac_x(x + k * 3, u_prev + k * 2, u + k * 2, ud + k * 2, p, J + k * 9);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
 }
 
 int wedge_billiard_left_poincare_jac_u(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J)
@@ -1839,5 +2285,392 @@ int wedge_billiard_left_poincare_jac_u(const double *x, const double *u_prev, co
         J[i_] = r_[0 + i_];
     }
     return IMPACTGEN_OK;
+}
+
+int wedge_billiard_left_poincare_jac_u_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = wedge_billiard_left_poincare_jac_u(x + k * 3, u_prev + k * 2, u + k * 2, ud + k * 2, p, J + k * 18);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
+}
+
+int wedge_billiard_left_poincare_time(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *t_return)
+{
+    double r_[1];
+    int i_;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
+    int best_ = -1, contact_ = 0;
+    for (i_ = 0; i_ < 3; ++i_) {
+        if (!isfinite(x[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(u_prev[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(u[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(ud[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(p[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    (void)wedge_billiard_tolerances(tol_);
+    {
+        const double a0 = u_prev[1] + p[1];
+        const double a1 = cos(a0);
+        const double a2 = sin(a0);
+        const double a3 = a1*x[1] + a2*x[2];
+        const double a4 = u[0] + p[1];
+        const double a5 = sin(a4);
+        const double a6 = cos(a4);
+        const double a7 = (1.0/((a1)));
+        const double a8 = a2*a7*x[0];
+        const double a9 = -a5*x[0] - a6*a8;
+        const double a10 = (1.0/2.0)*p[0];
+        const double a11 = (1.0/((fmax(fabs(a8), fabs(x[0])) + 1.0)));
+        const double a12 = u[1] + p[1];
+        const double a13 = sin(a12);
+        const double a14 = cos(a12);
+        const double a15 = -a13*x[0] + a14*a2*a7*x[0];
+        if (!(a3 + 1.1920928955078125e-07*fabs(a3) + 1.1920928955078125e-07 > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        {
+            /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a11*a9;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a5*x[2] + a6*x[1], c2_ = a10*a5;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard right */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard right, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 0;
+            }
+        }
+        {
+            /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a11*a15;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a15), c1_ = -a13*x[2] - a14*x[1], c2_ = a10*a13;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard left */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard left, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 1;
+            }
+        }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
+    if (best_ < 0) {
+        return IMPACTGEN_NO_IMPACT;
+    }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
+    {
+        const double t_hit_ = best_t_;
+        const double b0 = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
+        const double b1 = u_prev[1] + p[1];
+        const double b2 = t_hit_*x[1] - x[0]*sin(b1)/cos(b1);
+        const double b3 = (1.0/((fmax(fabs(b0), fabs(b2)) + 1.0)));
+        const double b4 = u[1] + p[1];
+        const double b5 = sin(b4);
+        const double b6 = cos(b4);
+        const double b7 = b0*b5 + b2*b6;
+        const double b8 = -p[0]*t_hit_ + x[2];
+        const double b9 = b5*b8 + b6*x[1];
+        const double b10 = u[0] + p[1];
+        const double b11 = sin(b10);
+        const double b12 = cos(b10);
+        /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
+        int n_at_ = 0, target_at_ = best_ == 1;
+        if (best_ != 0 && fabs(b3*(-b0*b11 + b12*b2)) < tol_[0] && (-b11*b8 + b12*x[1]) > best_tol_) {
+            ++n_at_;
+        }
+        if (best_ != 1 && fabs(-b3*b7) < tol_[0] && (-b9) > best_tol_) {
+            ++n_at_;
+            target_at_ = 1;
+        }
+        if (!target_at_) {
+            return IMPACTGEN_OTHER_GUARD;
+        }
+        if (n_at_ > 0) {
+            return IMPACTGEN_SIMULTANEOUS;
+        }
+        if (!(-b3*fabs(b7) + 9.313225746154785e-10 > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(-b9 + ud[1]*(-b0*b6 + b2*b5) > 0.0)) {
+            return IMPACTGEN_NO_IMPACT;
+        }
+        r_[0] = t_hit_;
+    }
+    for (i_ = 0; i_ < 1; ++i_) {
+        if (!isfinite(r_[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 1; ++i_) {
+        t_return[i_] = r_[0 + i_];
+    }
+    return IMPACTGEN_OK;
+}
+
+int wedge_billiard_left_poincare_time_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *t_return, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = wedge_billiard_left_poincare_time(x + k * 3, u_prev + k * 2, u + k * 2, ud + k * 2, p, t_return + k * 1);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
+}
+
+int wedge_billiard_left_poincare_time_grad(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g)
+{
+    double r_[9];
+    int i_;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
+    int best_ = -1, contact_ = 0;
+    for (i_ = 0; i_ < 3; ++i_) {
+        if (!isfinite(x[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(u_prev[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(u[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(ud[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(p[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    (void)wedge_billiard_tolerances(tol_);
+    {
+        const double a0 = u_prev[1] + p[1];
+        const double a1 = cos(a0);
+        const double a2 = sin(a0);
+        const double a3 = a1*x[1] + a2*x[2];
+        const double a4 = u[0] + p[1];
+        const double a5 = sin(a4);
+        const double a6 = cos(a4);
+        const double a7 = (1.0/((a1)));
+        const double a8 = a2*a7*x[0];
+        const double a9 = -a5*x[0] - a6*a8;
+        const double a10 = (1.0/2.0)*p[0];
+        const double a11 = (1.0/((fmax(fabs(a8), fabs(x[0])) + 1.0)));
+        const double a12 = u[1] + p[1];
+        const double a13 = sin(a12);
+        const double a14 = cos(a12);
+        const double a15 = -a13*x[0] + a14*a2*a7*x[0];
+        if (!(a3 + 1.1920928955078125e-07*fabs(a3) + 1.1920928955078125e-07 > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        {
+            /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a11*a9;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a5*x[2] + a6*x[1], c2_ = a10*a5;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard right */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard right, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 0;
+            }
+        }
+        {
+            /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a11*a15;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a15), c1_ = -a13*x[2] - a14*x[1], c2_ = a10*a13;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard left */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard left, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 1;
+            }
+        }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
+    if (best_ < 0) {
+        return IMPACTGEN_NO_IMPACT;
+    }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
+    {
+        const double t_hit_ = best_t_;
+        const double b0 = (1.0/2.0)*p[0]*((t_hit_)*(t_hit_));
+        const double b1 = -b0 + t_hit_*x[2] + x[0];
+        const double b2 = u_prev[1] + p[1];
+        const double b3 = cos(b2);
+        const double b4 = (1.0/((b3)));
+        const double b5 = sin(b2);
+        const double b6 = b4*b5;
+        const double b7 = -b6*x[0] + t_hit_*x[1];
+        const double b8 = (1.0/((fmax(fabs(b1), fabs(b7)) + 1.0)));
+        const double b9 = u[1] + p[1];
+        const double b10 = sin(b9);
+        const double b11 = cos(b9);
+        const double b12 = b1*b10 + b11*b7;
+        const double b13 = b11*x[1];
+        const double b14 = -p[0]*t_hit_ + x[2];
+        const double b15 = b10*b14 + b13;
+        const double b16 = u[0] + p[1];
+        const double b17 = sin(b16);
+        const double b18 = cos(b16);
+        const double b19 = (1.0/((b10*p[0]*t_hit_ - b10*x[2] - b13)));
+        const double b20 = b19*t_hit_;
+        const double b21 = b11*x[0];
+        /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
+        int n_at_ = 0, target_at_ = best_ == 1;
+        if (best_ != 0 && fabs(b8*(-b1*b17 + b18*b7)) < tol_[0] && (-b14*b17 + b18*x[1]) > best_tol_) {
+            ++n_at_;
+        }
+        if (best_ != 1 && fabs(-b12*b8) < tol_[0] && (-b15) > best_tol_) {
+            ++n_at_;
+            target_at_ = 1;
+        }
+        if (!target_at_) {
+            return IMPACTGEN_OTHER_GUARD;
+        }
+        if (n_at_ > 0) {
+            return IMPACTGEN_SIMULTANEOUS;
+        }
+        if (!(-b8*fabs(b12) + 9.313225746154785e-10 > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(-b15 + ud[1]*(-b1*b11 + b10*b7) > 0.0)) {
+            return IMPACTGEN_NO_IMPACT;
+        }
+        r_[0] = b19*(b10 - b11*b6);
+        r_[1] = b11*b20;
+        r_[2] = b10*b20;
+        r_[3] = 0.0;
+        r_[4] = b19*(-b21 - b21*((b5)*(b5))/((b3)*(b3)));
+        r_[5] = 0.0;
+        r_[6] = b19*(-b0*b11 + b10*b4*b5*x[0] + b21 - t_hit_*(b10*x[1] - b11*x[2]));
+        r_[7] = 0.0;
+        r_[8] = 0.0;
+    }
+    for (i_ = 0; i_ < 9; ++i_) {
+        if (!isfinite(r_[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 9; ++i_) {
+        g[i_] = r_[0 + i_];
+    }
+    return IMPACTGEN_OK;
+}
+
+int wedge_billiard_left_poincare_time_grad_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = wedge_billiard_left_poincare_time_grad(x + k * 3, u_prev + k * 2, u + k * 2, ud + k * 2, p, g + k * 9);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
 }
 

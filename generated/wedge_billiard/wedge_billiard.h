@@ -175,6 +175,7 @@ int wedge_billiard_flight(const double *q0, const double *qd0, const double *u, 
  *   x_next (out): (3) next section state
  */
 int wedge_billiard_right_poincare(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next);
+int wedge_billiard_right_poincare_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, int *status);
 
 /*
  * wedge_billiard_right_poincare_jac_x: Jacobian of wedge_billiard_right_poincare with respect to x (implicit function theorem through t*).
@@ -187,6 +188,7 @@ int wedge_billiard_right_poincare(const double *x, const double *u_prev, const d
  *   J (out): (3x3) row-major d x_next / d x
  */
 int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J);
+int wedge_billiard_right_poincare_jac_x_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J, int *status);
 
 /*
  * wedge_billiard_right_poincare_jac_u: Jacobian of wedge_billiard_right_poincare with respect to (u_prev, u, ud).
@@ -199,6 +201,33 @@ int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, c
  *   J (out): (3x6) row-major d x_next / d (u_prev, u, ud)
  */
 int wedge_billiard_right_poincare_jac_u(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J);
+int wedge_billiard_right_poincare_jac_u_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J, int *status);
+
+/*
+ * wedge_billiard_right_poincare_time: Return time of wedge_billiard_right_poincare: the flight time t* from the lifted section state to the next impact (same statuses as the map).
+ * Implements: t* with h(q(t*; z0(x, u_prev)), u) = 0, the first crossing (paper 2, eq. 2)
+ *   x: (3) section state (y, x_dot, y_dot), post-impact on 'right'
+ *   u_prev: (2) controls at the impact that produced x (NULL if none)
+ *   u: (2) controls during the flight and at the next impact (NULL if none)
+ *   ud: (2) control rates at the next impact (NULL if none)
+ *   p: (2) parameters
+ *   t_return (out): (1) flight time t* from the lifted x to the impact on 'right'
+ */
+int wedge_billiard_right_poincare_time(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *t_return);
+int wedge_billiard_right_poincare_time_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *t_return, int *status);
+
+/*
+ * wedge_billiard_right_poincare_time_grad: Gradient of wedge_billiard_right_poincare_time with respect to (x, u_prev, u, ud) (implicit function theorem through t*).
+ * Implements: t* with h(q(t*; z0(x, u_prev)), u) = 0, the first crossing (paper 2, eq. 2)
+ *   x: (3) section state (y, x_dot, y_dot), post-impact on 'right'
+ *   u_prev: (2) controls at the impact that produced x (NULL if none)
+ *   u: (2) controls during the flight and at the next impact (NULL if none)
+ *   ud: (2) control rates at the next impact (NULL if none)
+ *   p: (2) parameters
+ *   g (out): (1x9) row-major d t* / d (x, u_prev, u, ud)
+ */
+int wedge_billiard_right_poincare_time_grad(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g);
+int wedge_billiard_right_poincare_time_grad_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g, int *status);
 
 /*
  * wedge_billiard_left_poincare: Return map to guard 'left': lift x with u_prev (x solved from h = 0), fly with u held constant, reset with (u, ud). The flight must reach 'left' first (else IMPACTGEN_OTHER_GUARD); starts on or beyond a guard and grazing follow NAME_flight (derive/tolerances.py).
@@ -211,6 +240,7 @@ int wedge_billiard_right_poincare_jac_u(const double *x, const double *u_prev, c
  *   x_next (out): (3) next section state
  */
 int wedge_billiard_left_poincare(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next);
+int wedge_billiard_left_poincare_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, int *status);
 
 /*
  * wedge_billiard_left_poincare_jac_x: Jacobian of wedge_billiard_left_poincare with respect to x (implicit function theorem through t*).
@@ -223,6 +253,7 @@ int wedge_billiard_left_poincare(const double *x, const double *u_prev, const do
  *   J (out): (3x3) row-major d x_next / d x
  */
 int wedge_billiard_left_poincare_jac_x(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J);
+int wedge_billiard_left_poincare_jac_x_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J, int *status);
 
 /*
  * wedge_billiard_left_poincare_jac_u: Jacobian of wedge_billiard_left_poincare with respect to (u_prev, u, ud).
@@ -235,6 +266,33 @@ int wedge_billiard_left_poincare_jac_x(const double *x, const double *u_prev, co
  *   J (out): (3x6) row-major d x_next / d (u_prev, u, ud)
  */
 int wedge_billiard_left_poincare_jac_u(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J);
+int wedge_billiard_left_poincare_jac_u_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J, int *status);
+
+/*
+ * wedge_billiard_left_poincare_time: Return time of wedge_billiard_left_poincare: the flight time t* from the lifted section state to the next impact (same statuses as the map).
+ * Implements: t* with h(q(t*; z0(x, u_prev)), u) = 0, the first crossing (paper 2, eq. 2)
+ *   x: (3) section state (y, x_dot, y_dot), post-impact on 'left'
+ *   u_prev: (2) controls at the impact that produced x (NULL if none)
+ *   u: (2) controls during the flight and at the next impact (NULL if none)
+ *   ud: (2) control rates at the next impact (NULL if none)
+ *   p: (2) parameters
+ *   t_return (out): (1) flight time t* from the lifted x to the impact on 'left'
+ */
+int wedge_billiard_left_poincare_time(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *t_return);
+int wedge_billiard_left_poincare_time_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *t_return, int *status);
+
+/*
+ * wedge_billiard_left_poincare_time_grad: Gradient of wedge_billiard_left_poincare_time with respect to (x, u_prev, u, ud) (implicit function theorem through t*).
+ * Implements: t* with h(q(t*; z0(x, u_prev)), u) = 0, the first crossing (paper 2, eq. 2)
+ *   x: (3) section state (y, x_dot, y_dot), post-impact on 'left'
+ *   u_prev: (2) controls at the impact that produced x (NULL if none)
+ *   u: (2) controls during the flight and at the next impact (NULL if none)
+ *   ud: (2) control rates at the next impact (NULL if none)
+ *   p: (2) parameters
+ *   g (out): (1x9) row-major d t* / d (x, u_prev, u, ud)
+ */
+int wedge_billiard_left_poincare_time_grad(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g);
+int wedge_billiard_left_poincare_time_grad_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g, int *status);
 
 #ifdef __cplusplus
 }

@@ -487,6 +487,128 @@ def wedge_billiard_right_poincare_jac_u():
         ["J"],
     )
 
+def wedge_billiard_right_poincare_time():
+    """Return time of wedge_billiard_right_poincare: the flight time t* from the lifted section state to the next impact (same statuses as the map)."""
+    x = ca.SX.sym("x", 3)
+    u_prev = ca.SX.sym("u_prev", 2)
+    u = ca.SX.sym("u", 2)
+    ud = ca.SX.sym("ud", 2)
+    p = ca.SX.sym("p", 2)
+    a0 = u[0] + p[1]
+    a1 = ca.sin(a0)
+    a2 = u_prev[0] + p[1]
+    a3 = ca.sin(a2)
+    a4 = ca.cos(a0)
+    a5 = 1/ca.cos(a2)
+    a6 = -a1*x[0] + a3*a4*a5*x[0]
+    a7 = ((1/2))*p[0]
+    a8 = a3*a5*x[0]
+    a9 = 1/(ca.fmax(ca.fabs(a8), ca.fabs(x[0])) + 1)
+    a10 = u[1] + p[1]
+    a11 = ca.sin(a10)
+    a12 = ca.cos(a10)
+    a13 = -a11*x[0] - a12*a8
+    times, into = [], []
+    c0, c1, c2 = a6, -a1*x[2] + a4*x[1], a1*a7
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a6*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a7
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a13*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    t_hit = times[0]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
+    out_t_return = ca.vertcat(t_hit)
+    return ca.Function(
+        "wedge_billiard_right_poincare_time",
+        [x, u_prev, u, ud, p],
+        [out_t_return],
+        ["x", "u_prev", "u", "ud", "p"],
+        ["t_return"],
+    )
+
+def wedge_billiard_right_poincare_time_grad():
+    """Gradient of wedge_billiard_right_poincare_time with respect to (x, u_prev, u, ud) (implicit function theorem through t*)."""
+    x = ca.SX.sym("x", 3)
+    u_prev = ca.SX.sym("u_prev", 2)
+    u = ca.SX.sym("u", 2)
+    ud = ca.SX.sym("ud", 2)
+    p = ca.SX.sym("p", 2)
+    a0 = u[0] + p[1]
+    a1 = ca.sin(a0)
+    a2 = u_prev[0] + p[1]
+    a3 = ca.sin(a2)
+    a4 = ca.cos(a0)
+    a5 = 1/ca.cos(a2)
+    a6 = -a1*x[0] + a3*a4*a5*x[0]
+    a7 = ((1/2))*p[0]
+    a8 = a3*a5*x[0]
+    a9 = 1/(ca.fmax(ca.fabs(a8), ca.fabs(x[0])) + 1)
+    a10 = u[1] + p[1]
+    a11 = ca.sin(a10)
+    a12 = ca.cos(a10)
+    a13 = -a11*x[0] - a12*a8
+    times, into = [], []
+    c0, c1, c2 = a6, -a1*x[2] + a4*x[1], a1*a7
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a6*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a7
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a13*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    t_hit = times[0]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
+    b0 = u[0] + p[1]
+    b1 = ca.sin(b0)
+    b2 = ca.cos(b0)
+    b3 = u_prev[0] + p[1]
+    b4 = ca.cos(b3)
+    b5 = 1/b4
+    b6 = ca.sin(b3)
+    b7 = b1*t_hit
+    b8 = 1/(-b1*x[2] + b2*x[1] + b7*p[0])
+    b9 = b2*x[0]
+    out_g = ca.vertcat(b8*(b1 - b2*b5*b6), -b2*b8*t_hit, b7*b8, b8*(-b9 - b6**2*b9/b4**2), 0, b8*(b1*b5*b6*x[0] - (1/2)*b2*p[0]*t_hit**2 + b9 - t_hit*(-b1*x[1] - b2*x[2])), 0, 0, 0)
+    return ca.Function(
+        "wedge_billiard_right_poincare_time_grad",
+        [x, u_prev, u, ud, p],
+        [out_g],
+        ["x", "u_prev", "u", "ud", "p"],
+        ["g"],
+    )
+
 def wedge_billiard_left_poincare():
     """Return map to guard 'left': lift x with u_prev (x solved from h = 0), fly with u held constant, reset with (u, ud). The flight must reach 'left' first (else IMPACTGEN_OTHER_GUARD); starts on or beyond a guard and grazing follow NAME_flight (derive/tolerances.py)."""
     x = ca.SX.sym("x", 3)
@@ -713,6 +835,127 @@ def wedge_billiard_left_poincare_jac_u():
         ["J"],
     )
 
+def wedge_billiard_left_poincare_time():
+    """Return time of wedge_billiard_left_poincare: the flight time t* from the lifted section state to the next impact (same statuses as the map)."""
+    x = ca.SX.sym("x", 3)
+    u_prev = ca.SX.sym("u_prev", 2)
+    u = ca.SX.sym("u", 2)
+    ud = ca.SX.sym("ud", 2)
+    p = ca.SX.sym("p", 2)
+    a0 = u[0] + p[1]
+    a1 = ca.sin(a0)
+    a2 = ca.cos(a0)
+    a3 = u_prev[1] + p[1]
+    a4 = ca.sin(a3)
+    a5 = 1/ca.cos(a3)
+    a6 = a4*a5*x[0]
+    a7 = -a1*x[0] - a2*a6
+    a8 = ((1/2))*p[0]
+    a9 = 1/(ca.fmax(ca.fabs(a6), ca.fabs(x[0])) + 1)
+    a10 = u[1] + p[1]
+    a11 = ca.sin(a10)
+    a12 = ca.cos(a10)
+    a13 = -a11*x[0] + a12*a4*a5*x[0]
+    times, into = [], []
+    c0, c1, c2 = a7, -a1*x[2] + a2*x[1], a1*a8
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a7*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a8
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a13*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    t_hit = times[1]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
+    out_t_return = ca.vertcat(t_hit)
+    return ca.Function(
+        "wedge_billiard_left_poincare_time",
+        [x, u_prev, u, ud, p],
+        [out_t_return],
+        ["x", "u_prev", "u", "ud", "p"],
+        ["t_return"],
+    )
+
+def wedge_billiard_left_poincare_time_grad():
+    """Gradient of wedge_billiard_left_poincare_time with respect to (x, u_prev, u, ud) (implicit function theorem through t*)."""
+    x = ca.SX.sym("x", 3)
+    u_prev = ca.SX.sym("u_prev", 2)
+    u = ca.SX.sym("u", 2)
+    ud = ca.SX.sym("ud", 2)
+    p = ca.SX.sym("p", 2)
+    a0 = u[0] + p[1]
+    a1 = ca.sin(a0)
+    a2 = ca.cos(a0)
+    a3 = u_prev[1] + p[1]
+    a4 = ca.sin(a3)
+    a5 = 1/ca.cos(a3)
+    a6 = a4*a5*x[0]
+    a7 = -a1*x[0] - a2*a6
+    a8 = ((1/2))*p[0]
+    a9 = 1/(ca.fmax(ca.fabs(a6), ca.fabs(x[0])) + 1)
+    a10 = u[1] + p[1]
+    a11 = ca.sin(a10)
+    a12 = ca.cos(a10)
+    a13 = -a11*x[0] + a12*a4*a5*x[0]
+    times, into = [], []
+    c0, c1, c2 = a7, -a1*x[2] + a2*x[1], a1*a8
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a7*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a8
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a13*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    t_hit = times[1]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
+    b0 = u[1] + p[1]
+    b1 = ca.sin(b0)
+    b2 = ca.cos(b0)
+    b3 = u_prev[1] + p[1]
+    b4 = ca.cos(b3)
+    b5 = 1/b4
+    b6 = ca.sin(b3)
+    b7 = 1/(b1*p[0]*t_hit - b1*x[2] - b2*x[1])
+    b8 = b2*x[0]
+    out_g = ca.vertcat(b7*(b1 - b2*b5*b6), b2*b7*t_hit, b1*b7*t_hit, 0, b7*(-b8 - b6**2*b8/b4**2), 0, b7*(b1*b5*b6*x[0] - (1/2)*b2*p[0]*t_hit**2 + b8 - t_hit*(b1*x[1] - b2*x[2])), 0, 0)
+    return ca.Function(
+        "wedge_billiard_left_poincare_time_grad",
+        [x, u_prev, u, ud, p],
+        [out_g],
+        ["x", "u_prev", "u", "ud", "p"],
+        ["g"],
+    )
+
 
 def functions():
     """Every function of the model, by name."""
@@ -730,7 +973,11 @@ def functions():
         "wedge_billiard_right_poincare": wedge_billiard_right_poincare(),
         "wedge_billiard_right_poincare_jac_x": wedge_billiard_right_poincare_jac_x(),
         "wedge_billiard_right_poincare_jac_u": wedge_billiard_right_poincare_jac_u(),
+        "wedge_billiard_right_poincare_time": wedge_billiard_right_poincare_time(),
+        "wedge_billiard_right_poincare_time_grad": wedge_billiard_right_poincare_time_grad(),
         "wedge_billiard_left_poincare": wedge_billiard_left_poincare(),
         "wedge_billiard_left_poincare_jac_x": wedge_billiard_left_poincare_jac_x(),
         "wedge_billiard_left_poincare_jac_u": wedge_billiard_left_poincare_jac_u(),
+        "wedge_billiard_left_poincare_time": wedge_billiard_left_poincare_time(),
+        "wedge_billiard_left_poincare_time_grad": wedge_billiard_left_poincare_time_grad(),
     }

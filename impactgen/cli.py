@@ -406,6 +406,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_stability)
 
     p = sub.add_parser(
+        "reproduce",
+        help="recompute a paper's numerical result (paper 1 Figs. 3-4: the controllability map)",
+        description="Recompute paper 1's controllability map (Figs. 3 and 4, Table 1) with the generated C of "
+        "bouncing_disk: a sweep over Table 1's grid (--coarse: 20 x 8), saved chunk by chunk (--resume continues an "
+        "interrupted run), on local processes or Dask. Writes reproductions/paper1_fig3.{csv,json} and "
+        "figures/paper1_fig3.{svg,png}, paper1_fig4.{svg,png}.",
+    )
+    from impactgen import reproduce
+
+    reproduce.add_arguments(p)
+    p.set_defaults(func=lambda a: reproduce.run(a, p.error))
+
+    p = sub.add_parser(
         "regen",
         help="regenerate generated/ for the built-in models (make regen)",
         description="Rewrite generated/<model>/ for every built-in model, or with --check compare without writing.",

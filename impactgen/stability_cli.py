@@ -64,7 +64,7 @@ from derive.return_maps import (
     simulate_impacts,
 )
 from derive.stability import AnalysisError, MapFailure, ReducedPoincare, Step
-from impactgen.output import check_output_dir, with_manifest, write_atomic
+from impactgen.output import check_output_dir, write_atomic
 
 #: Built-in starts for ``--law none`` (positions released from rest).
 DEFAULT_RELEASE = {"disk_on_parabola": [0.3, 1.0, 0.0]}
@@ -518,10 +518,11 @@ def pi_report(args: argparse.Namespace) -> int:
 
 
 def figure_files() -> dict[str, bytes]:
-    """The figures directory (``--figures``): the (k_P, k_I) plot and the manifest that marks it as impactgen's."""
-    from verify.figures import pi_region_svg
+    """The figures directory (``--figures``): the (k_P, k_I) plot, the polar plots of paper 1's Figs. 3-4
+    drawn from the committed reproduction (impactgen.reproduce), and the manifest."""
+    from impactgen.reproduce import ROOT, figure_files
 
-    return with_manifest({"pi_region.svg": pi_region_svg().encode()}, content="figures (impactgen stability)")
+    return figure_files(ROOT / "generated" / "reproductions")
 
 
 def energy_report(args: argparse.Namespace) -> int:

@@ -36,27 +36,39 @@ valid but differs from the hash its manifest recorded was edited, and the resume
 is refused rather than mixing edited results in or overwriting them.  Files
 impactgen did not write are never changed or removed: such a directory is refused.
 
-Executors run the chunks: ``"inprocess"`` (one after another, in this process) and
+Executors run the chunks: ``"inprocess"`` (one after another, in this process),
 ``"processes"`` (a local :class:`concurrent.futures.ProcessPoolExecutor`, ``spawn``
-context by default).  Anything implementing :class:`Executor` can be passed instead;
-see its docstring for what a distributed (Dask) executor has to provide.
+context by default) and ``"dask"`` (:class:`DaskExecutor`: a Dask cluster reached at
+``tcp://HOST:PORT``, or a ``LocalCluster`` on loopback that the executor starts and
+stops; needs the ``dask`` extra, ``pip install impactgen[dask]``, imported only when
+used).  Anything implementing :class:`Executor` can be passed instead.
+
+:func:`run_sweep` shows a progress bar (points done of all, rate, ETA; the ``progress``
+extra, tqdm) when stderr is a terminal, or when asked to.  Commands that run sweeps add
+the common options with :func:`add_sweep_arguments` and get the executor from
+:func:`executor_from_args`.
 """
 
 from __future__ import annotations
 
 import abc
+import argparse
+import asyncio
+import contextlib
 import json
 import math
 import multiprocessing
 import os
 import pickle
+import re
 import secrets
+import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, TypeVar
+from typing import Any, Literal, Self, TypeVar
 
 import numpy as np
 
@@ -96,6 +108,13 @@ class SweepTaskError(SweepError):
     def __init__(self, message: str, index: int) -> None:
         super().__init__(message)
         self.index = index
+
+
+class SweepWorkerError(SweepError):
+    """An executor could not run a job: a worker died or could not load the task (not the task's own error).
+
+    :func:`run_sweep` re-raises it as a :class:`SweepError` that says how many chunks are saved.
+    """
 
 
 def _canonical(value: Any) -> str:
@@ -216,9 +235,41 @@ class ChunkOutcome:
     error: str | None = None
 
 
+def batch_task(fn: Callable[[list[dict[str, Any]], list[int]], list[dict[str, Any]]]) -> Any:
+    """Mark a module-level function ``fn(points, seeds) -> results`` as a *batched* task: it is
+    called once per chunk with the chunk's points and seeds (in index order) and returns one result
+    dict per point, so that it can solve the whole chunk at once (e.g. in lockstep, vectorised).
+    The seeds are the same per-point seeds as for a per-point task."""
+    fn.batched = True  # type: ignore[attr-defined]
+    return fn
+
+
+def _error_text(exc: Exception) -> str:
+    msg = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {msg[0] if msg else ''}".rstrip(": ")
+
+
 def run_chunk(job: ChunkJob) -> ChunkOutcome:
     """Compute one chunk (runs in the worker).  Errors are returned, not raised, so that no
     exception object or traceback has to cross a process boundary."""
+    if getattr(job.task, "batched", False):
+        try:
+            out = job.task(job.points, job.seeds)  # type: ignore[arg-type]
+            if not isinstance(out, list) or len(out) != len(job.points):
+                raise TypeError(
+                    f"the batched task returned {type(out).__name__}, not a list of {len(job.points)} dicts"
+                )
+            for r in out:
+                if not isinstance(r, dict):
+                    raise TypeError(f"the batched task returned a {type(r).__name__}, not a dict")
+            return ChunkOutcome(job.chunk, [json.loads(_canonical(r)) for r in out])
+        except Exception as exc:
+            return ChunkOutcome(
+                job.chunk,
+                None,
+                job.indices[0],
+                f"(chunk of points {job.indices[0]}..{job.indices[-1]}) {_error_text(exc)}",
+            )
     results = []
     for i, point, seed in zip(job.indices, job.points, job.seeds, strict=True):
         try:
@@ -227,8 +278,7 @@ def run_chunk(job: ChunkJob) -> ChunkOutcome:
                 raise TypeError(f"the task returned {type(r).__name__}, not a dict")
             results.append(json.loads(_canonical(r)))  # what a resumed run reads back
         except Exception as exc:
-            msg = str(exc).strip().splitlines()
-            return ChunkOutcome(job.chunk, None, i, f"{type(exc).__name__}: {msg[0] if msg else ''}".rstrip(": "))
+            return ChunkOutcome(job.chunk, None, i, _error_text(exc))
     return ChunkOutcome(job.chunk, results)
 
 
@@ -248,6 +298,18 @@ class Executor(abc.ABC):
 
     #: Whether jobs cross a process boundary (the task must then be picklable).
     pickles: bool = True
+
+    def __enter__(self) -> Self:
+        """Acquire what the executor needs (a cluster, a connection) for several runs; a no-op here.
+
+        :func:`run_sweep` enters its executor before it computes anything, so an executor
+        that cannot start fails before the first chunk; entering again is allowed.
+        """
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        """Release what :meth:`__enter__` acquired."""
+        return None
 
     @abc.abstractmethod
     def map_unordered(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[R]:
@@ -296,14 +358,329 @@ class ProcessExecutor(Executor):
             pool.shutdown(wait=True, cancel_futures=True)
 
 
-def make_executor(executor: str | Executor, workers: int | None = None) -> Executor:
+DASK_MISSING = "the Dask executor needs dask and distributed: pip install impactgen[dask]"
+#: Seconds to connect to a Dask scheduler (and to wait for its first worker) by default.
+DASK_CONNECT_TIMEOUT = 10.0
+_SCHEDULER = re.compile(r"\A(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9](?:[A-Za-z0-9.-]*[A-Za-z0-9])?):([0-9]{1,5})\Z")
+
+
+def _distributed() -> Any:
+    """The ``distributed`` module, imported on first use (the ``dask`` extra is optional)."""
+    try:
+        import distributed
+    except ImportError as exc:
+        raise SweepError(f"{DASK_MISSING} ({exc})") from None
+    return distributed
+
+
+def _one_line(exc: BaseException) -> str:
+    lines = str(exc).strip().splitlines()
+    text = lines[0].strip() if lines else ""
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def _positive(name: str, value: object) -> int:
+    if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+        raise SweepError(f"{name} must be a positive integer, not {value!r}")
+    return value
+
+
+def scheduler_address_problem(address: object) -> str | None:
+    """Why ``address`` is not a Dask scheduler address ``tcp://HOST:PORT`` / ``tls://HOST:PORT``; None if it is one."""
+    if not isinstance(address, str):
+        return f"the Dask scheduler address must be a string, not {address!r}"
+    m = _SCHEDULER.match(address)
+    if m is None:
+        return f"{address!r} is not a Dask scheduler address (expected tcp://HOST:PORT or tls://HOST:PORT)"
+    if not 1 <= int(m.group(3)) <= 65535:
+        return f"{address!r}: the port must be between 1 and 65535"
+    return None
+
+
+class DaskExecutor(Executor):
+    """Chunks as Dask tasks: on an existing cluster (``scheduler``) or on a local one it owns.
+
+    Args:
+        scheduler: ``tcp://HOST:PORT`` (or ``tls://``) of a running Dask scheduler.  Its
+            workers must be able to import impactgen and the task's module (jobs travel
+            pickled by reference).  ``threads_per_worker`` does not apply: the cluster's
+            workers are what they are.
+        local_workers: without ``scheduler``, the number of worker processes of the
+            ``distributed.LocalCluster`` (one thread each, on 127.0.0.1, no dashboard) that
+            the executor starts and closes (default: ``os.cpu_count()``).
+        threads_per_worker: threads of each local worker (1: the tasks are CPU-bound Python).
+        connect_timeout: seconds to reach the scheduler and to see its first worker, after
+            which a :class:`SweepError` names the address.
+
+    The cluster (or the connection) is set up when the executor is entered (``with
+    DaskExecutor(...) as ex:``, for several sweeps on one cluster) or, if it is not, for
+    each :meth:`map_unordered` (each :func:`run_sweep`) and torn down afterwards.  Jobs
+    are submitted with ``client.map(fn, items, pure=False)`` and their results yielded as
+    they complete; closing the iterator (an error, an interrupt, a kill of the caller)
+    cancels every job not finished, so nothing of the sweep runs on afterwards.  A task's
+    own exception is reported by :func:`run_chunk` like with any executor; a job that a
+    worker cannot run at all (a missing module, a worker killed three times) raises
+    :class:`SweepWorkerError`.  Importing dask happens here, not with this module: if it
+    is missing the constructor raises a :class:`SweepError` saying to install
+    ``impactgen[dask]``.
+    """
+
+    def __init__(
+        self,
+        scheduler: str | None = None,
+        local_workers: int | None = None,
+        threads_per_worker: int = 1,
+        connect_timeout: float = DASK_CONNECT_TIMEOUT,
+    ) -> None:
+        if scheduler is not None and local_workers is not None:
+            raise SweepError("give a Dask scheduler address or a number of local workers, not both")
+        if scheduler is not None:
+            problem = scheduler_address_problem(scheduler)
+            if problem:
+                raise SweepError(problem)
+        if local_workers is not None:
+            _positive("local_workers", local_workers)
+        _positive("threads_per_worker", threads_per_worker)
+        if (
+            not isinstance(connect_timeout, int | float)
+            or isinstance(connect_timeout, bool)
+            or not math.isfinite(connect_timeout)
+            or connect_timeout <= 0
+        ):
+            raise SweepError(f"connect_timeout must be a positive number of seconds, not {connect_timeout!r}")
+        _distributed()  # fail now, before any output is written, if the extra is not installed
+        self.scheduler = scheduler
+        self.local_workers = local_workers
+        self.threads_per_worker = threads_per_worker
+        self.connect_timeout = float(connect_timeout)
+        self.client: Any = None
+        self.cluster: Any = None
+        self._depth = 0
+
+    def __repr__(self) -> str:
+        where = self.scheduler or f"local_workers={self.local_workers or os.cpu_count()}"
+        return f"DaskExecutor({where})"
+
+    def __enter__(self) -> Self:
+        if self._depth == 0:
+            self._open()
+        self._depth += 1
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self._depth -= 1
+        if self._depth == 0:
+            self._close()
+
+    def _open(self) -> None:
+        distributed = _distributed()
+        if self.scheduler is not None:
+            where = f"the Dask scheduler at {self.scheduler}"
+            try:
+                self.client = distributed.Client(self.scheduler, timeout=self.connect_timeout, set_as_default=False)
+            except (Exception, asyncio.CancelledError) as exc:
+                self._close()
+                raise SweepError(f"cannot connect to {where}: {_one_line(exc)}") from None
+        else:
+            n = self.local_workers or os.cpu_count() or 1
+            where = f"the local Dask cluster of {n} workers"
+            try:
+                self.cluster = distributed.LocalCluster(
+                    n_workers=n,
+                    threads_per_worker=self.threads_per_worker,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                )
+                self.client = distributed.Client(self.cluster, timeout=self.connect_timeout, set_as_default=False)
+            except (Exception, asyncio.CancelledError) as exc:
+                self._close()
+                raise SweepError(f"cannot start a local Dask cluster of {n} workers: {_one_line(exc)}") from None
+        try:
+            self.client.wait_for_workers(1, timeout=self.connect_timeout)
+        except (Exception, asyncio.CancelledError):
+            self._close()
+            raise SweepError(f"{where} has no worker after {self.connect_timeout:g} s") from None
+
+    def _close(self) -> None:
+        client, cluster = self.client, self.cluster
+        self.client = self.cluster = None
+        for thing in (client, cluster):
+            if thing is not None:
+                try:
+                    thing.close()
+                except (Exception, asyncio.CancelledError):
+                    pass  # already gone: nothing of ours is left to stop
+
+    def map_unordered(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[R]:
+        if not items:
+            return
+        distributed = _distributed()
+        with self:
+            # A worker that cannot unpickle a job breaks its connection and the job waits forever
+            # (distributed's behaviour): load one on every worker first, with nothing but pickle.
+            probe = (fn, items[0].task if isinstance(items[0], ChunkJob) else items[0])
+            try:
+                self.client.run(pickle.loads, pickle.dumps(probe))
+            except (Exception, asyncio.CancelledError) as exc:
+                raise SweepWorkerError(
+                    f"the Dask workers cannot load the job ({_one_line(exc)}); they must be able to import "
+                    "impactgen and the task's module"
+                ) from None
+            futures = self.client.map(fn, list(items), pure=False)
+            try:
+                for future in distributed.as_completed(futures, loop=self.client.loop):
+                    try:
+                        result = future.result()
+                    except (Exception, asyncio.CancelledError) as exc:
+                        raise SweepWorkerError(
+                            f"a Dask worker could not run a job ({_one_line(exc)}); the workers must be able to "
+                            "import impactgen and the task's module"
+                        ) from None
+                    yield result
+            finally:
+                try:
+                    self.client.cancel(futures)
+                except (Exception, asyncio.CancelledError):
+                    pass  # the connection is gone, and with it the futures
+
+
+#: The names :func:`make_executor` and ``--executor`` accept.
+EXECUTORS = ("inprocess", "processes", "dask")
+
+
+def make_executor(executor: str | Executor, workers: int | None = None, scheduler: str | None = None) -> Executor:
+    """The executor named ``executor`` (an :class:`Executor` is returned as it is).
+
+    ``"processes"`` gets a pool of ``workers`` processes; ``"dask"`` connects to
+    ``scheduler`` if given, else starts a ``LocalCluster`` of ``workers`` workers.
+    """
     if isinstance(executor, Executor):
         return executor
+    if scheduler is not None and executor != "dask":
+        raise SweepError(f"a Dask scheduler address needs the 'dask' executor, not {executor!r}")
     if executor == "inprocess":
         return InProcessExecutor()
     if executor == "processes":
         return ProcessExecutor(workers)
-    raise SweepError(f"unknown executor {executor!r}; choose 'inprocess' or 'processes'")
+    if executor == "dask":
+        return DaskExecutor(scheduler=scheduler, local_workers=None if scheduler is not None else workers)
+    raise SweepError(f"unknown executor {executor!r}; choose 'inprocess', 'processes' or 'dask'")
+
+
+# ------------------------------------------------------------------ command-line helpers
+
+
+def _positive_int_arg(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
+    return value
+
+
+def _scheduler_arg(text: str) -> str:
+    problem = scheduler_address_problem(text)
+    if problem:
+        raise argparse.ArgumentTypeError(problem)
+    return text
+
+
+def add_sweep_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the options of a command that runs a sweep to ``parser`` (returned).
+
+    ======================  ==============================================================
+    ``--workers N``         worker processes (default: all cores, ``os.cpu_count()``)
+    ``--executor NAME``     ``inprocess``, ``processes`` or ``dask`` (default: ``processes``,
+                            or ``dask`` with ``--scheduler`` / ``--dask-local``)
+    ``--scheduler ADDR``    run on the Dask cluster at ``tcp://HOST:PORT`` (or ``tls://``);
+                            implies ``--executor dask``
+    ``--dask-local N``      run on a Dask ``LocalCluster`` of N workers started for the run;
+                            implies ``--executor dask``
+    ``--resume``            continue the sweep already in the output directory
+    ``--no-progress``       no progress bar (the default shows one when stderr is a terminal)
+    ======================  ==============================================================
+
+    Bad values (N < 1, an address not of the form ``tcp://HOST:PORT``, ``--scheduler``
+    together with ``--dask-local``) are argparse errors: exit status 2 with one error line.
+    The namespace gets ``workers``, ``executor`` (None when not given), ``scheduler``,
+    ``dask_local``, ``resume`` and ``progress`` (None for automatic, False for
+    ``--no-progress``): pass ``executor_from_args(args)``, ``resume=args.resume`` and
+    ``progress=args.progress`` to :func:`run_sweep`.
+    """
+    group = parser.add_argument_group("sweep execution")
+    group.add_argument(
+        "--workers",
+        type=_positive_int_arg,
+        default=os.cpu_count() or 1,
+        metavar="N",
+        help="worker processes (default: all cores, %(default)s here)",
+    )
+    group.add_argument(
+        "--executor",
+        choices=EXECUTORS,
+        default=None,
+        help="where the sweep's chunks run (default: processes, or dask with --scheduler or --dask-local)",
+    )
+    where = group.add_mutually_exclusive_group()
+    where.add_argument(
+        "--scheduler",
+        type=_scheduler_arg,
+        metavar="tcp://HOST:PORT",
+        help="run on the Dask cluster whose scheduler listens there (implies --executor dask); its workers "
+        "must have impactgen installed",
+    )
+    where.add_argument(
+        "--dask-local",
+        type=_positive_int_arg,
+        metavar="N",
+        help="run on a Dask LocalCluster of N worker processes started for this run (implies --executor dask)",
+    )
+    group.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the sweep in the output directory: finished chunks are kept, the missing ones computed",
+    )
+    group.add_argument(
+        "--no-progress",
+        dest="progress",
+        action="store_const",
+        const=False,
+        default=None,
+        help="no progress bar (by default one is shown when stderr is a terminal)",
+    )
+    return parser
+
+
+def executor_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser | None = None) -> Executor:
+    """The executor that the options of :func:`add_sweep_arguments` describe.
+
+    ``--executor inprocess`` or ``processes`` together with ``--scheduler`` or
+    ``--dask-local`` contradict each other: ``parser.error`` (exit 2) if ``parser`` is
+    given, else a :class:`SweepError`.  The Dask executor is not started here:
+    :func:`run_sweep` starts it (or use it as a context manager).
+    """
+    workers = getattr(args, "workers", None)
+    scheduler = getattr(args, "scheduler", None)
+    local = getattr(args, "dask_local", None)
+    name = getattr(args, "executor", None)
+    if name is None:
+        name = "dask" if scheduler is not None or local is not None else "processes"
+    try:
+        if name != "dask" and (scheduler is not None or local is not None):
+            option = "--scheduler" if scheduler is not None else "--dask-local"
+            raise SweepError(f"{option} runs on Dask; it contradicts --executor {name}")
+        if name == "dask":
+            if scheduler is not None:
+                return DaskExecutor(scheduler=scheduler)
+            return DaskExecutor(local_workers=local if local is not None else workers)
+        return make_executor(name, workers)
+    except SweepError as exc:
+        if parser is not None:
+            parser.error(str(exc))
+        raise
 
 
 # ------------------------------------------------------------------ the directory
@@ -460,6 +837,22 @@ def _has_sweep(out: Path) -> bool:
 # ------------------------------------------------------------------ running
 
 
+def _stderr_is_terminal() -> bool:
+    try:
+        return sys.stderr is not None and sys.stderr.isatty()
+    except (AttributeError, ValueError):  # replaced by an object without isatty, or closed
+        return False
+
+
+def _progress_bar(total: int, done: int) -> Any:
+    """A tqdm bar on stderr starting at ``done`` of ``total`` points; None without tqdm."""
+    try:
+        from tqdm import tqdm
+    except ImportError:
+        return None
+    return tqdm(total=total, initial=done, unit="point", desc="sweep", file=sys.stderr, dynamic_ncols=True)
+
+
 def run_sweep(
     sweep: Sweep,
     out_dir: str | os.PathLike[str],
@@ -467,7 +860,7 @@ def run_sweep(
     executor: str | Executor = "inprocess",
     workers: int | None = None,
     resume: bool = False,
-    progress: Progress | None = None,
+    progress: bool | Progress | None = None,
 ) -> list[dict[str, Any]]:
     """Run ``sweep``, saving each chunk in ``out_dir`` as it finishes; return the results in point order.
 
@@ -476,13 +869,19 @@ def run_sweep(
             or an :class:`Executor`.
         resume: continue the same sweep in ``out_dir``: finished chunks are read, not
             recomputed.  On a missing or empty ``out_dir`` it simply starts.
-        progress: called as ``progress(done_points, total_points)`` once at the start
-            (counting the points resumed) and after each chunk is saved.
+        progress: the progress bar on stderr (tqdm: points done of all, rate, ETA; a
+            resumed run starts at the points already done): ``None`` shows it when
+            stderr is a terminal, ``True`` always, ``False`` never; without tqdm installed
+            there is none.  A callable instead gets ``progress(done_points, total_points)``
+            once at the start (counting the points resumed) and after each chunk is saved,
+            and no bar is shown.
 
     Raises:
         SweepTaskError: the task failed at a point (the message names it); the chunks
             finished before are kept, and ``resume=True`` continues from them.
-        SweepError: ``out_dir`` holds another sweep or other output, or a worker died.
+        SweepError: ``out_dir`` holds another sweep or other output, a worker died, or
+            the executor could not start (e.g. an unreachable Dask scheduler: nothing is
+            written then).
         OutputError: ``out_dir`` cannot be written or holds files impactgen did not write.
         OutputLockedError: another impactgen process is writing ``out_dir``.
     """
@@ -502,9 +901,9 @@ def run_sweep(
     with locked(out):
         d = _Directory(out, sweep)
         empty = not out.exists() or not any(out.iterdir())
+        finished: dict[int, list[dict[str, Any]]] = {}
         if empty:
-            d.start()
-            finished: dict[int, list[dict[str, Any]]] = {}
+            pass  # started below, once the executor is up: a failed start leaves nothing behind
         elif resume:
             finished = d.resume()
         else:
@@ -516,38 +915,53 @@ def run_sweep(
             if problems:
                 raise _refusal(out, problems)
             raise SweepError(f"{out} holds impactgen output that is not a sweep; choose a new or empty directory")
-        done = sum(len(r) for r in finished.values())
-        if progress is not None:
-            progress(done, total)
         jobs = [sweep.job(c) for c in range(sweep.n_chunks) if c not in finished]
-        jobs_by_chunk = {j.chunk: j for j in jobs}
-        try:
-            outcomes = ex.map_unordered(run_chunk, jobs)
+        with ex if jobs else contextlib.nullcontext(ex):
+            if empty:
+                d.start()
+            done = sum(len(r) for r in finished.values())
+            callback = progress if callable(progress) else None
+            show_bar = progress is True or (progress is None and _stderr_is_terminal())
+            bar = _progress_bar(total, done) if show_bar else None
+            if callback is not None:
+                callback(done, total)
+            jobs_by_chunk = {j.chunk: j for j in jobs}
             try:
-                for outcome in outcomes:
-                    if outcome.results is None:
-                        assert outcome.failed_index is not None
-                        saved = len(finished)
-                        raise SweepTaskError(
-                            f"sweep task {name} failed at point {outcome.failed_index}: {outcome.error} "
-                            f"({saved} of {sweep.n_chunks} chunks are saved in {out}; "
-                            "fix the task or the point and resume)",
-                            outcome.failed_index,
-                        )
-                    d.save_chunk(jobs_by_chunk[outcome.chunk], outcome.results)
-                    finished[outcome.chunk] = outcome.results
-                    done += len(outcome.results)
-                    if progress is not None:
-                        progress(done, total)
+                outcomes = ex.map_unordered(run_chunk, jobs)
+                try:
+                    for outcome in outcomes:
+                        if outcome.results is None:
+                            assert outcome.failed_index is not None
+                            saved = len(finished)
+                            raise SweepTaskError(
+                                f"sweep task {name} failed at point {outcome.failed_index}: {outcome.error} "
+                                f"({saved} of {sweep.n_chunks} chunks are saved in {out}; "
+                                "fix the task or the point and resume)",
+                                outcome.failed_index,
+                            )
+                        d.save_chunk(jobs_by_chunk[outcome.chunk], outcome.results)
+                        finished[outcome.chunk] = outcome.results
+                        done += len(outcome.results)
+                        if bar is not None:
+                            bar.update(len(outcome.results))
+                        if callback is not None:
+                            callback(done, total)
+                finally:
+                    close = getattr(outcomes, "close", None)
+                    if callable(close):
+                        close()  # cancels the chunks not started
+            except (BrokenProcessPool, SweepWorkerError) as exc:
+                why = (
+                    "a worker process of the sweep died (killed, or out of memory)"
+                    if isinstance(exc, BrokenProcessPool)
+                    else str(exc)
+                )
+                raise SweepError(
+                    f"{why}; {len(finished)} of {sweep.n_chunks} chunks are saved in {out}; resume to continue"
+                ) from None
             finally:
-                close = getattr(outcomes, "close", None)
-                if callable(close):
-                    close()  # cancels the chunks not started
-        except BrokenProcessPool:
-            raise SweepError(
-                f"a worker process of the sweep died (killed, or out of memory); "
-                f"{len(finished)} of {sweep.n_chunks} chunks are saved in {out}; resume to continue"
-            ) from None
+                if bar is not None:
+                    bar.close()
     return [r for c in range(sweep.n_chunks) for r in finished[c]]
 
 
@@ -590,19 +1004,26 @@ def example_task(point: dict[str, Any], seed: int) -> dict[str, Any]:
 
 
 __all__ = [
+    "DASK_MISSING",
+    "EXECUTORS",
     "ChunkJob",
     "ChunkOutcome",
+    "DaskExecutor",
     "Executor",
     "InProcessExecutor",
     "ProcessExecutor",
     "Sweep",
     "SweepError",
     "SweepTaskError",
+    "SweepWorkerError",
+    "add_sweep_arguments",
     "example_task",
+    "executor_from_args",
     "load_sweep",
     "make_executor",
     "point_seed",
     "run_chunk",
     "run_sweep",
+    "scheduler_address_problem",
     "task_name",
 ]

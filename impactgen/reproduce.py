@@ -1,0 +1,376 @@
+"""``impactgen reproduce``: the papers' numerical results recomputed from the generated code.
+
+``paper1-fig3`` is paper 1's controllability map (Clark & Kassabova, §V.A, Table 1, Figs. 3 and 4;
+the problem, the readings and the solver are in :mod:`verify.controllability`).  The grid runs as a
+sweep (:mod:`impactgen.sweep`: chunks saved as they finish, ``--resume`` after an interruption,
+local processes or Dask), then
+
+* ``REPRO/paper1_fig3.csv``: one row per grid point, the columns
+  ``theta_f, T, bounces, E, u_1, v_1, …, u_5, v_5`` (``bounces`` = −1 where no solution was
+  found, controls empty where unused), then ``start`` (the start 0..9 that found the solution) and
+  ``E_check`` (the error of the independent re-simulation, :func:`verify.controllability.check_solution`);
+* ``REPRO/paper1_fig3.json``: the reading (``final_state``, ``error_form``), the grid and where
+  Table 1 gives it, the seed, the solver and its options, the counts, the independent check,
+  the three features of §V.A and the timing;
+* ``FIGURES/paper1_fig3.{svg,png}`` and ``paper1_fig4.{svg,png}``: the polar plots
+  (:mod:`verify.polar_figures`), beside ``pi_region.svg``.
+
+REPRO and FIGURES default to ``generated/reproductions`` and ``generated/figures`` of a source
+checkout; ``--out DIR`` writes ``DIR/reproductions`` and ``DIR/figures`` instead.  The sweep's
+chunks go to ``--work DIR`` (default ``build/sweeps``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import os
+import platform
+import shutil
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from impactgen.output import OutputError, foreign_files, with_manifest, write_atomic
+from impactgen.sweep import (
+    Executor,
+    Sweep,
+    SweepError,
+    add_sweep_arguments,
+    executor_from_args,
+    load_sweep,
+    run_sweep,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+REPRODUCTIONS = ("paper1-fig3",)
+FIG3_STEM = "paper1_fig3"
+SEED = 20261216
+CHUNK_SIZE = 500
+CONTENT_REPRO = "reproductions (impactgen reproduce)"
+CONTENT_FIGURES = "figures (impactgen stability, impactgen reproduce)"
+
+
+def default_out() -> Path:
+    """``generated/`` of a source checkout, else ``./impactgen-reproductions``."""
+    gen = ROOT / "generated"
+    return gen if (gen / "README.md").is_file() else Path("impactgen-reproductions")
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return (
+        f"{cpu}, {os.cpu_count()} cores; {platform.system()} {platform.release()}; Python {platform.python_version()}"
+    )
+
+
+# ------------------------------------------------------------------ paper 1, Figs. 3 and 4
+
+
+def fig3_sweep(
+    coarse: bool, reading_name: str, check: str = "ode", seed: int = SEED, params: Mapping[str, float] | None = None
+) -> Sweep:
+    """The sweep of the controllability map: Table 1's grid (or the coarse one), one reading."""
+    from verify import controllability as ctl
+
+    reading = ctl.READINGS[reading_name]
+    points = [
+        {**p, "final_state": reading.final_state, "error_form": reading.error_form, "check": check}
+        | ({"params": dict(params)} if params else {})
+        for p in ctl.grid_points(coarse)
+    ]
+    return Sweep(ctl.fig3_chunk, points, chunk_size=CHUNK_SIZE, seed=seed)
+
+
+def _fresh(work: Path, resume: bool) -> None:
+    """Without --resume, an earlier sweep of impactgen's own in ``work`` is removed first (a
+    directory holding anything impactgen did not write is refused, untouched)."""
+    if resume or not work.exists():
+        return
+    problems = foreign_files(work)
+    if problems:
+        raise OutputError(
+            f"{work} holds files impactgen did not write ({'; '.join(problems[:3])}); choose another --work"
+        )
+    shutil.rmtree(work)
+
+
+def run_fig3(
+    *,
+    coarse: bool,
+    reading_name: str,
+    work: Path,
+    executor: Executor,
+    resume: bool = False,
+    progress: bool | None = None,
+    check: str = "ode",
+    params: Mapping[str, float] | None = None,
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Run (or resume) the sweep; the rows in grid order and the run's metadata."""
+    sweep = fig3_sweep(coarse, reading_name, check, params=params)
+    tag = "".join(f"-{k}{v:g}" for k, v in sorted((params or {}).items()))
+    name = f"{FIG3_STEM}-{reading_name}{tag}{'-coarse' if coarse else ''}"
+    out = work / name
+    _fresh(out, resume)
+    t0 = time.perf_counter()
+    rows = run_sweep(sweep, out, executor=executor, resume=resume, progress=progress)
+    wall = time.perf_counter() - t0
+    desc, _ = load_sweep(out)
+    workers = getattr(executor, "workers", None) or getattr(executor, "local_workers", None)
+    meta = {
+        "sweep_dir": str(out),
+        "wall_seconds": wall,
+        "executor": type(executor).__name__,
+        "workers": workers,
+        "chunk_size": desc["chunk_size"],
+        "resumed": resume,
+        "machine": machine(),
+        "params": dict(params or {}),
+    }
+    return rows, meta
+
+
+def _num(v: Any) -> str:
+    return "" if v is None else repr(float(v))
+
+
+def fig3_csv(rows: Sequence[Mapping[str, Any]]) -> bytes:
+    """paper1_fig3.csv (see the module docstring)."""
+    from verify.controllability import MAX_BOUNCES
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    ctrl = [f"{a}_{k}" for k in range(1, MAX_BOUNCES + 1) for a in ("u", "v")]
+    w.writerow(["theta_f", "T", "bounces", "E", *ctrl, "start", "E_check"])
+    for r in rows:
+        c = list(r.get("controls") or [])
+        w.writerow(
+            [
+                _num(r["theta_f"]),
+                _num(r["T"]),
+                int(r["bounces"]),
+                _num(r.get("E")),
+                *[_num(x) for x in c],
+                *[""] * (len(ctrl) - len(c)),
+                "" if r.get("start") is None else int(r["start"]),
+                _num(r.get("E_check")),
+            ]
+        )
+    return buf.getvalue().encode()
+
+
+def read_fig3_csv(path: Path) -> list[dict[str, Any]]:
+    """The rows of a paper1_fig3.csv (controls as a list, missing values as None)."""
+    rows = []
+    with open(path, newline="") as f:
+        for rec in csv.DictReader(f):
+            controls = []
+            for k in range(1, 6):
+                if rec.get(f"u_{k}"):
+                    controls += [float(rec[f"u_{k}"]), float(rec[f"v_{k}"])]
+            rows.append(
+                {
+                    "theta_f": float(rec["theta_f"]),
+                    "T": float(rec["T"]),
+                    "bounces": int(rec["bounces"]),
+                    "E": float(rec["E"]) if rec["E"] else None,
+                    "controls": controls,
+                    "start": int(rec["start"]) if rec["start"] else None,
+                    "E_check": float(rec["E_check"]) if rec["E_check"] else None,
+                }
+            )
+    return rows
+
+
+def fig3_json(rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any], reading_name: str, coarse: bool) -> bytes:
+    from verify import controllability as ctl
+
+    reading = ctl.READINGS[reading_name]
+    thetas, times = ctl.grid(coarse)
+    counts: dict[str, int] = {}
+    for r in rows:
+        counts[str(r["bounces"])] = counts.get(str(r["bounces"]), 0) + 1
+    solved = [r for r in rows if r["bounces"] >= 0]
+    checked = [r for r in solved if r.get("E_check") is not None]
+    confirmed = [r for r in checked if r.get("confirmed")]
+    n = len(rows)
+    body = {
+        "final_state": reading.final_state,
+        "error_form": reading.error_form,
+        "reading": reading.name,
+        "grid": {
+            "theta_f": [*ctl.THETA_RANGE, len(thetas)],
+            "T": [*ctl.T_RANGE, len(times)],
+            "coarse": coarse,
+            "source": "Table 1: theta_f range [0, 2pi], resolution 100; T range [0.1, 1.5], resolution 40 "
+            "(read as linspace with endpoints); --coarse: 20 x 8",
+        },
+        "seed": SEED,
+        "starts": {
+            "per_point_and_bounce_count": ctl.STARTS,
+            "u": "U(-pi/2, pi/2) (the paper's [0, pi] read as an interval of width pi of tilts whose upper side faces "
+            "up), clipped to |u| <= 1.5",
+            "v": "U[0, 1], clipped to [-5, 1] and, bounce by bounce, to 1 cm below the apex the table must catch",
+        },
+        "solver": {
+            "name": "impactgen.lockstep.lockstep_lm (bounded Levenberg-Marquardt, lockstep over all (point, start) "
+            "problems of a chunk, batched generated C)",
+            "objective": "sum A_i r_i^2 (accept at the first iterate with the reading's E < 1e-2)",
+            "options": {
+                "max_iter": ctl.LM_OPTIONS.max_iter,
+                "ftol": ctl.LM_OPTIONS.ftol,
+                "xtol": ctl.LM_OPTIONS.xtol,
+                "gtol": ctl.LM_OPTIONS.gtol,
+            },
+            "functions": [
+                f"bouncing_disk_table_poincare{s}_batch" for s in ("", "_jac_x", "_jac_u", "_time", "_time_grad")
+            ],
+            "max_bounces": ctl.MAX_BOUNCES,
+            "error_tol": ctl.ERROR_TOL,
+            "weights": [float(w) for w in ctl.WEIGHTS],
+        },
+        "counts": dict(sorted(counts.items(), key=lambda kv: int(kv[0]))),
+        "check": {
+            "simulator": "verify.disk_sim.simulate_ode (hand-written rolling law, solve_ivp DOP853 with event "
+            "location; no generated code); zero-bounce points by verify.disk_sim.simulate",
+            "solutions": len(solved),
+            "checked": len(checked),
+            "confirmed": len(confirmed),
+            "max_E_check": max((float(r["E_check"]) for r in checked), default=None),
+        },
+        "parameters": dict(
+            zip(ctl.stages().names, (float(v) for v in ctl.stages().values(meta.get("params"))), strict=True)
+        ),
+        "features": ctl.features(rows, reading, meta.get("params")),
+        "timing": {
+            **meta,
+            "points": n,
+            "points_per_second": n / meta["wall_seconds"] if meta["wall_seconds"] else None,
+        },
+    }
+    return (json.dumps(body, indent=2, sort_keys=False) + "\n").encode()
+
+
+def figure_files(repro: Path) -> dict[str, bytes]:
+    """The figures directory: the (k_P, k_I) plot of ``impactgen stability`` and, when ``repro`` holds
+    a paper1_fig3.csv, the polar plots of Figs. 3 and 4 drawn from it."""
+    from verify.figures import pi_region_svg
+
+    files = {"pi_region.svg": pi_region_svg().encode()}
+    table = repro / f"{FIG3_STEM}.csv"
+    if table.is_file():
+        from verify.polar_figures import controllability_figures
+
+        meta = json.loads((repro / f"{FIG3_STEM}.json").read_text())
+        files.update(controllability_figures(read_fig3_csv(table), title_suffix=f" ({meta['reading']})"))
+    return with_manifest(files, content=CONTENT_FIGURES)
+
+
+def write_fig3(
+    out: Path, rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any], reading: str, coarse: bool
+) -> list[Path]:
+    """Write the table, its metadata and the figures; returns the paths written."""
+    repro, figs = out / "reproductions", out / "figures"
+    files = {f"{FIG3_STEM}.csv": fig3_csv(rows), f"{FIG3_STEM}.json": fig3_json(rows, meta, reading, coarse)}
+    write_atomic(with_manifest(files, content=CONTENT_REPRO), repro)
+    fig = figure_files(repro)
+    write_atomic(fig, figs)
+    return [repro / f for f in files] + [figs / f for f in fig if f != "manifest.json"]
+
+
+def summary(rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any]) -> str:
+    counts: dict[int, int] = {}
+    for r in rows:
+        counts[int(r["bounces"])] = counts.get(int(r["bounces"]), 0) + 1
+    solved = [r for r in rows if r["bounces"] >= 0]
+    confirmed = sum(1 for r in solved if r.get("confirmed"))
+    checked = sum(1 for r in solved if r.get("E_check") is not None)
+    parts = ", ".join(f"{k if k >= 0 else 'none'}: {v}" for k, v in sorted(counts.items()))
+    return (
+        f"paper1-fig3: {len(rows)} points in {meta['wall_seconds']:.1f} s ({meta['executor']}, "
+        f"{meta['workers'] or 1} workers); least bounces {parts}; independent re-simulation confirms "
+        f"{confirmed}/{checked} solutions"
+    )
+
+
+# ------------------------------------------------------------------ command line
+
+
+def _params_arg(text: str) -> dict[str, float]:
+    import math
+
+    out: dict[str, float] = {}
+    for item in filter(None, text.split(",")):
+        name, eq, value = item.partition("=")
+        if not eq or name.strip() not in ("m", "R", "I", "g"):
+            raise argparse.ArgumentTypeError(f"{item!r}: expected NAME=VALUE with NAME one of m, R, I, g")
+        try:
+            v = float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{item!r}: {value!r} is not a number") from None
+        if not math.isfinite(v) or v <= 0:
+            raise argparse.ArgumentTypeError(f"{item!r}: the value must be a positive finite number")
+        out[name.strip()] = v
+    return out
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("what", metavar="WHAT", choices=[*REPRODUCTIONS, "all"], help="paper1-fig3, or all")
+    p.add_argument("--coarse", action="store_true", help="the quick grid (20 x 8) instead of Table 1's (100 x 40)")
+    p.add_argument(
+        "--reading",
+        default="apex-quartic",
+        choices=["apex-quartic", "apex-quadratic", "time_T-quartic", "time_T-quadratic"],
+        help="the final state (apex after the last bounce, or the state at time T) and the error form (E as printed, "
+        "sum A_i r_i^4, or sum A_i r_i^2); default apex-quartic",
+    )
+    p.add_argument(
+        "--params",
+        type=_params_arg,
+        default={},
+        metavar="NAME=VALUE,...",
+        help="bouncing_disk's parameters other than the defaults (m, R, I, g), e.g. R=0.05,I=0.00125",
+    )
+    p.add_argument("--out", metavar="DIR", help="write DIR/reproductions and DIR/figures (default: generated/)")
+    p.add_argument(
+        "--work", metavar="DIR", default="build/sweeps", help="where the sweep's chunks go (default build/sweeps)"
+    )
+    add_sweep_arguments(p)
+
+
+def run(args: argparse.Namespace, error: Callable[[str], Any]) -> int:
+    out = Path(args.out) if args.out else default_out()
+    for d in (out / "reproductions", out / "figures"):
+        problems = foreign_files(d)
+        if problems:
+            raise OutputError(f"{d} holds files impactgen did not write: {'; '.join(problems[:3])}")
+    try:
+        executor = executor_from_args(args)
+    except SweepError as exc:
+        return int(error(str(exc)) or 2)
+    for what in REPRODUCTIONS if args.what == "all" else (args.what,):
+        assert what == "paper1-fig3"
+        rows, meta = run_fig3(
+            coarse=args.coarse,
+            reading_name=args.reading,
+            work=Path(args.work),
+            executor=executor,
+            resume=args.resume,
+            progress=args.progress,
+            params=args.params or None,
+        )
+        written = write_fig3(out, rows, meta, args.reading, args.coarse)
+        print(summary(rows, meta))
+        for path in written:
+            print(f"wrote {path}")
+    return 0

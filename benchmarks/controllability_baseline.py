@@ -68,6 +68,7 @@ def baseline_solve(
     max_nfev: int = 100,
     params: DiskParams = DEFAULT_PARAMS,
     tol: float = TOLERANCE,
+    point_starts: Sequence[np.ndarray] | None = None,
 ) -> list[BaselineResult]:
     """Solve each (θ_target, T) point with n_bounces bounces, one point and one start at a time.
 
@@ -78,13 +79,17 @@ def baseline_solve(
     E (the paper's quartic E, or the quadratic one) on the returned controls:
     feasible, τ ≥ 0 for "time_T", and E < tol.  The first solving start ends the
     point; otherwise the best (lowest-E) start is reported.  ``residual_evals``
-    counts every residual call, finite-difference ones included.
+    counts every residual call, finite-difference ones included.  ``point_starts``: each
+    point's own (10, 2n) starts instead of ``starts(seed, n_bounces)`` (the benchmark passes
+    the generated-code sweep's starts, so that both solve the same problems).
     """
     lb, ub = bounds(n_bounces)
     z_starts = starts(seed, n_bounces)
     bad = np.full(4, INFEASIBLE_RESIDUAL)
     results: list[BaselineResult] = []
-    for theta_target, T in points:
+    for i, (theta_target, T) in enumerate(points):
+        if point_starts is not None:
+            z_starts = np.asarray(point_starts[i], dtype=float)
         calls = 0
 
         def fun(z: np.ndarray, theta_target: float = theta_target, T: float = T) -> np.ndarray:

@@ -85,9 +85,11 @@ U_BOUND = disk_sim.U_BOUND
 V_BOUNDS = (disk_sim.V_LOWER, disk_sim.V_UPPER)
 MODEL = "bouncing_disk"
 GUARD = "table"
-#: 100 iterations; a start whose cost decreases by less than 1e-6 (relative) or whose step is below
-#: 1e-8 has converged (to a point that is not a solution, else accept() would have stopped it).
-LM_OPTIONS = LMOptions(max_iter=100, ftol=1e-6, xtol=1e-8)
+#: 50 iterations from a damping of 1e-6 (nearly Gauss-Newton); a start whose cost decreases by less
+#: than 1e-6 (relative) or whose step is below 1e-8 has converged to a point that is not a solution
+#: (else accept() would have stopped it).  Chosen on 400 grid points: 100 iterations solved no more,
+#: damping 1e-3 or 1e-1 solved 302 and 298 points where 1e-6 solved 313.
+LM_OPTIONS = LMOptions(max_iter=50, ftol=1e-6, xtol=1e-8, lambda0=1e-6)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,198 @@
+"""Benchmark: paper 1's controllability map (§V.A, Table 1, Figs. 3-4) on the generated C.
+
+Three measurements, side by side in one run (``make bench``; writes the "Controllability map"
+section of docs/benchmarks.md):
+
+1. The full grid at Table 1's resolution (4,000 points, 10 starts, up to 5 bounces) through the
+   sweep engine on 2 local worker processes, wall time of the whole sweep (workers' start-up,
+   imports and library loading included), no re-simulation check.
+2. impactgen against the baseline a user would write (:mod:`controllability_baseline`: the NumPy
+   simulation of :mod:`verify.disk_sim` with SciPy's ``least_squares``, 2-point finite-difference
+   Jacobians, one problem at a time) on the same subset of grid points and the same starts, the
+   least bounce count 0..5 of each point; both answers re-simulated by ``disk_sim.simulate_ode``.
+3. Points per second on 1 and 2 workers, in-process / local processes and through a Dask
+   ``LocalCluster``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import math
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks"))
+sys.path.insert(0, str(ROOT))
+from controllability_baseline import baseline_solve  # noqa: E402
+from reset_size import machine, write_section  # noqa: E402
+
+from impactgen.reproduce import fig3_sweep  # noqa: E402
+from impactgen.sweep import DaskExecutor, InProcessExecutor, ProcessExecutor, point_seed, run_sweep  # noqa: E402
+from verify import controllability as ctl  # noqa: E402
+from verify import disk_sim  # noqa: E402
+
+HEADING = "## Controllability map (paper 1 Figs. 3-4)"
+
+
+def timed_sweep(executor: object, coarse: bool, chunk_size: int | None = None) -> tuple[float, list[dict]]:
+    sweep = fig3_sweep(coarse, "apex-quartic", check="none")
+    if chunk_size is not None:
+        sweep = dataclasses.replace(sweep, chunk_size=chunk_size)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        rows = run_sweep(sweep, Path(tmp) / "s", executor=executor, progress=False)  # type: ignore[arg-type]
+        return time.perf_counter() - t0, rows
+
+
+def subset(n: int) -> list[int]:
+    """n grid indices spread evenly over the full grid (T-major)."""
+    total = ctl.THETA_RESOLUTION * ctl.T_RESOLUTION
+    return [int(i) for i in np.linspace(0, total - 1, n).round()]
+
+
+def side_by_side(n_points: int) -> dict[str, float | int]:
+    """impactgen (one process) and the SciPy baseline on the same points and starts."""
+    sweep = fig3_sweep(False, "apex-quartic", check="none")
+    idx = subset(n_points)
+    points = [sweep.points[i] for i in idx]
+    seeds = [point_seed(sweep.seed, i) for i in idx]
+    reading = ctl.DEFAULT_READING
+    p = ctl.stages().params
+    ctl.library()
+    t0 = time.perf_counter()
+    ours = ctl.solve_points(points, seeds, reading)
+    t_ours = time.perf_counter() - t0
+    # The baseline: per point, n = 0..5 in order, the same (repaired) starts, first solving start wins.
+    t0 = time.perf_counter()
+    theirs: list[int] = []
+    evals = 0
+    for pt, seed in zip(points, seeds, strict=True):
+        found = -1
+        for nb in range(ctl.MAX_BOUNCES + 1):
+            z = ctl.repaired_starts(disk_sim.starts(ctl.start_seed(seed, nb), nb, ctl.STARTS), p) if nb else None
+            res = baseline_solve(
+                [(float(pt["theta_f"]), float(pt["T"]))],
+                nb,
+                0,
+                point_starts=None if z is None else [z],
+            )[0]
+            evals += res.residual_evals
+            if res.solved:
+                found = nb
+                break
+        theirs.append(found)
+    t_base = time.perf_counter() - t0
+    confirmed = sum(1 for r in ours if r.bounces > 0 and ctl.check_solution(r, reading)[1]) + sum(
+        1 for r in ours if r.bounces == 0
+    )
+    return {
+        "points": len(points),
+        "impactgen_s": t_ours,
+        "baseline_s": t_base,
+        "speedup": t_base / t_ours,
+        "impactgen_solved": sum(r.bounces >= 0 for r in ours),
+        "impactgen_confirmed": confirmed,
+        "baseline_solved": sum(b >= 0 for b in theirs),
+        "baseline_residual_calls": evals,
+        "fewer_bounces_impactgen": sum(
+            1 for a, b in zip(ours, theirs, strict=True) if a.bounces >= 0 and (b < 0 or a.bounces < b)
+        ),
+        "fewer_bounces_baseline": sum(
+            1 for a, b in zip(ours, theirs, strict=True) if b >= 0 and (a.bounces < 0 or b < a.bounces)
+        ),
+    }
+
+
+def scaling(coarse_chunk: int) -> list[tuple[str, int, float, int]]:
+    """Points per second of the full grid on 1 and 2 workers: in-process, local processes, Dask."""
+    out = []
+    n = ctl.THETA_RESOLUTION * ctl.T_RESOLUTION
+    t, _ = timed_sweep(InProcessExecutor(), False, coarse_chunk)
+    out.append(("in-process", 1, t, n))
+    for w in (1, 2):
+        t, _ = timed_sweep(ProcessExecutor(w), False, coarse_chunk)
+        out.append(("local processes", w, t, n))
+    for w in (1, 2):
+        t, _ = timed_sweep(DaskExecutor(local_workers=w), False, coarse_chunk)
+        out.append(("Dask LocalCluster", w, t, n))
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--points", type=int, default=400, help="grid points in the side-by-side comparison")
+    ap.add_argument("--no-write", action="store_true", help="print only; do not update docs/benchmarks.md")
+    args = ap.parse_args(argv)
+    t_full, rows = timed_sweep(ProcessExecutor(2), False)
+    counts: dict[int, int] = {}
+    for r in rows:
+        counts[r["bounces"]] = counts.get(r["bounces"], 0) + 1
+    print(f"full grid, 2 processes: {t_full:.2f} s, counts {dict(sorted(counts.items()))}", flush=True)
+    sbs = side_by_side(args.points)
+    print(f"side by side: {sbs}", flush=True)
+    sc = scaling(ctl.THETA_RESOLUTION * ctl.T_RESOLUTION // 4)
+    for name, w, t, n in sc:
+        print(f"{name:18s} {w} workers: {t:.2f} s, {n / t:.0f} points/s", flush=True)
+    cmd = "make bench  (python benchmarks/controllability_bench.py)"
+    count_text = ", ".join(f"{k if k >= 0 else 'none'}: {v}" for k, v in sorted(counts.items()))
+    lines = [
+        HEADING,
+        "",
+        f"Command: `{cmd}`. Machine: {machine()}.",
+        "",
+        "Paper 1's controllability map at Table 1's resolution (θ_f: 100 values in [0, 2π], T: 40 values in "
+        "[0.1, 1.5]; 10 starts per point and bounce count; 0-5 bounces; reading apex-quartic; "
+        "`verify.controllability`). The solver is `impactgen.lockstep.lockstep_lm`, a bounded Levenberg-Marquardt "
+        "run in lockstep over all (point, start) problems of a chunk, fed by the batch functions of the generated "
+        "C (`bouncing_disk_table_poincare`, `_jac_x`, `_jac_u`, `_time`, `_time_grad`) composed over the bounces. "
+        "We chose the lockstep LM over an LM emitted in C: the per-problem linear algebra is a 2n x 2n solve "
+        "(n <= 5), which NumPy does batched for all problems at once, and the residual chain stays model-derived "
+        "(SymPy) instead of a second code generator.",
+        "",
+        "| measurement | wall time | result |",
+        "|---|---:|---|",
+        f"| full grid (4,000 points), sweep on 2 local processes, no re-simulation | {t_full:.2f} s | "
+        f"least bounces {count_text} |",
+        "",
+        f"Side by side on the same {sbs['points']} grid points (spread evenly over the grid) and the same starts, "
+        "one process each: impactgen's lockstep LM on the generated C against the baseline a user would write "
+        "(`benchmarks/controllability_baseline.py`: the NumPy simulation of `verify/disk_sim.py` with SciPy's "
+        "`least_squares`, `method='trf'`, 2-point finite differences, one problem at a time, the first solving "
+        "start ending a point).",
+        "",
+        "| solver | wall time | points solved | solutions re-confirmed by `disk_sim.simulate_ode` |",
+        "|---|---:|---:|---:|",
+        f"| impactgen (lockstep LM, generated C) | {sbs['impactgen_s']:.2f} s | {sbs['impactgen_solved']} | "
+        f"{sbs['impactgen_confirmed']} |",
+        f"| NumPy + SciPy least_squares (FD Jacobians) | {sbs['baseline_s']:.1f} s | {sbs['baseline_solved']} | "
+        f"(its own acceptance is the same simulation) |",
+        "",
+        f"Speed-up {sbs['speedup']:.0f}x; the baseline made {sbs['baseline_residual_calls']:,} residual calls. "
+        f"Points where one finds fewer bounces than the other: impactgen {sbs['fewer_bounces_impactgen']}, "
+        f"baseline {sbs['fewer_bounces_baseline']}.",
+        "",
+        "Scaling, the full grid in chunks of 1,000 points (the points per second include each executor's start-up):",
+        "",
+        "| executor | workers | wall time | points/s |",
+        "|---|---:|---:|---:|",
+        *[f"| {name} | {w} | {t:.2f} s | {n / t:,.0f} |" for name, w, t, n in sc],
+        "",
+    ]
+    text = "\n".join(lines)
+    if not args.no_write:
+        write_section(ROOT / "docs" / "benchmarks.md", HEADING, text)
+        print("updated docs/benchmarks.md")
+    if not math.isfinite(t_full):
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -17,6 +17,7 @@ $(STAMP): pyproject.toml constraints.txt
 
 run: $(STAMP)
 	$(BIN)/impactgen run --verify
+	$(BIN)/impactgen reproduce all --out build/run --work build/sweeps --no-progress
 
 lint: $(STAMP)
 	$(BIN)/ruff check derive verify impactgen tests benchmarks
@@ -36,6 +37,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/reset_size.py
 	$(BIN)/python benchmarks/codegen_bench.py
 	$(BIN)/python benchmarks/stability_bench.py
+	$(BIN)/python benchmarks/controllability_bench.py
 
 # The long run of the model fuzzer (tests/test_fuzz.py runs a short one); results in docs/reliability.md.
 # Then the property tests with fresh random examples (make test runs them derandomized).

@@ -34,7 +34,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from impactgen.output import OutputError, foreign_files, with_manifest, write_atomic
+from impactgen.output import OutputError, check_output_dir, foreign_files, with_manifest, write_atomic
 from impactgen.sweep import (
     Executor,
     Sweep,
@@ -350,10 +350,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace, error: Callable[[str], Any]) -> int:
     out = Path(args.out) if args.out else default_out()
+    # Every output path is checked before the sweep runs (pseudo file systems, files in the way,
+    # files impactgen did not write).
     for d in (out / "reproductions", out / "figures"):
-        problems = foreign_files(d)
-        if problems:
-            raise OutputError(f"{d} holds files impactgen did not write: {'; '.join(problems[:3])}")
+        check_output_dir(d)
+    work = check_output_dir(args.work) if not Path(args.work).exists() else Path(args.work)
     try:
         executor = executor_from_args(args)
     except SweepError as exc:
@@ -363,7 +364,7 @@ def run(args: argparse.Namespace, error: Callable[[str], Any]) -> int:
         rows, meta = run_fig3(
             coarse=args.coarse,
             reading_name=args.reading,
-            work=Path(args.work),
+            work=work,
             executor=executor,
             resume=args.resume,
             progress=args.progress,

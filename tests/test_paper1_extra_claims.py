@@ -12,8 +12,8 @@ from verify.paper1_extra_claims import claims
 
 EXPECTED = {
     "paper1.sec5.py_rate_terms": "confirmed-symbolic",
-    "paper1.fig3.controllability_map": "pending",
-    "paper1.fig3.features": "pending",
+    "paper1.fig3.controllability_map": "confirmed-numeric",
+    "paper1.fig3.features": "confirmed-numeric",
     "paper1.sec6.slippery_no_stable_orbits": "confirmed-numeric",
 }
 
@@ -43,13 +43,29 @@ def test_py_rate_terms(by_id: dict[str, Claim]) -> None:
     assert c.extra["coef_u_dot"].endswith("+ m*x")
 
 
-def test_controllability_map_pending(by_id: dict[str, Claim]) -> None:
+def test_controllability_map_reads_the_committed_reproduction(by_id: dict[str, Claim]) -> None:
     c = by_id["paper1.fig3.controllability_map"]
     rng = json.loads(c.judged["range"])
     assert rng["theta_f"] == [0.0, 2 * math.pi, 100]
     assert rng["T"] == [0.1, 1.5, 40]
-    assert rng["table_angle_guess"] == [0.0, math.pi]
-    assert "Not yet done" in c.evidence
+    assert rng["table_angle_guess"] == [-math.pi / 2, math.pi / 2]
+    counts = c.extra["counts"]
+    assert sum(counts.values()) == 4000
+    # the evidence's numbers are the committed table's (tests/test_reproduce.py re-simulates it)
+    solved = 4000 - counts.get("-1", 0)
+    assert f"{solved} points solved" in c.evidence
+    assert f"{solved}/{solved} confirmed" in c.evidence
+
+
+def test_features_spiral_depends_on_the_radius(by_id: dict[str, Claim]) -> None:
+    c = by_id["paper1.fig3.features"]
+    scan = c.extra["spiral_scan"]
+    assert set(scan) == {"0.1", "0.05", "0.03"}
+    # one bounce reaches at most x_bound / min |x_f / theta_f|, proportional to 1/R
+    assert scan["0.1"]["theta_bound"] == pytest.approx(1.85, abs=0.01)
+    assert scan["0.03"]["theta_bound"] == pytest.approx(scan["0.1"]["theta_bound"] / 0.3, rel=1e-3)
+    assert not scan["0.1"]["one_bounce_beyond_pi"]  # beyond the bound
+    assert scan["0.03"]["one_bounce_beyond_pi"] and scan["0.03"]["columns_two_below_one"] > 0
 
 
 def test_features_zero_bounce(by_id: dict[str, Claim]) -> None:

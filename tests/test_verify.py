@@ -43,8 +43,8 @@ PAPER2_OTHER = {
 #: Issue 13's added claims (their evidence is asserted in tests/test_paper*_extra_claims*.py).
 ISSUE13 = {
     "paper1.sec5.py_rate_terms": "confirmed-symbolic",
-    "paper1.fig3.controllability_map": "pending",
-    "paper1.fig3.features": "pending",
+    "paper1.fig3.controllability_map": "confirmed-numeric",
+    "paper1.fig3.features": "confirmed-numeric",
     "paper1.sec6.slippery_no_stable_orbits": "confirmed-numeric",
     "paper2.appendix.F2_steps": "corrected",
     "paper2.sec3.decoupling": "corrected",

@@ -25,6 +25,7 @@ noise that varies between machines.
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
 import math
 import sys
@@ -238,6 +239,7 @@ def check_model(
         return cache[(guard, k)]
 
     impacts = {g.name: impacts_batch(g.name, 0) for g in model.guards}
+    shared: dict[str, Any] = {}  # return-map states and ODE flights, shared by a guard's functions
 
     def record(name: str, backends: list[str], states: int, errs: dict[str, float], limits: dict[str, float]) -> None:
         out.append(Agreement(model.name, name, backends, states, errs, limits))
@@ -320,7 +322,7 @@ def check_model(
             backends = ["mpmath", "c", *(["casadi"] if name in cas else []), "ode-rk4-events"]
             record(name, backends, len(ins), errs, tols)
         else:
-            out.extend(_check_poincare(model, spec, mp, lib, cas, impacts_batch, n_states, p, rng))
+            out.extend(_check_poincare(model, spec, mp, lib, cas, impacts_batch, n_states, p, rng, shared))
     return out
 
 
@@ -363,8 +365,14 @@ def _check_poincare(
     n_states: int,
     p: np.ndarray,
     rng: np.random.Generator,
+    shared: dict[str, Any] | None = None,
 ) -> list[Agreement]:
+    """The agreement rows of one return-map function.  ``shared`` (one dict per model) lets the
+    return time reuse the return map's states and ODE flights: the time is checked on the very
+    states and event times of the map's check."""
     from derive.poincare import PoincareMap
+
+    shared = {} if shared is None else shared
 
     assert spec.target is not None
     guard = model.guards[spec.target].name
@@ -385,7 +393,10 @@ def _check_poincare(
     is_jac = bool(wrt)
     is_time = spec.name.endswith(("_time", "_time_grad"))
     states: list[list] = []
-    for k in range(60):
+    reuse = spec.name.endswith("_time") and f"states:{guard}" in shared
+    if reuse:
+        states = [a for a in shared[f"states:{guard}"] if lib.call(spec.name, *a).status == OK]
+    for k in range(0 if reuse else 60):
         for q, v, u, ud in impacts_batch(guard, k):
             rr = reset(q, v, u, ud)
             assert rr.qd_plus is not None
@@ -450,6 +461,8 @@ def _check_poincare(
                 },
             )
         ]
+    if not is_jac and not is_time:
+        shared[f"states:{guard}"] = states
     e_ode = _ode_poincare_error(
         model,
         guard,
@@ -458,6 +471,7 @@ def _check_poincare(
         sec,
         p,
         time=is_time,
+        shared=shared,
     )
     method, key = (
         ("ode-rk4-events", "ode event time vs mpmath")
@@ -517,11 +531,14 @@ def _ode_poincare_error(
     sec: Any,
     p: np.ndarray,
     time: bool = False,
+    shared: dict[str, Any] | None = None,
 ) -> float:
     """Lift, RK4 flight with events to the guard (all states in one batch), raw-impulse
-    reset, reduce; against mpmath (``time``: the event time against the return time)."""
+    reset, reduce; against mpmath (``time``: the event time against the return time).  The
+    flights of a state list already integrated (``shared``) are reused."""
     if not states:
         return 0.0
+    shared = {} if shared is None else shared
     n = len(model.coordinates)
     lift = sp.lambdify(
         [*sec.state, *model.controls, *model.parameters],
@@ -537,7 +554,13 @@ def _ode_poincare_error(
     def g(z: np.ndarray, rows: np.ndarray) -> np.ndarray:
         return np.broadcast_to(np.asarray(h(*z[:, :n].T, *us[rows].T, *p), dtype=float), z.shape[:1]).copy()
 
-    t_hit, z_hit = rk4_event_batch(rhs, g, z0, dt=2e-3, t_max=20.0)
+    key = (
+        f"ode:{guard}:"
+        + hashlib.sha256(b"".join(np.asarray(a[k]).tobytes() for a in states for k in range(4))).hexdigest()
+    )
+    if key not in shared:
+        shared[key] = rk4_event_batch(rhs, g, z0, dt=2e-3, t_max=20.0)
+    t_hit, z_hit = shared[key]
     worst = 0.0
     for i, (args, ref) in enumerate(zip(states, mp_vals, strict=True)):
         if not np.isfinite(t_hit[i]):

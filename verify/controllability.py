@@ -459,7 +459,12 @@ def repaired_starts(raw: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def _apex_after(z: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """The apex state after the bounces z (rows with a broken chain: NaN)."""
+    """The apex state after the bounces z (rows with a broken chain: NaN, without warnings)."""
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        return _apex_chain(z, p)
+
+
+def _apex_chain(z: np.ndarray, p: np.ndarray) -> np.ndarray:
     st = stages()
     calls = _calls()
     k, nz = z.shape
@@ -498,7 +503,7 @@ class PointResult:
 
 
 def solve_points(
-    points: Sequence[dict[str, float]],
+    points: Sequence[Mapping[str, Any]],
     seeds: Sequence[int],
     reading: Reading = DEFAULT_READING,
     *,

@@ -4,9 +4,9 @@ terms of §V's p_y+.
 
 Each function returns a :class:`verify.claims.Claim` with
 ``extra["judged"]`` recording the reading, order, parameter range and direction
-under which it was judged (issue 13).  The two figure claims are ``pending``
-(issue 14 builds the reproduction); the zero-bounce part of the features is
-closed-form and is checked here.
+under which it was judged (issue 13).  The two figure claims read the committed
+reproduction (``impactgen reproduce paper1-fig3``: generated/reproductions) and,
+for the spiral, solve coarse maps at several disk radii (verify.controllability).
 """
 
 from __future__ import annotations
@@ -16,6 +16,7 @@ import math
 from collections.abc import Callable
 from dataclasses import replace
 from functools import cache
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -53,7 +54,29 @@ def _positive(expr: sp.Expr) -> sp.Expr:
 # --------------------------------------------------------------- Figs. 3-4
 
 
+REPRO = Path(__file__).resolve().parents[1] / "generated" / "reproductions"
+#: Radii of the disk scanned for the spiral (I = m R^2 / 2, a uniform disk; the paper gives no m, I, R).
+SPIRAL_RADII = (0.1, 0.05, 0.03)
+
+
+@cache
+def _reproduction() -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """The committed map (impactgen reproduce paper1-fig3): its JSON record and its rows."""
+    from impactgen.reproduce import read_fig3_csv
+
+    meta = json.loads((REPRO / "paper1_fig3.json").read_text())
+    return meta, read_fig3_csv(REPRO / "paper1_fig3.csv")
+
+
 def controllability_map() -> Claim:
+    meta, rows = _reproduction()
+    counts = meta["counts"]
+    chk = meta["check"]
+    n = len(rows)
+    solved = n - counts.get("-1", 0)
+    short = [r for r in rows if r["T"] <= 0.3]
+    short_fail = sum(r["bounces"] < 0 for r in short)
+    count_text = ", ".join(f"{k} bounces: {v}" for k, v in counts.items() if k != "-1")
     return Claim(
         "paper1.fig3.controllability_map",
         "paper1",
@@ -61,35 +84,70 @@ def controllability_map() -> Claim:
         "the controllability map: for each desired final angle theta_f and total time T, the least number of "
         "bounces (at most 5) of a solution that returns the disk to (x0, y0) = (0, 1) at rest with theta(T) = "
         "theta_f; Fig. 4 shows only the points where no solution was found",
-        "pending",
-        "issue 14 builds the reproduction. What will be computed: the grid of Table 1, theta_f in [0, 2*pi] at "
-        "resolution 100 and T in [0.1, 1.5] at resolution 40 (Table 1: 'Range [0, 2pi] ... Resolution 100' and "
-        "'Range [0.1, 1.5] ... Resolution 40'), for each point up to 'Iterations 10' random restarts (Table 1) of "
-        "a search over at most 5 bounces with 10 unknowns (§V.A: '5 parameters for the height of the table at each "
-        "bounce chosen randomly in a range of [0,1], and 5 parameters for the angle of the table, chosen randomly "
-        "between [0, pi]'), the table stationary at impact (§V: 'u_dot = v_dot = 0'), the rolling law (9), start "
-        "x0 = 0, y0 = 1, theta0 = 0 at rest (§V.A), accepting a solution when E = <q, Aq> < 1e-2 (Table 1 'Error "
-        "< 10^-2', A = diag(1, 1, 50, 5)) and keeping the least number of bounces ('the solution requiring the "
-        "least number of bounces is chosen'); the result is the map of least bounce counts (0-5) and the set of "
-        "points with no solution (Fig. 4). Not yet done: the search itself, the comparison with the figures, and "
-        "the choice of the parameters the paper omits (m, I, R, g, the MATLAB optimiser and its tolerances, "
-        "whether T_f is free, whether the grid includes its endpoints), which issue 14 must judge over plausible "
-        "ranges. Only the zero-bounce region is closed-form: see paper1.fig3.features",
+        "confirmed-numeric",
+        f"reproduced by 'impactgen reproduce paper1-fig3' (generated/reproductions/paper1_fig3.csv, .json; figures "
+        f"generated/figures/paper1_fig3.svg and paper1_fig4.svg) on Table 1's grid ({n} points: theta_f 100 values in "
+        f"[0, 2 pi], T 40 values in [0.1, 1.5]), 10 random starts per point and bounce count, at most 5 bounces, "
+        f"law (9) with u_dot = v_dot = 0, E < 1e-2, reading {meta['reading']} (the run ends at the apex after the "
+        "last bounce, T_f its time; E = <q, Aq> as printed, q the squared residuals; the other readings are one "
+        "switch, --reading), built-in parameters m = 1, R = 0.1, I = 0.005, g = 9.81 (the paper gives none). "
+        f"{solved} points solved ({count_text}), {counts.get('-1', 0)} without a solution (Fig. 4); "
+        f"every solution re-simulated by an independent simulator (verify/disk_sim.py: hand-written rolling law, "
+        f"solve_ivp flights with event location): {chk['confirmed']}/{chk['solutions']} confirmed with E < 1e-2. "
+        f"As in Fig. 4, the failures lie at short times: {short_fail} of the {len(short)} points with T <= 0.3 s. "
+        "Solver: the generated return maps of bouncing_disk with their Jacobians and return times composed over "
+        "the bounces, a bounded Levenberg-Marquardt in lockstep over all problems (impactgen.lockstep). The "
+        "tables move between bounces while the disk is at its apex; tilts are drawn in (-pi/2, pi/2), the "
+        "paper's '[0, pi]' read as an interval of width pi of tables whose upper side faces up",
         "",
         {
             "judged": {
-                "reading": "Table 1 grid with endpoints (linspace), 10 random restarts, <= 5 bounces, "
-                "u_dot = v_dot = 0, law (9), E < 1e-2",
+                "reading": "apex after the last bounce (T_f its time) and E as printed (quartic); alternatives "
+                "time_T and quadratic by --reading",
                 "range": {
                     "theta_f": [*THETA_RANGE, THETA_RESOLUTION],
                     "T": [*T_RANGE, T_RESOLUTION],
                     "table_height_guess": [0.0, 1.0],
-                    "table_angle_guess": [0.0, math.pi],
-                    "omitted (to be ranged in issue 14)": ["m", "I", "R", "g", "optimiser", "T_f free or fixed"],
+                    "table_angle_guess": [-math.pi / 2, math.pi / 2],
+                    "parameters": meta["parameters"],
                 },
-            }
+            },
+            "counts": counts,
         },
     )
+
+
+@cache
+def spiral_scan() -> dict[float, dict[str, Any]]:
+    """The coarse map (20 x 8) at several disk radii: does one bounce reach large angles at long times,
+    with two bounces at the same angles and shorter times?  (§V.A's spiral.)"""
+    from impactgen.sweep import point_seed
+    from verify import controllability as ctl
+
+    pts = ctl.grid_points(coarse=True)
+    seeds = [point_seed(20261216, i) for i in range(len(pts))]
+    out: dict[float, dict[str, Any]] = {}
+    for radius in SPIRAL_RADII:
+        prm = {"R": radius, "I": 0.5 * radius**2}
+        res = ctl.solve_points(pts, seeds, ctl.DEFAULT_READING, params=prm)
+        b = np.array([r.bounces for r in res]).reshape(ctl.COARSE_T_RESOLUTION, ctl.COARSE_THETA_RESOLUTION)
+        th, ts = ctl.grid(coarse=True)
+        big = th > math.pi
+        one_big = bool(np.any(b[:, big] == 1))
+        # a large angle where two bounces appear at a shorter time than the first one-bounce solution
+        cut = 0
+        for j in np.nonzero(big)[0]:
+            t1 = ts[b[:, j] == 1]
+            t2 = ts[b[:, j] == 2]
+            if t1.size and t2.size and t2.min() < t1.min():
+                cut += 1
+        drift = ctl.one_bounce_drift(prm)
+        out[radius] = {
+            "one_bounce_beyond_pi": one_big,
+            "columns_two_below_one": cut,
+            "theta_bound": ctl.ERROR_TOL**0.25 / drift["min_ratio"],
+        }
+    return out
 
 
 @cache
@@ -128,6 +186,25 @@ def zero_bounce() -> dict[str, float | int]:
 
 def features() -> Claim:
     z = zero_bounce()
+    meta, _ = _reproduction()
+    f = meta["features"]
+    zf, asym, sp_ = f["zero_bounce"], f["asymmetry"], f["spiral"]
+    scan = spiral_scan()
+    scan_text = "; ".join(
+        f"R = {r}: one bounce beyond pi {'yes' if v['one_bounce_beyond_pi'] else 'no'}, angles beyond pi where two "
+        f"bounces come at a shorter T than one: {v['columns_two_below_one']}, bound {v['theta_bound']:.2f} rad"
+        for r, v in scan.items()
+    )
+    small = scan[min(SPIRAL_RADII)]
+    spiral_seen = small["one_bounce_beyond_pi"] and small["columns_two_below_one"] > 0
+    spiral_text = (
+        f"At R = {min(SPIRAL_RADII)} the paper's picture appears: one bounce reaches angles beyond pi at long "
+        "times and two bounces cut in at the same angles and shorter times, for the reason the paper gives (one "
+        "impact cannot give the spin in the time). The paper gives no R; its picture needs a disk of radius "
+        f"about {min(SPIRAL_RADII)} of the drop height or smaller"
+        if spiral_seen
+        else f"Even at R = {min(SPIRAL_RADII)} no two-bounce band cuts into a one-bounce region beyond pi"
+    )
     return Claim(
         "paper1.fig3.features",
         "paper1",
@@ -138,29 +215,28 @@ def features() -> Claim:
         "identified with theta = 2pi. If this were changed, the zero bounce wedge would likely increase'; (iii) "
         "'a two-bounce spiral cutting in the middle of the one-bounce spiral where there is a large angle, yet "
         "relatively short amount of time', because one bounce cannot give enough spin in that time",
-        "pending",
-        "the map itself is issue 14's (paper1.fig3.controllability_map); the zero-bounce part is closed-form and is "
-        "checked here. Zero bounces: the disk falls from rest without spin, so x(T) = 0, y(T) = 1 - g T^2/2 "
-        "(g = 9.81, not given by the paper), theta(T) = 0 and T_f = T, and E = 1*(g T^2/2)^k + 50*theta_f^k "
-        "(k = 4 reading E = <q, Aq> literally with q the squared residuals; k = 2 reading it as a weighted sum of "
-        "squares). (i) Confirmed analytically: the zero-bounce set {E < 1e-2} is theta_f < "
-        f"{z['quartic_theta_max']:.4f} rad, T < {z['quartic_T_max']:.4f} s (k = 4; k = 2: theta_f < "
-        f"{z['quadratic_theta_max']:.4f} rad, T < {z['quadratic_T_max']:.4f} s), a thin region at small T and small "
-        f"angle that narrows to nothing at T*; on the Table 1 grid (linspace with endpoints) it holds "
-        f"{z['quartic_grid_points']} points ({z['quartic_grid_T_rows']} T values x up to "
-        f"{z['quartic_grid_theta_cols']} angles; k = 2: {z['quadratic_grid_points']} points). Its size is set by "
-        "the tolerance and the weights 50 and 1 alone, as the paper says. (ii) The zero-bounce part of the "
-        f"asymmetry is confirmed analytically: no grid point with theta_f > pi is reachable without a bounce "
-        f"({z['quartic_grid_points_near_2pi']} points), since theta_f near 2*pi costs 50*(2*pi)^k; with theta "
-        f"identified mod 2*pi the zero-bounce set becomes its mirror union, {z['quartic_grid_points_identified']} "
-        f"grid points instead of {z['quartic_grid_points']} (k = 2: {z['quadratic_grid_points_identified']} "
-        f"instead of {z['quadratic_grid_points']}): it does increase. Whether the rest of the map is asymmetric, and "
-        "whether larger angles become easier, needs the search. (iii) The spiral: would be confirmed if, in the "
-        "reproduced map over plausible m, I, R, the 2-bounce points form a band at large theta_f and short T "
-        "inside the 1-bounce region, with 1-bounce solutions returning at longer T for the same theta_f (one impact "
-        "from rest gives at most |theta_dot+| = m R |v_t| / (I + m R^2) for the tangential impact speed v_t, which "
-        "bounds the angle reachable in the remaining time); refuted if no such band appears at any plausible "
-        "m, I, R. Not checkable until issue 14",
+        "confirmed-numeric" if spiral_seen else "refuted",
+        f"judged on the reproduced map (paper1.fig3.controllability_map, reading {meta['reading']}) and, for the "
+        f"spiral, on coarse maps at several radii. (i) Confirmed: the map's zero-bounce points are "
+        f"{zf['points']} (theta_f <= {zf['max_theta_f']:.4f} rad, T <= {zf['max_T']:.4f} s), exactly the "
+        f"{zf['predicted_by_disk_sim']} grid points where the independent simulator's zero-bounce error is below "
+        "1e-2 (apex reading: E = 50 theta_f^4 + 5 T^4); a small wedge at small T and small angle set by the "
+        "tolerance and the weights alone, as the paper says. In the time_T reading (T_f = T, y(T) = 1 - g T^2/2) "
+        f"it is theta_f < {z['quartic_theta_max']:.4f} rad, T < {z['quartic_T_max']:.4f} s, "
+        f"{z['quartic_grid_points']} grid points (k = 2: {z['quadratic_grid_points']}). (ii) Confirmed: the map is "
+        f"not symmetric under theta_f -> 2 pi - theta_f ({asym['mirror_pairs_differing']} of the "
+        f"{asym['mirror_pairs']} mirror pairs differ; failures {asym['failures_theta_below_pi']} below pi, "
+        f"{asym['failures_theta_above_pi']} above), and no point with theta_f > pi is reached without a bounce "
+        f"({asym['zero_bounce_theta_above_pi']} points); with theta identified mod 2 pi the zero-bounce set becomes "
+        f"its mirror union ({z['quartic_grid_points_identified']} instead of {z['quartic_grid_points']} points in "
+        "the time_T reading): it does increase. (iii) Confirmed for small disks, not for the built-in one: one "
+        "impact from rest at x = 0 gives x_f / theta_f = x_dot+ / theta_dot+ (both grow linearly in the flight), "
+        "which depends on the tilt alone and is proportional to R; with |x_f| < 1e-2^(1/4) = 0.316 one bounce "
+        f"reaches at most theta_f = {sp_['one_bounce_theta_bound']:.2f} rad at R = 0.1 (steepest rising tilt "
+        f"{sp_['max_rising_tilt']:.3f} rad), and the reproduced map's one-bounce points end at "
+        f"{sp_['one_bounce_max_theta_f']:.2f} rad; there the large angles need two bounces at every T and the "
+        "map's spiral is the edge of the no-solution region (the least solvable T grows with theta_f). On the "
+        f"coarse map (20 x 8): {scan_text}. {spiral_text}",
         "E_0(T, theta_f) = (g*T**2/2)**k + 50*theta_f**k, k = 4 (literal) or 2",
         {
             "judged": {
@@ -169,6 +245,7 @@ def features() -> Claim:
                 "range": {"g": G, "theta_f": [*THETA_RANGE, THETA_RESOLUTION], "T": [*T_RANGE, T_RESOLUTION]},
             },
             "zero_bounce": {k: (round(v, 6) if isinstance(v, float) else v) for k, v in z.items()},
+            "spiral_scan": {str(r): v for r, v in scan.items()},
         },
     )
 

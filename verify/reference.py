@@ -304,33 +304,34 @@ def rk4_event_batch(
         return z + hh / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
     m = z0.shape[0]
-    z = z0.copy()
     t = 0.0
-    everyone = np.arange(m)
-    prev = guard(z, everyone)
+    rows = np.arange(m)  # the rows still flying (only they are stepped: each row's arithmetic is its own)
+    z = z0.copy()
+    prev = guard(z, rows)
     # A row that starts on the guard (h = 0 up to rounding) counts as just below it, so that
     # a return within the first step is still bracketed (bisection then finds t* > 0).
     prev = np.where(np.abs(prev) <= 1e-12, -1e-300, prev)
     t_hit = np.full(m, np.nan)
     z_hit = np.full_like(z0, np.nan)
-    active = np.ones(m, dtype=bool)
-    while t < t_max and active.any():
+    while t < t_max and rows.size:
         z_new = step(z, dt)
-        cur = guard(z_new, everyone)
-        crossed = active & (prev < 0) & (cur >= 0)
+        cur = guard(z_new, rows)
+        crossed = (prev < 0) & (cur >= 0)
         if crossed.any():
-            idx = np.nonzero(crossed)[0]
-            lo, hi = np.zeros(idx.size), np.full(idx.size, dt)
+            sel = np.nonzero(crossed)[0]
+            idx = rows[sel]
+            lo, hi = np.zeros(sel.size), np.full(sel.size, dt)
             for _ in range(60):
                 mid = 0.5 * (lo + hi)
-                val = guard(step(z[idx], mid), idx)
+                val = guard(step(z[sel], mid), idx)
                 below = val < 0
                 lo = np.where(below, mid, lo)
                 hi = np.where(below, hi, mid)
             tau = 0.5 * (lo + hi)
             t_hit[idx] = t + tau
-            z_hit[idx] = step(z[idx], tau)
-            active[idx] = False
+            z_hit[idx] = step(z[sel], tau)
+            keep = ~crossed
+            rows, z_new, cur = rows[keep], z_new[keep], cur[keep]
         z, prev, t = z_new, cur, t + dt
     return t_hit, z_hit
 

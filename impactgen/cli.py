@@ -403,6 +403,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--gains", metavar="K_P,K_I", help="--law pi: run the exact billiard at these gains")
     p.add_argument("--epsilon", metavar="EPS", help="--law energy: run both maps at this gain")
     p.add_argument("--figures", default="generated/figures", metavar="DIR", help="where the (k_P, k_I) plot goes")
+    from impactgen import stability_cli
+
+    stability_cli.add_scan_arguments(p)
     p.set_defaults(func=_cmd_stability)
 
     p = sub.add_parser(

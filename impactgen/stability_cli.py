@@ -28,6 +28,17 @@
   runs the exact billiard at those gains.
 * ``--law energy`` (``wedge_billiard``): paper 2 eqs. (14)-(15); ``--epsilon`` runs
   both maps at that gain.
+
+Scans run as sweeps (:mod:`impactgen.sweep`: chunks saved in ``--work DIR/NAME`` as they finish,
+a fresh sweep unless ``--resume``, in-process, local processes or Dask; :func:`add_scan_arguments`):
+
+* ``--law pi --scan-gains KP0:KP1:N,KI0:KI1:M [--size S] [--perturbations K]``: on the N x M grid of
+  gains, the fraction of K random perturbations of scale S from which the exact billiard converges
+  (:func:`verify.pi_control.basin_task`), with the derived and the paper's regions;
+  ``--scan-out DIR`` writes ``DIR/pi_gain_scan.csv``.
+* ``--law none --scan NAME=START:STOP:N``: the analysis above at N values of one model parameter
+  (:func:`stability_scan_task`; the model is rebuilt from its TOML data with that default,
+  :func:`scanned_model`); ``--scan-out DIR`` writes ``DIR/stability_scan.csv``.
 """
 
 from __future__ import annotations
@@ -39,12 +50,13 @@ import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from derive import ImpactModel
 from derive.errors import ModelError
-from derive.orbits import ConservedQuantity
+from derive.orbits import ConservedQuantity, PeriodicOrbit
 from derive.return_maps import (
     BROKEN_SEQUENCE,
     COMPLETED,
@@ -100,17 +112,42 @@ def _moduli(m: np.ndarray) -> str:
     return ", ".join(f"{abs(x):.6f}" for x in sorted(m, key=abs))
 
 
+@dataclass(frozen=True)
+class OrbitAnalysis:
+    """What ``--law none`` finds (:func:`orbit_analysis`): the orbit, its guards and the perturbation run."""
+
+    model: str
+    names: list[str]
+    orbit: PeriodicOrbit
+    guards: list[str]
+    perturbation: str
+    periods: int
+
+
 def orbit_report(model: ImpactModel, args: argparse.Namespace) -> int:
     """--law none: the uncontrolled orbit analysis of any model (--backend c: on freshly generated, compiled C)."""
+    orbit_analysis(model, args)
+    return 0
+
+
+def orbit_analysis(
+    model: ImpactModel, args: argparse.Namespace, say: Callable[[str], object] = print, families: bool = True
+) -> OrbitAnalysis:
+    """The analysis behind :func:`orbit_report`, its report's lines passed to ``say``, and its numbers.
+
+    ``args`` holds the options of ``--law none`` (start, release, sequence, section, eliminate,
+    tol, period, bounces, backend).  Raises :class:`AnalysisError` (a one-line ModelError) where
+    the report exits with status 2.
+    """
     if args.backend == "c":
         import tempfile
 
         with tempfile.TemporaryDirectory(prefix="impactgen-stability-") as tmp:
-            return _orbit_report(model, args, Path(tmp))
-    return _orbit_report(model, args, None)
+            return _orbit_analysis(model, args, Path(tmp), say, families)
+    return _orbit_analysis(model, args, None, say, families)
 
 
-def _c_step(model: ImpactModel, rp: ReducedPoincare, tmp: Path) -> Step | None:
+def _c_step(model: ImpactModel, rp: ReducedPoincare, tmp: Path, say: Callable[[str], object] = print) -> Step | None:
     """The compiled Poincaré step, or None (with a note) when the generated C has none for this model."""
     from derive.errors import UnsupportedModelError
     from impactgen import codegen
@@ -127,7 +164,7 @@ def _c_step(model: ImpactModel, rp: ReducedPoincare, tmp: Path) -> Step | None:
     try:
         files = codegen.render(model)
     except UnsupportedModelError as exc:
-        print(f"  --backend c: no generated code for this model ({exc.message}); using the symbolic map instead")
+        say(f"  --backend c: no generated code for this model ({exc.message}); using the symbolic map instead")
         return None
     codegen.write_atomic(files, out)
     try:
@@ -137,7 +174,7 @@ def _c_step(model: ImpactModel, rp: ReducedPoincare, tmp: Path) -> Step | None:
     lib = CLibrary(out)
     name = f"{model.name}_{rp.guard}_poincare"
     if name not in lib.functions:
-        print(
+        say(
             f"  --backend c: the generated code has no {name} (models without closed-form flights have none); "
             "using the symbolic map instead"
         )
@@ -248,7 +285,17 @@ ENDING_ADVICE = {
 }
 
 
-def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None) -> int:
+def _orbit_analysis(
+    model: ImpactModel,
+    args: argparse.Namespace,
+    tmp: Path | None,
+    say: Callable[[str], object] = print,
+    families: bool = True,
+) -> OrbitAnalysis:
+    """The analysis of --law none, its lines passed to ``say``; the orbit and the perturbation run's outcome.
+
+    ``families``: print paper 2 §III's symbolic families first on ``wedge_billiard`` (the report does).
+    """
     from derive.stability import (
         conserved_along,
         find_periodic_orbit,
@@ -273,18 +320,18 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
     step = rmap.step
     if tmp is not None:
         if rmap.reduced is None:
-            print(
+            say(
                 "  --backend c: the generated code has Poincaré maps on reduced sections only; "
                 "the full-state section uses the symbolic map"
             )
             tmp = None
         else:
-            c_step = _c_step(model, rmap.reduced, tmp)
+            c_step = _c_step(model, rmap.reduced, tmp, say)
             if c_step is None:
                 tmp = None
             else:
                 step = c_step
-    if model.name == "wedge_billiard" and args.sequence is None:
+    if families and model.name == "wedge_billiard" and args.sequence is None:
         _square_families()
     backend = "the symbolic map (Python)" if tmp is None else "the generated C code, compiled"
     names = ", ".join(rmap.names)
@@ -295,22 +342,22 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
             if fs.sequence is None
             else f"one step hits the guards {', '.join(fs.sequence)}"
         )
-        print(
+        say(
             f"uncontrolled impact map of '{model.name}' on the full post-impact state ({names}) (u = 0): {what}; "
             f"evaluated by {backend}"
         )
-        print(f"  full-state section ({why}): the section guard's h(q) = 0 is kept as an equation of Newton's method")
+        say(f"  full-state section ({why}): the section guard's h(q) = 0 is kept as an equation of Newton's method")
         dropped = fs.dropped
     else:
         rp = rmap.reduced
         assert rp is not None
-        print(
+        say(
             f"uncontrolled Poincaré map of '{model.name}' on guard '{rp.guard}' (u = 0), state ({names}); "
             f"evaluated by {backend}"
         )
         dropped = rp.dropped
     if dropped:
-        print(f"  cyclic coordinates dropped (absent from M, V, guards and constraints): {', '.join(dropped)}")
+        say(f"  cyclic coordinates dropped (absent from M, V, guards and constraints): {', '.join(dropped)}")
     guess = False  # Newton from the start itself (a user's guess) rather than from the run's end
     if args.start is not None:
         x0 = np.array(parse_numbers(args.start, "--start", len(rmap.names)))
@@ -349,18 +396,18 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
         traj = simulate(step, x0, args.bounces)
         if traj.ok:
             run = replace(run, ending=replace(run.ending, kind=COMPLETED))
-    print(f"  start: {origin}; section state {_fmt(x0)}")
+    say(f"  start: {origin}; section state {_fmt(x0)}")
     conserved, drift = conserved_along(rmap.energy, traj)
     cons = [rmap.energy] if conserved else []
-    print(
+    say(
         f"  energy along the run: {'conserved' if conserved else 'not conserved'} (max drift {drift:.2e}); "
         + ("the orbit is sought on the start's energy level" if conserved else "no conserved quantity is used")
     )
     ending = run.ending
-    print(f"  simulated {len(traj.states) - 1} map steps: {'ok' if traj.ok else ending.summary}")
+    say(f"  simulated {len(traj.states) - 1} map steps: {'ok' if traj.ok else ending.summary}")
     if args.period is not None:
         start = x0 if guess else traj.states[-1]
-        print(f"  Newton on P^{args.period} from {'the start' if guess else 'the last state of the run'}")
+        say(f"  Newton on P^{args.period} from {'the start' if guess else 'the last state of the run'}")
         orbit = find_periodic_orbit(
             step, start, args.period, cons, tol, constraints=rmap.constraints(start), roundoff=rmap.roundoff
         )
@@ -376,47 +423,45 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
             step, traj, cons, tol=tol, constraints=rmap.constraints(traj.states[-1]), roundoff=rmap.roundoff
         )
     guards = rmap.guards_along(orbit.points[0], orbit.period)
-    print(
+    say(
         f"periodic orbit: period {orbit.period} (map steps), Newton residual {orbit.residual:.2e} "
         f"(tolerance {orbit.tolerance:.2e}"
         + (f", conditioning kappa = {orbit.conditioning:.3g}" if orbit.conditioning else "")
         + ")"
     )
     if rmap.full is not None:
-        print(f"  guards hit along one period: {', '.join(guards)}")
+        say(f"  guards hit along one period: {', '.join(guards)}")
     for k, pt in enumerate(orbit.points):
-        print(f"  point {k}: " + ", ".join(f"{n} = {v:.6f}" for n, v in zip(rmap.names, pt, strict=True)))
+        say(f"  point {k}: " + ", ".join(f"{n} = {v:.6f}" for n, v in zip(rmap.names, pt, strict=True)))
     if traj.ok and not guess:
         settled = settle_index(traj, orbit)
         if settled < len(traj.states):
-            print(f"  the run is within 1e-6 of the orbit after {settled} map steps")
+            say(f"  the run is within 1e-6 of the orbit after {settled} map steps")
         else:
-            print(f"  the run does not come within 1e-6 of the orbit in {len(traj.states) - 1} map steps")
-    print(f"  det(zI - DP^{orbit.period}) coefficients (z^{orbit.points.shape[1]} first): {_fmt(orbit.charpoly)}")
-    print(f"  multipliers of P^{orbit.period}: moduli {_moduli(orbit.multipliers)}")
+            say(f"  the run does not come within 1e-6 of the orbit in {len(traj.states) - 1} map steps")
+    say(f"  det(zI - DP^{orbit.period}) coefficients (z^{orbit.points.shape[1]} first): {_fmt(orbit.charpoly)}")
+    say(f"  multipliers of P^{orbit.period}: moduli {_moduli(orbit.multipliers)}")
     for name, quotient, cdrift in orbit.constraints:
-        print(
+        say(
             f"  trivial multiplier {abs(quotient):.6f}: the direction off the section ({name}: h = 0 is kept by "
             f"Newton, grad h is a left eigenvector to {cdrift:.1e}); it is no perturbation of the orbit"
         )
     if orbit.constraints:
-        print(f"  multipliers on the section (the guard's tangent space): moduli {_moduli(orbit.tangent_multipliers)}")
+        say(f"  multipliers on the section (the guard's tangent space): moduli {_moduli(orbit.tangent_multipliers)}")
     for name, quotient, gdrift in orbit.conserved:
-        print(
-            f"  {name} direction: multiplier {quotient.real:.12f} (grad {name} is a left eigenvector to {gdrift:.1e})"
-        )
+        say(f"  {name} direction: multiplier {quotient.real:.12f} (grad {name} is a left eigenvector to {gdrift:.1e})")
     if orbit.conserved:
         on_level = _moduli(orbit.level_multipliers) if orbit.level_multipliers.size else "none (a 0-dimensional level)"
-        print(f"  multipliers on the {', '.join(c[0] for c in orbit.conserved)} level: {on_level}")
+        say(f"  multipliers on the {', '.join(c[0] for c in orbit.conserved)} level: {on_level}")
     if orbit.family_dimension:
-        print(
+        say(
             f"  not isolated: a family of fixed points of P^{orbit.period} of dimension {orbit.family_dimension}"
             + (f" ({orbit.level_family_dimension} within the level set)" if orbit.conserved else "")
         )
     else:
-        print(f"  isolated fixed point of P^{orbit.period}")
+        say(f"  isolated fixed point of P^{orbit.period}")
     radius = f" (spectral radius {orbit.spectral_radius_on_level:.6f})" if orbit.level_multipliers.size else ""
-    print(f"verdict: {orbit.verdict}{radius}")
+    say(f"verdict: {orbit.verdict}{radius}")
     # The perturbation run needs no Jacobians; it has at most --bounces periods, and numerical
     # flights (~0.1 s a step) get 200 periods at most, not 2000.
     value_step = step if tmp is not None else _values_only(rmap.advance)
@@ -424,8 +469,8 @@ def _orbit_report(model: ImpactModel, args: argparse.Namespace, tmp: Path | None
     ptest = perturbation_test(
         value_step, orbit, periods=periods, conserved=cons, constraints=rmap.constraints(orbit.points[0])
     )
-    print(f"exact map from a 1e-4 perturbation along the level: {ptest} (runs of at most {periods} periods)")
-    return 0
+    say(f"exact map from a 1e-4 perturbation along the level: {ptest} (runs of at most {periods} periods)")
+    return OrbitAnalysis(model.name, rmap.names, orbit, guards, ptest, periods)
 
 
 def _values_only(advance: Callable[[np.ndarray], tuple[Impacts, np.ndarray | None]]) -> Step:
@@ -586,6 +631,9 @@ def run(model: ImpactModel, args: argparse.Namespace) -> int:
 
 def _run(model: ImpactModel, args: argparse.Namespace) -> int:
     try:
+        _scan_options_check(args)
+        if getattr(args, "scan", None) is not None:
+            return stability_scan(model, args)
         if args.law == "none":
             return orbit_report(model, args)
         if model.name != "wedge_billiard":
@@ -594,8 +642,390 @@ def _run(model: ImpactModel, args: argparse.Namespace) -> int:
                 "(the uncontrolled orbit analysis)"
             )
         if args.law == "pi":
-            return pi_report(args)
+            return pi_gain_scan(args) if getattr(args, "scan_gains", None) is not None else pi_report(args)
         return energy_report(args)
     except ModelError as exc:
         print(f"impactgen: error: {exc}", file=sys.stderr)
         return 2
+
+
+# ------------------------------------------------------------------ scans (sweeps)
+
+#: The options of --law none that a parameter scan passes to every point's analysis.
+SCAN_OPTIONS = ("start", "release", "sequence", "section", "eliminate", "tol", "period", "bounces", "backend")
+#: Points per saved chunk: one orbit analysis takes seconds; one gain pair's perturbation runs take less.
+STABILITY_CHUNK = 1
+PI_CHUNK = 4
+#: The sweep seeds (the perturbations of a gain pair derive from its point seed).
+PI_SCAN_SEED = 20260213
+STABILITY_SCAN_SEED = 0
+DEFAULT_SIZE = 0.1
+DEFAULT_PERTURBATIONS = 40
+MAX_SCAN_POINTS = 100_000
+MAX_PERTURBATIONS = 100_000
+PI_CSV = "pi_gain_scan.csv"
+STABILITY_CSV = "stability_scan.csv"
+
+
+def _range_arg(text: str, what: str) -> tuple[float, float, int]:
+    """START:STOP:N (finite START <= STOP, integer N >= 1) or an ArgumentTypeError naming ``what``."""
+    parts = text.split(":")
+    if len(parts) != 3:
+        raise argparse.ArgumentTypeError(f"{what} {text!r}: expected START:STOP:N")
+    try:
+        lo, hi = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what} {text!r}: START and STOP must be numbers") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise argparse.ArgumentTypeError(f"{what} {text!r}: START and STOP must be finite")
+    if lo > hi:
+        raise argparse.ArgumentTypeError(f"{what} {text!r}: START must not exceed STOP")
+    try:
+        n = int(parts[2])
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{what} {text!r}: N must be an integer") from None
+    if not 1 <= n <= MAX_SCAN_POINTS:
+        raise argparse.ArgumentTypeError(f"{what} {text!r}: N must be between 1 and {MAX_SCAN_POINTS}")
+    return lo, hi, n
+
+
+def scan_arg(text: str) -> tuple[str, float, float, int]:
+    """argparse type of --scan: NAME=START:STOP:N."""
+    name, eq, rng = text.partition("=")
+    name = name.strip()
+    if not eq or not name.isidentifier():
+        raise argparse.ArgumentTypeError(f"{text!r}: expected NAME=START:STOP:N with NAME a model parameter")
+    return (name, *_range_arg(rng.strip(), name))
+
+
+def gains_scan_arg(text: str) -> tuple[tuple[float, float, int], tuple[float, float, int]]:
+    """argparse type of --scan-gains: KP0:KP1:N,KI0:KI1:M."""
+    parts = text.split(",")
+    if len(parts) != 2:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected KP0:KP1:N,KI0:KI1:M")
+    kp, ki = _range_arg(parts[0].strip(), "k_P"), _range_arg(parts[1].strip(), "k_I")
+    if kp[2] * ki[2] > MAX_SCAN_POINTS:
+        raise argparse.ArgumentTypeError(f"{text!r}: at most {MAX_SCAN_POINTS} gain pairs")
+    return kp, ki
+
+
+def _positive_float_arg(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive finite number")
+    return v
+
+
+def _count_arg(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if not 1 <= v <= MAX_PERTURBATIONS:
+        raise argparse.ArgumentTypeError(f"{v} must be between 1 and {MAX_PERTURBATIONS}")
+    return v
+
+
+def add_scan_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The scan options of ``impactgen stability`` and the sweep options (:func:`impactgen.sweep.add_sweep_arguments`)."""
+    from impactgen.sweep import add_sweep_arguments
+
+    group = p.add_argument_group("scans (run as sweeps: saved chunk by chunk, --resume after an interruption)")
+    group.add_argument(
+        "--scan",
+        type=scan_arg,
+        metavar="NAME=START:STOP:N",
+        help="--law none: run the analysis at N values of the model parameter NAME from START to STOP (the other "
+        "parameters at their defaults); prints value, orbit found, max |multiplier| and verdict per value",
+    )
+    group.add_argument(
+        "--scan-gains",
+        type=gains_scan_arg,
+        metavar="KP0:KP1:N,KI0:KI1:M",
+        help="--law pi: the fraction of --perturbations random perturbations of scale --size from which the exact "
+        "billiard converges under law (13), on the N x M grid of gains, with the derived and the paper's regions",
+    )
+    group.add_argument(
+        "--size",
+        type=_positive_float_arg,
+        metavar="S",
+        help=f"--scan-gains: the perturbations' scale in (V_r, V_n, phi) (default {DEFAULT_SIZE})",
+    )
+    group.add_argument(
+        "--perturbations",
+        type=_count_arg,
+        metavar="K",
+        help=f"--scan-gains: random perturbations per gain pair (default {DEFAULT_PERTURBATIONS})",
+    )
+    group.add_argument(
+        "--scan-out",
+        metavar="DIR",
+        help=f"write the scan's table as DIR/{PI_CSV} (--scan-gains) or DIR/{STABILITY_CSV} (--scan), with a manifest",
+    )
+    group.add_argument(
+        "--work",
+        default="build/sweeps",
+        metavar="DIR",
+        help="where the scan's sweep chunks go (default build/sweeps; a fresh sweep unless --resume)",
+    )
+    add_sweep_arguments(p)
+    return p
+
+
+def _scan_options_check(args: argparse.Namespace) -> None:
+    """Scan options without the scan they belong to, and scans with options they contradict."""
+    scan, gains = getattr(args, "scan", None), getattr(args, "scan_gains", None)
+    if scan is not None and gains is not None:
+        raise AnalysisError("give either --scan (a model parameter) or --scan-gains (law (13)'s gains), not both")
+    if gains is None:
+        for opt in ("size", "perturbations"):
+            if getattr(args, opt, None) is not None:
+                raise AnalysisError(f"--{opt} belongs to --scan-gains (the PI law's basin scan)")
+    if scan is None and gains is None:
+        if getattr(args, "scan_out", None) is not None:
+            raise AnalysisError("--scan-out writes a scan's table; give --scan or --scan-gains")
+        if getattr(args, "resume", False):
+            raise AnalysisError("--resume continues a scan's sweep; give --scan or --scan-gains")
+    if scan is not None and args.law != "none":
+        raise AnalysisError(f"--scan runs the uncontrolled analysis (--law none), not --law {args.law}")
+    if gains is not None:
+        if args.law != "pi":
+            raise AnalysisError("--scan-gains scans the PI law's gains: use it with --law pi")
+        if args.gains is not None:
+            raise AnalysisError("give either --gains (one gain pair) or --scan-gains (a grid), not both")
+
+
+def _run_scan(sweep: Any, name: str, args: argparse.Namespace) -> tuple[list[dict[str, Any]], float, str]:
+    """Run (or resume) ``sweep`` in WORK/name: the results in point order, the wall time and the executor's name."""
+    import time
+
+    from impactgen.output import check_output_dir
+    from impactgen.reproduce import _fresh
+    from impactgen.sweep import executor_from_args, run_sweep
+
+    work = check_output_dir(args.work) if not Path(args.work).exists() else Path(args.work)
+    if args.scan_out is not None:
+        check_output_dir(args.scan_out)  # before the sweep, not after it
+    executor = executor_from_args(args)
+    out = work / name
+    _fresh(out, args.resume)
+    t0 = time.perf_counter()
+    rows = run_sweep(sweep, out, executor=executor, resume=args.resume, progress=args.progress)
+    workers = getattr(executor, "workers", None) or getattr(executor, "local_workers", None)
+    return rows, time.perf_counter() - t0, f"{type(executor).__name__}, {workers or 1} workers, sweep in {out}"
+
+
+def _write_csv(out: str, filename: str, header: list[str], rows: list[list[Any]], content: str) -> Path:
+    import csv
+    import io
+
+    from impactgen.output import with_manifest
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    w.writerows(rows)
+    write_atomic(with_manifest({filename: buf.getvalue().encode()}, content=content), out)
+    return Path(out) / filename
+
+
+def _csv_num(v: Any) -> str:
+    return "" if v is None else repr(float(v))
+
+
+def pi_gain_scan(args: argparse.Namespace) -> int:
+    """--law pi --scan-gains: the basin fraction on a grid of gains (a sweep of :func:`verify.pi_control.basin_task`)."""
+    from impactgen.sweep import Sweep
+    from verify.pi_control import basin_task
+
+    (kp0, kp1, n), (ki0, ki1, m) = args.scan_gains
+    size = args.size if args.size is not None else DEFAULT_SIZE
+    count = args.perturbations if args.perturbations is not None else DEFAULT_PERTURBATIONS
+    kps = np.linspace(kp0, kp1, n).tolist()
+    kis = np.linspace(ki0, ki1, m).tolist()
+    points = [{"k_p": kp, "k_i": ki, "size": size, "perturbations": count} for kp in kps for ki in kis]
+    sweep = Sweep(basin_task, points, chunk_size=PI_CHUNK, seed=PI_SCAN_SEED)
+    name = f"pi-gains-kp{kp0:g}_{kp1:g}x{n}-ki{ki0:g}_{ki1:g}x{m}-size{size:g}-k{count}"
+    rows, wall, how = _run_scan(sweep, name, args)
+    print(
+        f"PI law (13) on the exact billiard: {len(rows)} gain pairs, {count} random perturbations of scale {size:g} "
+        f"each; {wall:.1f} s ({how})"
+    )
+    print(f"  {'k_P':>10}  {'k_I':>10}  {'converging':>10}  {'derived region':<14}  paper region")
+    for r in rows:
+        print(
+            f"  {r['k_p']:>10.6g}  {r['k_i']:>10.6g}  {100 * r['fraction']:>9.1f}%  "
+            f"{'in' if r['inside_derived_region'] else 'out':<14}  {'in' if r['inside_paper_region'] else 'out'}"
+        )
+    if args.scan_out is not None:
+        header = ["k_p", "k_i", "size", "perturbations", "converged", "fraction", "inside_derived_region"]
+        header.append("inside_paper_region")
+        table = [
+            [
+                repr(r["k_p"]),
+                repr(r["k_i"]),
+                repr(r["size"]),
+                r["perturbations"],
+                r["converged"],
+                repr(r["fraction"]),
+                int(r["inside_derived_region"]),
+                int(r["inside_paper_region"]),
+            ]
+            for r in rows
+        ]
+        path = _write_csv(args.scan_out, PI_CSV, header, table, "PI gain scan (impactgen stability --scan-gains)")
+        print(f"wrote {path}")
+    return 0
+
+
+def scanned_model(spec: str, parameter: str, value: float) -> ImpactModel:
+    """The model ``spec`` (a built-in name or a TOML path) with ``parameter``'s default set to ``value``.
+
+    The model file is read as data and rebuilt (:func:`derive.loader.from_dict`), so the parameter
+    vector is the default one with ``value`` at ``parameter``'s position and every part of the
+    analysis that reads ``parameter_values`` sees it.  Raises a ModelError (one line) for an unknown
+    parameter or a value the model rejects.
+    """
+    import tomllib
+
+    from derive.errors import ModelFileError
+    from derive.loader import MAX_FILE_BYTES, builtin_names, builtin_path, from_dict
+
+    if spec in builtin_names():
+        from importlib import resources
+
+        text = resources.files("derive.models").joinpath(f"{spec}.toml").read_text(encoding="utf-8")
+        source = builtin_path(spec)
+    else:
+        source = spec
+        try:
+            raw = Path(spec).read_bytes()
+            if len(raw) > MAX_FILE_BYTES:
+                raise ModelFileError(f"file is {len(raw)} bytes; the limit is {MAX_FILE_BYTES}", source=spec)
+            text = raw.decode("utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ModelFileError(f"cannot read the model file: {exc}", source=spec) from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelFileError(f"invalid TOML: {exc}", source=source) from None
+    params = data.get("parameters", {})
+    if parameter not in params:
+        raise AnalysisError(_unknown_parameter(str(data.get("name", spec)), parameter, list(params)))
+    data["parameters"] = {**params, parameter: float(value)}
+    return from_dict(data, source=source)
+
+
+def _unknown_parameter(model: str, parameter: str, names: list[str]) -> str:
+    have = ", ".join(names) if names else "none"
+    return f"--scan: model '{model}' has no parameter {parameter!r}; its parameters are {have}"
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(float(x)) else None
+
+
+def stability_scan_task(point: dict[str, Any], seed: int) -> dict[str, Any]:
+    """One value of a ``--scan``: the --law none analysis of ``point["model"]`` (a built-in name or an absolute
+    TOML path) with ``point["parameter"] = point["value"]``, under ``point["options"]`` (:data:`SCAN_OPTIONS`).
+
+    Returns the value, ``orbit_found``, and for a found orbit its ``period``, ``residual``, ``points``,
+    ``multipliers`` ([re, im] pairs by modulus), ``max_abs_multiplier``, ``level_multipliers`` (moduli),
+    ``spectral_radius_on_level``, ``verdict`` and ``perturbation``; ``error``: the one-line reason
+    the analysis stopped (the message of ``impactgen stability``'s exit status 2), else None.
+    ``seed`` is unused (the analysis is deterministic).
+    """
+    del seed
+    value = float(point["value"])
+    res: dict[str, Any] = {"parameter": point["parameter"], "value": value, "orbit_found": False, "error": None}
+    opts = argparse.Namespace(**{k: point["options"].get(k) for k in SCAN_OPTIONS})
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        try:
+            model = scanned_model(point["model"], point["parameter"], value)
+            a = orbit_analysis(model, opts, say=lambda line: None, families=False)
+        except ModelError as exc:
+            res["error"] = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            return res
+    orbit = a.orbit
+    mult = sorted(np.asarray(orbit.multipliers, dtype=complex), key=abs)
+    level = sorted(np.abs(np.asarray(orbit.level_multipliers, dtype=complex)).tolist())
+    res.update(
+        orbit_found=True,
+        period=int(orbit.period),
+        residual=_finite(orbit.residual),
+        points=[[_finite(x) for x in row] for row in np.asarray(orbit.points, dtype=float)],
+        names=list(a.names),
+        guards=list(a.guards),
+        multipliers=[[_finite(z.real), _finite(z.imag)] for z in mult],
+        max_abs_multiplier=_finite(max(abs(z) for z in mult)) if mult else None,
+        level_multipliers=[_finite(x) for x in level],
+        spectral_radius_on_level=_finite(orbit.spectral_radius_on_level) if orbit.level_multipliers.size else None,
+        verdict=orbit.verdict,
+        perturbation=a.perturbation,
+    )
+    return res
+
+
+def stability_scan(model: ImpactModel, args: argparse.Namespace) -> int:
+    """--law none --scan NAME=START:STOP:N: the orbit analysis at each value (a sweep of :func:`stability_scan_task`)."""
+    from derive.loader import builtin_names
+    from impactgen.sweep import Sweep
+
+    name, lo, hi, n = args.scan
+    names = [p.name for p in model.parameters]
+    if name not in names:
+        raise AnalysisError(_unknown_parameter(model.name, name, names))
+    spec = str(args.model)
+    if spec not in builtin_names():
+        spec = str(Path(spec).resolve())
+    options = {k: getattr(args, k, None) for k in SCAN_OPTIONS}
+    values = np.linspace(lo, hi, n).tolist()
+    points = [{"model": spec, "parameter": name, "value": v, "options": options} for v in values]
+    sweep = Sweep(stability_scan_task, points, chunk_size=STABILITY_CHUNK, seed=STABILITY_SCAN_SEED)
+    default = model.parameter_values[names.index(name)]
+    work_name = f"stability-{model.name}-{name}{lo:g}_{hi:g}x{n}"
+    rows, wall, how = _run_scan(sweep, work_name, args)
+    print(
+        f"--law none on '{model.name}' at {n} values of {name} (default {default:g}), the other parameters at their "
+        f"defaults; {wall:.1f} s ({how})"
+    )
+    print(f"  {name:>12}  orbit  period  {'max |mult|':>10}  {'radius':>10}  verdict")
+    for r in rows:
+        if not r["orbit_found"]:
+            print(f"  {r['value']:>12.6g}  no     {'':>6}  {'':>10}  {'':>10}  {r['error']}")
+            continue
+        mx, rho = r["max_abs_multiplier"], r["spectral_radius_on_level"]
+        print(
+            f"  {r['value']:>12.6g}  yes    {r['period']:>6}  {'' if mx is None else f'{mx:.6f}':>10}  "
+            f"{'' if rho is None else f'{rho:.6f}':>10}  {r['verdict']}"
+        )
+    print(
+        "  (max |mult|: over all multipliers of P^period; radius: the spectral radius on the level set, the verdict's)"
+    )
+    if args.scan_out is not None:
+        header = ["parameter", "value", "orbit_found", "period", "max_abs_multiplier", "spectral_radius_on_level"]
+        header += ["multiplier_moduli", "verdict", "perturbation", "error"]
+        table = [
+            [
+                r["parameter"],
+                repr(r["value"]),
+                int(r["orbit_found"]),
+                r.get("period", ""),
+                _csv_num(r.get("max_abs_multiplier")),
+                _csv_num(r.get("spectral_radius_on_level")),
+                " ".join(f"{math.hypot(*z):.12g}" for z in r.get("multipliers", []) if None not in z),
+                r.get("verdict", ""),
+                r.get("perturbation", ""),
+                r["error"] or "",
+            ]
+            for r in rows
+        ]
+        path = _write_csv(
+            args.scan_out, STABILITY_CSV, header, table, "stability parameter scan (impactgen stability --scan)"
+        )
+        print(f"wrote {path}")
+    return 0

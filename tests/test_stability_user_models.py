@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -264,7 +265,12 @@ def test_double_pendulum_endings(tmp_path: Path, capsys: pytest.CaptureFixture[s
     # Flight durations halve (r = e = 0.5): the impacts accumulate at t_inf ~ 1.9986. (Before the
     # event location bracketed returns within one step from the step's lowest point, a spurious
     # root at t ~ 0 let the tip pass through the wall for 2.86 s and put t_inf at 5.54.)
-    one_line_error(rc, out, err, "Zeno: the impacts accumulate", "ratio r = 0.4998", "t_inf ~ 1.9986")
+    one_line_error(rc, out, err, "Zeno: the impacts accumulate", "ratio r = ", "t_inf ~ ")
+    # The fitted ratio and limit depend on the last few gaps, which differ by rounding between
+    # machines (0.4998 and 0.499792 seen): compare them with the restitution, not digit by digit.
+    r = float(re.search(r"ratio r = ([0-9.eE+-]+)", err).group(1))  # type: ignore[union-attr]
+    t_inf = float(re.search(r"t_inf ~ ([0-9.eE+-]+)", err).group(1))  # type: ignore[union-attr]
+    assert abs(r - 0.5) < 2e-3 and abs(t_inf - 1.9986) < 2e-3, (r, t_inf)
     model = loaded(chain_wall(2, 0.5, NEWTON.format(e=0.2)))
     fs = FullSection(model, t_max=5.0)
     run = simulate_impacts(fs.advance, release_full(model, fs, [-0.5, -0.37]), 50, energy=fs.energy.value)

@@ -112,3 +112,48 @@ def basin(
         size: sum(simulate(k_p, k_i, orbit, size, seed=s) == "converges" for s in range(seeds)) / seeds
         for size in sizes
     }
+
+
+def perturbation_seeds(seed: int, count: int) -> list[int]:
+    """The ``simulate`` seeds of ``count`` perturbations drawn for a sweep point seeded ``seed``:
+    ``numpy.random.default_rng(seed).integers(0, 2**63 - 1, size=count)``, in order."""
+    rng = np.random.default_rng(seed)
+    return [int(s) for s in rng.integers(0, 2**63 - 1, size=count, dtype=np.int64)]
+
+
+def in_derived_region(k_p: float, k_i: float) -> bool:
+    """The stability region impactgen derives for law (13): 0 < k_I < k_P/2, k_P < 1."""
+    return 0 < k_i < k_p / 2 and k_p < 1
+
+
+def in_paper_region(k_p: float, k_i: float) -> bool:
+    """The region paper 2 states: 0 < k_P < 1 and 0 < k_I < (1 - k_P)/2."""
+    return 0 < k_p < 1 and 0 < k_i < (1 - k_p) / 2
+
+
+def basin_task(point: dict[str, Any], seed: int) -> dict[str, Any]:
+    """A sweep task (:mod:`impactgen.sweep`) of the PI basin/gain scan: the exact billiard under law (13)
+    at ``point["k_p"], point["k_i"]`` from ``point["perturbations"]`` random perturbations of scale
+    ``point["size"]`` about :class:`Orbit` (``simulate(..., seed=s)`` for s in :func:`perturbation_seeds`).
+
+    Returns k_p, k_i, size, perturbations, ``converged`` (how many converge), ``fraction`` and whether the
+    gains lie in the derived and in the paper's region.
+    """
+    import warnings
+
+    k_p, k_i, size = float(point["k_p"]), float(point["k_i"]), float(point["size"])
+    count = int(point["perturbations"])
+    orbit = Orbit()
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        converged = sum(simulate(k_p, k_i, orbit, size, seed=s) == "converges" for s in perturbation_seeds(seed, count))
+    return {
+        "k_p": k_p,
+        "k_i": k_i,
+        "size": size,
+        "perturbations": count,
+        "converged": int(converged),
+        "fraction": converged / count,
+        "inside_derived_region": in_derived_region(k_p, k_i),
+        "inside_paper_region": in_paper_region(k_p, k_i),
+    }

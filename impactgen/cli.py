@@ -208,7 +208,7 @@ def _cmd_regen(args: argparse.Namespace) -> int:
         else:
             codegen.write_atomic(files, out / name)
     if args.check:
-        known = set(builtin_names()) | {"verification", "figures", "README.md"}
+        known = set(builtin_names()) | {"verification", "figures", "reproductions", "README.md"}
         for extra in sorted(p.name for p in out.iterdir()) if out.is_dir() else []:
             if extra not in known:
                 problems.append(f"stale (not generated any more): {out / extra}")

@@ -34,7 +34,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from impactgen.output import OutputError, check_output_dir, foreign_files, with_manifest, write_atomic
+from impactgen.output import OutputError, check_output_dir, foreign_files, locked, with_manifest, write_atomic
 from impactgen.sweep import (
     Executor,
     Sweep,
@@ -97,12 +97,13 @@ def _fresh(work: Path, resume: bool) -> None:
     directory holding anything impactgen did not write is refused, untouched)."""
     if resume or not work.exists():
         return
-    problems = foreign_files(work)
-    if problems:
-        raise OutputError(
-            f"{work} holds files impactgen did not write ({'; '.join(problems[:3])}); choose another --work"
-        )
-    shutil.rmtree(work)
+    with locked(work):  # not while another impactgen process writes it
+        problems = foreign_files(work)
+        if problems:
+            raise OutputError(
+                f"{work} holds files impactgen did not write ({'; '.join(problems[:3])}); choose another --work"
+            )
+        shutil.rmtree(work)
 
 
 def run_fig3(

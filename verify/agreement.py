@@ -393,6 +393,7 @@ def _check_poincare(
     is_jac = bool(wrt)
     is_time = spec.name.endswith(("_time", "_time_grad"))
     states: list[list] = []
+    fds: list[np.ndarray] = []  # the central differences of each kept state (computed once)
     reuse = spec.name.endswith("_time") and f"states:{guard}" in shared
     if reuse:
         states = [a for a in shared[f"states:{guard}"] if lib.call(spec.name, *a).status == OK]
@@ -407,21 +408,24 @@ def _check_poincare(
             args = [x, u, u_next, rng.normal(size=nu) * 0.2, p]
             if lib.call(spec.name, *args).status != OK:
                 continue
-            if is_jac and not np.all(np.isfinite(_fd_jacobian(lib, base_name, args, wrt))):
-                continue  # a finite-difference neighbour leaves the map's domain
+            if is_jac:
+                fd = _fd_jacobian(lib, base_name, args, wrt)
+                if not np.all(np.isfinite(fd)):
+                    continue  # a finite-difference neighbour leaves the map's domain
+                fds.append(fd)
             states.append(args)
         if len(states) >= n_states:
             break
     states = states[:n_states]
     e_c = e_ca = e_fd = e_ad = 0.0
-    for args in states:
+    for i, args in enumerate(states):
         ref_mp = np.array([float(v) for v in mp(np.concatenate(args), target=spec.target)])
         c = lib.call(spec.name, *args)
         e_c = max(e_c, _rel(_flat(c.outputs), ref_mp))
         if spec.name in cas:
             e_ca = max(e_ca, _rel(_casadi_call(cas[spec.name], args), ref_mp))
         if is_jac:
-            e_fd = max(e_fd, _rel(_fd_jacobian(lib, base_name, args, wrt), ref_mp))
+            e_fd = max(e_fd, _rel(fds[i], ref_mp))
             if base_name in cas:
                 e_ad = max(e_ad, _rel(_ad_jacobian(cas[base_name], args, wrt), ref_mp))
     if spec.name not in cas:

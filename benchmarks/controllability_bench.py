@@ -33,7 +33,7 @@ sys.path.insert(0, str(ROOT))
 from controllability_baseline import baseline_solve  # noqa: E402
 from reset_size import machine, write_section  # noqa: E402
 
-from impactgen.reproduce import fig3_sweep  # noqa: E402
+from impactgen.reproduce import fig3_executor, fig3_sweep  # noqa: E402
 from impactgen.sweep import DaskExecutor, InProcessExecutor, ProcessExecutor, point_seed, run_sweep  # noqa: E402
 from verify import controllability as ctl  # noqa: E402
 from verify import disk_sim  # noqa: E402
@@ -47,7 +47,8 @@ def timed_sweep(executor: object, coarse: bool, chunk_size: int | None = None) -
         sweep = dataclasses.replace(sweep, chunk_size=chunk_size)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        rows = run_sweep(sweep, Path(tmp) / "s", executor=executor, progress=False)  # type: ignore[arg-type]
+        ex = fig3_executor(executor)  # type: ignore[arg-type]  # as impactgen reproduce runs it
+        rows = run_sweep(sweep, Path(tmp) / "s", executor=ex, progress=False)
         return time.perf_counter() - t0, rows
 
 
@@ -60,9 +61,9 @@ def subset(n: int) -> list[int]:
 def side_by_side(n_points: int) -> dict[str, float | int]:
     """impactgen (one process) and the SciPy baseline on the same points and starts."""
     sweep = fig3_sweep(False, "apex-quartic", check="none")
-    idx = subset(n_points)
-    points = [sweep.points[i] for i in idx]
-    seeds = [point_seed(sweep.seed, i) for i in idx]
+    by_index = {int(p["index"]): p for p in sweep.points}
+    points = [by_index[i] for i in subset(n_points)]  # grid indices (T-major)
+    seeds = [point_seed(sweep.seed, int(p["index"])) for p in points]  # as fig3_chunk draws them
     reading = ctl.DEFAULT_READING
     p = ctl.stages().params
     ctl.library()
@@ -125,11 +126,22 @@ def scaling(coarse_chunk: int) -> list[tuple[str, int, float, int]]:
     return out
 
 
+def loop_reference() -> float:
+    """Seconds for 10^7 iterations of a pure-Python loop: this machine's speed at the time of the run
+    (the machines here have been seen to differ by 2x between hours), printed beside the results."""
+    t0 = time.perf_counter()
+    s = 0
+    for i in range(10**7):
+        s += i
+    return time.perf_counter() - t0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--points", type=int, default=400, help="grid points in the side-by-side comparison")
     ap.add_argument("--no-write", action="store_true", help="print only; do not update docs/benchmarks.md")
     args = ap.parse_args(argv)
+    ref_before = loop_reference()
     t_full, rows = timed_sweep(ProcessExecutor(2), False)
     counts: dict[int, int] = {}
     for r in rows:
@@ -140,12 +152,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     sc = scaling(ctl.THETA_RESOLUTION * ctl.T_RESOLUTION // 4)
     for name, w, t, n in sc:
         print(f"{name:18s} {w} workers: {t:.2f} s, {n / t:.0f} points/s", flush=True)
+    ref_after = loop_reference()
     cmd = "make bench  (python benchmarks/controllability_bench.py)"
     count_text = ", ".join(f"{k if k >= 0 else 'none'}: {v}" for k, v in sorted(counts.items()))
     lines = [
         HEADING,
         "",
-        f"Command: `{cmd}`. Machine: {machine()}.",
+        f"Command: `{cmd}`. Machine: {machine()}. Its speed during the run: 10^7 iterations of a pure-Python "
+        f"loop took {ref_before:.2f} s before and {ref_after:.2f} s after (the times below scale with it).",
         "",
         "Paper 1's controllability map at Table 1's resolution (θ_f: 100 values in [0, 2π], T: 40 values in "
         "[0.1, 1.5]; 10 starts per point and bounce count; 0-5 bounces; reading apex-quartic; "
@@ -160,6 +174,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "|---|---:|---|",
         f"| full grid (4,000 points), sweep on 2 local processes, no re-simulation | {t_full:.2f} s | "
         f"least bounces {count_text} |",
+        "",
+        f"Issue 14's target, the full grid in at most 10 s on 2 cores: {'met' if t_full <= 10 else 'not met'} in "
+        "this run. The local workers are forked after the parent has derived the disk's stages and loaded the "
+        "library (`impactgen.reproduce.fig3_executor`); the wall time includes that.",
         "",
         f"Side by side on the same {sbs['points']} grid points (spread evenly over the grid) and the same starts, "
         "one process each: impactgen's lockstep LM on the generated C against the baseline a user would write "

@@ -37,6 +37,7 @@ from typing import Any
 from impactgen.output import OutputError, check_output_dir, foreign_files, locked, with_manifest, write_atomic
 from impactgen.sweep import (
     Executor,
+    ProcessExecutor,
     Sweep,
     SweepError,
     add_sweep_arguments,
@@ -84,12 +85,37 @@ def fig3_sweep(
     from verify import controllability as ctl
 
     reading = ctl.READINGS[reading_name]
+    grid = ctl.grid_points(coarse)
+    n_theta = len(ctl.grid(coarse)[0])
+    # The sweep visits the grid angle by angle (every T of one theta_f, then the next), so that each
+    # chunk holds every T: the short times, where most points have no solution and every bounce
+    # count runs its full iterations, are spread over the chunks instead of filling the first ones.
+    # Each point keeps its T-major grid index and draws its starts from (seed, index) (fig3_chunk), so
+    # the order changes nothing in the results; run_fig3 returns the rows in grid order.
+    order = sorted(range(len(grid)), key=lambda i: (i % n_theta, i // n_theta))
     points = [
-        {**p, "final_state": reading.final_state, "error_form": reading.error_form, "check": check}
+        {**grid[i], "index": i, "seed": seed, "final_state": reading.final_state, "error_form": reading.error_form}
+        | {"check": check}
         | ({"params": dict(params)} if params else {})
-        for p in ctl.grid_points(coarse)
+        for i in order
     ]
     return Sweep(ctl.fig3_chunk, points, chunk_size=CHUNK_SIZE, seed=seed)
+
+
+def fig3_executor(executor: Executor) -> Executor:
+    """The executor the map runs on.  A local process pool on a system with ``fork`` forks its
+    workers from this process after the disk's symbolic stages and compiled library are loaded
+    here (:func:`verify.controllability.warm`), so no worker repeats the imports, the SymPy
+    derivation and the library load (about 3 s per worker on the 2-core machines here; measured by
+    ``make bench``).  Other executors are returned as they are."""
+    import multiprocessing
+
+    if type(executor) is ProcessExecutor and "fork" in multiprocessing.get_all_start_methods():
+        from verify import controllability as ctl
+
+        ctl.warm()
+        return ProcessExecutor(executor.workers, context="fork")
+    return executor
 
 
 def _fresh(work: Path, resume: bool) -> None:
@@ -124,8 +150,10 @@ def run_fig3(
     out = work / name
     _fresh(out, resume)
     t0 = time.perf_counter()
+    executor = fig3_executor(executor)
     rows = run_sweep(sweep, out, executor=executor, resume=resume, progress=progress)
     wall = time.perf_counter() - t0
+    rows = [r for _, r in sorted(zip((p["index"] for p in sweep.points), rows, strict=True), key=lambda t: t[0])]
     desc, _ = load_sweep(out)
     workers = getattr(executor, "workers", None) or getattr(executor, "local_workers", None)
     meta = {

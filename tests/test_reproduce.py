@@ -191,7 +191,9 @@ def test_killed_then_resumed(tmp_path: Path, coarse: tuple[Path, int, str, str])
     for p, (ino, mtime, data) in kept.items():  # the chunks finished before the kill are untouched
         assert (p.stat().st_ino, p.stat().st_mtime_ns, p.read_bytes()) == (ino, mtime, data), p.name
     # and the chunking does not change the answers: the CLI's run had one chunk of 160 points
-    assert fig3_csv(got) == (coarse[0] / "reproductions" / "paper1_fig3.csv").read_bytes()
+    # (the sweep visits the grid angle by angle; the table is in grid order, by each point's index)
+    in_grid_order = [r for _, r in sorted(zip((p["index"] for p in sweep.points), got, strict=True))]
+    assert fig3_csv(in_grid_order) == (coarse[0] / "reproductions" / "paper1_fig3.csv").read_bytes()
 
 
 # ----------------------------------------------------------------------- bad command lines

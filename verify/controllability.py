@@ -312,6 +312,12 @@ def stages() -> _Stages:
     )
 
 
+def warm() -> None:
+    """Derive the stages and load the compiled library now (before forking workers that inherit them)."""
+    stages()
+    _calls()
+
+
 # ----------------------------------------------------------------------- residuals
 
 
@@ -613,9 +619,17 @@ def check_solution(r: PointResult, reading: Reading, params: Mapping[str, float]
 def fig3_chunk(points: list[dict[str, Any]], seeds: list[int]) -> list[dict[str, Any]]:
     """The sweep's batched task: solve a chunk of grid points in lockstep.  Every point carries
     the reading (``final_state``, ``error_form``) and ``check``: ``"ode"`` re-simulates each
-    solution with :func:`check_solution`, ``"none"`` does not (benchmarks)."""
+    solution with :func:`check_solution`, ``"none"`` does not (benchmarks).  A point that carries
+    its grid ``index`` and the map's ``seed`` draws its starts from those
+    (``point_seed(seed, index)``) instead of the sweep's per-point seed, so that the results do not
+    depend on the order in which the sweep visits the grid."""
     if not points:
         return []
+    from impactgen.sweep import point_seed
+
+    seeds = [
+        point_seed(int(p["seed"]), int(p["index"])) if "index" in p else s for p, s in zip(points, seeds, strict=True)
+    ]
     reading = Reading(points[0]["final_state"], points[0]["error_form"])
     params = points[0].get("params") or None
     if any(

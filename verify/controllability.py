@@ -329,6 +329,7 @@ class Evaluation:
     J: np.ndarray  # (k, 4, 2n)
     ok: np.ndarray  # (k,) bool
     last_flight: np.ndarray  # (k,) the final flight's duration (time_T) or the last rise (apex)
+    q_f: np.ndarray  # (k, n) the final configuration
 
 
 def evaluate(
@@ -419,7 +420,7 @@ def _evaluate(z: np.ndarray, theta_f: np.ndarray, T: np.ndarray, reading: Readin
         r[:, 3] = 0.0
         J[:, 3, :] = 0.0
     bad = ~ok | ~np.all(np.isfinite(r), axis=1) | ~np.all(np.isfinite(J), axis=(1, 2))
-    return Evaluation(r, J, ~bad, last)
+    return Evaluation(r, J, ~bad, last, q_f)
 
 
 def _rise(
@@ -453,43 +454,25 @@ def repaired_starts(raw: np.ndarray, p: np.ndarray) -> np.ndarray:
     for b in range(nz // 2):
         # The apex where bounce b starts: the chain of the first b bounces (apex reading of them).
         if b == 0:
-            apex = np.tile([*START_Q, 0.0, 0.0, 0.0], (k, 1))
+            apex = np.tile(START_Q, (k, 1))
         else:
             apex = _apex_after(z[:, : 2 * b], p)
         u, v = z[:, 2 * b], z[:, 2 * b + 1]
         # h is affine in v with slope 1: the highest table below the apex is v* = v - h(apex; u, v).
-        hv = np.broadcast_to(np.asarray(st.h(*apex[:, : st.n].T, u, v, *p), dtype=float), u.shape)
+        hv = np.broadcast_to(np.asarray(st.h(*apex.T, u, v, *p), dtype=float), u.shape)
         v_max = v - hv - START_CLEARANCE
         z[:, 2 * b + 1] = np.where(np.isfinite(v_max), np.minimum(v, v_max), v)
     return z
 
 
 def _apex_after(z: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """The apex state after the bounces z (rows with a broken chain: NaN, without warnings)."""
-    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-        return _apex_chain(z, p)
-
-
-def _apex_chain(z: np.ndarray, p: np.ndarray) -> np.ndarray:
-    st = stages()
-    calls = _calls()
-    k, nz = z.shape
-    n = st.n
-    a = np.tile([*START_Q, 0.0, 0.0, 0.0], (k, 1))
-    ok = np.ones(k, dtype=bool)
-    for b in range(nz // 2):
-        c = z[:, 2 * b : 2 * b + 2]
-        vr = st.virtual(*a[:, :n].T, *p)
-        (x_out, *_), good = calls.step(a[:, st.keep], vr[:, : st.nu], c, p)
-        ok &= good
-        post = np.zeros((k, 2 * n))
-        post[:, st.keep] = x_out
-        post[:, st.eliminate] = st.lift(*x_out[:, : n - 1].T, *c.T, *p)[:, 0]
-        out = st.rise(*post.T, *p)
-        ok &= out[:, 2 * n] > 0
-        a = out[:, : 2 * n]
-    a[~ok] = np.nan
-    return a
+    """The configuration at the apex after the bounces z (rows with a broken chain: NaN): the
+    apex reading's final state of :func:`evaluate`."""
+    k = z.shape[0]
+    ev = evaluate(z, np.zeros(k), np.zeros(k), Reading("apex"), p)
+    q = ev.q_f.copy()
+    q[~ev.ok] = np.nan
+    return q
 
 
 @dataclass

@@ -1,6 +1,6 @@
 """Benchmark: paper 1's controllability map (§V.A, Table 1, Figs. 3-4) on the generated C.
 
-Three measurements, side by side in one run (``make bench``; writes the "Controllability map"
+Four measurements, side by side in one run (``make bench``; writes the "Controllability map"
 section of docs/benchmarks.md):
 
 1. The full grid at Table 1's resolution (4,000 points, 10 starts, up to 5 bounces) through the
@@ -10,7 +10,9 @@ section of docs/benchmarks.md):
    simulation of :mod:`verify.disk_sim` with SciPy's ``least_squares``, 2-point finite-difference
    Jacobians, one problem at a time) on the same subset of grid points and the same starts, the
    least bounce count 0..5 of each point; both answers re-simulated by ``disk_sim.simulate_ode``.
-3. Points per second on 1 and 2 workers, in-process / local processes and through a Dask
+3. The bounce chain composed in C against the same chain composed in NumPy (1,000 problems,
+   1..5 bounces).
+4. Points per second on 1 and 2 workers, in-process / local processes and through a Dask
    ``LocalCluster``.
 """
 
@@ -66,10 +68,15 @@ def side_by_side(n_points: int) -> dict[str, float | int]:
     seeds = [point_seed(sweep.seed, int(p["index"])) for p in points]  # as fig3_chunk draws them
     reading = ctl.DEFAULT_READING
     p = ctl.stages().params
-    ctl.library()
-    t0 = time.perf_counter()
-    ours = ctl.solve_points(points, seeds, reading)
-    t_ours = time.perf_counter() - t0
+    ctl.warm()  # the stages derived and the libraries loaded (compiled once per source), as fig3_executor does
+    # impactgen's side takes well under a second: the median of 5 identical runs (the baseline's one
+    # run takes tens of seconds, where a millisecond of machine noise does not matter).
+    runs = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        ours = ctl.solve_points(points, seeds, reading)
+        runs.append(time.perf_counter() - t0)
+    t_ours = float(np.median(runs))
     # The baseline: per point, n = 0..5 in order, the same (repaired) starts, first solving start wins.
     t0 = time.perf_counter()
     theirs: list[int] = []
@@ -126,6 +133,29 @@ def scaling(coarse_chunk: int) -> list[tuple[str, int, float, int]]:
     return out
 
 
+def composition(rows: int = 1000, repeats: int = 20) -> list[tuple[int, float, float]]:
+    """Milliseconds per evaluation of r(z) and dr/dz for ``rows`` problems with n = 1..5 bounces:
+    the compiled chain (:func:`verify.controllability.evaluate`) against the same chain composed in
+    NumPy around the batch ``_poincare_step`` (:func:`verify.controllability.evaluate_numpy`)."""
+    ctl.warm()
+    rng = np.random.default_rng(0)
+    out = []
+    p = ctl.stages().params
+    for nb in range(1, ctl.MAX_BOUNCES + 1):
+        raw = np.concatenate([disk_sim.starts(int(s), nb, 1) for s in rng.integers(0, 2**32, rows)])
+        z = ctl.repaired_starts(raw, p)
+        th, T = rng.uniform(0, 2 * np.pi, rows), rng.uniform(0.1, 1.5, rows)
+        times = []
+        for f in (ctl.evaluate, ctl.evaluate_numpy):
+            f(z, th, T, ctl.DEFAULT_READING)
+            t0 = time.perf_counter()
+            for _ in range(repeats):
+                f(z, th, T, ctl.DEFAULT_READING)
+            times.append((time.perf_counter() - t0) / repeats * 1e3)
+        out.append((nb, times[0], times[1]))
+    return out
+
+
 def loop_reference() -> float:
     """Seconds for 10^7 iterations of a pure-Python loop: this machine's speed at the time of the run
     (the machines here have been seen to differ by 2x between hours), printed beside the results."""
@@ -149,6 +179,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"full grid, 2 processes: {t_full:.2f} s, counts {dict(sorted(counts.items()))}", flush=True)
     sbs = side_by_side(args.points)
     print(f"side by side: {sbs}", flush=True)
+    comp = composition()
+    for nb, t_c, t_np in comp:
+        print(f"composition, {nb} bounces, 1000 rows: C {t_c:.2f} ms, NumPy {t_np:.2f} ms", flush=True)
     sc = scaling(ctl.THETA_RESOLUTION * ctl.T_RESOLUTION // 4)
     for name, w, t, n in sc:
         print(f"{name:18s} {w} workers: {t:.2f} s, {n / t:.0f} points/s", flush=True)
@@ -164,11 +197,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         "Paper 1's controllability map at Table 1's resolution (θ_f: 100 values in [0, 2π], T: 40 values in "
         "[0.1, 1.5]; 10 starts per point and bounce count; 0-5 bounces; reading apex-quartic; "
         "`verify.controllability`). The solver is `impactgen.lockstep.lockstep_lm`, a bounded Levenberg-Marquardt "
-        "run in lockstep over all (point, start) problems of a chunk, fed by the batch functions of the generated "
-        "C (`bouncing_disk_table_poincare`, `_jac_x`, `_jac_u`, `_time`, `_time_grad`) composed over the bounces. "
-        "We chose the lockstep LM over an LM emitted in C: the per-problem linear algebra is a 2n x 2n solve "
-        "(n <= 5), which NumPy does batched for all problems at once, and the residual chain stays model-derived "
-        "(SymPy) instead of a second code generator.",
+        "run in lockstep over all (point, start) problems of a chunk. Its residuals and Jacobians come from the "
+        "compiled bounce chain (`templates/c/apex_chain.c.jinja`, one C call per iteration for all problems): the "
+        "generated fused return-map step `bouncing_disk_table_poincare_step` (map, `jac_x`, `jac_u`, return time "
+        "and its gradient from one flight) composed over the bounces with the model's closed-form rise and final "
+        "flight (derived and printed by SymPy). We kept the LM itself in NumPy rather than emitting it in C: its "
+        "per-problem linear algebra is a 2n x 2n solve (n <= 5) that NumPy batches over all problems in a few "
+        "calls per iteration, whereas the composition over the bounces took NumPy a dozen small-array operations "
+        "per bounce, which is what made it slow (next table).",
+        "",
+        "Composing the chain, milliseconds per evaluation of r(z) and dr/dz for 1,000 problems (random starts, "
+        "apex reading): compiled (`verify.controllability.evaluate`) against the same chain composed in NumPy "
+        "around the batch step (`evaluate_numpy`, reverse-mode local Jacobians); both agree to 1e-12 "
+        "(`tests/test_controllability.py`).",
+        "",
+        "| bounces | compiled chain | NumPy composition | ratio |",
+        "|---:|---:|---:|---:|",
+        *[f"| {nb} | {t_c:.2f} ms | {t_np:.2f} ms | {t_np / t_c:.1f}x |" for nb, t_c, t_np in comp],
         "",
         "| measurement | wall time | result |",
         "|---|---:|---|",
@@ -177,17 +222,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         "",
         f"Issue 14's target, the full grid in at most 10 s on 2 cores: {'met' if t_full <= 10 else 'not met'} in "
         "this run. The local workers are forked after the parent has derived the disk's stages and loaded the "
-        "library (`impactgen.reproduce.fig3_executor`); the wall time includes that.",
+        "libraries (`impactgen.reproduce.fig3_executor`); the wall time includes that.",
         "",
         f"Side by side on the same {sbs['points']} grid points (spread evenly over the grid) and the same starts, "
-        "one process each: impactgen's lockstep LM on the generated C against the baseline a user would write "
+        "one process each (libraries loaded before the clock starts; impactgen's time is the median of 5 identical "
+        "runs, the baseline's is one run): impactgen's lockstep LM on the compiled chain "
+        "against the baseline a user would write "
         "(`benchmarks/controllability_baseline.py`: the NumPy simulation of `verify/disk_sim.py` with SciPy's "
         "`least_squares`, `method='trf'`, 2-point finite differences, one problem at a time, the first solving "
         "start ending a point).",
         "",
         "| solver | wall time | points solved | solutions re-confirmed by `disk_sim.simulate_ode` |",
         "|---|---:|---:|---:|",
-        f"| impactgen (lockstep LM, generated C) | {sbs['impactgen_s']:.2f} s | {sbs['impactgen_solved']} | "
+        f"| impactgen (lockstep LM, compiled chain) | {sbs['impactgen_s']:.2f} s | {sbs['impactgen_solved']} | "
         f"{sbs['impactgen_confirmed']} |",
         f"| NumPy + SciPy least_squares (FD Jacobians) | {sbs['baseline_s']:.1f} s | {sbs['baseline_solved']} | "
         f"(its own acceptance is the same simulation) |",

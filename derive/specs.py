@@ -566,4 +566,24 @@ def poincare_specs(model: ImpactModel, flow: ClosedFormFlow, guard: str) -> list
             doc=f"Gradient of {model.name}_{guard}_poincare_time with respect to (x, u_prev, u, ud) (implicit "
             "function theorem through t*).",
         ).with_batch(),
+        # All five in one call, from one flight and one CSE: a shooting step over an impact.
+        replace(
+            base,
+            name=f"{model.name}_{guard}_poincare_step",
+            outputs=tuple(
+                o
+                for o in (
+                    Output("x_next", tuple(x_next), f"({d}) next section state"),
+                    Output("J_x", tuple(jx), f"({d}x{d}) row-major d x_next / d x", (d, d)),
+                    Output("J_u", tuple(ju), f"({d}x{len(w_u)}) row-major d x_next / d (u_prev, u, ud)", (d, len(w_u))),
+                    Output("t_return", (t,), f"(1) flight time t* to the impact on '{guard}'"),
+                    Output("g", grad_t, f"(1x{len(w_all)}) row-major d t* / d (x, u_prev, u, ud)", (1, len(w_all))),
+                )
+                if o.size  # no J_u without controls
+            ),
+            doc=f"{model.name}_{guard}_poincare, _jac_x, _jac_u (models with controls), _time and _time_grad in "
+            "one call (one flight, shared subexpressions): the step of a shooting problem over several impacts. "
+            "Same statuses.",
+            equation="x[k+1], d x[k+1] / d x[k], d x[k+1] / d u, t* and d t* / d (x, u) (paper 2, eq. 2-3)",
+        ).with_batch(),
     ]

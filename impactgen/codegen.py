@@ -299,6 +299,11 @@ def _substituted(
     return checks, cands, post, outs
 
 
+def _c_comment(text: str) -> str:
+    """Text safe inside a C block comment (a ``*/`` in it would end the comment)."""
+    return text.replace("*/", "* /")
+
+
 def c_function(spec: FunctionSpec) -> dict[str, Any]:
     """Everything the C template needs for one function (strings only)."""
     extra: dict[sp.Symbol, str] = {}
@@ -375,14 +380,22 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         values = post.results[len(post_e) :]
     outs, pos = [], 0
     for o in spec.outputs:
-        outs.append({"name": o.name, "size": o.size, "doc": o.doc, "offset": pos, "code": values[pos : pos + o.size]})
+        outs.append(
+            {
+                "name": o.name,
+                "size": o.size,
+                "doc": _c_comment(o.doc),
+                "offset": pos,
+                "code": values[pos : pos + o.size],
+            }
+        )
         pos += o.size
     return {
         "name": spec.name,
         "kind": spec.kind,
-        "doc": spec.doc,
-        "equation": spec.equation,
-        "inputs": [{"name": a.name, "size": a.size, "doc": a.doc} for a in spec.inputs],
+        "doc": _c_comment(spec.doc),
+        "equation": _c_comment(spec.equation),
+        "inputs": [{"name": a.name, "size": a.size, "doc": _c_comment(a.doc)} for a in spec.inputs],
         "outputs": outs,
         "n_out": pos,
         "pre_temps": pre.temps,

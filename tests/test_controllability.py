@@ -4,6 +4,7 @@ independent NumPy/SciPy simulator (verify.disk_sim) and against numbers derived 
 * ``evaluate``'s residuals and feasibility against :func:`verify.disk_sim.simulate` (closed form,
   hand-written rolling law) for random starts, every reading, n = 0..3 bounces, two parameter sets;
 * ``evaluate``'s chain-rule Jacobian against central differences of :func:`verify.disk_sim.residual`;
+* the compiled bounce chain (``evaluate``) against the same chain composed in NumPy (``evaluate_numpy``);
 * ``solve_points``: every solution confirmed by :func:`verify.disk_sim.simulate_ode`, the bounce count
   is the least one (re-solving with fewer bounces allowed fails), zero bounces exactly where the closed
   form says so; identical results in one call or split in two;
@@ -43,6 +44,52 @@ def start_rows(seed: int, n: int, p: np.ndarray) -> np.ndarray:
     boxed[:, 0::2] = np.clip(boxed[:, 0::2], -ctl.U_BOUND, ctl.U_BOUND)
     boxed[:, 1::2] = np.clip(boxed[:, 1::2], *ctl.V_BOUNDS)
     return np.concatenate([ctl.repaired_starts(raw, p), boxed])
+
+
+# ----------------------------------------------------------------------- compiled chain vs NumPy
+
+
+@pytest.mark.parametrize("params", PARAM_SETS, ids=["defaults", "R0.05"])
+@pytest.mark.parametrize("final_state", ["apex", "time_T"])
+def test_compiled_chain_matches_numpy_composition(final_state: str, params: dict[str, float]) -> None:
+    """The C chain (forward mode, templates/c/apex_chain.c.jinja) against the NumPy composition of
+    the same generated step (reverse mode): residual, Jacobian, domain, last flight, final state, for
+    0..5 bounces, on repaired and on raw starts (which break some chains)."""
+    reading = ctl.Reading(final_state, "quadratic")  # type: ignore[arg-type]
+    p = ctl.stages().values(params)
+    rng = np.random.default_rng(5)
+    for n in range(ctl.MAX_BOUNCES + 1):
+        z = np.concatenate([start_rows(300 + 10 * n + j, n, p) for j in range(1 + 2 * n)])  # long chains break often
+        theta, T = targets(rng, len(z))
+        c, ref = ctl.evaluate(z, theta, T, reading, p), ctl.evaluate_numpy(z, theta, T, reading, p)
+        np.testing.assert_array_equal(c.ok, ref.ok)
+        ok = c.ok
+        assert ok.sum() >= 10, (n, ok.sum())
+        assert np.isnan(c.r[~ok]).all() and np.isnan(c.J[~ok]).all()
+        np.testing.assert_allclose(c.r[ok], ref.r[ok], rtol=0, atol=1e-11)
+        np.testing.assert_allclose(c.J[ok], ref.J[ok], rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(c.last_flight[ok], ref.last_flight[ok], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(c.q_f[ok], ref.q_f[ok], rtol=0, atol=1e-11)
+
+
+def test_compiled_chain_flags_non_finite_inputs() -> None:
+    """NaN or infinite controls, targets or times give ok = False and NaN outputs, never a crash or a number."""
+    p = ctl.stages().params
+    cands = ctl.repaired_starts(disk_sim.starts(3, 2, 20), p)
+    good = ctl.evaluate(cands, np.ones(20), np.ones(20), ctl.DEFAULT_READING).ok
+    z = np.tile(cands[np.flatnonzero(good)[0]], (6, 1))  # a start whose chain is in the domain
+    theta, T = np.full(6, 1.0), np.full(6, 0.8)
+    z[0, 0], z[1, 3], z[2, 1] = np.nan, np.inf, -np.inf
+    theta[3], T[4] = np.nan, np.inf
+    ev = ctl.evaluate(z, theta, T, ctl.Reading("apex", "quadratic"))
+    assert not ev.ok[:5].any() and np.isnan(ev.r[:5]).all() and np.isnan(ev.J[:5]).all()
+    assert ev.ok[5] and np.isfinite(ev.r[5]).all()
+
+
+def test_compiled_chain_refuses_too_many_bounces() -> None:
+    z = np.zeros((2, 2 * (ctl.MAX_BOUNCES + 1)))
+    with pytest.raises(ValueError, match="n <= 5"):
+        ctl.evaluate(z, np.zeros(2), np.ones(2), ctl.DEFAULT_READING)
 
 
 # ----------------------------------------------------------------------- evaluate vs disk_sim

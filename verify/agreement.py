@@ -384,7 +384,10 @@ def _check_poincare(
     nu = len(model.controls)
     # The map, its Jacobians (jac_x, jac_u), its return time and the time's gradient (in x and
     # the controls): the derivatives are checked against central differences of their base.
-    if spec.name.endswith("_time_grad"):
+    is_step = spec.name.endswith("_step")
+    if is_step:
+        base_name, wrt = spec.name.removesuffix("_step"), ""
+    elif spec.name.endswith("_time_grad"):
         base_name, wrt = spec.name.removesuffix("_grad"), "xu"
     elif spec.name.endswith(("_jac_x", "_jac_u")):
         base_name, wrt = spec.name.rsplit("_jac_", 1)[0], spec.name[-1]
@@ -394,7 +397,7 @@ def _check_poincare(
     is_time = spec.name.endswith(("_time", "_time_grad"))
     states: list[list] = []
     fds: list[np.ndarray] = []  # the central differences of each kept state (computed once)
-    reuse = spec.name.endswith("_time") and f"states:{guard}" in shared
+    reuse = (is_step or spec.name.endswith("_time")) and f"states:{guard}" in shared
     if reuse:
         states = [a for a in shared[f"states:{guard}"] if lib.call(spec.name, *a).status == OK]
     for k in range(0 if reuse else 60):
@@ -418,8 +421,10 @@ def _check_poincare(
             break
     states = states[:n_states]
     e_c = e_ca = e_fd = e_ad = 0.0
+    refs: list[np.ndarray] = []
     for i, args in enumerate(states):
         ref_mp = np.array([float(v) for v in mp(np.concatenate(args), target=spec.target)])
+        refs.append(ref_mp)
         c = lib.call(spec.name, *args)
         e_c = max(e_c, _rel(_flat(c.outputs), ref_mp))
         if spec.name in cas:
@@ -428,6 +433,8 @@ def _check_poincare(
             e_fd = max(e_fd, _rel(fds[i], ref_mp))
             if base_name in cas:
                 e_ad = max(e_ad, _rel(_ad_jacobian(cas[base_name], args, wrt), ref_mp))
+    if is_step:
+        return [_step_agreement(model, spec, lib, cas, states, refs, e_c, e_ca)]
     if spec.name not in cas:
         # A return map through a guard of degree >= 3 in t has no CasADi twin (codegen.casadi_specs).
         errs = {"c vs mpmath": e_c}
@@ -492,6 +499,38 @@ def _check_poincare(
             {"c vs mpmath": TOL, "casadi vs mpmath": TOL, key: TOL_ODE},
         )
     ]
+
+
+def _step_agreement(
+    model: ImpactModel,
+    spec: FunctionSpec,
+    lib: CLibrary,
+    cas: dict[str, ca.Function],
+    states: list[list],
+    refs: list[np.ndarray],
+    e_c: float,
+    e_ca: float,
+) -> Agreement:
+    """The fused ``_poincare_step``: C (and CasADi) against mpmath, and the five separate C
+    functions it fuses (each checked on its own against ODE event location or central
+    differences) against the same mpmath values, output by output."""
+    base = spec.name.removesuffix("_step")
+    suffix = {"x_next": "", "J_x": "_jac_x", "J_u": "_jac_u", "t_return": "_time", "g": "_time_grad"}
+    e_parts = 0.0
+    for args, ref_mp in zip(states, refs, strict=True):
+        parts = []
+        for o in spec.outputs:
+            c = lib.call(base + suffix[o.name], *args)
+            assert c.status == OK
+            parts.append(_flat(c.outputs))
+        e_parts = max(e_parts, _rel(np.concatenate(parts), ref_mp))
+    key = "separate C functions vs mpmath"
+    errs = {"c vs mpmath": e_c, key: e_parts}
+    tols = {"c vs mpmath": TOL, key: TOL}
+    if spec.name in cas:
+        errs["casadi vs mpmath"], tols["casadi vs mpmath"] = e_ca, TOL
+    backends = ["mpmath", "c", *(["casadi"] if spec.name in cas else []), "c-separate-functions"]
+    return Agreement(model.name, spec.name, backends, len(states), errs, tols)
 
 
 def _fd_jacobian(lib: CLibrary, name: str, args: list, wrt: str, step: float = 1e-6) -> np.ndarray:

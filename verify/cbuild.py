@@ -129,6 +129,19 @@ def build(directory: Path, *, extra_flags: Sequence[str] = ("-O2",), output: Pat
     return out
 
 
+def compile_source(source: Path, out: Path, extra_flags: Sequence[str] = ("-O2",)) -> Path:
+    """Compile one C translation unit into the shared library ``out`` (strict flags, warnings are errors).
+
+    Raises:
+        BuildError: no compiler, or a compiler error or warning (its message is included).
+    """
+    cc = compiler()
+    if cc is None:
+        raise BuildError("no C compiler found (set CC or install cc/gcc/clang)")
+    _compile(cc, Path(source), Path(out), extra_flags)
+    return Path(out)
+
+
 def _compile(cc: str, source: Path, out: Path, extra_flags: Sequence[str]) -> None:
     cmd = [cc, *STRICT_FLAGS, *extra_flags, "-fPIC", "-shared", str(source), "-o", str(out), "-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)

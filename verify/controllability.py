@@ -23,15 +23,17 @@ the disk there.  θ is not wrapped (§V.A: "θ = 0 is not identified with θ = 2
 
 The solver
 ----------
-Each bounce is one call of the generated return map ``bouncing_disk_table_poincare`` from the
-apex, lifted onto a virtual level table through it (u_prev = (0, y_apex − R), which lifts the
-section state exactly onto the apex), with its Jacobians ``_jac_x`` and ``_jac_u`` and the return
-time ``_poincare_time`` with its gradient ``_poincare_time_grad``, all in their batch form.  The
-rise to the next apex and the last flight are the model's closed-form flow (derived here with
-SymPy from the model, with their Jacobians).  The chain rule composes them over the bounces into
-the residual r(z) and its Jacobian dr/dz, z = (u_1, v_1, …, u_n, v_n), for every (point, start)
-problem at once, and :func:`impactgen.lockstep.lockstep_lm` (a bounded Levenberg–Marquardt run in
-lockstep over all problems) minimises Σ A_i r_i² and stops a point at its first start with E < 1e-2
+Each bounce is one call of the generated fused return-map step ``bouncing_disk_table_poincare_step``
+(the map with its Jacobians ``jac_x`` and ``jac_u``, the return time and its gradient, from one
+flight) from the apex, lifted onto a virtual level table through it (u_prev = (0, y_apex − R),
+which lifts the section state exactly onto the apex).  The rise to the next apex and the last
+flight are the model's closed-form flow (derived here with SymPy from the model, with their
+Jacobians).  The chain rule composes them over the bounces into the residual r(z) and its Jacobian
+dr/dz, z = (u_1, v_1, …, u_n, v_n): in C (:func:`chain`, ``templates/c/apex_chain.c.jinja``, the
+stages printed by SymPy, compiled with the model's generated C into one library, one call for all
+rows), and, as the reference it is tested against, in NumPy (:func:`evaluate_numpy`).
+:func:`impactgen.lockstep.lockstep_lm` (a bounded Levenberg–Marquardt run in lockstep over all
+(point, start) problems) minimises Σ A_i r_i² and stops a point at its first start with E < 1e-2
 under the reading's error form.  Starts (§V.A, Table 1 "Iterations 10"): 10 per point and bounce
 count, u_k ~ U(−π/2, π/2) (the paper's "[0, π]" is an interval of width π; a tilt u and u + π give
 the same line with the sides swapped, so the meaningful tilts are the table's upper side up,
@@ -85,6 +87,8 @@ U_BOUND = disk_sim.U_BOUND
 V_BOUNDS = (disk_sim.V_LOWER, disk_sim.V_UPPER)
 MODEL = "bouncing_disk"
 GUARD = "table"
+#: The compiled bounce chain's name (``templates/c/apex_chain.c.jinja``, :func:`chain`).
+CHAIN = f"{MODEL}_apex_chain"
 #: 50 iterations from a damping of 1e-6 (nearly Gauss-Newton); a start whose cost decreases by less
 #: than 1e-6 (relative) or whose step is below 1e-8 has converged to a point that is not a solution
 #: (else accept() would have stopped it).  Chosen on 400 grid points: 100 iterations solved no more,
@@ -148,46 +152,56 @@ def _source_dir() -> Path:
     return tmp
 
 
-@cache
-def library() -> Any:
-    """The compiled generated C of the disk (a verify.cbuild.CLibrary), built once per C source into
-    a private cache directory under the temp directory, so that every worker process finds it."""
-    from verify.cbuild import BuildError, CLibrary, build
+def _cached_library(stem: str, digest: str, make: Callable[[Path, str], None]) -> Path:
+    """``lib{stem}-{digest}.so`` in a private cache directory under the temp directory (shared by
+    every worker process), made once by ``make(part, tag)`` into a private part file that is then
+    renamed into place (so concurrent builders never see a half-written library)."""
+    from verify.cbuild import BuildError
 
-    src = _source_dir()
-    digest = hashlib.sha256((src / f"{MODEL}.c").read_bytes()).hexdigest()[:16]
     cache_dir = Path(tempfile.gettempdir()) / f"impactgen-{os.getuid()}"
     cache_dir.mkdir(mode=0o700, exist_ok=True)
-    lib = cache_dir / f"lib{MODEL}-{digest}.so"
+    lib = cache_dir / f"lib{stem}-{digest}.so"
     if not lib.is_file():
-        part = cache_dir / f".{lib.name}.{os.getpid()}-{secrets.token_hex(4)}"
+        tag = f"{os.getpid()}-{secrets.token_hex(4)}"
+        part = cache_dir / f".{lib.name}.{tag}"
         try:
-            build(src, output=part)
+            make(part, tag)
         except BuildError:
             part.unlink(missing_ok=True)
             raise
         os.replace(part, lib)
-    return CLibrary(src, lib)
+    return lib
+
+
+@cache
+def library() -> Any:
+    """The compiled generated C of the disk (a verify.cbuild.CLibrary), built once per C source
+    (:func:`_cached_library`)."""
+    from verify.cbuild import CLibrary, build
+
+    src = _source_dir()
+    digest = hashlib.sha256((src / f"{MODEL}.c").read_bytes()).hexdigest()[:16]
+
+    def make(part: Path, _tag: str) -> None:
+        build(src, output=part)
+
+    return CLibrary(src, _cached_library(MODEL, digest, make))
 
 
 class _BatchCalls:
-    """The return map's five batch functions with their ctypes signatures set up once.
+    """The return map's fused batch step with its ctypes signature set up once.
 
-    ``step(x, u_prev, u)`` evaluates, for k rows at once, the generated ``NAME_GUARD_poincare``,
-    ``_jac_x``, ``_jac_u``, ``_time`` and ``_time_grad`` (u_dot = 0), and returns their outputs
-    and the rows where all five are IMPACTGEN_OK.
+    ``step(x, u_prev, u)`` evaluates, for k rows at once, the generated
+    ``NAME_GUARD_poincare_step_batch`` (u_dot = 0): the map, its Jacobians in x and in
+    (u_prev, u, ud), the return time and its gradient, from one flight per row.  It returns the
+    five outputs and the rows whose status is IMPACTGEN_OK.
     """
 
-    SUFFIXES = ("", "_jac_x", "_jac_u", "_time", "_time_grad")
-
     def __init__(self, lib: Any, d: int, nu: int) -> None:
-        base = f"{MODEL}_{GUARD}_poincare"
-        self.fns = []
-        for sfx in self.SUFFIXES:
-            fn = getattr(lib.lib, f"{base}{sfx}_batch")
-            fn.restype = ctypes.c_int
-            fn.argtypes = [ctypes.c_size_t, *([ctypes.c_void_p] * 7)]
-            self.fns.append(fn)
+        fn = getattr(lib.lib, f"{MODEL}_{GUARD}_poincare_step_batch")
+        fn.restype = ctypes.c_int
+        fn.argtypes = [ctypes.c_size_t, *([ctypes.c_void_p] * 11)]
+        self.fn = fn
         self.sizes = (d, d * d, d * 3 * nu, 1, d + 3 * nu)
         self.d, self.nu = d, nu
 
@@ -195,16 +209,11 @@ class _BatchCalls:
         self, x: np.ndarray, u_prev: np.ndarray, u: np.ndarray, params: np.ndarray
     ) -> tuple[list[np.ndarray], np.ndarray]:
         k = x.shape[0]
-        ins = [np.ascontiguousarray(a, dtype=float) for a in (x, u_prev, u, np.zeros((k, self.nu)))]
+        ins = [np.ascontiguousarray(a, dtype=float) for a in (x, u_prev, u, np.zeros((k, self.nu)), params)]
         outs = [np.empty((k, size)) for size in self.sizes]
-        ok = np.ones(k, dtype=bool)
         status = np.empty(k, dtype=np.intc)
-        p = np.ascontiguousarray(params, dtype=float)
-        ptrs = [a.ctypes.data for a in ins]
-        for fn, out in zip(self.fns, outs, strict=True):
-            fn(k, *ptrs, p.ctypes.data, out.ctypes.data, status.ctypes.data)
-            ok &= status == 0
-        return outs, ok
+        self.fn(k, *[a.ctypes.data for a in (*ins, *outs, status)])
+        return outs, status == 0
 
 
 @cache
@@ -247,6 +256,7 @@ class _Stages:
     nu: int
     params: np.ndarray  # the model's default parameter values
     names: list[str]  # their names, in the model's order
+    exprs: dict[str, tuple[list[sp.Symbol], list[sp.Expr]]]  # virtual, lift, rise, fly: (arguments, outputs)
 
     def values(self, params: Mapping[str, float] | None) -> np.ndarray:
         """The parameter vector: the defaults with ``params`` (name -> value) substituted."""
@@ -275,7 +285,8 @@ def stages() -> _Stages:
     elim = qs.index(sec.eliminate)
     others = [c for c in qs if c != sec.eliminate]  # the section state starts with them
     sol = sp.sympify(sec.solution)
-    lift = _vectorised([*others, *us, *ps], [sol, *[sp.diff(sol, w) for w in [*others, *us]]])
+    exprs: dict[str, tuple[list[sp.Symbol], list[sp.Expr]]] = {}
+    exprs["lift"] = ([*others, *us, *ps], [sol, *[sp.diff(sol, w) for w in [*others, *us]]])
     # A level table through q: the tilt control 0 and the height solved from h(q, u) = 0.
     tilt, height = us
     h = model.guard(GUARD).h
@@ -283,7 +294,7 @@ def stages() -> _Stages:
     if len(hv) != 1:
         raise RuntimeError("the disk's guard is not solvable for the table height")
     virt = [sp.Integer(0), hv[0]]
-    virtual = _vectorised([*qs, *ps], [*virt, *[sp.diff(e, w) for e in virt for w in qs]])
+    exprs["virtual"] = ([*qs, *ps], [*virt, *[sp.diff(e, w) for e in virt for w in qs]])
     # Rise to the apex: the vertical velocity of the flow vanishes (linear in t for the ballistic flow).
     t = flow.t
     iy = [c.name for c in qs].index("y")  # the vertical coordinate
@@ -292,23 +303,24 @@ def stages() -> _Stages:
     if len(t_up) != 1:
         raise RuntimeError("the disk's vertical velocity does not vanish at a single time")
     apex = [*[e.xreplace({t: t_up[0]}) for e in q_t], *[e.xreplace({t: t_up[0]}) for e in qd_t], t_up[0]]
-    rise = _vectorised([*full, *ps], [*apex, *[sp.diff(e, w) for e in apex for w in full]])
+    exprs["rise"] = ([*full, *ps], [*apex, *[sp.diff(e, w) for e in apex for w in full]])
     tau = sp.Symbol("tau", real=True)
     qf = [e.xreplace({t: tau}) for e in q_t]
-    fly = _vectorised([*full, tau, *ps], [*qf, *[sp.diff(e, w) for e in qf for w in [*full, tau]]])
+    exprs["fly"] = ([*full, tau, *ps], [*qf, *[sp.diff(e, w) for e in qf for w in [*full, tau]]])
     h_fn = sp.lambdify([*qs, *us, *ps], h, modules="numpy")
     return _Stages(
         keep,
-        lift,
+        _vectorised(*exprs["lift"]),
         elim,
-        virtual,
-        rise,
-        fly,
+        _vectorised(*exprs["virtual"]),
+        _vectorised(*exprs["rise"]),
+        _vectorised(*exprs["fly"]),
         h_fn,
         n,
         len(us),
         np.array(model.parameter_values, dtype=float),
         [p.name for p in ps],
+        exprs,
     )
 
 
@@ -316,6 +328,7 @@ def warm() -> None:
     """Derive the stages and load the compiled library now (before forking workers that inherit them)."""
     stages()
     _calls()
+    chain()
 
 
 # ----------------------------------------------------------------------- residuals
@@ -335,104 +348,214 @@ class Evaluation:
 def evaluate(
     z: np.ndarray, theta_f: np.ndarray, T: np.ndarray, reading: Reading, params: np.ndarray | None = None
 ) -> Evaluation:
-    """r(z) and dr/dz for rows of z = (u_1, v_1, …, u_n, v_n), targets θ_f and T (one per row).
+    """r(z) and dr/dz for rows of z = (u_1, v_1, …, u_n, v_n), targets θ_f and T (one per row),
+    by the compiled bounce chain (:func:`chain`: the generated return-map step composed in C).
 
     Rows whose chain leaves the model's domain (a table above the apex, a flight that never
-    reaches the table, no apex after an impact) are ``ok = False`` (their r and J are NaN or
-    arbitrary, and their arithmetic raises no warning).  ``params``: the model's parameter vector
-    (default: its defaults; see :meth:`_Stages.values`).
+    reaches the table, no apex after an impact) are ``ok = False`` (their r and J are NaN).
+    ``params``: the model's parameter vector (default: its defaults; see :meth:`_Stages.values`).
     """
+    return chain().evaluate(z, theta_f, T, reading, stages().params if params is None else params)
+
+
+def evaluate_numpy(
+    z: np.ndarray, theta_f: np.ndarray, T: np.ndarray, reading: Reading, params: np.ndarray | None = None
+) -> Evaluation:
+    """:func:`evaluate` with the chain composed in NumPy around the batch ``_poincare_step`` (the
+    reference the compiled chain is tested against: same stages, an independent composition —
+    reverse-mode local Jacobians here, forward-mode in C).  Its arithmetic raises no warning."""
     with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
         return _evaluate(z, theta_f, T, reading, stages().params if params is None else params)
 
 
+def chain_source() -> str:
+    """The C of the bounce chain: ``templates/c/apex_chain.c.jinja`` with the model's closed-form
+    stages (virtual level table, lift, rise, final flight) CSE'd and printed by SymPy, in one
+    translation unit with the model's generated C (so the return-map step can be inlined)."""
+    from impactgen.codegen import CPrinter, cse_block, environment
+
+    st = stages()
+    model = MODEL
+    n, nu, m = st.n, st.nu, 2 * st.n
+
+    def block(key: str, arrays: Sequence[tuple[str, int]]) -> Any:
+        args, outs = st.exprs[key]
+        names: dict[sp.Symbol, str] = {}
+        pos = 0
+        for arr, size in arrays:
+            for i in range(size):
+                names[args[pos]] = f"{arr}[{i}]" if arr != "tau" else "tau"
+                pos += 1
+        assert pos == len(args)
+        return cse_block(outs, CPrinter(names), "a")
+
+    npar = len(st.names)
+    return (
+        environment()
+        .get_template("c/apex_chain.c.jinja")
+        .render(
+            name=CHAIN,
+            model=model,
+            guard=GUARD,
+            controls=", ".join(f"u_{i}" for i in range(nu)),
+            max_bounces=MAX_BOUNCES,
+            n=n,
+            m=m,
+            m1=m + 1,
+            d=len(st.keep),
+            nu=nu,
+            keep=st.keep,
+            elim=st.eliminate,
+            start=", ".join(repr(float(v)) for v in START_Q),
+            start_y=repr(float(START_Q[1])),
+            virtual=block("virtual", [("q", n), ("p", npar)]),
+            lift=block("lift", [("xo", n - 1), ("c", nu), ("p", npar)]),
+            rise=block("rise", [("s", m), ("p", npar)]),
+            fly=block("fly", [("s", m), ("tau", 1), ("p", npar)]),
+        )
+    )
+
+
+class _Chain:
+    """The compiled bounce chain (``CHAIN_batch``) with its ctypes signature."""
+
+    def __init__(self, lib: ctypes.CDLL, n: int) -> None:
+        fn = getattr(lib, f"{CHAIN}_batch")
+        fn.restype = ctypes.c_int
+        fn.argtypes = [ctypes.c_size_t, ctypes.c_int, ctypes.c_int, *([ctypes.c_void_p] * 9)]
+        self.fn, self.lib, self.n = fn, lib, n
+
+    def evaluate(
+        self, z: np.ndarray, theta_f: np.ndarray, T: np.ndarray, reading: Reading, p: np.ndarray
+    ) -> Evaluation:
+        z = np.ascontiguousarray(z, dtype=float)
+        k, nz = z.shape
+        nb = nz // 2
+        if nz != 2 * nb or nb > MAX_BOUNCES:
+            raise ValueError(f"z must have 2 n columns with n <= {MAX_BOUNCES}, got {nz}")
+        th = np.ascontiguousarray(np.broadcast_to(theta_f, (k,)), dtype=float)
+        TT = np.ascontiguousarray(np.broadcast_to(T, (k,)), dtype=float)
+        pp = np.ascontiguousarray(p, dtype=float)
+        r = np.full((k, 4), np.nan)
+        J = np.full((k, 4, nz), np.nan)
+        last = np.full(k, np.nan)
+        q_f = np.full((k, self.n), np.nan)
+        ok = np.zeros(k, dtype=np.intc)
+        apex = int(reading.final_state == "apex")
+        arrays = (z, th, TT, pp, r, J, last, q_f, ok)
+        if self.fn(k, nb, apex, *[a.ctypes.data for a in arrays]) != 0:
+            raise ValueError(f"the chain refused {nb} bounces")
+        good = ok.astype(bool)
+        r[~good] = np.nan
+        J[~good] = np.nan
+        return Evaluation(r, J, good, last, q_f)
+
+
+@cache
+def chain() -> _Chain:
+    """The bounce chain compiled once per source (:func:`_cached_library`)."""
+    from verify.cbuild import compile_source
+
+    src = _source_dir()
+    text = f'#include "{MODEL}.c"\n' + chain_source()
+    digest = hashlib.sha256((src / f"{MODEL}.c").read_bytes() + text.encode()).hexdigest()[:16]
+
+    def make(part: Path, tag: str) -> None:
+        c_file = part.parent / f".{CHAIN}-{digest}.{tag}.c"
+        c_file.write_text(text)
+        try:
+            compile_source(c_file, part, ("-O2", f"-I{src}"))
+        finally:
+            c_file.unlink(missing_ok=True)
+
+    return _Chain(ctypes.CDLL(str(_cached_library(CHAIN, digest, make))), stages().n)
+
+
 def _evaluate(z: np.ndarray, theta_f: np.ndarray, T: np.ndarray, reading: Reading, p: np.ndarray) -> Evaluation:
+    """The chain forward over the bounces, keeping each stage's local Jacobian, then dr/dz by one
+    reverse sweep (the 4-row adjoint): no array carries the z dimension through the bounces.
+
+    The chain's state is s = (q, q_dot, t) (2n + 1): the apex state a_b and its time before
+    bounce b, the post-impact state and the impact time after it.  A bounce's local Jacobians are
+    D = ds_post/ds_apex and C = ds_post/dc_b (c_b = (u_b, v_b)); a rise's is ds_apex/ds_post."""
     st = stages()
     z = np.asarray(z, dtype=float)
     k, nz = z.shape
     nb = nz // 2
-    n = st.n
+    n, nu = st.n, st.nu
+    m = 2 * n
+    keep, elim = st.keep, st.eliminate
+    d = len(keep)
     calls = _calls()
-    # The apex state a = (q, qd) (2n) and its time, with derivatives in z.
-    a = np.zeros((k, 2 * n))
+    a = np.zeros((k, m))
     a[:, :n] = START_Q
     t_a = np.zeros(k)
-    da = np.zeros((k, 2 * n, nz))
-    dt_a = np.zeros((k, nz))
     ok = np.ones(k, dtype=bool)
-    post = a.copy()
-    dpost = da.copy()
-    t_hit = t_a.copy()
-    dt_hit = dt_a.copy()
+    post, t_hit = a, t_a
+    links: list[tuple[np.ndarray, np.ndarray | None, int]] = []  # (D, C or None, bounce)
     for b in range(nb):
         c = z[:, 2 * b : 2 * b + 2]
-        x_in = a[:, st.keep]
-        dx_in = da[:, st.keep, :]
-        vr = st.virtual(*a[:, :n].T, *p)
-        u_prev = vr[:, : st.nu]
-        du_prev = vr[:, st.nu :].reshape(k, st.nu, n) @ da[:, :n, :]
-        (x_out, jx, ju, tau, g), good = calls.step(x_in, u_prev, c, p)
+        vr = st.virtual(*a[:, :n].T, *p)  # the level table through the apex, and its derivative in q
+        u_prev = vr[:, :nu]
+        (x_out, jx, ju, tau, g), good = calls.step(a[:, keep], u_prev, c, p)
         ok &= good
-        d = x_in.shape[1]
-        jx = jx.reshape(k, d, d)
-        ju = ju.reshape(k, d, 3 * st.nu)
-        tau = tau[:, 0]
-        ek = np.zeros((k, st.nu, nz))
-        ek[:, 0, 2 * b] = 1.0
-        ek[:, 1, 2 * b + 1] = 1.0
-        dx_out = jx @ dx_in + ju[:, :, : st.nu] @ du_prev + ju[:, :, st.nu : 2 * st.nu] @ ek
-        dtau = (
-            np.einsum("kd,kdz->kz", g[:, :d], dx_in)
-            + np.einsum("ku,kuz->kz", g[:, d : d + st.nu], du_prev)
-            + np.einsum("ku,kuz->kz", g[:, d + st.nu : d + 2 * st.nu], ek)
-        )
-        # Lift the post-impact section state to the full state (the eliminated coordinate on table c).
+        # G: d(x_out, tau)/d(x_in, u_prev, u) as one (d + 1) x (d + 3 nu) block per row.
+        G = np.concatenate([np.concatenate([jx.reshape(k, d, d), ju.reshape(k, d, 3 * nu)], axis=2), g[:, None, :]], 1)
+        Xa = np.zeros((k, d + 1, m))  # d(x_out, tau)/d a
+        Xa[:, :, keep] = G[:, :, :d]
+        Xa[:, :, :n] += G[:, :, d : d + nu] @ vr[:, nu:].reshape(k, nu, n)
+        Xc = G[:, :, d + nu : d + 2 * nu]  # d(x_out, tau)/dc
+        # Lift onto table c: the eliminated coordinate from the other coordinates and c.
         lf = st.lift(*x_out[:, : n - 1].T, *c.T, *p)
-        post = np.zeros((k, 2 * n))
-        dpost = np.zeros((k, 2 * n, nz))
-        post[:, st.keep] = x_out
-        dpost[:, st.keep, :] = dx_out
-        post[:, st.eliminate] = lf[:, 0]
-        dpost[:, st.eliminate, :] = np.einsum("kj,kjz->kz", lf[:, 1:n], dx_out[:, : n - 1, :]) + np.einsum(
-            "ku,kuz->kz", lf[:, n:], ek
-        )
-        t_hit = t_a + tau
-        dt_hit = dt_a + dtau
+        post = np.zeros((k, m))
+        post[:, keep] = x_out
+        post[:, elim] = lf[:, 0]
+        t_hit = t_a + tau[:, 0]
+        D = np.zeros((k, m + 1, m + 1))
+        C = np.zeros((k, m + 1, nu))
+        D[:, keep, :m] = Xa[:, :d]
+        D[:, m, :m] = Xa[:, d]
+        D[:, m, m] = 1.0
+        D[:, elim, :m] = (lf[:, None, 1:n] @ Xa[:, : n - 1])[:, 0]
+        C[:, keep] = Xc[:, :d]
+        C[:, m] = Xc[:, d]
+        C[:, elim] = (lf[:, None, 1:n] @ Xc[:, : n - 1])[:, 0] + lf[:, n:]
+        links.append((D, C, b))
         if b < nb - 1 or reading.final_state == "apex":
-            a, da, t_a, dt_a, up = _rise(st, post, dpost, t_hit, dt_hit, p)
+            out = st.rise(*post.T, *p)  # apex state, rise time; their Jacobian in the post state
+            a, up = out[:, :m], out[:, m]
+            R = np.zeros((k, m + 1, m + 1))
+            R[:, :, :m] = out[:, m + 1 :].reshape(k, m + 1, m)
+            R[:, m, m] = 1.0
+            t_a = t_hit + up
             ok &= up > 0
+            links.append((R, None, b))
+    W = np.zeros((k, 4, m + 1))  # dr / ds at the chain's end
     if reading.final_state == "apex":
-        if nb == 0:
-            t_a = np.zeros(k)
-        q_f, dq_f, t_f, dt_f = a[:, :n], da[:, :n, :], t_a, dt_a
+        q_f, t_f = a[:, :n], t_a
         last = t_a - t_hit if nb else np.zeros(k)
+        W[:, 0, 0] = W[:, 1, 1] = W[:, 2, 2] = 1.0
+        W[:, 3, m] = 1.0
     else:
         tau_f = T - t_hit
         out = st.fly(*post.T, tau_f, *p)
-        q_f = out[:, :n]
-        jf = out[:, n:].reshape(k, n, 2 * n + 1)
-        dq_f = jf[:, :, : 2 * n] @ dpost + jf[:, :, 2 * n :] * (-dt_hit)[:, None, :]
-        t_f, dt_f = T, np.zeros((k, nz))
+        q_f, t_f = out[:, :n], T
+        jf = out[:, n:].reshape(k, n, m + 1)
+        W[:, :3, :m] = jf[:, :3, :m]
+        W[:, :3, m] = -jf[:, :3, m]
         last = tau_f
     r = np.stack([q_f[:, 0], q_f[:, 1] - START_Q[1], q_f[:, 2] - theta_f, t_f - T], axis=1)
-    J = np.concatenate([dq_f, dt_f[:, None, :]], axis=1)
+    J = np.zeros((k, 4, nz))
+    for i in range(len(links) - 1, -1, -1):
+        D, C_b, b = links[i]
+        if C_b is not None:
+            J[:, :, 2 * b : 2 * b + 2] = W @ C_b
+        if i:
+            W = W @ D
     if reading.final_state == "time_T":
         r[:, 3] = 0.0
-        J[:, 3, :] = 0.0
     bad = ~ok | ~np.all(np.isfinite(r), axis=1) | ~np.all(np.isfinite(J), axis=(1, 2))
     return Evaluation(r, J, ~bad, last, q_f)
-
-
-def _rise(
-    st: _Stages, post: np.ndarray, dpost: np.ndarray, t_hit: np.ndarray, dt_hit: np.ndarray, p: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    k = post.shape[0]
-    m = 2 * st.n
-    out = st.rise(*post.T, *p)
-    apex, up = out[:, :m], out[:, m]
-    jr = out[:, m + 1 :].reshape(k, m + 1, m)
-    d = jr @ dpost
-    return apex, d[:, :m, :], t_hit + up, dt_hit + d[:, m, :], up
 
 
 # ----------------------------------------------------------------------- starts and solving

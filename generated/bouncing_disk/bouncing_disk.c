@@ -1265,3 +1265,294 @@ int bouncing_disk_table_poincare_time_grad_batch(size_t n, const double *x, cons
     return first;
 }
 
+int bouncing_disk_table_poincare_step(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, double *J_x, double *J_u, double *t_return, double *g)
+{
+    double r_[72];
+    int i_;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
+    int best_ = -1, contact_ = 0;
+    for (i_ = 0; i_ < 5; ++i_) {
+        if (!isfinite(x[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(u_prev[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(u[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(ud[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 4; ++i_) {
+        if (!isfinite(p[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    (void)bouncing_disk_tolerances(tol_);
+    {
+        const double a0 = cos(u_prev[0]);
+        const double a1 = a0*x[3];
+        const double a2 = sin(u_prev[0]);
+        const double a3 = a2*x[2];
+        const double a4 = sin(u[0]);
+        const double a5 = cos(u[0]);
+        const double a6 = (p[1] + a2*x[0] + u_prev[1])/a0;
+        const double a7 = p[1] + a4*x[0] - a5*a6 + u[1];
+        if (!(a1 - a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        {
+            /* guard table: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a7/(fmax(fabs(a6), fmax(fabs(x[1]), fabs(x[0]))) + 1.0);
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a7), c1_ = a4*x[2] - a5*x[3], c2_ = (1.0/2.0)*a5*p[3];
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard table */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard table and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard table, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 0;
+            }
+        }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
+    if (best_ < 0) {
+        return IMPACTGEN_NO_IMPACT;
+    }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
+    if (best_ != 0) {
+        return IMPACTGEN_OTHER_GUARD;
+    }
+    {
+        const double t_hit_ = best_t_;
+        const double b0 = sin(u[0]);
+        const double b1 = t_hit_*x[2];
+        const double b2 = b1 + x[0];
+        const double b3 = cos(u[0]);
+        const double b4 = (1.0/2.0)*p[3]*((t_hit_)*(t_hit_));
+        const double b5 = cos(u_prev[0]);
+        const double b6 = (1.0/((b5)));
+        const double b7 = sin(u_prev[0]);
+        const double b8 = p[1] + b7*x[0] + u_prev[1];
+        const double b9 = b6*b8;
+        const double b10 = -b4 + b9 + t_hit_*x[3];
+        const double b11 = b0*b2 - b10*b3;
+        const double b12 = t_hit_*x[4];
+        const double b13 = b12 + x[1];
+        const double b14 = b2*b3;
+        const double b15 = b0*b10;
+        const double b16 = b14 + b15;
+        const double b17 = b0*x[2];
+        const double b18 = p[3]*t_hit_;
+        const double b19 = b18 - x[3];
+        const double b20 = -b19;
+        const double b21 = b17 - b20*b3;
+        const double b22 = b16*ud[0] + b21 + ud[1];
+        const double b23 = b3*x[2];
+        const double b24 = b0*b20;
+        const double b25 = b23 + b24;
+        const double b26 = p[1]*x[4] + b25;
+        const double b27 = (1.0/((p[0])));
+        const double b28 = (1.0/((p[2])));
+        const double b29 = ((p[1])*(p[1]))*b28;
+        const double b30 = (1.0/((b27 + b29)));
+        const double b31 = b27*b30;
+        const double b32 = sqrt(((b22)*(b22)) + ((b26)*(b26))*b31);
+        const double b33 = -b22 - b32;
+        const double b34 = -b26;
+        const double b35 = b31*b34;
+        const double b36 = b0*b33 + b3*b35;
+        const double b37 = -b0*b35 + b3*b33;
+        const double b38 = p[1]*b28*b30;
+        const double b39 = b6*b7;
+        const double b40 = b0 - b3*b39;
+        const double b41 = b18*b3;
+        const double b42 = (1.0/((b17 - b3*x[3] + b41)));
+        const double b43 = b42*x[2];
+        const double b44 = b0*b42;
+        const double b45 = b3*b42;
+        const double b46 = b42*x[4];
+        const double b47 = ud[0]*(b0*b39 + b3);
+        const double b48 = (1.0/((b32)));
+        const double b49 = b22*b48;
+        const double b50 = -b47*b49 - b47;
+        const double b51 = b3*p[3];
+        const double b52 = b0*b31;
+        const double b53 = b25*ud[0];
+        const double b54 = b26*b31;
+        const double b55 = b0*b54;
+        const double b56 = -b48*((1.0/2.0)*b22*(2.0*b51 + 2.0*b53) - b55*p[3]) - b51 - b53;
+        const double b57 = b42*(b0*b56 + b51*b52);
+        const double b58 = t_hit_*ud[0];
+        const double b59 = 2.0*b0;
+        const double b60 = 2.0*b3;
+        const double b61 = (1.0/2.0)*b22;
+        const double b62 = -b0 - b3*b58 - b48*(b3*b54 + b61*(b58*b60 + b59));
+        const double b63 = b57*t_hit_;
+        const double b64 = b3*b31;
+        const double b65 = b0*b64;
+        const double b66 = -b0*b58 + b3 - b48*(b55 + b61*(b58*b59 - b60));
+        const double b67 = ((b0)*(b0));
+        const double b68 = b27*b30*b67*p[3] - b3*b56 - p[3];
+        const double b69 = b42*b68;
+        const double b70 = b69*t_hit_;
+        const double b71 = b38*b44;
+        const double b72 = b71*p[3];
+        const double b73 = b3*x[0];
+        const double b74 = b7*b8/((b5)*(b5));
+        const double b75 = b3*b74 + b73;
+        const double b76 = -b75;
+        const double b77 = -b0*b4 + b0*b9 + b73 + t_hit_*(b0*x[3] + b23);
+        const double b78 = b3*b6;
+        const double b79 = b0*ud[0];
+        const double b80 = b79*(b74 + x[0]);
+        const double b81 = -b49*b80 - b80;
+        const double b82 = b6*b79;
+        const double b83 = -b49*b82 - b82;
+        const double b84 = -b11*ud[0];
+        const double b85 = -b25 - b48*((1.0/2.0)*b54*(-2.0*b17 + 2.0*b20*b3) + b61*(2.0*b23 + 2.0*b24 + 2.0*b84)) - b84;
+        const double b86 = -b16 - 1.0/2.0*b49*(2.0*b14 + 2.0*b15);
+        const double b87 = -b49 - 1.0;
+        const double b88 = b42*t_hit_;
+        if (!(9.313225746154785e-10 - fabs(p[1] + b11 + u[1])/(fmax(fabs(b10), fmax(fabs(b13), fabs(b2))) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(b22 > 0.0)) {
+            return IMPACTGEN_NO_IMPACT;
+        }
+        r_[0] = b2;
+        r_[1] = b13;
+        r_[2] = b36 + x[2];
+        r_[3] = -b19 - b37;
+        r_[4] = b34*b38 + x[4];
+        r_[5] = -b40*b43 + 1.0;
+        r_[6] = 0.0;
+        r_[7] = -b1*b44 + t_hit_;
+        r_[8] = b1*b45;
+        r_[9] = 0.0;
+        r_[10] = -b40*b46;
+        r_[11] = 1.0;
+        r_[12] = -b12*b44;
+        r_[13] = b12*b45;
+        r_[14] = t_hit_;
+        r_[15] = b0*b50 - b40*b57;
+        r_[16] = 0.0;
+        r_[17] = b0*b62 - b0*b63 - ((b3)*(b3))*b31 + 1.0;
+        r_[18] = b0*b66 + b3*b63 - b65;
+        r_[19] = -p[1]*b48*b55 - p[1]*b64;
+        r_[20] = -b3*b50 - b40*b69;
+        r_[21] = 0.0;
+        r_[22] = -b0*b70 - b3*b62 - b65;
+        r_[23] = -b3*b66 + b3*b70 - b31*b67 + 1.0;
+        r_[24] = p[1]*b26*b27*b3*b30*b48 - p[1]*b52;
+        r_[25] = -b40*b72;
+        r_[26] = 0.0;
+        r_[27] = -b18*b38*b42*b67 - b3*b38;
+        r_[28] = -b0*b38 + b41*b71;
+        r_[29] = -b29*b30 + 1.0;
+        r_[30] = -b43*b76;
+        r_[31] = b23*b42*b6;
+        r_[32] = -b43*b77;
+        r_[33] = -b43;
+        r_[34] = 0.0;
+        r_[35] = 0.0;
+        r_[36] = -b46*b76;
+        r_[37] = b46*b78;
+        r_[38] = -b46*b77;
+        r_[39] = -b46;
+        r_[40] = 0.0;
+        r_[41] = 0.0;
+        r_[42] = b0*b81 - b57*b76;
+        r_[43] = b0*b83 + b57*b78;
+        r_[44] = b0*b85 + b21*b64 + b37 - b57*b77;
+        r_[45] = -b57;
+        r_[46] = b0*b86;
+        r_[47] = b0*b87;
+        r_[48] = -b3*b81 - b69*b76;
+        r_[49] = b3*b42*b6*b68 - b3*b83;
+        r_[50] = b21*b52 - b3*b85 + b36 - b69*b77;
+        r_[51] = -b69;
+        r_[52] = -b3*b86;
+        r_[53] = -b3*b87;
+        r_[54] = -b72*b76;
+        r_[55] = b51*b6*b71;
+        r_[56] = p[1]*b21*b28*b30 - b72*b77;
+        r_[57] = -b72;
+        r_[58] = 0.0;
+        r_[59] = 0.0;
+        r_[60] = t_hit_;
+        r_[61] = -b40*b42;
+        r_[62] = 0.0;
+        r_[63] = -b0*b88;
+        r_[64] = b3*b88;
+        r_[65] = 0.0;
+        r_[66] = b42*b75;
+        r_[67] = b45*b6;
+        r_[68] = -b42*b77;
+        r_[69] = -b42;
+        r_[70] = 0.0;
+        r_[71] = 0.0;
+    }
+    for (i_ = 0; i_ < 72; ++i_) {
+        if (!isfinite(r_[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 5; ++i_) {
+        x_next[i_] = r_[0 + i_];
+    }
+    for (i_ = 0; i_ < 25; ++i_) {
+        J_x[i_] = r_[5 + i_];
+    }
+    for (i_ = 0; i_ < 30; ++i_) {
+        J_u[i_] = r_[30 + i_];
+    }
+    for (i_ = 0; i_ < 1; ++i_) {
+        t_return[i_] = r_[60 + i_];
+    }
+    for (i_ = 0; i_ < 11; ++i_) {
+        g[i_] = r_[61 + i_];
+    }
+    return IMPACTGEN_OK;
+}
+
+int bouncing_disk_table_poincare_step_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, double *J_x, double *J_u, double *t_return, double *g, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = bouncing_disk_table_poincare_step(x + k * 5, u_prev + k * 2, u + k * 2, ud + k * 2, p, x_next + k * 5, J_x + k * 25, J_u + k * 30, t_return + k * 1, g + k * 11);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
+}
+

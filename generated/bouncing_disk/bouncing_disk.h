@@ -193,6 +193,23 @@ int bouncing_disk_table_poincare_time_batch(size_t n, const double *x, const dou
 int bouncing_disk_table_poincare_time_grad(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g);
 int bouncing_disk_table_poincare_time_grad_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g, int *status);
 
+/*
+ * bouncing_disk_table_poincare_step: bouncing_disk_table_poincare, _jac_x, _jac_u (models with controls), _time and _time_grad in one call (one flight, shared subexpressions): the step of a shooting problem over several impacts. Same statuses.
+ * Implements: x[k+1], d x[k+1] / d x[k], d x[k+1] / d u, t* and d t* / d (x, u) (paper 2, eq. 2-3)
+ *   x: (5) section state (x, theta, x_dot, y_dot, theta_dot), post-impact on 'table'
+ *   u_prev: (2) controls at the impact that produced x (NULL if none)
+ *   u: (2) controls during the flight and at the next impact (NULL if none)
+ *   ud: (2) control rates at the next impact (NULL if none)
+ *   p: (4) parameters
+ *   x_next (out): (5) next section state
+ *   J_x (out): (5x5) row-major d x_next / d x
+ *   J_u (out): (5x6) row-major d x_next / d (u_prev, u, ud)
+ *   t_return (out): (1) flight time t* to the impact on 'table'
+ *   g (out): (1x11) row-major d t* / d (x, u_prev, u, ud)
+ */
+int bouncing_disk_table_poincare_step(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, double *J_x, double *J_u, double *t_return, double *g);
+int bouncing_disk_table_poincare_step_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, double *J_x, double *J_u, double *t_return, double *g, int *status);
+
 #ifdef __cplusplus
 }
 #endif

@@ -474,6 +474,132 @@ def bouncing_disk_table_poincare_time_grad():
         ["g"],
     )
 
+def bouncing_disk_table_poincare_step():
+    """bouncing_disk_table_poincare, _jac_x, _jac_u (models with controls), _time and _time_grad in one call (one flight, shared subexpressions): the step of a shooting problem over several impacts. Same statuses."""
+    x = ca.SX.sym("x", 5)
+    u_prev = ca.SX.sym("u_prev", 2)
+    u = ca.SX.sym("u", 2)
+    ud = ca.SX.sym("ud", 2)
+    p = ca.SX.sym("p", 4)
+    a0 = ca.sin(u[0])
+    a1 = ca.cos(u[0])
+    a2 = (p[1] + u_prev[1] + x[0]*ca.sin(u_prev[0]))/ca.cos(u_prev[0])
+    a3 = p[1] + a0*x[0] - a1*a2 + u[1]
+    times, into = [], []
+    c0, c1, c2 = a3, a0*x[2] - a1*x[3], ((1/2))*a1*p[3]
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a3/(ca.fmax(ca.fmax(ca.fabs(a2), ca.fabs(x[1])), ca.fabs(x[0])) + 1)) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    t_hit = times[0]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
+    b0 = t_hit*x[2]
+    b1 = b0 + x[0]
+    b2 = t_hit*x[4]
+    b3 = ca.sin(u[0])
+    b4 = ca.cos(u[0])
+    b5 = b4*x[2]
+    b6 = p[3]*t_hit
+    b7 = b6 - x[3]
+    b8 = -b7
+    b9 = b3*b8
+    b10 = b5 + b9
+    b11 = p[1]*x[4] + b10
+    b12 = 1/p[0]
+    b13 = 1/p[2]
+    b14 = p[1]**2*b13
+    b15 = 1/(b12 + b14)
+    b16 = b12*b15
+    b17 = b1*b4
+    b18 = ((1/2))*p[3]*t_hit**2
+    b19 = ca.cos(u_prev[0])
+    b20 = 1/b19
+    b21 = ca.sin(u_prev[0])
+    b22 = p[1] + b21*x[0] + u_prev[1]
+    b23 = b20*b22
+    b24 = -b18 + b23 + t_hit*x[3]
+    b25 = b24*b3
+    b26 = b17 + b25
+    b27 = b3*x[2]
+    b28 = b27 - b4*b8
+    b29 = b26*ud[0] + b28 + ud[1]
+    b30 = ca.sqrt(b11**2*b16 + b29**2)
+    b31 = -b29 - b30
+    b32 = -b11
+    b33 = b16*b32
+    b34 = b3*b31 + b33*b4
+    b35 = -b3*b33 + b31*b4
+    b36 = p[1]*b13*b15
+    b37 = b20*b21
+    b38 = b3 - b37*b4
+    b39 = b4*b6
+    b40 = 1/(b27 + b39 - b4*x[3])
+    b41 = b40*x[2]
+    b42 = b3*b40
+    b43 = b4*b40
+    b44 = b40*x[4]
+    b45 = ud[0]*(b3*b37 + b4)
+    b46 = 1/b30
+    b47 = b29*b46
+    b48 = -b45*b47 - b45
+    b49 = b4*p[3]
+    b50 = b16*b3
+    b51 = b10*ud[0]
+    b52 = b11*b16
+    b53 = b3*b52
+    b54 = -b46*(((1/2))*b29*(2*b49 + 2*b51) - b53*p[3]) - b49 - b51
+    b55 = b40*(b3*b54 + b49*b50)
+    b56 = t_hit*ud[0]
+    b57 = 2*b3
+    b58 = 2*b4
+    b59 = ((1/2))*b29
+    b60 = -b3 - b4*b56 - b46*(b4*b52 + b59*(b56*b58 + b57))
+    b61 = b55*t_hit
+    b62 = b16*b4
+    b63 = b3*b62
+    b64 = -b3*b56 + b4 - b46*(b53 + b59*(b56*b57 - b58))
+    b65 = b3**2
+    b66 = b12*b15*b65*p[3] - b4*b54 - p[3]
+    b67 = b40*b66
+    b68 = b67*t_hit
+    b69 = b36*b42
+    b70 = b69*p[3]
+    b71 = b4*x[0]
+    b72 = b21*b22/b19**2
+    b73 = b4*b72 + b71
+    b74 = -b73
+    b75 = -b18*b3 + b23*b3 + b71 + t_hit*(b3*x[3] + b5)
+    b76 = b20*b4
+    b77 = b3*ud[0]
+    b78 = b77*(b72 + x[0])
+    b79 = -b47*b78 - b78
+    b80 = b20*b77
+    b81 = -b47*b80 - b80
+    b82 = ud[0]*(-b1*b3 + b24*b4)
+    b83 = -b10 - b46*(((1/2))*b52*(-2*b27 + 2*b4*b8) + b59*(2*b5 + 2*b82 + 2*b9)) - b82
+    b84 = -b26 - (1/2)*b47*(2*b17 + 2*b25)
+    b85 = -b47 - 1
+    b86 = b40*t_hit
+    out_x_next = ca.vertcat(b1, b2 + x[1], b34 + x[2], -b35 - b7, b32*b36 + x[4])
+    out_J_x = ca.vertcat(-b38*b41 + 1, 0, -b0*b42 + t_hit, b0*b43, 0, -b38*b44, 1, -b2*b42, b2*b43, t_hit, b3*b48 - b38*b55, 0, -b16*b4**2 + b3*b60 - b3*b61 + 1, b3*b64 + b4*b61 - b63, -p[1]*b46*b53 - p[1]*b62, -b38*b67 - b4*b48, 0, -b3*b68 - b4*b60 - b63, -b16*b65 - b4*b64 + b4*b68 + 1, p[1]*b11*b12*b15*b4*b46 - p[1]*b50, -b38*b70, 0, -b36*b4 - b36*b40*b6*b65, -b3*b36 + b39*b69, -b14*b15 + 1)
+    out_J_u = ca.vertcat(-b41*b74, b20*b40*b5, -b41*b75, -b41, 0, 0, -b44*b74, b44*b76, -b44*b75, -b44, 0, 0, b3*b79 - b55*b74, b3*b81 + b55*b76, b28*b62 + b3*b83 + b35 - b55*b75, -b55, b3*b84, b3*b85, -b4*b79 - b67*b74, b20*b4*b40*b66 - b4*b81, b28*b50 + b34 - b4*b83 - b67*b75, -b67, -b4*b84, -b4*b85, -b70*b74, b20*b49*b69, p[1]*b13*b15*b28 - b70*b75, -b70, 0, 0)
+    out_t_return = ca.vertcat(t_hit)
+    out_g = ca.vertcat(-b38*b40, 0, -b3*b86, b4*b86, 0, b40*b73, b20*b43, -b40*b75, -b40, 0, 0)
+    return ca.Function(
+        "bouncing_disk_table_poincare_step",
+        [x, u_prev, u, ud, p],
+        [out_x_next, out_J_x, out_J_u, out_t_return, out_g],
+        ["x", "u_prev", "u", "ud", "p"],
+        ["x_next", "J_x", "J_u", "t_return", "g"],
+    )
+
 
 def functions():
     """Every function of the model, by name."""
@@ -490,4 +616,5 @@ def functions():
         "bouncing_disk_table_poincare_jac_u": bouncing_disk_table_poincare_jac_u(),
         "bouncing_disk_table_poincare_time": bouncing_disk_table_poincare_time(),
         "bouncing_disk_table_poincare_time_grad": bouncing_disk_table_poincare_time_grad(),
+        "bouncing_disk_table_poincare_step": bouncing_disk_table_poincare_step(),
     }

@@ -1004,3 +1004,250 @@ int disk_on_parabola_surface_poincare_time_grad_batch(size_t n, const double *x,
     return first;
 }
 
+int disk_on_parabola_surface_poincare_step(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, double *J_x, double *t_return, double *g)
+{
+    double r_[36];
+    int i_;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
+    int best_ = -1, contact_ = 0;
+    for (i_ = 0; i_ < 5; ++i_) {
+        if (!isfinite(x[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    (void)u_prev;
+    (void)u;
+    (void)ud;
+    for (i_ = 0; i_ < 5; ++i_) {
+        if (!isfinite(p[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    (void)disk_on_parabola_tolerances(tol_);
+    {
+        const double a0 = 2.0*p[4]*x[0]*x[2];
+        const double a1 = a0 - x[3];
+        if (!(-a0 + x[3] + 1.1920928955078125e-07*fabs(a1) + 1.1920928955078125e-07 > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        {
+            /* guard surface: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = 0.0;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (0.0), c1_ = a1, c2_ = (1.0/2.0)*p[3] + p[4]*((x[2])*(x[2]));
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard surface */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard surface and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard surface, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 0;
+            }
+        }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
+    if (best_ < 0) {
+        return IMPACTGEN_NO_IMPACT;
+    }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
+    if (best_ != 0) {
+        return IMPACTGEN_OTHER_GUARD;
+    }
+    {
+        const double t_hit_ = best_t_;
+        const double b0 = t_hit_*x[3];
+        const double b1 = ((t_hit_)*(t_hit_));
+        const double b2 = (1.0/2.0)*p[3];
+        const double b3 = b1*b2;
+        const double b4 = p[4]*((x[0])*(x[0]));
+        const double b5 = t_hit_*x[2];
+        const double b6 = b5 + x[0];
+        const double b7 = ((b6)*(b6));
+        const double b8 = t_hit_*x[4];
+        const double b9 = b8 + x[1];
+        const double b10 = 2.0*p[4];
+        const double b11 = b10*x[2];
+        const double b12 = -x[3];
+        const double b13 = b12 + p[3]*t_hit_;
+        const double b14 = b11*b6 + b13;
+        const double b15 = ((p[4])*(p[4]));
+        const double b16 = 4.0*b15;
+        const double b17 = b16*b7;
+        const double b18 = b17 + 1.0;
+        const double b19 = sqrt(b18);
+        const double b20 = (1.0/((b19)));
+        const double b21 = b20*x[2];
+        const double b22 = -b13;
+        const double b23 = 2.0*b20*p[4];
+        const double b24 = b22*b23;
+        const double b25 = p[1]*x[4] + b21 + b24*b6;
+        const double b26 = -b25;
+        const double b27 = (1.0/((p[0])));
+        const double b28 = (1.0/((p[2])));
+        const double b29 = ((p[1])*(p[1]))*b28;
+        const double b30 = (1.0/((b27 + b29)));
+        const double b31 = b27*b30;
+        const double b32 = b20*b31;
+        const double b33 = (1.0/((b18)));
+        const double b34 = ((b25)*(b25));
+        const double b35 = b18*b31;
+        const double b36 = sqrt(((b14)*(b14)) + b34*b35);
+        const double b37 = -b14 - b36;
+        const double b38 = b33*b37;
+        const double b39 = b10*b6;
+        const double b40 = p[1]*b28*b30;
+        const double b41 = 2.0*x[0];
+        const double b42 = b41*p[4];
+        const double b43 = ((x[2])*(x[2]));
+        const double b44 = b43*p[4];
+        const double b45 = 2.0*t_hit_;
+        const double b46 = (1.0/((b12 + b42*x[2] + b45*(b2 + b44))));
+        const double b47 = b46*t_hit_;
+        const double b48 = 2.0*b44;
+        const double b49 = b1*b11 + b42*t_hit_;
+        const double b50 = b46*b49;
+        const double b51 = b46*b5;
+        const double b52 = b46*b8;
+        const double b53 = pow(b18, -3.0/2.0);
+        const double b54 = b15*b53;
+        const double b55 = 2.0*b54;
+        const double b56 = 2.0*b5;
+        const double b57 = b41 + b56;
+        const double b58 = b26*b31;
+        const double b59 = b57*b58;
+        const double b60 = b57*x[2];
+        const double b61 = ((p[4])*(p[4])*(p[4]));
+        const double b62 = b6*b61;
+        const double b63 = b22*b53;
+        const double b64 = b57*b62*b63;
+        const double b65 = -b24 + b55*b60 + 4.0*b64;
+        const double b66 = (1.0/((b18)*(b18)));
+        const double b67 = b37*b66;
+        const double b68 = (1.0/((b36)));
+        const double b69 = b31*b34;
+        const double b70 = b16*b53;
+        const double b71 = (1.0/2.0)*b25*b35;
+        const double b72 = -b11 - b68*(b11*b14 + 2.0*b15*b57*b69 + b71*(4.0*b20*b22*p[4] - b60*b70 - 8.0*b64));
+        const double b73 = b6*x[2];
+        const double b74 = b58*b70;
+        const double b75 = 2.0*p[3];
+        const double b76 = b43*b6;
+        const double b77 = 8.0*x[2];
+        const double b78 = b61*b7;
+        const double b79 = b63*b78;
+        const double b80 = -b10*b21*b22 + b20*b6*b75*p[4] + b70*b76 + b77*b79;
+        const double b81 = 16.0*x[2];
+        const double b82 = b67*b78;
+        const double b83 = (1.0/2.0)*b14;
+        const double b84 = b16*b69;
+        const double b85 = 4.0*p[4];
+        const double b86 = b6*b85;
+        const double b87 = 8.0*b54;
+        const double b88 = b33*(-b48 - b68*(b71*(4.0*b20*b22*p[4]*x[2] - b20*b86*p[3] - b76*b87 - b79*b81) + b73*b84 + b83*(4.0*b44 + b75)) - p[3]);
+        const double b89 = b11*b38 + b32*b80 + b39*b88 - b73*b74 - b81*b82;
+        const double b90 = b10*b51;
+        const double b91 = b6*t_hit_;
+        const double b92 = b5*b6;
+        const double b93 = b79*t_hit_;
+        const double b94 = -b20 - b24*t_hit_ + b70*b92 + 8.0*b93;
+        const double b95 = b33*(-b39 - b56*p[4] - b68*(b71*(4.0*b20*b22*p[4]*t_hit_ + 2.0*b20 - b87*b92 - 16.0*b93) + b83*(b5*b85 + b86) + b84*b91));
+        const double b96 = b31*b33;
+        const double b97 = b33*(-b68*(-b14 + 2.0*b19*b25*b27*b30*b6*p[4]) + 1.0);
+        const double b98 = b53*b58*b78;
+        const double b99 = 8.0*b15*b37*b6*b66*x[2] + 2.0*b20*b26*b27*b30*p[4]*x[2] + 2.0*b20*b27*b30*b6*b80*p[4] - b77*b98 - b88 - p[3];
+        const double b100 = b23*b6;
+        const double b101 = b40*b80;
+        if (!(9.313225746154785e-10 - fabs(b0 - b3 + b4 - b7*p[4])/(fmax(fabs(b6), fmax(fabs(b9), fabs(p[1] + b0 - b3 + b4))) + 1.0) > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(b14 > 0.0)) {
+            return IMPACTGEN_NO_IMPACT;
+        }
+        r_[0] = b6;
+        r_[1] = b9;
+        r_[2] = b26*b32 + b38*b39 + x[2];
+        r_[3] = -b13 + 2.0*b20*b26*b27*b30*b6*p[4] - b38;
+        r_[4] = b26*b40 + x[4];
+        r_[5] = -b47*b48 + 1.0;
+        r_[6] = 0.0;
+        r_[7] = -b50*x[2] + t_hit_;
+        r_[8] = b51;
+        r_[9] = 0.0;
+        r_[10] = -b11*b52;
+        r_[11] = 1.0;
+        r_[12] = -b50*x[4];
+        r_[13] = b52;
+        r_[14] = t_hit_;
+        r_[15] = b20*b27*b30*b65 + 2.0*b33*b37*p[4] + 2.0*b33*b6*b72*p[4] - b55*b59 - 8.0*b57*b62*b67 - b89*b90;
+        r_[16] = 0.0;
+        r_[17] = b32*b94 + b38*b45*p[4] + b39*b95 - b50*b89 - b74*b91 - 16.0*b82*t_hit_ + 1.0;
+        r_[18] = -b39*b96 + b39*b97 + b47*b89;
+        r_[19] = -p[1]*b25*b31*b39*b68 - p[1]*b32;
+        r_[20] = 4.0*b15*b37*b57*b66 + 2.0*b20*b26*b27*b30*p[4] + 2.0*b20*b27*b30*b6*b65*p[4] - b33*b72 - 4.0*b53*b59*b62 - b90*b99;
+        r_[21] = 0.0;
+        r_[22] = 8.0*b15*b37*b6*b66*t_hit_ + 2.0*b20*b26*b27*b30*p[4]*t_hit_ + 2.0*b20*b27*b30*b6*b94*p[4] - b50*b99 - b95 - 8.0*b98*t_hit_;
+        r_[23] = -b17*b96 + b46*b99*t_hit_ - b97 + 1.0;
+        r_[24] = -p[1]*b100*b31 + p[1]*b25*b27*b30*b68;
+        r_[25] = p[1]*b28*b30*b65 - b101*b90;
+        r_[26] = 0.0;
+        r_[27] = p[1]*b28*b30*b94 - b101*b50;
+        r_[28] = p[1]*b28*b30*b46*b80*t_hit_ - b100*b40;
+        r_[29] = -b29*b30 + 1.0;
+        r_[30] = t_hit_;
+        r_[31] = -b90;
+        r_[32] = 0.0;
+        r_[33] = -b46*b49;
+        r_[34] = b47;
+        r_[35] = 0.0;
+    }
+    for (i_ = 0; i_ < 36; ++i_) {
+        if (!isfinite(r_[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 5; ++i_) {
+        x_next[i_] = r_[0 + i_];
+    }
+    for (i_ = 0; i_ < 25; ++i_) {
+        J_x[i_] = r_[5 + i_];
+    }
+    for (i_ = 0; i_ < 1; ++i_) {
+        t_return[i_] = r_[30 + i_];
+    }
+    for (i_ = 0; i_ < 5; ++i_) {
+        g[i_] = r_[31 + i_];
+    }
+    return IMPACTGEN_OK;
+}
+
+int disk_on_parabola_surface_poincare_step_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, double *J_x, double *t_return, double *g, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = disk_on_parabola_surface_poincare_step(x + k * 5, u_prev, u, ud, p, x_next + k * 5, J_x + k * 25, t_return + k * 1, g + k * 5);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
+}
+

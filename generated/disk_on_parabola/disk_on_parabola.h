@@ -180,6 +180,22 @@ int disk_on_parabola_surface_poincare_time_batch(size_t n, const double *x, cons
 int disk_on_parabola_surface_poincare_time_grad(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g);
 int disk_on_parabola_surface_poincare_time_grad_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g, int *status);
 
+/*
+ * disk_on_parabola_surface_poincare_step: disk_on_parabola_surface_poincare, _jac_x, _jac_u (models with controls), _time and _time_grad in one call (one flight, shared subexpressions): the step of a shooting problem over several impacts. Same statuses.
+ * Implements: x[k+1], d x[k+1] / d x[k], d x[k+1] / d u, t* and d t* / d (x, u) (paper 2, eq. 2-3)
+ *   x: (5) section state (x, theta, x_dot, y_dot, theta_dot), post-impact on 'surface'
+ *   u_prev: (0) controls at the impact that produced x (NULL if none)
+ *   u: (0) controls during the flight and at the next impact (NULL if none)
+ *   ud: (0) control rates at the next impact (NULL if none)
+ *   p: (5) parameters
+ *   x_next (out): (5) next section state
+ *   J_x (out): (5x5) row-major d x_next / d x
+ *   t_return (out): (1) flight time t* to the impact on 'surface'
+ *   g (out): (1x5) row-major d t* / d (x, u_prev, u, ud)
+ */
+int disk_on_parabola_surface_poincare_step(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, double *J_x, double *t_return, double *g);
+int disk_on_parabola_surface_poincare_step_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, double *J_x, double *t_return, double *g, int *status);
+
 #ifdef __cplusplus
 }
 #endif

@@ -403,6 +403,135 @@ def disk_on_parabola_surface_poincare_time_grad():
         ["g"],
     )
 
+def disk_on_parabola_surface_poincare_step():
+    """disk_on_parabola_surface_poincare, _jac_x, _jac_u (models with controls), _time and _time_grad in one call (one flight, shared subexpressions): the step of a shooting problem over several impacts. Same statuses."""
+    x = ca.SX.sym("x", 5)
+    u_prev = ca.SX.sym("u_prev", 0)
+    u = ca.SX.sym("u", 0)
+    ud = ca.SX.sym("ud", 0)
+    p = ca.SX.sym("p", 5)
+    times, into = [], []
+    c0, c1, c2 = 0, 2*p[4]*x[0]*x[2] - x[3], ((1/2))*p[3] + p[4]*x[2]**2
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(0) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    t_hit = times[0]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
+    b0 = t_hit*x[2]
+    b1 = b0 + x[0]
+    b2 = t_hit*x[4]
+    b3 = b1**2
+    b4 = p[4]**2
+    b5 = 4*b4
+    b6 = b3*b5
+    b7 = b6 + 1
+    b8 = ca.sqrt(b7)
+    b9 = 1/b8
+    b10 = b9*x[2]
+    b11 = -x[3]
+    b12 = b11 + p[3]*t_hit
+    b13 = -b12
+    b14 = 2*b9*p[4]
+    b15 = b13*b14
+    b16 = p[1]*x[4] + b1*b15 + b10
+    b17 = -b16
+    b18 = 1/p[0]
+    b19 = 1/p[2]
+    b20 = p[1]**2*b19
+    b21 = 1/(b18 + b20)
+    b22 = b18*b21
+    b23 = b22*b9
+    b24 = 1/b7
+    b25 = 2*p[4]
+    b26 = b25*x[2]
+    b27 = b1*b26 + b12
+    b28 = b16**2
+    b29 = b22*b7
+    b30 = ca.sqrt(b27**2 + b28*b29)
+    b31 = -b27 - b30
+    b32 = b24*b31
+    b33 = b1*b25
+    b34 = p[1]*b19*b21
+    b35 = 2*x[0]
+    b36 = b35*p[4]
+    b37 = x[2]**2
+    b38 = b37*p[4]
+    b39 = 2*t_hit
+    b40 = 1/(b11 + b36*x[2] + b39*(b38 + ((1/2))*p[3]))
+    b41 = b40*t_hit
+    b42 = 2*b38
+    b43 = b26*t_hit**2 + b36*t_hit
+    b44 = b40*b43
+    b45 = b0*b40
+    b46 = b25*b45
+    b47 = b7**((-3/2))
+    b48 = b4*b47
+    b49 = 2*b48
+    b50 = 2*b0
+    b51 = b35 + b50
+    b52 = b17*b22
+    b53 = b51*b52
+    b54 = b51*x[2]
+    b55 = p[4]**3
+    b56 = b1*b55
+    b57 = b13*b47
+    b58 = b51*b56*b57
+    b59 = -b15 + b49*b54 + 4*b58
+    b60 = b7**(-2)
+    b61 = b31*b60
+    b62 = 1/b30
+    b63 = b22*b28
+    b64 = b47*b5
+    b65 = ((1/2))*b16*b29
+    b66 = -b26 - b62*(b26*b27 + 2*b4*b51*b63 + b65*(4*b13*b9*p[4] - b54*b64 - 8*b58))
+    b67 = b1*x[2]
+    b68 = b52*b64
+    b69 = 2*p[3]
+    b70 = b1*b37
+    b71 = 8*x[2]
+    b72 = b3*b55
+    b73 = b57*b72
+    b74 = b1*b69*b9*p[4] - b10*b13*b25 + b64*b70 + b71*b73
+    b75 = 16*x[2]
+    b76 = b61*b72
+    b77 = ((1/2))*b27
+    b78 = b5*b63
+    b79 = 4*p[4]
+    b80 = b1*b79
+    b81 = 8*b48
+    b82 = b24*(-b42 - b62*(b65*(4*b13*b9*p[4]*x[2] - b70*b81 - b73*b75 - b80*b9*p[3]) + b67*b78 + b77*(4*b38 + b69)) - p[3])
+    b83 = b23*b74 + b26*b32 + b33*b82 - b67*b68 - b75*b76
+    b84 = b1*t_hit
+    b85 = b0*b1
+    b86 = b73*t_hit
+    b87 = -b15*t_hit + b64*b85 + 8*b86 - b9
+    b88 = b24*(-b33 - b50*p[4] - b62*(b65*(4*b13*b9*p[4]*t_hit - b81*b85 - 16*b86 + 2*b9) + b77*(b0*b79 + b80) + b78*b84))
+    b89 = b22*b24
+    b90 = b24*(-b62*(2*b1*b16*b18*b21*b8*p[4] - b27) + 1)
+    b91 = b47*b52*b72
+    b92 = 2*b1*b18*b21*b74*b9*p[4] + 8*b1*b31*b4*b60*x[2] + 2*b17*b18*b21*b9*p[4]*x[2] - b71*b91 - b82 - p[3]
+    b93 = b1*b14
+    b94 = b34*b74
+    out_x_next = ca.vertcat(b1, b2 + x[1], b17*b23 + b32*b33 + x[2], 2*b1*b17*b18*b21*b9*p[4] - b12 - b32, b17*b34 + x[4])
+    out_J_x = ca.vertcat(-b41*b42 + 1, 0, -b44*x[2] + t_hit, b45, 0, -b46*x[4], 1, -b44*x[4], b2*b40, t_hit, 2*b1*b24*b66*p[4] + b18*b21*b59*b9 + 2*b24*b31*p[4] - b46*b83 - b49*b53 - 8*b51*b56*b61, 0, b23*b87 + b32*b39*p[4] + b33*b88 - b44*b83 - b68*b84 - 16*b76*t_hit + 1, -b33*b89 + b33*b90 + b41*b83, -p[1]*b16*b22*b33*b62 - p[1]*b23, 2*b1*b18*b21*b59*b9*p[4] + 2*b17*b18*b21*b9*p[4] - b24*b66 + 4*b31*b4*b51*b60 - b46*b92 - 4*b47*b53*b56, 0, 2*b1*b18*b21*b87*b9*p[4] + 8*b1*b31*b4*b60*t_hit + 2*b17*b18*b21*b9*p[4]*t_hit - b44*b92 - b88 - 8*b91*t_hit, b40*b92*t_hit - b6*b89 - b90 + 1, p[1]*b16*b18*b21*b62 - p[1]*b22*b93, p[1]*b19*b21*b59 - b46*b94, 0, p[1]*b19*b21*b87 - b44*b94, p[1]*b19*b21*b40*b74*t_hit - b34*b93, -b20*b21 + 1)
+    out_t_return = ca.vertcat(t_hit)
+    out_g = ca.vertcat(-b46, 0, -b40*b43, b41, 0)
+    return ca.Function(
+        "disk_on_parabola_surface_poincare_step",
+        [x, u_prev, u, ud, p],
+        [out_x_next, out_J_x, out_t_return, out_g],
+        ["x", "u_prev", "u", "ud", "p"],
+        ["x_next", "J_x", "t_return", "g"],
+    )
+
 
 def functions():
     """Every function of the model, by name."""
@@ -418,4 +547,5 @@ def functions():
         "disk_on_parabola_surface_poincare_jac_x": disk_on_parabola_surface_poincare_jac_x(),
         "disk_on_parabola_surface_poincare_time": disk_on_parabola_surface_poincare_time(),
         "disk_on_parabola_surface_poincare_time_grad": disk_on_parabola_surface_poincare_time_grad(),
+        "disk_on_parabola_surface_poincare_step": disk_on_parabola_surface_poincare_step(),
     }

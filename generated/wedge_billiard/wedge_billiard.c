@@ -1692,6 +1692,282 @@ int wedge_billiard_right_poincare_time_grad_batch(size_t n, const double *x, con
     return first;
 }
 
+int wedge_billiard_right_poincare_step(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, double *J_x, double *J_u, double *t_return, double *g)
+{
+    double r_[40];
+    int i_;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
+    int best_ = -1, contact_ = 0;
+    for (i_ = 0; i_ < 3; ++i_) {
+        if (!isfinite(x[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(u_prev[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(u[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(ud[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(p[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    (void)wedge_billiard_tolerances(tol_);
+    {
+        const double a0 = u_prev[0] + p[1];
+        const double a1 = sin(a0);
+        const double a2 = a1*x[2];
+        const double a3 = cos(a0);
+        const double a4 = a3*x[1];
+        const double a5 = u[0] + p[1];
+        const double a6 = sin(a5);
+        const double a7 = cos(a5);
+        const double a8 = (1.0/((a3)));
+        const double a9 = a1*a7*a8*x[0] - a6*x[0];
+        const double a10 = (1.0/2.0)*p[0];
+        const double a11 = a1*a8*x[0];
+        const double a12 = (1.0/((fmax(fabs(a11), fabs(x[0])) + 1.0)));
+        const double a13 = u[1] + p[1];
+        const double a14 = sin(a13);
+        const double a15 = cos(a13);
+        const double a16 = -a11*a15 - a14*x[0];
+        if (!(a2 - a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        {
+            /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a12*a9;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a7*x[1], c2_ = a10*a6;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard right */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard right, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 0;
+            }
+        }
+        {
+            /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a12*a16;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a16), c1_ = -a14*x[2] - a15*x[1], c2_ = a10*a14;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard left */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard left, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 1;
+            }
+        }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
+    if (best_ < 0) {
+        return IMPACTGEN_NO_IMPACT;
+    }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
+    {
+        const double t_hit_ = best_t_;
+        const double b0 = (1.0/2.0)*p[0]*((t_hit_)*(t_hit_));
+        const double b1 = -b0 + t_hit_*x[2] + x[0];
+        const double b2 = u_prev[0] + p[1];
+        const double b3 = cos(b2);
+        const double b4 = (1.0/((b3)));
+        const double b5 = sin(b2);
+        const double b6 = b4*b5;
+        const double b7 = b6*x[0];
+        const double b8 = b7 + t_hit_*x[1];
+        const double b9 = (1.0/((fmax(fabs(b1), fabs(b8)) + 1.0)));
+        const double b10 = u[0] + p[1];
+        const double b11 = sin(b10);
+        const double b12 = cos(b10);
+        const double b13 = -b1*b11 + b12*b8;
+        const double b14 = b1*b12;
+        const double b15 = b11*b8;
+        const double b16 = ud[0]*(-b14 - b15);
+        const double b17 = b12*x[1];
+        const double b18 = p[0]*t_hit_;
+        const double b19 = b18 - x[2];
+        const double b20 = -b19;
+        const double b21 = b11*b20;
+        const double b22 = b17 - b21;
+        const double b23 = u[1] + p[1];
+        const double b24 = sin(b23);
+        const double b25 = cos(b23);
+        const double b26 = 2.0*b11*b20 - 2.0*b16 - 2.0*b17;
+        const double b27 = b12*b26;
+        const double b28 = b11*b26;
+        const double b29 = (1.0/((b11*b18 - b11*x[2] + b17)));
+        const double b30 = b11 - b12*b4*b5;
+        const double b31 = -b29*b30;
+        const double b32 = b12*b20;
+        const double b33 = b29*t_hit_;
+        const double b34 = -b11*b6 - b12;
+        const double b35 = 2.0*b12;
+        const double b36 = b35*ud[0];
+        const double b37 = 2.0*b11;
+        const double b38 = b11*x[1];
+        const double b39 = 2.0*ud[0];
+        const double b40 = -b37*p[0] - b39*(-b32 - b38);
+        const double b41 = b12*b40;
+        const double b42 = b37*ud[0];
+        const double b43 = -b35 + b42*t_hit_;
+        const double b44 = b36*t_hit_ + b37;
+        const double b45 = b11*b40;
+        const double b46 = b12*b33;
+        const double b47 = -b45 - p[0];
+        const double b48 = b29*b47;
+        const double b49 = b48*t_hit_;
+        const double b50 = b12*x[0];
+        const double b51 = ((b5)*(b5))/((b3)*(b3));
+        const double b52 = b50*b51 + b50;
+        const double b53 = b20*b29;
+        const double b54 = b0*b12 - b11*b7 - b50 + t_hit_*(-b12*x[2] - b38);
+        const double b55 = b51*x[0] + x[0];
+        const double b56 = b29*b41;
+        const double b57 = b13*b39 + 2.0*b32 + 2.0*b38;
+        const double b58 = 2.0*b14 + 2.0*b15;
+        /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
+        int n_at_ = 0, target_at_ = best_ == 0;
+        if (best_ != 0 && fabs(b13*b9) < tol_[0] && (b22) > best_tol_) {
+            ++n_at_;
+            target_at_ = 1;
+        }
+        if (best_ != 1 && fabs(b9*(-b1*b24 - b25*b8)) < tol_[0] && (-b20*b24 - b25*x[1]) > best_tol_) {
+            ++n_at_;
+        }
+        if (!target_at_) {
+            return IMPACTGEN_OTHER_GUARD;
+        }
+        if (n_at_ > 0) {
+            return IMPACTGEN_SIMULTANEOUS;
+        }
+        if (!(-b9*fabs(b13) + 9.313225746154785e-10 > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(b16 + b22 > 0.0)) {
+            return IMPACTGEN_NO_IMPACT;
+        }
+        r_[0] = b1;
+        r_[1] = b27 + x[1];
+        r_[2] = -b19 - b28;
+        r_[3] = -b20*b31 + 1.0;
+        r_[4] = -b32*b33;
+        r_[5] = b21*b33 + t_hit_;
+        r_[6] = -b31*b41 - b34*b36;
+        r_[7] = -((b12)*(b12))*b33*b40 + b12*b43 + 1.0;
+        r_[8] = b12*b44 + b45*b46;
+        r_[9] = -b31*b47 + b34*b42;
+        r_[10] = -b11*b43 - b12*b49;
+        r_[11] = -b11*b44 + b11*b49 + 1.0;
+        r_[12] = -b52*b53;
+        r_[13] = 0.0;
+        r_[14] = -b53*b54;
+        r_[15] = 0.0;
+        r_[16] = 0.0;
+        r_[17] = 0.0;
+        r_[18] = b11*b36*b55 - b52*b56;
+        r_[19] = 0.0;
+        r_[20] = b12*b57 - b28 - b54*b56;
+        r_[21] = 0.0;
+        r_[22] = b12*b58;
+        r_[23] = 0.0;
+        r_[24] = -((b11)*(b11))*b39*b55 - b48*b52;
+        r_[25] = 0.0;
+        r_[26] = -b11*b57 - b27 - b48*b54;
+        r_[27] = 0.0;
+        r_[28] = -b11*b58;
+        r_[29] = 0.0;
+        r_[30] = t_hit_;
+        r_[31] = b29*b30;
+        r_[32] = -b46;
+        r_[33] = b11*b33;
+        r_[34] = -b29*b52;
+        r_[35] = 0.0;
+        r_[36] = -b29*b54;
+        r_[37] = 0.0;
+        r_[38] = 0.0;
+        r_[39] = 0.0;
+    }
+    for (i_ = 0; i_ < 40; ++i_) {
+        if (!isfinite(r_[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 3; ++i_) {
+        x_next[i_] = r_[0 + i_];
+    }
+    for (i_ = 0; i_ < 9; ++i_) {
+        J_x[i_] = r_[3 + i_];
+    }
+    for (i_ = 0; i_ < 18; ++i_) {
+        J_u[i_] = r_[12 + i_];
+    }
+    for (i_ = 0; i_ < 1; ++i_) {
+        t_return[i_] = r_[30 + i_];
+    }
+    for (i_ = 0; i_ < 9; ++i_) {
+        g[i_] = r_[31 + i_];
+    }
+    return IMPACTGEN_OK;
+}
+
+int wedge_billiard_right_poincare_step_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, double *J_x, double *J_u, double *t_return, double *g, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = wedge_billiard_right_poincare_step(x + k * 3, u_prev + k * 2, u + k * 2, ud + k * 2, p, x_next + k * 3, J_x + k * 9, J_u + k * 18, t_return + k * 1, g + k * 9);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
+}
+
 int wedge_billiard_left_poincare(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next)
 {
     double r_[3];
@@ -2666,6 +2942,278 @@ int wedge_billiard_left_poincare_time_grad_batch(size_t n, const double *x, cons
     int first = IMPACTGEN_OK;
     for (k = 0; k < n; ++k) {
         const int s = wedge_billiard_left_poincare_time_grad(x + k * 3, u_prev + k * 2, u + k * 2, ud + k * 2, p, g + k * 9);
+        status[k] = s;
+        if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
+            first = s;
+        }
+    }
+    return first;
+}
+
+int wedge_billiard_left_poincare_step(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, double *J_x, double *J_u, double *t_return, double *g)
+{
+    double r_[40];
+    int i_;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
+    int best_ = -1, contact_ = 0;
+    for (i_ = 0; i_ < 3; ++i_) {
+        if (!isfinite(x[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(u_prev[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(u[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(ud[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        if (!isfinite(p[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    (void)wedge_billiard_tolerances(tol_);
+    {
+        const double a0 = u_prev[1] + p[1];
+        const double a1 = cos(a0);
+        const double a2 = sin(a0);
+        const double a3 = a1*x[1] + a2*x[2];
+        const double a4 = u[0] + p[1];
+        const double a5 = sin(a4);
+        const double a6 = cos(a4);
+        const double a7 = (1.0/((a1)));
+        const double a8 = a2*a7*x[0];
+        const double a9 = -a5*x[0] - a6*a8;
+        const double a10 = (1.0/2.0)*p[0];
+        const double a11 = (1.0/((fmax(fabs(a8), fabs(x[0])) + 1.0)));
+        const double a12 = u[1] + p[1];
+        const double a13 = sin(a12);
+        const double a14 = cos(a12);
+        const double a15 = -a13*x[0] + a14*a2*a7*x[0];
+        if (!(a3 + 1.1920928955078125e-07*fabs(a3) + 1.1920928955078125e-07 > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        {
+            /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a11*a9;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a5*x[2] + a6*x[1], c2_ = a10*a5;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard right */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard right, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 0;
+            }
+        }
+        {
+            /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a11*a15;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a15), c1_ = -a13*x[2] - a14*x[1], c2_ = a10*a13;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard left */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard left, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 1;
+            }
+        }
+    }
+    if (contact_) {
+        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
+    if (best_ < 0) {
+        return IMPACTGEN_NO_IMPACT;
+    }
+    if (best_rate_ <= best_tol_) {
+        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
+    {
+        const double t_hit_ = best_t_;
+        const double b0 = (1.0/2.0)*p[0]*((t_hit_)*(t_hit_));
+        const double b1 = -b0 + t_hit_*x[2] + x[0];
+        const double b2 = u_prev[1] + p[1];
+        const double b3 = cos(b2);
+        const double b4 = (1.0/((b3)));
+        const double b5 = sin(b2);
+        const double b6 = b4*b5;
+        const double b7 = b6*x[0];
+        const double b8 = -b7 + t_hit_*x[1];
+        const double b9 = (1.0/((fmax(fabs(b1), fabs(b8)) + 1.0)));
+        const double b10 = u[1] + p[1];
+        const double b11 = sin(b10);
+        const double b12 = cos(b10);
+        const double b13 = b1*b11 + b12*b8;
+        const double b14 = b11*b8;
+        const double b15 = -b1*b12 + b14;
+        const double b16 = b12*x[1];
+        const double b17 = p[0]*t_hit_ - x[2];
+        const double b18 = -b17;
+        const double b19 = b11*b18;
+        const double b20 = b16 + b19;
+        const double b21 = u[0] + p[1];
+        const double b22 = sin(b21);
+        const double b23 = cos(b21);
+        const double b24 = -2.0*b15*ud[1] + 2.0*b16 + 2.0*b19;
+        const double b25 = b12*b24;
+        const double b26 = b11*b24;
+        const double b27 = (1.0/((b11*p[0]*t_hit_ - b11*x[2] - b16)));
+        const double b28 = b11 - b12*b4*b5;
+        const double b29 = -b27*b28;
+        const double b30 = b12*b18;
+        const double b31 = b27*t_hit_;
+        const double b32 = -b11*b6 - b12;
+        const double b33 = 2.0*b12*ud[1];
+        const double b34 = 2.0*b11;
+        const double b35 = b11*x[1];
+        const double b36 = 2.0*ud[1];
+        const double b37 = -b34*p[0] - b36*(-b30 + b35);
+        const double b38 = b12*b37;
+        const double b39 = b34*ud[1];
+        const double b40 = 2.0*b12 - b39*t_hit_;
+        const double b41 = b33*t_hit_ + b34;
+        const double b42 = b11*b37;
+        const double b43 = b12*b31;
+        const double b44 = -b42 - p[0];
+        const double b45 = b27*b44;
+        const double b46 = b45*t_hit_;
+        const double b47 = b12*x[0];
+        const double b48 = ((b5)*(b5))/((b3)*(b3));
+        const double b49 = b47*b48 + b47;
+        const double b50 = b18*b27;
+        const double b51 = b0*b12 - b11*b7 - b47 + t_hit_*(-b12*x[2] + b35);
+        const double b52 = -b48*x[0] - x[0];
+        const double b53 = b27*b38;
+        const double b54 = 2.0*b12*b18 - b13*b36 - 2.0*b35;
+        const double b55 = 2.0*b1*b12 - 2.0*b14;
+        /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
+        int n_at_ = 0, target_at_ = best_ == 1;
+        if (best_ != 0 && fabs(b9*(-b1*b22 + b23*b8)) < tol_[0] && (-b18*b22 + b23*x[1]) > best_tol_) {
+            ++n_at_;
+        }
+        if (best_ != 1 && fabs(-b13*b9) < tol_[0] && (-b20) > best_tol_) {
+            ++n_at_;
+            target_at_ = 1;
+        }
+        if (!target_at_) {
+            return IMPACTGEN_OTHER_GUARD;
+        }
+        if (n_at_ > 0) {
+            return IMPACTGEN_SIMULTANEOUS;
+        }
+        if (!(-b9*fabs(b13) + 9.313225746154785e-10 > 0.0)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        if (!(b15*ud[1] - b20 > 0.0)) {
+            return IMPACTGEN_NO_IMPACT;
+        }
+        r_[0] = b1;
+        r_[1] = -b25 + x[1];
+        r_[2] = -b17 - b26;
+        r_[3] = -b18*b29 + 1.0;
+        r_[4] = b30*b31;
+        r_[5] = b19*b31 + t_hit_;
+        r_[6] = b29*b38 + b32*b33;
+        r_[7] = -((b12)*(b12))*b31*b37 - b12*b40 + 1.0;
+        r_[8] = -b12*b41 - b42*b43;
+        r_[9] = -b29*b44 + b32*b39;
+        r_[10] = -b11*b40 + b12*b46;
+        r_[11] = -b11*b41 + b11*b46 + 1.0;
+        r_[12] = 0.0;
+        r_[13] = -b49*b50;
+        r_[14] = 0.0;
+        r_[15] = -b50*b51;
+        r_[16] = 0.0;
+        r_[17] = 0.0;
+        r_[18] = 0.0;
+        r_[19] = b11*b33*b52 + b49*b53;
+        r_[20] = 0.0;
+        r_[21] = -b12*b54 + b26 + b51*b53;
+        r_[22] = 0.0;
+        r_[23] = -b12*b55;
+        r_[24] = 0.0;
+        r_[25] = ((b11)*(b11))*b36*b52 - b45*b49;
+        r_[26] = 0.0;
+        r_[27] = -b11*b54 - b25 - b45*b51;
+        r_[28] = 0.0;
+        r_[29] = -b11*b55;
+        r_[30] = t_hit_;
+        r_[31] = b27*b28;
+        r_[32] = b43;
+        r_[33] = b11*b31;
+        r_[34] = 0.0;
+        r_[35] = -b27*b49;
+        r_[36] = 0.0;
+        r_[37] = -b27*b51;
+        r_[38] = 0.0;
+        r_[39] = 0.0;
+    }
+    for (i_ = 0; i_ < 40; ++i_) {
+        if (!isfinite(r_[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    for (i_ = 0; i_ < 3; ++i_) {
+        x_next[i_] = r_[0 + i_];
+    }
+    for (i_ = 0; i_ < 9; ++i_) {
+        J_x[i_] = r_[3 + i_];
+    }
+    for (i_ = 0; i_ < 18; ++i_) {
+        J_u[i_] = r_[12 + i_];
+    }
+    for (i_ = 0; i_ < 1; ++i_) {
+        t_return[i_] = r_[30 + i_];
+    }
+    for (i_ = 0; i_ < 9; ++i_) {
+        g[i_] = r_[31 + i_];
+    }
+    return IMPACTGEN_OK;
+}
+
+int wedge_billiard_left_poincare_step_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, double *J_x, double *J_u, double *t_return, double *g, int *status)
+{
+    size_t k;
+    int first = IMPACTGEN_OK;
+    for (k = 0; k < n; ++k) {
+        const int s = wedge_billiard_left_poincare_step(x + k * 3, u_prev + k * 2, u + k * 2, ud + k * 2, p, x_next + k * 3, J_x + k * 9, J_u + k * 18, t_return + k * 1, g + k * 9);
         status[k] = s;
         if (s != IMPACTGEN_OK && first == IMPACTGEN_OK) {
             first = s;

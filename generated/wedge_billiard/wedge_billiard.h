@@ -230,6 +230,23 @@ int wedge_billiard_right_poincare_time_grad(const double *x, const double *u_pre
 int wedge_billiard_right_poincare_time_grad_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g, int *status);
 
 /*
+ * wedge_billiard_right_poincare_step: wedge_billiard_right_poincare, _jac_x, _jac_u (models with controls), _time and _time_grad in one call (one flight, shared subexpressions): the step of a shooting problem over several impacts. Same statuses.
+ * Implements: x[k+1], d x[k+1] / d x[k], d x[k+1] / d u, t* and d t* / d (x, u) (paper 2, eq. 2-3)
+ *   x: (3) section state (y, x_dot, y_dot), post-impact on 'right'
+ *   u_prev: (2) controls at the impact that produced x (NULL if none)
+ *   u: (2) controls during the flight and at the next impact (NULL if none)
+ *   ud: (2) control rates at the next impact (NULL if none)
+ *   p: (2) parameters
+ *   x_next (out): (3) next section state
+ *   J_x (out): (3x3) row-major d x_next / d x
+ *   J_u (out): (3x6) row-major d x_next / d (u_prev, u, ud)
+ *   t_return (out): (1) flight time t* to the impact on 'right'
+ *   g (out): (1x9) row-major d t* / d (x, u_prev, u, ud)
+ */
+int wedge_billiard_right_poincare_step(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, double *J_x, double *J_u, double *t_return, double *g);
+int wedge_billiard_right_poincare_step_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, double *J_x, double *J_u, double *t_return, double *g, int *status);
+
+/*
  * wedge_billiard_left_poincare: Return map to guard 'left': lift x with u_prev (x solved from h = 0), fly with u held constant, reset with (u, ud). The flight must reach 'left' first (else IMPACTGEN_OTHER_GUARD); starts on or beyond a guard and grazing follow NAME_flight (derive/tolerances.py).
  * Implements: x[k+1] = P(x[k], u[k], u[k+1], u_dot[k+1]) (paper 2, eq. 2-3)
  *   x: (3) section state (y, x_dot, y_dot), post-impact on 'left'
@@ -293,6 +310,23 @@ int wedge_billiard_left_poincare_time_batch(size_t n, const double *x, const dou
  */
 int wedge_billiard_left_poincare_time_grad(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g);
 int wedge_billiard_left_poincare_time_grad_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *g, int *status);
+
+/*
+ * wedge_billiard_left_poincare_step: wedge_billiard_left_poincare, _jac_x, _jac_u (models with controls), _time and _time_grad in one call (one flight, shared subexpressions): the step of a shooting problem over several impacts. Same statuses.
+ * Implements: x[k+1], d x[k+1] / d x[k], d x[k+1] / d u, t* and d t* / d (x, u) (paper 2, eq. 2-3)
+ *   x: (3) section state (y, x_dot, y_dot), post-impact on 'left'
+ *   u_prev: (2) controls at the impact that produced x (NULL if none)
+ *   u: (2) controls during the flight and at the next impact (NULL if none)
+ *   ud: (2) control rates at the next impact (NULL if none)
+ *   p: (2) parameters
+ *   x_next (out): (3) next section state
+ *   J_x (out): (3x3) row-major d x_next / d x
+ *   J_u (out): (3x6) row-major d x_next / d (u_prev, u, ud)
+ *   t_return (out): (1) flight time t* to the impact on 'left'
+ *   g (out): (1x9) row-major d t* / d (x, u_prev, u, ud)
+ */
+int wedge_billiard_left_poincare_step(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, double *J_x, double *J_u, double *t_return, double *g);
+int wedge_billiard_left_poincare_step_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, double *J_x, double *J_u, double *t_return, double *g, int *status);
 
 #ifdef __cplusplus
 }

@@ -609,6 +609,117 @@ def wedge_billiard_right_poincare_time_grad():
         ["g"],
     )
 
+def wedge_billiard_right_poincare_step():
+    """wedge_billiard_right_poincare, _jac_x, _jac_u (models with controls), _time and _time_grad in one call (one flight, shared subexpressions): the step of a shooting problem over several impacts. Same statuses."""
+    x = ca.SX.sym("x", 3)
+    u_prev = ca.SX.sym("u_prev", 2)
+    u = ca.SX.sym("u", 2)
+    ud = ca.SX.sym("ud", 2)
+    p = ca.SX.sym("p", 2)
+    a0 = u[0] + p[1]
+    a1 = ca.sin(a0)
+    a2 = u_prev[0] + p[1]
+    a3 = ca.sin(a2)
+    a4 = ca.cos(a0)
+    a5 = 1/ca.cos(a2)
+    a6 = -a1*x[0] + a3*a4*a5*x[0]
+    a7 = ((1/2))*p[0]
+    a8 = a3*a5*x[0]
+    a9 = 1/(ca.fmax(ca.fabs(a8), ca.fabs(x[0])) + 1)
+    a10 = u[1] + p[1]
+    a11 = ca.sin(a10)
+    a12 = ca.cos(a10)
+    a13 = -a11*x[0] - a12*a8
+    times, into = [], []
+    c0, c1, c2 = a6, -a1*x[2] + a4*x[1], a1*a7
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a6*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a7
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a13*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    t_hit = times[0]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
+    b0 = ((1/2))*p[0]*t_hit**2
+    b1 = -b0 + t_hit*x[2] + x[0]
+    b2 = u[0] + p[1]
+    b3 = ca.cos(b2)
+    b4 = b3*x[1]
+    b5 = ca.sin(b2)
+    b6 = p[0]*t_hit
+    b7 = b6 - x[2]
+    b8 = -b7
+    b9 = b1*b3
+    b10 = u_prev[0] + p[1]
+    b11 = ca.cos(b10)
+    b12 = 1/b11
+    b13 = ca.sin(b10)
+    b14 = b12*b13
+    b15 = b14*x[0]
+    b16 = b15 + t_hit*x[1]
+    b17 = b16*b5
+    b18 = 2*ud[0]
+    b19 = -b18*(-b17 - b9) - 2*b4 + 2*b5*b8
+    b20 = b19*b3
+    b21 = b19*b5
+    b22 = 1/(b4 + b5*b6 - b5*x[2])
+    b23 = -b12*b13*b3 + b5
+    b24 = -b22*b23
+    b25 = b3*b8
+    b26 = b22*t_hit
+    b27 = b22*b8
+    b28 = b5*t_hit
+    b29 = -b14*b5 - b3
+    b30 = 2*b3
+    b31 = b30*ud[0]
+    b32 = 2*b5
+    b33 = b5*x[1]
+    b34 = -b18*(-b25 - b33) - b32*p[0]
+    b35 = b3*b34
+    b36 = b32*ud[0]
+    b37 = -b30 + b36*t_hit
+    b38 = b31*t_hit + b32
+    b39 = b34*b5
+    b40 = b26*b3
+    b41 = -b39 - p[0]
+    b42 = b22*b41
+    b43 = b3*x[0]
+    b44 = b13**2/b11**2
+    b45 = b43*b44 + b43
+    b46 = b0*b3 - b15*b5 - b43 + t_hit*(-b3*x[2] - b33)
+    b47 = b44*x[0] + x[0]
+    b48 = b22*b35
+    b49 = -b18*(b1*b5 - b16*b3) + 2*b25 + 2*b33
+    b50 = 2*b17 + 2*b9
+    out_x_next = ca.vertcat(b1, b20 + x[1], -b21 - b7)
+    out_J_x = ca.vertcat(-b24*b8 + 1, -b25*b26, b27*b28 + t_hit, -b24*b35 - b29*b31, -b26*b3**2*b34 + b3*b37 + 1, b3*b38 + b39*b40, -b24*b41 + b29*b36, -b3*b42*t_hit - b37*b5, b28*b42 - b38*b5 + 1)
+    out_J_u = ca.vertcat(-b27*b45, 0, -b27*b46, 0, 0, 0, b31*b47*b5 - b45*b48, 0, -b21 + b3*b49 - b46*b48, 0, b3*b50, 0, -b18*b47*b5**2 - b42*b45, 0, -b20 - b42*b46 - b49*b5, 0, -b5*b50, 0)
+    out_t_return = ca.vertcat(t_hit)
+    out_g = ca.vertcat(b22*b23, -b40, b26*b5, -b22*b45, 0, -b22*b46, 0, 0, 0)
+    return ca.Function(
+        "wedge_billiard_right_poincare_step",
+        [x, u_prev, u, ud, p],
+        [out_x_next, out_J_x, out_J_u, out_t_return, out_g],
+        ["x", "u_prev", "u", "ud", "p"],
+        ["x_next", "J_x", "J_u", "t_return", "g"],
+    )
+
 def wedge_billiard_left_poincare():
     """Return map to guard 'left': lift x with u_prev (x solved from h = 0), fly with u held constant, reset with (u, ud). The flight must reach 'left' first (else IMPACTGEN_OTHER_GUARD); starts on or beyond a guard and grazing follow NAME_flight (derive/tolerances.py)."""
     x = ca.SX.sym("x", 3)
@@ -956,6 +1067,114 @@ def wedge_billiard_left_poincare_time_grad():
         ["g"],
     )
 
+def wedge_billiard_left_poincare_step():
+    """wedge_billiard_left_poincare, _jac_x, _jac_u (models with controls), _time and _time_grad in one call (one flight, shared subexpressions): the step of a shooting problem over several impacts. Same statuses."""
+    x = ca.SX.sym("x", 3)
+    u_prev = ca.SX.sym("u_prev", 2)
+    u = ca.SX.sym("u", 2)
+    ud = ca.SX.sym("ud", 2)
+    p = ca.SX.sym("p", 2)
+    a0 = u[0] + p[1]
+    a1 = ca.sin(a0)
+    a2 = ca.cos(a0)
+    a3 = u_prev[1] + p[1]
+    a4 = ca.sin(a3)
+    a5 = 1/ca.cos(a3)
+    a6 = a4*a5*x[0]
+    a7 = -a1*x[0] - a2*a6
+    a8 = ((1/2))*p[0]
+    a9 = 1/(ca.fmax(ca.fabs(a6), ca.fabs(x[0])) + 1)
+    a10 = u[1] + p[1]
+    a11 = ca.sin(a10)
+    a12 = ca.cos(a10)
+    a13 = -a11*x[0] + a12*a4*a5*x[0]
+    times, into = [], []
+    c0, c1, c2 = a7, -a1*x[2] + a2*x[1], a1*a8
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a7*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a8
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a13*a9) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    t_hit = times[1]
+    for blocked in into:  # a start on a guard moving into it has no flight at all
+        t_hit = ca.if_else(blocked, ca.inf, t_hit)
+    b0 = ((1/2))*p[0]*t_hit**2
+    b1 = -b0 + t_hit*x[2] + x[0]
+    b2 = u[1] + p[1]
+    b3 = ca.cos(b2)
+    b4 = b3*x[1]
+    b5 = p[0]*t_hit - x[2]
+    b6 = -b5
+    b7 = ca.sin(b2)
+    b8 = 2*b7
+    b9 = u_prev[1] + p[1]
+    b10 = ca.cos(b9)
+    b11 = 1/b10
+    b12 = ca.sin(b9)
+    b13 = b11*b12
+    b14 = b13*x[0]
+    b15 = -b14 + t_hit*x[1]
+    b16 = b15*b7
+    b17 = 2*ud[1]
+    b18 = -b17*(-b1*b3 + b16) + 2*b4 + b6*b8
+    b19 = b18*b3
+    b20 = b18*b7
+    b21 = 1/(-b4 + b7*p[0]*t_hit - b7*x[2])
+    b22 = -b11*b12*b3 + b7
+    b23 = -b21*b22
+    b24 = b3*b6
+    b25 = b21*t_hit
+    b26 = b21*b6
+    b27 = b7*t_hit
+    b28 = -b13*b7 - b3
+    b29 = 2*b3*ud[1]
+    b30 = b7*x[1]
+    b31 = -b17*(-b24 + b30) - b8*p[0]
+    b32 = b3*b31
+    b33 = b8*ud[1]
+    b34 = 2*b3 - b33*t_hit
+    b35 = b29*t_hit + b8
+    b36 = b31*b7
+    b37 = b25*b3
+    b38 = -b36 - p[0]
+    b39 = b21*b38
+    b40 = b3*x[0]
+    b41 = b12**2/b10**2
+    b42 = b40*b41 + b40
+    b43 = b0*b3 - b14*b7 - b40 + t_hit*(-b3*x[2] + b30)
+    b44 = -b41*x[0] - x[0]
+    b45 = b21*b32
+    b46 = -b17*(b1*b7 + b15*b3) + 2*b3*b6 - 2*b30
+    b47 = 2*b1*b3 - 2*b16
+    out_x_next = ca.vertcat(b1, -b19 + x[1], -b20 - b5)
+    out_J_x = ca.vertcat(-b23*b6 + 1, b24*b25, b26*b27 + t_hit, b23*b32 + b28*b29, -b25*b3**2*b31 - b3*b34 + 1, -b3*b35 - b36*b37, -b23*b38 + b28*b33, b3*b39*t_hit - b34*b7, b27*b39 - b35*b7 + 1)
+    out_J_u = ca.vertcat(0, -b26*b42, 0, -b26*b43, 0, 0, 0, b29*b44*b7 + b42*b45, 0, b20 - b3*b46 + b43*b45, 0, -b3*b47, 0, b17*b44*b7**2 - b39*b42, 0, -b19 - b39*b43 - b46*b7, 0, -b47*b7)
+    out_t_return = ca.vertcat(t_hit)
+    out_g = ca.vertcat(b21*b22, b37, b25*b7, 0, -b21*b42, 0, -b21*b43, 0, 0)
+    return ca.Function(
+        "wedge_billiard_left_poincare_step",
+        [x, u_prev, u, ud, p],
+        [out_x_next, out_J_x, out_J_u, out_t_return, out_g],
+        ["x", "u_prev", "u", "ud", "p"],
+        ["x_next", "J_x", "J_u", "t_return", "g"],
+    )
+
 
 def functions():
     """Every function of the model, by name."""
@@ -975,9 +1194,11 @@ def functions():
         "wedge_billiard_right_poincare_jac_u": wedge_billiard_right_poincare_jac_u(),
         "wedge_billiard_right_poincare_time": wedge_billiard_right_poincare_time(),
         "wedge_billiard_right_poincare_time_grad": wedge_billiard_right_poincare_time_grad(),
+        "wedge_billiard_right_poincare_step": wedge_billiard_right_poincare_step(),
         "wedge_billiard_left_poincare": wedge_billiard_left_poincare(),
         "wedge_billiard_left_poincare_jac_x": wedge_billiard_left_poincare_jac_x(),
         "wedge_billiard_left_poincare_jac_u": wedge_billiard_left_poincare_jac_u(),
         "wedge_billiard_left_poincare_time": wedge_billiard_left_poincare_time(),
         "wedge_billiard_left_poincare_time_grad": wedge_billiard_left_poincare_time_grad(),
+        "wedge_billiard_left_poincare_step": wedge_billiard_left_poincare_step(),
     }

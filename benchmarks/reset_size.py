@@ -1,8 +1,8 @@
 """Benchmark: size and derivation time of the reset laws (derive.impact).
 
 Measures, for every built-in model and the zoo's impact models, the operation
-count of q_dot^+ (SymPy ``count_ops``, and after common-subexpression
-elimination, which is what code generation prints) with impactgen's targeted
+count of q_dot^+ (each distinct subexpression once, ``derive.size.dag_ops``, and
+after common-subexpression elimination, which is what code generation prints) with impactgen's targeted
 simplification, without it, and after a blind ``sympy.simplify`` of the final
 expressions (the approach impactgen avoids), plus the time each takes.
 
@@ -110,7 +110,8 @@ def main() -> int:
         "Command: `make bench` (runs `python benchmarks/reset_size.py`).",
         f"Machine: {machine()}.",
         "",
-        "Operation counts of q_dot^+ (`count_ops`, and after `sympy.cse` as code generation prints it) and",
+        "Operation counts of q_dot^+ (each distinct subexpression once, `derive.size.dag_ops`; and `count_ops` after",
+        "`sympy.cse`, as code generation prints it) and",
         "derivation time: without simplification, with impactgen's targeted `tidy` of small intermediate",
         "scalars (the default), and after a blind `sympy.simplify` of each component of the unsimplified law",
         f"(limit {BLIND_TIMEOUT_S} s per law, skipped above 1,000 operations).",

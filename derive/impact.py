@@ -157,6 +157,7 @@ from derive.budget import boundary, budget, derivation_error, step_error
 from derive.errors import BudgetExceededError, ConstraintError, ModelError, SchemaError
 from derive.mechanics import is_diagonal
 from derive.model import ImpactModel, ResolvedGuard
+from derive.size import count_ops_at_most, dag_ops
 
 Kind = Literal["elastic", "moving", "constrained"]
 KINDS: tuple[Kind, ...] = ("elastic", "moving", "constrained")
@@ -260,10 +261,10 @@ def tidy(expr: sp.Expr, max_ops: int = TIDY_MAX_OPS) -> sp.Expr:
     fewest operations; large inputs are returned unchanged, so this never blows up.
     """
     expr = sp.sympify(expr)
-    if not expr.free_symbols or expr.is_Symbol:
+    if expr.is_Atom:
         return expr
-    ops = sp.count_ops(expr)
-    if ops > max_ops:
+    ops = count_ops_at_most(expr, max_ops)  # DAG time: a large derived expression is never walked as a tree
+    if ops is None or ops > max_ops or not expr.free_symbols:
         return expr
     best, best_ops = expr, ops
     n_funcs = len(expr.atoms(sp.Function))
@@ -371,8 +372,8 @@ class ResetLaw:
         return (*self.q, *self.qd_minus, *self.u, *self.u_dot, *self.p)
 
     def op_count(self) -> int:
-        """Total SymPy operation count of q_dot^+ (before code generation's CSE)."""
-        return int(sum(sp.count_ops(e) for e in self.qd_plus))
+        """Operations of q_dot^+, each distinct subexpression once (:func:`derive.size.dag_ops`)."""
+        return dag_ops(self.qd_plus)
 
 
 def default_kind(guard: ResolvedGuard, model: ImpactModel) -> Kind:
@@ -610,8 +611,8 @@ class SimultaneousReset:
         return (*self.q, *self.qd_minus, *self.u, *self.u_dot, *self.p)
 
     def op_count(self) -> int:
-        """Total SymPy operation count of q_dot^+ and the impulses (before CSE)."""
-        return int(sum(sp.count_ops(e) for e in (*self.qd_plus, *self.impulses)))
+        """Operations of q_dot^+ and the impulses, each distinct subexpression once (:func:`derive.size.dag_ops`)."""
+        return dag_ops((*self.qd_plus, *self.impulses))
 
 
 #: Up to this many stacked rows the simultaneous system (A M^-1 A^T) mu = rhs is solved as

@@ -45,6 +45,8 @@ from functools import cached_property
 
 import sympy as sp
 
+from derive.size import count_ops_at_most
+
 #: Above this size q_ddot is not formed symbolically (unless M is diagonal or constant).
 SYMBOLIC_SOLVE_MAX_N = 3
 #: The connection J / I_locked is cancelled only when both have at most this many operations.
@@ -63,7 +65,7 @@ def is_diagonal(m: sp.MatrixBase) -> bool:
 
 def _cheap_cancel(num: sp.Expr, den: sp.Expr) -> sp.Expr:
     """num / den, cancelled when both are small and free of nested functions."""
-    if sp.count_ops(num) > CANCEL_MAX_OPS or sp.count_ops(den) > CANCEL_MAX_OPS:
+    if any((c := count_ops_at_most(e, CANCEL_MAX_OPS)) is None or c > CANCEL_MAX_OPS for e in (num, den)):
         return num / den
     if any(f.args and any(a.has(sp.Function) for a in f.args) for f in (num / den).atoms(sp.Function)):
         return num / den

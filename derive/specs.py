@@ -49,6 +49,7 @@ from derive.impact import ResetLaw, derive_reset
 from derive.model import ImpactModel
 from derive.poincare import make_section
 from derive.polyroots import MAX_POLY_DEGREE
+from derive.size import dag_ops
 from derive.tolerances import GRAZING_TOL, GUARD_TOL, on_guard_margin, symbolic_relative_guard_value
 
 
@@ -153,8 +154,8 @@ class FunctionSpec:
         return replace(self, batch=True)
 
     def op_count(self) -> int:
-        """Operations in the outputs (SymPy ``count_ops``, before CSE)."""
-        return int(sum(sp.count_ops(e) for o in self.outputs for e in o.exprs))
+        """Operations in the outputs, each distinct subexpression once (:func:`derive.size.dag_ops`)."""
+        return dag_ops(e for o in self.outputs for e in o.exprs)
 
 
 def _inputs(model: ImpactModel, names: str) -> tuple[Input, ...]:

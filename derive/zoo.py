@@ -131,3 +131,45 @@ def free_disk(with_gravity: bool = True) -> ImpactModel:
         guards=[Guard("table", -y + r, constraints=({x: 1, th: r},))],
         symmetries=[Symmetry("rotation", {th: 1})],
     )
+
+
+def chain_wall_toml(n: int) -> str:
+    """The model file a user writes for a planar chain of n equal links against a wall.
+
+    n links of length ``l`` with a point mass ``m`` at each joint and at the tip hang from a
+    pivot; ``q_i`` is link i's absolute angle from the downward vertical, so joint k moves with
+    velocity l sum_{i<=k} (cos q_i, sin q_i) q_i_dot and
+    L = m/2 sum_k |v_k|^2 + m g l sum_j (n - j + 1) cos q_j.  The tip,
+    x_tip = l (sin q_1 + ... + sin q_n), strikes a vertical wall at x = d = 0.12 n (elastic; the
+    chain reaches 0.25 n).  At n = 5 this is ``tests/models/chain5_wall.toml``; the file grows as
+    n^2 (about 2,500 characters at n = 10).
+    """
+    if n < 1:
+        raise ValueError("chain_wall_toml needs n >= 1")
+    terms = []
+    for k in range(1, n + 1):
+        c = " + ".join(f"cos(q{i})*q{i}_dot" for i in range(1, k + 1))
+        s = " + ".join(f"sin(q{i})*q{i}_dot" for i in range(1, k + 1))
+        terms += [f"({c})**2", f"({s})**2"]
+    potential = " + ".join(f"{n - j + 1}*cos(q{j})" for j in range(1, n + 1))
+    tip = " + ".join(f"sin(q{i})" for i in range(1, n + 1))
+    coords = ", ".join(f'"q{i}"' for i in range(1, n + 1))
+    return "\n".join(
+        [
+            f'name = "chain{n}_wall"',
+            f'description = "{n}-link planar pendulum chain whose tip strikes a vertical wall at x = d (elastic)"',
+            f"coordinates = [{coords}]",
+            f'lagrangian = "m*l**2/2*({" + ".join(terms)}) + m*g*l*({potential})"',
+            "",
+            "[parameters]",
+            "m = 1.0",
+            "l = 0.25",
+            "g = 9.81",
+            f"d = {0.12 * n:.2f}",
+            "",
+            "[[guards]]",
+            'name = "wall"',
+            f'h = "l*({tip}) - d"',
+            "",
+        ]
+    )

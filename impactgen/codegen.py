@@ -263,7 +263,7 @@ class Block:
 def cse_block(exprs: Sequence[sp.Expr], printer: Any, prefix: str) -> Block:
     """Common-subexpression elimination, then printing (deterministic names ``{prefix}{i}``)."""
     symbols = sp.numbered_symbols(prefix)
-    reps, reduced = sp.cse(list(exprs), symbols=symbols, order="canonical")
+    reps, reduced = sp.cse(list(exprs), symbols=symbols, order="none")
     temps = [(str(s), printer.doprint(e)) for s, e in reps]
     return Block(temps, [printer.doprint(e) for e in reduced])
 
@@ -407,7 +407,6 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         "at_hit": at_hit,
         "batch": spec.batch,
         "multi": spec.reports_guard,
-        "ops": spec.op_count(),
         "n_guards": len(spec.guard_h),
         **extra_fields,
     }

@@ -231,8 +231,7 @@ def equations_of_motion(model: ImpactModel, fmt: ShowFormat | None = None) -> li
 def reset_law(law: ResetLaw, model: ImpactModel, fmt: ShowFormat | None = None) -> list[str]:
     """The derived reset law of one guard, as lines of text (expressions through ``fmt``; default: in full).
 
-    Bounded, a law whose q_dot^+ is larger than :data:`SHOW_MAX_TREE` tree nodes gets its sizes instead of
-    ``count_ops``.
+    Sizes (operations, DAG and tree nodes) are counted in DAG time (:mod:`derive.size`).
     """
     fmt = _full(fmt)
     if law.law == "energy":
@@ -256,13 +255,10 @@ def reset_law(law: ResetLaw, model: ImpactModel, fmt: ShowFormat | None = None) 
     out.append(f"    eps = {fmt(law.eps)}")
     for v, e in zip(model.velocities, law.qd_plus, strict=True):
         out.append(f"    {v.name}^+ = {fmt(e)}")
-    if fmt.full or sum(fmt.tree_size(e) for e in law.qd_plus) <= SHOW_MAX_TREE:
-        out.append(f"    (q_dot^+ has {law.op_count()} operations before CSE)")
-    else:
-        out.append(
-            f"    (q_dot^+ is a DAG of {fmt.dag_size(*law.qd_plus):,} nodes before CSE, "
-            f"{sum(fmt.tree_size(e) for e in law.qd_plus):,} as a tree; count_ops only with --full)"
-        )
+    out.append(
+        f"    (q_dot^+ has {law.op_count():,} operations, each distinct subexpression once; a DAG of "
+        f"{fmt.dag_size(*law.qd_plus):,} nodes, {sum(fmt.tree_size(e) for e in law.qd_plus):,} as a tree)"
+    )
     return out
 
 

@@ -59,7 +59,9 @@ def test_large_model_default_output_is_bounded(capsys: pytest.CaptureFixture[str
         if line.lstrip().startswith(("q1_dot^+ =", "eps =")):
             assert MARKER.search(line) and len(line) < SHOW_PREFIX_CHARS + 150, line
     assert re.search(
-        r"\(q_dot\^\+ is a DAG of [\d,]+ nodes before CSE, [\d,]+ as a tree; count_ops only with --full\)", out
+        r"\(q_dot\^\+ has [\d,]+ operations, each distinct subexpression once; a DAG of [\d,]+ nodes, [\d,]+ as a "
+        r"tree\)",
+        out,
     )
 
 
@@ -67,7 +69,7 @@ def test_large_model_full_output_is_complete(capsys: pytest.CaptureFixture[str],
     default = show(capsys, str(chain4))
     full = show(capsys, str(chain4), "--full")
     assert len(full) > 200_000 and "[truncated" not in full
-    assert re.search(r"\(q_dot\^\+ has \d+ operations before CSE\)", full)
+    assert re.search(r"\(q_dot\^\+ has [\d,]+ operations, each distinct subexpression once", full)
     full_lines = {line.split(" = ", 1)[0]: line for line in full.splitlines() if " = " in line}
     # A cut expression whose text was formed is cut to a prefix of the --full text.
     lag = next(line for line in default.splitlines() if line.startswith("Lagrangian  L = "))

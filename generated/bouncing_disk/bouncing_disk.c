@@ -225,22 +225,22 @@ int bouncing_disk_table_reset(const double *q, const double *qd_minus, const dou
         const double a1 = cos(u[0]);
         const double a2 = a0*qd_minus[0] - a1*qd_minus[1] + ud[0]*(a0*q[1] + a1*q[0]) + ud[1];
         const double a3 = p[1]*qd_minus[2] + a0*qd_minus[1] + a1*qd_minus[0];
-        const double a4 = -a3;
-        const double a5 = (1.0/((p[0])));
-        const double a6 = (1.0/((p[2])));
-        const double a7 = (1.0/((((p[1])*(p[1]))*a6 + a5)));
-        const double a8 = a5*a7;
-        const double a9 = a4*a8;
-        const double a10 = -a2 - sqrt(((a2)*(a2)) + ((a3)*(a3))*a8);
+        const double a4 = (1.0/((p[0])));
+        const double a5 = (1.0/((p[2])));
+        const double a6 = (1.0/((((p[1])*(p[1]))*a5 + a4)));
+        const double a7 = a4*a6;
+        const double a8 = -a2 - sqrt(((a2)*(a2)) + ((a3)*(a3))*a7);
+        const double a9 = -a3;
+        const double a10 = a7*a9;
         if (!(9.313225746154785e-10 - fabs(p[1] + a0*q[0] - a1*q[1] + u[1])/(fmax(fabs(q[2]), fmax(fabs(q[0]), fabs(q[1]))) + 1.0) > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         if (!(a2 > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = a0*a10 + a1*a9 + qd_minus[0];
-        r_[1] = a0*a9 - a1*a10 + qd_minus[1];
-        r_[2] = p[1]*a4*a6*a7 + qd_minus[2];
+        r_[0] = a0*a8 + a1*a10 + qd_minus[0];
+        r_[1] = a0*a10 - a1*a8 + qd_minus[1];
+        r_[2] = p[1]*a5*a6*a9 + qd_minus[2];
     }
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -492,15 +492,15 @@ int bouncing_disk_table_poincare(const double *x, const double *u_prev, const do
     }
     (void)bouncing_disk_tolerances(tol_);
     {
-        const double a0 = cos(u_prev[0]);
-        const double a1 = a0*x[3];
-        const double a2 = sin(u_prev[0]);
-        const double a3 = a2*x[2];
+        const double a0 = sin(u_prev[0]);
+        const double a1 = a0*x[2];
+        const double a2 = cos(u_prev[0]);
+        const double a3 = a2*x[3];
         const double a4 = sin(u[0]);
         const double a5 = cos(u[0]);
-        const double a6 = (p[1] + a2*x[0] + u_prev[1])/a0;
+        const double a6 = (p[1] + a0*x[0] + u_prev[1])/a2;
         const double a7 = p[1] + a4*x[0] - a5*a6 + u[1];
-        if (!(a1 - a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
+        if (!(-a1 + a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
@@ -544,32 +544,32 @@ int bouncing_disk_table_poincare(const double *x, const double *u_prev, const do
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = sin(u[0]);
+        const double b0 = t_hit_*x[4] + x[1];
         const double b1 = t_hit_*x[2] + x[0];
-        const double b2 = cos(u[0]);
-        const double b3 = -1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*x[3] + (p[1] + u_prev[1] + x[0]*sin(u_prev[0]))/cos(u_prev[0]);
-        const double b4 = t_hit_*x[4] + x[1];
+        const double b2 = -1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*x[3] + (p[1] + u_prev[1] + x[0]*sin(u_prev[0]))/cos(u_prev[0]);
+        const double b3 = sin(u[0]);
+        const double b4 = cos(u[0]);
         const double b5 = p[3]*t_hit_ - x[3];
         const double b6 = -b5;
-        const double b7 = b0*x[2] - b2*b6 + ud[0]*(b0*b3 + b1*b2) + ud[1];
-        const double b8 = p[1]*x[4] + b0*b6 + b2*x[2];
-        const double b9 = -b8;
-        const double b10 = (1.0/((p[0])));
-        const double b11 = (1.0/((p[2])));
-        const double b12 = (1.0/((((p[1])*(p[1]))*b11 + b10)));
-        const double b13 = b10*b12;
-        const double b14 = -b7 - sqrt(b13*((b8)*(b8)) + ((b7)*(b7)));
-        if (!(9.313225746154785e-10 - fabs(p[1] + b0*b1 - b2*b3 + u[1])/(fmax(fabs(b1), fmax(fabs(b3), fabs(b4))) + 1.0) > 0.0)) {
+        const double b7 = b3*x[2] - b4*b6 + ud[0]*(b1*b4 + b2*b3) + ud[1];
+        const double b8 = p[1]*x[4] + b3*b6 + b4*x[2];
+        const double b9 = (1.0/((p[0])));
+        const double b10 = (1.0/((p[2])));
+        const double b11 = (1.0/((((p[1])*(p[1]))*b10 + b9)));
+        const double b12 = b11*b9;
+        const double b13 = -b7 - sqrt(b12*((b8)*(b8)) + ((b7)*(b7)));
+        const double b14 = -b8;
+        if (!(9.313225746154785e-10 - fabs(p[1] + b1*b3 - b2*b4 + u[1])/(fmax(fabs(b0), fmax(fabs(b1), fabs(b2))) + 1.0) > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         if (!(b7 > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
         r_[0] = b1;
-        r_[1] = b4;
-        r_[2] = b0*b14 + b13*b2*b9 + x[2];
-        r_[3] = b0*b10*b12*b9 - b14*b2 - b5;
-        r_[4] = p[1]*b11*b12*b9 + x[4];
+        r_[1] = b0;
+        r_[2] = b12*b14*b4 + b13*b3 + x[2];
+        r_[3] = b11*b14*b3*b9 - b13*b4 - b5;
+        r_[4] = p[1]*b10*b11*b14 + x[4];
     }
     for (i_ = 0; i_ < 5; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -630,15 +630,15 @@ int bouncing_disk_table_poincare_jac_x(const double *x, const double *u_prev, co
     }
     (void)bouncing_disk_tolerances(tol_);
     {
-        const double a0 = cos(u_prev[0]);
-        const double a1 = a0*x[3];
-        const double a2 = sin(u_prev[0]);
-        const double a3 = a2*x[2];
+        const double a0 = sin(u_prev[0]);
+        const double a1 = a0*x[2];
+        const double a2 = cos(u_prev[0]);
+        const double a3 = a2*x[3];
         const double a4 = sin(u[0]);
         const double a5 = cos(u[0]);
-        const double a6 = (p[1] + a2*x[0] + u_prev[1])/a0;
+        const double a6 = (p[1] + a0*x[0] + u_prev[1])/a2;
         const double a7 = p[1] + a4*x[0] - a5*a6 + u[1];
-        if (!(a1 - a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
+        if (!(-a1 + a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
@@ -682,26 +682,26 @@ int bouncing_disk_table_poincare_jac_x(const double *x, const double *u_prev, co
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = sin(u[0]);
+        const double b0 = t_hit_*x[4];
         const double b1 = t_hit_*x[2];
         const double b2 = b1 + x[0];
-        const double b3 = cos(u[0]);
-        const double b4 = (1.0/((cos(u_prev[0]))));
-        const double b5 = sin(u_prev[0]);
-        const double b6 = b4*(p[1] + b5*x[0] + u_prev[1]) - 1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*x[3];
-        const double b7 = t_hit_*x[4];
-        const double b8 = b0*x[2];
+        const double b3 = (1.0/((cos(u_prev[0]))));
+        const double b4 = sin(u_prev[0]);
+        const double b5 = b3*(p[1] + b4*x[0] + u_prev[1]) - 1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*x[3];
+        const double b6 = sin(u[0]);
+        const double b7 = cos(u[0]);
+        const double b8 = b6*x[2];
         const double b9 = p[3]*t_hit_;
         const double b10 = -b9 + x[3];
-        const double b11 = -b10*b3 + b8 + ud[0]*(b0*b6 + b2*b3) + ud[1];
-        const double b12 = b3*b9;
-        const double b13 = (1.0/((b12 - b3*x[3] + b8)));
-        const double b14 = b4*b5;
-        const double b15 = b13*(b0 - b14*b3);
+        const double b11 = -b10*b7 + b8 + ud[0]*(b2*b7 + b5*b6) + ud[1];
+        const double b12 = b7*b9;
+        const double b13 = (1.0/((b12 - b7*x[3] + b8)));
+        const double b14 = b3*b4;
+        const double b15 = b13*(-b14*b7 + b6);
         const double b16 = b1*b13;
-        const double b17 = b13*b7;
-        const double b18 = ud[0]*(b0*b14 + b3);
-        const double b19 = b0*b10 + b3*x[2];
+        const double b17 = b0*b13;
+        const double b18 = ud[0]*(b14*b6 + b7);
+        const double b19 = b10*b6 + b7*x[2];
         const double b20 = p[1]*x[4] + b19;
         const double b21 = (1.0/((p[0])));
         const double b22 = (1.0/((p[2])));
@@ -710,30 +710,30 @@ int bouncing_disk_table_poincare_jac_x(const double *x, const double *u_prev, co
         const double b25 = b21*b24;
         const double b26 = pow(((b11)*(b11)) + ((b20)*(b20))*b25, -1.0/2.0);
         const double b27 = -b11*b18*b26 - b18;
-        const double b28 = b3*p[3];
+        const double b28 = b7*p[3];
         const double b29 = b19*ud[0];
         const double b30 = b20*b25;
-        const double b31 = b0*b30;
+        const double b31 = b30*b6;
         const double b32 = -b26*((1.0/2.0)*b11*(2.0*b28 + 2.0*b29) - b31*p[3]) - b28 - b29;
-        const double b33 = b0*b25*b28 + b0*b32;
-        const double b34 = t_hit_*ud[0];
-        const double b35 = 2.0*b0;
-        const double b36 = 2.0*b3;
+        const double b33 = b25*b28*b6 + b32*b6;
+        const double b34 = 2.0*b6;
+        const double b35 = 2.0*b7;
+        const double b36 = t_hit_*ud[0];
         const double b37 = (1.0/2.0)*b11;
-        const double b38 = -b0 - b26*(b3*b30 + b37*(b34*b36 + b35)) - b3*b34;
+        const double b38 = -b26*(b30*b7 + b37*(b34 + b35*b36)) - b36*b7 - b6;
         const double b39 = b13*t_hit_;
         const double b40 = b33*b39;
-        const double b41 = b25*b3;
-        const double b42 = b0*b41;
-        const double b43 = -b0*b34 - b26*(b31 + b37*(b34*b35 - b36)) + b3;
-        const double b44 = ((b0)*(b0));
-        const double b45 = b21*b24*b44*p[3] - b3*b32 - p[3];
+        const double b41 = -b26*(b31 + b37*(b34*b36 - b35)) - b36*b6 + b7;
+        const double b42 = b25*b7;
+        const double b43 = b42*b6;
+        const double b44 = ((b6)*(b6));
+        const double b45 = b21*b24*b44*p[3] - b32*b7 - p[3];
         const double b46 = b39*b45;
-        const double b47 = p[1]*b0;
+        const double b47 = p[1]*b6;
         const double b48 = b22*b24;
         const double b49 = b47*b48;
         const double b50 = p[1]*b48;
-        if (!(9.313225746154785e-10 - fabs(p[1] + b0*b2 - b3*b6 + u[1])/(fmax(fabs(b2), fmax(fabs(b6), fabs(b7 + x[1]))) + 1.0) > 0.0)) {
+        if (!(9.313225746154785e-10 - fabs(p[1] + b2*b6 - b5*b7 + u[1])/(fmax(fabs(b2), fmax(fabs(b5), fabs(b0 + x[1]))) + 1.0) > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         if (!(b11 > 0.0)) {
@@ -741,27 +741,27 @@ int bouncing_disk_table_poincare_jac_x(const double *x, const double *u_prev, co
         }
         r_[0] = -b15*x[2] + 1.0;
         r_[1] = 0.0;
-        r_[2] = -b0*b16 + t_hit_;
-        r_[3] = b16*b3;
+        r_[2] = -b16*b6 + t_hit_;
+        r_[3] = b16*b7;
         r_[4] = 0.0;
         r_[5] = -b15*x[4];
         r_[6] = 1.0;
-        r_[7] = -b0*b17;
-        r_[8] = b17*b3;
+        r_[7] = -b17*b6;
+        r_[8] = b17*b7;
         r_[9] = t_hit_;
-        r_[10] = b0*b27 - b15*b33;
+        r_[10] = -b15*b33 + b27*b6;
         r_[11] = 0.0;
-        r_[12] = b0*b38 - b0*b40 - b25*((b3)*(b3)) + 1.0;
-        r_[13] = b0*b43 + b3*b40 - b42;
-        r_[14] = -p[1]*b26*b31 - p[1]*b41;
-        r_[15] = -b15*b45 - b27*b3;
+        r_[12] = -b25*((b7)*(b7)) + b38*b6 - b40*b6 + 1.0;
+        r_[13] = b40*b7 + b41*b6 - b43;
+        r_[14] = -p[1]*b26*b31 - p[1]*b42;
+        r_[15] = -b15*b45 - b27*b7;
         r_[16] = 0.0;
-        r_[17] = -b0*b46 - b3*b38 - b42;
-        r_[18] = -b25*b44 - b3*b43 + b3*b46 + 1.0;
-        r_[19] = p[1]*b20*b21*b24*b26*b3 - b25*b47;
+        r_[17] = -b38*b7 - b43 - b46*b6;
+        r_[18] = -b25*b44 - b41*b7 + b46*b7 + 1.0;
+        r_[19] = p[1]*b20*b21*b24*b26*b7 - b25*b47;
         r_[20] = -b15*b49*p[3];
         r_[21] = 0.0;
-        r_[22] = -b13*b44*b50*b9 - b3*b50;
+        r_[22] = -b13*b44*b50*b9 - b50*b7;
         r_[23] = b12*b13*b49 - b49;
         r_[24] = -b23*b24 + 1.0;
     }
@@ -824,15 +824,15 @@ int bouncing_disk_table_poincare_jac_u(const double *x, const double *u_prev, co
     }
     (void)bouncing_disk_tolerances(tol_);
     {
-        const double a0 = cos(u_prev[0]);
-        const double a1 = a0*x[3];
-        const double a2 = sin(u_prev[0]);
-        const double a3 = a2*x[2];
+        const double a0 = sin(u_prev[0]);
+        const double a1 = a0*x[2];
+        const double a2 = cos(u_prev[0]);
+        const double a3 = a2*x[3];
         const double a4 = sin(u[0]);
         const double a5 = cos(u[0]);
-        const double a6 = (p[1] + a2*x[0] + u_prev[1])/a0;
+        const double a6 = (p[1] + a0*x[0] + u_prev[1])/a2;
         const double a7 = p[1] + a4*x[0] - a5*a6 + u[1];
-        if (!(a1 - a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
+        if (!(-a1 + a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
@@ -876,38 +876,38 @@ int bouncing_disk_table_poincare_jac_u(const double *x, const double *u_prev, co
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = sin(u[0]);
-        const double b1 = t_hit_*x[2] + x[0];
-        const double b2 = cos(u[0]);
-        const double b3 = (1.0/2.0)*p[3]*((t_hit_)*(t_hit_));
-        const double b4 = cos(u_prev[0]);
-        const double b5 = (1.0/((b4)));
-        const double b6 = sin(u_prev[0]);
-        const double b7 = p[1] + b6*x[0] + u_prev[1];
-        const double b8 = b5*b7;
-        const double b9 = -b3 + b8 + t_hit_*x[3];
-        const double b10 = b0*b1 - b2*b9;
-        const double b11 = b1*b2;
-        const double b12 = b0*b9;
+        const double b0 = t_hit_*x[2] + x[0];
+        const double b1 = cos(u_prev[0]);
+        const double b2 = (1.0/((b1)));
+        const double b3 = sin(u_prev[0]);
+        const double b4 = p[1] + b3*x[0] + u_prev[1];
+        const double b5 = b2*b4;
+        const double b6 = (1.0/2.0)*p[3]*((t_hit_)*(t_hit_));
+        const double b7 = b5 - b6 + t_hit_*x[3];
+        const double b8 = sin(u[0]);
+        const double b9 = cos(u[0]);
+        const double b10 = b0*b8 - b7*b9;
+        const double b11 = b0*b9;
+        const double b12 = b7*b8;
         const double b13 = b11 + b12;
-        const double b14 = b0*x[2];
+        const double b14 = b8*x[2];
         const double b15 = p[3]*t_hit_;
         const double b16 = -b15 + x[3];
-        const double b17 = b14 - b16*b2;
+        const double b17 = b14 - b16*b9;
         const double b18 = b13*ud[0] + b17 + ud[1];
-        const double b19 = b2*x[0];
-        const double b20 = b6*b7/((b4)*(b4));
-        const double b21 = -b19 - b2*b20;
-        const double b22 = (1.0/((b14 + b15*b2 - b2*x[3])));
+        const double b19 = b9*x[0];
+        const double b20 = b3*b4/((b1)*(b1));
+        const double b21 = -b19 - b20*b9;
+        const double b22 = (1.0/((b14 + b15*b9 - b9*x[3])));
         const double b23 = b22*x[2];
-        const double b24 = b2*x[2];
-        const double b25 = b22*b5;
-        const double b26 = -b0*b3 + b0*b8 + b19 + t_hit_*(b0*x[3] + b24);
+        const double b24 = b9*x[2];
+        const double b25 = b2*b22;
+        const double b26 = b19 + b5*b8 - b6*b8 + t_hit_*(b24 + b8*x[3]);
         const double b27 = b22*x[4];
-        const double b28 = b2*b5;
-        const double b29 = b0*ud[0];
+        const double b28 = b2*b9;
+        const double b29 = b8*ud[0];
         const double b30 = b29*(b20 + x[0]);
-        const double b31 = b0*b16;
+        const double b31 = b16*b8;
         const double b32 = b24 + b31;
         const double b33 = p[1]*x[4] + b32;
         const double b34 = (1.0/((p[0])));
@@ -918,25 +918,25 @@ int bouncing_disk_table_poincare_jac_u(const double *x, const double *u_prev, co
         const double b39 = (1.0/((b38)));
         const double b40 = b18*b39;
         const double b41 = -b30*b40 - b30;
-        const double b42 = b2*p[3];
-        const double b43 = b0*b42;
-        const double b44 = b32*ud[0];
-        const double b45 = -b39*(-b0*b33*b37*p[3] + (1.0/2.0)*b18*(2.0*b42 + 2.0*b44)) - b42 - b44;
-        const double b46 = b22*(b0*b45 + b37*b43);
-        const double b47 = b29*b5;
+        const double b42 = b9*p[3];
+        const double b43 = b32*ud[0];
+        const double b44 = -b39*((1.0/2.0)*b18*(2.0*b42 + 2.0*b43) - b33*b37*b8*p[3]) - b42 - b43;
+        const double b45 = b42*b8;
+        const double b46 = b22*(b37*b45 + b44*b8);
+        const double b47 = b2*b29;
         const double b48 = -b40*b47 - b47;
-        const double b49 = b17*b37;
-        const double b50 = -b33*b37;
+        const double b49 = -b10*ud[0];
+        const double b50 = -b32 - b39*((1.0/2.0)*b18*(2.0*b24 + 2.0*b31 + 2.0*b49) + (1.0/2.0)*b33*b37*(-2.0*b14 + 2.0*b16*b9)) - b49;
         const double b51 = -b18 - b38;
-        const double b52 = -b10*ud[0];
-        const double b53 = -b32 - b39*((1.0/2.0)*b18*(2.0*b24 + 2.0*b31 + 2.0*b52) + (1.0/2.0)*b33*b37*(-2.0*b14 + 2.0*b16*b2)) - b52;
+        const double b52 = b17*b37;
+        const double b53 = -b33*b37;
         const double b54 = -b13 - 1.0/2.0*b40*(2.0*b11 + 2.0*b12);
         const double b55 = -b40 - 1.0;
-        const double b56 = ((b0)*(b0))*b34*b36*p[3] - b2*b45 - p[3];
+        const double b56 = b34*b36*((b8)*(b8))*p[3] - b44*b9 - p[3];
         const double b57 = b22*b56;
         const double b58 = p[1]*b35*b36;
-        const double b59 = b0*b22*b58*p[3];
-        if (!(9.313225746154785e-10 - fabs(p[1] + b10 + u[1])/(fmax(fabs(b1), fmax(fabs(b9), fabs(t_hit_*x[4] + x[1]))) + 1.0) > 0.0)) {
+        const double b59 = b22*b58*b8*p[3];
+        if (!(9.313225746154785e-10 - fabs(p[1] + b10 + u[1])/(fmax(fabs(b0), fmax(fabs(b7), fabs(t_hit_*x[4] + x[1]))) + 1.0) > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         if (!(b18 > 0.0)) {
@@ -954,20 +954,20 @@ int bouncing_disk_table_poincare_jac_u(const double *x, const double *u_prev, co
         r_[9] = -b27;
         r_[10] = 0.0;
         r_[11] = 0.0;
-        r_[12] = b0*b41 - b21*b46;
-        r_[13] = b0*b48 + b28*b46;
-        r_[14] = -b0*b50 + b0*b53 + b2*b49 + b2*b51 - b26*b46;
+        r_[12] = -b21*b46 + b41*b8;
+        r_[13] = b28*b46 + b48*b8;
+        r_[14] = -b26*b46 + b50*b8 + b51*b9 + b52*b9 - b53*b8;
         r_[15] = -b46;
-        r_[16] = b0*b54;
-        r_[17] = b0*b55;
-        r_[18] = -b2*b41 - b21*b57;
-        r_[19] = b2*b22*b5*b56 - b2*b48;
-        r_[20] = b0*b49 + b0*b51 + b2*b50 - b2*b53 - b26*b57;
+        r_[16] = b54*b8;
+        r_[17] = b55*b8;
+        r_[18] = -b21*b57 - b41*b9;
+        r_[19] = b2*b22*b56*b9 - b48*b9;
+        r_[20] = -b26*b57 - b50*b9 + b51*b8 + b52*b8 + b53*b9;
         r_[21] = -b57;
-        r_[22] = -b2*b54;
-        r_[23] = -b2*b55;
+        r_[22] = -b54*b9;
+        r_[23] = -b55*b9;
         r_[24] = -b21*b59;
-        r_[25] = b25*b43*b58;
+        r_[25] = b25*b45*b58;
         r_[26] = p[1]*b17*b35*b36 - b26*b59;
         r_[27] = -b59;
         r_[28] = 0.0;
@@ -1032,15 +1032,15 @@ int bouncing_disk_table_poincare_time(const double *x, const double *u_prev, con
     }
     (void)bouncing_disk_tolerances(tol_);
     {
-        const double a0 = cos(u_prev[0]);
-        const double a1 = a0*x[3];
-        const double a2 = sin(u_prev[0]);
-        const double a3 = a2*x[2];
+        const double a0 = sin(u_prev[0]);
+        const double a1 = a0*x[2];
+        const double a2 = cos(u_prev[0]);
+        const double a3 = a2*x[3];
         const double a4 = sin(u[0]);
         const double a5 = cos(u[0]);
-        const double a6 = (p[1] + a2*x[0] + u_prev[1])/a0;
+        const double a6 = (p[1] + a0*x[0] + u_prev[1])/a2;
         const double a7 = p[1] + a4*x[0] - a5*a6 + u[1];
-        if (!(a1 - a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
+        if (!(-a1 + a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
@@ -1084,14 +1084,14 @@ int bouncing_disk_table_poincare_time(const double *x, const double *u_prev, con
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = sin(u[0]);
-        const double b1 = t_hit_*x[2] + x[0];
-        const double b2 = cos(u[0]);
-        const double b3 = -1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*x[3] + (p[1] + u_prev[1] + x[0]*sin(u_prev[0]))/cos(u_prev[0]);
-        if (!(9.313225746154785e-10 - fabs(p[1] + b0*b1 - b2*b3 + u[1])/(fmax(fabs(b1), fmax(fabs(b3), fabs(t_hit_*x[4] + x[1]))) + 1.0) > 0.0)) {
+        const double b0 = t_hit_*x[2] + x[0];
+        const double b1 = -1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*x[3] + (p[1] + u_prev[1] + x[0]*sin(u_prev[0]))/cos(u_prev[0]);
+        const double b2 = sin(u[0]);
+        const double b3 = cos(u[0]);
+        if (!(9.313225746154785e-10 - fabs(p[1] + b0*b2 - b1*b3 + u[1])/(fmax(fabs(b0), fmax(fabs(b1), fabs(t_hit_*x[4] + x[1]))) + 1.0) > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b0*x[2] - b2*(-p[3]*t_hit_ + x[3]) + ud[0]*(b0*b3 + b1*b2) + ud[1] > 0.0)) {
+        if (!(b2*x[2] - b3*(-p[3]*t_hit_ + x[3]) + ud[0]*(b0*b3 + b1*b2) + ud[1] > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
         r_[0] = t_hit_;
@@ -1155,15 +1155,15 @@ int bouncing_disk_table_poincare_time_grad(const double *x, const double *u_prev
     }
     (void)bouncing_disk_tolerances(tol_);
     {
-        const double a0 = cos(u_prev[0]);
-        const double a1 = a0*x[3];
-        const double a2 = sin(u_prev[0]);
-        const double a3 = a2*x[2];
+        const double a0 = sin(u_prev[0]);
+        const double a1 = a0*x[2];
+        const double a2 = cos(u_prev[0]);
+        const double a3 = a2*x[3];
         const double a4 = sin(u[0]);
         const double a5 = cos(u[0]);
-        const double a6 = (p[1] + a2*x[0] + u_prev[1])/a0;
+        const double a6 = (p[1] + a0*x[0] + u_prev[1])/a2;
         const double a7 = p[1] + a4*x[0] - a5*a6 + u[1];
-        if (!(a1 - a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
+        if (!(-a1 + a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
@@ -1207,35 +1207,35 @@ int bouncing_disk_table_poincare_time_grad(const double *x, const double *u_prev
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = sin(u[0]);
-        const double b1 = t_hit_*x[2] + x[0];
-        const double b2 = cos(u[0]);
-        const double b3 = ((t_hit_)*(t_hit_));
-        const double b4 = cos(u_prev[0]);
-        const double b5 = (1.0/((b4)));
-        const double b6 = sin(u_prev[0]);
-        const double b7 = p[1] + b6*x[0] + u_prev[1];
-        const double b8 = b5*b7;
-        const double b9 = -1.0/2.0*b3*p[3] + b8 + t_hit_*x[3];
-        const double b10 = b0*x[2];
+        const double b0 = t_hit_*x[2] + x[0];
+        const double b1 = cos(u_prev[0]);
+        const double b2 = (1.0/((b1)));
+        const double b3 = sin(u_prev[0]);
+        const double b4 = p[1] + b3*x[0] + u_prev[1];
+        const double b5 = b2*b4;
+        const double b6 = ((t_hit_)*(t_hit_));
+        const double b7 = b5 - 1.0/2.0*b6*p[3] + t_hit_*x[3];
+        const double b8 = sin(u[0]);
+        const double b9 = cos(u[0]);
+        const double b10 = b8*x[2];
         const double b11 = p[3]*t_hit_;
-        const double b12 = (1.0/((b10 + b11*b2 - b2*x[3])));
+        const double b12 = (1.0/((b10 + b11*b9 - b9*x[3])));
         const double b13 = b12*t_hit_;
-        const double b14 = b2*x[0];
-        if (!(9.313225746154785e-10 - fabs(p[1] + b0*b1 - b2*b9 + u[1])/(fmax(fabs(b1), fmax(fabs(b9), fabs(t_hit_*x[4] + x[1]))) + 1.0) > 0.0)) {
+        const double b14 = b9*x[0];
+        if (!(9.313225746154785e-10 - fabs(p[1] + b0*b8 - b7*b9 + u[1])/(fmax(fabs(b0), fmax(fabs(b7), fabs(t_hit_*x[4] + x[1]))) + 1.0) > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b10 - b2*(-b11 + x[3]) + ud[0]*(b0*b9 + b1*b2) + ud[1] > 0.0)) {
+        if (!(b10 - b9*(-b11 + x[3]) + ud[0]*(b0*b9 + b7*b8) + ud[1] > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b12*(-b0 + b2*b5*b6);
+        r_[0] = b12*(b2*b3*b9 - b8);
         r_[1] = 0.0;
-        r_[2] = -b0*b13;
-        r_[3] = b13*b2;
+        r_[2] = -b13*b8;
+        r_[3] = b13*b9;
         r_[4] = 0.0;
-        r_[5] = b12*(b14 + b2*b6*b7/((b4)*(b4)));
-        r_[6] = b12*b2*b5;
-        r_[7] = b12*((1.0/2.0)*b0*b3*p[3] - b0*b8 - b14 - t_hit_*(b0*x[3] + b2*x[2]));
+        r_[5] = b12*(b14 + b3*b4*b9/((b1)*(b1)));
+        r_[6] = b12*b2*b9;
+        r_[7] = b12*(-b14 - b5*b8 + (1.0/2.0)*b6*b8*p[3] - t_hit_*(b8*x[3] + b9*x[2]));
         r_[8] = -b12;
         r_[9] = 0.0;
         r_[10] = 0.0;
@@ -1299,15 +1299,15 @@ int bouncing_disk_table_poincare_step(const double *x, const double *u_prev, con
     }
     (void)bouncing_disk_tolerances(tol_);
     {
-        const double a0 = cos(u_prev[0]);
-        const double a1 = a0*x[3];
-        const double a2 = sin(u_prev[0]);
-        const double a3 = a2*x[2];
+        const double a0 = sin(u_prev[0]);
+        const double a1 = a0*x[2];
+        const double a2 = cos(u_prev[0]);
+        const double a3 = a2*x[3];
         const double a4 = sin(u[0]);
         const double a5 = cos(u[0]);
-        const double a6 = (p[1] + a2*x[0] + u_prev[1])/a0;
+        const double a6 = (p[1] + a0*x[0] + u_prev[1])/a2;
         const double a7 = p[1] + a4*x[0] - a5*a6 + u[1];
-        if (!(a1 - a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
+        if (!(-a1 + a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
@@ -1351,31 +1351,31 @@ int bouncing_disk_table_poincare_step(const double *x, const double *u_prev, con
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = sin(u[0]);
-        const double b1 = t_hit_*x[2];
-        const double b2 = b1 + x[0];
-        const double b3 = cos(u[0]);
-        const double b4 = (1.0/2.0)*p[3]*((t_hit_)*(t_hit_));
-        const double b5 = cos(u_prev[0]);
-        const double b6 = (1.0/((b5)));
-        const double b7 = sin(u_prev[0]);
-        const double b8 = p[1] + b7*x[0] + u_prev[1];
-        const double b9 = b6*b8;
-        const double b10 = -b4 + b9 + t_hit_*x[3];
-        const double b11 = b0*b2 - b10*b3;
-        const double b12 = t_hit_*x[4];
-        const double b13 = b12 + x[1];
-        const double b14 = b2*b3;
-        const double b15 = b0*b10;
+        const double b0 = t_hit_*x[4];
+        const double b1 = b0 + x[1];
+        const double b2 = t_hit_*x[2];
+        const double b3 = b2 + x[0];
+        const double b4 = cos(u_prev[0]);
+        const double b5 = (1.0/((b4)));
+        const double b6 = sin(u_prev[0]);
+        const double b7 = p[1] + b6*x[0] + u_prev[1];
+        const double b8 = b5*b7;
+        const double b9 = (1.0/2.0)*p[3]*((t_hit_)*(t_hit_));
+        const double b10 = b8 - b9 + t_hit_*x[3];
+        const double b11 = sin(u[0]);
+        const double b12 = cos(u[0]);
+        const double b13 = -b10*b12 + b11*b3;
+        const double b14 = b12*b3;
+        const double b15 = b10*b11;
         const double b16 = b14 + b15;
-        const double b17 = b0*x[2];
+        const double b17 = b11*x[2];
         const double b18 = p[3]*t_hit_;
         const double b19 = b18 - x[3];
         const double b20 = -b19;
-        const double b21 = b17 - b20*b3;
+        const double b21 = -b12*b20 + b17;
         const double b22 = b16*ud[0] + b21 + ud[1];
-        const double b23 = b3*x[2];
-        const double b24 = b0*b20;
+        const double b23 = b12*x[2];
+        const double b24 = b11*b20;
         const double b25 = b23 + b24;
         const double b26 = p[1]*x[4] + b25;
         const double b27 = (1.0/((p[0])));
@@ -1387,97 +1387,97 @@ int bouncing_disk_table_poincare_step(const double *x, const double *u_prev, con
         const double b33 = -b22 - b32;
         const double b34 = -b26;
         const double b35 = b31*b34;
-        const double b36 = b0*b33 + b3*b35;
-        const double b37 = -b0*b35 + b3*b33;
+        const double b36 = b11*b33 + b12*b35;
+        const double b37 = -b11*b35 + b12*b33;
         const double b38 = p[1]*b28*b30;
-        const double b39 = b6*b7;
-        const double b40 = b0 - b3*b39;
-        const double b41 = b18*b3;
-        const double b42 = (1.0/((b17 - b3*x[3] + b41)));
+        const double b39 = b5*b6;
+        const double b40 = b11 - b12*b39;
+        const double b41 = b12*b18;
+        const double b42 = (1.0/((-b12*x[3] + b17 + b41)));
         const double b43 = b42*x[2];
-        const double b44 = b0*b42;
-        const double b45 = b3*b42;
+        const double b44 = b11*b42;
+        const double b45 = b12*b42;
         const double b46 = b42*x[4];
-        const double b47 = ud[0]*(b0*b39 + b3);
+        const double b47 = ud[0]*(b11*b39 + b12);
         const double b48 = (1.0/((b32)));
         const double b49 = b22*b48;
         const double b50 = -b47*b49 - b47;
-        const double b51 = b3*p[3];
-        const double b52 = b0*b31;
-        const double b53 = b25*ud[0];
-        const double b54 = b26*b31;
-        const double b55 = b0*b54;
-        const double b56 = -b48*((1.0/2.0)*b22*(2.0*b51 + 2.0*b53) - b55*p[3]) - b51 - b53;
-        const double b57 = b42*(b0*b56 + b51*b52);
-        const double b58 = t_hit_*ud[0];
-        const double b59 = 2.0*b0;
-        const double b60 = 2.0*b3;
+        const double b51 = b12*p[3];
+        const double b52 = b25*ud[0];
+        const double b53 = b26*b31;
+        const double b54 = b11*b53;
+        const double b55 = -b48*((1.0/2.0)*b22*(2.0*b51 + 2.0*b52) - b54*p[3]) - b51 - b52;
+        const double b56 = b11*b31;
+        const double b57 = b42*(b11*b55 + b51*b56);
+        const double b58 = 2.0*b11;
+        const double b59 = 2.0*b12;
+        const double b60 = t_hit_*ud[0];
         const double b61 = (1.0/2.0)*b22;
-        const double b62 = -b0 - b3*b58 - b48*(b3*b54 + b61*(b58*b60 + b59));
+        const double b62 = -b11 - b12*b60 - b48*(b12*b53 + b61*(b58 + b59*b60));
         const double b63 = b57*t_hit_;
-        const double b64 = b3*b31;
-        const double b65 = b0*b64;
-        const double b66 = -b0*b58 + b3 - b48*(b55 + b61*(b58*b59 - b60));
-        const double b67 = ((b0)*(b0));
-        const double b68 = b27*b30*b67*p[3] - b3*b56 - p[3];
+        const double b64 = -b11*b60 + b12 - b48*(b54 + b61*(b58*b60 - b59));
+        const double b65 = b12*b31;
+        const double b66 = b11*b65;
+        const double b67 = ((b11)*(b11));
+        const double b68 = -b12*b55 + b27*b30*b67*p[3] - p[3];
         const double b69 = b42*b68;
         const double b70 = b69*t_hit_;
         const double b71 = b38*b44;
         const double b72 = b71*p[3];
-        const double b73 = b3*x[0];
-        const double b74 = b7*b8/((b5)*(b5));
-        const double b75 = b3*b74 + b73;
+        const double b73 = b12*x[0];
+        const double b74 = b6*b7/((b4)*(b4));
+        const double b75 = b12*b74 + b73;
         const double b76 = -b75;
-        const double b77 = -b0*b4 + b0*b9 + b73 + t_hit_*(b0*x[3] + b23);
-        const double b78 = b3*b6;
-        const double b79 = b0*ud[0];
+        const double b77 = b11*b8 - b11*b9 + b73 + t_hit_*(b11*x[3] + b23);
+        const double b78 = b12*b5;
+        const double b79 = b11*ud[0];
         const double b80 = b79*(b74 + x[0]);
         const double b81 = -b49*b80 - b80;
-        const double b82 = b6*b79;
+        const double b82 = b5*b79;
         const double b83 = -b49*b82 - b82;
-        const double b84 = -b11*ud[0];
-        const double b85 = -b25 - b48*((1.0/2.0)*b54*(-2.0*b17 + 2.0*b20*b3) + b61*(2.0*b23 + 2.0*b24 + 2.0*b84)) - b84;
+        const double b84 = -b13*ud[0];
+        const double b85 = -b25 - b48*((1.0/2.0)*b53*(2.0*b12*b20 - 2.0*b17) + b61*(2.0*b23 + 2.0*b24 + 2.0*b84)) - b84;
         const double b86 = -b16 - 1.0/2.0*b49*(2.0*b14 + 2.0*b15);
         const double b87 = -b49 - 1.0;
         const double b88 = b42*t_hit_;
-        if (!(9.313225746154785e-10 - fabs(p[1] + b11 + u[1])/(fmax(fabs(b10), fmax(fabs(b13), fabs(b2))) + 1.0) > 0.0)) {
+        if (!(9.313225746154785e-10 - fabs(p[1] + b13 + u[1])/(fmax(fabs(b1), fmax(fabs(b10), fabs(b3))) + 1.0) > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         if (!(b22 > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b2;
-        r_[1] = b13;
+        r_[0] = b3;
+        r_[1] = b1;
         r_[2] = b36 + x[2];
         r_[3] = -b19 - b37;
         r_[4] = b34*b38 + x[4];
         r_[5] = -b40*b43 + 1.0;
         r_[6] = 0.0;
-        r_[7] = -b1*b44 + t_hit_;
-        r_[8] = b1*b45;
+        r_[7] = -b2*b44 + t_hit_;
+        r_[8] = b2*b45;
         r_[9] = 0.0;
         r_[10] = -b40*b46;
         r_[11] = 1.0;
-        r_[12] = -b12*b44;
-        r_[13] = b12*b45;
+        r_[12] = -b0*b44;
+        r_[13] = b0*b45;
         r_[14] = t_hit_;
-        r_[15] = b0*b50 - b40*b57;
+        r_[15] = b11*b50 - b40*b57;
         r_[16] = 0.0;
-        r_[17] = b0*b62 - b0*b63 - ((b3)*(b3))*b31 + 1.0;
-        r_[18] = b0*b66 + b3*b63 - b65;
-        r_[19] = -p[1]*b48*b55 - p[1]*b64;
-        r_[20] = -b3*b50 - b40*b69;
+        r_[17] = b11*b62 - b11*b63 - ((b12)*(b12))*b31 + 1.0;
+        r_[18] = b11*b64 + b12*b63 - b66;
+        r_[19] = -p[1]*b48*b54 - p[1]*b65;
+        r_[20] = -b12*b50 - b40*b69;
         r_[21] = 0.0;
-        r_[22] = -b0*b70 - b3*b62 - b65;
-        r_[23] = -b3*b66 + b3*b70 - b31*b67 + 1.0;
-        r_[24] = p[1]*b26*b27*b3*b30*b48 - p[1]*b52;
+        r_[22] = -b11*b70 - b12*b62 - b66;
+        r_[23] = -b12*b64 + b12*b70 - b31*b67 + 1.0;
+        r_[24] = p[1]*b12*b26*b27*b30*b48 - p[1]*b56;
         r_[25] = -b40*b72;
         r_[26] = 0.0;
-        r_[27] = -b18*b38*b42*b67 - b3*b38;
-        r_[28] = -b0*b38 + b41*b71;
+        r_[27] = -b12*b38 - b18*b38*b42*b67;
+        r_[28] = -b11*b38 + b41*b71;
         r_[29] = -b29*b30 + 1.0;
         r_[30] = -b43*b76;
-        r_[31] = b23*b42*b6;
+        r_[31] = b23*b42*b5;
         r_[32] = -b43*b77;
         r_[33] = -b43;
         r_[34] = 0.0;
@@ -1488,20 +1488,20 @@ int bouncing_disk_table_poincare_step(const double *x, const double *u_prev, con
         r_[39] = -b46;
         r_[40] = 0.0;
         r_[41] = 0.0;
-        r_[42] = b0*b81 - b57*b76;
-        r_[43] = b0*b83 + b57*b78;
-        r_[44] = b0*b85 + b21*b64 + b37 - b57*b77;
+        r_[42] = b11*b81 - b57*b76;
+        r_[43] = b11*b83 + b57*b78;
+        r_[44] = b11*b85 + b21*b65 + b37 - b57*b77;
         r_[45] = -b57;
-        r_[46] = b0*b86;
-        r_[47] = b0*b87;
-        r_[48] = -b3*b81 - b69*b76;
-        r_[49] = b3*b42*b6*b68 - b3*b83;
-        r_[50] = b21*b52 - b3*b85 + b36 - b69*b77;
+        r_[46] = b11*b86;
+        r_[47] = b11*b87;
+        r_[48] = -b12*b81 - b69*b76;
+        r_[49] = b12*b42*b5*b68 - b12*b83;
+        r_[50] = -b12*b85 + b21*b56 + b36 - b69*b77;
         r_[51] = -b69;
-        r_[52] = -b3*b86;
-        r_[53] = -b3*b87;
+        r_[52] = -b12*b86;
+        r_[53] = -b12*b87;
         r_[54] = -b72*b76;
-        r_[55] = b51*b6*b71;
+        r_[55] = b5*b51*b71;
         r_[56] = p[1]*b21*b28*b30 - b72*b77;
         r_[57] = -b72;
         r_[58] = 0.0;
@@ -1509,11 +1509,11 @@ int bouncing_disk_table_poincare_step(const double *x, const double *u_prev, con
         r_[60] = t_hit_;
         r_[61] = -b40*b42;
         r_[62] = 0.0;
-        r_[63] = -b0*b88;
-        r_[64] = b3*b88;
+        r_[63] = -b11*b88;
+        r_[64] = b12*b88;
         r_[65] = 0.0;
         r_[66] = b42*b75;
-        r_[67] = b45*b6;
+        r_[67] = b45*b5;
         r_[68] = -b42*b77;
         r_[69] = -b42;
         r_[70] = 0.0;

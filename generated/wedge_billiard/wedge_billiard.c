@@ -223,8 +223,8 @@ int wedge_billiard_right_reset(const double *q, const double *qd_minus, const do
         const double a0 = u[0] + p[1];
         const double a1 = cos(a0);
         const double a2 = sin(a0);
-        const double a3 = a1*qd_minus[0];
-        const double a4 = ud[0]*(-a1*q[1] - a2*q[0]);
+        const double a3 = ud[0]*(-a1*q[1] - a2*q[0]);
+        const double a4 = a1*qd_minus[0];
         const double a5 = 2.0*a2*qd_minus[1] - 2.0*a3 - 2.0*a4;
         if (!(9.313225746154785e-10 - fabs(a1*q[0] - a2*q[1])/(fmax(fabs(q[0]), fabs(q[1])) + 1.0) > 0.0)) {
             return IMPACTGEN_DOMAIN;
@@ -736,30 +736,30 @@ int wedge_billiard_right_poincare(const double *x, const double *u_prev, const d
     (void)wedge_billiard_tolerances(tol_);
     {
         const double a0 = u_prev[0] + p[1];
-        const double a1 = sin(a0);
-        const double a2 = a1*x[2];
-        const double a3 = cos(a0);
-        const double a4 = a3*x[1];
+        const double a1 = cos(a0);
+        const double a2 = a1*x[1];
+        const double a3 = sin(a0);
+        const double a4 = a3*x[2];
         const double a5 = u[0] + p[1];
         const double a6 = sin(a5);
-        const double a7 = cos(a5);
-        const double a8 = (1.0/((a3)));
-        const double a9 = a1*a7*a8*x[0] - a6*x[0];
+        const double a7 = (1.0/((a1)));
+        const double a8 = cos(a5);
+        const double a9 = a3*a7*a8*x[0] - a6*x[0];
         const double a10 = (1.0/2.0)*p[0];
-        const double a11 = a1*a8*x[0];
+        const double a11 = a3*a7*x[0];
         const double a12 = (1.0/((fmax(fabs(a11), fabs(x[0])) + 1.0)));
         const double a13 = u[1] + p[1];
         const double a14 = sin(a13);
         const double a15 = cos(a13);
         const double a16 = -a11*a15 - a14*x[0];
-        if (!(a2 - a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
+        if (!(-a2 + a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
             const double h_ = a12*a9;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a7*x[1], c2_ = a10*a6;
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a8*x[1], c2_ = a10*a6;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -824,25 +824,25 @@ int wedge_billiard_right_poincare(const double *x, const double *u_prev, const d
         const double b2 = t_hit_*x[1] + x[0]*sin(b1)/cos(b1);
         const double b3 = (1.0/((fmax(fabs(b0), fabs(b2)) + 1.0)));
         const double b4 = u[0] + p[1];
-        const double b5 = sin(b4);
-        const double b6 = cos(b4);
-        const double b7 = -b0*b5 + b2*b6;
-        const double b8 = ud[0]*(-b0*b6 - b2*b5);
-        const double b9 = b6*x[1];
+        const double b5 = cos(b4);
+        const double b6 = sin(b4);
+        const double b7 = -b0*b6 + b2*b5;
+        const double b8 = ud[0]*(-b0*b5 - b2*b6);
+        const double b9 = b5*x[1];
         const double b10 = p[0]*t_hit_ - x[2];
         const double b11 = -b10;
-        const double b12 = -b11*b5 + b9;
+        const double b12 = -b11*b6 + b9;
         const double b13 = u[1] + p[1];
-        const double b14 = sin(b13);
-        const double b15 = cos(b13);
-        const double b16 = 2.0*b11*b5 - 2.0*b8 - 2.0*b9;
+        const double b14 = cos(b13);
+        const double b15 = sin(b13);
+        const double b16 = 2.0*b11*b6 - 2.0*b8 - 2.0*b9;
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 0;
         if (best_ != 0 && fabs(b3*b7) < tol_[0] && (b12) > best_tol_) {
             ++n_at_;
             target_at_ = 1;
         }
-        if (best_ != 1 && fabs(b3*(-b0*b14 - b15*b2)) < tol_[0] && (-b11*b14 - b15*x[1]) > best_tol_) {
+        if (best_ != 1 && fabs(b3*(-b0*b15 - b14*b2)) < tol_[0] && (-b11*b15 - b14*x[1]) > best_tol_) {
             ++n_at_;
         }
         if (!target_at_) {
@@ -858,8 +858,8 @@ int wedge_billiard_right_poincare(const double *x, const double *u_prev, const d
             return IMPACTGEN_NO_IMPACT;
         }
         r_[0] = b0;
-        r_[1] = b16*b6 + x[1];
-        r_[2] = -b10 - b16*b5;
+        r_[1] = b16*b5 + x[1];
+        r_[2] = -b10 - b16*b6;
     }
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -921,30 +921,30 @@ int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, c
     (void)wedge_billiard_tolerances(tol_);
     {
         const double a0 = u_prev[0] + p[1];
-        const double a1 = sin(a0);
-        const double a2 = a1*x[2];
-        const double a3 = cos(a0);
-        const double a4 = a3*x[1];
+        const double a1 = cos(a0);
+        const double a2 = a1*x[1];
+        const double a3 = sin(a0);
+        const double a4 = a3*x[2];
         const double a5 = u[0] + p[1];
         const double a6 = sin(a5);
-        const double a7 = cos(a5);
-        const double a8 = (1.0/((a3)));
-        const double a9 = a1*a7*a8*x[0] - a6*x[0];
+        const double a7 = (1.0/((a1)));
+        const double a8 = cos(a5);
+        const double a9 = a3*a7*a8*x[0] - a6*x[0];
         const double a10 = (1.0/2.0)*p[0];
-        const double a11 = a1*a8*x[0];
+        const double a11 = a3*a7*x[0];
         const double a12 = (1.0/((fmax(fabs(a11), fabs(x[0])) + 1.0)));
         const double a13 = u[1] + p[1];
         const double a14 = sin(a13);
         const double a15 = cos(a13);
         const double a16 = -a11*a15 - a14*x[0];
-        if (!(a2 - a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
+        if (!(-a2 + a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
             const double h_ = a12*a9;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a7*x[1], c2_ = a10*a6;
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a8*x[1], c2_ = a10*a6;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -1012,30 +1012,30 @@ int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, c
         const double b5 = b4*x[0] + t_hit_*x[1];
         const double b6 = (1.0/((fmax(fabs(b0), fabs(b5)) + 1.0)));
         const double b7 = u[0] + p[1];
-        const double b8 = sin(b7);
-        const double b9 = cos(b7);
-        const double b10 = -b0*b8 + b5*b9;
-        const double b11 = b9*x[1];
+        const double b8 = cos(b7);
+        const double b9 = sin(b7);
+        const double b10 = -b0*b9 + b5*b8;
+        const double b11 = b8*x[1];
         const double b12 = p[0]*t_hit_;
         const double b13 = -b12 + x[2];
-        const double b14 = b13*b8;
+        const double b14 = b13*b9;
         const double b15 = b11 - b14;
         const double b16 = u[1] + p[1];
-        const double b17 = sin(b16);
-        const double b18 = cos(b16);
-        const double b19 = (1.0/((b11 + b12*b8 - b8*x[2])));
-        const double b20 = b19*(b2*b3*b9 - b8);
-        const double b21 = b13*b9;
+        const double b17 = cos(b16);
+        const double b18 = sin(b16);
+        const double b19 = (1.0/((b11 + b12*b9 - b9*x[2])));
+        const double b20 = b19*(b2*b3*b8 - b9);
+        const double b21 = b13*b8;
         const double b22 = b19*t_hit_;
-        const double b23 = -b4*b8 - b9;
-        const double b24 = 2.0*b9;
+        const double b23 = -b4*b9 - b8;
+        const double b24 = 2.0*b8;
         const double b25 = b24*ud[0];
-        const double b26 = 2.0*b8;
-        const double b27 = -b26*p[0] - 2.0*ud[0]*(-b21 - b8*x[1]);
+        const double b26 = 2.0*b9;
+        const double b27 = -b26*p[0] - 2.0*ud[0]*(-b21 - b9*x[1]);
         const double b28 = b26*ud[0];
         const double b29 = -b24 + b28*t_hit_;
         const double b30 = b25*t_hit_ + b26;
-        const double b31 = b27*b8;
+        const double b31 = b27*b9;
         const double b32 = -b31 - p[0];
         const double b33 = b22*b32;
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
@@ -1044,7 +1044,7 @@ int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, c
             ++n_at_;
             target_at_ = 1;
         }
-        if (best_ != 1 && fabs(b6*(-b0*b17 - b18*b5)) < tol_[0] && (-b13*b17 - b18*x[1]) > best_tol_) {
+        if (best_ != 1 && fabs(b6*(-b0*b18 - b17*b5)) < tol_[0] && (-b13*b18 - b17*x[1]) > best_tol_) {
             ++n_at_;
         }
         if (!target_at_) {
@@ -1056,18 +1056,18 @@ int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, c
         if (!(-b6*fabs(b10) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b15 + ud[0]*(-b0*b9 - b5*b8) > 0.0)) {
+        if (!(b15 + ud[0]*(-b0*b8 - b5*b9) > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
         r_[0] = -b13*b20 + 1.0;
         r_[1] = -b21*b22;
         r_[2] = b14*b22 + t_hit_;
-        r_[3] = -b20*b27*b9 - b23*b25;
-        r_[4] = -b22*b27*((b9)*(b9)) + b29*b9 + 1.0;
-        r_[5] = b22*b31*b9 + b30*b9;
+        r_[3] = -b20*b27*b8 - b23*b25;
+        r_[4] = -b22*b27*((b8)*(b8)) + b29*b8 + 1.0;
+        r_[5] = b22*b31*b8 + b30*b8;
         r_[6] = -b20*b32 + b23*b28;
-        r_[7] = -b29*b8 - b33*b9;
-        r_[8] = -b30*b8 + b33*b8 + 1.0;
+        r_[7] = -b29*b9 - b33*b8;
+        r_[8] = -b30*b9 + b33*b9 + 1.0;
     }
     for (i_ = 0; i_ < 9; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -1129,30 +1129,30 @@ int wedge_billiard_right_poincare_jac_u(const double *x, const double *u_prev, c
     (void)wedge_billiard_tolerances(tol_);
     {
         const double a0 = u_prev[0] + p[1];
-        const double a1 = sin(a0);
-        const double a2 = a1*x[2];
-        const double a3 = cos(a0);
-        const double a4 = a3*x[1];
+        const double a1 = cos(a0);
+        const double a2 = a1*x[1];
+        const double a3 = sin(a0);
+        const double a4 = a3*x[2];
         const double a5 = u[0] + p[1];
         const double a6 = sin(a5);
-        const double a7 = cos(a5);
-        const double a8 = (1.0/((a3)));
-        const double a9 = a1*a7*a8*x[0] - a6*x[0];
+        const double a7 = (1.0/((a1)));
+        const double a8 = cos(a5);
+        const double a9 = a3*a7*a8*x[0] - a6*x[0];
         const double a10 = (1.0/2.0)*p[0];
-        const double a11 = a1*a8*x[0];
+        const double a11 = a3*a7*x[0];
         const double a12 = (1.0/((fmax(fabs(a11), fabs(x[0])) + 1.0)));
         const double a13 = u[1] + p[1];
         const double a14 = sin(a13);
         const double a15 = cos(a13);
         const double a16 = -a11*a15 - a14*x[0];
-        if (!(a2 - a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
+        if (!(-a2 + a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
             const double h_ = a12*a9;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a7*x[1], c2_ = a10*a6;
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a8*x[1], c2_ = a10*a6;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -1215,49 +1215,49 @@ int wedge_billiard_right_poincare_jac_u(const double *x, const double *u_prev, c
         const double b0 = (1.0/2.0)*p[0]*((t_hit_)*(t_hit_));
         const double b1 = -b0 + t_hit_*x[2] + x[0];
         const double b2 = u_prev[0] + p[1];
-        const double b3 = sin(b2);
-        const double b4 = cos(b2);
-        const double b5 = b3*x[0]/b4;
+        const double b3 = cos(b2);
+        const double b4 = sin(b2);
+        const double b5 = b4*x[0]/b3;
         const double b6 = b5 + t_hit_*x[1];
         const double b7 = (1.0/((fmax(fabs(b1), fabs(b6)) + 1.0)));
         const double b8 = u[0] + p[1];
-        const double b9 = sin(b8);
-        const double b10 = cos(b8);
-        const double b11 = -b1*b9 + b10*b6;
-        const double b12 = b1*b10;
-        const double b13 = b6*b9;
+        const double b9 = cos(b8);
+        const double b10 = sin(b8);
+        const double b11 = -b1*b10 + b6*b9;
+        const double b12 = b10*b6;
+        const double b13 = b1*b9;
         const double b14 = ud[0]*(-b12 - b13);
-        const double b15 = b10*x[1];
+        const double b15 = b9*x[1];
         const double b16 = p[0]*t_hit_;
         const double b17 = -b16 + x[2];
-        const double b18 = b15 - b17*b9;
+        const double b18 = -b10*b17 + b15;
         const double b19 = u[1] + p[1];
-        const double b20 = sin(b19);
-        const double b21 = cos(b19);
-        const double b22 = b10*x[0];
-        const double b23 = ((b3)*(b3))/((b4)*(b4));
+        const double b20 = cos(b19);
+        const double b21 = sin(b19);
+        const double b22 = b9*x[0];
+        const double b23 = ((b4)*(b4))/((b3)*(b3));
         const double b24 = b22*b23 + b22;
-        const double b25 = (1.0/((b15 + b16*b9 - b9*x[2])));
+        const double b25 = (1.0/((b10*b16 - b10*x[2] + b15)));
         const double b26 = b17*b25;
-        const double b27 = b9*x[1];
-        const double b28 = b0*b10 - b22 - b5*b9 + t_hit_*(-b10*x[2] - b27);
-        const double b29 = b23*x[0] + x[0];
-        const double b30 = 2.0*b9;
-        const double b31 = b10*b17;
-        const double b32 = 2.0*ud[0];
-        const double b33 = -b30*p[0] - b32*(-b27 - b31);
-        const double b34 = b10*b25*b33;
-        const double b35 = -2.0*b14 - 2.0*b15 + 2.0*b17*b9;
-        const double b36 = b11*b32 + 2.0*b27 + 2.0*b31;
+        const double b27 = b10*x[1];
+        const double b28 = b0*b9 - b10*b5 - b22 + t_hit_*(-b27 - b9*x[2]);
+        const double b29 = 2.0*b10;
+        const double b30 = b17*b9;
+        const double b31 = 2.0*ud[0];
+        const double b32 = -b29*p[0] - b31*(-b27 - b30);
+        const double b33 = b25*b32*b9;
+        const double b34 = b23*x[0] + x[0];
+        const double b35 = 2.0*b10*b17 - 2.0*b14 - 2.0*b15;
+        const double b36 = b11*b31 + 2.0*b27 + 2.0*b30;
         const double b37 = 2.0*b12 + 2.0*b13;
-        const double b38 = b25*(-b33*b9 - p[0]);
+        const double b38 = b25*(-b10*b32 - p[0]);
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 0;
         if (best_ != 0 && fabs(b11*b7) < tol_[0] && (b18) > best_tol_) {
             ++n_at_;
             target_at_ = 1;
         }
-        if (best_ != 1 && fabs(b7*(-b1*b20 - b21*b6)) < tol_[0] && (-b17*b20 - b21*x[1]) > best_tol_) {
+        if (best_ != 1 && fabs(b7*(-b1*b21 - b20*b6)) < tol_[0] && (-b17*b21 - b20*x[1]) > best_tol_) {
             ++n_at_;
         }
         if (!target_at_) {
@@ -1278,17 +1278,17 @@ int wedge_billiard_right_poincare_jac_u(const double *x, const double *u_prev, c
         r_[3] = 0.0;
         r_[4] = 0.0;
         r_[5] = 0.0;
-        r_[6] = b10*b29*b30*ud[0] - b24*b34;
+        r_[6] = -b24*b33 + b29*b34*b9*ud[0];
         r_[7] = 0.0;
-        r_[8] = b10*b36 - b28*b34 - b35*b9;
+        r_[8] = -b10*b35 - b28*b33 + b36*b9;
         r_[9] = 0.0;
-        r_[10] = b10*b37;
+        r_[10] = b37*b9;
         r_[11] = 0.0;
-        r_[12] = -b24*b38 - b29*b32*((b9)*(b9));
+        r_[12] = -((b10)*(b10))*b31*b34 - b24*b38;
         r_[13] = 0.0;
-        r_[14] = -b10*b35 - b28*b38 - b36*b9;
+        r_[14] = -b10*b36 - b28*b38 - b35*b9;
         r_[15] = 0.0;
-        r_[16] = -b37*b9;
+        r_[16] = -b10*b37;
         r_[17] = 0.0;
     }
     for (i_ = 0; i_ < 18; ++i_) {
@@ -1351,30 +1351,30 @@ int wedge_billiard_right_poincare_time(const double *x, const double *u_prev, co
     (void)wedge_billiard_tolerances(tol_);
     {
         const double a0 = u_prev[0] + p[1];
-        const double a1 = sin(a0);
-        const double a2 = a1*x[2];
-        const double a3 = cos(a0);
-        const double a4 = a3*x[1];
+        const double a1 = cos(a0);
+        const double a2 = a1*x[1];
+        const double a3 = sin(a0);
+        const double a4 = a3*x[2];
         const double a5 = u[0] + p[1];
         const double a6 = sin(a5);
-        const double a7 = cos(a5);
-        const double a8 = (1.0/((a3)));
-        const double a9 = a1*a7*a8*x[0] - a6*x[0];
+        const double a7 = (1.0/((a1)));
+        const double a8 = cos(a5);
+        const double a9 = a3*a7*a8*x[0] - a6*x[0];
         const double a10 = (1.0/2.0)*p[0];
-        const double a11 = a1*a8*x[0];
+        const double a11 = a3*a7*x[0];
         const double a12 = (1.0/((fmax(fabs(a11), fabs(x[0])) + 1.0)));
         const double a13 = u[1] + p[1];
         const double a14 = sin(a13);
         const double a15 = cos(a13);
         const double a16 = -a11*a15 - a14*x[0];
-        if (!(a2 - a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
+        if (!(-a2 + a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
             const double h_ = a12*a9;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a7*x[1], c2_ = a10*a6;
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a8*x[1], c2_ = a10*a6;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -1439,21 +1439,21 @@ int wedge_billiard_right_poincare_time(const double *x, const double *u_prev, co
         const double b2 = t_hit_*x[1] + x[0]*sin(b1)/cos(b1);
         const double b3 = (1.0/((fmax(fabs(b0), fabs(b2)) + 1.0)));
         const double b4 = u[0] + p[1];
-        const double b5 = sin(b4);
-        const double b6 = cos(b4);
-        const double b7 = -b0*b5 + b2*b6;
+        const double b5 = cos(b4);
+        const double b6 = sin(b4);
+        const double b7 = -b0*b6 + b2*b5;
         const double b8 = -p[0]*t_hit_ + x[2];
-        const double b9 = -b5*b8 + b6*x[1];
+        const double b9 = b5*x[1] - b6*b8;
         const double b10 = u[1] + p[1];
-        const double b11 = sin(b10);
-        const double b12 = cos(b10);
+        const double b11 = cos(b10);
+        const double b12 = sin(b10);
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 0;
         if (best_ != 0 && fabs(b3*b7) < tol_[0] && (b9) > best_tol_) {
             ++n_at_;
             target_at_ = 1;
         }
-        if (best_ != 1 && fabs(b3*(-b0*b11 - b12*b2)) < tol_[0] && (-b11*b8 - b12*x[1]) > best_tol_) {
+        if (best_ != 1 && fabs(b3*(-b0*b12 - b11*b2)) < tol_[0] && (-b11*x[1] - b12*b8) > best_tol_) {
             ++n_at_;
         }
         if (!target_at_) {
@@ -1465,7 +1465,7 @@ int wedge_billiard_right_poincare_time(const double *x, const double *u_prev, co
         if (!(-b3*fabs(b7) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b9 + ud[0]*(-b0*b6 - b2*b5) > 0.0)) {
+        if (!(b9 + ud[0]*(-b0*b5 - b2*b6) > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
         r_[0] = t_hit_;
@@ -1530,30 +1530,30 @@ int wedge_billiard_right_poincare_time_grad(const double *x, const double *u_pre
     (void)wedge_billiard_tolerances(tol_);
     {
         const double a0 = u_prev[0] + p[1];
-        const double a1 = sin(a0);
-        const double a2 = a1*x[2];
-        const double a3 = cos(a0);
-        const double a4 = a3*x[1];
+        const double a1 = cos(a0);
+        const double a2 = a1*x[1];
+        const double a3 = sin(a0);
+        const double a4 = a3*x[2];
         const double a5 = u[0] + p[1];
         const double a6 = sin(a5);
-        const double a7 = cos(a5);
-        const double a8 = (1.0/((a3)));
-        const double a9 = a1*a7*a8*x[0] - a6*x[0];
+        const double a7 = (1.0/((a1)));
+        const double a8 = cos(a5);
+        const double a9 = a3*a7*a8*x[0] - a6*x[0];
         const double a10 = (1.0/2.0)*p[0];
-        const double a11 = a1*a8*x[0];
+        const double a11 = a3*a7*x[0];
         const double a12 = (1.0/((fmax(fabs(a11), fabs(x[0])) + 1.0)));
         const double a13 = u[1] + p[1];
         const double a14 = sin(a13);
         const double a15 = cos(a13);
         const double a16 = -a11*a15 - a14*x[0];
-        if (!(a2 - a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
+        if (!(-a2 + a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
             const double h_ = a12*a9;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a7*x[1], c2_ = a10*a6;
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a8*x[1], c2_ = a10*a6;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -1623,26 +1623,26 @@ int wedge_billiard_right_poincare_time_grad(const double *x, const double *u_pre
         const double b7 = b6*x[0] + t_hit_*x[1];
         const double b8 = (1.0/((fmax(fabs(b1), fabs(b7)) + 1.0)));
         const double b9 = u[0] + p[1];
-        const double b10 = sin(b9);
-        const double b11 = cos(b9);
-        const double b12 = -b1*b10 + b11*b7;
-        const double b13 = b11*x[1];
+        const double b10 = cos(b9);
+        const double b11 = sin(b9);
+        const double b12 = -b1*b11 + b10*b7;
+        const double b13 = b10*x[1];
         const double b14 = p[0]*t_hit_;
         const double b15 = -b14 + x[2];
-        const double b16 = -b10*b15 + b13;
+        const double b16 = -b11*b15 + b13;
         const double b17 = u[1] + p[1];
-        const double b18 = sin(b17);
-        const double b19 = cos(b17);
-        const double b20 = (1.0/((b10*b14 - b10*x[2] + b13)));
+        const double b18 = cos(b17);
+        const double b19 = sin(b17);
+        const double b20 = (1.0/((b11*b14 - b11*x[2] + b13)));
         const double b21 = b20*t_hit_;
-        const double b22 = b11*x[0];
+        const double b22 = b10*x[0];
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 0;
         if (best_ != 0 && fabs(b12*b8) < tol_[0] && (b16) > best_tol_) {
             ++n_at_;
             target_at_ = 1;
         }
-        if (best_ != 1 && fabs(b8*(-b1*b18 - b19*b7)) < tol_[0] && (-b15*b18 - b19*x[1]) > best_tol_) {
+        if (best_ != 1 && fabs(b8*(-b1*b19 - b18*b7)) < tol_[0] && (-b15*b19 - b18*x[1]) > best_tol_) {
             ++n_at_;
         }
         if (!target_at_) {
@@ -1654,15 +1654,15 @@ int wedge_billiard_right_poincare_time_grad(const double *x, const double *u_pre
         if (!(-b8*fabs(b12) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b16 + ud[0]*(-b1*b11 - b10*b7) > 0.0)) {
+        if (!(b16 + ud[0]*(-b1*b10 - b11*b7) > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b20*(b10 - b11*b6);
-        r_[1] = -b11*b21;
-        r_[2] = b10*b21;
+        r_[0] = b20*(-b10*b6 + b11);
+        r_[1] = -b10*b21;
+        r_[2] = b11*b21;
         r_[3] = b20*(-b22 - b22*((b5)*(b5))/((b3)*(b3)));
         r_[4] = 0.0;
-        r_[5] = b20*(-b0*b11 + b10*b4*b5*x[0] + b22 - t_hit_*(-b10*x[1] - b11*x[2]));
+        r_[5] = b20*(-b0*b10 + b11*b4*b5*x[0] + b22 - t_hit_*(-b10*x[2] - b11*x[1]));
         r_[6] = 0.0;
         r_[7] = 0.0;
         r_[8] = 0.0;
@@ -1727,30 +1727,30 @@ int wedge_billiard_right_poincare_step(const double *x, const double *u_prev, co
     (void)wedge_billiard_tolerances(tol_);
     {
         const double a0 = u_prev[0] + p[1];
-        const double a1 = sin(a0);
-        const double a2 = a1*x[2];
-        const double a3 = cos(a0);
-        const double a4 = a3*x[1];
+        const double a1 = cos(a0);
+        const double a2 = a1*x[1];
+        const double a3 = sin(a0);
+        const double a4 = a3*x[2];
         const double a5 = u[0] + p[1];
         const double a6 = sin(a5);
-        const double a7 = cos(a5);
-        const double a8 = (1.0/((a3)));
-        const double a9 = a1*a7*a8*x[0] - a6*x[0];
+        const double a7 = (1.0/((a1)));
+        const double a8 = cos(a5);
+        const double a9 = a3*a7*a8*x[0] - a6*x[0];
         const double a10 = (1.0/2.0)*p[0];
-        const double a11 = a1*a8*x[0];
+        const double a11 = a3*a7*x[0];
         const double a12 = (1.0/((fmax(fabs(a11), fabs(x[0])) + 1.0)));
         const double a13 = u[1] + p[1];
         const double a14 = sin(a13);
         const double a15 = cos(a13);
         const double a16 = -a11*a15 - a14*x[0];
-        if (!(a2 - a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
+        if (!(-a2 + a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
             const double h_ = a12*a9;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a7*x[1], c2_ = a10*a6;
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a8*x[1], c2_ = a10*a6;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -1821,52 +1821,52 @@ int wedge_billiard_right_poincare_step(const double *x, const double *u_prev, co
         const double b8 = b7 + t_hit_*x[1];
         const double b9 = (1.0/((fmax(fabs(b1), fabs(b8)) + 1.0)));
         const double b10 = u[0] + p[1];
-        const double b11 = sin(b10);
-        const double b12 = cos(b10);
-        const double b13 = -b1*b11 + b12*b8;
-        const double b14 = b1*b12;
-        const double b15 = b11*b8;
+        const double b11 = cos(b10);
+        const double b12 = sin(b10);
+        const double b13 = -b1*b12 + b11*b8;
+        const double b14 = b12*b8;
+        const double b15 = b1*b11;
         const double b16 = ud[0]*(-b14 - b15);
-        const double b17 = b12*x[1];
+        const double b17 = b11*x[1];
         const double b18 = p[0]*t_hit_;
         const double b19 = b18 - x[2];
         const double b20 = -b19;
-        const double b21 = b11*b20;
+        const double b21 = b12*b20;
         const double b22 = b17 - b21;
         const double b23 = u[1] + p[1];
-        const double b24 = sin(b23);
-        const double b25 = cos(b23);
-        const double b26 = 2.0*b11*b20 - 2.0*b16 - 2.0*b17;
-        const double b27 = b12*b26;
-        const double b28 = b11*b26;
-        const double b29 = (1.0/((b11*b18 - b11*x[2] + b17)));
-        const double b30 = b11 - b12*b4*b5;
+        const double b24 = cos(b23);
+        const double b25 = sin(b23);
+        const double b26 = 2.0*b12*b20 - 2.0*b16 - 2.0*b17;
+        const double b27 = b11*b26;
+        const double b28 = b12*b26;
+        const double b29 = (1.0/((b12*b18 - b12*x[2] + b17)));
+        const double b30 = -b11*b4*b5 + b12;
         const double b31 = -b29*b30;
-        const double b32 = b12*b20;
+        const double b32 = b11*b20;
         const double b33 = b29*t_hit_;
-        const double b34 = -b11*b6 - b12;
-        const double b35 = 2.0*b12;
+        const double b34 = -b11 - b12*b6;
+        const double b35 = 2.0*b11;
         const double b36 = b35*ud[0];
-        const double b37 = 2.0*b11;
-        const double b38 = b11*x[1];
+        const double b37 = 2.0*b12;
+        const double b38 = b12*x[1];
         const double b39 = 2.0*ud[0];
         const double b40 = -b37*p[0] - b39*(-b32 - b38);
-        const double b41 = b12*b40;
+        const double b41 = b11*b40;
         const double b42 = b37*ud[0];
         const double b43 = -b35 + b42*t_hit_;
         const double b44 = b36*t_hit_ + b37;
-        const double b45 = b11*b40;
-        const double b46 = b12*b33;
+        const double b45 = b12*b40;
+        const double b46 = b11*b33;
         const double b47 = -b45 - p[0];
         const double b48 = b29*b47;
         const double b49 = b48*t_hit_;
-        const double b50 = b12*x[0];
+        const double b50 = b11*x[0];
         const double b51 = ((b5)*(b5))/((b3)*(b3));
         const double b52 = b50*b51 + b50;
         const double b53 = b20*b29;
-        const double b54 = b0*b12 - b11*b7 - b50 + t_hit_*(-b12*x[2] - b38);
-        const double b55 = b51*x[0] + x[0];
-        const double b56 = b29*b41;
+        const double b54 = b0*b11 - b12*b7 - b50 + t_hit_*(-b11*x[2] - b38);
+        const double b55 = b29*b41;
+        const double b56 = b51*x[0] + x[0];
         const double b57 = b13*b39 + 2.0*b32 + 2.0*b38;
         const double b58 = 2.0*b14 + 2.0*b15;
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
@@ -1875,7 +1875,7 @@ int wedge_billiard_right_poincare_step(const double *x, const double *u_prev, co
             ++n_at_;
             target_at_ = 1;
         }
-        if (best_ != 1 && fabs(b9*(-b1*b24 - b25*b8)) < tol_[0] && (-b20*b24 - b25*x[1]) > best_tol_) {
+        if (best_ != 1 && fabs(b9*(-b1*b25 - b24*b8)) < tol_[0] && (-b20*b25 - b24*x[1]) > best_tol_) {
             ++n_at_;
         }
         if (!target_at_) {
@@ -1897,33 +1897,33 @@ int wedge_billiard_right_poincare_step(const double *x, const double *u_prev, co
         r_[4] = -b32*b33;
         r_[5] = b21*b33 + t_hit_;
         r_[6] = -b31*b41 - b34*b36;
-        r_[7] = -((b12)*(b12))*b33*b40 + b12*b43 + 1.0;
-        r_[8] = b12*b44 + b45*b46;
+        r_[7] = -((b11)*(b11))*b33*b40 + b11*b43 + 1.0;
+        r_[8] = b11*b44 + b45*b46;
         r_[9] = -b31*b47 + b34*b42;
-        r_[10] = -b11*b43 - b12*b49;
-        r_[11] = -b11*b44 + b11*b49 + 1.0;
+        r_[10] = -b11*b49 - b12*b43;
+        r_[11] = -b12*b44 + b12*b49 + 1.0;
         r_[12] = -b52*b53;
         r_[13] = 0.0;
         r_[14] = -b53*b54;
         r_[15] = 0.0;
         r_[16] = 0.0;
         r_[17] = 0.0;
-        r_[18] = b11*b36*b55 - b52*b56;
+        r_[18] = b12*b36*b56 - b52*b55;
         r_[19] = 0.0;
-        r_[20] = b12*b57 - b28 - b54*b56;
+        r_[20] = b11*b57 - b28 - b54*b55;
         r_[21] = 0.0;
-        r_[22] = b12*b58;
+        r_[22] = b11*b58;
         r_[23] = 0.0;
-        r_[24] = -((b11)*(b11))*b39*b55 - b48*b52;
+        r_[24] = -((b12)*(b12))*b39*b56 - b48*b52;
         r_[25] = 0.0;
-        r_[26] = -b11*b57 - b27 - b48*b54;
+        r_[26] = -b12*b57 - b27 - b48*b54;
         r_[27] = 0.0;
-        r_[28] = -b11*b58;
+        r_[28] = -b12*b58;
         r_[29] = 0.0;
         r_[30] = t_hit_;
         r_[31] = b29*b30;
         r_[32] = -b46;
-        r_[33] = b11*b33;
+        r_[33] = b12*b33;
         r_[34] = -b29*b52;
         r_[35] = 0.0;
         r_[36] = -b29*b54;
@@ -2090,22 +2090,22 @@ int wedge_billiard_left_poincare(const double *x, const double *u_prev, const do
         const double b2 = t_hit_*x[1] - x[0]*sin(b1)/cos(b1);
         const double b3 = (1.0/((fmax(fabs(b0), fabs(b2)) + 1.0)));
         const double b4 = u[1] + p[1];
-        const double b5 = sin(b4);
-        const double b6 = cos(b4);
-        const double b7 = b0*b5 + b2*b6;
-        const double b8 = -b0*b6 + b2*b5;
-        const double b9 = b6*x[1];
+        const double b5 = cos(b4);
+        const double b6 = sin(b4);
+        const double b7 = b0*b6 + b2*b5;
+        const double b8 = -b0*b5 + b2*b6;
+        const double b9 = b5*x[1];
         const double b10 = p[0]*t_hit_ - x[2];
         const double b11 = -b10;
-        const double b12 = b11*b5;
+        const double b12 = b11*b6;
         const double b13 = b12 + b9;
         const double b14 = u[0] + p[1];
-        const double b15 = sin(b14);
-        const double b16 = cos(b14);
+        const double b15 = cos(b14);
+        const double b16 = sin(b14);
         const double b17 = 2.0*b12 - 2.0*b8*ud[1] + 2.0*b9;
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 1;
-        if (best_ != 0 && fabs(b3*(-b0*b15 + b16*b2)) < tol_[0] && (-b11*b15 + b16*x[1]) > best_tol_) {
+        if (best_ != 0 && fabs(b3*(-b0*b16 + b15*b2)) < tol_[0] && (-b11*b16 + b15*x[1]) > best_tol_) {
             ++n_at_;
         }
         if (best_ != 1 && fabs(-b3*b7) < tol_[0] && (-b13) > best_tol_) {
@@ -2125,8 +2125,8 @@ int wedge_billiard_left_poincare(const double *x, const double *u_prev, const do
             return IMPACTGEN_NO_IMPACT;
         }
         r_[0] = b0;
-        r_[1] = -b17*b6 + x[1];
-        r_[2] = -b10 - b17*b5;
+        r_[1] = -b17*b5 + x[1];
+        r_[2] = -b10 - b17*b6;
     }
     for (i_ = 0; i_ < 3; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -2278,33 +2278,33 @@ int wedge_billiard_left_poincare_jac_x(const double *x, const double *u_prev, co
         const double b5 = -b4*x[0] + t_hit_*x[1];
         const double b6 = (1.0/((fmax(fabs(b0), fabs(b5)) + 1.0)));
         const double b7 = u[1] + p[1];
-        const double b8 = sin(b7);
-        const double b9 = cos(b7);
-        const double b10 = b0*b8 + b5*b9;
-        const double b11 = b9*x[1];
+        const double b8 = cos(b7);
+        const double b9 = sin(b7);
+        const double b10 = b0*b9 + b5*b8;
+        const double b11 = b8*x[1];
         const double b12 = -p[0]*t_hit_ + x[2];
-        const double b13 = b12*b8;
+        const double b13 = b12*b9;
         const double b14 = b11 + b13;
         const double b15 = u[0] + p[1];
-        const double b16 = sin(b15);
-        const double b17 = cos(b15);
-        const double b18 = (1.0/((-b11 + b8*p[0]*t_hit_ - b8*x[2])));
-        const double b19 = b18*(b2*b3*b9 - b8);
-        const double b20 = b12*b9;
+        const double b16 = cos(b15);
+        const double b17 = sin(b15);
+        const double b18 = (1.0/((-b11 + b9*p[0]*t_hit_ - b9*x[2])));
+        const double b19 = b18*(b2*b3*b8 - b9);
+        const double b20 = b12*b8;
         const double b21 = b18*t_hit_;
-        const double b22 = -b4*b8 - b9;
-        const double b23 = 2.0*b9*ud[1];
-        const double b24 = 2.0*b8;
-        const double b25 = -b24*p[0] - 2.0*ud[1]*(-b20 + b8*x[1]);
+        const double b22 = -b4*b9 - b8;
+        const double b23 = 2.0*b8*ud[1];
+        const double b24 = 2.0*b9;
+        const double b25 = -b24*p[0] - 2.0*ud[1]*(-b20 + b9*x[1]);
         const double b26 = b24*ud[1];
-        const double b27 = -b26*t_hit_ + 2.0*b9;
+        const double b27 = -b26*t_hit_ + 2.0*b8;
         const double b28 = b23*t_hit_ + b24;
-        const double b29 = b25*b8;
+        const double b29 = b25*b9;
         const double b30 = -b29 - p[0];
         const double b31 = b21*b30;
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 1;
-        if (best_ != 0 && fabs(b6*(-b0*b16 + b17*b5)) < tol_[0] && (-b12*b16 + b17*x[1]) > best_tol_) {
+        if (best_ != 0 && fabs(b6*(-b0*b17 + b16*b5)) < tol_[0] && (-b12*b17 + b16*x[1]) > best_tol_) {
             ++n_at_;
         }
         if (best_ != 1 && fabs(-b10*b6) < tol_[0] && (-b14) > best_tol_) {
@@ -2320,18 +2320,18 @@ int wedge_billiard_left_poincare_jac_x(const double *x, const double *u_prev, co
         if (!(-b6*fabs(b10) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(-b14 + ud[1]*(-b0*b9 + b5*b8) > 0.0)) {
+        if (!(-b14 + ud[1]*(-b0*b8 + b5*b9) > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
         r_[0] = -b12*b19 + 1.0;
         r_[1] = b20*b21;
         r_[2] = b13*b21 + t_hit_;
-        r_[3] = b19*b25*b9 + b22*b23;
-        r_[4] = -b21*b25*((b9)*(b9)) - b27*b9 + 1.0;
-        r_[5] = -b21*b29*b9 - b28*b9;
+        r_[3] = b19*b25*b8 + b22*b23;
+        r_[4] = -b21*b25*((b8)*(b8)) - b27*b8 + 1.0;
+        r_[5] = -b21*b29*b8 - b28*b8;
         r_[6] = -b19*b30 + b22*b26;
-        r_[7] = -b27*b8 + b31*b9;
-        r_[8] = -b28*b8 + b31*b8 + 1.0;
+        r_[7] = -b27*b9 + b31*b8;
+        r_[8] = -b28*b9 + b31*b9 + 1.0;
     }
     for (i_ = 0; i_ < 9; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -2478,43 +2478,43 @@ int wedge_billiard_left_poincare_jac_u(const double *x, const double *u_prev, co
         const double b0 = (1.0/2.0)*p[0]*((t_hit_)*(t_hit_));
         const double b1 = -b0 + t_hit_*x[2] + x[0];
         const double b2 = u_prev[1] + p[1];
-        const double b3 = sin(b2);
-        const double b4 = cos(b2);
-        const double b5 = b3*x[0]/b4;
+        const double b3 = cos(b2);
+        const double b4 = sin(b2);
+        const double b5 = b4*x[0]/b3;
         const double b6 = -b5 + t_hit_*x[1];
         const double b7 = (1.0/((fmax(fabs(b1), fabs(b6)) + 1.0)));
         const double b8 = u[1] + p[1];
-        const double b9 = sin(b8);
-        const double b10 = cos(b8);
-        const double b11 = b1*b9 + b10*b6;
-        const double b12 = b6*b9;
-        const double b13 = -b1*b10 + b12;
-        const double b14 = b10*x[1];
+        const double b9 = cos(b8);
+        const double b10 = sin(b8);
+        const double b11 = b1*b10 + b6*b9;
+        const double b12 = b10*b6;
+        const double b13 = -b1*b9 + b12;
+        const double b14 = b9*x[1];
         const double b15 = -p[0]*t_hit_ + x[2];
-        const double b16 = b15*b9;
+        const double b16 = b10*b15;
         const double b17 = b14 + b16;
         const double b18 = u[0] + p[1];
-        const double b19 = sin(b18);
-        const double b20 = cos(b18);
-        const double b21 = b10*x[0];
-        const double b22 = ((b3)*(b3))/((b4)*(b4));
+        const double b19 = cos(b18);
+        const double b20 = sin(b18);
+        const double b21 = b9*x[0];
+        const double b22 = ((b4)*(b4))/((b3)*(b3));
         const double b23 = b21*b22 + b21;
-        const double b24 = (1.0/((-b14 + b9*p[0]*t_hit_ - b9*x[2])));
+        const double b24 = (1.0/((b10*p[0]*t_hit_ - b10*x[2] - b14)));
         const double b25 = b15*b24;
-        const double b26 = b9*x[1];
-        const double b27 = b0*b10 - b21 - b5*b9 + t_hit_*(-b10*x[2] + b26);
-        const double b28 = -b22*x[0] - x[0];
-        const double b29 = 2.0*b9;
-        const double b30 = 2.0*ud[1];
-        const double b31 = -b29*p[0] - b30*(-b10*b15 + b26);
-        const double b32 = b10*b24*b31;
+        const double b26 = b10*x[1];
+        const double b27 = b0*b9 - b10*b5 - b21 + t_hit_*(b26 - b9*x[2]);
+        const double b28 = 2.0*b10;
+        const double b29 = 2.0*ud[1];
+        const double b30 = -b28*p[0] - b29*(-b15*b9 + b26);
+        const double b31 = b24*b30*b9;
+        const double b32 = -b22*x[0] - x[0];
         const double b33 = -2.0*b13*ud[1] + 2.0*b14 + 2.0*b16;
-        const double b34 = 2.0*b10*b15 - b11*b30 - 2.0*b26;
-        const double b35 = 2.0*b1*b10 - 2.0*b12;
-        const double b36 = b24*(-b31*b9 - p[0]);
+        const double b34 = -b11*b29 + 2.0*b15*b9 - 2.0*b26;
+        const double b35 = 2.0*b1*b9 - 2.0*b12;
+        const double b36 = b24*(-b10*b30 - p[0]);
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 1;
-        if (best_ != 0 && fabs(b7*(-b1*b19 + b20*b6)) < tol_[0] && (-b15*b19 + b20*x[1]) > best_tol_) {
+        if (best_ != 0 && fabs(b7*(-b1*b20 + b19*b6)) < tol_[0] && (-b15*b20 + b19*x[1]) > best_tol_) {
             ++n_at_;
         }
         if (best_ != 1 && fabs(-b11*b7) < tol_[0] && (-b17) > best_tol_) {
@@ -2540,17 +2540,17 @@ int wedge_billiard_left_poincare_jac_u(const double *x, const double *u_prev, co
         r_[4] = 0.0;
         r_[5] = 0.0;
         r_[6] = 0.0;
-        r_[7] = b10*b28*b29*ud[1] + b23*b32;
+        r_[7] = b23*b31 + b28*b32*b9*ud[1];
         r_[8] = 0.0;
-        r_[9] = -b10*b34 + b27*b32 + b33*b9;
+        r_[9] = b10*b33 + b27*b31 - b34*b9;
         r_[10] = 0.0;
-        r_[11] = -b10*b35;
+        r_[11] = -b35*b9;
         r_[12] = 0.0;
-        r_[13] = -b23*b36 + b28*b30*((b9)*(b9));
+        r_[13] = ((b10)*(b10))*b29*b32 - b23*b36;
         r_[14] = 0.0;
-        r_[15] = -b10*b33 - b27*b36 - b34*b9;
+        r_[15] = -b10*b34 - b27*b36 - b33*b9;
         r_[16] = 0.0;
-        r_[17] = -b35*b9;
+        r_[17] = -b10*b35;
     }
     for (i_ = 0; i_ < 18; ++i_) {
         if (!isfinite(r_[i_])) {
@@ -2699,17 +2699,17 @@ int wedge_billiard_left_poincare_time(const double *x, const double *u_prev, con
         const double b2 = t_hit_*x[1] - x[0]*sin(b1)/cos(b1);
         const double b3 = (1.0/((fmax(fabs(b0), fabs(b2)) + 1.0)));
         const double b4 = u[1] + p[1];
-        const double b5 = sin(b4);
-        const double b6 = cos(b4);
-        const double b7 = b0*b5 + b2*b6;
+        const double b5 = cos(b4);
+        const double b6 = sin(b4);
+        const double b7 = b0*b6 + b2*b5;
         const double b8 = -p[0]*t_hit_ + x[2];
-        const double b9 = b5*b8 + b6*x[1];
+        const double b9 = b5*x[1] + b6*b8;
         const double b10 = u[0] + p[1];
-        const double b11 = sin(b10);
-        const double b12 = cos(b10);
+        const double b11 = cos(b10);
+        const double b12 = sin(b10);
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 1;
-        if (best_ != 0 && fabs(b3*(-b0*b11 + b12*b2)) < tol_[0] && (-b11*b8 + b12*x[1]) > best_tol_) {
+        if (best_ != 0 && fabs(b3*(-b0*b12 + b11*b2)) < tol_[0] && (b11*x[1] - b12*b8) > best_tol_) {
             ++n_at_;
         }
         if (best_ != 1 && fabs(-b3*b7) < tol_[0] && (-b9) > best_tol_) {
@@ -2725,7 +2725,7 @@ int wedge_billiard_left_poincare_time(const double *x, const double *u_prev, con
         if (!(-b3*fabs(b7) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(-b9 + ud[1]*(-b0*b6 + b2*b5) > 0.0)) {
+        if (!(-b9 + ud[1]*(-b0*b5 + b2*b6) > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
         r_[0] = t_hit_;
@@ -2882,21 +2882,21 @@ int wedge_billiard_left_poincare_time_grad(const double *x, const double *u_prev
         const double b7 = -b6*x[0] + t_hit_*x[1];
         const double b8 = (1.0/((fmax(fabs(b1), fabs(b7)) + 1.0)));
         const double b9 = u[1] + p[1];
-        const double b10 = sin(b9);
-        const double b11 = cos(b9);
-        const double b12 = b1*b10 + b11*b7;
-        const double b13 = b11*x[1];
+        const double b10 = cos(b9);
+        const double b11 = sin(b9);
+        const double b12 = b1*b11 + b10*b7;
+        const double b13 = b10*x[1];
         const double b14 = -p[0]*t_hit_ + x[2];
-        const double b15 = b10*b14 + b13;
+        const double b15 = b11*b14 + b13;
         const double b16 = u[0] + p[1];
-        const double b17 = sin(b16);
-        const double b18 = cos(b16);
-        const double b19 = (1.0/((b10*p[0]*t_hit_ - b10*x[2] - b13)));
+        const double b17 = cos(b16);
+        const double b18 = sin(b16);
+        const double b19 = (1.0/((b11*p[0]*t_hit_ - b11*x[2] - b13)));
         const double b20 = b19*t_hit_;
-        const double b21 = b11*x[0];
+        const double b21 = b10*x[0];
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 1;
-        if (best_ != 0 && fabs(b8*(-b1*b17 + b18*b7)) < tol_[0] && (-b14*b17 + b18*x[1]) > best_tol_) {
+        if (best_ != 0 && fabs(b8*(-b1*b18 + b17*b7)) < tol_[0] && (-b14*b18 + b17*x[1]) > best_tol_) {
             ++n_at_;
         }
         if (best_ != 1 && fabs(-b12*b8) < tol_[0] && (-b15) > best_tol_) {
@@ -2912,16 +2912,16 @@ int wedge_billiard_left_poincare_time_grad(const double *x, const double *u_prev
         if (!(-b8*fabs(b12) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(-b15 + ud[1]*(-b1*b11 + b10*b7) > 0.0)) {
+        if (!(-b15 + ud[1]*(-b1*b10 + b11*b7) > 0.0)) {
             return IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b19*(b10 - b11*b6);
-        r_[1] = b11*b20;
-        r_[2] = b10*b20;
+        r_[0] = b19*(-b10*b6 + b11);
+        r_[1] = b10*b20;
+        r_[2] = b11*b20;
         r_[3] = 0.0;
         r_[4] = b19*(-b21 - b21*((b5)*(b5))/((b3)*(b3)));
         r_[5] = 0.0;
-        r_[6] = b19*(-b0*b11 + b10*b4*b5*x[0] + b21 - t_hit_*(b10*x[1] - b11*x[2]));
+        r_[6] = b19*(-b0*b10 + b11*b4*b5*x[0] + b21 - t_hit_*(-b10*x[2] + b11*x[1]));
         r_[7] = 0.0;
         r_[8] = 0.0;
     }
@@ -3078,54 +3078,54 @@ int wedge_billiard_left_poincare_step(const double *x, const double *u_prev, con
         const double b8 = -b7 + t_hit_*x[1];
         const double b9 = (1.0/((fmax(fabs(b1), fabs(b8)) + 1.0)));
         const double b10 = u[1] + p[1];
-        const double b11 = sin(b10);
-        const double b12 = cos(b10);
-        const double b13 = b1*b11 + b12*b8;
-        const double b14 = b11*b8;
-        const double b15 = -b1*b12 + b14;
-        const double b16 = b12*x[1];
+        const double b11 = cos(b10);
+        const double b12 = sin(b10);
+        const double b13 = b1*b12 + b11*b8;
+        const double b14 = b12*b8;
+        const double b15 = -b1*b11 + b14;
+        const double b16 = b11*x[1];
         const double b17 = p[0]*t_hit_ - x[2];
         const double b18 = -b17;
-        const double b19 = b11*b18;
+        const double b19 = b12*b18;
         const double b20 = b16 + b19;
         const double b21 = u[0] + p[1];
-        const double b22 = sin(b21);
-        const double b23 = cos(b21);
+        const double b22 = cos(b21);
+        const double b23 = sin(b21);
         const double b24 = -2.0*b15*ud[1] + 2.0*b16 + 2.0*b19;
-        const double b25 = b12*b24;
-        const double b26 = b11*b24;
-        const double b27 = (1.0/((b11*p[0]*t_hit_ - b11*x[2] - b16)));
-        const double b28 = b11 - b12*b4*b5;
+        const double b25 = b11*b24;
+        const double b26 = b12*b24;
+        const double b27 = (1.0/((b12*p[0]*t_hit_ - b12*x[2] - b16)));
+        const double b28 = -b11*b4*b5 + b12;
         const double b29 = -b27*b28;
-        const double b30 = b12*b18;
+        const double b30 = b11*b18;
         const double b31 = b27*t_hit_;
-        const double b32 = -b11*b6 - b12;
-        const double b33 = 2.0*b12*ud[1];
-        const double b34 = 2.0*b11;
-        const double b35 = b11*x[1];
+        const double b32 = -b11 - b12*b6;
+        const double b33 = 2.0*b11*ud[1];
+        const double b34 = 2.0*b12;
+        const double b35 = b12*x[1];
         const double b36 = 2.0*ud[1];
         const double b37 = -b34*p[0] - b36*(-b30 + b35);
-        const double b38 = b12*b37;
+        const double b38 = b11*b37;
         const double b39 = b34*ud[1];
-        const double b40 = 2.0*b12 - b39*t_hit_;
+        const double b40 = 2.0*b11 - b39*t_hit_;
         const double b41 = b33*t_hit_ + b34;
-        const double b42 = b11*b37;
-        const double b43 = b12*b31;
+        const double b42 = b12*b37;
+        const double b43 = b11*b31;
         const double b44 = -b42 - p[0];
         const double b45 = b27*b44;
         const double b46 = b45*t_hit_;
-        const double b47 = b12*x[0];
+        const double b47 = b11*x[0];
         const double b48 = ((b5)*(b5))/((b3)*(b3));
         const double b49 = b47*b48 + b47;
         const double b50 = b18*b27;
-        const double b51 = b0*b12 - b11*b7 - b47 + t_hit_*(-b12*x[2] + b35);
-        const double b52 = -b48*x[0] - x[0];
-        const double b53 = b27*b38;
-        const double b54 = 2.0*b12*b18 - b13*b36 - 2.0*b35;
-        const double b55 = 2.0*b1*b12 - 2.0*b14;
+        const double b51 = b0*b11 - b12*b7 - b47 + t_hit_*(-b11*x[2] + b35);
+        const double b52 = b27*b38;
+        const double b53 = -b48*x[0] - x[0];
+        const double b54 = 2.0*b11*b18 - b13*b36 - 2.0*b35;
+        const double b55 = 2.0*b1*b11 - 2.0*b14;
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 1;
-        if (best_ != 0 && fabs(b9*(-b1*b22 + b23*b8)) < tol_[0] && (-b18*b22 + b23*x[1]) > best_tol_) {
+        if (best_ != 0 && fabs(b9*(-b1*b23 + b22*b8)) < tol_[0] && (-b18*b23 + b22*x[1]) > best_tol_) {
             ++n_at_;
         }
         if (best_ != 1 && fabs(-b13*b9) < tol_[0] && (-b20) > best_tol_) {
@@ -3151,11 +3151,11 @@ int wedge_billiard_left_poincare_step(const double *x, const double *u_prev, con
         r_[4] = b30*b31;
         r_[5] = b19*b31 + t_hit_;
         r_[6] = b29*b38 + b32*b33;
-        r_[7] = -((b12)*(b12))*b31*b37 - b12*b40 + 1.0;
-        r_[8] = -b12*b41 - b42*b43;
+        r_[7] = -((b11)*(b11))*b31*b37 - b11*b40 + 1.0;
+        r_[8] = -b11*b41 - b42*b43;
         r_[9] = -b29*b44 + b32*b39;
-        r_[10] = -b11*b40 + b12*b46;
-        r_[11] = -b11*b41 + b11*b46 + 1.0;
+        r_[10] = b11*b46 - b12*b40;
+        r_[11] = -b12*b41 + b12*b46 + 1.0;
         r_[12] = 0.0;
         r_[13] = -b49*b50;
         r_[14] = 0.0;
@@ -3163,21 +3163,21 @@ int wedge_billiard_left_poincare_step(const double *x, const double *u_prev, con
         r_[16] = 0.0;
         r_[17] = 0.0;
         r_[18] = 0.0;
-        r_[19] = b11*b33*b52 + b49*b53;
+        r_[19] = b12*b33*b53 + b49*b52;
         r_[20] = 0.0;
-        r_[21] = -b12*b54 + b26 + b51*b53;
+        r_[21] = -b11*b54 + b26 + b51*b52;
         r_[22] = 0.0;
-        r_[23] = -b12*b55;
+        r_[23] = -b11*b55;
         r_[24] = 0.0;
-        r_[25] = ((b11)*(b11))*b36*b52 - b45*b49;
+        r_[25] = ((b12)*(b12))*b36*b53 - b45*b49;
         r_[26] = 0.0;
-        r_[27] = -b11*b54 - b25 - b45*b51;
+        r_[27] = -b12*b54 - b25 - b45*b51;
         r_[28] = 0.0;
-        r_[29] = -b11*b55;
+        r_[29] = -b12*b55;
         r_[30] = t_hit_;
         r_[31] = b27*b28;
         r_[32] = b43;
-        r_[33] = b11*b31;
+        r_[33] = b12*b31;
         r_[34] = 0.0;
         r_[35] = -b27*b49;
         r_[36] = 0.0;

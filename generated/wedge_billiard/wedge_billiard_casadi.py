@@ -78,10 +78,10 @@ def wedge_billiard_right_reset():
     ud = ca.SX.sym("ud", 2)
     p = ca.SX.sym("p", 2)
     b0 = u[0] + p[1]
-    b1 = ca.cos(b0)
-    b2 = ca.sin(b0)
-    b3 = -2*b1*qd_minus[0] + 2*b2*qd_minus[1] - 2*ud[0]*(-b1*q[1] - b2*q[0])
-    out_qd_plus = ca.vertcat(b1*b3 + qd_minus[0], -b2*b3 + qd_minus[1])
+    b1 = ca.sin(b0)
+    b2 = ca.cos(b0)
+    b3 = 2*b1*qd_minus[1] - 2*b2*qd_minus[0] - 2*ud[0]*(-b1*q[0] - b2*q[1])
+    out_qd_plus = ca.vertcat(b2*b3 + qd_minus[0], -b1*b3 + qd_minus[1])
     return ca.Function(
         "wedge_billiard_right_reset",
         [q, qd_minus, u, ud, p],
@@ -113,10 +113,10 @@ def wedge_billiard_left_reset():
     ud = ca.SX.sym("ud", 2)
     p = ca.SX.sym("p", 2)
     b0 = u[1] + p[1]
-    b1 = ca.cos(b0)
-    b2 = ca.sin(b0)
-    b3 = 2*b1*qd_minus[0] + 2*b2*qd_minus[1] - 2*ud[1]*(-b1*q[1] + b2*q[0])
-    out_qd_plus = ca.vertcat(-b1*b3 + qd_minus[0], -b2*b3 + qd_minus[1])
+    b1 = ca.sin(b0)
+    b2 = ca.cos(b0)
+    b3 = 2*b1*qd_minus[1] + 2*b2*qd_minus[0] - 2*ud[1]*(b1*q[0] - b2*q[1])
+    out_qd_plus = ca.vertcat(-b2*b3 + qd_minus[0], -b1*b3 + qd_minus[1])
     return ca.Function(
         "wedge_billiard_left_reset",
         [q, qd_minus, u, ud, p],
@@ -266,9 +266,9 @@ def wedge_billiard_right_poincare():
     a0 = u[0] + p[1]
     a1 = ca.sin(a0)
     a2 = u_prev[0] + p[1]
-    a3 = ca.sin(a2)
+    a3 = 1/ca.cos(a2)
     a4 = ca.cos(a0)
-    a5 = 1/ca.cos(a2)
+    a5 = ca.sin(a2)
     a6 = -a1*x[0] + a3*a4*a5*x[0]
     a7 = ((1/2))*p[0]
     a8 = a3*a5*x[0]
@@ -304,13 +304,13 @@ def wedge_billiard_right_poincare():
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
     b0 = -(1/2)*p[0]*t_hit**2 + t_hit*x[2] + x[0]
-    b1 = u[0] + p[1]
-    b2 = ca.cos(b1)
-    b3 = ca.sin(b1)
-    b4 = p[0]*t_hit - x[2]
-    b5 = u_prev[0] + p[1]
-    b6 = -2*b2*x[1] - 2*b3*b4 - 2*ud[0]*(-b0*b2 - b3*(t_hit*x[1] + x[0]*ca.sin(b5)/ca.cos(b5)))
-    out_x_next = ca.vertcat(b0, b2*b6 + x[1], -b3*b6 - b4)
+    b1 = p[0]*t_hit - x[2]
+    b2 = u[0] + p[1]
+    b3 = ca.sin(b2)
+    b4 = u_prev[0] + p[1]
+    b5 = ca.cos(b2)
+    b6 = -2*b1*b3 - 2*b5*x[1] - 2*ud[0]*(-b0*b5 - b3*(t_hit*x[1] + x[0]*ca.sin(b4)/ca.cos(b4)))
+    out_x_next = ca.vertcat(b0, b5*b6 + x[1], -b1 - b3*b6)
     return ca.Function(
         "wedge_billiard_right_poincare",
         [x, u_prev, u, ud, p],
@@ -329,9 +329,9 @@ def wedge_billiard_right_poincare_jac_x():
     a0 = u[0] + p[1]
     a1 = ca.sin(a0)
     a2 = u_prev[0] + p[1]
-    a3 = ca.sin(a2)
+    a3 = 1/ca.cos(a2)
     a4 = ca.cos(a0)
-    a5 = 1/ca.cos(a2)
+    a5 = ca.sin(a2)
     a6 = -a1*x[0] + a3*a4*a5*x[0]
     a7 = ((1/2))*p[0]
     a8 = a3*a5*x[0]
@@ -373,8 +373,8 @@ def wedge_billiard_right_poincare_jac_x():
     b4 = ca.sin(b2)
     b5 = 1/(b0*b4 + b3*x[1] - b4*x[2])
     b6 = u_prev[0] + p[1]
-    b7 = ca.sin(b6)
-    b8 = 1/ca.cos(b6)
+    b7 = 1/ca.cos(b6)
+    b8 = ca.sin(b6)
     b9 = b5*(b3*b7*b8 - b4)
     b10 = b1*b3
     b11 = b5*t_hit
@@ -409,9 +409,9 @@ def wedge_billiard_right_poincare_jac_u():
     a0 = u[0] + p[1]
     a1 = ca.sin(a0)
     a2 = u_prev[0] + p[1]
-    a3 = ca.sin(a2)
+    a3 = 1/ca.cos(a2)
     a4 = ca.cos(a0)
-    a5 = 1/ca.cos(a2)
+    a5 = ca.sin(a2)
     a6 = -a1*x[0] + a3*a4*a5*x[0]
     a7 = ((1/2))*p[0]
     a8 = a3*a5*x[0]
@@ -460,25 +460,25 @@ def wedge_billiard_right_poincare_jac_u():
     b11 = ca.sin(b0)
     b12 = 1/(b10 + b11*b8 - b11*x[2])
     b13 = b12*b9
-    b14 = ((1/2))*p[0]*t_hit**2
-    b15 = b11*x[1]
+    b14 = b11*x[1]
+    b15 = ((1/2))*p[0]*t_hit**2
     b16 = b5*x[0]/b4
-    b17 = b1*b14 - b11*b16 - b2 + t_hit*(-b1*x[2] - b15)
-    b18 = b6*x[0] + x[0]
-    b19 = 2*b11
-    b20 = b1*b9
-    b21 = 2*ud[0]
-    b22 = -b19*p[0] - b21*(-b15 - b20)
-    b23 = b1*b12*b22
-    b24 = -b14 + t_hit*x[2] + x[0]
-    b25 = b1*b24
-    b26 = b16 + t_hit*x[1]
-    b27 = b11*b26
-    b28 = -2*b10 + 2*b11*b9 - b21*(-b25 - b27)
-    b29 = 2*b15 + 2*b20 - b21*(-b1*b26 + b11*b24)
+    b17 = b1*b15 - b11*b16 - b2 + t_hit*(-b1*x[2] - b14)
+    b18 = 2*b11
+    b19 = b1*b9
+    b20 = 2*ud[0]
+    b21 = -b18*p[0] - b20*(-b14 - b19)
+    b22 = b1*b12*b21
+    b23 = b6*x[0] + x[0]
+    b24 = b16 + t_hit*x[1]
+    b25 = b11*b24
+    b26 = -b15 + t_hit*x[2] + x[0]
+    b27 = b1*b26
+    b28 = -2*b10 + 2*b11*b9 - b20*(-b25 - b27)
+    b29 = 2*b14 + 2*b19 - b20*(-b1*b24 + b11*b26)
     b30 = 2*b25 + 2*b27
-    b31 = b12*(-b11*b22 - p[0])
-    out_J = ca.vertcat(-b13*b7, 0, -b13*b17, 0, 0, 0, b1*b18*b19*ud[0] - b23*b7, 0, b1*b29 - b11*b28 - b17*b23, 0, b1*b30, 0, -b11**2*b18*b21 - b31*b7, 0, -b1*b28 - b11*b29 - b17*b31, 0, -b11*b30, 0)
+    b31 = b12*(-b11*b21 - p[0])
+    out_J = ca.vertcat(-b13*b7, 0, -b13*b17, 0, 0, 0, b1*b18*b23*ud[0] - b22*b7, 0, b1*b29 - b11*b28 - b17*b22, 0, b1*b30, 0, -b11**2*b20*b23 - b31*b7, 0, -b1*b28 - b11*b29 - b17*b31, 0, -b11*b30, 0)
     return ca.Function(
         "wedge_billiard_right_poincare_jac_u",
         [x, u_prev, u, ud, p],
@@ -497,9 +497,9 @@ def wedge_billiard_right_poincare_time():
     a0 = u[0] + p[1]
     a1 = ca.sin(a0)
     a2 = u_prev[0] + p[1]
-    a3 = ca.sin(a2)
+    a3 = 1/ca.cos(a2)
     a4 = ca.cos(a0)
-    a5 = 1/ca.cos(a2)
+    a5 = ca.sin(a2)
     a6 = -a1*x[0] + a3*a4*a5*x[0]
     a7 = ((1/2))*p[0]
     a8 = a3*a5*x[0]
@@ -553,9 +553,9 @@ def wedge_billiard_right_poincare_time_grad():
     a0 = u[0] + p[1]
     a1 = ca.sin(a0)
     a2 = u_prev[0] + p[1]
-    a3 = ca.sin(a2)
+    a3 = 1/ca.cos(a2)
     a4 = ca.cos(a0)
-    a5 = 1/ca.cos(a2)
+    a5 = ca.sin(a2)
     a6 = -a1*x[0] + a3*a4*a5*x[0]
     a7 = ((1/2))*p[0]
     a8 = a3*a5*x[0]
@@ -591,16 +591,16 @@ def wedge_billiard_right_poincare_time_grad():
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
     b0 = u[0] + p[1]
-    b1 = ca.sin(b0)
-    b2 = ca.cos(b0)
-    b3 = u_prev[0] + p[1]
-    b4 = ca.cos(b3)
-    b5 = 1/b4
-    b6 = ca.sin(b3)
-    b7 = b1*t_hit
-    b8 = 1/(-b1*x[2] + b2*x[1] + b7*p[0])
-    b9 = b2*x[0]
-    out_g = ca.vertcat(b8*(b1 - b2*b5*b6), -b2*b8*t_hit, b7*b8, b8*(-b9 - b6**2*b9/b4**2), 0, b8*(b1*b5*b6*x[0] - (1/2)*b2*p[0]*t_hit**2 + b9 - t_hit*(-b1*x[1] - b2*x[2])), 0, 0, 0)
+    b1 = ca.cos(b0)
+    b2 = ca.sin(b0)
+    b3 = b2*t_hit
+    b4 = 1/(b1*x[1] - b2*x[2] + b3*p[0])
+    b5 = u_prev[0] + p[1]
+    b6 = ca.cos(b5)
+    b7 = 1/b6
+    b8 = ca.sin(b5)
+    b9 = b1*x[0]
+    out_g = ca.vertcat(b4*(-b1*b7*b8 + b2), -b1*b4*t_hit, b3*b4, b4*(-b9 - b8**2*b9/b6**2), 0, b4*(-(1/2)*b1*p[0]*t_hit**2 + b2*b7*b8*x[0] + b9 - t_hit*(-b1*x[2] - b2*x[1])), 0, 0, 0)
     return ca.Function(
         "wedge_billiard_right_poincare_time_grad",
         [x, u_prev, u, ud, p],
@@ -619,9 +619,9 @@ def wedge_billiard_right_poincare_step():
     a0 = u[0] + p[1]
     a1 = ca.sin(a0)
     a2 = u_prev[0] + p[1]
-    a3 = ca.sin(a2)
+    a3 = 1/ca.cos(a2)
     a4 = ca.cos(a0)
-    a5 = 1/ca.cos(a2)
+    a5 = ca.sin(a2)
     a6 = -a1*x[0] + a3*a4*a5*x[0]
     a7 = ((1/2))*p[0]
     a8 = a3*a5*x[0]
@@ -658,60 +658,60 @@ def wedge_billiard_right_poincare_step():
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
     b0 = ((1/2))*p[0]*t_hit**2
     b1 = -b0 + t_hit*x[2] + x[0]
-    b2 = u[0] + p[1]
-    b3 = ca.cos(b2)
-    b4 = b3*x[1]
-    b5 = ca.sin(b2)
-    b6 = p[0]*t_hit
-    b7 = b6 - x[2]
-    b8 = -b7
-    b9 = b1*b3
-    b10 = u_prev[0] + p[1]
-    b11 = ca.cos(b10)
-    b12 = 1/b11
-    b13 = ca.sin(b10)
-    b14 = b12*b13
-    b15 = b14*x[0]
-    b16 = b15 + t_hit*x[1]
-    b17 = b16*b5
-    b18 = 2*ud[0]
-    b19 = -b18*(-b17 - b9) - 2*b4 + 2*b5*b8
-    b20 = b19*b3
-    b21 = b19*b5
-    b22 = 1/(b4 + b5*b6 - b5*x[2])
-    b23 = -b12*b13*b3 + b5
+    b2 = p[0]*t_hit
+    b3 = b2 - x[2]
+    b4 = -b3
+    b5 = u[0] + p[1]
+    b6 = ca.sin(b5)
+    b7 = u_prev[0] + p[1]
+    b8 = ca.cos(b7)
+    b9 = 1/b8
+    b10 = ca.sin(b7)
+    b11 = b10*b9
+    b12 = b11*x[0]
+    b13 = b12 + t_hit*x[1]
+    b14 = b13*b6
+    b15 = ca.cos(b5)
+    b16 = b1*b15
+    b17 = 2*ud[0]
+    b18 = b15*x[1]
+    b19 = -b17*(-b14 - b16) - 2*b18 + 2*b4*b6
+    b20 = b15*b19
+    b21 = b19*b6
+    b22 = 1/(b18 + b2*b6 - b6*x[2])
+    b23 = -b10*b15*b9 + b6
     b24 = -b22*b23
-    b25 = b3*b8
+    b25 = b15*b4
     b26 = b22*t_hit
-    b27 = b22*b8
-    b28 = b5*t_hit
-    b29 = -b14*b5 - b3
-    b30 = 2*b3
+    b27 = b22*b4
+    b28 = b6*t_hit
+    b29 = -b11*b6 - b15
+    b30 = 2*b15
     b31 = b30*ud[0]
-    b32 = 2*b5
-    b33 = b5*x[1]
-    b34 = -b18*(-b25 - b33) - b32*p[0]
-    b35 = b3*b34
+    b32 = 2*b6
+    b33 = b6*x[1]
+    b34 = -b17*(-b25 - b33) - b32*p[0]
+    b35 = b15*b34
     b36 = b32*ud[0]
     b37 = -b30 + b36*t_hit
     b38 = b31*t_hit + b32
-    b39 = b34*b5
-    b40 = b26*b3
+    b39 = b34*b6
+    b40 = b15*b26
     b41 = -b39 - p[0]
     b42 = b22*b41
-    b43 = b3*x[0]
-    b44 = b13**2/b11**2
+    b43 = b15*x[0]
+    b44 = b10**2/b8**2
     b45 = b43*b44 + b43
-    b46 = b0*b3 - b15*b5 - b43 + t_hit*(-b3*x[2] - b33)
-    b47 = b44*x[0] + x[0]
-    b48 = b22*b35
-    b49 = -b18*(b1*b5 - b16*b3) + 2*b25 + 2*b33
-    b50 = 2*b17 + 2*b9
-    out_x_next = ca.vertcat(b1, b20 + x[1], -b21 - b7)
-    out_J_x = ca.vertcat(-b24*b8 + 1, -b25*b26, b27*b28 + t_hit, -b24*b35 - b29*b31, -b26*b3**2*b34 + b3*b37 + 1, b3*b38 + b39*b40, -b24*b41 + b29*b36, -b3*b42*t_hit - b37*b5, b28*b42 - b38*b5 + 1)
-    out_J_u = ca.vertcat(-b27*b45, 0, -b27*b46, 0, 0, 0, b31*b47*b5 - b45*b48, 0, -b21 + b3*b49 - b46*b48, 0, b3*b50, 0, -b18*b47*b5**2 - b42*b45, 0, -b20 - b42*b46 - b49*b5, 0, -b5*b50, 0)
+    b46 = b0*b15 - b12*b6 - b43 + t_hit*(-b15*x[2] - b33)
+    b47 = b22*b35
+    b48 = b44*x[0] + x[0]
+    b49 = -b17*(b1*b6 - b13*b15) + 2*b25 + 2*b33
+    b50 = 2*b14 + 2*b16
+    out_x_next = ca.vertcat(b1, b20 + x[1], -b21 - b3)
+    out_J_x = ca.vertcat(-b24*b4 + 1, -b25*b26, b27*b28 + t_hit, -b24*b35 - b29*b31, -b15**2*b26*b34 + b15*b37 + 1, b15*b38 + b39*b40, -b24*b41 + b29*b36, -b15*b42*t_hit - b37*b6, b28*b42 - b38*b6 + 1)
+    out_J_u = ca.vertcat(-b27*b45, 0, -b27*b46, 0, 0, 0, b31*b48*b6 - b45*b47, 0, b15*b49 - b21 - b46*b47, 0, b15*b50, 0, -b17*b48*b6**2 - b42*b45, 0, -b20 - b42*b46 - b49*b6, 0, -b50*b6, 0)
     out_t_return = ca.vertcat(t_hit)
-    out_g = ca.vertcat(b22*b23, -b40, b26*b5, -b22*b45, 0, -b22*b46, 0, 0, 0)
+    out_g = ca.vertcat(b22*b23, -b40, b26*b6, -b22*b45, 0, -b22*b46, 0, 0, 0)
     return ca.Function(
         "wedge_billiard_right_poincare_step",
         [x, u_prev, u, ud, p],
@@ -731,8 +731,8 @@ def wedge_billiard_left_poincare():
     a1 = ca.sin(a0)
     a2 = ca.cos(a0)
     a3 = u_prev[1] + p[1]
-    a4 = ca.sin(a3)
-    a5 = 1/ca.cos(a3)
+    a4 = 1/ca.cos(a3)
+    a5 = ca.sin(a3)
     a6 = a4*a5*x[0]
     a7 = -a1*x[0] - a2*a6
     a8 = ((1/2))*p[0]
@@ -768,13 +768,13 @@ def wedge_billiard_left_poincare():
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
     b0 = -(1/2)*p[0]*t_hit**2 + t_hit*x[2] + x[0]
-    b1 = u[1] + p[1]
-    b2 = ca.cos(b1)
-    b3 = ca.sin(b1)
-    b4 = p[0]*t_hit - x[2]
-    b5 = u_prev[1] + p[1]
-    b6 = 2*b2*x[1] - 2*b3*b4 - 2*ud[1]*(-b0*b2 + b3*(t_hit*x[1] - x[0]*ca.sin(b5)/ca.cos(b5)))
-    out_x_next = ca.vertcat(b0, -b2*b6 + x[1], -b3*b6 - b4)
+    b1 = u_prev[1] + p[1]
+    b2 = u[1] + p[1]
+    b3 = ca.sin(b2)
+    b4 = ca.cos(b2)
+    b5 = p[0]*t_hit - x[2]
+    b6 = -2*b3*b5 + 2*b4*x[1] - 2*ud[1]*(-b0*b4 + b3*(t_hit*x[1] - x[0]*ca.sin(b1)/ca.cos(b1)))
+    out_x_next = ca.vertcat(b0, -b4*b6 + x[1], -b3*b6 - b5)
     return ca.Function(
         "wedge_billiard_left_poincare",
         [x, u_prev, u, ud, p],
@@ -794,8 +794,8 @@ def wedge_billiard_left_poincare_jac_x():
     a1 = ca.sin(a0)
     a2 = ca.cos(a0)
     a3 = u_prev[1] + p[1]
-    a4 = ca.sin(a3)
-    a5 = 1/ca.cos(a3)
+    a4 = 1/ca.cos(a3)
+    a5 = ca.sin(a3)
     a6 = a4*a5*x[0]
     a7 = -a1*x[0] - a2*a6
     a8 = ((1/2))*p[0]
@@ -836,8 +836,8 @@ def wedge_billiard_left_poincare_jac_x():
     b3 = ca.sin(b1)
     b4 = 1/(-b2*x[1] + b3*p[0]*t_hit - b3*x[2])
     b5 = u_prev[1] + p[1]
-    b6 = ca.sin(b5)
-    b7 = 1/ca.cos(b5)
+    b6 = 1/ca.cos(b5)
+    b7 = ca.sin(b5)
     b8 = b4*(b2*b6*b7 - b3)
     b9 = b0*b2
     b10 = b4*t_hit
@@ -872,8 +872,8 @@ def wedge_billiard_left_poincare_jac_u():
     a1 = ca.sin(a0)
     a2 = ca.cos(a0)
     a3 = u_prev[1] + p[1]
-    a4 = ca.sin(a3)
-    a5 = 1/ca.cos(a3)
+    a4 = 1/ca.cos(a3)
+    a5 = ca.sin(a3)
     a6 = a4*a5*x[0]
     a7 = -a1*x[0] - a2*a6
     a8 = ((1/2))*p[0]
@@ -921,23 +921,23 @@ def wedge_billiard_left_poincare_jac_u():
     b10 = ca.sin(b0)
     b11 = 1/(b10*p[0]*t_hit - b10*x[2] - b9)
     b12 = b11*b8
-    b13 = ((1/2))*p[0]*t_hit**2
-    b14 = b10*x[1]
+    b13 = b10*x[1]
+    b14 = ((1/2))*p[0]*t_hit**2
     b15 = b5*x[0]/b4
-    b16 = b1*b13 - b10*b15 - b2 + t_hit*(-b1*x[2] + b14)
-    b17 = -b6*x[0] - x[0]
-    b18 = 2*b10
-    b19 = 2*ud[1]
-    b20 = -b18*p[0] - b19*(-b1*b8 + b14)
-    b21 = b1*b11*b20
-    b22 = -b13 + t_hit*x[2] + x[0]
-    b23 = -b15 + t_hit*x[1]
-    b24 = b10*b23
-    b25 = b18*b8 - b19*(-b1*b22 + b24) + 2*b9
-    b26 = 2*b1*b8 - 2*b14 - b19*(b1*b23 + b10*b22)
-    b27 = 2*b1*b22 - 2*b24
-    b28 = b11*(-b10*b20 - p[0])
-    out_J = ca.vertcat(0, -b12*b7, 0, -b12*b16, 0, 0, 0, b1*b17*b18*ud[1] + b21*b7, 0, -b1*b26 + b10*b25 + b16*b21, 0, -b1*b27, 0, b10**2*b17*b19 - b28*b7, 0, -b1*b25 - b10*b26 - b16*b28, 0, -b10*b27)
+    b16 = b1*b14 - b10*b15 - b2 + t_hit*(-b1*x[2] + b13)
+    b17 = 2*b10
+    b18 = 2*ud[1]
+    b19 = -b17*p[0] - b18*(-b1*b8 + b13)
+    b20 = b1*b11*b19
+    b21 = -b6*x[0] - x[0]
+    b22 = -b15 + t_hit*x[1]
+    b23 = b10*b22
+    b24 = -b14 + t_hit*x[2] + x[0]
+    b25 = b17*b8 - b18*(-b1*b24 + b23) + 2*b9
+    b26 = 2*b1*b8 - 2*b13 - b18*(b1*b22 + b10*b24)
+    b27 = 2*b1*b24 - 2*b23
+    b28 = b11*(-b10*b19 - p[0])
+    out_J = ca.vertcat(0, -b12*b7, 0, -b12*b16, 0, 0, 0, b1*b17*b21*ud[1] + b20*b7, 0, -b1*b26 + b10*b25 + b16*b20, 0, -b1*b27, 0, b10**2*b18*b21 - b28*b7, 0, -b1*b25 - b10*b26 - b16*b28, 0, -b10*b27)
     return ca.Function(
         "wedge_billiard_left_poincare_jac_u",
         [x, u_prev, u, ud, p],
@@ -957,8 +957,8 @@ def wedge_billiard_left_poincare_time():
     a1 = ca.sin(a0)
     a2 = ca.cos(a0)
     a3 = u_prev[1] + p[1]
-    a4 = ca.sin(a3)
-    a5 = 1/ca.cos(a3)
+    a4 = 1/ca.cos(a3)
+    a5 = ca.sin(a3)
     a6 = a4*a5*x[0]
     a7 = -a1*x[0] - a2*a6
     a8 = ((1/2))*p[0]
@@ -1013,8 +1013,8 @@ def wedge_billiard_left_poincare_time_grad():
     a1 = ca.sin(a0)
     a2 = ca.cos(a0)
     a3 = u_prev[1] + p[1]
-    a4 = ca.sin(a3)
-    a5 = 1/ca.cos(a3)
+    a4 = 1/ca.cos(a3)
+    a5 = ca.sin(a3)
     a6 = a4*a5*x[0]
     a7 = -a1*x[0] - a2*a6
     a8 = ((1/2))*p[0]
@@ -1050,15 +1050,15 @@ def wedge_billiard_left_poincare_time_grad():
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
     b0 = u[1] + p[1]
-    b1 = ca.sin(b0)
-    b2 = ca.cos(b0)
-    b3 = u_prev[1] + p[1]
-    b4 = ca.cos(b3)
-    b5 = 1/b4
-    b6 = ca.sin(b3)
-    b7 = 1/(b1*p[0]*t_hit - b1*x[2] - b2*x[1])
-    b8 = b2*x[0]
-    out_g = ca.vertcat(b7*(b1 - b2*b5*b6), b2*b7*t_hit, b1*b7*t_hit, 0, b7*(-b8 - b6**2*b8/b4**2), 0, b7*(b1*b5*b6*x[0] - (1/2)*b2*p[0]*t_hit**2 + b8 - t_hit*(b1*x[1] - b2*x[2])), 0, 0)
+    b1 = ca.cos(b0)
+    b2 = ca.sin(b0)
+    b3 = 1/(-b1*x[1] + b2*p[0]*t_hit - b2*x[2])
+    b4 = u_prev[1] + p[1]
+    b5 = ca.cos(b4)
+    b6 = 1/b5
+    b7 = ca.sin(b4)
+    b8 = b1*x[0]
+    out_g = ca.vertcat(b3*(-b1*b6*b7 + b2), b1*b3*t_hit, b2*b3*t_hit, 0, b3*(-b8 - b7**2*b8/b5**2), 0, b3*(-(1/2)*b1*p[0]*t_hit**2 + b2*b6*b7*x[0] + b8 - t_hit*(-b1*x[2] + b2*x[1])), 0, 0)
     return ca.Function(
         "wedge_billiard_left_poincare_time_grad",
         [x, u_prev, u, ud, p],
@@ -1078,8 +1078,8 @@ def wedge_billiard_left_poincare_step():
     a1 = ca.sin(a0)
     a2 = ca.cos(a0)
     a3 = u_prev[1] + p[1]
-    a4 = ca.sin(a3)
-    a5 = 1/ca.cos(a3)
+    a4 = 1/ca.cos(a3)
+    a5 = ca.sin(a3)
     a6 = a4*a5*x[0]
     a7 = -a1*x[0] - a2*a6
     a8 = ((1/2))*p[0]
@@ -1116,57 +1116,57 @@ def wedge_billiard_left_poincare_step():
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
     b0 = ((1/2))*p[0]*t_hit**2
     b1 = -b0 + t_hit*x[2] + x[0]
-    b2 = u[1] + p[1]
+    b2 = u_prev[1] + p[1]
     b3 = ca.cos(b2)
-    b4 = b3*x[1]
-    b5 = p[0]*t_hit - x[2]
-    b6 = -b5
-    b7 = ca.sin(b2)
-    b8 = 2*b7
-    b9 = u_prev[1] + p[1]
-    b10 = ca.cos(b9)
-    b11 = 1/b10
-    b12 = ca.sin(b9)
-    b13 = b11*b12
-    b14 = b13*x[0]
-    b15 = -b14 + t_hit*x[1]
-    b16 = b15*b7
-    b17 = 2*ud[1]
-    b18 = -b17*(-b1*b3 + b16) + 2*b4 + b6*b8
-    b19 = b18*b3
-    b20 = b18*b7
-    b21 = 1/(-b4 + b7*p[0]*t_hit - b7*x[2])
-    b22 = -b11*b12*b3 + b7
+    b4 = 1/b3
+    b5 = ca.sin(b2)
+    b6 = b4*b5
+    b7 = b6*x[0]
+    b8 = -b7 + t_hit*x[1]
+    b9 = u[1] + p[1]
+    b10 = ca.sin(b9)
+    b11 = b10*b8
+    b12 = ca.cos(b9)
+    b13 = 2*ud[1]
+    b14 = b12*x[1]
+    b15 = p[0]*t_hit - x[2]
+    b16 = -b15
+    b17 = 2*b10
+    b18 = -b13*(-b1*b12 + b11) + 2*b14 + b16*b17
+    b19 = b12*b18
+    b20 = b10*b18
+    b21 = 1/(b10*p[0]*t_hit - b10*x[2] - b14)
+    b22 = b10 - b12*b4*b5
     b23 = -b21*b22
-    b24 = b3*b6
+    b24 = b12*b16
     b25 = b21*t_hit
-    b26 = b21*b6
-    b27 = b7*t_hit
-    b28 = -b13*b7 - b3
-    b29 = 2*b3*ud[1]
-    b30 = b7*x[1]
-    b31 = -b17*(-b24 + b30) - b8*p[0]
-    b32 = b3*b31
-    b33 = b8*ud[1]
-    b34 = 2*b3 - b33*t_hit
-    b35 = b29*t_hit + b8
-    b36 = b31*b7
-    b37 = b25*b3
+    b26 = b16*b21
+    b27 = b10*t_hit
+    b28 = -b10*b6 - b12
+    b29 = 2*b12*ud[1]
+    b30 = b10*x[1]
+    b31 = -b13*(-b24 + b30) - b17*p[0]
+    b32 = b12*b31
+    b33 = b17*ud[1]
+    b34 = 2*b12 - b33*t_hit
+    b35 = b17 + b29*t_hit
+    b36 = b10*b31
+    b37 = b12*b25
     b38 = -b36 - p[0]
     b39 = b21*b38
-    b40 = b3*x[0]
-    b41 = b12**2/b10**2
+    b40 = b12*x[0]
+    b41 = b5**2/b3**2
     b42 = b40*b41 + b40
-    b43 = b0*b3 - b14*b7 - b40 + t_hit*(-b3*x[2] + b30)
-    b44 = -b41*x[0] - x[0]
-    b45 = b21*b32
-    b46 = -b17*(b1*b7 + b15*b3) + 2*b3*b6 - 2*b30
-    b47 = 2*b1*b3 - 2*b16
-    out_x_next = ca.vertcat(b1, -b19 + x[1], -b20 - b5)
-    out_J_x = ca.vertcat(-b23*b6 + 1, b24*b25, b26*b27 + t_hit, b23*b32 + b28*b29, -b25*b3**2*b31 - b3*b34 + 1, -b3*b35 - b36*b37, -b23*b38 + b28*b33, b3*b39*t_hit - b34*b7, b27*b39 - b35*b7 + 1)
-    out_J_u = ca.vertcat(0, -b26*b42, 0, -b26*b43, 0, 0, 0, b29*b44*b7 + b42*b45, 0, b20 - b3*b46 + b43*b45, 0, -b3*b47, 0, b17*b44*b7**2 - b39*b42, 0, -b19 - b39*b43 - b46*b7, 0, -b47*b7)
+    b43 = b0*b12 - b10*b7 - b40 + t_hit*(-b12*x[2] + b30)
+    b44 = b21*b32
+    b45 = -b41*x[0] - x[0]
+    b46 = 2*b12*b16 - b13*(b1*b10 + b12*b8) - 2*b30
+    b47 = 2*b1*b12 - 2*b11
+    out_x_next = ca.vertcat(b1, -b19 + x[1], -b15 - b20)
+    out_J_x = ca.vertcat(-b16*b23 + 1, b24*b25, b26*b27 + t_hit, b23*b32 + b28*b29, -b12**2*b25*b31 - b12*b34 + 1, -b12*b35 - b36*b37, -b23*b38 + b28*b33, -b10*b34 + b12*b39*t_hit, -b10*b35 + b27*b39 + 1)
+    out_J_u = ca.vertcat(0, -b26*b42, 0, -b26*b43, 0, 0, 0, b10*b29*b45 + b42*b44, 0, -b12*b46 + b20 + b43*b44, 0, -b12*b47, 0, b10**2*b13*b45 - b39*b42, 0, -b10*b46 - b19 - b39*b43, 0, -b10*b47)
     out_t_return = ca.vertcat(t_hit)
-    out_g = ca.vertcat(b21*b22, b37, b25*b7, 0, -b21*b42, 0, -b21*b43, 0, 0)
+    out_g = ca.vertcat(b21*b22, b37, b10*b25, 0, -b21*b42, 0, -b21*b43, 0, 0)
     return ca.Function(
         "wedge_billiard_left_poincare_step",
         [x, u_prev, u, ud, p],

@@ -1,0 +1,199 @@
+"""Benchmark: the n-link chain against a wall, derived, emitted and compiled (issue 15, section 1).
+
+For n = 2 … N (default 10), on the model file a user writes (:func:`derive.zoo.chain_wall_toml`),
+in one process and one run, side by side:
+
+* impactgen's stages: ``load`` (parse, validate, mass matrix, potential, forcing), ``specs`` (the
+  reset law, flights and every function spec), ``render`` (CSE and printing of C and CasADi),
+  ``compile`` (the generated C at -O2 with the strict flags);
+* SymPy's ``LagrangesMethod`` forming the same chain's mass matrix and forcing alone (the chain
+  built with ``dynamicsymbols``, the same Lagrangian);
+* the reset's size: operations of q_dot^+ with each distinct subexpression once, and after SymPy's
+  CSE (what the C computes);
+* the compiled reset's time per call: ``NAME_wall_reset_batch`` over 100,000 approaching states on
+  the wall (best of 5 passes).
+
+Writes the "n-link chain" section of docs/benchmarks.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ctypes
+import sys
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+import sympy.physics.mechanics as me
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "benchmarks"))
+sys.path.insert(0, str(ROOT))
+from reset_size import machine, write_section  # noqa: E402
+
+import derive  # noqa: E402
+from derive.impact import derive_reset  # noqa: E402
+from derive.size import dag_ops  # noqa: E402
+from derive.zoo import chain_wall_toml  # noqa: E402
+from impactgen import codegen  # noqa: E402
+from verify.cbuild import build  # noqa: E402
+from verify.reference import sample_impacts  # noqa: E402
+
+HEADING = "## n-link chain against a wall (issue 15)"
+STATES = 100_000
+
+
+def lagranges_method(n: int) -> float:
+    """Seconds for sympy.physics.mechanics.LagrangesMethod to form M and the forcing of the chain."""
+    t0 = time.perf_counter()
+    q = me.dynamicsymbols(f"q1:{n + 1}")
+    qd = [me.dynamicsymbols(f"q{i + 1}", 1) for i in range(n)]
+    m, length, g = sp.symbols("m l g")
+    kinetic = sp.Integer(0)
+    vx = vy = sp.Integer(0)
+    for k in range(n):
+        vx += length * sp.cos(q[k]) * qd[k]
+        vy += length * sp.sin(q[k]) * qd[k]
+        kinetic += m / 2 * (vx**2 + vy**2)
+    potential = -m * g * length * sum((n - j) * sp.cos(q[j]) for j in range(n))
+    lm = me.LagrangesMethod(kinetic - potential, q)
+    lm.form_lagranges_equations()
+    _ = lm.mass_matrix, lm.forcing
+    return time.perf_counter() - t0
+
+
+def reset_ns(lib_path: Path, model: derive.ImpactModel) -> float:
+    """ns per call of the compiled reset on approaching states on the wall (best of 5 passes)."""
+    lib = ctypes.CDLL(str(lib_path))
+    fn = getattr(lib, f"{model.name}_wall_reset_batch")
+    fn.restype = ctypes.c_int
+    fn.argtypes = [ctypes.c_size_t, *([ctypes.c_void_p] * 7)]
+    base = sample_impacts(model, "wall", 200, seed=1)
+    idx = np.arange(STATES) % len(base)
+    q = np.ascontiguousarray([base[i][0] for i in idx])
+    v = np.ascontiguousarray([base[i][1] for i in idx])
+    n = q.shape[1]
+    p = np.ascontiguousarray(model.parameter_values, dtype=float)
+    out = np.empty((STATES, n))
+    status = np.empty(STATES, dtype=np.intc)
+    best = float("inf")
+    for _ in range(5):
+        t0 = time.perf_counter()
+        fn(STATES, q.ctypes.data, v.ctypes.data, None, None, p.ctypes.data, out.ctypes.data, status.ctypes.data)
+        best = min(best, time.perf_counter() - t0)
+    if not (status == 0).all():
+        raise RuntimeError(f"{model.name}: the reset refused {(status != 0).sum()} sampled states")
+    return best / STATES * 1e9
+
+
+def chain_row(n: int, with_lm: bool) -> dict[str, float | int]:
+    text = chain_wall_toml(n)
+    t0 = time.perf_counter()
+    model = derive.loads(text, source=f"chain{n}_wall.toml")
+    t_load = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    codegen.emitted_specs(model)
+    t_specs = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    files = codegen.render(model)
+    t_render = time.perf_counter() - t0
+    law = derive_reset(model, "wall")
+    reps, reduced = sp.cse(list(law.qd_plus), order="none")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / model.name
+        codegen.write_atomic(files, out)
+        t0 = time.perf_counter()
+        lib = build(out)
+        t_compile = time.perf_counter() - t0
+        ns = reset_ns(lib, model)
+    return {
+        "n": n,
+        "chars": len(text),
+        "load": t_load,
+        "specs": t_specs,
+        "render": t_render,
+        "compile": t_compile,
+        "total": t_load + t_specs + t_render + t_compile,
+        "reset_ops": law.op_count(),
+        "reset_cse_ops": dag_ops([*(e for _, e in reps), *reduced]),
+        "reset_ns": ns,
+        "lm": lagranges_method(n) if with_lm else float("nan"),
+    }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--max-n", type=int, default=10, help="largest chain (default 10)")
+    ap.add_argument("--lm-max-n", type=int, default=10, help="largest chain for LagrangesMethod (default 10)")
+    ap.add_argument("--no-write", action="store_true", help="print only; do not update docs/benchmarks.md")
+    args = ap.parse_args(argv)
+    rows = []
+    for n in range(2, args.max_n + 1):
+        rows.append(chain_row(n, n <= args.lm_max_n))
+        r = rows[-1]
+        print(
+            f"n={n}: load {r['load']:.2f} s, specs {r['specs']:.2f} s, render {r['render']:.2f} s, "
+            f"compile {r['compile']:.2f} s, total {r['total']:.2f} s; LagrangesMethod {r['lm']:.2f} s; "
+            f"reset {r['reset_ops']} ops ({r['reset_cse_ops']} after CSE), {r['reset_ns']:.0f} ns/call",
+            flush=True,
+        )
+    by_n = {int(r["n"]): r for r in rows}
+    lines = [
+        HEADING,
+        "",
+        f"Command: `make bench  (python benchmarks/chain_bench.py)`. Machine: {machine()}.",
+        "",
+        "The model file a user writes for an n-link planar chain whose tip strikes a wall (`derive.zoo."
+        "chain_wall_toml`; n = 5 is `tests/models/chain5_wall.toml`), through impactgen's stages in one process "
+        "(imports excluded): `load` (parse, validate, mass matrix, potential, forcing), `specs` (reset law, flights, "
+        "every function spec), `render` (CSE and printing of C and CasADi), `compile` (the C at -O2, strict "
+        "flags); beside it, SymPy's `LagrangesMethod` forming the same chain's mass matrix and forcing alone. "
+        "Reset size: operations of q_dot^+ with each distinct subexpression once, and after SymPy's CSE (what the C "
+        f"computes); reset time: the compiled `_wall_reset_batch` over {STATES:,} approaching states, best of 5, "
+        "ns per state.",
+        "",
+        "| n | file chars | load | specs | render | compile | impactgen total | LagrangesMethod | ratio | "
+        "reset ops | after CSE | reset ns/call |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in rows:
+        lm = f"{r['lm']:.2f} s" if r["lm"] == r["lm"] else "—"
+        ratio = f"{r['lm'] / r['total']:.1f}x" if r["lm"] == r["lm"] else "—"
+        lines.append(
+            f"| {r['n']} | {r['chars']:,} | {r['load']:.2f} s | {r['specs']:.2f} s | {r['render']:.2f} s | "
+            f"{r['compile']:.2f} s | {r['total']:.2f} s | {lm} | {ratio} | {r['reset_ops']:,} | "
+            f"{r['reset_cse_ops']:,} | {r['reset_ns']:.0f} |"
+        )
+    lines.append("")
+    verdicts = []
+    if 7 in by_n and by_n[7]["lm"] == by_n[7]["lm"]:
+        ratio7 = by_n[7]["lm"] / by_n[7]["total"]
+        verdicts.append(
+            f"at n = 7 impactgen's pipeline is {ratio7:.1f}x faster than LagrangesMethod alone (target 10x: "
+            f"{'met' if ratio7 >= 10 else 'not met'})"
+        )
+    if 10 in by_n:
+        t10, ns10 = by_n[10]["total"], by_n[10]["reset_ns"]
+        verdicts.append(f"n = 10 takes {t10:.1f} s end to end (target 10 s: {'met' if t10 <= 10 else 'not met'})")
+        verdicts.append(
+            f"the 10-link reset runs in {ns10:.0f} ns per call (target 1 µs: {'met' if ns10 < 1000 else 'not met'})"
+        )
+    if verdicts:
+        lines += [
+            "Issue 15's targets in this run: " + "; ".join(verdicts) + ". (n = 20 needs `[definitions]`: the "
+            "Lagrangian of a 12-link chain exceeds the 4,000-character cap of a model-file string.)",
+            "",
+        ]
+    text = "\n".join(lines)
+    if not args.no_write:
+        write_section(ROOT / "docs" / "benchmarks.md", HEADING, text)
+        print("updated docs/benchmarks.md")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -36,7 +36,6 @@ sys.path.insert(0, str(ROOT))
 from reset_size import machine, write_section  # noqa: E402
 
 import derive  # noqa: E402
-from derive.impact import derive_reset  # noqa: E402
 from derive.size import dag_ops  # noqa: E402
 from derive.zoo import chain_wall_toml  # noqa: E402
 from impactgen import codegen  # noqa: E402
@@ -90,19 +89,35 @@ def reset_ns(lib_path: Path, model: derive.ImpactModel) -> float:
     return best / STATES * 1e9
 
 
-def chain_row(n: int, with_lm: bool) -> dict[str, float | int]:
-    text = chain_wall_toml(n)
+def chain_row(n: int, with_lm: bool, definitions: bool = False) -> dict[str, float | int]:
+    text = chain_wall_toml(n, definitions)
     t0 = time.perf_counter()
     model = derive.loads(text, source=f"chain{n}_wall.toml")
     t_load = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    codegen.emitted_specs(model)
-    t_specs = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    files = codegen.render(model)
-    t_render = time.perf_counter() - t0
-    law = derive_reset(model, "wall")
-    reps, reduced = sp.cse(list(law.qd_plus), order="none")
+    # render() derives the specs itself; they are timed inside it, and derived once (a second
+    # derivation runs against SymPy's cache full of the first one's expressions, which is slower).
+    spent: list[float] = []
+    specs_holder: list[list] = []
+    original = codegen.emitted_specs
+
+    def timed_specs(m: derive.ImpactModel) -> list:
+        t = time.perf_counter()
+        out = original(m)
+        spent.append(time.perf_counter() - t)
+        specs_holder.append(out)
+        return out
+
+    codegen.emitted_specs = timed_specs  # type: ignore[assignment]
+    try:
+        t0 = time.perf_counter()
+        files = codegen.render(model)
+        t_all = time.perf_counter() - t0
+    finally:
+        codegen.emitted_specs = original
+    t_specs, t_render = spent[0], t_all - spent[0]
+    reset = next(sp_ for sp_ in specs_holder[0] if sp_.name == f"{model.name}_wall_reset")
+    qd_plus = list(reset.outputs[0].exprs)
+    reps, reduced = sp.cse(qd_plus, order="none")
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / model.name
         codegen.write_atomic(files, out)
@@ -112,13 +127,14 @@ def chain_row(n: int, with_lm: bool) -> dict[str, float | int]:
         ns = reset_ns(lib, model)
     return {
         "n": n,
+        "definitions": int(definitions),
         "chars": len(text),
         "load": t_load,
         "specs": t_specs,
         "render": t_render,
         "compile": t_compile,
         "total": t_load + t_specs + t_render + t_compile,
-        "reset_ops": law.op_count(),
+        "reset_ops": dag_ops(qd_plus),
         "reset_cse_ops": dag_ops([*(e for _, e in reps), *reduced]),
         "reset_ns": ns,
         "lm": lagranges_method(n) if with_lm else float("nan"),
@@ -129,19 +145,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--max-n", type=int, default=10, help="largest chain (default 10)")
     ap.add_argument("--lm-max-n", type=int, default=10, help="largest chain for LagrangesMethod (default 10)")
+    ap.add_argument(
+        "--definitions-n",
+        default="10,12,15,20",
+        help="chains written with a [definitions] table (comma-separated n; default 10,12,15,20)",
+    )
     ap.add_argument("--no-write", action="store_true", help="print only; do not update docs/benchmarks.md")
     args = ap.parse_args(argv)
     rows = []
-    for n in range(2, args.max_n + 1):
-        rows.append(chain_row(n, n <= args.lm_max_n))
+    plan = [(n, False) for n in range(2, args.max_n + 1)]
+    plan += [(int(n), True) for n in args.definitions_n.split(",") if n.strip()]
+    for n, with_defs in plan:
+        rows.append(chain_row(n, n <= args.lm_max_n, with_defs))
         r = rows[-1]
         print(
-            f"n={n}: load {r['load']:.2f} s, specs {r['specs']:.2f} s, render {r['render']:.2f} s, "
+            f"n={n}{' (definitions)' if with_defs else ''}: load {r['load']:.2f} s, specs {r['specs']:.2f} s, render {r['render']:.2f} s, "
             f"compile {r['compile']:.2f} s, total {r['total']:.2f} s; LagrangesMethod {r['lm']:.2f} s; "
             f"reset {r['reset_ops']} ops ({r['reset_cse_ops']} after CSE), {r['reset_ns']:.0f} ns/call",
             flush=True,
         )
-    by_n = {int(r["n"]): r for r in rows}
+    by_n = {int(r["n"]): r for r in rows if not r["definitions"]}
+    by_n_defs = {int(r["n"]): r for r in rows if r["definitions"]}
     lines = [
         HEADING,
         "",
@@ -156,6 +180,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"computes); reset time: the compiled `_wall_reset_batch` over {STATES:,} approaching states, best of 5, "
         "ns per state.",
         "",
+        "The rows marked *defs* are the same chain written with a `[definitions]` table of the joints' positions "
+        "and velocities (`chain_wall_toml(n, definitions=True)`; from n = 15 on the Lagrangian written out does not "
+        "fit the 4,000-character cap of one expression string).",
+        "",
         "| n | file chars | load | specs | render | compile | impactgen total | LagrangesMethod | ratio | "
         "reset ops | after CSE | reset ns/call |",
         "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
@@ -164,7 +192,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         lm = f"{r['lm']:.2f} s" if r["lm"] == r["lm"] else "—"
         ratio = f"{r['lm'] / r['total']:.1f}x" if r["lm"] == r["lm"] else "—"
         lines.append(
-            f"| {r['n']} | {r['chars']:,} | {r['load']:.2f} s | {r['specs']:.2f} s | {r['render']:.2f} s | "
+            f"| {r['n']}{' defs' if r['definitions'] else ''} | {r['chars']:,} | {r['load']:.2f} s | {r['specs']:.2f} s | {r['render']:.2f} s | "
             f"{r['compile']:.2f} s | {r['total']:.2f} s | {lm} | {ratio} | {r['reset_ops']:,} | "
             f"{r['reset_cse_ops']:,} | {r['reset_ns']:.0f} |"
         )
@@ -182,12 +210,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         verdicts.append(
             f"the 10-link reset runs in {ns10:.0f} ns per call (target 1 µs: {'met' if ns10 < 1000 else 'not met'})"
         )
+    if 20 in by_n_defs:
+        t20 = by_n_defs[20]["total"]
+        verdicts.append(f"n = 20 (definitions) takes {t20:.1f} s (target 60 s: {'met' if t20 <= 60 else 'not met'})")
     if verdicts:
-        lines += [
-            "Issue 15's targets in this run: " + "; ".join(verdicts) + ". (n = 20 needs `[definitions]`: the "
-            "Lagrangian of a 12-link chain exceeds the 4,000-character cap of a model-file string.)",
-            "",
-        ]
+        lines += ["Issue 15's targets in this run: " + "; ".join(verdicts) + ".", ""]
     text = "\n".join(lines)
     if not args.no_write:
         write_section(ROOT / "docs" / "benchmarks.md", HEADING, text)

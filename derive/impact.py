@@ -296,8 +296,10 @@ def _tidy_matrix(m: sp.MatrixBase, t: Callable[[sp.Expr], sp.Expr] = tidy) -> sp
     return sp.ImmutableMatrix(m.rows, m.cols, [t(e) for e in m])
 
 
-#: Up to this size a dense M is inverted through its adjugate (det M then cancels from q_dot^+).
-ADJUGATE_MAX_N = 4
+#: Up to this size a dense M is inverted through its adjugate (det M then cancels from q_dot^+);
+#: beyond, LU.  Measured on the chain against a wall (operations of q_dot^+ after CSE, adjugate /
+#: LU): n = 2: 65 / 81, n = 3: 167 / 123, n = 4: 646 / 204.
+ADJUGATE_MAX_N = 2
 
 
 def scaled_solve(

@@ -28,6 +28,13 @@ The file format (documented in README.md, "Model files")::
     [domain]                               # optional: where validation samples q
     r = [0.5, 2.0]                         # (default [-1.5, 1.5] for every coordinate)
 
+    [definitions]                          # optional named intermediate expressions, in order:
+    x1 = "l*sin(q1)"                       # each may use q, q_dot, u, parameters and the
+    vx1 = "l*cos(q1)*q1_dot"               # definitions above it; usable in the Lagrangian,
+                                           # guards, constraint forms and generators, where
+                                           # they are expanded (the expansion must use only
+                                           # the names allowed there)
+
 Strings are parsed only by :func:`derive.expr.parse_expression` (a
 whitelist over Python's ``ast``); nothing in the file is executed.  Unknown
 keys are rejected, so a typo never silently drops part of a model.
@@ -41,6 +48,7 @@ read.
 from __future__ import annotations
 
 import difflib
+import re
 import tomllib
 from collections.abc import Iterable, Mapping
 from importlib import resources
@@ -50,8 +58,8 @@ from typing import Any
 import sympy as sp
 
 from derive.budget import boundary, derivation_error
-from derive.errors import ModelError, ModelFileError, SchemaError
-from derive.expr import parse_expression, real_symbol
+from derive.errors import ModelError, ModelFileError, NameConflictError, SchemaError, UnknownNameError
+from derive.expr import check_identifier, parse_expression, real_symbol
 from derive.model import Guard, ImpactModel, Symmetry, _Context, check_names, velocity_name
 
 #: Largest model file accepted, in bytes.
@@ -67,7 +75,12 @@ TOP_KEYS = {
     "guards": True,
     "symmetries": False,
     "domain": False,
+    "definitions": False,
 }
+#: ``[definitions]``: at most this many named intermediate expressions, of at most this many
+#: characters in all (each string is also bound by the parser's own limits, derive.expr).
+MAX_DEFINITIONS = 500
+MAX_DEFINITION_CHARS = 200_000
 GUARD_KEYS = {"name": True, "h": True, "constraints": False, "law": False, "restitution": False}
 SYMMETRY_KEYS = {"name": True, "generator": True}
 
@@ -157,6 +170,88 @@ def _table_list(value: object, key: str, ctx: _Context) -> list[dict[str, Any]]:
     return list(value)
 
 
+class _Definitions:
+    """The ``[definitions]`` table: named expressions, parsed in file order (each may use the declared
+    names and the definitions above it) and expanded where they are used."""
+
+    def __init__(
+        self,
+        table: object,
+        declared: Mapping[str, sp.Symbol],
+        ctx: _Context,
+        source: str | None,
+        where_: list[str],
+    ) -> None:
+        if not isinstance(table, dict):
+            raise ctx.err(SchemaError, "expected a table of name = expression string", "key 'definitions'")
+        if len(table) > MAX_DEFINITIONS:
+            raise ctx.err(
+                SchemaError, f"{len(table)} definitions; at most {MAX_DEFINITIONS} are allowed", "key 'definitions'"
+            )
+        chars = sum(len(v) for v in table.values() if isinstance(v, str))
+        if chars > MAX_DEFINITION_CHARS:
+            raise ctx.err(
+                SchemaError,
+                f"the definitions hold {chars:,} characters; at most {MAX_DEFINITION_CHARS:,} are allowed",
+                "key 'definitions'",
+            )
+        self.ctx = ctx
+        self.symbols: dict[str, sp.Symbol] = {}  # name -> its placeholder symbol
+        self.values: dict[sp.Symbol, sp.Expr] = {}  # placeholder -> expansion (in declared names only)
+        names = list(table)
+        for i, name in enumerate(names):
+            key = f"key 'definitions.{name}'"
+            where_.append(key)
+            why = check_identifier(name)
+            if why:
+                raise ctx.err(NameConflictError, f"definition name {name!r} {why}", key)
+            if name in declared or name.endswith("_dot"):
+                what = "a declared name or velocity" if name in declared else "reserved for velocities"
+                raise ctx.err(NameConflictError, f"definition name {name!r} is {what}; choose another name", key)
+            value = table[name]
+            if isinstance(value, bool) or not isinstance(value, str | int | float):
+                raise ctx.err(SchemaError, "expected an expression string or a number", key)
+            text = value if isinstance(value, str) else repr(value)
+            later = [n for n in names[i:] if re.search(rf"\b{re.escape(n)}\b", text)]
+            if later:
+                raise ctx.err(
+                    SchemaError,
+                    f"definition {name!r} uses {later[0]!r}, "
+                    + ("itself" if later[0] == name else "which is defined below it")
+                    + "; a definition may use only the definitions above it",
+                    key,
+                )
+            parsed = parse_expression(
+                text,
+                {**declared, **self.symbols},
+                key=f"definitions.{name}",
+                source=source,
+                model=ctx.model,
+                hint="a definition may use coordinates, velocities, controls, parameters and the definitions above it",
+            )
+            placeholder = real_symbol(name)
+            self.symbols[name] = placeholder
+            self.values[placeholder] = parsed.xreplace(self.values)
+        self.hint = f", and the definitions {', '.join(self.symbols)}" if self.symbols else ""
+
+    def expand(self, expr: sp.Expr, allowed: Mapping[str, sp.Symbol], key: str) -> sp.Expr:
+        """``expr`` with every definition replaced by its expansion, which must use only ``allowed``."""
+        used = [s for s in self.symbols.values() if s in expr.free_symbols]
+        if not used:
+            return expr
+        ok = set(allowed.values())
+        for s in used:
+            bad = sorted(x.name for x in self.values[s].free_symbols - ok)
+            if bad:
+                raise self.ctx.err(
+                    UnknownNameError,
+                    f"definition '{s.name}' uses {', '.join(repr(b) for b in bad)}, which may not appear here "
+                    f"(allowed: {', '.join(allowed) or 'nothing'})",
+                    f"key '{key}'",
+                )
+        return expr.xreplace(self.values)
+
+
 def from_dict(data: Mapping[str, Any], source: str | None = None) -> ImpactModel:
     """Build a model from parsed TOML data (a dict), validating the schema.
 
@@ -194,6 +289,7 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
 
     q, u, p = sym(coordinates), sym(controls), sym(list(params))
     qd = sym([velocity_name(c) for c in coordinates])
+    defs = _Definitions(data.get("definitions", {}), {**q, **qd, **u, **p}, ctx, source, where_)
     lag_names = {**q, **qd, **p}
     guard_names = {**q, **u, **p}
     gen_names = {**q, **p}
@@ -204,7 +300,12 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
             raise ctx.err(SchemaError, "expected an expression string or a number, got a boolean", f"key '{key}'")
         if isinstance(value, int | float):
             return parse_expression(repr(value), names, key=key, source=source, model=ctx.model)
-        return parse_expression(value, names, key=key, source=source, model=ctx.model, hint=hint)
+        if not defs.symbols or names is p:
+            return parse_expression(value, names, key=key, source=source, model=ctx.model, hint=hint)
+        parsed = parse_expression(
+            value, {**names, **defs.symbols}, key=key, source=source, model=ctx.model, hint=hint + defs.hint
+        )
+        return defs.expand(parsed, names, key)
 
     if not isinstance(data["lagrangian"], str):
         raise ctx.err(SchemaError, "expected an expression string", "key 'lagrangian'")

@@ -50,6 +50,7 @@ from derive.flight import ClosedFormFlow, polynomial_guard_times
 from derive.impact import Kind, ResetLaw, derive_reset
 from derive.model import ImpactModel
 from derive.polyroots import MAX_POLY_DEGREE, poly_first_contact
+from derive.size import lambdify_cse
 from derive.tolerances import GRAZING_TOL, GUARD_TOL, beyond_guard, on_guard
 
 GRAZING = 3
@@ -68,7 +69,7 @@ def _compile(args: Sequence[sp.Symbol], exprs: sp.MatrixBase | Sequence[sp.Expr]
         list(args),
         sp.Matrix(exprs) if not isinstance(exprs, sp.MatrixBase) else exprs,
         modules="numpy",
-        cse=True,
+        cse=lambdify_cse,
         dummify=True,
     )
 

@@ -17,6 +17,7 @@ operations.  ``sympy.count_ops`` walks the tree, and it was 89 % of ``impactgen 
 from __future__ import annotations
 
 from collections.abc import Iterable
+from typing import Any
 
 import sympy as sp
 
@@ -39,35 +40,39 @@ def _node_ops(node: sp.Basic) -> int:
 
 def dag_ops(exprs: Iterable[sp.Basic]) -> int:
     """Operations of the distinct subexpressions of ``exprs`` (together), each counted once: an
-    Add or Mul of k terms is k - 1, every other application 1, atoms 0."""
-    seen: set[sp.Basic] = set()
+    Add or Mul of k terms is k - 1, every other application 1, atoms 0.  Subexpressions are told
+    apart by their type and SymPy's structural hash (cached per object), never by ``==``, which
+    compares equal copies by walking their trees; two different subexpressions of one type with the
+    same 64-bit hash would be counted once, which only makes the count an estimate to that degree."""
+    seen: set[tuple[type, int]] = set()
     stack = [sp.sympify(e) for e in exprs]
     total = 0
     while stack:
         node = stack.pop()
-        if node in seen:
+        key = (type(node), hash(node))  # the type too: a Float and a Rational of one value hash alike
+        if key in seen:
             continue
-        seen.add(node)
+        seen.add(key)
         total += _node_ops(node)
-        stack.extend(a for a in node.args if a not in seen)
+        stack.extend(a for a in node.args if (type(a), hash(a)) not in seen)
     return total
 
 
-def tree_nodes(expr: sp.Basic, memo: dict[sp.Basic, int] | None = None) -> int:
+def tree_nodes(expr: sp.Basic, memo: dict[int, tuple[sp.Basic, int]] | None = None) -> int:
     """Nodes of ``expr`` counted as a tree (a shared subexpression once per occurrence), computed
-    on the DAG (each distinct subexpression visited once; ``memo`` may be shared between calls)."""
+    on the DAG (each distinct object visited once; ``memo`` may be shared between calls)."""
     memo = {} if memo is None else memo
     stack: list[tuple[sp.Basic, bool]] = [(expr, False)]
     while stack:
         node, ready = stack.pop()
-        if node in memo:
+        if id(node) in memo:
             continue
         if ready:
-            memo[node] = 1 + sum(memo[a] for a in node.args)
+            memo[id(node)] = (node, 1 + sum(memo[id(a)][1] for a in node.args))
             continue
         stack.append((node, True))
-        stack.extend((a, False) for a in node.args if a not in memo)
-    return memo[expr]
+        stack.extend((a, False) for a in node.args if id(a) not in memo)
+    return memo[id(expr)][1]
 
 
 def count_ops_at_most(expr: sp.Basic, cap: int) -> int | None:
@@ -77,3 +82,25 @@ def count_ops_at_most(expr: sp.Basic, cap: int) -> int | None:
     if tree_nodes(expr) > NODES_PER_OP * (cap + 1):
         return None
     return int(sp.count_ops(expr))
+
+
+#: Above this many tree nodes, :func:`lambdify_cse` eliminates subexpressions in SymPy's traversal
+#: order instead of its canonical order (whose sorting walks trees: it does not finish on the reset
+#: of a 10-link chain); below it, SymPy's default, so small models evaluate exactly as before.
+CANONICAL_CSE_MAX_NODES = 50_000
+
+
+def lambdify_cse(expr: Any) -> tuple[list[tuple[sp.Symbol, sp.Expr]], Any]:
+    """The ``cse`` argument of ``sympy.lambdify``: :func:`sympy.cse` of ``expr`` (keeping its
+    structure), in canonical order up to :data:`CANONICAL_CSE_MAX_NODES` tree nodes, in traversal
+    order beyond."""
+    leaves = list(expr) if isinstance(expr, (list, tuple, sp.MatrixBase)) else [expr]
+    memo: dict[int, tuple[sp.Basic, int]] = {}
+    size = 0
+    for e in leaves:
+        if isinstance(e, sp.Basic):
+            size += tree_nodes(e, memo)
+        if size > CANONICAL_CSE_MAX_NODES:
+            break
+    order = "canonical" if size <= CANONICAL_CSE_MAX_NODES else "none"
+    return sp.cse(expr, list=False, order=order)

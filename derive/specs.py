@@ -397,15 +397,24 @@ def flight_spec(model: ImpactModel, flow: ClosedFormFlow, guard: str | None) -> 
     )
 
 
-#: Fixed step and horizon of the generated Runge–Kutta flight (documented in the header).
-RK_STEP = 1e-3
+#: Defaults of the generated numerical flight's options (``impactgen_flight_options``, documented
+#: in the header): DOP853's tolerances, the horizon, the step budget (accepted and rejected).
+RK_RTOL = 1e-12
+RK_ATOL = 1e-12
 RK_T_MAX = 100.0
+RK_MAX_STEPS = 1_000_000
+#: Interior samples of the dense output per step are ``RK_SAMPLES - 1`` (events crossed and left
+#: within one step); ``RK_PROBE`` is the step that tells persistent contact from grazing at a
+#: tangent start.
+RK_SAMPLES = 4
+RK_PROBE = 1e-3
 
 
 def rk_flight_spec(model: ImpactModel) -> FunctionSpec:
-    """First-guard flight of a non-polynomial flow: classical RK4 with a fixed step
-    :data:`RK_STEP`, events bracketed between steps and refined by 60 bisections of an
-    RK4 sub-step from the bracket's start (time resolution ~1e-18 relative to the step)."""
+    """First-guard flight of a non-polynomial flow: DOP853 with SciPy's step control and the
+    tolerances of an ``impactgen_flight_options`` (NULL: :data:`RK_RTOL`, :data:`RK_ATOL`,
+    :data:`RK_T_MAX`, :data:`RK_MAX_STEPS`); every guard sampled on the dense output inside each
+    step, the first upward crossing refined on single DOP853 steps to rounding (Illinois)."""
     mech = model.mechanics
     n, n_u = len(model.coordinates), len(model.controls)
     acc = mech.accelerations
@@ -425,8 +434,10 @@ def rk_flight_spec(model: ImpactModel) -> FunctionSpec:
         kind="rk_flight",
         inputs=ins,
         outputs=outs,
-        doc=f"Numerical flight to the first guard reached: RK4, fixed step {RK_STEP:g}, horizon {RK_T_MAX:g} "
-        "(IMPACTGEN_NO_IMPACT beyond it), event location by bisection (global error O(step^4)).",
+        doc="Numerical flight to the first guard reached: adaptive DOP853 (options opt, NULL for the defaults), "
+        "every guard sampled on the dense output inside each step, the crossing refined on single steps to "
+        "rounding; IMPACTGEN_NO_IMPACT beyond opt->t_max, IMPACTGEN_STEP_LIMIT after opt->max_steps steps, "
+        "IMPACTGEN_STEP_UNDERFLOW when the step falls below 10 ulp of t.",
         equation="z' = (q_dot, q_ddot(q, q_dot)); first upward crossing of some h(q, u) = 0",
         reports_guard=True,
         rhs=tuple(acc) if acc is not None else (),

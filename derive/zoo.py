@@ -133,7 +133,7 @@ def free_disk(with_gravity: bool = True) -> ImpactModel:
     )
 
 
-def chain_wall_toml(n: int) -> str:
+def chain_wall_toml(n: int, definitions: bool = False) -> str:
     """The model file a user writes for a planar chain of n equal links against a wall.
 
     n links of length ``l`` with a point mass ``m`` at each joint and at the tip hang from a
@@ -142,7 +142,11 @@ def chain_wall_toml(n: int) -> str:
     L = m/2 sum_k |v_k|^2 + m g l sum_j (n - j + 1) cos q_j.  The tip,
     x_tip = l (sin q_1 + ... + sin q_n), strikes a vertical wall at x = d = 0.12 n (elastic; the
     chain reaches 0.25 n).  At n = 5 this is ``tests/models/chain5_wall.toml``; the file grows as
-    n^2 (about 2,500 characters at n = 10).
+    n^2 (about 2,500 characters at n = 10).  With ``definitions``, the joints' positions and
+    velocities are a ``[definitions]`` table (x_k = x_{k-1} + l sin q_k, vx_k = vx_{k-1} +
+    l cos q_k q_k_dot, ...), L = m/2 sum_k (vx_k^2 + vy_k^2) - m g sum_k y_k and h = x_n - d: the
+    same model, in a file that grows as n (needed from n = 15 on, where the Lagrangian written
+    out exceeds the 4,000-character cap of one expression string).
     """
     if n < 1:
         raise ValueError("chain_wall_toml needs n >= 1")
@@ -154,12 +158,29 @@ def chain_wall_toml(n: int) -> str:
     potential = " + ".join(f"{n - j + 1}*cos(q{j})" for j in range(1, n + 1))
     tip = " + ".join(f"sin(q{i})" for i in range(1, n + 1))
     coords = ", ".join(f'"q{i}"' for i in range(1, n + 1))
+    lagrangian = f"m*l**2/2*({' + '.join(terms)}) + m*g*l*({potential})"
+    h = f"l*({tip}) - d"
+    table: list[str] = []
+    if definitions:
+        kinetic = " + ".join(f"vx{k}**2 + vy{k}**2" for k in range(1, n + 1))
+        lagrangian = f"m/2*({kinetic}) - m*g*({' + '.join(f'y{k}' for k in range(1, n + 1))})"
+        h = f"x{n} - d"
+        table = ["[definitions]"]
+        for k in range(1, n + 1):
+            prev = (f"x{k - 1} + ", f"y{k - 1} ", f"vx{k - 1} + ", f"vy{k - 1} + ") if k > 1 else ("", "", "", "")
+            table += [
+                f'x{k} = "{prev[0]}l*sin(q{k})"',
+                f'y{k} = "{prev[1]}-l*cos(q{k})"' if k == 1 else f'y{k} = "{prev[1]}- l*cos(q{k})"',
+                f'vx{k} = "{prev[2]}l*cos(q{k})*q{k}_dot"',
+                f'vy{k} = "{prev[3]}l*sin(q{k})*q{k}_dot"',
+            ]
+        table.append("")
     return "\n".join(
         [
             f'name = "chain{n}_wall"',
             f'description = "{n}-link planar pendulum chain whose tip strikes a vertical wall at x = d (elastic)"',
             f"coordinates = [{coords}]",
-            f'lagrangian = "m*l**2/2*({" + ".join(terms)}) + m*g*l*({potential})"',
+            f'lagrangian = "{lagrangian}"',
             "",
             "[parameters]",
             "m = 1.0",
@@ -167,9 +188,10 @@ def chain_wall_toml(n: int) -> str:
             "g = 9.81",
             f"d = {0.12 * n:.2f}",
             "",
+            *table,
             "[[guards]]",
             'name = "wall"',
-            f'h = "l*({tip}) - d"',
+            f'h = "{h}"',
             "",
         ]
     )

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import jinja2
+import numpy as np
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
 from sympy.printing.pycode import PythonCodePrinter
@@ -32,7 +33,7 @@ import impactgen
 from derive.model import ImpactModel
 from derive.polyroots import MAX_ITERATIONS as POLY_ITERATIONS
 from derive.polyroots import MAX_POLY_DEGREE
-from derive.specs import RK_STEP, RK_T_MAX, FunctionSpec, model_specs
+from derive.specs import RK_ATOL, RK_MAX_STEPS, RK_PROBE, RK_RTOL, RK_SAMPLES, RK_T_MAX, FunctionSpec, model_specs
 from derive.tolerances import GUARD_TOL
 from impactgen.output import compare, write_atomic  # re-exported: callers write through codegen
 
@@ -48,6 +49,9 @@ STATUS = {
     "IMPACTGEN_OTHER_GUARD": 4,
     "IMPACTGEN_CONTACT": 5,
     "IMPACTGEN_SIMULTANEOUS": 6,
+    "IMPACTGEN_STEP_LIMIT": 7,
+    "IMPACTGEN_STEP_UNDERFLOW": 8,
+    "IMPACTGEN_BAD_OPTIONS": 9,
 }
 
 
@@ -407,6 +411,7 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         "at_hit": at_hit,
         "batch": spec.batch,
         "multi": spec.reports_guard,
+        "options": spec.kind == "rk_flight",
         "n_guards": len(spec.guard_h),
         **extra_fields,
     }
@@ -522,8 +527,17 @@ def render(model: ImpactModel) -> dict[str, bytes]:
         "poly_iterations": POLY_ITERATIONS,
         "has_solve": any(s.kind == "solve" or (s.kind == "rk_flight" and s.mass) for s in specs),
         "guard_tol": repr(GUARD_TOL),
-        "rk_step": repr(RK_STEP),
-        "rk_steps": round(RK_T_MAX / RK_STEP),
+        "has_rk_flight": any(s.kind == "rk_flight" for s in specs),
+        "dop853": dop853_tableau(),
+        "rk_min_rtol": "100.0 * DBL_EPSILON",
+        "rk_defaults": {
+            "rtol": repr(RK_RTOL),
+            "atol": repr(RK_ATOL),
+            "t_max": repr(RK_T_MAX),
+            "max_steps": RK_MAX_STEPS,
+        },
+        "rk_samples": RK_SAMPLES,
+        "rk_probe": repr(RK_PROBE),
         "casadi_functions": ca_funcs,
         "version": impactgen.__version__,
     }
@@ -560,6 +574,7 @@ def render(model: ImpactModel) -> dict[str, bytes]:
                 "outputs": [{"name": o.name, "size": o.size} for o in s.outputs],
                 "batch": s.batch,
                 "reports_guard": s.reports_guard,
+                **({"options": True} if s.kind == "rk_flight" else {}),
                 "ops": s.op_count(),
                 "equation": s.equation,
             }
@@ -569,6 +584,28 @@ def render(model: ImpactModel) -> dict[str, bytes]:
     }
     files["manifest.json"] = (json.dumps(manifest, indent=2, sort_keys=False) + "\n").encode()
     return dict(sorted(files.items()))
+
+
+def dop853_tableau() -> dict[str, Any]:
+    """DOP853's coefficients as C literals (``repr``: round-trip exact), from SciPy's
+    ``scipy.integrate.DOP853`` (A, B and the extra stages of the dense output, E3, E5, D; the flows are autonomous, so no nodes C)."""
+    from scipy.integrate import DOP853
+
+    a = np.zeros((16, 16))
+    a[:12, :12] = DOP853.A
+    a[12, :12] = DOP853.B  # the FSAL stage f(t + h, y_new)
+    a[13:, :] = DOP853.A_EXTRA
+
+    def lit(v: Any) -> list[str]:
+        return [repr(float(x)) for x in np.asarray(v, dtype=float).ravel()]
+
+    return {
+        "a": [lit(row) for row in a],
+        "b": lit(DOP853.B),
+        "e3": lit(DOP853.E3),
+        "e5": lit(DOP853.E5),
+        "d": [lit(row) for row in DOP853.D],
+    }
 
 
 def _load_module(text: str, name: str) -> Any:

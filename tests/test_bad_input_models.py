@@ -307,7 +307,7 @@ h = "y**9 - x - 1"
 
 def test_guard_degree_beyond_root_isolation_falls_back_to_the_numerical_flight() -> None:
     """Degree 18 in t (y**9 under gravity) is beyond MAX_POLY_DEGREE: the model still derives, and
-    its flight is the documented numerical (RK4) flight, not a silently wrong closed form."""
+    its flight is the documented numerical (DOP853) flight, not a silently wrong closed form."""
     from derive.polyroots import MAX_POLY_DEGREE
     from derive.specs import model_specs
 

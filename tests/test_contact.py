@@ -3,7 +3,7 @@ in every backend (the Python flight, the Python Poincaré map, the generated C f
 Poincaré map), instead of GRAZING / "never reaches a guard" / a spurious re-impact.
 
 Two models: paper 1's disk on a rough table with Newton's law (closed-form flight) and a rod
-striking a rough floor with one end (numerical flight; RK4 in C).  With e = 0 and no slip the
+striking a rough floor with one end (numerical flight; DOP853 in C).  With e = 0 and no slip the
 post-impact velocity is tangent to the guard and gravity pushes into it.
 """
 

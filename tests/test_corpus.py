@@ -321,8 +321,8 @@ class Check:
         bounces: flight + reset steps from each start (each step starts both sides from the C state).
         u, ud: the controls and their rates (held during a flight).
         params: parameter overrides, one comparison per entry.
-        tol: agreement of flights (1e-9 for closed forms; the C's numerical flights are fixed-step RK4,
-            step 1e-3, and are compared on short flights at the same 1e-9 unless stated).
+        tol: agreement of flights (1e-9 for closed forms and for the C's numerical flights, adaptive
+            DOP853 at its default tolerances, unless stated).
         t_max: the reference's horizon (and the longest flight a numerical model is compared on).
     """
 

@@ -92,7 +92,7 @@ def test_node_bound_on_derived_expressions(name: str) -> None:
     """The bound count_ops_at_most relies on, on what the models derive (each subexpression of
     at most 20,000 tree nodes, so that count_ops itself stays cheap)."""
     model = derive.load(name)
-    memo: dict[sp.Basic, int] = {}
+    memo: dict[int, tuple[sp.Basic, int]] = {}
     checked = 0
     for e in _derived_expressions(model):
         for sub in sp.preorder_traversal(e) if tree_nodes(e, memo) <= 20_000 else [e]:

@@ -321,7 +321,7 @@ def test_zeno_run_ends_at_the_same_bounce(libs: dict[str, CLibrary], e: float) -
 
 def test_numerical_flight_statuses_agree(tmp_path: Path) -> None:
     """A double pendulum above a floor (no closed-form flight): the Python Dormand–Prince flight
-    and the generated RK4 flight apply the same on/beyond/grazing rules on the near-guard grid."""
+    and the generated DOP853 flight apply the same on/beyond/grazing rules on the near-guard grid."""
     from derive.zoo import n_link_pendulum
 
     model = n_link_pendulum(2)

@@ -43,6 +43,7 @@ import sympy as sp
 from derive.evaluate import OK, ResetEvaluator
 from derive.impact import derive_reset
 from derive.model import ImpactModel
+from derive.size import lambdify_cse
 from derive.specs import FunctionSpec
 from derive.tolerances import GUARD_TOL
 from impactgen.codegen import emitted_specs
@@ -126,11 +127,11 @@ class _MP:
         ins = [s for a in spec.inputs for s in a.symbols]
         args = ins + ([spec.t] if spec.t is not None else [])
         outs = [e.xreplace(sub) for o in spec.outputs for e in o.exprs]
-        self._out = sp.lambdify(args, outs, modules="mpmath", cse=True, dummify=True)
+        self._out = sp.lambdify(args, outs, modules="mpmath", cse=lambdify_cse, dummify=True)
         self._cands: Any = None
         if spec.candidates:
             coeffs = [e.xreplace(sub) for c in spec.candidates for e in (*c.coeffs, c.h)]
-            self._cands = sp.lambdify(ins, coeffs, modules="mpmath", cse=True, dummify=True)
+            self._cands = sp.lambdify(ins, coeffs, modules="mpmath", cse=lambdify_cse, dummify=True)
 
     def __call__(self, values: Any, target: int | None = None) -> list[Any]:
         with mpmath.workdps(DPS):

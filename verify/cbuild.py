@@ -17,7 +17,7 @@ import subprocess
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import numpy.typing as npt
@@ -151,6 +151,38 @@ def _compile(cc: str, source: Path, out: Path, extra_flags: Sequence[str]) -> No
         raise BuildError(f"{' '.join(cmd)} printed warnings:\n{proc.stderr.strip()}")
 
 
+class FlightOptions(ctypes.Structure):
+    """``impactgen_flight_options`` of the generated header (the numerical flights' options)."""
+
+    _fields_: ClassVar[list[tuple[str, Any]]] = [
+        ("rtol", ctypes.c_double),
+        ("atol", ctypes.c_double),
+        ("t_max", ctypes.c_double),
+        ("max_steps", ctypes.c_long),
+        ("h0", ctypes.c_double),
+        ("h_max", ctypes.c_double),
+    ]
+
+    @classmethod
+    def defaults(cls, **changes: float) -> FlightOptions:
+        """The header's IMPACTGEN_FLIGHT_OPTIONS_DEFAULT (derive.specs' RK_* constants), with ``changes``."""
+        from derive.specs import RK_ATOL, RK_MAX_STEPS, RK_RTOL, RK_T_MAX
+
+        values: dict[str, Any] = {
+            "rtol": RK_RTOL,
+            "atol": RK_ATOL,
+            "t_max": RK_T_MAX,
+            "max_steps": RK_MAX_STEPS,
+            "h0": 0.0,
+            "h_max": 0.0,
+        }
+        unknown = set(changes) - set(values)
+        if unknown:
+            raise ValueError(f"unknown flight options {sorted(unknown)}; known: {sorted(values)}")
+        values.update(changes)
+        return cls(**values)
+
+
 @dataclass
 class CResult:
     """A C call's status and outputs (outputs as NumPy arrays; untouched -> NaN-filled)."""
@@ -176,9 +208,12 @@ class CLibrary:
         self.lib = ctypes.CDLL(str(library or directory / f"lib{self.model}.so"))
         self.functions = {f["name"]: f for f in self.manifest["functions"]}
 
-    def call(self, name: str, *args: npt.ArrayLike) -> CResult:
-        """Call ``name`` with one array per input; outputs start as NaN so untouched ones show."""
+    def call(self, name: str, *args: npt.ArrayLike, options: FlightOptions | None = None) -> CResult:
+        """Call ``name`` with one array per input; outputs start as NaN so untouched ones show.
+        A numerical flight takes ``options`` (``None``: NULL, the defaults)."""
         spec = self.functions[name]
+        if options is not None and not spec.get("options"):
+            raise ValueError(f"{name} takes no flight options")
         fn = getattr(self.lib, name)
         fn.restype = ctypes.c_int
         buffers: list[Any] = []
@@ -189,6 +224,8 @@ class CLibrary:
                 raise ValueError(f"{name}: input {inp['name']} needs {inp['size']} values, got {arr.size}")
             keep.append(arr)
             buffers.append(arr.ctypes.data_as(ctypes.POINTER(ctypes.c_double)) if arr.size else None)
+        if spec.get("options"):
+            buffers.append(ctypes.byref(options) if options is not None else None)
         outs = {o["name"]: np.full(o["size"], np.nan) for o in spec["outputs"]}
         for arr in outs.values():
             buffers.append(arr.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))

@@ -59,6 +59,7 @@ from typing import Any, Literal
 import numpy as np
 import sympy as sp
 
+from derive.size import lambdify_cse
 from impactgen.lockstep import ACCEPTED, LMOptions, LMResult, lockstep_lm
 from impactgen.sweep import batch_task
 from verify import disk_sim
@@ -230,7 +231,7 @@ def _vectorised(args: Sequence[sp.Symbol], exprs: Sequence[sp.Expr]) -> Callable
     constant entries are filled once, the others evaluated by one lambdified function."""
     const = np.array([float(e) if not e.free_symbols else 0.0 for e in exprs])
     live = [j for j, e in enumerate(exprs) if e.free_symbols]
-    f = sp.lambdify(list(args), [exprs[j] for j in live], modules="numpy", cse=True)
+    f = sp.lambdify(list(args), [exprs[j] for j in live], modules="numpy", cse=lambdify_cse)
 
     def call(*vals: np.ndarray) -> np.ndarray:
         out = np.tile(const, (np.shape(vals[0])[0], 1))

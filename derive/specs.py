@@ -45,6 +45,7 @@ import sympy as sp
 from derive.budget import boundary, derivation_error, step_error
 from derive.errors import ModelError, UnsupportedModelError
 from derive.flight import ClosedFormFlow, polynomial_guard_times
+from derive.forward import ForwardJacobian, forward_jacobian
 from derive.impact import ResetLaw, derive_reset
 from derive.model import ImpactModel
 from derive.poincare import make_section
@@ -102,6 +103,21 @@ class Candidate:
 
 
 @dataclass(frozen=True)
+class GuardImpact:
+    """What the numerical impact map needs of one guard at a hit z = (q, q_dot^-): the reset's
+    checks and q_dot^+, dh/dq (n) and dh/du (n_u) for the saltation through the impact time, and
+    d q_dot^+ / d(q, q_dot^-, u, u_dot) as straight-line code (:mod:`derive.forward`)."""
+
+    guard: str
+    checks: tuple[tuple[sp.Expr, str], ...]
+    qd_plus: tuple[sp.Expr, ...]
+    dh: tuple[sp.Expr, ...]
+    hu: tuple[sp.Expr, ...]
+    jacobian: ForwardJacobian
+    rates: tuple[sp.Symbol, ...] = ()  # the model's control rates u_dot (the reset's ud)
+
+
+@dataclass(frozen=True)
 class FunctionSpec:
     """One emitted function.
 
@@ -127,6 +143,10 @@ class FunctionSpec:
         at_hit: flight and poincare kinds with several candidates: per candidate (index, relative
             guard value h(q(t), u) / (1 + max|q(t)|), rate dh(q(t)) q_dot(t)) at the hit time t; a hit
             that is also on another candidate it approaches is IMPACTGEN_SIMULTANEOUS.
+        variational: kind ``rk_flight``: the variational equations' pieces, d(accelerations)/dz
+            (closed-form accelerations) or d(M, F)/dz (a dense M), z = (q, q_dot), as straight-line
+            code; the generated code forms da/dz = M^{-1} (dF/dz - dM/dz a).
+        impacts: kind ``rk_flight``: every guard's :class:`GuardImpact` (the C impact map).
     """
 
     name: str
@@ -148,6 +168,8 @@ class FunctionSpec:
     rhs: tuple[sp.Expr, ...] = ()
     guard_h: tuple[sp.Expr, ...] = ()
     at_hit: tuple[tuple[int, sp.Expr, sp.Expr], ...] = ()
+    variational: ForwardJacobian | None = None
+    impacts: tuple[GuardImpact, ...] = ()
 
     def with_batch(self) -> FunctionSpec:
         """The same spec, also emitted as a row-major batch function."""
@@ -444,6 +466,32 @@ def rk_flight_spec(model: ImpactModel) -> FunctionSpec:
         mass=tuple(mech.mass_matrix) if acc is None else (),
         forcing=tuple(mech.forcing) if acc is None else (),
         guard_h=tuple(g.h for g in model.guards),
+        variational=forward_jacobian(
+            list(acc) if acc is not None else [*mech.mass_matrix, *mech.forcing],
+            [*model.coordinates, *model.velocities],
+            "va",
+        ),
+        impacts=tuple(guard_impact(model, g.name) for g in model.guards),
+    )
+
+
+def guard_impact(model: ImpactModel, guard: str) -> GuardImpact:
+    """The pieces of one guard's impact for the numerical impact map (the reset law of
+    :func:`derive.impact.derive_reset`, written in q_dot as its pre-impact velocity)."""
+    law = derive_reset(model, guard)
+    g = model.guard(guard)
+    wrt = [*model.coordinates, *model.velocities, *model.controls, *model.control_rates]
+    return GuardImpact(
+        guard=guard,
+        checks=(
+            (on_guard_margin(g.h, model.coordinates), "IMPACTGEN_DOMAIN"),
+            (law.approach_rate, "IMPACTGEN_NO_IMPACT"),
+        ),
+        qd_plus=tuple(law.qd_plus),
+        dh=tuple(sp.Matrix(g.dh)),
+        hu=tuple(sp.diff(g.h, u) for u in model.controls),
+        jacobian=forward_jacobian(list(law.qd_plus), wrt, "rj"),
+        rates=tuple(model.control_rates),
     )
 
 

@@ -341,6 +341,7 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
             if spec.rhs:
                 rblock = cse_block(list(spec.rhs), printer, "a")
                 extra_fields["rhs_temps"], extra_fields["rhs_code"] = rblock.temps, rblock.results
+            extra_fields.update(_numerical_impact_fields(spec, znames, n))
         if spec.mass:
             mblock = cse_block(list(spec.mass) + list(spec.forcing), printer, "m")
             extra_fields["rhs_temps" if spec.kind == "rk_flight" else "mass_temps"] = mblock.temps
@@ -415,6 +416,51 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         "n_guards": len(spec.guard_h),
         **extra_fields,
     }
+
+
+def _numerical_impact_fields(spec: FunctionSpec, znames: dict[sp.Symbol, str], n: int) -> dict[str, Any]:
+    """The variational equations and the per-guard resets of a numerical flight's C impact map:
+    straight-line code from :mod:`derive.forward` and CSE blocks, printed on z = (q, q_dot), u, ud, p."""
+    assert spec.variational is not None
+    names = dict(znames)
+    if spec.impacts:
+        names.update({s_: f"ud[{i}]" for i, s_ in enumerate(spec.impacts[0].rates)})
+    printer = CPrinter(names)
+    var = spec.variational
+    nz = 2 * n
+    fields: dict[str, Any] = {
+        "nu": len(spec.inputs[2].symbols),
+        "n_params": len(spec.inputs[3].symbols),
+        "dacc_temps": [(str(s_), printer.doprint(e)) for s_, e in var.assignments],
+        "dacc_code": [],
+        "dforcing_code": [],
+        "dmass_code": [],
+    }
+    jac = [printer.doprint(e) for e in var.jacobian]
+    if spec.rhs:
+        fields["dacc_code"] = jac  # d a / dz, n x 2n
+    else:
+        # rows of d(M entries, F)/dz: dM_ik/dq_j -> dM_[(j n + i) n + k], dF_i/dz_j -> A[i 2n + j]
+        fields["dmass_code"] = [jac[(i * n + k) * nz + j] for j in range(n) for i in range(n) for k in range(n)]
+        fields["dforcing_code"] = jac[n * n * nz :]
+    resets = []
+    for gi in spec.impacts:
+        value = cse_block([c for c, _ in gi.checks] + list(gi.qd_plus), printer, "r")
+        fj = gi.jacobian
+        resets.append(
+            {
+                "guard": gi.guard,
+                "temps": value.temps,
+                "checks": [(v, st) for v, (_, st) in zip(value.results, gi.checks, strict=False)],
+                "qd_plus": value.results[len(gi.checks) :],
+                "jac_temps": [(str(s_), printer.doprint(e)) for s_, e in fj.assignments],
+                "jac": [printer.doprint(e) for e in fj.jacobian],
+                "dh": [printer.doprint(e) for e in gi.dh],
+                "hu": [printer.doprint(e) for e in gi.hu],
+            }
+        )
+    fields["resets"] = resets
+    return fields
 
 
 def casadi_function(spec: FunctionSpec) -> dict[str, Any]:
@@ -525,7 +571,8 @@ def render(model: ImpactModel) -> dict[str, bytes]:
         "has_poly_flight": any(c.degree > 2 for s in specs for c in s.candidates),
         "max_poly_degree": MAX_POLY_DEGREE,
         "poly_iterations": POLY_ITERATIONS,
-        "has_solve": any(s.kind == "solve" or (s.kind == "rk_flight" and s.mass) for s in specs),
+        "has_solve": any(s.kind == "solve" for s in specs),
+        "has_cholesky": any(s.kind == "solve" or (s.kind == "rk_flight" and s.mass) for s in specs),
         "guard_tol": repr(GUARD_TOL),
         "has_rk_flight": any(s.kind == "rk_flight" for s in specs),
         "dop853": dop853_tableau(),

@@ -16,15 +16,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import sympy as sp
-from scipy.integrate import solve_ivp
 
 import derive
-from derive.specs import model_specs
 from derive.zoo import n_link_pendulum
 from impactgen import codegen
-from verify.cbuild import CLibrary, FlightOptions, build, compiler
-from verify.reference import sample_impacts
+from tests.rk_helpers import NUMERICAL, Reference, build_lib, post_impact_starts
+from verify.cbuild import CLibrary, FlightOptions, compiler
 
 MODELS = Path(__file__).parent / "models"
 STATUS = codegen.STATUS
@@ -33,10 +30,6 @@ STEP_LIMIT, STEP_UNDERFLOW = STATUS["IMPACTGEN_STEP_LIMIT"], STATUS["IMPACTGEN_S
 BAD_OPTIONS = STATUS["IMPACTGEN_BAD_OPTIONS"]
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler")
-
-NUMERICAL = [
-    f.stem for f in sorted(MODELS.glob("*.toml")) if any(s.kind == "rk_flight" for s in model_specs(derive.load(f)))
-]
 
 NARROW = """
 name = "narrow_peg"
@@ -67,75 +60,14 @@ h = "x - b"
 """
 
 
-def _lib(model: derive.ImpactModel, tmp: Path) -> CLibrary:
-    codegen.write_atomic(codegen.render(model), tmp / model.name)
-    return CLibrary(tmp / model.name, build(tmp / model.name))
-
-
 @pytest.fixture(scope="module")
 def libs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[derive.ImpactModel, CLibrary]]:
     out = {}
     for name in NUMERICAL:
         model = derive.load(MODELS / f"{name}.toml")
-        out[name] = (model, _lib(model, tmp_path_factory.mktemp(name)))
+        out[name] = (model, build_lib(model, tmp_path_factory.mktemp(name)))
     dense = n_link_pendulum(4)
-    out[dense.name] = (dense, _lib(dense, tmp_path_factory.mktemp(dense.name)))
-    return out
-
-
-class Reference:
-    """SciPy's DOP853 with terminal upward events on every guard, from the SymPy model."""
-
-    def __init__(self, model: derive.ImpactModel) -> None:
-        mech = model.mechanics
-        self.n = len(model.coordinates)
-        z = [*model.coordinates, *model.velocities]
-        args = [*z, *model.controls, *model.parameters]
-        self.mf = sp.lambdify(args, sp.Matrix.hstack(sp.Matrix(mech.mass_matrix), sp.Matrix(mech.forcing)))
-        self.guards = [sp.lambdify(args, g.h) for g in model.guards]
-
-    def rhs(self, z: np.ndarray, extra: list[float]) -> np.ndarray:
-        a = np.asarray(self.mf(*z, *extra), dtype=float)
-        return np.concatenate([z[self.n :], np.linalg.solve(a[:, : self.n], a[:, self.n])])
-
-    def __call__(
-        self, q: np.ndarray, v: np.ndarray, u: np.ndarray, p: np.ndarray, t_max: float, tol: float = 1e-13, **kw: float
-    ) -> tuple[float, np.ndarray, int] | None:
-        extra = [*u, *p]
-        events = []
-        for g in self.guards:
-
-            def ev(t: float, z: np.ndarray, g=g) -> float:
-                return float(g(*z, *extra))
-
-            ev.terminal, ev.direction = True, 1  # type: ignore[attr-defined]
-            events.append(ev)
-        sol = solve_ivp(
-            lambda t, z: self.rhs(z, extra),
-            (0.0, t_max),
-            np.concatenate([q, v]),
-            method="DOP853",
-            rtol=tol,
-            atol=tol,
-            events=events,
-            **kw,
-        )
-        hits = [(te[0], ze[0], k) for k, (te, ze) in enumerate(zip(sol.t_events, sol.y_events, strict=True)) if te.size]
-        return min(hits, key=lambda h: h[0]) if hits else None
-
-
-def _starts(model: derive.ImpactModel, lib: CLibrary, count: int, seed: int) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Post-impact states on the first guard (the C reset of seeded approaching states), where the
-    other guards are not crossed (the sampler places a dumbbell's first end on the floor whatever
-    its second end does)."""
-    g = model.guards[0].name
-    p = np.array(model.parameter_values)
-    out = []
-    for q, vm, u, _ in sample_impacts(model, g, count, seed=seed, moving=False):
-        r = lib.call(f"{model.name}_{g}_reset", q, vm, u, np.zeros_like(u), p)
-        others = [lib.call(f"{model.name}_{o.name}_h", q, u, p).outputs["h"][0] for o in model.guards[1:]]
-        if r.status == OK and all(h < 0 for h in others):
-            out.append((np.asarray(q, float), r.outputs["qd_plus"], np.asarray(u, float)))
+    out[dense.name] = (dense, build_lib(dense, tmp_path_factory.mktemp(dense.name)))
     return out
 
 
@@ -145,7 +77,7 @@ def test_flight_agrees_with_scipy_events(name: str, libs: dict) -> None:
     model, lib = libs[name]
     ref = Reference(model)
     p = np.array(model.parameter_values)
-    starts = _starts(model, lib, 40, seed=5)[:12]
+    starts = post_impact_starts(model, lib, 40, seed=5)[:12]
     if name == "pendulum_4":  # random starts above its floor (h < 0)
         rng = np.random.default_rng(3)
         starts = [(rng.uniform(-1.0, 1.0, 4), rng.normal(size=4), np.zeros(0)) for _ in range(40)]
@@ -174,7 +106,7 @@ def test_triple_pendulum_keeps_its_energy_over_100_impacts(libs: dict) -> None:
     the default options: the energy stays within 1e-10 (relative) of its start over 100 impacts."""
     model, lib = libs["chain3_wall"]
     p = np.array(model.parameter_values)
-    for q, v, _ in _starts(model, lib, 10, seed=2):
+    for q, v, _ in post_impact_starts(model, lib, 10, seed=2):
         e0 = lib.call("chain3_wall_energy", q, v, p).outputs["E"][0]
         drift, impacts = 0.0, 0
         while impacts < 100:
@@ -198,7 +130,7 @@ def test_options(libs: dict) -> None:
     """NULL is the documented defaults; each option acts; out-of-range options are refused."""
     model, lib = libs["chain3_wall"]
     p = np.array(model.parameter_values)
-    q, v, _ = _starts(model, lib, 4, seed=5)[0]
+    q, v, _ = post_impact_starts(model, lib, 4, seed=5)[0]
     name = "chain3_wall_flight"
     base = lib.call(name, q, v, [], p)
     assert base.status == OK
@@ -238,7 +170,7 @@ def test_a_guard_crossed_within_one_step_is_found(w: float, tmp_path: Path) -> N
     samples the guard on the dense output and finds the entry, where SciPy's end-of-step detection
     at the same tolerance misses it; both agree with SciPy at a 1e-4 step bound to 1e-12."""
     model = derive.loads(NARROW.format(w=w))
-    lib = _lib(model, tmp_path)
+    lib = build_lib(model, tmp_path)
     p = np.array(model.parameter_values)
     ref = Reference(model)
     q, v = np.array([-1.0]), np.array([4.0])
@@ -249,7 +181,7 @@ def test_a_guard_crossed_within_one_step_is_found(w: float, tmp_path: Path) -> N
     assert c.status == OK and abs(c.outputs["t_hit"][0] - fine[0]) < 1e-12
     # Narrower than a quarter step: seen once the step is bounded (h_max).
     narrow = derive.loads(NARROW.format(w=0.004))
-    lib4 = _lib(narrow, tmp_path / "n4")
+    lib4 = build_lib(narrow, tmp_path / "n4")
     p4 = np.array(narrow.parameter_values)
     fine4 = Reference(narrow)(q, v, np.zeros(0), p4, 10.0, max_step=1e-4)
     assert fine4 is not None
@@ -262,7 +194,7 @@ def test_a_flow_that_escapes_in_finite_time_is_a_step_underflow(tmp_path: Path) 
     """x_ddot = x_dot^2 from x_dot = 1 escapes at t = 1, before x reaches the guard at 50: the step
     shrinks to 10 ulp of t and the flight ends with IMPACTGEN_STEP_UNDERFLOW, not a hang or a NaN."""
     model = derive.loads(BLOWUP)
-    lib = _lib(model, tmp_path)
+    lib = build_lib(model, tmp_path)
     r = lib.call("blowup_flight", [0.0], [1.0], [], [50.0])
     assert r.status == STEP_UNDERFLOW
     assert all(np.isnan(x).all() for x in r.outputs.values())

@@ -265,6 +265,123 @@ class CLibrary:
         return first, outs, status
 
 
+@dataclass
+class ImpactResult:
+    """One step of the compiled impact map (NaN-filled outputs unless status is OK)."""
+
+    status: int
+    z: np.ndarray
+    t: float
+    guard: int
+    J_z: np.ndarray | None = None
+    J_u: np.ndarray | None = None
+    g_t: np.ndarray | None = None
+
+
+class ImpactMap:
+    """The compiled full-state impact map of a model with a numerical flight: ``NAME_impact``,
+    ``_impact_jac`` and ``_impact_sequence`` of the generated header (ctypes set up once)."""
+
+    def __init__(self, lib: CLibrary) -> None:
+        kinds = {f["kind"] for f in lib.manifest["functions"]}
+        if "rk_flight" not in kinds:
+            raise ValueError(
+                f"{lib.model} has closed-form flights: use its Poincaré maps, not the numerical impact map"
+            )
+        abi = lib.manifest["abi"]
+        self.n, self.nu, self.np = int(abi["NQ"]), int(abi["NU"]), int(abi["NP"])
+        self.lib = lib
+        dptr, iptr = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
+        opt = ctypes.POINTER(FlightOptions)
+        self._value = getattr(lib.lib, f"{lib.model}_impact")
+        self._value.restype = ctypes.c_int
+        self._value.argtypes = [dptr, dptr, dptr, dptr, opt, ctypes.c_int, dptr, dptr, iptr]
+        self._jac = getattr(lib.lib, f"{lib.model}_impact_jac")
+        self._jac.restype = ctypes.c_int
+        self._jac.argtypes = [dptr, dptr, dptr, dptr, opt, ctypes.c_int, dptr, dptr, dptr, dptr, dptr, iptr]
+        self._seq = getattr(lib.lib, f"{lib.model}_impact_sequence")
+        self._seq.restype = ctypes.c_int
+        self._seq.argtypes = [ctypes.c_size_t, iptr, dptr, dptr, dptr, dptr, opt, dptr, dptr, dptr]
+
+    def _arrays(self, z: npt.ArrayLike, u: npt.ArrayLike, ud: npt.ArrayLike, p: npt.ArrayLike, rows: int = 1) -> list:
+        sizes = {"z": 2 * self.n, "u": rows * self.nu, "ud": rows * self.nu, "p": self.np}
+        out = []
+        for name, value in (("z", z), ("u", u), ("ud", ud), ("p", p)):
+            arr = np.ascontiguousarray(np.asarray(value, dtype=np.float64).reshape(-1))
+            if arr.size != sizes[name]:
+                raise ValueError(f"{self.lib.model}_impact: {name} needs {sizes[name]} values, got {arr.size}")
+            out.append(arr)
+        return out
+
+    @staticmethod
+    def _ptr(a: np.ndarray) -> Any:
+        return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double)) if a.size else None
+
+    def __call__(
+        self,
+        z: npt.ArrayLike,
+        u: npt.ArrayLike,
+        ud: npt.ArrayLike,
+        p: npt.ArrayLike,
+        target: int = -1,
+        options: FlightOptions | None = None,
+        jacobian: bool = False,
+    ) -> ImpactResult:
+        """One impact: the flight from z to the first guard (``target``: that guard, -1 any), then its reset."""
+        ins = self._arrays(z, u, ud, p)
+        nz = 2 * self.n
+        z_next, t, guard = np.full(nz, np.nan), np.full(1, np.nan), ctypes.c_int(-1)
+        opt = ctypes.byref(options) if options is not None else None
+        if not jacobian:
+            status = self._value(
+                *(self._ptr(a) for a in ins), opt, target, self._ptr(z_next), self._ptr(t), ctypes.byref(guard)
+            )
+            return ImpactResult(int(status), z_next, float(t[0]), guard.value)
+        jz, ju, gt = np.full(nz * nz, np.nan), np.full(nz * 2 * self.nu, np.nan), np.full(nz + self.nu, np.nan)
+        status = self._jac(
+            *(self._ptr(a) for a in ins),
+            opt,
+            target,
+            self._ptr(z_next),
+            self._ptr(jz),
+            self._ptr(ju),
+            self._ptr(t),
+            self._ptr(gt),
+            ctypes.byref(guard),
+        )
+        return ImpactResult(
+            int(status), z_next, float(t[0]), guard.value, jz.reshape(nz, nz), ju.reshape(nz, 2 * self.nu), gt
+        )
+
+    def sequence(
+        self,
+        z: npt.ArrayLike,
+        guards: Sequence[int],
+        u: npt.ArrayLike,
+        ud: npt.ArrayLike,
+        p: npt.ArrayLike,
+        options: FlightOptions | None = None,
+        jacobian: bool = True,
+    ) -> tuple[int, np.ndarray, np.ndarray | None, float]:
+        """k impacts through ``guards`` (-1: any) with k rows of (u, ud): (status, z_final, J_z, total time)."""
+        k = len(guards)
+        ins = self._arrays(z, u, ud, p, rows=k)
+        nz = 2 * self.n
+        g = np.ascontiguousarray(np.asarray(guards, dtype=np.intc))
+        z_final, t = np.full(nz, np.nan), np.full(1, np.nan)
+        jz = np.full(nz * nz, np.nan) if jacobian else np.zeros(0)
+        status = self._seq(
+            ctypes.c_size_t(k),
+            g.ctypes.data_as(ctypes.POINTER(ctypes.c_int)),
+            *(self._ptr(a) for a in ins),
+            ctypes.byref(options) if options is not None else None,
+            self._ptr(z_final),
+            self._ptr(jz) if jacobian else None,
+            self._ptr(t),
+        )
+        return int(status), z_final, jz.reshape(nz, nz) if jacobian else None, float(t[0])
+
+
 def poincare_step(lib: CLibrary, reduced: ReducedPoincare, parameters: Sequence[float]) -> Step:
     """The compiled ``<model>_<guard>_poincare`` and ``..._jac_x`` as a :data:`derive.stability.Step`
     on ``reduced``'s state (u = 0), for orbit analysis on the generated code.

@@ -1,0 +1,93 @@
+"""Jacobians of large DAG-shaped expressions by forward differentiation of their CSE form.
+
+``sympy.Matrix.jacobian`` differentiates an expression as a tree: on the reset of a 5-link
+chain (an LU solve of the impact's Gram system, paper 1 eqs. (9)-(10)) it takes 160 s, and
+its output is larger again.  Here the expressions are first reduced to straight-line code by
+SymPy's ``cse`` (each distinct subexpression once), then differentiated assignment by
+assignment, in order: for ``x_k = f(a_1, ..., a_m)`` the tangent of x_k along input w_j is
+sum_i (df/da_i) (da_i/dw_j), each local partial df/da_i a small expression, each nonzero
+tangent a new symbol.  This is forward-mode automatic differentiation written out as
+symbolic assignments (Griewank & Walther, *Evaluating Derivatives*, ch. 3), so the cost and
+the size are proportional to (number of assignments) x (number of inputs each depends on),
+and the emitted code is ordinary C.
+
+Used for the Jacobian of a numerical flight's reset (the C impact map of issue 15, section 3),
+where the reset composes with the variational equations of the flight.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import sympy as sp
+
+
+@dataclass(frozen=True)
+class ForwardJacobian:
+    """Straight-line code for a Jacobian.
+
+    Attributes:
+        assignments: (symbol, expression) in evaluation order: the CSE temps of the values,
+            the local partial derivatives and the tangents, only those the Jacobian reads.
+        jacobian: row-major (len(exprs) x len(wrt)) entries in terms of those symbols (or 0).
+    """
+
+    assignments: tuple[tuple[sp.Symbol, sp.Expr], ...]
+    jacobian: tuple[sp.Expr, ...]
+
+
+def forward_jacobian(exprs: Sequence[sp.Expr], wrt: Sequence[sp.Symbol], prefix: str = "f") -> ForwardJacobian:
+    """The Jacobian of ``exprs`` with respect to ``wrt`` as straight-line code (symbols named
+    ``{prefix}{k}``, ``{prefix}p{k}``, ``{prefix}d{k}``: temps, partials, tangents), without the
+    assignments it does not read."""
+    temps, reduced = sp.cse(
+        [sp.sympify(e) for e in exprs], symbols=sp.numbered_symbols(f"{prefix}", real=True), order="none"
+    )
+    wrt = list(wrt)
+    tangent: dict[sp.Symbol, dict[int, sp.Expr]] = {w: {j: sp.Integer(1)} for j, w in enumerate(wrt)}
+    out: list[tuple[sp.Symbol, sp.Expr]] = []
+    partials = sp.numbered_symbols(f"{prefix}p", real=True)
+    tangents = sp.numbered_symbols(f"{prefix}d", real=True)
+
+    def differentiate(e: sp.Expr) -> dict[int, sp.Expr]:
+        acc: dict[int, sp.Expr] = {}
+        for a in sorted((s for s in e.free_symbols if s in tangent), key=lambda s: s.name):
+            da = sp.diff(e, a)
+            if da == 0:
+                continue
+            if not (da.is_Symbol or da.is_Number):
+                sym = next(partials)
+                out.append((sym, da))
+                da = sym
+            for j, t in tangent[a].items():
+                acc[j] = acc.get(j, sp.Integer(0)) + da * t
+        return acc
+
+    for sym, e in temps:
+        out.append((sym, e))
+        grad = differentiate(e)
+        named: dict[int, sp.Expr] = {}
+        for j, t in grad.items():
+            if t == 0:
+                continue
+            if t.is_Symbol or t.is_Number:
+                named[j] = t
+                continue
+            d = next(tangents)
+            out.append((d, t))
+            named[j] = d
+        if named:
+            tangent[sym] = named
+    jac: list[sp.Expr] = []
+    for e in reduced:
+        grad = differentiate(e)
+        jac.extend(grad.get(j, sp.Integer(0)) for j in range(len(wrt)))
+    # Dead-code elimination, backwards from the Jacobian's entries.
+    needed = {s for e in jac for s in e.free_symbols}
+    kept: list[tuple[sp.Symbol, sp.Expr]] = []
+    for sym, e in reversed(out):
+        if sym in needed:
+            kept.append((sym, e))
+            needed |= e.free_symbols
+    return ForwardJacobian(tuple(reversed(kept)), tuple(jac))

@@ -17,9 +17,11 @@ where the reset composes with the variational equations of the flight.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import warnings
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
+import numpy as np
 import sympy as sp
 
 
@@ -91,3 +93,25 @@ def forward_jacobian(exprs: Sequence[sp.Expr], wrt: Sequence[sp.Symbol], prefix:
             kept.append((sym, e))
             needed |= e.free_symbols
     return ForwardJacobian(tuple(reversed(kept)), tuple(jac))
+
+
+def lambdify_jacobian(
+    args: Sequence[sp.Symbol], exprs: Sequence[sp.Expr], wrt: Sequence[sp.Symbol], prefix: str = "f"
+) -> Callable[..., np.ndarray]:
+    """A NumPy function of ``args`` returning the (len(exprs) x len(wrt)) Jacobian, evaluated from
+    :func:`forward_jacobian`'s straight-line code (the arguments replaced by dummies, so any
+    symbol name is safe)."""
+    fj = forward_jacobian(exprs, wrt, prefix)
+    dummies = [sp.Dummy(f"a{i}") for i in range(len(args))]
+    sub = dict(zip(args, dummies, strict=True))
+    assignments = [(s, e.xreplace(sub)) for s, e in fj.assignments]
+    jac = [sp.sympify(e).xreplace(sub) for e in fj.jacobian]
+    shape = (len(exprs), len(wrt))
+    f = sp.lambdify(dummies, jac, modules="numpy", cse=lambda _e: (assignments, jac))
+
+    def call(*vals: float) -> np.ndarray:
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return np.asarray(f(*vals), dtype=float).reshape(shape)
+
+    return call

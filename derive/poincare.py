@@ -47,6 +47,7 @@ from derive import integrate
 from derive.errors import ModelError
 from derive.evaluate import DOMAIN, NO_IMPACT, OK, ResetEvaluator
 from derive.flight import ClosedFormFlow, polynomial_guard_times
+from derive.forward import lambdify_jacobian
 from derive.impact import Kind, ResetLaw, derive_reset
 from derive.model import ImpactModel
 from derive.polyroots import MAX_POLY_DEGREE, poly_first_contact
@@ -222,20 +223,50 @@ class FlightEvaluator:
                 jz, ju = self.flow.flight_jacobian(g.name)
                 self._jac[g.name] = _compile([*q, *qd, *u, *p, t], sp.Matrix.hstack(jz, ju))
         else:
-            rhs = sp.Matrix([*qd, *self._accelerations(model)])
             z = [*q, *qd]
-            self._f = _compile([*z, *p], rhs)
-            self._df = _compile([*z, *p], rhs.jacobian(z))
+            acc = model.mechanics.accelerations
+            if acc is not None:
+                rhs = sp.Matrix([*qd, *acc])
+                self._f = _compile([*z, *p], rhs)
+                self._df = _compile([*z, *p], rhs.jacobian(z))
+            else:
+                self._f, self._df = self._dense_flow(model)
 
-    @staticmethod
-    def _accelerations(model: ImpactModel) -> list[sp.Expr]:
-        acc = model.mechanics.accelerations
-        if acc is not None:
-            return list(acc)
-        # Dense M beyond the symbolic-solve size: solve numerically inside the RHS instead.
-        raise ModelError(
-            "numerical flights need q_ddot in closed form (M diagonal, constant or n <= 3)", model=model.name
-        )
+    def _dense_flow(self, model: ImpactModel) -> tuple[Callable[..., np.ndarray], Callable[..., np.ndarray]]:
+        """A dense M beyond the symbolic-solve size: q_ddot = M^{-1} F solved numerically, and the
+        variational matrix from da/dz = M^{-1} (dF/dz - dM/dz a), d(M, F)/dz by forward
+        differentiation (:mod:`derive.forward`), as the generated C does."""
+        n = self.n
+        mech = model.mechanics
+        z = [*model.coordinates, *model.velocities]
+        args = [*z, *model.parameters]
+        entries = [*mech.mass_matrix, *mech.forcing]
+        values = _compile(args, entries)
+        jac = lambdify_jacobian(args, entries, z, "va")
+
+        def acc(vals: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+            mf = values(*vals).reshape(-1)
+            m = mf[: n * n].reshape(n, n)
+            return m, np.linalg.solve(m, mf[n * n :])
+
+        def f(*vals: float) -> np.ndarray:
+            try:
+                _, a = acc(vals)
+            except np.linalg.LinAlgError:
+                a = np.full(n, np.nan)
+            return np.concatenate([np.asarray(vals[n : 2 * n], dtype=float), a])
+
+        def df(*vals: float) -> np.ndarray:
+            m, a = acc(vals)
+            d = jac(*vals)  # rows: M entries (row-major), then F; columns: z
+            dm = d[: n * n].reshape(n, n, 2 * n)
+            rhs = d[n * n :] - np.einsum("ikj,k->ij", dm, a)
+            out = np.zeros((2 * n, 2 * n))
+            out[:n, n:] = np.eye(n)
+            out[n:] = np.linalg.solve(m, rhs)
+            return out
+
+        return f, df
 
     def _normal_acceleration(self, guard: str, q: np.ndarray, qd: np.ndarray, u: np.ndarray, p: np.ndarray) -> float:
         """d2h/dt2 along the flow at (q, q_dot): q_dot^T (d2h/dq2) q_dot + dh q_ddot (controls held)."""
@@ -462,9 +493,11 @@ class _CompiledReset:
 
     @cached_property
     def jacobian(self) -> Callable[..., np.ndarray]:
+        """d q_dot^+ / d(q, q_dot^-, u, u_dot), by forward differentiation of the law's CSE form
+        (:mod:`derive.forward`; SymPy's tree-walking ``jacobian`` takes minutes on a 5-link LU reset)."""
         law = self.law
         wrt = [*law.q, *law.qd_minus, *law.u, *law.u_dot]
-        return _compile(law.args, law.qd_plus.jacobian(wrt))
+        return lambdify_jacobian(law.args, list(law.qd_plus), wrt, "rj")
 
 
 # -------------------------------------------------------------- Poincaré

@@ -68,6 +68,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 import sympy as sp
@@ -255,6 +256,7 @@ class FullSection:
             lambda x: np.asarray(f_g(*self.full(x)), dtype=float).reshape(-1)[self.keep],
         )
         self.step: Step = self._step
+        self.compiled = False
 
     # -- states and guards
     def full(self, x: np.ndarray) -> np.ndarray:
@@ -351,6 +353,52 @@ class FullSection:
             return Impacts(_poincare.DOMAIN, str(exc)), None
         imp, _ = _walk(self.poincare, z, self.sequence, self.p, False)
         return imp, (imp.z[self.keep] if imp.z is not None else None)
+
+    def use_compiled(self, impact_map: Any) -> None:
+        """Evaluate the step and the run on the generated C impact map of a numerically integrated
+        model (``verify.cbuild.ImpactMap``: ``NAME_impact`` and ``NAME_impact_jac``, u = 0), with the
+        same projection onto the section guard; the sequence's guards are the C ``target``s."""
+        names = [g.name for g in self.model.guards]
+        targets = [names.index(g) for g in self.sequence] if self.sequence else [-1]
+        zero = np.zeros(self.nu)
+        n = self.n
+
+        def walk(z: np.ndarray, jacobian: bool) -> tuple[Impacts, np.ndarray | None]:
+            jac = np.eye(2 * n) if jacobian else None
+            guards: list[str] = []
+            times: list[float] = []
+            for target in targets:
+                r = impact_map(z, zero, zero, self.p, target=target, jacobian=jacobian)
+                if r.status != OK:
+                    hit = names[r.guard] if 0 <= r.guard < len(names) else None
+                    msg = f"the compiled impact map returned {impact_map.status_name(r.status)} after {len(guards)} impacts"
+                    return Impacts(r.status, msg, None, guards, times, hit, None, z, "flight"), None
+                guards.append(names[r.guard])
+                times.append(r.t)
+                if jac is not None:
+                    jac = r.J_z @ jac
+                z = r.z
+            return Impacts(OK, "", z, guards, times), jac
+
+        def step(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            z, dpi = self.project(self.full(x), self.section_guard(x))
+            imp, jac = walk(z, True)
+            if imp.status != OK or imp.z is None or jac is None:
+                raise MapFailure(imp.message)
+            total = jac @ dpi
+            return imp.z[self.keep], total[np.ix_(self.keep, self.keep)]
+
+        def advance(x: np.ndarray) -> tuple[Impacts, np.ndarray | None]:
+            try:
+                z, _ = self.project(self.full(x), self.section_guard(x))
+            except MapFailure as exc:
+                return Impacts(_poincare.DOMAIN, str(exc)), None
+            imp, _ = walk(z, False)
+            return imp, (imp.z[self.keep] if imp.z is not None else None)
+
+        self.step = step
+        self.advance = advance  # type: ignore[method-assign]
+        self.compiled = True
 
     def guards_along(self, x: np.ndarray, steps: int) -> list[str]:
         """The guards hit in ``steps`` steps from x (as far as the map is defined)."""

@@ -182,6 +182,32 @@ def _c_step(model: ImpactModel, rp: ReducedPoincare, tmp: Path, say: Callable[[s
     return c_poincare_step(lib, rp, model.parameter_values)
 
 
+def _c_impact_map(model: ImpactModel, tmp: Path, say: Callable[[str], object] = print) -> Any:
+    """The compiled full-state impact map (verify.cbuild.ImpactMap) of a numerically integrated model,
+    or None when its flights are closed-form (the generated code then has no impact map)."""
+    from derive.errors import UnsupportedModelError
+    from impactgen import codegen
+    from verify.cbuild import BuildError, CLibrary, ImpactMap, build, compiler
+
+    if compiler() is None:
+        raise AnalysisError("--backend c needs a C compiler (cc, gcc or clang on PATH, or $CC)")
+    try:
+        files = codegen.render(model)
+    except UnsupportedModelError as exc:
+        say(f"  --backend c: no generated code for this model ({exc.message}); using the symbolic map instead")
+        return None
+    out = tmp / f"{model.name}_impact"
+    codegen.write_atomic(files, out)
+    try:
+        build(out)
+    except BuildError as exc:
+        raise AnalysisError(f"--backend c: the generated code does not compile: {exc}") from None
+    lib = CLibrary(out)
+    if not any(f["kind"] == "rk_flight" for f in lib.manifest["functions"]):
+        return None
+    return ImpactMap(lib)
+
+
 @dataclass
 class _Map:
     """What the report needs of either section: the step, its state, and how to run it without Jacobians."""
@@ -320,11 +346,17 @@ def _orbit_analysis(
     step = rmap.step
     if tmp is not None:
         if rmap.reduced is None:
-            say(
-                "  --backend c: the generated code has Poincaré maps on reduced sections only; "
-                "the full-state section uses the symbolic map"
-            )
-            tmp = None
+            assert rmap.full is not None
+            impact_map = _c_impact_map(model, tmp, say)
+            if impact_map is None:
+                say(
+                    "  --backend c: the generated code has full-state impact maps for numerically integrated "
+                    "flows only; this model's full-state section uses the symbolic map"
+                )
+                tmp = None
+            else:
+                rmap.full.use_compiled(impact_map)
+                step, rmap.step, rmap.advance = rmap.full.step, rmap.full.step, rmap.full.advance
         else:
             c_step = _c_step(model, rmap.reduced, tmp, say)
             if c_step is None:

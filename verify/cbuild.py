@@ -303,6 +303,11 @@ class ImpactMap:
         self._seq.restype = ctypes.c_int
         self._seq.argtypes = [ctypes.c_size_t, iptr, dptr, dptr, dptr, dptr, opt, dptr, dptr, dptr]
 
+    def status_name(self, status: int) -> str:
+        """The ABI name of a status (IMPACTGEN_OK, ...), from the library's manifest."""
+        names = {int(v): k for k, v in self.lib.manifest["abi"]["status"].items()}
+        return names.get(int(status), f"status {status}")
+
     def _arrays(self, z: npt.ArrayLike, u: npt.ArrayLike, ud: npt.ArrayLike, p: npt.ArrayLike, rows: int = 1) -> list:
         sizes = {"z": 2 * self.n, "u": rows * self.nu, "ud": rows * self.nu, "p": self.np}
         out = []

@@ -432,6 +432,13 @@ RK_SAMPLES = 4
 RK_PROBE = 1e-3
 
 
+#: Numerical flows with at most this many coordinates also get the C impact map with its Jacobians
+#: (NAME_impact, _impact_jac, _impact_sequence): its variational equations are differentiated
+#: symbolically (derive/forward.py), which costs 0.4 s at n = 5, 4 s at n = 7 and 80 s at n = 10
+#: (measured on the chain against a wall), so larger models get the flight only for now.
+IMPACT_MAP_MAX_N = 6
+
+
 def rk_flight_spec(model: ImpactModel) -> FunctionSpec:
     """First-guard flight of a non-polynomial flow: DOP853 with SciPy's step control and the
     tolerances of an ``impactgen_flight_options`` (NULL: :data:`RK_RTOL`, :data:`RK_ATOL`,
@@ -470,8 +477,10 @@ def rk_flight_spec(model: ImpactModel) -> FunctionSpec:
             list(acc) if acc is not None else [*mech.mass_matrix, *mech.forcing],
             [*model.coordinates, *model.velocities],
             "va",
-        ),
-        impacts=tuple(guard_impact(model, g.name) for g in model.guards),
+        )
+        if n <= IMPACT_MAP_MAX_N
+        else None,
+        impacts=tuple(guard_impact(model, g.name) for g in model.guards) if n <= IMPACT_MAP_MAX_N else (),
     )
 
 

@@ -341,7 +341,11 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
             if spec.rhs:
                 rblock = cse_block(list(spec.rhs), printer, "a")
                 extra_fields["rhs_temps"], extra_fields["rhs_code"] = rblock.temps, rblock.results
-            extra_fields.update(_numerical_impact_fields(spec, znames, n))
+            extra_fields["impact_map"] = spec.variational is not None
+            extra_fields["nu"] = len(spec.inputs[2].symbols)
+            extra_fields["n_params"] = len(spec.inputs[3].symbols)
+            if spec.variational is not None:
+                extra_fields.update(_numerical_impact_fields(spec, znames, n))
         if spec.mass:
             mblock = cse_block(list(spec.mass) + list(spec.forcing), printer, "m")
             extra_fields["rhs_temps" if spec.kind == "rk_flight" else "mass_temps"] = mblock.temps
@@ -429,8 +433,6 @@ def _numerical_impact_fields(spec: FunctionSpec, znames: dict[sp.Symbol, str], n
     var = spec.variational
     nz = 2 * n
     fields: dict[str, Any] = {
-        "nu": len(spec.inputs[2].symbols),
-        "n_params": len(spec.inputs[3].symbols),
         "dacc_temps": [(str(s_), printer.doprint(e)) for s_, e in var.assignments],
         "dacc_code": [],
         "dforcing_code": [],
@@ -575,6 +577,8 @@ def render(model: ImpactModel) -> dict[str, bytes]:
         "has_cholesky": any(s.kind == "solve" or (s.kind == "rk_flight" and s.mass) for s in specs),
         "guard_tol": repr(GUARD_TOL),
         "has_rk_flight": any(s.kind == "rk_flight" for s in specs),
+        # The CasADi flow (CVODES over the eom) only where the impact map is emitted (derive.specs.IMPACT_MAP_MAX_N).
+        "has_casadi_flow": any(s.kind == "rk_flight" and s.variational is not None for s in specs),
         "dop853": dop853_tableau(),
         "rk_min_rtol": "100.0 * DBL_EPSILON",
         "rk_defaults": {
@@ -621,7 +625,7 @@ def render(model: ImpactModel) -> dict[str, bytes]:
                 "outputs": [{"name": o.name, "size": o.size} for o in s.outputs],
                 "batch": s.batch,
                 "reports_guard": s.reports_guard,
-                **({"options": True} if s.kind == "rk_flight" else {}),
+                **({"options": True, "impact_map": s.variational is not None} if s.kind == "rk_flight" else {}),
                 "ops": s.op_count(),
                 "equation": s.equation,
             }

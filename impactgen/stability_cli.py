@@ -203,7 +203,7 @@ def _c_impact_map(model: ImpactModel, tmp: Path, say: Callable[[str], object] = 
     except BuildError as exc:
         raise AnalysisError(f"--backend c: the generated code does not compile: {exc}") from None
     lib = CLibrary(out)
-    if not any(f["kind"] == "rk_flight" for f in lib.manifest["functions"]):
+    if not any(f["kind"] == "rk_flight" and f.get("impact_map") for f in lib.manifest["functions"]):
         return None
     return ImpactMap(lib)
 
@@ -351,7 +351,7 @@ def _orbit_analysis(
             if impact_map is None:
                 say(
                     "  --backend c: the generated code has full-state impact maps for numerically integrated "
-                    "flows only; this model's full-state section uses the symbolic map"
+                    "flows of at most 6 coordinates only; this model's full-state section uses the symbolic map"
                 )
                 tmp = None
             else:

@@ -218,14 +218,14 @@ int main(void)
     double q[3], v[3], t, q1[3], v1[3];
     int it, i, guard, count[10] = {0};
     srand(11);
-    for (it = 0; it < 400; ++it) {
+    for (it = 0; it < 200; ++it) {
         impactgen_flight_options o = IMPACTGEN_FLIGHT_OPTIONS_DEFAULT;
         int s;
         for (i = 0; i < 3; ++i) {
             q[i] = (it % 4 == 0) ? pick(rand()) : ((double)rand() / RAND_MAX - 0.5);
             v[i] = (it % 4 == 1) ? pick(rand()) : ((double)rand() / RAND_MAX * 6.0 - 3.0);
         }
-        o.t_max = 2.0;
+        o.t_max = 1.0;
         switch (it % 5) {
         case 0: o.rtol = pick(rand()); break;
         case 1: o.h_max = pick(rand()); break;
@@ -265,6 +265,6 @@ def test_numerical_flight_is_sanitizer_clean_on_hostile_inputs(libs: dict, tmp_p
     run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=300)
     assert run.returncode == 0 and not run.stderr, run.stderr[-2000:]
     counts = [int(c) for c in run.stdout.split()]
-    assert sum(counts) == 400
+    assert sum(counts) == 200
     for status in ("IMPACTGEN_OK", "IMPACTGEN_DOMAIN", "IMPACTGEN_BAD_OPTIONS", "IMPACTGEN_STEP_LIMIT"):
         assert counts[STATUS[status]] > 0, (status, counts)

@@ -96,7 +96,7 @@ def test_impact_map_and_jacobians_against_scipy_finite_differences(name: str, ma
     p = ref.p
     nz, nu = 2 * ref.n, len(model.controls)
     compared = 0
-    enough = 2 if name == "chain5_wall" else 3  # the SciPy reference of 5 links is slow in Python
+    enough = 1 if name == "chain5_wall" else 3  # the SciPy reference of 5 links is slow in Python
     for z, u in _states(model, lib, 8):
         if compared == enough:
             break
@@ -198,3 +198,20 @@ def test_forward_jacobian_of_a_large_reset() -> None:
             e[k] = 1e-6
             fd[:, k] = (np.array(val(*(x + e), *p)) - np.array(val(*(x - e), *p))) / 2e-6
         assert np.max(np.abs(j - fd)) <= 1e-7 * max(1.0, np.max(np.abs(j)))
+
+
+def test_larger_numerical_models_get_the_flight_only() -> None:
+    """Above IMPACT_MAP_MAX_N coordinates the generated code has the DOP853 flight but no impact map
+    (its symbolic variational equations would dominate the derivation); the manifest says so."""
+    import json
+
+    from derive.specs import IMPACT_MAP_MAX_N
+
+    model = derive.loads(chain_wall_toml(IMPACT_MAP_MAX_N + 1))
+    files = codegen.render(model)
+    manifest = json.loads(files["manifest.json"])
+    flight = next(f for f in manifest["functions"] if f["kind"] == "rk_flight")
+    assert flight["options"] and flight["impact_map"] is False
+    header = files[f"{model.name}.h"].decode()
+    assert f"{model.name}_flight(" in header and f"{model.name}_impact(" not in header
+    assert f"{model.name}_flow" not in files[f"{model.name}_casadi.py"].decode()

@@ -189,7 +189,8 @@ def test_circle_billiard_vertical_bounce(tmp_path: Path, capsys: pytest.CaptureF
 def test_ellipse_billiard_and_the_c_backend_falls_back(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     rc, out, err = cli(tmp_path, capsys, container(1.5, 1.0), "--release", "0,0", "--bounces", "5", "--backend", "c")
     assert rc == 0, err
-    assert "the full-state section uses the symbolic map" in out and "evaluated by the symbolic map (Python)" in out
+    assert "this model's full-state section uses the symbolic map" in out  # closed-form flights: no impact map
+    assert "evaluated by the symbolic map (Python)" in out
     assert "periodic orbit: period 1 (map steps)" in out and "point 0: x = 0.000000, y = -1.000000" in out
 
 

@@ -242,7 +242,12 @@ class FlightEvaluator:
         args = [*z, *model.parameters]
         entries = [*mech.mass_matrix, *mech.forcing]
         values = _compile(args, entries)
-        jac = lambdify_jacobian(args, entries, z, "va")
+        jac_cache: list[Callable[..., np.ndarray]] = []
+
+        def jac(*vals: float) -> np.ndarray:  # formed on first use: flights without Jacobians never need it
+            if not jac_cache:
+                jac_cache.append(lambdify_jacobian(args, entries, z, "va"))
+            return jac_cache[0](*vals)
 
         def acc(vals: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
             mf = values(*vals).reshape(-1)

@@ -43,14 +43,15 @@ def forward_jacobian(exprs: Sequence[sp.Expr], wrt: Sequence[sp.Symbol], prefix:
     """The Jacobian of ``exprs`` with respect to ``wrt`` as straight-line code (symbols named
     ``{prefix}{k}``, ``{prefix}p{k}``, ``{prefix}d{k}``: temps, partials, tangents), without the
     assignments it does not read."""
-    temps, reduced = sp.cse(
-        [sp.sympify(e) for e in exprs], symbols=sp.numbered_symbols(f"{prefix}", real=True), order="none"
-    )
+    exprs = [sp.sympify(e) for e in exprs]
     wrt = list(wrt)
+    # The new symbols never coincide with the expressions' own (a parameter named like a temp).
+    taken = set(wrt).union(*(e.free_symbols for e in exprs))
+    temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(f"{prefix}", real=True, exclude=taken), order="none")
     tangent: dict[sp.Symbol, dict[int, sp.Expr]] = {w: {j: sp.Integer(1)} for j, w in enumerate(wrt)}
     out: list[tuple[sp.Symbol, sp.Expr]] = []
-    partials = sp.numbered_symbols(f"{prefix}p", real=True)
-    tangents = sp.numbered_symbols(f"{prefix}d", real=True)
+    partials = sp.numbered_symbols(f"{prefix}p", real=True, exclude=taken)
+    tangents = sp.numbered_symbols(f"{prefix}d", real=True, exclude=taken)
 
     def differentiate(e: sp.Expr) -> dict[int, sp.Expr]:
         acc: dict[int, sp.Expr] = {}

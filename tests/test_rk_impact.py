@@ -215,3 +215,18 @@ def test_larger_numerical_models_get_the_flight_only() -> None:
     header = files[f"{model.name}.h"].decode()
     assert f"{model.name}_flight(" in header and f"{model.name}_impact(" not in header
     assert f"{model.name}_flow" not in files[f"{model.name}_casadi.py"].decode()
+
+
+def test_forward_jacobian_names_never_clash_with_the_model_symbols() -> None:
+    """A parameter named like a generated temp (f0) stays itself: the temps are numbered past it."""
+    x, f0 = sp.symbols("x f0", real=True)
+    exprs = [sp.sin(x * f0) ** 2 + sp.sin(x * f0), f0 * x]
+    fj = forward_jacobian(exprs, [x], "f")
+    assert f0 not in {s for s, _ in fj.assignments}
+    point = {x: 0.3, f0: 1.7}
+    values: dict[sp.Symbol, float] = dict(point)
+    for s, e in fj.assignments:
+        values[s] = float(e.xreplace(values))
+    got = [float(sp.sympify(j).xreplace(values)) for j in fj.jacobian]
+    want = [float(sp.diff(e, x).xreplace(point)) for e in exprs]
+    assert got == pytest.approx(want, rel=1e-15)

@@ -39,6 +39,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/stability_bench.py
 	$(BIN)/python benchmarks/controllability_bench.py
 	$(BIN)/python benchmarks/chain_bench.py
+	$(BIN)/python benchmarks/forward_bench.py --sizes 3,4,5
 
 # The long run of the model fuzzer (tests/test_fuzz.py runs a short one); results in docs/reliability.md.
 # Then the property tests with fresh random examples (make test runs them derandomized).

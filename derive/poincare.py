@@ -499,7 +499,8 @@ class _CompiledReset:
     @cached_property
     def jacobian(self) -> Callable[..., np.ndarray]:
         """d q_dot^+ / d(q, q_dot^-, u, u_dot), by forward differentiation of the law's CSE form
-        (:mod:`derive.forward`; SymPy's tree-walking ``jacobian`` takes minutes on a 5-link LU reset)."""
+        (:mod:`derive.forward`; SymPy's tree-walking ``jacobian`` takes minutes on a 5-link LU reset, see
+        benchmarks/forward_bench.py)."""
         law = self.law
         wrt = [*law.q, *law.qd_minus, *law.u, *law.u_dot]
         return lambdify_jacobian(law.args, list(law.qd_plus), wrt, "rj")

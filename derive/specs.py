@@ -434,8 +434,8 @@ RK_PROBE = 1e-3
 
 #: Numerical flows with at most this many coordinates also get the C impact map with its Jacobians
 #: (NAME_impact, _impact_jac, _impact_sequence): its variational equations are differentiated
-#: symbolically (derive/forward.py), which costs 0.4 s at n = 5, 4 s at n = 7 and 80 s at n = 10
-#: (measured on the chain against a wall), so larger models get the flight only for now.
+#: symbolically (derive/forward.py), whose cost grows fast with n (benchmarks/forward_bench.py), so
+#: larger models get the flight only for now (the 10-link chain keeps its 10 s budget).
 IMPACT_MAP_MAX_N = 6
 
 

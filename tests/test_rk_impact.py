@@ -178,8 +178,7 @@ def test_bad_states_and_options(maps: dict) -> None:
 
 def test_forward_jacobian_of_a_large_reset() -> None:
     """The straight-line forward Jacobian of the 5-link chain's reset (an LU solve of the impact's
-    Gram system, whose tree-walking sympy Jacobian takes minutes) against central differences of the
-    reset itself: 1e-7 relative."""
+    Gram system) against central differences of the reset itself: 1e-7 relative."""
     model = derive.loads(chain_wall_toml(5))
     law = derive_reset(model, "wall")
     wrt = [*model.coordinates, *model.velocities]

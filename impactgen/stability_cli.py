@@ -147,20 +147,15 @@ def orbit_analysis(
     return _orbit_analysis(model, args, None, say, families)
 
 
-def _c_step(model: ImpactModel, rp: ReducedPoincare, tmp: Path, say: Callable[[str], object] = print) -> Step | None:
-    """The compiled Poincaré step, or None (with a note) when the generated C has none for this model."""
+def _c_library(model: ImpactModel, out: Path, say: Callable[[str], object] = print) -> Any:
+    """The model's freshly generated, compiled library in ``out`` (verify.cbuild.CLibrary), or None
+    (with a note) when impactgen generates no code for it."""
     from derive.errors import UnsupportedModelError
     from impactgen import codegen
     from verify.cbuild import BuildError, CLibrary, build, compiler
-    from verify.cbuild import poincare_step as c_poincare_step
 
     if compiler() is None:
         raise AnalysisError("--backend c needs a C compiler (cc, gcc or clang on PATH, or $CC)")
-    if rp.sequence != [rp.guard]:
-        raise AnalysisError(
-            f"--backend c: the generated code has single-impact Poincaré maps only, not the sequence {rp.sequence}"
-        )
-    out = tmp / model.name
     try:
         files = codegen.render(model)
     except UnsupportedModelError as exc:
@@ -171,7 +166,23 @@ def _c_step(model: ImpactModel, rp: ReducedPoincare, tmp: Path, say: Callable[[s
         build(out)
     except BuildError as exc:
         raise AnalysisError(f"--backend c: the generated code does not compile: {exc}") from None
-    lib = CLibrary(out)
+    return CLibrary(out)
+
+
+def _c_step(model: ImpactModel, rp: ReducedPoincare, tmp: Path, say: Callable[[str], object] = print) -> Step | None:
+    """The compiled Poincaré step, or None (with a note) when the generated C has none for this model."""
+    from verify.cbuild import compiler
+    from verify.cbuild import poincare_step as c_poincare_step
+
+    if compiler() is None:
+        raise AnalysisError("--backend c needs a C compiler (cc, gcc or clang on PATH, or $CC)")
+    if rp.sequence != [rp.guard]:
+        raise AnalysisError(
+            f"--backend c: the generated code has single-impact Poincaré maps only, not the sequence {rp.sequence}"
+        )
+    lib = _c_library(model, tmp / model.name, say)
+    if lib is None:
+        return None
     name = f"{model.name}_{rp.guard}_poincare"
     if name not in lib.functions:
         say(
@@ -185,25 +196,10 @@ def _c_step(model: ImpactModel, rp: ReducedPoincare, tmp: Path, say: Callable[[s
 def _c_impact_map(model: ImpactModel, tmp: Path, say: Callable[[str], object] = print) -> Any:
     """The compiled full-state impact map (verify.cbuild.ImpactMap) of a numerically integrated model,
     or None when its flights are closed-form (the generated code then has no impact map)."""
-    from derive.errors import UnsupportedModelError
-    from impactgen import codegen
-    from verify.cbuild import BuildError, CLibrary, ImpactMap, build, compiler
+    from verify.cbuild import ImpactMap
 
-    if compiler() is None:
-        raise AnalysisError("--backend c needs a C compiler (cc, gcc or clang on PATH, or $CC)")
-    try:
-        files = codegen.render(model)
-    except UnsupportedModelError as exc:
-        say(f"  --backend c: no generated code for this model ({exc.message}); using the symbolic map instead")
-        return None
-    out = tmp / f"{model.name}_impact"
-    codegen.write_atomic(files, out)
-    try:
-        build(out)
-    except BuildError as exc:
-        raise AnalysisError(f"--backend c: the generated code does not compile: {exc}") from None
-    lib = CLibrary(out)
-    if not any(f["kind"] == "rk_flight" and f.get("impact_map") for f in lib.manifest["functions"]):
+    lib = _c_library(model, tmp / f"{model.name}_impact", say)
+    if lib is None or not any(f["kind"] == "rk_flight" and f.get("impact_map") for f in lib.manifest["functions"]):
         return None
     return ImpactMap(lib)
 

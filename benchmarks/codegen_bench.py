@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import casadi as ca
+import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -162,6 +163,78 @@ def reset_comparison(tmp: Path) -> dict[str, float]:
     return out
 
 
+POINCARE_DRIVER = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "bouncing_disk.h"
+int handwritten_disk_poincare(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next);
+static double now(void) { struct timespec ts; clock_gettime(CLOCK_MONOTONIC, &ts); return ts.tv_sec + 1e-9 * ts.tv_nsec; }
+static double unif(void) { return (double)rand() / RAND_MAX - 0.5; }
+int main(void) {
+    const long n = %(n)d;
+    double *x = malloc(sizeof(double) * 5 * n), *up = malloc(sizeof(double) * 2 * n);
+    double *u = malloc(sizeof(double) * 2 * n), *ud = malloc(sizeof(double) * 2 * n);
+    double *out = malloc(sizeof(double) * 5 * n);
+    const double p[4] = {1.0, 0.1, 0.005, 9.81};
+    double best[2] = {1e30, 1e30}, check = 0.0, maxdiff = 0.0;
+    long i; int pass, k, bad = 0;
+    srand(2);
+    for (i = 0; i < n; ++i) {
+        double *xi = x + 5 * i, *upi = up + 2 * i, *ui = u + 2 * i, *udi = ud + 2 * i;
+        upi[0] = 0.6 * unif(); upi[1] = 0.2 * unif();
+        ui[0] = upi[0] + 0.1 * unif(); ui[1] = upi[1] - 0.05;        /* the table dropped: strictly below it */
+        udi[0] = unif(); udi[1] = unif();
+        xi[0] = unif(); xi[1] = 0.0; xi[2] = 2.0 * unif(); xi[4] = 20.0 * unif();
+        xi[3] = (xi[2] * sin(upi[0]) + 0.5 + 2.0 * (unif() + 0.5)) / cos(upi[0]);   /* leaving the table */
+    }
+    for (pass = 0; pass < %(passes)d; ++pass) {
+        for (k = 0; k < 2; ++k) {
+            double t0 = now();
+            for (i = 0; i < n; ++i) {
+                int s = k == 0 ? bouncing_disk_table_poincare(x + 5 * i, up + 2 * i, u + 2 * i, ud + 2 * i, p, out + 5 * i)
+                               : handwritten_disk_poincare(x + 5 * i, up + 2 * i, u + 2 * i, ud + 2 * i, p, out + 5 * i);
+                bad += s != 0;
+            }
+            {
+                double dt = now() - t0;
+                if (dt < best[k]) best[k] = dt;
+            }
+            for (i = 0; i < 5 * n; i += 997) check += out[i];
+        }
+    }
+    for (i = 0; i < n; ++i) {
+        double a[5], b[5];
+        bouncing_disk_table_poincare(x + 5 * i, up + 2 * i, u + 2 * i, ud + 2 * i, p, a);
+        handwritten_disk_poincare(x + 5 * i, up + 2 * i, u + 2 * i, ud + 2 * i, p, b);
+        for (k = 0; k < 5; ++k) {
+            double sc = fabs(a[k]) > 1.0 ? fabs(a[k]) : 1.0;
+            if (fabs(a[k] - b[k]) / sc > maxdiff) maxdiff = fabs(a[k] - b[k]) / sc;
+        }
+    }
+    printf("{\"generated\": %%.6e, \"handwritten\": %%.6e, \"bad\": %%d, \"diff\": %%.3e, \"check\": %%.6e}\n",
+           best[0], best[1], bad, maxdiff, check);
+    return 0;
+}
+"""
+
+
+def poincare_comparison(tmp: Path) -> dict[str, float]:
+    gen = ROOT / "generated" / "bouncing_disk"
+    (tmp / "pdriver.c").write_text(POINCARE_DRIVER % {"n": N_STATES, "passes": PASSES})
+    exe = tmp / "pbench"
+    sources = [
+        str(tmp / "pdriver.c"),
+        str(gen / "bouncing_disk.c"),
+        str(ROOT / "benchmarks/c/handwritten_disk_reset.c"),
+        str(ROOT / "benchmarks/c/handwritten_disk_poincare.c"),
+    ]
+    run(["cc", *FLAGS, "-std=c99", "-I", str(gen), *sources, "-o", str(exe), "-lm"], tmp)
+    return json.loads(run([str(exe)], tmp).stdout)
+
+
 FUNC_DRIVER = r"""
 #define _POSIX_C_SOURCE 199309L
 #include <math.h>
@@ -238,6 +311,133 @@ def per_function(tmp: Path) -> list[dict[str, Any]]:
     return rows
 
 
+def valid_inputs(name: str, mdir: Path, tmp: Path, count: int = 256) -> dict[str, list[list[np.ndarray]]]:
+    """For every function of the model: up to ``count`` input sets on which the compiled function
+    returns OK (resets: approaching states on the guard; flights: post-impact states; return maps:
+    post-impact section states; the rest: random inputs in [-1, 1]), at default parameters."""
+    import derive
+    from derive.evaluate import ResetEvaluator
+    from derive.impact import derive_reset
+    from derive.poincare import PoincareMap
+    from verify.cbuild import CLibrary, build
+    from verify.reference import sample_impacts
+
+    model = derive.load_builtin(name)
+    p = np.array(model.parameter_values)
+    lib = CLibrary(mdir, build(mdir, output=tmp / f"lib{name}_valid.so"))
+    impacts = {g.name: sample_impacts(model, g.name, 2 * count, seed=11) for g in model.guards}
+    post: dict[str, list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]] = {}
+    for g in model.guards:
+        reset = ResetEvaluator(derive_reset(model, g.name), p)
+        post[g.name] = []
+        for q, v, u, ud in impacts[g.name]:
+            r = reset(q, v, u, ud)
+            if r.qd_plus is not None:
+                post[g.name].append((q, r.qd_plus, u, ud))
+    symbols = [*model.coordinates, *model.velocities]
+    rng = np.random.default_rng(12)
+    out: dict[str, list[list[np.ndarray]]] = {}
+    for fn in lib.manifest["functions"]:
+        fname, names = fn["name"], [a["name"] for a in fn["inputs"]]
+        guard = next((g.name for g in model.guards if fname.startswith(f"{name}_{g.name}_")), None)
+        cands: list[list[np.ndarray]] = []
+        if names == ["q", "qd_minus", "u", "ud", "p"] and guard is not None:
+            cands = [[q, v, u, ud, p] for q, v, u, ud in impacts[guard]]
+        elif fn["kind"] == "flight":
+            cands = [[q, v, u, p] for g in model.guards for q, v, u, _ in post[g.name]]
+        elif fn["kind"] == "poincare" and guard is not None:
+            section = PoincareMap(model, [guard]).section
+            assert section is not None
+            for q, v, u, ud in post[guard]:
+                z = dict(zip(symbols, [*q, *v], strict=True))
+                x = np.array([z[sym] for sym in section.state], dtype=float)
+                cands.append([x, u, u, ud, p])
+        else:
+            cands = [
+                [rng.uniform(-1, 1, a["size"]) if a["name"] != "p" else p for a in fn["inputs"]] for _ in range(count)
+            ]
+        ok = [c for c in cands if lib.call(fname, *c).status == 0]
+        out[fname] = ok[:count]
+    return out
+
+
+def per_function_valid(tmp: Path) -> list[dict[str, Any]]:
+    """Every function on valid inputs only (all return OK), 256 sets cycled 200 times."""
+    rows: list[dict[str, Any]] = []
+    for mdir in sorted(p for p in (ROOT / "generated").iterdir() if (p / "manifest.json").is_file()):
+        man = json.loads((mdir / "manifest.json").read_text())
+        if "model" not in man:
+            continue
+        name = man["model"]
+        sets = valid_inputs(name, mdir, tmp)
+        decls, calls = [], []
+        for k, fn in enumerate(man["functions"]):
+            ins = sets[fn["name"]]
+            if not ins:
+                rows.append({"model": name, "function": fn["name"], "ops": fn["ops"], "ns": None, "n": 0})
+                continue
+            n = len(ins)
+            for j, a in enumerate(fn["inputs"]):
+                size = max(a["size"], 1)
+                vals = ", ".join(repr(float(v)) for c in ins for v in (c[j] if a["size"] else [0.0]))
+                decls.append(f"static const double v{k}_{j}[{n * size}] = {{{vals}}};")
+            args = [
+                f"v{k}_{j} + (i % {n}) * {max(a['size'], 1)}" if a["size"] else "NULL"
+                for j, a in enumerate(fn["inputs"])
+            ]
+            args += [f"out[{j}]" for j in range(len(fn["outputs"]))]
+            if fn.get("reports_guard"):
+                args.append("&guard")
+            calls.append(
+                f"    ok = 0; t0 = now(); for (rep = 0; rep < REPS; ++rep) for (i = 0; i < N; ++i) "
+                f"ok += {fn['name']}({', '.join(args)}) == 0; dt = now() - t0;\n"
+                f'    printf("{fn["name"]} %.2f %.3f {n}\\n", 1e9 * dt / (N * REPS), (double)ok / (N * REPS));\n'
+            )
+        src = VALID_DRIVER % {"model": name, "decls": "\n".join(decls), "calls": "\n".join(calls)}
+        (tmp / f"{name}_valid.c").write_text(src)
+        exe = tmp / f"{name}_valid"
+        run(
+            [
+                "cc",
+                *FLAGS,
+                "-std=c99",
+                "-I",
+                str(mdir),
+                str(tmp / f"{name}_valid.c"),
+                str(mdir / f"{name}.c"),
+                "-o",
+                str(exe),
+                "-lm",
+            ],
+            tmp,
+        )
+        for line in run([str(exe)], tmp).stdout.splitlines():
+            fname, ns_text, ok_text, n_text = line.split()
+            fn = next(f for f in man["functions"] if f["name"] == fname)
+            assert float(ok_text) == 1.0, (fname, ok_text)  # valid inputs: every call OK
+            rows.append({"model": name, "function": fname, "ops": fn["ops"], "ns": float(ns_text), "n": int(n_text)})
+    return rows
+
+
+VALID_DRIVER = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "%(model)s.h"
+static double now(void) { struct timespec ts; clock_gettime(CLOCK_MONOTONIC, &ts); return ts.tv_sec + 1e-9 * ts.tv_nsec; }
+#define N 256
+#define REPS 200
+%(decls)s
+int main(void) {
+    long i, rep; int guard, ok; double t0, dt, out[8][512];
+%(calls)s
+    (void)guard;
+    return 0;
+}
+"""
+
+
 def man_defaults(name: str) -> list[float]:
     import derive
 
@@ -248,6 +448,8 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         res = reset_comparison(tmp)
+        pres = poincare_comparison(tmp)
+        valid = per_function_valid(tmp)
         rows = per_function(tmp)
     ns = {k: 1e9 * res[k] / N_STATES for k in ("generated", "handwritten", "casadi_naive")}
     lines = [
@@ -282,11 +484,39 @@ def main() -> int:
         "algebra in MX), which would not be a fair 'first attempt'. The generated code's advantage grows",
         "with dense mass matrices, where impactgen cancels det M from q_dot^+ (derive/impact.py).",
         "",
-        "Every emitted function, on 256 random inputs in [-1, 1] (default parameters) cycled 200 times: ns per call, the",
-        "fraction of calls returning OK (early exits such as 'no impact' are part of the mix), and the",
-        "operation count before CSE; and the compile time of each generated file. Random inputs are almost",
-        "never on a guard, so the `_reset` rows time the on-guard check's early DOMAIN exit; the reset on",
-        "valid states is timed above:",
+        f"The disk's return map to the table (`bouncing_disk_table_poincare`: lift with u_prev, ballistic flight "
+        f"with u, constrained reset with (u, u_dot)) on {N_STATES:,} random post-impact states below a moved table, "
+        f"best of {PASSES} passes, both in one executable:",
+        "",
+        "| implementation | ns per call | ratio to generated | target | max rel. difference to generated |",
+        "|---|---:|---:|---|---:|",
+        f"| generated (`bouncing_disk_table_poincare`) | {1e9 * pres['generated'] / N_STATES:.2f} | 1.00 | | |",
+        f"| hand-written (`benchmarks/c/handwritten_disk_poincare.c`) | {1e9 * pres['handwritten'] / N_STATES:.2f} | "
+        f"{pres['handwritten'] / pres['generated']:.2f} | generated within 1.2x: "
+        f"{'met' if pres['generated'] <= 1.2 * pres['handwritten'] else 'NOT met'} | {pres['diff']:.1e} |",
+        "",
+        f"Calls that did not return OK: {pres['bad']} (of {2 * PASSES * N_STATES:,}). Issue 15 section 4 targets: the reset "
+        f"within 1.1x of the hand-written one: {'met' if ns['generated'] <= 1.1 * ns['handwritten'] else 'NOT met'} "
+        f"({ns['generated'] / ns['handwritten']:.2f}x); the map within 1.2x: "
+        f"{'met' if pres['generated'] <= 1.2 * pres['handwritten'] else 'NOT met'} ({pres['generated'] / pres['handwritten']:.2f}x).",
+        "",
+        "Every emitted function on valid inputs only (every call returns OK: approaching states on the guard",
+        "for resets, post-impact states for flights, post-impact section states for the return maps, random",
+        "inputs in [-1, 1] for the rest; default parameters), the sets cycled 200 times: ns per call, the",
+        "number of distinct input sets and the operation count before CSE:",
+        "",
+        "| model | function | ops | ns/call | input sets |",
+        "|---|---|---:|---:|---:|",
+    ]
+    for r in valid:
+        ns_txt = f"{float(r['ns']):.1f}" if r["ns"] is not None else "— (no valid input sampled)"
+        lines.append(f"| {r['model']} | `{r['function']}` | {r['ops']} | {ns_txt} | {r['n']} |")
+    lines += [
+        "",
+        "The early-exit mix, separately: every function on 256 random inputs in [-1, 1] (default parameters)",
+        "cycled 200 times, with the fraction of calls returning OK (random inputs are almost never on a",
+        "guard, so the `_reset` rows time the on-guard check's early DOMAIN exit), and the compile time of",
+        "each generated file:",
         "",
         "| model | function | ops | ns/call | OK fraction |",
         "|---|---|---:|---:|---:|",

@@ -47,7 +47,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import sympy as sp
@@ -192,9 +192,35 @@ def _iterate(step: Step, x: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray,
     return x, jac, pts
 
 
-def simulate(step: Step, x0: Sequence[float] | np.ndarray, n: int, blowup: float = 1e8) -> Trajectory:
-    """Iterate the map n times from x0 (stops early with "diverges: <reason>")."""
+def simulate(step: Step | ReducedPoincare, x0: Sequence[float] | np.ndarray, n: int, blowup: float = 1e8) -> Trajectory:
+    """Iterate the map n times from x0 (stops early with "diverges: <reason>").
+
+    Given a :class:`ReducedPoincare`, the map's value-only path is used (no Jacobian per step):
+    its ``iterate`` (the compiled ``_poincare_n``, one C call for the run) or its ``value``.
+    """
     x = np.asarray(x0, dtype=float).reshape(-1)
+    if isinstance(step, ReducedPoincare):
+        if step.iterate is not None:
+            states_a, failure = step.iterate(x, n)
+            tail = states_a[1:]
+            big = np.flatnonzero(
+                ~np.all(np.isfinite(tail), axis=1) | (np.max(np.abs(tail), axis=1, initial=0.0) > blowup)
+            )
+            if big.size:
+                k = int(big[0]) + 1
+                return Trajectory(states_a[:k], f"diverges: step {k}: the state left every bound (|x| > {blowup:g})")
+            return Trajectory(states_a, "ok" if failure is None else f"diverges: {failure}")
+        value = step.value
+        assert value is not None  # set by __post_init__
+
+        def step_fn(y: np.ndarray) -> tuple[np.ndarray, None]:
+            return value(y), None
+
+        return _simulate(step_fn, x, n, blowup)
+    return _simulate(step, x, n, blowup)
+
+
+def _simulate(step: Callable[[np.ndarray], tuple[np.ndarray, Any]], x: np.ndarray, n: int, blowup: float) -> Trajectory:
     states = [x]
     status = "ok"
     for k in range(n):
@@ -591,6 +617,14 @@ class ReducedPoincare:
     sequence: list[str]
     poincare: PoincareMap
     roundoff: float = EPS
+    value: Callable[[np.ndarray], np.ndarray] | None = None
+    iterate: Callable[[np.ndarray, int], tuple[np.ndarray, str | None]] | None = None
+    backend: str = "python"
+
+    def __post_init__(self) -> None:
+        if self.value is None:
+            step = self.step
+            object.__setattr__(self, "value", lambda x: step(x)[0])
 
 
 def poincare_step(
@@ -630,6 +664,12 @@ def poincare_step(
             raise MapFailure(res.message or f"status {res.status}")
         return res.x[keep], res.jac_x[np.ix_(keep, keep)]
 
+    def value(x: np.ndarray) -> np.ndarray:
+        res = pm(full(x), zero, ctrl, p, jacobian=False)
+        if res.status != 0 or res.x is None:
+            raise MapFailure(res.message or f"status {res.status}")
+        return res.x[keep]
+
     syms = [*model.coordinates, *model.velocities]
     e_expr = model.mechanics.energy.xreplace(
         model.defaults if parameters is None else dict(zip(model.parameters, p, strict=True))
@@ -657,6 +697,7 @@ def poincare_step(
         seq,
         pm,
         EPS if pm.flight.closed else integrate.RTOL,
+        value,
     )
 
 

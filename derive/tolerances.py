@@ -114,5 +114,8 @@ def symbolic_relative_guard_value(h: sp.Expr, q: Sequence[sp.Expr]) -> sp.Expr:
 
 
 def on_guard_margin(h: sp.Expr, q: Sequence[sp.Expr]) -> sp.Expr:
-    """GUARD_TOL - |h_rel|: positive iff on the guard (a spec check: DOMAIN when <= 0)."""
-    return sp.Float(GUARD_TOL) - sp.Abs(symbolic_relative_guard_value(h, q))
+    """GUARD_TOL (1 + max_i |q_i|) - |h|: positive iff |h_rel| < GUARD_TOL, on the guard (a spec
+    check: DOMAIN when <= 0).  Multiplied out rather than divided: a division costs more than
+    the rest of the check in the generated C (issue 15 section 4)."""
+    size = sp.Max(*[sp.Abs(c) for c in q], evaluate=False) if len(q) > 1 else sp.Abs(q[0])
+    return sp.Float(GUARD_TOL) * (1 + size) - sp.Abs(h)

@@ -161,7 +161,20 @@ class CPrinter(C99CodePrinter):
         if exp.is_Integer and -4 <= int(exp) <= -1:
             b = self.parenthesize(base, 1000)
             return "(1.0/(" + "*".join([b] * -int(exp)) + "))"
+        if exp in (sp.Rational(1, 2), sp.Rational(-1, 2), sp.Rational(3, 2), sp.Rational(-3, 2)):
+            # sqrt, not pow(x, 1.0/2.0): one instruction instead of a libm call (issue 15 section 4)
+            b = self._print(base)
+            root = f"sqrt({b})" if exp.q == 2 and abs(exp.p) == 1 else f"(({b})*sqrt({b}))"
+            return root if exp > 0 else f"(1.0/{root})"
         return str(super()._print_Pow(expr))
+
+    def _print_Max(self, expr: sp.Expr) -> str:
+        # impactgen_max_ (a branch) instead of libm's fmax (a call): only the guard tolerance's
+        # scale uses Max, on finite inputs (a NaN is caught by the function's input check)
+        out = self._print(expr.args[0])
+        for a in expr.args[1:]:
+            out = f"impactgen_max_({out}, {self._print(a)})"
+        return out
 
 
 class CasadiPrinter(PythonCodePrinter):
@@ -272,6 +285,26 @@ def cse_block(exprs: Sequence[sp.Expr], printer: Any, prefix: str) -> Block:
     return Block(temps, [printer.doprint(e) for e in reduced])
 
 
+def split_cse(before: Sequence[sp.Expr], after: Sequence[sp.Expr], t: sp.Symbol, printer: Any) -> tuple[Block, Block]:
+    """One CSE over ``before`` (free of ``t``) and ``after``, split into the temporaries free of ``t``
+    (computed first, with ``before``'s results) and those that depend on it (after ``t`` is known)."""
+    reps, reduced = sp.cse([*before, *after], symbols=sp.numbered_symbols("a"), order="none")
+    timed: set[sp.Symbol] = {t}
+    first: list[tuple[str, str]] = []
+    second: list[tuple[str, str]] = []
+    for sym, e in reps:
+        if e.free_symbols & timed:
+            timed.add(sym)
+            second.append((str(sym), printer.doprint(e)))
+        else:
+            first.append((str(sym), printer.doprint(e)))
+    n = len(before)
+    assert not any(e.free_symbols & timed for e in reduced[:n]), "a pre-flight expression depends on t"
+    return Block(first, [printer.doprint(e) for e in reduced[:n]]), Block(
+        second, [printer.doprint(e) for e in reduced[n:]]
+    )
+
+
 def _names(spec: FunctionSpec, extra: dict[sp.Symbol, str] | None = None) -> dict[sp.Symbol, str]:
     names: dict[sp.Symbol, str] = {}
     for arg in spec.inputs:
@@ -306,6 +339,35 @@ def _substituted(
 def _c_comment(text: str) -> str:
     """Text safe inside a C block comment (a ``*/`` in it would end the comment)."""
     return text.replace("*/", "* /")
+
+
+#: Arrays up to this many elements in all are tested inline (``x[0]*0.0 + ...``), longer ones
+#: through the ``impactgen_zeros_`` loop: inline terms measured 0.1x of the disk's reset faster.
+ZEROS_INLINE_MAX = 24
+
+
+def _zeros(arrays: list[tuple[str, int]]) -> str:
+    """A C sum that is 0.0 iff every element of ``arrays`` (name, size) is finite."""
+    if not arrays:
+        return "0.0"
+    if sum(n for _, n in arrays) <= ZEROS_INLINE_MAX:
+        terms = [f"{name}[{i}]*0.0" for name, n in arrays for i in range(n)]
+    else:
+        terms = [f"impactgen_zeros_({name}, {n})" for name, n in arrays]
+    # a balanced sum: its depth (the latency before the branch) grows with log2 of the terms
+    while len(terms) > 1:
+        pairs = [f"({terms[i]} + {terms[i + 1]})" for i in range(0, len(terms) - 1, 2)]
+        terms = pairs + ([terms[-1]] if len(terms) % 2 else [])
+    return terms[0] if terms[0].startswith("(") else f"({terms[0]})"
+
+
+def _iterates(spec: FunctionSpec) -> bool:
+    """Whether ``spec`` is a single-guard return map x -> x_next that gets ``NAME_n`` (k steps)."""
+    return (
+        spec.kind == "poincare"
+        and [a.name for a in spec.inputs] == ["x", "u_prev", "u", "ud", "p"]
+        and [o.name for o in spec.outputs] == ["x_next"]
+    )
 
 
 def c_function(spec: FunctionSpec) -> dict[str, Any]:
@@ -368,7 +430,16 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         at_hit = []
         cands = []
     else:
-        pre = cse_block([c for c, _ in checks_e] + [e for c in cands_e for e in c], printer, "a")
+        # One CSE over the whole function: the part after the flight time reuses what the part
+        # before it computed (sin and cos of the controls, the lifted state), and only the
+        # temporaries that depend on t_hit_ are computed after it.
+        assert spec.t is not None
+        pre, post = split_cse(
+            [c for c, _ in checks_e] + [e for c in cands_e for e in c],
+            [c for c, _ in post_e] + out_flat,
+            spec.t,
+            printer,
+        )
         checks = [(r, st) for r, (_, st) in zip(pre.results, checks_e, strict=False)]
         rest = pre.results[len(checks_e) :]
         cands = []
@@ -378,7 +449,6 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
             codes, h = rest[pos_c : pos_c + k], rest[pos_c + k]
             pos_c += k + 1
             cands.append({"index": cand.index, "guard": cand.guard, "coeffs": codes, "degree": cand.degree, "h": h})
-        post = cse_block([c for c, _ in post_e] + out_flat, printer, "b")
         both = [(r, st) for r, (_, st) in zip(post.results, post_e, strict=False)]
         post_checks = [(r, st) for r, st in both if not st.startswith("at_hit:")]
         hit_vals = [r for r, st in both if st.startswith("at_hit:")]
@@ -387,6 +457,8 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
             for k, (idx, _, _) in enumerate(spec.at_hit)
         ]
         values = post.results[len(post_e) :]
+    # Every input element, tested once at the exits (templates/c/model.c.jinja, impactgen_zeros_).
+    in_zeros = _zeros([(a.name, a.size) for a in spec.inputs if a.size])
     outs, pos = [], 0
     for o in spec.outputs:
         outs.append(
@@ -405,8 +477,11 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         "doc": _c_comment(spec.doc),
         "equation": _c_comment(spec.equation),
         "inputs": [{"name": a.name, "size": a.size, "doc": _c_comment(a.doc)} for a in spec.inputs],
+        "in_zeros": in_zeros,
+        "bad_inputs": f"({in_zeros} != 0.0)",
         "outputs": outs,
         "n_out": pos,
+        "out_zeros": _zeros([("r_", pos)]),
         "pre_temps": pre.temps,
         "checks": checks,
         "candidates": cands,
@@ -415,6 +490,7 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         "post_checks": post_checks,
         "at_hit": at_hit,
         "batch": spec.batch,
+        "iterate": _iterates(spec),
         "multi": spec.reports_guard,
         "options": spec.kind == "rk_flight",
         "n_guards": len(spec.guard_h),
@@ -624,6 +700,7 @@ def render(model: ImpactModel) -> dict[str, bytes]:
                 "inputs": [{"name": a.name, "size": a.size} for a in s.inputs],
                 "outputs": [{"name": o.name, "size": o.size} for o in s.outputs],
                 "batch": s.batch,
+                **({"iterate": True} if _iterates(s) else {}),
                 "reports_guard": s.reports_guard,
                 **({"options": True, "impact_map": s.variational is not None} if s.kind == "rk_flight" else {}),
                 "ops": s.op_count(),

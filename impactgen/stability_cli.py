@@ -148,25 +148,21 @@ def orbit_analysis(
 
 
 def _c_library(model: ImpactModel, out: Path, say: Callable[[str], object] = print) -> Any:
-    """The model's freshly generated, compiled library in ``out`` (verify.cbuild.CLibrary), or None
-    (with a note) when impactgen generates no code for it."""
-    from derive.errors import UnsupportedModelError
-    from impactgen import codegen
-    from verify.cbuild import BuildError, CLibrary, build, compiler
+    """The model's compiled library (verify.cbuild.CLibrary), from impactgen's cache or built into it
+    (impactgen.compiled), or None (with a note) when impactgen generates no code for it.  ``out`` is
+    unused (kept for the callers' temporary directories)."""
+    from impactgen.compiled import CompiledUnavailable, library
+    from verify.cbuild import compiler
 
     if compiler() is None:
         raise AnalysisError("--backend c needs a C compiler (cc, gcc or clang on PATH, or $CC)")
     try:
-        files = codegen.render(model)
-    except UnsupportedModelError as exc:
-        say(f"  --backend c: no generated code for this model ({exc.message}); using the symbolic map instead")
-        return None
-    codegen.write_atomic(files, out)
-    try:
-        build(out)
-    except BuildError as exc:
-        raise AnalysisError(f"--backend c: the generated code does not compile: {exc}") from None
-    return CLibrary(out)
+        return library(model)
+    except CompiledUnavailable as exc:
+        if "generates no code" in str(exc):
+            say(f"  --backend c: {exc}; using the symbolic map instead")
+            return None
+        raise AnalysisError(f"--backend c: {exc}") from None
 
 
 def _c_step(model: ImpactModel, rp: ReducedPoincare, tmp: Path, say: Callable[[str], object] = print) -> Step | None:

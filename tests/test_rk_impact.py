@@ -229,3 +229,36 @@ def test_forward_jacobian_names_never_clash_with_the_model_symbols() -> None:
     got = [float(sp.sympify(j).xreplace(values)) for j in fj.jacobian]
     want = [float(sp.diff(e, x).xreplace(point)) for e in exprs]
     assert got == pytest.approx(want, rel=1e-15)
+
+
+def test_five_link_monodromy_over_impacts_against_scipy(maps: dict) -> None:
+    """Issue 15 section 6: the 5-link chain against a wall (the size of a planar biped), the
+    monodromy of two successive impacts from the compiled ``NAME_impact_sequence`` against central
+    differences of SciPy flights followed by the Python reset, composed twice, along three random
+    directions (the full 10 x 10 matrix would take 40 five-link SciPy flights per direction pair)."""
+    model, im, lib = maps["chain5_wall"]
+    ref = ReferenceMap(model)
+    p, nz = ref.p, 2 * ref.n
+    u = np.zeros(0)
+
+    def two_impacts(z: np.ndarray) -> np.ndarray:
+        z1, _, _ = ref(z, u, u)
+        z2, _, _ = ref(z1, u, u)
+        return z2
+
+    rng = np.random.default_rng(17)
+    for z, _ in _states(model, lib, 6):
+        status, z_final, j_seq, t_total = im.sequence(z, [-1, -1], u, u, p)
+        if status != OK or t_total > 6.0:
+            continue
+        z_ref = two_impacts(z)
+        assert np.max(np.abs(z_final - z_ref)) <= 1e-8 * (1 + np.max(np.abs(z_ref)))
+        eps = 1e-6
+        for _ in range(3):
+            d = rng.normal(size=nz)
+            d /= np.linalg.norm(d)
+            fd = (two_impacts(z + eps * d) - two_impacts(z - eps * d)) / (2 * eps)
+            jd = j_seq @ d
+            assert np.max(np.abs(jd - fd)) <= 1e-5 * max(1.0, np.max(np.abs(jd))), np.max(np.abs(jd - fd))
+        return
+    pytest.fail("no two-impact run of the 5-link chain within 6 s from the sampled starts")

@@ -387,50 +387,135 @@ class ImpactMap:
         return int(status), z_final, jz.reshape(nz, nz) if jacobian else None, float(t[0])
 
 
-def poincare_step(lib: CLibrary, reduced: ReducedPoincare, parameters: Sequence[float]) -> Step:
-    """The compiled ``<model>_<guard>_poincare`` and ``..._jac_x`` as a :data:`derive.stability.Step`
-    on ``reduced``'s state (u = 0), for orbit analysis on the generated code.
+class CompiledPoincare:
+    """The compiled ``<model>_<guard>_poincare`` family on ``reduced``'s state (u = 0), for orbit
+    analysis and simulation on the generated code.
 
-    The ctypes signatures and buffers are set up once (a step is two C calls and two
-    copies).  A nonzero C status raises :class:`derive.stability.MapFailure` naming it.
+    * :meth:`value`: the map alone (``_poincare``);
+    * :meth:`step`: the map and its Jacobian, a :data:`derive.stability.Step` (``_poincare_step``,
+      the fused value and Jacobians, when the library has it; else ``_poincare`` and ``_jac_x``);
+    * :meth:`iterate`: k steps in one C call (``_poincare_n``), value only: a Python loop over
+      :meth:`step` pays a ctypes round trip and a Jacobian per step (docs/benchmarks.md,
+      "Python API over map steps").
+
+    The ctypes signatures and buffers are set up once.  A nonzero C status raises
+    :class:`derive.stability.MapFailure` naming it (:meth:`iterate` returns it instead).
     """
-    base = f"{lib.model}_{reduced.guard}_poincare"
-    if base not in lib.functions:
-        raise ValueError(f"the library has no {base} (single-guard section maps only)")
-    spec = lib.functions[base]
-    if [i["name"] for i in spec["inputs"]] != ["x", "u_prev", "u", "ud", "p"]:
-        raise ValueError(f"{base}: unexpected inputs {[i['name'] for i in spec['inputs']]}")
-    sizes = {i["name"]: i["size"] for i in spec["inputs"]}
-    dptr = ctypes.POINTER(ctypes.c_double)
-    fns = [getattr(lib.lib, base), getattr(lib.lib, f"{base}_jac_x")]
-    for fn in fns:
-        fn.restype = ctypes.c_int
-        fn.argtypes = [dptr] * 6
-    d = sizes["x"]
-    x_in, x_out, j_out = np.zeros(d), np.zeros(d), np.zeros(d * d)
-    zeros = [np.zeros(sizes[k]) for k in ("u_prev", "u", "ud")]
-    params = np.ascontiguousarray(np.asarray(parameters, dtype=float))
-    if params.size != sizes["p"]:
-        raise ValueError(f"{base}: expected {sizes['p']} parameters, got {params.size}")
 
-    def ptr(a: np.ndarray) -> Any:
-        return a.ctypes.data_as(dptr) if a.size else None
+    def __init__(self, lib: CLibrary, reduced: ReducedPoincare, parameters: Sequence[float]) -> None:
+        base = f"{lib.model}_{reduced.guard}_poincare"
+        if base not in lib.functions:
+            raise ValueError(f"the library has no {base} (single-guard section maps only)")
+        spec = lib.functions[base]
+        if [i["name"] for i in spec["inputs"]] != ["x", "u_prev", "u", "ud", "p"]:
+            raise ValueError(f"{base}: unexpected inputs {[i['name'] for i in spec['inputs']]}")
+        self.name = base
+        self.lib = lib
+        self.reduced = reduced
+        sizes = {i["name"]: i["size"] for i in spec["inputs"]}
+        self.nu = sizes["u"]
+        dptr = ctypes.POINTER(ctypes.c_double)
+        self._value = getattr(lib.lib, base)
+        self._jac = getattr(lib.lib, f"{base}_jac_x")
+        for fn in (self._value, self._jac):
+            fn.restype = ctypes.c_int
+            fn.argtypes = [dptr] * 6
+        self._fused = None
+        fused = lib.functions.get(f"{base}_step")
+        if fused is not None and [o["name"] for o in fused["outputs"]] == ["x_next", "J_x", "J_u", "t_return", "g"]:
+            self._fused = getattr(lib.lib, f"{base}_step")
+            self._fused.restype = ctypes.c_int
+            self._fused.argtypes = [dptr] * 10
+            self._fused_out = [np.zeros(o["size"]) for o in fused["outputs"]]
+        self._n = getattr(lib.lib, f"{base}_n") if spec.get("iterate") else None
+        if self._n is not None:
+            self._n.restype = ctypes.c_int
+            self._n.argtypes = [
+                ctypes.c_size_t,
+                *([dptr] * 5),
+                dptr,
+                ctypes.POINTER(ctypes.c_size_t),
+            ]
+        d = sizes["x"]
+        self.dim = d
+        self._x_in, self._x_out, self._j_out = np.zeros(d), np.zeros(d), np.zeros(d * d)
+        self._zeros = [np.zeros(sizes[k]) for k in ("u_prev", "u", "ud")]
+        self._params = np.ascontiguousarray(np.asarray(parameters, dtype=float))
+        if self._params.size != sizes["p"]:
+            raise ValueError(f"{base}: expected {sizes['p']} parameters, got {self._params.size}")
+        self._common = [self._ptr(self._x_in), *(self._ptr(z) for z in self._zeros), self._ptr(self._params)]
+        self._x_out_p, self._j_out_p = self._ptr(self._x_out), self._ptr(self._j_out)
+        self._fused_p = [self._ptr(o) for o in self._fused_out] if self._fused is not None else []
+        self._keep = reduced.keep
+        self._idx = np.ix_(reduced.keep, reduced.keep)
+        self._names = {v: k for k, v in STATUS.items()}
 
-    common = [ptr(x_in), *(ptr(z) for z in zeros), ptr(params)]
-    out_value, out_jac = ptr(x_out), ptr(j_out)
-    keep = reduced.keep
-    idx = np.ix_(keep, keep)
-    names = {v: k for k, v in STATUS.items()}
+    @staticmethod
+    def _ptr(a: np.ndarray) -> Any:
+        return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double)) if a.size else None
 
-    def step(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        x_in[:] = reduced.full(x)
-        status = fns[0](*common, out_value)
+    def status_name(self, status: int) -> str:
+        return self._names.get(status, str(status))
+
+    def value(self, x: np.ndarray) -> np.ndarray:
+        """P(x) on the reduced state."""
+        self._x_in[:] = self.reduced.full(x)
+        status = self._value(*self._common, self._x_out_p)
         if status != 0:
-            raise MapFailure(f"{base} returned {names.get(status, status)}")
-        status = fns[1](*common, out_jac)
-        if status != 0:
-            raise MapFailure(f"{base}_jac_x returned {names.get(status, status)}")
-        return x_out[keep], j_out.reshape(d, d)[idx]
+            raise MapFailure(f"{self.name} returned {self.status_name(status)}")
+        return self._x_out[self._keep]
 
-    step.buffers = (x_in, x_out, j_out, zeros, params)  # type: ignore[attr-defined]  # keep them alive
-    return step
+    def step(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(P(x), DP(x)) on the reduced state."""
+        self._x_in[:] = self.reduced.full(x)
+        d = self.dim
+        if self._fused is not None:
+            outs = self._fused_out
+            status = self._fused(*self._common, *self._fused_p)
+            if status != 0:
+                raise MapFailure(f"{self.name}_step returned {self.status_name(status)}")
+            return outs[0][self._keep].copy(), outs[1].reshape(d, d)[self._idx]
+        status = self._value(*self._common, self._x_out_p)
+        if status != 0:
+            raise MapFailure(f"{self.name} returned {self.status_name(status)}")
+        status = self._jac(*self._common, self._j_out_p)
+        if status != 0:
+            raise MapFailure(f"{self.name}_jac_x returned {self.status_name(status)}")
+        return self._x_out[self._keep].copy(), self._j_out.reshape(d, d)[self._idx]
+
+    def iterate(self, x0: np.ndarray, k: int) -> tuple[np.ndarray, str | None]:
+        """x0 and up to k further states (rows), and None or the failing step's message."""
+        if k < 0:
+            raise ValueError(f"the number of steps must be >= 0, got {k}")
+        x_in = np.ascontiguousarray(self.reduced.full(np.asarray(x0, dtype=float)))
+        if self._n is None or k == 0:
+            rows = [np.asarray(x0, dtype=float)]
+            for j in range(k):
+                try:
+                    rows.append(self.value(rows[-1]))
+                except MapFailure as exc:
+                    return np.array(rows), f"step {j + 1}: {exc}"
+            return np.array(rows), None
+        traj = np.zeros((k, self.dim))
+        ctrl = np.zeros(k * self.nu)
+        steps = ctypes.c_size_t(0)
+        status = self._n(
+            ctypes.c_size_t(k),
+            self._ptr(x_in),
+            self._ptr(self._zeros[0]),
+            self._ptr(ctrl),
+            self._ptr(ctrl),
+            self._ptr(self._params),
+            self._ptr(traj),
+            ctypes.byref(steps),
+        )
+        m = int(steps.value)
+        states = np.vstack([np.asarray(x0, dtype=float)[None, :], traj[:m][:, self._keep]])
+        if status != 0:
+            return states, f"step {m + 1}: {self.name} returned {self.status_name(status)}"
+        return states, None
+
+
+def poincare_step(lib: CLibrary, reduced: ReducedPoincare, parameters: Sequence[float]) -> Step:
+    """The compiled map and its Jacobian as a :data:`derive.stability.Step` (:class:`CompiledPoincare`)."""
+    return CompiledPoincare(lib, reduced, parameters).step

@@ -5,6 +5,31 @@
 
 #include "bouncing_disk.h"
 
+/* 0.0 iff every x[i] is finite: x * 0.0 is +-0 for a finite x and NaN for an infinite or NaN
+ * one, and a sum of signed zeros is a zero. One branch for a whole array, deferred to the
+ * function's exits (the checks of every input element used to run first, and their values then
+ * had to be kept across the libm calls; issue 15 section 4). */
+static inline double impactgen_zeros_(const double *x, int n)
+{
+    double s0 = 0.0, s1 = 0.0;
+    int i;
+    for (i = 0; i + 2 <= n; i += 2) {
+        s0 += x[i] * 0.0;
+        s1 += x[i + 1] * 0.0;
+    }
+    if (i < n) {
+        s0 += x[i] * 0.0;
+    }
+    return s0 + s1;
+}
+
+/* max(a, b) of the guard tolerance's scale 1 + max|q_i| (derive/tolerances.py): a branch, not
+ * libm's fmax (a call); a NaN argument is caught by the function's input check. */
+static inline double impactgen_max_(double a, double b)
+{
+    return a > b ? a : b;
+}
+
 /* First contact t >= 0 of c0 + c1 t + c2 t^2 = 0 from below (derive/poincare.py first_crossing,
  * rules of derive/tolerances.py). on_guard: the start is on this guard (the caller passes c0 = 0);
  * tol_r: the grazing threshold GRAZING_TOL * S of these coefficients. On the guard, a state that does
@@ -78,10 +103,9 @@ int bouncing_disk_tolerances(double *tol)
         r_[0] = 9.313225746154785e-10;
         r_[1] = 1.1920928955078125e-07;
     }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (0.0 + (r_[0]*0.0 + r_[1]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 2; ++i_) {
         tol[i_] = r_[0 + i_];
@@ -93,30 +117,14 @@ int bouncing_disk_eom(const double *q, const double *qd, const double *p, double
 {
     double r_[3];
     int i_;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(q[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(qd[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 4; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     {
         r_[0] = 0.0;
         r_[1] = -p[3];
         r_[2] = 0.0;
     }
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((q[0]*0.0 + q[1]*0.0) + (q[2]*0.0 + qd[0]*0.0)) + ((qd[1]*0.0 + qd[2]*0.0) + (p[0]*0.0 + p[1]*0.0))) + (p[2]*0.0 + p[3]*0.0)) + ((r_[0]*0.0 + r_[1]*0.0) + r_[2]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 3; ++i_) {
         qdd[i_] = r_[0 + i_];
@@ -128,29 +136,13 @@ int bouncing_disk_energy(const double *q, const double *qd, const double *p, dou
 {
     double r_[1];
     int i_;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(q[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(qd[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 4; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
+    const double a0 = (1.0/2.0)*p[0];
     {
-        const double a0 = (1.0/2.0)*p[0];
         r_[0] = (1.0/2.0)*p[2]*((qd[2])*(qd[2])) + a0*((qd[0])*(qd[0])) + a0*((qd[1])*(qd[1])) + p[3]*p[0]*q[1];
     }
-    for (i_ = 0; i_ < 1; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((q[0]*0.0 + q[1]*0.0) + (q[2]*0.0 + qd[0]*0.0)) + ((qd[1]*0.0 + qd[2]*0.0) + (p[0]*0.0 + p[1]*0.0))) + (p[2]*0.0 + p[3]*0.0)) + (r_[0]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 1; ++i_) {
         E[i_] = r_[0 + i_];
@@ -162,28 +154,12 @@ int bouncing_disk_table_h(const double *q, const double *u, const double *p, dou
 {
     double r_[1];
     int i_;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(q[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 4; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     {
         r_[0] = p[1] + u[1] + q[0]*sin(u[0]) - q[1]*cos(u[0]);
     }
-    for (i_ = 0; i_ < 1; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((q[0]*0.0 + q[1]*0.0) + (q[2]*0.0 + u[0]*0.0)) + ((u[1]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + p[3]*0.0) + (r_[0]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 1; ++i_) {
         h[i_] = r_[0 + i_];
@@ -195,57 +171,31 @@ int bouncing_disk_table_reset(const double *q, const double *qd_minus, const dou
 {
     double r_[3];
     int i_;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(q[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(qd_minus[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 4; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
+    const double a0 = sin(u[0]);
+    const double a1 = cos(u[0]);
+    const double a2 = a0*qd_minus[0] - a1*qd_minus[1] + ud[0]*(a0*q[1] + a1*q[0]) + ud[1];
+    const double a3 = p[1]*qd_minus[2] + a0*qd_minus[1] + a1*qd_minus[0];
+    const double a4 = (1.0/((p[0])));
+    const double a5 = (1.0/((p[2])));
+    const double a6 = (1.0/((((p[1])*(p[1]))*a5 + a4)));
+    const double a7 = a4*a6;
+    const double a8 = -a2 - sqrt(((a2)*(a2)) + ((a3)*(a3))*a7);
+    const double a9 = -a3;
+    const double a10 = a7*a9;
     {
-        const double a0 = sin(u[0]);
-        const double a1 = cos(u[0]);
-        const double a2 = a0*qd_minus[0] - a1*qd_minus[1] + ud[0]*(a0*q[1] + a1*q[0]) + ud[1];
-        const double a3 = p[1]*qd_minus[2] + a0*qd_minus[1] + a1*qd_minus[0];
-        const double a4 = (1.0/((p[0])));
-        const double a5 = (1.0/((p[2])));
-        const double a6 = (1.0/((((p[1])*(p[1]))*a5 + a4)));
-        const double a7 = a4*a6;
-        const double a8 = -a2 - sqrt(((a2)*(a2)) + ((a3)*(a3))*a7);
-        const double a9 = -a3;
-        const double a10 = a7*a9;
-        if (!(9.313225746154785e-10 - fabs(p[1] + a0*q[0] - a1*q[1] + u[1])/(fmax(fabs(q[2]), fmax(fabs(q[0]), fabs(q[1]))) + 1.0) > 0.0)) {
+        if (!(-fabs(p[1] + a0*q[0] - a1*q[1] + u[1]) + 9.313225746154785e-10*impactgen_max_(impactgen_max_(fabs(q[2]), fabs(q[0])), fabs(q[1])) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         if (!(a2 > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+            return (((((q[0]*0.0 + q[1]*0.0) + (q[2]*0.0 + qd_minus[0]*0.0)) + ((qd_minus[1]*0.0 + qd_minus[2]*0.0) + (u[0]*0.0 + u[1]*0.0))) + (((ud[0]*0.0 + ud[1]*0.0) + (p[0]*0.0 + p[1]*0.0)) + (p[2]*0.0 + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
         r_[0] = a0*a8 + a1*a10 + qd_minus[0];
         r_[1] = a0*a10 - a1*a8 + qd_minus[1];
         r_[2] = p[1]*a5*a6*a9 + qd_minus[2];
     }
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((q[0]*0.0 + q[1]*0.0) + (q[2]*0.0 + qd_minus[0]*0.0)) + ((qd_minus[1]*0.0 + qd_minus[2]*0.0) + (u[0]*0.0 + u[1]*0.0))) + (((ud[0]*0.0 + ud[1]*0.0) + (p[0]*0.0 + p[1]*0.0)) + (p[2]*0.0 + p[3]*0.0))) + ((r_[0]*0.0 + r_[1]*0.0) + r_[2]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 3; ++i_) {
         qd_plus[i_] = r_[0 + i_];
@@ -274,36 +224,17 @@ int bouncing_disk_table_flight(const double *q0, const double *qd0, const double
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(q0[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(qd0[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 4; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)bouncing_disk_tolerances(tol_);
+    const double a0 = sin(u[0]);
+    const double a1 = cos(u[0]);
+    const double a2 = p[1] + a0*q0[0] - a1*q0[1] + u[1];
+    const double a3 = (1.0/2.0)*p[3];
     {
-        const double a0 = sin(u[0]);
-        const double a1 = cos(u[0]);
-        const double a2 = p[1] + a0*q0[0] - a1*q0[1] + u[1];
         {
             /* guard table: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a2/(fmax(fabs(q0[2]), fmax(fabs(q0[0]), fabs(q0[1]))) + 1.0);
+            const double h_ = a2/(impactgen_max_(impactgen_max_(fabs(q0[2]), fabs(q0[0])), fabs(q0[1])) + 1.0);
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a2), c1_ = a0*qd0[0] - a1*qd0[1], c2_ = (1.0/2.0)*a1*p[3];
+            const double c0_ = on_guard_ ? 0.0 : (a2), c1_ = a0*qd0[0] - a1*qd0[1], c2_ = a1*a3;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -327,28 +258,27 @@ int bouncing_disk_table_flight(const double *q0, const double *qd0, const double
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((q0[0]*0.0 + q0[1]*0.0) + (q0[2]*0.0 + qd0[0]*0.0)) + ((qd0[1]*0.0 + qd0[2]*0.0) + (u[0]*0.0 + u[1]*0.0))) + ((p[0]*0.0 + p[1]*0.0) + (p[2]*0.0 + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((q0[0]*0.0 + q0[1]*0.0) + (q0[2]*0.0 + qd0[0]*0.0)) + ((qd0[1]*0.0 + qd0[2]*0.0) + (u[0]*0.0 + u[1]*0.0))) + ((p[0]*0.0 + p[1]*0.0) + (p[2]*0.0 + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((q0[0]*0.0 + q0[1]*0.0) + (q0[2]*0.0 + qd0[0]*0.0)) + ((qd0[1]*0.0 + qd0[2]*0.0) + (u[0]*0.0 + u[1]*0.0))) + ((p[0]*0.0 + p[1]*0.0) + (p[2]*0.0 + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
         r_[0] = t_hit_;
         r_[1] = t_hit_*qd0[0] + q0[0];
-        r_[2] = -1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*qd0[1] + q0[1];
+        r_[2] = -a3*((t_hit_)*(t_hit_)) + t_hit_*qd0[1] + q0[1];
         r_[3] = t_hit_*qd0[2] + q0[2];
         r_[4] = qd0[0];
         r_[5] = -p[3]*t_hit_ + qd0[1];
         r_[6] = qd0[2];
     }
-    for (i_ = 0; i_ < 7; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((q0[0]*0.0 + q0[1]*0.0) + (q0[2]*0.0 + qd0[0]*0.0)) + ((qd0[1]*0.0 + qd0[2]*0.0) + (u[0]*0.0 + u[1]*0.0))) + ((p[0]*0.0 + p[1]*0.0) + (p[2]*0.0 + p[3]*0.0))) + (((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + ((r_[4]*0.0 + r_[5]*0.0) + r_[6]*0.0)) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 1; ++i_) {
         t_hit[i_] = r_[0 + i_];
@@ -369,36 +299,17 @@ int bouncing_disk_flight(const double *q0, const double *qd0, const double *u, c
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(q0[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(qd0[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 4; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)bouncing_disk_tolerances(tol_);
+    const double a0 = sin(u[0]);
+    const double a1 = cos(u[0]);
+    const double a2 = p[1] + a0*q0[0] - a1*q0[1] + u[1];
+    const double a3 = (1.0/2.0)*p[3];
     {
-        const double a0 = sin(u[0]);
-        const double a1 = cos(u[0]);
-        const double a2 = p[1] + a0*q0[0] - a1*q0[1] + u[1];
         {
             /* guard table: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a2/(fmax(fabs(q0[2]), fmax(fabs(q0[0]), fabs(q0[1]))) + 1.0);
+            const double h_ = a2/(impactgen_max_(impactgen_max_(fabs(q0[2]), fabs(q0[0])), fabs(q0[1])) + 1.0);
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a2), c1_ = a0*qd0[0] - a1*qd0[1], c2_ = (1.0/2.0)*a1*p[3];
+            const double c0_ = on_guard_ ? 0.0 : (a2), c1_ = a0*qd0[0] - a1*qd0[1], c2_ = a1*a3;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -422,28 +333,27 @@ int bouncing_disk_flight(const double *q0, const double *qd0, const double *u, c
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((q0[0]*0.0 + q0[1]*0.0) + (q0[2]*0.0 + qd0[0]*0.0)) + ((qd0[1]*0.0 + qd0[2]*0.0) + (u[0]*0.0 + u[1]*0.0))) + ((p[0]*0.0 + p[1]*0.0) + (p[2]*0.0 + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((q0[0]*0.0 + q0[1]*0.0) + (q0[2]*0.0 + qd0[0]*0.0)) + ((qd0[1]*0.0 + qd0[2]*0.0) + (u[0]*0.0 + u[1]*0.0))) + ((p[0]*0.0 + p[1]*0.0) + (p[2]*0.0 + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((q0[0]*0.0 + q0[1]*0.0) + (q0[2]*0.0 + qd0[0]*0.0)) + ((qd0[1]*0.0 + qd0[2]*0.0) + (u[0]*0.0 + u[1]*0.0))) + ((p[0]*0.0 + p[1]*0.0) + (p[2]*0.0 + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
         r_[0] = t_hit_;
         r_[1] = t_hit_*qd0[0] + q0[0];
-        r_[2] = -1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*qd0[1] + q0[1];
+        r_[2] = -a3*((t_hit_)*(t_hit_)) + t_hit_*qd0[1] + q0[1];
         r_[3] = t_hit_*qd0[2] + q0[2];
         r_[4] = qd0[0];
         r_[5] = -p[3]*t_hit_ + qd0[1];
         r_[6] = qd0[2];
     }
-    for (i_ = 0; i_ < 7; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((q0[0]*0.0 + q0[1]*0.0) + (q0[2]*0.0 + qd0[0]*0.0)) + ((qd0[1]*0.0 + qd0[2]*0.0) + (u[0]*0.0 + u[1]*0.0))) + ((p[0]*0.0 + p[1]*0.0) + (p[2]*0.0 + p[3]*0.0))) + (((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + ((r_[4]*0.0 + r_[5]*0.0) + r_[6]*0.0)) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 1; ++i_) {
         t_hit[i_] = r_[0 + i_];
@@ -465,49 +375,31 @@ int bouncing_disk_table_poincare(const double *x, const double *u_prev, const do
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u_prev[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 4; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)bouncing_disk_tolerances(tol_);
+    const double a0 = sin(u_prev[0]);
+    const double a1 = a0*x[2];
+    const double a2 = cos(u_prev[0]);
+    const double a3 = a2*x[3];
+    const double a4 = sin(u[0]);
+    const double a5 = cos(u[0]);
+    const double a6 = (p[1] + a0*x[0] + u_prev[1])/a2;
+    const double a7 = p[1] + u[1];
+    const double a8 = a4*x[0] - a5*a6 + a7;
+    const double a9 = a4*x[2];
+    const double a10 = (1.0/2.0)*p[3];
+    const double a18 = (1.0/((p[0])));
+    const double a19 = (1.0/((p[2])));
+    const double a20 = (1.0/((((p[1])*(p[1]))*a19 + a18)));
+    const double a21 = a18*a20;
     {
-        const double a0 = sin(u_prev[0]);
-        const double a1 = a0*x[2];
-        const double a2 = cos(u_prev[0]);
-        const double a3 = a2*x[3];
-        const double a4 = sin(u[0]);
-        const double a5 = cos(u[0]);
-        const double a6 = (p[1] + a0*x[0] + u_prev[1])/a2;
-        const double a7 = p[1] + a4*x[0] - a5*a6 + u[1];
         if (!(-a1 + a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard table: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a7/(fmax(fabs(a6), fmax(fabs(x[1]), fabs(x[0]))) + 1.0);
+            const double h_ = a8/(impactgen_max_(impactgen_max_(fabs(a6), fabs(x[1])), fabs(x[0])) + 1.0);
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a7), c1_ = a4*x[2] - a5*x[3], c2_ = (1.0/2.0)*a5*p[3];
+            const double c0_ = on_guard_ ? 0.0 : (a8), c1_ = -a5*x[3] + a9, c2_ = a10*a5;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -531,50 +423,43 @@ int bouncing_disk_table_poincare(const double *x, const double *u_prev, const do
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     if (best_ != 0) {
-        return IMPACTGEN_OTHER_GUARD;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = t_hit_*x[4] + x[1];
-        const double b1 = t_hit_*x[2] + x[0];
-        const double b2 = -1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*x[3] + (p[1] + u_prev[1] + x[0]*sin(u_prev[0]))/cos(u_prev[0]);
-        const double b3 = sin(u[0]);
-        const double b4 = cos(u[0]);
-        const double b5 = p[3]*t_hit_ - x[3];
-        const double b6 = -b5;
-        const double b7 = b3*x[2] - b4*b6 + ud[0]*(b1*b4 + b2*b3) + ud[1];
-        const double b8 = p[1]*x[4] + b3*b6 + b4*x[2];
-        const double b9 = (1.0/((p[0])));
-        const double b10 = (1.0/((p[2])));
-        const double b11 = (1.0/((((p[1])*(p[1]))*b10 + b9)));
-        const double b12 = b11*b9;
-        const double b13 = -b7 - sqrt(b12*((b8)*(b8)) + ((b7)*(b7)));
-        const double b14 = -b8;
-        if (!(9.313225746154785e-10 - fabs(p[1] + b1*b3 - b2*b4 + u[1])/(fmax(fabs(b0), fmax(fabs(b1), fabs(b2))) + 1.0) > 0.0)) {
+        const double a11 = t_hit_*x[2] + x[0];
+        const double a12 = -a10*((t_hit_)*(t_hit_)) + a6 + t_hit_*x[3];
+        const double a13 = t_hit_*x[4] + x[1];
+        const double a14 = p[3]*t_hit_ - x[3];
+        const double a15 = -a14;
+        const double a16 = -a15*a5 + a9 + ud[0]*(a11*a5 + a12*a4) + ud[1];
+        const double a17 = p[1]*x[4] + a15*a4 + a5*x[2];
+        const double a22 = -a16 - sqrt(((a16)*(a16)) + ((a17)*(a17))*a21);
+        const double a23 = -a17;
+        if (!(-fabs(a11*a4 - a12*a5 + a7) + 9.313225746154785e-10*impactgen_max_(impactgen_max_(fabs(a11), fabs(a12)), fabs(a13)) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b7 > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a16 > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b1;
-        r_[1] = b0;
-        r_[2] = b12*b14*b4 + b13*b3 + x[2];
-        r_[3] = b11*b14*b3*b9 - b13*b4 - b5;
-        r_[4] = p[1]*b10*b11*b14 + x[4];
+        r_[0] = a11;
+        r_[1] = a13;
+        r_[2] = a21*a23*a5 + a22*a4 + x[2];
+        r_[3] = -a14 + a18*a20*a23*a4 - a22*a5;
+        r_[4] = p[1]*a19*a20*a23 + x[4];
     }
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) + (((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + r_[4]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 5; ++i_) {
         x_next[i_] = r_[0 + i_];
@@ -596,6 +481,26 @@ int bouncing_disk_table_poincare_batch(size_t n, const double *x, const double *
     return first;
 }
 
+int bouncing_disk_table_poincare_n(size_t k, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_traj, size_t *steps)
+{
+    size_t j;
+    if (steps) {
+        *steps = 0;
+    }
+    for (j = 0; j < k; ++j) {
+        const double *xj = j == 0 ? x : x_traj + (j - 1) * 5;
+        const double *up = j == 0 ? u_prev : u + (j - 1) * 2;
+        const int s = bouncing_disk_table_poincare(xj, up, u + j * 2, ud + j * 2, p, x_traj + j * 5);
+        if (s != IMPACTGEN_OK) {
+            return s;
+        }
+        if (steps) {
+            *steps = j + 1;
+        }
+    }
+    return IMPACTGEN_OK;
+}
+
 int bouncing_disk_table_poincare_jac_x(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J)
 {
     double r_[25];
@@ -603,49 +508,45 @@ int bouncing_disk_table_poincare_jac_x(const double *x, const double *u_prev, co
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u_prev[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 4; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)bouncing_disk_tolerances(tol_);
+    const double a0 = sin(u_prev[0]);
+    const double a1 = a0*x[2];
+    const double a2 = cos(u_prev[0]);
+    const double a3 = a2*x[3];
+    const double a4 = sin(u[0]);
+    const double a5 = cos(u[0]);
+    const double a6 = (1.0/((a2)));
+    const double a7 = a6*(p[1] + a0*x[0] + u_prev[1]);
+    const double a8 = p[1] + u[1];
+    const double a9 = a4*x[0] - a5*a7 + a8;
+    const double a10 = a4*x[2];
+    const double a11 = a10 - a5*x[3];
+    const double a12 = a5*p[3];
+    const double a22 = a0*a6;
+    const double a27 = ud[0]*(a22*a4 + a5);
+    const double a30 = (1.0/((p[0])));
+    const double a31 = (1.0/((p[2])));
+    const double a32 = ((p[1])*(p[1]))*a31;
+    const double a33 = (1.0/((a30 + a32)));
+    const double a34 = a30*a33;
+    const double a42 = 2.0*a4;
+    const double a43 = 2.0*a5;
+    const double a49 = a34*a5;
+    const double a50 = a4*a49;
+    const double a51 = ((a4)*(a4));
+    const double a54 = p[1]*a4;
+    const double a55 = a31*a33;
+    const double a56 = a54*a55;
+    const double a57 = p[1]*a55;
     {
-        const double a0 = sin(u_prev[0]);
-        const double a1 = a0*x[2];
-        const double a2 = cos(u_prev[0]);
-        const double a3 = a2*x[3];
-        const double a4 = sin(u[0]);
-        const double a5 = cos(u[0]);
-        const double a6 = (p[1] + a0*x[0] + u_prev[1])/a2;
-        const double a7 = p[1] + a4*x[0] - a5*a6 + u[1];
         if (!(-a1 + a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard table: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a7/(fmax(fabs(a6), fmax(fabs(x[1]), fabs(x[0]))) + 1.0);
+            const double h_ = a9/(impactgen_max_(impactgen_max_(fabs(a7), fabs(x[1])), fabs(x[0])) + 1.0);
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a7), c1_ = a4*x[2] - a5*x[3], c2_ = (1.0/2.0)*a5*p[3];
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = a11, c2_ = (1.0/2.0)*a12;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -669,106 +570,83 @@ int bouncing_disk_table_poincare_jac_x(const double *x, const double *u_prev, co
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     if (best_ != 0) {
-        return IMPACTGEN_OTHER_GUARD;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = t_hit_*x[4];
-        const double b1 = t_hit_*x[2];
-        const double b2 = b1 + x[0];
-        const double b3 = (1.0/((cos(u_prev[0]))));
-        const double b4 = sin(u_prev[0]);
-        const double b5 = b3*(p[1] + b4*x[0] + u_prev[1]) - 1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*x[3];
-        const double b6 = sin(u[0]);
-        const double b7 = cos(u[0]);
-        const double b8 = b6*x[2];
-        const double b9 = p[3]*t_hit_;
-        const double b10 = -b9 + x[3];
-        const double b11 = -b10*b7 + b8 + ud[0]*(b2*b7 + b5*b6) + ud[1];
-        const double b12 = b7*b9;
-        const double b13 = (1.0/((b12 - b7*x[3] + b8)));
-        const double b14 = b3*b4;
-        const double b15 = b13*(-b14*b7 + b6);
-        const double b16 = b1*b13;
-        const double b17 = b0*b13;
-        const double b18 = ud[0]*(b14*b6 + b7);
-        const double b19 = b10*b6 + b7*x[2];
-        const double b20 = p[1]*x[4] + b19;
-        const double b21 = (1.0/((p[0])));
-        const double b22 = (1.0/((p[2])));
-        const double b23 = ((p[1])*(p[1]))*b22;
-        const double b24 = (1.0/((b21 + b23)));
-        const double b25 = b21*b24;
-        const double b26 = pow(((b11)*(b11)) + ((b20)*(b20))*b25, -1.0/2.0);
-        const double b27 = -b11*b18*b26 - b18;
-        const double b28 = b7*p[3];
-        const double b29 = b19*ud[0];
-        const double b30 = b20*b25;
-        const double b31 = b30*b6;
-        const double b32 = -b26*((1.0/2.0)*b11*(2.0*b28 + 2.0*b29) - b31*p[3]) - b28 - b29;
-        const double b33 = b25*b28*b6 + b32*b6;
-        const double b34 = 2.0*b6;
-        const double b35 = 2.0*b7;
-        const double b36 = t_hit_*ud[0];
-        const double b37 = (1.0/2.0)*b11;
-        const double b38 = -b26*(b30*b7 + b37*(b34 + b35*b36)) - b36*b7 - b6;
-        const double b39 = b13*t_hit_;
-        const double b40 = b33*b39;
-        const double b41 = -b26*(b31 + b37*(b34*b36 - b35)) - b36*b6 + b7;
-        const double b42 = b25*b7;
-        const double b43 = b42*b6;
-        const double b44 = ((b6)*(b6));
-        const double b45 = b21*b24*b44*p[3] - b32*b7 - p[3];
-        const double b46 = b39*b45;
-        const double b47 = p[1]*b6;
-        const double b48 = b22*b24;
-        const double b49 = b47*b48;
-        const double b50 = p[1]*b48;
-        if (!(9.313225746154785e-10 - fabs(p[1] + b2*b6 - b5*b7 + u[1])/(fmax(fabs(b2), fmax(fabs(b5), fabs(b0 + x[1]))) + 1.0) > 0.0)) {
+        const double a13 = t_hit_*x[2];
+        const double a14 = a13 + x[0];
+        const double a15 = a7 - 1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*x[3];
+        const double a16 = t_hit_*x[4];
+        const double a17 = p[3]*t_hit_;
+        const double a18 = -a17 + x[3];
+        const double a19 = a10 - a18*a5 + ud[0]*(a14*a5 + a15*a4) + ud[1];
+        const double a20 = a17*a5;
+        const double a21 = (1.0/((a11 + a20)));
+        const double a23 = a21*(-a22*a5 + a4);
+        const double a24 = a21*t_hit_;
+        const double a25 = a21*a5;
+        const double a26 = a21*a4;
+        const double a28 = a18*a4 + a5*x[2];
+        const double a29 = p[1]*x[4] + a28;
+        const double a35 = (1.0/sqrt(((a19)*(a19)) + ((a29)*(a29))*a34));
+        const double a36 = -a19*a27*a35 - a27;
+        const double a37 = a28*ud[0];
+        const double a38 = a29*a34;
+        const double a39 = a38*a4;
+        const double a40 = -a12 - a35*((1.0/2.0)*a19*(2.0*a12 + 2.0*a37) - a39*p[3]) - a37;
+        const double a41 = a12*a34*a4 + a4*a40;
+        const double a44 = t_hit_*ud[0];
+        const double a45 = (1.0/2.0)*a19;
+        const double a46 = -a35*(a38*a5 + a45*(a42 + a43*a44)) - a4 - a44*a5;
+        const double a47 = a24*a41;
+        const double a48 = -a35*(a39 + a45*(a42*a44 - a43)) - a4*a44 + a5;
+        const double a52 = a30*a33*a51*p[3] - a40*a5 - p[3];
+        const double a53 = a24*a52;
+        if (!(-fabs(a14*a4 - a15*a5 + a8) + 9.313225746154785e-10*impactgen_max_(impactgen_max_(fabs(a14), fabs(a15)), fabs(a16 + x[1])) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b11 > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a19 > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = -b15*x[2] + 1.0;
+        r_[0] = -a23*x[2] + 1.0;
         r_[1] = 0.0;
-        r_[2] = -b16*b6 + t_hit_;
-        r_[3] = b16*b7;
+        r_[2] = -a10*a24 + t_hit_;
+        r_[3] = a13*a25;
         r_[4] = 0.0;
-        r_[5] = -b15*x[4];
+        r_[5] = -a23*x[4];
         r_[6] = 1.0;
-        r_[7] = -b17*b6;
-        r_[8] = b17*b7;
+        r_[7] = -a16*a26;
+        r_[8] = a16*a25;
         r_[9] = t_hit_;
-        r_[10] = -b15*b33 + b27*b6;
+        r_[10] = -a23*a41 + a36*a4;
         r_[11] = 0.0;
-        r_[12] = -b25*((b7)*(b7)) + b38*b6 - b40*b6 + 1.0;
-        r_[13] = b40*b7 + b41*b6 - b43;
-        r_[14] = -p[1]*b26*b31 - p[1]*b42;
-        r_[15] = -b15*b45 - b27*b7;
+        r_[12] = -a34*((a5)*(a5)) + a4*a46 - a4*a47 + 1.0;
+        r_[13] = a4*a48 + a47*a5 - a50;
+        r_[14] = -p[1]*a35*a39 - p[1]*a49;
+        r_[15] = -a23*a52 - a36*a5;
         r_[16] = 0.0;
-        r_[17] = -b38*b7 - b43 - b46*b6;
-        r_[18] = -b25*b44 - b41*b7 + b46*b7 + 1.0;
-        r_[19] = p[1]*b20*b21*b24*b26*b7 - b25*b47;
-        r_[20] = -b15*b49*p[3];
+        r_[17] = -a4*a53 - a46*a5 - a50;
+        r_[18] = -a34*a51 - a48*a5 + a5*a53 + 1.0;
+        r_[19] = p[1]*a29*a30*a33*a35*a5 - a34*a54;
+        r_[20] = -a23*a56*p[3];
         r_[21] = 0.0;
-        r_[22] = -b13*b44*b50*b9 - b50*b7;
-        r_[23] = b12*b13*b49 - b49;
-        r_[24] = -b23*b24 + 1.0;
+        r_[22] = -a17*a21*a51*a57 - a5*a57;
+        r_[23] = a20*a26*a57 - a56;
+        r_[24] = -a32*a33 + 1.0;
     }
-    for (i_ = 0; i_ < 25; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) + (impactgen_zeros_(r_, 25)) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 25; ++i_) {
         J[i_] = r_[0 + i_];
@@ -797,49 +675,44 @@ int bouncing_disk_table_poincare_jac_u(const double *x, const double *u_prev, co
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u_prev[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 4; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)bouncing_disk_tolerances(tol_);
+    const double a0 = sin(u_prev[0]);
+    const double a1 = a0*x[2];
+    const double a2 = cos(u_prev[0]);
+    const double a3 = a2*x[3];
+    const double a4 = sin(u[0]);
+    const double a5 = cos(u[0]);
+    const double a6 = (1.0/((a2)));
+    const double a7 = p[1] + a0*x[0] + u_prev[1];
+    const double a8 = a6*a7;
+    const double a9 = p[1] + u[1];
+    const double a10 = a4*x[0] - a5*a8 + a9;
+    const double a11 = a4*x[2];
+    const double a12 = a11 - a5*x[3];
+    const double a13 = a5*p[3];
+    const double a25 = a5*x[0];
+    const double a26 = a0*a7/((a2)*(a2));
+    const double a27 = -a25 - a26*a5;
+    const double a30 = a5*x[2];
+    const double a34 = a5*a6;
+    const double a35 = a4*ud[0];
+    const double a36 = a35*(a26 + x[0]);
+    const double a40 = (1.0/((p[0])));
+    const double a41 = (1.0/((p[2])));
+    const double a42 = (1.0/((((p[1])*(p[1]))*a41 + a40)));
+    const double a43 = a40*a42;
+    const double a50 = a13*a4;
+    const double a52 = a35*a6;
+    const double a63 = p[1]*a41*a42;
     {
-        const double a0 = sin(u_prev[0]);
-        const double a1 = a0*x[2];
-        const double a2 = cos(u_prev[0]);
-        const double a3 = a2*x[3];
-        const double a4 = sin(u[0]);
-        const double a5 = cos(u[0]);
-        const double a6 = (p[1] + a0*x[0] + u_prev[1])/a2;
-        const double a7 = p[1] + a4*x[0] - a5*a6 + u[1];
         if (!(-a1 + a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard table: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a7/(fmax(fabs(a6), fmax(fabs(x[1]), fabs(x[0]))) + 1.0);
+            const double h_ = a10/(impactgen_max_(impactgen_max_(fabs(a8), fabs(x[1])), fabs(x[0])) + 1.0);
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a7), c1_ = a4*x[2] - a5*x[3], c2_ = (1.0/2.0)*a5*p[3];
+            const double c0_ = on_guard_ ? 0.0 : (a10), c1_ = a12, c2_ = (1.0/2.0)*a13;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -863,120 +736,96 @@ int bouncing_disk_table_poincare_jac_u(const double *x, const double *u_prev, co
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     if (best_ != 0) {
-        return IMPACTGEN_OTHER_GUARD;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = t_hit_*x[2] + x[0];
-        const double b1 = cos(u_prev[0]);
-        const double b2 = (1.0/((b1)));
-        const double b3 = sin(u_prev[0]);
-        const double b4 = p[1] + b3*x[0] + u_prev[1];
-        const double b5 = b2*b4;
-        const double b6 = (1.0/2.0)*p[3]*((t_hit_)*(t_hit_));
-        const double b7 = b5 - b6 + t_hit_*x[3];
-        const double b8 = sin(u[0]);
-        const double b9 = cos(u[0]);
-        const double b10 = b0*b8 - b7*b9;
-        const double b11 = b0*b9;
-        const double b12 = b7*b8;
-        const double b13 = b11 + b12;
-        const double b14 = b8*x[2];
-        const double b15 = p[3]*t_hit_;
-        const double b16 = -b15 + x[3];
-        const double b17 = b14 - b16*b9;
-        const double b18 = b13*ud[0] + b17 + ud[1];
-        const double b19 = b9*x[0];
-        const double b20 = b3*b4/((b1)*(b1));
-        const double b21 = -b19 - b20*b9;
-        const double b22 = (1.0/((b14 + b15*b9 - b9*x[3])));
-        const double b23 = b22*x[2];
-        const double b24 = b9*x[2];
-        const double b25 = b2*b22;
-        const double b26 = b19 + b5*b8 - b6*b8 + t_hit_*(b24 + b8*x[3]);
-        const double b27 = b22*x[4];
-        const double b28 = b2*b9;
-        const double b29 = b8*ud[0];
-        const double b30 = b29*(b20 + x[0]);
-        const double b31 = b16*b8;
-        const double b32 = b24 + b31;
-        const double b33 = p[1]*x[4] + b32;
-        const double b34 = (1.0/((p[0])));
-        const double b35 = (1.0/((p[2])));
-        const double b36 = (1.0/((((p[1])*(p[1]))*b35 + b34)));
-        const double b37 = b34*b36;
-        const double b38 = sqrt(((b18)*(b18)) + ((b33)*(b33))*b37);
-        const double b39 = (1.0/((b38)));
-        const double b40 = b18*b39;
-        const double b41 = -b30*b40 - b30;
-        const double b42 = b9*p[3];
-        const double b43 = b32*ud[0];
-        const double b44 = -b39*((1.0/2.0)*b18*(2.0*b42 + 2.0*b43) - b33*b37*b8*p[3]) - b42 - b43;
-        const double b45 = b42*b8;
-        const double b46 = b22*(b37*b45 + b44*b8);
-        const double b47 = b2*b29;
-        const double b48 = -b40*b47 - b47;
-        const double b49 = -b10*ud[0];
-        const double b50 = -b32 - b39*((1.0/2.0)*b18*(2.0*b24 + 2.0*b31 + 2.0*b49) + (1.0/2.0)*b33*b37*(-2.0*b14 + 2.0*b16*b9)) - b49;
-        const double b51 = -b18 - b38;
-        const double b52 = b17*b37;
-        const double b53 = -b33*b37;
-        const double b54 = -b13 - 1.0/2.0*b40*(2.0*b11 + 2.0*b12);
-        const double b55 = -b40 - 1.0;
-        const double b56 = b34*b36*((b8)*(b8))*p[3] - b44*b9 - p[3];
-        const double b57 = b22*b56;
-        const double b58 = p[1]*b35*b36;
-        const double b59 = b22*b58*b8*p[3];
-        if (!(9.313225746154785e-10 - fabs(p[1] + b10 + u[1])/(fmax(fabs(b0), fmax(fabs(b7), fabs(t_hit_*x[4] + x[1]))) + 1.0) > 0.0)) {
+        const double a14 = t_hit_*x[2] + x[0];
+        const double a15 = (1.0/2.0)*p[3]*((t_hit_)*(t_hit_));
+        const double a16 = -a15 + a8 + t_hit_*x[3];
+        const double a17 = a14*a4 - a16*a5;
+        const double a18 = a14*a5;
+        const double a19 = a16*a4;
+        const double a20 = a18 + a19;
+        const double a21 = p[3]*t_hit_;
+        const double a22 = -a21 + x[3];
+        const double a23 = a11 - a22*a5;
+        const double a24 = a20*ud[0] + a23 + ud[1];
+        const double a28 = (1.0/((a12 + a21*a5)));
+        const double a29 = a28*x[2];
+        const double a31 = a28*a6;
+        const double a32 = -a15*a4 + a25 + a4*a8 + t_hit_*(a30 + a4*x[3]);
+        const double a33 = a28*x[4];
+        const double a37 = a22*a4;
+        const double a38 = a30 + a37;
+        const double a39 = p[1]*x[4] + a38;
+        const double a44 = sqrt(((a24)*(a24)) + ((a39)*(a39))*a43);
+        const double a45 = (1.0/((a44)));
+        const double a46 = a24*a45;
+        const double a47 = -a36*a46 - a36;
+        const double a48 = a38*ud[0];
+        const double a49 = -a13 - a45*((1.0/2.0)*a24*(2.0*a13 + 2.0*a48) - a39*a4*a43*p[3]) - a48;
+        const double a51 = a28*(a4*a49 + a43*a50);
+        const double a53 = -a46*a52 - a52;
+        const double a54 = -a17*ud[0];
+        const double a55 = -a38 - a45*((1.0/2.0)*a24*(2.0*a30 + 2.0*a37 + 2.0*a54) + (1.0/2.0)*a39*a43*(-2.0*a11 + 2.0*a22*a5)) - a54;
+        const double a56 = -a24 - a44;
+        const double a57 = a23*a43;
+        const double a58 = -a39*a43;
+        const double a59 = -a20 - 1.0/2.0*a46*(2.0*a18 + 2.0*a19);
+        const double a60 = -a46 - 1.0;
+        const double a61 = ((a4)*(a4))*a40*a42*p[3] - a49*a5 - p[3];
+        const double a62 = a28*a61;
+        const double a64 = a28*a4*a63*p[3];
+        if (!(-fabs(a17 + a9) + 9.313225746154785e-10*impactgen_max_(impactgen_max_(fabs(a14), fabs(a16)), fabs(t_hit_*x[4] + x[1])) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b18 > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a24 > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = -b21*b23;
-        r_[1] = b24*b25;
-        r_[2] = -b23*b26;
-        r_[3] = -b23;
+        r_[0] = -a27*a29;
+        r_[1] = a30*a31;
+        r_[2] = -a29*a32;
+        r_[3] = -a29;
         r_[4] = 0.0;
         r_[5] = 0.0;
-        r_[6] = -b21*b27;
-        r_[7] = b27*b28;
-        r_[8] = -b26*b27;
-        r_[9] = -b27;
+        r_[6] = -a27*a33;
+        r_[7] = a33*a34;
+        r_[8] = -a32*a33;
+        r_[9] = -a33;
         r_[10] = 0.0;
         r_[11] = 0.0;
-        r_[12] = -b21*b46 + b41*b8;
-        r_[13] = b28*b46 + b48*b8;
-        r_[14] = -b26*b46 + b50*b8 + b51*b9 + b52*b9 - b53*b8;
-        r_[15] = -b46;
-        r_[16] = b54*b8;
-        r_[17] = b55*b8;
-        r_[18] = -b21*b57 - b41*b9;
-        r_[19] = b2*b22*b56*b9 - b48*b9;
-        r_[20] = -b26*b57 - b50*b9 + b51*b8 + b52*b8 + b53*b9;
-        r_[21] = -b57;
-        r_[22] = -b54*b9;
-        r_[23] = -b55*b9;
-        r_[24] = -b21*b59;
-        r_[25] = b25*b45*b58;
-        r_[26] = p[1]*b17*b35*b36 - b26*b59;
-        r_[27] = -b59;
+        r_[12] = -a27*a51 + a4*a47;
+        r_[13] = a34*a51 + a4*a53;
+        r_[14] = -a32*a51 + a4*a55 - a4*a58 + a5*a56 + a5*a57;
+        r_[15] = -a51;
+        r_[16] = a4*a59;
+        r_[17] = a4*a60;
+        r_[18] = -a27*a62 - a47*a5;
+        r_[19] = a28*a5*a6*a61 - a5*a53;
+        r_[20] = -a32*a62 + a4*a56 + a4*a57 - a5*a55 + a5*a58;
+        r_[21] = -a62;
+        r_[22] = -a5*a59;
+        r_[23] = -a5*a60;
+        r_[24] = -a27*a64;
+        r_[25] = a31*a50*a63;
+        r_[26] = p[1]*a23*a41*a42 - a32*a64;
+        r_[27] = -a64;
         r_[28] = 0.0;
         r_[29] = 0.0;
     }
-    for (i_ = 0; i_ < 30; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) + (impactgen_zeros_(r_, 30)) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 30; ++i_) {
         J[i_] = r_[0 + i_];
@@ -1005,49 +854,27 @@ int bouncing_disk_table_poincare_time(const double *x, const double *u_prev, con
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u_prev[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 4; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)bouncing_disk_tolerances(tol_);
+    const double a0 = sin(u_prev[0]);
+    const double a1 = a0*x[2];
+    const double a2 = cos(u_prev[0]);
+    const double a3 = a2*x[3];
+    const double a4 = sin(u[0]);
+    const double a5 = cos(u[0]);
+    const double a6 = (p[1] + a0*x[0] + u_prev[1])/a2;
+    const double a7 = p[1] + u[1];
+    const double a8 = a4*x[0] - a5*a6 + a7;
+    const double a9 = a4*x[2];
+    const double a10 = (1.0/2.0)*p[3];
     {
-        const double a0 = sin(u_prev[0]);
-        const double a1 = a0*x[2];
-        const double a2 = cos(u_prev[0]);
-        const double a3 = a2*x[3];
-        const double a4 = sin(u[0]);
-        const double a5 = cos(u[0]);
-        const double a6 = (p[1] + a0*x[0] + u_prev[1])/a2;
-        const double a7 = p[1] + a4*x[0] - a5*a6 + u[1];
         if (!(-a1 + a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard table: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a7/(fmax(fabs(a6), fmax(fabs(x[1]), fabs(x[0]))) + 1.0);
+            const double h_ = a8/(impactgen_max_(impactgen_max_(fabs(a6), fabs(x[1])), fabs(x[0])) + 1.0);
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a7), c1_ = a4*x[2] - a5*x[3], c2_ = (1.0/2.0)*a5*p[3];
+            const double c0_ = on_guard_ ? 0.0 : (a8), c1_ = -a5*x[3] + a9, c2_ = a10*a5;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -1071,35 +898,32 @@ int bouncing_disk_table_poincare_time(const double *x, const double *u_prev, con
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     if (best_ != 0) {
-        return IMPACTGEN_OTHER_GUARD;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = t_hit_*x[2] + x[0];
-        const double b1 = -1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*x[3] + (p[1] + u_prev[1] + x[0]*sin(u_prev[0]))/cos(u_prev[0]);
-        const double b2 = sin(u[0]);
-        const double b3 = cos(u[0]);
-        if (!(9.313225746154785e-10 - fabs(p[1] + b0*b2 - b1*b3 + u[1])/(fmax(fabs(b0), fmax(fabs(b1), fabs(t_hit_*x[4] + x[1]))) + 1.0) > 0.0)) {
+        const double a11 = t_hit_*x[2] + x[0];
+        const double a12 = -a10*((t_hit_)*(t_hit_)) + a6 + t_hit_*x[3];
+        if (!(-fabs(a11*a4 - a12*a5 + a7) + 9.313225746154785e-10*impactgen_max_(impactgen_max_(fabs(a11), fabs(a12)), fabs(t_hit_*x[4] + x[1])) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b2*x[2] - b3*(-p[3]*t_hit_ + x[3]) + ud[0]*(b0*b3 + b1*b2) + ud[1] > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(-a5*(-p[3]*t_hit_ + x[3]) + a9 + ud[0]*(a11*a5 + a12*a4) + ud[1] > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
         r_[0] = t_hit_;
     }
-    for (i_ = 0; i_ < 1; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) + (r_[0]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 1; ++i_) {
         t_return[i_] = r_[0 + i_];
@@ -1128,49 +952,31 @@ int bouncing_disk_table_poincare_time_grad(const double *x, const double *u_prev
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u_prev[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 4; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)bouncing_disk_tolerances(tol_);
+    const double a0 = sin(u_prev[0]);
+    const double a1 = a0*x[2];
+    const double a2 = cos(u_prev[0]);
+    const double a3 = a2*x[3];
+    const double a4 = sin(u[0]);
+    const double a5 = cos(u[0]);
+    const double a6 = (1.0/((a2)));
+    const double a7 = p[1] + a0*x[0] + u_prev[1];
+    const double a8 = a6*a7;
+    const double a9 = p[1] + u[1];
+    const double a10 = a4*x[0] - a5*a8 + a9;
+    const double a11 = a4*x[2];
+    const double a12 = a11 - a5*x[3];
+    const double a13 = (1.0/2.0)*p[3];
+    const double a20 = a5*x[0];
     {
-        const double a0 = sin(u_prev[0]);
-        const double a1 = a0*x[2];
-        const double a2 = cos(u_prev[0]);
-        const double a3 = a2*x[3];
-        const double a4 = sin(u[0]);
-        const double a5 = cos(u[0]);
-        const double a6 = (p[1] + a0*x[0] + u_prev[1])/a2;
-        const double a7 = p[1] + a4*x[0] - a5*a6 + u[1];
         if (!(-a1 + a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard table: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a7/(fmax(fabs(a6), fmax(fabs(x[1]), fabs(x[0]))) + 1.0);
+            const double h_ = a10/(impactgen_max_(impactgen_max_(fabs(a8), fabs(x[1])), fabs(x[0])) + 1.0);
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a7), c1_ = a4*x[2] - a5*x[3], c2_ = (1.0/2.0)*a5*p[3];
+            const double c0_ = on_guard_ ? 0.0 : (a10), c1_ = a12, c2_ = a13*a5;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -1194,56 +1000,46 @@ int bouncing_disk_table_poincare_time_grad(const double *x, const double *u_prev
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     if (best_ != 0) {
-        return IMPACTGEN_OTHER_GUARD;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = t_hit_*x[2] + x[0];
-        const double b1 = cos(u_prev[0]);
-        const double b2 = (1.0/((b1)));
-        const double b3 = sin(u_prev[0]);
-        const double b4 = p[1] + b3*x[0] + u_prev[1];
-        const double b5 = b2*b4;
-        const double b6 = ((t_hit_)*(t_hit_));
-        const double b7 = b5 - 1.0/2.0*b6*p[3] + t_hit_*x[3];
-        const double b8 = sin(u[0]);
-        const double b9 = cos(u[0]);
-        const double b10 = b8*x[2];
-        const double b11 = p[3]*t_hit_;
-        const double b12 = (1.0/((b10 + b11*b9 - b9*x[3])));
-        const double b13 = b12*t_hit_;
-        const double b14 = b9*x[0];
-        if (!(9.313225746154785e-10 - fabs(p[1] + b0*b8 - b7*b9 + u[1])/(fmax(fabs(b0), fmax(fabs(b7), fabs(t_hit_*x[4] + x[1]))) + 1.0) > 0.0)) {
+        const double a14 = t_hit_*x[2] + x[0];
+        const double a15 = ((t_hit_)*(t_hit_));
+        const double a16 = -a13*a15 + a8 + t_hit_*x[3];
+        const double a17 = p[3]*t_hit_;
+        const double a18 = (1.0/((a12 + a17*a5)));
+        const double a19 = a18*t_hit_;
+        if (!(-fabs(a14*a4 - a16*a5 + a9) + 9.313225746154785e-10*impactgen_max_(impactgen_max_(fabs(a14), fabs(a16)), fabs(t_hit_*x[4] + x[1])) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b10 - b9*(-b11 + x[3]) + ud[0]*(b0*b9 + b7*b8) + ud[1] > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a11 - a5*(-a17 + x[3]) + ud[0]*(a14*a5 + a16*a4) + ud[1] > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b12*(b2*b3*b9 - b8);
+        r_[0] = a18*(a0*a5*a6 - a4);
         r_[1] = 0.0;
-        r_[2] = -b13*b8;
-        r_[3] = b13*b9;
+        r_[2] = -a19*a4;
+        r_[3] = a19*a5;
         r_[4] = 0.0;
-        r_[5] = b12*(b14 + b3*b4*b9/((b1)*(b1)));
-        r_[6] = b12*b2*b9;
-        r_[7] = b12*(-b14 - b5*b8 + (1.0/2.0)*b6*b8*p[3] - t_hit_*(b8*x[3] + b9*x[2]));
-        r_[8] = -b12;
+        r_[5] = a18*(a0*a5*a7/((a2)*(a2)) + a20);
+        r_[6] = a18*a5*a6;
+        r_[7] = a18*((1.0/2.0)*a15*a4*p[3] - a20 - a4*a8 - t_hit_*(a4*x[3] + a5*x[2]));
+        r_[8] = -a18;
         r_[9] = 0.0;
         r_[10] = 0.0;
     }
-    for (i_ = 0; i_ < 11; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) + ((((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + ((r_[4]*0.0 + r_[5]*0.0) + (r_[6]*0.0 + r_[7]*0.0))) + ((r_[8]*0.0 + r_[9]*0.0) + r_[10]*0.0)) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 11; ++i_) {
         g[i_] = r_[0 + i_];
@@ -1272,49 +1068,54 @@ int bouncing_disk_table_poincare_step(const double *x, const double *u_prev, con
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u_prev[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 4; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)bouncing_disk_tolerances(tol_);
+    const double a0 = sin(u_prev[0]);
+    const double a1 = a0*x[2];
+    const double a2 = cos(u_prev[0]);
+    const double a3 = a2*x[3];
+    const double a4 = sin(u[0]);
+    const double a5 = cos(u[0]);
+    const double a6 = (1.0/((a2)));
+    const double a7 = p[1] + a0*x[0] + u_prev[1];
+    const double a8 = a6*a7;
+    const double a9 = p[1] + u[1];
+    const double a10 = a4*x[0] - a5*a8 + a9;
+    const double a11 = a4*x[2];
+    const double a12 = a11 - a5*x[3];
+    const double a13 = a5*p[3];
+    const double a29 = a5*x[2];
+    const double a33 = (1.0/((p[0])));
+    const double a34 = (1.0/((p[2])));
+    const double a35 = ((p[1])*(p[1]))*a34;
+    const double a36 = (1.0/((a33 + a35)));
+    const double a37 = a33*a36;
+    const double a44 = p[1]*a34*a36;
+    const double a45 = a0*a6;
+    const double a46 = a4 - a45*a5;
+    const double a54 = ud[0]*(a4*a45 + a5);
+    const double a62 = a37*a4;
+    const double a64 = 2.0*a4;
+    const double a65 = 2.0*a5;
+    const double a71 = a37*a5;
+    const double a72 = a4*a71;
+    const double a73 = ((a4)*(a4));
+    const double a79 = a5*x[0];
+    const double a80 = a0*a7/((a2)*(a2));
+    const double a81 = a5*a80 + a79;
+    const double a82 = -a81;
+    const double a84 = a5*a6;
+    const double a85 = a4*ud[0];
+    const double a86 = a85*(a80 + x[0]);
+    const double a88 = a6*a85;
     {
-        const double a0 = sin(u_prev[0]);
-        const double a1 = a0*x[2];
-        const double a2 = cos(u_prev[0]);
-        const double a3 = a2*x[3];
-        const double a4 = sin(u[0]);
-        const double a5 = cos(u[0]);
-        const double a6 = (p[1] + a0*x[0] + u_prev[1])/a2;
-        const double a7 = p[1] + a4*x[0] - a5*a6 + u[1];
         if (!(-a1 + a3 + 1.1920928955078125e-07*fabs(a1 - a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard table: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a7/(fmax(fabs(a6), fmax(fabs(x[1]), fabs(x[0]))) + 1.0);
+            const double h_ = a10/(impactgen_max_(impactgen_max_(fabs(a8), fabs(x[1])), fabs(x[0])) + 1.0);
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a7), c1_ = a4*x[2] - a5*x[3], c2_ = (1.0/2.0)*a5*p[3];
+            const double c0_ = on_guard_ ? 0.0 : (a10), c1_ = a12, c2_ = (1.0/2.0)*a13;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -1338,191 +1139,157 @@ int bouncing_disk_table_poincare_step(const double *x, const double *u_prev, con
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     if (best_ != 0) {
-        return IMPACTGEN_OTHER_GUARD;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = t_hit_*x[4];
-        const double b1 = b0 + x[1];
-        const double b2 = t_hit_*x[2];
-        const double b3 = b2 + x[0];
-        const double b4 = cos(u_prev[0]);
-        const double b5 = (1.0/((b4)));
-        const double b6 = sin(u_prev[0]);
-        const double b7 = p[1] + b6*x[0] + u_prev[1];
-        const double b8 = b5*b7;
-        const double b9 = (1.0/2.0)*p[3]*((t_hit_)*(t_hit_));
-        const double b10 = b8 - b9 + t_hit_*x[3];
-        const double b11 = sin(u[0]);
-        const double b12 = cos(u[0]);
-        const double b13 = -b10*b12 + b11*b3;
-        const double b14 = b12*b3;
-        const double b15 = b10*b11;
-        const double b16 = b14 + b15;
-        const double b17 = b11*x[2];
-        const double b18 = p[3]*t_hit_;
-        const double b19 = b18 - x[3];
-        const double b20 = -b19;
-        const double b21 = -b12*b20 + b17;
-        const double b22 = b16*ud[0] + b21 + ud[1];
-        const double b23 = b12*x[2];
-        const double b24 = b11*b20;
-        const double b25 = b23 + b24;
-        const double b26 = p[1]*x[4] + b25;
-        const double b27 = (1.0/((p[0])));
-        const double b28 = (1.0/((p[2])));
-        const double b29 = ((p[1])*(p[1]))*b28;
-        const double b30 = (1.0/((b27 + b29)));
-        const double b31 = b27*b30;
-        const double b32 = sqrt(((b22)*(b22)) + ((b26)*(b26))*b31);
-        const double b33 = -b22 - b32;
-        const double b34 = -b26;
-        const double b35 = b31*b34;
-        const double b36 = b11*b33 + b12*b35;
-        const double b37 = -b11*b35 + b12*b33;
-        const double b38 = p[1]*b28*b30;
-        const double b39 = b5*b6;
-        const double b40 = b11 - b12*b39;
-        const double b41 = b12*b18;
-        const double b42 = (1.0/((-b12*x[3] + b17 + b41)));
-        const double b43 = b42*x[2];
-        const double b44 = b11*b42;
-        const double b45 = b12*b42;
-        const double b46 = b42*x[4];
-        const double b47 = ud[0]*(b11*b39 + b12);
-        const double b48 = (1.0/((b32)));
-        const double b49 = b22*b48;
-        const double b50 = -b47*b49 - b47;
-        const double b51 = b12*p[3];
-        const double b52 = b25*ud[0];
-        const double b53 = b26*b31;
-        const double b54 = b11*b53;
-        const double b55 = -b48*((1.0/2.0)*b22*(2.0*b51 + 2.0*b52) - b54*p[3]) - b51 - b52;
-        const double b56 = b11*b31;
-        const double b57 = b42*(b11*b55 + b51*b56);
-        const double b58 = 2.0*b11;
-        const double b59 = 2.0*b12;
-        const double b60 = t_hit_*ud[0];
-        const double b61 = (1.0/2.0)*b22;
-        const double b62 = -b11 - b12*b60 - b48*(b12*b53 + b61*(b58 + b59*b60));
-        const double b63 = b57*t_hit_;
-        const double b64 = -b11*b60 + b12 - b48*(b54 + b61*(b58*b60 - b59));
-        const double b65 = b12*b31;
-        const double b66 = b11*b65;
-        const double b67 = ((b11)*(b11));
-        const double b68 = -b12*b55 + b27*b30*b67*p[3] - p[3];
-        const double b69 = b42*b68;
-        const double b70 = b69*t_hit_;
-        const double b71 = b38*b44;
-        const double b72 = b71*p[3];
-        const double b73 = b12*x[0];
-        const double b74 = b6*b7/((b4)*(b4));
-        const double b75 = b12*b74 + b73;
-        const double b76 = -b75;
-        const double b77 = b11*b8 - b11*b9 + b73 + t_hit_*(b11*x[3] + b23);
-        const double b78 = b12*b5;
-        const double b79 = b11*ud[0];
-        const double b80 = b79*(b74 + x[0]);
-        const double b81 = -b49*b80 - b80;
-        const double b82 = b5*b79;
-        const double b83 = -b49*b82 - b82;
-        const double b84 = -b13*ud[0];
-        const double b85 = -b25 - b48*((1.0/2.0)*b53*(2.0*b12*b20 - 2.0*b17) + b61*(2.0*b23 + 2.0*b24 + 2.0*b84)) - b84;
-        const double b86 = -b16 - 1.0/2.0*b49*(2.0*b14 + 2.0*b15);
-        const double b87 = -b49 - 1.0;
-        const double b88 = b42*t_hit_;
-        if (!(9.313225746154785e-10 - fabs(p[1] + b13 + u[1])/(fmax(fabs(b1), fmax(fabs(b10), fabs(b3))) + 1.0) > 0.0)) {
+        const double a14 = t_hit_*x[2];
+        const double a15 = a14 + x[0];
+        const double a16 = (1.0/2.0)*p[3]*((t_hit_)*(t_hit_));
+        const double a17 = -a16 + a8 + t_hit_*x[3];
+        const double a18 = a15*a4 - a17*a5;
+        const double a19 = t_hit_*x[4];
+        const double a20 = a19 + x[1];
+        const double a21 = a15*a5;
+        const double a22 = a17*a4;
+        const double a23 = a21 + a22;
+        const double a24 = p[3]*t_hit_;
+        const double a25 = a24 - x[3];
+        const double a26 = -a25;
+        const double a27 = a11 - a26*a5;
+        const double a28 = a23*ud[0] + a27 + ud[1];
+        const double a30 = a26*a4;
+        const double a31 = a29 + a30;
+        const double a32 = p[1]*x[4] + a31;
+        const double a38 = sqrt(((a28)*(a28)) + ((a32)*(a32))*a37);
+        const double a39 = -a28 - a38;
+        const double a40 = -a32;
+        const double a41 = a37*a40;
+        const double a42 = a39*a4 + a41*a5;
+        const double a43 = a39*a5 - a4*a41;
+        const double a47 = a24*a5;
+        const double a48 = (1.0/((a12 + a47)));
+        const double a49 = a48*x[2];
+        const double a50 = a48*t_hit_;
+        const double a51 = a48*a5;
+        const double a52 = a48*x[4];
+        const double a53 = a4*a48;
+        const double a55 = (1.0/((a38)));
+        const double a56 = a28*a55;
+        const double a57 = -a54*a56 - a54;
+        const double a58 = a31*ud[0];
+        const double a59 = a32*a37;
+        const double a60 = a4*a59;
+        const double a61 = -a13 - a55*((1.0/2.0)*a28*(2.0*a13 + 2.0*a58) - a60*p[3]) - a58;
+        const double a63 = a48*(a13*a62 + a4*a61);
+        const double a66 = t_hit_*ud[0];
+        const double a67 = (1.0/2.0)*a28;
+        const double a68 = -a4 - a5*a66 - a55*(a5*a59 + a67*(a64 + a65*a66));
+        const double a69 = a63*t_hit_;
+        const double a70 = -a4*a66 + a5 - a55*(a60 + a67*(a64*a66 - a65));
+        const double a74 = a33*a36*a73*p[3] - a5*a61 - p[3];
+        const double a75 = a48*a74;
+        const double a76 = a75*t_hit_;
+        const double a77 = a44*a53;
+        const double a78 = a77*p[3];
+        const double a83 = -a16*a4 + a4*a8 + a79 + t_hit_*(a29 + a4*x[3]);
+        const double a87 = -a56*a86 - a86;
+        const double a89 = -a56*a88 - a88;
+        const double a90 = -a18*ud[0];
+        const double a91 = -a31 - a55*((1.0/2.0)*a59*(-2.0*a11 + 2.0*a26*a5) + a67*(2.0*a29 + 2.0*a30 + 2.0*a90)) - a90;
+        const double a92 = -a23 - 1.0/2.0*a56*(2.0*a21 + 2.0*a22);
+        const double a93 = -a56 - 1.0;
+        if (!(-fabs(a18 + a9) + 9.313225746154785e-10*impactgen_max_(impactgen_max_(fabs(a15), fabs(a17)), fabs(a20)) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b22 > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a28 > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b3;
-        r_[1] = b1;
-        r_[2] = b36 + x[2];
-        r_[3] = -b19 - b37;
-        r_[4] = b34*b38 + x[4];
-        r_[5] = -b40*b43 + 1.0;
+        r_[0] = a15;
+        r_[1] = a20;
+        r_[2] = a42 + x[2];
+        r_[3] = -a25 - a43;
+        r_[4] = a40*a44 + x[4];
+        r_[5] = -a46*a49 + 1.0;
         r_[6] = 0.0;
-        r_[7] = -b2*b44 + t_hit_;
-        r_[8] = b2*b45;
+        r_[7] = -a11*a50 + t_hit_;
+        r_[8] = a14*a51;
         r_[9] = 0.0;
-        r_[10] = -b40*b46;
+        r_[10] = -a46*a52;
         r_[11] = 1.0;
-        r_[12] = -b0*b44;
-        r_[13] = b0*b45;
+        r_[12] = -a19*a53;
+        r_[13] = a19*a51;
         r_[14] = t_hit_;
-        r_[15] = b11*b50 - b40*b57;
+        r_[15] = a4*a57 - a46*a63;
         r_[16] = 0.0;
-        r_[17] = b11*b62 - b11*b63 - ((b12)*(b12))*b31 + 1.0;
-        r_[18] = b11*b64 + b12*b63 - b66;
-        r_[19] = -p[1]*b48*b54 - p[1]*b65;
-        r_[20] = -b12*b50 - b40*b69;
+        r_[17] = -a37*((a5)*(a5)) + a4*a68 - a4*a69 + 1.0;
+        r_[18] = a4*a70 + a5*a69 - a72;
+        r_[19] = -p[1]*a55*a60 - p[1]*a71;
+        r_[20] = -a46*a75 - a5*a57;
         r_[21] = 0.0;
-        r_[22] = -b11*b70 - b12*b62 - b66;
-        r_[23] = -b12*b64 + b12*b70 - b31*b67 + 1.0;
-        r_[24] = p[1]*b12*b26*b27*b30*b48 - p[1]*b56;
-        r_[25] = -b40*b72;
+        r_[22] = -a4*a76 - a5*a68 - a72;
+        r_[23] = -a37*a73 - a5*a70 + a5*a76 + 1.0;
+        r_[24] = p[1]*a32*a33*a36*a5*a55 - p[1]*a62;
+        r_[25] = -a46*a78;
         r_[26] = 0.0;
-        r_[27] = -b12*b38 - b18*b38*b42*b67;
-        r_[28] = -b11*b38 + b41*b71;
-        r_[29] = -b29*b30 + 1.0;
-        r_[30] = -b43*b76;
-        r_[31] = b23*b42*b5;
-        r_[32] = -b43*b77;
-        r_[33] = -b43;
+        r_[27] = -a24*a44*a48*a73 - a44*a5;
+        r_[28] = -a4*a44 + a47*a77;
+        r_[29] = -a35*a36 + 1.0;
+        r_[30] = -a49*a82;
+        r_[31] = a29*a48*a6;
+        r_[32] = -a49*a83;
+        r_[33] = -a49;
         r_[34] = 0.0;
         r_[35] = 0.0;
-        r_[36] = -b46*b76;
-        r_[37] = b46*b78;
-        r_[38] = -b46*b77;
-        r_[39] = -b46;
+        r_[36] = -a52*a82;
+        r_[37] = a52*a84;
+        r_[38] = -a52*a83;
+        r_[39] = -a52;
         r_[40] = 0.0;
         r_[41] = 0.0;
-        r_[42] = b11*b81 - b57*b76;
-        r_[43] = b11*b83 + b57*b78;
-        r_[44] = b11*b85 + b21*b65 + b37 - b57*b77;
-        r_[45] = -b57;
-        r_[46] = b11*b86;
-        r_[47] = b11*b87;
-        r_[48] = -b12*b81 - b69*b76;
-        r_[49] = b12*b42*b5*b68 - b12*b83;
-        r_[50] = -b12*b85 + b21*b56 + b36 - b69*b77;
-        r_[51] = -b69;
-        r_[52] = -b12*b86;
-        r_[53] = -b12*b87;
-        r_[54] = -b72*b76;
-        r_[55] = b5*b51*b71;
-        r_[56] = p[1]*b21*b28*b30 - b72*b77;
-        r_[57] = -b72;
+        r_[42] = a4*a87 - a63*a82;
+        r_[43] = a4*a89 + a63*a84;
+        r_[44] = a27*a71 + a4*a91 + a43 - a63*a83;
+        r_[45] = -a63;
+        r_[46] = a4*a92;
+        r_[47] = a4*a93;
+        r_[48] = -a5*a87 - a75*a82;
+        r_[49] = a48*a5*a6*a74 - a5*a89;
+        r_[50] = a27*a62 + a42 - a5*a91 - a75*a83;
+        r_[51] = -a75;
+        r_[52] = -a5*a92;
+        r_[53] = -a5*a93;
+        r_[54] = -a78*a82;
+        r_[55] = a13*a6*a77;
+        r_[56] = p[1]*a27*a34*a36 - a78*a83;
+        r_[57] = -a78;
         r_[58] = 0.0;
         r_[59] = 0.0;
         r_[60] = t_hit_;
-        r_[61] = -b40*b42;
+        r_[61] = -a46*a48;
         r_[62] = 0.0;
-        r_[63] = -b11*b88;
-        r_[64] = b12*b88;
+        r_[63] = -a4*a50;
+        r_[64] = a5*a50;
         r_[65] = 0.0;
-        r_[66] = b42*b75;
-        r_[67] = b45*b5;
-        r_[68] = -b42*b77;
-        r_[69] = -b42;
+        r_[66] = a48*a81;
+        r_[67] = a51*a6;
+        r_[68] = -a48*a83;
+        r_[69] = -a48;
         r_[70] = 0.0;
         r_[71] = 0.0;
     }
-    for (i_ = 0; i_ < 72; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + u_prev[0]*0.0) + (u_prev[1]*0.0 + u[0]*0.0))) + (((u[1]*0.0 + ud[0]*0.0) + (ud[1]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + p[3]*0.0))) + (impactgen_zeros_(r_, 72)) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 5; ++i_) {
         x_next[i_] = r_[0 + i_];

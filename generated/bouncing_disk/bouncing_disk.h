@@ -162,6 +162,13 @@ int bouncing_disk_flight(const double *q0, const double *qd0, const double *u, c
  */
 int bouncing_disk_table_poincare(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next);
 int bouncing_disk_table_poincare_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, int *status);
+/*
+ * bouncing_disk_table_poincare_n: k steps of bouncing_disk_table_poincare from x (value only, no Jacobian), one call for a whole run:
+ * step j (0-based) flies with u[j] (rows of 2) and resets with ud[j]; its lift uses u_prev for
+ * j = 0 and u[j - 1] after. x_traj (out): k rows of 5, x_1 ... x_k; on a failing step the rows
+ * written so far stay, *steps (NULL-able) is their number and the step's status is returned.
+ */
+int bouncing_disk_table_poincare_n(size_t k, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_traj, size_t *steps);
 
 /*
  * bouncing_disk_table_poincare_jac_x: Jacobian of bouncing_disk_table_poincare with respect to x (implicit function theorem through t*).

@@ -5,6 +5,31 @@
 
 #include "disk_on_parabola.h"
 
+/* 0.0 iff every x[i] is finite: x * 0.0 is +-0 for a finite x and NaN for an infinite or NaN
+ * one, and a sum of signed zeros is a zero. One branch for a whole array, deferred to the
+ * function's exits (the checks of every input element used to run first, and their values then
+ * had to be kept across the libm calls; issue 15 section 4). */
+static inline double impactgen_zeros_(const double *x, int n)
+{
+    double s0 = 0.0, s1 = 0.0;
+    int i;
+    for (i = 0; i + 2 <= n; i += 2) {
+        s0 += x[i] * 0.0;
+        s1 += x[i + 1] * 0.0;
+    }
+    if (i < n) {
+        s0 += x[i] * 0.0;
+    }
+    return s0 + s1;
+}
+
+/* max(a, b) of the guard tolerance's scale 1 + max|q_i| (derive/tolerances.py): a branch, not
+ * libm's fmax (a call); a NaN argument is caught by the function's input check. */
+static inline double impactgen_max_(double a, double b)
+{
+    return a > b ? a : b;
+}
+
 /* First contact t >= 0 of c0 + c1 t + c2 t^2 = 0 from below (derive/poincare.py first_crossing,
  * rules of derive/tolerances.py). on_guard: the start is on this guard (the caller passes c0 = 0);
  * tol_r: the grazing threshold GRAZING_TOL * S of these coefficients. On the guard, a state that does
@@ -78,10 +103,9 @@ int disk_on_parabola_tolerances(double *tol)
         r_[0] = 9.313225746154785e-10;
         r_[1] = 1.1920928955078125e-07;
     }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (0.0 + (r_[0]*0.0 + r_[1]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 2; ++i_) {
         tol[i_] = r_[0 + i_];
@@ -93,30 +117,14 @@ int disk_on_parabola_eom(const double *q, const double *qd, const double *p, dou
 {
     double r_[3];
     int i_;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(q[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(qd[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     {
         r_[0] = 0.0;
         r_[1] = -p[3];
         r_[2] = 0.0;
     }
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((q[0]*0.0 + q[1]*0.0) + (q[2]*0.0 + qd[0]*0.0)) + ((qd[1]*0.0 + qd[2]*0.0) + (p[0]*0.0 + p[1]*0.0))) + ((p[2]*0.0 + p[3]*0.0) + p[4]*0.0)) + ((r_[0]*0.0 + r_[1]*0.0) + r_[2]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 3; ++i_) {
         qdd[i_] = r_[0 + i_];
@@ -128,29 +136,13 @@ int disk_on_parabola_energy(const double *q, const double *qd, const double *p, 
 {
     double r_[1];
     int i_;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(q[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(qd[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
+    const double a0 = (1.0/2.0)*p[0];
     {
-        const double a0 = (1.0/2.0)*p[0];
         r_[0] = (1.0/2.0)*p[2]*((qd[2])*(qd[2])) + a0*((qd[0])*(qd[0])) + a0*((qd[1])*(qd[1])) + p[3]*p[0]*q[1];
     }
-    for (i_ = 0; i_ < 1; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((q[0]*0.0 + q[1]*0.0) + (q[2]*0.0 + qd[0]*0.0)) + ((qd[1]*0.0 + qd[2]*0.0) + (p[0]*0.0 + p[1]*0.0))) + ((p[2]*0.0 + p[3]*0.0) + p[4]*0.0)) + (r_[0]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 1; ++i_) {
         E[i_] = r_[0 + i_];
@@ -162,24 +154,13 @@ int disk_on_parabola_surface_h(const double *q, const double *u, const double *p
 {
     double r_[1];
     int i_;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(q[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)u;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     {
         r_[0] = p[1] + p[4]*((q[0])*(q[0])) - q[1];
     }
-    for (i_ = 0; i_ < 1; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if ((((q[0]*0.0 + q[1]*0.0) + (q[2]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + (p[3]*0.0 + p[4]*0.0))) + (r_[0]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 1; ++i_) {
         h[i_] = r_[0 + i_];
@@ -191,51 +172,35 @@ int disk_on_parabola_surface_reset(const double *q, const double *qd_minus, cons
 {
     double r_[3];
     int i_;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(q[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(qd_minus[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)u;
     (void)ud;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
+    const double a0 = ((q[0])*(q[0]));
+    const double a1 = 2.0*p[4]*q[0];
+    const double a2 = a1*qd_minus[0] - qd_minus[1];
+    const double a3 = 4.0*a0*((p[4])*(p[4])) + 1.0;
+    const double a4 = (1.0/sqrt(a3));
+    const double a5 = p[1]*qd_minus[2] + a1*a4*qd_minus[1] + a4*qd_minus[0];
+    const double a6 = -a5;
+    const double a7 = (1.0/((p[0])));
+    const double a8 = (1.0/((p[2])));
+    const double a9 = (1.0/((((p[1])*(p[1]))*a8 + a7)));
+    const double a10 = a7*a9;
+    const double a11 = a10*a4*a6;
+    const double a12 = (-a2 - sqrt(a10*a3*((a5)*(a5)) + ((a2)*(a2))))/a3;
     {
-        const double a0 = ((q[0])*(q[0]));
-        const double a1 = 2.0*p[4]*q[0];
-        const double a2 = a1*qd_minus[0] - qd_minus[1];
-        const double a3 = 4.0*a0*((p[4])*(p[4])) + 1.0;
-        const double a4 = pow(a3, -1.0/2.0);
-        const double a5 = p[1]*qd_minus[2] + a1*a4*qd_minus[1] + a4*qd_minus[0];
-        const double a6 = -a5;
-        const double a7 = (1.0/((p[0])));
-        const double a8 = (1.0/((p[2])));
-        const double a9 = (1.0/((((p[1])*(p[1]))*a8 + a7)));
-        const double a10 = a7*a9;
-        const double a11 = a10*a4*a6;
-        const double a12 = (-a2 - sqrt(a10*a3*((a5)*(a5)) + ((a2)*(a2))))/a3;
-        if (!(9.313225746154785e-10 - fabs(p[1] + a0*p[4] - q[1])/(fmax(fabs(q[2]), fmax(fabs(q[0]), fabs(q[1]))) + 1.0) > 0.0)) {
+        if (!(-fabs(p[1] + a0*p[4] - q[1]) + 9.313225746154785e-10*impactgen_max_(impactgen_max_(fabs(q[2]), fabs(q[0])), fabs(q[1])) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         if (!(a2 > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+            return (((((q[0]*0.0 + q[1]*0.0) + (q[2]*0.0 + qd_minus[0]*0.0)) + ((qd_minus[1]*0.0 + qd_minus[2]*0.0) + (p[0]*0.0 + p[1]*0.0))) + ((p[2]*0.0 + p[3]*0.0) + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
         r_[0] = a1*a12 + a11 + qd_minus[0];
         r_[1] = a1*a11 - a12 + qd_minus[1];
         r_[2] = p[1]*a6*a8*a9 + qd_minus[2];
     }
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((q[0]*0.0 + q[1]*0.0) + (q[2]*0.0 + qd_minus[0]*0.0)) + ((qd_minus[1]*0.0 + qd_minus[2]*0.0) + (p[0]*0.0 + p[1]*0.0))) + ((p[2]*0.0 + p[3]*0.0) + p[4]*0.0)) + ((r_[0]*0.0 + r_[1]*0.0) + r_[2]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 3; ++i_) {
         qd_plus[i_] = r_[0 + i_];
@@ -264,30 +229,17 @@ int disk_on_parabola_surface_flight(const double *q0, const double *qd0, const d
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(q0[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(qd0[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)u;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)disk_on_parabola_tolerances(tol_);
+    const double a0 = p[1] + p[4]*((q0[0])*(q0[0])) - q0[1];
+    const double a1 = -qd0[1];
+    const double a2 = (1.0/2.0)*p[3];
     {
-        const double a0 = p[1] + p[4]*((q0[0])*(q0[0])) - q0[1];
         {
             /* guard surface: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a0/(fmax(fabs(q0[2]), fmax(fabs(q0[0]), fabs(q0[1]))) + 1.0);
+            const double h_ = a0/(impactgen_max_(impactgen_max_(fabs(q0[2]), fabs(q0[0])), fabs(q0[1])) + 1.0);
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a0), c1_ = 2.0*p[4]*q0[0]*qd0[0] - qd0[1], c2_ = (1.0/2.0)*p[3] + p[4]*((qd0[0])*(qd0[0]));
+            const double c0_ = on_guard_ ? 0.0 : (a0), c1_ = a1 + 2.0*p[4]*q0[0]*qd0[0], c2_ = a2 + p[4]*((qd0[0])*(qd0[0]));
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -311,28 +263,27 @@ int disk_on_parabola_surface_flight(const double *q0, const double *qd0, const d
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((q0[0]*0.0 + q0[1]*0.0) + (q0[2]*0.0 + qd0[0]*0.0)) + ((qd0[1]*0.0 + qd0[2]*0.0) + (p[0]*0.0 + p[1]*0.0))) + ((p[2]*0.0 + p[3]*0.0) + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((q0[0]*0.0 + q0[1]*0.0) + (q0[2]*0.0 + qd0[0]*0.0)) + ((qd0[1]*0.0 + qd0[2]*0.0) + (p[0]*0.0 + p[1]*0.0))) + ((p[2]*0.0 + p[3]*0.0) + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((q0[0]*0.0 + q0[1]*0.0) + (q0[2]*0.0 + qd0[0]*0.0)) + ((qd0[1]*0.0 + qd0[2]*0.0) + (p[0]*0.0 + p[1]*0.0))) + ((p[2]*0.0 + p[3]*0.0) + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
         r_[0] = t_hit_;
         r_[1] = t_hit_*qd0[0] + q0[0];
-        r_[2] = -1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*qd0[1] + q0[1];
+        r_[2] = -a2*((t_hit_)*(t_hit_)) + t_hit_*qd0[1] + q0[1];
         r_[3] = t_hit_*qd0[2] + q0[2];
         r_[4] = qd0[0];
-        r_[5] = -p[3]*t_hit_ + qd0[1];
+        r_[5] = -a1 - p[3]*t_hit_;
         r_[6] = qd0[2];
     }
-    for (i_ = 0; i_ < 7; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((q0[0]*0.0 + q0[1]*0.0) + (q0[2]*0.0 + qd0[0]*0.0)) + ((qd0[1]*0.0 + qd0[2]*0.0) + (p[0]*0.0 + p[1]*0.0))) + ((p[2]*0.0 + p[3]*0.0) + p[4]*0.0)) + (((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + ((r_[4]*0.0 + r_[5]*0.0) + r_[6]*0.0)) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 1; ++i_) {
         t_hit[i_] = r_[0 + i_];
@@ -353,30 +304,17 @@ int disk_on_parabola_flight(const double *q0, const double *qd0, const double *u
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(q0[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(qd0[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)u;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)disk_on_parabola_tolerances(tol_);
+    const double a0 = p[1] + p[4]*((q0[0])*(q0[0])) - q0[1];
+    const double a1 = -qd0[1];
+    const double a2 = (1.0/2.0)*p[3];
     {
-        const double a0 = p[1] + p[4]*((q0[0])*(q0[0])) - q0[1];
         {
             /* guard surface: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a0/(fmax(fabs(q0[2]), fmax(fabs(q0[0]), fabs(q0[1]))) + 1.0);
+            const double h_ = a0/(impactgen_max_(impactgen_max_(fabs(q0[2]), fabs(q0[0])), fabs(q0[1])) + 1.0);
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a0), c1_ = 2.0*p[4]*q0[0]*qd0[0] - qd0[1], c2_ = (1.0/2.0)*p[3] + p[4]*((qd0[0])*(qd0[0]));
+            const double c0_ = on_guard_ ? 0.0 : (a0), c1_ = a1 + 2.0*p[4]*q0[0]*qd0[0], c2_ = a2 + p[4]*((qd0[0])*(qd0[0]));
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -400,28 +338,27 @@ int disk_on_parabola_flight(const double *q0, const double *qd0, const double *u
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((q0[0]*0.0 + q0[1]*0.0) + (q0[2]*0.0 + qd0[0]*0.0)) + ((qd0[1]*0.0 + qd0[2]*0.0) + (p[0]*0.0 + p[1]*0.0))) + ((p[2]*0.0 + p[3]*0.0) + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((q0[0]*0.0 + q0[1]*0.0) + (q0[2]*0.0 + qd0[0]*0.0)) + ((qd0[1]*0.0 + qd0[2]*0.0) + (p[0]*0.0 + p[1]*0.0))) + ((p[2]*0.0 + p[3]*0.0) + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((q0[0]*0.0 + q0[1]*0.0) + (q0[2]*0.0 + qd0[0]*0.0)) + ((qd0[1]*0.0 + qd0[2]*0.0) + (p[0]*0.0 + p[1]*0.0))) + ((p[2]*0.0 + p[3]*0.0) + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
         r_[0] = t_hit_;
         r_[1] = t_hit_*qd0[0] + q0[0];
-        r_[2] = -1.0/2.0*p[3]*((t_hit_)*(t_hit_)) + t_hit_*qd0[1] + q0[1];
+        r_[2] = -a2*((t_hit_)*(t_hit_)) + t_hit_*qd0[1] + q0[1];
         r_[3] = t_hit_*qd0[2] + q0[2];
         r_[4] = qd0[0];
-        r_[5] = -p[3]*t_hit_ + qd0[1];
+        r_[5] = -a1 - p[3]*t_hit_;
         r_[6] = qd0[2];
     }
-    for (i_ = 0; i_ < 7; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((q0[0]*0.0 + q0[1]*0.0) + (q0[2]*0.0 + qd0[0]*0.0)) + ((qd0[1]*0.0 + qd0[2]*0.0) + (p[0]*0.0 + p[1]*0.0))) + ((p[2]*0.0 + p[3]*0.0) + p[4]*0.0)) + (((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + ((r_[4]*0.0 + r_[5]*0.0) + r_[6]*0.0)) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 1; ++i_) {
         t_hit[i_] = r_[0 + i_];
@@ -443,31 +380,30 @@ int disk_on_parabola_surface_poincare(const double *x, const double *u_prev, con
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)u_prev;
     (void)u;
     (void)ud;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)disk_on_parabola_tolerances(tol_);
+    const double a0 = -x[3];
+    const double a1 = 2.0*p[4];
+    const double a2 = a1*x[2];
+    const double a3 = a2*x[0];
+    const double a4 = a0 + a3;
+    const double a5 = (1.0/2.0)*p[3];
+    const double a9 = p[4]*((x[0])*(x[0]));
+    const double a19 = (1.0/((p[0])));
+    const double a20 = (1.0/((p[2])));
+    const double a21 = (1.0/((((p[1])*(p[1]))*a20 + a19)));
+    const double a22 = a19*a21;
     {
-        const double a0 = 2.0*p[4]*x[0]*x[2];
-        const double a1 = a0 - x[3];
-        if (!(-a0 + x[3] + 1.1920928955078125e-07*fabs(a1) + 1.1920928955078125e-07 > 0.0)) {
+        if (!(-a3 + x[3] + 1.1920928955078125e-07*fabs(a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard surface: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
             const double h_ = 0.0;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (0.0), c1_ = a1, c2_ = (1.0/2.0)*p[3] + p[4]*((x[2])*(x[2]));
+            const double c0_ = on_guard_ ? 0.0 : (0.0), c1_ = a4, c2_ = a5 + p[4]*((x[2])*(x[2]));
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -491,53 +427,47 @@ int disk_on_parabola_surface_poincare(const double *x, const double *u_prev, con
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     if (best_ != 0) {
-        return IMPACTGEN_OTHER_GUARD;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = t_hit_*x[4] + x[1];
-        const double b1 = t_hit_*x[2] + x[0];
-        const double b2 = p[4]*((x[0])*(x[0]));
-        const double b3 = t_hit_*x[3];
-        const double b4 = (1.0/2.0)*p[3]*((t_hit_)*(t_hit_));
-        const double b5 = ((b1)*(b1));
-        const double b6 = 2.0*b1*p[4];
-        const double b7 = p[3]*t_hit_ - x[3];
-        const double b8 = b6*x[2] + b7;
-        const double b9 = 4.0*b5*((p[4])*(p[4])) + 1.0;
-        const double b10 = pow(b9, -1.0/2.0);
-        const double b11 = p[1]*x[4] - b10*b6*b7 + b10*x[2];
-        const double b12 = -b11;
-        const double b13 = (1.0/((p[0])));
-        const double b14 = (1.0/((p[2])));
-        const double b15 = (1.0/((((p[1])*(p[1]))*b14 + b13)));
-        const double b16 = b13*b15;
-        const double b17 = (-b8 - sqrt(((b11)*(b11))*b16*b9 + ((b8)*(b8))))/b9;
-        if (!(9.313225746154785e-10 - fabs(b2 + b3 - b4 - b5*p[4])/(fmax(fabs(b0), fmax(fabs(b1), fabs(p[1] + b2 + b3 - b4))) + 1.0) > 0.0)) {
+        const double a6 = t_hit_*x[2] + x[0];
+        const double a7 = ((a6)*(a6));
+        const double a8 = a5*((t_hit_)*(t_hit_));
+        const double a10 = t_hit_*x[3];
+        const double a11 = t_hit_*x[4] + x[1];
+        const double a12 = a0 + p[3]*t_hit_;
+        const double a13 = a12 + a2*a6;
+        const double a14 = 4.0*a7*((p[4])*(p[4])) + 1.0;
+        const double a15 = (1.0/sqrt(a14));
+        const double a16 = a1*a6;
+        const double a17 = p[1]*x[4] - a12*a15*a16 + a15*x[2];
+        const double a18 = -a17;
+        const double a23 = (-a13 - sqrt(((a13)*(a13)) + a14*((a17)*(a17))*a22))/a14;
+        if (!(-fabs(a10 - a7*p[4] - a8 + a9) + 9.313225746154785e-10*impactgen_max_(impactgen_max_(fabs(a11), fabs(a6)), fabs(p[1] + a10 - a8 + a9)) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b8 > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a13 > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b1;
-        r_[1] = b0;
-        r_[2] = b10*b12*b16 + b17*b6 + x[2];
-        r_[3] = 2.0*b1*b10*b12*b13*b15*p[4] - b17 - b7;
-        r_[4] = p[1]*b12*b14*b15 + x[4];
+        r_[0] = a6;
+        r_[1] = a11;
+        r_[2] = a15*a18*a22 + a16*a23 + x[2];
+        r_[3] = -a12 + 2.0*a15*a18*a19*a21*a6*p[4] - a23;
+        r_[4] = p[1]*a18*a20*a21 + x[4];
     }
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) + (((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + r_[4]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 5; ++i_) {
         x_next[i_] = r_[0 + i_];
@@ -559,6 +489,25 @@ int disk_on_parabola_surface_poincare_batch(size_t n, const double *x, const dou
     return first;
 }
 
+int disk_on_parabola_surface_poincare_n(size_t k, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_traj, size_t *steps)
+{
+    size_t j;
+    if (steps) {
+        *steps = 0;
+    }
+    for (j = 0; j < k; ++j) {
+        const double *xj = j == 0 ? x : x_traj + (j - 1) * 5;
+        const int s = disk_on_parabola_surface_poincare(xj, u_prev, u, ud, p, x_traj + j * 5);
+        if (s != IMPACTGEN_OK) {
+            return s;
+        }
+        if (steps) {
+            *steps = j + 1;
+        }
+    }
+    return IMPACTGEN_OK;
+}
+
 int disk_on_parabola_surface_poincare_jac_x(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J)
 {
     double r_[25];
@@ -566,31 +515,44 @@ int disk_on_parabola_surface_poincare_jac_x(const double *x, const double *u_pre
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)u_prev;
     (void)u;
     (void)ud;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)disk_on_parabola_tolerances(tol_);
+    const double a0 = -x[3];
+    const double a1 = 2.0*x[0];
+    const double a2 = a1*p[4];
+    const double a3 = a2*x[2];
+    const double a4 = a0 + a3;
+    const double a5 = (1.0/2.0)*p[3];
+    const double a6 = ((x[2])*(x[2]));
+    const double a7 = a6*p[4];
+    const double a8 = a5 + a7;
+    const double a14 = p[4]*((x[0])*(x[0]));
+    const double a17 = 2.0*p[4];
+    const double a18 = a17*x[2];
+    const double a26 = ((p[4])*(p[4]));
+    const double a27 = 4.0*a26;
+    const double a39 = (1.0/((p[0])));
+    const double a40 = (1.0/((p[2])));
+    const double a41 = ((p[1])*(p[1]))*a40;
+    const double a42 = (1.0/((a39 + a41)));
+    const double a43 = a39*a42;
+    const double a53 = ((p[4])*(p[4])*(p[4]));
+    const double a63 = 2.0*p[3];
+    const double a65 = 8.0*x[2];
+    const double a72 = 4.0*p[4];
+    const double a75 = 16.0*x[2];
+    const double a98 = p[1]*a40*a42;
     {
-        const double a0 = 2.0*p[4]*x[0]*x[2];
-        const double a1 = a0 - x[3];
-        if (!(-a0 + x[3] + 1.1920928955078125e-07*fabs(a1) + 1.1920928955078125e-07 > 0.0)) {
+        if (!(-a3 + x[3] + 1.1920928955078125e-07*fabs(a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard surface: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
             const double h_ = 0.0;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (0.0), c1_ = a1, c2_ = (1.0/2.0)*p[3] + p[4]*((x[2])*(x[2]));
+            const double c0_ = on_guard_ ? 0.0 : (0.0), c1_ = a4, c2_ = a8;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -614,153 +576,129 @@ int disk_on_parabola_surface_poincare_jac_x(const double *x, const double *u_pre
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     if (best_ != 0) {
-        return IMPACTGEN_OTHER_GUARD;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = t_hit_*x[4];
-        const double b1 = t_hit_*x[2];
-        const double b2 = b1 + x[0];
-        const double b3 = p[4]*((x[0])*(x[0]));
-        const double b4 = t_hit_*x[3];
-        const double b5 = ((t_hit_)*(t_hit_));
-        const double b6 = (1.0/2.0)*p[3];
-        const double b7 = b5*b6;
-        const double b8 = ((b2)*(b2));
-        const double b9 = 2.0*p[4];
-        const double b10 = b9*x[2];
-        const double b11 = -x[3];
-        const double b12 = b11 + p[3]*t_hit_;
-        const double b13 = b10*b2 + b12;
-        const double b14 = ((x[2])*(x[2]));
-        const double b15 = b14*p[4];
-        const double b16 = 2.0*t_hit_;
-        const double b17 = 2.0*x[0];
-        const double b18 = b17*p[4];
-        const double b19 = (1.0/((b11 + b16*(b15 + b6) + b18*x[2])));
-        const double b20 = b19*(b10*b5 + b18*t_hit_);
-        const double b21 = b1*b19;
-        const double b22 = b0*b19;
-        const double b23 = ((p[4])*(p[4]));
-        const double b24 = 4.0*b23;
-        const double b25 = b24*b8;
-        const double b26 = b25 + 1.0;
-        const double b27 = (1.0/((b26)));
-        const double b28 = sqrt(b26);
-        const double b29 = (1.0/((b28)));
-        const double b30 = b29*x[2];
-        const double b31 = -b12;
-        const double b32 = 2.0*b29*p[4];
-        const double b33 = b31*b32;
-        const double b34 = p[1]*x[4] + b2*b33 + b30;
-        const double b35 = ((b34)*(b34));
-        const double b36 = (1.0/((p[0])));
-        const double b37 = (1.0/((p[2])));
-        const double b38 = ((p[1])*(p[1]))*b37;
-        const double b39 = (1.0/((b36 + b38)));
-        const double b40 = b36*b39;
-        const double b41 = b26*b40;
-        const double b42 = sqrt(((b13)*(b13)) + b35*b41);
-        const double b43 = -b13 - b42;
-        const double b44 = 2.0*b1;
-        const double b45 = b17 + b44;
-        const double b46 = b45*x[2];
-        const double b47 = pow(b26, -3.0/2.0);
-        const double b48 = b23*b47;
-        const double b49 = 2.0*b48;
-        const double b50 = ((p[4])*(p[4])*(p[4]));
-        const double b51 = b2*b50;
-        const double b52 = b31*b47;
-        const double b53 = b45*b51*b52;
-        const double b54 = -b33 + b46*b49 + 4.0*b53;
-        const double b55 = (1.0/((b42)));
-        const double b56 = b24*b47;
-        const double b57 = (1.0/2.0)*b34*b41;
-        const double b58 = b35*b40;
-        const double b59 = -b10 - b55*(b10*b13 + 2.0*b23*b45*b58 + b57*(4.0*b29*b31*p[4] - b46*b56 - 8.0*b53));
-        const double b60 = 2.0*p[3];
-        const double b61 = b14*b2;
-        const double b62 = 8.0*x[2];
-        const double b63 = b50*b8;
-        const double b64 = b52*b63;
-        const double b65 = b2*b29*b60*p[4] - b30*b31*b9 + b56*b61 + b62*b64;
-        const double b66 = b29*b40;
-        const double b67 = b27*b43;
-        const double b68 = (1.0/2.0)*b13;
-        const double b69 = 4.0*p[4];
-        const double b70 = b2*b69;
-        const double b71 = 8.0*b48;
-        const double b72 = 16.0*x[2];
-        const double b73 = b2*x[2];
-        const double b74 = b24*b58;
-        const double b75 = b27*(-2.0*b15 - b55*(b57*(4.0*b29*b31*p[4]*x[2] - b29*b70*p[3] - b61*b71 - b64*b72) + b68*(4.0*b15 + b60) + b73*b74) - p[3]);
-        const double b76 = b2*b9;
-        const double b77 = (1.0/((b26)*(b26)));
-        const double b78 = b43*b77;
-        const double b79 = b63*b78;
-        const double b80 = -b34;
-        const double b81 = b40*b80;
-        const double b82 = b56*b81;
-        const double b83 = b10*b67 + b65*b66 - b72*b79 - b73*b82 + b75*b76;
-        const double b84 = b21*b9;
-        const double b85 = b45*b81;
-        const double b86 = b1*b2;
-        const double b87 = b64*t_hit_;
-        const double b88 = -b29 - b33*t_hit_ + b56*b86 + 8.0*b87;
-        const double b89 = b2*t_hit_;
-        const double b90 = b27*(-b44*p[4] - b55*(b57*(4.0*b29*b31*p[4]*t_hit_ + 2.0*b29 - b71*b86 - 16.0*b87) + b68*(b1*b69 + b70) + b74*b89) - b76);
-        const double b91 = b27*(-b55*(-b13 + 2.0*b2*b28*b34*b36*b39*p[4]) + 1.0);
-        const double b92 = b27*b40;
-        const double b93 = b47*b63*b81;
-        const double b94 = 8.0*b2*b23*b43*b77*x[2] + 2.0*b2*b29*b36*b39*b65*p[4] + 2.0*b29*b36*b39*b80*p[4]*x[2] - b62*b93 - b75 - p[3];
-        const double b95 = b2*b32;
-        const double b96 = p[1]*b37*b39;
-        const double b97 = b65*b96;
-        if (!(9.313225746154785e-10 - fabs(b3 + b4 - b7 - b8*p[4])/(fmax(fabs(b2), fmax(fabs(b0 + x[1]), fabs(p[1] + b3 + b4 - b7))) + 1.0) > 0.0)) {
+        const double a9 = t_hit_*x[2];
+        const double a10 = a9 + x[0];
+        const double a11 = ((a10)*(a10));
+        const double a12 = ((t_hit_)*(t_hit_));
+        const double a13 = a12*a5;
+        const double a15 = t_hit_*x[3];
+        const double a16 = t_hit_*x[4];
+        const double a19 = a0 + p[3]*t_hit_;
+        const double a20 = a10*a18 + a19;
+        const double a21 = 2.0*t_hit_;
+        const double a22 = (1.0/((a21*a8 + a4)));
+        const double a23 = a22*(a12*a18 + a2*t_hit_);
+        const double a24 = a22*a9;
+        const double a25 = a17*a24;
+        const double a28 = a11*a27;
+        const double a29 = a28 + 1.0;
+        const double a30 = (1.0/((a29)));
+        const double a31 = sqrt(a29);
+        const double a32 = (1.0/((a31)));
+        const double a33 = a32*x[2];
+        const double a34 = -a19;
+        const double a35 = 2.0*a32*p[4];
+        const double a36 = a34*a35;
+        const double a37 = p[1]*x[4] + a10*a36 + a33;
+        const double a38 = ((a37)*(a37));
+        const double a44 = a29*a43;
+        const double a45 = sqrt(((a20)*(a20)) + a38*a44);
+        const double a46 = -a20 - a45;
+        const double a47 = 2.0*a9;
+        const double a48 = a1 + a47;
+        const double a49 = a48*x[2];
+        const double a50 = (1.0/((a29)*sqrt(a29)));
+        const double a51 = a26*a50;
+        const double a52 = 2.0*a51;
+        const double a54 = a10*a53;
+        const double a55 = a34*a50;
+        const double a56 = a48*a54*a55;
+        const double a57 = -a36 + a49*a52 + 4.0*a56;
+        const double a58 = (1.0/((a45)));
+        const double a59 = a27*a50;
+        const double a60 = (1.0/2.0)*a37*a44;
+        const double a61 = a38*a43;
+        const double a62 = -a18 - a58*(a18*a20 + 2.0*a26*a48*a61 + a60*(4.0*a32*a34*p[4] - a49*a59 - 8.0*a56));
+        const double a64 = a10*a6;
+        const double a66 = a11*a53;
+        const double a67 = a55*a66;
+        const double a68 = a10*a32*a63*p[4] - a17*a33*a34 + a59*a64 + a65*a67;
+        const double a69 = a32*a43;
+        const double a70 = a30*a46;
+        const double a71 = (1.0/2.0)*a20;
+        const double a73 = a10*a72;
+        const double a74 = 8.0*a51;
+        const double a76 = a10*x[2];
+        const double a77 = a27*a61;
+        const double a78 = a30*(-a58*(a60*(4.0*a32*a34*p[4]*x[2] - a32*a73*p[3] - a64*a74 - a67*a75) + a71*(a63 + 4.0*a7) + a76*a77) - 2.0*a7 - p[3]);
+        const double a79 = a10*a17;
+        const double a80 = (1.0/((a29)*(a29)));
+        const double a81 = a46*a80;
+        const double a82 = a66*a81;
+        const double a83 = -a37;
+        const double a84 = a43*a83;
+        const double a85 = a59*a84;
+        const double a86 = a18*a70 + a68*a69 - a75*a82 - a76*a85 + a78*a79;
+        const double a87 = a48*a84;
+        const double a88 = a10*a9;
+        const double a89 = a67*t_hit_;
+        const double a90 = -a32 - a36*t_hit_ + a59*a88 + 8.0*a89;
+        const double a91 = a10*t_hit_;
+        const double a92 = a30*(-a47*p[4] - a58*(a60*(4.0*a32*a34*p[4]*t_hit_ + 2.0*a32 - a74*a88 - 16.0*a89) + a71*(a72*a9 + a73) + a77*a91) - a79);
+        const double a93 = a30*(-a58*(2.0*a10*a31*a37*a39*a42*p[4] - a20) + 1.0);
+        const double a94 = a30*a43;
+        const double a95 = a50*a66*a84;
+        const double a96 = 8.0*a10*a26*a46*a80*x[2] + 2.0*a10*a32*a39*a42*a68*p[4] + 2.0*a32*a39*a42*a83*p[4]*x[2] - a65*a95 - a78 - p[3];
+        const double a97 = a10*a35;
+        const double a99 = a68*a98;
+        if (!(-fabs(a11*p[4] + a13 - a14 - a15) + 9.313225746154785e-10*impactgen_max_(impactgen_max_(fabs(a10), fabs(a16 + x[1])), fabs(p[1] - a13 + a14 + a15)) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b13 > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a20 > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = -b15*b16*b19 + 1.0;
+        r_[0] = -a21*a22*a7 + 1.0;
         r_[1] = 0.0;
-        r_[2] = -b20*x[2] + t_hit_;
-        r_[3] = b21;
+        r_[2] = -a23*x[2] + t_hit_;
+        r_[3] = a24;
         r_[4] = 0.0;
-        r_[5] = -b10*b22;
+        r_[5] = -a25*x[4];
         r_[6] = 1.0;
-        r_[7] = -b20*x[4];
-        r_[8] = b22;
+        r_[7] = -a23*x[4];
+        r_[8] = a16*a22;
         r_[9] = t_hit_;
-        r_[10] = 2.0*b2*b27*b59*p[4] + 2.0*b27*b43*p[4] + b29*b36*b39*b54 - 8.0*b45*b51*b78 - b49*b85 - b83*b84;
+        r_[10] = 2.0*a10*a30*a62*p[4] - a25*a86 + 2.0*a30*a46*p[4] + a32*a39*a42*a57 - 8.0*a48*a54*a81 - a52*a87;
         r_[11] = 0.0;
-        r_[12] = b16*b67*p[4] - b20*b83 + b66*b88 + b76*b90 - 16.0*b79*t_hit_ - b82*b89 + 1.0;
-        r_[13] = b19*b83*t_hit_ + b76*b91 - b76*b92;
-        r_[14] = -p[1]*b34*b40*b55*b76 - p[1]*b66;
-        r_[15] = 2.0*b2*b29*b36*b39*b54*p[4] + 4.0*b23*b43*b45*b77 - b27*b59 + 2.0*b29*b36*b39*b80*p[4] - 4.0*b47*b51*b85 - b84*b94;
+        r_[12] = a21*a70*p[4] - a23*a86 + a69*a90 + a79*a92 - 16.0*a82*t_hit_ - a85*a91 + 1.0;
+        r_[13] = a22*a86*t_hit_ + a79*a93 - a79*a94;
+        r_[14] = -p[1]*a37*a43*a58*a79 - p[1]*a69;
+        r_[15] = 2.0*a10*a32*a39*a42*a57*p[4] - a25*a96 + 4.0*a26*a46*a48*a80 - a30*a62 + 2.0*a32*a39*a42*a83*p[4] - 4.0*a50*a54*a87;
         r_[16] = 0.0;
-        r_[17] = 8.0*b2*b23*b43*b77*t_hit_ + 2.0*b2*b29*b36*b39*b88*p[4] - b20*b94 + 2.0*b29*b36*b39*b80*p[4]*t_hit_ - b90 - 8.0*b93*t_hit_;
-        r_[18] = b19*b94*t_hit_ - b25*b92 - b91 + 1.0;
-        r_[19] = p[1]*b34*b36*b39*b55 - p[1]*b40*b95;
-        r_[20] = p[1]*b37*b39*b54 - b84*b97;
+        r_[17] = 8.0*a10*a26*a46*a80*t_hit_ + 2.0*a10*a32*a39*a42*a90*p[4] - a23*a96 + 2.0*a32*a39*a42*a83*p[4]*t_hit_ - a92 - 8.0*a95*t_hit_;
+        r_[18] = a22*a96*t_hit_ - a28*a94 - a93 + 1.0;
+        r_[19] = p[1]*a37*a39*a42*a58 - p[1]*a43*a97;
+        r_[20] = p[1]*a40*a42*a57 - a25*a99;
         r_[21] = 0.0;
-        r_[22] = p[1]*b37*b39*b88 - b20*b97;
-        r_[23] = p[1]*b19*b37*b39*b65*t_hit_ - b95*b96;
-        r_[24] = -b38*b39 + 1.0;
+        r_[22] = p[1]*a40*a42*a90 - a23*a99;
+        r_[23] = p[1]*a22*a40*a42*a68*t_hit_ - a97*a98;
+        r_[24] = -a41*a42 + 1.0;
     }
-    for (i_ = 0; i_ < 25; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) + (impactgen_zeros_(r_, 25)) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 25; ++i_) {
         J[i_] = r_[0 + i_];
@@ -789,31 +727,25 @@ int disk_on_parabola_surface_poincare_time(const double *x, const double *u_prev
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)u_prev;
     (void)u;
     (void)ud;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)disk_on_parabola_tolerances(tol_);
+    const double a0 = -x[3];
+    const double a1 = 2.0*p[4]*x[2];
+    const double a2 = a1*x[0];
+    const double a3 = a0 + a2;
+    const double a4 = (1.0/2.0)*p[3];
+    const double a7 = p[4]*((x[0])*(x[0]));
     {
-        const double a0 = 2.0*p[4]*x[0]*x[2];
-        const double a1 = a0 - x[3];
-        if (!(-a0 + x[3] + 1.1920928955078125e-07*fabs(a1) + 1.1920928955078125e-07 > 0.0)) {
+        if (!(-a2 + x[3] + 1.1920928955078125e-07*fabs(a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard surface: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
             const double h_ = 0.0;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (0.0), c1_ = a1, c2_ = (1.0/2.0)*p[3] + p[4]*((x[2])*(x[2]));
+            const double c0_ = on_guard_ ? 0.0 : (0.0), c1_ = a3, c2_ = a4 + p[4]*((x[2])*(x[2]));
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -837,35 +769,33 @@ int disk_on_parabola_surface_poincare_time(const double *x, const double *u_prev
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     if (best_ != 0) {
-        return IMPACTGEN_OTHER_GUARD;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = t_hit_*x[2] + x[0];
-        const double b1 = p[4]*((x[0])*(x[0]));
-        const double b2 = t_hit_*x[3];
-        const double b3 = (1.0/2.0)*p[3]*((t_hit_)*(t_hit_));
-        if (!(9.313225746154785e-10 - fabs(((b0)*(b0))*p[4] - b1 - b2 + b3)/(fmax(fabs(b0), fmax(fabs(t_hit_*x[4] + x[1]), fabs(p[1] + b1 + b2 - b3))) + 1.0) > 0.0)) {
+        const double a5 = t_hit_*x[2] + x[0];
+        const double a6 = a4*((t_hit_)*(t_hit_));
+        const double a8 = t_hit_*x[3];
+        if (!(-fabs(((a5)*(a5))*p[4] + a6 - a7 - a8) + 9.313225746154785e-10*impactgen_max_(impactgen_max_(fabs(a5), fabs(t_hit_*x[4] + x[1])), fabs(p[1] - a6 + a7 + a8)) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(2.0*b0*p[4]*x[2] + p[3]*t_hit_ - x[3] > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a0 + a1*a5 + p[3]*t_hit_ > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
         r_[0] = t_hit_;
     }
-    for (i_ = 0; i_ < 1; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) + (r_[0]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 1; ++i_) {
         t_return[i_] = r_[0 + i_];
@@ -894,31 +824,28 @@ int disk_on_parabola_surface_poincare_time_grad(const double *x, const double *u
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)u_prev;
     (void)u;
     (void)ud;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)disk_on_parabola_tolerances(tol_);
+    const double a0 = -x[3];
+    const double a1 = p[4]*x[0];
+    const double a2 = 2.0*x[2];
+    const double a3 = a1*a2;
+    const double a4 = a0 + a3;
+    const double a5 = (1.0/2.0)*p[3];
+    const double a6 = a5 + p[4]*((x[2])*(x[2]));
+    const double a11 = p[4]*((x[0])*(x[0]));
+    const double a13 = a2*p[4];
     {
-        const double a0 = 2.0*p[4]*x[0]*x[2];
-        const double a1 = a0 - x[3];
-        if (!(-a0 + x[3] + 1.1920928955078125e-07*fabs(a1) + 1.1920928955078125e-07 > 0.0)) {
+        if (!(-a3 + x[3] + 1.1920928955078125e-07*fabs(a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard surface: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
             const double h_ = 0.0;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (0.0), c1_ = a1, c2_ = (1.0/2.0)*p[3] + p[4]*((x[2])*(x[2]));
+            const double c0_ = on_guard_ ? 0.0 : (0.0), c1_ = a4, c2_ = a6;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -942,47 +869,41 @@ int disk_on_parabola_surface_poincare_time_grad(const double *x, const double *u
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     if (best_ != 0) {
-        return IMPACTGEN_OTHER_GUARD;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = t_hit_*x[2];
-        const double b1 = b0 + x[0];
-        const double b2 = p[4]*((x[0])*(x[0]));
-        const double b3 = t_hit_*x[3];
-        const double b4 = ((t_hit_)*(t_hit_));
-        const double b5 = (1.0/2.0)*p[3];
-        const double b6 = b4*b5;
-        const double b7 = -x[3];
-        const double b8 = 2.0*p[4];
-        const double b9 = b8*x[2];
-        const double b10 = 2.0*t_hit_;
-        const double b11 = (1.0/((b10*(b5 + p[4]*((x[2])*(x[2]))) + b7 + b9*x[0])));
-        if (!(9.313225746154785e-10 - fabs(((b1)*(b1))*p[4] - b2 - b3 + b6)/(fmax(fabs(b1), fmax(fabs(t_hit_*x[4] + x[1]), fabs(p[1] + b2 + b3 - b6))) + 1.0) > 0.0)) {
+        const double a7 = t_hit_*x[2];
+        const double a8 = a7 + x[0];
+        const double a9 = ((t_hit_)*(t_hit_));
+        const double a10 = a5*a9;
+        const double a12 = t_hit_*x[3];
+        const double a14 = 2.0*t_hit_;
+        const double a15 = (1.0/((a14*a6 + a4)));
+        if (!(-fabs(a10 - a11 - a12 + ((a8)*(a8))*p[4]) + 9.313225746154785e-10*impactgen_max_(impactgen_max_(fabs(a8), fabs(t_hit_*x[4] + x[1])), fabs(p[1] - a10 + a11 + a12)) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b1*b9 + b7 + p[3]*t_hit_ > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a0 + a13*a8 + p[3]*t_hit_ > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = -b0*b11*b8;
+        r_[0] = -2.0*a15*a7*p[4];
         r_[1] = 0.0;
-        r_[2] = b11*(-b10*p[4]*x[0] - b4*b9);
-        r_[3] = b11*t_hit_;
+        r_[2] = a15*(-a1*a14 - a13*a9);
+        r_[3] = a15*t_hit_;
         r_[4] = 0.0;
     }
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) + (((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + r_[4]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 5; ++i_) {
         g[i_] = r_[0 + i_];
@@ -1011,31 +932,45 @@ int disk_on_parabola_surface_poincare_step(const double *x, const double *u_prev
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)u_prev;
     (void)u;
     (void)ud;
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)disk_on_parabola_tolerances(tol_);
+    const double a0 = -x[3];
+    const double a1 = 2.0*x[0];
+    const double a2 = a1*p[4];
+    const double a3 = a2*x[2];
+    const double a4 = a0 + a3;
+    const double a5 = (1.0/2.0)*p[3];
+    const double a6 = ((x[2])*(x[2]));
+    const double a7 = a6*p[4];
+    const double a8 = a5 + a7;
+    const double a14 = p[4]*((x[0])*(x[0]));
+    const double a18 = 2.0*p[4];
+    const double a19 = a18*x[2];
+    const double a22 = ((p[4])*(p[4]));
+    const double a23 = 4.0*a22;
+    const double a34 = (1.0/((p[0])));
+    const double a35 = (1.0/((p[2])));
+    const double a36 = ((p[1])*(p[1]))*a35;
+    const double a37 = (1.0/((a34 + a36)));
+    const double a38 = a34*a37;
+    const double a47 = p[1]*a35*a37;
+    const double a51 = 2.0*a7;
+    const double a62 = ((p[4])*(p[4])*(p[4]));
+    const double a72 = 2.0*p[3];
+    const double a74 = 8.0*x[2];
+    const double a79 = 4.0*p[4];
+    const double a82 = 16.0*x[2];
     {
-        const double a0 = 2.0*p[4]*x[0]*x[2];
-        const double a1 = a0 - x[3];
-        if (!(-a0 + x[3] + 1.1920928955078125e-07*fabs(a1) + 1.1920928955078125e-07 > 0.0)) {
+        if (!(-a3 + x[3] + 1.1920928955078125e-07*fabs(a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard surface: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
             const double h_ = 0.0;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (0.0), c1_ = a1, c2_ = (1.0/2.0)*p[3] + p[4]*((x[2])*(x[2]));
+            const double c0_ = on_guard_ ? 0.0 : (0.0), c1_ = a4, c2_ = a8;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -1059,168 +994,143 @@ int disk_on_parabola_surface_poincare_step(const double *x, const double *u_prev
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     if (best_ != 0) {
-        return IMPACTGEN_OTHER_GUARD;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = t_hit_*x[4];
-        const double b1 = b0 + x[1];
-        const double b2 = t_hit_*x[2];
-        const double b3 = b2 + x[0];
-        const double b4 = p[4]*((x[0])*(x[0]));
-        const double b5 = t_hit_*x[3];
-        const double b6 = ((t_hit_)*(t_hit_));
-        const double b7 = (1.0/2.0)*p[3];
-        const double b8 = b6*b7;
-        const double b9 = ((b3)*(b3));
-        const double b10 = 2.0*p[4];
-        const double b11 = b10*x[2];
-        const double b12 = -x[3];
-        const double b13 = b12 + p[3]*t_hit_;
-        const double b14 = b11*b3 + b13;
-        const double b15 = ((p[4])*(p[4]));
-        const double b16 = 4.0*b15;
-        const double b17 = b16*b9;
-        const double b18 = b17 + 1.0;
-        const double b19 = sqrt(b18);
-        const double b20 = (1.0/((b19)));
-        const double b21 = b20*x[2];
-        const double b22 = -b13;
-        const double b23 = 2.0*b20*p[4];
-        const double b24 = b22*b23;
-        const double b25 = p[1]*x[4] + b21 + b24*b3;
-        const double b26 = -b25;
-        const double b27 = (1.0/((p[0])));
-        const double b28 = (1.0/((p[2])));
-        const double b29 = ((p[1])*(p[1]))*b28;
-        const double b30 = (1.0/((b27 + b29)));
-        const double b31 = b27*b30;
-        const double b32 = b20*b31;
-        const double b33 = (1.0/((b18)));
-        const double b34 = ((b25)*(b25));
-        const double b35 = b18*b31;
-        const double b36 = sqrt(((b14)*(b14)) + b34*b35);
-        const double b37 = -b14 - b36;
-        const double b38 = b33*b37;
-        const double b39 = b10*b3;
-        const double b40 = p[1]*b28*b30;
-        const double b41 = ((x[2])*(x[2]));
-        const double b42 = b41*p[4];
-        const double b43 = 2.0*t_hit_;
-        const double b44 = 2.0*x[0];
-        const double b45 = b44*p[4];
-        const double b46 = (1.0/((b12 + b43*(b42 + b7) + b45*x[2])));
-        const double b47 = b46*t_hit_;
-        const double b48 = 2.0*b42;
-        const double b49 = b11*b6 + b45*t_hit_;
-        const double b50 = b46*b49;
-        const double b51 = b2*b46;
-        const double b52 = b0*b46;
-        const double b53 = 2.0*b2;
-        const double b54 = b44 + b53;
-        const double b55 = b54*x[2];
-        const double b56 = pow(b18, -3.0/2.0);
-        const double b57 = b15*b56;
-        const double b58 = 2.0*b57;
-        const double b59 = ((p[4])*(p[4])*(p[4]));
-        const double b60 = b3*b59;
-        const double b61 = b22*b56;
-        const double b62 = b54*b60*b61;
-        const double b63 = -b24 + b55*b58 + 4.0*b62;
-        const double b64 = (1.0/((b36)));
-        const double b65 = b16*b56;
-        const double b66 = (1.0/2.0)*b25*b35;
-        const double b67 = b31*b34;
-        const double b68 = -b11 - b64*(b11*b14 + 2.0*b15*b54*b67 + b66*(4.0*b20*b22*p[4] - b55*b65 - 8.0*b62));
-        const double b69 = 2.0*p[3];
-        const double b70 = b3*b41;
-        const double b71 = 8.0*x[2];
-        const double b72 = b59*b9;
-        const double b73 = b61*b72;
-        const double b74 = -b10*b21*b22 + b20*b3*b69*p[4] + b65*b70 + b71*b73;
-        const double b75 = (1.0/2.0)*b14;
-        const double b76 = 4.0*p[4];
-        const double b77 = b3*b76;
-        const double b78 = 8.0*b57;
-        const double b79 = 16.0*x[2];
-        const double b80 = b3*x[2];
-        const double b81 = b16*b67;
-        const double b82 = b33*(-b48 - b64*(b66*(4.0*b20*b22*p[4]*x[2] - b20*b77*p[3] - b70*b78 - b73*b79) + b75*(4.0*b42 + b69) + b80*b81) - p[3]);
-        const double b83 = (1.0/((b18)*(b18)));
-        const double b84 = b37*b83;
-        const double b85 = b72*b84;
-        const double b86 = b26*b31;
-        const double b87 = b65*b86;
-        const double b88 = b11*b38 + b32*b74 + b39*b82 - b79*b85 - b80*b87;
-        const double b89 = b10*b51;
-        const double b90 = b54*b86;
-        const double b91 = b2*b3;
-        const double b92 = b73*t_hit_;
-        const double b93 = -b20 - b24*t_hit_ + b65*b91 + 8.0*b92;
-        const double b94 = b3*t_hit_;
-        const double b95 = b33*(-b39 - b53*p[4] - b64*(b66*(4.0*b20*b22*p[4]*t_hit_ + 2.0*b20 - b78*b91 - 16.0*b92) + b75*(b2*b76 + b77) + b81*b94));
-        const double b96 = b33*(-b64*(-b14 + 2.0*b19*b25*b27*b3*b30*p[4]) + 1.0);
-        const double b97 = b31*b33;
-        const double b98 = b56*b72*b86;
-        const double b99 = 8.0*b15*b3*b37*b83*x[2] + 2.0*b20*b26*b27*b30*p[4]*x[2] + 2.0*b20*b27*b3*b30*b74*p[4] - b71*b98 - b82 - p[3];
-        const double b100 = b23*b3;
-        const double b101 = b40*b74;
-        if (!(9.313225746154785e-10 - fabs(b4 + b5 - b8 - b9*p[4])/(fmax(fabs(b1), fmax(fabs(b3), fabs(p[1] + b4 + b5 - b8))) + 1.0) > 0.0)) {
+        const double a9 = t_hit_*x[2];
+        const double a10 = a9 + x[0];
+        const double a11 = ((a10)*(a10));
+        const double a12 = ((t_hit_)*(t_hit_));
+        const double a13 = a12*a5;
+        const double a15 = t_hit_*x[3];
+        const double a16 = t_hit_*x[4];
+        const double a17 = a16 + x[1];
+        const double a20 = a0 + p[3]*t_hit_;
+        const double a21 = a10*a19 + a20;
+        const double a24 = a11*a23;
+        const double a25 = a24 + 1.0;
+        const double a26 = sqrt(a25);
+        const double a27 = (1.0/((a26)));
+        const double a28 = a27*x[2];
+        const double a29 = -a20;
+        const double a30 = 2.0*a27*p[4];
+        const double a31 = a29*a30;
+        const double a32 = p[1]*x[4] + a10*a31 + a28;
+        const double a33 = -a32;
+        const double a39 = a27*a38;
+        const double a40 = (1.0/((a25)));
+        const double a41 = ((a32)*(a32));
+        const double a42 = a25*a38;
+        const double a43 = sqrt(((a21)*(a21)) + a41*a42);
+        const double a44 = -a21 - a43;
+        const double a45 = a40*a44;
+        const double a46 = a10*a18;
+        const double a48 = 2.0*t_hit_;
+        const double a49 = (1.0/((a4 + a48*a8)));
+        const double a50 = a49*t_hit_;
+        const double a52 = a12*a19 + a2*t_hit_;
+        const double a53 = a49*a52;
+        const double a54 = a49*a9;
+        const double a55 = a18*a54;
+        const double a56 = 2.0*a9;
+        const double a57 = a1 + a56;
+        const double a58 = a57*x[2];
+        const double a59 = (1.0/((a25)*sqrt(a25)));
+        const double a60 = a22*a59;
+        const double a61 = 2.0*a60;
+        const double a63 = a10*a62;
+        const double a64 = a29*a59;
+        const double a65 = a57*a63*a64;
+        const double a66 = -a31 + a58*a61 + 4.0*a65;
+        const double a67 = (1.0/((a43)));
+        const double a68 = a23*a59;
+        const double a69 = (1.0/2.0)*a32*a42;
+        const double a70 = a38*a41;
+        const double a71 = -a19 - a67*(a19*a21 + 2.0*a22*a57*a70 + a69*(4.0*a27*a29*p[4] - a58*a68 - 8.0*a65));
+        const double a73 = a10*a6;
+        const double a75 = a11*a62;
+        const double a76 = a64*a75;
+        const double a77 = a10*a27*a72*p[4] - a18*a28*a29 + a68*a73 + a74*a76;
+        const double a78 = (1.0/2.0)*a21;
+        const double a80 = a10*a79;
+        const double a81 = 8.0*a60;
+        const double a83 = a10*x[2];
+        const double a84 = a23*a70;
+        const double a85 = a40*(-a51 - a67*(a69*(4.0*a27*a29*p[4]*x[2] - a27*a80*p[3] - a73*a81 - a76*a82) + a78*(4.0*a7 + a72) + a83*a84) - p[3]);
+        const double a86 = (1.0/((a25)*(a25)));
+        const double a87 = a44*a86;
+        const double a88 = a75*a87;
+        const double a89 = a33*a38;
+        const double a90 = a68*a89;
+        const double a91 = a19*a45 + a39*a77 + a46*a85 - a82*a88 - a83*a90;
+        const double a92 = a57*a89;
+        const double a93 = a10*a9;
+        const double a94 = a76*t_hit_;
+        const double a95 = -a27 - a31*t_hit_ + a68*a93 + 8.0*a94;
+        const double a96 = a10*t_hit_;
+        const double a97 = a40*(-a46 - a56*p[4] - a67*(a69*(4.0*a27*a29*p[4]*t_hit_ + 2.0*a27 - a81*a93 - 16.0*a94) + a78*(a79*a9 + a80) + a84*a96));
+        const double a98 = a40*(-a67*(2.0*a10*a26*a32*a34*a37*p[4] - a21) + 1.0);
+        const double a99 = a38*a40;
+        const double a100 = a59*a75*a89;
+        const double a101 = 8.0*a10*a22*a44*a86*x[2] + 2.0*a10*a27*a34*a37*a77*p[4] - a100*a74 + 2.0*a27*a33*a34*a37*p[4]*x[2] - a85 - p[3];
+        const double a102 = a10*a30;
+        const double a103 = a47*a77;
+        if (!(-fabs(a11*p[4] + a13 - a14 - a15) + 9.313225746154785e-10*impactgen_max_(impactgen_max_(fabs(a10), fabs(a17)), fabs(p[1] - a13 + a14 + a15)) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b14 > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a21 > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b3;
-        r_[1] = b1;
-        r_[2] = b26*b32 + b38*b39 + x[2];
-        r_[3] = -b13 + 2.0*b20*b26*b27*b3*b30*p[4] - b38;
-        r_[4] = b26*b40 + x[4];
-        r_[5] = -b47*b48 + 1.0;
+        r_[0] = a10;
+        r_[1] = a17;
+        r_[2] = a33*a39 + a45*a46 + x[2];
+        r_[3] = 2.0*a10*a27*a33*a34*a37*p[4] - a20 - a45;
+        r_[4] = a33*a47 + x[4];
+        r_[5] = -a50*a51 + 1.0;
         r_[6] = 0.0;
-        r_[7] = -b50*x[2] + t_hit_;
-        r_[8] = b51;
+        r_[7] = -a53*x[2] + t_hit_;
+        r_[8] = a54;
         r_[9] = 0.0;
-        r_[10] = -b11*b52;
+        r_[10] = -a55*x[4];
         r_[11] = 1.0;
-        r_[12] = -b50*x[4];
-        r_[13] = b52;
+        r_[12] = -a53*x[4];
+        r_[13] = a16*a49;
         r_[14] = t_hit_;
-        r_[15] = b20*b27*b30*b63 + 2.0*b3*b33*b68*p[4] + 2.0*b33*b37*p[4] - 8.0*b54*b60*b84 - b58*b90 - b88*b89;
+        r_[15] = 2.0*a10*a40*a71*p[4] + a27*a34*a37*a66 + 2.0*a40*a44*p[4] - a55*a91 - 8.0*a57*a63*a87 - a61*a92;
         r_[16] = 0.0;
-        r_[17] = b32*b93 + b38*b43*p[4] + b39*b95 - b50*b88 - 16.0*b85*t_hit_ - b87*b94 + 1.0;
-        r_[18] = b39*b96 - b39*b97 + b47*b88;
-        r_[19] = -p[1]*b25*b31*b39*b64 - p[1]*b32;
-        r_[20] = 4.0*b15*b37*b54*b83 + 2.0*b20*b26*b27*b30*p[4] + 2.0*b20*b27*b3*b30*b63*p[4] - b33*b68 - 4.0*b56*b60*b90 - b89*b99;
+        r_[17] = a39*a95 + a45*a48*p[4] + a46*a97 - a53*a91 - 16.0*a88*t_hit_ - a90*a96 + 1.0;
+        r_[18] = a46*a98 - a46*a99 + a50*a91;
+        r_[19] = -p[1]*a32*a38*a46*a67 - p[1]*a39;
+        r_[20] = 2.0*a10*a27*a34*a37*a66*p[4] - a101*a55 + 4.0*a22*a44*a57*a86 + 2.0*a27*a33*a34*a37*p[4] - a40*a71 - 4.0*a59*a63*a92;
         r_[21] = 0.0;
-        r_[22] = 8.0*b15*b3*b37*b83*t_hit_ + 2.0*b20*b26*b27*b30*p[4]*t_hit_ + 2.0*b20*b27*b3*b30*b93*p[4] - b50*b99 - b95 - 8.0*b98*t_hit_;
-        r_[23] = -b17*b97 + b46*b99*t_hit_ - b96 + 1.0;
-        r_[24] = -p[1]*b100*b31 + p[1]*b25*b27*b30*b64;
-        r_[25] = p[1]*b28*b30*b63 - b101*b89;
+        r_[22] = 8.0*a10*a22*a44*a86*t_hit_ + 2.0*a10*a27*a34*a37*a95*p[4] - 8.0*a100*t_hit_ - a101*a53 + 2.0*a27*a33*a34*a37*p[4]*t_hit_ - a97;
+        r_[23] = a101*a49*t_hit_ - a24*a99 - a98 + 1.0;
+        r_[24] = -p[1]*a102*a38 + p[1]*a32*a34*a37*a67;
+        r_[25] = p[1]*a35*a37*a66 - a103*a55;
         r_[26] = 0.0;
-        r_[27] = p[1]*b28*b30*b93 - b101*b50;
-        r_[28] = p[1]*b28*b30*b46*b74*t_hit_ - b100*b40;
-        r_[29] = -b29*b30 + 1.0;
+        r_[27] = p[1]*a35*a37*a95 - a103*a53;
+        r_[28] = p[1]*a35*a37*a49*a77*t_hit_ - a102*a47;
+        r_[29] = -a36*a37 + 1.0;
         r_[30] = t_hit_;
-        r_[31] = -b89;
+        r_[31] = -a55;
         r_[32] = 0.0;
-        r_[33] = -b46*b49;
-        r_[34] = b47;
+        r_[33] = -a49*a52;
+        r_[34] = a50;
         r_[35] = 0.0;
     }
-    for (i_ = 0; i_ < 36; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + x[3]*0.0)) + ((x[4]*0.0 + p[0]*0.0) + (p[1]*0.0 + p[2]*0.0))) + (p[3]*0.0 + p[4]*0.0)) + (impactgen_zeros_(r_, 36)) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 5; ++i_) {
         x_next[i_] = r_[0 + i_];

@@ -162,6 +162,13 @@ int disk_on_parabola_flight(const double *q0, const double *qd0, const double *u
  */
 int disk_on_parabola_surface_poincare(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next);
 int disk_on_parabola_surface_poincare_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, int *status);
+/*
+ * disk_on_parabola_surface_poincare_n: k steps of disk_on_parabola_surface_poincare from x (value only, no Jacobian), one call for a whole run:
+ * step j (0-based) flies with u[j] (rows of 0) and resets with ud[j]; its lift uses u_prev for
+ * j = 0 and u[j - 1] after. x_traj (out): k rows of 5, x_1 ... x_k; on a failing step the rows
+ * written so far stay, *steps (NULL-able) is their number and the step's status is returned.
+ */
+int disk_on_parabola_surface_poincare_n(size_t k, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_traj, size_t *steps);
 
 /*
  * disk_on_parabola_surface_poincare_jac_x: Jacobian of disk_on_parabola_surface_poincare with respect to x (implicit function theorem through t*).

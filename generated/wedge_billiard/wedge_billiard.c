@@ -5,6 +5,31 @@
 
 #include "wedge_billiard.h"
 
+/* 0.0 iff every x[i] is finite: x * 0.0 is +-0 for a finite x and NaN for an infinite or NaN
+ * one, and a sum of signed zeros is a zero. One branch for a whole array, deferred to the
+ * function's exits (the checks of every input element used to run first, and their values then
+ * had to be kept across the libm calls; issue 15 section 4). */
+static inline double impactgen_zeros_(const double *x, int n)
+{
+    double s0 = 0.0, s1 = 0.0;
+    int i;
+    for (i = 0; i + 2 <= n; i += 2) {
+        s0 += x[i] * 0.0;
+        s1 += x[i + 1] * 0.0;
+    }
+    if (i < n) {
+        s0 += x[i] * 0.0;
+    }
+    return s0 + s1;
+}
+
+/* max(a, b) of the guard tolerance's scale 1 + max|q_i| (derive/tolerances.py): a branch, not
+ * libm's fmax (a call); a NaN argument is caught by the function's input check. */
+static inline double impactgen_max_(double a, double b)
+{
+    return a > b ? a : b;
+}
+
 /* First contact t >= 0 of c0 + c1 t + c2 t^2 = 0 from below (derive/poincare.py first_crossing,
  * rules of derive/tolerances.py). on_guard: the start is on this guard (the caller passes c0 = 0);
  * tol_r: the grazing threshold GRAZING_TOL * S of these coefficients. On the guard, a state that does
@@ -78,10 +103,9 @@ int wedge_billiard_tolerances(double *tol)
         r_[0] = 9.313225746154785e-10;
         r_[1] = 1.1920928955078125e-07;
     }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (0.0 + (r_[0]*0.0 + r_[1]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 2; ++i_) {
         tol[i_] = r_[0 + i_];
@@ -93,29 +117,13 @@ int wedge_billiard_eom(const double *q, const double *qd, const double *p, doubl
 {
     double r_[2];
     int i_;
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(q[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(qd[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     {
         r_[0] = 0.0;
         r_[1] = -p[0];
     }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if ((((q[0]*0.0 + q[1]*0.0) + (qd[0]*0.0 + qd[1]*0.0)) + (p[0]*0.0 + p[1]*0.0)) + (r_[0]*0.0 + r_[1]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 2; ++i_) {
         qdd[i_] = r_[0 + i_];
@@ -127,28 +135,12 @@ int wedge_billiard_energy(const double *q, const double *qd, const double *p, do
 {
     double r_[1];
     int i_;
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(q[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(qd[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     {
         r_[0] = p[0]*q[1] + (1.0/2.0)*((qd[0])*(qd[0])) + (1.0/2.0)*((qd[1])*(qd[1]));
     }
-    for (i_ = 0; i_ < 1; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if ((((q[0]*0.0 + q[1]*0.0) + (qd[0]*0.0 + qd[1]*0.0)) + (p[0]*0.0 + p[1]*0.0)) + (r_[0]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 1; ++i_) {
         E[i_] = r_[0 + i_];
@@ -160,29 +152,13 @@ int wedge_billiard_right_h(const double *q, const double *u, const double *p, do
 {
     double r_[1];
     int i_;
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(q[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
+    const double a0 = u[0] + p[1];
     {
-        const double a0 = u[0] + p[1];
         r_[0] = q[0]*cos(a0) - q[1]*sin(a0);
     }
-    for (i_ = 0; i_ < 1; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if ((((q[0]*0.0 + q[1]*0.0) + (u[0]*0.0 + u[1]*0.0)) + (p[0]*0.0 + p[1]*0.0)) + (r_[0]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 1; ++i_) {
         h[i_] = r_[0 + i_];
@@ -194,51 +170,25 @@ int wedge_billiard_right_reset(const double *q, const double *qd_minus, const do
 {
     double r_[2];
     int i_;
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(q[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(qd_minus[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
+    const double a0 = u[0] + p[1];
+    const double a1 = cos(a0);
+    const double a2 = sin(a0);
+    const double a3 = ud[0]*(-a1*q[1] - a2*q[0]);
+    const double a4 = a1*qd_minus[0];
+    const double a5 = 2.0*a2*qd_minus[1] - 2.0*a3 - 2.0*a4;
     {
-        const double a0 = u[0] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = sin(a0);
-        const double a3 = ud[0]*(-a1*q[1] - a2*q[0]);
-        const double a4 = a1*qd_minus[0];
-        const double a5 = 2.0*a2*qd_minus[1] - 2.0*a3 - 2.0*a4;
-        if (!(9.313225746154785e-10 - fabs(a1*q[0] - a2*q[1])/(fmax(fabs(q[0]), fabs(q[1])) + 1.0) > 0.0)) {
+        if (!(-fabs(a1*q[0] - a2*q[1]) + 9.313225746154785e-10*impactgen_max_(fabs(q[0]), fabs(q[1])) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         if (!(-a2*qd_minus[1] + a3 + a4 > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+            return (((((q[0]*0.0 + q[1]*0.0) + (qd_minus[0]*0.0 + qd_minus[1]*0.0)) + ((u[0]*0.0 + u[1]*0.0) + (ud[0]*0.0 + ud[1]*0.0))) + (p[0]*0.0 + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
         r_[0] = a1*a5 + qd_minus[0];
         r_[1] = -a2*a5 + qd_minus[1];
     }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((q[0]*0.0 + q[1]*0.0) + (qd_minus[0]*0.0 + qd_minus[1]*0.0)) + ((u[0]*0.0 + u[1]*0.0) + (ud[0]*0.0 + ud[1]*0.0))) + (p[0]*0.0 + p[1]*0.0)) + (r_[0]*0.0 + r_[1]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 2; ++i_) {
         qd_plus[i_] = r_[0 + i_];
@@ -264,29 +214,13 @@ int wedge_billiard_left_h(const double *q, const double *u, const double *p, dou
 {
     double r_[1];
     int i_;
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(q[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
+    const double a0 = u[1] + p[1];
     {
-        const double a0 = u[1] + p[1];
         r_[0] = -q[0]*cos(a0) - q[1]*sin(a0);
     }
-    for (i_ = 0; i_ < 1; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if ((((q[0]*0.0 + q[1]*0.0) + (u[0]*0.0 + u[1]*0.0)) + (p[0]*0.0 + p[1]*0.0)) + (r_[0]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 1; ++i_) {
         h[i_] = r_[0 + i_];
@@ -298,52 +232,26 @@ int wedge_billiard_left_reset(const double *q, const double *qd_minus, const dou
 {
     double r_[2];
     int i_;
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(q[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(qd_minus[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
+    const double a0 = u[1] + p[1];
+    const double a1 = cos(a0);
+    const double a2 = sin(a0);
+    const double a3 = a1*qd_minus[0];
+    const double a4 = a2*qd_minus[1];
+    const double a5 = -a1*q[1] + a2*q[0];
+    const double a6 = 2.0*a3 + 2.0*a4 - 2.0*a5*ud[1];
     {
-        const double a0 = u[1] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = sin(a0);
-        const double a3 = a1*qd_minus[0];
-        const double a4 = a2*qd_minus[1];
-        const double a5 = -a1*q[1] + a2*q[0];
-        const double a6 = 2.0*a3 + 2.0*a4 - 2.0*a5*ud[1];
-        if (!(9.313225746154785e-10 - fabs(a1*q[0] + a2*q[1])/(fmax(fabs(q[0]), fabs(q[1])) + 1.0) > 0.0)) {
+        if (!(-fabs(a1*q[0] + a2*q[1]) + 9.313225746154785e-10*impactgen_max_(fabs(q[0]), fabs(q[1])) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         if (!(-a3 - a4 + a5*ud[1] > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+            return (((((q[0]*0.0 + q[1]*0.0) + (qd_minus[0]*0.0 + qd_minus[1]*0.0)) + ((u[0]*0.0 + u[1]*0.0) + (ud[0]*0.0 + ud[1]*0.0))) + (p[0]*0.0 + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
         r_[0] = -a1*a6 + qd_minus[0];
         r_[1] = -a2*a6 + qd_minus[1];
     }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((q[0]*0.0 + q[1]*0.0) + (qd_minus[0]*0.0 + qd_minus[1]*0.0)) + ((u[0]*0.0 + u[1]*0.0) + (ud[0]*0.0 + ud[1]*0.0))) + (p[0]*0.0 + p[1]*0.0)) + (r_[0]*0.0 + r_[1]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 2; ++i_) {
         qd_plus[i_] = r_[0 + i_];
@@ -372,229 +280,16 @@ int wedge_billiard_right_flight(const double *q0, const double *qd0, const doubl
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(q0[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(qd0[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)wedge_billiard_tolerances(tol_);
+    const double a0 = u[0] + p[1];
+    const double a1 = cos(a0);
+    const double a2 = sin(a0);
+    const double a3 = a1*q0[0] - a2*q0[1];
+    const double a4 = (1.0/2.0)*p[0];
     {
-        const double a0 = u[0] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = sin(a0);
-        const double a3 = a1*q0[0] - a2*q0[1];
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a3/(fmax(fabs(q0[0]), fabs(q0[1])) + 1.0);
-            const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a3), c1_ = a1*qd0[0] - a2*qd0[1], c2_ = (1.0/2.0)*a2*p[0];
-            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
-            double t_c_, rate_c_;
-            if (!isfinite(h_) || h_ >= tol_[0]) {
-                return IMPACTGEN_DOMAIN; /* beyond guard right */
-            }
-            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
-                return IMPACTGEN_DOMAIN;
-            }
-            if (on_guard_ && c1_ > tol_r_) {
-                return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
-            }
-            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
-                contact_ = 1; /* on guard right, tangent, accelerated into it: persistent contact */
-            }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
-                best_t_ = t_c_;
-                best_rate_ = rate_c_;
-                best_tol_ = tol_r_;
-                best_ = 0;
-            }
-        }
-    }
-    if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
-    }
-    if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
-    }
-    if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
-    }
-    {
-        const double t_hit_ = best_t_;
-        r_[0] = t_hit_;
-        r_[1] = t_hit_*qd0[0] + q0[0];
-        r_[2] = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*qd0[1] + q0[1];
-        r_[3] = qd0[0];
-        r_[4] = -p[0]*t_hit_ + qd0[1];
-    }
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 1; ++i_) {
-        t_hit[i_] = r_[0 + i_];
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        q1[i_] = r_[1 + i_];
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        qd1[i_] = r_[3 + i_];
-    }
-    return IMPACTGEN_OK;
-}
-
-int wedge_billiard_left_flight(const double *q0, const double *qd0, const double *u, const double *p, double *t_hit, double *q1, double *qd1)
-{
-    double r_[5];
-    int i_;
-    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
-    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(q0[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(qd0[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    (void)wedge_billiard_tolerances(tol_);
-    {
-        const double a0 = u[1] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = sin(a0);
-        const double a3 = a1*q0[0] + a2*q0[1];
-        {
-            /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = -a3/(fmax(fabs(q0[0]), fabs(q0[1])) + 1.0);
-            const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (-a3), c1_ = -a1*qd0[0] - a2*qd0[1], c2_ = (1.0/2.0)*a2*p[0];
-            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
-            double t_c_, rate_c_;
-            if (!isfinite(h_) || h_ >= tol_[0]) {
-                return IMPACTGEN_DOMAIN; /* beyond guard left */
-            }
-            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
-                return IMPACTGEN_DOMAIN;
-            }
-            if (on_guard_ && c1_ > tol_r_) {
-                return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
-            }
-            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
-                contact_ = 1; /* on guard left, tangent, accelerated into it: persistent contact */
-            }
-            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
-                best_t_ = t_c_;
-                best_rate_ = rate_c_;
-                best_tol_ = tol_r_;
-                best_ = 1;
-            }
-        }
-    }
-    if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
-    }
-    if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
-    }
-    if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
-    }
-    {
-        const double t_hit_ = best_t_;
-        r_[0] = t_hit_;
-        r_[1] = t_hit_*qd0[0] + q0[0];
-        r_[2] = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*qd0[1] + q0[1];
-        r_[3] = qd0[0];
-        r_[4] = -p[0]*t_hit_ + qd0[1];
-    }
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 1; ++i_) {
-        t_hit[i_] = r_[0 + i_];
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        q1[i_] = r_[1 + i_];
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        qd1[i_] = r_[3 + i_];
-    }
-    return IMPACTGEN_OK;
-}
-
-int wedge_billiard_flight(const double *q0, const double *qd0, const double *u, const double *p, double *t_hit, double *q1, double *qd1, int *guard)
-{
-    double r_[5];
-    int i_;
-    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
-    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
-    int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(q0[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(qd0[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    (void)wedge_billiard_tolerances(tol_);
-    {
-        const double a0 = u[0] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = sin(a0);
-        const double a3 = a1*q0[0] - a2*q0[1];
-        const double a4 = (1.0/2.0)*p[0];
-        const double a5 = (1.0/((fmax(fabs(q0[0]), fabs(q0[1])) + 1.0)));
-        const double a6 = u[1] + p[1];
-        const double a7 = cos(a6);
-        const double a8 = sin(a6);
-        const double a9 = a7*q0[0] + a8*q0[1];
-        {
-            /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a3*a5;
+            const double h_ = a3/(impactgen_max_(fabs(q0[0]), fabs(q0[1])) + 1.0);
             const int on_guard_ = fabs(h_) < tol_[0];
             const double c0_ = on_guard_ ? 0.0 : (a3), c1_ = a1*qd0[0] - a2*qd0[1], c2_ = a2*a4;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
@@ -618,11 +313,59 @@ int wedge_billiard_flight(const double *q0, const double *qd0, const double *u, 
                 best_ = 0;
             }
         }
+    }
+    if (contact_) {
+        return ((((q0[0]*0.0 + q0[1]*0.0) + (qd0[0]*0.0 + qd0[1]*0.0)) + ((u[0]*0.0 + u[1]*0.0) + (p[0]*0.0 + p[1]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
+    if (best_ < 0) {
+        return ((((q0[0]*0.0 + q0[1]*0.0) + (qd0[0]*0.0 + qd0[1]*0.0)) + ((u[0]*0.0 + u[1]*0.0) + (p[0]*0.0 + p[1]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
+    }
+    if (best_rate_ <= best_tol_) {
+        return ((((q0[0]*0.0 + q0[1]*0.0) + (qd0[0]*0.0 + qd0[1]*0.0)) + ((u[0]*0.0 + u[1]*0.0) + (p[0]*0.0 + p[1]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
+    {
+        const double t_hit_ = best_t_;
+        r_[0] = t_hit_;
+        r_[1] = t_hit_*qd0[0] + q0[0];
+        r_[2] = -a4*((t_hit_)*(t_hit_)) + t_hit_*qd0[1] + q0[1];
+        r_[3] = qd0[0];
+        r_[4] = -p[0]*t_hit_ + qd0[1];
+    }
+    /* every input element and every output finite, in one test */
+    if ((((q0[0]*0.0 + q0[1]*0.0) + (qd0[0]*0.0 + qd0[1]*0.0)) + ((u[0]*0.0 + u[1]*0.0) + (p[0]*0.0 + p[1]*0.0))) + (((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + r_[4]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
+    }
+    for (i_ = 0; i_ < 1; ++i_) {
+        t_hit[i_] = r_[0 + i_];
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        q1[i_] = r_[1 + i_];
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        qd1[i_] = r_[3 + i_];
+    }
+    return IMPACTGEN_OK;
+}
+
+int wedge_billiard_left_flight(const double *q0, const double *qd0, const double *u, const double *p, double *t_hit, double *q1, double *qd1)
+{
+    double r_[5];
+    int i_;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
+    int best_ = -1, contact_ = 0;
+    (void)wedge_billiard_tolerances(tol_);
+    const double a0 = u[1] + p[1];
+    const double a1 = cos(a0);
+    const double a2 = sin(a0);
+    const double a3 = a1*q0[0] + a2*q0[1];
+    const double a4 = (1.0/2.0)*p[0];
+    {
         {
             /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = -a5*a9;
+            const double h_ = -a3/(impactgen_max_(fabs(q0[0]), fabs(q0[1])) + 1.0);
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (-a9), c1_ = -a7*qd0[0] - a8*qd0[1], c2_ = a4*a8;
+            const double c0_ = on_guard_ ? 0.0 : (-a3), c1_ = -a1*qd0[0] - a2*qd0[1], c2_ = a2*a4;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -646,47 +389,147 @@ int wedge_billiard_flight(const double *q0, const double *qd0, const double *u, 
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return ((((q0[0]*0.0 + q0[1]*0.0) + (qd0[0]*0.0 + qd0[1]*0.0)) + ((u[0]*0.0 + u[1]*0.0) + (p[0]*0.0 + p[1]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return ((((q0[0]*0.0 + q0[1]*0.0) + (qd0[0]*0.0 + qd0[1]*0.0)) + ((u[0]*0.0 + u[1]*0.0) + (p[0]*0.0 + p[1]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return ((((q0[0]*0.0 + q0[1]*0.0) + (qd0[0]*0.0 + qd0[1]*0.0)) + ((u[0]*0.0 + u[1]*0.0) + (p[0]*0.0 + p[1]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = t_hit_*qd0[0] + q0[0];
-        const double b1 = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*qd0[1] + q0[1];
-        const double b2 = (1.0/((fmax(fabs(b0), fabs(b1)) + 1.0)));
-        const double b3 = u[0] + p[1];
-        const double b4 = cos(b3);
-        const double b5 = sin(b3);
-        const double b6 = -p[0]*t_hit_ + qd0[1];
-        const double b7 = u[1] + p[1];
-        const double b8 = cos(b7);
-        const double b9 = sin(b7);
+        r_[0] = t_hit_;
+        r_[1] = t_hit_*qd0[0] + q0[0];
+        r_[2] = -a4*((t_hit_)*(t_hit_)) + t_hit_*qd0[1] + q0[1];
+        r_[3] = qd0[0];
+        r_[4] = -p[0]*t_hit_ + qd0[1];
+    }
+    /* every input element and every output finite, in one test */
+    if ((((q0[0]*0.0 + q0[1]*0.0) + (qd0[0]*0.0 + qd0[1]*0.0)) + ((u[0]*0.0 + u[1]*0.0) + (p[0]*0.0 + p[1]*0.0))) + (((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + r_[4]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
+    }
+    for (i_ = 0; i_ < 1; ++i_) {
+        t_hit[i_] = r_[0 + i_];
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        q1[i_] = r_[1 + i_];
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        qd1[i_] = r_[3 + i_];
+    }
+    return IMPACTGEN_OK;
+}
+
+int wedge_billiard_flight(const double *q0, const double *qd0, const double *u, const double *p, double *t_hit, double *q1, double *qd1, int *guard)
+{
+    double r_[5];
+    int i_;
+    double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
+    double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
+    int best_ = -1, contact_ = 0;
+    (void)wedge_billiard_tolerances(tol_);
+    const double a0 = u[0] + p[1];
+    const double a1 = cos(a0);
+    const double a2 = sin(a0);
+    const double a3 = a1*q0[0] - a2*q0[1];
+    const double a4 = a1*qd0[0];
+    const double a5 = (1.0/2.0)*p[0];
+    const double a6 = (1.0/((impactgen_max_(fabs(q0[0]), fabs(q0[1])) + 1.0)));
+    const double a7 = u[1] + p[1];
+    const double a8 = cos(a7);
+    const double a9 = sin(a7);
+    const double a10 = a8*q0[0] + a9*q0[1];
+    const double a11 = a8*qd0[0];
+    {
+        {
+            /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = a3*a6;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (a3), c1_ = -a2*qd0[1] + a4, c2_ = a2*a5;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard right */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard right and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard right, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 0;
+            }
+        }
+        {
+            /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
+            const double h_ = -a10*a6;
+            const int on_guard_ = fabs(h_) < tol_[0];
+            const double c0_ = on_guard_ ? 0.0 : (-a10), c1_ = -a11 - a9*qd0[1], c2_ = a5*a9;
+            const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
+            double t_c_, rate_c_;
+            if (!isfinite(h_) || h_ >= tol_[0]) {
+                return IMPACTGEN_DOMAIN; /* beyond guard left */
+            }
+            if (!isfinite(c0_) || !isfinite(c1_) || !isfinite(c2_)) {
+                return IMPACTGEN_DOMAIN;
+            }
+            if (on_guard_ && c1_ > tol_r_) {
+                return IMPACTGEN_DOMAIN; /* on guard left and moving into it: the reset applies first */
+            }
+            if (on_guard_ && fabs(c1_) <= tol_r_ && c2_ > tol_r_) {
+                contact_ = 1; /* on guard left, tangent, accelerated into it: persistent contact */
+            }
+            if (impactgen_first_crossing(c0_, c1_, c2_, on_guard_, tol_r_, &t_c_, &rate_c_) && (best_ < 0 || t_c_ < best_t_)) {
+                best_t_ = t_c_;
+                best_rate_ = rate_c_;
+                best_tol_ = tol_r_;
+                best_ = 1;
+            }
+        }
+    }
+    if (contact_) {
+        return ((((q0[0]*0.0 + q0[1]*0.0) + (qd0[0]*0.0 + qd0[1]*0.0)) + ((u[0]*0.0 + u[1]*0.0) + (p[0]*0.0 + p[1]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+    }
+    if (best_ < 0) {
+        return ((((q0[0]*0.0 + q0[1]*0.0) + (qd0[0]*0.0 + qd0[1]*0.0)) + ((u[0]*0.0 + u[1]*0.0) + (p[0]*0.0 + p[1]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
+    }
+    if (best_rate_ <= best_tol_) {
+        return ((((q0[0]*0.0 + q0[1]*0.0) + (qd0[0]*0.0 + qd0[1]*0.0)) + ((u[0]*0.0 + u[1]*0.0) + (p[0]*0.0 + p[1]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+    }
+    {
+        const double t_hit_ = best_t_;
+        const double a12 = t_hit_*qd0[0] + q0[0];
+        const double a13 = -a5*((t_hit_)*(t_hit_)) + t_hit_*qd0[1] + q0[1];
+        const double a14 = (1.0/((impactgen_max_(fabs(a12), fabs(a13)) + 1.0)));
+        const double a15 = -p[0]*t_hit_ + qd0[1];
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0;
-        if (best_ != 0 && fabs(b2*(b0*b4 - b1*b5)) < tol_[0] && (b4*qd0[0] - b5*b6) > best_tol_) {
+        if (best_ != 0 && fabs(a14*(a1*a12 - a13*a2)) < tol_[0] && (-a15*a2 + a4) > best_tol_) {
             ++n_at_;
         }
-        if (best_ != 1 && fabs(b2*(-b0*b8 - b1*b9)) < tol_[0] && (-b6*b9 - b8*qd0[0]) > best_tol_) {
+        if (best_ != 1 && fabs(a14*(-a12*a8 - a13*a9)) < tol_[0] && (-a11 - a15*a9) > best_tol_) {
             ++n_at_;
         }
         if (n_at_ > 0) {
-            return IMPACTGEN_SIMULTANEOUS;
+            return ((((q0[0]*0.0 + q0[1]*0.0) + (qd0[0]*0.0 + qd0[1]*0.0)) + ((u[0]*0.0 + u[1]*0.0) + (p[0]*0.0 + p[1]*0.0))) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_SIMULTANEOUS;
         }
         r_[0] = t_hit_;
-        r_[1] = b0;
-        r_[2] = b1;
+        r_[1] = a12;
+        r_[2] = a13;
         r_[3] = qd0[0];
-        r_[4] = b6;
+        r_[4] = a15;
     }
-    for (i_ = 0; i_ < 5; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if ((((q0[0]*0.0 + q0[1]*0.0) + (qd0[0]*0.0 + qd0[1]*0.0)) + ((u[0]*0.0 + u[1]*0.0) + (p[0]*0.0 + p[1]*0.0))) + (((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + r_[4]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 1; ++i_) {
         t_hit[i_] = r_[0 + i_];
@@ -708,58 +551,35 @@ int wedge_billiard_right_poincare(const double *x, const double *u_prev, const d
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u_prev[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)wedge_billiard_tolerances(tol_);
+    const double a0 = u_prev[0] + p[1];
+    const double a1 = cos(a0);
+    const double a2 = a1*x[1];
+    const double a3 = sin(a0);
+    const double a4 = a3*x[2];
+    const double a5 = u[0] + p[1];
+    const double a6 = sin(a5);
+    const double a7 = (1.0/((a1)));
+    const double a8 = cos(a5);
+    const double a9 = a3*a7*a8*x[0] - a6*x[0];
+    const double a10 = a8*x[1];
+    const double a11 = (1.0/2.0)*p[0];
+    const double a12 = a3*a7*x[0];
+    const double a13 = (1.0/((impactgen_max_(fabs(a12), fabs(x[0])) + 1.0)));
+    const double a14 = u[1] + p[1];
+    const double a15 = sin(a14);
+    const double a16 = cos(a14);
+    const double a17 = -a12*a16 - a15*x[0];
+    const double a18 = a16*x[1];
     {
-        const double a0 = u_prev[0] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = a1*x[1];
-        const double a3 = sin(a0);
-        const double a4 = a3*x[2];
-        const double a5 = u[0] + p[1];
-        const double a6 = sin(a5);
-        const double a7 = (1.0/((a1)));
-        const double a8 = cos(a5);
-        const double a9 = a3*a7*a8*x[0] - a6*x[0];
-        const double a10 = (1.0/2.0)*p[0];
-        const double a11 = a3*a7*x[0];
-        const double a12 = (1.0/((fmax(fabs(a11), fabs(x[0])) + 1.0)));
-        const double a13 = u[1] + p[1];
-        const double a14 = sin(a13);
-        const double a15 = cos(a13);
-        const double a16 = -a11*a15 - a14*x[0];
         if (!(-a2 + a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a12*a9;
+            const double h_ = a13*a9;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a8*x[1], c2_ = a10*a6;
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = a10 - a6*x[2], c2_ = a11*a6;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -783,9 +603,9 @@ int wedge_billiard_right_poincare(const double *x, const double *u_prev, const d
         }
         {
             /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a12*a16;
+            const double h_ = a13*a17;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a16), c1_ = -a14*x[2] - a15*x[1], c2_ = a10*a14;
+            const double c0_ = on_guard_ ? 0.0 : (a17), c1_ = -a15*x[2] - a18, c2_ = a11*a15;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -809,62 +629,54 @@ int wedge_billiard_right_poincare(const double *x, const double *u_prev, const d
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
-        const double b1 = u_prev[0] + p[1];
-        const double b2 = t_hit_*x[1] + x[0]*sin(b1)/cos(b1);
-        const double b3 = (1.0/((fmax(fabs(b0), fabs(b2)) + 1.0)));
-        const double b4 = u[0] + p[1];
-        const double b5 = cos(b4);
-        const double b6 = sin(b4);
-        const double b7 = -b0*b6 + b2*b5;
-        const double b8 = ud[0]*(-b0*b5 - b2*b6);
-        const double b9 = b5*x[1];
-        const double b10 = p[0]*t_hit_ - x[2];
-        const double b11 = -b10;
-        const double b12 = -b11*b6 + b9;
-        const double b13 = u[1] + p[1];
-        const double b14 = cos(b13);
-        const double b15 = sin(b13);
-        const double b16 = 2.0*b11*b6 - 2.0*b8 - 2.0*b9;
+        const double a19 = a12 + t_hit_*x[1];
+        const double a20 = -a11*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
+        const double a21 = a19*a8 - a20*a6;
+        const double a22 = impactgen_max_(fabs(a19), fabs(a20));
+        const double a23 = ud[0]*(-a19*a6 - a20*a8);
+        const double a24 = p[0]*t_hit_ - x[2];
+        const double a25 = -a24;
+        const double a26 = a10 - a25*a6;
+        const double a27 = (1.0/((a22 + 1.0)));
+        const double a28 = -2.0*a10 - 2.0*a23 + 2.0*a25*a6;
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 0;
-        if (best_ != 0 && fabs(b3*b7) < tol_[0] && (b12) > best_tol_) {
+        if (best_ != 0 && fabs(a21*a27) < tol_[0] && (a26) > best_tol_) {
             ++n_at_;
             target_at_ = 1;
         }
-        if (best_ != 1 && fabs(b3*(-b0*b15 - b14*b2)) < tol_[0] && (-b11*b15 - b14*x[1]) > best_tol_) {
+        if (best_ != 1 && fabs(a27*(-a15*a20 - a16*a19)) < tol_[0] && (-a15*a25 - a18) > best_tol_) {
             ++n_at_;
         }
         if (!target_at_) {
-            return IMPACTGEN_OTHER_GUARD;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
         }
         if (n_at_ > 0) {
-            return IMPACTGEN_SIMULTANEOUS;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_SIMULTANEOUS;
         }
-        if (!(-b3*fabs(b7) + 9.313225746154785e-10 > 0.0)) {
+        if (!(9.313225746154785e-10*a22 - fabs(a21) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b12 + b8 > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a23 + a26 > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b0;
-        r_[1] = b16*b5 + x[1];
-        r_[2] = -b10 - b16*b6;
+        r_[0] = a20;
+        r_[1] = a28*a8 + x[1];
+        r_[2] = -a24 - a28*a6;
     }
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) + ((r_[0]*0.0 + r_[1]*0.0) + r_[2]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 3; ++i_) {
         x_next[i_] = r_[0 + i_];
@@ -886,6 +698,26 @@ int wedge_billiard_right_poincare_batch(size_t n, const double *x, const double 
     return first;
 }
 
+int wedge_billiard_right_poincare_n(size_t k, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_traj, size_t *steps)
+{
+    size_t j;
+    if (steps) {
+        *steps = 0;
+    }
+    for (j = 0; j < k; ++j) {
+        const double *xj = j == 0 ? x : x_traj + (j - 1) * 3;
+        const double *up = j == 0 ? u_prev : u + (j - 1) * 2;
+        const int s = wedge_billiard_right_poincare(xj, up, u + j * 2, ud + j * 2, p, x_traj + j * 3);
+        if (s != IMPACTGEN_OK) {
+            return s;
+        }
+        if (steps) {
+            *steps = j + 1;
+        }
+    }
+    return IMPACTGEN_OK;
+}
+
 int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J)
 {
     double r_[9];
@@ -893,58 +725,42 @@ int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, c
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u_prev[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)wedge_billiard_tolerances(tol_);
+    const double a0 = u_prev[0] + p[1];
+    const double a1 = cos(a0);
+    const double a2 = a1*x[1];
+    const double a3 = sin(a0);
+    const double a4 = a3*x[2];
+    const double a5 = u[0] + p[1];
+    const double a6 = sin(a5);
+    const double a7 = (1.0/((a1)));
+    const double a8 = cos(a5);
+    const double a9 = a3*a7*a8*x[0] - a6*x[0];
+    const double a10 = a8*x[1];
+    const double a11 = a10 - a6*x[2];
+    const double a12 = (1.0/2.0)*p[0];
+    const double a13 = a3*a7;
+    const double a14 = a13*x[0];
+    const double a15 = (1.0/((impactgen_max_(fabs(a14), fabs(x[0])) + 1.0)));
+    const double a16 = u[1] + p[1];
+    const double a17 = sin(a16);
+    const double a18 = cos(a16);
+    const double a19 = -a14*a18 - a17*x[0];
+    const double a20 = a18*x[1];
+    const double a34 = -a13*a6 - a8;
+    const double a35 = 2.0*a8;
+    const double a36 = a35*ud[0];
+    const double a37 = 2.0*a6;
+    const double a39 = a37*ud[0];
     {
-        const double a0 = u_prev[0] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = a1*x[1];
-        const double a3 = sin(a0);
-        const double a4 = a3*x[2];
-        const double a5 = u[0] + p[1];
-        const double a6 = sin(a5);
-        const double a7 = (1.0/((a1)));
-        const double a8 = cos(a5);
-        const double a9 = a3*a7*a8*x[0] - a6*x[0];
-        const double a10 = (1.0/2.0)*p[0];
-        const double a11 = a3*a7*x[0];
-        const double a12 = (1.0/((fmax(fabs(a11), fabs(x[0])) + 1.0)));
-        const double a13 = u[1] + p[1];
-        const double a14 = sin(a13);
-        const double a15 = cos(a13);
-        const double a16 = -a11*a15 - a14*x[0];
         if (!(-a2 + a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a12*a9;
+            const double h_ = a15*a9;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a8*x[1], c2_ = a10*a6;
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = a11, c2_ = a12*a6;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -968,9 +784,9 @@ int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, c
         }
         {
             /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a12*a16;
+            const double h_ = a15*a19;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a16), c1_ = -a14*x[2] - a15*x[1], c2_ = a10*a14;
+            const double c0_ = on_guard_ ? 0.0 : (a19), c1_ = -a17*x[2] - a20, c2_ = a12*a17;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -994,85 +810,69 @@ int wedge_billiard_right_poincare_jac_x(const double *x, const double *u_prev, c
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
-        const double b1 = u_prev[0] + p[1];
-        const double b2 = (1.0/((cos(b1))));
-        const double b3 = sin(b1);
-        const double b4 = b2*b3;
-        const double b5 = b4*x[0] + t_hit_*x[1];
-        const double b6 = (1.0/((fmax(fabs(b0), fabs(b5)) + 1.0)));
-        const double b7 = u[0] + p[1];
-        const double b8 = cos(b7);
-        const double b9 = sin(b7);
-        const double b10 = -b0*b9 + b5*b8;
-        const double b11 = b8*x[1];
-        const double b12 = p[0]*t_hit_;
-        const double b13 = -b12 + x[2];
-        const double b14 = b13*b9;
-        const double b15 = b11 - b14;
-        const double b16 = u[1] + p[1];
-        const double b17 = cos(b16);
-        const double b18 = sin(b16);
-        const double b19 = (1.0/((b11 + b12*b9 - b9*x[2])));
-        const double b20 = b19*(b2*b3*b8 - b9);
-        const double b21 = b13*b8;
-        const double b22 = b19*t_hit_;
-        const double b23 = -b4*b9 - b8;
-        const double b24 = 2.0*b8;
-        const double b25 = b24*ud[0];
-        const double b26 = 2.0*b9;
-        const double b27 = -b26*p[0] - 2.0*ud[0]*(-b21 - b9*x[1]);
-        const double b28 = b26*ud[0];
-        const double b29 = -b24 + b28*t_hit_;
-        const double b30 = b25*t_hit_ + b26;
-        const double b31 = b27*b9;
-        const double b32 = -b31 - p[0];
-        const double b33 = b22*b32;
+        const double a21 = a14 + t_hit_*x[1];
+        const double a22 = -a12*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
+        const double a23 = a21*a8 - a22*a6;
+        const double a24 = impactgen_max_(fabs(a21), fabs(a22));
+        const double a25 = p[0]*t_hit_;
+        const double a26 = -a25 + x[2];
+        const double a27 = a26*a6;
+        const double a28 = a10 - a27;
+        const double a29 = (1.0/((a24 + 1.0)));
+        const double a30 = (1.0/((a11 + a25*a6)));
+        const double a31 = a30*(a3*a7*a8 - a6);
+        const double a32 = a26*a8;
+        const double a33 = a30*t_hit_;
+        const double a38 = -a37*p[0] - 2.0*ud[0]*(-a32 - a6*x[1]);
+        const double a40 = -a35 + a39*t_hit_;
+        const double a41 = a36*t_hit_ + a37;
+        const double a42 = a38*a6;
+        const double a43 = -a42 - p[0];
+        const double a44 = a33*a43;
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 0;
-        if (best_ != 0 && fabs(b10*b6) < tol_[0] && (b15) > best_tol_) {
+        if (best_ != 0 && fabs(a23*a29) < tol_[0] && (a28) > best_tol_) {
             ++n_at_;
             target_at_ = 1;
         }
-        if (best_ != 1 && fabs(b6*(-b0*b18 - b17*b5)) < tol_[0] && (-b13*b18 - b17*x[1]) > best_tol_) {
+        if (best_ != 1 && fabs(a29*(-a17*a22 - a18*a21)) < tol_[0] && (-a17*a26 - a20) > best_tol_) {
             ++n_at_;
         }
         if (!target_at_) {
-            return IMPACTGEN_OTHER_GUARD;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
         }
         if (n_at_ > 0) {
-            return IMPACTGEN_SIMULTANEOUS;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_SIMULTANEOUS;
         }
-        if (!(-b6*fabs(b10) + 9.313225746154785e-10 > 0.0)) {
+        if (!(9.313225746154785e-10*a24 - fabs(a23) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b15 + ud[0]*(-b0*b8 - b5*b9) > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a28 + ud[0]*(-a21*a6 - a22*a8) > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = -b13*b20 + 1.0;
-        r_[1] = -b21*b22;
-        r_[2] = b14*b22 + t_hit_;
-        r_[3] = -b20*b27*b8 - b23*b25;
-        r_[4] = -b22*b27*((b8)*(b8)) + b29*b8 + 1.0;
-        r_[5] = b22*b31*b8 + b30*b8;
-        r_[6] = -b20*b32 + b23*b28;
-        r_[7] = -b29*b9 - b33*b8;
-        r_[8] = -b30*b9 + b33*b9 + 1.0;
+        r_[0] = -a26*a31 + 1.0;
+        r_[1] = -a32*a33;
+        r_[2] = a27*a33 + t_hit_;
+        r_[3] = -a31*a38*a8 - a34*a36;
+        r_[4] = -a33*a38*((a8)*(a8)) + a40*a8 + 1.0;
+        r_[5] = a33*a42*a8 + a41*a8;
+        r_[6] = -a31*a43 + a34*a39;
+        r_[7] = -a40*a6 - a44*a8;
+        r_[8] = -a41*a6 + a44*a6 + 1.0;
     }
-    for (i_ = 0; i_ < 9; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) + ((((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + ((r_[4]*0.0 + r_[5]*0.0) + (r_[6]*0.0 + r_[7]*0.0))) + r_[8]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 9; ++i_) {
         J[i_] = r_[0 + i_];
@@ -1101,58 +901,45 @@ int wedge_billiard_right_poincare_jac_u(const double *x, const double *u_prev, c
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u_prev[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)wedge_billiard_tolerances(tol_);
+    const double a0 = u_prev[0] + p[1];
+    const double a1 = cos(a0);
+    const double a2 = a1*x[1];
+    const double a3 = sin(a0);
+    const double a4 = a3*x[2];
+    const double a5 = u[0] + p[1];
+    const double a6 = sin(a5);
+    const double a7 = a6*x[0];
+    const double a8 = (1.0/((a1)));
+    const double a9 = cos(a5);
+    const double a10 = a3*a8*a9*x[0] - a7;
+    const double a11 = a9*x[1];
+    const double a12 = a11 - a6*x[2];
+    const double a13 = (1.0/2.0)*p[0];
+    const double a14 = a3*a8;
+    const double a15 = a14*x[0];
+    const double a16 = (1.0/((impactgen_max_(fabs(a15), fabs(x[0])) + 1.0)));
+    const double a17 = u[1] + p[1];
+    const double a18 = sin(a17);
+    const double a19 = cos(a17);
+    const double a20 = -a15*a19 - a18*x[0];
+    const double a21 = a19*x[1];
+    const double a34 = a9*x[0];
+    const double a35 = ((a3)*(a3))/((a1)*(a1));
+    const double a36 = a34*a35 + a34;
+    const double a39 = a6*x[1];
+    const double a41 = 2.0*a6;
+    const double a43 = 2.0*ud[0];
+    const double a46 = a35*x[0] + x[0];
     {
-        const double a0 = u_prev[0] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = a1*x[1];
-        const double a3 = sin(a0);
-        const double a4 = a3*x[2];
-        const double a5 = u[0] + p[1];
-        const double a6 = sin(a5);
-        const double a7 = (1.0/((a1)));
-        const double a8 = cos(a5);
-        const double a9 = a3*a7*a8*x[0] - a6*x[0];
-        const double a10 = (1.0/2.0)*p[0];
-        const double a11 = a3*a7*x[0];
-        const double a12 = (1.0/((fmax(fabs(a11), fabs(x[0])) + 1.0)));
-        const double a13 = u[1] + p[1];
-        const double a14 = sin(a13);
-        const double a15 = cos(a13);
-        const double a16 = -a11*a15 - a14*x[0];
         if (!(-a2 + a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a12*a9;
+            const double h_ = a10*a16;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a8*x[1], c2_ = a10*a6;
+            const double c0_ = on_guard_ ? 0.0 : (a10), c1_ = a12, c2_ = a13*a6;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -1176,9 +963,9 @@ int wedge_billiard_right_poincare_jac_u(const double *x, const double *u_prev, c
         }
         {
             /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a12*a16;
+            const double h_ = a16*a20;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a16), c1_ = -a14*x[2] - a15*x[1], c2_ = a10*a14;
+            const double c0_ = on_guard_ ? 0.0 : (a20), c1_ = -a18*x[2] - a21, c2_ = a13*a18;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -1202,99 +989,81 @@ int wedge_billiard_right_poincare_jac_u(const double *x, const double *u_prev, c
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = (1.0/2.0)*p[0]*((t_hit_)*(t_hit_));
-        const double b1 = -b0 + t_hit_*x[2] + x[0];
-        const double b2 = u_prev[0] + p[1];
-        const double b3 = cos(b2);
-        const double b4 = sin(b2);
-        const double b5 = b4*x[0]/b3;
-        const double b6 = b5 + t_hit_*x[1];
-        const double b7 = (1.0/((fmax(fabs(b1), fabs(b6)) + 1.0)));
-        const double b8 = u[0] + p[1];
-        const double b9 = cos(b8);
-        const double b10 = sin(b8);
-        const double b11 = -b1*b10 + b6*b9;
-        const double b12 = b10*b6;
-        const double b13 = b1*b9;
-        const double b14 = ud[0]*(-b12 - b13);
-        const double b15 = b9*x[1];
-        const double b16 = p[0]*t_hit_;
-        const double b17 = -b16 + x[2];
-        const double b18 = -b10*b17 + b15;
-        const double b19 = u[1] + p[1];
-        const double b20 = cos(b19);
-        const double b21 = sin(b19);
-        const double b22 = b9*x[0];
-        const double b23 = ((b4)*(b4))/((b3)*(b3));
-        const double b24 = b22*b23 + b22;
-        const double b25 = (1.0/((b10*b16 - b10*x[2] + b15)));
-        const double b26 = b17*b25;
-        const double b27 = b10*x[1];
-        const double b28 = b0*b9 - b10*b5 - b22 + t_hit_*(-b27 - b9*x[2]);
-        const double b29 = 2.0*b10;
-        const double b30 = b17*b9;
-        const double b31 = 2.0*ud[0];
-        const double b32 = -b29*p[0] - b31*(-b27 - b30);
-        const double b33 = b25*b32*b9;
-        const double b34 = b23*x[0] + x[0];
-        const double b35 = 2.0*b10*b17 - 2.0*b14 - 2.0*b15;
-        const double b36 = b11*b31 + 2.0*b27 + 2.0*b30;
-        const double b37 = 2.0*b12 + 2.0*b13;
-        const double b38 = b25*(-b10*b32 - p[0]);
+        const double a22 = a15 + t_hit_*x[1];
+        const double a23 = a13*((t_hit_)*(t_hit_));
+        const double a24 = -a23 + t_hit_*x[2] + x[0];
+        const double a25 = a22*a9 - a24*a6;
+        const double a26 = impactgen_max_(fabs(a22), fabs(a24));
+        const double a27 = a22*a6;
+        const double a28 = a24*a9;
+        const double a29 = ud[0]*(-a27 - a28);
+        const double a30 = p[0]*t_hit_;
+        const double a31 = -a30 + x[2];
+        const double a32 = a11 - a31*a6;
+        const double a33 = (1.0/((a26 + 1.0)));
+        const double a37 = (1.0/((a12 + a30*a6)));
+        const double a38 = a31*a37;
+        const double a40 = -a14*a7 + a23*a9 - a34 + t_hit_*(-a39 - a9*x[2]);
+        const double a42 = a31*a9;
+        const double a44 = -a41*p[0] - a43*(-a39 - a42);
+        const double a45 = a37*a44*a9;
+        const double a47 = -2.0*a11 - 2.0*a29 + 2.0*a31*a6;
+        const double a48 = a25*a43 + 2.0*a39 + 2.0*a42;
+        const double a49 = 2.0*a27 + 2.0*a28;
+        const double a50 = a37*(-a44*a6 - p[0]);
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 0;
-        if (best_ != 0 && fabs(b11*b7) < tol_[0] && (b18) > best_tol_) {
+        if (best_ != 0 && fabs(a25*a33) < tol_[0] && (a32) > best_tol_) {
             ++n_at_;
             target_at_ = 1;
         }
-        if (best_ != 1 && fabs(b7*(-b1*b21 - b20*b6)) < tol_[0] && (-b17*b21 - b20*x[1]) > best_tol_) {
+        if (best_ != 1 && fabs(a33*(-a18*a24 - a19*a22)) < tol_[0] && (-a18*a31 - a21) > best_tol_) {
             ++n_at_;
         }
         if (!target_at_) {
-            return IMPACTGEN_OTHER_GUARD;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
         }
         if (n_at_ > 0) {
-            return IMPACTGEN_SIMULTANEOUS;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_SIMULTANEOUS;
         }
-        if (!(-b7*fabs(b11) + 9.313225746154785e-10 > 0.0)) {
+        if (!(9.313225746154785e-10*a26 - fabs(a25) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b14 + b18 > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a29 + a32 > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = -b24*b26;
+        r_[0] = -a36*a38;
         r_[1] = 0.0;
-        r_[2] = -b26*b28;
+        r_[2] = -a38*a40;
         r_[3] = 0.0;
         r_[4] = 0.0;
         r_[5] = 0.0;
-        r_[6] = -b24*b33 + b29*b34*b9*ud[0];
+        r_[6] = -a36*a45 + a41*a46*a9*ud[0];
         r_[7] = 0.0;
-        r_[8] = -b10*b35 - b28*b33 + b36*b9;
+        r_[8] = -a40*a45 - a47*a6 + a48*a9;
         r_[9] = 0.0;
-        r_[10] = b37*b9;
+        r_[10] = a49*a9;
         r_[11] = 0.0;
-        r_[12] = -((b10)*(b10))*b31*b34 - b24*b38;
+        r_[12] = -a36*a50 - a43*a46*((a6)*(a6));
         r_[13] = 0.0;
-        r_[14] = -b10*b36 - b28*b38 - b35*b9;
+        r_[14] = -a40*a50 - a47*a9 - a48*a6;
         r_[15] = 0.0;
-        r_[16] = -b10*b37;
+        r_[16] = -a49*a6;
         r_[17] = 0.0;
     }
-    for (i_ = 0; i_ < 18; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) + (((((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + ((r_[4]*0.0 + r_[5]*0.0) + (r_[6]*0.0 + r_[7]*0.0))) + (((r_[8]*0.0 + r_[9]*0.0) + (r_[10]*0.0 + r_[11]*0.0)) + ((r_[12]*0.0 + r_[13]*0.0) + (r_[14]*0.0 + r_[15]*0.0)))) + (r_[16]*0.0 + r_[17]*0.0)) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 18; ++i_) {
         J[i_] = r_[0 + i_];
@@ -1323,58 +1092,35 @@ int wedge_billiard_right_poincare_time(const double *x, const double *u_prev, co
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u_prev[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)wedge_billiard_tolerances(tol_);
+    const double a0 = u_prev[0] + p[1];
+    const double a1 = cos(a0);
+    const double a2 = a1*x[1];
+    const double a3 = sin(a0);
+    const double a4 = a3*x[2];
+    const double a5 = u[0] + p[1];
+    const double a6 = sin(a5);
+    const double a7 = (1.0/((a1)));
+    const double a8 = cos(a5);
+    const double a9 = a3*a7*a8*x[0] - a6*x[0];
+    const double a10 = a8*x[1];
+    const double a11 = (1.0/2.0)*p[0];
+    const double a12 = a3*a7*x[0];
+    const double a13 = (1.0/((impactgen_max_(fabs(a12), fabs(x[0])) + 1.0)));
+    const double a14 = u[1] + p[1];
+    const double a15 = sin(a14);
+    const double a16 = cos(a14);
+    const double a17 = -a12*a16 - a15*x[0];
+    const double a18 = a16*x[1];
     {
-        const double a0 = u_prev[0] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = a1*x[1];
-        const double a3 = sin(a0);
-        const double a4 = a3*x[2];
-        const double a5 = u[0] + p[1];
-        const double a6 = sin(a5);
-        const double a7 = (1.0/((a1)));
-        const double a8 = cos(a5);
-        const double a9 = a3*a7*a8*x[0] - a6*x[0];
-        const double a10 = (1.0/2.0)*p[0];
-        const double a11 = a3*a7*x[0];
-        const double a12 = (1.0/((fmax(fabs(a11), fabs(x[0])) + 1.0)));
-        const double a13 = u[1] + p[1];
-        const double a14 = sin(a13);
-        const double a15 = cos(a13);
-        const double a16 = -a11*a15 - a14*x[0];
         if (!(-a2 + a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a12*a9;
+            const double h_ = a13*a9;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a8*x[1], c2_ = a10*a6;
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = a10 - a6*x[2], c2_ = a11*a6;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -1398,9 +1144,9 @@ int wedge_billiard_right_poincare_time(const double *x, const double *u_prev, co
         }
         {
             /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a12*a16;
+            const double h_ = a13*a17;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a16), c1_ = -a14*x[2] - a15*x[1], c2_ = a10*a14;
+            const double c0_ = on_guard_ ? 0.0 : (a17), c1_ = -a15*x[2] - a18, c2_ = a11*a15;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -1424,56 +1170,49 @@ int wedge_billiard_right_poincare_time(const double *x, const double *u_prev, co
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
-        const double b1 = u_prev[0] + p[1];
-        const double b2 = t_hit_*x[1] + x[0]*sin(b1)/cos(b1);
-        const double b3 = (1.0/((fmax(fabs(b0), fabs(b2)) + 1.0)));
-        const double b4 = u[0] + p[1];
-        const double b5 = cos(b4);
-        const double b6 = sin(b4);
-        const double b7 = -b0*b6 + b2*b5;
-        const double b8 = -p[0]*t_hit_ + x[2];
-        const double b9 = b5*x[1] - b6*b8;
-        const double b10 = u[1] + p[1];
-        const double b11 = cos(b10);
-        const double b12 = sin(b10);
+        const double a19 = a12 + t_hit_*x[1];
+        const double a20 = -a11*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
+        const double a21 = a19*a8 - a20*a6;
+        const double a22 = impactgen_max_(fabs(a19), fabs(a20));
+        const double a23 = -p[0]*t_hit_ + x[2];
+        const double a24 = a10 - a23*a6;
+        const double a25 = (1.0/((a22 + 1.0)));
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 0;
-        if (best_ != 0 && fabs(b3*b7) < tol_[0] && (b9) > best_tol_) {
+        if (best_ != 0 && fabs(a21*a25) < tol_[0] && (a24) > best_tol_) {
             ++n_at_;
             target_at_ = 1;
         }
-        if (best_ != 1 && fabs(b3*(-b0*b12 - b11*b2)) < tol_[0] && (-b11*x[1] - b12*b8) > best_tol_) {
+        if (best_ != 1 && fabs(a25*(-a15*a20 - a16*a19)) < tol_[0] && (-a15*a23 - a18) > best_tol_) {
             ++n_at_;
         }
         if (!target_at_) {
-            return IMPACTGEN_OTHER_GUARD;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
         }
         if (n_at_ > 0) {
-            return IMPACTGEN_SIMULTANEOUS;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_SIMULTANEOUS;
         }
-        if (!(-b3*fabs(b7) + 9.313225746154785e-10 > 0.0)) {
+        if (!(9.313225746154785e-10*a22 - fabs(a21) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b9 + ud[0]*(-b0*b5 - b2*b6) > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a24 + ud[0]*(-a19*a6 - a20*a8) > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
         r_[0] = t_hit_;
     }
-    for (i_ = 0; i_ < 1; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) + (r_[0]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 1; ++i_) {
         t_return[i_] = r_[0 + i_];
@@ -1502,58 +1241,38 @@ int wedge_billiard_right_poincare_time_grad(const double *x, const double *u_pre
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u_prev[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)wedge_billiard_tolerances(tol_);
+    const double a0 = u_prev[0] + p[1];
+    const double a1 = cos(a0);
+    const double a2 = a1*x[1];
+    const double a3 = sin(a0);
+    const double a4 = a3*x[2];
+    const double a5 = u[0] + p[1];
+    const double a6 = sin(a5);
+    const double a7 = (1.0/((a1)));
+    const double a8 = cos(a5);
+    const double a9 = a3*a7*a8*x[0] - a6*x[0];
+    const double a10 = a8*x[1];
+    const double a11 = a10 - a6*x[2];
+    const double a12 = (1.0/2.0)*p[0];
+    const double a13 = a3*a7;
+    const double a14 = a13*x[0];
+    const double a15 = (1.0/((impactgen_max_(fabs(a14), fabs(x[0])) + 1.0)));
+    const double a16 = u[1] + p[1];
+    const double a17 = sin(a16);
+    const double a18 = cos(a16);
+    const double a19 = -a14*a18 - a17*x[0];
+    const double a20 = a18*x[1];
+    const double a32 = a8*x[0];
     {
-        const double a0 = u_prev[0] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = a1*x[1];
-        const double a3 = sin(a0);
-        const double a4 = a3*x[2];
-        const double a5 = u[0] + p[1];
-        const double a6 = sin(a5);
-        const double a7 = (1.0/((a1)));
-        const double a8 = cos(a5);
-        const double a9 = a3*a7*a8*x[0] - a6*x[0];
-        const double a10 = (1.0/2.0)*p[0];
-        const double a11 = a3*a7*x[0];
-        const double a12 = (1.0/((fmax(fabs(a11), fabs(x[0])) + 1.0)));
-        const double a13 = u[1] + p[1];
-        const double a14 = sin(a13);
-        const double a15 = cos(a13);
-        const double a16 = -a11*a15 - a14*x[0];
         if (!(-a2 + a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a12*a9;
+            const double h_ = a15*a9;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a8*x[1], c2_ = a10*a6;
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = a11, c2_ = a12*a6;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -1577,9 +1296,9 @@ int wedge_billiard_right_poincare_time_grad(const double *x, const double *u_pre
         }
         {
             /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a12*a16;
+            const double h_ = a15*a19;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a16), c1_ = -a14*x[2] - a15*x[1], c2_ = a10*a14;
+            const double c0_ = on_guard_ ? 0.0 : (a19), c1_ = -a17*x[2] - a20, c2_ = a12*a17;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -1603,74 +1322,61 @@ int wedge_billiard_right_poincare_time_grad(const double *x, const double *u_pre
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = (1.0/2.0)*p[0]*((t_hit_)*(t_hit_));
-        const double b1 = -b0 + t_hit_*x[2] + x[0];
-        const double b2 = u_prev[0] + p[1];
-        const double b3 = cos(b2);
-        const double b4 = (1.0/((b3)));
-        const double b5 = sin(b2);
-        const double b6 = b4*b5;
-        const double b7 = b6*x[0] + t_hit_*x[1];
-        const double b8 = (1.0/((fmax(fabs(b1), fabs(b7)) + 1.0)));
-        const double b9 = u[0] + p[1];
-        const double b10 = cos(b9);
-        const double b11 = sin(b9);
-        const double b12 = -b1*b11 + b10*b7;
-        const double b13 = b10*x[1];
-        const double b14 = p[0]*t_hit_;
-        const double b15 = -b14 + x[2];
-        const double b16 = -b11*b15 + b13;
-        const double b17 = u[1] + p[1];
-        const double b18 = cos(b17);
-        const double b19 = sin(b17);
-        const double b20 = (1.0/((b11*b14 - b11*x[2] + b13)));
-        const double b21 = b20*t_hit_;
-        const double b22 = b10*x[0];
+        const double a21 = a14 + t_hit_*x[1];
+        const double a22 = a12*((t_hit_)*(t_hit_));
+        const double a23 = -a22 + t_hit_*x[2] + x[0];
+        const double a24 = a21*a8 - a23*a6;
+        const double a25 = impactgen_max_(fabs(a21), fabs(a23));
+        const double a26 = p[0]*t_hit_;
+        const double a27 = -a26 + x[2];
+        const double a28 = a10 - a27*a6;
+        const double a29 = (1.0/((a25 + 1.0)));
+        const double a30 = (1.0/((a11 + a26*a6)));
+        const double a31 = a30*t_hit_;
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 0;
-        if (best_ != 0 && fabs(b12*b8) < tol_[0] && (b16) > best_tol_) {
+        if (best_ != 0 && fabs(a24*a29) < tol_[0] && (a28) > best_tol_) {
             ++n_at_;
             target_at_ = 1;
         }
-        if (best_ != 1 && fabs(b8*(-b1*b19 - b18*b7)) < tol_[0] && (-b15*b19 - b18*x[1]) > best_tol_) {
+        if (best_ != 1 && fabs(a29*(-a17*a23 - a18*a21)) < tol_[0] && (-a17*a27 - a20) > best_tol_) {
             ++n_at_;
         }
         if (!target_at_) {
-            return IMPACTGEN_OTHER_GUARD;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
         }
         if (n_at_ > 0) {
-            return IMPACTGEN_SIMULTANEOUS;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_SIMULTANEOUS;
         }
-        if (!(-b8*fabs(b12) + 9.313225746154785e-10 > 0.0)) {
+        if (!(9.313225746154785e-10*a25 - fabs(a24) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b16 + ud[0]*(-b1*b10 - b11*b7) > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a28 + ud[0]*(-a21*a6 - a23*a8) > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b20*(-b10*b6 + b11);
-        r_[1] = -b10*b21;
-        r_[2] = b11*b21;
-        r_[3] = b20*(-b22 - b22*((b5)*(b5))/((b3)*(b3)));
+        r_[0] = a30*(-a13*a8 + a6);
+        r_[1] = -a31*a8;
+        r_[2] = a31*a6;
+        r_[3] = a30*(-a32 - ((a3)*(a3))*a32/((a1)*(a1)));
         r_[4] = 0.0;
-        r_[5] = b20*(-b0*b10 + b11*b4*b5*x[0] + b22 - t_hit_*(-b10*x[2] - b11*x[1]));
+        r_[5] = a30*(-a22*a8 + a3*a6*a7*x[0] + a32 - t_hit_*(-a6*x[1] - a8*x[2]));
         r_[6] = 0.0;
         r_[7] = 0.0;
         r_[8] = 0.0;
     }
-    for (i_ = 0; i_ < 9; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) + ((((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + ((r_[4]*0.0 + r_[5]*0.0) + (r_[6]*0.0 + r_[7]*0.0))) + r_[8]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 9; ++i_) {
         g[i_] = r_[0 + i_];
@@ -1699,58 +1405,50 @@ int wedge_billiard_right_poincare_step(const double *x, const double *u_prev, co
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u_prev[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)wedge_billiard_tolerances(tol_);
+    const double a0 = u_prev[0] + p[1];
+    const double a1 = cos(a0);
+    const double a2 = a1*x[1];
+    const double a3 = sin(a0);
+    const double a4 = a3*x[2];
+    const double a5 = u[0] + p[1];
+    const double a6 = sin(a5);
+    const double a7 = a6*x[0];
+    const double a8 = (1.0/((a1)));
+    const double a9 = cos(a5);
+    const double a10 = a3*a8*a9*x[0] - a7;
+    const double a11 = a9*x[1];
+    const double a12 = a11 - a6*x[2];
+    const double a13 = (1.0/2.0)*p[0];
+    const double a14 = a3*a8;
+    const double a15 = a14*x[0];
+    const double a16 = (1.0/((impactgen_max_(fabs(a15), fabs(x[0])) + 1.0)));
+    const double a17 = u[1] + p[1];
+    const double a18 = sin(a17);
+    const double a19 = cos(a17);
+    const double a20 = -a15*a19 - a18*x[0];
+    const double a21 = a19*x[1];
+    const double a40 = -a3*a8*a9 + a6;
+    const double a44 = -a14*a6 - a9;
+    const double a45 = 2.0*a9;
+    const double a46 = a45*ud[0];
+    const double a47 = 2.0*a6;
+    const double a48 = a6*x[1];
+    const double a49 = 2.0*ud[0];
+    const double a52 = a47*ud[0];
+    const double a60 = a9*x[0];
+    const double a61 = ((a3)*(a3))/((a1)*(a1));
+    const double a62 = a60*a61 + a60;
+    const double a66 = a61*x[0] + x[0];
     {
-        const double a0 = u_prev[0] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = a1*x[1];
-        const double a3 = sin(a0);
-        const double a4 = a3*x[2];
-        const double a5 = u[0] + p[1];
-        const double a6 = sin(a5);
-        const double a7 = (1.0/((a1)));
-        const double a8 = cos(a5);
-        const double a9 = a3*a7*a8*x[0] - a6*x[0];
-        const double a10 = (1.0/2.0)*p[0];
-        const double a11 = a3*a7*x[0];
-        const double a12 = (1.0/((fmax(fabs(a11), fabs(x[0])) + 1.0)));
-        const double a13 = u[1] + p[1];
-        const double a14 = sin(a13);
-        const double a15 = cos(a13);
-        const double a16 = -a11*a15 - a14*x[0];
         if (!(-a2 + a4 + 1.1920928955078125e-07*fabs(a2 - a4) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a12*a9;
+            const double h_ = a10*a16;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a6*x[2] + a8*x[1], c2_ = a10*a6;
+            const double c0_ = on_guard_ ? 0.0 : (a10), c1_ = a12, c2_ = a13*a6;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -1774,9 +1472,9 @@ int wedge_billiard_right_poincare_step(const double *x, const double *u_prev, co
         }
         {
             /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a12*a16;
+            const double h_ = a16*a20;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a16), c1_ = -a14*x[2] - a15*x[1], c2_ = a10*a14;
+            const double c0_ = on_guard_ ? 0.0 : (a20), c1_ = -a18*x[2] - a21, c2_ = a13*a18;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -1800,141 +1498,116 @@ int wedge_billiard_right_poincare_step(const double *x, const double *u_prev, co
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = (1.0/2.0)*p[0]*((t_hit_)*(t_hit_));
-        const double b1 = -b0 + t_hit_*x[2] + x[0];
-        const double b2 = u_prev[0] + p[1];
-        const double b3 = cos(b2);
-        const double b4 = (1.0/((b3)));
-        const double b5 = sin(b2);
-        const double b6 = b4*b5;
-        const double b7 = b6*x[0];
-        const double b8 = b7 + t_hit_*x[1];
-        const double b9 = (1.0/((fmax(fabs(b1), fabs(b8)) + 1.0)));
-        const double b10 = u[0] + p[1];
-        const double b11 = cos(b10);
-        const double b12 = sin(b10);
-        const double b13 = -b1*b12 + b11*b8;
-        const double b14 = b12*b8;
-        const double b15 = b1*b11;
-        const double b16 = ud[0]*(-b14 - b15);
-        const double b17 = b11*x[1];
-        const double b18 = p[0]*t_hit_;
-        const double b19 = b18 - x[2];
-        const double b20 = -b19;
-        const double b21 = b12*b20;
-        const double b22 = b17 - b21;
-        const double b23 = u[1] + p[1];
-        const double b24 = cos(b23);
-        const double b25 = sin(b23);
-        const double b26 = 2.0*b12*b20 - 2.0*b16 - 2.0*b17;
-        const double b27 = b11*b26;
-        const double b28 = b12*b26;
-        const double b29 = (1.0/((b12*b18 - b12*x[2] + b17)));
-        const double b30 = -b11*b4*b5 + b12;
-        const double b31 = -b29*b30;
-        const double b32 = b11*b20;
-        const double b33 = b29*t_hit_;
-        const double b34 = -b11 - b12*b6;
-        const double b35 = 2.0*b11;
-        const double b36 = b35*ud[0];
-        const double b37 = 2.0*b12;
-        const double b38 = b12*x[1];
-        const double b39 = 2.0*ud[0];
-        const double b40 = -b37*p[0] - b39*(-b32 - b38);
-        const double b41 = b11*b40;
-        const double b42 = b37*ud[0];
-        const double b43 = -b35 + b42*t_hit_;
-        const double b44 = b36*t_hit_ + b37;
-        const double b45 = b12*b40;
-        const double b46 = b11*b33;
-        const double b47 = -b45 - p[0];
-        const double b48 = b29*b47;
-        const double b49 = b48*t_hit_;
-        const double b50 = b11*x[0];
-        const double b51 = ((b5)*(b5))/((b3)*(b3));
-        const double b52 = b50*b51 + b50;
-        const double b53 = b20*b29;
-        const double b54 = b0*b11 - b12*b7 - b50 + t_hit_*(-b11*x[2] - b38);
-        const double b55 = b29*b41;
-        const double b56 = b51*x[0] + x[0];
-        const double b57 = b13*b39 + 2.0*b32 + 2.0*b38;
-        const double b58 = 2.0*b14 + 2.0*b15;
+        const double a22 = a15 + t_hit_*x[1];
+        const double a23 = a13*((t_hit_)*(t_hit_));
+        const double a24 = -a23 + t_hit_*x[2] + x[0];
+        const double a25 = a22*a9 - a24*a6;
+        const double a26 = impactgen_max_(fabs(a22), fabs(a24));
+        const double a27 = a22*a6;
+        const double a28 = a24*a9;
+        const double a29 = ud[0]*(-a27 - a28);
+        const double a30 = p[0]*t_hit_;
+        const double a31 = a30 - x[2];
+        const double a32 = -a31;
+        const double a33 = a32*a6;
+        const double a34 = a11 - a33;
+        const double a35 = (1.0/((a26 + 1.0)));
+        const double a36 = -2.0*a11 - 2.0*a29 + 2.0*a32*a6;
+        const double a37 = a36*a9;
+        const double a38 = a36*a6;
+        const double a39 = (1.0/((a12 + a30*a6)));
+        const double a41 = -a39*a40;
+        const double a42 = a32*a9;
+        const double a43 = a39*t_hit_;
+        const double a50 = -a47*p[0] - a49*(-a42 - a48);
+        const double a51 = a50*a9;
+        const double a53 = -a45 + a52*t_hit_;
+        const double a54 = a46*t_hit_ + a47;
+        const double a55 = a50*a6;
+        const double a56 = a43*a9;
+        const double a57 = -a55 - p[0];
+        const double a58 = a39*a57;
+        const double a59 = a58*t_hit_;
+        const double a63 = a32*a39;
+        const double a64 = -a14*a7 + a23*a9 - a60 + t_hit_*(-a48 - a9*x[2]);
+        const double a65 = a39*a51;
+        const double a67 = a25*a49 + 2.0*a42 + 2.0*a48;
+        const double a68 = 2.0*a27 + 2.0*a28;
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 0;
-        if (best_ != 0 && fabs(b13*b9) < tol_[0] && (b22) > best_tol_) {
+        if (best_ != 0 && fabs(a25*a35) < tol_[0] && (a34) > best_tol_) {
             ++n_at_;
             target_at_ = 1;
         }
-        if (best_ != 1 && fabs(b9*(-b1*b25 - b24*b8)) < tol_[0] && (-b20*b25 - b24*x[1]) > best_tol_) {
+        if (best_ != 1 && fabs(a35*(-a18*a24 - a19*a22)) < tol_[0] && (-a18*a32 - a21) > best_tol_) {
             ++n_at_;
         }
         if (!target_at_) {
-            return IMPACTGEN_OTHER_GUARD;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
         }
         if (n_at_ > 0) {
-            return IMPACTGEN_SIMULTANEOUS;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_SIMULTANEOUS;
         }
-        if (!(-b9*fabs(b13) + 9.313225746154785e-10 > 0.0)) {
+        if (!(9.313225746154785e-10*a26 - fabs(a25) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b16 + b22 > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a29 + a34 > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b1;
-        r_[1] = b27 + x[1];
-        r_[2] = -b19 - b28;
-        r_[3] = -b20*b31 + 1.0;
-        r_[4] = -b32*b33;
-        r_[5] = b21*b33 + t_hit_;
-        r_[6] = -b31*b41 - b34*b36;
-        r_[7] = -((b11)*(b11))*b33*b40 + b11*b43 + 1.0;
-        r_[8] = b11*b44 + b45*b46;
-        r_[9] = -b31*b47 + b34*b42;
-        r_[10] = -b11*b49 - b12*b43;
-        r_[11] = -b12*b44 + b12*b49 + 1.0;
-        r_[12] = -b52*b53;
+        r_[0] = a24;
+        r_[1] = a37 + x[1];
+        r_[2] = -a31 - a38;
+        r_[3] = -a32*a41 + 1.0;
+        r_[4] = -a42*a43;
+        r_[5] = a33*a43 + t_hit_;
+        r_[6] = -a41*a51 - a44*a46;
+        r_[7] = -a43*a50*((a9)*(a9)) + a53*a9 + 1.0;
+        r_[8] = a54*a9 + a55*a56;
+        r_[9] = -a41*a57 + a44*a52;
+        r_[10] = -a53*a6 - a59*a9;
+        r_[11] = -a54*a6 + a59*a6 + 1.0;
+        r_[12] = -a62*a63;
         r_[13] = 0.0;
-        r_[14] = -b53*b54;
+        r_[14] = -a63*a64;
         r_[15] = 0.0;
         r_[16] = 0.0;
         r_[17] = 0.0;
-        r_[18] = b12*b36*b56 - b52*b55;
+        r_[18] = a46*a6*a66 - a62*a65;
         r_[19] = 0.0;
-        r_[20] = b11*b57 - b28 - b54*b55;
+        r_[20] = -a38 - a64*a65 + a67*a9;
         r_[21] = 0.0;
-        r_[22] = b11*b58;
+        r_[22] = a68*a9;
         r_[23] = 0.0;
-        r_[24] = -((b12)*(b12))*b39*b56 - b48*b52;
+        r_[24] = -a49*((a6)*(a6))*a66 - a58*a62;
         r_[25] = 0.0;
-        r_[26] = -b12*b57 - b27 - b48*b54;
+        r_[26] = -a37 - a58*a64 - a6*a67;
         r_[27] = 0.0;
-        r_[28] = -b12*b58;
+        r_[28] = -a6*a68;
         r_[29] = 0.0;
         r_[30] = t_hit_;
-        r_[31] = b29*b30;
-        r_[32] = -b46;
-        r_[33] = b12*b33;
-        r_[34] = -b29*b52;
+        r_[31] = a39*a40;
+        r_[32] = -a56;
+        r_[33] = a43*a6;
+        r_[34] = -a39*a62;
         r_[35] = 0.0;
-        r_[36] = -b29*b54;
+        r_[36] = -a39*a64;
         r_[37] = 0.0;
         r_[38] = 0.0;
         r_[39] = 0.0;
     }
-    for (i_ = 0; i_ < 40; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) + (impactgen_zeros_(r_, 40)) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 3; ++i_) {
         x_next[i_] = r_[0 + i_];
@@ -1975,57 +1648,34 @@ int wedge_billiard_left_poincare(const double *x, const double *u_prev, const do
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u_prev[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)wedge_billiard_tolerances(tol_);
+    const double a0 = u_prev[1] + p[1];
+    const double a1 = cos(a0);
+    const double a2 = sin(a0);
+    const double a3 = a1*x[1] + a2*x[2];
+    const double a4 = u[0] + p[1];
+    const double a5 = sin(a4);
+    const double a6 = cos(a4);
+    const double a7 = (1.0/((a1)));
+    const double a8 = a2*a7*x[0];
+    const double a9 = -a5*x[0] - a6*a8;
+    const double a10 = a6*x[1];
+    const double a11 = (1.0/2.0)*p[0];
+    const double a12 = (1.0/((impactgen_max_(fabs(a8), fabs(x[0])) + 1.0)));
+    const double a13 = u[1] + p[1];
+    const double a14 = sin(a13);
+    const double a15 = cos(a13);
+    const double a16 = -a14*x[0] + a15*a2*a7*x[0];
+    const double a17 = a15*x[1];
     {
-        const double a0 = u_prev[1] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = sin(a0);
-        const double a3 = a1*x[1] + a2*x[2];
-        const double a4 = u[0] + p[1];
-        const double a5 = sin(a4);
-        const double a6 = cos(a4);
-        const double a7 = (1.0/((a1)));
-        const double a8 = a2*a7*x[0];
-        const double a9 = -a5*x[0] - a6*a8;
-        const double a10 = (1.0/2.0)*p[0];
-        const double a11 = (1.0/((fmax(fabs(a8), fabs(x[0])) + 1.0)));
-        const double a12 = u[1] + p[1];
-        const double a13 = sin(a12);
-        const double a14 = cos(a12);
-        const double a15 = -a13*x[0] + a14*a2*a7*x[0];
         if (!(a3 + 1.1920928955078125e-07*fabs(a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a11*a9;
+            const double h_ = a12*a9;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a5*x[2] + a6*x[1], c2_ = a10*a5;
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = a10 - a5*x[2], c2_ = a11*a5;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -2049,9 +1699,9 @@ int wedge_billiard_left_poincare(const double *x, const double *u_prev, const do
         }
         {
             /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a11*a15;
+            const double h_ = a12*a16;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a15), c1_ = -a13*x[2] - a14*x[1], c2_ = a10*a13;
+            const double c0_ = on_guard_ ? 0.0 : (a16), c1_ = -a14*x[2] - a17, c2_ = a11*a14;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -2075,63 +1725,55 @@ int wedge_billiard_left_poincare(const double *x, const double *u_prev, const do
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
-        const double b1 = u_prev[1] + p[1];
-        const double b2 = t_hit_*x[1] - x[0]*sin(b1)/cos(b1);
-        const double b3 = (1.0/((fmax(fabs(b0), fabs(b2)) + 1.0)));
-        const double b4 = u[1] + p[1];
-        const double b5 = cos(b4);
-        const double b6 = sin(b4);
-        const double b7 = b0*b6 + b2*b5;
-        const double b8 = -b0*b5 + b2*b6;
-        const double b9 = b5*x[1];
-        const double b10 = p[0]*t_hit_ - x[2];
-        const double b11 = -b10;
-        const double b12 = b11*b6;
-        const double b13 = b12 + b9;
-        const double b14 = u[0] + p[1];
-        const double b15 = cos(b14);
-        const double b16 = sin(b14);
-        const double b17 = 2.0*b12 - 2.0*b8*ud[1] + 2.0*b9;
+        const double a18 = -a8 + t_hit_*x[1];
+        const double a19 = -a11*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
+        const double a20 = a14*a19 + a15*a18;
+        const double a21 = impactgen_max_(fabs(a18), fabs(a19));
+        const double a22 = a14*a18 - a15*a19;
+        const double a23 = p[0]*t_hit_ - x[2];
+        const double a24 = -a23;
+        const double a25 = a14*a24;
+        const double a26 = a17 + a25;
+        const double a27 = (1.0/((a21 + 1.0)));
+        const double a28 = 2.0*a17 - 2.0*a22*ud[1] + 2.0*a25;
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 1;
-        if (best_ != 0 && fabs(b3*(-b0*b16 + b15*b2)) < tol_[0] && (-b11*b16 + b15*x[1]) > best_tol_) {
+        if (best_ != 0 && fabs(a27*(a18*a6 - a19*a5)) < tol_[0] && (a10 - a24*a5) > best_tol_) {
             ++n_at_;
         }
-        if (best_ != 1 && fabs(-b3*b7) < tol_[0] && (-b13) > best_tol_) {
+        if (best_ != 1 && fabs(-a20*a27) < tol_[0] && (-a26) > best_tol_) {
             ++n_at_;
             target_at_ = 1;
         }
         if (!target_at_) {
-            return IMPACTGEN_OTHER_GUARD;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
         }
         if (n_at_ > 0) {
-            return IMPACTGEN_SIMULTANEOUS;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_SIMULTANEOUS;
         }
-        if (!(-b3*fabs(b7) + 9.313225746154785e-10 > 0.0)) {
+        if (!(9.313225746154785e-10*a21 - fabs(a20) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(-b13 + b8*ud[1] > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a22*ud[1] - a26 > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b0;
-        r_[1] = -b17*b5 + x[1];
-        r_[2] = -b10 - b17*b6;
+        r_[0] = a19;
+        r_[1] = -a15*a28 + x[1];
+        r_[2] = -a14*a28 - a23;
     }
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) + ((r_[0]*0.0 + r_[1]*0.0) + r_[2]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 3; ++i_) {
         x_next[i_] = r_[0 + i_];
@@ -2153,6 +1795,26 @@ int wedge_billiard_left_poincare_batch(size_t n, const double *x, const double *
     return first;
 }
 
+int wedge_billiard_left_poincare_n(size_t k, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_traj, size_t *steps)
+{
+    size_t j;
+    if (steps) {
+        *steps = 0;
+    }
+    for (j = 0; j < k; ++j) {
+        const double *xj = j == 0 ? x : x_traj + (j - 1) * 3;
+        const double *up = j == 0 ? u_prev : u + (j - 1) * 2;
+        const int s = wedge_billiard_left_poincare(xj, up, u + j * 2, ud + j * 2, p, x_traj + j * 3);
+        if (s != IMPACTGEN_OK) {
+            return s;
+        }
+        if (steps) {
+            *steps = j + 1;
+        }
+    }
+    return IMPACTGEN_OK;
+}
+
 int wedge_billiard_left_poincare_jac_x(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *J)
 {
     double r_[9];
@@ -2160,57 +1822,40 @@ int wedge_billiard_left_poincare_jac_x(const double *x, const double *u_prev, co
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u_prev[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)wedge_billiard_tolerances(tol_);
+    const double a0 = u_prev[1] + p[1];
+    const double a1 = cos(a0);
+    const double a2 = sin(a0);
+    const double a3 = a1*x[1] + a2*x[2];
+    const double a4 = u[0] + p[1];
+    const double a5 = sin(a4);
+    const double a6 = cos(a4);
+    const double a7 = (1.0/((a1)));
+    const double a8 = a2*a7;
+    const double a9 = a8*x[0];
+    const double a10 = -a5*x[0] - a6*a9;
+    const double a11 = a6*x[1];
+    const double a12 = (1.0/2.0)*p[0];
+    const double a13 = (1.0/((impactgen_max_(fabs(a9), fabs(x[0])) + 1.0)));
+    const double a14 = u[1] + p[1];
+    const double a15 = sin(a14);
+    const double a16 = cos(a14);
+    const double a17 = -a15*x[0] + a16*a2*a7*x[0];
+    const double a18 = a16*x[1];
+    const double a19 = a15*x[2] + a18;
+    const double a32 = -a15*a8 - a16;
+    const double a33 = 2.0*a16*ud[1];
+    const double a34 = 2.0*a15;
+    const double a36 = a34*ud[1];
     {
-        const double a0 = u_prev[1] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = sin(a0);
-        const double a3 = a1*x[1] + a2*x[2];
-        const double a4 = u[0] + p[1];
-        const double a5 = sin(a4);
-        const double a6 = cos(a4);
-        const double a7 = (1.0/((a1)));
-        const double a8 = a2*a7*x[0];
-        const double a9 = -a5*x[0] - a6*a8;
-        const double a10 = (1.0/2.0)*p[0];
-        const double a11 = (1.0/((fmax(fabs(a8), fabs(x[0])) + 1.0)));
-        const double a12 = u[1] + p[1];
-        const double a13 = sin(a12);
-        const double a14 = cos(a12);
-        const double a15 = -a13*x[0] + a14*a2*a7*x[0];
         if (!(a3 + 1.1920928955078125e-07*fabs(a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a11*a9;
+            const double h_ = a10*a13;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a5*x[2] + a6*x[1], c2_ = a10*a5;
+            const double c0_ = on_guard_ ? 0.0 : (a10), c1_ = a11 - a5*x[2], c2_ = a12*a5;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -2234,9 +1879,9 @@ int wedge_billiard_left_poincare_jac_x(const double *x, const double *u_prev, co
         }
         {
             /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a11*a15;
+            const double h_ = a13*a17;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a15), c1_ = -a13*x[2] - a14*x[1], c2_ = a10*a13;
+            const double c0_ = on_guard_ ? 0.0 : (a17), c1_ = -a19, c2_ = a12*a15;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -2260,83 +1905,68 @@ int wedge_billiard_left_poincare_jac_x(const double *x, const double *u_prev, co
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
-        const double b1 = u_prev[1] + p[1];
-        const double b2 = (1.0/((cos(b1))));
-        const double b3 = sin(b1);
-        const double b4 = b2*b3;
-        const double b5 = -b4*x[0] + t_hit_*x[1];
-        const double b6 = (1.0/((fmax(fabs(b0), fabs(b5)) + 1.0)));
-        const double b7 = u[1] + p[1];
-        const double b8 = cos(b7);
-        const double b9 = sin(b7);
-        const double b10 = b0*b9 + b5*b8;
-        const double b11 = b8*x[1];
-        const double b12 = -p[0]*t_hit_ + x[2];
-        const double b13 = b12*b9;
-        const double b14 = b11 + b13;
-        const double b15 = u[0] + p[1];
-        const double b16 = cos(b15);
-        const double b17 = sin(b15);
-        const double b18 = (1.0/((-b11 + b9*p[0]*t_hit_ - b9*x[2])));
-        const double b19 = b18*(b2*b3*b8 - b9);
-        const double b20 = b12*b8;
-        const double b21 = b18*t_hit_;
-        const double b22 = -b4*b9 - b8;
-        const double b23 = 2.0*b8*ud[1];
-        const double b24 = 2.0*b9;
-        const double b25 = -b24*p[0] - 2.0*ud[1]*(-b20 + b9*x[1]);
-        const double b26 = b24*ud[1];
-        const double b27 = -b26*t_hit_ + 2.0*b8;
-        const double b28 = b23*t_hit_ + b24;
-        const double b29 = b25*b9;
-        const double b30 = -b29 - p[0];
-        const double b31 = b21*b30;
+        const double a20 = -a9 + t_hit_*x[1];
+        const double a21 = -a12*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
+        const double a22 = a15*a21 + a16*a20;
+        const double a23 = impactgen_max_(fabs(a20), fabs(a21));
+        const double a24 = -p[0]*t_hit_ + x[2];
+        const double a25 = a15*a24;
+        const double a26 = a18 + a25;
+        const double a27 = (1.0/((a23 + 1.0)));
+        const double a28 = (1.0/((a15*p[0]*t_hit_ - a19)));
+        const double a29 = a28*(-a15 + a16*a2*a7);
+        const double a30 = a16*a24;
+        const double a31 = a28*t_hit_;
+        const double a35 = -a34*p[0] - 2.0*ud[1]*(a15*x[1] - a30);
+        const double a37 = 2.0*a16 - a36*t_hit_;
+        const double a38 = a33*t_hit_ + a34;
+        const double a39 = a15*a35;
+        const double a40 = -a39 - p[0];
+        const double a41 = a31*a40;
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 1;
-        if (best_ != 0 && fabs(b6*(-b0*b17 + b16*b5)) < tol_[0] && (-b12*b17 + b16*x[1]) > best_tol_) {
+        if (best_ != 0 && fabs(a27*(a20*a6 - a21*a5)) < tol_[0] && (a11 - a24*a5) > best_tol_) {
             ++n_at_;
         }
-        if (best_ != 1 && fabs(-b10*b6) < tol_[0] && (-b14) > best_tol_) {
+        if (best_ != 1 && fabs(-a22*a27) < tol_[0] && (-a26) > best_tol_) {
             ++n_at_;
             target_at_ = 1;
         }
         if (!target_at_) {
-            return IMPACTGEN_OTHER_GUARD;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
         }
         if (n_at_ > 0) {
-            return IMPACTGEN_SIMULTANEOUS;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_SIMULTANEOUS;
         }
-        if (!(-b6*fabs(b10) + 9.313225746154785e-10 > 0.0)) {
+        if (!(9.313225746154785e-10*a23 - fabs(a22) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(-b14 + ud[1]*(-b0*b8 + b5*b9) > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(-a26 + ud[1]*(a15*a20 - a16*a21) > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = -b12*b19 + 1.0;
-        r_[1] = b20*b21;
-        r_[2] = b13*b21 + t_hit_;
-        r_[3] = b19*b25*b8 + b22*b23;
-        r_[4] = -b21*b25*((b8)*(b8)) - b27*b8 + 1.0;
-        r_[5] = -b21*b29*b8 - b28*b8;
-        r_[6] = -b19*b30 + b22*b26;
-        r_[7] = -b27*b9 + b31*b8;
-        r_[8] = -b28*b9 + b31*b9 + 1.0;
+        r_[0] = -a24*a29 + 1.0;
+        r_[1] = a30*a31;
+        r_[2] = a25*a31 + t_hit_;
+        r_[3] = a16*a29*a35 + a32*a33;
+        r_[4] = -((a16)*(a16))*a31*a35 - a16*a37 + 1.0;
+        r_[5] = -a16*a31*a39 - a16*a38;
+        r_[6] = -a29*a40 + a32*a36;
+        r_[7] = -a15*a37 + a16*a41;
+        r_[8] = -a15*a38 + a15*a41 + 1.0;
     }
-    for (i_ = 0; i_ < 9; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) + ((((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + ((r_[4]*0.0 + r_[5]*0.0) + (r_[6]*0.0 + r_[7]*0.0))) + r_[8]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 9; ++i_) {
         J[i_] = r_[0 + i_];
@@ -2365,57 +1995,44 @@ int wedge_billiard_left_poincare_jac_u(const double *x, const double *u_prev, co
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u_prev[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)wedge_billiard_tolerances(tol_);
+    const double a0 = u_prev[1] + p[1];
+    const double a1 = cos(a0);
+    const double a2 = sin(a0);
+    const double a3 = a1*x[1] + a2*x[2];
+    const double a4 = u[0] + p[1];
+    const double a5 = sin(a4);
+    const double a6 = cos(a4);
+    const double a7 = (1.0/((a1)));
+    const double a8 = a2*a7;
+    const double a9 = a8*x[0];
+    const double a10 = -a5*x[0] - a6*a9;
+    const double a11 = a6*x[1];
+    const double a12 = (1.0/2.0)*p[0];
+    const double a13 = (1.0/((impactgen_max_(fabs(a9), fabs(x[0])) + 1.0)));
+    const double a14 = u[1] + p[1];
+    const double a15 = sin(a14);
+    const double a16 = a15*x[0];
+    const double a17 = cos(a14);
+    const double a18 = -a16 + a17*a2*a7*x[0];
+    const double a19 = a17*x[1];
+    const double a20 = a15*x[2] + a19;
+    const double a32 = a17*x[0];
+    const double a33 = ((a2)*(a2))/((a1)*(a1));
+    const double a34 = a32*a33 + a32;
+    const double a37 = a15*x[1];
+    const double a39 = 2.0*a15;
+    const double a40 = 2.0*ud[1];
+    const double a43 = -a33*x[0] - x[0];
     {
-        const double a0 = u_prev[1] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = sin(a0);
-        const double a3 = a1*x[1] + a2*x[2];
-        const double a4 = u[0] + p[1];
-        const double a5 = sin(a4);
-        const double a6 = cos(a4);
-        const double a7 = (1.0/((a1)));
-        const double a8 = a2*a7*x[0];
-        const double a9 = -a5*x[0] - a6*a8;
-        const double a10 = (1.0/2.0)*p[0];
-        const double a11 = (1.0/((fmax(fabs(a8), fabs(x[0])) + 1.0)));
-        const double a12 = u[1] + p[1];
-        const double a13 = sin(a12);
-        const double a14 = cos(a12);
-        const double a15 = -a13*x[0] + a14*a2*a7*x[0];
         if (!(a3 + 1.1920928955078125e-07*fabs(a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a11*a9;
+            const double h_ = a10*a13;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a5*x[2] + a6*x[1], c2_ = a10*a5;
+            const double c0_ = on_guard_ ? 0.0 : (a10), c1_ = a11 - a5*x[2], c2_ = a12*a5;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -2439,9 +2056,9 @@ int wedge_billiard_left_poincare_jac_u(const double *x, const double *u_prev, co
         }
         {
             /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a11*a15;
+            const double h_ = a13*a18;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a15), c1_ = -a13*x[2] - a14*x[1], c2_ = a10*a13;
+            const double c0_ = on_guard_ ? 0.0 : (a18), c1_ = -a20, c2_ = a12*a15;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -2465,97 +2082,79 @@ int wedge_billiard_left_poincare_jac_u(const double *x, const double *u_prev, co
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = (1.0/2.0)*p[0]*((t_hit_)*(t_hit_));
-        const double b1 = -b0 + t_hit_*x[2] + x[0];
-        const double b2 = u_prev[1] + p[1];
-        const double b3 = cos(b2);
-        const double b4 = sin(b2);
-        const double b5 = b4*x[0]/b3;
-        const double b6 = -b5 + t_hit_*x[1];
-        const double b7 = (1.0/((fmax(fabs(b1), fabs(b6)) + 1.0)));
-        const double b8 = u[1] + p[1];
-        const double b9 = cos(b8);
-        const double b10 = sin(b8);
-        const double b11 = b1*b10 + b6*b9;
-        const double b12 = b10*b6;
-        const double b13 = -b1*b9 + b12;
-        const double b14 = b9*x[1];
-        const double b15 = -p[0]*t_hit_ + x[2];
-        const double b16 = b10*b15;
-        const double b17 = b14 + b16;
-        const double b18 = u[0] + p[1];
-        const double b19 = cos(b18);
-        const double b20 = sin(b18);
-        const double b21 = b9*x[0];
-        const double b22 = ((b4)*(b4))/((b3)*(b3));
-        const double b23 = b21*b22 + b21;
-        const double b24 = (1.0/((b10*p[0]*t_hit_ - b10*x[2] - b14)));
-        const double b25 = b15*b24;
-        const double b26 = b10*x[1];
-        const double b27 = b0*b9 - b10*b5 - b21 + t_hit_*(b26 - b9*x[2]);
-        const double b28 = 2.0*b10;
-        const double b29 = 2.0*ud[1];
-        const double b30 = -b28*p[0] - b29*(-b15*b9 + b26);
-        const double b31 = b24*b30*b9;
-        const double b32 = -b22*x[0] - x[0];
-        const double b33 = -2.0*b13*ud[1] + 2.0*b14 + 2.0*b16;
-        const double b34 = -b11*b29 + 2.0*b15*b9 - 2.0*b26;
-        const double b35 = 2.0*b1*b9 - 2.0*b12;
-        const double b36 = b24*(-b10*b30 - p[0]);
+        const double a21 = -a9 + t_hit_*x[1];
+        const double a22 = a12*((t_hit_)*(t_hit_));
+        const double a23 = -a22 + t_hit_*x[2] + x[0];
+        const double a24 = a15*a23 + a17*a21;
+        const double a25 = impactgen_max_(fabs(a21), fabs(a23));
+        const double a26 = a15*a21;
+        const double a27 = -a17*a23 + a26;
+        const double a28 = -p[0]*t_hit_ + x[2];
+        const double a29 = a15*a28;
+        const double a30 = a19 + a29;
+        const double a31 = (1.0/((a25 + 1.0)));
+        const double a35 = (1.0/((a15*p[0]*t_hit_ - a20)));
+        const double a36 = a28*a35;
+        const double a38 = -a16*a8 + a17*a22 - a32 + t_hit_*(-a17*x[2] + a37);
+        const double a41 = -a39*p[0] - a40*(-a17*a28 + a37);
+        const double a42 = a17*a35*a41;
+        const double a44 = 2.0*a19 - 2.0*a27*ud[1] + 2.0*a29;
+        const double a45 = 2.0*a17*a28 - a24*a40 - 2.0*a37;
+        const double a46 = 2.0*a17*a23 - 2.0*a26;
+        const double a47 = a35*(-a15*a41 - p[0]);
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 1;
-        if (best_ != 0 && fabs(b7*(-b1*b20 + b19*b6)) < tol_[0] && (-b15*b20 + b19*x[1]) > best_tol_) {
+        if (best_ != 0 && fabs(a31*(a21*a6 - a23*a5)) < tol_[0] && (a11 - a28*a5) > best_tol_) {
             ++n_at_;
         }
-        if (best_ != 1 && fabs(-b11*b7) < tol_[0] && (-b17) > best_tol_) {
+        if (best_ != 1 && fabs(-a24*a31) < tol_[0] && (-a30) > best_tol_) {
             ++n_at_;
             target_at_ = 1;
         }
         if (!target_at_) {
-            return IMPACTGEN_OTHER_GUARD;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
         }
         if (n_at_ > 0) {
-            return IMPACTGEN_SIMULTANEOUS;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_SIMULTANEOUS;
         }
-        if (!(-b7*fabs(b11) + 9.313225746154785e-10 > 0.0)) {
+        if (!(9.313225746154785e-10*a25 - fabs(a24) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b13*ud[1] - b17 > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a27*ud[1] - a30 > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
         r_[0] = 0.0;
-        r_[1] = -b23*b25;
+        r_[1] = -a34*a36;
         r_[2] = 0.0;
-        r_[3] = -b25*b27;
+        r_[3] = -a36*a38;
         r_[4] = 0.0;
         r_[5] = 0.0;
         r_[6] = 0.0;
-        r_[7] = b23*b31 + b28*b32*b9*ud[1];
+        r_[7] = a17*a39*a43*ud[1] + a34*a42;
         r_[8] = 0.0;
-        r_[9] = b10*b33 + b27*b31 - b34*b9;
+        r_[9] = a15*a44 - a17*a45 + a38*a42;
         r_[10] = 0.0;
-        r_[11] = -b35*b9;
+        r_[11] = -a17*a46;
         r_[12] = 0.0;
-        r_[13] = ((b10)*(b10))*b29*b32 - b23*b36;
+        r_[13] = ((a15)*(a15))*a40*a43 - a34*a47;
         r_[14] = 0.0;
-        r_[15] = -b10*b34 - b27*b36 - b33*b9;
+        r_[15] = -a15*a45 - a17*a44 - a38*a47;
         r_[16] = 0.0;
-        r_[17] = -b10*b35;
+        r_[17] = -a15*a46;
     }
-    for (i_ = 0; i_ < 18; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) + (((((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + ((r_[4]*0.0 + r_[5]*0.0) + (r_[6]*0.0 + r_[7]*0.0))) + (((r_[8]*0.0 + r_[9]*0.0) + (r_[10]*0.0 + r_[11]*0.0)) + ((r_[12]*0.0 + r_[13]*0.0) + (r_[14]*0.0 + r_[15]*0.0)))) + (r_[16]*0.0 + r_[17]*0.0)) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 18; ++i_) {
         J[i_] = r_[0 + i_];
@@ -2584,57 +2183,34 @@ int wedge_billiard_left_poincare_time(const double *x, const double *u_prev, con
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u_prev[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)wedge_billiard_tolerances(tol_);
+    const double a0 = u_prev[1] + p[1];
+    const double a1 = cos(a0);
+    const double a2 = sin(a0);
+    const double a3 = a1*x[1] + a2*x[2];
+    const double a4 = u[0] + p[1];
+    const double a5 = sin(a4);
+    const double a6 = cos(a4);
+    const double a7 = (1.0/((a1)));
+    const double a8 = a2*a7*x[0];
+    const double a9 = -a5*x[0] - a6*a8;
+    const double a10 = a6*x[1];
+    const double a11 = (1.0/2.0)*p[0];
+    const double a12 = (1.0/((impactgen_max_(fabs(a8), fabs(x[0])) + 1.0)));
+    const double a13 = u[1] + p[1];
+    const double a14 = sin(a13);
+    const double a15 = cos(a13);
+    const double a16 = -a14*x[0] + a15*a2*a7*x[0];
+    const double a17 = a15*x[1];
     {
-        const double a0 = u_prev[1] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = sin(a0);
-        const double a3 = a1*x[1] + a2*x[2];
-        const double a4 = u[0] + p[1];
-        const double a5 = sin(a4);
-        const double a6 = cos(a4);
-        const double a7 = (1.0/((a1)));
-        const double a8 = a2*a7*x[0];
-        const double a9 = -a5*x[0] - a6*a8;
-        const double a10 = (1.0/2.0)*p[0];
-        const double a11 = (1.0/((fmax(fabs(a8), fabs(x[0])) + 1.0)));
-        const double a12 = u[1] + p[1];
-        const double a13 = sin(a12);
-        const double a14 = cos(a12);
-        const double a15 = -a13*x[0] + a14*a2*a7*x[0];
         if (!(a3 + 1.1920928955078125e-07*fabs(a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a11*a9;
+            const double h_ = a12*a9;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a5*x[2] + a6*x[1], c2_ = a10*a5;
+            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = a10 - a5*x[2], c2_ = a11*a5;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -2658,9 +2234,9 @@ int wedge_billiard_left_poincare_time(const double *x, const double *u_prev, con
         }
         {
             /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a11*a15;
+            const double h_ = a12*a16;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a15), c1_ = -a13*x[2] - a14*x[1], c2_ = a10*a13;
+            const double c0_ = on_guard_ ? 0.0 : (a16), c1_ = -a14*x[2] - a17, c2_ = a11*a14;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -2684,56 +2260,49 @@ int wedge_billiard_left_poincare_time(const double *x, const double *u_prev, con
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = -1.0/2.0*p[0]*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
-        const double b1 = u_prev[1] + p[1];
-        const double b2 = t_hit_*x[1] - x[0]*sin(b1)/cos(b1);
-        const double b3 = (1.0/((fmax(fabs(b0), fabs(b2)) + 1.0)));
-        const double b4 = u[1] + p[1];
-        const double b5 = cos(b4);
-        const double b6 = sin(b4);
-        const double b7 = b0*b6 + b2*b5;
-        const double b8 = -p[0]*t_hit_ + x[2];
-        const double b9 = b5*x[1] + b6*b8;
-        const double b10 = u[0] + p[1];
-        const double b11 = cos(b10);
-        const double b12 = sin(b10);
+        const double a18 = -a8 + t_hit_*x[1];
+        const double a19 = -a11*((t_hit_)*(t_hit_)) + t_hit_*x[2] + x[0];
+        const double a20 = a14*a19 + a15*a18;
+        const double a21 = impactgen_max_(fabs(a18), fabs(a19));
+        const double a22 = -p[0]*t_hit_ + x[2];
+        const double a23 = a14*a22 + a17;
+        const double a24 = (1.0/((a21 + 1.0)));
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 1;
-        if (best_ != 0 && fabs(b3*(-b0*b12 + b11*b2)) < tol_[0] && (b11*x[1] - b12*b8) > best_tol_) {
+        if (best_ != 0 && fabs(a24*(a18*a6 - a19*a5)) < tol_[0] && (a10 - a22*a5) > best_tol_) {
             ++n_at_;
         }
-        if (best_ != 1 && fabs(-b3*b7) < tol_[0] && (-b9) > best_tol_) {
+        if (best_ != 1 && fabs(-a20*a24) < tol_[0] && (-a23) > best_tol_) {
             ++n_at_;
             target_at_ = 1;
         }
         if (!target_at_) {
-            return IMPACTGEN_OTHER_GUARD;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
         }
         if (n_at_ > 0) {
-            return IMPACTGEN_SIMULTANEOUS;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_SIMULTANEOUS;
         }
-        if (!(-b3*fabs(b7) + 9.313225746154785e-10 > 0.0)) {
+        if (!(9.313225746154785e-10*a21 - fabs(a20) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(-b9 + ud[1]*(-b0*b5 + b2*b6) > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(-a23 + ud[1]*(a14*a18 - a15*a19) > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
         r_[0] = t_hit_;
     }
-    for (i_ = 0; i_ < 1; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) + (r_[0]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 1; ++i_) {
         t_return[i_] = r_[0 + i_];
@@ -2762,57 +2331,37 @@ int wedge_billiard_left_poincare_time_grad(const double *x, const double *u_prev
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u_prev[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)wedge_billiard_tolerances(tol_);
+    const double a0 = u_prev[1] + p[1];
+    const double a1 = cos(a0);
+    const double a2 = sin(a0);
+    const double a3 = a1*x[1] + a2*x[2];
+    const double a4 = u[0] + p[1];
+    const double a5 = sin(a4);
+    const double a6 = cos(a4);
+    const double a7 = (1.0/((a1)));
+    const double a8 = a2*a7;
+    const double a9 = a8*x[0];
+    const double a10 = -a5*x[0] - a6*a9;
+    const double a11 = a6*x[1];
+    const double a12 = (1.0/2.0)*p[0];
+    const double a13 = (1.0/((impactgen_max_(fabs(a9), fabs(x[0])) + 1.0)));
+    const double a14 = u[1] + p[1];
+    const double a15 = sin(a14);
+    const double a16 = cos(a14);
+    const double a17 = -a15*x[0] + a16*a2*a7*x[0];
+    const double a18 = a16*x[1];
+    const double a19 = a15*x[2] + a18;
+    const double a30 = a16*x[0];
     {
-        const double a0 = u_prev[1] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = sin(a0);
-        const double a3 = a1*x[1] + a2*x[2];
-        const double a4 = u[0] + p[1];
-        const double a5 = sin(a4);
-        const double a6 = cos(a4);
-        const double a7 = (1.0/((a1)));
-        const double a8 = a2*a7*x[0];
-        const double a9 = -a5*x[0] - a6*a8;
-        const double a10 = (1.0/2.0)*p[0];
-        const double a11 = (1.0/((fmax(fabs(a8), fabs(x[0])) + 1.0)));
-        const double a12 = u[1] + p[1];
-        const double a13 = sin(a12);
-        const double a14 = cos(a12);
-        const double a15 = -a13*x[0] + a14*a2*a7*x[0];
         if (!(a3 + 1.1920928955078125e-07*fabs(a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a11*a9;
+            const double h_ = a10*a13;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a5*x[2] + a6*x[1], c2_ = a10*a5;
+            const double c0_ = on_guard_ ? 0.0 : (a10), c1_ = a11 - a5*x[2], c2_ = a12*a5;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -2836,9 +2385,9 @@ int wedge_billiard_left_poincare_time_grad(const double *x, const double *u_prev
         }
         {
             /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a11*a15;
+            const double h_ = a13*a17;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a15), c1_ = -a13*x[2] - a14*x[1], c2_ = a10*a13;
+            const double c0_ = on_guard_ ? 0.0 : (a17), c1_ = -a19, c2_ = a12*a15;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -2862,73 +2411,60 @@ int wedge_billiard_left_poincare_time_grad(const double *x, const double *u_prev
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = (1.0/2.0)*p[0]*((t_hit_)*(t_hit_));
-        const double b1 = -b0 + t_hit_*x[2] + x[0];
-        const double b2 = u_prev[1] + p[1];
-        const double b3 = cos(b2);
-        const double b4 = (1.0/((b3)));
-        const double b5 = sin(b2);
-        const double b6 = b4*b5;
-        const double b7 = -b6*x[0] + t_hit_*x[1];
-        const double b8 = (1.0/((fmax(fabs(b1), fabs(b7)) + 1.0)));
-        const double b9 = u[1] + p[1];
-        const double b10 = cos(b9);
-        const double b11 = sin(b9);
-        const double b12 = b1*b11 + b10*b7;
-        const double b13 = b10*x[1];
-        const double b14 = -p[0]*t_hit_ + x[2];
-        const double b15 = b11*b14 + b13;
-        const double b16 = u[0] + p[1];
-        const double b17 = cos(b16);
-        const double b18 = sin(b16);
-        const double b19 = (1.0/((b11*p[0]*t_hit_ - b11*x[2] - b13)));
-        const double b20 = b19*t_hit_;
-        const double b21 = b10*x[0];
+        const double a20 = -a9 + t_hit_*x[1];
+        const double a21 = a12*((t_hit_)*(t_hit_));
+        const double a22 = -a21 + t_hit_*x[2] + x[0];
+        const double a23 = a15*a22 + a16*a20;
+        const double a24 = impactgen_max_(fabs(a20), fabs(a22));
+        const double a25 = -p[0]*t_hit_ + x[2];
+        const double a26 = a15*a25 + a18;
+        const double a27 = (1.0/((a24 + 1.0)));
+        const double a28 = (1.0/((a15*p[0]*t_hit_ - a19)));
+        const double a29 = a28*t_hit_;
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 1;
-        if (best_ != 0 && fabs(b8*(-b1*b18 + b17*b7)) < tol_[0] && (-b14*b18 + b17*x[1]) > best_tol_) {
+        if (best_ != 0 && fabs(a27*(a20*a6 - a22*a5)) < tol_[0] && (a11 - a25*a5) > best_tol_) {
             ++n_at_;
         }
-        if (best_ != 1 && fabs(-b12*b8) < tol_[0] && (-b15) > best_tol_) {
+        if (best_ != 1 && fabs(-a23*a27) < tol_[0] && (-a26) > best_tol_) {
             ++n_at_;
             target_at_ = 1;
         }
         if (!target_at_) {
-            return IMPACTGEN_OTHER_GUARD;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
         }
         if (n_at_ > 0) {
-            return IMPACTGEN_SIMULTANEOUS;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_SIMULTANEOUS;
         }
-        if (!(-b8*fabs(b12) + 9.313225746154785e-10 > 0.0)) {
+        if (!(9.313225746154785e-10*a24 - fabs(a23) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(-b15 + ud[1]*(-b1*b10 + b11*b7) > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(-a26 + ud[1]*(a15*a20 - a16*a22) > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b19*(-b10*b6 + b11);
-        r_[1] = b10*b20;
-        r_[2] = b11*b20;
+        r_[0] = a28*(a15 - a16*a8);
+        r_[1] = a16*a29;
+        r_[2] = a15*a29;
         r_[3] = 0.0;
-        r_[4] = b19*(-b21 - b21*((b5)*(b5))/((b3)*(b3)));
+        r_[4] = a28*(-a30 - ((a2)*(a2))*a30/((a1)*(a1)));
         r_[5] = 0.0;
-        r_[6] = b19*(-b0*b10 + b11*b4*b5*x[0] + b21 - t_hit_*(-b10*x[2] + b11*x[1]));
+        r_[6] = a28*(a15*a2*a7*x[0] - a16*a21 + a30 - t_hit_*(a15*x[1] - a16*x[2]));
         r_[7] = 0.0;
         r_[8] = 0.0;
     }
-    for (i_ = 0; i_ < 9; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) + ((((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + ((r_[4]*0.0 + r_[5]*0.0) + (r_[6]*0.0 + r_[7]*0.0))) + r_[8]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 9; ++i_) {
         g[i_] = r_[0 + i_];
@@ -2957,57 +2493,48 @@ int wedge_billiard_left_poincare_step(const double *x, const double *u_prev, con
     double tol_[2]; /* GUARD_TOL, GRAZING_TOL */
     double best_t_ = 0.0, best_rate_ = 0.0, best_tol_ = 0.0;
     int best_ = -1, contact_ = 0;
-    for (i_ = 0; i_ < 3; ++i_) {
-        if (!isfinite(x[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u_prev[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(u[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(ud[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
-    for (i_ = 0; i_ < 2; ++i_) {
-        if (!isfinite(p[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
-    }
     (void)wedge_billiard_tolerances(tol_);
+    const double a0 = u_prev[1] + p[1];
+    const double a1 = cos(a0);
+    const double a2 = sin(a0);
+    const double a3 = a1*x[1] + a2*x[2];
+    const double a4 = u[0] + p[1];
+    const double a5 = sin(a4);
+    const double a6 = cos(a4);
+    const double a7 = (1.0/((a1)));
+    const double a8 = a2*a7;
+    const double a9 = a8*x[0];
+    const double a10 = -a5*x[0] - a6*a9;
+    const double a11 = a6*x[1];
+    const double a12 = (1.0/2.0)*p[0];
+    const double a13 = (1.0/((impactgen_max_(fabs(a9), fabs(x[0])) + 1.0)));
+    const double a14 = u[1] + p[1];
+    const double a15 = sin(a14);
+    const double a16 = a15*x[0];
+    const double a17 = cos(a14);
+    const double a18 = -a16 + a17*a2*a7*x[0];
+    const double a19 = a17*x[1];
+    const double a20 = a15*x[2] + a19;
+    const double a37 = a15 - a17*a2*a7;
+    const double a41 = -a15*a8 - a17;
+    const double a42 = 2.0*a17*ud[1];
+    const double a43 = 2.0*a15;
+    const double a44 = a15*x[1];
+    const double a45 = 2.0*ud[1];
+    const double a48 = a43*ud[1];
+    const double a56 = a17*x[0];
+    const double a57 = ((a2)*(a2))/((a1)*(a1));
+    const double a58 = a56*a57 + a56;
+    const double a62 = -a57*x[0] - x[0];
     {
-        const double a0 = u_prev[1] + p[1];
-        const double a1 = cos(a0);
-        const double a2 = sin(a0);
-        const double a3 = a1*x[1] + a2*x[2];
-        const double a4 = u[0] + p[1];
-        const double a5 = sin(a4);
-        const double a6 = cos(a4);
-        const double a7 = (1.0/((a1)));
-        const double a8 = a2*a7*x[0];
-        const double a9 = -a5*x[0] - a6*a8;
-        const double a10 = (1.0/2.0)*p[0];
-        const double a11 = (1.0/((fmax(fabs(a8), fabs(x[0])) + 1.0)));
-        const double a12 = u[1] + p[1];
-        const double a13 = sin(a12);
-        const double a14 = cos(a12);
-        const double a15 = -a13*x[0] + a14*a2*a7*x[0];
         if (!(a3 + 1.1920928955078125e-07*fabs(a3) + 1.1920928955078125e-07 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         {
             /* guard right: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a11*a9;
+            const double h_ = a10*a13;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a9), c1_ = -a5*x[2] + a6*x[1], c2_ = a10*a5;
+            const double c0_ = on_guard_ ? 0.0 : (a10), c1_ = a11 - a5*x[2], c2_ = a12*a5;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -3031,9 +2558,9 @@ int wedge_billiard_left_poincare_step(const double *x, const double *u_prev, con
         }
         {
             /* guard left: h_ = h(q0, u) / (1 + max|q0|); on it iff |h_| < GUARD_TOL (then c0 = 0) */
-            const double h_ = a11*a15;
+            const double h_ = a13*a18;
             const int on_guard_ = fabs(h_) < tol_[0];
-            const double c0_ = on_guard_ ? 0.0 : (a15), c1_ = -a13*x[2] - a14*x[1], c2_ = a10*a13;
+            const double c0_ = on_guard_ ? 0.0 : (a18), c1_ = -a20, c2_ = a12*a15;
             const double tol_r_ = tol_[1] * impactgen_rate_scale(c0_, c1_, c2_);
             double t_c_, rate_c_;
             if (!isfinite(h_) || h_ >= tol_[0]) {
@@ -3057,138 +2584,114 @@ int wedge_billiard_left_poincare_step(const double *x, const double *u_prev, con
         }
     }
     if (contact_) {
-        return IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_CONTACT; /* after every guard's DOMAIN checks, as derive/poincare.py */
     }
     if (best_ < 0) {
-        return IMPACTGEN_NO_IMPACT;
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
     }
     if (best_rate_ <= best_tol_) {
-        return IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
+        return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_GRAZING; /* normal rate <= GRAZING_TOL (1 + |c1| + 2 sqrt|c0 c2|) */
     }
     {
         const double t_hit_ = best_t_;
-        const double b0 = (1.0/2.0)*p[0]*((t_hit_)*(t_hit_));
-        const double b1 = -b0 + t_hit_*x[2] + x[0];
-        const double b2 = u_prev[1] + p[1];
-        const double b3 = cos(b2);
-        const double b4 = (1.0/((b3)));
-        const double b5 = sin(b2);
-        const double b6 = b4*b5;
-        const double b7 = b6*x[0];
-        const double b8 = -b7 + t_hit_*x[1];
-        const double b9 = (1.0/((fmax(fabs(b1), fabs(b8)) + 1.0)));
-        const double b10 = u[1] + p[1];
-        const double b11 = cos(b10);
-        const double b12 = sin(b10);
-        const double b13 = b1*b12 + b11*b8;
-        const double b14 = b12*b8;
-        const double b15 = -b1*b11 + b14;
-        const double b16 = b11*x[1];
-        const double b17 = p[0]*t_hit_ - x[2];
-        const double b18 = -b17;
-        const double b19 = b12*b18;
-        const double b20 = b16 + b19;
-        const double b21 = u[0] + p[1];
-        const double b22 = cos(b21);
-        const double b23 = sin(b21);
-        const double b24 = -2.0*b15*ud[1] + 2.0*b16 + 2.0*b19;
-        const double b25 = b11*b24;
-        const double b26 = b12*b24;
-        const double b27 = (1.0/((b12*p[0]*t_hit_ - b12*x[2] - b16)));
-        const double b28 = -b11*b4*b5 + b12;
-        const double b29 = -b27*b28;
-        const double b30 = b11*b18;
-        const double b31 = b27*t_hit_;
-        const double b32 = -b11 - b12*b6;
-        const double b33 = 2.0*b11*ud[1];
-        const double b34 = 2.0*b12;
-        const double b35 = b12*x[1];
-        const double b36 = 2.0*ud[1];
-        const double b37 = -b34*p[0] - b36*(-b30 + b35);
-        const double b38 = b11*b37;
-        const double b39 = b34*ud[1];
-        const double b40 = 2.0*b11 - b39*t_hit_;
-        const double b41 = b33*t_hit_ + b34;
-        const double b42 = b12*b37;
-        const double b43 = b11*b31;
-        const double b44 = -b42 - p[0];
-        const double b45 = b27*b44;
-        const double b46 = b45*t_hit_;
-        const double b47 = b11*x[0];
-        const double b48 = ((b5)*(b5))/((b3)*(b3));
-        const double b49 = b47*b48 + b47;
-        const double b50 = b18*b27;
-        const double b51 = b0*b11 - b12*b7 - b47 + t_hit_*(-b11*x[2] + b35);
-        const double b52 = b27*b38;
-        const double b53 = -b48*x[0] - x[0];
-        const double b54 = 2.0*b11*b18 - b13*b36 - 2.0*b35;
-        const double b55 = 2.0*b1*b11 - 2.0*b14;
+        const double a21 = -a9 + t_hit_*x[1];
+        const double a22 = a12*((t_hit_)*(t_hit_));
+        const double a23 = -a22 + t_hit_*x[2] + x[0];
+        const double a24 = a15*a23 + a17*a21;
+        const double a25 = impactgen_max_(fabs(a21), fabs(a23));
+        const double a26 = a15*a21;
+        const double a27 = -a17*a23 + a26;
+        const double a28 = p[0]*t_hit_ - x[2];
+        const double a29 = -a28;
+        const double a30 = a15*a29;
+        const double a31 = a19 + a30;
+        const double a32 = (1.0/((a25 + 1.0)));
+        const double a33 = 2.0*a19 - 2.0*a27*ud[1] + 2.0*a30;
+        const double a34 = a17*a33;
+        const double a35 = a15*a33;
+        const double a36 = (1.0/((a15*p[0]*t_hit_ - a20)));
+        const double a38 = -a36*a37;
+        const double a39 = a17*a29;
+        const double a40 = a36*t_hit_;
+        const double a46 = -a43*p[0] - a45*(-a39 + a44);
+        const double a47 = a17*a46;
+        const double a49 = 2.0*a17 - a48*t_hit_;
+        const double a50 = a42*t_hit_ + a43;
+        const double a51 = a15*a46;
+        const double a52 = a17*a40;
+        const double a53 = -a51 - p[0];
+        const double a54 = a36*a53;
+        const double a55 = a54*t_hit_;
+        const double a59 = a29*a36;
+        const double a60 = -a16*a8 + a17*a22 - a56 + t_hit_*(-a17*x[2] + a44);
+        const double a61 = a36*a47;
+        const double a63 = 2.0*a17*a29 - a24*a45 - 2.0*a44;
+        const double a64 = 2.0*a17*a23 - 2.0*a26;
         /* Another guard the hit is also on (|h| / (1 + max|q|) < GUARD_TOL) and approaches: simultaneous. */
         int n_at_ = 0, target_at_ = best_ == 1;
-        if (best_ != 0 && fabs(b9*(-b1*b23 + b22*b8)) < tol_[0] && (-b18*b23 + b22*x[1]) > best_tol_) {
+        if (best_ != 0 && fabs(a32*(a21*a6 - a23*a5)) < tol_[0] && (a11 - a29*a5) > best_tol_) {
             ++n_at_;
         }
-        if (best_ != 1 && fabs(-b13*b9) < tol_[0] && (-b20) > best_tol_) {
+        if (best_ != 1 && fabs(-a24*a32) < tol_[0] && (-a31) > best_tol_) {
             ++n_at_;
             target_at_ = 1;
         }
         if (!target_at_) {
-            return IMPACTGEN_OTHER_GUARD;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_OTHER_GUARD;
         }
         if (n_at_ > 0) {
-            return IMPACTGEN_SIMULTANEOUS;
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_SIMULTANEOUS;
         }
-        if (!(-b9*fabs(b13) + 9.313225746154785e-10 > 0.0)) {
+        if (!(9.313225746154785e-10*a25 - fabs(a24) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
-        if (!(b15*ud[1] - b20 > 0.0)) {
-            return IMPACTGEN_NO_IMPACT;
+        if (!(a27*ud[1] - a31 > 0.0)) {
+            return (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) != 0.0) ? IMPACTGEN_DOMAIN : IMPACTGEN_NO_IMPACT;
         }
-        r_[0] = b1;
-        r_[1] = -b25 + x[1];
-        r_[2] = -b17 - b26;
-        r_[3] = -b18*b29 + 1.0;
-        r_[4] = b30*b31;
-        r_[5] = b19*b31 + t_hit_;
-        r_[6] = b29*b38 + b32*b33;
-        r_[7] = -((b11)*(b11))*b31*b37 - b11*b40 + 1.0;
-        r_[8] = -b11*b41 - b42*b43;
-        r_[9] = -b29*b44 + b32*b39;
-        r_[10] = b11*b46 - b12*b40;
-        r_[11] = -b12*b41 + b12*b46 + 1.0;
+        r_[0] = a23;
+        r_[1] = -a34 + x[1];
+        r_[2] = -a28 - a35;
+        r_[3] = -a29*a38 + 1.0;
+        r_[4] = a39*a40;
+        r_[5] = a30*a40 + t_hit_;
+        r_[6] = a38*a47 + a41*a42;
+        r_[7] = -((a17)*(a17))*a40*a46 - a17*a49 + 1.0;
+        r_[8] = -a17*a50 - a51*a52;
+        r_[9] = -a38*a53 + a41*a48;
+        r_[10] = -a15*a49 + a17*a55;
+        r_[11] = -a15*a50 + a15*a55 + 1.0;
         r_[12] = 0.0;
-        r_[13] = -b49*b50;
+        r_[13] = -a58*a59;
         r_[14] = 0.0;
-        r_[15] = -b50*b51;
+        r_[15] = -a59*a60;
         r_[16] = 0.0;
         r_[17] = 0.0;
         r_[18] = 0.0;
-        r_[19] = b12*b33*b53 + b49*b52;
+        r_[19] = a15*a42*a62 + a58*a61;
         r_[20] = 0.0;
-        r_[21] = -b11*b54 + b26 + b51*b52;
+        r_[21] = -a17*a63 + a35 + a60*a61;
         r_[22] = 0.0;
-        r_[23] = -b11*b55;
+        r_[23] = -a17*a64;
         r_[24] = 0.0;
-        r_[25] = ((b12)*(b12))*b36*b53 - b45*b49;
+        r_[25] = ((a15)*(a15))*a45*a62 - a54*a58;
         r_[26] = 0.0;
-        r_[27] = -b12*b54 - b25 - b45*b51;
+        r_[27] = -a15*a63 - a34 - a54*a60;
         r_[28] = 0.0;
-        r_[29] = -b12*b55;
+        r_[29] = -a15*a64;
         r_[30] = t_hit_;
-        r_[31] = b27*b28;
-        r_[32] = b43;
-        r_[33] = b12*b31;
+        r_[31] = a36*a37;
+        r_[32] = a52;
+        r_[33] = a15*a40;
         r_[34] = 0.0;
-        r_[35] = -b27*b49;
+        r_[35] = -a36*a58;
         r_[36] = 0.0;
-        r_[37] = -b27*b51;
+        r_[37] = -a36*a60;
         r_[38] = 0.0;
         r_[39] = 0.0;
     }
-    for (i_ = 0; i_ < 40; ++i_) {
-        if (!isfinite(r_[i_])) {
-            return IMPACTGEN_DOMAIN;
-        }
+    /* every input element and every output finite, in one test */
+    if (((((x[0]*0.0 + x[1]*0.0) + (x[2]*0.0 + u_prev[0]*0.0)) + ((u_prev[1]*0.0 + u[0]*0.0) + (u[1]*0.0 + ud[0]*0.0))) + ((ud[1]*0.0 + p[0]*0.0) + p[1]*0.0)) + (impactgen_zeros_(r_, 40)) != 0.0) {
+        return IMPACTGEN_DOMAIN;
     }
     for (i_ = 0; i_ < 3; ++i_) {
         x_next[i_] = r_[0 + i_];

@@ -198,6 +198,13 @@ int wedge_billiard_flight(const double *q0, const double *qd0, const double *u, 
  */
 int wedge_billiard_right_poincare(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next);
 int wedge_billiard_right_poincare_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, int *status);
+/*
+ * wedge_billiard_right_poincare_n: k steps of wedge_billiard_right_poincare from x (value only, no Jacobian), one call for a whole run:
+ * step j (0-based) flies with u[j] (rows of 2) and resets with ud[j]; its lift uses u_prev for
+ * j = 0 and u[j - 1] after. x_traj (out): k rows of 3, x_1 ... x_k; on a failing step the rows
+ * written so far stay, *steps (NULL-able) is their number and the step's status is returned.
+ */
+int wedge_billiard_right_poincare_n(size_t k, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_traj, size_t *steps);
 
 /*
  * wedge_billiard_right_poincare_jac_x: Jacobian of wedge_billiard_right_poincare with respect to x (implicit function theorem through t*).
@@ -280,6 +287,13 @@ int wedge_billiard_right_poincare_step_batch(size_t n, const double *x, const do
  */
 int wedge_billiard_left_poincare(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next);
 int wedge_billiard_left_poincare_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, int *status);
+/*
+ * wedge_billiard_left_poincare_n: k steps of wedge_billiard_left_poincare from x (value only, no Jacobian), one call for a whole run:
+ * step j (0-based) flies with u[j] (rows of 2) and resets with ud[j]; its lift uses u_prev for
+ * j = 0 and u[j - 1] after. x_traj (out): k rows of 3, x_1 ... x_k; on a failing step the rows
+ * written so far stay, *steps (NULL-able) is their number and the step's status is returned.
+ */
+int wedge_billiard_left_poincare_n(size_t k, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_traj, size_t *steps);
 
 /*
  * wedge_billiard_left_poincare_jac_x: Jacobian of wedge_billiard_left_poincare with respect to x (implicit function theorem through t*).

@@ -1,0 +1,219 @@
+"""The Python API on the compiled generated code: built once per model and cached.
+
+:func:`poincare_step` is :func:`derive.orbits.poincare_step` (the uncontrolled Poincaré map
+of paper 1 §VI and paper 2 eqs. (2)-(3) on a reduced section state) evaluated by the
+model's generated C when a C compiler is present: the map and its Jacobian by
+``NAME_GUARD_poincare_step`` (value and Jacobians fused), simulations by
+``NAME_GUARD_poincare_n`` (k steps in one call, no Jacobian); the symbolic/NumPy map
+otherwise (``backend="python"``, or no compiler, or a model or section the generated code
+does not cover: numerically integrated flights, guard sequences).  The result says which
+(``ReducedPoincare.backend``).
+
+:func:`library` renders, compiles and caches a model's library.  The cache key is the
+model's hash (``ImpactModel.hash``) and a fingerprint of the generator itself (the sources
+of ``derive``, ``impactgen.codegen`` and ``templates``), so a changed model or a changed
+impactgen never reuses stale code.  The cache lives in ``$IMPACTGEN_CACHE``, else
+``$XDG_CACHE_HOME/impactgen``, else ``~/.cache/impactgen``; each entry is an ordinary
+impactgen output directory (written atomically under its lock by
+:func:`impactgen.output.write_atomic`, built by :func:`verify.cbuild.build`), so
+concurrent users of one cache never see half a library, and a directory someone else
+changed is refused, never overwritten.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import replace
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+from derive.errors import UnsupportedModelError
+from derive.model import ImpactModel
+from derive.orbits import ReducedPoincare
+from derive.orbits import poincare_step as python_poincare_step
+from derive.return_maps import FullSection
+
+ROOT = Path(__file__).resolve().parent.parent
+BACKENDS = ("auto", "c", "python")
+#: How long :func:`library` waits for another process writing the same cache entry (seconds).
+LOCK_WAIT = 600.0
+#: impactgen.output's message for a directory another process holds.
+BUSY = "is being written by another impactgen process"
+
+
+class CompiledUnavailable(Exception):
+    """``backend="c"`` was asked for and the compiled code cannot serve (one line: why)."""
+
+
+def cache_root() -> Path:
+    """Where compiled models are cached (see the module docstring)."""
+    env = os.environ.get("IMPACTGEN_CACHE")
+    if env:
+        return Path(env)
+    xdg = os.environ.get("XDG_CACHE_HOME")
+    return (Path(xdg) if xdg else Path.home() / ".cache") / "impactgen"
+
+
+@cache
+def generator_fingerprint() -> str:
+    """sha256 over the generator's sources: derive/, impactgen/codegen.py and templates/."""
+    h = hashlib.sha256()
+    files = sorted(
+        [
+            *(ROOT / "derive").rglob("*.py"),
+            *(ROOT / "derive" / "models").rglob("*.toml"),
+            ROOT / "impactgen" / "codegen.py",
+            *(ROOT / "templates").rglob("*.jinja"),
+        ]
+    )
+    for f in files:
+        h.update(str(f.relative_to(ROOT)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+def cache_dir(model: ImpactModel) -> Path:
+    """The model's entry in the cache."""
+    key = hashlib.sha256(f"{model.hash}:{generator_fingerprint()}".encode()).hexdigest()[:20]
+    return cache_root() / f"{model.name}-{key}"
+
+
+def _cached(directory: Path, model: ImpactModel) -> bool:
+    from impactgen.output import foreign_files
+
+    lib = directory / f"lib{model.name}.so"
+    try:
+        manifest = json.loads((directory / "manifest.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return manifest.get("model_hash") == model.hash and lib.is_file() and not foreign_files(directory)
+
+
+def library(model: ImpactModel, directory: Path | None = None):  # type: ignore[no-untyped-def]
+    """The model's compiled library (verify.cbuild.CLibrary), from the cache or built into it.
+
+    Raises:
+        CompiledUnavailable: no C compiler, impactgen generates no code for this model, the
+            code does not compile, or the cache entry is not impactgen's unchanged output.
+    """
+    from impactgen import codegen
+    from impactgen.output import OutputError
+    from verify.cbuild import BuildError, CLibrary, build, compiler
+
+    if compiler() is None:
+        raise CompiledUnavailable("no C compiler (cc, gcc or clang on PATH, or $CC)")
+    out = cache_dir(model) if directory is None else Path(directory)
+    files = None
+    deadline = time.monotonic() + LOCK_WAIT
+    while not _cached(out, model):
+        if files is None:
+            try:
+                files = codegen.render(model)
+            except UnsupportedModelError as exc:
+                raise CompiledUnavailable(f"impactgen generates no code for this model: {exc.message}") from None
+        try:
+            codegen.write_atomic(files, out)
+            build(out)
+        except (OutputError, BuildError, OSError) as exc:
+            if BUSY in str(exc) and time.monotonic() < deadline:
+                time.sleep(0.2)  # another process is writing this entry: wait for it, then look again
+                continue
+            raise CompiledUnavailable(f"cannot build the compiled model in {out}: {exc}") from None
+    return CLibrary(out)
+
+
+def poincare_step(
+    model: ImpactModel,
+    sequence: Sequence[str] | None = None,
+    drop_cyclic: bool = True,
+    parameters: Sequence[float] | None = None,
+    eliminate: str | None = None,
+    backend: str = "auto",
+) -> ReducedPoincare:
+    """:func:`derive.orbits.poincare_step` on the compiled code where it can (module docstring).
+
+    ``backend``: ``"auto"`` (compiled when possible, else the Python map), ``"c"`` (compiled or
+    :class:`CompiledUnavailable`), ``"python"`` (the symbolic/NumPy map).
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    reduced = python_poincare_step(model, sequence, drop_cyclic, parameters, eliminate)
+    if backend == "python":
+        return reduced
+    try:
+        return compiled_section(model, reduced, parameters)
+    except CompiledUnavailable:
+        if backend == "c":
+            raise
+        return reduced
+
+
+def compiled_section(
+    model: ImpactModel, reduced: ReducedPoincare, parameters: Sequence[float] | None = None
+) -> ReducedPoincare:
+    """``reduced`` with its step, value and simulation on the compiled code.
+
+    Raises:
+        CompiledUnavailable: as :func:`library`, or the section is not one the generated code
+            has (a sequence of guards, or a numerically integrated flight).
+    """
+    from verify.cbuild import CompiledPoincare
+
+    if reduced.sequence != [reduced.guard]:
+        raise CompiledUnavailable(
+            f"the generated code has single-impact maps only, not the sequence {reduced.sequence}"
+        )
+    name = f"{model.name}_{reduced.guard}_poincare"
+    lib = library(model)
+    if name not in lib.functions:
+        raise CompiledUnavailable(f"the generated code has no {name} (numerically integrated flights have none)")
+    if lib.manifest.get("model_hash") != model.hash:
+        raise CompiledUnavailable(f"{lib.directory} holds another model")
+    cp = CompiledPoincare(lib, reduced, model.parameter_values if parameters is None else parameters)
+    return replace(reduced, step=cp.step, value=cp.value, iterate=cp.iterate, backend="c")
+
+
+def full_section(
+    model: ImpactModel,
+    sequence: Sequence[str] | None = None,
+    drop_cyclic: bool = True,
+    parameters: Sequence[float] | None = None,
+    t_max: float = 50.0,
+    backend: str = "auto",
+) -> FullSection:
+    """:class:`derive.return_maps.FullSection` (the full-state impact map) on the compiled impact map
+    ``NAME_impact_jac`` of a numerically integrated model where it can (``backend`` as in
+    :func:`poincare_step`; ``section.compiled`` says which path serves).  Closed-form models have no
+    compiled full-state map and keep the Python one."""
+    from verify.cbuild import FlightOptions, ImpactMap
+
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    section = FullSection(model, sequence, drop_cyclic, parameters, t_max)
+    if backend == "python":
+        return section
+    try:
+        lib = library(model)
+        if not any(f["kind"] == "rk_flight" and f.get("impact_map") for f in lib.manifest["functions"]):
+            raise CompiledUnavailable(
+                "the generated code has no full-state impact map for this model "
+                "(closed-form flights, or more coordinates than derive.specs.IMPACT_MAP_MAX_N)"
+            )
+    except CompiledUnavailable:
+        if backend == "c":
+            raise
+        return section
+    impact_map = ImpactMap(lib)
+    options = FlightOptions.defaults(t_max=t_max)  # the same horizon as the Python flight
+
+    def on_horizon(z: Any, u: Any, ud: Any, p: Any, target: int = -1, jacobian: bool = False) -> Any:
+        return impact_map(z, u, ud, p, target=target, options=options, jacobian=jacobian)
+
+    on_horizon.status_name = impact_map.status_name  # type: ignore[attr-defined]
+    section.use_compiled(on_horizon)
+    return section

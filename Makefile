@@ -36,6 +36,7 @@ clean:
 bench: $(STAMP)
 	$(BIN)/python benchmarks/reset_size.py
 	$(BIN)/python benchmarks/codegen_bench.py
+	$(BIN)/python benchmarks/python_loop_bench.py
 	$(BIN)/python benchmarks/stability_bench.py
 	$(BIN)/python benchmarks/controllability_bench.py
 	$(BIN)/python benchmarks/chain_bench.py

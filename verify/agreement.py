@@ -15,12 +15,22 @@ compared:
   Jacobians central finite differences of the C map and CasADi automatic
   differentiation of the CasADi map.
 
+Numerically integrated models (a flight of kind ``rk_flight``: no closed form) have more
+functions, checked by :mod:`verify.agreement_numerical`: the dense eom solve against mpmath's LU
+solve, the C DOP853 flight, the impact map (value, Jacobians, batches, sequence) and CasADi's
+CVODES flow against SciPy's ``solve_ivp`` (DOP853 at rtol = atol = 1e-13, terminal events on the
+guards, then the Python reset) and central differences, at fewer states (that module's
+NUMERICAL_STATES and JACOBIAN_STATES; each row states its count).
+
 Errors are relative, max |a - b| / max(1, |b|), against the mpmath value (or the
-reference).  Thresholds: 1e-10 between mpmath, C and CasADi; 1e-8 against the ODE
-reference (RK4, step 2e-3, whose global error is ~1e-11 on these flows); 1e-6
-against finite differences (step 1e-6).  Reported errors are rounded up to a
-power of ten ("<= 1e-13") so the committed report does not depend on rounding
-noise that varies between machines.
+reference).  Thresholds: ``TOL`` = 1e-10 between mpmath, C and CasADi; ``TOL_ODE`` = 1e-8
+against the ODE reference (RK4, step 2e-3, whose global error is ~1e-11 on these flows);
+``TOL_FD`` = 1e-6 against finite differences (step 1e-6; 1e-5 for the numerical flows, see
+verify.agreement_numerical); ``TOL_SCIPY`` = 1e-9 between the C numerical flight or impact map
+and SciPy (issue 15's agreement target); ``TOL_CVODES`` = 1e-7 between CasADi's CVODES flow and
+SciPy (CVODES at rtol = atol = 1e-12 is the least accurate integrator: up to 7e-9 measured on
+the triple pendulum).  Reported errors are rounded up to a power of ten ("<= 1e-13") so the
+committed report does not depend on rounding noise that varies between machines.
 """
 
 from __future__ import annotations
@@ -54,6 +64,8 @@ DPS = 30
 TOL = 1e-10
 TOL_ODE = 1e-8
 TOL_FD = 1e-6
+TOL_SCIPY = 1e-9
+TOL_CVODES = 1e-7
 
 
 def bound(err: float) -> str:
@@ -248,8 +260,14 @@ def check_model(
     for k, (name, spec) in enumerate(specs.items()):
         if progress is not None:
             progress(f"verify {model.name}: {name} ({k + 1}/{len(specs)})")
-        if spec.kind not in ("expr", "flight", "poincare"):
-            continue  # solve / rk_flight: not produced by closed-form models (checked in tests)
+        if spec.kind in ("solve", "rk_flight"):
+            from verify import agreement_numerical as num  # it builds on this module's records
+
+            if spec.kind == "solve":
+                out.append(num.check_solve(model, spec, lib, cas, n_states, p, rng))
+            else:
+                out.extend(num.check_rk_flight(model, spec, lib, cas, n_states, p, seed, progress))
+            continue
         if not spec.inputs:
             continue  # constants (NAME_tolerances): compared bit for bit in tests/test_tolerances.py
         mp = _MP(spec)

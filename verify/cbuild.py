@@ -358,6 +358,73 @@ class ImpactMap:
             int(status), z_next, float(t[0]), guard.value, jz.reshape(nz, nz), ju.reshape(nz, 2 * self.nu), gt
         )
 
+    def batch(
+        self,
+        z: npt.ArrayLike,
+        u: npt.ArrayLike,
+        ud: npt.ArrayLike,
+        p: npt.ArrayLike,
+        target: int = -1,
+        options: FlightOptions | None = None,
+        jacobian: bool = False,
+    ) -> list[ImpactResult]:
+        """``NAME_impact_batch`` (``jacobian``: ``NAME_impact_jac_batch``) on rows: z (k x 2 NQ), u and
+        ud (k x NU); one result per row, each with its own status."""
+        nz, nu = 2 * self.n, self.nu
+        zs = np.ascontiguousarray(np.asarray(z, dtype=np.float64).reshape(-1, nz))
+        k = zs.shape[0]
+        us = np.ascontiguousarray(np.asarray(u, dtype=np.float64).reshape(k * nu))
+        uds = np.ascontiguousarray(np.asarray(ud, dtype=np.float64).reshape(k * nu))
+        ps = np.ascontiguousarray(np.asarray(p, dtype=np.float64).reshape(-1))
+        if ps.size != self.np:
+            raise ValueError(f"{self.lib.model}_impact_batch: p needs {self.np} values, got {ps.size}")
+        dptr, iptr = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
+        opt = ctypes.byref(options) if options is not None else None
+        z_next, t = np.full(k * nz, np.nan), np.full(k, np.nan)
+        guard, status = np.full(k, -1, dtype=np.intc), np.zeros(k, dtype=np.intc)
+        ins = [self._ptr(a) for a in (zs, us, uds, ps)]
+        gptr, sptr = guard.ctypes.data_as(iptr), status.ctypes.data_as(iptr)
+        if not jacobian:
+            fn = getattr(self.lib.lib, f"{self.lib.model}_impact_batch")
+            fn.restype = ctypes.c_int
+            fn.argtypes = [ctypes.c_size_t, dptr, dptr, dptr, dptr, ctypes.POINTER(FlightOptions), ctypes.c_int]
+            fn.argtypes += [dptr, dptr, iptr, iptr]
+            fn(ctypes.c_size_t(k), *ins, opt, target, self._ptr(z_next), self._ptr(t), gptr, sptr)
+            return [
+                ImpactResult(int(status[r]), z_next[r * nz : (r + 1) * nz], float(t[r]), int(guard[r]))
+                for r in range(k)
+            ]
+        jz, ju, gt = np.full(k * nz * nz, np.nan), np.full(k * nz * 2 * nu, np.nan), np.full(k * (nz + nu), np.nan)
+        fn = getattr(self.lib.lib, f"{self.lib.model}_impact_jac_batch")
+        fn.restype = ctypes.c_int
+        fn.argtypes = [ctypes.c_size_t, dptr, dptr, dptr, dptr, ctypes.POINTER(FlightOptions), ctypes.c_int]
+        fn.argtypes += [dptr, dptr, dptr, dptr, dptr, iptr, iptr]
+        fn(
+            ctypes.c_size_t(k),
+            *ins,
+            opt,
+            target,
+            self._ptr(z_next),
+            self._ptr(jz),
+            self._ptr(ju),
+            self._ptr(t),
+            self._ptr(gt),
+            gptr,
+            sptr,
+        )
+        return [
+            ImpactResult(
+                int(status[r]),
+                z_next[r * nz : (r + 1) * nz],
+                float(t[r]),
+                int(guard[r]),
+                jz[r * nz * nz : (r + 1) * nz * nz].reshape(nz, nz),
+                ju[r * nz * 2 * nu : (r + 1) * nz * 2 * nu].reshape(nz, 2 * nu),
+                gt[r * (nz + nu) : (r + 1) * (nz + nu)],
+            )
+            for r in range(k)
+        ]
+
     def sequence(
         self,
         z: npt.ArrayLike,

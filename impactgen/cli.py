@@ -226,7 +226,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     from impactgen import codegen
     from verify import report as vr
 
-    names = args.models or builtin_names()
+    # No MODEL: the repository's report, over the built-in models and vr.EXTRA_MODELS.
+    names = args.models or vr.report_models()
     builtins = not args.models or all(n in builtin_names() for n in names)
     # The repository's own report directory only for the built-in models; a user's model
     # writes to ./verification unless --out says otherwise.
@@ -285,7 +286,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("models", metavar="MODEL", nargs="*", help="models to run (default: all built-in models)")
     p.add_argument(
-        "--verify", action="store_true", help="also run 'impactgen verify' on the built-in models (make run does)"
+        "--verify",
+        action="store_true",
+        help="also run 'impactgen verify' (the repository's report: the built-in models and verify/models/; make run does)",
     )
     p.set_defaults(func=_cmd_run)
 
@@ -313,7 +316,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="check every paper claim and the agreement of every generated function",
         description="Write generated/verification/REPORT.md and report.json; exit 1 if a cross-backend check fails.",
     )
-    p.add_argument("models", metavar="MODEL", nargs="*", help="models (default: all built-in models)")
+    p.add_argument(
+        "models",
+        metavar="MODEL",
+        nargs="*",
+        help="models (default: all built-in models and the numerically integrated verify/models/chain2_wall.toml)",
+    )
     p.add_argument(
         "--out",
         default=None,
@@ -321,7 +329,12 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"report directory (default: {VERIFY_OUT} for the built-in models, ./{USER_VERIFY_OUT} for a model file)",
     )
     p.add_argument(
-        "--states", type=positive_int, default=1000, metavar="N", help="random valid states per function (default 1000)"
+        "--states",
+        type=positive_int,
+        default=1000,
+        metavar="N",
+        help="random valid states per function (default 1000; the numerically integrated functions, compared with "
+        "SciPy, use fewer: verify/agreement_numerical.py)",
     )
     p.add_argument(
         "--claims",

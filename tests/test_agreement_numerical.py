@@ -4,7 +4,8 @@ row to every generated function, the numerical ones (the DOP853 flight, the impa
 Jacobians, batches and sequence, CasADi's CVODES flow) against SciPy's solve_ivp and central
 differences; a C or CasADi result perturbed by 1e-6 (a Jacobian entry by 1e-4, against the 1e-6
 relative threshold of differences) fails its row and only its row.  The dense eom solve (the 4-link
-pendulum) against mpmath, and a model with a control (the wall's position).
+pendulum) against mpmath, a model with a control (the wall's position), ``impactgen verify FILE``
+on a numerical model, and the report's extra model.
 """
 
 from __future__ import annotations
@@ -20,7 +21,9 @@ import pytest
 import derive
 from derive.zoo import double_pendulum_wall, n_link_pendulum
 from impactgen import codegen
+from impactgen.cli import main
 from verify import agreement_numerical as num
+from verify import report as vr
 from verify.agreement import TOL, TOL_CVODES, TOL_FD, TOL_SCIPY, Agreement, casadi_module, check_model
 from verify.cbuild import CLibrary, CResult, ImpactMap, ImpactResult, compiler
 
@@ -227,6 +230,32 @@ def test_a_model_with_a_control(tmp_path: Path) -> None:
     names = [f"double_pendulum_wall{n.removeprefix('chain2_wall')}" for n in NUMERICAL]
     assert all(rows[n].ok and rows[n].states >= 1 for n in names), {n: rows[n].errors for n in names}
     assert ImpactMap(lib).nu == 1  # so that the rows above compared J_u (columns u, ud) and d t / d u
+
+
+def test_cli_verify_on_a_numerical_model_file(tmp_path: Path) -> None:
+    """``impactgen verify FILE`` on a numerically integrated model reports the numerical rows."""
+    out = tmp_path / "v"
+    assert main(["verify", str(MODELS / "chain2_wall.toml"), "--states", "2", "--out", str(out)]) == 0
+    data = json.loads((out / "report.json").read_text())
+    by_name = {a["function"]: a for a in data["agreement"]}
+    assert set(NUMERICAL) <= set(by_name)
+    for name in NUMERICAL:
+        assert by_name[name]["passed"] and by_name[name]["states"] >= 1
+        assert by_name[name]["pairs"].keys() == NUMERICAL[name].keys()
+    assert data["thresholds"]["scipy_reference"] == TOL_SCIPY
+    assert "scipy-dop853-events" in (out / "REPORT.md").read_text()
+
+
+def test_the_report_adds_a_numerical_model() -> None:
+    """The committed report covers chain2_wall from verify/models/, a copy of the corpus file (not a
+    built-in), whose flight is numerical."""
+    extra = [Path(m) for m in vr.EXTRA_MODELS]
+    assert vr.report_models() == [*derive.builtin_names(), *map(str, extra)]
+    assert [m.name for m in extra] == ["chain2_wall.toml"]
+    assert extra[0].read_text() == (MODELS / "chain2_wall.toml").read_text()
+    assert "chain2_wall" not in derive.builtin_names()
+    model = derive.load(str(extra[0]))
+    assert any(s.kind == "rk_flight" for s in codegen.emitted_specs(model))
 
 
 def test_starts_are_post_impact_and_inside_the_other_guards() -> None:

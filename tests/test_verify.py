@@ -1,5 +1,6 @@
 """The verification report: every listed claim present with its established verdict, and the
-committed generated/verification/ report current."""
+committed generated/verification/ report current (its agreement section over the built-in models
+and verify.report.EXTRA_MODELS)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import pytest
 from impactgen.cli import main
 from tests.test_wedge import EXPECTED as PAPER2_DERIVED
 from verify import report as vr
+from verify.agreement_numerical import capped
 from verify.claims import VERDICTS
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -105,13 +107,16 @@ def test_committed_report_is_current(claims: dict[str, vr.Claim]) -> None:
     committed = json.loads((COMMITTED / "report.json").read_text())
     assert committed["claims"] == [c.as_dict() for c in claims.values()], "stale report: run 'impactgen verify'"
     # The committed report was made at 1000 states per function (impactgen verify); the fresh run
-    # here uses 300 (the suite's time budget): the same functions, backends and verdicts.
-    fresh = vr.agreement(["bouncing_disk", "disk_on_parabola", "wedge_billiard"], n_states=300)
+    # here uses 300 (the suite's time budget): the same functions, backends and verdicts.  The rows
+    # that compare numerical flights with SciPy run at most verify.agreement_numerical's
+    # NUMERICAL_STATES (JACOBIAN_STATES) states in both.
+    fresh = vr.agreement(vr.report_models(), n_states=300)
     assert all(a.ok for a in fresh), [a.as_dict() for a in fresh if not a.ok]
     key = [(a["model"], a["function"], tuple(a["backends"]), a["passed"]) for a in committed["agreement"]]
     assert key == [(a.model, a.function, tuple(a.backends), a.ok) for a in fresh]
-    assert all(a["states"] >= 1000 for a in committed["agreement"] if a["states"])
-    assert all(a.states >= 300 for a in fresh if a.states)
+    assert any(capped(a["backends"]) for a in committed["agreement"])  # a numerically integrated model
+    assert all(a["states"] >= 1000 for a in committed["agreement"] if a["states"] and not capped(a["backends"]))
+    assert all(a.states >= 300 for a in fresh if a.states and not capped(a.backends))
     text = (COMMITTED / "REPORT.md").read_text()
     for cid in vr.REQUIRED_IDS:
         assert f"### {cid}" in text

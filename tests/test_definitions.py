@@ -101,10 +101,11 @@ def test_definitions_in_constraints_and_generators() -> None:
 
 
 def test_a_chain_too_long_to_write_out() -> None:
-    """n = 16: refused written out (the Lagrangian passes the cap), loaded with definitions; its
+    """n = 15, the smallest chain whose Lagrangian written out passes the cap (n = 16 takes 7-9 s of
+    the loader's 10 s budget on a busy machine): refused written out, loaded with definitions; its
     LU reset is evaluated through the DAG tape of derive.sampling.numeric (lambdify walks trees)
     at a state on the wall: elastic, so the kinetic energy is kept and the normal velocity reverses."""
-    n = 16
+    n = 15
     plain = chain_wall_toml(n)
     assert len(tomllib.loads(plain)["lagrangian"]) > 4000
     with pytest.raises(ExpressionLimitError, match="4000"):

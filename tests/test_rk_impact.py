@@ -234,8 +234,9 @@ def test_forward_jacobian_names_never_clash_with_the_model_symbols() -> None:
 def test_five_link_monodromy_over_impacts_against_scipy(maps: dict) -> None:
     """Issue 15 section 6: the 5-link chain against a wall (the size of a planar biped), the
     monodromy of two successive impacts from the compiled ``NAME_impact_sequence`` against central
-    differences of SciPy flights followed by the Python reset, composed twice, along three random
-    directions (the full 10 x 10 matrix would take 40 five-link SciPy flights per direction pair)."""
+    differences (Richardson-extrapolated) of SciPy flights followed by the Python reset, composed
+    twice, along two random directions (the full 10 x 10 matrix would take 40 five-link SciPy
+    flights per difference)."""
     model, im, lib = maps["chain5_wall"]
     ref = ReferenceMap(model)
     p, nz = ref.p, 2 * ref.n
@@ -246,19 +247,24 @@ def test_five_link_monodromy_over_impacts_against_scipy(maps: dict) -> None:
         z2, _, _ = ref(z1, u, u)
         return z2
 
+    def central(z: np.ndarray, d: np.ndarray, h: float) -> np.ndarray:
+        return (two_impacts(z + h * d) - two_impacts(z - h * d)) / (2 * h)
+
     rng = np.random.default_rng(17)
-    for z, _ in _states(model, lib, 6):
+    for z, _ in _states(model, lib, 20):
         status, z_final, j_seq, t_total = im.sequence(z, [-1, -1], u, u, p)
-        if status != OK or t_total > 6.0:
+        # a chaotic chain: over long runs the monodromy reaches 1e5 and differences lose their
+        # accuracy to the map's curvature; two impacts within 4 s with a moderate monodromy
+        if status != OK or t_total > 4.0 or j_seq is None or np.max(np.abs(j_seq)) > 1e3:
             continue
         z_ref = two_impacts(z)
         assert np.max(np.abs(z_final - z_ref)) <= 1e-8 * (1 + np.max(np.abs(z_ref)))
-        eps = 1e-6
-        for _ in range(3):
+        for _ in range(2):
             d = rng.normal(size=nz)
             d /= np.linalg.norm(d)
-            fd = (two_impacts(z + eps * d) - two_impacts(z - eps * d)) / (2 * eps)
+            h = 1e-5
+            fd = (4 * central(z, d, h / 2) - central(z, d, h)) / 3  # Richardson: O(h^4)
             jd = j_seq @ d
             assert np.max(np.abs(jd - fd)) <= 1e-5 * max(1.0, np.max(np.abs(jd))), np.max(np.abs(jd - fd))
         return
-    pytest.fail("no two-impact run of the 5-link chain within 6 s from the sampled starts")
+    pytest.fail("no two-impact run of the 5-link chain within 4 s (monodromy below 1e3) from the sampled starts")

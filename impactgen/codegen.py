@@ -20,6 +20,7 @@ import sys
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -277,10 +278,17 @@ class Block:
     results: list[str]
 
 
+@lru_cache(maxsize=256)
+def _cse(exprs: tuple[sp.Expr, ...], prefix: str) -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
+    """SymPy's CSE of one expression set, done once and shared by every emitter (the C and the
+    CasADi printers print the same temporaries; issue 15 section 1)."""
+    reps, reduced = sp.cse(list(exprs), symbols=sp.numbered_symbols(prefix), order="none")
+    return list(reps), list(reduced)
+
+
 def cse_block(exprs: Sequence[sp.Expr], printer: Any, prefix: str) -> Block:
     """Common-subexpression elimination, then printing (deterministic names ``{prefix}{i}``)."""
-    symbols = sp.numbered_symbols(prefix)
-    reps, reduced = sp.cse(list(exprs), symbols=symbols, order="none")
+    reps, reduced = _cse(tuple(exprs), prefix)
     temps = [(str(s), printer.doprint(e)) for s, e in reps]
     return Block(temps, [printer.doprint(e) for e in reduced])
 
@@ -288,7 +296,7 @@ def cse_block(exprs: Sequence[sp.Expr], printer: Any, prefix: str) -> Block:
 def split_cse(before: Sequence[sp.Expr], after: Sequence[sp.Expr], t: sp.Symbol, printer: Any) -> tuple[Block, Block]:
     """One CSE over ``before`` (free of ``t``) and ``after``, split into the temporaries free of ``t``
     (computed first, with ``before``'s results) and those that depend on it (after ``t`` is known)."""
-    reps, reduced = sp.cse([*before, *after], symbols=sp.numbered_symbols("a"), order="none")
+    reps, reduced = _cse((*before, *after), "a")
     timed: set[sp.Symbol] = {t}
     first: list[tuple[str, str]] = []
     second: list[tuple[str, str]] = []
@@ -549,7 +557,7 @@ def casadi_function(spec: FunctionSpec) -> dict[str, Any]:
     printer = CasadiPrinter(_names(spec, extra))
     if spec.kind == "solve":
         n = len(spec.inputs[0].symbols)
-        block = cse_block(list(spec.mass) + list(spec.forcing), printer, "a")
+        block = cse_block(list(spec.mass) + list(spec.forcing), printer, "m")  # the C's set
         return {
             "name": spec.name,
             "kind": spec.kind,
@@ -564,9 +572,25 @@ def casadi_function(spec: FunctionSpec) -> dict[str, Any]:
             "target": None,
             "post_temps": [],
         }
-    _, cands_e, _, outs_e = _substituted(spec)
+    checks_e, cands_e, post_e, outs_e = _substituted(spec)
+    out_flat = [e for o in outs_e for e in o]
+    # The C's expression sets (checks included, their values unused here), so that the CSE is
+    # computed once for both emitters.
+    if spec.kind == "expr":
+        pre = cse_block([c for c, _ in checks_e] + out_flat, printer, "a")
+        post = Block([], pre.results[len(checks_e) :])
+        pre = Block(pre.temps, [])
+    else:
+        assert spec.t is not None
+        pre, post = split_cse(
+            [c for c, _ in checks_e] + [e for c in cands_e for e in c],
+            [c for c, _ in post_e] + out_flat,
+            spec.t,
+            printer,
+        )
+        pre = Block(pre.temps, pre.results[len(checks_e) :])
+        post = Block(post.temps, post.results[len(post_e) :])
     # (c0, c1, c2, h_rel) per candidate: h_rel decides "on the guard" as in every backend (derive.tolerances).
-    pre = cse_block([e for c in cands_e for e in c], printer, "a")
     cands = [
         {
             "index": c.index,
@@ -577,7 +601,6 @@ def casadi_function(spec: FunctionSpec) -> dict[str, Any]:
         }
         for j, c in enumerate(spec.candidates)
     ]
-    post = cse_block([e for o in outs_e for e in o], printer, "b")
     outs, pos = [], 0
     for o in spec.outputs:
         outs.append({"name": o.name, "size": o.size, "code": post.results[pos : pos + o.size]})

@@ -60,8 +60,8 @@ def wedge_billiard_right_h():
     q = ca.SX.sym("q", 2)
     u = ca.SX.sym("u", 2)
     p = ca.SX.sym("p", 2)
-    b0 = u[0] + p[1]
-    out_h = ca.vertcat(q[0]*ca.cos(b0) - q[1]*ca.sin(b0))
+    a0 = u[0] + p[1]
+    out_h = ca.vertcat(q[0]*ca.cos(a0) - q[1]*ca.sin(a0))
     return ca.Function(
         "wedge_billiard_right_h",
         [q, u, p],
@@ -77,11 +77,13 @@ def wedge_billiard_right_reset():
     u = ca.SX.sym("u", 2)
     ud = ca.SX.sym("ud", 2)
     p = ca.SX.sym("p", 2)
-    b0 = u[0] + p[1]
-    b1 = ca.sin(b0)
-    b2 = ca.cos(b0)
-    b3 = 2*b1*qd_minus[1] - 2*b2*qd_minus[0] - 2*ud[0]*(-b1*q[0] - b2*q[1])
-    out_qd_plus = ca.vertcat(b2*b3 + qd_minus[0], -b1*b3 + qd_minus[1])
+    a0 = u[0] + p[1]
+    a1 = ca.cos(a0)
+    a2 = ca.sin(a0)
+    a3 = ud[0]*(-a1*q[1] - a2*q[0])
+    a4 = a1*qd_minus[0]
+    a5 = 2*a2*qd_minus[1] - 2*a3 - 2*a4
+    out_qd_plus = ca.vertcat(a1*a5 + qd_minus[0], -a2*a5 + qd_minus[1])
     return ca.Function(
         "wedge_billiard_right_reset",
         [q, qd_minus, u, ud, p],
@@ -95,8 +97,8 @@ def wedge_billiard_left_h():
     q = ca.SX.sym("q", 2)
     u = ca.SX.sym("u", 2)
     p = ca.SX.sym("p", 2)
-    b0 = u[1] + p[1]
-    out_h = ca.vertcat(-q[0]*ca.cos(b0) - q[1]*ca.sin(b0))
+    a0 = u[1] + p[1]
+    out_h = ca.vertcat(-q[0]*ca.cos(a0) - q[1]*ca.sin(a0))
     return ca.Function(
         "wedge_billiard_left_h",
         [q, u, p],
@@ -112,11 +114,14 @@ def wedge_billiard_left_reset():
     u = ca.SX.sym("u", 2)
     ud = ca.SX.sym("ud", 2)
     p = ca.SX.sym("p", 2)
-    b0 = u[1] + p[1]
-    b1 = ca.sin(b0)
-    b2 = ca.cos(b0)
-    b3 = 2*b1*qd_minus[1] + 2*b2*qd_minus[0] - 2*ud[1]*(b1*q[0] - b2*q[1])
-    out_qd_plus = ca.vertcat(-b2*b3 + qd_minus[0], -b1*b3 + qd_minus[1])
+    a0 = u[1] + p[1]
+    a1 = ca.cos(a0)
+    a2 = ca.sin(a0)
+    a3 = a1*qd_minus[0]
+    a4 = a2*qd_minus[1]
+    a5 = -a1*q[1] + a2*q[0]
+    a6 = 2*a3 + 2*a4 - 2*a5*ud[1]
+    out_qd_plus = ca.vertcat(-a1*a6 + qd_minus[0], -a2*a6 + qd_minus[1])
     return ca.Function(
         "wedge_billiard_left_reset",
         [q, qd_minus, u, ud, p],
@@ -135,8 +140,9 @@ def wedge_billiard_right_flight():
     a1 = ca.cos(a0)
     a2 = ca.sin(a0)
     a3 = a1*q0[0] - a2*q0[1]
+    a4 = ((1/2))*p[0]
     times, into = [], []
-    c0, c1, c2 = a3, a1*qd0[0] - a2*qd0[1], ((1/2))*a2*p[0]
+    c0, c1, c2 = a3, a1*qd0[0] - a2*qd0[1], a2*a4
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
     on = ca.fabs(a3/(ca.fmax(ca.fabs(q0[0]), ca.fabs(q0[1])) + 1)) < GUARD_TOL
@@ -153,7 +159,7 @@ def wedge_billiard_right_flight():
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
     out_t_hit = ca.vertcat(t_hit)
-    out_q1 = ca.vertcat(t_hit*qd0[0] + q0[0], -(1/2)*p[0]*t_hit**2 + t_hit*qd0[1] + q0[1])
+    out_q1 = ca.vertcat(t_hit*qd0[0] + q0[0], -a4*t_hit**2 + t_hit*qd0[1] + q0[1])
     out_qd1 = ca.vertcat(qd0[0], -p[0]*t_hit + qd0[1])
     return ca.Function(
         "wedge_billiard_right_flight",
@@ -173,8 +179,9 @@ def wedge_billiard_left_flight():
     a1 = ca.cos(a0)
     a2 = ca.sin(a0)
     a3 = a1*q0[0] + a2*q0[1]
+    a4 = ((1/2))*p[0]
     times, into = [], []
-    c0, c1, c2 = -a3, -a1*qd0[0] - a2*qd0[1], ((1/2))*a2*p[0]
+    c0, c1, c2 = -a3, -a1*qd0[0] - a2*qd0[1], a2*a4
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
     on = ca.fabs(-a3/(ca.fmax(ca.fabs(q0[0]), ca.fabs(q0[1])) + 1)) < GUARD_TOL
@@ -191,7 +198,7 @@ def wedge_billiard_left_flight():
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
     out_t_hit = ca.vertcat(t_hit)
-    out_q1 = ca.vertcat(t_hit*qd0[0] + q0[0], -(1/2)*p[0]*t_hit**2 + t_hit*qd0[1] + q0[1])
+    out_q1 = ca.vertcat(t_hit*qd0[0] + q0[0], -a4*t_hit**2 + t_hit*qd0[1] + q0[1])
     out_qd1 = ca.vertcat(qd0[0], -p[0]*t_hit + qd0[1])
     return ca.Function(
         "wedge_billiard_left_flight",
@@ -211,17 +218,19 @@ def wedge_billiard_flight():
     a1 = ca.cos(a0)
     a2 = ca.sin(a0)
     a3 = a1*q0[0] - a2*q0[1]
-    a4 = ((1/2))*p[0]
-    a5 = 1/(ca.fmax(ca.fabs(q0[0]), ca.fabs(q0[1])) + 1)
-    a6 = u[1] + p[1]
-    a7 = ca.cos(a6)
-    a8 = ca.sin(a6)
-    a9 = a7*q0[0] + a8*q0[1]
+    a4 = a1*qd0[0]
+    a5 = ((1/2))*p[0]
+    a6 = 1/(ca.fmax(ca.fabs(q0[0]), ca.fabs(q0[1])) + 1)
+    a7 = u[1] + p[1]
+    a8 = ca.cos(a7)
+    a9 = ca.sin(a7)
+    a10 = a8*q0[0] + a9*q0[1]
+    a11 = a8*qd0[0]
     times, into = [], []
-    c0, c1, c2 = a3, a1*qd0[0] - a2*qd0[1], a2*a4
+    c0, c1, c2 = a3, -a2*qd0[1] + a4, a2*a5
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a3*a5) < GUARD_TOL
+    on = ca.fabs(a3*a6) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -229,10 +238,10 @@ def wedge_billiard_flight():
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
     into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = -a9, -a7*qd0[0] - a8*qd0[1], a4*a8
+    c0, c1, c2 = -a10, -a11 - a9*qd0[1], a5*a9
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(-a5*a9) < GUARD_TOL
+    on = ca.fabs(-a10*a6) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -245,9 +254,13 @@ def wedge_billiard_flight():
         t_hit = ca.fmin(t_hit, t_other)
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
+    a12 = t_hit*qd0[0] + q0[0]
+    a13 = -a5*t_hit**2 + t_hit*qd0[1] + q0[1]
+    a14 = 1/(ca.fmax(ca.fabs(a12), ca.fabs(a13)) + 1)
+    a15 = -p[0]*t_hit + qd0[1]
     out_t_hit = ca.vertcat(t_hit)
-    out_q1 = ca.vertcat(t_hit*qd0[0] + q0[0], -(1/2)*p[0]*t_hit**2 + t_hit*qd0[1] + q0[1])
-    out_qd1 = ca.vertcat(qd0[0], -p[0]*t_hit + qd0[1])
+    out_q1 = ca.vertcat(a12, a13)
+    out_qd1 = ca.vertcat(qd0[0], a15)
     return ca.Function(
         "wedge_billiard_flight",
         [q0, qd0, u, p],
@@ -263,33 +276,27 @@ def wedge_billiard_right_poincare():
     u = ca.SX.sym("u", 2)
     ud = ca.SX.sym("ud", 2)
     p = ca.SX.sym("p", 2)
-    a0 = u[0] + p[1]
-    a1 = ca.sin(a0)
-    a2 = u_prev[0] + p[1]
-    a3 = 1/ca.cos(a2)
-    a4 = ca.cos(a0)
-    a5 = ca.sin(a2)
-    a6 = -a1*x[0] + a3*a4*a5*x[0]
-    a7 = ((1/2))*p[0]
-    a8 = a3*a5*x[0]
-    a9 = 1/(ca.fmax(ca.fabs(a8), ca.fabs(x[0])) + 1)
-    a10 = u[1] + p[1]
-    a11 = ca.sin(a10)
-    a12 = ca.cos(a10)
-    a13 = -a11*x[0] - a12*a8
+    a0 = u_prev[0] + p[1]
+    a1 = ca.cos(a0)
+    a2 = a1*x[1]
+    a3 = ca.sin(a0)
+    a4 = a3*x[2]
+    a5 = u[0] + p[1]
+    a6 = ca.sin(a5)
+    a7 = 1/a1
+    a8 = ca.cos(a5)
+    a9 = a3*a7*a8*x[0] - a6*x[0]
+    a10 = a8*x[1]
+    a11 = ((1/2))*p[0]
+    a12 = a3*a7*x[0]
+    a13 = 1/(ca.fmax(ca.fabs(a12), ca.fabs(x[0])) + 1)
+    a14 = u[1] + p[1]
+    a15 = ca.sin(a14)
+    a16 = ca.cos(a14)
+    a17 = -a12*a16 - a15*x[0]
+    a18 = a16*x[1]
     times, into = [], []
-    c0, c1, c2 = a6, -a1*x[2] + a4*x[1], a1*a7
-    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
-    # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a6*a9) < GUARD_TOL
-    c0 = ca.if_else(on, 0, c0)
-    disc = c1 * c1 - 4 * c0 * c2
-    sq = ca.sqrt(ca.fmax(disc, 0))
-    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
-    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
-    into.append(ca.logic_and(on, c1 > 0))
-    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a7
+    c0, c1, c2 = a9, a10 - a6*x[2], a11*a6
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
     on = ca.fabs(a13*a9) < GUARD_TOL
@@ -300,17 +307,31 @@ def wedge_billiard_right_poincare():
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
     into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    c0, c1, c2 = a17, -a15*x[2] - a18, a11*a15
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a13*a17) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
     t_hit = times[0]
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
-    b0 = -(1/2)*p[0]*t_hit**2 + t_hit*x[2] + x[0]
-    b1 = p[0]*t_hit - x[2]
-    b2 = u[0] + p[1]
-    b3 = ca.sin(b2)
-    b4 = u_prev[0] + p[1]
-    b5 = ca.cos(b2)
-    b6 = -2*b1*b3 - 2*b5*x[1] - 2*ud[0]*(-b0*b5 - b3*(t_hit*x[1] + x[0]*ca.sin(b4)/ca.cos(b4)))
-    out_x_next = ca.vertcat(b0, b5*b6 + x[1], -b1 - b3*b6)
+    a19 = a12 + t_hit*x[1]
+    a20 = -a11*t_hit**2 + t_hit*x[2] + x[0]
+    a21 = a19*a8 - a20*a6
+    a22 = ca.fmax(ca.fabs(a19), ca.fabs(a20))
+    a23 = ud[0]*(-a19*a6 - a20*a8)
+    a24 = p[0]*t_hit - x[2]
+    a25 = -a24
+    a26 = a10 - a25*a6
+    a27 = 1/(a22 + 1)
+    a28 = -2*a10 - 2*a23 + 2*a25*a6
+    out_x_next = ca.vertcat(a20, a28*a8 + x[1], -a24 - a28*a6)
     return ca.Function(
         "wedge_billiard_right_poincare",
         [x, u_prev, u, ud, p],
@@ -326,25 +347,37 @@ def wedge_billiard_right_poincare_jac_x():
     u = ca.SX.sym("u", 2)
     ud = ca.SX.sym("ud", 2)
     p = ca.SX.sym("p", 2)
-    a0 = u[0] + p[1]
-    a1 = ca.sin(a0)
-    a2 = u_prev[0] + p[1]
-    a3 = 1/ca.cos(a2)
-    a4 = ca.cos(a0)
-    a5 = ca.sin(a2)
-    a6 = -a1*x[0] + a3*a4*a5*x[0]
-    a7 = ((1/2))*p[0]
-    a8 = a3*a5*x[0]
-    a9 = 1/(ca.fmax(ca.fabs(a8), ca.fabs(x[0])) + 1)
-    a10 = u[1] + p[1]
-    a11 = ca.sin(a10)
-    a12 = ca.cos(a10)
-    a13 = -a11*x[0] - a12*a8
+    a0 = u_prev[0] + p[1]
+    a1 = ca.cos(a0)
+    a2 = a1*x[1]
+    a3 = ca.sin(a0)
+    a4 = a3*x[2]
+    a5 = u[0] + p[1]
+    a6 = ca.sin(a5)
+    a7 = 1/a1
+    a8 = ca.cos(a5)
+    a9 = a3*a7*a8*x[0] - a6*x[0]
+    a10 = a8*x[1]
+    a11 = a10 - a6*x[2]
+    a12 = ((1/2))*p[0]
+    a13 = a3*a7
+    a14 = a13*x[0]
+    a15 = 1/(ca.fmax(ca.fabs(a14), ca.fabs(x[0])) + 1)
+    a16 = u[1] + p[1]
+    a17 = ca.sin(a16)
+    a18 = ca.cos(a16)
+    a19 = -a14*a18 - a17*x[0]
+    a20 = a18*x[1]
+    a34 = -a13*a6 - a8
+    a35 = 2*a8
+    a36 = a35*ud[0]
+    a37 = 2*a6
+    a39 = a37*ud[0]
     times, into = [], []
-    c0, c1, c2 = a6, -a1*x[2] + a4*x[1], a1*a7
+    c0, c1, c2 = a9, a11, a12*a6
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a6*a9) < GUARD_TOL
+    on = ca.fabs(a15*a9) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -352,10 +385,10 @@ def wedge_billiard_right_poincare_jac_x():
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
     into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a7
+    c0, c1, c2 = a19, -a17*x[2] - a20, a12*a17
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a13*a9) < GUARD_TOL
+    on = ca.fabs(a15*a19) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -366,31 +399,26 @@ def wedge_billiard_right_poincare_jac_x():
     t_hit = times[0]
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
-    b0 = p[0]*t_hit
-    b1 = -b0 + x[2]
-    b2 = u[0] + p[1]
-    b3 = ca.cos(b2)
-    b4 = ca.sin(b2)
-    b5 = 1/(b0*b4 + b3*x[1] - b4*x[2])
-    b6 = u_prev[0] + p[1]
-    b7 = 1/ca.cos(b6)
-    b8 = ca.sin(b6)
-    b9 = b5*(b3*b7*b8 - b4)
-    b10 = b1*b3
-    b11 = b5*t_hit
-    b12 = b11*b4
-    b13 = -b3 - b4*b7*b8
-    b14 = 2*b3
-    b15 = b14*ud[0]
-    b16 = 2*b4
-    b17 = -b16*p[0] - 2*ud[0]*(-b10 - b4*x[1])
-    b18 = b16*ud[0]
-    b19 = -b14 + b18*t_hit
-    b20 = b15*t_hit + b16
-    b21 = b17*b4
-    b22 = b11*b3
-    b23 = -b21 - p[0]
-    out_J = ca.vertcat(-b1*b9 + 1, -b10*b11, b1*b12 + t_hit, -b13*b15 - b17*b3*b9, -b11*b17*b3**2 + b19*b3 + 1, b20*b3 + b21*b22, b13*b18 - b23*b9, -b19*b4 - b22*b23, b12*b23 - b20*b4 + 1)
+    a21 = a14 + t_hit*x[1]
+    a22 = -a12*t_hit**2 + t_hit*x[2] + x[0]
+    a23 = a21*a8 - a22*a6
+    a24 = ca.fmax(ca.fabs(a21), ca.fabs(a22))
+    a25 = p[0]*t_hit
+    a26 = -a25 + x[2]
+    a27 = a26*a6
+    a28 = a10 - a27
+    a29 = 1/(a24 + 1)
+    a30 = 1/(a11 + a25*a6)
+    a31 = a30*(a3*a7*a8 - a6)
+    a32 = a26*a8
+    a33 = a30*t_hit
+    a38 = -a37*p[0] - 2*ud[0]*(-a32 - a6*x[1])
+    a40 = -a35 + a39*t_hit
+    a41 = a36*t_hit + a37
+    a42 = a38*a6
+    a43 = -a42 - p[0]
+    a44 = a33*a43
+    out_J = ca.vertcat(-a26*a31 + 1, -a32*a33, a27*a33 + t_hit, -a31*a38*a8 - a34*a36, -a33*a38*a8**2 + a40*a8 + 1, a33*a42*a8 + a41*a8, -a31*a43 + a34*a39, -a40*a6 - a44*a8, -a41*a6 + a44*a6 + 1)
     return ca.Function(
         "wedge_billiard_right_poincare_jac_x",
         [x, u_prev, u, ud, p],
@@ -406,25 +434,40 @@ def wedge_billiard_right_poincare_jac_u():
     u = ca.SX.sym("u", 2)
     ud = ca.SX.sym("ud", 2)
     p = ca.SX.sym("p", 2)
-    a0 = u[0] + p[1]
-    a1 = ca.sin(a0)
-    a2 = u_prev[0] + p[1]
-    a3 = 1/ca.cos(a2)
-    a4 = ca.cos(a0)
-    a5 = ca.sin(a2)
-    a6 = -a1*x[0] + a3*a4*a5*x[0]
-    a7 = ((1/2))*p[0]
-    a8 = a3*a5*x[0]
-    a9 = 1/(ca.fmax(ca.fabs(a8), ca.fabs(x[0])) + 1)
-    a10 = u[1] + p[1]
-    a11 = ca.sin(a10)
-    a12 = ca.cos(a10)
-    a13 = -a11*x[0] - a12*a8
+    a0 = u_prev[0] + p[1]
+    a1 = ca.cos(a0)
+    a2 = a1*x[1]
+    a3 = ca.sin(a0)
+    a4 = a3*x[2]
+    a5 = u[0] + p[1]
+    a6 = ca.sin(a5)
+    a7 = a6*x[0]
+    a8 = 1/a1
+    a9 = ca.cos(a5)
+    a10 = a3*a8*a9*x[0] - a7
+    a11 = a9*x[1]
+    a12 = a11 - a6*x[2]
+    a13 = ((1/2))*p[0]
+    a14 = a3*a8
+    a15 = a14*x[0]
+    a16 = 1/(ca.fmax(ca.fabs(a15), ca.fabs(x[0])) + 1)
+    a17 = u[1] + p[1]
+    a18 = ca.sin(a17)
+    a19 = ca.cos(a17)
+    a20 = -a15*a19 - a18*x[0]
+    a21 = a19*x[1]
+    a34 = a9*x[0]
+    a35 = a3**2/a1**2
+    a36 = a34*a35 + a34
+    a39 = a6*x[1]
+    a41 = 2*a6
+    a43 = 2*ud[0]
+    a46 = a35*x[0] + x[0]
     times, into = [], []
-    c0, c1, c2 = a6, -a1*x[2] + a4*x[1], a1*a7
+    c0, c1, c2 = a10, a12, a13*a6
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a6*a9) < GUARD_TOL
+    on = ca.fabs(a10*a16) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -432,10 +475,10 @@ def wedge_billiard_right_poincare_jac_u():
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
     into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a7
+    c0, c1, c2 = a20, -a18*x[2] - a21, a13*a18
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a13*a9) < GUARD_TOL
+    on = ca.fabs(a16*a20) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -446,39 +489,29 @@ def wedge_billiard_right_poincare_jac_u():
     t_hit = times[0]
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
-    b0 = u[0] + p[1]
-    b1 = ca.cos(b0)
-    b2 = b1*x[0]
-    b3 = u_prev[0] + p[1]
-    b4 = ca.cos(b3)
-    b5 = ca.sin(b3)
-    b6 = b5**2/b4**2
-    b7 = b2*b6 + b2
-    b8 = p[0]*t_hit
-    b9 = -b8 + x[2]
-    b10 = b1*x[1]
-    b11 = ca.sin(b0)
-    b12 = 1/(b10 + b11*b8 - b11*x[2])
-    b13 = b12*b9
-    b14 = b11*x[1]
-    b15 = ((1/2))*p[0]*t_hit**2
-    b16 = b5*x[0]/b4
-    b17 = b1*b15 - b11*b16 - b2 + t_hit*(-b1*x[2] - b14)
-    b18 = 2*b11
-    b19 = b1*b9
-    b20 = 2*ud[0]
-    b21 = -b18*p[0] - b20*(-b14 - b19)
-    b22 = b1*b12*b21
-    b23 = b6*x[0] + x[0]
-    b24 = b16 + t_hit*x[1]
-    b25 = b11*b24
-    b26 = -b15 + t_hit*x[2] + x[0]
-    b27 = b1*b26
-    b28 = -2*b10 + 2*b11*b9 - b20*(-b25 - b27)
-    b29 = 2*b14 + 2*b19 - b20*(-b1*b24 + b11*b26)
-    b30 = 2*b25 + 2*b27
-    b31 = b12*(-b11*b21 - p[0])
-    out_J = ca.vertcat(-b13*b7, 0, -b13*b17, 0, 0, 0, b1*b18*b23*ud[0] - b22*b7, 0, b1*b29 - b11*b28 - b17*b22, 0, b1*b30, 0, -b11**2*b20*b23 - b31*b7, 0, -b1*b28 - b11*b29 - b17*b31, 0, -b11*b30, 0)
+    a22 = a15 + t_hit*x[1]
+    a23 = a13*t_hit**2
+    a24 = -a23 + t_hit*x[2] + x[0]
+    a25 = a22*a9 - a24*a6
+    a26 = ca.fmax(ca.fabs(a22), ca.fabs(a24))
+    a27 = a22*a6
+    a28 = a24*a9
+    a29 = ud[0]*(-a27 - a28)
+    a30 = p[0]*t_hit
+    a31 = -a30 + x[2]
+    a32 = a11 - a31*a6
+    a33 = 1/(a26 + 1)
+    a37 = 1/(a12 + a30*a6)
+    a38 = a31*a37
+    a40 = -a14*a7 + a23*a9 - a34 + t_hit*(-a39 - a9*x[2])
+    a42 = a31*a9
+    a44 = -a41*p[0] - a43*(-a39 - a42)
+    a45 = a37*a44*a9
+    a47 = -2*a11 - 2*a29 + 2*a31*a6
+    a48 = a25*a43 + 2*a39 + 2*a42
+    a49 = 2*a27 + 2*a28
+    a50 = a37*(-a44*a6 - p[0])
+    out_J = ca.vertcat(-a36*a38, 0, -a38*a40, 0, 0, 0, -a36*a45 + a41*a46*a9*ud[0], 0, -a40*a45 - a47*a6 + a48*a9, 0, a49*a9, 0, -a36*a50 - a43*a46*a6**2, 0, -a40*a50 - a47*a9 - a48*a6, 0, -a49*a6, 0)
     return ca.Function(
         "wedge_billiard_right_poincare_jac_u",
         [x, u_prev, u, ud, p],
@@ -494,33 +527,27 @@ def wedge_billiard_right_poincare_time():
     u = ca.SX.sym("u", 2)
     ud = ca.SX.sym("ud", 2)
     p = ca.SX.sym("p", 2)
-    a0 = u[0] + p[1]
-    a1 = ca.sin(a0)
-    a2 = u_prev[0] + p[1]
-    a3 = 1/ca.cos(a2)
-    a4 = ca.cos(a0)
-    a5 = ca.sin(a2)
-    a6 = -a1*x[0] + a3*a4*a5*x[0]
-    a7 = ((1/2))*p[0]
-    a8 = a3*a5*x[0]
-    a9 = 1/(ca.fmax(ca.fabs(a8), ca.fabs(x[0])) + 1)
-    a10 = u[1] + p[1]
-    a11 = ca.sin(a10)
-    a12 = ca.cos(a10)
-    a13 = -a11*x[0] - a12*a8
+    a0 = u_prev[0] + p[1]
+    a1 = ca.cos(a0)
+    a2 = a1*x[1]
+    a3 = ca.sin(a0)
+    a4 = a3*x[2]
+    a5 = u[0] + p[1]
+    a6 = ca.sin(a5)
+    a7 = 1/a1
+    a8 = ca.cos(a5)
+    a9 = a3*a7*a8*x[0] - a6*x[0]
+    a10 = a8*x[1]
+    a11 = ((1/2))*p[0]
+    a12 = a3*a7*x[0]
+    a13 = 1/(ca.fmax(ca.fabs(a12), ca.fabs(x[0])) + 1)
+    a14 = u[1] + p[1]
+    a15 = ca.sin(a14)
+    a16 = ca.cos(a14)
+    a17 = -a12*a16 - a15*x[0]
+    a18 = a16*x[1]
     times, into = [], []
-    c0, c1, c2 = a6, -a1*x[2] + a4*x[1], a1*a7
-    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
-    # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a6*a9) < GUARD_TOL
-    c0 = ca.if_else(on, 0, c0)
-    disc = c1 * c1 - 4 * c0 * c2
-    sq = ca.sqrt(ca.fmax(disc, 0))
-    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
-    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
-    into.append(ca.logic_and(on, c1 > 0))
-    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a7
+    c0, c1, c2 = a9, a10 - a6*x[2], a11*a6
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
     on = ca.fabs(a13*a9) < GUARD_TOL
@@ -531,9 +558,27 @@ def wedge_billiard_right_poincare_time():
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
     into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
+    c0, c1, c2 = a17, -a15*x[2] - a18, a11*a15
+    # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
+    # C and Python; moving into it, it has no flight (DOMAIN there).
+    on = ca.fabs(a13*a17) < GUARD_TOL
+    c0 = ca.if_else(on, 0, c0)
+    disc = c1 * c1 - 4 * c0 * c2
+    sq = ca.sqrt(ca.fmax(disc, 0))
+    t_c = ca.if_else(c1 >= 0, -2 * c0 / (c1 + sq), (-c1 + sq) / (2 * c2))
+    valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
+    into.append(ca.logic_and(on, c1 > 0))
+    times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
     t_hit = times[0]
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
+    a19 = a12 + t_hit*x[1]
+    a20 = -a11*t_hit**2 + t_hit*x[2] + x[0]
+    a21 = a19*a8 - a20*a6
+    a22 = ca.fmax(ca.fabs(a19), ca.fabs(a20))
+    a23 = -p[0]*t_hit + x[2]
+    a24 = a10 - a23*a6
+    a25 = 1/(a22 + 1)
     out_t_return = ca.vertcat(t_hit)
     return ca.Function(
         "wedge_billiard_right_poincare_time",
@@ -550,25 +595,33 @@ def wedge_billiard_right_poincare_time_grad():
     u = ca.SX.sym("u", 2)
     ud = ca.SX.sym("ud", 2)
     p = ca.SX.sym("p", 2)
-    a0 = u[0] + p[1]
-    a1 = ca.sin(a0)
-    a2 = u_prev[0] + p[1]
-    a3 = 1/ca.cos(a2)
-    a4 = ca.cos(a0)
-    a5 = ca.sin(a2)
-    a6 = -a1*x[0] + a3*a4*a5*x[0]
-    a7 = ((1/2))*p[0]
-    a8 = a3*a5*x[0]
-    a9 = 1/(ca.fmax(ca.fabs(a8), ca.fabs(x[0])) + 1)
-    a10 = u[1] + p[1]
-    a11 = ca.sin(a10)
-    a12 = ca.cos(a10)
-    a13 = -a11*x[0] - a12*a8
+    a0 = u_prev[0] + p[1]
+    a1 = ca.cos(a0)
+    a2 = a1*x[1]
+    a3 = ca.sin(a0)
+    a4 = a3*x[2]
+    a5 = u[0] + p[1]
+    a6 = ca.sin(a5)
+    a7 = 1/a1
+    a8 = ca.cos(a5)
+    a9 = a3*a7*a8*x[0] - a6*x[0]
+    a10 = a8*x[1]
+    a11 = a10 - a6*x[2]
+    a12 = ((1/2))*p[0]
+    a13 = a3*a7
+    a14 = a13*x[0]
+    a15 = 1/(ca.fmax(ca.fabs(a14), ca.fabs(x[0])) + 1)
+    a16 = u[1] + p[1]
+    a17 = ca.sin(a16)
+    a18 = ca.cos(a16)
+    a19 = -a14*a18 - a17*x[0]
+    a20 = a18*x[1]
+    a32 = a8*x[0]
     times, into = [], []
-    c0, c1, c2 = a6, -a1*x[2] + a4*x[1], a1*a7
+    c0, c1, c2 = a9, a11, a12*a6
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a6*a9) < GUARD_TOL
+    on = ca.fabs(a15*a9) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -576,10 +629,10 @@ def wedge_billiard_right_poincare_time_grad():
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
     into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a7
+    c0, c1, c2 = a19, -a17*x[2] - a20, a12*a17
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a13*a9) < GUARD_TOL
+    on = ca.fabs(a15*a19) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -590,17 +643,18 @@ def wedge_billiard_right_poincare_time_grad():
     t_hit = times[0]
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
-    b0 = u[0] + p[1]
-    b1 = ca.cos(b0)
-    b2 = ca.sin(b0)
-    b3 = b2*t_hit
-    b4 = 1/(b1*x[1] - b2*x[2] + b3*p[0])
-    b5 = u_prev[0] + p[1]
-    b6 = ca.cos(b5)
-    b7 = 1/b6
-    b8 = ca.sin(b5)
-    b9 = b1*x[0]
-    out_g = ca.vertcat(b4*(-b1*b7*b8 + b2), -b1*b4*t_hit, b3*b4, b4*(-b9 - b8**2*b9/b6**2), 0, b4*(-(1/2)*b1*p[0]*t_hit**2 + b2*b7*b8*x[0] + b9 - t_hit*(-b1*x[2] - b2*x[1])), 0, 0, 0)
+    a21 = a14 + t_hit*x[1]
+    a22 = a12*t_hit**2
+    a23 = -a22 + t_hit*x[2] + x[0]
+    a24 = a21*a8 - a23*a6
+    a25 = ca.fmax(ca.fabs(a21), ca.fabs(a23))
+    a26 = p[0]*t_hit
+    a27 = -a26 + x[2]
+    a28 = a10 - a27*a6
+    a29 = 1/(a25 + 1)
+    a30 = 1/(a11 + a26*a6)
+    a31 = a30*t_hit
+    out_g = ca.vertcat(a30*(-a13*a8 + a6), -a31*a8, a31*a6, a30*(-a32 - a3**2*a32/a1**2), 0, a30*(-a22*a8 + a3*a6*a7*x[0] + a32 - t_hit*(-a6*x[1] - a8*x[2])), 0, 0, 0)
     return ca.Function(
         "wedge_billiard_right_poincare_time_grad",
         [x, u_prev, u, ud, p],
@@ -616,25 +670,45 @@ def wedge_billiard_right_poincare_step():
     u = ca.SX.sym("u", 2)
     ud = ca.SX.sym("ud", 2)
     p = ca.SX.sym("p", 2)
-    a0 = u[0] + p[1]
-    a1 = ca.sin(a0)
-    a2 = u_prev[0] + p[1]
-    a3 = 1/ca.cos(a2)
-    a4 = ca.cos(a0)
-    a5 = ca.sin(a2)
-    a6 = -a1*x[0] + a3*a4*a5*x[0]
-    a7 = ((1/2))*p[0]
-    a8 = a3*a5*x[0]
-    a9 = 1/(ca.fmax(ca.fabs(a8), ca.fabs(x[0])) + 1)
-    a10 = u[1] + p[1]
-    a11 = ca.sin(a10)
-    a12 = ca.cos(a10)
-    a13 = -a11*x[0] - a12*a8
+    a0 = u_prev[0] + p[1]
+    a1 = ca.cos(a0)
+    a2 = a1*x[1]
+    a3 = ca.sin(a0)
+    a4 = a3*x[2]
+    a5 = u[0] + p[1]
+    a6 = ca.sin(a5)
+    a7 = a6*x[0]
+    a8 = 1/a1
+    a9 = ca.cos(a5)
+    a10 = a3*a8*a9*x[0] - a7
+    a11 = a9*x[1]
+    a12 = a11 - a6*x[2]
+    a13 = ((1/2))*p[0]
+    a14 = a3*a8
+    a15 = a14*x[0]
+    a16 = 1/(ca.fmax(ca.fabs(a15), ca.fabs(x[0])) + 1)
+    a17 = u[1] + p[1]
+    a18 = ca.sin(a17)
+    a19 = ca.cos(a17)
+    a20 = -a15*a19 - a18*x[0]
+    a21 = a19*x[1]
+    a40 = -a3*a8*a9 + a6
+    a44 = -a14*a6 - a9
+    a45 = 2*a9
+    a46 = a45*ud[0]
+    a47 = 2*a6
+    a48 = a6*x[1]
+    a49 = 2*ud[0]
+    a52 = a47*ud[0]
+    a60 = a9*x[0]
+    a61 = a3**2/a1**2
+    a62 = a60*a61 + a60
+    a66 = a61*x[0] + x[0]
     times, into = [], []
-    c0, c1, c2 = a6, -a1*x[2] + a4*x[1], a1*a7
+    c0, c1, c2 = a10, a12, a13*a6
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a6*a9) < GUARD_TOL
+    on = ca.fabs(a10*a16) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -642,10 +716,10 @@ def wedge_billiard_right_poincare_step():
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
     into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a7
+    c0, c1, c2 = a20, -a18*x[2] - a21, a13*a18
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a13*a9) < GUARD_TOL
+    on = ca.fabs(a16*a20) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -656,62 +730,46 @@ def wedge_billiard_right_poincare_step():
     t_hit = times[0]
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
-    b0 = ((1/2))*p[0]*t_hit**2
-    b1 = -b0 + t_hit*x[2] + x[0]
-    b2 = p[0]*t_hit
-    b3 = b2 - x[2]
-    b4 = -b3
-    b5 = u[0] + p[1]
-    b6 = ca.sin(b5)
-    b7 = u_prev[0] + p[1]
-    b8 = ca.cos(b7)
-    b9 = 1/b8
-    b10 = ca.sin(b7)
-    b11 = b10*b9
-    b12 = b11*x[0]
-    b13 = b12 + t_hit*x[1]
-    b14 = b13*b6
-    b15 = ca.cos(b5)
-    b16 = b1*b15
-    b17 = 2*ud[0]
-    b18 = b15*x[1]
-    b19 = -b17*(-b14 - b16) - 2*b18 + 2*b4*b6
-    b20 = b15*b19
-    b21 = b19*b6
-    b22 = 1/(b18 + b2*b6 - b6*x[2])
-    b23 = -b10*b15*b9 + b6
-    b24 = -b22*b23
-    b25 = b15*b4
-    b26 = b22*t_hit
-    b27 = b22*b4
-    b28 = b6*t_hit
-    b29 = -b11*b6 - b15
-    b30 = 2*b15
-    b31 = b30*ud[0]
-    b32 = 2*b6
-    b33 = b6*x[1]
-    b34 = -b17*(-b25 - b33) - b32*p[0]
-    b35 = b15*b34
-    b36 = b32*ud[0]
-    b37 = -b30 + b36*t_hit
-    b38 = b31*t_hit + b32
-    b39 = b34*b6
-    b40 = b15*b26
-    b41 = -b39 - p[0]
-    b42 = b22*b41
-    b43 = b15*x[0]
-    b44 = b10**2/b8**2
-    b45 = b43*b44 + b43
-    b46 = b0*b15 - b12*b6 - b43 + t_hit*(-b15*x[2] - b33)
-    b47 = b22*b35
-    b48 = b44*x[0] + x[0]
-    b49 = -b17*(b1*b6 - b13*b15) + 2*b25 + 2*b33
-    b50 = 2*b14 + 2*b16
-    out_x_next = ca.vertcat(b1, b20 + x[1], -b21 - b3)
-    out_J_x = ca.vertcat(-b24*b4 + 1, -b25*b26, b27*b28 + t_hit, -b24*b35 - b29*b31, -b15**2*b26*b34 + b15*b37 + 1, b15*b38 + b39*b40, -b24*b41 + b29*b36, -b15*b42*t_hit - b37*b6, b28*b42 - b38*b6 + 1)
-    out_J_u = ca.vertcat(-b27*b45, 0, -b27*b46, 0, 0, 0, b31*b48*b6 - b45*b47, 0, b15*b49 - b21 - b46*b47, 0, b15*b50, 0, -b17*b48*b6**2 - b42*b45, 0, -b20 - b42*b46 - b49*b6, 0, -b50*b6, 0)
+    a22 = a15 + t_hit*x[1]
+    a23 = a13*t_hit**2
+    a24 = -a23 + t_hit*x[2] + x[0]
+    a25 = a22*a9 - a24*a6
+    a26 = ca.fmax(ca.fabs(a22), ca.fabs(a24))
+    a27 = a22*a6
+    a28 = a24*a9
+    a29 = ud[0]*(-a27 - a28)
+    a30 = p[0]*t_hit
+    a31 = a30 - x[2]
+    a32 = -a31
+    a33 = a32*a6
+    a34 = a11 - a33
+    a35 = 1/(a26 + 1)
+    a36 = -2*a11 - 2*a29 + 2*a32*a6
+    a37 = a36*a9
+    a38 = a36*a6
+    a39 = 1/(a12 + a30*a6)
+    a41 = -a39*a40
+    a42 = a32*a9
+    a43 = a39*t_hit
+    a50 = -a47*p[0] - a49*(-a42 - a48)
+    a51 = a50*a9
+    a53 = -a45 + a52*t_hit
+    a54 = a46*t_hit + a47
+    a55 = a50*a6
+    a56 = a43*a9
+    a57 = -a55 - p[0]
+    a58 = a39*a57
+    a59 = a58*t_hit
+    a63 = a32*a39
+    a64 = -a14*a7 + a23*a9 - a60 + t_hit*(-a48 - a9*x[2])
+    a65 = a39*a51
+    a67 = a25*a49 + 2*a42 + 2*a48
+    a68 = 2*a27 + 2*a28
+    out_x_next = ca.vertcat(a24, a37 + x[1], -a31 - a38)
+    out_J_x = ca.vertcat(-a32*a41 + 1, -a42*a43, a33*a43 + t_hit, -a41*a51 - a44*a46, -a43*a50*a9**2 + a53*a9 + 1, a54*a9 + a55*a56, -a41*a57 + a44*a52, -a53*a6 - a59*a9, -a54*a6 + a59*a6 + 1)
+    out_J_u = ca.vertcat(-a62*a63, 0, -a63*a64, 0, 0, 0, a46*a6*a66 - a62*a65, 0, -a38 - a64*a65 + a67*a9, 0, a68*a9, 0, -a49*a6**2*a66 - a58*a62, 0, -a37 - a58*a64 - a6*a67, 0, -a6*a68, 0)
     out_t_return = ca.vertcat(t_hit)
-    out_g = ca.vertcat(b22*b23, -b40, b26*b6, -b22*b45, 0, -b22*b46, 0, 0, 0)
+    out_g = ca.vertcat(a39*a40, -a56, a43*a6, -a39*a62, 0, -a39*a64, 0, 0, 0)
     return ca.Function(
         "wedge_billiard_right_poincare_step",
         [x, u_prev, u, ud, p],
@@ -727,25 +785,29 @@ def wedge_billiard_left_poincare():
     u = ca.SX.sym("u", 2)
     ud = ca.SX.sym("ud", 2)
     p = ca.SX.sym("p", 2)
-    a0 = u[0] + p[1]
-    a1 = ca.sin(a0)
-    a2 = ca.cos(a0)
-    a3 = u_prev[1] + p[1]
-    a4 = 1/ca.cos(a3)
-    a5 = ca.sin(a3)
-    a6 = a4*a5*x[0]
-    a7 = -a1*x[0] - a2*a6
-    a8 = ((1/2))*p[0]
-    a9 = 1/(ca.fmax(ca.fabs(a6), ca.fabs(x[0])) + 1)
-    a10 = u[1] + p[1]
-    a11 = ca.sin(a10)
-    a12 = ca.cos(a10)
-    a13 = -a11*x[0] + a12*a4*a5*x[0]
+    a0 = u_prev[1] + p[1]
+    a1 = ca.cos(a0)
+    a2 = ca.sin(a0)
+    a3 = a1*x[1] + a2*x[2]
+    a4 = u[0] + p[1]
+    a5 = ca.sin(a4)
+    a6 = ca.cos(a4)
+    a7 = 1/a1
+    a8 = a2*a7*x[0]
+    a9 = -a5*x[0] - a6*a8
+    a10 = a6*x[1]
+    a11 = ((1/2))*p[0]
+    a12 = 1/(ca.fmax(ca.fabs(a8), ca.fabs(x[0])) + 1)
+    a13 = u[1] + p[1]
+    a14 = ca.sin(a13)
+    a15 = ca.cos(a13)
+    a16 = -a14*x[0] + a15*a2*a7*x[0]
+    a17 = a15*x[1]
     times, into = [], []
-    c0, c1, c2 = a7, -a1*x[2] + a2*x[1], a1*a8
+    c0, c1, c2 = a9, a10 - a5*x[2], a11*a5
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a7*a9) < GUARD_TOL
+    on = ca.fabs(a12*a9) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -753,10 +815,10 @@ def wedge_billiard_left_poincare():
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
     into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a8
+    c0, c1, c2 = a16, -a14*x[2] - a17, a11*a14
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a13*a9) < GUARD_TOL
+    on = ca.fabs(a12*a16) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -767,14 +829,18 @@ def wedge_billiard_left_poincare():
     t_hit = times[1]
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
-    b0 = -(1/2)*p[0]*t_hit**2 + t_hit*x[2] + x[0]
-    b1 = u_prev[1] + p[1]
-    b2 = u[1] + p[1]
-    b3 = ca.sin(b2)
-    b4 = ca.cos(b2)
-    b5 = p[0]*t_hit - x[2]
-    b6 = -2*b3*b5 + 2*b4*x[1] - 2*ud[1]*(-b0*b4 + b3*(t_hit*x[1] - x[0]*ca.sin(b1)/ca.cos(b1)))
-    out_x_next = ca.vertcat(b0, -b4*b6 + x[1], -b3*b6 - b5)
+    a18 = -a8 + t_hit*x[1]
+    a19 = -a11*t_hit**2 + t_hit*x[2] + x[0]
+    a20 = a14*a19 + a15*a18
+    a21 = ca.fmax(ca.fabs(a18), ca.fabs(a19))
+    a22 = a14*a18 - a15*a19
+    a23 = p[0]*t_hit - x[2]
+    a24 = -a23
+    a25 = a14*a24
+    a26 = a17 + a25
+    a27 = 1/(a21 + 1)
+    a28 = 2*a17 - 2*a22*ud[1] + 2*a25
+    out_x_next = ca.vertcat(a19, -a15*a28 + x[1], -a14*a28 - a23)
     return ca.Function(
         "wedge_billiard_left_poincare",
         [x, u_prev, u, ud, p],
@@ -790,25 +856,35 @@ def wedge_billiard_left_poincare_jac_x():
     u = ca.SX.sym("u", 2)
     ud = ca.SX.sym("ud", 2)
     p = ca.SX.sym("p", 2)
-    a0 = u[0] + p[1]
-    a1 = ca.sin(a0)
-    a2 = ca.cos(a0)
-    a3 = u_prev[1] + p[1]
-    a4 = 1/ca.cos(a3)
-    a5 = ca.sin(a3)
-    a6 = a4*a5*x[0]
-    a7 = -a1*x[0] - a2*a6
-    a8 = ((1/2))*p[0]
-    a9 = 1/(ca.fmax(ca.fabs(a6), ca.fabs(x[0])) + 1)
-    a10 = u[1] + p[1]
-    a11 = ca.sin(a10)
-    a12 = ca.cos(a10)
-    a13 = -a11*x[0] + a12*a4*a5*x[0]
+    a0 = u_prev[1] + p[1]
+    a1 = ca.cos(a0)
+    a2 = ca.sin(a0)
+    a3 = a1*x[1] + a2*x[2]
+    a4 = u[0] + p[1]
+    a5 = ca.sin(a4)
+    a6 = ca.cos(a4)
+    a7 = 1/a1
+    a8 = a2*a7
+    a9 = a8*x[0]
+    a10 = -a5*x[0] - a6*a9
+    a11 = a6*x[1]
+    a12 = ((1/2))*p[0]
+    a13 = 1/(ca.fmax(ca.fabs(a9), ca.fabs(x[0])) + 1)
+    a14 = u[1] + p[1]
+    a15 = ca.sin(a14)
+    a16 = ca.cos(a14)
+    a17 = -a15*x[0] + a16*a2*a7*x[0]
+    a18 = a16*x[1]
+    a19 = a15*x[2] + a18
+    a32 = -a15*a8 - a16
+    a33 = 2*a16*ud[1]
+    a34 = 2*a15
+    a36 = a34*ud[1]
     times, into = [], []
-    c0, c1, c2 = a7, -a1*x[2] + a2*x[1], a1*a8
+    c0, c1, c2 = a10, a11 - a5*x[2], a12*a5
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a7*a9) < GUARD_TOL
+    on = ca.fabs(a10*a13) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -816,10 +892,10 @@ def wedge_billiard_left_poincare_jac_x():
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
     into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a8
+    c0, c1, c2 = a17, -a19, a12*a15
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a13*a9) < GUARD_TOL
+    on = ca.fabs(a13*a17) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -830,29 +906,25 @@ def wedge_billiard_left_poincare_jac_x():
     t_hit = times[1]
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
-    b0 = -p[0]*t_hit + x[2]
-    b1 = u[1] + p[1]
-    b2 = ca.cos(b1)
-    b3 = ca.sin(b1)
-    b4 = 1/(-b2*x[1] + b3*p[0]*t_hit - b3*x[2])
-    b5 = u_prev[1] + p[1]
-    b6 = 1/ca.cos(b5)
-    b7 = ca.sin(b5)
-    b8 = b4*(b2*b6*b7 - b3)
-    b9 = b0*b2
-    b10 = b4*t_hit
-    b11 = b10*b3
-    b12 = -b2 - b3*b6*b7
-    b13 = 2*b2*ud[1]
-    b14 = 2*b3
-    b15 = -b14*p[0] - 2*ud[1]*(b3*x[1] - b9)
-    b16 = b14*ud[1]
-    b17 = -b16*t_hit + 2*b2
-    b18 = b13*t_hit + b14
-    b19 = b15*b3
-    b20 = b10*b2
-    b21 = -b19 - p[0]
-    out_J = ca.vertcat(-b0*b8 + 1, b10*b9, b0*b11 + t_hit, b12*b13 + b15*b2*b8, -b10*b15*b2**2 - b17*b2 + 1, -b18*b2 - b19*b20, b12*b16 - b21*b8, -b17*b3 + b20*b21, b11*b21 - b18*b3 + 1)
+    a20 = -a9 + t_hit*x[1]
+    a21 = -a12*t_hit**2 + t_hit*x[2] + x[0]
+    a22 = a15*a21 + a16*a20
+    a23 = ca.fmax(ca.fabs(a20), ca.fabs(a21))
+    a24 = -p[0]*t_hit + x[2]
+    a25 = a15*a24
+    a26 = a18 + a25
+    a27 = 1/(a23 + 1)
+    a28 = 1/(a15*p[0]*t_hit - a19)
+    a29 = a28*(-a15 + a16*a2*a7)
+    a30 = a16*a24
+    a31 = a28*t_hit
+    a35 = -a34*p[0] - 2*ud[1]*(a15*x[1] - a30)
+    a37 = 2*a16 - a36*t_hit
+    a38 = a33*t_hit + a34
+    a39 = a15*a35
+    a40 = -a39 - p[0]
+    a41 = a31*a40
+    out_J = ca.vertcat(-a24*a29 + 1, a30*a31, a25*a31 + t_hit, a16*a29*a35 + a32*a33, -a16**2*a31*a35 - a16*a37 + 1, -a16*a31*a39 - a16*a38, -a29*a40 + a32*a36, -a15*a37 + a16*a41, -a15*a38 + a15*a41 + 1)
     return ca.Function(
         "wedge_billiard_left_poincare_jac_x",
         [x, u_prev, u, ud, p],
@@ -868,25 +940,39 @@ def wedge_billiard_left_poincare_jac_u():
     u = ca.SX.sym("u", 2)
     ud = ca.SX.sym("ud", 2)
     p = ca.SX.sym("p", 2)
-    a0 = u[0] + p[1]
-    a1 = ca.sin(a0)
-    a2 = ca.cos(a0)
-    a3 = u_prev[1] + p[1]
-    a4 = 1/ca.cos(a3)
-    a5 = ca.sin(a3)
-    a6 = a4*a5*x[0]
-    a7 = -a1*x[0] - a2*a6
-    a8 = ((1/2))*p[0]
-    a9 = 1/(ca.fmax(ca.fabs(a6), ca.fabs(x[0])) + 1)
-    a10 = u[1] + p[1]
-    a11 = ca.sin(a10)
-    a12 = ca.cos(a10)
-    a13 = -a11*x[0] + a12*a4*a5*x[0]
+    a0 = u_prev[1] + p[1]
+    a1 = ca.cos(a0)
+    a2 = ca.sin(a0)
+    a3 = a1*x[1] + a2*x[2]
+    a4 = u[0] + p[1]
+    a5 = ca.sin(a4)
+    a6 = ca.cos(a4)
+    a7 = 1/a1
+    a8 = a2*a7
+    a9 = a8*x[0]
+    a10 = -a5*x[0] - a6*a9
+    a11 = a6*x[1]
+    a12 = ((1/2))*p[0]
+    a13 = 1/(ca.fmax(ca.fabs(a9), ca.fabs(x[0])) + 1)
+    a14 = u[1] + p[1]
+    a15 = ca.sin(a14)
+    a16 = a15*x[0]
+    a17 = ca.cos(a14)
+    a18 = -a16 + a17*a2*a7*x[0]
+    a19 = a17*x[1]
+    a20 = a15*x[2] + a19
+    a32 = a17*x[0]
+    a33 = a2**2/a1**2
+    a34 = a32*a33 + a32
+    a37 = a15*x[1]
+    a39 = 2*a15
+    a40 = 2*ud[1]
+    a43 = -a33*x[0] - x[0]
     times, into = [], []
-    c0, c1, c2 = a7, -a1*x[2] + a2*x[1], a1*a8
+    c0, c1, c2 = a10, a11 - a5*x[2], a12*a5
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a7*a9) < GUARD_TOL
+    on = ca.fabs(a10*a13) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -894,10 +980,10 @@ def wedge_billiard_left_poincare_jac_u():
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
     into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a8
+    c0, c1, c2 = a18, -a20, a12*a15
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a13*a9) < GUARD_TOL
+    on = ca.fabs(a13*a18) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -908,36 +994,27 @@ def wedge_billiard_left_poincare_jac_u():
     t_hit = times[1]
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
-    b0 = u[1] + p[1]
-    b1 = ca.cos(b0)
-    b2 = b1*x[0]
-    b3 = u_prev[1] + p[1]
-    b4 = ca.cos(b3)
-    b5 = ca.sin(b3)
-    b6 = b5**2/b4**2
-    b7 = b2*b6 + b2
-    b8 = -p[0]*t_hit + x[2]
-    b9 = b1*x[1]
-    b10 = ca.sin(b0)
-    b11 = 1/(b10*p[0]*t_hit - b10*x[2] - b9)
-    b12 = b11*b8
-    b13 = b10*x[1]
-    b14 = ((1/2))*p[0]*t_hit**2
-    b15 = b5*x[0]/b4
-    b16 = b1*b14 - b10*b15 - b2 + t_hit*(-b1*x[2] + b13)
-    b17 = 2*b10
-    b18 = 2*ud[1]
-    b19 = -b17*p[0] - b18*(-b1*b8 + b13)
-    b20 = b1*b11*b19
-    b21 = -b6*x[0] - x[0]
-    b22 = -b15 + t_hit*x[1]
-    b23 = b10*b22
-    b24 = -b14 + t_hit*x[2] + x[0]
-    b25 = b17*b8 - b18*(-b1*b24 + b23) + 2*b9
-    b26 = 2*b1*b8 - 2*b13 - b18*(b1*b22 + b10*b24)
-    b27 = 2*b1*b24 - 2*b23
-    b28 = b11*(-b10*b19 - p[0])
-    out_J = ca.vertcat(0, -b12*b7, 0, -b12*b16, 0, 0, 0, b1*b17*b21*ud[1] + b20*b7, 0, -b1*b26 + b10*b25 + b16*b20, 0, -b1*b27, 0, b10**2*b18*b21 - b28*b7, 0, -b1*b25 - b10*b26 - b16*b28, 0, -b10*b27)
+    a21 = -a9 + t_hit*x[1]
+    a22 = a12*t_hit**2
+    a23 = -a22 + t_hit*x[2] + x[0]
+    a24 = a15*a23 + a17*a21
+    a25 = ca.fmax(ca.fabs(a21), ca.fabs(a23))
+    a26 = a15*a21
+    a27 = -a17*a23 + a26
+    a28 = -p[0]*t_hit + x[2]
+    a29 = a15*a28
+    a30 = a19 + a29
+    a31 = 1/(a25 + 1)
+    a35 = 1/(a15*p[0]*t_hit - a20)
+    a36 = a28*a35
+    a38 = -a16*a8 + a17*a22 - a32 + t_hit*(-a17*x[2] + a37)
+    a41 = -a39*p[0] - a40*(-a17*a28 + a37)
+    a42 = a17*a35*a41
+    a44 = 2*a19 - 2*a27*ud[1] + 2*a29
+    a45 = 2*a17*a28 - a24*a40 - 2*a37
+    a46 = 2*a17*a23 - 2*a26
+    a47 = a35*(-a15*a41 - p[0])
+    out_J = ca.vertcat(0, -a34*a36, 0, -a36*a38, 0, 0, 0, a17*a39*a43*ud[1] + a34*a42, 0, a15*a44 - a17*a45 + a38*a42, 0, -a17*a46, 0, a15**2*a40*a43 - a34*a47, 0, -a15*a45 - a17*a44 - a38*a47, 0, -a15*a46)
     return ca.Function(
         "wedge_billiard_left_poincare_jac_u",
         [x, u_prev, u, ud, p],
@@ -953,25 +1030,29 @@ def wedge_billiard_left_poincare_time():
     u = ca.SX.sym("u", 2)
     ud = ca.SX.sym("ud", 2)
     p = ca.SX.sym("p", 2)
-    a0 = u[0] + p[1]
-    a1 = ca.sin(a0)
-    a2 = ca.cos(a0)
-    a3 = u_prev[1] + p[1]
-    a4 = 1/ca.cos(a3)
-    a5 = ca.sin(a3)
-    a6 = a4*a5*x[0]
-    a7 = -a1*x[0] - a2*a6
-    a8 = ((1/2))*p[0]
-    a9 = 1/(ca.fmax(ca.fabs(a6), ca.fabs(x[0])) + 1)
-    a10 = u[1] + p[1]
-    a11 = ca.sin(a10)
-    a12 = ca.cos(a10)
-    a13 = -a11*x[0] + a12*a4*a5*x[0]
+    a0 = u_prev[1] + p[1]
+    a1 = ca.cos(a0)
+    a2 = ca.sin(a0)
+    a3 = a1*x[1] + a2*x[2]
+    a4 = u[0] + p[1]
+    a5 = ca.sin(a4)
+    a6 = ca.cos(a4)
+    a7 = 1/a1
+    a8 = a2*a7*x[0]
+    a9 = -a5*x[0] - a6*a8
+    a10 = a6*x[1]
+    a11 = ((1/2))*p[0]
+    a12 = 1/(ca.fmax(ca.fabs(a8), ca.fabs(x[0])) + 1)
+    a13 = u[1] + p[1]
+    a14 = ca.sin(a13)
+    a15 = ca.cos(a13)
+    a16 = -a14*x[0] + a15*a2*a7*x[0]
+    a17 = a15*x[1]
     times, into = [], []
-    c0, c1, c2 = a7, -a1*x[2] + a2*x[1], a1*a8
+    c0, c1, c2 = a9, a10 - a5*x[2], a11*a5
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a7*a9) < GUARD_TOL
+    on = ca.fabs(a12*a9) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -979,10 +1060,10 @@ def wedge_billiard_left_poincare_time():
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
     into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a8
+    c0, c1, c2 = a16, -a14*x[2] - a17, a11*a14
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a13*a9) < GUARD_TOL
+    on = ca.fabs(a12*a16) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -993,6 +1074,13 @@ def wedge_billiard_left_poincare_time():
     t_hit = times[1]
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
+    a18 = -a8 + t_hit*x[1]
+    a19 = -a11*t_hit**2 + t_hit*x[2] + x[0]
+    a20 = a14*a19 + a15*a18
+    a21 = ca.fmax(ca.fabs(a18), ca.fabs(a19))
+    a22 = -p[0]*t_hit + x[2]
+    a23 = a14*a22 + a17
+    a24 = 1/(a21 + 1)
     out_t_return = ca.vertcat(t_hit)
     return ca.Function(
         "wedge_billiard_left_poincare_time",
@@ -1009,25 +1097,32 @@ def wedge_billiard_left_poincare_time_grad():
     u = ca.SX.sym("u", 2)
     ud = ca.SX.sym("ud", 2)
     p = ca.SX.sym("p", 2)
-    a0 = u[0] + p[1]
-    a1 = ca.sin(a0)
-    a2 = ca.cos(a0)
-    a3 = u_prev[1] + p[1]
-    a4 = 1/ca.cos(a3)
-    a5 = ca.sin(a3)
-    a6 = a4*a5*x[0]
-    a7 = -a1*x[0] - a2*a6
-    a8 = ((1/2))*p[0]
-    a9 = 1/(ca.fmax(ca.fabs(a6), ca.fabs(x[0])) + 1)
-    a10 = u[1] + p[1]
-    a11 = ca.sin(a10)
-    a12 = ca.cos(a10)
-    a13 = -a11*x[0] + a12*a4*a5*x[0]
+    a0 = u_prev[1] + p[1]
+    a1 = ca.cos(a0)
+    a2 = ca.sin(a0)
+    a3 = a1*x[1] + a2*x[2]
+    a4 = u[0] + p[1]
+    a5 = ca.sin(a4)
+    a6 = ca.cos(a4)
+    a7 = 1/a1
+    a8 = a2*a7
+    a9 = a8*x[0]
+    a10 = -a5*x[0] - a6*a9
+    a11 = a6*x[1]
+    a12 = ((1/2))*p[0]
+    a13 = 1/(ca.fmax(ca.fabs(a9), ca.fabs(x[0])) + 1)
+    a14 = u[1] + p[1]
+    a15 = ca.sin(a14)
+    a16 = ca.cos(a14)
+    a17 = -a15*x[0] + a16*a2*a7*x[0]
+    a18 = a16*x[1]
+    a19 = a15*x[2] + a18
+    a30 = a16*x[0]
     times, into = [], []
-    c0, c1, c2 = a7, -a1*x[2] + a2*x[1], a1*a8
+    c0, c1, c2 = a10, a11 - a5*x[2], a12*a5
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a7*a9) < GUARD_TOL
+    on = ca.fabs(a10*a13) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -1035,10 +1130,10 @@ def wedge_billiard_left_poincare_time_grad():
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
     into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a8
+    c0, c1, c2 = a17, -a19, a12*a15
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a13*a9) < GUARD_TOL
+    on = ca.fabs(a13*a17) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -1049,16 +1144,17 @@ def wedge_billiard_left_poincare_time_grad():
     t_hit = times[1]
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
-    b0 = u[1] + p[1]
-    b1 = ca.cos(b0)
-    b2 = ca.sin(b0)
-    b3 = 1/(-b1*x[1] + b2*p[0]*t_hit - b2*x[2])
-    b4 = u_prev[1] + p[1]
-    b5 = ca.cos(b4)
-    b6 = 1/b5
-    b7 = ca.sin(b4)
-    b8 = b1*x[0]
-    out_g = ca.vertcat(b3*(-b1*b6*b7 + b2), b1*b3*t_hit, b2*b3*t_hit, 0, b3*(-b8 - b7**2*b8/b5**2), 0, b3*(-(1/2)*b1*p[0]*t_hit**2 + b2*b6*b7*x[0] + b8 - t_hit*(-b1*x[2] + b2*x[1])), 0, 0)
+    a20 = -a9 + t_hit*x[1]
+    a21 = a12*t_hit**2
+    a22 = -a21 + t_hit*x[2] + x[0]
+    a23 = a15*a22 + a16*a20
+    a24 = ca.fmax(ca.fabs(a20), ca.fabs(a22))
+    a25 = -p[0]*t_hit + x[2]
+    a26 = a15*a25 + a18
+    a27 = 1/(a24 + 1)
+    a28 = 1/(a15*p[0]*t_hit - a19)
+    a29 = a28*t_hit
+    out_g = ca.vertcat(a28*(a15 - a16*a8), a16*a29, a15*a29, 0, a28*(-a30 - a2**2*a30/a1**2), 0, a28*(a15*a2*a7*x[0] - a16*a21 + a30 - t_hit*(a15*x[1] - a16*x[2])), 0, 0)
     return ca.Function(
         "wedge_billiard_left_poincare_time_grad",
         [x, u_prev, u, ud, p],
@@ -1074,25 +1170,43 @@ def wedge_billiard_left_poincare_step():
     u = ca.SX.sym("u", 2)
     ud = ca.SX.sym("ud", 2)
     p = ca.SX.sym("p", 2)
-    a0 = u[0] + p[1]
-    a1 = ca.sin(a0)
-    a2 = ca.cos(a0)
-    a3 = u_prev[1] + p[1]
-    a4 = 1/ca.cos(a3)
-    a5 = ca.sin(a3)
-    a6 = a4*a5*x[0]
-    a7 = -a1*x[0] - a2*a6
-    a8 = ((1/2))*p[0]
-    a9 = 1/(ca.fmax(ca.fabs(a6), ca.fabs(x[0])) + 1)
-    a10 = u[1] + p[1]
-    a11 = ca.sin(a10)
-    a12 = ca.cos(a10)
-    a13 = -a11*x[0] + a12*a4*a5*x[0]
+    a0 = u_prev[1] + p[1]
+    a1 = ca.cos(a0)
+    a2 = ca.sin(a0)
+    a3 = a1*x[1] + a2*x[2]
+    a4 = u[0] + p[1]
+    a5 = ca.sin(a4)
+    a6 = ca.cos(a4)
+    a7 = 1/a1
+    a8 = a2*a7
+    a9 = a8*x[0]
+    a10 = -a5*x[0] - a6*a9
+    a11 = a6*x[1]
+    a12 = ((1/2))*p[0]
+    a13 = 1/(ca.fmax(ca.fabs(a9), ca.fabs(x[0])) + 1)
+    a14 = u[1] + p[1]
+    a15 = ca.sin(a14)
+    a16 = a15*x[0]
+    a17 = ca.cos(a14)
+    a18 = -a16 + a17*a2*a7*x[0]
+    a19 = a17*x[1]
+    a20 = a15*x[2] + a19
+    a37 = a15 - a17*a2*a7
+    a41 = -a15*a8 - a17
+    a42 = 2*a17*ud[1]
+    a43 = 2*a15
+    a44 = a15*x[1]
+    a45 = 2*ud[1]
+    a48 = a43*ud[1]
+    a56 = a17*x[0]
+    a57 = a2**2/a1**2
+    a58 = a56*a57 + a56
+    a62 = -a57*x[0] - x[0]
     times, into = [], []
-    c0, c1, c2 = a7, -a1*x[2] + a2*x[1], a1*a8
+    c0, c1, c2 = a10, a11 - a5*x[2], a12*a5
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a7*a9) < GUARD_TOL
+    on = ca.fabs(a10*a13) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -1100,10 +1214,10 @@ def wedge_billiard_left_poincare_step():
     valid = ca.logic_and(disc >= 0, ca.logic_or(ca.logic_and(c1 >= 0, c1 + sq > 0), c2 > 0))
     into.append(ca.logic_and(on, c1 > 0))
     times.append(ca.if_else(ca.logic_and(valid, t_c > 0), t_c, ca.inf))
-    c0, c1, c2 = a13, -a11*x[2] - a12*x[1], a11*a8
+    c0, c1, c2 = a18, -a20, a12*a15
     # A start on the guard (|h| / (1 + max|q0|) < GUARD_TOL, derive/tolerances.py) is exactly on it, as in
     # C and Python; moving into it, it has no flight (DOMAIN there).
-    on = ca.fabs(a13*a9) < GUARD_TOL
+    on = ca.fabs(a13*a18) < GUARD_TOL
     c0 = ca.if_else(on, 0, c0)
     disc = c1 * c1 - 4 * c0 * c2
     sq = ca.sqrt(ca.fmax(disc, 0))
@@ -1114,59 +1228,44 @@ def wedge_billiard_left_poincare_step():
     t_hit = times[1]
     for blocked in into:  # a start on a guard moving into it has no flight at all
         t_hit = ca.if_else(blocked, ca.inf, t_hit)
-    b0 = ((1/2))*p[0]*t_hit**2
-    b1 = -b0 + t_hit*x[2] + x[0]
-    b2 = u_prev[1] + p[1]
-    b3 = ca.cos(b2)
-    b4 = 1/b3
-    b5 = ca.sin(b2)
-    b6 = b4*b5
-    b7 = b6*x[0]
-    b8 = -b7 + t_hit*x[1]
-    b9 = u[1] + p[1]
-    b10 = ca.sin(b9)
-    b11 = b10*b8
-    b12 = ca.cos(b9)
-    b13 = 2*ud[1]
-    b14 = b12*x[1]
-    b15 = p[0]*t_hit - x[2]
-    b16 = -b15
-    b17 = 2*b10
-    b18 = -b13*(-b1*b12 + b11) + 2*b14 + b16*b17
-    b19 = b12*b18
-    b20 = b10*b18
-    b21 = 1/(b10*p[0]*t_hit - b10*x[2] - b14)
-    b22 = b10 - b12*b4*b5
-    b23 = -b21*b22
-    b24 = b12*b16
-    b25 = b21*t_hit
-    b26 = b16*b21
-    b27 = b10*t_hit
-    b28 = -b10*b6 - b12
-    b29 = 2*b12*ud[1]
-    b30 = b10*x[1]
-    b31 = -b13*(-b24 + b30) - b17*p[0]
-    b32 = b12*b31
-    b33 = b17*ud[1]
-    b34 = 2*b12 - b33*t_hit
-    b35 = b17 + b29*t_hit
-    b36 = b10*b31
-    b37 = b12*b25
-    b38 = -b36 - p[0]
-    b39 = b21*b38
-    b40 = b12*x[0]
-    b41 = b5**2/b3**2
-    b42 = b40*b41 + b40
-    b43 = b0*b12 - b10*b7 - b40 + t_hit*(-b12*x[2] + b30)
-    b44 = b21*b32
-    b45 = -b41*x[0] - x[0]
-    b46 = 2*b12*b16 - b13*(b1*b10 + b12*b8) - 2*b30
-    b47 = 2*b1*b12 - 2*b11
-    out_x_next = ca.vertcat(b1, -b19 + x[1], -b15 - b20)
-    out_J_x = ca.vertcat(-b16*b23 + 1, b24*b25, b26*b27 + t_hit, b23*b32 + b28*b29, -b12**2*b25*b31 - b12*b34 + 1, -b12*b35 - b36*b37, -b23*b38 + b28*b33, -b10*b34 + b12*b39*t_hit, -b10*b35 + b27*b39 + 1)
-    out_J_u = ca.vertcat(0, -b26*b42, 0, -b26*b43, 0, 0, 0, b10*b29*b45 + b42*b44, 0, -b12*b46 + b20 + b43*b44, 0, -b12*b47, 0, b10**2*b13*b45 - b39*b42, 0, -b10*b46 - b19 - b39*b43, 0, -b10*b47)
+    a21 = -a9 + t_hit*x[1]
+    a22 = a12*t_hit**2
+    a23 = -a22 + t_hit*x[2] + x[0]
+    a24 = a15*a23 + a17*a21
+    a25 = ca.fmax(ca.fabs(a21), ca.fabs(a23))
+    a26 = a15*a21
+    a27 = -a17*a23 + a26
+    a28 = p[0]*t_hit - x[2]
+    a29 = -a28
+    a30 = a15*a29
+    a31 = a19 + a30
+    a32 = 1/(a25 + 1)
+    a33 = 2*a19 - 2*a27*ud[1] + 2*a30
+    a34 = a17*a33
+    a35 = a15*a33
+    a36 = 1/(a15*p[0]*t_hit - a20)
+    a38 = -a36*a37
+    a39 = a17*a29
+    a40 = a36*t_hit
+    a46 = -a43*p[0] - a45*(-a39 + a44)
+    a47 = a17*a46
+    a49 = 2*a17 - a48*t_hit
+    a50 = a42*t_hit + a43
+    a51 = a15*a46
+    a52 = a17*a40
+    a53 = -a51 - p[0]
+    a54 = a36*a53
+    a55 = a54*t_hit
+    a59 = a29*a36
+    a60 = -a16*a8 + a17*a22 - a56 + t_hit*(-a17*x[2] + a44)
+    a61 = a36*a47
+    a63 = 2*a17*a29 - a24*a45 - 2*a44
+    a64 = 2*a17*a23 - 2*a26
+    out_x_next = ca.vertcat(a23, -a34 + x[1], -a28 - a35)
+    out_J_x = ca.vertcat(-a29*a38 + 1, a39*a40, a30*a40 + t_hit, a38*a47 + a41*a42, -a17**2*a40*a46 - a17*a49 + 1, -a17*a50 - a51*a52, -a38*a53 + a41*a48, -a15*a49 + a17*a55, -a15*a50 + a15*a55 + 1)
+    out_J_u = ca.vertcat(0, -a58*a59, 0, -a59*a60, 0, 0, 0, a15*a42*a62 + a58*a61, 0, -a17*a63 + a35 + a60*a61, 0, -a17*a64, 0, a15**2*a45*a62 - a54*a58, 0, -a15*a63 - a34 - a54*a60, 0, -a15*a64)
     out_t_return = ca.vertcat(t_hit)
-    out_g = ca.vertcat(b21*b22, b37, b10*b25, 0, -b21*b42, 0, -b21*b43, 0, 0)
+    out_g = ca.vertcat(a36*a37, a52, a15*a40, 0, -a36*a58, 0, -a36*a60, 0, 0)
     return ca.Function(
         "wedge_billiard_left_poincare_step",
         [x, u_prev, u, ud, p],

@@ -247,7 +247,7 @@ static double now(void) { struct timespec ts; clock_gettime(CLOCK_MONOTONIC, &ts
 #define REPS 200
 static double in[N][6][64];
 int main(void) {
-    long i, rep; int j, k, guard, ok; double t0, dt, out[4][512];
+    long i, rep; int j, k, guard, ok; double t0, dt, out[8][512];
     int st[4];
     srand(3);
     for (i = 0; i < N; ++i) for (j = 0; j < 6; ++j) for (k = 0; k < 64; ++k) in[i][j][k] = 2.0 * rand() / RAND_MAX - 1.0;
@@ -503,7 +503,7 @@ def main() -> int:
         "Every emitted function on valid inputs only (every call returns OK: approaching states on the guard",
         "for resets, post-impact states for flights, post-impact section states for the return maps, random",
         "inputs in [-1, 1] for the rest; default parameters), the sets cycled 200 times: ns per call, the",
-        "number of distinct input sets and the operation count before CSE:",
+        "number of distinct input sets and the operation count (each distinct subexpression once, derive/size.py):",
         "",
         "| model | function | ops | ns/call | input sets |",
         "|---|---|---:|---:|---:|",

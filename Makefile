@@ -34,12 +34,14 @@ clean:
 	rm -rf $(VENV) build *.egg-info .mypy_cache .pytest_cache .ruff_cache
 
 bench: $(STAMP)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -c constraints.txt -e '.[bench]'
 	$(BIN)/python benchmarks/reset_size.py
 	$(BIN)/python benchmarks/codegen_bench.py
 	$(BIN)/python benchmarks/stability_bench.py
 	$(BIN)/python benchmarks/controllability_bench.py
 	$(BIN)/python benchmarks/chain_bench.py
 	$(BIN)/python benchmarks/forward_bench.py --sizes 3,4,5
+	$(BIN)/python benchmarks/symengine_bench.py
 
 # The long run of the model fuzzer (tests/test_fuzz.py runs a short one); results in docs/reliability.md.
 # Then the property tests with fresh random examples (make test runs them derandomized).

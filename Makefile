@@ -41,7 +41,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/stability_bench.py
 	$(BIN)/python benchmarks/controllability_bench.py
 	$(BIN)/python benchmarks/chain_bench.py
-	$(BIN)/python benchmarks/forward_bench.py --sizes 3,4,5
+	$(BIN)/python benchmarks/forward_bench.py --sizes 3,4,5,7
 	$(BIN)/python benchmarks/symengine_bench.py
 
 # The long run of the model fuzzer (tests/test_fuzz.py runs a short one); results in docs/reliability.md.

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
+from derive.size import dag_free_symbols
+
 
 @dataclass(frozen=True)
 class ForwardJacobian:
@@ -46,7 +48,7 @@ def forward_jacobian(exprs: Sequence[sp.Expr], wrt: Sequence[sp.Symbol], prefix:
     exprs = [sp.sympify(e) for e in exprs]
     wrt = list(wrt)
     # The new symbols never coincide with the expressions' own (a parameter named like a temp).
-    taken = set(wrt).union(*(e.free_symbols for e in exprs))
+    taken = set(wrt) | dag_free_symbols(exprs)
     temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(f"{prefix}", real=True, exclude=taken), order="none")
     tangent: dict[sp.Symbol, dict[int, sp.Expr]] = {w: {j: sp.Integer(1)} for j, w in enumerate(wrt)}
     out: list[tuple[sp.Symbol, sp.Expr]] = []

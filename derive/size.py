@@ -58,6 +58,26 @@ def dag_ops(exprs: Iterable[sp.Basic]) -> int:
     return total
 
 
+def dag_free_symbols(exprs: Iterable[sp.Basic]) -> set[sp.Symbol]:
+    """The symbols of ``exprs``, each distinct subexpression visited once (``free_symbols`` walks a
+    DAG-shaped expression as a tree: 49 s on the 7-link chain's reset, against well under a second
+    here).  Like :func:`dag_ops`, subexpressions are told apart by type and structural hash.
+    Bound variables (none in impactgen's expressions) are not excluded."""
+    seen: set[tuple[type, int]] = set()
+    stack = [sp.sympify(e) for e in exprs]
+    out: set[sp.Symbol] = set()
+    while stack:
+        node = stack.pop()
+        key = (type(node), hash(node))
+        if key in seen:
+            continue
+        seen.add(key)
+        if isinstance(node, sp.Symbol):
+            out.add(node)
+        stack.extend(a for a in node.args if (type(a), hash(a)) not in seen)
+    return out
+
+
 def tree_nodes(expr: sp.Basic, memo: dict[int, tuple[sp.Basic, int]] | None = None) -> int:
     """Nodes of ``expr`` counted as a tree (a shared subexpression once per occurrence), computed
     on the DAG (each distinct object visited once; ``memo`` may be shared between calls)."""

@@ -434,7 +434,8 @@ RK_PROBE = 1e-3
 
 #: Numerical flows with at most this many coordinates also get the C impact map with its Jacobians
 #: (NAME_impact, _impact_jac, _impact_sequence): its variational equations are differentiated
-#: symbolically (derive/forward.py), whose cost grows fast with n (benchmarks/forward_bench.py), so
+#: symbolically (derive/forward.py), whose cost grows fast with n (even with forward_jacobian's
+#: symbol walk DAG-aware, the differentiation of the forcing's large CSE temps remains), so
 #: larger models get the flight only for now (the 10-link chain keeps its 10 s budget).
 IMPACT_MAP_MAX_N = 6
 

@@ -30,13 +30,16 @@ from collections.abc import Sequence
 from dataclasses import replace
 from functools import cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from derive.errors import UnsupportedModelError
 from derive.model import ImpactModel
 from derive.orbits import ReducedPoincare
 from derive.orbits import poincare_step as python_poincare_step
 from derive.return_maps import FullSection
+
+if TYPE_CHECKING:
+    from verify.cbuild import CLibrary
 
 ROOT = Path(__file__).resolve().parent.parent
 BACKENDS = ("auto", "c", "python")
@@ -94,7 +97,7 @@ def _cached(directory: Path, model: ImpactModel) -> bool:
     return manifest.get("model_hash") == model.hash and lib.is_file() and not foreign_files(directory)
 
 
-def library(model: ImpactModel, directory: Path | None = None):  # type: ignore[no-untyped-def]
+def library(model: ImpactModel, directory: Path | None = None) -> CLibrary:
     """The model's compiled library (verify.cbuild.CLibrary), from the cache or built into it.
 
     Raises:

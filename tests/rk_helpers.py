@@ -11,8 +11,8 @@ from scipy.integrate import solve_ivp
 
 import derive
 from derive.specs import model_specs
-from impactgen import codegen
-from verify.cbuild import CLibrary, build
+from impactgen import codegen, compiled
+from verify.cbuild import CLibrary
 from verify.reference import sample_impacts
 
 MODELS = Path(__file__).parent / "models"
@@ -24,8 +24,10 @@ NUMERICAL = [
 
 
 def build_lib(model: derive.ImpactModel, tmp: Path) -> CLibrary:
-    codegen.write_atomic(codegen.render(model), tmp / model.name)
-    return CLibrary(tmp / model.name, build(tmp / model.name))
+    """The model's compiled library from impactgen.compiled's cache (one per test run, shared by
+    the test modules and workers: tests/conftest.py), so that a corpus model used by several
+    modules is rendered and compiled once.  ``tmp`` is unused (kept for the callers)."""
+    return compiled.library(model)
 
 
 class Reference:

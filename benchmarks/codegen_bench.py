@@ -258,12 +258,42 @@ int main(void) {
 """
 
 
-def per_function(tmp: Path) -> list[dict[str, Any]]:
-    rows: list[dict[str, Any]] = []
+def driver(tmp: Path, mdir: Path, stem: str, source: str) -> Path:
+    """Compile the C driver ``source`` with the generated model in ``mdir`` into ``tmp/stem``."""
+    (tmp / f"{stem}.c").write_text(source)
+    exe = tmp / stem
+    model = mdir.name
+    run(
+        [
+            "cc",
+            *FLAGS,
+            "-std=c99",
+            "-I",
+            str(mdir),
+            str(tmp / f"{stem}.c"),
+            str(mdir / f"{model}.c"),
+            "-o",
+            str(exe),
+            "-lm",
+        ],
+        tmp,
+    )
+    return exe
+
+
+def model_dirs() -> list[tuple[Path, dict[str, Any]]]:
+    """The generated model directories (their manifests name a model) with their manifests."""
+    out = []
     for mdir in sorted(p for p in (ROOT / "generated").iterdir() if (p / "manifest.json").is_file()):
         man = json.loads((mdir / "manifest.json").read_text())
-        if "model" not in man:
-            continue  # the report and figures directories carry manifests too
+        if "model" in man:  # the report and figures directories carry manifests too
+            out.append((mdir, man))
+    return out
+
+
+def per_function(tmp: Path) -> list[dict[str, Any]]:
+    rows: list[dict[str, Any]] = []
+    for mdir, man in model_dirs():
         name = man["model"]
         calls = []
         for fn in man["functions"]:
@@ -281,23 +311,7 @@ def per_function(tmp: Path) -> list[dict[str, Any]]:
                 f"    ok = 0; t0 = now(); for (rep = 0; rep < REPS; ++rep) for (i = 0; i < N; ++i) ok += {fn['name']}({', '.join(args)}) == 0; dt = now() - t0;\n"
                 f'    printf("%s %%.2f %%.3f\\n", 1e9 * dt / (N * REPS), (double)ok / (N * REPS));\n' % fn["name"]
             )
-        (tmp / f"{name}_fn.c").write_text(FUNC_DRIVER % {"model": name, "calls": "\n".join(calls)})
-        exe = tmp / f"{name}_fn"
-        run(
-            [
-                "cc",
-                *FLAGS,
-                "-std=c99",
-                "-I",
-                str(mdir),
-                str(tmp / f"{name}_fn.c"),
-                str(mdir / f"{name}.c"),
-                "-o",
-                str(exe),
-                "-lm",
-            ],
-            tmp,
-        )
+        exe = driver(tmp, mdir, f"{name}_fn", FUNC_DRIVER % {"model": name, "calls": "\n".join(calls)})
         timing: dict[str, tuple[float, float]] = {}
         for line in run([str(exe)], tmp).stdout.splitlines():
             fname, ns_text, ok_text = line.split()
@@ -364,10 +378,7 @@ def valid_inputs(name: str, mdir: Path, tmp: Path, count: int = 256) -> dict[str
 def per_function_valid(tmp: Path) -> list[dict[str, Any]]:
     """Every function on valid inputs only (all return OK), 256 sets cycled 200 times."""
     rows: list[dict[str, Any]] = []
-    for mdir in sorted(p for p in (ROOT / "generated").iterdir() if (p / "manifest.json").is_file()):
-        man = json.loads((mdir / "manifest.json").read_text())
-        if "model" not in man:
-            continue
+    for mdir, man in model_dirs():
         name = man["model"]
         sets = valid_inputs(name, mdir, tmp)
         decls, calls = [], []
@@ -394,23 +405,7 @@ def per_function_valid(tmp: Path) -> list[dict[str, Any]]:
                 f'    printf("{fn["name"]} %.2f %.3f {n}\\n", 1e9 * dt / (N * REPS), (double)ok / (N * REPS));\n'
             )
         src = VALID_DRIVER % {"model": name, "decls": "\n".join(decls), "calls": "\n".join(calls)}
-        (tmp / f"{name}_valid.c").write_text(src)
-        exe = tmp / f"{name}_valid"
-        run(
-            [
-                "cc",
-                *FLAGS,
-                "-std=c99",
-                "-I",
-                str(mdir),
-                str(tmp / f"{name}_valid.c"),
-                str(mdir / f"{name}.c"),
-                "-o",
-                str(exe),
-                "-lm",
-            ],
-            tmp,
-        )
+        exe = driver(tmp, mdir, f"{name}_valid", src)
         for line in run([str(exe)], tmp).stdout.splitlines():
             fname, ns_text, ok_text, n_text = line.split()
             fn = next(f for f in man["functions"] if f["name"] == fname)

@@ -313,6 +313,28 @@ def split_cse(before: Sequence[sp.Expr], after: Sequence[sp.Expr], t: sp.Symbol,
     )
 
 
+def function_blocks(
+    spec: FunctionSpec, printer: Any, substituted: tuple[list, list, list, list] | None = None
+) -> tuple[Block, Block]:
+    """The CSE'd code of an ``expr``, ``flight`` or ``poincare`` spec, from the same expression sets
+    for every emitter (so the memoised CSE runs once): ``expr``: one block, results = checks, then
+    outputs; flights and maps: the block before the flight time (results = checks, then each
+    candidate's coefficients and h) and the one after it (results = post-checks, then outputs),
+    split on ``t`` (:func:`split_cse`).  ``substituted``: :func:`_substituted` of ``spec``, if the
+    caller has it."""
+    checks_e, cands_e, post_e, outs_e = _substituted(spec) if substituted is None else substituted
+    out_flat = [e for o in outs_e for e in o]
+    if spec.kind == "expr":
+        return cse_block([c for c, _ in checks_e] + out_flat, printer, "a"), Block([], [])
+    assert spec.t is not None
+    return split_cse(
+        [c for c, _ in checks_e] + [e for c in cands_e for e in c],
+        [c for c, _ in post_e] + out_flat,
+        spec.t,
+        printer,
+    )
+
+
 def _names(spec: FunctionSpec, extra: dict[sp.Symbol, str] | None = None) -> dict[sp.Symbol, str]:
     names: dict[sp.Symbol, str] = {}
     for arg in spec.inputs:
@@ -384,8 +406,8 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
     if spec.t is not None:
         extra[spec.t] = "t_hit_"
     printer = CPrinter(_names(spec, extra))
-    checks_e, cands_e, post_e, outs_e = _substituted(spec)
-    out_flat = [e for o in outs_e for e in o]
+    substituted = _substituted(spec)
+    checks_e, _, post_e, _ = substituted
     extra_fields: dict[str, Any] = {
         "n": 0,
         "mass_code": [],
@@ -430,7 +452,7 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         cands: list[dict[str, Any]] = []
     elif spec.kind == "expr":
         # One block: the checks share subexpressions with the outputs.
-        pre = cse_block([c for c, _ in checks_e] + out_flat, printer, "a")
+        pre, _ = function_blocks(spec, printer, substituted)
         checks = [(r, st) for r, (_, st) in zip(pre.results, checks_e, strict=False)]
         values = pre.results[len(checks_e) :]
         post = Block([], [])
@@ -441,13 +463,7 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         # One CSE over the whole function: the part after the flight time reuses what the part
         # before it computed (sin and cos of the controls, the lifted state), and only the
         # temporaries that depend on t_hit_ are computed after it.
-        assert spec.t is not None
-        pre, post = split_cse(
-            [c for c, _ in checks_e] + [e for c in cands_e for e in c],
-            [c for c, _ in post_e] + out_flat,
-            spec.t,
-            printer,
-        )
+        pre, post = function_blocks(spec, printer, substituted)
         checks = [(r, st) for r, (_, st) in zip(pre.results, checks_e, strict=False)]
         rest = pre.results[len(checks_e) :]
         cands = []
@@ -572,24 +588,15 @@ def casadi_function(spec: FunctionSpec) -> dict[str, Any]:
             "target": None,
             "post_temps": [],
         }
-    checks_e, cands_e, post_e, outs_e = _substituted(spec)
-    out_flat = [e for o in outs_e for e in o]
     # The C's expression sets (checks included, their values unused here), so that the CSE is
     # computed once for both emitters.
+    substituted = _substituted(spec)
+    n_checks, n_post = len(substituted[0]), len(substituted[2])
+    pre, post = function_blocks(spec, printer, substituted)
     if spec.kind == "expr":
-        pre = cse_block([c for c, _ in checks_e] + out_flat, printer, "a")
-        post = Block([], pre.results[len(checks_e) :])
-        pre = Block(pre.temps, [])
+        pre, post = Block(pre.temps, []), Block([], pre.results[n_checks:])
     else:
-        assert spec.t is not None
-        pre, post = split_cse(
-            [c for c, _ in checks_e] + [e for c in cands_e for e in c],
-            [c for c, _ in post_e] + out_flat,
-            spec.t,
-            printer,
-        )
-        pre = Block(pre.temps, pre.results[len(checks_e) :])
-        post = Block(post.temps, post.results[len(post_e) :])
+        pre, post = Block(pre.temps, pre.results[n_checks:]), Block(post.temps, post.results[n_post:])
     # (c0, c1, c2, h_rel) per candidate: h_rel decides "on the guard" as in every backend (derive.tolerances).
     cands = [
         {

@@ -39,7 +39,7 @@ from derive.orbits import poincare_step as python_poincare_step
 from derive.return_maps import FullSection
 
 if TYPE_CHECKING:
-    from verify.cbuild import CLibrary
+    from verify.cbuild import CLibrary, ImpactMap
 
 ROOT = Path(__file__).resolve().parent.parent
 BACKENDS = ("auto", "c", "python")
@@ -143,8 +143,7 @@ def poincare_step(
     ``backend``: ``"auto"`` (compiled when possible, else the Python map), ``"c"`` (compiled or
     :class:`CompiledUnavailable`), ``"python"`` (the symbolic/NumPy map).
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    _check_backend(backend)
     reduced = python_poincare_step(model, sequence, drop_cyclic, parameters, eliminate)
     if backend == "python":
         return reduced
@@ -193,30 +192,47 @@ def full_section(
     ``NAME_impact_jac`` of a numerically integrated model where it can (``backend`` as in
     :func:`poincare_step`; ``section.compiled`` says which path serves).  Closed-form models have no
     compiled full-state map and keep the Python one."""
-    from verify.cbuild import FlightOptions, ImpactMap
+    from verify.cbuild import FlightOptions
 
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    _check_backend(backend)
     section = FullSection(model, sequence, drop_cyclic, parameters, t_max)
     if backend == "python":
         return section
     try:
-        lib = library(model)
-        if not any(f["kind"] == "rk_flight" and f.get("impact_map") for f in lib.manifest["functions"]):
-            raise CompiledUnavailable(
-                "the generated code has no full-state impact map for this model "
-                "(closed-form flights, or more coordinates than derive.specs.IMPACT_MAP_MAX_N)"
-            )
+        compiled = impact_map(model)
     except CompiledUnavailable:
         if backend == "c":
             raise
         return section
-    impact_map = ImpactMap(lib)
     options = FlightOptions.defaults(t_max=t_max)  # the same horizon as the Python flight
 
     def on_horizon(z: Any, u: Any, ud: Any, p: Any, target: int = -1, jacobian: bool = False) -> Any:
-        return impact_map(z, u, ud, p, target=target, options=options, jacobian=jacobian)
+        return compiled(z, u, ud, p, target=target, options=options, jacobian=jacobian)
 
-    on_horizon.status_name = impact_map.status_name  # type: ignore[attr-defined]
+    on_horizon.status_name = compiled.status_name  # type: ignore[attr-defined]
     section.use_compiled(on_horizon)
     return section
+
+
+def impact_map(model: ImpactModel) -> ImpactMap:
+    """The compiled full-state impact map (``NAME_impact``, ``_impact_jac``) of a numerically
+    integrated model.
+
+    Raises:
+        CompiledUnavailable: as :func:`library`, or the generated code has no impact map
+            (closed-form flights, or more coordinates than derive.specs.IMPACT_MAP_MAX_N).
+    """
+    from verify.cbuild import ImpactMap
+
+    lib = library(model)
+    if not any(f["kind"] == "rk_flight" and f.get("impact_map") for f in lib.manifest["functions"]):
+        raise CompiledUnavailable(
+            "the generated code has no full-state impact map for this model "
+            "(closed-form flights, or more coordinates than derive.specs.IMPACT_MAP_MAX_N)"
+        )
+    return ImpactMap(lib)
+
+
+def _check_backend(backend: str) -> None:
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(BACKENDS)}, got {backend!r}")

@@ -166,9 +166,10 @@ def _c_library(model: ImpactModel, out: Path, say: Callable[[str], object] = pri
 
 
 def _c_step(model: ImpactModel, rp: ReducedPoincare, tmp: Path, say: Callable[[str], object] = print) -> Step | None:
-    """The compiled Poincaré step, or None (with a note) when the generated C has none for this model."""
+    """The compiled Poincaré step (impactgen.compiled.compiled_section), or None (with a note) when
+    the generated C has none for this model."""
+    from impactgen.compiled import CompiledUnavailable, compiled_section
     from verify.cbuild import compiler
-    from verify.cbuild import poincare_step as c_poincare_step
 
     if compiler() is None:
         raise AnalysisError("--backend c needs a C compiler (cc, gcc or clang on PATH, or $CC)")
@@ -176,28 +177,26 @@ def _c_step(model: ImpactModel, rp: ReducedPoincare, tmp: Path, say: Callable[[s
         raise AnalysisError(
             f"--backend c: the generated code has single-impact Poincaré maps only, not the sequence {rp.sequence}"
         )
-    lib = _c_library(model, tmp / model.name, say)
-    if lib is None:
+    if _c_library(model, tmp / model.name, say) is None:
         return None
-    name = f"{model.name}_{rp.guard}_poincare"
-    if name not in lib.functions:
-        say(
-            f"  --backend c: the generated code has no {name} (models without closed-form flights have none); "
-            "using the symbolic map instead"
-        )
+    try:
+        return compiled_section(model, rp).step
+    except CompiledUnavailable as exc:
+        say(f"  --backend c: {exc}; using the symbolic map instead")
         return None
-    return c_poincare_step(lib, rp, model.parameter_values)
 
 
 def _c_impact_map(model: ImpactModel, tmp: Path, say: Callable[[str], object] = print) -> Any:
-    """The compiled full-state impact map (verify.cbuild.ImpactMap) of a numerically integrated model,
-    or None when its flights are closed-form (the generated code then has no impact map)."""
-    from verify.cbuild import ImpactMap
+    """The compiled full-state impact map (impactgen.compiled.impact_map) of a numerically integrated
+    model, or None when the generated code has none (closed-form flights, or too many coordinates)."""
+    from impactgen.compiled import CompiledUnavailable, impact_map
 
-    lib = _c_library(model, tmp / f"{model.name}_impact", say)
-    if lib is None or not any(f["kind"] == "rk_flight" and f.get("impact_map") for f in lib.manifest["functions"]):
+    if _c_library(model, tmp / f"{model.name}_impact", say) is None:
         return None
-    return ImpactMap(lib)
+    try:
+        return impact_map(model)
+    except CompiledUnavailable:
+        return None
 
 
 @dataclass

@@ -36,6 +36,8 @@ sys.path.insert(0, str(ROOT))
 from reset_size import machine, write_section  # noqa: E402
 
 import derive  # noqa: E402
+import derive.linsolve  # noqa: E402
+from derive.impact import derive_reset  # noqa: E402
 from derive.size import dag_ops  # noqa: E402
 from derive.zoo import chain_wall_toml  # noqa: E402
 from impactgen import codegen  # noqa: E402
@@ -43,6 +45,8 @@ from verify.cbuild import build  # noqa: E402
 from verify.reference import sample_impacts  # noqa: E402
 
 HEADING = "## n-link chain against a wall (issue 15)"
+#: Up to this n the bench also derives the reset in closed form (symbolic LU) to compare sizes.
+CLOSED_FORM_MAX_N = 6
 STATES = 100_000
 
 
@@ -117,7 +121,18 @@ def chain_row(n: int, with_lm: bool, definitions: bool = False) -> dict[str, flo
     t_specs, t_render = spent[0], t_all - spent[0]
     reset = next(sp_ for sp_ in specs_holder[0] if sp_.name == f"{model.name}_wall_reset")
     qd_plus = list(reset.outputs[0].exprs)
-    reps, reduced = sp.cse(qd_plus, order="none")
+    # With a runtime solve (derive/linsolve.py) the C also forms the solve's M and right-hand side.
+    solved = [e for s in reset.solves for e in (*s.matrix, *s.rhs)]
+    reps, reduced = sp.cse([*solved, *qd_plus], order="none")
+    closed_ops = float("nan")
+    if reset.solves and n <= CLOSED_FORM_MAX_N:
+        # the same law in closed form (symbolic LU), for comparison
+        saved = derive.linsolve.RUNTIME_SOLVE_MIN_N
+        derive.linsolve.RUNTIME_SOLVE_MIN_N = n + 1
+        try:
+            closed_ops = derive_reset(model, "wall").op_count()
+        finally:
+            derive.linsolve.RUNTIME_SOLVE_MIN_N = saved
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / model.name
         codegen.write_atomic(files, out)
@@ -134,7 +149,9 @@ def chain_row(n: int, with_lm: bool, definitions: bool = False) -> dict[str, flo
         "render": t_render,
         "compile": t_compile,
         "total": t_load + t_specs + t_render + t_compile,
-        "reset_ops": dag_ops(qd_plus),
+        "reset_ops": dag_ops([*solved, *qd_plus]),
+        "solve": f"{reset.solves[0].n} x {reset.solves[0].k}" if reset.solves else "—",
+        "closed_ops": closed_ops,
         "reset_cse_ops": dag_ops([*(e for _, e in reps), *reduced]),
         "reset_ns": ns,
         "lm": lagranges_method(n) if with_lm else float("nan"),
@@ -176,8 +193,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         "(imports excluded): `load` (parse, validate, mass matrix, potential, forcing), `specs` (reset law, flights, "
         "every function spec), `render` (CSE and printing of C and CasADi), `compile` (the C at -O2, strict "
         "flags); beside it, SymPy's `LagrangesMethod` forming the same chain's mass matrix and forcing alone. "
-        "Reset size: operations of q_dot^+ with each distinct subexpression once, and after SymPy's CSE (what the C "
-        f"computes); reset time: the compiled `_wall_reset_batch` over {STATES:,} approaching states, best of 5, "
+        "Reset size: operations of q_dot^+ (and, where the reset solves M X = dh^T at run time, of M(q) and dh, "
+        "`derive/linsolve.py`; column *solve*: the size of X) with each distinct subexpression once, and after "
+        "SymPy's CSE (what the C computes, besides the n x n Cholesky factorisation and substitution); *closed form*: "
+        f"the operations of the same law with the symbolic LU solve it replaced (n <= {CLOSED_FORM_MAX_N}); reset time: the compiled `_wall_reset_batch` over {STATES:,} approaching states, best of 5, "
         "ns per state.",
         "",
         "The rows marked *defs* are the same chain written with a `[definitions]` table of the joints' positions "
@@ -185,16 +204,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         "fit the 4,000-character cap of one expression string).",
         "",
         "| n | file chars | load | specs | render | compile | impactgen total | LagrangesMethod | ratio | "
-        "reset ops | after CSE | reset ns/call |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "solve | reset ops | after CSE | closed form | reset ns/call |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lm = f"{r['lm']:.2f} s" if r["lm"] == r["lm"] else "—"
         ratio = f"{r['lm'] / r['total']:.1f}x" if r["lm"] == r["lm"] else "—"
+        closed = f"{int(r['closed_ops']):,}" if r["closed_ops"] == r["closed_ops"] else "—"
         lines.append(
             f"| {r['n']}{' defs' if r['definitions'] else ''} | {r['chars']:,} | {r['load']:.2f} s | {r['specs']:.2f} s | {r['render']:.2f} s | "
-            f"{r['compile']:.2f} s | {r['total']:.2f} s | {lm} | {ratio} | {r['reset_ops']:,} | "
-            f"{r['reset_cse_ops']:,} | {r['reset_ns']:.0f} |"
+            f"{r['compile']:.2f} s | {r['total']:.2f} s | {lm} | {ratio} | {r['solve']} | {r['reset_ops']:,} | "
+            f"{r['reset_cse_ops']:,} | {closed} | {r['reset_ns']:.0f} |"
         )
     lines.append("")
     verdicts = []

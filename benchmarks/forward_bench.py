@@ -2,8 +2,10 @@
 
 For the n-link chain against a wall (:func:`derive.zoo.chain_wall_toml`), side by side in one run:
 
-* ``sympy.Matrix.jacobian`` of the reset q_dot^+ (an LU solve of the impact's Gram system) with
-  respect to (q, q_dot^-), the tree-walking route, for the small n where it finishes;
+* ``sympy.Matrix.jacobian`` of the reset q_dot^+ in closed form (a symbolic LU solve with M, as
+  impactgen derives it up to 3 coordinates; from 4 on it solves M at run time, derive/linsolve.py,
+  and the closed form is forced here as a large DAG-shaped test expression) with respect to
+  (q, q_dot^-), the tree-walking route, for the small n where it finishes;
 * :func:`derive.forward.forward_jacobian` of the same reset (straight-line forward
   differentiation of its CSE form), what the generated impact map and the Python reset Jacobian use;
 * the forward Jacobian of (M, F) with respect to z = (q, q_dot): the variational equations of
@@ -28,6 +30,7 @@ from reset_size import machine, write_section  # noqa: E402
 from sympy.core.cache import clear_cache  # noqa: E402
 
 import derive  # noqa: E402
+import derive.linsolve  # noqa: E402
 from derive.forward import forward_jacobian  # noqa: E402
 from derive.impact import derive_reset  # noqa: E402
 from derive.zoo import chain_wall_toml  # noqa: E402
@@ -51,6 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sympy-max-n", type=int, default=4, help="largest n for sympy's jacobian (default 4)")
     ap.add_argument("--no-write", action="store_true", help="print only; do not update docs/benchmarks.md")
     args = ap.parse_args(argv)
+    derive.linsolve.RUNTIME_SOLVE_MIN_N = 10**6  # the closed-form reset at every n (module docstring)
     sizes = [int(s) for s in args.sizes.split(",")]
     problems = {}
     forward = {}
@@ -79,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
         f"Command: `make bench  (python benchmarks/forward_bench.py)`. Machine: {machine()}.",
         "",
         "Seconds to form, for the n-link chain against a wall: SymPy's `Matrix.jacobian` of the reset "
-        "q_dot^+ with respect to (q, q_dot^-); `derive.forward.forward_jacobian` of the same reset "
+        "q_dot^+ in closed form (the symbolic LU solve with M, forced: impactgen solves M at run time from 4 "
+        "coordinates on) with respect to (q, q_dot^-); `derive.forward.forward_jacobian` of the same reset "
         "(used by the generated impact map and the Python reset Jacobian); and the forward Jacobian of "
         "(M, F) with respect to (q, q_dot), the variational equations of the numerical flight "
         "(models above `derive.specs.IMPACT_MAP_MAX_N` = 6 coordinates skip it).",

@@ -27,6 +27,7 @@ import numpy as np
 import sympy as sp
 
 from derive.impact import ResetLaw
+from derive.linsolve import lambdify_solved
 from derive.size import lambdify_cse
 from derive.tolerances import GUARD_TOL, relative_guard_value
 
@@ -91,7 +92,10 @@ class ResetEvaluator:
         h = guard_h if guard_h is not None else law.h
         self._h = sp.lambdify(list(law.args), h, modules="numpy", dummify=True)
         out = sp.Matrix([*law.qd_plus, law.eps, *law.lam, law.approach_rate, law.separation_rate])
-        self._f = sp.lambdify(list(law.args), out, modules="numpy", cse=lambdify_cse, dummify=True)
+        if law.solves:
+            self._f = lambdify_solved(list(law.args), list(out), law.solves)
+        else:
+            self._f = sp.lambdify(list(law.args), out, modules="numpy", cse=lambdify_cse, dummify=True)
         self._sigma = sp.lambdify(list(law.args), law.approach_rate, modules="numpy", dummify=True)
         self.n = len(law.q)
         self.k = law.lam.rows

@@ -1,7 +1,8 @@
 """Jacobians of large DAG-shaped expressions by forward differentiation of their CSE form.
 
 ``sympy.Matrix.jacobian`` differentiates an expression as a tree: on the reset of a 4-link
-chain (an LU solve of the impact's Gram system, paper 1 eqs. (9)-(10)) it takes 14 s against
+chain in closed form (a symbolic LU solve with M, paper 1 eqs. (9)-(10); impactgen now solves M at
+run time from 4 coordinates on, derive/linsolve.py, and the bench forces the closed form) it takes 14 s against
 0.3 s here (``benchmarks/forward_bench.py``; 1.3 s at 3 links).  Here the expressions are first reduced to straight-line code by
 SymPy's ``cse`` (each distinct subexpression once), then differentiated assignment by
 assignment, in order: for ``x_k = f(a_1, ..., a_m)`` the tangent of x_k along input w_j is

@@ -115,6 +115,22 @@ without forms; the proof is in the function's docstring).  With one guard it is
 the Newton law above (P = -eps_raw).  It is defined only where every normal
 impulse P_i = -mu_i is >= 0.
 
+**M^-1 at run time** (issue 15 §1).  Every law above reads M^-1 only through
+X = M^-1 [a^T | C^T] (grad h = X e_1; M^-1 C_g^T = M^-1 C^T - grad h (C grad h)^T / gamma;
+the stacked law's M^-1 A^T).  A diagonal M divides; a dense M(q) of up to
+:data:`derive.mechanics.SYMBOLIC_SOLVE_MAX_N` coordinates is solved in closed form
+(:func:`scaled_solve`: adjugate up to :data:`ADJUGATE_MAX_N`, LU beyond); from
+:data:`derive.linsolve.RUNTIME_SOLVE_MIN_N` = 4 coordinates on, X is left as placeholder
+symbols and recorded as a :class:`derive.linsolve.RuntimeSolve` (``ResetLaw.solves``), which
+every backend solves numerically: the generated C by its Cholesky factorisation (the one the
+equations of motion use), CasADi by ``casadi.solve``, NumPy by ``numpy.linalg.solve``.  The
+k x k Gram matrices (G, K = A M^-1 A^T) stay symbolic in X: they are as small as the number of
+forms and guards.  The runtime-solve law is the smaller one (operations of q_dot^+ and of the
+solve's M and right-hand side, each subexpression once; tests/test_runtime_solve.py), the
+chain benchmark of docs/benchmarks.md reports its size at each n, and the closed form of a
+4-link chain's simultaneous corner impact does not finish within the 60 s derivation budget
+while the runtime-solve law takes seconds (tests/test_runtime_solve.py).
+
 Simplification is targeted: only small scalars (gamma, C grad h, G, det G) go
 through :func:`tidy`; no blind ``simplify`` is run on the final expressions.
 
@@ -155,6 +171,7 @@ from derive import budget as budget_mod
 from derive import sampling
 from derive.budget import boundary, budget, derivation_error, step_error
 from derive.errors import BudgetExceededError, ConstraintError, ModelError, SchemaError
+from derive.linsolve import RuntimeSolve, needs_runtime_solve, runtime_solve
 from derive.mechanics import is_diagonal
 from derive.model import ImpactModel, ResolvedGuard
 from derive.size import count_ops_at_most, dag_ops
@@ -309,7 +326,9 @@ def scaled_solve(
 
     Diagonal M: Y = rhs / diag(M), s = 1.  Dense M up to :data:`ADJUGATE_MAX_N`:
     Y = adj(M) rhs and s = det M (Berkowitz, division free), so that s cancels
-    from every homogeneous ratio in the reset law.  Larger: an LU solve, s = 1.
+    from every homogeneous ratio in the reset law.  Larger: an LU solve, s = 1 (the reset laws
+    use it only below :data:`derive.linsolve.RUNTIME_SOLVE_MIN_N`; from there on M is solved
+    at run time, see the module docstring).
     """
     if is_diagonal(mass):
         return sp.Matrix(rhs.rows, rhs.cols, lambda i, j: rhs[i, j] / mass[i, i]), sp.Integer(1)
@@ -343,6 +362,9 @@ class ResetLaw:
         separation_rate: sigma^+ = dh(q_dot^+) + b, < 0 after a valid impact.
         h: the guard function h(q, u, p): the law is defined only where it vanishes
             (to :data:`derive.tolerances.GUARD_TOL`).
+        solves: for a dense M(q) with at least :data:`derive.linsolve.RUNTIME_SOLVE_MIN_N`
+            coordinates, the one solve X = M^{-1} [dh^T | C^T] that every backend does numerically;
+            the expressions above are then in its placeholders (no symbolic inverse of M).
     """
 
     model: str
@@ -367,6 +389,7 @@ class ResetLaw:
     energy_change: sp.Expr
     separation_rate: sp.Expr
     h: sp.Expr
+    solves: tuple[RuntimeSolve, ...] = ()
 
     @property
     def args(self) -> tuple[sp.Symbol, ...]:
@@ -374,8 +397,9 @@ class ResetLaw:
         return (*self.q, *self.qd_minus, *self.u, *self.u_dot, *self.p)
 
     def op_count(self) -> int:
-        """Operations of q_dot^+, each distinct subexpression once (:func:`derive.size.dag_ops`)."""
-        return dag_ops(self.qd_plus)
+        """Operations of q_dot^+ (and of the runtime solve's M and right-hand side), each distinct
+        subexpression once (:func:`derive.size.dag_ops`)."""
+        return dag_ops((*self.qd_plus, *(e for s in self.solves for e in (*s.matrix, *s.rhs))))
 
 
 def default_kind(guard: ResolvedGuard, model: ImpactModel) -> Kind:
@@ -445,20 +469,32 @@ def _derive_reset(model: ImpactModel, guard: str, kind: Kind | None, *, simplify
         if kind != "elastic"
         else sp.Integer(0)
     )
+    cons = sp.Matrix(g.constraints) if kind == "constrained" else sp.zeros(0, n)
+    k = cons.rows
     # Scaled quantities (hats): Y = s grad h, gamma_hat = s gamma, Z = s M^-1 C_g^T,
     # G_hat = s G, lam = s lam_hat, eps = s eps_hat.  The scale s cancels from q_dot^+.
-    y_hat, scale = scaled_solve(mass, a.T, t)
+    solves: tuple[RuntimeSolve, ...] = ()
+    if needs_runtime_solve(mass, model.coordinates):
+        # One solve at run time, X = M^-1 [a^T | C^T] (derive/linsolve.py); s = 1.
+        rs = runtime_solve(mass, sp.Matrix(a.T).row_join(cons.T), f"X.{guard}")
+        solves = (rs,)
+        y_hat, scale = rs.column(0), sp.Integer(1)
+    else:
+        y_hat, scale = scaled_solve(mass, a.T, t)
     gamma_hat = t((a * y_hat)[0, 0])
     sigma = (a * qd)[0, 0] + b
 
-    cons = sp.Matrix(g.constraints) if kind == "constrained" else sp.zeros(0, n)
-    k = cons.rows
     if k:
         c_grad = _tidy_matrix(cons * y_hat, t)
         c_g = (
             _tidy_matrix(cons - c_grad * a / gamma_hat, t) if any(e != 0 for e in c_grad) else sp.ImmutableMatrix(cons)
         )
-        z_hat, _ = scaled_solve(mass, sp.Matrix(c_g).T, t)
+        if solves:
+            # M^-1 C_g^T = M^-1 C^T - grad h (C grad h)^T / gamma (C_g = C - (C grad h) a / gamma).
+            w_cols = sp.Matrix.hstack(*(solves[0].column(1 + i) for i in range(k)))
+            z_hat = w_cols - y_hat * sp.Matrix(c_grad).T / gamma_hat if any(e != 0 for e in c_grad) else w_cols
+        else:
+            z_hat, _ = scaled_solve(mass, sp.Matrix(c_g).T, t)
         gram_hat = _tidy_matrix(sp.Matrix(c_g) * z_hat, t)
         det = t(gram_hat.det(method="berkowitz"))
         if structurally_or_numerically_zero(det, model):
@@ -535,6 +571,7 @@ def _derive_reset(model: ImpactModel, guard: str, kind: Kind | None, *, simplify
         energy_change=energy_change,
         h=g.h,
         separation_rate=separation,
+        solves=solves,
     )
 
 
@@ -585,6 +622,7 @@ class SimultaneousReset:
         stacked: the matrix A above.
         h: (m) the guard functions (the law is defined only where all vanish).
         energy_change: E^+ - E^- = 1/2 mu^T (r + A q_dot^-), mu = (-P, lam), r = A q_dot^+.
+        solves: as :attr:`ResetLaw.solves` (X = M^{-1} A^T at run time for a large dense M).
     """
 
     model: str
@@ -606,6 +644,7 @@ class SimultaneousReset:
     stacked: sp.ImmutableMatrix
     h: tuple[sp.Expr, ...]
     energy_change: sp.Expr
+    solves: tuple[RuntimeSolve, ...] = ()
 
     @property
     def args(self) -> tuple[sp.Symbol, ...]:
@@ -614,7 +653,7 @@ class SimultaneousReset:
 
     def op_count(self) -> int:
         """Operations of q_dot^+ and the impulses, each distinct subexpression once (:func:`derive.size.dag_ops`)."""
-        return dag_ops((*self.qd_plus, *self.impulses))
+        return dag_ops((*self.qd_plus, *self.impulses, *(e for s in self.solves for e in (*s.matrix, *s.rhs))))
 
 
 #: Up to this many stacked rows the simultaneous system (A M^-1 A^T) mu = rhs is solved as
@@ -724,13 +763,20 @@ def _derive_simultaneous(model: ImpactModel, names: tuple[str, ...], part: str, 
         raise ConstraintError(dependent, model=model.name, part=part, source=model.source)
     stacked = sp.Matrix(rows)
     _check_independent(model, stacked, part, dependent)
-    y_hat, scale = scaled_solve(mass, stacked.T, t)  # M^-1 A^T = Y / s
+    solves: tuple[RuntimeSolve, ...] = ()
+    if needs_runtime_solve(mass, model.coordinates):
+        rs = runtime_solve(mass, stacked.T, "X." + ".".join(names))  # M^-1 A^T at run time (derive/linsolve.py)
+        solves = (rs,)
+        y_hat, scale = sp.Matrix.hstack(*(rs.column(c) for c in range(size))), sp.Integer(1)
+    else:
+        y_hat, scale = scaled_solve(mass, stacked.T, t)  # M^-1 A^T = Y / s
     k_hat = _tidy_matrix(stacked * y_hat, t)  # s A M^-1 A^T
     sigmas = [(sp.Matrix(g.dh) * qd)[0, 0] + b for g, b in zip(gs, rates, strict=True)]
     aqd = stacked * qd
     rhs = sp.Matrix([-(1 + e) * sg for e, sg in zip(es, sigmas, strict=True)] + [-aqd[j] for j in range(m, size)])
     if size <= SIMULTANEOUS_ADJUGATE_MAX:
         det = t(sp.Matrix(k_hat).det(method="berkowitz"))
+        # (with a runtime solve det K is in its placeholders: _check_independent has tested the rows)
         if structurally_or_numerically_zero(det, model):
             raise ConstraintError(dependent, model=model.name, part=part, source=model.source)
         mu_hat = sp.Matrix(k_hat).adjugate(method="berkowitz") * rhs / det
@@ -761,6 +807,7 @@ def _derive_simultaneous(model: ImpactModel, names: tuple[str, ...], part: str, 
         stacked=sp.ImmutableMatrix(stacked),
         h=tuple(g.h for g in gs),
         energy_change=energy,
+        solves=solves,
     )
 
 

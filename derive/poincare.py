@@ -49,6 +49,7 @@ from derive.evaluate import DOMAIN, NO_IMPACT, OK, ResetEvaluator
 from derive.flight import ClosedFormFlow, polynomial_guard_times
 from derive.forward import lambdify_jacobian
 from derive.impact import Kind, ResetLaw, derive_reset
+from derive.linsolve import lambdify_solved, lambdify_solved_jacobian
 from derive.model import ImpactModel
 from derive.polyroots import MAX_POLY_DEGREE, poly_first_contact
 from derive.size import lambdify_cse
@@ -503,6 +504,8 @@ class _CompiledReset:
         benchmarks/forward_bench.py)."""
         law = self.law
         wrt = [*law.q, *law.qd_minus, *law.u, *law.u_dot]
+        if law.solves:
+            return lambdify_solved_jacobian(law.args, list(law.qd_plus), wrt, law.solves)
         return lambdify_jacobian(law.args, list(law.qd_plus), wrt, "rj")
 
 
@@ -733,7 +736,11 @@ class PoincareMap:
             from derive.impact import derive_simultaneous_reset
 
             law = derive_simultaneous_reset(self.model, guards)
-            fn = _compile(law.args, [*law.qd_plus, *law.impulses])
+            fn = (
+                lambdify_solved(law.args, [*law.qd_plus, *law.impulses], law.solves)
+                if law.solves
+                else _compile(law.args, [*law.qd_plus, *law.impulses])
+            )
             n = self.n
 
             def evaluate(

@@ -47,6 +47,7 @@ from derive.errors import ModelError, UnsupportedModelError
 from derive.flight import ClosedFormFlow, polynomial_guard_times
 from derive.forward import ForwardJacobian, forward_jacobian
 from derive.impact import ResetLaw, derive_reset
+from derive.linsolve import RuntimeSolve, SolvedProgram, solved_jacobian_program
 from derive.model import ImpactModel
 from derive.poincare import make_section
 from derive.polyroots import MAX_POLY_DEGREE
@@ -106,15 +107,18 @@ class Candidate:
 class GuardImpact:
     """What the numerical impact map needs of one guard at a hit z = (q, q_dot^-): the reset's
     checks and q_dot^+, dh/dq (n) and dh/du (n_u) for the saltation through the impact time, and
-    d q_dot^+ / d(q, q_dot^-, u, u_dot) as straight-line code (:mod:`derive.forward`)."""
+    d q_dot^+ / d(q, q_dot^-, u, u_dot) as straight-line code (:mod:`derive.forward`; through the
+    reset's runtime solve, :func:`derive.linsolve.solved_jacobian_program`, its solve reusing the
+    value's factor)."""
 
     guard: str
     checks: tuple[tuple[sp.Expr, str], ...]
     qd_plus: tuple[sp.Expr, ...]
     dh: tuple[sp.Expr, ...]
     hu: tuple[sp.Expr, ...]
-    jacobian: ForwardJacobian
+    jacobian: SolvedProgram
     rates: tuple[sp.Symbol, ...] = ()  # the model's control rates u_dot (the reset's ud)
+    solves: tuple[RuntimeSolve, ...] = ()  # the reset's runtime solve (derive/linsolve.py), before qd_plus
 
 
 @dataclass(frozen=True)
@@ -147,6 +151,8 @@ class FunctionSpec:
             (closed-form accelerations) or d(M, F)/dz (a dense M), z = (q, q_dot), as straight-line
             code; the generated code forms da/dz = M^{-1} (dF/dz - dM/dz a).
         impacts: kind ``rk_flight``: every guard's :class:`GuardImpact` (the C impact map).
+        solves: kind ``expr``: linear solves done at run time before the outputs (a reset law's
+            X = M^{-1} [dh^T | C^T], :mod:`derive.linsolve`); the outputs read their placeholders.
     """
 
     name: str
@@ -170,14 +176,17 @@ class FunctionSpec:
     at_hit: tuple[tuple[int, sp.Expr, sp.Expr], ...] = ()
     variational: ForwardJacobian | None = None
     impacts: tuple[GuardImpact, ...] = ()
+    solves: tuple[RuntimeSolve, ...] = ()
 
     def with_batch(self) -> FunctionSpec:
         """The same spec, also emitted as a row-major batch function."""
         return replace(self, batch=True)
 
     def op_count(self) -> int:
-        """Operations in the outputs, each distinct subexpression once (:func:`derive.size.dag_ops`)."""
-        return dag_ops(e for o in self.outputs for e in o.exprs)
+        """Operations in the outputs (and the runtime solves' M and right-hand sides), each distinct
+        subexpression once (:func:`derive.size.dag_ops`)."""
+        solved = (e for s in self.solves for e in (*s.matrix, *s.rhs))
+        return dag_ops([*(e for o in self.outputs for e in o.exprs), *solved])
 
 
 def _inputs(model: ImpactModel, names: str) -> tuple[Input, ...]:
@@ -331,6 +340,7 @@ def reset_spec(law: ResetLaw, model: ImpactModel) -> FunctionSpec:
             (on_guard_margin(model.guard(law.guard).h, model.coordinates), "IMPACTGEN_DOMAIN"),
             (law.approach_rate, "IMPACTGEN_NO_IMPACT"),
         ),
+        solves=law.solves,
     )
 
 
@@ -500,8 +510,9 @@ def guard_impact(model: ImpactModel, guard: str) -> GuardImpact:
         qd_plus=tuple(law.qd_plus),
         dh=tuple(sp.Matrix(g.dh)),
         hu=tuple(sp.diff(g.h, u) for u in model.controls),
-        jacobian=forward_jacobian(list(law.qd_plus), wrt, "rj"),
+        jacobian=solved_jacobian_program(list(law.qd_plus), wrt, law.solves, "rj", first_index=0),
         rates=tuple(model.control_rates),
+        solves=law.solves,
     )
 
 
@@ -509,6 +520,13 @@ def poincare_specs(model: ImpactModel, flow: ClosedFormFlow, guard: str) -> list
     """The return map to ``guard`` and its Jacobians (x and controls)."""
     sec = make_section(model, guard)
     law = derive_reset(model, guard)
+    if law.solves:  # closed-form flights come with a constant M, which is solved symbolically
+        raise UnsupportedModelError(
+            "a closed-form Poincaré map through a reset with a runtime solve of M(q) is not supported",
+            model=model.name,
+            part=f"guard '{guard}'",
+            source=model.source,
+        )
     n = len(model.coordinates)
     t = flow.t
     x_syms = tuple(sp.Symbol(f"x_{s.name}", real=True) for s in sec.state)

@@ -18,7 +18,7 @@ import importlib.util
 import json
 import sys
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -31,6 +31,7 @@ from sympy.printing.c import C99CodePrinter
 from sympy.printing.pycode import PythonCodePrinter
 
 import impactgen
+from derive.linsolve import RuntimeSolve
 from derive.model import ImpactModel
 from derive.polyroots import MAX_ITERATIONS as POLY_ITERATIONS
 from derive.polyroots import MAX_POLY_DEGREE
@@ -293,11 +294,14 @@ def cse_block(exprs: Sequence[sp.Expr], printer: Any, prefix: str) -> Block:
     return Block(temps, [printer.doprint(e) for e in reduced])
 
 
-def split_cse(before: Sequence[sp.Expr], after: Sequence[sp.Expr], t: sp.Symbol, printer: Any) -> tuple[Block, Block]:
+def split_cse(
+    before: Sequence[sp.Expr], after: Sequence[sp.Expr], t: sp.Symbol | Iterable[sp.Symbol], printer: Any
+) -> tuple[Block, Block]:
     """One CSE over ``before`` (free of ``t``) and ``after``, split into the temporaries free of ``t``
-    (computed first, with ``before``'s results) and those that depend on it (after ``t`` is known)."""
+    (computed first, with ``before``'s results) and those that depend on it (after ``t`` is known).
+    ``t`` is the flight time, or the placeholders of runtime solves (known after the solves)."""
     reps, reduced = _cse((*before, *after), "a")
-    timed: set[sp.Symbol] = {t}
+    timed: set[sp.Symbol] = {t} if isinstance(t, sp.Symbol) else set(t)
     first: list[tuple[str, str]] = []
     second: list[tuple[str, str]] = []
     for sym, e in reps:
@@ -307,7 +311,7 @@ def split_cse(before: Sequence[sp.Expr], after: Sequence[sp.Expr], t: sp.Symbol,
         else:
             first.append((str(sym), printer.doprint(e)))
     n = len(before)
-    assert not any(e.free_symbols & timed for e in reduced[:n]), "a pre-flight expression depends on t"
+    assert not any(e.free_symbols & timed for e in reduced[:n]), "an expression before the split depends on it"
     return Block(first, [printer.doprint(e) for e in reduced[:n]]), Block(
         second, [printer.doprint(e) for e in reduced[n:]]
     )
@@ -324,6 +328,11 @@ def function_blocks(
     caller has it."""
     checks_e, cands_e, post_e, outs_e = _substituted(spec) if substituted is None else substituted
     out_flat = [e for o in outs_e for e in o]
+    if spec.kind == "expr" and spec.solves:
+        # Before the solves: the checks and each solve's M and right-hand side (results in that
+        # order); after: the outputs, which read the solves' placeholders.
+        solved = [e for s in spec.solves for e in (*s.matrix, *s.rhs)]
+        return split_cse([c for c, _ in checks_e] + solved, out_flat, _placeholders(spec.solves), printer)
     if spec.kind == "expr":
         return cse_block([c for c, _ in checks_e] + out_flat, printer, "a"), Block([], [])
     assert spec.t is not None
@@ -333,6 +342,35 @@ def function_blocks(
         spec.t,
         printer,
     )
+
+
+def _placeholders(solves: Sequence[RuntimeSolve]) -> list[sp.Symbol]:
+    return [x for s in solves for x in s.out]
+
+
+def _solve_names(solves: Sequence[RuntimeSolve], first: int, casadi: bool = False) -> dict[sp.Symbol, str]:
+    """C (``sx{k}_[c n + i]``) or CasADi (``sx{k}[i, c]``) names of runtime solves' placeholders."""
+    names: dict[sp.Symbol, str] = {}
+    for k, s in enumerate(solves, start=first):
+        for pos, x in enumerate(s.out):
+            c, i = divmod(pos, s.n)
+            names[x] = f"sx{k}[{i}, {c}]" if casadi else f"sx{k}_[{pos}]"
+    return names
+
+
+def _solve_fields(s: RuntimeSolve, index: int, codes: Sequence[str]) -> dict[str, Any]:
+    """A runtime solve for the templates: its matrix and right-hand side codes (``codes``: M's n*n
+    entries, then B's n*k, or B's alone when it reuses a factor) and the factor it reuses."""
+    nm = 0 if s.reuse is not None else s.n * s.n
+    return {
+        "index": index,
+        "n": s.n,
+        "k": s.k,
+        "factor": index if s.reuse is None else s.reuse,
+        "new_factor": s.reuse is None,
+        "mass": list(codes[:nm]),
+        "rhs": list(codes[nm : nm + s.n * s.k]),
+    }
 
 
 def _names(spec: FunctionSpec, extra: dict[sp.Symbol, str] | None = None) -> dict[sp.Symbol, str]:
@@ -402,11 +440,12 @@ def _iterates(spec: FunctionSpec) -> bool:
 
 def c_function(spec: FunctionSpec) -> dict[str, Any]:
     """Everything the C template needs for one function (strings only)."""
-    extra: dict[sp.Symbol, str] = {}
+    extra: dict[sp.Symbol, str] = _solve_names(spec.solves, 0)
     if spec.t is not None:
         extra[spec.t] = "t_hit_"
     printer = CPrinter(_names(spec, extra))
     substituted = _substituted(spec)
+    solves: list[dict[str, Any]] = []
     checks_e, _, post_e, _ = substituted
     extra_fields: dict[str, Any] = {
         "n": 0,
@@ -450,6 +489,19 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         post_checks: list[tuple[str, str]] = []
         at_hit: list[dict[str, Any]] = []
         cands: list[dict[str, Any]] = []
+    elif spec.kind == "expr" and spec.solves:
+        # The checks and the solves' matrices before the solves, the outputs after them.
+        pre, post = function_blocks(spec, printer, substituted)
+        checks = [(r, st) for r, (_, st) in zip(pre.results, checks_e, strict=False)]
+        pos_s = len(checks_e)
+        for k, s_ in enumerate(spec.solves):
+            size = s_.n * s_.n + s_.n * s_.k
+            solves.append(_solve_fields(s_, k, pre.results[pos_s : pos_s + size]))
+            pos_s += size
+        values = post.results
+        post_checks = []
+        at_hit = []
+        cands = []
     elif spec.kind == "expr":
         # One block: the checks share subexpressions with the outputs.
         pre, _ = function_blocks(spec, printer, substituted)
@@ -515,6 +567,7 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         "at_hit": at_hit,
         "batch": spec.batch,
         "iterate": _iterates(spec),
+        "solves": solves,
         "multi": spec.reports_guard,
         "options": spec.kind == "rk_flight",
         "n_guards": len(spec.guard_h),
@@ -547,18 +600,45 @@ def _numerical_impact_fields(spec: FunctionSpec, znames: dict[sp.Symbol, str], n
         fields["dforcing_code"] = jac[n * n * nz :]
     resets = []
     for gi in spec.impacts:
-        value = cse_block([c for c, _ in gi.checks] + list(gi.qd_plus), printer, "r")
-        fj = gi.jacobian
+        prog = gi.jacobian
+        jac_solves = [st[1] for st in prog.steps if st[0] == "solve"]
+        p = CPrinter({**names, **_solve_names(gi.solves, 0), **_solve_names(jac_solves, len(gi.solves))})
+        checks_x = [c for c, _ in gi.checks]
+        if gi.solves:
+            # the checks and the solve's M and right-hand side first, q_dot^+ after the solve
+            solved = [e for s_ in gi.solves for e in (*s_.matrix, *s_.rhs)]
+            pre, post = split_cse(checks_x + solved, list(gi.qd_plus), _placeholders(gi.solves), p)
+            value_solves, pos_s = [], len(checks_x)
+            for k, s_ in enumerate(gi.solves):
+                size = s_.n * s_.n + s_.n * s_.k
+                value_solves.append(_solve_fields(s_, k, pre.results[pos_s : pos_s + size]))
+                pos_s += size
+            temps, results, after, qd_code = pre.temps, pre.results, post.temps, post.results
+        else:
+            value = cse_block(checks_x + list(gi.qd_plus), printer, "r")
+            value_solves, temps, results, after = [], value.temps, value.results, []
+            qd_code = value.results[len(checks_x) :]
+        jac_steps: list[dict[str, Any]] = []
+        k_solve = len(gi.solves)
+        for st in prog.steps:
+            if st[0] == "assign":
+                jac_steps.append({"name": str(st[1]), "value": p.doprint(st[2])})
+            else:
+                s_ = st[1]
+                jac_steps.append({"solve": _solve_fields(s_, k_solve, [p.doprint(e) for e in s_.rhs])})
+                k_solve += 1
         resets.append(
             {
                 "guard": gi.guard,
-                "temps": value.temps,
-                "checks": [(v, st) for v, (_, st) in zip(value.results, gi.checks, strict=False)],
-                "qd_plus": value.results[len(gi.checks) :],
-                "jac_temps": [(str(s_), printer.doprint(e)) for s_, e in fj.assignments],
-                "jac": [printer.doprint(e) for e in fj.jacobian],
-                "dh": [printer.doprint(e) for e in gi.dh],
-                "hu": [printer.doprint(e) for e in gi.hu],
+                "temps": temps,
+                "checks": [(v, st) for v, (_, st) in zip(results, gi.checks, strict=False)],
+                "solves": value_solves,
+                "after": after,
+                "qd_plus": qd_code,
+                "jac_steps": jac_steps,
+                "jac": [p.doprint(e) for e in prog.results],
+                "dh": [p.doprint(e) for e in gi.dh],
+                "hu": [p.doprint(e) for e in gi.hu],
             }
         )
     fields["resets"] = resets
@@ -567,7 +647,7 @@ def _numerical_impact_fields(spec: FunctionSpec, znames: dict[sp.Symbol, str], n
 
 def casadi_function(spec: FunctionSpec) -> dict[str, Any]:
     """Everything the CasADi template needs for one function."""
-    extra: dict[sp.Symbol, str] = {}
+    extra: dict[sp.Symbol, str] = _solve_names(spec.solves, 0, casadi=True)
     if spec.t is not None:
         extra[spec.t] = "t_hit"
     printer = CasadiPrinter(_names(spec, extra))
@@ -593,7 +673,22 @@ def casadi_function(spec: FunctionSpec) -> dict[str, Any]:
     substituted = _substituted(spec)
     n_checks, n_post = len(substituted[0]), len(substituted[2])
     pre, post = function_blocks(spec, printer, substituted)
-    if spec.kind == "expr":
+    if spec.kind == "expr" and spec.solves:
+        # X = M^-1 B by casadi.solve, between the temporaries before and after it.
+        temps, pos_s = list(pre.temps), n_checks
+        for k, s_ in enumerate(spec.solves):
+            mass = pre.results[pos_s : pos_s + s_.n * s_.n]
+            rhs = pre.results[pos_s + s_.n * s_.n : pos_s + s_.n * s_.n + s_.n * s_.k]
+            pos_s += s_.n * s_.n + s_.n * s_.k
+            temps.append(
+                (
+                    f"sx{k}",
+                    f"ca.solve(ca.reshape(ca.vertcat({', '.join(mass)}), {s_.n}, {s_.n}).T, "
+                    f"ca.reshape(ca.vertcat({', '.join(rhs)}), {s_.n}, {s_.k}))",
+                )
+            )
+        pre, post = Block(temps, []), Block(post.temps, post.results)
+    elif spec.kind == "expr":
         pre, post = Block(pre.temps, []), Block([], pre.results[n_checks:])
     else:
         pre, post = Block(pre.temps, pre.results[n_checks:]), Block(post.temps, post.results[n_post:])
@@ -680,7 +775,7 @@ def render(model: ImpactModel) -> dict[str, bytes]:
         "max_poly_degree": MAX_POLY_DEGREE,
         "poly_iterations": POLY_ITERATIONS,
         "has_solve": any(s.kind == "solve" for s in specs),
-        "has_cholesky": any(s.kind == "solve" or (s.kind == "rk_flight" and s.mass) for s in specs),
+        "has_cholesky": any(s.kind == "solve" or s.solves or (s.kind == "rk_flight" and s.mass) for s in specs),
         "guard_tol": repr(GUARD_TOL),
         "has_rk_flight": any(s.kind == "rk_flight" for s in specs),
         # The CasADi flow (CVODES over the eom) only where the impact map is emitted (derive.specs.IMPACT_MAP_MAX_N).

@@ -14,6 +14,7 @@ from derive import ImpactModel, load_builtin
 from derive.flight import ClosedFormFlow, polynomial_guard_times
 from derive.impact import KINDS, ResetLaw, derive_reset
 from derive.integrate import ATOL, RTOL
+from derive.linsolve import RUNTIME_SOLVE_MIN_N
 
 _KIND_REF = {
     "elastic": "Weierstrass–Erdmann, paper 1 eqs. (3)-(4)",
@@ -245,6 +246,13 @@ def reset_law(law: ResetLaw, model: ImpactModel, fmt: ShowFormat | None = None) 
         ]
     out.append(f"    impact condition  sigma^- = dh(q_dot) + h_u u_dot = {fmt(law.approach_rate)} > 0")
     out.append(f"    guard rate        b = h_u u_dot = {fmt(law.guard_rate)}")
+    for sv in law.solves:
+        cols = "dh^T | C^T" if sv.k > 1 else "dh^T"
+        out.append(
+            f"    runtime solve     X = M(q)^-1 [{cols}] ({sv.n} x {sv.k}), solved numerically where the law is "
+            f"evaluated (dense M(q), n >= {RUNTIME_SOLVE_MIN_N}; no symbolic inverse): "
+            f"{sv.out[0].name.rsplit('_', 2)[0]}_c_i is X[i, c]"
+        )
     out.append(f"    dh(grad h)        gamma = {fmt(law.gamma)}")
     if law.lam.rows:
         for i in range(law.lifted_constraints.rows):

@@ -23,6 +23,7 @@ from derive import sampling
 from derive.errors import ExpressionLimitError, ModelError
 from derive.evaluate import ResetEvaluator
 from derive.impact import derive_reset
+from derive.linsolve import lambdify_solved
 from derive.zoo import chain_wall_toml
 from verify.reference import sample_impacts
 
@@ -103,7 +104,7 @@ def test_definitions_in_constraints_and_generators() -> None:
 def test_a_chain_too_long_to_write_out() -> None:
     """n = 15, the smallest chain whose Lagrangian written out passes the cap (n = 16 takes 7-9 s of
     the loader's 10 s budget on a busy machine): refused written out, loaded with definitions; its
-    LU reset is evaluated through the DAG tape of derive.sampling.numeric (lambdify walks trees)
+    reset (M^-1 solved at run time, derive/linsolve.py) is evaluated with the solve done by NumPy
     at a state on the wall: elastic, so the kinetic energy is kept and the normal velocity reverses."""
     n = 15
     plain = chain_wall_toml(n)
@@ -117,7 +118,8 @@ def test_a_chain_too_long_to_write_out() -> None:
     q = np.full(n, math.asin(0.12 / 0.25))  # every link at the same angle: the tip on the wall x = 0.12 n
     v = np.linspace(1.0, 2.0, n)
     args = [*model.coordinates, *model.velocities, *model.parameters]
-    vp = np.asarray(sampling.numeric(args, sp.Matrix(law.qd_plus))(*q, *v, *p), dtype=float).reshape(-1)
+    assert law.solves
+    vp = lambdify_solved(args, list(law.qd_plus), law.solves)(*q, *v, *p)
     M = np.asarray(sampling.numeric(args, model.mechanics.mass_matrix)(*q, *v, *p), dtype=float).reshape(n, n)
     dh = np.asarray(sampling.numeric(args, sp.Matrix(model.guards[0].dh))(*q, *v, *p), dtype=float).reshape(-1)
     assert abs(sampling.numeric(args, sp.Matrix([model.guards[0].h]))(*q, *v, *p)[0, 0]) < 1e-12

@@ -176,9 +176,13 @@ def test_bad_states_and_options(maps: dict) -> None:
         im(z[:4], u, u, p)
 
 
-def test_forward_jacobian_of_a_large_reset() -> None:
-    """The straight-line forward Jacobian of the 5-link chain's reset (an LU solve of the impact's
-    Gram system) against central differences of the reset itself: 1e-7 relative."""
+def test_forward_jacobian_of_a_large_reset(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The straight-line forward Jacobian of the 5-link chain's reset in closed form (the symbolic
+    LU solve, forced by raising the runtime-solve size) against central differences of the reset
+    itself: 1e-7 relative."""
+    import derive.linsolve
+
+    monkeypatch.setattr(derive.linsolve, "RUNTIME_SOLVE_MIN_N", 100)
     model = derive.loads(chain_wall_toml(5))
     law = derive_reset(model, "wall")
     wrt = [*model.coordinates, *model.velocities]

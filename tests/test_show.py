@@ -43,13 +43,32 @@ def show(capsys: pytest.CaptureFixture[str], *args: str) -> str:
 
 @pytest.fixture(scope="module")
 def chain4(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """A 4-link chain against a wall with Newton's law, e a parameter: q_dot^+ prints as ~50,000 characters per
-    component (about 320 KB of show output in all), and derives in a few seconds."""
+    """A 4-link chain against a wall with Newton's law, e a parameter.  With its reset in closed form (the
+    symbolic LU solve, forced in the tests below by raising derive.linsolve.RUNTIME_SOLVE_MIN_N) q_dot^+ prints
+    as ~50,000 characters per component (about 320 KB of show output in all), and derives in a few seconds;
+    with the runtime solve impactgen uses from 4 coordinates on it is short (test_runtime_solve_prints_short)."""
     path = tmp_path_factory.mktemp("chain") / "chain4.toml"
     path.write_text(chain_toml(4, restitution='"e"'))
     return path
 
 
+@pytest.fixture
+def closed_form(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Reset laws in closed form at every size (no runtime solve)."""
+    import derive.linsolve
+
+    monkeypatch.setattr(derive.linsolve, "RUNTIME_SOLVE_MIN_N", 100)
+
+
+def test_runtime_solve_prints_short(capsys: pytest.CaptureFixture[str], chain4: Path) -> None:
+    """The same chain with its M^-1 solved at run time: the whole --full output is under 20 KB, and the
+    law names its solve."""
+    full = show(capsys, str(chain4), "--full")
+    assert len(full.encode()) < 20_000 and "[truncated" not in full
+    assert "runtime solve     X = M(q)^-1 [dh^T] (4 x 1)" in full
+
+
+@pytest.mark.usefixtures("closed_form")
 def test_large_model_default_output_is_bounded(capsys: pytest.CaptureFixture[str], chain4: Path) -> None:
     out = show(capsys, str(chain4))
     assert len(out.encode()) < 20_000, len(out.encode())
@@ -65,6 +84,7 @@ def test_large_model_default_output_is_bounded(capsys: pytest.CaptureFixture[str
     )
 
 
+@pytest.mark.usefixtures("closed_form")
 def test_large_model_full_output_is_complete(capsys: pytest.CaptureFixture[str], chain4: Path) -> None:
     default = show(capsys, str(chain4))
     full = show(capsys, str(chain4), "--full")

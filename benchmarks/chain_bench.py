@@ -25,6 +25,7 @@ import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import sympy as sp
@@ -93,7 +94,7 @@ def reset_ns(lib_path: Path, model: derive.ImpactModel) -> float:
     return best / STATES * 1e9
 
 
-def chain_row(n: int, with_lm: bool, definitions: bool = False) -> dict[str, float | int]:
+def chain_row(n: int, with_lm: bool, definitions: bool = False) -> dict[str, Any]:
     text = chain_wall_toml(n, definitions)
     t0 = time.perf_counter()
     model = derive.loads(text, source=f"chain{n}_wall.toml")

@@ -125,15 +125,20 @@ def chain_row(n: int, with_lm: bool, definitions: bool = False) -> dict[str, Any
     # With a runtime solve (derive/linsolve.py) the C also forms the solve's M and right-hand side.
     solved = [e for s in reset.solves for e in (*s.matrix, *s.rhs)]
     reps, reduced = sp.cse([*solved, *qd_plus], order="none")
-    closed_ops = float("nan")
+    closed_ops = closed_ns = float("nan")
     if reset.solves and n <= CLOSED_FORM_MAX_N:
-        # the same law in closed form (symbolic LU), for comparison
+        # the same law in closed form (symbolic LU), its size and its compiled reset, for comparison
         saved = derive.linsolve.RUNTIME_SOLVE_MIN_N
         derive.linsolve.RUNTIME_SOLVE_MIN_N = n + 1
         try:
             closed_ops = derive_reset(model, "wall").op_count()
+            closed_files = codegen.render(model)
         finally:
             derive.linsolve.RUNTIME_SOLVE_MIN_N = saved
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / model.name
+            codegen.write_atomic(closed_files, out)
+            closed_ns = reset_ns(build(out), model)
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / model.name
         codegen.write_atomic(files, out)
@@ -153,6 +158,7 @@ def chain_row(n: int, with_lm: bool, definitions: bool = False) -> dict[str, Any
         "reset_ops": dag_ops([*solved, *qd_plus]),
         "solve": f"{reset.solves[0].n} x {reset.solves[0].k}" if reset.solves else "—",
         "closed_ops": closed_ops,
+        "closed_ns": closed_ns,
         "reset_cse_ops": dag_ops([*(e for _, e in reps), *reduced]),
         "reset_ns": ns,
         "lm": lagranges_method(n) if with_lm else float("nan"),
@@ -197,7 +203,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         "Reset size: operations of q_dot^+ (and, where the reset solves M X = dh^T at run time, of M(q) and dh, "
         "`derive/linsolve.py`; column *solve*: the size of X) with each distinct subexpression once, and after "
         "SymPy's CSE (what the C computes, besides the n x n Cholesky factorisation and substitution); *closed form*: "
-        f"the operations of the same law with the symbolic LU solve it replaced (n <= {CLOSED_FORM_MAX_N}); reset time: the compiled `_wall_reset_batch` over {STATES:,} approaching states, best of 5, "
+        f"the operations of the same law with the symbolic LU solve it replaced, and its compiled reset's time "
+        f"(n <= {CLOSED_FORM_MAX_N}, built in the same run); reset time: the compiled `_wall_reset_batch` over {STATES:,} approaching states, best of 5, "
         "ns per state.",
         "",
         "The rows marked *defs* are the same chain written with a `[definitions]` table of the joints' positions "
@@ -205,17 +212,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         "fit the 4,000-character cap of one expression string).",
         "",
         "| n | file chars | load | specs | render | compile | impactgen total | LagrangesMethod | ratio | "
-        "solve | reset ops | after CSE | closed form | reset ns/call |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "solve | reset ops | after CSE | closed form | reset ns/call | closed form ns/call |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lm = f"{r['lm']:.2f} s" if r["lm"] == r["lm"] else "—"
         ratio = f"{r['lm'] / r['total']:.1f}x" if r["lm"] == r["lm"] else "—"
         closed = f"{int(r['closed_ops']):,}" if r["closed_ops"] == r["closed_ops"] else "—"
+        closed_t = f"{r['closed_ns']:.0f}" if r["closed_ns"] == r["closed_ns"] else "—"
         lines.append(
             f"| {r['n']}{' defs' if r['definitions'] else ''} | {r['chars']:,} | {r['load']:.2f} s | {r['specs']:.2f} s | {r['render']:.2f} s | "
             f"{r['compile']:.2f} s | {r['total']:.2f} s | {lm} | {ratio} | {r['solve']} | {r['reset_ops']:,} | "
-            f"{r['reset_cse_ops']:,} | {closed} | {r['reset_ns']:.0f} |"
+            f"{r['reset_cse_ops']:,} | {closed} | {r['reset_ns']:.0f} | {closed_t} |"
         )
     lines.append("")
     verdicts = []

@@ -95,9 +95,8 @@ def _check_plain(solves: Sequence[RuntimeSolve]) -> None:
 
 
 def _lambdify(args: Sequence[sp.Symbol], exprs: Sequence[sp.Expr]) -> Callable[..., np.ndarray]:
-    dummies = [sp.Dummy(f"a{i}") for i in range(len(args))]
-    sub = dict(zip(args, dummies, strict=True))
-    f = sp.lambdify(dummies, sp.Matrix([sp.sympify(e).xreplace(sub) for e in exprs]), modules="numpy", cse=lambdify_cse)
+    # dummify: the placeholders' names (X.wall_0_1) are not Python identifiers
+    f = sp.lambdify(list(args), sp.Matrix(list(exprs)), modules="numpy", cse=lambdify_cse, dummify=True)
 
     def call(*vals: float) -> np.ndarray:
         return np.asarray(f(*vals), dtype=float).reshape(-1)

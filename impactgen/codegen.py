@@ -358,6 +358,17 @@ def _solve_names(solves: Sequence[RuntimeSolve], first: int, casadi: bool = Fals
     return names
 
 
+def _solve_codes(solves: Sequence[RuntimeSolve], results: Sequence[str], start: int) -> list[list[str]]:
+    """Each solve's codes (M's n*n entries, then B's n*k) from a block's results, from ``start`` on
+    (the order :func:`function_blocks` puts them in, after the checks)."""
+    out = []
+    for s in solves:
+        size = s.n * s.n + s.n * s.k
+        out.append(list(results[start : start + size]))
+        start += size
+    return out
+
+
 def _solve_fields(s: RuntimeSolve, index: int, codes: Sequence[str]) -> dict[str, Any]:
     """A runtime solve for the templates: its matrix and right-hand side codes (``codes``: M's n*n
     entries, then B's n*k, or B's alone when it reuses a factor) and the factor it reuses."""
@@ -493,11 +504,8 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         # The checks and the solves' matrices before the solves, the outputs after them.
         pre, post = function_blocks(spec, printer, substituted)
         checks = [(r, st) for r, (_, st) in zip(pre.results, checks_e, strict=False)]
-        pos_s = len(checks_e)
-        for k, s_ in enumerate(spec.solves):
-            size = s_.n * s_.n + s_.n * s_.k
-            solves.append(_solve_fields(s_, k, pre.results[pos_s : pos_s + size]))
-            pos_s += size
+        solve_codes = _solve_codes(spec.solves, pre.results, len(checks_e))
+        solves = [_solve_fields(s_, k, c) for k, (s_, c) in enumerate(zip(spec.solves, solve_codes, strict=True))]
         values = post.results
         post_checks = []
         at_hit = []
@@ -608,11 +616,8 @@ def _numerical_impact_fields(spec: FunctionSpec, znames: dict[sp.Symbol, str], n
             # the checks and the solve's M and right-hand side first, q_dot^+ after the solve
             solved = [e for s_ in gi.solves for e in (*s_.matrix, *s_.rhs)]
             pre, post = split_cse(checks_x + solved, list(gi.qd_plus), _placeholders(gi.solves), p)
-            value_solves, pos_s = [], len(checks_x)
-            for k, s_ in enumerate(gi.solves):
-                size = s_.n * s_.n + s_.n * s_.k
-                value_solves.append(_solve_fields(s_, k, pre.results[pos_s : pos_s + size]))
-                pos_s += size
+            codes = _solve_codes(gi.solves, pre.results, len(checks_x))
+            value_solves = [_solve_fields(s_, k, c) for k, (s_, c) in enumerate(zip(gi.solves, codes, strict=True))]
             temps, results, after, qd_code = pre.temps, pre.results, post.temps, post.results
         else:
             value = cse_block(checks_x + list(gi.qd_plus), printer, "r")
@@ -675,11 +680,9 @@ def casadi_function(spec: FunctionSpec) -> dict[str, Any]:
     pre, post = function_blocks(spec, printer, substituted)
     if spec.kind == "expr" and spec.solves:
         # X = M^-1 B by casadi.solve, between the temporaries before and after it.
-        temps, pos_s = list(pre.temps), n_checks
-        for k, s_ in enumerate(spec.solves):
-            mass = pre.results[pos_s : pos_s + s_.n * s_.n]
-            rhs = pre.results[pos_s + s_.n * s_.n : pos_s + s_.n * s_.n + s_.n * s_.k]
-            pos_s += s_.n * s_.n + s_.n * s_.k
+        temps = list(pre.temps)
+        for k, (s_, c) in enumerate(zip(spec.solves, _solve_codes(spec.solves, pre.results, n_checks), strict=True)):
+            mass, rhs = c[: s_.n * s_.n], c[s_.n * s_.n :]
             temps.append(
                 (
                     f"sx{k}",

@@ -7,7 +7,8 @@ A natural Lagrangian is
 with M symmetric positive definite.  :func:`natural_split` recovers M and V
 from L without expanding L:
 
-    M = d^2 L / d q_dot^2 (the Hessian; it must not depend on q_dot),
+    M = d^2 L / d q_dot^2 (the Hessian; it must not depend on q_dot; each entry
+        tidied once by sin^2 = 1 - cos^2 where that makes it smaller),
     V = -L(q, 0),
     dL/dq_dot (q, 0) = 0 (no terms linear in the velocities).
 
@@ -45,12 +46,16 @@ from functools import cached_property
 
 import sympy as sp
 
-from derive.size import count_ops_at_most
+from derive.size import count_ops_at_most, dag_ops
 
 #: Above this size q_ddot is not formed symbolically (unless M is diagonal or constant).
 SYMBOLIC_SOLVE_MAX_N = 3
 #: The connection J / I_locked is cancelled only when both have at most this many operations.
 CANCEL_MAX_OPS = 200
+#: An entry of M is tidied (:func:`tidy_mass_entry`) only when it has at most this many operations.
+TIDY_MAX_OPS = 600
+#: ... and when every power of a sum in it has an integer exponent of at most this (expand's cost).
+TIDY_MAX_SUM_POWER = 4
 
 
 def structurally_zero(e: sp.Basic) -> bool:
@@ -72,6 +77,40 @@ def _cheap_cancel(num: sp.Expr, den: sp.Expr) -> sp.Expr:
     return sp.cancel(num / den)
 
 
+def tidy_mass_entry(e: sp.Expr) -> sp.Expr:
+    """One entry of M with sin(x)**k rewritten by sin^2 = 1 - cos^2, kept only when smaller.
+
+    Body positions written with sines and cosines give mass-matrix entries such as
+    ``m*l**2*(sin(q)**2 + cos(q)**2)``; expanding, rewriting each sin(x)**k (k >= 2) as
+    (1 - cos(x)**2)**(k // 2) sin(x)**(k % 2), expanding again and pulling out common factors turns
+    them into constants.  The result is an identity of the input, and it is kept only when it has
+    fewer operations each distinct subexpression counted once (:func:`derive.size.dag_ops`); no
+    product of trigonometric functions is merged into a function of a sum (that would trade
+    multiplications for libm calls at run time).  Entries above :data:`TIDY_MAX_OPS` operations,
+    or with a power of a sum whose exponent is not an integer of at most
+    :data:`TIDY_MAX_SUM_POWER`, are returned unchanged, so the cost stays bounded.
+    """
+    sines = [p for p in e.atoms(sp.Pow) if isinstance(p.base, sp.sin) and p.exp.is_Integer and p.exp >= 2]
+    if not sines:
+        return e
+    before = dag_ops([e])
+    if before > TIDY_MAX_OPS:
+        return e
+    for p in e.atoms(sp.Pow):
+        if isinstance(p.base, sp.Add) and not (p.exp.is_Integer and abs(int(p.exp)) <= TIDY_MAX_SUM_POWER):
+            return e
+    expanded = sp.expand(e)
+    rep = {}
+    for p in expanded.atoms(sp.Pow):
+        if isinstance(p.base, sp.sin) and p.exp.is_Integer and p.exp >= 2:
+            k = int(p.exp)
+            rep[p] = (1 - sp.cos(p.base.args[0]) ** 2) ** (k // 2) * p.base ** (k % 2)
+    if not rep:
+        return e
+    tidied = sp.factor_terms(sp.expand(expanded.xreplace(rep)))
+    return tidied if dag_ops([tidied]) < before else e
+
+
 def natural_split(
     lagrangian: sp.Expr, velocities: Sequence[sp.Symbol]
 ) -> tuple[sp.ImmutableMatrix, sp.Expr, sp.ImmutableMatrix]:
@@ -82,14 +121,15 @@ def natural_split(
         velocities: the n velocity symbols, in coordinate order.
 
     Returns:
-        ``(M, V, b)``: M (n x n) the Hessian of L in the velocities, V = -L(q, 0),
+        ``(M, V, b)``: M (n x n) the Hessian of L in the velocities, each entry of its upper
+        triangle tidied once (:func:`tidy_mass_entry`), V = -L(q, 0),
         and b (n x 1) = dL/dq_dot at q_dot = 0, which is zero for a natural L.
         The caller validates that M does not depend on the velocities and b = 0.
     """
     zero = {v: 0 for v in velocities}
     grad = [sp.diff(lagrangian, v) for v in velocities]
     n = len(velocities)
-    rows = [[sp.diff(grad[i], velocities[j]) if j >= i else None for j in range(n)] for i in range(n)]
+    rows = [[tidy_mass_entry(sp.diff(grad[i], velocities[j])) if j >= i else None for j in range(n)] for i in range(n)]
     mass = sp.zeros(n, n)
     for i in range(n):
         for j in range(i, n):

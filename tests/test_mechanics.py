@@ -40,7 +40,9 @@ def _lagranges_method(model: ImpactModel) -> tuple[sp.Matrix, sp.Matrix]:
 def test_equations_match_lagranges_method(model: ImpactModel) -> None:
     mass, forcing = _lagranges_method(model)
     mech = model.mechanics
-    assert (sp.expand(sp.Matrix(mech.mass_matrix) - mass)) == sp.zeros(*mass.shape)
+    # impactgen tidies M's entries by sin^2 = 1 - cos^2 (derive.mechanics.tidy_mass_entry):
+    # SymPy's own trigsimp of the difference is the exact check.
+    assert sp.expand(sp.Matrix(mech.mass_matrix) - mass).applyfunc(sp.trigsimp) == sp.zeros(*mass.shape)
     assert sp.expand(sp.Matrix(mech.forcing) - forcing) == sp.zeros(*forcing.shape)
     # And numerically, as an independent reading of the same comparison.
     args = [*model.coordinates, *model.velocities, *model.parameters]
@@ -159,3 +161,29 @@ def test_energy_and_potential() -> None:
     assert sp.expand(m.mechanics.energy - (mass * (xd**2 + yd**2) / 2 + inertia * thd**2 / 2 + mass * g * y)) == 0
     assert m.mechanics.mass_is_constant
     assert not n_link_pendulum(2).mechanics.mass_is_constant
+
+
+def test_mass_matrix_entries_are_tidied_once() -> None:
+    """Issue 15 §1: each entry of M is tidied once.  A pendulum chain's diagonal entries, written
+    by the user as sums of sin^2 and cos^2 of the same angle, come out as constants; the tidy never
+    grows an entry, and leaves entries without a power of a sine alone (the same object)."""
+    from derive.mechanics import tidy_mass_entry
+    from derive.size import dag_ops
+
+    model = n_link_pendulum(4)
+    m = model.mechanics.mass_matrix
+    assert all(not m[i, i].free_symbols & set(model.coordinates) for i in range(4))
+    raw = sp.hessian(model.lagrangian, model.velocities)
+    for i in range(4):
+        for j in range(4):
+            assert dag_ops([m[i, j]]) <= dag_ops([raw[i, j]])
+            assert sp.trigsimp(sp.expand(m[i, j] - raw[i, j])) == 0
+    x, y = real_symbol("x"), real_symbol("y")
+    plain = x * sp.cos(y) ** 2 + sp.sin(y)
+    assert tidy_mass_entry(plain) is plain
+    assert tidy_mass_entry(x * sp.sin(y) ** 2 + x * sp.cos(y) ** 2) == x
+    # sin^3 keeps one sine: x (sin^3 + sin cos^2) = x sin.
+    assert tidy_mass_entry(x * sp.sin(y) ** 3 + x * sp.sin(y) * sp.cos(y) ** 2) == x * sp.sin(y)
+    # Bounded: a power of a sum above TIDY_MAX_SUM_POWER is not expanded.
+    big = (x + sp.sin(y) ** 2) ** 9 + sp.cos(y) ** 2
+    assert tidy_mass_entry(big) is big

@@ -11,7 +11,11 @@ in one process and one run, side by side:
 * the reset's size: operations of q_dot^+ with each distinct subexpression once, and after SymPy's
   CSE (what the C computes);
 * the compiled reset's time per call: ``NAME_wall_reset_batch`` over 100,000 approaching states on
-  the wall (best of 5 passes).
+  the wall (best of 5 passes);
+* the mass matrix: M as impactgen forms it (:func:`derive.mechanics.natural_split`: from the
+  Jacobians of the velocity components, each entry tidied) against SymPy's Hessian of L
+  (``sympy.hessian``), seconds with SymPy's cache cleared and operations each distinct
+  subexpression once.
 
 Writes the "n-link chain" section of docs/benchmarks.md.
 """
@@ -39,6 +43,7 @@ from reset_size import machine, write_section  # noqa: E402
 import derive  # noqa: E402
 import derive.linsolve  # noqa: E402
 from derive.impact import derive_reset  # noqa: E402
+from derive.mechanics import natural_split  # noqa: E402
 from derive.size import dag_ops  # noqa: E402
 from derive.zoo import chain_wall_toml  # noqa: E402
 from impactgen import codegen  # noqa: E402
@@ -92,6 +97,19 @@ def reset_ns(lib_path: Path, model: derive.ImpactModel) -> float:
     if not (status == 0).all():
         raise RuntimeError(f"{model.name}: the reset refused {(status != 0).sum()} sampled states")
     return best / STATES * 1e9
+
+
+def mass_matrix_columns(model: derive.ImpactModel) -> dict[str, float]:
+    """natural_split's M against sympy.hessian of L: seconds (cache cleared) and operations."""
+    sp.core.cache.clear_cache()
+    t0 = time.perf_counter()
+    mass = natural_split(model.lagrangian, model.velocities)[0]
+    t_ours = time.perf_counter() - t0
+    sp.core.cache.clear_cache()
+    t0 = time.perf_counter()
+    hess = sp.hessian(model.lagrangian, model.velocities)
+    t_hess = time.perf_counter() - t0
+    return {"m_s": t_ours, "m_ops": dag_ops(list(mass)), "hess_s": t_hess, "hess_ops": dag_ops(list(hess))}
 
 
 def chain_row(n: int, with_lm: bool, definitions: bool = False) -> dict[str, Any]:
@@ -162,6 +180,7 @@ def chain_row(n: int, with_lm: bool, definitions: bool = False) -> dict[str, Any
         "reset_cse_ops": dag_ops([*(e for _, e in reps), *reduced]),
         "reset_ns": ns,
         "lm": lagranges_method(n) if with_lm else float("nan"),
+        **mass_matrix_columns(model),
     }
 
 
@@ -185,7 +204,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(
             f"n={n}{' (definitions)' if with_defs else ''}: load {r['load']:.2f} s, specs {r['specs']:.2f} s, render {r['render']:.2f} s, "
             f"compile {r['compile']:.2f} s, total {r['total']:.2f} s; LagrangesMethod {r['lm']:.2f} s; "
-            f"reset {r['reset_ops']} ops ({r['reset_cse_ops']} after CSE), {r['reset_ns']:.0f} ns/call",
+            f"reset {r['reset_ops']} ops ({r['reset_cse_ops']} after CSE), {r['reset_ns']:.0f} ns/call; "
+            f"M {r['m_s']:.2f} s {r['m_ops']} ops, hessian {r['hess_s']:.2f} s {r['hess_ops']} ops",
             flush=True,
         )
     by_n = {int(r["n"]): r for r in rows if not r["definitions"]}
@@ -211,9 +231,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         "and velocities (`chain_wall_toml(n, definitions=True)`; from n = 15 on the Lagrangian written out does not "
         "fit the 4,000-character cap of one expression string).",
         "",
+        "Last two columns: the mass matrix as impactgen's loader forms it (`derive.mechanics.natural_split`: "
+        "M = sum_k 2 c_k J_k^T J_k from the Jacobians of the velocity components, each entry tidied once by "
+        "`tidy_mass_entry`) against SymPy's Hessian of the same Lagrangian (`sympy.hessian`), each timed once "
+        "after `sympy.core.cache.clear_cache()`; operations with each distinct subexpression once.",
+        "",
         "| n | file chars | load | specs | render | compile | impactgen total | LagrangesMethod | ratio | "
-        "solve | reset ops | after CSE | closed form | reset ns/call | closed form ns/call |",
-        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "solve | reset ops | after CSE | closed form | reset ns/call | closed form ns/call | "
+        "M: impactgen | M: sympy.hessian |",
+        "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         lm = f"{r['lm']:.2f} s" if r["lm"] == r["lm"] else "—"
@@ -223,7 +249,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         lines.append(
             f"| {r['n']}{' defs' if r['definitions'] else ''} | {r['chars']:,} | {r['load']:.2f} s | {r['specs']:.2f} s | {r['render']:.2f} s | "
             f"{r['compile']:.2f} s | {r['total']:.2f} s | {lm} | {ratio} | {r['solve']} | {r['reset_ops']:,} | "
-            f"{r['reset_cse_ops']:,} | {closed} | {r['reset_ns']:.0f} | {closed_t} |"
+            f"{r['reset_cse_ops']:,} | {closed} | {r['reset_ns']:.0f} | {closed_t} | "
+            f"{r['m_s']:.2f} s, {r['m_ops']:,} ops | {r['hess_s']:.2f} s, {r['hess_ops']:,} ops |"
         )
     lines.append("")
     verdicts = []

@@ -104,6 +104,12 @@ class MassMatrixError(ModelError):
     """The mass matrix is not symmetric positive definite at the default parameters."""
 
 
+class ForceError(ModelError):
+    """A generalised force or the Rayleigh dissipation function is malformed: an unknown
+    coordinate, a dissipation function that is not a quadratic form in the velocities, or one
+    that is not positive semi-definite."""
+
+
 class GuardError(ModelError):
     """A guard does not depend on the coordinates, or zero is not a regular value."""
 

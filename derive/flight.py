@@ -83,12 +83,14 @@ class ClosedFormFlow:
     """The polynomial flow of a ballistic model and its guard times.
 
     Args:
-        model: a model with constant M and constant grad V (see :func:`is_ballistic`).
+        model: a model with constant M and a constant right-hand side (see :func:`is_ballistic`).
     """
 
     def __init__(self, model: ImpactModel) -> None:
         if not is_ballistic(model):
-            raise ValueError(f"model '{model.name}': the flow is not polynomial (M or grad V depends on q)")
+            raise ValueError(
+                f"model '{model.name}': the flow is not polynomial (M, grad V or a force depends on the state)"
+            )
         self.model = model
         self.t = time_symbol(model)
         mech = model.mechanics
@@ -176,7 +178,8 @@ def polynomial_guard_times(model: ImpactModel, max_degree: int | None = None) ->
 
 
 def is_ballistic(model: ImpactModel) -> bool:
-    """True when the flow is polynomial in time: constant M and constant grad V."""
+    """True when the flow is polynomial in time: constant M and a constant right-hand side
+    F = -grad V + Q (no force or damping that depends on the state)."""
     mech = model.mechanics
-    q = set(model.coordinates)
-    return mech.mass_is_constant and all(not (e.free_symbols & q) for e in mech.potential_gradient)
+    z = set(model.coordinates) | set(model.velocities)
+    return mech.mass_is_constant and all(not (e.free_symbols & z) for e in mech.forcing)

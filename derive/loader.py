@@ -25,6 +25,11 @@ The file format (documented in README.md, "Model files")::
     name = "rotation"
     generator = { theta = "1" }            # components of xi_Q (string or number)
 
+    dissipation = "c/2*theta_dot**2"       # optional Rayleigh function R = 1/2 q_dot^T D(q) q_dot
+
+    [forces]                               # optional generalised forces in flight (issue 16 §1):
+    x = "-k*x_dot*abs(x_dot)"              # coordinate = Q_a(q, q_dot, parameters)
+
     [domain]                               # optional: where validation samples q
     r = [0.5, 2.0]                         # (default [-1.5, 1.5] for every coordinate)
 
@@ -60,7 +65,7 @@ import sympy as sp
 from derive.budget import boundary, derivation_error
 from derive.errors import ModelError, ModelFileError, NameConflictError, SchemaError, UnknownNameError
 from derive.expr import check_identifier, parse_expression, real_symbol
-from derive.model import Guard, ImpactModel, Symmetry, _Context, check_names, velocity_name
+from derive.model import FORCE_HINT, Guard, ImpactModel, Symmetry, _Context, check_names, velocity_name
 
 #: Largest model file accepted, in bytes.
 MAX_FILE_BYTES = 256 * 1024
@@ -76,6 +81,8 @@ TOP_KEYS = {
     "symmetries": False,
     "domain": False,
     "definitions": False,
+    "forces": False,
+    "dissipation": False,
 }
 #: ``[definitions]``: at most this many named intermediate expressions, of at most this many
 #: characters in all (each string is also bound by the parser's own limits, derive.expr).
@@ -347,6 +354,22 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
             restitution = expr(g["restitution"], f"{where}.restitution", p, "the restitution may use parameters only")
         guards.append(Guard(name=g["name"], h=h, constraints=tuple(forms), law=law, restitution=restitution))
 
+    forces: dict[str, sp.Expr] = {}
+    raw_forces = data.get("forces", {})
+    if not isinstance(raw_forces, dict):
+        raise ctx.err(SchemaError, "expected a table of coordinate = force expression", "key 'forces'")
+    for coord, value in raw_forces.items():
+        if coord not in q:
+            # Reported by the model as a ForceError naming the coordinate.
+            forces[coord] = sp.Integer(0)
+            continue
+        forces[coord] = expr(value, f"forces.{coord}", lag_names, FORCE_HINT)
+    dissipation: sp.Expr = sp.Integer(0)
+    if "dissipation" in data:
+        if not isinstance(data["dissipation"], str | int | float) or isinstance(data["dissipation"], bool):
+            raise ctx.err(SchemaError, "expected an expression string", "key 'dissipation'")
+        dissipation = expr(data["dissipation"], "dissipation", lag_names, FORCE_HINT)
+
     symmetries = []
     for i, s in enumerate(_table_list(data.get("symmetries", []), "symmetries", ctx)):
         where = f"symmetries[{i}]"
@@ -385,6 +408,8 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
             description=description,
             source=source,
             domain=domain,
+            forces=forces,
+            dissipation=dissipation,
         )
     except ModelError as exc:
         raise exc.with_context(model=name, source=source) from None

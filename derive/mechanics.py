@@ -7,8 +7,10 @@ A natural Lagrangian is
 with M symmetric positive definite.  :func:`natural_split` recovers M and V
 from L without expanding L:
 
-    M = d^2 L / d q_dot^2 (the Hessian; it must not depend on q_dot; each entry
-        tidied once by sin^2 = 1 - cos^2 where that makes it smaller),
+    M = d^2 L / d q_dot^2 (it must not depend on q_dot; formed from the Jacobians of the
+        velocity components, M = sum_k 2 c_k J_k^T J_k, where T is written as a sum of
+        c_k (J_k q_dot)^2 (:func:`jacobian_mass_matrix`), else as the Hessian; each entry
+        tidied once, :func:`tidy_mass_entry`),
     V = -L(q, 0),
     dL/dq_dot (q, 0) = 0 (no terms linear in the velocities).
 
@@ -16,8 +18,14 @@ The Euler–Lagrange equations are formed from Jacobians of the kinetic energy
 T = 1/2 q_dot^T M q_dot and the momentum p = M q_dot, never by differentiating
 L with respect to time symbolically:
 
-    M(q) q_ddot + c(q, q_dot) + grad V(q) = 0,
+    M(q) q_ddot + c(q, q_dot) + grad V(q) = Q(q, q_dot),
     c = (dp/dq) q_dot - dT/dq                                  (Christoffel terms)
+
+where Q = Q_a - dR/dq_dot collects what acts in flight beyond the papers' free flights
+(issue 16 §1): the model's generalised forces Q_a (``[forces]``) and the Rayleigh dissipation
+function R = 1/2 q_dot^T D(q) q_dot (``dissipation``, D positive semi-definite).  Then
+dE/dt = q_dot^T Q = q_dot^T Q_a - 2R, and E is a first integral only when Q = 0
+(:attr:`Mechanics.is_conservative`); the papers' systems all have Q = 0.
 
 and q_ddot = f(q, q_dot) = M^{-1}(-c - grad V) is formed symbolically only when
 that is cheap (M diagonal, constant, or of size <= 3); otherwise generated
@@ -77,21 +85,37 @@ def _cheap_cancel(num: sp.Expr, den: sp.Expr) -> sp.Expr:
     return sp.cancel(num / den)
 
 
+def _collect_by_function_part(e: sp.Expr) -> sp.Expr:
+    """A sum regrouped by the part of each term that is not a number or a plain symbol (the
+    configuration-dependent factors: sin(q1)*sin(q2), r**2, ...), the coefficients of each group
+    summed and their common factors pulled out: l1*l2*m2*s + l1*l2*m3*s -> l1*l2*(m2 + m3)*s."""
+    groups: dict[sp.Expr, list[sp.Expr]] = {}
+    for term in sp.Add.make_args(e):
+        coeff: list[sp.Expr] = []
+        rest: list[sp.Expr] = []
+        for f in sp.Mul.make_args(term):
+            (coeff if f.is_Number or f.is_Symbol else rest).append(f)
+        groups.setdefault(sp.Mul(*rest), []).append(sp.Mul(*coeff))
+    return sp.factor_terms(sp.Add(*(sp.factor_terms(sp.Add(*cs)) * key for key, cs in groups.items())))
+
+
 def tidy_mass_entry(e: sp.Expr) -> sp.Expr:
-    """One entry of M with sin(x)**k rewritten by sin^2 = 1 - cos^2, kept only when smaller.
+    """One entry of M, rewritten by sin^2 = 1 - cos^2 and regrouped, kept only when smaller.
 
     Body positions written with sines and cosines give mass-matrix entries such as
-    ``m*l**2*(sin(q)**2 + cos(q)**2)``; expanding, rewriting each sin(x)**k (k >= 2) as
-    (1 - cos(x)**2)**(k // 2) sin(x)**(k % 2), expanding again and pulling out common factors turns
-    them into constants.  The result is an identity of the input, and it is kept only when it has
-    fewer operations each distinct subexpression counted once (:func:`derive.size.dag_ops`); no
-    product of trigonometric functions is merged into a function of a sum (that would trade
-    multiplications for libm calls at run time).  Entries above :data:`TIDY_MAX_OPS` operations,
-    or with a power of a sum whose exponent is not an integer of at most
-    :data:`TIDY_MAX_SUM_POWER`, are returned unchanged, so the cost stays bounded.
+    ``m*l**2*(sin(q)**2 + cos(q)**2)``, and a kinetic energy summed over bodies gives
+    ``l1*l2*m2*c12 + l1*l2*m3*c12 + ...``: the entry is expanded, each sin(x)**k (k >= 2) rewritten
+    as (1 - cos(x)**2)**(k // 2) sin(x)**(k % 2), expanded again, its terms regrouped by their
+    configuration-dependent part (:func:`_collect_by_function_part`), which turns the first into
+    a constant and the second into l1*l2*(m2 + m3 + ...)*c12.  The result is an identity of the
+    input, and it is kept only when it has fewer operations each distinct subexpression counted
+    once (:func:`derive.size.dag_ops`); no product of trigonometric functions is merged into a
+    function of a sum (that would trade multiplications for libm calls at run time).  Entries
+    above :data:`TIDY_MAX_OPS` operations, or with a power of a sum whose exponent is not an
+    integer of at most :data:`TIDY_MAX_SUM_POWER`, are returned unchanged, so the cost stays
+    bounded.
     """
-    sines = [p for p in e.atoms(sp.Pow) if isinstance(p.base, sp.sin) and p.exp.is_Integer and p.exp >= 2]
-    if not sines:
+    if e.is_Atom or not e.free_symbols:
         return e
     before = dag_ops([e])
     if before > TIDY_MAX_OPS:
@@ -105,10 +129,85 @@ def tidy_mass_entry(e: sp.Expr) -> sp.Expr:
         if isinstance(p.base, sp.sin) and p.exp.is_Integer and p.exp >= 2:
             k = int(p.exp)
             rep[p] = (1 - sp.cos(p.base.args[0]) ** 2) ** (k // 2) * p.base ** (k % 2)
-    if not rep:
-        return e
-    tidied = sp.factor_terms(sp.expand(expanded.xreplace(rep)))
+    if rep:
+        expanded = sp.expand(expanded.xreplace(rep))
+    tidied = _collect_by_function_part(expanded)
     return tidied if dag_ops([tidied]) < before else e
+
+
+def _linear_form(e: sp.Expr, vs: Sequence[sp.Symbol], vset: set[sp.Symbol]) -> list[sp.Expr] | None:
+    """The coefficients j (e = j . q_dot) of an expression linear and homogeneous in the
+    velocities, or None when it is not (a structural test: each de/dq_dot_i free of the velocities
+    and e(q, 0) = 0)."""
+    j = [sp.diff(e, v) for v in vs]
+    if any(c.free_symbols & vset for c in j) or e.xreplace({v: 0 for v in vs}) != 0:
+        return None
+    return j
+
+
+def jacobian_mass_matrix(lagrangian: sp.Expr, velocities: Sequence[sp.Symbol]) -> tuple[sp.Matrix, sp.Matrix] | None:
+    """M from the Jacobians of the velocity components, where the Lagrangian is written that way.
+
+    A kinetic energy written as the physicist writes it, T = sum_k c_k(q) (J_k(q) q_dot)^2
+    (the squared velocity components of the bodies with their masses; nested sums and constant
+    factors allowed; also products of two linear forms and plain q_dot_i q_dot_j terms), gives
+    M = sum_k 2 c_k J_k^T J_k: one derivative of each small velocity component instead of the
+    Hessian of the whole Lagrangian (issue 15 §1).  Returns ``(M, b)``, b = dL/dq_dot at
+    q_dot = 0 (the linear terms' coefficients), or None when some velocity-dependent term is not
+    of that shape (the caller then takes the Hessian); the entries are not tidied.
+    """
+    vs = list(velocities)
+    vset = set(vs)
+    n = len(vs)
+    terms: dict[tuple[int, int], list[sp.Expr]] = {}
+    linear: list[list[sp.Expr]] = [[] for _ in range(n)]
+
+    def add_outer(c: sp.Expr, a: list[sp.Expr], b: list[sp.Expr]) -> None:
+        # c (a . q_dot)(b . q_dot) contributes c (a b^T + b a^T) to M.
+        for i in range(n):
+            for k in range(i, n):
+                t = a[i] * b[k] + b[i] * a[k]
+                if t != 0:
+                    terms.setdefault((i, k), []).append(c * t)
+
+    def walk(expr: sp.Expr, coeff: sp.Expr) -> bool:
+        if not expr.free_symbols & vset:
+            return True
+        if isinstance(expr, sp.Add):
+            return all(walk(a, coeff) for a in expr.args)
+        if isinstance(expr, sp.Mul):
+            const = [f for f in expr.args if not f.free_symbols & vset]
+            rest = [f for f in expr.args if f.free_symbols & vset]
+            c = coeff * sp.Mul(*const)
+            if len(rest) == 1:
+                return walk(rest[0], c)
+            if len(rest) == 2:
+                a, b = (_linear_form(f, vs, vset) for f in rest)
+                if a is None or b is None:
+                    return False
+                add_outer(c, a, b)
+                return True
+            return False
+        if isinstance(expr, sp.Pow) and expr.exp == 2:
+            j = _linear_form(expr.base, vs, vset)
+            if j is None:
+                return False
+            add_outer(coeff, j, j)
+            return True
+        j = _linear_form(expr, vs, vset)  # a linear term: no part of M, a part of b
+        if j is None:
+            return False
+        for i in range(n):
+            if j[i] != 0:
+                linear[i].append(coeff * j[i])
+        return True
+
+    if not walk(lagrangian, sp.Integer(1)):
+        return None
+    mass = sp.zeros(n, n)
+    for (i, k), ts in terms.items():
+        mass[i, k] = mass[k, i] = sp.Add(*ts)
+    return mass, sp.Matrix([sp.Add(*ts) for ts in linear])
 
 
 def natural_split(
@@ -127,16 +226,22 @@ def natural_split(
         The caller validates that M does not depend on the velocities and b = 0.
     """
     zero = {v: 0 for v in velocities}
-    grad = [sp.diff(lagrangian, v) for v in velocities]
     n = len(velocities)
-    rows = [[tidy_mass_entry(sp.diff(grad[i], velocities[j])) if j >= i else None for j in range(n)] for i in range(n)]
+    potential = -lagrangian.xreplace(zero)
+    formed = jacobian_mass_matrix(lagrangian, velocities)
+    if formed is not None:
+        raw, b = formed
+    else:
+        grad = [sp.diff(lagrangian, v) for v in velocities]
+        raw = sp.zeros(n, n)
+        for i in range(n):
+            for j in range(i, n):
+                raw[i, j] = sp.diff(grad[i], velocities[j])
+        b = sp.Matrix([g.xreplace(zero) for g in grad])
     mass = sp.zeros(n, n)
     for i in range(n):
         for j in range(i, n):
-            mass[i, j] = rows[i][j]
-            mass[j, i] = rows[i][j]
-    b = sp.Matrix([g.xreplace(zero) for g in grad])
-    potential = -lagrangian.xreplace(zero)
+            mass[i, j] = mass[j, i] = tidy_mass_entry(raw[i, j])
     return sp.ImmutableMatrix(mass), potential, sp.ImmutableMatrix(b)
 
 
@@ -186,12 +291,17 @@ class Mechanics:
         velocities: Sequence[sp.Symbol],
         mass_matrix: sp.ImmutableMatrix,
         potential: sp.Expr,
+        forces: sp.ImmutableMatrix | None = None,
+        damping: sp.ImmutableMatrix | None = None,
     ) -> None:
         self.q = sp.ImmutableMatrix(list(coordinates))
         self.qd = sp.ImmutableMatrix(list(velocities))
         self.n = len(coordinates)
         self._mass = mass_matrix
         self._potential = potential
+        n = self.n
+        self._forces = sp.ImmutableMatrix.zeros(n, 1) if forces is None else sp.ImmutableMatrix(forces)
+        self._damping = sp.ImmutableMatrix.zeros(n, n) if damping is None else sp.ImmutableMatrix(damping)
 
     @property
     def mass_matrix(self) -> sp.ImmutableMatrix:
@@ -232,15 +342,44 @@ class Mechanics:
         dT_dq = sp.Matrix([sp.diff(self.kinetic_energy, qi) for qi in self.q])
         return sp.ImmutableMatrix(dp_dq * self.qd - dT_dq)
 
+    @property
+    def applied_forces(self) -> sp.ImmutableMatrix:
+        """Q_a(q, q_dot), (n x 1): the model's ``[forces]`` (zero where none are declared)."""
+        return self._forces
+
+    @property
+    def damping_matrix(self) -> sp.ImmutableMatrix:
+        """D(q) = d^2 R / d q_dot^2, (n x n), of the Rayleigh dissipation function R = 1/2 q_dot^T D q_dot."""
+        return self._damping
+
+    @cached_property
+    def generalized_force(self) -> sp.ImmutableMatrix:
+        """Q = Q_a - dR/dq_dot = Q_a - D(q) q_dot, (n x 1): the non-conservative forces in flight."""
+        if all(e == 0 for e in self._damping):
+            return self._forces
+        return sp.ImmutableMatrix(self._forces - self._damping * self.qd)
+
+    @cached_property
+    def is_conservative(self) -> bool:
+        """True when no force or dissipation acts in flight (the energy E is then a first integral of the flow)."""
+        return all(e == 0 for e in self.generalized_force)
+
+    @cached_property
+    def power(self) -> sp.Expr:
+        """dE/dt along the flow: q_dot^T Q = q_dot^T Q_a - 2 R (zero for a conservative model)."""
+        return sum((self.qd[i] * self.generalized_force[i] for i in range(self.n)), sp.Integer(0))
+
     @cached_property
     def forcing(self) -> sp.ImmutableMatrix:
-        """The right-hand side F of M q_ddot = F, i.e. F = -c - grad V, (n x 1)."""
-        return sp.ImmutableMatrix(-self.coriolis - self.potential_gradient)
+        """The right-hand side F of M q_ddot = F, i.e. F = -c - grad V + Q, (n x 1)."""
+        if self.is_conservative:
+            return sp.ImmutableMatrix(-self.coriolis - self.potential_gradient)
+        return sp.ImmutableMatrix(-self.coriolis - self.potential_gradient + self.generalized_force)
 
     def eom_residual(self, accelerations: Sequence[sp.Expr]) -> sp.ImmutableMatrix:
-        """M q_ddot + c + grad V for given accelerations (zero on solutions)."""
+        """M q_ddot + c + grad V - Q for given accelerations (zero on solutions)."""
         a = sp.Matrix(list(accelerations))
-        return sp.ImmutableMatrix(self._mass * a + self.coriolis + self.potential_gradient)
+        return sp.ImmutableMatrix(self._mass * a + self.coriolis + self.potential_gradient - self.generalized_force)
 
     @cached_property
     def mass_is_constant(self) -> bool:

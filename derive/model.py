@@ -6,7 +6,9 @@ zero level set is where impacts happen, reached from h < 0 (paper 1, eq. 2).
 Guards may depend on controls u(t) (moving guards, paper 1 eq. 5 and §IV), and
 may carry constraint 1-forms eta^i = sum_j a_ij(q, u) dq_j that act only at
 impact (paper 1, Definition 4).  Symmetries are one-parameter group actions
-given by their infinitesimal generator xi_Q (paper 1, Def. 2).
+given by their infinitesimal generator xi_Q (paper 1, Def. 2).  Beyond the papers' free
+flights, a model may declare generalised forces Q_a(q, q_dot, p) and a Rayleigh dissipation
+function R = 1/2 q_dot^T D(q) q_dot acting in flight (issue 16 §1; :mod:`derive.mechanics`).
 
 :class:`ImpactModel` is the Python form of a model; :mod:`derive.loader` turns a
 TOML file into exactly the same object.  Construction validates everything and
@@ -51,6 +53,7 @@ from derive import sampling
 from derive.budget import boundary, budget, derivation_error, shorten, step_error
 from derive.errors import (
     ConstraintError,
+    ForceError,
     GuardError,
     LinearVelocityTermError,
     MassConditioningError,
@@ -74,6 +77,12 @@ NameLike: TypeAlias = "str | sp.Symbol"
 def _name(x: NameLike) -> str:
     return x if isinstance(x, str) else x.name
 
+
+#: What the error for a force or dissipation expression says it may use.
+FORCE_HINT = (
+    "forces and the dissipation function may use coordinates, their velocities (q_dot) and parameters "
+    "(the time t and declared inputs are not supported yet)"
+)
 
 #: Impact laws a guard may declare (``law`` key).
 LAWS = ("energy", "newton")
@@ -205,6 +214,11 @@ class ImpactModel:
         domain: optional coordinate ranges (lo, hi) where validation samples
             configurations (default [-1.5, 1.5]); use it to avoid coordinate
             singularities such as r = 0 in polar coordinates.
+        forces: optional generalised forces acting in flight, coordinate ->
+            Q_a(q, q_dot, p) (issue 16 §1); coordinates left out get 0.
+        dissipation: optional Rayleigh dissipation function
+            R(q, q_dot, p) = 1/2 q_dot^T D(q) q_dot, D positive semi-definite
+            (validated at sampled configurations, like the mass matrix).
 
     Raises:
         ModelError: a subclass naming the problem (see :mod:`derive.errors`).
@@ -222,6 +236,8 @@ class ImpactModel:
         description: str = "",
         source: str | None = None,
         domain: Mapping[NameLike, tuple[float, float]] | None = None,
+        forces: Mapping[NameLike, ExprLike] | None = None,
+        dissipation: ExprLike = 0,
     ) -> None:
         ctx = _Context(model=name if isinstance(name, str) else "?", source=source)
         self._ctx = ctx
@@ -233,7 +249,18 @@ class ImpactModel:
             )
         ):
             self._build(
-                name, coordinates, lagrangian, parameters, controls, guards, symmetries, description, source, domain
+                name,
+                coordinates,
+                lagrangian,
+                parameters,
+                controls,
+                guards,
+                symmetries,
+                description,
+                source,
+                domain,
+                forces,
+                dissipation,
             )
 
     @contextmanager
@@ -260,6 +287,8 @@ class ImpactModel:
         description: str,
         source: str | None,
         domain: Mapping[NameLike, tuple[float, float]] | None,
+        forces: Mapping[NameLike, ExprLike] | None,
+        dissipation: ExprLike,
     ) -> None:
         ctx = self._ctx
         if not isinstance(name, str) or not name:
@@ -352,6 +381,21 @@ class ImpactModel:
             )
         with self._step("key 'lagrangian'", f"checking the mass matrix of L = {shorten(self.lagrangian)}"):
             self._check_mass_matrix()
+        self.forces = sp.ImmutableMatrix.zeros(len(coord_names), 1)
+        self.dissipation: sp.Expr = sp.Integer(0)
+        if forces:
+            with self._step("key 'forces'", f"validating the generalised forces {shorten(forces)}"):
+                self.forces = self._form_vector(forces, q | qd | p, "key 'forces'", ForceError, FORCE_HINT)
+                self._check_state_finite(self.forces, "key 'forces'", "the generalised forces")
+        damping = None
+        if isinstance(dissipation, bool) or not (isinstance(dissipation, int | float | sp.Basic) and dissipation == 0):
+            with self._step("key 'dissipation'", f"validating the dissipation function R = {shorten(dissipation)}"):
+                self.dissipation = self._canon(dissipation, q | qd | p, "key 'dissipation'", FORCE_HINT)
+                damping = self._damping(self.dissipation)
+        if forces or damping is not None:
+            self.mechanics = Mechanics(
+                self.coordinates, self.velocities, mass, potential, forces=self.forces, damping=damping
+            )
 
         if not guards:
             raise ctx.err(SchemaError, "at least one guard is required (key 'guards')", "key 'guards'")
@@ -555,6 +599,89 @@ class ImpactModel:
                 "key 'lagrangian'",
             )
         return mass, potential
+
+    def _check_state_finite(self, column: sp.ImmutableMatrix, part: str, what: str) -> None:
+        """Reject a column of expressions in (q, q_dot, p) that is non-finite at every sampled state."""
+        if all(not e.free_symbols for e in column):
+            return
+        args = [*self.coordinates, *self.velocities, *self.parameters]
+        f = sampling.numeric(args, column)
+        gen = sampling.rng(f"{self.name}:{part}:finite")
+        pvals = [self.defaults[p] for p in self.parameters]
+        n = len(self.coordinates)
+        for qv in sampling.sample_configurations(n, 12, gen, self.bounds):
+            val = f(*qv, *gen.uniform(-1.0, 1.0, n), *pvals)
+            if np.all(np.isfinite(val)):
+                return
+        raise ctx_err(
+            self._ctx,
+            NumericRangeError,
+            f"{what} {shorten(column)} are not finite real numbers at any of 12 sampled states "
+            f"(q in the domain {self.bounds.tolist()}, q_dot in [-1, 1]) at the default parameters",
+            part,
+        )
+
+    def _damping(self, r: sp.Expr) -> sp.ImmutableMatrix | None:
+        """D(q) = d^2 R / d q_dot^2 of a Rayleigh dissipation function, validated: R is a quadratic
+        form in the velocities (no constant or linear part, D free of q_dot) and D is positive
+        semi-definite at sampled configurations.  None when R is identically zero."""
+        ctx = self._ctx
+        part = "key 'dissipation'"
+        vs = self.velocities
+        vset = set(vs)
+        if not r.free_symbols & vset:
+            raise ctx.err(
+                ForceError,
+                f"the dissipation function R = {shorten(r)} does not depend on the velocities; "
+                "R = 1/2 q_dot^T D(q) q_dot",
+                part,
+            )
+        for term in sp.Add.make_args(r):
+            if term.free_symbols & vset and not term.is_polynomial(*vs):
+                raise ctx.err(
+                    ForceError,
+                    f"the dissipation function's term '{term}' is not a polynomial in the velocities; "
+                    "R = 1/2 q_dot^T D(q) q_dot (write other friction laws under [forces])",
+                    part,
+                )
+        d_mat, rest, linear = natural_split(r, vs)
+        if any(e.free_symbols & vset for e in d_mat):
+            raise ctx.err(
+                ForceError,
+                "the dissipation function is not a quadratic form in the velocities (its velocity Hessian "
+                "depends on the velocities); R = 1/2 q_dot^T D(q) q_dot",
+                part,
+            )
+        col = sp.ImmutableMatrix([*linear, rest])
+        if any(e != 0 for e in col) and self._numerically_nonzero(col):
+            raise ctx.err(
+                ForceError,
+                "the dissipation function has terms of degree 0 or 1 in the velocities; "
+                "R = 1/2 q_dot^T D(q) q_dot is a quadratic form",
+                part,
+            )
+        if all(e == 0 for e in d_mat):
+            return None
+        args = [*self.coordinates, *self.parameters]
+        f = sampling.numeric(args, d_mat)
+        gen = sampling.rng(f"{self.name}:dissipation")
+        pvals = [self.defaults[p] for p in self.parameters]
+        n = len(self.coordinates)
+        for qv in sampling.sample_configurations(n, 16, gen, self.bounds):
+            dv = np.asarray(f(*qv, *pvals), dtype=float).reshape(n, n)
+            if not np.all(np.isfinite(dv)):
+                continue
+            lam = np.linalg.eigvalsh((dv + dv.T) / 2)
+            scale = max(1.0, float(np.max(np.abs(dv))))
+            if lam[0] < -1e-12 * scale:
+                raise ctx.err(
+                    ForceError,
+                    f"the damping matrix D = d^2 R / d q_dot^2 is not positive semi-definite at "
+                    f"{_fmt_point([c.name for c in self.coordinates], qv)} (smallest eigenvalue {lam[0]:.3g}); "
+                    "a Rayleigh dissipation function never adds energy",
+                    part,
+                )
+        return sp.ImmutableMatrix(d_mat)
 
     def _numerically_nonzero(self, column: sp.ImmutableMatrix) -> bool:
         args = [*self.coordinates, *self.parameters]
@@ -822,6 +949,9 @@ class ImpactModel:
             ],
             "symmetries": [{"name": n, "generator": sp.srepr(xi)} for n, xi in self._symmetry_input],
             **({"domain": self.bounds.tolist()} if np.any(self.bounds != [-1.5, 1.5]) else {}),
+            # Only when present, so that the hashes of models without them are unchanged.
+            **({"forces": sp.srepr(self.forces)} if any(e != 0 for e in self.forces) else {}),
+            **({"dissipation": sp.srepr(self.dissipation)} if self.dissipation != 0 else {}),
         }
 
     @cached_property

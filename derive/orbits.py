@@ -542,9 +542,10 @@ def perturbation_test(
     rng = np.random.default_rng(seed)
     x0 = orbit.points[0]
     d = x0.size
-    cons = np.vstack([c.gradient(x0) for c in (*constraints, *conserved)] + list(orbit.family_directions)).reshape(
-        -1, d
-    )
+    rows = [np.asarray(c.gradient(x0), dtype=float).reshape(-1) for c in (*constraints, *conserved)]
+    rows += [np.asarray(f, dtype=float).reshape(-1) for f in orbit.family_directions]
+    # No conserved quantity, constraint or family direction (a dissipative or forced flow): no rows.
+    cons = np.vstack(rows).reshape(-1, d) if rows else np.zeros((0, d))
     v = rng.normal(size=d)
     if cons.size:
         q, _ = np.linalg.qr(cons.T)

@@ -584,6 +584,11 @@ class PoincareMap:
             self._keep = [i for i, c in enumerate(q) if c != sec.eliminate] + list(range(self.n, 2 * self.n))
 
     @property
+    def section_components(self) -> list[int]:
+        """The indices in (q, q_dot) of the section state's components (all 2n without a section)."""
+        return list(self._keep) if self.section is not None else list(range(2 * self.n))
+
+    @property
     def state_names(self) -> list[str]:
         """Names of the discrete state's components."""
         if self.section is not None:

@@ -409,9 +409,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--backend",
-        default="python",
-        choices=["python", "c"],
-        help="--law none: evaluate the map symbolically (python) or by freshly generated, compiled C (c)",
+        default="auto",
+        choices=["auto", "python", "c"],
+        help="--law none: evaluate the map by the generated, compiled C (c), symbolically (python), or "
+        "by the compiled C where a C compiler is present and the generated code has the map, else "
+        "symbolically, with a note (auto, the default)",
     )
     p.add_argument("--gains", metavar="K_P,K_I", help="--law pi: run the exact billiard at these gains")
     p.add_argument("--epsilon", metavar="EPS", help="--law energy: run both maps at this gain")

@@ -4,9 +4,11 @@
 of paper 1 §VI and paper 2 eqs. (2)-(3) on a reduced section state) evaluated by the
 model's generated C when a C compiler is present: the map and its Jacobian by
 ``NAME_GUARD_poincare_step`` (value and Jacobians fused), simulations by
-``NAME_GUARD_poincare_n`` (k steps in one call, no Jacobian); the symbolic/NumPy map
-otherwise (``backend="python"``, or no compiler, or a model or section the generated code
-does not cover: numerically integrated flights, guard sequences).  The result says which
+``NAME_GUARD_poincare_n`` (k steps in one call, no Jacobian); for numerically integrated
+flights, by the compiled full-state impact map ``NAME_impact_jac`` lifted from and reduced to
+the section state; the symbolic/NumPy map otherwise (``backend="python"``, or no compiler,
+or a model or section the generated code does not cover: guard sequences, numerically
+integrated models above derive.specs.IMPACT_MAP_MAX_N coordinates).  The result says which
 (``ReducedPoincare.backend``).
 
 :func:`library` renders, compiles and caches a model's library.  The cache key is the
@@ -162,7 +164,9 @@ def compiled_section(
 
     Raises:
         CompiledUnavailable: as :func:`library`, or the section is not one the generated code
-            has (a sequence of guards, or a numerically integrated flight).
+            has (a sequence of guards; a numerically integrated flight without an impact map).
+            Numerically integrated flights are served by the compiled full-state impact map
+            (:func:`_impact_map_section`).
     """
     from verify.cbuild import CompiledPoincare
 
@@ -172,12 +176,61 @@ def compiled_section(
         )
     name = f"{model.name}_{reduced.guard}_poincare"
     lib = library(model)
-    if name not in lib.functions:
-        raise CompiledUnavailable(f"the generated code has no {name} (numerically integrated flights have none)")
     if lib.manifest.get("model_hash") != model.hash:
         raise CompiledUnavailable(f"{lib.directory} holds another model")
+    if name not in lib.functions:
+        # A numerically integrated flight: the section map is the compiled full-state impact map,
+        # lifted from and reduced to the section state.
+        return _impact_map_section(model, reduced, impact_map(model), parameters)
     cp = CompiledPoincare(lib, reduced, model.parameter_values if parameters is None else parameters)
     return replace(reduced, step=cp.step, value=cp.value, iterate=cp.iterate, backend="c")
+
+
+def _impact_map_section(
+    model: ImpactModel, reduced: ReducedPoincare, compiled: ImpactMap, parameters: Sequence[float] | None
+) -> ReducedPoincare:
+    """``reduced``'s step and value on the compiled impact map ``NAME_impact_jac`` of a numerically
+    integrated model: x -> z = lift(x) (the section's eliminated coordinate solved from its guard)
+    -> the flight to the section guard (another guard first: IMPACTGEN_OTHER_GUARD, a
+    :class:`derive.stability.MapFailure`) and its reset -> the section components of z', with
+    dx'/dx = S J_z dlift/dx (S selects the section state's components of z).  The flight's
+    horizon is the Python map's (``t_max``)."""
+    import numpy as np
+
+    from derive.stability import MapFailure
+    from verify.cbuild import FlightOptions
+
+    pm = reduced.poincare
+    target = [g.name for g in model.guards].index(reduced.guard)
+    p = np.asarray(model.parameter_values if parameters is None else parameters, dtype=float)
+    zero = np.zeros(len(model.controls))
+    options = FlightOptions.defaults(t_max=pm.flight.t_max)
+    rows = pm.section_components  # the section state's components of z
+    keep = reduced.keep
+    idx = np.ix_(keep, keep)
+
+    def call(x: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        xs = reduced.full(np.asarray(x, dtype=float).reshape(-1))
+        z = pm.lift(xs, zero, p)
+        res = compiled(z, zero, zero, p, target=target, options=options, jacobian=jacobian)
+        if res.status != 0:
+            raise MapFailure(f"{compiled.status_name(res.status)} (the compiled impact map, {model.name}_impact)")
+        x_next = res.z[rows][keep]
+        if not jacobian:
+            return x_next, None
+        assert res.J_z is not None
+        jac = res.J_z[rows, :] @ pm.lift_jacobian(xs, zero, p)
+        return x_next, jac[idx]
+
+    def step(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x_next, jac = call(x, True)
+        assert jac is not None
+        return x_next, jac
+
+    def value(x: np.ndarray) -> np.ndarray:
+        return call(x, False)[0]
+
+    return replace(reduced, step=step, value=value, iterate=None, backend="c")
 
 
 def full_section(

@@ -281,7 +281,8 @@ def flights(model: ImpactModel, fmt: ShowFormat | None = None) -> list[str]:
     fmt = _full(fmt)
     flow = ClosedFormFlow(model)
     t = flow.t
-    out = ["flight: closed form (constant M and grad V), controls held constant during the flight"]
+    rhs = "grad V" if model.mechanics.is_conservative else "right-hand side -grad V + Q"
+    out = [f"flight: closed form (constant M and {rhs}), controls held constant during the flight"]
     for qi, e in zip(model.coordinates, flow.q_t, strict=True):
         out.append(f"    {qi.name}(t) = {fmt(e)}")
     for name, gt in flow.guard_times.items():
@@ -345,12 +346,22 @@ def show(model: ImpactModel, *, full: bool = False) -> str:
     out.append(_matrix(mech.mass_matrix, fmt))
     out.append(f"potential   V(q) = {fmt(mech.potential)}")
     out.append(f"energy      E = {fmt(mech.energy)}")
+    if not mech.is_conservative:
+        out.append(f"  not conserved in flight: dE/dt = q_dot^T Q = {fmt(mech.power)}")
     out.append("")
-    out.append("equations of motion  M(q) q_ddot + c(q, q_dot) + grad V(q) = 0:")
+    rhs = "0" if mech.is_conservative else "Q(q, q_dot)"
+    out.append(f"equations of motion  M(q) q_ddot + c(q, q_dot) + grad V(q) = {rhs}:")
     out.append("  c(q, q_dot) = " + ("0" if all(e == 0 for e in mech.coriolis) else ""))
     if any(e != 0 for e in mech.coriolis):
         out.append(_matrix(mech.coriolis, fmt))
     out.append("  grad V = [" + ", ".join(fmt(e) for e in mech.potential_gradient) + "]")
+    if not mech.is_conservative:
+        if any(e != 0 for e in mech.applied_forces):
+            out.append("  forces Q_a = [" + ", ".join(fmt(e) for e in mech.applied_forces) + "]")
+        if model.dissipation != 0:
+            out.append(f"  dissipation R = {fmt(model.dissipation)},  D(q) = d^2 R / d q_dot^2 =")
+            out.append(_matrix(mech.damping_matrix, fmt))
+            out.append("  Q = Q_a - D(q) q_dot = [" + ", ".join(fmt(e) for e in mech.generalized_force) + "]")
     out.extend(equations_of_motion(model, fmt))
     out.append("")
     out.extend(flights(model, fmt))

@@ -6,9 +6,11 @@
   detect the period, Newton, multipliers with conserved quantities split off,
   family dimension, the verdict on the level set and a perturbation run
   (:mod:`derive.stability`); ``--eliminate`` chooses the section's eliminated
-  coordinate and ``--backend c`` runs it all on freshly generated, compiled C (models whose
-  generated code has no Poincaré function for the section, and full-state sections, fall
-  back to the symbolic map, with a note).  On ``wedge_billiard`` it first prints paper 2
+  coordinate; the map runs on the generated, compiled C by default (``--backend auto``:
+  where a C compiler is present and the generated code has the section's map, the
+  ``NAME_GUARD_poincare`` family or, for numerically integrated flights, the full-state impact
+  map; otherwise the symbolic map, with a note), ``--backend c`` insists on it (an exit-2 error
+  where it cannot serve) and ``--backend python`` evaluates the symbolic map.  On ``wedge_billiard`` it first prints paper 2
   §III's symbolic families of B~ and B~^2.
 * ``--section full`` (automatic when the section guard is linear in no coordinate, e.g. a
   pendulum's tip against a wall or a point mass in a curved container): the state is the
@@ -139,7 +141,9 @@ def orbit_analysis(
     tol, period, bounces, backend).  Raises :class:`AnalysisError` (a one-line ModelError) where
     the report exits with status 2.
     """
-    if args.backend == "c":
+    from verify.cbuild import compiler
+
+    if args.backend == "c" or (args.backend == "auto" and compiler() is not None):
         import tempfile
 
         with tempfile.TemporaryDirectory(prefix="impactgen-stability-") as tmp:
@@ -147,51 +151,58 @@ def orbit_analysis(
     return _orbit_analysis(model, args, None, say, families)
 
 
-def _c_library(model: ImpactModel, out: Path, say: Callable[[str], object] = print) -> Any:
+def _c_library(model: ImpactModel, out: Path, say: Callable[[str], object] = print, strict: bool = True) -> Any:
     """The model's compiled library (verify.cbuild.CLibrary), from impactgen's cache or built into it
-    (impactgen.compiled), or None (with a note) when impactgen generates no code for it.  ``out`` is
-    unused (kept for the callers' temporary directories)."""
+    (impactgen.compiled), or None (with a note) when impactgen generates no code for it, or when it
+    cannot be built and ``strict`` is False (--backend auto).  ``out`` is unused (kept for the
+    callers' temporary directories)."""
     from impactgen.compiled import CompiledUnavailable, library
     from verify.cbuild import compiler
 
+    label = "--backend c" if strict else "compiled code"
     if compiler() is None:
         raise AnalysisError("--backend c needs a C compiler (cc, gcc or clang on PATH, or $CC)")
     try:
         return library(model)
     except CompiledUnavailable as exc:
-        if "generates no code" in str(exc):
-            say(f"  --backend c: {exc}; using the symbolic map instead")
+        if "generates no code" in str(exc) or not strict:
+            say(f"  {label}: {exc}; using the symbolic map instead")
             return None
         raise AnalysisError(f"--backend c: {exc}") from None
 
 
-def _c_step(model: ImpactModel, rp: ReducedPoincare, tmp: Path, say: Callable[[str], object] = print) -> Step | None:
+def _c_step(
+    model: ImpactModel, rp: ReducedPoincare, tmp: Path, say: Callable[[str], object] = print, strict: bool = True
+) -> Step | None:
     """The compiled Poincaré step (impactgen.compiled.compiled_section), or None (with a note) when
-    the generated C has none for this model."""
+    the generated C has none for this model (or, with ``strict`` False, cannot serve this section)."""
     from impactgen.compiled import CompiledUnavailable, compiled_section
     from verify.cbuild import compiler
 
+    label = "--backend c" if strict else "compiled code"
     if compiler() is None:
         raise AnalysisError("--backend c needs a C compiler (cc, gcc or clang on PATH, or $CC)")
     if rp.sequence != [rp.guard]:
-        raise AnalysisError(
-            f"--backend c: the generated code has single-impact Poincaré maps only, not the sequence {rp.sequence}"
-        )
-    if _c_library(model, tmp / model.name, say) is None:
+        why = f"the generated code has single-impact Poincaré maps only, not the sequence {rp.sequence}"
+        if strict:
+            raise AnalysisError(f"--backend c: {why}")
+        say(f"  {label}: {why}; using the symbolic map instead")
+        return None
+    if _c_library(model, tmp / model.name, say, strict) is None:
         return None
     try:
         return compiled_section(model, rp).step
     except CompiledUnavailable as exc:
-        say(f"  --backend c: {exc}; using the symbolic map instead")
+        say(f"  {label}: {exc}; using the symbolic map instead")
         return None
 
 
-def _c_impact_map(model: ImpactModel, tmp: Path, say: Callable[[str], object] = print) -> Any:
+def _c_impact_map(model: ImpactModel, tmp: Path, say: Callable[[str], object] = print, strict: bool = True) -> Any:
     """The compiled full-state impact map (impactgen.compiled.impact_map) of a numerically integrated
     model, or None when the generated code has none (closed-form flights, or too many coordinates)."""
     from impactgen.compiled import CompiledUnavailable, impact_map
 
-    if _c_library(model, tmp / f"{model.name}_impact", say) is None:
+    if _c_library(model, tmp / f"{model.name}_impact", say, strict) is None:
         return None
     try:
         return impact_map(model)
@@ -335,13 +346,16 @@ def _orbit_analysis(
         raise AnalysisError(f"--tol must be a number in (0, 0.01) (relative to 1 + max|x|), got {tol}")
     rmap, why = _choose_map(model, args)
     step = rmap.step
+    python_step, python_advance = rmap.step, rmap.advance
+    strict = args.backend == "c"
+    label = "--backend c" if strict else "compiled code"
     if tmp is not None:
         if rmap.reduced is None:
             assert rmap.full is not None
-            impact_map = _c_impact_map(model, tmp, say)
+            impact_map = _c_impact_map(model, tmp, say, strict)
             if impact_map is None:
                 say(
-                    "  --backend c: the generated code has full-state impact maps for numerically integrated "
+                    f"  {label}: the generated code has full-state impact maps for numerically integrated "
                     "flows of at most 6 coordinates only; this model's full-state section uses the symbolic map"
                 )
                 tmp = None
@@ -349,7 +363,7 @@ def _orbit_analysis(
                 rmap.full.use_compiled(impact_map)
                 step, rmap.step, rmap.advance = rmap.full.step, rmap.full.step, rmap.full.advance
         else:
-            c_step = _c_step(model, rmap.reduced, tmp, say)
+            c_step = _c_step(model, rmap.reduced, tmp, say, strict)
             if c_step is None:
                 tmp = None
             else:
@@ -413,6 +427,20 @@ def _orbit_analysis(
         normal_acceleration=rmap.normal_acceleration,
         energy=rmap.energy.value,
     )
+    if "the compiled impact map returned" in run.ending.summary and rmap.advance is not python_advance:
+        # The compiled impact map refused a step (a simultaneous impact, which the generated C does
+        # not resolve, or a grazing or near-Zeno flight): the symbolic map's run names the ending.
+        say(f"  {label}: the compiled run fails ({run.ending.summary}); the symbolic map's run names the ending")
+        run = simulate_impacts(
+            python_advance,
+            x0,
+            args.bounces,
+            normal_acceleration=rmap.normal_acceleration,
+            energy=rmap.energy.value,
+        )
+        if not strict:  # --backend auto: the rest of the analysis on the symbolic map as well
+            say(f"  {label}: the analysis continues on the symbolic map")
+            step, rmap.step, rmap.advance, tmp = python_step, python_step, python_advance, None
     if tmp is None:
         traj = run.trajectory
     else:  # the run on the compiled map; the Python walk only names a failure
@@ -425,6 +453,7 @@ def _orbit_analysis(
     say(
         f"  energy along the run: {'conserved' if conserved else 'not conserved'} (max drift {drift:.2e}); "
         + ("the orbit is sought on the start's energy level" if conserved else "no conserved quantity is used")
+        + ("" if model.mechanics.is_conservative else " (forces or damping act in flight: dE/dt = q_dot^T Q)")
     )
     ending = run.ending
     say(f"  simulated {len(traj.states) - 1} map steps: {'ok' if traj.ok else ending.summary}")
@@ -492,7 +521,8 @@ def _orbit_analysis(
     ptest = perturbation_test(
         value_step, orbit, periods=periods, conserved=cons, constraints=rmap.constraints(orbit.points[0])
     )
-    say(f"exact map from a 1e-4 perturbation along the level: {ptest} (runs of at most {periods} periods)")
+    where = " along the level" if cons else ""
+    say(f"exact map from a 1e-4 perturbation{where}: {ptest} (runs of at most {periods} periods)")
     return OrbitAnalysis(model.name, rmap.names, orbit, guards, ptest, periods)
 
 

@@ -183,13 +183,21 @@ def test_no_compiler_falls_back(monkeypatch: pytest.MonkeyPatch) -> None:
 
 
 @needs_cc
-def test_numerical_flight_model_stays_python() -> None:
-    """The generated code has no reduced section map for numerically integrated flights: auto keeps
-    the Python map, c says why in one line."""
+@needs_cc
+def test_numerical_flight_reduced_section_on_the_compiled_impact_map() -> None:
+    """The generated code has no NAME_GUARD_poincare for numerically integrated flights: the reduced
+    section is served by the compiled impact map (lift, NAME_impact_jac to the section guard,
+    reduce), by default, and agrees with the Python map in value and Jacobian."""
     model = derive.load(MODELS / "impact_pendulum.toml")
-    assert compiled.poincare_step(model).backend == "python"
-    with pytest.raises(compiled.CompiledUnavailable, match="numerically integrated flights"):
-        compiled.poincare_step(model, backend="c")
+    rc = compiled.poincare_step(model)
+    rp = compiled.poincare_step(model, backend="python")
+    assert rc.backend == "c" and rp.backend == "python" and rc.names == rp.names
+    assert rp.names == ["th_dot"]
+    x = np.array([-1.3])  # just after the stop, swinging away from it
+    xc, jc = rc.step(x)
+    xp, jp = rp.step(x)
+    assert np.max(np.abs(xc - xp)) <= 1e-9 * (1 + np.max(np.abs(xp)))
+    assert np.max(np.abs(jc - jp)) <= 1e-6 * (1 + np.max(np.abs(jp)))
 
 
 def test_cache_root_environment(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:

@@ -147,6 +147,27 @@ PLANS: dict[str, Plan] = {
         why="vertical period-1 orbit at the bottom, unstable",
     ),
     "stacked_balls": Plan(stability=("--release=1,1.2", "--bounces", "50"), expect={"stability": NO_REPEAT}),
+    "vdp_wall": Plan(
+        stability=("--release=0.2", "--bounces", "50", "--backend", "c"),
+        stdout={
+            "stability": (
+                "periodic orbit: period 1",
+                "exponentially stable",
+                "energy along the run: not conserved",
+                "evaluated by the generated C code",
+            )
+        },
+        why="issue 16 §1: a van der Pol force; its self-excited orbit strikes the stop once per period",
+    ),
+    "damped_pendulum_wall": Plan(
+        stability=("--release=-0.5", "--bounces", "20"),
+        expect={"stability": "no further impact"},
+        why="issue 16 §1: joint damping and a motor torque; after one impact it settles below the wall",
+    ),
+    "ball_drag_floor": Plan(
+        why="issue 16 §1: quadratic drag; the bounces decay towards rest on the floor (y_dot -> 0), "
+        "a degenerate fixed point with multipliers 1, so no stability run",
+    ),
 }
 
 

@@ -187,3 +187,33 @@ def test_mass_matrix_entries_are_tidied_once() -> None:
     # Bounded: a power of a sum above TIDY_MAX_SUM_POWER is not expanded.
     big = (x + sp.sin(y) ** 2) ** 9 + sp.cos(y) ** 2
     assert tidy_mass_entry(big) is big
+
+
+def test_mass_matrix_from_the_velocity_jacobians() -> None:
+    """Issue 15 §1: M = sum_k 2 c_k J_k^T J_k where T is written as squared velocity components
+    (derive.mechanics.jacobian_mass_matrix), against SymPy's Hessian of L; products of two linear
+    forms count too; a term of another shape leaves the Hessian to natural_split."""
+    from derive.mechanics import jacobian_mass_matrix, natural_split
+
+    q, r, m, c = (real_symbol(s) for s in ("q", "r", "m", "c"))
+    qd, rd = real_symbol("q_dot"), real_symbol("r_dot")
+    lag = m / 2 * ((r * sp.cos(q) * qd + sp.sin(q) * rd) ** 2 + (rd * sp.cos(q) - r * sp.sin(q) * qd) ** 2)
+    lag += c * qd * (rd + qd * sp.cos(q)) + 3 * qd - m * r
+    formed = jacobian_mass_matrix(lag, [qd, rd])
+    assert formed is not None
+    mass, b = formed
+    hess = sp.hessian(lag, [qd, rd])
+    assert (sp.expand(mass - hess)).applyfunc(sp.trigsimp) == sp.zeros(2, 2)
+    assert list(b) == [3, 0]
+    tidied, potential, linear = natural_split(lag, [qd, rd])
+    assert sp.simplify(tidied[1, 1] - m) == 0 and potential == m * r and list(linear) == [3, 0]
+    # Not a sum of squared linear forms: None (the Hessian path then reports what is wrong).
+    assert jacobian_mass_matrix(qd**2 * rd, [qd, rd]) is None
+    assert jacobian_mass_matrix(qd**4, [qd, rd]) is None
+    assert jacobian_mass_matrix((qd + 1) ** 2, [qd, rd]) is None
+    # Every built-in and corpus model is written this way, and agrees with the Hessian.
+    for model in MODELS:
+        formed = jacobian_mass_matrix(model.lagrangian, model.velocities)
+        assert formed is not None, model.name
+        diff = sp.expand(formed[0] - sp.hessian(model.lagrangian, model.velocities))
+        assert diff.applyfunc(sp.trigsimp) == sp.zeros(*diff.shape), model.name

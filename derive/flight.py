@@ -142,8 +142,10 @@ class ClosedFormFlow:
         With z = (q, q_dot), the flow z(t; z0), the hit condition h(q(t*), u) = 0 and
         the rate r = dh(q(t*)) q_dot(t*):
 
-            dt*/dz0 = -(h_z dz/dz0) / r,   dt*/du = -h_u / r,
-            dz(t*)/dz0 = dz/dz0 + f dt*/dz0,   dz(t*)/du = f dt*/du,   f = (q_dot(t*), a).
+            dt*/dz0 = -(h_z dz/dz0) / r,   dt*/du = -(h_u + h_z dz/du) / r,
+            dz(t*)/dz0 = dz/dz0 + f dt*/dz0,   dz(t*)/du = dz/du + f dt*/du,   f = (q_dot(t*), a),
+
+        where dz/du (at fixed t) is zero unless the controls act in the forces.
 
         Returns:
             (d z(t*)/d z0 (2n x 2n), d z(t*)/du (2n x n_u)) in the initial state, the
@@ -162,7 +164,14 @@ class ClosedFormFlow:
         jac_z = dz + f1 * dt_dz
         if model.controls:
             hu = sp.Matrix(g.dh_du).xreplace(at_t)
-            jac_u = f1 * (-hu / rate)
+            # Controls in the forces (actuator inputs): the acceleration depends on u, and so does
+            # the flow at fixed t, dz(t)/du = (da/du t^2/2, da/du t); dt*/du = -(h_u + dh dq(t)/du) / r.
+            da = sp.Matrix(self.acceleration).jacobian(list(model.controls))
+            if any(e != 0 for e in da):
+                dz_du = sp.Matrix.vstack(da * t**2 / 2, da * t)
+                jac_u = dz_du + f1 * (-(hu + dh * da * t**2 / 2) / rate)
+            else:
+                jac_u = f1 * (-hu / rate)
         else:
             jac_u = sp.zeros(2 * n, 0)
         return sp.ImmutableMatrix(jac_z), sp.ImmutableMatrix(jac_u)

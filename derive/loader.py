@@ -28,7 +28,7 @@ The file format (documented in README.md, "Model files")::
     dissipation = "c/2*theta_dot**2"       # optional Rayleigh function R = 1/2 q_dot^T D(q) q_dot
 
     [forces]                               # optional generalised forces in flight (issue 16 §1):
-    x = "-k*x_dot*abs(x_dot)"              # coordinate = Q_a(q, q_dot, parameters)
+    x = "-k*x_dot*abs(x_dot)"              # coordinate = Q_a(q, q_dot, controls, parameters)
 
     [domain]                               # optional: where validation samples q
     r = [0.5, 2.0]                         # (default [-1.5, 1.5] for every coordinate)
@@ -65,7 +65,16 @@ import sympy as sp
 from derive.budget import boundary, derivation_error
 from derive.errors import ModelError, ModelFileError, NameConflictError, SchemaError, UnknownNameError
 from derive.expr import check_identifier, parse_expression, real_symbol
-from derive.model import FORCE_HINT, Guard, ImpactModel, Symmetry, _Context, check_names, velocity_name
+from derive.model import (
+    DISSIPATION_HINT,
+    FORCE_HINT,
+    Guard,
+    ImpactModel,
+    Symmetry,
+    _Context,
+    check_names,
+    velocity_name,
+)
 
 #: Largest model file accepted, in bytes.
 MAX_FILE_BYTES = 256 * 1024
@@ -363,12 +372,12 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
             # Reported by the model as a ForceError naming the coordinate.
             forces[coord] = sp.Integer(0)
             continue
-        forces[coord] = expr(value, f"forces.{coord}", lag_names, FORCE_HINT)
+        forces[coord] = expr(value, f"forces.{coord}", {**q, **qd, **u, **p}, FORCE_HINT)
     dissipation: sp.Expr = sp.Integer(0)
     if "dissipation" in data:
         if not isinstance(data["dissipation"], str | int | float) or isinstance(data["dissipation"], bool):
             raise ctx.err(SchemaError, "expected an expression string", "key 'dissipation'")
-        dissipation = expr(data["dissipation"], "dissipation", lag_names, FORCE_HINT)
+        dissipation = expr(data["dissipation"], "dissipation", lag_names, DISSIPATION_HINT)
 
     symmetries = []
     for i, s in enumerate(_table_list(data.get("symmetries", []), "symmetries", ctx)):

@@ -80,8 +80,12 @@ def _name(x: NameLike) -> str:
 
 #: What the error for a force or dissipation expression says it may use.
 FORCE_HINT = (
-    "forces and the dissipation function may use coordinates, their velocities (q_dot) and parameters "
-    "(the time t and declared inputs are not supported yet)"
+    "forces may use coordinates, their velocities (q_dot), controls (actuator inputs, held constant over "
+    "a flight) and parameters (the time t is not supported yet)"
+)
+DISSIPATION_HINT = (
+    "the dissipation function may use coordinates, their velocities (q_dot) and parameters "
+    "(the time t is not supported yet)"
 )
 
 #: Impact laws a guard may declare (``law`` key).
@@ -385,12 +389,12 @@ class ImpactModel:
         self.dissipation: sp.Expr = sp.Integer(0)
         if forces:
             with self._step("key 'forces'", f"validating the generalised forces {shorten(forces)}"):
-                self.forces = self._form_vector(forces, q | qd | p, "key 'forces'", ForceError, FORCE_HINT)
+                self.forces = self._form_vector(forces, q | qd | u | p, "key 'forces'", ForceError, FORCE_HINT)
                 self._check_state_finite(self.forces, "key 'forces'", "the generalised forces")
         damping = None
         if isinstance(dissipation, bool) or not (isinstance(dissipation, int | float | sp.Basic) and dissipation == 0):
             with self._step("key 'dissipation'", f"validating the dissipation function R = {shorten(dissipation)}"):
-                self.dissipation = self._canon(dissipation, q | qd | p, "key 'dissipation'", FORCE_HINT)
+                self.dissipation = self._canon(dissipation, q | qd | p, "key 'dissipation'", DISSIPATION_HINT)
                 damping = self._damping(self.dissipation)
         if forces or damping is not None:
             self.mechanics = Mechanics(
@@ -604,20 +608,22 @@ class ImpactModel:
         """Reject a column of expressions in (q, q_dot, p) that is non-finite at every sampled state."""
         if all(not e.free_symbols for e in column):
             return
-        args = [*self.coordinates, *self.velocities, *self.parameters]
+        args = [*self.coordinates, *self.velocities, *self.controls, *self.parameters]
         f = sampling.numeric(args, column)
         gen = sampling.rng(f"{self.name}:{part}:finite")
         pvals = [self.defaults[p] for p in self.parameters]
-        n = len(self.coordinates)
-        for qv in sampling.sample_configurations(n, 12, gen, self.bounds):
-            val = f(*qv, *gen.uniform(-1.0, 1.0, n), *pvals)
+        n, nu = len(self.coordinates), len(self.controls)
+        for k, qv in enumerate(sampling.sample_configurations(n, 12, gen, self.bounds)):
+            uv = np.zeros(nu) if k % 2 == 0 else gen.uniform(-0.5, 0.5, nu)
+            val = f(*qv, *gen.uniform(-1.0, 1.0, n), *uv, *pvals)
             if np.all(np.isfinite(val)):
                 return
         raise ctx_err(
             self._ctx,
             NumericRangeError,
             f"{what} {shorten(column)} are not finite real numbers at any of 12 sampled states "
-            f"(q in the domain {self.bounds.tolist()}, q_dot in [-1, 1]) at the default parameters",
+            f"(q in the domain {self.bounds.tolist()}, q_dot in [-1, 1], u = 0 or in [-0.5, 0.5]) at the default "
+            "parameters",
             part,
         )
 

@@ -212,12 +212,15 @@ class FlightEvaluator:
         self._dh = {g.name: _compile([*q, *u, *p], g.dh) for g in model.guards}
         self._hu = {g.name: _compile([*q, *u, *p], g.dh_du) for g in model.guards} if self.nu else {}
         self._hess: dict[str, Callable[..., np.ndarray]] = {}
+        # Controls in the forces (actuator inputs, held over a flight): the flow depends on u, and
+        # a numerical flight's d z / du gets the sensitivities S' = Df S + df/du.
+        self._flow_u = bool(self.nu) and any(e.free_symbols & set(u) for e in model.mechanics.forcing)
         if self.closed:
             self.flow = ClosedFormFlow(model)
             self._coeffs = {
                 name: _compile([*q, *qd, *u, *p], list(gt.coeffs)) for name, gt in self.flow.guard_times.items()
             }
-            self._acc = _compile(list(p), self.flow.acceleration)
+            self._acc = _compile([*u, *p], self.flow.acceleration)
             t = self.flow.t
             self._jac: dict[str, Callable[..., np.ndarray]] = {}
             for g in model.guards:
@@ -228,26 +231,30 @@ class FlightEvaluator:
             acc = model.mechanics.accelerations
             if acc is not None:
                 rhs = sp.Matrix([*qd, *acc])
-                self._f = _compile([*z, *p], rhs)
-                self._df = _compile([*z, *p], rhs.jacobian(z))
+                self._f = _compile([*z, *u, *p], rhs)
+                self._df = _compile([*z, *u, *p], rhs.jacobian(z))
+                self._dfu = _compile([*z, *u, *p], rhs.jacobian(list(u))) if self._flow_u else None
             else:
-                self._f, self._df = self._dense_flow(model)
+                self._f, self._df, self._dfu = self._dense_flow(model)
 
-    def _dense_flow(self, model: ImpactModel) -> tuple[Callable[..., np.ndarray], Callable[..., np.ndarray]]:
+    def _dense_flow(
+        self, model: ImpactModel
+    ) -> tuple[Callable[..., np.ndarray], Callable[..., np.ndarray], Callable[..., np.ndarray] | None]:
         """A dense M beyond the symbolic-solve size: q_ddot = M^{-1} F solved numerically, and the
         variational matrix from da/dz = M^{-1} (dF/dz - dM/dz a), d(M, F)/dz by forward
         differentiation (:mod:`derive.forward`), as the generated C does."""
-        n = self.n
+        n, nu = self.n, self.nu
         mech = model.mechanics
         z = [*model.coordinates, *model.velocities]
-        args = [*z, *model.parameters]
+        wrt = [*z, *model.controls] if self._flow_u else z
+        args = [*z, *model.controls, *model.parameters]
         entries = [*mech.mass_matrix, *mech.forcing]
         values = _compile(args, entries)
         jac_cache: list[Callable[..., np.ndarray]] = []
 
         def jac(*vals: float) -> np.ndarray:  # formed on first use: flights without Jacobians never need it
             if not jac_cache:
-                jac_cache.append(lambdify_jacobian(args, entries, z, "va"))
+                jac_cache.append(lambdify_jacobian(args, entries, wrt, "va"))
             return jac_cache[0](*vals)
 
         def acc(vals: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -262,17 +269,25 @@ class FlightEvaluator:
                 a = np.full(n, np.nan)
             return np.concatenate([np.asarray(vals[n : 2 * n], dtype=float), a])
 
-        def df(*vals: float) -> np.ndarray:
+        def d_all(*vals: float) -> np.ndarray:
+            """d(z_dot)/d(z, u) (2n x (2n + n_u) with the controls, else 2n x 2n)."""
             m, a = acc(vals)
-            d = jac(*vals)  # rows: M entries (row-major), then F; columns: z
-            dm = d[: n * n].reshape(n, n, 2 * n)
+            d = jac(*vals)  # rows: M entries (row-major), then F; columns: z (and u)
+            cols = len(wrt)
+            dm = d[: n * n].reshape(n, n, cols)
             rhs = d[n * n :] - np.einsum("ikj,k->ij", dm, a)
-            out = np.zeros((2 * n, 2 * n))
-            out[:n, n:] = np.eye(n)
+            out = np.zeros((2 * n, cols))
+            out[:n, n : 2 * n] = np.eye(n)
             out[n:] = np.linalg.solve(m, rhs)
             return out
 
-        return f, df
+        def df(*vals: float) -> np.ndarray:
+            return d_all(*vals)[:, : 2 * n]
+
+        def dfu(*vals: float) -> np.ndarray:
+            return d_all(*vals)[:, 2 * n : 2 * n + nu]
+
+        return f, df, (dfu if self._flow_u else None)
 
     def _normal_acceleration(self, guard: str, q: np.ndarray, qd: np.ndarray, u: np.ndarray, p: np.ndarray) -> float:
         """d2h/dt2 along the flow at (q, q_dot): q_dot^T (d2h/dq2) q_dot + dh q_ddot (controls held)."""
@@ -282,7 +297,7 @@ class FlightEvaluator:
             self._hess[guard] = _compile([*self.model.coordinates, *self.model.controls, *self.model.parameters], hess)
         n = self.n
         hess_v = np.asarray(self._hess[guard](*q, *u, *p), dtype=float).reshape(n, n)
-        qdd = self._f(*q, *qd, *p).reshape(-1)[n:]
+        qdd = self._f(*q, *qd, *u, *p).reshape(-1)[n:]
         return float(qd @ hess_v @ qd + self._dh[guard](*q, *u, *p).reshape(-1) @ qdd)
 
     def guard_value(self, guard: str, q: np.ndarray, u: np.ndarray, p: np.ndarray) -> float:
@@ -362,7 +377,7 @@ class FlightEvaluator:
         if best is None:
             return FlightResult(NO_IMPACT, "never reaches a guard")
         t, rate, tol_r, name = best
-        acc = self._acc(*p).reshape(-1)
+        acc = self._acc(*u, *p).reshape(-1)
         q1 = q0 + qd0 * t + 0.5 * acc * t * t
         qd1 = qd0 + acc * t
         res = FlightResult(OK, "", name, t, q1, qd1)
@@ -402,10 +417,18 @@ class FlightEvaluator:
         return True
 
     def _through_impact(
-        self, res: FlightResult, dz: np.ndarray, f1: np.ndarray, guard: str, u: np.ndarray, p: np.ndarray
+        self,
+        res: FlightResult,
+        dz: np.ndarray,
+        f1: np.ndarray,
+        guard: str,
+        u: np.ndarray,
+        p: np.ndarray,
+        du: np.ndarray | None = None,
     ) -> None:
         """Numerical flights: the Jacobian through the impact time with the STM ``dz``
-        (the saltation form; the closed-form twin is ClosedFormFlow.flight_jacobian)."""
+        (the saltation form; the closed-form twin is ClosedFormFlow.flight_jacobian); ``du``:
+        the flow's sensitivity to the controls at the hit time (controls in the forces)."""
         assert res.q is not None and res.qd is not None
         n = self.n
         a = self._dh[guard](*res.q, *u, *p).reshape(-1)
@@ -415,7 +438,10 @@ class FlightEvaluator:
         res.jac_z = dz + np.outer(f1, dt_dz)
         if self.nu:
             hu = self._hu[guard](*res.q, *u, *p).reshape(-1)
-            res.jac_u = np.outer(f1, -hu / rate)
+            if du is None:
+                res.jac_u = np.outer(f1, -hu / rate)
+            else:  # dt*/du = -(h_u + h_z S) / rate, dz(t*)/du = S + f dt*/du
+                res.jac_u = du + np.outer(f1, -(hu + hz @ du) / rate)
         else:
             res.jac_u = np.zeros((2 * n, 0))
 
@@ -454,17 +480,26 @@ class FlightEvaluator:
                     GRAZING, f"grazing contact with guard '{name}' at the start", name, 0.0, q0.copy(), qd0.copy()
                 )
 
+        sens = jacobian and self._dfu is not None
+        cols = 2 * n + (self.nu if sens else 0)
+
         def f(z: np.ndarray) -> np.ndarray:
-            base = self._f(*z[: 2 * n], *p).reshape(-1)
+            base = self._f(*z[: 2 * n], *u, *p).reshape(-1)
             if not jacobian:
                 return base
-            phi = z[2 * n :].reshape(2 * n, 2 * n)
-            return np.concatenate([base, (self._df(*z[: 2 * n], *p) @ phi).reshape(-1)])
+            # (Phi | S): Phi' = Df Phi, and with controls in the forces S' = Df S + df/du.
+            phi = z[2 * n :].reshape(2 * n, cols)
+            d = self._df(*z[: 2 * n], *u, *p) @ phi
+            if sens:
+                assert self._dfu is not None
+                d[:, 2 * n :] += self._dfu(*z[: 2 * n], *u, *p)
+            return np.concatenate([base, d.reshape(-1)])
 
         def guard_fn(name: str) -> Callable[[np.ndarray], float]:
             return lambda z: self.guard_value(name, z[:n], u, p)
 
-        z0 = np.concatenate([q0, qd0] + ([np.eye(2 * n).reshape(-1)] if jacobian else []))
+        start = np.hstack([np.eye(2 * n), np.zeros((2 * n, cols - 2 * n))]) if jacobian else None
+        z0 = np.concatenate([q0, qd0] + ([start.reshape(-1)] if start is not None else []))
         try:
             ev = integrate.integrate_to_event(f, z0, [guard_fn(nm) for nm in names], n_state=2 * n, t_max=self.t_max)
         except FloatingPointError:
@@ -474,7 +509,7 @@ class FlightEvaluator:
         name = names[ev.index]
         q1, qd1 = ev.z[:n].copy(), ev.z[n : 2 * n].copy()
         res = FlightResult(OK, "", name, ev.t, q1, qd1)
-        f1 = self._f(*q1, *qd1, *p).reshape(-1)
+        f1 = self._f(*q1, *qd1, *u, *p).reshape(-1)
         a = self._dh[name](*q1, *u, *p).reshape(-1)
         rate = float(a @ qd1)
         if abs(rate) <= GRAZING_TOL * (1.0 + abs(rate)):
@@ -483,7 +518,8 @@ class FlightEvaluator:
         if self._simultaneous(res, u, p, GRAZING_TOL * (1.0 + abs(rate))):
             return res
         if jacobian:
-            self._through_impact(res, ev.z[2 * n :].reshape(2 * n, 2 * n), f1, name, u, p)
+            y = ev.z[2 * n :].reshape(2 * n, cols)
+            self._through_impact(res, y[:, : 2 * n], f1, name, u, p, y[:, 2 * n :] if sens else None)
         return res
 
 

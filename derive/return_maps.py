@@ -424,8 +424,9 @@ def acceleration_function(model: ImpactModel, p: np.ndarray) -> Callable[[np.nda
     """q_ddot(q, q_dot) of the free flow (u = 0), by solving M q_ddot = F numerically."""
     mech = model.mechanics
     args = [*model.coordinates, *model.velocities, *model.parameters]
+    free = {u: 0 for u in model.controls}  # the uncontrolled flow: actuator inputs at 0
     f_m = _poincare._compile(args, mech.mass_matrix)
-    f_f = _poincare._compile(args, mech.forcing)
+    f_f = _poincare._compile(args, mech.forcing.xreplace(free))
     n = len(model.coordinates)
 
     def acc(z: np.ndarray) -> np.ndarray:

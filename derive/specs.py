@@ -233,6 +233,15 @@ def model_specs(model: ImpactModel) -> list[FunctionSpec]:
 
 
 def _model_specs(model: ImpactModel) -> list[FunctionSpec]:
+    uset = set(model.controls)
+    if uset and any(e.free_symbols & uset for e in model.mechanics.forcing):
+        raise UnsupportedModelError(
+            "controls in [forces] (actuator inputs in flight) are not supported by the generated C and CasADi "
+            "code yet; the Python API (derive.orbits.poincare_step, impactgen stability --backend python) handles them",
+            model=model.name,
+            part="key 'forces'",
+            source=model.source,
+        )
     specs = [tolerances_spec(model), eom_spec(model), energy_spec(model)]
     for g in model.guards:
         specs.append(guard_h_spec(model, g.name))

@@ -349,7 +349,8 @@ def show(model: ImpactModel, *, full: bool = False) -> str:
     if not mech.is_conservative:
         out.append(f"  not conserved in flight: dE/dt = q_dot^T Q = {fmt(mech.power)}")
     out.append("")
-    rhs = "0" if mech.is_conservative else "Q(q, q_dot)"
+    acts = any(e.free_symbols & set(model.controls) for e in mech.applied_forces)
+    rhs = "0" if mech.is_conservative else ("Q(q, q_dot, u)" if acts else "Q(q, q_dot)")
     out.append(f"equations of motion  M(q) q_ddot + c(q, q_dot) + grad V(q) = {rhs}:")
     out.append("  c(q, q_dot) = " + ("0" if all(e == 0 for e in mech.coriolis) else ""))
     if any(e != 0 for e in mech.coriolis):

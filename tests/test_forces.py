@@ -146,7 +146,7 @@ GOOD = (MODELS / "damped_pendulum_wall.toml").read_text()
         (('dissipation = "c/2*th_dot**2"', 'dissipation = "c*th**2"'), ForceError, "does not depend on the velocities"),
         (('dissipation = "c/2*th_dot**2"', "dissipation = true"), SchemaError, "expected an expression string"),
         (('th = "tau"', 'phi = "tau"'), ForceError, "unknown coordinate 'phi'"),
-        (('th = "tau"', 'th = "tau*sin(t)"'), UnknownNameError, "the time t and declared inputs are not supported yet"),
+        (('th = "tau"', 'th = "tau*sin(t)"'), UnknownNameError, "the time t is not supported yet"),
         (('th = "tau"', 'th = "u_dot"'), UnknownNameError, "unknown name 'u_dot'"),
         (('th = "tau"', 'th = "log(-1 - th**2)"'), NumericRangeError, "not finite real numbers at any of 12"),
         (('[forces]\nth = "tau"\n', ""), None, None),
@@ -355,3 +355,94 @@ def test_casadi_flow_with_damping(tmp_path: Path) -> None:
         got = np.array(flow(t, z0, ca.DM.zeros(0, 1), p)).ravel()
         sol = solve_ivp(lambda _t, z: rhs(z), (0.0, t), z0, method="DOP853", rtol=1e-13, atol=1e-13)
         assert np.max(np.abs(got - sol.y[:, -1])) <= 1e-8 * (1 + np.max(np.abs(sol.y[:, -1])))
+
+
+# ------------------------------------------------------------- actuator inputs: controls in forces
+
+ACTUATED = """
+name = "actuated_cart"
+description = "a cart on a spring, pushed by an actuator force u, with viscous damping, against a stop"
+coordinates = ["x"]
+controls = ["u"]
+lagrangian = "m/2*x_dot**2 - k/2*x**2"
+dissipation = "c/2*x_dot**2"
+[parameters]
+m = 1.0
+k = 4.0
+c = 0.2
+a = 0.5
+e = 0.7
+[forces]
+x = "u"
+[[guards]]
+name = "stop"
+h = "x - a"
+law = "newton"
+restitution = "e"
+"""
+
+THRUST = (
+    WIND.replace('name = "ball_in_wind"', 'name = "ball_thrust"')
+    .replace('coordinates = ["x", "y"]', 'coordinates = ["x", "y"]\ncontrols = ["u"]')
+    .replace('x = "w"', 'x = "w + u"')
+)
+
+
+def test_actuator_inputs_in_a_numerical_flight() -> None:
+    """Controls in [forces] (actuator inputs held over a flight): the Python flight and its d z / du
+    (sensitivities integrated with the variational equations) against SciPy on the hand-written
+    equation m x'' = u - k x - c x' and central differences in u; the generated C refuses in one line."""
+    from derive.errors import UnsupportedModelError
+    from derive.poincare import FlightEvaluator
+    from derive.specs import model_specs
+
+    model = derive.loads(ACTUATED)
+    assert not is_ballistic(model)
+    fe = FlightEvaluator(model)
+    p = np.array(model.parameter_values)
+    m, k, c, a = 1.0, 4.0, 0.2, 0.5
+
+    def hand(z0: np.ndarray, u: float) -> np.ndarray:
+        def rhs(z: np.ndarray) -> np.ndarray:
+            return np.array([z[1], (u - k * z[0] - c * z[1]) / m])
+
+        _, z1, _ = _hit(rhs, lambda z: z[0] - a, z0)
+        return z1
+
+    z0, u0 = np.array([0.1, 0.8]), 1.2
+    res = fe(z0[:1], z0[1:], np.array([u0]), p, jacobian=True)
+    assert res.status == 0, res.message
+    assert res.q is not None and res.qd is not None and res.jac_u is not None and res.jac_z is not None
+    np.testing.assert_allclose(np.concatenate([res.q, res.qd]), hand(z0, u0), rtol=1e-9, atol=1e-9)
+    h = 1e-6
+    fd_u = (hand(z0, u0 + h) - hand(z0, u0 - h)) / (2 * h)
+    np.testing.assert_allclose(res.jac_u[:, 0], fd_u, rtol=1e-6, atol=1e-7)
+    e = np.array([0.0, h])
+    fd_v = (hand(z0 + e, u0) - hand(z0 - e, u0)) / (2 * h)
+    np.testing.assert_allclose(res.jac_z[:, 1], fd_v, rtol=1e-6, atol=1e-7)
+    with pytest.raises(UnsupportedModelError, match="controls in \\[forces\\]"):
+        model_specs(model)
+
+
+def test_actuator_inputs_in_a_closed_form_flight() -> None:
+    """A constant thrust w + u keeps the closed form; one bounce (T = 2 y_dot / g, independent of u)
+    moves x by (w + u) T^2 / (2m): d z / du = (T^2 / (2m), 0, T / m, 0) exactly."""
+    from derive.poincare import FlightEvaluator
+
+    model = derive.loads(THRUST)
+    assert is_ballistic(model)
+    fe = FlightEvaluator(model)
+    m, g, w, u = 2.0, 9.81, 0.7, 0.3
+    res = fe(
+        np.array([0.0, 0.0]),
+        np.array([0.5, 3.0]),
+        np.array([u]),
+        np.array(model.parameter_values),
+        start_guard="floor",
+        jacobian=True,
+    )
+    assert res.status == 0, res.message
+    assert res.q is not None and res.jac_u is not None
+    t = 2 * 3.0 / g
+    np.testing.assert_allclose(res.q, [0.5 * t + (w + u) * t * t / (2 * m), 0.0], atol=1e-12)
+    np.testing.assert_allclose(res.jac_u[:, 0], [t * t / (2 * m), 0.0, t / m, 0.0], rtol=1e-12, atol=1e-14)

@@ -7,7 +7,7 @@ Guards may depend on controls u(t) (moving guards, paper 1 eq. 5 and §IV), and
 may carry constraint 1-forms eta^i = sum_j a_ij(q, u) dq_j that act only at
 impact (paper 1, Definition 4).  Symmetries are one-parameter group actions
 given by their infinitesimal generator xi_Q (paper 1, Def. 2).  Beyond the papers' free
-flights, a model may declare generalised forces Q_a(q, q_dot, p) and a Rayleigh dissipation
+flights, a model may declare generalised forces Q_a(q, q_dot, u, p) and a Rayleigh dissipation
 function R = 1/2 q_dot^T D(q) q_dot acting in flight (issue 16 §1; :mod:`derive.mechanics`).
 
 :class:`ImpactModel` is the Python form of a model; :mod:`derive.loader` turns a
@@ -219,7 +219,8 @@ class ImpactModel:
             configurations (default [-1.5, 1.5]); use it to avoid coordinate
             singularities such as r = 0 in polar coordinates.
         forces: optional generalised forces acting in flight, coordinate ->
-            Q_a(q, q_dot, p) (issue 16 §1); coordinates left out get 0.
+            Q_a(q, q_dot, u, p) (issue 16 §1; a control there is an actuator input, held
+            over a flight); coordinates left out get 0.
         dissipation: optional Rayleigh dissipation function
             R(q, q_dot, p) = 1/2 q_dot^T D(q) q_dot, D positive semi-definite
             (validated at sampled configurations, like the mass matrix).

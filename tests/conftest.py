@@ -38,3 +38,25 @@ def pytest_unconfigure(config: object) -> None:
 
     for d in _OWN_CACHE:
         shutil.rmtree(d, ignore_errors=True)
+
+
+#: The slowest modules (their setups take minutes: the corpus's CLI runs, the papers' claims),
+#: scheduled first.  pytest-xdist's ``--dist loadfile`` hands whole modules to the workers in
+#: collection order, so a slow module collected last (test_verify.py) kept one worker busy while
+#: the other sat idle; with these first, the short modules fill in around them.
+SLOW_FIRST = (
+    "test_corpus.py",
+    "test_verify.py",
+    "test_fuzz.py",
+    "test_rk_impact.py",
+    "test_parameters_hypothesis.py",
+    "test_rk_flight.py",
+)
+
+
+def pytest_collection_modifyitems(session: object, config: object, items: list) -> None:
+    def rank(item: object) -> int:
+        name = os.path.basename(str(getattr(item, "fspath", "")))
+        return SLOW_FIRST.index(name) if name in SLOW_FIRST else len(SLOW_FIRST)
+
+    items.sort(key=rank)  # stable: each module keeps its own order

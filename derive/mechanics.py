@@ -64,6 +64,29 @@ CANCEL_MAX_OPS = 200
 TIDY_MAX_OPS = 600
 #: ... and when every power of a sum in it has an integer exponent of at most this (expand's cost).
 TIDY_MAX_SUM_POWER = 4
+#: ... and when expanding it gives at most this many terms (a product of sums multiplies out).
+TIDY_MAX_TERMS = 4000
+
+
+def _expanded_terms(e: sp.Expr, memo: dict[sp.Basic, int] | None = None) -> int:
+    """An upper bound on the number of terms of ``sp.expand(e)`` (sums add, products multiply,
+    a power of a sum with a small integer exponent multiplies its base's count), each distinct
+    subexpression visited once."""
+    memo = {} if memo is None else memo
+    if e in memo:
+        return memo[e]
+    if isinstance(e, sp.Add):
+        out = sum(_expanded_terms(a, memo) for a in e.args)
+    elif isinstance(e, sp.Mul):
+        out = 1
+        for a in e.args:
+            out = min(out * _expanded_terms(a, memo), 10**9)
+    elif isinstance(e, sp.Pow) and e.exp.is_Integer and int(e.exp) > 1:
+        out = min(_expanded_terms(e.base, memo) ** int(e.exp), 10**9)
+    else:
+        out = 1
+    memo[e] = out
+    return out
 
 
 def structurally_zero(e: sp.Basic) -> bool:
@@ -111,9 +134,10 @@ def tidy_mass_entry(e: sp.Expr) -> sp.Expr:
     input, and it is kept only when it has fewer operations each distinct subexpression counted
     once (:func:`derive.size.dag_ops`); no product of trigonometric functions is merged into a
     function of a sum (that would trade multiplications for libm calls at run time).  Entries
-    above :data:`TIDY_MAX_OPS` operations, or with a power of a sum whose exponent is not an
-    integer of at most :data:`TIDY_MAX_SUM_POWER`, are returned unchanged, so the cost stays
-    bounded.
+    above :data:`TIDY_MAX_OPS` operations, with a power of a sum whose exponent is not an
+    integer of at most :data:`TIDY_MAX_SUM_POWER`, or whose expansion would have more than
+    :data:`TIDY_MAX_TERMS` terms (a product of many sums) are returned unchanged, so the cost
+    stays bounded.
     """
     if e.is_Atom or not e.free_symbols:
         return e
@@ -123,6 +147,8 @@ def tidy_mass_entry(e: sp.Expr) -> sp.Expr:
     for p in e.atoms(sp.Pow):
         if isinstance(p.base, sp.Add) and not (p.exp.is_Integer and abs(int(p.exp)) <= TIDY_MAX_SUM_POWER):
             return e
+    if _expanded_terms(e) > TIDY_MAX_TERMS:
+        return e
     expanded = sp.expand(e)
     rep = {}
     for p in expanded.atoms(sp.Pow):

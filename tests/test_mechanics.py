@@ -217,3 +217,15 @@ def test_mass_matrix_from_the_velocity_jacobians() -> None:
         assert formed is not None, model.name
         diff = sp.expand(formed[0] - sp.hessian(model.lagrangian, model.velocities))
         assert diff.applyfunc(sp.trigsimp) == sp.zeros(*diff.shape), model.name
+
+
+def test_mass_matrix_tidy_is_bounded() -> None:
+    """A product of many sums (2^14 terms expanded) is left alone, not multiplied out."""
+    from derive.mechanics import TIDY_MAX_TERMS, _expanded_terms, tidy_mass_entry
+
+    xs = [real_symbol(f"x{i}") for i in range(14)]
+    y = real_symbol("y")
+    prod = sp.Mul(*(x + sp.sin(y) ** 2 for x in xs))
+    assert _expanded_terms(prod) == 2**14 > TIDY_MAX_TERMS
+    assert tidy_mass_entry(prod) is prod
+    assert _expanded_terms((xs[0] + xs[1]) ** 3 * (xs[2] + 1)) == 16

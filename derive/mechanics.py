@@ -381,8 +381,6 @@ class Mechanics:
     @cached_property
     def generalized_force(self) -> sp.ImmutableMatrix:
         """Q = Q_a - dR/dq_dot = Q_a - D(q) q_dot, (n x 1): the non-conservative forces in flight."""
-        if all(e == 0 for e in self._damping):
-            return self._forces
         return sp.ImmutableMatrix(self._forces - self._damping * self.qd)
 
     @cached_property
@@ -398,8 +396,6 @@ class Mechanics:
     @cached_property
     def forcing(self) -> sp.ImmutableMatrix:
         """The right-hand side F of M q_ddot = F, i.e. F = -c - grad V + Q, (n x 1)."""
-        if self.is_conservative:
-            return sp.ImmutableMatrix(-self.coriolis - self.potential_gradient)
         return sp.ImmutableMatrix(-self.coriolis - self.potential_gradient + self.generalized_force)
 
     def eom_residual(self, accelerations: Sequence[sp.Expr]) -> sp.ImmutableMatrix:

@@ -391,7 +391,9 @@ class ImpactModel:
         if forces:
             with self._step("key 'forces'", f"validating the generalised forces {shorten(forces)}"):
                 self.forces = self._form_vector(forces, q | qd | u | p, "key 'forces'", ForceError, FORCE_HINT)
-                self._check_state_finite(self.forces, "key 'forces'", "the generalised forces")
+                self._check_somewhere_finite(
+                    self.forces, [*self.coordinates], "key 'forces'", "the generalised forces", with_velocities=True
+                )
         damping = None
         if isinstance(dissipation, bool) or not (isinstance(dissipation, int | float | sp.Basic) and dissipation == 0):
             with self._step("key 'dissipation'", f"validating the dissipation function R = {shorten(dissipation)}"):
@@ -515,30 +517,43 @@ class ImpactModel:
         return e
 
     def _check_somewhere_finite(
-        self, expr: sp.Expr | sp.MatrixBase, args: Sequence[sp.Symbol], part: str, what: str
+        self,
+        expr: sp.Expr | sp.MatrixBase,
+        args: Sequence[sp.Symbol],
+        part: str,
+        what: str,
+        with_velocities: bool = False,
     ) -> None:
-        """Reject an expression that is non-finite or non-real at every sampled configuration."""
+        """Reject an expression that is non-finite or non-real at every sampled configuration
+        (``with_velocities``: at every sampled state, q_dot uniform in [-1, 1] as well)."""
         if isinstance(expr, sp.MatrixBase):
             if all(not e.free_symbols for e in expr):
                 return
         elif not expr.free_symbols:
             return
-        full = [*args, *self.controls, *self.parameters]
+        vs = list(self.velocities) if with_velocities else []
+        full = [*args, *vs, *self.controls, *self.parameters]
         f = sampling.numeric(full, expr)
         gen = sampling.rng(f"{self.name}:{part}:finite")
         pvals = [self.defaults[p] for p in self.parameters]
         nu = len(self.controls)
         for k, qv in enumerate(sampling.sample_configurations(len(args), 12, gen, self.bounds)):
             uv = np.zeros(nu) if k % 2 == 0 else gen.uniform(-0.5, 0.5, nu)
-            if np.all(np.isfinite(f(*qv, *uv, *pvals))):
+            vv = gen.uniform(-1.0, 1.0, len(vs)) if vs else np.zeros(0)
+            if np.all(np.isfinite(f(*qv, *vv, *uv, *pvals))):
                 return
-        raise ctx_err(
-            self._ctx,
-            NumericRangeError,
-            f"{what} {shorten(expr)} is not a finite real number at any of 12 sampled configurations "
-            f"in the domain {self.bounds.tolist()} at the default parameters; check its domain or add a [domain] table",
-            part,
-        )
+        if with_velocities:
+            msg = (
+                f"{what} {shorten(expr)} are not finite real numbers at any of 12 sampled states "
+                f"(q in the domain {self.bounds.tolist()}, q_dot in [-1, 1], u = 0 or in [-0.5, 0.5]) at the "
+                "default parameters"
+            )
+        else:
+            msg = (
+                f"{what} {shorten(expr)} is not a finite real number at any of 12 sampled configurations in the "
+                f"domain {self.bounds.tolist()} at the default parameters; check its domain or add a [domain] table"
+            )
+        raise ctx_err(self._ctx, NumericRangeError, msg, part)
 
     def _form_vector(
         self, components: object, allowed: set[sp.Symbol], part: str, cls: type[ModelError], hint: str
@@ -604,29 +619,6 @@ class ImpactModel:
                 "key 'lagrangian'",
             )
         return mass, potential
-
-    def _check_state_finite(self, column: sp.ImmutableMatrix, part: str, what: str) -> None:
-        """Reject a column of expressions in (q, q_dot, p) that is non-finite at every sampled state."""
-        if all(not e.free_symbols for e in column):
-            return
-        args = [*self.coordinates, *self.velocities, *self.controls, *self.parameters]
-        f = sampling.numeric(args, column)
-        gen = sampling.rng(f"{self.name}:{part}:finite")
-        pvals = [self.defaults[p] for p in self.parameters]
-        n, nu = len(self.coordinates), len(self.controls)
-        for k, qv in enumerate(sampling.sample_configurations(n, 12, gen, self.bounds)):
-            uv = np.zeros(nu) if k % 2 == 0 else gen.uniform(-0.5, 0.5, nu)
-            val = f(*qv, *gen.uniform(-1.0, 1.0, n), *uv, *pvals)
-            if np.all(np.isfinite(val)):
-                return
-        raise ctx_err(
-            self._ctx,
-            NumericRangeError,
-            f"{what} {shorten(column)} are not finite real numbers at any of 12 sampled states "
-            f"(q in the domain {self.bounds.tolist()}, q_dot in [-1, 1], u = 0 or in [-0.5, 0.5]) at the default "
-            "parameters",
-            part,
-        )
 
     def _damping(self, r: sp.Expr) -> sp.ImmutableMatrix | None:
         """D(q) = d^2 R / d q_dot^2 of a Rayleigh dissipation function, validated: R is a quadratic

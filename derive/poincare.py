@@ -233,17 +233,18 @@ class FlightEvaluator:
                 rhs = sp.Matrix([*qd, *acc])
                 self._f = _compile([*z, *u, *p], rhs)
                 self._df = _compile([*z, *u, *p], rhs.jacobian(z))
-                self._dfu = _compile([*z, *u, *p], rhs.jacobian(list(u))) if self._flow_u else None
+                self._dfzu = _compile([*z, *u, *p], rhs.jacobian([*z, *u])) if self._flow_u else None
             else:
-                self._f, self._df, self._dfu = self._dense_flow(model)
+                self._f, self._df, self._dfzu = self._dense_flow(model)
 
     def _dense_flow(
         self, model: ImpactModel
     ) -> tuple[Callable[..., np.ndarray], Callable[..., np.ndarray], Callable[..., np.ndarray] | None]:
         """A dense M beyond the symbolic-solve size: q_ddot = M^{-1} F solved numerically, and the
         variational matrix from da/dz = M^{-1} (dF/dz - dM/dz a), d(M, F)/dz by forward
-        differentiation (:mod:`derive.forward`), as the generated C does."""
-        n, nu = self.n, self.nu
+        differentiation (:mod:`derive.forward`), as the generated C does; with controls in the
+        forces also [Df | df/du] in one evaluation (the third function, else None)."""
+        n = self.n
         mech = model.mechanics
         z = [*model.coordinates, *model.velocities]
         wrt = [*z, *model.controls] if self._flow_u else z
@@ -284,10 +285,7 @@ class FlightEvaluator:
         def df(*vals: float) -> np.ndarray:
             return d_all(*vals)[:, : 2 * n]
 
-        def dfu(*vals: float) -> np.ndarray:
-            return d_all(*vals)[:, 2 * n : 2 * n + nu]
-
-        return f, df, (dfu if self._flow_u else None)
+        return f, df, (d_all if self._flow_u else None)
 
     def _normal_acceleration(self, guard: str, q: np.ndarray, qd: np.ndarray, u: np.ndarray, p: np.ndarray) -> float:
         """d2h/dt2 along the flow at (q, q_dot): q_dot^T (d2h/dq2) q_dot + dh q_ddot (controls held)."""
@@ -480,7 +478,7 @@ class FlightEvaluator:
                     GRAZING, f"grazing contact with guard '{name}' at the start", name, 0.0, q0.copy(), qd0.copy()
                 )
 
-        sens = jacobian and self._dfu is not None
+        sens = jacobian and self._dfzu is not None
         cols = 2 * n + (self.nu if sens else 0)
 
         def f(z: np.ndarray) -> np.ndarray:
@@ -489,10 +487,13 @@ class FlightEvaluator:
                 return base
             # (Phi | S): Phi' = Df Phi, and with controls in the forces S' = Df S + df/du.
             phi = z[2 * n :].reshape(2 * n, cols)
-            d = self._df(*z[: 2 * n], *u, *p) @ phi
-            if sens:
-                assert self._dfu is not None
-                d[:, 2 * n :] += self._dfu(*z[: 2 * n], *u, *p)
+            if sens:  # [Df | df/du] in one evaluation
+                assert self._dfzu is not None
+                dd = self._dfzu(*z[: 2 * n], *u, *p).reshape(2 * n, cols)
+                d = dd[:, : 2 * n] @ phi
+                d[:, 2 * n :] += dd[:, 2 * n :]
+            else:
+                d = self._df(*z[: 2 * n], *u, *p) @ phi
             return np.concatenate([base, d.reshape(-1)])
 
         def guard_fn(name: str) -> Callable[[np.ndarray], float]:

@@ -153,6 +153,10 @@ class FunctionSpec:
         impacts: kind ``rk_flight``: every guard's :class:`GuardImpact` (the C impact map).
         solves: kind ``expr``: linear solves done at run time before the outputs (a reset law's
             X = M^{-1} [dh^T | C^T], :mod:`derive.linsolve`); the outputs read their placeholders.
+        flow_controls: kind ``rk_flight``: the controls appear in the forcing (actuator inputs in
+            ``[forces]``, held over a flight), so the right-hand side reads u and the variational
+            equations also differentiate with respect to u (columns 2n .. 2n + n_u of ``variational``),
+            which the impact map integrates as the sensitivities S' = Df S + df/du.
     """
 
     name: str
@@ -177,6 +181,7 @@ class FunctionSpec:
     variational: ForwardJacobian | None = None
     impacts: tuple[GuardImpact, ...] = ()
     solves: tuple[RuntimeSolve, ...] = ()
+    flow_controls: bool = False
 
     def with_batch(self) -> FunctionSpec:
         """The same spec, also emitted as a row-major batch function."""
@@ -233,15 +238,6 @@ def model_specs(model: ImpactModel) -> list[FunctionSpec]:
 
 
 def _model_specs(model: ImpactModel) -> list[FunctionSpec]:
-    uset = set(model.controls)
-    if uset and any(e.free_symbols & uset for e in model.mechanics.forcing):
-        raise UnsupportedModelError(
-            "controls in [forces] (actuator inputs in flight) are not supported by the generated C and CasADi "
-            "code yet; the Python API (derive.orbits.poincare_step, impactgen stability --backend python) handles them",
-            model=model.name,
-            part="key 'forces'",
-            source=model.source,
-        )
     specs = [tolerances_spec(model), eom_spec(model), energy_spec(model)]
     for g in model.guards:
         specs.append(guard_h_spec(model, g.name))
@@ -281,16 +277,24 @@ def tolerances_spec(model: ImpactModel) -> FunctionSpec:
     )
 
 
+def flow_reads_controls(model: ImpactModel) -> bool:
+    """Whether the flight's equations of motion read the controls (actuator inputs in ``[forces]``):
+    then ``NAME_eom`` takes (q, qd, u, p) instead of (q, qd, p)."""
+    uset = set(model.controls)
+    return bool(uset) and any(bool(e.free_symbols & uset) for e in model.mechanics.forcing)
+
+
 def eom_spec(model: ImpactModel) -> FunctionSpec:
     mech = model.mechanics
     acc = mech.accelerations
     n = len(model.coordinates)
+    ins = _inputs(model, "qdup" if flow_reads_controls(model) else "qdp")
     if acc is None:
         # Dense M beyond the symbolic-solve size: M q_ddot = F solved numerically (Cholesky).
         return FunctionSpec(
             name=f"{model.name}_eom",
             kind="solve",
-            inputs=_inputs(model, "qdp"),
+            inputs=ins,
             outputs=(Output("qdd", (), f"({n}) accelerations q_ddot", length=n),),
             doc="Accelerations of the flow between impacts, from a Cholesky solve of M(q) q_ddot = F.",
             equation="M(q) q_ddot = -c(q, q_dot) - grad V(q) (Euler–Lagrange)",
@@ -300,7 +304,7 @@ def eom_spec(model: ImpactModel) -> FunctionSpec:
     return FunctionSpec(
         name=f"{model.name}_eom",
         kind="expr",
-        inputs=_inputs(model, "qdp"),
+        inputs=ins,
         outputs=(Output("qdd", tuple(acc), f"({len(acc)}) accelerations q_ddot"),),
         doc="Accelerations of the flow between impacts.",
         equation="M(q) q_ddot + c(q, q_dot) + grad V(q) = 0 (Euler–Lagrange; paper 1 §V)",
@@ -467,6 +471,7 @@ def rk_flight_spec(model: ImpactModel) -> FunctionSpec:
     mech = model.mechanics
     n, n_u = len(model.coordinates), len(model.controls)
     acc = mech.accelerations
+    flow_u = flow_reads_controls(model)
     ins = (
         Input("q0", model.coordinates, f"({n}) initial configuration"),
         Input("qd0", model.velocities, f"({n}) initial velocity"),
@@ -495,11 +500,12 @@ def rk_flight_spec(model: ImpactModel) -> FunctionSpec:
         guard_h=tuple(g.h for g in model.guards),
         variational=forward_jacobian(
             list(acc) if acc is not None else [*mech.mass_matrix, *mech.forcing],
-            [*model.coordinates, *model.velocities],
+            [*model.coordinates, *model.velocities, *(model.controls if flow_u else ())],
             "va",
         )
         if n <= IMPACT_MAP_MAX_N
         else None,
+        flow_controls=flow_u,
         impacts=tuple(guard_impact(model, g.name) for g in model.guards) if n <= IMPACT_MAP_MAX_N else (),
     )
 

@@ -485,6 +485,7 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
                 extra_fields["rhs_temps"], extra_fields["rhs_code"] = rblock.temps, rblock.results
             extra_fields["impact_map"] = spec.variational is not None
             extra_fields["nu"] = len(spec.inputs[2].symbols)
+            extra_fields["flow_controls"] = spec.flow_controls
             extra_fields["n_params"] = len(spec.inputs[3].symbols)
             if spec.variational is not None:
                 extra_fields.update(_numerical_impact_fields(spec, znames, n))
@@ -593,6 +594,8 @@ def _numerical_impact_fields(spec: FunctionSpec, znames: dict[sp.Symbol, str], n
     printer = CPrinter(names)
     var = spec.variational
     nz = 2 * n
+    # columns of the variational Jacobian: z = (q, q_dot), then u where the forcing reads it
+    ncol = nz + (len(spec.inputs[2].symbols) if spec.flow_controls else 0)
     fields: dict[str, Any] = {
         "dacc_temps": [(str(s_), printer.doprint(e)) for s_, e in var.assignments],
         "dacc_code": [],
@@ -601,11 +604,11 @@ def _numerical_impact_fields(spec: FunctionSpec, znames: dict[sp.Symbol, str], n
     }
     jac = [printer.doprint(e) for e in var.jacobian]
     if spec.rhs:
-        fields["dacc_code"] = jac  # d a / dz, n x 2n
+        fields["dacc_code"] = jac  # d a / d(z, u), n x ncol
     else:
-        # rows of d(M entries, F)/dz: dM_ik/dq_j -> dM_[(j n + i) n + k], dF_i/dz_j -> A[i 2n + j]
-        fields["dmass_code"] = [jac[(i * n + k) * nz + j] for j in range(n) for i in range(n) for k in range(n)]
-        fields["dforcing_code"] = jac[n * n * nz :]
+        # rows of d(M entries, F)/d(z, u): dM_ik/dq_j -> dM_[(j n + i) n + k], dF_i/dz_j -> A[i ncol + j]
+        fields["dmass_code"] = [jac[(i * n + k) * ncol + j] for j in range(n) for i in range(n) for k in range(n)]
+        fields["dforcing_code"] = jac[n * n * ncol :]
     resets = []
     for gi in spec.impacts:
         prog = gi.jacobian
@@ -783,6 +786,8 @@ def render(model: ImpactModel) -> dict[str, bytes]:
         "has_rk_flight": any(s.kind == "rk_flight" for s in specs),
         # The CasADi flow (CVODES over the eom) only where the impact map is emitted (derive.specs.IMPACT_MAP_MAX_N).
         "has_casadi_flow": any(s.kind == "rk_flight" and s.variational is not None for s in specs),
+        # actuator inputs in [forces]: the eom and the flow read u (derive.specs.flow_reads_controls)
+        "flow_controls": any(s.kind == "rk_flight" and s.flow_controls for s in specs),
         "dop853": dop853_tableau(),
         "rk_min_rtol": "100.0 * DBL_EPSILON",
         "rk_defaults": {

@@ -391,16 +391,15 @@ THRUST = (
 def test_actuator_inputs_in_a_numerical_flight() -> None:
     """Controls in [forces] (actuator inputs held over a flight): the Python flight and its d z / du
     (sensitivities integrated with the variational equations) against SciPy on the hand-written
-    equation m x'' = u - k x - c x' and central differences in u; the generated C refuses in one line."""
-    from derive.errors import UnsupportedModelError
+    equation m x'' = u - k x - c x' and central differences in u; then the compiled impact map (the C
+    flight with S' = Df S + df/du, the Newton reset -e) against the same, J_u = d z_next / d(u, ud)."""
     from derive.poincare import FlightEvaluator
-    from derive.specs import model_specs
 
     model = derive.loads(ACTUATED)
     assert not is_ballistic(model)
     fe = FlightEvaluator(model)
     p = np.array(model.parameter_values)
-    m, k, c, a = 1.0, 4.0, 0.2, 0.5
+    m, k, c, a, e_r = 1.0, 4.0, 0.2, 0.5, 0.7
 
     def hand(z0: np.ndarray, u: float) -> np.ndarray:
         def rhs(z: np.ndarray) -> np.ndarray:
@@ -420,8 +419,107 @@ def test_actuator_inputs_in_a_numerical_flight() -> None:
     e = np.array([0.0, h])
     fd_v = (hand(z0 + e, u0) - hand(z0 - e, u0)) / (2 * h)
     np.testing.assert_allclose(res.jac_z[:, 1], fd_v, rtol=1e-6, atol=1e-7)
-    with pytest.raises(UnsupportedModelError, match="controls in \\[forces\\]"):
-        model_specs(model)
+    if compiler() is None:
+        return
+    reset = np.array([1.0, -e_r])  # the stop's Newton law: x_dot^+ = -e x_dot^-
+    im = compiled.impact_map(model)
+    out = im(z0, [u0], [0.0], p, target=0, jacobian=True)
+    assert out.status == OK
+    assert out.J_u is not None and out.J_u.shape == (2, 2)
+    np.testing.assert_allclose(out.z, reset * hand(z0, u0), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(out.J_u[:, 0], reset * fd_u, rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(out.J_u[:, 1], 0.0, atol=1e-15)  # a fixed stop: the rate does not enter
+
+
+def _chain_torque_toml(n: int) -> str:
+    """An n-link chain (absolute angles, point masses at the joints and the tip) driven by a pivot
+    torque u (an actuator input), damped at the pivot, its tip against a wall x = d."""
+    terms = []
+    for i in range(1, n + 1):
+        cx = " + ".join(f"cos(q{j})*q{j}_dot" for j in range(1, i + 1))
+        sy = " + ".join(f"sin(q{j})*q{j}_dot" for j in range(1, i + 1))
+        terms.append(f"({cx})**2 + ({sy})**2")
+    pot = " + ".join(f"{n - j + 1}*cos(q{j})" for j in range(1, n + 1))
+    coords = ", ".join(f'"q{j}"' for j in range(1, n + 1))
+    tip = " + ".join(f"sin(q{j})" for j in range(1, n + 1))
+    return f"""
+name = "chain{n}_torque"
+coordinates = [{coords}]
+controls = ["u"]
+lagrangian = "m*l**2/2*({" + ".join(terms)}) + m*g*l*({pot})"
+dissipation = "c/2*q1_dot**2"
+[parameters]
+m = 1.0
+l = 0.25
+g = 9.81
+d = 0.6
+c = 0.3
+[forces]
+q1 = "u"
+[[guards]]
+name = "wall"
+h = "l*({tip}) - d"
+"""
+
+
+def test_actuator_inputs_on_a_dense_chain() -> None:
+    """A 4-link chain (dense M(q): the Cholesky solve in flight and in the reset) with a pivot
+    torque u: the compiled impact map's J_u and the Python flight's d z / du against central
+    differences in u of SciPy flights on SymPy's LagrangesMethod equations (independent of
+    impactgen's mechanics), with the elastic reset written out from its M and the wall's normal."""
+    from sympy.physics.mechanics import LagrangesMethod, dynamicsymbols
+
+    from derive.poincare import FlightEvaluator
+
+    n = 4
+    model = derive.loads(_chain_torque_toml(n))
+    assert model.mechanics.accelerations is None  # the dense path
+    m, length, g, d, c = 1.0, 0.25, 9.81, 0.6, 0.3
+    q = dynamicsymbols(f"q1:{n + 1}")
+    qd = [sp.diff(x) for x in q]
+    kinetic = sp.Integer(0)
+    for i in range(1, n + 1):
+        vx = sum(sp.cos(q[j]) * qd[j] for j in range(i))
+        vy = sum(sp.sin(q[j]) * qd[j] for j in range(i))
+        kinetic += m * length**2 / 2 * (vx**2 + vy**2)
+    potential = -m * g * length * sum((n - j) * sp.cos(q[j]) for j in range(n))
+    lm = LagrangesMethod(kinetic - potential, q)
+    lm.form_lagranges_equations()
+    qs, vs = sp.symbols(f"a0:{n}"), sp.symbols(f"b0:{n}")
+    to_plain = {**dict(zip(qd, vs, strict=True)), **dict(zip(q, qs, strict=True))}
+    mass = sp.lambdify([qs], lm.mass_matrix.subs(to_plain))
+    force = sp.lambdify([qs, vs], lm.forcing.subs(to_plain))
+
+    def flight(z0: np.ndarray, u: float) -> np.ndarray:
+        def rhs(z: np.ndarray) -> np.ndarray:
+            gen = np.zeros(n)
+            gen[0] = u - c * z[n]
+            acc = np.linalg.solve(np.array(mass(z[:n]), float), np.array(force(z[:n], z[n:]), float).ravel() + gen)
+            return np.concatenate([z[n:], acc])
+
+        return _hit(rhs, lambda z: length * float(np.sum(np.sin(z[:n]))) - d, z0)[1]
+
+    def impact(z0: np.ndarray, u: float) -> np.ndarray:
+        z1 = flight(z0, u)
+        mq = np.array(mass(z1[:n]), float)
+        normal = length * np.cos(z1[:n])
+        w = np.linalg.solve(mq, normal)
+        return np.concatenate([z1[:n], z1[n:] - 2 * (normal @ z1[n:]) / (normal @ w) * w])
+
+    z0, u0, h = np.array([0.3] * n + [2.0] * n), 0.4, 1e-6
+    fd_flight = (flight(z0, u0 + h) - flight(z0, u0 - h)) / (2 * h)
+    p = np.array(model.parameter_values)
+    res = FlightEvaluator(model)(z0[:n], z0[n:], np.array([u0]), p, jacobian=True)
+    assert res.status == 0 and res.jac_u is not None, res.message
+    np.testing.assert_allclose(res.jac_u[:, 0], fd_flight, rtol=1e-6, atol=1e-7)
+    if compiler() is None:
+        return
+    out = compiled.impact_map(model)(z0, [u0], [0.0], p, target=0, jacobian=True)
+    assert out.status == OK and out.J_u is not None
+    np.testing.assert_allclose(out.z, impact(z0, u0), rtol=1e-9, atol=1e-9)
+    fd_impact = (impact(z0, u0 + h) - impact(z0, u0 - h)) / (2 * h)
+    np.testing.assert_allclose(out.J_u[:, 0], fd_impact, rtol=1e-6, atol=1e-6)
+    assert np.max(np.abs(fd_impact)) > 0.05  # the torque moves the impact
 
 
 def test_actuator_inputs_in_a_closed_form_flight() -> None:
@@ -446,3 +544,31 @@ def test_actuator_inputs_in_a_closed_form_flight() -> None:
     t = 2 * 3.0 / g
     np.testing.assert_allclose(res.q, [0.5 * t + (w + u) * t * t / (2 * m), 0.0], atol=1e-12)
     np.testing.assert_allclose(res.jac_u[:, 0], [t * t / (2 * m), 0.0, t / m, 0.0], rtol=1e-12, atol=1e-14)
+    if compiler() is None:
+        return
+    # The generated closed-form Poincaré map: J = d(x, x_dot, y_dot)^+ / d(u_prev, u, u_dot).
+    lib = compiled.library(model)
+    out = lib.call("ball_thrust_floor_poincare_jac_u", [0.0, 0.5, 3.0], [0.0], [u], [0.0], model.parameter_values)
+    assert out.status == OK
+    np.testing.assert_allclose(
+        out.outputs["J"].reshape(3, 3),
+        np.array([[0.0, t * t / (2 * m), 0.0], [0.0, t / m, 0.0], [0.0, 0.0, 0.0]]),
+        rtol=1e-12,
+        atol=1e-14,
+    )
+
+
+def test_casadi_flow_with_an_actuator(tmp_path: Path) -> None:
+    """CasADi's flow reads u where the forces do: the actuated cart against SciPy."""
+    model = derive.loads(ACTUATED)
+    out = tmp_path / model.name
+    codegen.write_atomic(codegen.render(model), out)
+    flow = casadi_module(out, model.name).functions()[f"{model.name}_flow"]
+    m, k, c = 1.0, 4.0, 0.2
+    z0 = np.array([0.1, 0.8])
+    for u in (0.0, 1.2):
+        got = np.array(flow(0.7, z0, [u], model.parameter_values)).ravel()
+        sol = solve_ivp(
+            lambda _t, z, u=u: [z[1], (u - k * z[0] - c * z[1]) / m], (0.0, 0.7), z0, rtol=1e-13, atol=1e-13
+        )
+        assert np.max(np.abs(got - sol.y[:, -1])) <= 1e-8

@@ -107,8 +107,11 @@ class ResetEvaluator:
         u: Sequence[float] | np.ndarray | None = None,
         u_dot: Sequence[float] | np.ndarray | None = None,
         p: Sequence[float] | np.ndarray | None = None,
+        *,
+        t: float = 0.0,
     ) -> ResetResult:
-        """Evaluate at one state; see the module docstring for the statuses."""
+        """Evaluate at one state (``t``: the impact time, read by a time-dependent guard's law);
+        see the module docstring for the statuses."""
         law = self.law
         nu = len(law.u)
         qv = _vector("q", q, self.n)
@@ -116,10 +119,11 @@ class ResetEvaluator:
         uv = _vector("u", np.zeros(nu) if u is None else u, nu)
         udv = _vector("u_dot", np.zeros(nu) if u_dot is None else u_dot, nu)
         pv = _vector("p", self.defaults if p is None else p, len(law.p))
-        for name, arr in (("q", qv), ("qd_minus", vv), ("u", uv), ("u_dot", udv), ("p", pv)):
+        tv = np.array([float(t)] * len(law.time))
+        for name, arr in (("q", qv), ("qd_minus", vv), ("u", uv), ("u_dot", udv), ("t", tv), ("p", pv)):
             if not np.all(np.isfinite(arr)):
                 return ResetResult(DOMAIN, f"non-finite input {name} = {arr.tolist()}")
-        args = (*qv, *vv, *uv, *udv, *pv)
+        args = (*qv, *vv, *uv, *udv, *tv, *pv)
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore", RuntimeWarning)
             h_rel = relative_guard_value(float(self._h(*args)), qv)

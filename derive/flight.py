@@ -182,13 +182,15 @@ def polynomial_guard_times(model: ImpactModel, max_degree: int | None = None) ->
     (of degree at most ``max_degree``, if given): the flight map is then closed-form."""
     if not is_ballistic(model):
         return False
+    if model.time is not None and any(model.time in g.h.free_symbols for g in model.guards):
+        return False  # a guard moving in time: h(q(tau), t0 + tau) is not a polynomial in tau
     times = ClosedFormFlow(model).guard_times.values()
     return all(gt.degree >= 0 and (max_degree is None or gt.degree <= max_degree) for gt in times)
 
 
 def is_ballistic(model: ImpactModel) -> bool:
     """True when the flow is polynomial in time: constant M and a constant right-hand side
-    F = -grad V + Q (no force or damping that depends on the state)."""
+    F = -grad V + Q (no force or damping that depends on the state or on the time t)."""
     mech = model.mechanics
-    z = set(model.coordinates) | set(model.velocities)
+    z = set(model.coordinates) | set(model.velocities) | ({model.time} if model.time is not None else set())
     return mech.mass_is_constant and all(not (e.free_symbols & z) for e in mech.forcing)

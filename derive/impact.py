@@ -3,7 +3,8 @@
 Notation (all at the impact configuration q, controls u, rates u_dot):
 
     a     = dh/dq                      (1 x n row, the guard's differential)
-    b     = (dh/du) . u_dot            (the guard's own rate, dh/dt; paper 1 eq. 10)
+    b     = (dh/du) . u_dot + dh/dt   (the guard's own rate; dh/dt for a guard written in the
+                                     time t, issue 16 §2; paper 1 eq. 10)
     grad  = M^{-1} a^T                 (metric gradient, g(grad h, .) = dh, paper 1 eq. 4)
     gamma = dh(grad h) = a M^{-1} a^T  (> 0)
     sigma = a q_dot + b                (rate of h along the motion; sigma^- > 0 means
@@ -390,11 +391,12 @@ class ResetLaw:
     separation_rate: sp.Expr
     h: sp.Expr
     solves: tuple[RuntimeSolve, ...] = ()
+    time: tuple[sp.Symbol, ...] = ()
 
     @property
     def args(self) -> tuple[sp.Symbol, ...]:
-        """All inputs in ABI order: q, q_dot^-, u, u_dot, p."""
-        return (*self.q, *self.qd_minus, *self.u, *self.u_dot, *self.p)
+        """All inputs in ABI order: q, q_dot^-, u, u_dot, the time t (time-dependent models), p."""
+        return (*self.q, *self.qd_minus, *self.u, *self.u_dot, *self.time, *self.p)
 
     def op_count(self) -> int:
         """Operations of q_dot^+ (and of the runtime solve's M and right-hand side), each distinct
@@ -406,7 +408,7 @@ def default_kind(guard: ResolvedGuard, model: ImpactModel) -> Kind:
     """The law a guard uses: constrained if it has forms, moving if it has controls."""
     if guard.constraints.rows:
         return "constrained"
-    if guard.dh_du.cols and any(e != 0 for e in guard.dh_du):
+    if (guard.dh_du.cols and any(e != 0 for e in guard.dh_du)) or guard.dh_dt != 0:
         return "moving"
     return "elastic"
 
@@ -464,8 +466,9 @@ def _derive_reset(model: ImpactModel, guard: str, kind: Kind | None, *, simplify
     qd = sp.Matrix(model.velocities)
     a = sp.Matrix(g.dh)
     n = len(model.coordinates)
+    # The guard's own motion: b = h_u . u_dot + h_t (a time-dependent guard moves at dh/dt).
     b = (
-        sum((g.dh_du[i] * model.control_rates[i] for i in range(len(model.controls))), sp.Integer(0))
+        sum((g.dh_du[i] * model.control_rates[i] for i in range(len(model.controls))), g.dh_dt)
         if kind != "elastic"
         else sp.Integer(0)
     )
@@ -572,6 +575,7 @@ def _derive_reset(model: ImpactModel, guard: str, kind: Kind | None, *, simplify
         h=g.h,
         separation_rate=separation,
         solves=solves,
+        time=() if model.time is None else (model.time,),
     )
 
 
@@ -645,11 +649,12 @@ class SimultaneousReset:
     h: tuple[sp.Expr, ...]
     energy_change: sp.Expr
     solves: tuple[RuntimeSolve, ...] = ()
+    time: tuple[sp.Symbol, ...] = ()
 
     @property
     def args(self) -> tuple[sp.Symbol, ...]:
         """All inputs in ABI order: q, q_dot^-, u, u_dot, p (as :attr:`ResetLaw.args`)."""
-        return (*self.q, *self.qd_minus, *self.u, *self.u_dot, *self.p)
+        return (*self.q, *self.qd_minus, *self.u, *self.u_dot, *self.time, *self.p)
 
     def op_count(self) -> int:
         """Operations of q_dot^+ and the impulses, each distinct subexpression once (:func:`derive.size.dag_ops`)."""
@@ -746,7 +751,7 @@ def _derive_simultaneous(model: ImpactModel, names: tuple[str, ...], part: str, 
     mass = model.mechanics.mass_matrix
     qd = sp.Matrix(model.velocities)
     n, m = len(model.coordinates), len(gs)
-    rates = [sum((g.dh_du[i] * model.control_rates[i] for i in range(len(model.controls))), sp.Integer(0)) for g in gs]
+    rates = [sum((g.dh_du[i] * model.control_rates[i] for i in range(len(model.controls))), g.dh_dt) for g in gs]
     es = [g.restitution if g.law == "newton" and g.restitution is not None else sp.Integer(1) for g in gs]
     rows = [list(g.dh) for g in gs]
     form_guards: list[str] = []
@@ -808,6 +813,7 @@ def _derive_simultaneous(model: ImpactModel, names: tuple[str, ...], part: str, 
         h=tuple(g.h for g in gs),
         energy_change=energy,
         solves=solves,
+        time=() if model.time is None else (model.time,),
     )
 
 

@@ -13,7 +13,8 @@ The file format (documented in README.md, "Model files")::
 
     [[guards]]                             # required, at least one
     name = "table"
-    h = "x*sin(u) - y*cos(u) + R + v"      # impact when h reaches 0 from h < 0
+    h = "x*sin(u) - y*cos(u) + R + v"      # impact when h reaches 0 from h < 0; guards,
+                                           # constraint forms and forces may use the time t
 
     law = "energy"                         # optional: "energy" (default) or "newton"
     restitution = 0.8                      # with law = "newton": e in [0, 1]
@@ -28,7 +29,10 @@ The file format (documented in README.md, "Model files")::
     dissipation = "c/2*theta_dot**2"       # optional Rayleigh function R = 1/2 q_dot^T D(q) q_dot
 
     [forces]                               # optional generalised forces in flight (issue 16 §1):
-    x = "-k*x_dot*abs(x_dot)"              # coordinate = Q_a(q, q_dot, controls, parameters)
+    x = "-k*x_dot*abs(x_dot)"              # coordinate = Q_a(q, q_dot, controls, t, parameters)
+
+    period = "2*pi/omega"                  # optional (issue 16 §2): the period of the time
+                                           # dependence; the Poincaré maps then carry the phase
 
     [domain]                               # optional: where validation samples q
     r = [0.5, 2.0]                         # (default [-1.5, 1.5] for every coordinate)
@@ -68,6 +72,10 @@ from derive.expr import check_identifier, parse_expression, real_symbol
 from derive.model import (
     DISSIPATION_HINT,
     FORCE_HINT,
+    FORM_HINT,
+    GUARD_HINT,
+    LAGRANGIAN_HINT,
+    TIME,
     Guard,
     ImpactModel,
     Symmetry,
@@ -92,6 +100,7 @@ TOP_KEYS = {
     "definitions": False,
     "forces": False,
     "dissipation": False,
+    "period": False,
 }
 #: ``[definitions]``: at most this many named intermediate expressions, of at most this many
 #: characters in all (each string is also bound by the parser's own limits, derive.expr).
@@ -305,9 +314,10 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
 
     q, u, p = sym(coordinates), sym(controls), sym(list(params))
     qd = sym([velocity_name(c) for c in coordinates])
-    defs = _Definitions(data.get("definitions", {}), {**q, **qd, **u, **p}, ctx, source, where_)
+    clock = {"t": TIME}
+    defs = _Definitions(data.get("definitions", {}), {**q, **qd, **u, **clock, **p}, ctx, source, where_)
     lag_names = {**q, **qd, **p}
-    guard_names = {**q, **u, **p}
+    guard_names = {**q, **u, **clock, **p}
     gen_names = {**q, **p}
 
     def expr(value: object, key: str, names: Mapping[str, sp.Symbol], hint: str) -> sp.Expr:
@@ -325,12 +335,7 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
 
     if not isinstance(data["lagrangian"], str):
         raise ctx.err(SchemaError, "expected an expression string", "key 'lagrangian'")
-    lagrangian = expr(
-        data["lagrangian"],
-        "lagrangian",
-        lag_names,
-        "the Lagrangian may use coordinates, their velocities (q_dot) and parameters; controls enter only through guards",
-    )
+    lagrangian = expr(data["lagrangian"], "lagrangian", lag_names, LAGRANGIAN_HINT)
 
     guards = []
     for i, g in enumerate(_table_list(data["guards"], "guards", ctx)):
@@ -340,8 +345,7 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
             raise ctx.err(SchemaError, "expected a string", f"key '{where}.name'")
         if not isinstance(g["h"], str):
             raise ctx.err(SchemaError, "expected an expression string", f"key '{where}.h'")
-        hint = "a guard may use coordinates, controls and parameters"
-        h = expr(g["h"], f"{where}.h", guard_names, hint)
+        h = expr(g["h"], f"{where}.h", guard_names, GUARD_HINT)
         forms = []
         for k, form in enumerate(_table_list(g.get("constraints", []), f"{where}.constraints", ctx)):
             coeffs: dict[str, sp.Expr] = {}
@@ -351,9 +355,7 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
                     # Reported by the model as a ConstraintError naming the coordinate.
                     coeffs[coord] = sp.Integer(0)
                     continue
-                coeffs[coord] = expr(
-                    value, key, guard_names, "constraint coefficients may use coordinates, controls and parameters"
-                )
+                coeffs[coord] = expr(value, key, guard_names, FORM_HINT)
             forms.append(coeffs)
         law = g.get("law", "energy")
         if not isinstance(law, str):
@@ -372,12 +374,17 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
             # Reported by the model as a ForceError naming the coordinate.
             forces[coord] = sp.Integer(0)
             continue
-        forces[coord] = expr(value, f"forces.{coord}", {**q, **qd, **u, **p}, FORCE_HINT)
+        forces[coord] = expr(value, f"forces.{coord}", {**q, **qd, **u, **clock, **p}, FORCE_HINT)
     dissipation: sp.Expr = sp.Integer(0)
     if "dissipation" in data:
         if not isinstance(data["dissipation"], str | int | float) or isinstance(data["dissipation"], bool):
             raise ctx.err(SchemaError, "expected an expression string", "key 'dissipation'")
         dissipation = expr(data["dissipation"], "dissipation", lag_names, DISSIPATION_HINT)
+    period = None
+    if "period" in data:
+        if not isinstance(data["period"], str | int | float) or isinstance(data["period"], bool):
+            raise ctx.err(SchemaError, "expected an expression string in the parameters", "key 'period'")
+        period = expr(data["period"], "period", p, "the period may use parameters only")
 
     symmetries = []
     for i, s in enumerate(_table_list(data.get("symmetries", []), "symmetries", ctx)):
@@ -419,6 +426,7 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
             domain=domain,
             forces=forces,
             dissipation=dissipation,
+            period=period,
         )
     except ModelError as exc:
         raise exc.with_context(model=name, source=source) from None

@@ -81,12 +81,21 @@ def _name(x: NameLike) -> str:
 #: What the error for a force or dissipation expression says it may use.
 FORCE_HINT = (
     "forces may use coordinates, their velocities (q_dot), controls (actuator inputs, held constant over "
-    "a flight) and parameters (the time t is not supported yet)"
+    "a flight), the time t and parameters"
 )
 DISSIPATION_HINT = (
     "the dissipation function may use coordinates, their velocities (q_dot) and parameters "
-    "(the time t is not supported yet)"
+    "(a time-dependent damping is not supported)"
 )
+GUARD_HINT = "a guard may use coordinates, controls, the time t and parameters"
+FORM_HINT = "constraint coefficients may use coordinates, controls, the time t and parameters"
+LAGRANGIAN_HINT = (
+    "the Lagrangian may use coordinates, their velocities (q_dot) and parameters; controls and the time t "
+    "enter only through guards, constraint forms and forces"
+)
+
+#: The time (issue 16 §2): a reserved name that guards, constraint forms and forces may use.
+TIME = real_symbol("t")
 
 #: Impact laws a guard may declare (``law`` key).
 LAWS = ("energy", "newton")
@@ -142,9 +151,11 @@ class ResolvedGuard:
 
     Attributes:
         name: the guard's name.
-        h: h(q, u, p).
+        h: h(q, u, t, p).
         dh: (1 x n) row of dh/dq.
         dh_du: (1 x n_u) row of dh/du.
+        dh_dt: dh/dt, the guard's own motion in time (0 for a guard without t); it enters the
+            moving-guard and Newton laws as a control's rate does, dh/du u_dot.
         constraints: (k x n) matrix whose rows are the constraint forms (k may be 0).
         law: ``"energy"`` or ``"newton"``.
         restitution: e for the Newton law (None for the energy law).
@@ -157,6 +168,7 @@ class ResolvedGuard:
     constraints: sp.ImmutableMatrix
     law: str = "energy"
     restitution: sp.Expr | None = None
+    dh_dt: sp.Expr = sp.S.Zero
 
 
 @dataclass
@@ -224,6 +236,10 @@ class ImpactModel:
         dissipation: optional Rayleigh dissipation function
             R(q, q_dot, p) = 1/2 q_dot^T D(q) q_dot, D positive semi-definite
             (validated at sampled configurations, like the mass matrix).
+        period: optional period T (an expression in the parameters) of the time dependence of
+            the guards, constraint forms and forces (issue 16 §2): each must be T-periodic in t
+            (checked at sampled points), and the Poincaré maps then carry the phase t mod T as a
+            state. Without it, a time-dependent model's maps carry the absolute time.
 
     Raises:
         ModelError: a subclass naming the problem (see :mod:`derive.errors`).
@@ -243,6 +259,7 @@ class ImpactModel:
         domain: Mapping[NameLike, tuple[float, float]] | None = None,
         forces: Mapping[NameLike, ExprLike] | None = None,
         dissipation: ExprLike = 0,
+        period: ExprLike | None = None,
     ) -> None:
         ctx = _Context(model=name if isinstance(name, str) else "?", source=source)
         self._ctx = ctx
@@ -266,6 +283,7 @@ class ImpactModel:
                 domain,
                 forces,
                 dissipation,
+                period,
             )
 
     @contextmanager
@@ -294,6 +312,7 @@ class ImpactModel:
         domain: Mapping[NameLike, tuple[float, float]] | None,
         forces: Mapping[NameLike, ExprLike] | None,
         dissipation: ExprLike,
+        period: ExprLike | None,
     ) -> None:
         ctx = self._ctx
         if not isinstance(name, str) or not name:
@@ -361,7 +380,7 @@ class ImpactModel:
 
         self._names: dict[str, sp.Symbol] = {
             s.name: s
-            for s in (*self.coordinates, *self.velocities, *self.controls, *self.control_rates, *self.parameters)
+            for s in (*self.coordinates, *self.velocities, *self.controls, *self.control_rates, *self.parameters, TIME)
         }
         self._spec = _Spec(
             name,
@@ -373,12 +392,7 @@ class ImpactModel:
 
         q, qd, u, p = set(self.coordinates), set(self.velocities), set(self.controls), set(self.parameters)
         with self._step("key 'lagrangian'", f"validating the Lagrangian L = {shorten(lagrangian)}"):
-            self.lagrangian = self._canon(
-                lagrangian,
-                q | qd | p,
-                "lagrangian",
-                "the Lagrangian may use coordinates, their velocities (q_dot) and parameters; controls enter only through guards",
-            )
+            self.lagrangian = self._canon(lagrangian, q | qd | p, "lagrangian", LAGRANGIAN_HINT)
             mass, potential = self._natural(self.lagrangian)
             self.mechanics = Mechanics(self.coordinates, self.velocities, mass, potential)
             self._check_somewhere_finite(
@@ -390,7 +404,7 @@ class ImpactModel:
         self.dissipation: sp.Expr = sp.Integer(0)
         if forces:
             with self._step("key 'forces'", f"validating the generalised forces {shorten(forces)}"):
-                self.forces = self._form_vector(forces, q | qd | u | p, "key 'forces'", ForceError, FORCE_HINT)
+                self.forces = self._form_vector(forces, q | qd | u | p | {TIME}, "key 'forces'", ForceError, FORCE_HINT)
                 self._check_somewhere_finite(
                     self.forces, [*self.coordinates], "key 'forces'", "the generalised forces", with_velocities=True
                 )
@@ -418,8 +432,16 @@ class ImpactModel:
                 raise ctx.err(NameConflictError, f"duplicate guard name {g.name!r}", f"guards[{i}]")
             seen.add(g.name)
             with self._step(f"guard '{g.name}'", f"validating h = {shorten(g.h)}"):
-                resolved.append(self._resolve_guard(g, q | u | p))
+                resolved.append(self._resolve_guard(g, q | u | p | {TIME}))
         self.guards: tuple[ResolvedGuard, ...] = tuple(resolved)
+        timed = [e for g in self.guards for e in (g.h, *g.constraints)] + list(self.forces)
+        #: The time symbol t when a guard, constraint form or force depends on it, else None.
+        self.time: sp.Symbol | None = TIME if any(TIME in e.free_symbols for e in timed) else None
+        #: The declared period of the time dependence (an expression in the parameters), or None.
+        self.period: sp.Expr | None = None
+        if period is not None:
+            with self._step("key 'period'", f"validating the period {shorten(period)}"):
+                self.period = self._check_period(period, timed)
         for rg in self.guards:
             with self._step(f"guard '{rg.name}'", f"checking that zero is a regular value of h = {shorten(rg.h)}"):
                 self._check_guard(rg)
@@ -532,7 +554,7 @@ class ImpactModel:
         elif not expr.free_symbols:
             return
         vs = list(self.velocities) if with_velocities else []
-        full = [*args, *vs, *self.controls, *self.parameters]
+        full = [*args, *vs, *self.controls, TIME, *self.parameters]  # at t = 0
         f = sampling.numeric(full, expr)
         gen = sampling.rng(f"{self.name}:{part}:finite")
         pvals = [self.defaults[p] for p in self.parameters]
@@ -540,7 +562,7 @@ class ImpactModel:
         for k, qv in enumerate(sampling.sample_configurations(len(args), 12, gen, self.bounds)):
             uv = np.zeros(nu) if k % 2 == 0 else gen.uniform(-0.5, 0.5, nu)
             vv = gen.uniform(-1.0, 1.0, len(vs)) if vs else np.zeros(0)
-            if np.all(np.isfinite(f(*qv, *vv, *uv, *pvals))):
+            if np.all(np.isfinite(f(*qv, *vv, *uv, 0.0, *pvals))):
                 return
         if with_velocities:
             msg = (
@@ -727,7 +749,7 @@ class ImpactModel:
 
     def _resolve_guard(self, g: Guard, allowed: set[sp.Symbol]) -> ResolvedGuard:
         part = f"guard '{g.name}'"
-        h = self._canon(g.h, allowed, f"{part}, h", "a guard may use coordinates, controls and parameters")
+        h = self._canon(g.h, allowed, f"{part}, h", GUARD_HINT)
         dh = sp.ImmutableMatrix([[sp.diff(h, qi) for qi in self.coordinates]])
         dh_du = (
             sp.ImmutableMatrix([[sp.diff(h, ui) for ui in self.controls]])
@@ -741,7 +763,7 @@ class ImpactModel:
                 allowed,
                 f"{part}, constraints[{k}]",
                 ConstraintError,
-                "constraint coefficients may use coordinates, controls and parameters",
+                FORM_HINT,
             )
             if all(e == 0 for e in col):
                 raise self._ctx.err(ConstraintError, f"constraint form {k} is identically zero", part)
@@ -767,7 +789,49 @@ class ImpactModel:
                 )
         elif g.restitution is not None:
             raise self._ctx.err(SchemaError, "a restitution coefficient needs law = 'newton'", part)
-        return ResolvedGuard(name=g.name, h=h, dh=dh, dh_du=dh_du, constraints=cons, law=g.law, restitution=e)
+        return ResolvedGuard(
+            name=g.name, h=h, dh=dh, dh_du=dh_du, constraints=cons, law=g.law, restitution=e, dh_dt=sp.diff(h, TIME)
+        )
+
+    def _check_period(self, period: ExprLike, timed: Sequence[sp.Expr]) -> sp.Expr:
+        """The declared period: an expression in the parameters, positive and finite at the
+        defaults, under which every time-dependent guard, constraint form and force is periodic
+        (checked at 12 sampled points, relative 1e-9)."""
+        ctx, part = self._ctx, "key 'period'"
+        if self.time is None:
+            raise ctx.err(
+                SchemaError, "a period is declared but no guard, constraint form or force uses the time t", part
+            )
+        value = self._canon(period, set(self.parameters), part, "the period may use parameters only")
+        pvals = [self.defaults[p] for p in self.parameters]
+        z = complex(sampling.numeric(list(self.parameters), value)(*pvals))
+        tv = z.real if z.imag == 0 else float("nan")
+        if not (np.isfinite(tv) and tv > 0.0):
+            raise ctx.err(SchemaError, f"the period {value} = {tv:.6g} at the default parameters is not positive", part)
+        args = [*self.coordinates, *self.velocities, *self.controls, TIME, *self.parameters]
+        gen = sampling.rng(f"{self.name}:period")
+        n, nu = len(self.coordinates), len(self.controls)
+        pts = [
+            (gen.uniform(self.bounds[:, 0], self.bounds[:, 1]), gen.normal(size=n), gen.uniform(-0.5, 0.5, nu))
+            for _ in range(12)
+        ]
+        for e in timed:
+            if TIME not in e.free_symbols:
+                continue
+            f = sampling.numeric(args, e)
+            for k, (qv, vv, uv) in enumerate(pts):
+                t0 = gen.uniform(0.0, tv) + k * tv
+                a, b = complex(f(*qv, *vv, *uv, t0, *pvals)), complex(f(*qv, *vv, *uv, t0 + tv, *pvals))
+                if not (np.isfinite(a) and np.isfinite(b)):
+                    continue
+                if abs(a - b) > 1e-9 * (1.0 + abs(a)):
+                    raise ctx.err(
+                        SchemaError,
+                        f"{shorten(e)} is not periodic in t with the declared period {value} = {tv:.6g}: "
+                        f"it is {a.real:.6g} at t = {t0:.6g} and {b.real:.6g} one period later",
+                        part,
+                    )
+        return value
 
     def _check_guard(self, g: ResolvedGuard) -> None:
         ctx = self._ctx
@@ -785,7 +849,10 @@ class ImpactModel:
                 f"{k} constraint forms together with dh exceed the {n} coordinates, so they are linearly dependent",
                 part,
             )
-        args = [*self.coordinates, *self.controls, *self.parameters]
+        # The time is sampled like a control (t = 0 is its nominal value): a moving guard's
+        # regularity holds at every instant.
+        ctl = [*self.controls, *((self.time,) if self.time is not None else ())]
+        args = [*self.coordinates, *ctl, *self.parameters]
         hf = sampling.numeric(args, g.h)
         gf = sampling.numeric(args, g.dh)
         cf = sampling.numeric(args, g.constraints) if k else None
@@ -796,7 +863,7 @@ class ImpactModel:
         if self.controls:
             # u = 0 is the nominal control: validation, the Poincare section and the generated
             # code's defaults evaluate guards there, so h and dh must be finite at u = 0.
-            zero_u = np.zeros(len(self.controls))
+            zero_u = np.zeros(len(ctl))
             probe = sampling.sample_configurations(n, 12, sampling.rng(f"{self.name}:{g.name}:u0"), self.bounds)
             if not any(
                 np.isfinite(float(hf(*qv, *zero_u, *pvals))) and np.all(np.isfinite(gf(*qv, *zero_u, *pvals)))
@@ -809,13 +876,13 @@ class ImpactModel:
                     "a guard must be defined at u = 0 (do not divide by a control)",
                     part,
                 )
-        typical = [float(np.linalg.norm(gf(*qv, *np.zeros(len(self.controls)), *pvals))) for qv in starts]
+        typical = [float(np.linalg.norm(gf(*qv, *np.zeros(len(ctl)), *pvals))) for qv in starts]
         typical_norm = float(np.nanmedian(typical)) if typical else 1.0
         if not np.isfinite(typical_norm) or typical_norm == 0.0:
             typical_norm = 1.0
         found = 0
         for idx, qv in enumerate(starts):
-            uv = np.zeros(len(self.controls)) if idx % 2 == 0 else gen.uniform(-0.5, 0.5, len(self.controls))
+            uv = np.zeros(len(ctl)) if idx % 2 == 0 else gen.uniform(-0.5, 0.5, len(ctl))
 
             def hq(x: np.ndarray, uv: np.ndarray = uv) -> float:
                 return float(hf(*x, *uv, *pvals))
@@ -828,7 +895,7 @@ class ImpactModel:
                 continue
             found += 1
             grad = gq(z)
-            ctrl = f" with {_fmt_point([c.name for c in self.controls], uv)}" if self.controls else ""
+            ctrl = f" with {_fmt_point([c.name for c in ctl], uv)}" if ctl else ""
             if not np.all(np.isfinite(grad)) or float(np.linalg.norm(grad)) <= sampling.REGULAR_TOL * typical_norm:
                 raise ctx.err(
                     GuardError,
@@ -856,7 +923,7 @@ class ImpactModel:
         # walking papers write the opposite (foot height h > 0); a guard that has a zero set but is
         # positive everywhere in the domain is almost surely written that way, and would make every
         # state "beyond the guard". (Without a zero set the warning below applies.)
-        values = [float(hf(*qv, *np.zeros(len(self.controls)), *pvals)) for qv in starts]
+        values = [float(hf(*qv, *np.zeros(len(ctl)), *pvals)) for qv in starts]
         if found and values and all(np.isfinite(v) and v > 0 for v in values):
             raise ctx.err(
                 GuardError,
@@ -951,6 +1018,7 @@ class ImpactModel:
             # Only when present, so that the hashes of models without them are unchanged.
             **({"forces": sp.srepr(self.forces)} if any(e != 0 for e in self.forces) else {}),
             **({"dissipation": sp.srepr(self.dissipation)} if self.dissipation != 0 else {}),
+            **({"period": sp.srepr(self.period)} if self.period is not None else {}),
         }
 
     @cached_property
@@ -989,6 +1057,12 @@ def check_names(coordinates: Sequence[str], controls: Sequence[str], parameters:
                 raise ctx.err(
                     NameConflictError,
                     f"name {n!r} ends in '_dot', which is reserved for velocities and control rates",
+                    f"key '{kind}'",
+                )
+            if n == TIME.name:
+                raise ctx.err(
+                    NameConflictError,
+                    "name 't' is reserved for the time (guards, constraint forms and forces may use it)",
                     f"key '{kind}'",
                 )
             if n in seen:

@@ -730,7 +730,8 @@ def release_point(model: ImpactModel, q0: Sequence[float]) -> np.ndarray:
 
 
 def release(model: ImpactModel, reduced: ReducedPoincare, q0: Sequence[float]) -> np.ndarray:
-    """The reduced section state after the first impact of a release from rest at q0 (u = 0).
+    """The reduced section state after the first impact of a release from rest at q0 (u = 0; a
+    time-dependent model is released at t = 0).
 
     Raises:
         AnalysisError: q0 has the wrong length or is non-finite, or the released system
@@ -749,9 +750,12 @@ def release(model: ImpactModel, reduced: ReducedPoincare, q0: Sequence[float]) -
         raise AnalysisError(
             f"released from rest, the system first hits guard '{fl.guard}', not the section's '{guard}'"
         )
-    r = pm.resets[guard].evaluate(fl.q, fl.qd, zero, zero, p)
+    assert fl.t is not None
+    r = pm.resets[guard].evaluate(fl.q, fl.qd, zero, zero, p, t=fl.t)
     if r.qd_plus is None:
         raise AnalysisError(f"the first impact after the release fails: {r.message}")
     assert pm.section is not None
     z = dict(zip([*model.coordinates, *model.velocities], [*fl.q, *r.qd_plus], strict=True))
-    return np.array([z[s] for s in pm.section.state])[reduced.keep]
+    # A time-dependent model is released at t = 0; its section state ends with the impact's phase.
+    clock = [pm.phase(fl.t, p)] if pm.timed else []
+    return np.concatenate([[z[s] for s in pm.section.state], clock])[reduced.keep]

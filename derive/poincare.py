@@ -166,6 +166,10 @@ class FlightResult:
         q, qd: (n) the pre-impact state.
         jac_z: (2n x 2n) d(q, q_dot)(t*)/d(q0, q_dot0), when requested.
         jac_u: (2n x n_u) d(q, q_dot)(t*)/du, when requested.
+        jac_t0: time-dependent models (issue 16 §2), when requested: (2n) d(q, q_dot)(t*)/dt0,
+            the effect of the start time t0 (through the forces and the guard's motion).
+        dt_dz, dt_du, dt_dt0: time-dependent models, when requested: the flight time's gradient
+            (implicit function theorem through h(q(t*), u, t0 + t*) = 0).
     """
 
     status: int
@@ -177,6 +181,10 @@ class FlightResult:
     jac_z: np.ndarray | None = None
     jac_u: np.ndarray | None = None
     simultaneous: tuple[str, ...] = ()
+    jac_t0: np.ndarray | None = None
+    dt_dz: np.ndarray | None = None
+    dt_du: np.ndarray | None = None
+    dt_dt0: float | None = None
 
 
 def first_crossing(coeffs: np.ndarray, on_guard: bool) -> tuple[float, float] | None:
@@ -206,15 +214,25 @@ class FlightEvaluator:
         self.model = model
         self.t_max = t_max
         self.n, self.nu = len(model.coordinates), len(model.controls)
-        self.closed = polynomial_guard_times(model, max_degree=MAX_POLY_DEGREE)
+        # (a time-dependent model's flights are numerical: their functions all read t)
+        self.closed = model.time is None and polynomial_guard_times(model, max_degree=MAX_POLY_DEGREE)
         q, qd, u, p = model.coordinates, model.velocities, model.controls, model.parameters
-        self._h = {g.name: _compile([*q, *u, *p], [g.h]) for g in model.guards}
-        self._dh = {g.name: _compile([*q, *u, *p], g.dh) for g in model.guards}
-        self._hu = {g.name: _compile([*q, *u, *p], g.dh_du) for g in model.guards} if self.nu else {}
+        # A time-dependent model (issue 16 §2): guards, forms and forces read the time t, which
+        # every compiled function below takes after the controls; flights start at t0.
+        self.timed = model.time is not None
+        tt: tuple[sp.Symbol, ...] = (model.time,) if model.time is not None else ()
+        self._tt = tt
+        self._h = {g.name: _compile([*q, *u, *tt, *p], [g.h]) for g in model.guards}
+        self._dh = {g.name: _compile([*q, *u, *tt, *p], g.dh) for g in model.guards}
+        self._hu = {g.name: _compile([*q, *u, *tt, *p], g.dh_du) for g in model.guards} if self.nu else {}
+        self._ht = {g.name: _compile([*q, *u, *tt, *p], [g.dh_dt]) for g in model.guards} if tt else {}
         self._hess: dict[str, Callable[..., np.ndarray]] = {}
         # Controls in the forces (actuator inputs, held over a flight): the flow depends on u, and
-        # a numerical flight's d z / du gets the sensitivities S' = Df S + df/du.
+        # a numerical flight's d z / du gets the sensitivities S' = Df S + df/du; a force in t
+        # likewise gets d z / dt0 (S_t' = Df S_t + df/dt).
         self._flow_u = bool(self.nu) and any(e.free_symbols & set(u) for e in model.mechanics.forcing)
+        self._flow_t = model.time is not None and any(model.time in e.free_symbols for e in model.mechanics.forcing)
+        self._extra = [*(u if self._flow_u else ()), *(tt if self._flow_t else ())]
         if self.closed:
             self.flow = ClosedFormFlow(model)
             self._coeffs = {
@@ -231,9 +249,9 @@ class FlightEvaluator:
             acc = model.mechanics.accelerations
             if acc is not None:
                 rhs = sp.Matrix([*qd, *acc])
-                self._f = _compile([*z, *u, *p], rhs)
-                self._df = _compile([*z, *u, *p], rhs.jacobian(z))
-                self._dfzu = _compile([*z, *u, *p], rhs.jacobian([*z, *u])) if self._flow_u else None
+                self._f = _compile([*z, *u, *tt, *p], rhs)
+                self._df = _compile([*z, *u, *tt, *p], rhs.jacobian(z))
+                self._dfzu = _compile([*z, *u, *tt, *p], rhs.jacobian([*z, *self._extra])) if self._extra else None
             else:
                 self._f, self._df, self._dfzu = self._dense_flow(model)
 
@@ -247,8 +265,8 @@ class FlightEvaluator:
         n = self.n
         mech = model.mechanics
         z = [*model.coordinates, *model.velocities]
-        wrt = [*z, *model.controls] if self._flow_u else z
-        args = [*z, *model.controls, *model.parameters]
+        wrt = [*z, *self._extra]
+        args = [*z, *model.controls, *self._tt, *model.parameters]
         entries = [*mech.mass_matrix, *mech.forcing]
         values = _compile(args, entries)
         jac_cache: list[Callable[..., np.ndarray]] = []
@@ -271,7 +289,7 @@ class FlightEvaluator:
             return np.concatenate([np.asarray(vals[n : 2 * n], dtype=float), a])
 
         def d_all(*vals: float) -> np.ndarray:
-            """d(z_dot)/d(z, u) (2n x (2n + n_u) with the controls, else 2n x 2n)."""
+            """d(z_dot)/d(z, extra) (2n x (2n + the controls and the time the forces read))."""
             m, a = acc(vals)
             d = jac(*vals)  # rows: M entries (row-major), then F; columns: z (and u)
             cols = len(wrt)
@@ -285,22 +303,48 @@ class FlightEvaluator:
         def df(*vals: float) -> np.ndarray:
             return d_all(*vals)[:, : 2 * n]
 
-        return f, df, (d_all if self._flow_u else None)
+        return f, df, (d_all if self._extra else None)
 
-    def _normal_acceleration(self, guard: str, q: np.ndarray, qd: np.ndarray, u: np.ndarray, p: np.ndarray) -> float:
-        """d2h/dt2 along the flow at (q, q_dot): q_dot^T (d2h/dq2) q_dot + dh q_ddot (controls held)."""
+    def _normal_acceleration(
+        self, guard: str, q: np.ndarray, qd: np.ndarray, u: np.ndarray, p: np.ndarray, t: float = 0.0
+    ) -> float:
+        """d2h/dt2 along the flow at (q, q_dot): q_dot^T (d2h/dq2) q_dot + dh q_ddot (controls held),
+        plus 2 (d dh/dt) q_dot + d2h/dt2 for a guard moving in time."""
+        tt = self._t(t)
+        qs = list(self.model.coordinates)
         if guard not in self._hess:
             g = self.model.guard(guard)
-            hess = sp.hessian(g.h, self.model.coordinates)
-            self._hess[guard] = _compile([*self.model.coordinates, *self.model.controls, *self.model.parameters], hess)
+            args = [*qs, *self.model.controls, *self._tt, *self.model.parameters]
+            parts = list(sp.hessian(g.h, qs))
+            if self.model.time is not None:
+                tm = self.model.time
+                parts += [2 * sp.diff(g.h, c, tm) for c in qs] + [sp.diff(g.h, tm, 2)]
+            self._hess[guard] = _compile(args, parts)
         n = self.n
-        hess_v = np.asarray(self._hess[guard](*q, *u, *p), dtype=float).reshape(n, n)
-        qdd = self._f(*q, *qd, *u, *p).reshape(-1)[n:]
-        return float(qd @ hess_v @ qd + self._dh[guard](*q, *u, *p).reshape(-1) @ qdd)
+        raw = np.asarray(self._hess[guard](*q, *u, *tt, *p), dtype=float).reshape(-1)
+        qdd = self._f(*q, *qd, *u, *tt, *p).reshape(-1)[n:]
+        out = float(qd @ raw[: n * n].reshape(n, n) @ qd + self._dh[guard](*q, *u, *tt, *p).reshape(-1) @ qdd)
+        if self.timed:
+            out += float(raw[n * n : n * n + n] @ qd) + float(raw[-1])
+        return out
 
-    def guard_value(self, guard: str, q: np.ndarray, u: np.ndarray, p: np.ndarray) -> float:
-        """h_guard(q, u)."""
-        return float(self._h[guard](*q, *u, *p).reshape(-1)[0])
+    def _t(self, t: float) -> tuple[float, ...]:
+        """The time argument of the compiled functions: (t,) for a time-dependent model, else ()."""
+        return (t,) if self.timed else ()
+
+    def guard_value(self, guard: str, q: np.ndarray, u: np.ndarray, p: np.ndarray, t: float = 0.0) -> float:
+        """h_guard(q, u, t)."""
+        return float(self._h[guard](*q, *u, *self._t(t), *p).reshape(-1)[0])
+
+    def guard_rate(
+        self, guard: str, q: np.ndarray, qd: np.ndarray, u: np.ndarray, p: np.ndarray, t: float = 0.0
+    ) -> float:
+        """dh/dt along the motion with the controls held: dh(q_dot) (+ h_t for a guard moving in time)."""
+        tt = self._t(t)
+        rate = float(self._dh[guard](*q, *u, *tt, *p).reshape(-1) @ qd)
+        if self.timed:
+            rate += float(self._ht[guard](*q, *u, *tt, *p).reshape(-1)[0])
+        return rate
 
     def __call__(
         self,
@@ -311,6 +355,7 @@ class FlightEvaluator:
         *,
         start_guard: str | None = None,
         jacobian: bool = False,
+        t0: float = 0.0,
     ) -> FlightResult:
         """Fly from (q0, q_dot0) with controls u until the first guard is reached.
 
@@ -318,16 +363,18 @@ class FlightEvaluator:
         treated as exactly on it; on it and moving into it: DOMAIN, the reset applies first;
         on it and tangent: GRAZING at t = 0).  ``start_guard``
         is accepted for compatibility and does not change the result: the generated C has no
-        such input, and the backends must agree.
+        such input, and the backends must agree.  ``t0``: the start time, which a time-dependent
+        model's guards and forces read (the flight then ends at t0 + t).
         """
         del start_guard
         q0, qd0, u, p = (np.asarray(a, dtype=float).reshape(-1) for a in (q0, qd0, u, p))
-        for name, arr in (("q", q0), ("qd", qd0), ("u", u), ("p", p)):
+        for name, arr in (("q", q0), ("qd", qd0), ("u", u), ("p", p), ("t0", np.array([t0], dtype=float))):
             if not np.all(np.isfinite(arr)):
                 return FlightResult(DOMAIN, f"non-finite input {name} = {arr.tolist()}")
+        t0 = float(t0)
         on: set[str] = set()
         for g in self.model.guards:
-            hv = self.guard_value(g.name, q0, u, p)
+            hv = self.guard_value(g.name, q0, u, p, t0)
             if not np.isfinite(hv) or beyond_guard(hv, q0):
                 return FlightResult(
                     DOMAIN,
@@ -337,7 +384,7 @@ class FlightEvaluator:
                 on.add(g.name)
         if self.closed:
             return self._closed(q0, qd0, u, p, on, jacobian)
-        return self._numeric(q0, qd0, u, p, on, jacobian)
+        return self._numeric(q0, qd0, u, p, on, jacobian, t0)
 
     # closed form --------------------------------------------------------
     def _closed(
@@ -390,17 +437,18 @@ class FlightEvaluator:
             res.jac_z, res.jac_u = jac[:, : 2 * n], jac[:, 2 * n :]
         return res
 
-    def _simultaneous(self, res: FlightResult, u: np.ndarray, p: np.ndarray, tol_r: float) -> bool:
+    def _simultaneous(self, res: FlightResult, u: np.ndarray, p: np.ndarray, tol_r: float, t_end: float = 0.0) -> bool:
         """Mark ``res`` SIMULTANEOUS when the hit configuration is also on another guard that the
-        state approaches (rate above the contact's grazing tolerance ``tol_r``)."""
+        state approaches (rate above the contact's grazing tolerance ``tol_r``); ``t_end``: the
+        hit's time (a time-dependent model)."""
         assert res.q is not None and res.qd is not None and res.guard is not None
         others = []
         for g in self.model.guards:
             if g.name == res.guard:
                 continue
-            hv = self.guard_value(g.name, res.q, u, p)
+            hv = self.guard_value(g.name, res.q, u, p, t_end)
             if on_guard(hv, res.q):
-                rate = float(self._dh[g.name](*res.q, *u, *p).reshape(-1) @ res.qd)
+                rate = self.guard_rate(g.name, res.q, res.qd, u, p, t_end)
                 if rate > tol_r:
                     others.append(g.name)
         if not others:
@@ -423,29 +471,51 @@ class FlightEvaluator:
         u: np.ndarray,
         p: np.ndarray,
         du: np.ndarray | None = None,
+        t_end: float = 0.0,
+        dt0: np.ndarray | None = None,
     ) -> None:
         """Numerical flights: the Jacobian through the impact time with the STM ``dz``
         (the saltation form; the closed-form twin is ClosedFormFlow.flight_jacobian); ``du``:
-        the flow's sensitivity to the controls at the hit time (controls in the forces)."""
+        the flow's sensitivity to the controls at the hit time (controls in the forces); for a
+        time-dependent model ``t_end`` is the hit's time and ``dt0`` the flow's sensitivity to the
+        start time (forces in t; None: zero), and the guard's own rate h_t enters the impact time."""
         assert res.q is not None and res.qd is not None
         n = self.n
-        a = self._dh[guard](*res.q, *u, *p).reshape(-1)
+        tt = self._t(t_end)
+        a = self._dh[guard](*res.q, *u, *tt, *p).reshape(-1)
         hz = np.concatenate([a, np.zeros(n)])
-        rate = float(hz @ f1)
+        h_t = float(self._ht[guard](*res.q, *u, *tt, *p).reshape(-1)[0]) if self.timed else 0.0
+        rate = float(hz @ f1) + h_t
         dt_dz = -(hz @ dz) / rate
         res.jac_z = dz + np.outer(f1, dt_dz)
+        dt_du = np.zeros(0)
         if self.nu:
-            hu = self._hu[guard](*res.q, *u, *p).reshape(-1)
+            hu = self._hu[guard](*res.q, *u, *tt, *p).reshape(-1)
             if du is None:
-                res.jac_u = np.outer(f1, -hu / rate)
+                dt_du = -hu / rate
+                res.jac_u = np.outer(f1, dt_du)
             else:  # dt*/du = -(h_u + h_z S) / rate, dz(t*)/du = S + f dt*/du
-                res.jac_u = du + np.outer(f1, -(hu + hz @ du) / rate)
+                dt_du = -(hu + hz @ du) / rate
+                res.jac_u = du + np.outer(f1, dt_du)
         else:
             res.jac_u = np.zeros((2 * n, 0))
+        if self.timed:
+            # h(q(t*; t0), u, t0 + t*) = 0: dt*/dt0 = -(h_t + h_z S_t) / rate, dz(t*)/dt0 = S_t + f dt*/dt0.
+            s_t = np.zeros(2 * n) if dt0 is None else dt0
+            dt_dt0 = -(h_t + float(hz @ s_t)) / rate
+            res.jac_t0 = s_t + f1 * dt_dt0
+            res.dt_dz, res.dt_du, res.dt_dt0 = dt_dz, dt_du, dt_dt0
 
     # numerical ----------------------------------------------------------
     def _numeric(
-        self, q0: np.ndarray, qd0: np.ndarray, u: np.ndarray, p: np.ndarray, on: set[str], jacobian: bool
+        self,
+        q0: np.ndarray,
+        qd0: np.ndarray,
+        u: np.ndarray,
+        p: np.ndarray,
+        on: set[str],
+        jacobian: bool,
+        t0: float = 0.0,
     ) -> FlightResult:
         n = self.n
         names = [g.name for g in self.model.guards]
@@ -455,19 +525,19 @@ class FlightEvaluator:
         for name in names:
             if name not in on:
                 continue
-            rate0 = float(self._dh[name](*q0, *u, *p).reshape(-1) @ qd0)
+            rate0 = self.guard_rate(name, q0, qd0, u, p, t0)
             tol_r = GRAZING_TOL * (1.0 + abs(rate0))
             if rate0 > tol_r:
                 return FlightResult(
                     DOMAIN,
-                    f"the state on guard '{name}' moves into it (dh(q_dot) = {rate0:.3g}): apply the reset first",
+                    f"the state on guard '{name}' moves into it (dh/dt = {rate0:.3g}): apply the reset first",
                 )
             if rate0 > -tol_r:
-                acc0 = self._normal_acceleration(name, q0, qd0, u, p)
+                acc0 = self._normal_acceleration(name, q0, qd0, u, p, t0)
                 if acc0 > tol_r:
                     return FlightResult(
                         CONTACT,
-                        f"persistent contact with guard '{name}': zero normal velocity (dh(q_dot) = {rate0:.3g}) "
+                        f"persistent contact with guard '{name}': zero normal velocity (dh/dt = {rate0:.3g}) "
                         f"and an acceleration into it (d2h/dt2 = {acc0:.3g}); this is not a flight",
                         name,
                         0.0,
@@ -479,48 +549,61 @@ class FlightEvaluator:
                 )
 
         sens = jacobian and self._dfzu is not None
-        cols = 2 * n + (self.nu if sens else 0)
+        cols = 2 * n + (len(self._extra) if sens else 0)
+        # The integrated state: (q, q_dot), then for a time-dependent model the clock s = t0 + tau
+        # (s' = 1), then the STM (Phi | S) when the Jacobian is requested.
+        m = 2 * n + (1 if self.timed else 0)
 
         def f(z: np.ndarray) -> np.ndarray:
-            base = self._f(*z[: 2 * n], *u, *p).reshape(-1)
+            tt = (z[2 * n],) if self.timed else ()
+            base = self._f(*z[: 2 * n], *u, *tt, *p).reshape(-1)
+            if self.timed:
+                base = np.concatenate([base, [1.0]])
             if not jacobian:
                 return base
-            # (Phi | S): Phi' = Df Phi, and with controls in the forces S' = Df S + df/du.
-            phi = z[2 * n :].reshape(2 * n, cols)
-            if sens:  # [Df | df/du] in one evaluation
+            # (Phi | S): Phi' = Df Phi, and with controls or t in the forces S' = Df S + df/d(u, t).
+            phi = z[m:].reshape(2 * n, cols)
+            if sens:  # [Df | df/d(u, t)] in one evaluation
                 assert self._dfzu is not None
-                dd = self._dfzu(*z[: 2 * n], *u, *p).reshape(2 * n, cols)
+                dd = self._dfzu(*z[: 2 * n], *u, *tt, *p).reshape(2 * n, cols)
                 d = dd[:, : 2 * n] @ phi
                 d[:, 2 * n :] += dd[:, 2 * n :]
             else:
-                d = self._df(*z[: 2 * n], *u, *p) @ phi
+                d = self._df(*z[: 2 * n], *u, *tt, *p) @ phi
             return np.concatenate([base, d.reshape(-1)])
 
         def guard_fn(name: str) -> Callable[[np.ndarray], float]:
+            if self.timed:
+                return lambda z: self.guard_value(name, z[:n], u, p, float(z[2 * n]))
             return lambda z: self.guard_value(name, z[:n], u, p)
 
         start = np.hstack([np.eye(2 * n), np.zeros((2 * n, cols - 2 * n))]) if jacobian else None
-        z0 = np.concatenate([q0, qd0] + ([start.reshape(-1)] if start is not None else []))
+        parts: list[np.ndarray] = [q0, qd0, np.array([t0] if self.timed else [], dtype=float)]
+        z0 = np.concatenate(parts + ([start.reshape(-1)] if start is not None else []))
         try:
-            ev = integrate.integrate_to_event(f, z0, [guard_fn(nm) for nm in names], n_state=2 * n, t_max=self.t_max)
+            ev = integrate.integrate_to_event(f, z0, [guard_fn(nm) for nm in names], n_state=m, t_max=self.t_max)
         except FloatingPointError:
             return FlightResult(DOMAIN, "the flow is not finite")
         if ev.index < 0:
             return FlightResult(NO_IMPACT, f"never reaches a guard (integrated to t = {self.t_max:g})")
         name = names[ev.index]
         q1, qd1 = ev.z[:n].copy(), ev.z[n : 2 * n].copy()
+        t_end = t0 + ev.t
+        tt1 = self._t(t_end)
         res = FlightResult(OK, "", name, ev.t, q1, qd1)
-        f1 = self._f(*q1, *qd1, *u, *p).reshape(-1)
-        a = self._dh[name](*q1, *u, *p).reshape(-1)
-        rate = float(a @ qd1)
+        f1 = self._f(*q1, *qd1, *u, *tt1, *p).reshape(-1)
+        rate = self.guard_rate(name, q1, qd1, u, p, t_end)
         if abs(rate) <= GRAZING_TOL * (1.0 + abs(rate)):
             res.status, res.message = GRAZING, f"grazing contact with guard '{name}'"
             return res
-        if self._simultaneous(res, u, p, GRAZING_TOL * (1.0 + abs(rate))):
+        if self._simultaneous(res, u, p, GRAZING_TOL * (1.0 + abs(rate)), t_end):
             return res
         if jacobian:
-            y = ev.z[2 * n :].reshape(2 * n, cols)
-            self._through_impact(res, y[:, : 2 * n], f1, name, u, p, y[:, 2 * n :] if sens else None)
+            y = ev.z[m:].reshape(2 * n, cols)
+            ext = y[:, 2 * n :]
+            du = ext[:, : self.nu] if sens and self._flow_u else None
+            dt0 = ext[:, -1] if sens and self._flow_t else None
+            self._through_impact(res, y[:, : 2 * n], f1, name, u, p, du, t_end, dt0)
         return res
 
 
@@ -536,11 +619,11 @@ class _CompiledReset:
 
     @cached_property
     def jacobian(self) -> Callable[..., np.ndarray]:
-        """d q_dot^+ / d(q, q_dot^-, u, u_dot), by forward differentiation of the law's CSE form
+        """d q_dot^+ / d(q, q_dot^-, u, u_dot, and t for a time-dependent model), by forward differentiation of the law's CSE form
         (:mod:`derive.forward`; SymPy's tree-walking ``jacobian`` takes minutes on a 5-link LU reset, see
         benchmarks/forward_bench.py)."""
         law = self.law
-        wrt = [*law.q, *law.qd_minus, *law.u, *law.u_dot]
+        wrt = [*law.q, *law.qd_minus, *law.u, *law.u_dot, *law.time]
         if law.solves:
             return lambdify_solved_jacobian(law.args, list(law.qd_plus), wrt, law.solves)
         return lambdify_jacobian(law.args, list(law.qd_plus), wrt, "rj")
@@ -613,11 +696,16 @@ class PoincareMap:
         self.n, self.nu = len(model.coordinates), len(model.controls)
         self._simultaneous: dict[tuple[str, ...], Callable[..., tuple[np.ndarray, np.ndarray]]] = {}
         q, u, p = model.coordinates, model.controls, model.parameters
+        # A time-dependent model (issue 16 §2): the discrete state ends with the impact time t,
+        # as the phase in [-T/2, T/2) when the model declares its period T.
+        self.timed = model.time is not None
+        tt = (model.time,) if model.time is not None else ()
+        self._period = _compile(list(p), [model.period]) if model.period is not None else None
         if self.section is not None:
             sec = self.section
             full = [sec.solution if c == sec.eliminate else c for c in q] + list(model.velocities)
-            self._lift = _compile([*sec.state, *u, *p], full)
-            self._lift_jac = _compile([*sec.state, *u, *p], sp.Matrix(full).jacobian([*sec.state, *u]))
+            self._lift = _compile([*sec.state, *u, *tt, *p], full)
+            self._lift_jac = _compile([*sec.state, *u, *tt, *p], sp.Matrix(full).jacobian([*sec.state, *u, *tt]))
             self._keep = [i for i, c in enumerate(q) if c != sec.eliminate] + list(range(self.n, 2 * self.n))
 
     @property
@@ -627,10 +715,27 @@ class PoincareMap:
 
     @property
     def state_names(self) -> list[str]:
-        """Names of the discrete state's components."""
+        """Names of the discrete state's components (a time-dependent model's end with the
+        impact time ``t``: the phase when the model declares a period)."""
+        clock = ["t"] if self.timed else []
         if self.section is not None:
-            return [s.name for s in self.section.state]
-        return [s.name for s in (*self.model.coordinates, *self.model.velocities)]
+            return [s.name for s in self.section.state] + clock
+        return [s.name for s in (*self.model.coordinates, *self.model.velocities)] + clock
+
+    def period(self, p: np.ndarray | None = None) -> float | None:
+        """The declared period T at the parameters ``p`` (default: the defaults), or None."""
+        if self._period is None:
+            return None
+        pv = np.asarray(self.model.parameter_values if p is None else p, dtype=float).reshape(-1)
+        return float(self._period(*pv).reshape(-1)[0])
+
+    def phase(self, t: float, p: np.ndarray | None = None) -> float:
+        """The time t as the discrete state carries it: t itself, or with a declared period T the
+        phase t - T floor(t / T + 1/2) in [-T/2, T/2)."""
+        period = self.period(p)
+        if period is None:
+            return float(t)
+        return float(t - period * np.floor(t / period + 0.5))
 
     @property
     def dim(self) -> int:
@@ -638,18 +743,31 @@ class PoincareMap:
         return len(self.state_names)
 
     def lift(self, x: np.ndarray, u_prev: np.ndarray, p: np.ndarray) -> np.ndarray:
-        """The full state (q, q_dot) of a section state."""
+        """The full state (q, q_dot) of a section state (a time-dependent model's x ends with t)."""
+        xv = np.asarray(x, dtype=float).reshape(-1)
         if self.section is None:
-            return np.asarray(x, dtype=float)
-        return self._lift(*x, *u_prev, *p).reshape(-1)
+            return xv[: 2 * self.n]
+        ns = self.dim - (1 if self.timed else 0)
+        return self._lift(*xv[:ns], *u_prev, *xv[ns:], *p).reshape(-1)
 
     def lift_jacobian(self, x: np.ndarray, u_prev: np.ndarray, p: np.ndarray) -> np.ndarray:
         """d(q, q_dot)/dx of :meth:`lift`, (2n x dim)."""
         if self.section is None:
-            return np.eye(2 * self.n)
-        return np.asarray(self._lift_jac(*x, *u_prev, *p), dtype=float).reshape(2 * self.n, self.dim + self.nu)[
-            :, : self.dim
-        ]
+            return np.eye(2 * self.n, self.dim)
+        return self._lift_split(self._lift_jacobian_full(np.asarray(x, dtype=float).reshape(-1), u_prev, p))[0]
+
+    def _lift_jacobian_full(self, xv: np.ndarray, u_prev: np.ndarray, p: np.ndarray) -> np.ndarray:
+        ns = self.dim - (1 if self.timed else 0)
+        lj = self._lift_jac(*xv[:ns], *u_prev, *xv[ns:], *p)
+        return np.asarray(lj, dtype=float).reshape(2 * self.n, self.dim + self.nu)
+
+    def _lift_split(self, lj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The lift's Jacobian (columns: section state, u_prev, t) as (d/dx, d/du_prev), x with t last."""
+        ns = self.dim - (1 if self.timed else 0)
+        dx = lj[:, :ns]
+        if self.timed:
+            dx = np.hstack([dx, lj[:, ns + self.nu :]])
+        return dx, lj[:, ns : ns + self.nu]
 
     def __call__(
         self,
@@ -695,19 +813,24 @@ class PoincareMap:
         z = self.lift(xv, up, pv)
         if not np.all(np.isfinite(z)):
             return PoincareResult(DOMAIN, "the section state cannot be lifted (non-finite coordinate on the guard)")
-        start = self._start_guard(z, up, pv)
+        # The clock of a time-dependent model: the impact time (or phase) that x ends with.
+        clock = float(xv[-1]) if self.timed else 0.0
+        start = self._start_guard(z, up, pv, clock)
         if isinstance(start, PoincareResult):
             return start
+        m = 2 * n + (1 if self.timed else 0)  # the full state (q, q_dot) and the clock
         if jacobian:
             if self.section is not None:
-                lj = self._lift_jac(*xv, *up, *pv).reshape(2 * n, self.dim + nu)
-                dz_dx, dz_dup = lj[:, : self.dim], lj[:, self.dim :]
+                dz_dx, dz_dup = self._lift_split(self._lift_jacobian_full(xv, up, pv))
             else:
-                dz_dx, dz_dup = np.eye(2 * n), np.zeros((2 * n, nu))
+                dz_dx, dz_dup = np.eye(2 * n, self.dim), np.zeros((2 * n, nu))
+            if self.timed:  # the clock's row: d t / dx = (0, ..., 1)
+                dz_dx = np.vstack([dz_dx, np.eye(1, self.dim, self.dim - 1)])
+                dz_dup = np.vstack([dz_dup, np.zeros((1, nu))])
             dz_dw: list[np.ndarray] = []
         out = PoincareResult(OK)
         for j, (uv, udv) in enumerate(ws):
-            fl = self.flight(z[:n], z[n:], uv, pv, start_guard=start, jacobian=jacobian)
+            fl = self.flight(z[:n], z[n:], uv, pv, start_guard=start, jacobian=jacobian, t0=clock)
             if fl.status == SIMULTANEOUS and not jacobian and (self.sequence is None or len(self.sequence) == 1):
                 assert fl.q is not None and fl.qd is not None and fl.t is not None
                 if self.sequence is not None and self.sequence[0] not in fl.simultaneous:
@@ -715,7 +838,7 @@ class PoincareMap:
                         OTHER_GUARD, fl.message, guards=[*out.guards, *fl.simultaneous], times=[*out.times, fl.t]
                     )
                 law = self.simultaneous_law(fl.simultaneous)
-                qd_plus, impulses = law(fl.q, fl.qd, uv, udv, pv)
+                qd_plus, impulses = law(fl.q, fl.qd, uv, udv, pv, clock + fl.t)
                 if not (np.all(np.isfinite(qd_plus)) and np.all(impulses >= 0.0)):
                     return PoincareResult(
                         SIMULTANEOUS,
@@ -727,6 +850,7 @@ class PoincareMap:
                 out.guards.append("+".join(fl.simultaneous))
                 out.times.append(fl.t)
                 z = np.concatenate([fl.q, qd_plus])
+                clock += fl.t
                 start = fl.simultaneous[0]
                 continue
             if fl.status != OK:
@@ -741,39 +865,56 @@ class PoincareMap:
                     guards=[*out.guards, fl.guard],
                     times=[*out.times, fl.t],
                 )
+            t_hit = clock + fl.t
             reset = self.resets[fl.guard]
-            rr = reset.evaluate(fl.q, fl.qd, uv, udv, pv)
+            rr = reset.evaluate(fl.q, fl.qd, uv, udv, pv, t=t_hit)
             if rr.status != OK or rr.qd_plus is None:
                 return PoincareResult(rr.status, rr.message, guards=[*out.guards, fl.guard], times=[*out.times, fl.t])
             out.guards.append(fl.guard)
             out.times.append(fl.t)
             if jacobian:
                 assert fl.jac_z is not None and fl.jac_u is not None
-                rj = reset.jacobian(*fl.q, *fl.qd, *uv, *udv, *pv).reshape(n, 2 * n + 2 * nu)
-                # d z+ / d(z-, u, u_dot): positions pass through, velocities reset.
-                dr_dz = np.vstack([np.hstack([np.eye(n), np.zeros((n, n))]), rj[:, : 2 * n]])
-                dr_du = np.vstack([np.zeros((n, nu)), rj[:, 2 * n : 2 * n + nu]])
-                dr_dud = np.vstack([np.zeros((n, nu)), rj[:, 2 * n + nu :]])
-                step_z = dr_dz @ fl.jac_z
-                step_u = dr_dz @ fl.jac_u + dr_du
+                tt = (t_hit,) if self.timed else ()
+                rj = reset.jacobian(*fl.q, *fl.qd, *uv, *udv, *tt, *pv).reshape(n, 2 * n + 2 * nu + len(tt))
+                # The flight on (z, t): [[dz1/dz0, dz1/dt0], [dt1/dz0, 1 + dt*/dt0]], and its u-columns.
+                fz, fu = fl.jac_z, fl.jac_u
+                if self.timed:
+                    assert fl.jac_t0 is not None and fl.dt_dz is not None and fl.dt_du is not None
+                    assert fl.dt_dt0 is not None
+                    fz = np.block([[fl.jac_z, fl.jac_t0[:, None]], [fl.dt_dz[None, :], np.array([[1.0 + fl.dt_dt0]])]])
+                    fu = np.vstack([fl.jac_u, fl.dt_du[None, :]])
+                # d z+ / d(z-, t, u, u_dot): positions (and the clock) pass through, velocities reset.
+                dr_dz = np.zeros((m, m))
+                dr_dz[:n, :n] = np.eye(n)
+                dr_dz[n : 2 * n, : 2 * n] = rj[:, : 2 * n]
+                if self.timed:
+                    dr_dz[n : 2 * n, 2 * n] = rj[:, 2 * n + 2 * nu]
+                    dr_dz[2 * n, 2 * n] = 1.0
+                dr_du = np.zeros((m, nu))
+                dr_du[n : 2 * n] = rj[:, 2 * n : 2 * n + nu]
+                dr_dud = np.zeros((m, nu))
+                dr_dud[n : 2 * n] = rj[:, 2 * n + nu : 2 * n + 2 * nu]
+                step_z = dr_dz @ fz
+                step_u = dr_dz @ fu + dr_du
                 dz_dx = step_z @ dz_dx
                 dz_dup = step_z @ dz_dup
-                dz_dw = [step_z @ m for m in dz_dw] + [np.hstack([step_u, dr_dud])]
+                dz_dw = [step_z @ mat for mat in dz_dw] + [np.hstack([step_u, dr_dud])]
             z = np.concatenate([fl.q, rr.qd_plus])
+            clock = t_hit
             start = fl.guard
         keep = self._keep if self.section is not None else list(range(2 * n))
-        out.x = z[keep]
+        rows = keep + ([2 * n] if self.timed else [])
+        out.x = np.concatenate([z[keep], [self.phase(clock, pv)] if self.timed else []])
         if jacobian:
-            out.jac_x = dz_dx[keep]
-            out.jac_u_prev = dz_dup[keep]
-            out.jac_controls = [m[keep] for m in dz_dw]
+            out.jac_x = dz_dx[rows]
+            out.jac_u_prev = dz_dup[rows]
+            out.jac_controls = [mat[rows] for mat in dz_dw]
         return out
 
-    def simultaneous_law(
-        self, guards: tuple[str, ...]
-    ) -> Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
-        """(q, q_dot^-, u, u_dot, p) -> (q_dot^+, normal impulses) of the stacked law of ``guards``
-        (:func:`derive.impact.derive_simultaneous_reset`), derived once per set of guards."""
+    def simultaneous_law(self, guards: tuple[str, ...]) -> Callable[..., tuple[np.ndarray, np.ndarray]]:
+        """(q, q_dot^-, u, u_dot, p[, t]) -> (q_dot^+, normal impulses) of the stacked law of ``guards``
+        (:func:`derive.impact.derive_simultaneous_reset`), derived once per set of guards (t: the
+        impact time of a time-dependent model)."""
         if guards not in self._simultaneous:
             from derive.impact import derive_simultaneous_reset
 
@@ -786,21 +927,24 @@ class PoincareMap:
             n = self.n
 
             def evaluate(
-                q: np.ndarray, qd: np.ndarray, u: np.ndarray, ud: np.ndarray, p: np.ndarray
+                q: np.ndarray, qd: np.ndarray, u: np.ndarray, ud: np.ndarray, p: np.ndarray, t: float = 0.0
             ) -> tuple[np.ndarray, np.ndarray]:
-                v = np.asarray(fn(*q, *qd, *u, *ud, *p), dtype=float).reshape(-1)
+                tt = (t,) if law.time else ()
+                v = np.asarray(fn(*q, *qd, *u, *ud, *tt, *p), dtype=float).reshape(-1)
                 return v[:n], v[n:]
 
             self._simultaneous[guards] = evaluate
         return self._simultaneous[guards]
 
-    def _start_guard(self, z: np.ndarray, u_prev: np.ndarray, p: np.ndarray) -> str | PoincareResult:
+    def _start_guard(self, z: np.ndarray, u_prev: np.ndarray, p: np.ndarray, t: float = 0.0) -> str | PoincareResult:
         n = self.n
         if self.section is not None:
             name = self.section.guard
         else:
             on = [
-                g.name for g in self.model.guards if on_guard(self.flight.guard_value(g.name, z[:n], u_prev, p), z[:n])
+                g.name
+                for g in self.model.guards
+                if on_guard(self.flight.guard_value(g.name, z[:n], u_prev, p, t), z[:n])
             ]
             if not on:
                 return PoincareResult(
@@ -808,8 +952,7 @@ class PoincareMap:
                     f"the state is off the section: it lies on no guard (|h| / (1 + max|q|) >= {GUARD_TOL:.3g})",
                 )
             name = on[0]
-        a = self.flight._dh[name](*z[:n], *u_prev, *p).reshape(-1)
-        rate = float(a @ z[n:])
+        rate = self.flight.guard_rate(name, z[:n], z[n:], u_prev, p, t)
         # Clearly entering the guard is off the section; a tangent state (|dh(q_dot)| within the
         # grazing tolerance, derive.tolerances) is on it and its flight is GRAZING.
         if not rate < GRAZING_TOL * (1.0 + abs(rate)):

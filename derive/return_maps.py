@@ -75,7 +75,7 @@ import sympy as sp
 
 from derive import integrate
 from derive import poincare as _poincare
-from derive.errors import ModelError
+from derive.errors import ModelError, UnsupportedModelError
 from derive.evaluate import NO_IMPACT, OK
 from derive.model import ImpactModel
 from derive.orbits import (
@@ -230,6 +230,14 @@ class FullSection:
             for name in sequence:
                 if name not in names:
                     raise ModelError(f"unknown guard {name!r} in the sequence; guards are {names}", model=model.name)
+        if model.time is not None:
+            raise UnsupportedModelError(
+                "the full-state section of a time-dependent model (guards, forms or forces in t) is not supported "
+                "yet; use the reduced section on a guard, whose state ends with the phase",
+                model=model.name,
+                part="the time t",
+                source=model.source,
+            )
         self.model = model
         self.sequence = list(sequence) if sequence is not None else None
         self.poincare = PoincareMap(model, None, t_max=t_max)

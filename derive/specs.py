@@ -238,6 +238,14 @@ def model_specs(model: ImpactModel) -> list[FunctionSpec]:
 
 
 def _model_specs(model: ImpactModel) -> list[FunctionSpec]:
+    if model.time is not None:
+        raise UnsupportedModelError(
+            "the time t in guards, constraint forms or forces is not supported by the generated C and CasADi code "
+            "yet; the Python API (derive.poincare.PoincareMap, impactgen stability --backend python) handles it",
+            model=model.name,
+            part="the time t",
+            source=model.source,
+        )
     specs = [tolerances_spec(model), eom_spec(model), energy_spec(model)]
     for g in model.guards:
         specs.append(guard_h_spec(model, g.name))

@@ -244,8 +244,9 @@ def reset_law(law: ResetLaw, model: ImpactModel, fmt: ShowFormat | None = None) 
             f"  reset (Newton's restitution law, {what}: dh(q_dot^+) + b = -e (dh(q_dot^-) + b), "
             f"e = {fmt(law.restitution)}; impulse along dh{' and the lifted forms' if law.kind == 'constrained' else ''}):"
         ]
-    out.append(f"    impact condition  sigma^- = dh(q_dot) + h_u u_dot = {fmt(law.approach_rate)} > 0")
-    out.append(f"    guard rate        b = h_u u_dot = {fmt(law.guard_rate)}")
+    rate = "h_u u_dot + h_t" if law.time else "h_u u_dot"
+    out.append(f"    impact condition  sigma^- = dh(q_dot) + {rate} = {fmt(law.approach_rate)} > 0")
+    out.append(f"    guard rate        b = {rate} = {fmt(law.guard_rate)}")
     for sv in law.solves:
         cols = "dh^T | C^T" if sv.k > 1 else "dh^T"
         out.append(
@@ -337,6 +338,13 @@ def show(model: ImpactModel, *, full: bool = False) -> str:
     out.append("coordinates q:  " + ", ".join(c.name for c in model.coordinates))
     out.append("velocities:     " + ", ".join(v.name for v in model.velocities))
     out.append("controls u:     " + (", ".join(c.name for c in model.controls) or "(none)"))
+    if model.time is not None:
+        period = (
+            f"period T = {fmt(model.period)}: the Poincaré maps carry the phase t mod T, in [-T/2, T/2)"
+            if model.period is not None
+            else "no period declared: the Poincaré maps carry the absolute time t"
+        )
+        out.append(f"time t:         guards, constraint forms or forces depend on it; {period}")
     out.append("parameters p:")
     for p in model.parameters:
         out.append(f"    {p.name} = {model.defaults[p]!r}")
@@ -350,7 +358,9 @@ def show(model: ImpactModel, *, full: bool = False) -> str:
         out.append(f"  not conserved in flight: dE/dt = q_dot^T Q = {fmt(mech.power)}")
     out.append("")
     acts = any(e.free_symbols & set(model.controls) for e in mech.applied_forces)
-    rhs = "0" if mech.is_conservative else ("Q(q, q_dot, u)" if acts else "Q(q, q_dot)")
+    timed = model.time is not None and any(model.time in e.free_symbols for e in mech.applied_forces)
+    args = ", ".join(["q", "q_dot"] + (["u"] if acts else []) + (["t"] if timed else []))
+    rhs = "0" if mech.is_conservative else f"Q({args})"
     out.append(f"equations of motion  M(q) q_ddot + c(q, q_dot) + grad V(q) = {rhs}:")
     out.append("  c(q, q_dot) = " + ("0" if all(e == 0 for e in mech.coriolis) else ""))
     if any(e != 0 for e in mech.coriolis):
@@ -372,6 +382,8 @@ def show(model: ImpactModel, *, full: bool = False) -> str:
         out.append("    dh/dq = [" + ", ".join(fmt(e) for e in g.dh) + "]")
         if g.dh_du.cols:
             out.append("    dh/du = [" + ", ".join(fmt(e) for e in g.dh_du) + "]")
+        if g.dh_dt != 0:
+            out.append(f"    dh/dt = {fmt(g.dh_dt)}   (the guard moves in time)")
         for k in range(g.constraints.rows):
             out.append(f"    constraint eta^{k + 1} = {_forms(g.constraints, k, model, fmt)}")
         law = derive_reset(model, g.name)

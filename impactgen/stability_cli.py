@@ -454,6 +454,11 @@ def _orbit_analysis(
         f"  energy along the run: {'conserved' if conserved else 'not conserved'} (max drift {drift:.2e}); "
         + ("the orbit is sought on the start's energy level" if conserved else "no conserved quantity is used")
         + ("" if model.mechanics.is_conservative else " (forces or damping act in flight: dE/dt = q_dot^T Q)")
+        + (
+            " (a guard moves in time: its impacts do work)"
+            if any(g.dh_dt != 0 for g in model.guards) and not conserved
+            else ""
+        )
     )
     ending = run.ending
     say(f"  simulated {len(traj.states) - 1} map steps: {'ok' if traj.ok else ending.summary}")

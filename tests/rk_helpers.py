@@ -18,8 +18,11 @@ from verify.reference import sample_impacts
 MODELS = Path(__file__).parent / "models"
 OK = codegen.STATUS["IMPACTGEN_OK"]
 
+#: The corpus models with a generated numerical flight (a model in the time t has no generated code yet).
 NUMERICAL = [
-    f.stem for f in sorted(MODELS.glob("*.toml")) if any(s.kind == "rk_flight" for s in model_specs(derive.load(f)))
+    f.stem
+    for f in sorted(MODELS.glob("*.toml"))
+    if derive.load(f).time is None and any(s.kind == "rk_flight" for s in model_specs(derive.load(f)))
 ]
 
 

@@ -146,7 +146,7 @@ GOOD = (MODELS / "damped_pendulum_wall.toml").read_text()
         (('dissipation = "c/2*th_dot**2"', 'dissipation = "c*th**2"'), ForceError, "does not depend on the velocities"),
         (('dissipation = "c/2*th_dot**2"', "dissipation = true"), SchemaError, "expected an expression string"),
         (('th = "tau"', 'phi = "tau"'), ForceError, "unknown coordinate 'phi'"),
-        (('th = "tau"', 'th = "tau*sin(t)"'), UnknownNameError, "the time t is not supported yet"),
+        (('dissipation = "c/2*th_dot**2"', 'dissipation = "c*cos(t)*th_dot**2"'), UnknownNameError, "time-dependent"),
         (('th = "tau"', 'th = "u_dot"'), UnknownNameError, "unknown name 'u_dot'"),
         (('th = "tau"', 'th = "log(-1 - th**2)"'), NumericRangeError, "not finite real numbers at any of 12"),
         (('[forces]\nth = "tau"\n', ""), None, None),

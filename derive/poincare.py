@@ -710,8 +710,10 @@ class PoincareMap:
 
     @property
     def section_components(self) -> list[int]:
-        """The indices in (q, q_dot) of the section state's components (all 2n without a section)."""
-        return list(self._keep) if self.section is not None else list(range(2 * self.n))
+        """The indices in (q, q_dot) of the section state's components (all 2n without a section),
+        and 2n, the clock, for a model in the time t (its full state is (q, q_dot, t))."""
+        base = list(self._keep) if self.section is not None else list(range(2 * self.n))
+        return base + ([2 * self.n] if self.timed else [])
 
     @property
     def state_names(self) -> list[str]:

@@ -119,6 +119,7 @@ class GuardImpact:
     jacobian: SolvedProgram
     rates: tuple[sp.Symbol, ...] = ()  # the model's control rates u_dot (the reset's ud)
     solves: tuple[RuntimeSolve, ...] = ()  # the reset's runtime solve (derive/linsolve.py), before qd_plus
+    ht: tuple[sp.Expr, ...] = ()  # a model in t: dh/dt, the guard's own motion (the saltation's rate)
 
 
 @dataclass(frozen=True)
@@ -157,6 +158,10 @@ class FunctionSpec:
             ``[forces]``, held over a flight), so the right-hand side reads u and the variational
             equations also differentiate with respect to u (columns 2n .. 2n + n_u of ``variational``),
             which the impact map integrates as the sensitivities S' = Df S + df/du.
+        timed: kind ``rk_flight``: the model reads the time t (issue 16 §2): the integrated state
+            carries the clock z[2n] = t (z' = (q_dot, q_ddot, 1)), the variational equations
+            differentiate with respect to it (column 2n, before the controls), the flight takes t0,
+            and the impact map's full state is (q, q_dot, t).
     """
 
     name: str
@@ -182,6 +187,7 @@ class FunctionSpec:
     impacts: tuple[GuardImpact, ...] = ()
     solves: tuple[RuntimeSolve, ...] = ()
     flow_controls: bool = False
+    timed: bool = False
 
     def with_batch(self) -> FunctionSpec:
         """The same spec, also emitted as a row-major batch function."""
@@ -195,7 +201,7 @@ class FunctionSpec:
 
 
 def _inputs(model: ImpactModel, names: str) -> tuple[Input, ...]:
-    """Standard inputs by letter: q, d (q_dot), m (qd_minus), u, r (u_dot), p."""
+    """Standard inputs by letter: q, d (q_dot), m (qd_minus), u, r (u_dot), t (the time), p."""
     table = {
         "q": Input("q", model.coordinates, f"({len(model.coordinates)}) coordinates"),
         "d": Input("qd", model.velocities, f"({len(model.velocities)}) velocities"),
@@ -203,6 +209,7 @@ def _inputs(model: ImpactModel, names: str) -> tuple[Input, ...]:
         "u": Input("u", model.controls, f"({len(model.controls)}) controls (NULL if none)"),
         "r": Input("ud", model.control_rates, f"({len(model.controls)}) control rates u_dot (NULL if none)"),
         "p": Input("p", model.parameters, f"({len(model.parameters)}) parameters"),
+        "t": Input("t", (model.time,) if model.time is not None else (), "(1) the time t"),
     }
     return tuple(table[c] for c in names)
 
@@ -238,19 +245,12 @@ def model_specs(model: ImpactModel) -> list[FunctionSpec]:
 
 
 def _model_specs(model: ImpactModel) -> list[FunctionSpec]:
-    if model.time is not None:
-        raise UnsupportedModelError(
-            "the time t in guards, constraint forms or forces is not supported by the generated C and CasADi code "
-            "yet; the Python API (derive.poincare.PoincareMap, impactgen stability --backend python) handles it",
-            model=model.name,
-            part="the time t",
-            source=model.source,
-        )
     specs = [tolerances_spec(model), eom_spec(model), energy_spec(model)]
     for g in model.guards:
         specs.append(guard_h_spec(model, g.name))
         specs.append(reset_spec(derive_reset(model, g.name), model).with_batch())
-    if not polynomial_guard_times(model, max_degree=MAX_POLY_DEGREE):
+    if model.time is not None or not polynomial_guard_times(model, max_degree=MAX_POLY_DEGREE):
+        # (a model in the time t always flies numerically: its functions read the clock)
         specs.append(rk_flight_spec(model))
     else:
         flow = ClosedFormFlow(model)
@@ -285,6 +285,17 @@ def tolerances_spec(model: ImpactModel) -> FunctionSpec:
     )
 
 
+def flow_reads_time(model: ImpactModel) -> bool:
+    """Whether the flight's equations of motion read the time t (a force in t): then
+    ``NAME_eom`` takes t after u."""
+    return model.time is not None and any(model.time in e.free_symbols for e in model.mechanics.forcing)
+
+
+def _time(model: ImpactModel) -> str:
+    """The input letter of the time for a model in t (after the controls and their rates), else ''."""
+    return "t" if model.time is not None else ""
+
+
 def flow_reads_controls(model: ImpactModel) -> bool:
     """Whether the flight's equations of motion read the controls (actuator inputs in ``[forces]``):
     then ``NAME_eom`` takes (q, qd, u, p) instead of (q, qd, p)."""
@@ -296,7 +307,9 @@ def eom_spec(model: ImpactModel) -> FunctionSpec:
     mech = model.mechanics
     acc = mech.accelerations
     n = len(model.coordinates)
-    ins = _inputs(model, "qdup" if flow_reads_controls(model) else "qdp")
+    ins = _inputs(
+        model, "qd" + ("u" if flow_reads_controls(model) else "") + ("t" if flow_reads_time(model) else "") + "p"
+    )
     if acc is None:
         # Dense M beyond the symbolic-solve size: M q_ddot = F solved numerically (Cholesky).
         return FunctionSpec(
@@ -335,7 +348,7 @@ def guard_h_spec(model: ImpactModel, guard: str) -> FunctionSpec:
     return FunctionSpec(
         name=f"{model.name}_{guard}_h",
         kind="expr",
-        inputs=_inputs(model, "qup"),
+        inputs=_inputs(model, "qu" + _time(model) + "p"),
         outputs=(Output("h", (g.h,), "(1) guard value; impacts happen when h reaches 0 from h < 0"),),
         doc=f"Guard function of '{guard}'.",
         equation="h(q, u) (paper 1, eq. 2)",
@@ -351,7 +364,7 @@ def reset_spec(law: ResetLaw, model: ImpactModel) -> FunctionSpec:
     return FunctionSpec(
         name=f"{model.name}_{law.guard}_reset",
         kind="expr",
-        inputs=_inputs(model, "qmurp"),
+        inputs=_inputs(model, "qmur" + _time(model) + "p"),
         outputs=(Output("qd_plus", tuple(law.qd_plus), f"({len(law.qd_plus)}) post-impact velocity, {ref}"),),
         doc=f"Reset law of guard '{law.guard}' ({law.kind}, {law.law} law). Returns IMPACTGEN_DOMAIN when the "
         "state is not on the guard (|h(q, u)| / (1 + max|q|) >= GUARD_TOL, see NAME_tolerances) and "
@@ -480,10 +493,12 @@ def rk_flight_spec(model: ImpactModel) -> FunctionSpec:
     n, n_u = len(model.coordinates), len(model.controls)
     acc = mech.accelerations
     flow_u = flow_reads_controls(model)
+    clock = (model.time,) if model.time is not None else ()
     ins = (
         Input("q0", model.coordinates, f"({n}) initial configuration"),
         Input("qd0", model.velocities, f"({n}) initial velocity"),
         Input("u", model.controls, f"({n_u}) controls, held constant (NULL if none)"),
+        *((Input("t0", clock, "(1) the start time t0 (the guards and forces read t)"),) if clock else ()),
         Input("p", model.parameters, f"({len(model.parameters)}) parameters"),
     )
     outs = (
@@ -508,12 +523,13 @@ def rk_flight_spec(model: ImpactModel) -> FunctionSpec:
         guard_h=tuple(g.h for g in model.guards),
         variational=forward_jacobian(
             list(acc) if acc is not None else [*mech.mass_matrix, *mech.forcing],
-            [*model.coordinates, *model.velocities, *(model.controls if flow_u else ())],
+            [*model.coordinates, *model.velocities, *clock, *(model.controls if flow_u else ())],
             "va",
         )
         if n <= IMPACT_MAP_MAX_N
         else None,
         flow_controls=flow_u,
+        timed=bool(clock),
         impacts=tuple(guard_impact(model, g.name) for g in model.guards) if n <= IMPACT_MAP_MAX_N else (),
     )
 
@@ -523,7 +539,8 @@ def guard_impact(model: ImpactModel, guard: str) -> GuardImpact:
     :func:`derive.impact.derive_reset`, written in q_dot as its pre-impact velocity)."""
     law = derive_reset(model, guard)
     g = model.guard(guard)
-    wrt = [*model.coordinates, *model.velocities, *model.controls, *model.control_rates]
+    clock = (model.time,) if model.time is not None else ()
+    wrt = [*model.coordinates, *model.velocities, *clock, *model.controls, *model.control_rates]
     return GuardImpact(
         guard=guard,
         checks=(
@@ -533,6 +550,7 @@ def guard_impact(model: ImpactModel, guard: str) -> GuardImpact:
         qd_plus=tuple(law.qd_plus),
         dh=tuple(sp.Matrix(g.dh)),
         hu=tuple(sp.diff(g.h, u) for u in model.controls),
+        ht=(g.dh_dt,) if clock else (),
         jacobian=solved_jacobian_program(list(law.qd_plus), wrt, law.solves, "rj", first_index=0),
         rates=tuple(model.control_rates),
         solves=law.solves,

@@ -35,7 +35,17 @@ from derive.linsolve import RuntimeSolve
 from derive.model import ImpactModel
 from derive.polyroots import MAX_ITERATIONS as POLY_ITERATIONS
 from derive.polyroots import MAX_POLY_DEGREE
-from derive.specs import RK_ATOL, RK_MAX_STEPS, RK_PROBE, RK_RTOL, RK_SAMPLES, RK_T_MAX, FunctionSpec, model_specs
+from derive.specs import (
+    RK_ATOL,
+    RK_MAX_STEPS,
+    RK_PROBE,
+    RK_RTOL,
+    RK_SAMPLES,
+    RK_T_MAX,
+    FunctionSpec,
+    flow_reads_time,
+    model_specs,
+)
 from derive.tolerances import GUARD_TOL
 from impactgen.output import compare, write_atomic  # re-exported: callers write through codegen
 
@@ -476,7 +486,8 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
             znames = {s_: f"z[{i}]" for i, s_ in enumerate((*q_syms, *qd_syms))}
             for a in spec.inputs[2:]:
                 for i, s_ in enumerate(a.symbols):
-                    znames[s_] = f"{a.name}[{i}]"
+                    # the time is the integrated state's clock z[2n] (the public flight sets it to t0)
+                    znames[s_] = f"z[{2 * n}]" if a.name == "t0" else f"{a.name}[{i}]"
             printer = CPrinter(znames)
             gblock = cse_block(list(spec.guard_h), printer, "g")
             extra_fields["guard_temps"], extra_fields["guard_code"] = gblock.temps, gblock.results
@@ -486,7 +497,9 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
             extra_fields["impact_map"] = spec.variational is not None
             extra_fields["nu"] = len(spec.inputs[2].symbols)
             extra_fields["flow_controls"] = spec.flow_controls
-            extra_fields["n_params"] = len(spec.inputs[3].symbols)
+            extra_fields["timed"] = spec.timed
+            extra_fields["nza"] = 2 * n + (1 if spec.timed else 0)  # (q, q_dot) and the clock
+            extra_fields["n_params"] = len(next(a for a in spec.inputs if a.name == "p").symbols)
             if spec.variational is not None:
                 extra_fields.update(_numerical_impact_fields(spec, znames, n))
         if spec.mass:
@@ -594,8 +607,9 @@ def _numerical_impact_fields(spec: FunctionSpec, znames: dict[sp.Symbol, str], n
     printer = CPrinter(names)
     var = spec.variational
     nz = 2 * n
-    # columns of the variational Jacobian: z = (q, q_dot), then u where the forcing reads it
-    ncol = nz + (len(spec.inputs[2].symbols) if spec.flow_controls else 0)
+    # columns of the variational Jacobian: z = (q, q_dot), the clock t (a model in t), then u where
+    # the forcing reads it
+    ncol = nz + (1 if spec.timed else 0) + (len(spec.inputs[2].symbols) if spec.flow_controls else 0)
     fields: dict[str, Any] = {
         "dacc_temps": [(str(s_), printer.doprint(e)) for s_, e in var.assignments],
         "dacc_code": [],
@@ -647,6 +661,7 @@ def _numerical_impact_fields(spec: FunctionSpec, znames: dict[sp.Symbol, str], n
                 "jac": [p.doprint(e) for e in prog.results],
                 "dh": [p.doprint(e) for e in gi.dh],
                 "hu": [p.doprint(e) for e in gi.hu],
+                "ht": [p.doprint(e) for e in gi.ht],
             }
         )
     fields["resets"] = resets
@@ -768,6 +783,7 @@ def render(model: ImpactModel) -> dict[str, bytes]:
         "hash": model.hash,
         "nq": len(model.coordinates),
         "nu": len(model.controls),
+        "timed": model.time is not None,
         "np": len(model.parameters),
         "coordinates": [c.name for c in model.coordinates],
         "controls": [c.name for c in model.controls],
@@ -788,6 +804,8 @@ def render(model: ImpactModel) -> dict[str, bytes]:
         "has_casadi_flow": any(s.kind == "rk_flight" and s.variational is not None for s in specs),
         # actuator inputs in [forces]: the eom and the flow read u (derive.specs.flow_reads_controls)
         "flow_controls": any(s.kind == "rk_flight" and s.flow_controls for s in specs),
+        # a force in the time t: the eom and the flow read it (derive.specs.flow_reads_time)
+        "flow_time": flow_reads_time(model),
         "dop853": dop853_tableau(),
         "rk_min_rtol": "100.0 * DBL_EPSILON",
         "rk_defaults": {
@@ -825,7 +843,13 @@ def render(model: ImpactModel) -> dict[str, bytes]:
             "casadi": importlib.metadata.version("casadi"),
             "jinja2": importlib.metadata.version("jinja2"),
         },
-        "abi": {"NQ": len(model.coordinates), "NU": len(model.controls), "NP": len(model.parameters), "status": STATUS},
+        "abi": {
+            "NQ": len(model.coordinates),
+            "NU": len(model.controls),
+            "NP": len(model.parameters),
+            **({"NZ": 2 * len(model.coordinates) + 1} if model.time is not None else {}),
+            "status": STATUS,
+        },
         "functions": [
             {
                 "name": s.name,

@@ -212,14 +212,22 @@ def _impact_map_section(
     def call(x: np.ndarray, jacobian: bool) -> tuple[np.ndarray, np.ndarray | None]:
         xs = reduced.full(np.asarray(x, dtype=float).reshape(-1))
         z = pm.lift(xs, zero, p)
+        if pm.timed:  # the full state (q, q_dot, t): the section state ends with the impact's phase
+            z = np.concatenate([z, xs[-1:]])
         res = compiled(z, zero, zero, p, target=target, options=options, jacobian=jacobian)
         if res.status != 0:
             raise MapFailure(f"{compiled.status_name(res.status)} (the compiled impact map, {model.name}_impact)")
-        x_next = res.z[rows][keep]
+        nxt = res.z[rows]
+        if pm.timed:
+            nxt[-1] = pm.phase(float(nxt[-1]), p)
+        x_next = nxt[keep]
         if not jacobian:
             return x_next, None
         assert res.J_z is not None
-        jac = res.J_z[rows, :] @ pm.lift_jacobian(xs, zero, p)
+        dz_dx = pm.lift_jacobian(xs, zero, p)
+        if pm.timed:
+            dz_dx = np.vstack([dz_dx, np.eye(1, pm.dim, pm.dim - 1)])
+        jac = res.J_z[rows, :] @ dz_dx
         return x_next, jac[idx]
 
     def step(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

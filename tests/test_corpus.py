@@ -75,7 +75,6 @@ class Plan:
 
 ZENO = "Zeno: the impacts accumulate"
 NO_REPEAT = "does not repeat with a period"
-NO_TIME_CODE = "the time t in guards, constraint forms or forces is not supported by the generated C"
 
 PLANS: dict[str, Plan] = {
     "wall_point_mass": Plan(why="no periodic orbit: after the wall it falls for ever"),
@@ -167,17 +166,16 @@ PLANS: dict[str, Plan] = {
     ),
     "vibrating_table": Plan(
         stability=("--start=0.9,0.015", "--bounces", "100"),
-        expect={"derive": NO_TIME_CODE, "verify": NO_TIME_CODE},
-        excluded={"build": "derive generates no code for t, so there is nothing to build"},
         stdout={
             "stability": (
                 "state (y_dot, t)",
                 "periodic orbit: period 1",
                 "point 0: y_dot = 0.981000, t = 0.016579",
                 "exponentially stable",
+                "evaluated by the generated C code",
             )
         },
-        why="issue 16 §2: a table moving in time (the phase is a state); no generated code for t yet",
+        why="issue 16 §2: a table moving in time (the phase is a state of its Poincaré map)",
     ),
     "ball_drag_floor": Plan(
         why="issue 16 §1: quadratic drag; the bounces decay towards rest on the floor (y_dot -> 0), "

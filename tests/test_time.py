@@ -20,6 +20,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
 import sympy as sp
@@ -27,15 +28,18 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 import derive
-from derive.errors import UnsupportedModelError
 from derive.impact import derive_reset
 from derive.orbits import find_periodic_orbit, poincare_step
 from derive.poincare import FlightEvaluator, PoincareMap
-from derive.specs import model_specs
+from impactgen import codegen, compiled
+from verify.agreement import casadi_module
+from verify.cbuild import compiler
 from verify.vibrating_table import PeriodOne, holmes_period_one, period_one
 
 MODELS = Path(__file__).parent / "models"
 TABLE = MODELS / "vibrating_table.toml"
+OK = codegen.STATUS["IMPACTGEN_OK"]
+needs_cc = pytest.mark.skipif(compiler() is None, reason="no C compiler")
 
 OSCILLATOR = """
 name = "forced_stop"
@@ -134,9 +138,25 @@ def test_the_guards_motion_enters_newtons_law() -> None:
         assert fn(th, wd, t, *wall.parameter_values) == pytest.approx(want, rel=1e-12)
 
 
-def test_the_generated_code_refuses_time_in_one_line() -> None:
-    with pytest.raises(UnsupportedModelError, match="the time t in guards, constraint forms or forces"):
-        model_specs(derive.load(TABLE))
+@needs_cc
+def test_the_generated_functions_read_the_time() -> None:
+    """The generated ABI of a model in t: the guard and the reset take t after u_dot, the flight
+    takes t0, the impact map's full state is (q, q_dot, t) (NAME_NZ = 2 NQ + 1); the C reset
+    against Newton's law written by hand."""
+    model = derive.load(TABLE)
+    lib = compiled.library(model)
+    assert lib.manifest["abi"]["NZ"] == 3
+    fns = lib.functions
+    assert [a["name"] for a in fns["vibrating_table_table_reset"]["inputs"]] == ["q", "qd_minus", "u", "ud", "t", "p"]
+    assert [a["name"] for a in fns["vibrating_table_table_h"]["inputs"]] == ["q", "u", "t", "p"]
+    assert [a["name"] for a in fns["vibrating_table_flight"]["inputs"]] == ["q0", "qd0", "u", "t0", "p"]
+    p = _params(model)
+    t, vm = 0.37, -1.1
+    y = p["A"] * math.sin(p["omega"] * t)
+    big_v = p["A"] * p["omega"] * math.cos(p["omega"] * t)
+    out = lib.call("vibrating_table_table_reset", [y], [vm], [], [], [t], model.parameter_values)
+    assert out.status == OK
+    assert out.outputs["qd_plus"][0] == pytest.approx(big_v - p["e"] * (vm - big_v), rel=1e-14)
 
 
 # ------------------------------------------------------------------------------------- flights
@@ -191,6 +211,30 @@ def test_a_forced_flight_from_t0_against_scipy() -> None:
             dz[k] = h
             fd = (hand(z0 + dz, t0)[1] - hand(z0 - dz, t0)[1]) / (2 * h)
             np.testing.assert_allclose(res.jac_z[:, k], fd, rtol=1e-6, atol=1e-6)
+        if compiler() is None:
+            continue
+        # The compiled impact map on (x, x_dot, t): the flight, the stop's Newton law, and J_z's
+        # last column d z_next / d t0 (the clock row: d t_hit / d t0 = 1 + d t* / d t0).
+        c = compiled.impact_map(model)(np.concatenate([z0, [t0]]), [], [], pv, jacobian=True)
+        assert c.status == OK and c.J_z is not None
+        np.testing.assert_allclose(c.z, [z1[0], -p["e"] * z1[1], t_hit], atol=1e-9)
+        want_t0 = np.array([(zp[0] - zm[0]) / (2 * h), -p["e"] * (zp[1] - zm[1]) / (2 * h), (tp - tm) / (2 * h)])
+        np.testing.assert_allclose(c.J_z[:, 2], want_t0, rtol=1e-6, atol=1e-6)
+
+
+def test_the_casadi_flow_from_t0(tmp_path: Path) -> None:
+    """CasADi's NAME_flow(T, z0, u, t0, p) where the forces read t, against SciPy from t0."""
+    model = derive.loads(OSCILLATOR)
+    out = tmp_path / model.name
+    codegen.write_atomic(codegen.render(model), out)
+    flow = casadi_module(out, model.name).functions()[f"{model.name}_flow"]
+    assert flow.name_in() == ["T", "z0", "u", "t0", "p"]
+    rhs = _oscillator_rhs(_params(model))
+    z0 = np.array([0.1, -0.4])
+    for t0, dur in ((0.0, 0.8), (1.3, 0.5), (-2.0, 1.1)):
+        got = np.array(flow(dur, z0, ca.DM.zeros(0, 1), t0, model.parameter_values)).ravel()
+        sol = solve_ivp(rhs, (t0, t0 + dur), z0, method="DOP853", rtol=1e-13, atol=1e-13)
+        assert np.max(np.abs(got - sol.y[:, -1])) <= 1e-8
 
 
 def test_the_oscillators_phase_map_against_a_hand_written_one() -> None:
@@ -276,6 +320,16 @@ def test_the_table_map_against_a_hand_written_one() -> None:
             dx[k] = h
             fd = (hand(x + dx) - hand(x - dx)) / (2 * h)
             np.testing.assert_allclose(res.jac_x[:, k], fd, rtol=2e-6, atol=2e-6)
+    if compiler() is None:
+        return
+    rc = compiled.poincare_step(model, backend="c")  # the generated impact map on (y, y_dot, t)
+    assert rc.backend == "c" and rc.names == ["y_dot", "t"]
+    for x in (np.array([0.9, 0.01]), np.array([2.3, 0.08])):
+        x1, jac = rc.step(x)
+        res = pm(x, [], [([], [])], jacobian=True)
+        assert res.x is not None and res.jac_x is not None
+        np.testing.assert_allclose(x1, hand(x), rtol=1e-10, atol=1e-11)
+        np.testing.assert_allclose(jac, res.jac_x, rtol=1e-8, atol=1e-9)
 
 
 @pytest.fixture(scope="module")
@@ -422,7 +476,7 @@ def test_below_the_threshold_there_is_no_period_one_orbit(closed_forms: tuple[de
 
 
 def test_stability_cli_on_the_vibrating_table() -> None:
-    """``impactgen stability`` on a time-dependent model: the Python map with the phase, the
+    """``impactgen stability`` on a time-dependent model: the compiled map with the phase, the
     period-one orbit, its multipliers (modulus e each) and the verdict."""
     out = subprocess.run(
         [sys.executable, "-m", "impactgen", "stability", str(TABLE), "--start", "0.9,0.015", "--bounces", "300"],
@@ -436,6 +490,7 @@ def test_stability_cli_on_the_vibrating_table() -> None:
     assert "moduli 0.500000, 0.500000" in out.stdout
     assert "verdict: exponentially stable" in out.stdout
     assert "a guard moves in time" in out.stdout
+    assert "evaluated by the generated C code" in out.stdout or compiler() is None
 
 
 def test_the_printed_closed_forms(capsys: pytest.CaptureFixture[str]) -> None:

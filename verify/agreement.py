@@ -248,7 +248,9 @@ def check_model(
 
     def impacts_batch(guard: str, k: int) -> list:
         if (guard, k) not in cache:
-            cache[(guard, k)] = sample_impacts(model, guard, n_states, seed=seed + 7919 * k)
+            cache[(guard, k)] = sample_impacts(
+                model, guard, n_states, seed=seed + 7919 * k, with_time=model.time is not None
+            )
         return cache[(guard, k)]
 
     impacts = {g.name: impacts_batch(g.name, 0) for g in model.guards}
@@ -277,14 +279,15 @@ def check_model(
             if name.endswith("_reset"):
                 assert guard is not None
                 raw = RawModel(model, guard)
-                for q, v, u, ud in impacts[guard]:
-                    args = [q, v, u, ud, p]
+                for q, v, u, ud, *clock in impacts[guard]:  # (and the impact time t, a model in t)
+                    args = [q, v, u, ud, *clock, p]
                     ref_mp = np.array([float(x) for x in mp(np.concatenate(args))])
                     c = lib.call(name, *args)
                     assert c.status == OK
                     e_c = max(e_c, _rel(_flat(c.outputs), ref_mp))
                     e_ca = max(e_ca, _rel(_casadi_call(cas[name], args), ref_mp))
-                    vp, _, _ = reference_reset(raw, q, v, u, ud, p)  # the law the guard declares
+                    t_hit = float(clock[0][0]) if clock else 0.0
+                    vp, _, _ = reference_reset(raw, q, v, u, ud, p, t_hit)  # the law the guard declares
                     e_ref = max(e_ref, _rel(vp, ref_mp))
                     count += 1
                 record(

@@ -75,7 +75,7 @@ from derive.evaluate import OK, ResetEvaluator
 from derive.impact import derive_reset
 from derive.model import ImpactModel
 from derive.size import lambdify_cse
-from derive.specs import FunctionSpec
+from derive.specs import FunctionSpec, flow_reads_time
 from impactgen.codegen import STATUS
 from verify.agreement import DPS, TOL, TOL_CVODES, TOL_FD, TOL_SCIPY, Agreement, _casadi_call, _flat, _rel
 from verify.cbuild import CLibrary, ImpactMap, ImpactResult
@@ -119,21 +119,28 @@ class ScipyReference:
         mech = model.mechanics
         self.n = len(model.coordinates)
         self.p = p
-        args = [*model.coordinates, *model.velocities, *model.controls, *model.parameters]
+        # A model in the time t: the state carries the clock, z = (q, q_dot, t), t' = 1.
+        self.timed = model.time is not None
+        tt = [model.time] if model.time is not None else []
+        args = [*model.coordinates, *model.velocities, *tt, *model.controls, *model.parameters]
         self._mf = sp.lambdify(args, [*mech.mass_matrix, *mech.forcing], cse=lambdify_cse)
         self._h = [sp.lambdify(args, g.h) for g in model.guards]
-        self._rate = [sp.lambdify(args, (sp.Matrix(g.dh) * sp.Matrix(model.velocities))[0, 0]) for g in model.guards]
+        self._rate = [
+            sp.lambdify(args, (sp.Matrix(g.dh) * sp.Matrix(model.velocities))[0, 0] + g.dh_dt) for g in model.guards
+        ]
         self.resets = [ResetEvaluator(derive_reset(model, g.name), p) for g in model.guards]
 
     def rhs(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
         n = self.n
         v = np.asarray(self._mf(*z, *u, *self.p), dtype=float)
-        return np.concatenate([z[n:], np.linalg.solve(v[: n * n].reshape(n, n), v[n * n :])])
+        acc = np.linalg.solve(v[: n * n].reshape(n, n), v[n * n :])
+        return np.concatenate([z[n : 2 * n], acc, [1.0] if self.timed else []])
 
     def h(self, k: int, z: np.ndarray, u: np.ndarray) -> float:
         return float(self._h[k](*z, *u, *self.p))
 
     def rate(self, k: int, z: np.ndarray, u: np.ndarray) -> float:
+        """The guard's rate along the motion, dh(q_dot) (+ h_t)."""
         return float(self._rate[k](*z, *u, *self.p))
 
     def flow(self, z0: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
@@ -170,10 +177,11 @@ class ScipyReference:
 
     def reset(self, hit: Hit, u: np.ndarray, ud: np.ndarray) -> Impact | None:
         t, z, k = hit
-        r = self.resets[k](z[: self.n], z[self.n :], u, ud)
+        n = self.n
+        r = self.resets[k](z[:n], z[n : 2 * n], u, ud, t=float(z[2 * n]) if self.timed else 0.0)
         if r.status != OK or r.qd_plus is None:
             return None
-        return np.concatenate([z[: self.n], r.qd_plus]), t, k
+        return np.concatenate([z[:n], r.qd_plus, z[2 * n :]]), t, k
 
     def impact(self, z0: np.ndarray, u: np.ndarray, ud: np.ndarray) -> Impact | None:
         hit = self.flight(z0, u)
@@ -182,7 +190,7 @@ class ScipyReference:
     def well_conditioned(self, hit: Hit, u: np.ndarray) -> bool:
         """Within T_COMPARE and clearly crossing (the hit time is well conditioned)."""
         t, z, k = hit
-        return t <= T_COMPARE and self.rate(k, z, u) >= MIN_RATE * (1.0 + float(np.max(np.abs(z[self.n :]))))
+        return t <= T_COMPARE and self.rate(k, z, u) >= MIN_RATE * (1.0 + float(np.max(np.abs(z[self.n : 2 * self.n]))))
 
 
 @dataclass
@@ -208,15 +216,22 @@ def post_impact_starts(
         # u_dot = 0 at the start's impact: a moving guard's reset separates in (q_dot, u_dot), and
         # the flight holds u (u_dot = 0) from there.
         draws = [
-            sample_impacts(model, g, max(count, 4), seed=seed + 7919 * batch + 104729 * gi, moving=False)
+            sample_impacts(
+                model,
+                g,
+                max(count, 4),
+                seed=seed + 7919 * batch + 104729 * gi,
+                moving=False,
+                with_time=model.time is not None,
+            )
             for gi, g in enumerate(guards)
         ]
         for row in zip(*draws, strict=True):  # the guards in turn
-            for gi, (q, vm, u, ud) in enumerate(row):
-                r = ref.resets[gi](q, vm, u, ud)
+            for gi, (q, vm, u, ud, *clock) in enumerate(row):
+                r = ref.resets[gi](q, vm, u, ud, t=float(clock[0][0]) if clock else 0.0)
                 if r.status != OK or r.qd_plus is None:
                     continue
-                z = np.concatenate([q, r.qd_plus])
+                z = np.concatenate([q, r.qd_plus, *clock])  # (and the clock, a model in t)
                 if any(ref.h(k, z, u) >= 0.0 for k in range(len(guards)) if k != gi):
                     continue  # beyond another guard
                 hit = ref.flight(z, u)
@@ -414,9 +429,11 @@ def check_rk_flight(
     say(spec.name)
     flight = _Worst([f"c vs {SCIPY}"])
     for s in starts:
-        c = lib.call(spec.name, s.z[:n], s.z[n:], s.u, p)
+        clock = [s.z[2 * n :]] if ref.timed else []  # the start time t0 of a model in t
+        c = lib.call(spec.name, s.z[:n], s.z[n : 2 * n], s.u, *clock, p)
         t, zh, k = s.hit
-        flight.add({f"c vs {SCIPY}": _error(c.status, c.guard, _flat(c.outputs), np.concatenate([[t], zh]), k)})
+        want = np.concatenate([[t], zh[: 2 * n]])
+        flight.add({f"c vs {SCIPY}": _error(c.status, c.guard, _flat(c.outputs), want, k)})
     rows = [flight.row(model, spec.name, ["c", SCIPY], {f"c vs {SCIPY}": TOL_SCIPY})]
     if lib.functions[spec.name].get("impact_map"):
         rows += _impact_rows(model, ImpactMap(lib), ref, starts, min(n_states, JACOBIAN_STATES), p, say)
@@ -425,10 +442,13 @@ def check_rk_flight(
         say(flow)
         key = f"casadi vs {SCIPY_FLOW}"
         worst = _Worst([key])
+        reads_t = flow_reads_time(model)
         for s in starts:
             t = float(rng.uniform(0.2, 0.9)) * s.hit[0]
-            got = np.array(cas[flow](t, s.z, s.u, p), dtype=float).ravel()
-            worst.add({key: _rel(got, ref.flow(s.z, s.u, t))})
+            z0, t0 = s.z[: 2 * n], s.z[2 * n :]
+            args = (t, z0, s.u, t0, p) if reads_t else (t, z0, s.u, p)
+            got = np.array(cas[flow](*args), dtype=float).ravel()
+            worst.add({key: _rel(got, ref.flow(s.z, s.u, t)[: 2 * n])})
         rows.append(worst.row(model, flow, ["casadi-cvodes", SCIPY_FLOW], {key: TOL_CVODES}))
     return rows
 

@@ -290,6 +290,8 @@ class ImpactMap:
             )
         abi = lib.manifest["abi"]
         self.n, self.nu, self.np = int(abi["NQ"]), int(abi["NU"]), int(abi["NP"])
+        #: the full state's size: (q, q_dot), and the time t for a model that reads it (NAME_NZ)
+        self.nz = int(abi.get("NZ", 2 * self.n))
         self.lib = lib
         dptr, iptr = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
         opt = ctypes.POINTER(FlightOptions)
@@ -309,7 +311,7 @@ class ImpactMap:
         return names.get(int(status), f"status {status}")
 
     def _arrays(self, z: npt.ArrayLike, u: npt.ArrayLike, ud: npt.ArrayLike, p: npt.ArrayLike, rows: int = 1) -> list:
-        sizes = {"z": 2 * self.n, "u": rows * self.nu, "ud": rows * self.nu, "p": self.np}
+        sizes = {"z": self.nz, "u": rows * self.nu, "ud": rows * self.nu, "p": self.np}
         out = []
         for name, value in (("z", z), ("u", u), ("ud", ud), ("p", p)):
             arr = np.ascontiguousarray(np.asarray(value, dtype=np.float64).reshape(-1))
@@ -334,7 +336,7 @@ class ImpactMap:
     ) -> ImpactResult:
         """One impact: the flight from z to the first guard (``target``: that guard, -1 any), then its reset."""
         ins = self._arrays(z, u, ud, p)
-        nz = 2 * self.n
+        nz = self.nz
         z_next, t, guard = np.full(nz, np.nan), np.full(1, np.nan), ctypes.c_int(-1)
         opt = ctypes.byref(options) if options is not None else None
         if not jacobian:
@@ -368,9 +370,9 @@ class ImpactMap:
         options: FlightOptions | None = None,
         jacobian: bool = False,
     ) -> list[ImpactResult]:
-        """``NAME_impact_batch`` (``jacobian``: ``NAME_impact_jac_batch``) on rows: z (k x 2 NQ), u and
+        """``NAME_impact_batch`` (``jacobian``: ``NAME_impact_jac_batch``) on rows: z (k x NZ), u and
         ud (k x NU); one result per row, each with its own status."""
-        nz, nu = 2 * self.n, self.nu
+        nz, nu = self.nz, self.nu
         zs = np.ascontiguousarray(np.asarray(z, dtype=np.float64).reshape(-1, nz))
         k = zs.shape[0]
         us = np.ascontiguousarray(np.asarray(u, dtype=np.float64).reshape(k * nu))
@@ -438,7 +440,7 @@ class ImpactMap:
         """k impacts through ``guards`` (-1: any) with k rows of (u, ud): (status, z_final, J_z, total time)."""
         k = len(guards)
         ins = self._arrays(z, u, ud, p, rows=k)
-        nz = 2 * self.n
+        nz = self.nz
         g = np.ascontiguousarray(np.asarray(guards, dtype=np.intc))
         z_final, t = np.full(nz, np.nan), np.full(1, np.nan)
         jz = np.full(nz * nz, np.nan) if jacobian else np.zeros(0)

@@ -34,36 +34,45 @@ from derive.model import ImpactModel
 class Raw:
     mass: np.ndarray  # (n, n)
     a: np.ndarray  # (n,) dh
-    b: float  # h_u . u_dot
+    b: float  # h_u . u_dot (+ h_t for a guard in the time t)
     forms: np.ndarray  # (k, n)
 
 
 class RawModel:
-    """Lambdified raw model data (mass matrix, dh, h_u, constraint forms) for one guard."""
+    """Lambdified raw model data (mass matrix, dh, h_u, h_t, constraint forms) for one guard; a
+    model in the time t (issue 16 §2) takes t after the controls."""
 
     def __init__(self, model: ImpactModel, guard: str) -> None:
         g = model.guard(guard)
         self.model, self.guard = model, g
-        args = [*model.coordinates, *model.controls, *model.parameters]
+        self.timed = model.time is not None
+        tt = [model.time] if model.time is not None else []
+        args = [*model.coordinates, *model.controls, *tt, *model.parameters]
         self.n, self.k, self.nu = len(model.coordinates), g.constraints.rows, len(model.controls)
         self._m = sp.lambdify(args, model.mechanics.mass_matrix)
         self._a = sp.lambdify(args, g.dh)
         self._hu = sp.lambdify(args, g.dh_du) if self.nu else None
+        self._ht = sp.lambdify(args, g.dh_dt) if self.timed else None
         self._c = sp.lambdify(args, g.constraints) if self.k else None
         self._h = sp.lambdify(args, g.h)
         self._e = sp.lambdify([*model.coordinates, *model.velocities, *model.parameters], model.mechanics.energy)
         self._rest = None if g.restitution is None else sp.lambdify(list(model.parameters), g.restitution)
 
-    def at(self, q: np.ndarray, u: np.ndarray, ud: np.ndarray, p: np.ndarray) -> Raw:
-        args = (*q, *u, *p)
+    def _args(self, q: np.ndarray, u: np.ndarray, p: np.ndarray, t: float) -> tuple[float, ...]:
+        return (*q, *u, *((t,) if self.timed else ()), *p)
+
+    def at(self, q: np.ndarray, u: np.ndarray, ud: np.ndarray, p: np.ndarray, t: float = 0.0) -> Raw:
+        args = self._args(q, u, p, t)
         mass = np.asarray(self._m(*args), dtype=float).reshape(self.n, self.n)
         a = np.asarray(self._a(*args), dtype=float).reshape(self.n)
         b = float(np.asarray(self._hu(*args), dtype=float).reshape(self.nu) @ ud) if self._hu else 0.0
+        if self._ht is not None:
+            b += float(self._ht(*args))
         forms = np.asarray(self._c(*args), dtype=float).reshape(self.k, self.n) if self._c else np.zeros((0, self.n))
         return Raw(mass, a, b, forms)
 
-    def h(self, q: np.ndarray, u: np.ndarray, p: np.ndarray) -> float:
-        return float(self._h(*q, *u, *p))
+    def h(self, q: np.ndarray, u: np.ndarray, p: np.ndarray, t: float = 0.0) -> float:
+        return float(self._h(*self._args(q, u, p, t)))
 
     def energy(self, q: np.ndarray, qd: np.ndarray, p: np.ndarray) -> float:
         return float(self._e(*q, *qd, *p))
@@ -159,10 +168,17 @@ def solve_impulse(
 
 
 def reference_reset(
-    raw_model: RawModel, q: np.ndarray, qd_minus: np.ndarray, u: np.ndarray, u_dot: np.ndarray, p: np.ndarray
+    raw_model: RawModel,
+    q: np.ndarray,
+    qd_minus: np.ndarray,
+    u: np.ndarray,
+    u_dot: np.ndarray,
+    p: np.ndarray,
+    t: float = 0.0,
 ) -> tuple[np.ndarray, float, np.ndarray]:
-    """:func:`solve_impulse` for the law the guard declares (energy, or Newton with its e at p)."""
-    return solve_impulse(raw_model.at(q, u, u_dot, p), qd_minus, raw_model.restitution(p))
+    """:func:`solve_impulse` for the law the guard declares (energy, or Newton with its e at p);
+    ``t``: the impact time of a guard in t."""
+    return solve_impulse(raw_model.at(q, u, u_dot, p, t), qd_minus, raw_model.restitution(p))
 
 
 @dataclass
@@ -221,16 +237,31 @@ def solve_simultaneous(
 
 
 def sample_impacts(
-    model: ImpactModel, guard: str, count: int, *, seed: int, moving: bool = True, u_scale: float = 0.4
-) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
-    """Seeded approaching states (q, qd_minus, u, u_dot) on the guard at default parameters."""
+    model: ImpactModel,
+    guard: str,
+    count: int,
+    *,
+    seed: int,
+    moving: bool = True,
+    u_scale: float = 0.4,
+    with_time: bool = False,
+) -> list[tuple[np.ndarray, ...]]:
+    """Seeded approaching states (q, qd_minus, u, u_dot) on the guard at default parameters; with
+    ``with_time`` (required for a model in the time t) (q, qd_minus, u, u_dot, t), t drawn over one
+    declared period (else [0, 1)) and the guard's own rate h_t in the approach condition."""
+    if model.time is not None and not with_time:
+        raise ValueError(f"model '{model.name}' reads the time t: sample its impacts with with_time=True")
     raw = RawModel(model, guard)
     p = np.array(model.parameter_values)
     rng = np.random.default_rng(seed)
     g = model.guard(guard)
-    args = [*model.coordinates, *model.controls, *model.parameters]
+    tt = [model.time] if model.time is not None else []
+    args = [*model.coordinates, *model.controls, *tt, *model.parameters]
     gf = sp.lambdify(args, g.dh)
-    out: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
+    span = 1.0
+    if model.period is not None:
+        span = float(sp.sympify(model.period).xreplace(dict(model.defaults)))
+    out: list[tuple[np.ndarray, ...]] = []
     n, nu = raw.n, raw.nu
     attempts = 0
     while len(out) < count:
@@ -238,22 +269,24 @@ def sample_impacts(
         assert attempts < 50 * count, "could not sample approaching states"
         u = rng.uniform(-u_scale, u_scale, nu)
         q0 = rng.uniform(-1.0, 1.0, n)
+        t = float(rng.uniform(0.0, span)) if with_time else 0.0
+        targ = (t,) if tt else ()
 
-        def hq(x: np.ndarray, u: np.ndarray = u) -> float:
-            return raw.h(x, u, p)
+        def hq(x: np.ndarray, u: np.ndarray = u, t: float = t) -> float:
+            return raw.h(x, u, p, t)
 
-        def gq(x: np.ndarray, u: np.ndarray = u) -> np.ndarray:
-            return np.asarray(gf(*x, *u, *p), dtype=float).reshape(-1)
+        def gq(x: np.ndarray, u: np.ndarray = u, targ: tuple[float, ...] = targ) -> np.ndarray:
+            return np.asarray(gf(*x, *u, *targ, *p), dtype=float).reshape(-1)
 
         q = sampling.project_to_zero_set(hq, gq, q0)
         if q is None or abs(hq(q)) > 1e-12:
             continue
         qd = rng.normal(size=n) * 2.0
         ud = rng.normal(size=nu) * 0.5 if moving else np.zeros(nu)
-        r = raw.at(q, u, ud, p)
+        r = raw.at(q, u, ud, p, t)
         if r.a @ qd + r.b <= 0.05:
             continue
-        out.append((q, qd, u, ud))
+        out.append((q, qd, u, ud, np.array([t])) if with_time else (q, qd, u, ud))
     return out
 
 

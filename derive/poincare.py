@@ -356,6 +356,7 @@ class FlightEvaluator:
         start_guard: str | None = None,
         jacobian: bool = False,
         t0: float = 0.0,
+        leaving: bool = False,
     ) -> FlightResult:
         """Fly from (q0, q_dot0) with controls u until the first guard is reached.
 
@@ -364,7 +365,9 @@ class FlightEvaluator:
         on it and tangent: GRAZING at t = 0).  ``start_guard``
         is accepted for compatibility and does not change the result: the generated C has no
         such input, and the backends must agree.  ``t0``: the start time, which a time-dependent
-        model's guards and forces read (the flight then ends at t0 + t).
+        model's guards and forces read (the flight then ends at t0 + t).  ``leaving``: the start
+        is a lift-off from a guard it is on (derive.contact: zero relative normal velocity and zero
+        contact force, the flow leaving it at higher order), so a tangent start is not GRAZING.
         """
         del start_guard
         q0, qd0, u, p = (np.asarray(a, dtype=float).reshape(-1) for a in (q0, qd0, u, p))
@@ -384,7 +387,7 @@ class FlightEvaluator:
                 on.add(g.name)
         if self.closed:
             return self._closed(q0, qd0, u, p, on, jacobian)
-        return self._numeric(q0, qd0, u, p, on, jacobian, t0)
+        return self._numeric(q0, qd0, u, p, set() if leaving else on, jacobian, t0)
 
     # closed form --------------------------------------------------------
     def _closed(

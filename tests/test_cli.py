@@ -26,7 +26,7 @@ def test_models_lists_builtins() -> None:
     r = run("models")
     assert r.returncode == 0
     names = [line.split(":")[0] for line in r.stdout.splitlines()]
-    assert names == ["bouncing_disk", "disk_on_parabola", "wedge_billiard"]
+    assert names == ["bouncing_disk", "disk_on_parabola", "vibrating_table", "wedge_billiard"]
 
 
 def test_show_disk() -> None:

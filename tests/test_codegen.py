@@ -22,10 +22,13 @@ from derive.poincare import FlightEvaluator, PoincareMap
 from impactgen import codegen
 from verify.agreement import casadi_module
 from verify.cbuild import SANITIZE_FLAGS, STRICT_FLAGS, CLibrary, build, compiler
-from verify.reference import sample_impacts
+from verify.reference import RawModel, sample_impacts
 
 ROOT = Path(__file__).resolve().parent.parent
 NAMES = derive.builtin_names()
+#: The built-ins with closed-form flights and Poincaré maps (vibrating_table reads the time t and
+#: flies numerically: tests/test_time.py and the verification report check its functions).
+CLOSED = [n for n in NAMES if derive.load_builtin(n).time is None]
 CC = compiler()
 needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler on this machine (CI always has one)")
 
@@ -130,10 +133,14 @@ def test_manifest_describes_every_function(generated: dict[str, Path]) -> None:
         for f in man["functions"]:
             assert f"int {f['name']}(" in header
             assert isinstance(f["ops"], int)
-            assert (d / "casadi" / f"{f['name']}.casadi").is_file()
+            # (a numerical flight has no CasADi twin: the CasADi flow has no event location)
+            assert (d / "casadi" / f"{f['name']}.casadi").is_file() or f["kind"] == "rk_flight"
         for g in derive.load_builtin(name).guards:
-            for what in ("h", "reset", "flight", "poincare", "poincare_jac_x"):
+            numerical = name not in CLOSED
+            for what in ("h", "reset") if numerical else ("h", "reset", "flight", "poincare", "poincare_jac_x"):
                 assert f"{name}_{g.name}_{what}" in {f["name"] for f in man["functions"]}
+            if numerical:
+                assert f"int {name}_impact_jac(" in header
 
 
 # ------------------------------------------------------------- compilation
@@ -170,7 +177,9 @@ def _driver(man: dict) -> str:
         "        for (k = 0; k < 64 * 64; ++k) in[k / 64][k % 64] = (it % 3 == 0) ? pick(rand()) : ((double)rand() / RAND_MAX * 4.0 - 2.0);",
     ]
     for f in man["functions"]:
-        args = [f"in[{i}]" for i in range(len(f["inputs"]))] + [f"out[{j}]" for j in range(len(f["outputs"]))]
+        args = [f"in[{i}]" for i in range(len(f["inputs"]))]
+        args += ["NULL"] if f.get("options") else []  # a numerical flight's options: the defaults
+        args += [f"out[{j}]" for j in range(len(f["outputs"]))]
         if f["name"] == f"{man['model']}_flight":
             args.append("&guard")
         lines.append(f"        s = {f['name']}({', '.join(args)});")
@@ -231,16 +240,21 @@ def test_reset_c_casadi_python_agree(generated: dict[str, Path], libs: dict[str,
         fname = f"{name}_{g.name}_reset"
         ev = ResetEvaluator(derive_reset(model, g.name), p)
         worst_py, worst_ca = 0.0, 0.0
-        for q, v, u, ud in sample_impacts(model, g.name, 300, seed=41):
-            res = lib.call(fname, q, v, u, ud, p)
-            py = ev(q, v, u, ud)
+        timed = model.time is not None  # the reset then takes the impact time t after ud
+        for q, v, u, ud, *clock in sample_impacts(model, g.name, 300, seed=41, with_time=timed):
+            res = lib.call(fname, q, v, u, ud, *clock, p)
+            py = ev(q, v, u, ud, t=float(clock[0][0]) if clock else 0.0)
             assert res.status == OK == py.status
             worst_py = max(worst_py, _rel(res.outputs["qd_plus"], py.qd_plus))
-            worst_ca = max(worst_ca, _rel(res.outputs["qd_plus"], np.array(cas[fname](q, v, u, ud, p))))
+            worst_ca = max(worst_ca, _rel(res.outputs["qd_plus"], np.array(cas[fname](q, v, u, ud, *clock, p))))
         assert worst_py <= 1e-12 and worst_ca <= 1e-12, (worst_py, worst_ca)
         # Not approaching: no impact, outputs untouched.
-        q, v, u, ud = sample_impacts(model, g.name, 1, seed=1)[0]
-        res = lib.call(fname, q, -v, u, -ud, p)
+        q, v, u, ud, *clock = sample_impacts(model, g.name, 1, seed=1, with_time=timed)[0]
+        away = -v
+        if timed:  # a guard moving in t keeps its own rate h_t: reverse the normal rate a v + b instead
+            r = RawModel(model, g.name).at(q, u, -ud, p, float(clock[0][0]))
+            away = -v - 2 * r.b * r.a / (r.a @ r.a)
+        res = lib.call(fname, q, away, u, -ud, *clock, p)
         assert res.status == NO_IMPACT and np.all(np.isnan(res.outputs["qd_plus"]))
 
 
@@ -266,7 +280,7 @@ def test_batch_rows_and_statuses(libs: dict[str, CLibrary]) -> None:
 
 
 @needs_cc
-@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("name", CLOSED)
 def test_flight_and_poincare_agree(generated: dict[str, Path], libs: dict[str, CLibrary], name: str) -> None:
     model = derive.load_builtin(name)
     lib = libs[name]

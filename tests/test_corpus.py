@@ -164,19 +164,6 @@ PLANS: dict[str, Plan] = {
         expect={"stability": "no further impact"},
         why="issue 16 §1: joint damping and a motor torque; after one impact it settles below the wall",
     ),
-    "vibrating_table": Plan(
-        stability=("--start=0.9,0.015", "--bounces", "100"),
-        stdout={
-            "stability": (
-                "state (y_dot, t)",
-                "periodic orbit: period 1",
-                "point 0: y_dot = 0.981000, t = 0.016579",
-                "exponentially stable",
-                "evaluated by the generated C code",
-            )
-        },
-        why="issue 16 §2: a table moving in time (the phase is a state of its Poincaré map)",
-    ),
     "ball_drag_floor": Plan(
         why="issue 16 §1: quadratic drag; the bounces decay towards rest on the floor (y_dot -> 0), "
         "a degenerate fixed point with multipliers 1, so no stability run",

@@ -115,6 +115,8 @@ def _eq4_numpy(mass: np.ndarray, a: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 @pytest.mark.parametrize("model", [*ALL, zoo.n_link_pendulum(3)], ids=lambda m: m.name)
 def test_elastic_equals_eq4_involution_energy(model: ImpactModel) -> None:
+    """The elastic law (guard motion dropped) is eq. (4), an involution that keeps the energy; a
+    Newton guard's elastic law is the same reflection scaled by its restitution (the vibrating table)."""
     guard = model.guards[0].name
     law = derive_reset(model, guard, "elastic")
     assert law.guard_rate == 0 and law.lam.rows == 0
@@ -122,11 +124,18 @@ def test_elastic_equals_eq4_involution_energy(model: ImpactModel) -> None:
     f = sp.lambdify(law.args, law.qd_plus)
     p = np.array(model.parameter_values)
     nu = len(model.controls)
-    for q, v, u, _ in sample_impacts(model, guard, 200, seed=5, moving=False):
-        r = raw.at(q, u, np.zeros(nu), p)
-        ours = np.asarray(f(*q, *v, *u, *np.zeros(nu), *p), dtype=float).ravel()
+    e = raw.restitution(p)
+    for q, v, u, _, *clock in sample_impacts(model, guard, 200, seed=5, moving=False, with_time=bool(law.time)):
+        tt = [float(clock[0][0])] if clock else []  # the impact time of a guard in t
+        r = raw.at(q, u, np.zeros(nu), p, *tt)
+        ours = np.asarray(f(*q, *v, *u, *np.zeros(nu), *tt, *p), dtype=float).ravel()
+        if e is not None:  # Newton: v - (1 + e) (a v) / (a M^-1 a) M^-1 a
+            grad = np.linalg.solve(r.mass, r.a)
+            want = v - (1 + e) * (r.a @ v) / (r.a @ grad) * grad
+            np.testing.assert_allclose(ours, want, rtol=1e-11, atol=1e-11)
+            continue
         np.testing.assert_allclose(ours, _eq4_numpy(r.mass, r.a, v), rtol=1e-11, atol=1e-11)
-        twice = np.asarray(f(*q, *ours, *u, *np.zeros(nu), *p), dtype=float).ravel()
+        twice = np.asarray(f(*q, *ours, *u, *np.zeros(nu), *tt, *p), dtype=float).ravel()
         np.testing.assert_allclose(twice, v, rtol=1e-10, atol=1e-10)
         assert raw.energy(q, ours, p) == pytest.approx(raw.energy(q, v, p), rel=1e-12, abs=1e-12)
 
@@ -173,21 +182,27 @@ def test_elastic_preserves_momentum_map_and_connection(model: ImpactModel) -> No
 
 @pytest.mark.parametrize("model", ALL, ids=lambda m: m.name)
 def test_after_every_impact(model: ImpactModel) -> None:
-    """Constraints hold, the velocity separates, and E^+ - E^- = -eps h_u u_dot."""
+    """Constraints hold, the velocity separates, and E^+ - E^- = -eps b (the energy law; b = h_u u_dot,
+    + h_t for a guard in t); Newton's law instead reverses the normal rate, sigma^+ = -e sigma^-."""
     for g in model.guards:
         law = derive_reset(model, g.name)
         ev = ResetEvaluator(law, model.parameter_values)
         raw = RawModel(model, g.name)
         p = np.array(model.parameter_values)
-        for q, v, u, ud in sample_impacts(model, g.name, 300, seed=17):
-            res = ev(q, v, u, ud)
+        e = raw.restitution(p)
+        for q, v, u, ud, *clock in sample_impacts(model, g.name, 300, seed=17, with_time=bool(law.time)):
+            t = float(clock[0][0]) if clock else 0.0
+            res = ev(q, v, u, ud, t=t)
             assert res.status == OK, res.message
             assert res.qd_plus is not None and res.eps is not None
-            r = raw.at(q, u, ud, p)
+            r = raw.at(q, u, ud, p, t)
             vp = res.qd_plus
             scale = max(1.0, float(np.abs(v).max()))
             assert np.all(np.abs(lift(r) @ vp) <= 1e-11 * scale)
             assert r.a @ vp + r.b < 0
+            if e is not None:
+                assert r.a @ vp + r.b == pytest.approx(-e * (r.a @ v + r.b), rel=1e-11, abs=1e-11 * scale)
+                continue
             de = raw.energy(q, vp, p) - raw.energy(q, v, p)
             assert de == pytest.approx(-res.eps * r.b, rel=1e-10, abs=1e-10 * scale**2)
 
@@ -216,12 +231,13 @@ def test_closed_form_matches_generic_solve_of_raw_equations(model: ImpactModel) 
         ev = ResetEvaluator(law, model.parameter_values)
         raw = RawModel(model, g.name)
         p = np.array(model.parameter_values)
-        states = sample_impacts(model, g.name, per_guard, seed=23)
-        assert sum(np.any(ud != 0) for *_, ud in states) == len(states) or not model.controls
-        for q, v, u, ud in states:
-            res = ev(q, v, u, ud)
+        states = sample_impacts(model, g.name, per_guard, seed=23, with_time=bool(law.time))
+        assert sum(np.any(row[3] != 0) for row in states) == len(states) or not model.controls
+        for q, v, u, ud, *clock in states:
+            t = float(clock[0][0]) if clock else 0.0  # the impact time of a guard in t
+            res = ev(q, v, u, ud, t=t)
             assert res.status == OK and res.qd_plus is not None and res.lam is not None and res.eps is not None
-            vp, eps, lam = solve_impulse(raw.at(q, u, ud, p), v)
+            vp, eps, lam = solve_impulse(raw.at(q, u, ud, p, t), v, raw.restitution(p))
             ref = np.concatenate([vp, [eps], lam])
             got = np.concatenate([res.qd_plus, [res.eps], res.lam])
             err = float(np.max(np.abs(got - ref)) / max(1.0, float(np.max(np.abs(ref)))))

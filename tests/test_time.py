@@ -1,5 +1,5 @@
 """Guards and forces that depend on the time t (issue 16 §2), on field models beyond the papers:
-the ball on a vibrating table (tests/models/vibrating_table.toml), a forced, damped impact
+the ball on a vibrating table (the built-in vibrating_table), a forced, damped impact
 oscillator against a stop, and a pendulum striking a wall that oscillates in time.
 
 Independent checks: the right-hand sides, guards and impact laws below are written out by hand
@@ -36,8 +36,7 @@ from verify.agreement import casadi_module
 from verify.cbuild import compiler
 from verify.vibrating_table import PeriodOne, holmes_period_one, period_one
 
-MODELS = Path(__file__).parent / "models"
-TABLE = MODELS / "vibrating_table.toml"
+TABLE = Path(__file__).resolve().parent.parent / "derive" / "models" / "vibrating_table.toml"
 OK = codegen.STATUS["IMPACTGEN_OK"]
 needs_cc = pytest.mark.skipif(compiler() is None, reason="no C compiler")
 
@@ -503,3 +502,19 @@ def test_the_printed_closed_forms(capsys: pytest.CaptureFixture[str]) -> None:
     assert "= 1.52682 at e = 0.5" in out
     assert "= 1.44797 at e = 0.5" in out
     assert "det                  = e**2" in out
+
+
+def test_the_tables_claims_in_the_verification_report() -> None:
+    """The built-in's four claims (verify/table_claims.py): their verdicts and the numbers they quote."""
+    from verify.table_claims import claims
+
+    got = {c.id: c for c in claims()}
+    assert got["table.period_one.threshold"].verdict == "confirmed-symbolic"
+    assert "finds none" in got["table.period_one.threshold"].evidence
+    assert got["table.period_one.multipliers"].verdict == "confirmed-numeric"
+    flip = got["table.period_one.flip"]
+    assert flip.verdict == "confirmed-numeric"
+    assert abs(flip.extra["located_e05"] - flip.extra["flip_e05"]) <= 1e-7
+    holmes = got["holmes1982.high_bounce_flip"]
+    assert holmes.verdict == "confirmed-symbolic" and "1.44797" in holmes.evidence
+    assert "order" in holmes.judged and "1/n^2" in holmes.judged["order"]

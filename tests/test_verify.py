@@ -67,7 +67,14 @@ ISSUE13 = {
     "paper2.sec5.saturation": "confirmed-symbolic",
     "paper2.sec6.mirror_rate": "corrected",
 }
-EXPECTED = {**PAPER1, **PAPER2_DERIVED, **PAPER2_OTHER, **ISSUE13}
+#: Issue 16's built-in vibrating table (its evidence is asserted in tests/test_time.py).
+ISSUE16 = {
+    "table.period_one.threshold": "confirmed-symbolic",
+    "table.period_one.multipliers": "confirmed-numeric",
+    "table.period_one.flip": "confirmed-numeric",
+    "holmes1982.high_bounce_flip": "confirmed-symbolic",
+}
+EXPECTED = {**PAPER1, **PAPER2_DERIVED, **PAPER2_OTHER, **ISSUE13, **ISSUE16}
 
 
 @pytest.fixture(scope="module")
@@ -179,6 +186,7 @@ APPROXIMATE = {
     "paper2.eq9.controlled_map_other_edge",
     "paper2.sec2.small_angle_model",
     "paper2.eq13.stability_region",
+    "holmes1982.high_bounce_flip",
 }
 #: Claims about a figure or simulation whose parameters the paper leaves open: the scanned range is stated.
 UNSTATED_PARAMETERS = {
@@ -187,6 +195,7 @@ UNSTATED_PARAMETERS = {
     "paper2.eq15.low_gain_basin",
     "paper2.fig4.simulation",
     "paper2.sec2.small_angle_model",
+    "table.period_one.multipliers",
 }
 #: Stated conditions "if A then B": checked as stated, the converse separately.
 CONDITIONS = {"paper1.remark1.symmetry_breaking"}

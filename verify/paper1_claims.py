@@ -44,6 +44,8 @@ def elastic_reset() -> Claim:
     for name in derive.builtin_names():
         model = derive.load_builtin(name)
         for g in model.guards:
+            if g.law != "energy":
+                continue  # eq. (4) is the energy-balance law (vibrating_table's guard uses Newton's)
             law = derive_reset(model, g.name, "elastic")
             m = sp.Matrix(model.mechanics.mass_matrix)
             a = sp.Matrix(g.dh)
@@ -58,7 +60,8 @@ def elastic_reset() -> Claim:
         "for a natural Lagrangian the Weierstrass–Erdmann conditions give Delta(v) = v - 2 dh(v)/dh(grad h) grad h",
         "confirmed-symbolic" if all(ok_all) else "refuted",
         f"the reset derived from the impulse equations and the energy balance (derive/impact.py) equals eq. (4) built "
-        f"from M^-1 dh^T, symbolically, for all {len(ok_all)} guards of the built-in models; it is an involution and "
+        f"from M^-1 dh^T, symbolically, for all {len(ok_all)} energy-law guards of the built-in models; it is an "
+        "involution and "
         "conserves energy (tests/test_impact.py)",
         f"disk: {list(disk_law('elastic').qd_plus)}",
     )

@@ -25,6 +25,7 @@ from verify import (
     paper2_extra_claims_b,
     paper2_pending,
     stability_claims,
+    table_claims,
     wedge_claims,
 )
 from verify.agreement import TOL, TOL_CVODES, TOL_FD, TOL_ODE, TOL_SCIPY, Agreement, check_model, compiled
@@ -122,8 +123,8 @@ class Report:
 
 
 def all_claims() -> list[Claim]:
-    """Paper 1, then paper 2 (maps, stability, mirror law).  Computed once per process (about
-    80 s; the claims are deterministic and the records immutable); a fresh list each call."""
+    """Paper 1, then paper 2 (maps, stability, mirror law), then the built-in vibrating table's
+    (issue 16).  Computed once per process (about 90 s; the claims are deterministic and the records immutable); a fresh list each call."""
     return list(_all_claims())
 
 
@@ -137,6 +138,7 @@ def _all_claims() -> tuple[Claim, ...]:
         paper2_pending.mirror_law(),
         *paper2_extra_claims_a.claims(),
         *paper2_extra_claims_b.claims(),
+        *table_claims.claims(),
     )
 
 
@@ -197,6 +199,7 @@ def markdown(report: Report) -> str:
     for paper, title in (
         ("paper1", "Paper 1: Orientation Control of the Bouncing Ball"),
         ("paper2", "Paper 2: Stabilization of periodic orbits in a wedge billiard"),
+        ("vibrating_table", "Beyond the papers: the ball on a vibrating table (built-in, issue 16)"),
     ):
         lines += ["", f"## {title}", ""]
         for c in report.claims:

@@ -1,6 +1,6 @@
 """The ball on a vibrating table (issue 16 §2): period-one orbits in closed form, from the model.
 
-The model (``tests/models/vibrating_table.toml``) is a ball of height y under gravity over a
+The built-in model ``vibrating_table`` (derive/models/vibrating_table.toml) is a ball of height y under gravity over a
 table at s(t) = A sin(omega t), guard h = s(t) - y, Newton's law with restitution e at the
 moving guard (derive.impact: dh(q_dot^+) + h_t = -e (dh(q_dot^-) + h_t)), period T = 2 pi / omega.
 Everything below is derived by SymPy from the model's own pieces (its flow's acceleration, its
@@ -154,12 +154,10 @@ def _positive_root(roots: list[sp.Expr], at: dict[sp.Symbol, sp.Expr]) -> sp.Exp
 
 
 def main() -> None:
-    """Print the closed forms derived from tests/models/vibrating_table.toml and their values at e = 0.5."""
-    from pathlib import Path
-
+    """Print the closed forms derived from the built-in vibrating_table and their values at e = 0.5."""
     import derive
 
-    model = derive.load(Path(__file__).resolve().parent.parent / "tests" / "models" / "vibrating_table.toml")
+    model = derive.load_builtin("vibrating_table")
     po = period_one(model)
     e = next(s for s in model.parameters if s.name == "e")
     threshold, det, flip = holmes_period_one()

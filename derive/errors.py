@@ -114,6 +114,12 @@ class GuardError(ModelError):
     """A guard does not depend on the coordinates, or zero is not a regular value."""
 
 
+class PositionMapError(ModelError):
+    """A guard's position map (relabelling at impact) or its impact model is malformed: an unknown
+    coordinate, a velocity in a map of positions, or a map that takes a point of the guard beyond
+    a guard (outside the admissible side of the next phase)."""
+
+
 class ConstraintError(ModelError):
     """Guard constraint forms name unknown coordinates or are linearly dependent
     (among themselves, or on dh on the guard)."""

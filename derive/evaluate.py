@@ -150,7 +150,9 @@ class ResetEvaluator:
         sep = out[n + 1 + k + 1]
         # Newton's law with e = 0 is plastic: sigma^+ = 0 up to rounding.
         limit = 1e-12 * max(1.0, sigma) if law.law == "newton" else 0.0
-        if not sep < limit:
+        # A walker's impact (law "extended") moves on in the pre-relabelling coordinates: the
+        # relabelled state's flight checks that it leaves the guards (derive.poincare).
+        if law.law != "extended" and not sep < limit:
             return ResetResult(
                 DOMAIN, f"the post-impact velocity does not separate (rate {sep:.3g})", approach_rate=sigma
             )

@@ -162,7 +162,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -177,7 +177,7 @@ from derive.mechanics import is_diagonal
 from derive.model import ImpactModel, ResolvedGuard
 from derive.size import count_ops_at_most, dag_ops
 
-Kind = Literal["elastic", "moving", "constrained"]
+Kind = Literal["elastic", "moving", "constrained", "extended"]
 KINDS: tuple[Kind, ...] = ("elastic", "moving", "constrained")
 
 #: Expressions with more operations than this are not passed to trigsimp.
@@ -392,6 +392,8 @@ class ResetLaw:
     h: sp.Expr
     solves: tuple[RuntimeSolve, ...] = ()
     time: tuple[sp.Symbol, ...] = ()
+    q_plus: sp.ImmutableMatrix | None = None
+    qd_relabeled: sp.ImmutableMatrix | None = None
 
     @property
     def args(self) -> tuple[sp.Symbol, ...]:
@@ -457,11 +459,85 @@ def derive_reset(model: ImpactModel, guard: str, kind: Kind | None = None, *, si
 
 def _derive_reset(model: ImpactModel, guard: str, kind: Kind | None, *, simplify: bool) -> ResetLaw:
     """The body of :func:`derive_reset` (no boundary)."""
+    law = _derive_velocity_reset(model, guard, kind, simplify=simplify)
+    g = model.guard(guard)
+    if g.position_map is None:
+        return law
+    # The relabelling (issue 16 §3): q+ = R(q), q_dot+ = dR/dq (q) q_dot^+ (the velocity law in the
+    # pre-impact coordinates, then mapped).
+    jr = g.position_map.jacobian(model.coordinates)
+    return replace(law, q_plus=g.position_map, qd_relabeled=sp.ImmutableMatrix(jr * sp.Matrix(law.qd_plus)))
+
+
+def _derive_extended(model: ImpactModel, guard: str, t: Callable[[sp.Expr], sp.Expr]) -> ResetLaw:
+    """A walker's plastic impact in the guard's extended model (derive.model.ExtendedImpact): with
+    q_dot_e^- = (q_dot^-, 0), M_e (q_dot_e^+ - q_dot_e^-) = J_c^T Lambda and J_c q_dot_e^+ = 0 (the
+    contact point sticks). M_e may be singular (a point mass on massless legs): the law is solved on
+    the velocities that keep the contact at rest (below), where N^T M_e N (``gram``) is the pinned
+    model's mass matrix about the new contact; M_e and J_c are evaluated with the extra coordinates
+    at 0 (the pinned point at the origin of the model's frame)."""
+    g = model.guard(guard)
+    ext = g.extended
+    assert ext is not None
+    n, nb = len(model.coordinates), len(ext.coordinates)
+    at0 = {c: sp.Integer(0) for c in ext.coordinates}
+    mass = sp.Matrix(ext.mass).xreplace(at0)
+    jc = sp.Matrix(ext.jacobian).xreplace(at0)
+    qd = sp.Matrix(model.velocities)
+    v_minus = qd.col_join(sp.zeros(nb, 1))
+    # The velocities that keep the contact at rest, v = N xi, N = [I; -J_b^-1 J_q] (J_c = [J_q | J_b]
+    # with J_b square and invertible: the contact point fixes the extra coordinates); the impulse
+    # J_c^T Lambda is orthogonal to them, N^T M_e (N xi - v^-) = 0, an n x n solve.
+    jq, jb = jc[:, :n], jc[:, n:]
+    null = sp.eye(n).col_join(-_tidy_matrix(jb.LUsolve(jq), t))
+    reduced = _tidy_matrix(null.T * mass * null, t)
+    xi = reduced.LUsolve(null.T * mass * v_minus)
+    v_plus = sp.Matrix([t(e) for e in null * xi])
+    lam = sp.Matrix([t(e) for e in jb.T.LUsolve((mass * (v_plus - v_minus))[n:, :])])
+    gram = reduced
+    qd_plus = sp.ImmutableMatrix([t(e) for e in v_plus[:n]])
+    a = sp.Matrix(g.dh)
+    b = sum((g.dh_du[i] * model.control_rates[i] for i in range(len(model.controls))), g.dh_dt)
+    sigma = (a * qd)[0, 0] + b
+    dv = v_plus - v_minus
+    energy_change = sp.Rational(1, 2) * (dv.T * mass * (v_plus + v_minus))[0, 0]
+    return ResetLaw(
+        model=model.name,
+        guard=guard,
+        kind="extended",
+        law="extended",
+        restitution=sp.Integer(0),
+        q=model.coordinates,
+        qd_minus=model.velocities,
+        u=model.controls,
+        u_dot=model.control_rates,
+        p=model.parameters,
+        approach_rate=sigma,
+        qd_plus=qd_plus,
+        eps=sp.Integer(0),
+        lam=sp.ImmutableMatrix(lam),
+        grad_h=sp.ImmutableMatrix(sp.zeros(n, 1)),
+        gamma=sp.Integer(1),
+        guard_rate=b,
+        lifted_constraints=sp.ImmutableMatrix(jc[:, :n]),
+        gram=sp.ImmutableMatrix(gram),
+        energy_change=energy_change,
+        h=g.h,
+        separation_rate=(a * sp.Matrix(qd_plus))[0, 0] + b,
+        time=() if model.time is None else (model.time,),
+    )
+
+
+def _derive_velocity_reset(model: ImpactModel, guard: str, kind: Kind | None, *, simplify: bool) -> ResetLaw:
+    """The velocity law of :func:`derive_reset` (before a position map)."""
     g = model.guard(guard)
     t = tidy if simplify else _keep
+    if g.extended is not None and kind in (None, "extended"):
+        return _derive_extended(model, guard, t)
     kind = kind or default_kind(g, model)
     if kind not in KINDS:
         raise ModelError(f"unknown reset kind {kind!r}; use one of {', '.join(KINDS)}", model=model.name)
+    assert kind != "extended"  # (a guard without an impact model)
     mass = model.mechanics.mass_matrix
     qd = sp.Matrix(model.velocities)
     a = sp.Matrix(g.dh)

@@ -74,8 +74,11 @@ from derive.model import (
     FORCE_HINT,
     FORM_HINT,
     GUARD_HINT,
+    IMPACT_HINT,
     LAGRANGIAN_HINT,
+    POSITION_MAP_HINT,
     TIME,
+    ExtendedImpact,
     Guard,
     ImpactModel,
     Symmetry,
@@ -106,7 +109,16 @@ TOP_KEYS = {
 #: characters in all (each string is also bound by the parser's own limits, derive.expr).
 MAX_DEFINITIONS = 500
 MAX_DEFINITION_CHARS = 200_000
-GUARD_KEYS = {"name": True, "h": True, "constraints": False, "law": False, "restitution": False}
+GUARD_KEYS = {
+    "name": True,
+    "h": True,
+    "constraints": False,
+    "law": False,
+    "restitution": False,
+    "position_map": False,
+    "impact": False,
+}
+IMPACT_KEYS = {"coordinates": True, "lagrangian": True, "contact": True}
 SYMMETRY_KEYS = {"name": True, "generator": True}
 
 
@@ -277,6 +289,40 @@ class _Definitions:
         return expr.xreplace(self.values)
 
 
+def _impact(
+    raw: object,
+    where: str,
+    q: Mapping[str, sp.Symbol],
+    qd: Mapping[str, sp.Symbol],
+    p: Mapping[str, sp.Symbol],
+    expr: Any,
+    ctx: _Context,
+) -> ExtendedImpact:
+    """A guard's ``[guards.impact]`` table (the walker's impact model, derive.model.ExtendedImpact)."""
+    if not isinstance(raw, dict):
+        raise ctx.err(SchemaError, "expected a table with coordinates, lagrangian and contact", f"key '{where}'")
+    _check_keys(raw, IMPACT_KEYS, where, ctx)
+    extra = _str_list(raw["coordinates"], f"{where}.coordinates", ctx)
+    for nm in extra:
+        why = check_identifier(nm)
+        if why or nm in q or nm in qd or nm in p or nm == "t":
+            raise ctx.err(
+                NameConflictError,
+                f"extra coordinate {nm!r} {why or 'clashes with a declared name'}",
+                f"key '{where}.coordinates'",
+            )
+    qb = {nm: real_symbol(nm) for nm in extra}
+    qbd = {velocity_name(nm): real_symbol(velocity_name(nm)) for nm in extra}
+    if not isinstance(raw["lagrangian"], str):
+        raise ctx.err(SchemaError, "expected an expression string", f"key '{where}.lagrangian'")
+    lag = expr(raw["lagrangian"], f"{where}.lagrangian", {**q, **qd, **qb, **qbd, **p}, IMPACT_HINT)
+    contact = raw["contact"]
+    if not isinstance(contact, list) or not contact:
+        raise ctx.err(SchemaError, "expected a non-empty list of expressions", f"key '{where}.contact'")
+    points = tuple(expr(c, f"{where}.contact[{k}]", {**q, **qb, **p}, IMPACT_HINT) for k, c in enumerate(contact))
+    return ExtendedImpact(tuple(extra), lag, points)
+
+
 def from_dict(data: Mapping[str, Any], source: str | None = None) -> ImpactModel:
     """Build a model from parsed TOML data (a dict), validating the schema.
 
@@ -363,7 +409,29 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
         restitution = None
         if "restitution" in g:
             restitution = expr(g["restitution"], f"{where}.restitution", p, "the restitution may use parameters only")
-        guards.append(Guard(name=g["name"], h=h, constraints=tuple(forms), law=law, restitution=restitution))
+        pmap: dict[str, sp.Expr] | None = None
+        if "position_map" in g:
+            if not isinstance(g["position_map"], dict):
+                raise ctx.err(SchemaError, "expected a table of coordinate = expression", f"key '{where}.position_map'")
+            pmap = {
+                # an unknown coordinate is reported by the model as a PositionMapError naming it
+                coord: expr(value, f"{where}.position_map.{coord}", {**q, **p}, POSITION_MAP_HINT)
+                if coord in q
+                else sp.Integer(0)
+                for coord, value in g["position_map"].items()
+            }
+        impact = _impact(g["impact"], f"{where}.impact", q, qd, p, expr, ctx) if "impact" in g else None
+        guards.append(
+            Guard(
+                name=g["name"],
+                h=h,
+                constraints=tuple(forms),
+                law=law,
+                restitution=restitution,
+                position_map=pmap,
+                impact=impact,
+            )
+        )
 
     forces: dict[str, sp.Expr] = {}
     raw_forces = data.get("forces", {})

@@ -62,6 +62,7 @@ from derive.errors import (
     NameConflictError,
     NonQuadraticKineticError,
     NumericRangeError,
+    PositionMapError,
     SchemaError,
     SymmetryError,
     UnknownNameError,
@@ -96,6 +97,14 @@ LAGRANGIAN_HINT = (
 
 #: The time (issue 16 §2): a reserved name that guards, constraint forms and forces may use.
 TIME = real_symbol("t")
+POSITION_MAP_HINT = "a position map may use coordinates and parameters (it maps configurations)"
+IMPACT_HINT = (
+    "an impact model's Lagrangian may use the coordinates, the extra coordinates, their velocities and "
+    "parameters; its contact point the coordinates, the extra coordinates and parameters"
+)
+#: A position map's image counts as beyond a guard from this relative value (the guard tolerance
+#: of derive.tolerances, loosened for the rounding of the map itself).
+GUARD_TOL_MAP = 1e-9
 
 #: Impact laws a guard may declare (``law`` key).
 LAWS = ("energy", "newton")
@@ -127,9 +136,31 @@ class Guard:
     constraints: tuple[Mapping[NameLike, ExprLike], ...] = ()
     law: str = "energy"
     restitution: ExprLike | None = None
+    position_map: Mapping[NameLike, ExprLike] | None = None
+    impact: ExtendedImpact | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "constraints", tuple(self.constraints))
+
+
+@dataclass(frozen=True)
+class ExtendedImpact:
+    """The impact of a walker's leg (issue 16 §3): the model extended by coordinates that are
+    pinned before the impact (a stance foot's position), its kinetic energy in all of them, and the
+    point that sticks after it (the new stance foot). The impact is plastic at that point: in the
+    extended coordinates q_e = (q, q_b), M_e (q_dot_e^+ - q_dot_e^-) = J_c^T Lambda and
+    J_c q_dot_e^+ = 0, with q_dot_e^- = (q_dot^-, 0) (the old stance foot at rest, released).
+
+    Args:
+        coordinates: the extra coordinates q_b (pinned, velocity 0 before the impact).
+        lagrangian: L_e(q, q_b, their velocities, p); only its kinetic part (the extended mass
+            matrix) enters the impact.
+        contact: the coordinates of the point that sticks, expressions in q, q_b and p.
+    """
+
+    coordinates: tuple[str, ...]
+    lagrangian: ExprLike
+    contact: tuple[ExprLike, ...]
 
 
 @dataclass(frozen=True)
@@ -156,6 +187,9 @@ class ResolvedGuard:
         dh_du: (1 x n_u) row of dh/du.
         dh_dt: dh/dt, the guard's own motion in time (0 for a guard without t); it enters the
             moving-guard and Newton laws as a control's rate does, dh/du u_dot.
+        position_map: (n x 1) R(q), the configuration after the impact (a relabelling: a walker's
+            legs swap roles), or None; the velocities map by dR/dq.
+        extended: the resolved :class:`ExtendedImpact` (its symbols, M_e and J_c), or None.
         constraints: (k x n) matrix whose rows are the constraint forms (k may be 0).
         law: ``"energy"`` or ``"newton"``.
         restitution: e for the Newton law (None for the energy law).
@@ -169,6 +203,20 @@ class ResolvedGuard:
     law: str = "energy"
     restitution: sp.Expr | None = None
     dh_dt: sp.Expr = sp.S.Zero
+    position_map: sp.ImmutableMatrix | None = None
+    extended: ResolvedExtended | None = None
+
+
+@dataclass(frozen=True)
+class ResolvedExtended:
+    """A validated :class:`ExtendedImpact`: the extra coordinates q_b and velocities, the extended
+    mass matrix M_e over (q, q_b) and the contact Jacobian J_c = d(contact)/d(q, q_b)."""
+
+    coordinates: tuple[sp.Symbol, ...]
+    velocities: tuple[sp.Symbol, ...]
+    mass: sp.ImmutableMatrix
+    contact: sp.ImmutableMatrix
+    jacobian: sp.ImmutableMatrix
 
 
 @dataclass
@@ -445,6 +493,8 @@ class ImpactModel:
         for rg in self.guards:
             with self._step(f"guard '{rg.name}'", f"checking that zero is a regular value of h = {shorten(rg.h)}"):
                 self._check_guard(rg)
+            with self._step(f"guard '{rg.name}'", "checking its position map"):
+                self._check_position_map(rg)
 
         seen = set()
         self._symmetry_input: list[tuple[str, sp.ImmutableMatrix]] = []
@@ -789,9 +839,145 @@ class ImpactModel:
                 )
         elif g.restitution is not None:
             raise self._ctx.err(SchemaError, "a restitution coefficient needs law = 'newton'", part)
+        pmap = None
+        if g.position_map is not None:
+            col = self._form_vector(
+                g.position_map,
+                set(self.coordinates) | set(self.parameters),
+                f"{part}, position_map",
+                PositionMapError,
+                POSITION_MAP_HINT,
+            )
+            given = {_name(k) if isinstance(k, str | sp.Symbol) else repr(k) for k in g.position_map}
+            pmap = sp.ImmutableMatrix([col[i] if c.name in given else c for i, c in enumerate(self.coordinates)])
+        ext = self._resolve_extended(g, part) if g.impact is not None else None
+        if ext is not None and (g.law != "energy" or g.restitution is not None or rows):
+            raise self._ctx.err(
+                SchemaError,
+                "a guard with an impact model ([guards.impact]) takes its law from it: drop law, restitution and "
+                "constraint forms",
+                part,
+            )
         return ResolvedGuard(
-            name=g.name, h=h, dh=dh, dh_du=dh_du, constraints=cons, law=g.law, restitution=e, dh_dt=sp.diff(h, TIME)
+            name=g.name,
+            h=h,
+            dh=dh,
+            dh_du=dh_du,
+            constraints=cons,
+            law=g.law,
+            restitution=e,
+            dh_dt=sp.diff(h, TIME),
+            position_map=pmap,
+            extended=ext,
         )
+
+    def _resolve_extended(self, g: Guard, part: str) -> ResolvedExtended:
+        """Validate a guard's :class:`ExtendedImpact`: new identifiers, a natural kinetic energy with a
+        positive definite extended mass matrix at sampled configurations, a contact point in q, q_b."""
+        ctx = self._ctx
+        imp = g.impact
+        assert imp is not None
+        where = f"{part}, impact"
+        taken = set(self._names)
+        names = list(imp.coordinates)
+        if not names:
+            raise ctx.err(SchemaError, "the impact model needs at least one extra coordinate", where)
+        for nm in names:
+            why = check_identifier(nm) if isinstance(nm, str) else "must be a string"
+            if why or nm in taken or nm.endswith("_dot") or names.count(nm) > 1:
+                raise ctx.err(
+                    NameConflictError,
+                    f"extra coordinate {nm!r} {why or 'clashes with a declared name, a velocity or another one'}",
+                    where,
+                )
+        qb = tuple(real_symbol(nm) for nm in names)
+        qbd = tuple(real_symbol(velocity_name(nm)) for nm in names)
+        q, qd, p = set(self.coordinates), set(self.velocities), set(self.parameters)
+        lag = self._canon(imp.lagrangian, q | qd | set(qb) | set(qbd) | p, f"{where}, lagrangian", IMPACT_HINT)
+        vel = [*self.velocities, *qbd]
+        mass = sp.ImmutableMatrix(sp.hessian(lag, vel))
+        if any(e.free_symbols & set(vel) for e in mass):
+            raise ctx.err(
+                PositionMapError, "the impact model's kinetic energy is not quadratic in the velocities", where
+            )
+        if not imp.contact:
+            raise ctx.err(SchemaError, "the impact model needs the contact point's coordinates (contact)", where)
+        contact = sp.ImmutableMatrix(
+            [self._canon(c, q | set(qb) | p, f"{where}, contact", IMPACT_HINT) for c in imp.contact]
+        )
+        qe = [*self.coordinates, *qb]
+        jac = sp.ImmutableMatrix(contact.jacobian(qe))
+        # The contact point fixes the extra coordinates (J_b = d(contact)/d(q_b) square and
+        # invertible), and the pinned model's mass matrix about it, N^T M_e N with N = [I; -J_b^-1 J_q],
+        # is positive definite (M_e itself may be singular: a point mass on massless legs).
+        n, k = len(self.coordinates), jac.rows
+        if k != len(qb):
+            raise ctx.err(
+                PositionMapError,
+                f"the contact point has {k} coordinates for {len(qb)} extra coordinates: it must fix them "
+                "(one contact coordinate per extra coordinate)",
+                where,
+            )
+        f = sampling.numeric([*qe, *self.parameters], sp.Matrix([*mass, *jac]))
+        pvals = [self.defaults[s_] for s_ in self.parameters]
+        gen = sampling.rng(f"{self.name}:{g.name}:impact")
+        ne = len(qe)
+        for _ in range(12):
+            qv = np.concatenate([gen.uniform(self.bounds[:, 0], self.bounds[:, 1]), np.zeros(len(qb))])
+            vals = np.asarray(f(*qv, *pvals), dtype=float).reshape(-1)
+            mv, jv = vals[: ne * ne].reshape(ne, ne), vals[ne * ne :].reshape(k, ne)
+            ok = bool(np.all(np.isfinite(vals))) and abs(np.linalg.det(jv[:, n:])) > 1e-12
+            if ok:
+                null = np.vstack([np.eye(n), -np.linalg.solve(jv[:, n:], jv[:, :n])])
+                try:
+                    np.linalg.cholesky(null.T @ mv @ null)
+                except np.linalg.LinAlgError:
+                    ok = False
+            if not ok:
+                raise ctx.err(
+                    PositionMapError,
+                    "the impact model is singular at a sampled configuration "
+                    f"({_fmt_point([c.name for c in qe], qv)}): the contact point must fix the extra coordinates "
+                    "and the mass matrix about it must be positive definite",
+                    where,
+                )
+        return ResolvedExtended(qb, qbd, mass, contact, jac)
+
+    def _check_position_map(self, g: ResolvedGuard) -> None:
+        """The position map takes points of the guard into the admissible side of every guard
+        (h <= GUARD_TOL (1 + max|q|) after it, a start on a guard is fine): checked at the points of
+        the zero set that the regularity check's Newton projection finds."""
+        if g.position_map is None:
+            return
+        ctl = [*self.controls, *((self.time,) if self.time is not None else ())]
+        args = [*self.coordinates, *ctl, *self.parameters]
+        hf = sampling.numeric(args, g.h)
+        gf = sampling.numeric(args, g.dh)
+        rf = sampling.numeric([*self.coordinates, *self.parameters], g.position_map)
+        others = [(o.name, sampling.numeric(args, o.h)) for o in self.guards]
+        pvals = [self.defaults[p] for p in self.parameters]
+        zero = np.zeros(len(ctl))
+        gen = sampling.rng(f"{self.name}:{g.name}:position_map")
+        names = [c.name for c in self.coordinates]
+        for qv in sampling.sample_configurations(len(names), sampling.N_SAMPLES, gen, self.bounds):
+            z = sampling.project_to_zero_set(
+                lambda x: float(hf(*x, *zero, *pvals)), lambda x: gf(*x, *zero, *pvals).reshape(-1), qv
+            )
+            if z is None:
+                continue
+            image = np.asarray(rf(*z, *pvals), dtype=float).reshape(-1)
+            if not np.all(np.isfinite(image)):
+                continue
+            for oname, of in others:
+                hv = float(of(*image, *zero, *pvals))
+                if hv >= GUARD_TOL_MAP * (1.0 + float(np.max(np.abs(image)))):
+                    raise self._ctx.err(
+                        PositionMapError,
+                        f"the position map takes the guard point {_fmt_point(names, z)} to "
+                        f"{_fmt_point(names, image)}, beyond guard '{oname}' (h = {hv:.3g} > 0): after the impact "
+                        "the state must be on the admissible side (h <= 0) of every guard",
+                        f"guard '{g.name}'",
+                    )
 
     def _check_period(self, period: ExprLike, timed: Sequence[sp.Expr]) -> sp.Expr:
         """The declared period: an expression in the parameters, positive and finite at the
@@ -1010,6 +1196,19 @@ class ImpactModel:
                     "constraints": sp.srepr(g.constraints),
                     "law": g.law,
                     "restitution": None if g.restitution is None else sp.srepr(g.restitution),
+                    # only when present, so that the hashes of other models are unchanged
+                    **({"position_map": sp.srepr(g.position_map)} if g.position_map is not None else {}),
+                    **(
+                        {
+                            "impact": [
+                                [c.name for c in g.extended.coordinates],
+                                sp.srepr(g.extended.mass),
+                                sp.srepr(g.extended.contact),
+                            ]
+                        }
+                        if g.extended is not None
+                        else {}
+                    ),
                 }
                 for g in self.guards
             ],

@@ -704,12 +704,24 @@ class PoincareMap:
         self.timed = model.time is not None
         tt = (model.time,) if model.time is not None else ()
         self._period = _compile(list(p), [model.period]) if model.period is not None else None
+        # Position maps (issue 16 §3): per guard, (q, v) -> (R(q), dR/dq v) and its Jacobian.
+        self._relabel: dict[str, tuple[Callable[..., np.ndarray], Callable[..., np.ndarray]]] = {}
+        zs = [*q, *model.velocities]
+        for rg in model.guards:
+            if rg.position_map is not None:
+                jr = rg.position_map.jacobian(list(q))
+                image = sp.Matrix([*rg.position_map, *(jr * sp.Matrix(model.velocities))])
+                self._relabel[rg.name] = (_compile([*zs, *p], image), _compile([*zs, *p], image.jacobian(zs)))
         if self.section is not None:
             sec = self.section
             full = [sec.solution if c == sec.eliminate else c for c in q] + list(model.velocities)
             self._lift = _compile([*sec.state, *u, *tt, *p], full)
             self._lift_jac = _compile([*sec.state, *u, *tt, *p], sp.Matrix(full).jacobian([*sec.state, *u, *tt]))
             self._keep = [i for i, c in enumerate(q) if c != sec.eliminate] + list(range(self.n, 2 * self.n))
+        # A section on a guard with a position map: x = (the impact configuration on the guard, reduced;
+        # the relabelled post-impact velocities); its lift starts the flight from R(q).
+        self._section_relabeled = self.section is not None and self.section.guard in self._relabel
+        self._n_section_q = self.n - 1 if self.section is not None else 0
 
     @property
     def section_components(self) -> list[int]:
@@ -820,13 +832,25 @@ class PoincareMap:
             return PoincareResult(DOMAIN, "the section state cannot be lifted (non-finite coordinate on the guard)")
         # The clock of a time-dependent model: the impact time (or phase) that x ends with.
         clock = float(xv[-1]) if self.timed else 0.0
-        start = self._start_guard(z, up, pv, clock)
+        relabel_jac = None
+        if self._section_relabeled:
+            # x holds the impact configuration on the guard: the flight starts from R(q)
+            assert self.section is not None
+            value, jac = self._relabel[self.section.guard]
+            q_on = z[:n].copy()
+            z = np.concatenate([np.asarray(value(*q_on, *np.zeros(n), *pv), dtype=float).reshape(-1)[:n], z[n:]])
+            relabel_jac = np.asarray(jac(*q_on, *np.zeros(n), *pv), dtype=float).reshape(2 * n, 2 * n)[:n, :n]
+            start: str | PoincareResult = self.section.guard
+        else:
+            start = self._start_guard(z, up, pv, clock)
         if isinstance(start, PoincareResult):
             return start
         m = 2 * n + (1 if self.timed else 0)  # the full state (q, q_dot) and the clock
         if jacobian:
             if self.section is not None:
                 dz_dx, dz_dup = self._lift_split(self._lift_jacobian_full(xv, up, pv))
+                if relabel_jac is not None:
+                    dz_dx[:n], dz_dup[:n] = relabel_jac @ dz_dx[:n], relabel_jac @ dz_dup[:n]
             else:
                 dz_dx, dz_dup = np.eye(2 * n, self.dim), np.zeros((2 * n, nu))
             if self.timed:  # the clock's row: d t / dx = (0, ..., 1)
@@ -905,11 +929,33 @@ class PoincareMap:
                 dz_dup = step_z @ dz_dup
                 dz_dw = [step_z @ mat for mat in dz_dw] + [np.hstack([step_u, dr_dud])]
             z = np.concatenate([fl.q, rr.qd_plus])
+            z_pre = z
+            if jacobian:
+                pre = (dz_dx, dz_dup, list(dz_dw))
+            if fl.guard in self._relabel:
+                # the position map (issue 16 §3): (q, q_dot+) -> (R(q), dR/dq q_dot+)
+                value, jac = self._relabel[fl.guard]
+                z = np.asarray(value(*z, *pv), dtype=float).reshape(-1)
+                if jacobian:
+                    dmap = np.eye(m)
+                    dmap[: 2 * n, : 2 * n] = np.asarray(jac(*z_pre, *pv), dtype=float).reshape(2 * n, 2 * n)
+                    dz_dx, dz_dup = dmap @ dz_dx, dmap @ dz_dup
+                    dz_dw = [dmap @ mat for mat in dz_dw]
             clock = t_hit
             start = fl.guard
         keep = self._keep if self.section is not None else list(range(2 * n))
         rows = keep + ([2 * n] if self.timed else [])
         out.x = np.concatenate([z[keep], [self.phase(clock, pv)] if self.timed else []])
+        if self._section_relabeled and out.guards:
+            # a section on a guard with a position map: its coordinates are the impact's (on the
+            # guard, before the relabelling), its velocities the relabelled ones
+            nq = self._n_section_q
+            out.x[:nq] = z_pre[keep[:nq]]
+            if jacobian:
+                for mat, before in zip((dz_dx, dz_dup), pre[:2], strict=True):
+                    mat[keep[:nq]] = before[keep[:nq]]
+                for mat, before in zip(dz_dw, pre[2], strict=True):
+                    mat[keep[:nq]] = before[keep[:nq]]
         if jacobian:
             out.jac_x = dz_dx[rows]
             out.jac_u_prev = dz_dup[rows]

@@ -245,6 +245,16 @@ def model_specs(model: ImpactModel) -> list[FunctionSpec]:
 
 
 def _model_specs(model: ImpactModel) -> list[FunctionSpec]:
+    walker = [g.name for g in model.guards if g.position_map is not None or g.extended is not None]
+    if walker:
+        raise UnsupportedModelError(
+            f"position maps and impact models ([guards.position_map], [guards.impact]; guard '{walker[0]}') are not "
+            "supported by the generated C and CasADi code yet; the Python API (derive.poincare.PoincareMap, "
+            "impactgen stability) handles them",
+            model=model.name,
+            part=f"guard '{walker[0]}'",
+            source=model.source,
+        )
     specs = [tolerances_spec(model), eom_spec(model), energy_spec(model)]
     for g in model.guards:
         specs.append(guard_h_spec(model, g.name))

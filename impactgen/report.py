@@ -20,6 +20,7 @@ _KIND_REF = {
     "elastic": "Weierstrass–Erdmann, paper 1 eqs. (3)-(4)",
     "moving": "moving guard, paper 1 eq. (5) / (10)",
     "constrained": "symmetry-breaking constrained impact, paper 1 Def. 4, eqs. (9)-(10)",
+    "extended": "a walker's plastic impact at the new contact, in the guard's extended model (issue 16 §3)",
 }
 
 
@@ -235,6 +236,22 @@ def reset_law(law: ResetLaw, model: ImpactModel, fmt: ShowFormat | None = None) 
     Sizes (operations, DAG and tree nodes) are counted in DAG time (:mod:`derive.size`).
     """
     fmt = _full(fmt)
+    if law.law == "extended":
+        g = model.guard(law.guard)
+        assert g.extended is not None
+        ext = g.extended
+        out = [f"  reset ({_KIND_REF['extended']}):"]
+        out.append(
+            "    extended coordinates (pinned before the impact, at 0): " + ", ".join(c.name for c in ext.coordinates)
+        )
+        out.append("    contact point (sticks after the impact) = [" + ", ".join(fmt(e) for e in ext.contact) + "]")
+        out.append(f"    impact condition  sigma^- = dh(q_dot) + b = {fmt(law.approach_rate)} > 0")
+        for i, lam in enumerate(law.lam):
+            out.append(f"    contact impulse Lambda_{i + 1} = {fmt(lam)}")
+        for v, e in zip(model.velocities, law.qd_plus, strict=True):
+            out.append(f"    {v.name}^+ = {fmt(e)}")
+        out.extend(_relabelling(law, model, fmt))
+        return out
     if law.law == "energy":
         out = [f"  reset ({law.kind}: {_KIND_REF[law.kind]}; energy balance):"]
     else:
@@ -268,6 +285,19 @@ def reset_law(law: ResetLaw, model: ImpactModel, fmt: ShowFormat | None = None) 
         f"    (q_dot^+ has {law.op_count():,} operations, each distinct subexpression once; a DAG of "
         f"{fmt.dag_size(*law.qd_plus):,} nodes, {sum(fmt.tree_size(e) for e in law.qd_plus):,} as a tree)"
     )
+    out.extend(_relabelling(law, model, fmt))
+    return out
+
+
+def _relabelling(law: ResetLaw, model: ImpactModel, fmt: ShowFormat) -> list[str]:
+    """The position map's lines (issue 16 §3), if the guard has one."""
+    if law.q_plus is None or law.qd_relabeled is None:
+        return []
+    out = ["    position map (after the impact): q+ = R(q), q_dot+ = dR/dq q_dot^+"]
+    for c, e in zip(model.coordinates, law.q_plus, strict=True):
+        out.append(f"      {c.name}+ = {fmt(e)}")
+    for v, e in zip(model.velocities, law.qd_relabeled, strict=True):
+        out.append(f"      {v.name}+ = {fmt(e)}")
     return out
 
 

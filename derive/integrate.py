@@ -81,8 +81,11 @@ def integrate_to_event(
     t_max: float,
     rtol: float = RTOL,
     atol: float = ATOL,
+    conditions: Sequence[Callable[[np.ndarray], float] | None] | None = None,
 ) -> Event:
-    """Integrate z' = f(z) from z0 until the first guard crosses from < 0 to >= 0.
+    """Integrate z' = f(z) from z0 until the first guard crosses from < 0 to >= 0 (where its
+    condition, if ``conditions`` gives one, is > 0 at the crossing; a crossing elsewhere is passed
+    over, and the guard is armed again once it is below 0).
 
     Args:
         f: right-hand side on the (possibly STM-augmented) state.
@@ -121,10 +124,13 @@ def integrate_to_event(
             best: tuple[float, int, np.ndarray] | None = None
             for i in crossed:
                 tau, z_hit = _refine(f, z, step, guards[i])
+                cond = conditions[i] if conditions is not None else None
+                if cond is not None and not cond(z_hit) > 0.0:
+                    continue  # not an impact there (a walker's scuff): passed over
                 if best is None or tau < best[0]:
                     best = (tau, i, z_hit)
-            assert best is not None
-            return Event(best[1], t + best[0], best[2])
+            if best is not None:
+                return Event(best[1], t + best[0], best[2])
         t, z, h_vals = t + step, z_new, new_vals
         step *= min(5.0, 0.9 * max(e, 1e-10) ** (-1 / 5))
     return Event(-1, t, z)

@@ -117,6 +117,7 @@ GUARD_KEYS = {
     "restitution": False,
     "position_map": False,
     "impact": False,
+    "when": False,
 }
 IMPACT_KEYS = {"coordinates": True, "lagrangian": True, "contact": True}
 SYMMETRY_KEYS = {"name": True, "generator": True}
@@ -421,6 +422,11 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
                 for coord, value in g["position_map"].items()
             }
         impact = _impact(g["impact"], f"{where}.impact", q, qd, p, expr, ctx) if "impact" in g else None
+        when = None
+        if "when" in g:
+            if not isinstance(g["when"], str):
+                raise ctx.err(SchemaError, "expected an expression string", f"key '{where}.when'")
+            when = expr(g["when"], f"{where}.when", guard_names, GUARD_HINT)
         guards.append(
             Guard(
                 name=g["name"],
@@ -430,6 +436,7 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
                 restitution=restitution,
                 position_map=pmap,
                 impact=impact,
+                when=when,
             )
         )
 

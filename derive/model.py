@@ -138,6 +138,7 @@ class Guard:
     restitution: ExprLike | None = None
     position_map: Mapping[NameLike, ExprLike] | None = None
     impact: ExtendedImpact | None = None
+    when: ExprLike | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "constraints", tuple(self.constraints))
@@ -190,6 +191,9 @@ class ResolvedGuard:
         position_map: (n x 1) R(q), the configuration after the impact (a relabelling: a walker's
             legs swap roles), or None; the velocities map by dR/dq.
         extended: the resolved :class:`ExtendedImpact` (its symbols, M_e and J_c), or None.
+        when: the guard's condition (issue 16 §3), or None: a crossing of h = 0 is an impact only
+            where when(q, u, t) > 0 (a walker's heel strike, with the swing foot ahead, against a
+            scuff of the swing foot at mid-stance or just after the previous impact, where it is not).
         constraints: (k x n) matrix whose rows are the constraint forms (k may be 0).
         law: ``"energy"`` or ``"newton"``.
         restitution: e for the Newton law (None for the energy law).
@@ -205,6 +209,7 @@ class ResolvedGuard:
     dh_dt: sp.Expr = sp.S.Zero
     position_map: sp.ImmutableMatrix | None = None
     extended: ResolvedExtended | None = None
+    when: sp.Expr | None = None
 
 
 @dataclass(frozen=True)
@@ -851,6 +856,7 @@ class ImpactModel:
             given = {_name(k) if isinstance(k, str | sp.Symbol) else repr(k) for k in g.position_map}
             pmap = sp.ImmutableMatrix([col[i] if c.name in given else c for i, c in enumerate(self.coordinates)])
         ext = self._resolve_extended(g, part) if g.impact is not None else None
+        when = None if g.when is None else self._canon(g.when, allowed, f"{part}, when", GUARD_HINT)
         if ext is not None and (g.law != "energy" or g.restitution is not None or rows):
             raise self._ctx.err(
                 SchemaError,
@@ -869,6 +875,7 @@ class ImpactModel:
             dh_dt=sp.diff(h, TIME),
             position_map=pmap,
             extended=ext,
+            when=when,
         )
 
     def _resolve_extended(self, g: Guard, part: str) -> ResolvedExtended:
@@ -1198,6 +1205,7 @@ class ImpactModel:
                     "restitution": None if g.restitution is None else sp.srepr(g.restitution),
                     # only when present, so that the hashes of other models are unchanged
                     **({"position_map": sp.srepr(g.position_map)} if g.position_map is not None else {}),
+                    **({"when": sp.srepr(g.when)} if g.when is not None else {}),
                     **(
                         {
                             "impact": [

@@ -215,7 +215,11 @@ class FlightEvaluator:
         self.t_max = t_max
         self.n, self.nu = len(model.coordinates), len(model.controls)
         # (a time-dependent model's flights are numerical: their functions all read t)
-        self.closed = model.time is None and polynomial_guard_times(model, max_degree=MAX_POLY_DEGREE)
+        self.closed = (
+            model.time is None
+            and all(g.when is None for g in model.guards)  # (a guard condition: numerical event location)
+            and polynomial_guard_times(model, max_degree=MAX_POLY_DEGREE)
+        )
         q, qd, u, p = model.coordinates, model.velocities, model.controls, model.parameters
         # A time-dependent model (issue 16 §2): guards, forms and forces read the time t, which
         # every compiled function below takes after the controls; flights start at t0.
@@ -226,6 +230,7 @@ class FlightEvaluator:
         self._dh = {g.name: _compile([*q, *u, *tt, *p], g.dh) for g in model.guards}
         self._hu = {g.name: _compile([*q, *u, *tt, *p], g.dh_du) for g in model.guards} if self.nu else {}
         self._ht = {g.name: _compile([*q, *u, *tt, *p], [g.dh_dt]) for g in model.guards} if tt else {}
+        self._when = {g.name: _compile([*q, *u, *tt, *p], [g.when]) for g in model.guards if g.when is not None}
         self._hess: dict[str, Callable[..., np.ndarray]] = {}
         # Controls in the forces (actuator inputs, held over a flight): the flow depends on u, and
         # a numerical flight's d z / du gets the sensitivities S' = Df S + df/du; a force in t
@@ -336,6 +341,13 @@ class FlightEvaluator:
         """h_guard(q, u, t)."""
         return float(self._h[guard](*q, *u, *self._t(t), *p).reshape(-1)[0])
 
+    def guard_active(self, guard: str, q: np.ndarray, u: np.ndarray, p: np.ndarray, t: float = 0.0) -> bool:
+        """Whether the guard's condition holds (no condition: always): where it does not, h >= 0 is
+        not an impact and a state there is not beyond the guard."""
+        if guard not in self._when:
+            return True
+        return float(self._when[guard](*q, *u, *self._t(t), *p).reshape(-1)[0]) > 0.0
+
     def guard_rate(
         self, guard: str, q: np.ndarray, qd: np.ndarray, u: np.ndarray, p: np.ndarray, t: float = 0.0
     ) -> float:
@@ -377,6 +389,8 @@ class FlightEvaluator:
         t0 = float(t0)
         on: set[str] = set()
         for g in self.model.guards:
+            if not self.guard_active(g.name, q0, u, p, t0):
+                continue  # its condition does not hold here: neither beyond it nor on it
             hv = self.guard_value(g.name, q0, u, p, t0)
             if not np.isfinite(hv) or beyond_guard(hv, q0):
                 return FlightResult(
@@ -583,8 +597,19 @@ class FlightEvaluator:
         start = np.hstack([np.eye(2 * n), np.zeros((2 * n, cols - 2 * n))]) if jacobian else None
         parts: list[np.ndarray] = [q0, qd0, np.array([t0] if self.timed else [], dtype=float)]
         z0 = np.concatenate(parts + ([start.reshape(-1)] if start is not None else []))
+        def condition(name: str) -> Callable[[np.ndarray], float] | None:
+            if name not in self._when:
+                return None
+            fn = self._when[name]
+            if self.timed:
+                return lambda z: float(fn(*z[:n], *u, float(z[2 * n]), *p).reshape(-1)[0])
+            return lambda z: float(fn(*z[:n], *u, *p).reshape(-1)[0])
+
+        conds = [condition(nm) for nm in names] if self._when else None
         try:
-            ev = integrate.integrate_to_event(f, z0, [guard_fn(nm) for nm in names], n_state=m, t_max=self.t_max)
+            ev = integrate.integrate_to_event(
+                f, z0, [guard_fn(nm) for nm in names], n_state=m, t_max=self.t_max, conditions=conds
+            )
         except FloatingPointError:
             return FlightResult(DOMAIN, "the flow is not finite")
         if ev.index < 0:

@@ -245,10 +245,13 @@ def model_specs(model: ImpactModel) -> list[FunctionSpec]:
 
 
 def _model_specs(model: ImpactModel) -> list[FunctionSpec]:
-    walker = [g.name for g in model.guards if g.position_map is not None or g.extended is not None]
+    walker = [
+        g.name for g in model.guards if g.position_map is not None or g.extended is not None or g.when is not None
+    ]
     if walker:
         raise UnsupportedModelError(
-            f"position maps and impact models ([guards.position_map], [guards.impact]; guard '{walker[0]}') are not "
+            f"position maps, impact models and guard conditions ([guards.position_map], [guards.impact], when; guard "
+            f"'{walker[0]}') are not "
             "supported by the generated C and CasADi code yet; the Python API (derive.poincare.PoincareMap, "
             "impactgen stability) handles them",
             model=model.name,

@@ -18,12 +18,19 @@ from verify.reference import sample_impacts
 MODELS = Path(__file__).parent / "models"
 OK = codegen.STATUS["IMPACTGEN_OK"]
 
-#: The corpus models with a generated numerical flight (a model in the time t has no generated code yet).
-NUMERICAL = [
-    f.stem
-    for f in sorted(MODELS.glob("*.toml"))
-    if derive.load(f).time is None and any(s.kind == "rk_flight" for s in model_specs(derive.load(f)))
-]
+
+def _generated_numerical(path: Path) -> bool:
+    """A corpus model whose generated code has a numerical flight (not a model in the time t, and
+    not a walker, whose position maps and impact models the generated code refuses)."""
+    model = derive.load(path)
+    walker = any(g.position_map is not None or g.extended is not None or g.when is not None for g in model.guards)
+    if model.time is not None or walker:
+        return False
+    return any(s.kind == "rk_flight" for s in model_specs(model))
+
+
+#: The corpus models with a generated numerical flight.
+NUMERICAL = [f.stem for f in sorted(MODELS.glob("*.toml")) if _generated_numerical(f)]
 
 
 def build_lib(model: derive.ImpactModel, tmp: Path) -> CLibrary:

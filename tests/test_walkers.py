@@ -102,7 +102,7 @@ def test_the_rolling_fixed_point_and_its_multiplier(alpha: float, gamma: float) 
 
 
 def test_the_generated_code_refuses_walkers_in_one_line() -> None:
-    with pytest.raises(UnsupportedModelError, match="position maps and impact models"):
+    with pytest.raises(UnsupportedModelError, match="position maps, impact models and guard conditions"):
         model_specs(derive.load(WHEEL))
 
 
@@ -117,3 +117,40 @@ def test_stability_cli_on_the_rimless_wheel() -> None:
     assert "point 0: theta_dot = 1.407111" in out.stdout
     assert "moduli 0.681179" in out.stdout  # cos(0.6)^2
     assert "exponentially stable" in out.stdout
+
+
+GAIT = Path(__file__).parent / "models" / "compass_gait.toml"
+
+
+def test_the_compass_gait_and_its_first_period_doubling() -> None:
+    """Goswami's compass gait (m_H = 2 m, a = b = l/2): the passive period-one gait on a 3 degree slope
+    by impactgen's orbit analysis (impact configuration and post-impact velocities), stable with
+    multipliers of modulus 0.580, 0.580, 0.132; following the slope, a multiplier passes -1 between
+    4.2 and 4.4 degrees (the first period doubling)."""
+    model = derive.load(GAIT)
+    start = np.array([0.22, -1.1, -0.38])
+    rp = poincare_step(model, parameters=_with(model, gamma=math.radians(3.0)))
+    assert rp.names == ["th2", "th1_dot", "th2_dot"]
+    orbit = find_periodic_orbit(rp.step, start, 1, roundoff=rp.roundoff)
+    np.testing.assert_allclose(orbit.points[0], [0.2186688, -1.0923836, -0.3773740], atol=2e-7)
+    np.testing.assert_allclose(sorted(abs(orbit.multipliers)), [0.13157, 0.57995, 0.57995], atol=2e-5)
+    smallest = []
+    for deg in (4.2, 4.4):
+        rp = poincare_step(model, parameters=_with(model, gamma=math.radians(deg)))
+        orbit = find_periodic_orbit(rp.step, orbit.points[0], 1, roundoff=rp.roundoff)
+        assert np.all(np.isreal(orbit.multipliers))
+        smallest.append(float(min(orbit.multipliers.real)))
+    assert smallest[0] > -1 > smallest[1]
+
+
+def test_a_scuff_is_not_a_heel_strike() -> None:
+    """Without the guard's condition the gait's own post-impact state is refused: the new swing foot
+    (behind) starts into the slope's side of the guard, which the condition tells from a heel strike."""
+    text = GAIT.read_text().replace('when = "th2 - th1"\n', "")
+    model = derive.loads(text)
+    pm = PoincareMap(model, ["heel"])
+    res = pm(np.array([0.2186688, -1.0923836, -0.3773740]), [], [([], [])])
+    assert res.status != 0 and "moves into it" in res.message
+    with_condition = PoincareMap(derive.load(GAIT), ["heel"])
+    ok = with_condition(np.array([0.2186688, -1.0923836, -0.3773740]), [], [([], [])])
+    assert ok.status == 0

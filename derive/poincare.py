@@ -883,6 +883,7 @@ class PoincareMap:
                 dz_dup = np.vstack([dz_dup, np.zeros((1, nu))])
             dz_dw: list[np.ndarray] = []
         out = PoincareResult(OK)
+        z_pre = z  # the last impact's state before a position map (the section's coordinates)
         for j, (uv, udv) in enumerate(ws):
             fl = self.flight(z[:n], z[n:], uv, pv, start_guard=start, jacobian=jacobian, t0=clock)
             if fl.status == SIMULTANEOUS and not jacobian and (self.sequence is None or len(self.sequence) == 1):
@@ -901,9 +902,17 @@ class PoincareMap:
                         guards=[*out.guards, *fl.simultaneous],
                         times=[*out.times, fl.t],
                     )
+                if any(g in self._relabel for g in fl.simultaneous):
+                    return PoincareResult(
+                        SIMULTANEOUS,
+                        fl.message + "; a simultaneous impact on a guard with a position map is not supported",
+                        guards=[*out.guards, *fl.simultaneous],
+                        times=[*out.times, fl.t],
+                    )
                 out.guards.append("+".join(fl.simultaneous))
                 out.times.append(fl.t)
                 z = np.concatenate([fl.q, qd_plus])
+                z_pre = z
                 clock += fl.t
                 start = fl.simultaneous[0]
                 continue

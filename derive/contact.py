@@ -92,6 +92,25 @@ class ContactMode:
         if model.time is not None:
             c += 2 * (sp.Matrix([[sp.diff(e, model.time) for e in g.dh]]) * qdv)[0, 0] + sp.diff(g.h, model.time, 2)
         self._parts = _compile(args, [*mech.mass_matrix, *mech.forcing, *dh, c])
+        # h, dh and h_t, for putting an accumulation state on the guard (:meth:`settle`)
+        self._guard = _compile([*q, *u, *tt, *p], [g.h, *g.dh, g.dh_dt])
+
+    def settle(self, z: np.ndarray, t: float, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        """The accumulation state put on the guard (three Newton steps on h along dh, from the
+        extrapolated configuration) with the normal velocity equal to the guard's own rate
+        (dh q_dot + h_t = 0: at rest relative to the guard); controls at 0."""
+        n = self.n
+        u0 = [0.0] * len(self.model.controls)
+        targ = [t] if self.timed else []
+        q, qd = z[:n].copy(), z[n : 2 * n].copy()
+        for _ in range(3):
+            v = np.asarray(self._guard(*q, *u0, *targ, *p), dtype=float).reshape(-1)
+            a = v[1 : n + 1]
+            q = q - float(v[0]) * a / float(a @ a)
+        v = np.asarray(self._guard(*q, *u0, *targ, *p), dtype=float).reshape(-1)
+        a = v[1 : n + 1]
+        qd = qd - (float(a @ qd) + float(v[-1])) * a / float(a @ a)
+        return q, qd, t
 
     def _accel(self, z: np.ndarray, u: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, float]:
         """(q_ddot in contact, lambda) at z = (q, q_dot[, t])."""
@@ -191,6 +210,12 @@ def simulate(
     fe = FlightEvaluator(model)
     resets = {g.name: ResetEvaluator(derive_reset(model, g.name), pv) for g in model.guards}
     modes: dict[str, ContactMode] = {}
+
+    def mode_of(guard: str) -> ContactMode:
+        if guard not in modes:
+            modes[guard] = ContactMode(model, guard)
+        return modes[guard]
+
     q, qd, t = np.asarray(q0, dtype=float), np.asarray(qd0, dtype=float), float(t0)
     run = HybridRun()
     gaps: list[float] = []
@@ -210,7 +235,7 @@ def simulate(
         elif settled and fl.status == GRAZING and fl.t is not None and fl.q is not None and fl.qd is not None:
             # the chattering's last flight only touches the guard: the impacts have accumulated there
             t += fl.t
-            q, qd, t = _on_guard(model, last_guard, np.concatenate([fl.q, fl.qd]), t, pv)
+            q, qd, t = mode_of(last_guard).settle(np.concatenate([fl.q, fl.qd]), t, pv)
             run.events.append(Event("accumulation", t, last_guard, q.copy(), qd.copy()))
             accumulate = True
         elif fl.status != OK or fl.t is None or fl.q is None or fl.qd is None or fl.guard is None:
@@ -224,7 +249,7 @@ def simulate(
             if settled and r.status == NO_IMPACT:
                 # arriving at relative rest (the approach rate below rounding): accumulated
                 t += fl.t
-                q, qd, t = _on_guard(model, last_guard, np.concatenate([fl.q, fl.qd]), t, pv)
+                q, qd, t = mode_of(last_guard).settle(np.concatenate([fl.q, fl.qd]), t, pv)
                 run.events.append(Event("accumulation", t, last_guard, q.copy(), qd.copy()))
                 r = None
             elif r.status != OK or r.qd_plus is None:
@@ -245,12 +270,10 @@ def simulate(
                 ratio = zeno[0]
                 t_acc = t + fl.t * ratio / (1.0 - ratio)
                 z_inf = accumulation_state(posts, ratio)
-                q, qd, t = _on_guard(model, last_guard, z_inf, t_acc, pv)
+                q, qd, t = mode_of(last_guard).settle(z_inf, t_acc, pv)
                 run.events.append(Event("accumulation", t, last_guard, q.copy(), qd.copy()))
         if accumulate:
-            if last_guard not in modes:
-                modes[last_guard] = ContactMode(model, last_guard)
-            mode = modes[last_guard]
+            mode = mode_of(last_guard)
             mode.t_max = t_end - t
             res = mode(q, qd, u0, pv, t0=t)
             if res.status == "no liftoff":  # in contact until the time budget
@@ -269,27 +292,3 @@ def simulate(
         run.ending = f"event budget: {max_events} events"
     run.t = t
     return run
-
-
-def _on_guard(
-    model: ImpactModel, guard: str, z: np.ndarray, t: float, p: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, float]:
-    """The accumulation state put on the guard (one Newton step on h along dh, from the
-    extrapolated configuration) with the normal velocity equal to the guard's own rate
-    (dh q_dot + h_t = 0: at rest relative to the guard)."""
-    g = model.guard(guard)
-    n = len(model.coordinates)
-    tt = [model.time] if model.time is not None else []
-    args = [*model.coordinates, *model.controls, *tt, *model.parameters]
-    fns = sp.lambdify(args, [g.h, list(g.dh), g.dh_dt])
-    u0 = [0.0] * len(model.controls)
-    q, qd = z[:n].copy(), z[n : 2 * n].copy()
-    targ = [t] if tt else []
-    for _ in range(3):
-        h, a, _ = fns(*q, *u0, *targ, *p)
-        a = np.asarray(a, dtype=float)
-        q = q - float(h) * a / float(a @ a)
-    _, a, ht = fns(*q, *u0, *targ, *p)
-    a = np.asarray(a, dtype=float)
-    qd = qd - (float(a @ qd) + float(ht)) * a / float(a @ a)
-    return q, qd, t

@@ -194,3 +194,16 @@ def is_ballistic(model: ImpactModel) -> bool:
     mech = model.mechanics
     z = set(model.coordinates) | set(model.velocities) | ({model.time} if model.time is not None else set())
     return mech.mass_is_constant and all(not (e.free_symbols & z) for e in mech.forcing)
+
+
+def flow_reads_time(model: ImpactModel) -> bool:
+    """Whether the flight's equations of motion read the time t (a force in t): then
+    ``NAME_eom`` takes t after u."""
+    return model.time is not None and any(model.time in e.free_symbols for e in model.mechanics.forcing)
+
+
+def flow_reads_controls(model: ImpactModel) -> bool:
+    """Whether the flight's equations of motion read the controls (actuator inputs in ``[forces]``):
+    then ``NAME_eom`` takes (q, qd, u, p) instead of (q, qd, p)."""
+    uset = set(model.controls)
+    return bool(uset) and any(bool(e.free_symbols & uset) for e in model.mechanics.forcing)

@@ -46,7 +46,7 @@ import sympy as sp
 from derive import integrate
 from derive.errors import ModelError
 from derive.evaluate import DOMAIN, NO_IMPACT, OK, ResetEvaluator
-from derive.flight import ClosedFormFlow, polynomial_guard_times
+from derive.flight import ClosedFormFlow, flow_reads_controls, flow_reads_time, polynomial_guard_times
 from derive.forward import lambdify_jacobian
 from derive.impact import Kind, ResetLaw, derive_reset
 from derive.linsolve import lambdify_solved, lambdify_solved_jacobian
@@ -235,8 +235,8 @@ class FlightEvaluator:
         # Controls in the forces (actuator inputs, held over a flight): the flow depends on u, and
         # a numerical flight's d z / du gets the sensitivities S' = Df S + df/du; a force in t
         # likewise gets d z / dt0 (S_t' = Df S_t + df/dt).
-        self._flow_u = bool(self.nu) and any(e.free_symbols & set(u) for e in model.mechanics.forcing)
-        self._flow_t = model.time is not None and any(model.time in e.free_symbols for e in model.mechanics.forcing)
+        self._flow_u = flow_reads_controls(model)
+        self._flow_t = flow_reads_time(model)
         self._extra = [*(u if self._flow_u else ()), *(tt if self._flow_t else ())]
         if self.closed:
             self.flow = ClosedFormFlow(model)
@@ -597,6 +597,7 @@ class FlightEvaluator:
         start = np.hstack([np.eye(2 * n), np.zeros((2 * n, cols - 2 * n))]) if jacobian else None
         parts: list[np.ndarray] = [q0, qd0, np.array([t0] if self.timed else [], dtype=float)]
         z0 = np.concatenate(parts + ([start.reshape(-1)] if start is not None else []))
+
         def condition(name: str) -> Callable[[np.ndarray], float] | None:
             if name not in self._when:
                 return None

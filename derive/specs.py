@@ -44,7 +44,7 @@ import sympy as sp
 
 from derive.budget import boundary, derivation_error, step_error
 from derive.errors import ModelError, UnsupportedModelError
-from derive.flight import ClosedFormFlow, polynomial_guard_times
+from derive.flight import ClosedFormFlow, flow_reads_controls, flow_reads_time, polynomial_guard_times
 from derive.forward import ForwardJacobian, forward_jacobian
 from derive.impact import ResetLaw, derive_reset
 from derive.linsolve import RuntimeSolve, SolvedProgram, solved_jacobian_program
@@ -298,22 +298,9 @@ def tolerances_spec(model: ImpactModel) -> FunctionSpec:
     )
 
 
-def flow_reads_time(model: ImpactModel) -> bool:
-    """Whether the flight's equations of motion read the time t (a force in t): then
-    ``NAME_eom`` takes t after u."""
-    return model.time is not None and any(model.time in e.free_symbols for e in model.mechanics.forcing)
-
-
 def _time(model: ImpactModel) -> str:
     """The input letter of the time for a model in t (after the controls and their rates), else ''."""
     return "t" if model.time is not None else ""
-
-
-def flow_reads_controls(model: ImpactModel) -> bool:
-    """Whether the flight's equations of motion read the controls (actuator inputs in ``[forces]``):
-    then ``NAME_eom`` takes (q, qd, u, p) instead of (q, qd, p)."""
-    uset = set(model.controls)
-    return bool(uset) and any(bool(e.free_symbols & uset) for e in model.mechanics.forcing)
 
 
 def eom_spec(model: ImpactModel) -> FunctionSpec:

@@ -34,8 +34,9 @@ further impact, or a failure (with the flight's or the reset's message).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import sympy as sp
@@ -46,6 +47,11 @@ from derive.impact import derive_reset
 from derive.model import ImpactModel
 from derive.poincare import CONTACT, GRAZING, FlightEvaluator, _compile
 from derive.return_maps import zeno_estimate
+from derive.tolerances import GRAZING_TOL, GUARD_TOL
+
+#: The longest flight of a hybrid run (:func:`simulate`): a flight that reaches no guard by then is
+#: "no further impact" (a shorter remaining time budget ends the run as "time budget").
+FLIGHT_HORIZON = 50.0
 
 
 @dataclass
@@ -54,7 +60,12 @@ class ContactResult:
 
     Attributes:
         status: ``"liftoff"`` (lambda reached 0), ``"no liftoff"`` (still in contact at t_max),
-            ``"not in contact"`` (lambda <= 0 at the start: the state lifts off at once).
+            ``"not in contact"`` (lambda <= 0 at the start: the state lifts off at once),
+            ``"off the guard"`` (|h| / (1 + max|q|) >= GUARD_TOL at the start) or ``"moving"``
+            (the normal rate |dh q_dot + h_t| > GRAZING_TOL (1 + max|q_dot|): an impact or a
+            flight, not a contact); the generated ``NAME_GUARD_contact`` returns IMPACTGEN_OK,
+            IMPACTGEN_NO_LIFTOFF, IMPACTGEN_NOT_IN_CONTACT and IMPACTGEN_DOMAIN (for both of the
+            last two) in these cases.
         t: the time spent in contact.
         q, qd: the state at lift-off (or at t_max).
         force: the normal force lambda at the start.
@@ -141,6 +152,13 @@ class ContactMode:
         n = self.n
         uv, pv = np.asarray(u, dtype=float), np.asarray(p, dtype=float)
         z0 = np.concatenate([np.asarray(q0, dtype=float), np.asarray(qd0, dtype=float), [t0] if self.timed else []])
+        targ = [t0] if self.timed else []
+        v = np.asarray(self._guard(*z0[:n], *uv, *targ, *pv), dtype=float).reshape(-1)
+        if not abs(float(v[0])) / (1.0 + float(np.max(np.abs(z0[:n])))) < GUARD_TOL:
+            return ContactResult("off the guard", 0.0, z0[:n].copy(), z0[n : 2 * n].copy(), float("nan"))
+        rate = float(v[1 : n + 1] @ z0[n : 2 * n]) + float(v[-1])
+        if not abs(rate) <= GRAZING_TOL * (1.0 + float(np.max(np.abs(z0[n : 2 * n]), initial=0.0))):
+            return ContactResult("moving", 0.0, z0[:n].copy(), z0[n : 2 * n].copy(), float("nan"))
         _, lam0 = self._accel(z0, uv, pv)
         if not lam0 > 0.0:
             return ContactResult("not in contact", 0.0, z0[:n].copy(), z0[n : 2 * n].copy(), lam0)
@@ -190,24 +208,32 @@ class HybridRun:
 
 def simulate(
     model: ImpactModel,
-    q0: Sequence[float],
-    qd0: Sequence[float],
+    q0: Sequence[float] | np.ndarray,
+    qd0: Sequence[float] | np.ndarray,
     *,
     t0: float = 0.0,
     t_end: float = 10.0,
     max_events: int = 2000,
     zeno_gap: float = 1e-4,
-    p: Sequence[float] | None = None,
+    p: Sequence[float] | np.ndarray | None = None,
+    contact_mode: Callable[[str], Any] | None = None,
+    max_liftoffs: int | None = None,
 ) -> HybridRun:
     """Fly, impact, accumulate and slide from (q0, q_dot0) at t0 until t_end (controls at 0).
 
     A Zeno accumulation is entered when the gaps between impacts shrink geometrically
     (:func:`derive.return_maps.zeno_estimate`) and the last gap is below ``zeno_gap`` (relative to
     1 + t), or when a flight reports CONTACT (zero normal velocity pushed into the guard).
+
+    ``contact_mode`` maps a guard's name to the contact integrator to use (an object with a
+    ``t_max`` attribute, called as ``mode(q, q_dot, u, p, t0=t)`` and returning a
+    :class:`ContactResult`): :class:`ContactMode` by default, or the generated C's
+    (:func:`impactgen.compiled.contact_mode`). ``max_liftoffs``: end the run at that many lift-offs
+    (the return map of :func:`contact_orbit`).
     """
     pv = np.asarray(model.parameter_values if p is None else p, dtype=float)
     u0 = np.zeros(len(model.controls))
-    fe = FlightEvaluator(model)
+    fe = FlightEvaluator(model, t_max=FLIGHT_HORIZON)
     resets = {g.name: ResetEvaluator(derive_reset(model, g.name), pv) for g in model.guards}
     modes: dict[str, ContactMode] = {}
 
@@ -225,7 +251,7 @@ def simulate(
         if t >= t_end:
             run.ending = f"time budget: t = {t:.6g} >= {t_end:g}"
             break
-        fe.t_max = t_end - t
+        fe.t_max = min(FLIGHT_HORIZON, t_end - t)
         fl = fe(q, qd, u0, pv, t0=t, leaving=bool(run.events) and run.events[-1].kind == "liftoff")
         accumulate = False
         r: ResetResult | None = None
@@ -239,7 +265,10 @@ def simulate(
             run.events.append(Event("accumulation", t, last_guard, q.copy(), qd.copy()))
             accumulate = True
         elif fl.status != OK or fl.t is None or fl.q is None or fl.qd is None or fl.guard is None:
-            if fl.status == NO_IMPACT:
+            if fl.status == NO_IMPACT and not fe.closed and fe.t_max < FLIGHT_HORIZON:
+                # (a closed-form flight's NO_IMPACT means never; a numerical one's, not by t_max)
+                run.ending = f"time budget: no impact by t = {t_end:g}"
+            elif fl.status == NO_IMPACT:
                 run.ending = f"no further impact: {fl.message}"
             else:
                 run.ending = f"the flight fails: {fl.message}"
@@ -273,9 +302,12 @@ def simulate(
                 q, qd, t = mode_of(last_guard).settle(z_inf, t_acc, pv)
                 run.events.append(Event("accumulation", t, last_guard, q.copy(), qd.copy()))
         if accumulate:
-            mode = mode_of(last_guard)
+            mode = mode_of(last_guard) if contact_mode is None else contact_mode(last_guard)
             mode.t_max = t_end - t
             res = mode(q, qd, u0, pv, t0=t)
+            if res.status not in ("liftoff", "no liftoff", "not in contact"):
+                run.ending = f"the contact fails at t = {t:.6g}: {res.status}"
+                break
             if res.status == "no liftoff":  # in contact until the time budget
                 run.ending = (
                     f"time budget: in persistent contact with guard '{last_guard}' from t = {t:.6g} to "
@@ -284,11 +316,196 @@ def simulate(
                 t += res.t
                 break
             t += res.t
-            q, qd = res.q, res.qd
+            # on the guard at relative rest, as the lift-off is: the integration's drift in h and in
+            # the normal rate (~1e-12) removed, so that the flight leaving it does not return at once
+            # through that drift (a lift-off where lambda = 0 leaves the guard at third order)
+            q, qd, _ = mode_of(last_guard).settle(np.concatenate([res.q, res.qd]), t, pv)
             run.events.append(Event("liftoff", t, last_guard, q.copy(), qd.copy()))
             gaps, posts = [], []  # the next flight leaves the guard at relative rest
+            if max_liftoffs is not None and len(run.times("liftoff")) >= max_liftoffs:
+                run.ending = f"lift-off budget: {max_liftoffs} lift-off(s)"
+                break
             continue
     else:
         run.ending = f"event budget: {max_events} events"
     run.t = t
     return run
+
+
+class FreeFlow:
+    """The unconstrained flow z' = (q_dot, M^-1 F[, 1]) for a given time, no guard watched (the
+    section of :func:`contact_orbit` lies a fixed delay after a lift-off, in flight)."""
+
+    def __init__(self, model: ImpactModel) -> None:
+        q, qd, u, p = model.coordinates, model.velocities, model.controls, model.parameters
+        self.n, self.timed = len(q), model.time is not None
+        tt = [model.time] if model.time is not None else []
+        mech = model.mechanics
+        self._mf = _compile([*q, *qd, *u, *tt, *p], [*mech.mass_matrix, *mech.forcing])
+
+    def __call__(self, z: np.ndarray, t: float, tau: float, u: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """(q, q_dot) after flying tau from z = (q, q_dot) at t."""
+        n = self.n
+
+        def f(w: np.ndarray) -> np.ndarray:
+            v = np.asarray(self._mf(*w[: 2 * n], *u, *w[2 * n :], *p), dtype=float).reshape(-1)
+            a = np.linalg.solve(v[: n * n].reshape(n, n), v[n * n :])
+            return np.concatenate([w[n : 2 * n], a, [1.0] if self.timed else []])
+
+        z0 = np.concatenate([np.asarray(z, dtype=float)[: 2 * n], [t] if self.timed else []])
+        ev = integrate.integrate_to_event(f, z0, [], n_state=z0.size, t_max=tau)
+        return ev.z[: 2 * n].copy()
+
+
+@dataclass
+class ContactOrbit:
+    """A periodic motion through a contact phase and its return map (:func:`contact_orbit`).
+
+    The section is the state ``delay`` after a lift-off from ``guard`` (in flight, where every
+    neighbouring state is admissible); the return map P flies, impacts, accumulates, slides and
+    lifts off (:func:`simulate`), then flies ``delay`` again. For a model with a declared period
+    T the time is a state, taken modulo the ``periods`` T of one cycle.
+
+    Attributes:
+        guard: the guard lifted off.
+        liftoffs: the lift-off times of the run that found the cycle.
+        cycle: the time of one cycle (between the repeating lift-offs).
+        periods: for a model with a declared period: the periods per cycle; else None.
+        delay: the section's delay after the lift-off.
+        state: (q, q_dot) on the section; t: its time.
+        residual: max |P(x) - x| / (1 + max|x|) at the located state (x with t for a timed model).
+        jacobian: DP by central differences (2n, or 2n + 1 with t, square).
+        multipliers: its eigenvalues, largest modulus first.
+    """
+
+    guard: str
+    liftoffs: list[float]
+    cycle: float
+    periods: int | None
+    delay: float
+    state: np.ndarray
+    t: float
+    residual: float
+    jacobian: np.ndarray
+    multipliers: np.ndarray
+
+
+class NoContactCycle(ValueError):
+    """The run has no repeating lift-off (the message says what it found)."""
+
+
+def contact_orbit(
+    model: ImpactModel,
+    q0: Sequence[float] | np.ndarray,
+    qd0: Sequence[float] | np.ndarray,
+    *,
+    t0: float = 0.0,
+    t_end: float = 10.0,
+    p: Sequence[float] | np.ndarray | None = None,
+    contact_mode: Callable[[str], Any] | None = None,
+    repeat_tol: float = 1e-8,
+    fd_step: float = 1e-6,
+    delay_fraction: float = 0.5,
+) -> ContactOrbit:
+    """A periodic motion through contact phases from a run of :func:`simulate`, and the multipliers
+    of its return map (the class docstring's section).
+
+    The cycle is found where the run's last lift-off repeats an earlier one from the same guard
+    (the state within ``repeat_tol`` relative, and for a model with a declared period T the time
+    apart a whole number of periods). A contact phase that ends at a lift-off fixed by the flow
+    alone (the vibrating table's sin(omega t) = 1/Gamma, whatever the arrival) collapses a whole
+    neighbourhood onto one motion: its multipliers are 0 (superstable).
+
+    Raises:
+        NoContactCycle: the run lifts off fewer than twice, or its lift-offs do not repeat.
+    """
+    pv = np.asarray(model.parameter_values if p is None else p, dtype=float)
+    u0 = np.zeros(len(model.controls))
+    run = simulate(model, q0, qd0, t0=t0, t_end=t_end, p=pv, contact_mode=contact_mode)
+    lifts = [(k, e) for k, e in enumerate(run.events) if e.kind == "liftoff"]
+    if len(lifts) < 2:
+        raise NoContactCycle(
+            f"the run lifts off {len(lifts)} time(s) by t = {run.t:.6g} ({run.ending}): no cycle through contact"
+        )
+    period = None
+    if model.period is not None:
+        period = float(model.period.subs(dict(zip(model.parameters, pv, strict=True))))
+    last = lifts[-1][1]
+    z_last = np.concatenate([last.q, last.qd])
+    found = None
+    for k, e in reversed(lifts[:-1]):
+        if e.guard != last.guard:
+            continue
+        z = np.concatenate([e.q, e.qd])
+        if float(np.max(np.abs(z - z_last))) > repeat_tol * (1.0 + float(np.max(np.abs(z_last)))):
+            continue
+        if period is not None:
+            m = (last.t - e.t) / period
+            if abs(m - round(m)) > repeat_tol * (1.0 + abs(m)) or round(m) < 1:
+                continue
+        found = (k, e)
+        break
+    if found is None:
+        raise NoContactCycle(
+            f"the run's {len(lifts)} lift-offs (to t = {run.t:.6g}) do not repeat within {repeat_tol:g}: "
+            "no cycle through contact"
+        )
+    k_prev, prev = found
+    cycle = last.t - prev.t
+    periods = round(cycle / period) if period is not None else None
+    after = run.events[k_prev + 1] if k_prev + 1 < len(run.events) else None
+    if after is None:
+        raise NoContactCycle("the run ends at the lift-off: no flight to put the section in")
+    delay = delay_fraction * (after.t - prev.t)
+    flow = FreeFlow(model)
+    timed = model.time is not None
+    x = flow(z_last, last.t, delay, u0, pv)
+    t_x = last.t + delay
+
+    def step(xv: np.ndarray) -> np.ndarray:
+        n2 = 2 * len(model.coordinates)
+        t_s = float(xv[n2]) if timed else t_x
+        r = simulate(
+            model,
+            xv[: n2 // 2],
+            xv[n2 // 2 : n2],
+            t0=t_s,
+            t_end=t_s + 3.0 * cycle,
+            p=pv,
+            contact_mode=contact_mode,
+            max_liftoffs=1,
+        )
+        lift = next((e for e in r.events if e.kind == "liftoff" and e.guard == last.guard), None)
+        if lift is None:
+            raise NoContactCycle(f"a neighbouring start does not lift off within three cycles ({r.ending})")
+        z1 = flow(np.concatenate([lift.q, lift.qd]), lift.t, delay, u0, pv)
+        return np.concatenate([z1, [lift.t + delay - cycle]]) if timed else z1
+
+    xs = np.concatenate([x, [t_x]]) if timed else x
+    px = step(xs)
+    residual = float(np.max(np.abs(px - xs))) / (1.0 + float(np.max(np.abs(xs))))
+
+    def differences(rel: float) -> np.ndarray:
+        jac = np.zeros((xs.size, xs.size))
+        for i in range(xs.size):
+            h = rel * (1.0 + abs(float(xs[i])))
+            e_i = np.zeros(xs.size)
+            e_i[i] = h
+            jac[:, i] = (step(xs + e_i) - step(xs - e_i)) / (2.0 * h)
+        return jac
+
+    jac = differences(fd_step)
+    if float(np.max(np.abs(jac))) > 1e-4:
+        # Not collapsed to a point: the differences at a quarter of the step must agree, else a
+        # neighbouring start takes another event sequence (a grazing impact, a missed accumulation)
+        # and the map is not differentiable there.
+        finer = differences(fd_step / 4.0)
+        if float(np.max(np.abs(finer - jac))) > 1e-3 * (1.0 + float(np.max(np.abs(jac)))):
+            raise NoContactCycle(
+                "the return map through the contact phase is not differentiable at the cycle: central differences "
+                f"at steps {fd_step:g} and {fd_step / 4:g} disagree (max |DP| = {float(np.max(np.abs(jac))):.3g} "
+                f"and {float(np.max(np.abs(finer))):.3g}; neighbouring starts take other event sequences)"
+            )
+    mult = np.linalg.eigvals(jac)
+    mult = mult[np.argsort(-np.abs(mult))]
+    return ContactOrbit(last.guard, [e.t for _, e in lifts], cycle, periods, delay, x, t_x, residual, jac, mult)

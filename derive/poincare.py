@@ -400,12 +400,19 @@ class FlightEvaluator:
             if on_guard(hv, q0):
                 on.add(g.name)
         if self.closed:
-            return self._closed(q0, qd0, u, p, on, jacobian)
+            return self._closed(q0, qd0, u, p, on, jacobian, leaving)
         return self._numeric(q0, qd0, u, p, set() if leaving else on, jacobian, t0)
 
     # closed form --------------------------------------------------------
     def _closed(
-        self, q0: np.ndarray, qd0: np.ndarray, u: np.ndarray, p: np.ndarray, on: set[str], jacobian: bool
+        self,
+        q0: np.ndarray,
+        qd0: np.ndarray,
+        u: np.ndarray,
+        p: np.ndarray,
+        on: set[str],
+        jacobian: bool,
+        leaving: bool = False,
     ) -> FlightResult:
         best: tuple[float, float, float, str] | None = None
         contact: FlightResult | None = None
@@ -413,6 +420,22 @@ class FlightEvaluator:
             c = fn(*q0, *qd0, *u, *p).reshape(-1)
             if not np.all(np.isfinite(c)):
                 return FlightResult(DOMAIN, f"the time to guard '{name}' is not finite")
+            if leaving and name in on:
+                # A lift-off (derive.contact): h = h' = h'' = 0 to rounding, the flight leaving at
+                # higher order. Drop the vanishing leading coefficients of h(t) (p(t) / t^k has p's
+                # sign for t > 0) and look for the return from there.
+                k = 1
+                while k < min(3, c.size - 1) and abs(float(c[k])) <= GRAZING_TOL * (1.0 + abs(float(c[k]))):
+                    k += 1
+                rest = [float(x) for x in c[k:]]
+                if rest and rest[0] < 0.0:
+                    hit = poly_first_contact(rest, on_guard=False)
+                    if hit is not None:
+                        t_h = hit[0]
+                        rate = float(sum(j * float(c[j]) * t_h ** (j - 1) for j in range(1, c.size)))
+                        if best is None or t_h < best[0]:
+                            best = (t_h, rate, hit[2], name)
+                    continue
             c1 = float(c[1]) if c.size > 1 else 0.0
             c2 = float(c[2]) if c.size > 2 else 0.0
             tol0 = GRAZING_TOL * (1.0 + abs(c1))

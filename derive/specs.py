@@ -47,7 +47,7 @@ from derive.errors import ModelError, UnsupportedModelError
 from derive.flight import ClosedFormFlow, flow_reads_controls, flow_reads_time, polynomial_guard_times
 from derive.forward import ForwardJacobian, forward_jacobian
 from derive.impact import ResetLaw, derive_reset
-from derive.linsolve import RuntimeSolve, SolvedProgram, solved_jacobian_program
+from derive.linsolve import RuntimeSolve, SolvedProgram, runtime_solve, solved_jacobian_program
 from derive.model import ImpactModel
 from derive.poincare import make_section
 from derive.polyroots import MAX_POLY_DEGREE
@@ -275,6 +275,8 @@ def _model_specs(model: ImpactModel) -> list[FunctionSpec]:
             except ModelError:  # a guard not linear in any coordinate has no reduced section
                 continue
             specs.extend(poincare_specs(model, flow, g.name))
+    for g in model.guards:
+        specs.extend(contact_specs(model, g.name))
     return specs
 
 
@@ -548,6 +550,79 @@ def rk_flight_spec(model: ImpactModel) -> FunctionSpec:
         timed=bool(clock),
         impacts=tuple(guard_impact(model, g.name) for g in model.guards) if n <= IMPACT_MAP_MAX_N else (),
     )
+
+
+def contact_specs(model: ImpactModel, guard: str) -> list[FunctionSpec]:
+    """The contact mode of one guard (issue 16 §4, :mod:`derive.contact`): the guard held as a
+    frictionless constraint, h = 0 and h_ddot = dh q_ddot + c = 0 with
+    c = q_dot^T (d2h/dq2) q_dot + 2 (d dh/dt) q_dot + h_tt (the controls held), so that
+
+        M q_ddot = F - lambda dh^T,   lambda = (dh M^-1 F + c) / (dh M^-1 dh^T),
+
+    M^-1 [F | dh^T] solved at run time (:func:`derive.linsolve.runtime_solve`). Two functions:
+    ``NAME_GUARD_contact_force`` (lambda, the constrained q_ddot, and h and its rate
+    dh q_dot + h_t so that the caller sees whether the state is on the guard and at rest relative
+    to it) and ``NAME_GUARD_contact``, the constrained flow integrated by DOP853 from a state on
+    the guard at relative rest to lift-off, the first time lambda falls to 0."""
+    g = model.guard(guard)
+    mech = model.mechanics
+    q, qd = model.coordinates, model.velocities
+    n = len(q)
+    dh = sp.Matrix(g.dh).reshape(1, n)
+    qdv = sp.Matrix(qd)
+    c = (qdv.T * sp.hessian(g.h, q) * qdv)[0, 0]
+    rate = (dh * qdv)[0, 0]
+    if model.time is not None:
+        c += 2 * (sp.Matrix([[sp.diff(e, model.time) for e in dh]]) * qdv)[0, 0] + sp.diff(g.h, model.time, 2)
+        rate += g.dh_dt
+    solve = runtime_solve(
+        sp.Matrix(n, n, list(mech.mass_matrix)), sp.Matrix.hstack(sp.Matrix(mech.forcing), dh.T), f"cx_{guard}"
+    )
+    x_free, x_dh = solve.column(0), solve.column(1)
+    lam = ((dh * x_free)[0, 0] + c) / (dh * x_dh)[0, 0]
+    qdd = x_free - lam * x_dh
+    tt = "t" if model.time is not None else ""
+    force = FunctionSpec(
+        name=f"{model.name}_{guard}_contact_force",
+        kind="expr",
+        inputs=_inputs(model, "qdu" + tt + "p"),
+        outputs=(
+            Output("lambda", (lam,), "(1) the normal contact force lambda (> 0: the guard pushes; lift-off at 0)"),
+            Output("qdd", tuple(qdd), f"({n}) the accelerations with the guard held, M^-1 (F - lambda dh^T)"),
+            Output("h", (g.h,), "(1) the guard value (the contact needs |h| / (1 + max|q|) < GUARD_TOL)"),
+            Output("rate", (rate,), "(1) the normal rate dh q_dot + h_t (0 at rest relative to the guard)"),
+        ),
+        doc=f"Contact mode of guard '{guard}' (derive/contact.py): the normal force and the accelerations of the "
+        "frictionless constrained flow with the guard held (the controls held); meaningful on the guard at relative "
+        "rest, which h and rate show. IMPACTGEN_DOMAIN when M is not positive definite or a value is not finite.",
+        equation="lambda = (dh M^-1 F + c) / (dh M^-1 dh^T), M q_ddot = F - lambda dh^T (derive/contact.py)",
+        solves=(solve,),
+    )
+    clock = (model.time,) if model.time is not None else ()
+    flow = FunctionSpec(
+        name=f"{model.name}_{guard}_contact",
+        kind="contact_flight",
+        inputs=(
+            Input("q0", q, f"({n}) configuration on the guard"),
+            Input("qd0", qd, f"({n}) velocity, at rest relative to the guard"),
+            Input("u", model.controls, f"({len(model.controls)}) controls, held constant (NULL if none)"),
+            *((Input("t0", clock, "(1) the start time t0"),) if clock else ()),
+            Input("p", model.parameters, f"({len(model.parameters)}) parameters"),
+        ),
+        outputs=(
+            Output("t_lift", (), "(1) time in contact, to lift-off (lambda = 0)", length=1),
+            Output("q1", (), f"({n}) configuration at lift-off", length=n),
+            Output("qd1", (), f"({n}) velocity at lift-off", length=n),
+        ),
+        doc=f"Contact on guard '{guard}' to lift-off: the constrained flow of {model.name}_{guard}_contact_force "
+        "integrated by adaptive DOP853 (options opt, NULL for the defaults), lambda sampled on the dense output, "
+        "its fall through 0 refined on single steps to rounding. IMPACTGEN_DOMAIN off the guard (|h| / (1 + max|q|) "
+        ">= GUARD_TOL) or moving relative to it (|rate| > GRAZING_TOL (1 + max|q_dot|)); IMPACTGEN_NOT_IN_CONTACT "
+        "when lambda <= 0 at the start (the state lifts off at once); IMPACTGEN_NO_LIFTOFF when the contact still "
+        "holds at opt->t_max. Other guards are not watched (the contact mode holds one guard).",
+        equation="z' = (q_dot, q_ddot with the guard held); the first time lambda(q, q_dot) falls to 0",
+    )
+    return [force, flow]
 
 
 def guard_impact(model: ImpactModel, guard: str) -> GuardImpact:

@@ -415,6 +415,20 @@ def build_parser() -> argparse.ArgumentParser:
         "by the compiled C where a C compiler is present and the generated code has the map, else "
         "symbolically, with a note (auto, the default)",
     )
+    p.add_argument(
+        "--through-contact",
+        action="store_true",
+        help="--law none: run through Zeno accumulations and contact phases (the guard held to lift-off, "
+        "derive.contact) from --release, find the motion whose lift-offs repeat, and print the multipliers of its "
+        "return map (the section a fixed delay after a lift-off, central differences)",
+    )
+    p.add_argument(
+        "--t-end",
+        type=float,
+        default=10.0,
+        metavar="T",
+        help="--through-contact: the run's time budget (default 10)",
+    )
     p.add_argument("--gains", metavar="K_P,K_I", help="--law pi: run the exact billiard at these gains")
     p.add_argument("--epsilon", metavar="EPS", help="--law energy: run both maps at this gain")
     p.add_argument("--figures", default="generated/figures", metavar="DIR", help="where the (k_P, k_I) plot goes")

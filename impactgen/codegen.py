@@ -64,6 +64,8 @@ STATUS = {
     "IMPACTGEN_STEP_LIMIT": 7,
     "IMPACTGEN_STEP_UNDERFLOW": 8,
     "IMPACTGEN_BAD_OPTIONS": 9,
+    "IMPACTGEN_NO_LIFTOFF": 10,
+    "IMPACTGEN_NOT_IN_CONTACT": 11,
 }
 
 
@@ -541,6 +543,19 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         post_checks = []
         at_hit = []
         cands = []
+    elif spec.kind == "contact_flight":
+        # The constrained flow reads NAME_GUARD_contact_force (one source of lambda and q_ddot).
+        n = len(spec.inputs[0].symbols)
+        timed = any(a.name == "t0" for a in spec.inputs)
+        extra_fields.update(
+            n=n,
+            nu=len(spec.inputs[2].symbols),
+            timed=timed,
+            nza=2 * n + (1 if timed else 0),
+            force=f"{spec.name}_force",
+        )
+        pre, post = Block([], []), Block([], [])
+        checks, values, post_checks, at_hit, cands = [], [], [], [], []
     else:
         # One CSE over the whole function: the part after the flight time reuses what the part
         # before it computed (sin and cos of the controls, the lifted state), and only the
@@ -599,7 +614,7 @@ def c_function(spec: FunctionSpec) -> dict[str, Any]:
         "iterate": _iterates(spec),
         "solves": solves,
         "multi": spec.reports_guard,
-        "options": spec.kind == "rk_flight",
+        "options": spec.kind in ("rk_flight", "contact_flight"),
         "n_guards": len(spec.guard_h),
         **extra_fields,
     }
@@ -781,7 +796,9 @@ def casadi_specs(specs: list[FunctionSpec]) -> list[FunctionSpec]:
     """Specs with a CasADi counterpart: the numerical RK flight has none (no event location), and
     neither have flights and Poincaré maps through a guard of degree >= 3 in t (root isolation
     is a loop, which a CasADi expression graph cannot hold; the C functions have them)."""
-    return [s for s in specs if s.kind != "rk_flight" and all(c.degree <= 2 for c in s.candidates)]
+    return [
+        s for s in specs if s.kind not in ("rk_flight", "contact_flight") and all(c.degree <= 2 for c in s.candidates)
+    ]
 
 
 def render(model: ImpactModel) -> dict[str, bytes]:
@@ -811,8 +828,14 @@ def render(model: ImpactModel) -> dict[str, bytes]:
         "poly_iterations": POLY_ITERATIONS,
         "has_solve": any(s.kind == "solve" for s in specs),
         "has_cholesky": any(s.kind == "solve" or s.solves or (s.kind == "rk_flight" and s.mass) for s in specs),
+        # the one-call solve (the runtime solves of the resets and the contact forces factor and substitute)
+        "has_cholesky_solve": any(s.kind == "solve" or (s.kind == "rk_flight" and s.mass) for s in specs),
         "guard_tol": repr(GUARD_TOL),
         "has_rk_flight": any(s.kind == "rk_flight" for s in specs),
+        # DOP853 for the numerical flights and the contact modes (derive.specs.contact_specs)
+        "has_dop853": any(s.kind in ("rk_flight", "contact_flight") for s in specs),
+        "has_contact": any(s.kind == "contact_flight" for s in specs),
+        "nza": 2 * len(model.coordinates) + (1 if model.time is not None else 0),
         # The CasADi flow (CVODES over the eom) only where the impact map is emitted (derive.specs.IMPACT_MAP_MAX_N).
         "has_casadi_flow": any(s.kind == "rk_flight" and s.variational is not None for s in specs),
         # actuator inputs in [forces]: the eom and the flow read u (derive.specs.flow_reads_controls)
@@ -873,6 +896,7 @@ def render(model: ImpactModel) -> dict[str, bytes]:
                 **({"iterate": True} if _iterates(s) else {}),
                 "reports_guard": s.reports_guard,
                 **({"options": True, "impact_map": s.variational is not None} if s.kind == "rk_flight" else {}),
+                **({"options": True} if s.kind == "contact_flight" else {}),
                 "ops": s.op_count(),
                 "equation": s.equation,
             }

@@ -41,7 +41,7 @@ from derive.orbits import poincare_step as python_poincare_step
 from derive.return_maps import FullSection
 
 if TYPE_CHECKING:
-    from verify.cbuild import CLibrary, ImpactMap
+    from verify.cbuild import CLibrary, CompiledContact, ImpactMap
 
 ROOT = Path(__file__).resolve().parent.parent
 BACKENDS = ("auto", "c", "python")
@@ -309,6 +309,23 @@ def impact_map(model: ImpactModel) -> ImpactMap:
             "(closed-form flights, or more coordinates than derive.specs.IMPACT_MAP_MAX_N)"
         )
     return ImpactMap(lib)
+
+
+def contact_mode(model: ImpactModel, guard: str, t_max: float = 50.0) -> CompiledContact:
+    """The compiled contact mode of one guard (``NAME_GUARD_contact_force`` and ``_contact``:
+    the guard held, the normal force lambda, the constrained flow to lift-off), with the interface
+    of :class:`derive.contact.ContactMode`; pass ``lambda g: contact_mode(model, g)`` to
+    :func:`derive.contact.simulate` to run its contact phases in C.
+
+    Raises:
+        CompiledUnavailable: as :func:`library`.
+        ValueError: the model has no guard of that name.
+    """
+    from verify.cbuild import CompiledContact
+
+    if guard not in [g.name for g in model.guards]:
+        raise ValueError(f"{model.name} has no guard {guard!r} (guards: {', '.join(g.name for g in model.guards)})")
+    return CompiledContact(library(model), guard, t_max)
 
 
 def _check_backend(backend: str) -> None:

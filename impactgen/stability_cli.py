@@ -132,6 +132,71 @@ def orbit_report(model: ImpactModel, args: argparse.Namespace) -> int:
     return 0
 
 
+#: Multipliers below this modulus are reported as 0 (the central differences' accuracy, step 1e-6).
+SUPERSTABLE = 1e-5
+
+
+def contact_report(model: ImpactModel, args: argparse.Namespace) -> int:
+    """--through-contact: a periodic motion through contact phases and its return map's multipliers
+    (derive.contact.contact_orbit), the contact phases in the generated C where it is available."""
+    from derive.contact import NoContactCycle, contact_orbit
+
+    if args.release is None or args.start is not None:
+        raise AnalysisError("--through-contact starts from --release (positions at rest, at t = 0)")
+    if not (math.isfinite(args.t_end) and 0.0 < args.t_end <= 1e4):
+        raise AnalysisError(f"--t-end must be a number in (0, 10000], got {args.t_end}")
+    q0 = parse_numbers(args.release, "--release", len(model.coordinates))
+    mode = None
+    where = "Python (derive.contact.ContactMode)"
+    if args.backend != "python":
+        from impactgen.compiled import CompiledUnavailable, contact_mode
+
+        try:
+            modes = {g.name: contact_mode(model, g.name) for g in model.guards}
+            mode, where = modes.__getitem__, "the generated C (NAME_GUARD_contact), compiled"
+        except CompiledUnavailable as exc:
+            if args.backend == "c":
+                raise AnalysisError(f"--backend c: {exc}") from None
+            print(f"  compiled code unavailable ({exc}); the contact phases run in Python")
+    try:
+        orbit = contact_orbit(model, q0, [0.0] * len(q0), t_end=args.t_end, contact_mode=mode)
+    except NoContactCycle as exc:
+        raise AnalysisError(str(exc)) from None
+    names = [c.name for c in model.coordinates] + [v.name for v in model.velocities]
+    timed = model.time is not None
+    print(
+        f"periodic motion of '{model.name}' through contact with guard '{orbit.guard}' (u = 0), released from rest at "
+        f"{q0}; contact phases integrated by {where}"
+    )
+    per = f" ({orbit.periods} period(s) of the time dependence)" if orbit.periods is not None else ""
+    print(f"  lift-offs at t = {', '.join(f'{t:.6g}' for t in orbit.liftoffs[-3:])} (last 3 of {len(orbit.liftoffs)})")
+    print(f"  cycle: one lift-off every {orbit.cycle:.9g}{per}")
+    state = ", ".join(f"{n} = {v:.9g}" for n, v in zip(names, orbit.state, strict=True))
+    print(
+        f"  section: {orbit.delay:.6g} after the lift-off, in flight: {state}"
+        + (f", t = {orbit.t:.9g}" if timed else "")
+    )
+    print(f"  return map residual |P(x) - x| / (1 + max|x|) = {orbit.residual:.1e}")
+    print(
+        f"  multipliers (central differences, {len(orbit.multipliers)} x {len(orbit.multipliers)}): |mu| = "
+        + ", ".join(f"{abs(m):.1e}" for m in orbit.multipliers)
+    )
+    top = float(np.max(np.abs(orbit.multipliers)))
+    if top <= SUPERSTABLE:
+        verdict = (
+            f"superstable: every multiplier is 0 to the differences' accuracy (|mu| <= {SUPERSTABLE:g}); the contact "
+            "phase ends at a lift-off fixed by the flow, so a whole neighbourhood lifts off as one motion"
+        )
+    elif top < 1.0 - 1e-6:
+        verdict = "exponentially stable (every |mu| < 1)"
+    elif top > 1.0 + 1e-6:
+        verdict = "unstable (a multiplier outside the unit circle)"
+    else:
+        verdict = "undecided (a multiplier on the unit circle to the differences' accuracy)"
+    print(f"  verdict: {verdict}")
+    return 0
+
+
 def orbit_analysis(
     model: ImpactModel, args: argparse.Namespace, say: Callable[[str], object] = print, families: bool = True
 ) -> OrbitAnalysis:
@@ -692,6 +757,8 @@ def _run(model: ImpactModel, args: argparse.Namespace) -> int:
         _scan_options_check(args)
         if getattr(args, "scan", None) is not None:
             return stability_scan(model, args)
+        if args.law == "none" and getattr(args, "through_contact", False):
+            return contact_report(model, args)
         if args.law == "none":
             return orbit_report(model, args)
         if model.name != "wedge_billiard":

@@ -135,8 +135,9 @@ def test_manifest_describes_every_function(generated: dict[str, Path]) -> None:
         for f in man["functions"]:
             assert f"int {f['name']}(" in header
             assert isinstance(f["ops"], int)
-            # (a numerical flight has no CasADi twin: the CasADi flow has no event location)
-            assert (d / "casadi" / f"{f['name']}.casadi").is_file() or f["kind"] == "rk_flight"
+            # (a numerical flight and a contact to lift-off have no CasADi twin: the CasADi flow has
+            # no event location; the contact force has one)
+            assert (d / "casadi" / f"{f['name']}.casadi").is_file() or f["kind"] in ("rk_flight", "contact_flight")
         for g in derive.load_builtin(name).guards:
             numerical = name not in CLOSED
             for what in ("h", "reset") if numerical else ("h", "reset", "flight", "poincare", "poincare_jac_x"):

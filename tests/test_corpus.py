@@ -172,6 +172,10 @@ PLANS: dict[str, Plan] = {
         expect={"stability": "no further impact"},
         why="issue 16 §1: joint damping and a motor torque; after one impact it settles below the wall",
     ),
+    "particle_dome": Plan(
+        why="issue 16 §4: on the dome it slides in contact and leaves it where cos(th) = (2/3) cos(th0) "
+        "(tests/test_contact_c.py); released above it, it bounces off and falls for ever: no orbit",
+    ),
     "ball_drag_floor": Plan(
         why="issue 16 §1: quadratic drag; the bounces decay towards rest on the floor (y_dot -> 0), "
         "a degenerate fixed point with multipliers 1, so no stability run",

@@ -72,6 +72,8 @@ ISSUE16 = {
     "table.period_one.multipliers": "confirmed-numeric",
     "table.period_one.flip": "confirmed-numeric",
     "holmes1982.high_bounce_flip": "confirmed-symbolic",
+    # sticking through the contact mode (verify/table_claims.py; tests/test_contact_orbit.py)
+    "table.sticking.superstable": "confirmed-numeric",
     # the walkers (verify/walker_claims.py; their numbers asserted in tests/test_walkers.py)
     "rimless.impact_law": "confirmed-symbolic",
     "rimless.fixed_point": "confirmed-numeric",

@@ -22,6 +22,10 @@ CVODES flow against SciPy's ``solve_ivp`` (DOP853 at rtol = atol = 1e-13, termin
 guards, then the Python reset) and central differences, at fewer states (that module's
 NUMERICAL_STATES and JACOBIAN_STATES; each row states its count).
 
+The contact modes (``NAME_GUARD_contact_force`` and ``NAME_GUARD_contact``, issue 16 §4) are checked
+by :mod:`verify.agreement_contact` against a saddle-point (KKT) solve of the constrained dynamics
+(at 30 digits, and inside SciPy flights with a terminal event on the contact force).
+
 Errors are relative, max |a - b| / max(1, |b|), against the mpmath value (or the
 reference).  Thresholds: ``TOL`` = 1e-10 between mpmath, C and CasADi; ``TOL_ODE`` = 1e-8
 against the ODE reference (RK4, step 2e-3, whose global error is ~1e-11 on these flows);
@@ -276,6 +280,14 @@ def check_model(
                 out.append(num.check_solve(model, spec, lib, cas, n_states, p, rng))
             else:
                 out.extend(num.check_rk_flight(model, spec, lib, cas, n_states, p, seed, progress))
+            continue
+        if spec.kind == "contact_flight" or name.endswith("_contact_force"):
+            from verify import agreement_contact as contact  # it builds on this module's records
+
+            if spec.kind == "contact_flight":
+                out.append(contact.check_contact_flight(model, spec, lib, p, rng))
+            else:
+                out.append(contact.check_contact_force(model, spec, lib, cas, n_states, p, rng))
             continue
         if not spec.inputs:
             continue  # constants (NAME_tolerances): compared bit for bit in tests/test_tolerances.py

@@ -322,6 +322,59 @@ class CLibrary:
         return first, outs, status
 
 
+class CompiledContact:
+    """The generated contact mode of one guard (``NAME_GUARD_contact_force`` and
+    ``NAME_GUARD_contact``, derive/specs.py contact_specs), with the interface of
+    :class:`derive.contact.ContactMode`: ``force(q, qd, u, p, t)`` and a call that slides to
+    lift-off and returns a :class:`derive.contact.ContactResult` whose status names the C status
+    (``"liftoff"``, ``"no liftoff"``, ``"not in contact"``, ``"domain: ..."`` for
+    IMPACTGEN_DOMAIN, else the ABI name in lower case).
+
+    Args:
+        lib: the model's library.
+        guard: the guard held.
+        t_max: the horizon (``opt.t_max``).
+    """
+
+    STATUSES: ClassVar[dict[int, str]] = {
+        0: "liftoff",
+        10: "no liftoff",
+        11: "not in contact",
+        2: "domain: off the guard, moving relative to it, or a non-finite flow",
+    }
+
+    def __init__(self, lib: CLibrary, guard: str, t_max: float = 50.0) -> None:
+        self.lib, self.guard, self.t_max = lib, guard, t_max
+        self.force_name = f"{lib.model}_{guard}_contact_force"
+        self.flow_name = f"{lib.model}_{guard}_contact"
+        if self.flow_name not in lib.functions:
+            raise ValueError(f"the library of {lib.model} has no contact mode for guard {guard!r}")
+        self.timed = any(a["name"] == "t0" for a in lib.functions[self.flow_name]["inputs"])
+        self._names = {int(v): k for k, v in lib.manifest["abi"]["status"].items()}
+
+    def _time(self, t: float) -> list[list[float]]:
+        return [[t]] if self.timed else []
+
+    def force(self, q: npt.ArrayLike, qd: npt.ArrayLike, u: npt.ArrayLike, p: npt.ArrayLike, t: float = 0.0) -> float:
+        """lambda at (q, q_dot) (NaN unless IMPACTGEN_OK)."""
+        r = self.lib.call(self.force_name, q, qd, u, *self._time(t), p)
+        return float(r.outputs["lambda"][0]) if r.status == 0 else float("nan")
+
+    def __call__(
+        self, q0: npt.ArrayLike, qd0: npt.ArrayLike, u: npt.ArrayLike, p: npt.ArrayLike, t0: float = 0.0
+    ) -> Any:
+        from derive.contact import ContactResult
+
+        lam0 = self.force(q0, qd0, u, p, t0)
+        opts = FlightOptions.defaults(t_max=self.t_max)
+        r = self.lib.call(self.flow_name, q0, qd0, u, *self._time(t0), p, options=opts)
+        status = self.STATUSES.get(r.status, self._names.get(r.status, f"status {r.status}").lower())
+        q, qd = np.asarray(q0, dtype=float).reshape(-1), np.asarray(qd0, dtype=float).reshape(-1)
+        if r.status == 0:
+            return ContactResult(status, float(r.outputs["t_lift"][0]), r.outputs["q1"], r.outputs["qd1"], lam0)
+        return ContactResult(status, self.t_max if r.status == 10 else 0.0, q.copy(), qd.copy(), lam0)
+
+
 @dataclass
 class ImpactResult:
     """One step of the compiled impact map (NaN-filled outputs unless status is OK)."""

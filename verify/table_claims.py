@@ -1,6 +1,6 @@
 """The vibrating table's claims (issue 16 §2, §5): the built-in ``vibrating_table`` beside the papers.
 
-Four claims, under the same verdict rules (verify/rules.py):
+Five claims, under the same verdict rules (verify/rules.py):
 
 * ``table.period_one.threshold``: period-one orbits (one bounce every n table periods) exist for
   Gamma = A omega^2 / g >= Gamma_n = n pi (1 - e) / (1 + e) (Holmes 1982 for his map). The threshold
@@ -16,6 +16,10 @@ Four claims, under the same verdict rules (verify/rules.py):
   period-doubles at Gamma = sqrt(Gamma_n^2 + 1): derived from the map as printed (confirmed), and
   judged at its own order (rule 2) against the exact map: the two agree as the bounces get high
   (n -> infinity) and as e -> 1, and differ at n = 1 for dissipative impacts.
+* ``table.sticking.superstable``: sticking solutions (Tufillaro, Abbott & Reilly 1992, sec. 1.4) are
+  eventually periodic and not invertible: the return map through the contact mode
+  (:func:`derive.contact.contact_orbit`) is locally constant (every multiplier 0) and lifts off at
+  sin(omega t) = 1 / Gamma, at three (Gamma, e).
 """
 
 from __future__ import annotations
@@ -201,4 +205,63 @@ def claims() -> list[Claim]:
             },
         )
     )
+
+    # 5. Sticking solutions through the contact mode (issue 16 §4).
+    out.append(_sticking(model))
     return out
+
+
+#: (Gamma, e) of the sticking claim: below and above Gamma_1 = pi (1 - e) / (1 + e), three restitutions.
+STICKING_POINTS = ((1.05, 0.5), (1.5, 0.3), (1.05, 0.8))
+
+
+def _sticking(model: derive.ImpactModel) -> Claim:
+    """``table.sticking.superstable``: derive.contact.contact_orbit from a 5 cm release."""
+    from derive.contact import NoContactCycle, contact_orbit
+
+    p = _named(model)
+    omega = p["omega"]
+    period = 2 * math.pi / omega
+    rows: list[str] = []
+    ok = True
+    for gamma, e in STICKING_POINTS:
+        pv = parameter_values(model, e=e, A=gamma * p["g"] / omega**2)
+        try:
+            orbit = contact_orbit(model, [0.05], [0.0], t_end=4.0, p=pv)
+        except NoContactCycle as exc:
+            rows.append(f"Gamma = {gamma}, e = {e}: no cycle ({exc})")
+            ok = False
+            continue
+        mu = float(np.max(np.abs(orbit.multipliers)))
+        phase = orbit.liftoffs[-1] - period * math.floor(orbit.liftoffs[-1] / period)
+        err = abs(gamma * math.sin(omega * phase) - 1.0)
+        ok = ok and orbit.periods == 1 and mu < 1e-6 and err < 1e-9 and orbit.residual < 1e-12
+        # (bounds, not the values: the differences' noise, ~1e-8, varies between machines)
+        rows.append(
+            f"Gamma = {gamma}, e = {e}: lift-off every {orbit.periods} period(s), max |mu| "
+            f"{'< 1e-6' if mu < 1e-6 else f'= {mu:.3g}'}, |Gamma sin(omega t_lift) - 1| "
+            f"{'< 1e-9' if err < 1e-9 else f'= {err:.3g}'}"
+        )
+    return Claim(
+        id="table.sticking.superstable",
+        paper=PAPER,
+        where="built-in vibrating_table (issue 16 §4); Tufillaro, Abbott & Reilly, An Experimental Approach to "
+        "Nonlinear Dynamics and Chaos (1992), sec. 1.4 'Sticking solutions'",
+        statement="a sticking solution (impacts accumulating to rest on the table, the ball riding it until the "
+        "table's acceleration falls below -g, sin(omega t) = 1 / Gamma) is eventually periodic and not invertible: "
+        "a whole set of initial conditions arrives at the same sticking solution",
+        verdict="confirmed-numeric" if ok else "refuted",
+        evidence="impactgen's return map through the contact mode (derive.contact.contact_orbit: flights, Newton "
+        "impacts, the Zeno extrapolation, the guard held to lift-off, the section a fixed delay after the lift-off, "
+        "the state (y, y_dot, t)) from a release at 5 cm: " + "; ".join(rows) + ". Every multiplier of the "
+        "central-difference Jacobian vanishes (DP = 0: a neighbourhood of the cycle lifts off as one motion)",
+        derived="lift-off at sin(omega t) = 1 / Gamma (lambda = m (g - A omega^2 sin(omega t)) = 0); DP = 0",
+        judged={
+            "reading": "'not invertible' read as the return map through the contact phase being locally constant, "
+            "so that its Jacobian vanishes (checked by central differences at step 1e-6, whose accuracy is about "
+            "1e-8 here)",
+            "range": "Gamma and e at " + ", ".join(f"({g}, {e})" for g, e in STICKING_POINTS) + ": below Gamma_1 "
+            "at e = 0.5, above it at e = 0.3 (where the period-one orbit coexists), and a nearly elastic ball at "
+            "e = 0.8",
+        },
+    )

@@ -48,6 +48,8 @@
 #define IMPACTGEN_STEP_LIMIT 7   /* numerical flight: opt->max_steps steps (accepted and rejected) taken without an impact */
 #define IMPACTGEN_STEP_UNDERFLOW 8 /* numerical flight: the step size fell below 10 ulp of the time (stiff or singular flow) */
 #define IMPACTGEN_BAD_OPTIONS 9  /* numerical flight: an option out of range (see impactgen_flight_options) */
+#define IMPACTGEN_NO_LIFTOFF 10  /* contact: the guard still holds the state at opt->t_max */
+#define IMPACTGEN_NOT_IN_CONTACT 11  /* contact: lambda <= 0 at the start (the state lifts off at once) */
 #endif
 
 #ifndef IMPACTGEN_FLIGHT_OPTIONS_DEFINED
@@ -238,6 +240,34 @@ int bouncing_disk_table_poincare_time_grad_batch(size_t n, const double *x, cons
  */
 int bouncing_disk_table_poincare_step(const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, double *J_x, double *J_u, double *t_return, double *g);
 int bouncing_disk_table_poincare_step_batch(size_t n, const double *x, const double *u_prev, const double *u, const double *ud, const double *p, double *x_next, double *J_x, double *J_u, double *t_return, double *g, int *status);
+
+/*
+ * bouncing_disk_table_contact_force: Contact mode of guard 'table' (derive/contact.py): the normal force and the accelerations of the frictionless constrained flow with the guard held (the controls held); meaningful on the guard at relative rest, which h and rate show. IMPACTGEN_DOMAIN when M is not positive definite or a value is not finite.
+ * Implements: lambda = (dh M^-1 F + c) / (dh M^-1 dh^T), M q_ddot = F - lambda dh^T (derive/contact.py)
+ *   q: (3) coordinates
+ *   qd: (3) velocities
+ *   u: (2) controls (NULL if none)
+ *   p: (4) parameters
+ *   lambda (out): (1) the normal contact force lambda (> 0: the guard pushes; lift-off at 0)
+ *   qdd (out): (3) the accelerations with the guard held, M^-1 (F - lambda dh^T)
+ *   h (out): (1) the guard value (the contact needs |h| / (1 + max|q|) < GUARD_TOL)
+ *   rate (out): (1) the normal rate dh q_dot + h_t (0 at rest relative to the guard)
+ */
+int bouncing_disk_table_contact_force(const double *q, const double *qd, const double *u, const double *p, double *lambda, double *qdd, double *h, double *rate);
+
+/*
+ * bouncing_disk_table_contact: Contact on guard 'table' to lift-off: the constrained flow of bouncing_disk_table_contact_force integrated by adaptive DOP853 (options opt, NULL for the defaults), lambda sampled on the dense output, its fall through 0 refined on single steps to rounding. IMPACTGEN_DOMAIN off the guard (|h| / (1 + max|q|) >= GUARD_TOL) or moving relative to it (|rate| > GRAZING_TOL (1 + max|q_dot|)); IMPACTGEN_NOT_IN_CONTACT when lambda <= 0 at the start (the state lifts off at once); IMPACTGEN_NO_LIFTOFF when the contact still holds at opt->t_max. Other guards are not watched (the contact mode holds one guard).
+ * Implements: z' = (q_dot, q_ddot with the guard held); the first time lambda(q, q_dot) falls to 0
+ *   q0: (3) configuration on the guard
+ *   qd0: (3) velocity, at rest relative to the guard
+ *   u: (2) controls, held constant (NULL if none)
+ *   p: (4) parameters
+ *   t_lift (out): (1) time in contact, to lift-off (lambda = 0)
+ *   q1 (out): (3) configuration at lift-off
+ *   qd1 (out): (3) velocity at lift-off
+ *   opt: integration options (NULL: IMPACTGEN_FLIGHT_OPTIONS_DEFAULT)
+ */
+int bouncing_disk_table_contact(const double *q0, const double *qd0, const double *u, const double *p, const impactgen_flight_options *opt, double *t_lift, double *q1, double *qd1);
 
 #ifdef __cplusplus
 }

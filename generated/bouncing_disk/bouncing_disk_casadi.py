@@ -638,6 +638,28 @@ def bouncing_disk_table_poincare_step():
         ["x_next", "J_x", "J_u", "t_return", "g"],
     )
 
+def bouncing_disk_table_contact_force():
+    """Contact mode of guard 'table' (derive/contact.py): the normal force and the accelerations of the frictionless constrained flow with the guard held (the controls held); meaningful on the guard at relative rest, which h and rate show. IMPACTGEN_DOMAIN when M is not positive definite or a value is not finite."""
+    q = ca.SX.sym("q", 3)
+    qd = ca.SX.sym("qd", 3)
+    u = ca.SX.sym("u", 2)
+    p = ca.SX.sym("p", 4)
+    a0 = ca.sin(u[0])
+    a1 = ca.cos(u[0])
+    sx0 = ca.solve(ca.reshape(ca.vertcat(p[0], 0, 0, 0, p[0], 0, 0, 0, p[2]), 3, 3).T, ca.reshape(ca.vertcat(0, -p[3]*p[0], 0, a0, -a1, 0), 3, 2))
+    a2 = (a0*sx0[0, 0] - a1*sx0[1, 0])/(a0*sx0[0, 1] - a1*sx0[1, 1])
+    out_lambda = ca.vertcat(a2)
+    out_qdd = ca.vertcat(-a2*sx0[0, 1] + sx0[0, 0], -a2*sx0[1, 1] + sx0[1, 0], -a2*sx0[2, 1] + sx0[2, 0])
+    out_h = ca.vertcat(p[1] + a0*q[0] - a1*q[1] + u[1])
+    out_rate = ca.vertcat(a0*qd[0] - a1*qd[1])
+    return ca.Function(
+        "bouncing_disk_table_contact_force",
+        [q, qd, u, p],
+        [out_lambda, out_qdd, out_h, out_rate],
+        ["q", "qd", "u", "p"],
+        ["lambda", "qdd", "h", "rate"],
+    )
+
 
 def functions():
     """Every function of the model, by name."""
@@ -655,4 +677,5 @@ def functions():
         "bouncing_disk_table_poincare_time": bouncing_disk_table_poincare_time(),
         "bouncing_disk_table_poincare_time_grad": bouncing_disk_table_poincare_time_grad(),
         "bouncing_disk_table_poincare_step": bouncing_disk_table_poincare_step(),
+        "bouncing_disk_table_contact_force": bouncing_disk_table_contact_force(),
     }

@@ -31,6 +31,51 @@ static inline double impactgen_max_(double a, double b)
     return a > b ? a : b;
 }
 
+/* Cholesky factorisation A = L L^T in place (A symmetric positive definite, row-major, n x n):
+ * L's strict lower triangle below the diagonal and, on the diagonal, the reciprocals 1 / L_jj, so
+ * that the factorisation takes n divisions and the substitutions none (the divisions, not the
+ * multiplications, bound a small solve's latency); returns 0 if A is not positive definite. */
+static int impactgen_cholesky_factor(int n, double *a)
+{
+    int i, j, k;
+    for (j = 0; j < n; ++j) {
+        double d = a[j * n + j];
+        for (k = 0; k < j; ++k) {
+            d -= a[j * n + k] * a[j * n + k];
+        }
+        if (!(d > 0.0)) {
+            return 0;
+        }
+        const double r = 1.0 / sqrt(d);
+        a[j * n + j] = r;
+        for (i = j + 1; i < n; ++i) {
+            double v = a[i * n + j];
+            for (k = 0; k < j; ++k) {
+                v -= a[i * n + k] * a[j * n + k];
+            }
+            a[i * n + j] = v * r;
+        }
+    }
+    return 1;
+}
+
+/* b <- A^{-1} b with the factor of impactgen_cholesky_factor (forward and back substitution). */
+static void impactgen_cholesky_subst(int n, const double *a, double *b)
+{
+    int i, k;
+    for (i = 0; i < n; ++i) {
+        for (k = 0; k < i; ++k) {
+            b[i] -= a[i * n + k] * b[k];
+        }
+        b[i] *= a[i * n + i];
+    }
+    for (i = n - 1; i >= 0; --i) {
+        for (k = i + 1; k < n; ++k) {
+            b[i] -= a[k * n + i] * b[k];
+        }
+        b[i] *= a[i * n + i];
+    }
+}
 /* DOP853 (Dormand & Prince; Hairer, Norsett & Wanner, Solving Ordinary Differential Equations I,
  * sec. II.10): order 8 with error estimators of orders 5 and 3 and a dense output of order 7.
  * The coefficients are those of scipy.integrate.DOP853, printed at generation time; the step
@@ -199,6 +244,168 @@ static double impactgen_dop853_first_step(int dim, impactgen_rhs_fn f, const dou
     h1 = (d1 <= 1e-15 && d2 <= 1e-15) ? fmax(1e-6, h0 * 1e-3) : pow(0.01 / fmax(d1, d2), 1.0 / 8.0);
     h1 = fmin(fmin(100.0 * h0, h1), t_max);
     return isfinite(h1) && h1 > 0.0 ? h1 : 1e-6;
+}
+
+/* An event function of a contact integration: -lambda at z = (q, q_dot). */
+typedef double (*impactgen_event_fn)(const double *z, const double *u, const double *p);
+
+/* The state at tau of the step from z (k row 0 = f(z); overwrites rows 1 .. 12 of k): one DOP853
+ * step of length tau, as accurate as the integrator, and the event's value there. */
+static double compass_gait_event_at_(impactgen_rhs_fn f, impactgen_event_fn ev, const double *z, double tau, const double *u,
+                                    const double *p, double *k, double *w, double *zt)
+{
+    int i_;
+    if (tau == 0.0) {
+        for (i_ = 0; i_ < 4; ++i_) {
+            zt[i_] = z[i_];
+        }
+    } else {
+        (void)impactgen_dop853_step(4, f, u, p, z, tau, 1.0, 1.0, k, w, zt);
+    }
+    return ev(zt, u, p);
+}
+
+/* The flow z' = f(z) from z0 (ev(z0) < 0, checked by the caller) to the first time ev reaches 0
+ * from below: DOP853 with SciPy's step control, as the flights; ev sampled on the dense output at
+ * 3 interior points and at both ends of every step, the earliest sign change confirmed and
+ * refined on single steps by the Illinois variant of regula falsi with a bisection every fourth
+ * iteration (the flights' rule) to a bracket of 2 DBL_EPSILON (t + hi). Returns IMPACTGEN_OK (the
+ * time and the state there), IMPACTGEN_NO_IMPACT at o_->t_max, IMPACTGEN_STEP_LIMIT,
+ * IMPACTGEN_STEP_UNDERFLOW, or IMPACTGEN_DOMAIN (a non-finite flow or event). */
+static int compass_gait_event_fly_(impactgen_rhs_fn f, impactgen_event_fn ev, const double *z0, const double *u, const double *p,
+                                  const impactgen_flight_options *o_, double *t_hit, double *z_out)
+{
+    double z[4], zn[4], zt[4], fz[4], w[4];
+    double k[64], F[28], es[5];
+    double e, en, t = 0.0, step;
+    long taken = 0;
+    int i_, j_, rejected = 0, nonfinite = 0;
+    for (i_ = 0; i_ < 4; ++i_) {
+        z[i_] = z0[i_];
+    }
+    e = ev(z, u, p);
+    f(z, u, p, k);
+    for (i_ = 0; i_ < 4; ++i_) {
+        if (!isfinite(k[i_])) {
+            return IMPACTGEN_DOMAIN;
+        }
+    }
+    step = o_->h0 > 0.0 ? o_->h0 : impactgen_dop853_first_step(4, f, u, p, z, k, o_->t_max, o_->rtol, o_->atol, w, fz);
+    for (;;) {
+        double hstep, err;
+        if (!(t < o_->t_max)) {
+            return IMPACTGEN_NO_IMPACT;
+        }
+        if (taken >= o_->max_steps) {
+            return IMPACTGEN_STEP_LIMIT;
+        }
+        if (o_->h_max > 0.0) {
+            step = fmin(step, o_->h_max);
+        }
+        if (step < 10.0 * (nextafter(t, INFINITY) - t)) {
+            return nonfinite ? IMPACTGEN_DOMAIN : IMPACTGEN_STEP_UNDERFLOW;
+        }
+        hstep = fmin(step, o_->t_max - t);
+        err = impactgen_dop853_step(4, f, u, p, z, hstep, o_->rtol, o_->atol, k, w, zn);
+        ++taken;
+        if (!(err < 1.0)) {
+            nonfinite = !isfinite(err);
+            step = hstep * (nonfinite ? 0.2 : fmax(0.2, 0.9 * pow(err, -1.0 / 8.0)));
+            rejected = 1;
+            continue;
+        }
+        nonfinite = 0;
+        for (i_ = 0; i_ < 4; ++i_) {
+            fz[i_] = k[12 * 4 + i_];
+        }
+        en = ev(zn, u, p);
+        if (!isfinite(en)) {
+            return IMPACTGEN_DOMAIN;
+        }
+        impactgen_dop853_dense(4, f, u, p, z, zn, hstep, k, w, F);
+        es[0] = e;
+        es[4] = en;
+        for (j_ = 1; j_ < 4; ++j_) {
+            impactgen_dop853_eval(4, 4, z, F, (double)j_ / 4.0, zt);
+            es[j_] = ev(zt, u, p);
+        }
+        for (j_ = 1; j_ <= 4; ++j_) {
+            double lo, hi, glo, ghi;
+            int it, side = 0;
+            if (!(es[j_ - 1] < 0.0 && es[j_] >= 0.0)) {
+                continue;
+            }
+            lo = hstep * (double)(j_ - 1) / 4.0;
+            hi = j_ == 4 ? hstep : hstep * (double)j_ / 4.0;
+            glo = j_ > 1 ? compass_gait_event_at_(f, ev, z, lo, u, p, k, w, zt) : e;
+            ghi = j_ < 4 ? compass_gait_event_at_(f, ev, z, hi, u, p, k, w, zt) : en;
+            if (!(glo < 0.0 && ghi >= 0.0)) {
+                /* the interpolant's sign change is not confirmed by the steps: the step's ends */
+                if (!(e < 0.0 && en >= 0.0)) {
+                    continue;
+                }
+                lo = 0.0;
+                glo = e;
+                hi = hstep;
+                ghi = en;
+            }
+            for (it = 0; it < 200; ++it) {
+                double mid, gm;
+                if (hi - lo <= 2.0 * DBL_EPSILON * (t + hi)) {
+                    break;
+                }
+                mid = (lo * ghi - hi * glo) / (ghi - glo);
+                if (it % 4 == 3 || !(mid > lo && mid < hi)) {
+                    mid = 0.5 * (lo + hi);
+                }
+                gm = compass_gait_event_at_(f, ev, z, mid, u, p, k, w, zt);
+                if (!isfinite(gm)) {
+                    return IMPACTGEN_DOMAIN;
+                }
+                if (gm < 0.0) {
+                    lo = mid;
+                    glo = gm;
+                    if (side == -1) {
+                        ghi *= 0.5;
+                    }
+                    side = -1;
+                } else {
+                    hi = mid;
+                    ghi = gm;
+                    if (side == 1) {
+                        glo *= 0.5;
+                    }
+                    side = 1;
+                    if (gm == 0.0) {
+                        break;
+                    }
+                }
+            }
+            (void)compass_gait_event_at_(f, ev, z, hi, u, p, k, w, zt);
+            for (i_ = 0; i_ < 4; ++i_) {
+                if (!isfinite(zt[i_])) {
+                    return IMPACTGEN_DOMAIN;
+                }
+                z_out[i_] = zt[i_];
+            }
+            *t_hit = t + hi;
+            return IMPACTGEN_OK;
+        }
+        t += hstep;
+        for (i_ = 0; i_ < 4; ++i_) {
+            z[i_] = zn[i_];
+            k[i_] = fz[i_];
+        }
+        e = en;
+        {
+            double factor = err == 0.0 ? 10.0 : fmin(10.0, 0.9 * pow(err, -1.0 / 8.0));
+            if (rejected) {
+                factor = fmin(1.0, factor);
+            }
+            step = hstep * factor;
+            rejected = 0;
+        }
+    }
 }
 
 int compass_gait_tolerances(double *tol)
@@ -1622,6 +1829,135 @@ int compass_gait_impact_jac_batch(size_t n, const double *z, const double *u, co
         }
     }
     return first;
+}
+
+
+int compass_gait_heel_contact_force(const double *q, const double *qd, const double *u, const double *p, double *lambda, double *qdd, double *h, double *rate)
+{
+    double r_[5];
+    int i_;
+    (void)u;
+    const double a0 = cos(q[0]);
+    const double a1 = cos(q[1]);
+    const double a2 = sin(q[0]);
+    const double a3 = sin(q[1]);
+    const double a4 = p[3]*p[0];
+    const double a5 = a4*p[4];
+    const double a6 = -a5*(a0*a1 + a2*a3);
+    const double a7 = a2*p[0];
+    const double a8 = -a0*a3 + a1*a2;
+    {
+        double sm0_[4];
+        double sx0_[4];
+        sm0_[0] = ((p[2])*(p[2]))*p[0] + ((p[4])*(p[4]))*(p[0] + p[1]);
+        sm0_[1] = a6;
+        sm0_[2] = a6;
+        sm0_[3] = ((p[3])*(p[3]))*p[0];
+        sx0_[0] = a5*a8*((qd[1])*(qd[1])) - p[5]*(-p[2]*a7 - a2*p[4]*p[1] - a7*p[4]);
+        sx0_[1] = -a3*a4*p[5] - a8*p[3]*p[4]*p[0]*((qd[0])*(qd[0]));
+        sx0_[2] = -1.0;
+        sx0_[3] = -1.0;
+        if (!impactgen_cholesky_factor(2, sm0_)) {
+            return IMPACTGEN_DOMAIN; /* M(q) not positive definite */
+        }
+        for (int c_ = 0; c_ < 2; ++c_) {
+            impactgen_cholesky_subst(2, sm0_, sx0_ + c_ * 2);
+        }
+        const double a9 = (-sx0_[0] - sx0_[1])/(-sx0_[2] - sx0_[3]);
+        r_[0] = a9;
+        r_[1] = -a9*sx0_[2] + sx0_[0];
+        r_[2] = -a9*sx0_[3] + sx0_[1];
+        r_[3] = -2.0*p[6] - q[0] - q[1];
+        r_[4] = -qd[0] - qd[1];
+    }
+    /* every input element and every output finite, in one test */
+    if (((((q[0]*0.0 + q[1]*0.0) + (qd[0]*0.0 + qd[1]*0.0)) + ((p[0]*0.0 + p[1]*0.0) + (p[2]*0.0 + p[3]*0.0))) + ((p[4]*0.0 + p[5]*0.0) + p[6]*0.0)) + (((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + r_[4]*0.0) != 0.0) {
+        return IMPACTGEN_DOMAIN;
+    }
+    for (i_ = 0; i_ < 1; ++i_) {
+        lambda[i_] = r_[0 + i_];
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        qdd[i_] = r_[1 + i_];
+    }
+    for (i_ = 0; i_ < 1; ++i_) {
+        h[i_] = r_[3 + i_];
+    }
+    for (i_ = 0; i_ < 1; ++i_) {
+        rate[i_] = r_[4 + i_];
+    }
+    return IMPACTGEN_OK;
+}
+
+/* The constrained flow of compass_gait_heel_contact: z' = (q_dot, q_ddot) from compass_gait_heel_contact_force; NaN where it fails
+ * (the step is rejected and shrinks). */
+static void compass_gait_heel_contact_rhs_(const double *z, const double *u, const double *p, double *dz)
+{
+    double lam_, qdd_[2], h_, rate_;
+    int i_;
+    if (compass_gait_heel_contact_force(z, z + 2, u, p, &lam_, qdd_, &h_, &rate_) != IMPACTGEN_OK) {
+        for (i_ = 0; i_ < 4; ++i_) {
+            dz[i_] = NAN;
+        }
+        return;
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        dz[i_] = z[2 + i_];
+        dz[2 + i_] = qdd_[i_];
+    }
+}
+
+/* The lift-off event of compass_gait_heel_contact: -lambda (NaN where the force fails). */
+static double compass_gait_heel_contact_lifting_(const double *z, const double *u, const double *p)
+{
+    double lam_, qdd_[2], h_, rate_;
+    if (compass_gait_heel_contact_force(z, z + 2, u, p, &lam_, qdd_, &h_, &rate_) != IMPACTGEN_OK) {
+        return NAN;
+    }
+    return -lam_;
+}
+
+int compass_gait_heel_contact(const double *q0, const double *qd0, const double *u, const double *p, const impactgen_flight_options *opt, double *t_lift, double *q1, double *qd1)
+{
+    impactgen_flight_options o_;
+    double z[4], zt[4], tol_[2], lam_, qdd_[2], h_, rate_, scale_ = 1.0, speed_ = 0.0, t_;
+    int i_, s_;
+    if (!impactgen_flight_options_get(opt, &o_)) {
+        return IMPACTGEN_BAD_OPTIONS;
+    }
+    /* (the force checks that every input is finite) */
+    if (compass_gait_heel_contact_force(q0, qd0, u, p, &lam_, qdd_, &h_, &rate_) != IMPACTGEN_OK) {
+        return IMPACTGEN_DOMAIN;
+    }
+    for (i_ = 0; i_ < 2; ++i_) {
+        z[i_] = q0[i_];
+        z[2 + i_] = qd0[i_];
+        scale_ = fmax(scale_, 1.0 + fabs(q0[i_]));
+        speed_ = fmax(speed_, fabs(qd0[i_]));
+    }
+    (void)compass_gait_tolerances(tol_);
+    if (!(fabs(h_) / scale_ < tol_[0])) {
+        return IMPACTGEN_DOMAIN; /* not on the guard */
+    }
+    if (!(fabs(rate_) <= tol_[1] * (1.0 + speed_))) {
+        return IMPACTGEN_DOMAIN; /* moving relative to the guard: an impact or a flight, not a contact */
+    }
+    if (!(lam_ > 0.0)) {
+        return IMPACTGEN_NOT_IN_CONTACT;
+    }
+    s_ = compass_gait_event_fly_(compass_gait_heel_contact_rhs_, compass_gait_heel_contact_lifting_, z, u, p, &o_, &t_, zt);
+    if (s_ == IMPACTGEN_NO_IMPACT) {
+        return IMPACTGEN_NO_LIFTOFF;
+    }
+    if (s_ != IMPACTGEN_OK) {
+        return s_;
+    }
+    *t_lift = t_;
+    for (i_ = 0; i_ < 2; ++i_) {
+        q1[i_] = zt[i_];
+        qd1[i_] = zt[2 + i_];
+    }
+    return IMPACTGEN_OK;
 }
 
 

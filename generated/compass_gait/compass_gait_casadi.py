@@ -150,6 +150,35 @@ def compass_gait_heel_reset():
         ["qd_plus", "q_plus"],
     )
 
+def compass_gait_heel_contact_force():
+    """Contact mode of guard 'heel' (derive/contact.py): the normal force and the accelerations of the frictionless constrained flow with the guard held (the controls held); meaningful on the guard at relative rest, which h and rate show. IMPACTGEN_DOMAIN when M is not positive definite or a value is not finite."""
+    q = ca.SX.sym("q", 2)
+    qd = ca.SX.sym("qd", 2)
+    u = ca.SX.sym("u", 0)
+    p = ca.SX.sym("p", 7)
+    a0 = ca.cos(q[0])
+    a1 = ca.cos(q[1])
+    a2 = ca.sin(q[0])
+    a3 = ca.sin(q[1])
+    a4 = p[3]*p[0]
+    a5 = a4*p[4]
+    a6 = -a5*(a0*a1 + a2*a3)
+    a7 = a2*p[0]
+    a8 = -a0*a3 + a1*a2
+    sx0 = ca.solve(ca.reshape(ca.vertcat(p[2]**2*p[0] + p[4]**2*(p[0] + p[1]), a6, a6, p[3]**2*p[0]), 2, 2).T, ca.reshape(ca.vertcat(a5*a8*qd[1]**2 - p[5]*(-p[2]*a7 - a2*p[4]*p[1] - a7*p[4]), -a3*a4*p[5] - a8*p[3]*p[4]*p[0]*qd[0]**2, -1, -1), 2, 2))
+    a9 = (-sx0[0, 0] - sx0[1, 0])/(-sx0[0, 1] - sx0[1, 1])
+    out_lambda = ca.vertcat(a9)
+    out_qdd = ca.vertcat(-a9*sx0[0, 1] + sx0[0, 0], -a9*sx0[1, 1] + sx0[1, 0])
+    out_h = ca.vertcat(-2*p[6] - q[0] - q[1])
+    out_rate = ca.vertcat(-qd[0] - qd[1])
+    return ca.Function(
+        "compass_gait_heel_contact_force",
+        [q, qd, u, p],
+        [out_lambda, out_qdd, out_h, out_rate],
+        ["q", "qd", "u", "p"],
+        ["lambda", "qdd", "h", "rate"],
+    )
+
 
 def compass_gait_flow():
     """z(T) = Phi(T, z0): the flow of z' = (q_dot, q_ddot(q, q_dot)) over the time T (u: the controls,
@@ -185,5 +214,6 @@ def functions():
         "compass_gait_energy": compass_gait_energy(),
         "compass_gait_heel_h": compass_gait_heel_h(),
         "compass_gait_heel_reset": compass_gait_heel_reset(),
+        "compass_gait_heel_contact_force": compass_gait_heel_contact_force(),
         "compass_gait_flow": compass_gait_flow(),
     }

@@ -584,6 +584,28 @@ def disk_on_parabola_surface_poincare_step():
         ["x_next", "J_x", "t_return", "g"],
     )
 
+def disk_on_parabola_surface_contact_force():
+    """Contact mode of guard 'surface' (derive/contact.py): the normal force and the accelerations of the frictionless constrained flow with the guard held (the controls held); meaningful on the guard at relative rest, which h and rate show. IMPACTGEN_DOMAIN when M is not positive definite or a value is not finite."""
+    q = ca.SX.sym("q", 3)
+    qd = ca.SX.sym("qd", 3)
+    u = ca.SX.sym("u", 0)
+    p = ca.SX.sym("p", 5)
+    a0 = 2*p[4]
+    a1 = a0*q[0]
+    sx0 = ca.solve(ca.reshape(ca.vertcat(p[0], 0, 0, 0, p[0], 0, 0, 0, p[2]), 3, 3).T, ca.reshape(ca.vertcat(0, -p[3]*p[0], 0, a1, -1, 0), 3, 2))
+    a2 = (a0*qd[0]**2 + a1*sx0[0, 0] - sx0[1, 0])/(a1*sx0[0, 1] - sx0[1, 1])
+    out_lambda = ca.vertcat(a2)
+    out_qdd = ca.vertcat(-a2*sx0[0, 1] + sx0[0, 0], -a2*sx0[1, 1] + sx0[1, 0], -a2*sx0[2, 1] + sx0[2, 0])
+    out_h = ca.vertcat(p[1] + p[4]*q[0]**2 - q[1])
+    out_rate = ca.vertcat(a1*qd[0] - qd[1])
+    return ca.Function(
+        "disk_on_parabola_surface_contact_force",
+        [q, qd, u, p],
+        [out_lambda, out_qdd, out_h, out_rate],
+        ["q", "qd", "u", "p"],
+        ["lambda", "qdd", "h", "rate"],
+    )
+
 
 def functions():
     """Every function of the model, by name."""
@@ -600,4 +622,5 @@ def functions():
         "disk_on_parabola_surface_poincare_time": disk_on_parabola_surface_poincare_time(),
         "disk_on_parabola_surface_poincare_time_grad": disk_on_parabola_surface_poincare_time_grad(),
         "disk_on_parabola_surface_poincare_step": disk_on_parabola_surface_poincare_step(),
+        "disk_on_parabola_surface_contact_force": disk_on_parabola_surface_contact_force(),
     }

@@ -94,6 +94,25 @@ def rimless_wheel_heel_reset():
         ["qd_plus", "q_plus"],
     )
 
+def rimless_wheel_heel_contact_force():
+    """Contact mode of guard 'heel' (derive/contact.py): the normal force and the accelerations of the frictionless constrained flow with the guard held (the controls held); meaningful on the guard at relative rest, which h and rate show. IMPACTGEN_DOMAIN when M is not positive definite or a value is not finite."""
+    q = ca.SX.sym("q", 1)
+    qd = ca.SX.sym("qd", 1)
+    u = ca.SX.sym("u", 0)
+    p = ca.SX.sym("p", 5)
+    sx0 = ca.solve(ca.reshape(ca.vertcat(p[1]**2*p[0]), 1, 1).T, ca.reshape(ca.vertcat(p[2]*p[1]*p[0]*ca.sin(p[4] + q[0]), 1), 1, 2))
+    out_lambda = ca.vertcat(sx0[0, 0]/sx0[0, 1])
+    out_qdd = ca.vertcat(0)
+    out_h = ca.vertcat(-p[3] + q[0])
+    out_rate = ca.vertcat(qd[0])
+    return ca.Function(
+        "rimless_wheel_heel_contact_force",
+        [q, qd, u, p],
+        [out_lambda, out_qdd, out_h, out_rate],
+        ["q", "qd", "u", "p"],
+        ["lambda", "qdd", "h", "rate"],
+    )
+
 
 def rimless_wheel_flow():
     """z(T) = Phi(T, z0): the flow of z' = (q_dot, q_ddot(q, q_dot)) over the time T (u: the controls,
@@ -129,5 +148,6 @@ def functions():
         "rimless_wheel_energy": rimless_wheel_energy(),
         "rimless_wheel_heel_h": rimless_wheel_heel_h(),
         "rimless_wheel_heel_reset": rimless_wheel_heel_reset(),
+        "rimless_wheel_heel_contact_force": rimless_wheel_heel_contact_force(),
         "rimless_wheel_flow": rimless_wheel_flow(),
     }

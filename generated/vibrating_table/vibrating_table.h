@@ -49,6 +49,8 @@
 #define IMPACTGEN_STEP_LIMIT 7   /* numerical flight: opt->max_steps steps (accepted and rejected) taken without an impact */
 #define IMPACTGEN_STEP_UNDERFLOW 8 /* numerical flight: the step size fell below 10 ulp of the time (stiff or singular flow) */
 #define IMPACTGEN_BAD_OPTIONS 9  /* numerical flight: an option out of range (see impactgen_flight_options) */
+#define IMPACTGEN_NO_LIFTOFF 10  /* contact: the guard still holds the state at opt->t_max */
+#define IMPACTGEN_NOT_IN_CONTACT 11  /* contact: lambda <= 0 at the start (the state lifts off at once) */
 #endif
 
 #ifndef IMPACTGEN_FLIGHT_OPTIONS_DEFINED
@@ -173,6 +175,36 @@ int vibrating_table_impact_batch(size_t n, const double *z, const double *u, con
 int vibrating_table_impact_jac_batch(size_t n, const double *z, const double *u, const double *ud, const double *p,
                                  const impactgen_flight_options *opt, int target, double *z_next, double *J_z,
                                  double *J_u, double *t_hit, double *g_t, int *guard, int *status);
+
+/*
+ * vibrating_table_table_contact_force: Contact mode of guard 'table' (derive/contact.py): the normal force and the accelerations of the frictionless constrained flow with the guard held (the controls held); meaningful on the guard at relative rest, which h and rate show. IMPACTGEN_DOMAIN when M is not positive definite or a value is not finite.
+ * Implements: lambda = (dh M^-1 F + c) / (dh M^-1 dh^T), M q_ddot = F - lambda dh^T (derive/contact.py)
+ *   q: (1) coordinates
+ *   qd: (1) velocities
+ *   u: (0) controls (NULL if none)
+ *   t: (1) the time t
+ *   p: (5) parameters
+ *   lambda (out): (1) the normal contact force lambda (> 0: the guard pushes; lift-off at 0)
+ *   qdd (out): (1) the accelerations with the guard held, M^-1 (F - lambda dh^T)
+ *   h (out): (1) the guard value (the contact needs |h| / (1 + max|q|) < GUARD_TOL)
+ *   rate (out): (1) the normal rate dh q_dot + h_t (0 at rest relative to the guard)
+ */
+int vibrating_table_table_contact_force(const double *q, const double *qd, const double *u, const double *t, const double *p, double *lambda, double *qdd, double *h, double *rate);
+
+/*
+ * vibrating_table_table_contact: Contact on guard 'table' to lift-off: the constrained flow of vibrating_table_table_contact_force integrated by adaptive DOP853 (options opt, NULL for the defaults), lambda sampled on the dense output, its fall through 0 refined on single steps to rounding. IMPACTGEN_DOMAIN off the guard (|h| / (1 + max|q|) >= GUARD_TOL) or moving relative to it (|rate| > GRAZING_TOL (1 + max|q_dot|)); IMPACTGEN_NOT_IN_CONTACT when lambda <= 0 at the start (the state lifts off at once); IMPACTGEN_NO_LIFTOFF when the contact still holds at opt->t_max. Other guards are not watched (the contact mode holds one guard).
+ * Implements: z' = (q_dot, q_ddot with the guard held); the first time lambda(q, q_dot) falls to 0
+ *   q0: (1) configuration on the guard
+ *   qd0: (1) velocity, at rest relative to the guard
+ *   u: (0) controls, held constant (NULL if none)
+ *   t0: (1) the start time t0
+ *   p: (5) parameters
+ *   t_lift (out): (1) time in contact, to lift-off (lambda = 0)
+ *   q1 (out): (1) configuration at lift-off
+ *   qd1 (out): (1) velocity at lift-off
+ *   opt: integration options (NULL: IMPACTGEN_FLIGHT_OPTIONS_DEFAULT)
+ */
+int vibrating_table_table_contact(const double *q0, const double *qd0, const double *u, const double *t0, const double *p, const impactgen_flight_options *opt, double *t_lift, double *q1, double *qd1);
 
 #ifdef __cplusplus
 }

@@ -96,6 +96,29 @@ def vibrating_table_table_reset():
         ["qd_plus"],
     )
 
+def vibrating_table_table_contact_force():
+    """Contact mode of guard 'table' (derive/contact.py): the normal force and the accelerations of the frictionless constrained flow with the guard held (the controls held); meaningful on the guard at relative rest, which h and rate show. IMPACTGEN_DOMAIN when M is not positive definite or a value is not finite."""
+    q = ca.SX.sym("q", 1)
+    qd = ca.SX.sym("qd", 1)
+    u = ca.SX.sym("u", 0)
+    t = ca.SX.sym("t", 1)
+    p = ca.SX.sym("p", 5)
+    a0 = p[3]*t[0]
+    a1 = p[2]*ca.sin(a0)
+    a2 = a1*p[3]**2
+    sx0 = ca.solve(ca.reshape(ca.vertcat(p[0]), 1, 1).T, ca.reshape(ca.vertcat(-p[1]*p[0], -1), 1, 2))
+    out_lambda = ca.vertcat(-(-a2 - sx0[0, 0])/sx0[0, 1])
+    out_qdd = ca.vertcat(-a2)
+    out_h = ca.vertcat(a1 - q[0])
+    out_rate = ca.vertcat(p[2]*p[3]*ca.cos(a0) - qd[0])
+    return ca.Function(
+        "vibrating_table_table_contact_force",
+        [q, qd, u, t, p],
+        [out_lambda, out_qdd, out_h, out_rate],
+        ["q", "qd", "u", "t", "p"],
+        ["lambda", "qdd", "h", "rate"],
+    )
+
 
 def vibrating_table_flow():
     """z(T) = Phi(T, z0): the flow of z' = (q_dot, q_ddot(q, q_dot)) over the time T (u: the controls,
@@ -131,5 +154,6 @@ def functions():
         "vibrating_table_energy": vibrating_table_energy(),
         "vibrating_table_table_h": vibrating_table_table_h(),
         "vibrating_table_table_reset": vibrating_table_table_reset(),
+        "vibrating_table_table_contact_force": vibrating_table_table_contact_force(),
         "vibrating_table_flow": vibrating_table_flow(),
     }

@@ -1274,6 +1274,52 @@ def wedge_billiard_left_poincare_step():
         ["x_next", "J_x", "J_u", "t_return", "g"],
     )
 
+def wedge_billiard_right_contact_force():
+    """Contact mode of guard 'right' (derive/contact.py): the normal force and the accelerations of the frictionless constrained flow with the guard held (the controls held); meaningful on the guard at relative rest, which h and rate show. IMPACTGEN_DOMAIN when M is not positive definite or a value is not finite."""
+    q = ca.SX.sym("q", 2)
+    qd = ca.SX.sym("qd", 2)
+    u = ca.SX.sym("u", 2)
+    p = ca.SX.sym("p", 2)
+    a0 = u[0] + p[1]
+    a1 = ca.cos(a0)
+    a2 = ca.sin(a0)
+    sx0 = ca.solve(ca.reshape(ca.vertcat(1, 0, 0, 1), 2, 2).T, ca.reshape(ca.vertcat(0, -p[0], a1, -a2), 2, 2))
+    a3 = (a1*sx0[0, 0] - a2*sx0[1, 0])/(a1*sx0[0, 1] - a2*sx0[1, 1])
+    out_lambda = ca.vertcat(a3)
+    out_qdd = ca.vertcat(-a3*sx0[0, 1] + sx0[0, 0], -a3*sx0[1, 1] + sx0[1, 0])
+    out_h = ca.vertcat(a1*q[0] - a2*q[1])
+    out_rate = ca.vertcat(a1*qd[0] - a2*qd[1])
+    return ca.Function(
+        "wedge_billiard_right_contact_force",
+        [q, qd, u, p],
+        [out_lambda, out_qdd, out_h, out_rate],
+        ["q", "qd", "u", "p"],
+        ["lambda", "qdd", "h", "rate"],
+    )
+
+def wedge_billiard_left_contact_force():
+    """Contact mode of guard 'left' (derive/contact.py): the normal force and the accelerations of the frictionless constrained flow with the guard held (the controls held); meaningful on the guard at relative rest, which h and rate show. IMPACTGEN_DOMAIN when M is not positive definite or a value is not finite."""
+    q = ca.SX.sym("q", 2)
+    qd = ca.SX.sym("qd", 2)
+    u = ca.SX.sym("u", 2)
+    p = ca.SX.sym("p", 2)
+    a0 = u[1] + p[1]
+    a1 = ca.cos(a0)
+    a2 = ca.sin(a0)
+    sx0 = ca.solve(ca.reshape(ca.vertcat(1, 0, 0, 1), 2, 2).T, ca.reshape(ca.vertcat(0, -p[0], -a1, -a2), 2, 2))
+    a3 = (-a1*sx0[0, 0] - a2*sx0[1, 0])/(-a1*sx0[0, 1] - a2*sx0[1, 1])
+    out_lambda = ca.vertcat(a3)
+    out_qdd = ca.vertcat(-a3*sx0[0, 1] + sx0[0, 0], -a3*sx0[1, 1] + sx0[1, 0])
+    out_h = ca.vertcat(-a1*q[0] - a2*q[1])
+    out_rate = ca.vertcat(-a1*qd[0] - a2*qd[1])
+    return ca.Function(
+        "wedge_billiard_left_contact_force",
+        [q, qd, u, p],
+        [out_lambda, out_qdd, out_h, out_rate],
+        ["q", "qd", "u", "p"],
+        ["lambda", "qdd", "h", "rate"],
+    )
+
 
 def functions():
     """Every function of the model, by name."""
@@ -1300,4 +1346,6 @@ def functions():
         "wedge_billiard_left_poincare_time": wedge_billiard_left_poincare_time(),
         "wedge_billiard_left_poincare_time_grad": wedge_billiard_left_poincare_time_grad(),
         "wedge_billiard_left_poincare_step": wedge_billiard_left_poincare_step(),
+        "wedge_billiard_right_contact_force": wedge_billiard_right_contact_force(),
+        "wedge_billiard_left_contact_force": wedge_billiard_left_contact_force(),
     }

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 import time
@@ -32,7 +33,7 @@ from derive.flight import polynomial_guard_times
 from derive.impact import ResetLaw, resets
 from derive.poincare import make_section
 from impactgen import report
-from impactgen.output import OutputError, check_output_dir
+from impactgen.output import OutputError, check_output_dir, with_manifest, write_atomic
 from impactgen.report import SHOW_MAX_CHARS, SHOW_MAX_TREE, SHOW_PREFIX_CHARS
 
 EXIT_MODEL_ERROR = 2
@@ -251,6 +252,80 @@ def _cmd_stability(args: argparse.Namespace) -> int:
     return stability_cli.run(load(args.model), args)
 
 
+def _numbers(text: str | None, what: str) -> list[float] | None:
+    """Comma-separated finite numbers (None stays None), or a ModelError naming the option."""
+    if text is None:
+        return None
+    from impactgen.simulate import SimulationError
+
+    out = []
+    for part in text.split(","):
+        try:
+            v = float(part.strip())
+        except ValueError:
+            raise SimulationError(
+                f"{what}: {part.strip()!r} is not a number (expected comma-separated numbers)"
+            ) from None
+        if not math.isfinite(v):
+            raise SimulationError(f"{what}: {part.strip()!r} is not finite")
+        out.append(v)
+    return out
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from impactgen import simulate as sim
+
+    model = load(args.model)
+    params: dict[str, float] = {}
+    for item in args.params:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise sim.SimulationError(f"--params: expected NAME=VALUE, got {item!r}")
+        (params[name.strip()],) = _numbers(value, f"--params {name.strip()}") or [math.nan]
+    if args.out is not None and args.plot is not None and Path(args.plot).resolve().parent == Path(args.out).resolve():
+        raise sim.SimulationError(
+            "--plot: put the figure outside the --out directory (impactgen writes that directory whole)"
+        )
+    if args.plot is not None and not args.plot.endswith((".png", ".svg")):
+        raise sim.SimulationError(f"--plot: the figure must be a .png or .svg file, got {args.plot!r}")
+    update, close = sim.progress_bar(args.impacts, not args.no_progress)
+    try:
+        traj = sim.simulate(
+            model,
+            release=_numbers(args.release, "--release"),
+            start=_numbers(args.start, "--start"),
+            t0=args.t0,
+            controls=_numbers(args.controls, "--controls"),
+            params=params,
+            impacts=args.impacts,
+            t_max=args.t_max,
+            samples_per_flight=args.samples_per_flight,
+            backend=args.backend,
+            through_contact=args.through_contact,
+            progress=update,
+            say=print,
+        )
+    finally:
+        close()
+    if args.out is not None:
+        files = traj.files(args.format)  # (before writing anything: a missing parquet engine is named first)
+        for note in write_atomic(with_manifest(files, content="impactgen simulate trajectory"), args.out):
+            print(note)
+    by = "the generated C code, compiled" if traj.backend == "c" else "the Python maps"
+    meta = traj.metadata()
+    print(
+        f"simulated '{model.name}' by {by}: {meta['impacts']} impacts, {meta['events']} events, {meta['samples']} "
+        f"samples, t = {traj.t[0]:.6g} to {traj.ending.t:.6g}"
+    )
+    print(f"ending: {traj.ending.kind} ({traj.ending.message})")
+    if args.out is not None:
+        print(f"wrote {args.out}: {', '.join(sorted(files))}")
+    if args.plot is not None:
+        traj.plot(args.plot)
+        print(f"wrote {args.plot}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for tests and documentation)."""
     parser = argparse.ArgumentParser(
@@ -436,6 +511,46 @@ def build_parser() -> argparse.ArgumentParser:
 
     stability_cli.add_scan_arguments(p)
     p.set_defaults(func=_cmd_stability)
+
+    p = sub.add_parser(
+        "simulate",
+        help="run the hybrid system through flights and impacts and write the trajectory",
+        description="Fly and reset impact after impact with the generated, compiled code (the Python maps without a "
+        "C compiler, or with --backend python) from --release (positions at rest) or --start (q, q_dot), and write the "
+        "samples (t, q, q_dot, E along every flight) and the event table (time, guard, pre- and post-impact states, "
+        "impulse) to --out. The run ends with a named reason: the impact budget, the time budget, a Zeno accumulation, "
+        "persistent contact, no further impact, a grazing contact, a simultaneous impact, or a domain error.",
+    )
+    p.add_argument("model", metavar="MODEL", help="a built-in model name or a TOML path")
+    start = p.add_mutually_exclusive_group(required=True)
+    start.add_argument("--release", metavar="Q,...", help="positions to release from rest (--release=-0.3,0.2)")
+    start.add_argument("--start", metavar="X,...", help="the state (q, q_dot) to start from")
+    p.add_argument("--t0", type=float, default=0.0, metavar="T", help="the start time (default 0)")
+    p.add_argument("--controls", metavar="U,...", help="the controls, held over the run (default 0)")
+    p.add_argument("--params", metavar="NAME=VALUE", action="append", default=[], help="a parameter value (repeatable)")
+    p.add_argument("--impacts", type=positive_int, default=100, metavar="N", help="the impact budget (default 100)")
+    p.add_argument("--t-max", type=float, default=10.0, metavar="T", help="the time budget after t0 (default 10)")
+    p.add_argument(
+        "--samples-per-flight", type=int, default=20, metavar="K", help="samples along each flight (default 20)"
+    )
+    p.add_argument("--out", metavar="DIR", help="write samples, events and run.json to this directory")
+    p.add_argument(
+        "--format", default="csv", choices=["csv", "npz", "parquet"], help="the tables' format (default csv)"
+    )
+    p.add_argument(
+        "--backend",
+        default="auto",
+        choices=["auto", "c", "python"],
+        help="the generated C (c), the Python maps (python), or C where a compiler is present (auto, the default)",
+    )
+    p.add_argument(
+        "--through-contact",
+        action="store_true",
+        help="continue through Zeno accumulations and contact phases (the guard held to lift-off) instead of ending",
+    )
+    p.add_argument("--plot", metavar="FILE", help="also draw q(t) and E(t) to FILE (.png or .svg; matplotlib)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (it shows on a terminal only)")
+    p.set_defaults(func=_cmd_simulate)
 
     p = sub.add_parser(
         "reproduce",

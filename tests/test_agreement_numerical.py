@@ -96,7 +96,11 @@ def test_every_function_has_a_passing_row(chain2: tuple, rows: dict[str, Agreeme
         # at most STATES (a start whose second impact is near grazing is left out of the sequence)
         assert STATES - 1 <= row.states <= STATES, (name, row.states)
         assert row.as_dict()["passed"] and num.capped(row.backends)
-    assert all(r.ok and r.states == STATES for n, r in rows.items() if n not in NUMERICAL)
+    # (a contact to lift-off compares at most verify.agreement_contact.CONTACT_STATES SciPy flights)
+    assert all(
+        r.ok and r.states == STATES for n, r in rows.items() if n not in NUMERICAL and not num.capped(r.backends)
+    )
+    assert all(r.ok for r in rows.values())
     assert rows["chain2_wall_eom"].limits == {"c vs mpmath": TOL, "casadi vs mpmath": TOL}  # closed-form M^-1 F
 
 

@@ -505,16 +505,22 @@ def test_the_printed_closed_forms(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_the_tables_claims_in_the_verification_report() -> None:
-    """The built-in's four claims (verify/table_claims.py): their verdicts and the numbers they quote."""
-    from verify.table_claims import claims
+    """The built-in's five claims (verify/table_claims.py): their verdicts and the numbers they quote,
+    read from the committed report (tests/test_verify.py checks that it equals the claims recomputed)."""
+    import json
 
-    got = {c.id: c for c in claims()}
-    assert got["table.period_one.threshold"].verdict == "confirmed-symbolic"
-    assert "finds none" in got["table.period_one.threshold"].evidence
-    assert got["table.period_one.multipliers"].verdict == "confirmed-numeric"
+    report = json.loads((Path(__file__).resolve().parent.parent / "generated/verification/report.json").read_text())
+    got = {c["id"]: c for c in report["claims"]}
+    assert got["table.period_one.threshold"]["verdict"] == "confirmed-symbolic"
+    assert "finds none" in got["table.period_one.threshold"]["evidence"]
+    assert got["table.period_one.multipliers"]["verdict"] == "confirmed-numeric"
     flip = got["table.period_one.flip"]
-    assert flip.verdict == "confirmed-numeric"
-    assert abs(flip.extra["located_e05"] - flip.extra["flip_e05"]) <= 1e-7
+    assert flip["verdict"] == "confirmed-numeric"
+    assert abs(flip["located_e05"] - flip["flip_e05"]) <= 1e-7
     holmes = got["holmes1982.high_bounce_flip"]
-    assert holmes.verdict == "confirmed-symbolic" and "1.44797" in holmes.evidence
-    assert "order" in holmes.judged and "1/n^2" in holmes.judged["order"]
+    assert holmes["verdict"] == "confirmed-symbolic" and "1.44797" in holmes["evidence"]
+    assert "order" in holmes["judged"] and "1/n^2" in holmes["judged"]["order"]
+    sticking = got["table.sticking.superstable"]
+    assert sticking["verdict"] == "confirmed-numeric"
+    assert sticking["evidence"].count("max |mu| < 1e-6") == 3
+    assert sticking["evidence"].count("|Gamma sin(omega t_lift) - 1| < 1e-9") == 3

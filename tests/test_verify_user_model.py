@@ -33,8 +33,10 @@ def test_user_model_verify(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caps
     captured = capsys.readouterr()
     assert rc == 0, captured.err
     assert "verify wall_ball: wall_ball_floor_reset" in captured.err  # progress, one overwritten line
-    # the wall's return map, its two Jacobians, its return time, the time's gradient and the fused step
-    assert "claims: 0" in captured.out and "not exercised (6)" in captured.out
+    # the wall's return map, its two Jacobians, its return time, the time's gradient and the fused step,
+    # and the wall's contact (gravity along the wall: lambda = 0, so no state presses on it)
+    assert "claims: 0" in captured.out and "not exercised (7)" in captured.out
+    assert "wall_ball_wall_contact (" in captured.out or "wall_ball_wall_contact," in captured.out
     data = json.loads((tmp_path / "verification" / "report.json").read_text())
     assert data["claims"] == []  # the papers' claims are not about this model (--claims runs them)
     assert {a["model"] for a in data["agreement"]} == {"wall_ball"}

@@ -285,7 +285,7 @@ def check_model(
             from verify import agreement_contact as contact  # it builds on this module's records
 
             if spec.kind == "contact_flight":
-                out.append(contact.check_contact_flight(model, spec, lib, p, rng))
+                out.append(contact.check_contact_flight(model, spec, lib, p, rng, n_states))
             else:
                 out.append(contact.check_contact_force(model, spec, lib, cas, n_states, p, rng))
             continue

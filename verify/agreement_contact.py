@@ -16,7 +16,7 @@ removed), random times for a model in t, random controls.
 
 * ``NAME_GUARD_contact_force``: lambda, q_ddot, h and the normal rate, C and CasADi against the
   mpmath KKT solve (``TOL``), at ``n_states`` states.
-* ``NAME_GUARD_contact``: from :data:`CONTACT_STATES` states with lambda > 0, the C lift-off time
+* ``NAME_GUARD_contact``: from min(n_states, :data:`CONTACT_STATES`) states with lambda > 0, the C lift-off time
   and state against ``scipy.integrate.solve_ivp`` (DOP853 at rtol = atol = 1e-13, a terminal
   event on lambda falling through 0) over the horizon :data:`HORIZON` (``TOL_SCIPY``), and the
   count of starts where one lifts off within the horizon and the other does not (limit 0).
@@ -186,13 +186,17 @@ def check_contact_force(
     )
 
 
-def check_contact_flight(model: ImpactModel, spec: FunctionSpec, lib: CLibrary, p: np.ndarray, rng: Any) -> Agreement:
-    """``NAME_GUARD_contact``: the C lift-off against SciPy's event on the KKT lambda."""
+def check_contact_flight(
+    model: ImpactModel, spec: FunctionSpec, lib: CLibrary, p: np.ndarray, rng: Any, n_states: int = CONTACT_STATES
+) -> Agreement:
+    """``NAME_GUARD_contact``: the C lift-off against SciPy's event on the KKT lambda, from
+    min(n_states, CONTACT_STATES) contact starts."""
     ref = KKTContact(model, _guard_of(model, spec.name))
     opts = FlightOptions.defaults(t_max=HORIZON)
     err, mismatches, count = 0.0, 0, 0
-    for z, u, t in contact_states(ref, p, 4 * CONTACT_STATES, rng):
-        if count >= CONTACT_STATES:
+    want_count = min(n_states, CONTACT_STATES)
+    for z, u, t in contact_states(ref, p, 4 * want_count, rng):
+        if count >= want_count:
             break
         if not ref.parts(z, u, t, p)[1] > 0.0:
             continue

@@ -439,8 +439,11 @@ FD = "finite-differences"
 
 def capped(backends: list[str]) -> bool:
     """Whether a row (by its backends) compares with SciPy's flights, and so has at most
-    NUMERICAL_STATES (JACOBIAN_STATES) states whatever n_states is."""
-    return any(b in (SCIPY, SCIPY_RESET, SCIPY_FLOW) for b in backends)
+    NUMERICAL_STATES (JACOBIAN_STATES, or verify.agreement_contact.CONTACT_STATES for a contact to
+    lift-off) states whatever n_states is."""
+    from verify.agreement_contact import SCIPY as SCIPY_CONTACT
+
+    return any(b in (SCIPY, SCIPY_RESET, SCIPY_FLOW, SCIPY_CONTACT) for b in backends)
 
 
 def check_rk_flight(

@@ -285,6 +285,7 @@ def summary(report: Report) -> str:
         lines.append(
             f"  not exercised ({len(idle)}): "
             + ", ".join(a.function for a in idle)
-            + " (no sampled state reaches these functions' guard first; nothing was compared)"
+            + " (no sampled state reaches these functions' guard first, or, for a contact, presses on the "
+            "guard (lambda > 0); nothing was compared)"
         )
     return "\n".join(lines)

@@ -20,7 +20,7 @@ run: $(STAMP)
 	$(BIN)/impactgen reproduce all --out build/run --work build/sweeps --no-progress
 
 lint: $(STAMP)
-	$(BIN)/ruff check derive verify impactgen tests benchmarks
+	$(BIN)/ruff check derive verify impactgen tests benchmarks examples
 
 typecheck: $(STAMP)
 	$(BIN)/mypy

@@ -135,6 +135,29 @@ class ContactMode:
         lam = (float(a @ w[:, 0]) + c) / float(a @ w[:, 1])
         return w[:, 0] - lam * w[:, 1], lam
 
+    def samples(
+        self, q0: np.ndarray, qd0: np.ndarray, u: np.ndarray, p: np.ndarray, t0: float, duration: float, k: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """k samples (t, q, q_dot) of the constrained flow over [t0, t0 + duration] (SciPy's DOP853
+        at rtol = atol = 1e-12; for drawing a contact phase whose end the contact mode located)."""
+        from scipy.integrate import solve_ivp
+
+        n = self.n
+        uv, pv = np.asarray(u, dtype=float), np.asarray(p, dtype=float)
+        taus = np.linspace(0.0, duration, k)
+        if duration <= 0.0:
+            z = np.concatenate([q0, qd0])
+            return t0 + taus, np.repeat(z[None, :n], k, 0), np.repeat(z[None, n:], k, 0)
+
+        def f(s: float, z: np.ndarray) -> np.ndarray:
+            w = np.concatenate([z, [t0 + s]]) if self.timed else z
+            return np.concatenate([z[n:], self._accel(w, uv, pv)[0]])
+
+        z0 = np.concatenate([np.asarray(q0, dtype=float), np.asarray(qd0, dtype=float)])
+        sol = solve_ivp(f, (0.0, duration), z0, method="DOP853", rtol=1e-12, atol=1e-12, t_eval=taus)
+        y = sol.y.T if sol.success and sol.y.shape[1] == k else np.full((k, 2 * n), np.nan)
+        return t0 + taus, y[:, :n], y[:, n:]
+
     def force(self, q: np.ndarray, qd: np.ndarray, u: np.ndarray, p: np.ndarray, t: float = 0.0) -> float:
         """The normal contact force lambda (> 0: the guard pushes) at a state on the guard."""
         z = np.concatenate([q, qd, [t] if self.timed else []])

@@ -414,6 +414,19 @@ class ResetLaw:
         subexpression once (:func:`derive.size.dag_ops`)."""
         return dag_ops((*self.qd_plus, *(e for s in self.solves for e in (*s.matrix, *s.rhs))))
 
+    def _repr_latex_(self) -> str:
+        """The law for Jupyter: q_dot^+ as a column (summarised by its size when its LaTeX is
+        longer than derive.model.REPR_LATEX_MAX characters per entry on average)."""
+        from derive.model import REPR_LATEX_MAX
+
+        name = f"\\text{{{self.guard}: {self.kind}, {self.law} law}}"
+        if self.solves:
+            return f"${name}:\\ \\dot q^+ \\text{{ by a runtime solve ({self.op_count()} operations)}}$"
+        body = sp.latex(sp.Matrix(self.qd_plus))
+        if len(body) > REPR_LATEX_MAX * max(1, len(self.qd_plus)):
+            return f"${name}:\\ \\dot q^+ \\text{{ ({self.op_count()} operations; impactgen show)}}$"
+        return f"${name}:\\ \\dot q^+ = {body}$"
+
 
 def default_kind(guard: ResolvedGuard, model: ImpactModel) -> Kind:
     """The law a guard uses: constrained if it has forms, moving if it has controls."""

@@ -70,6 +70,7 @@ from derive.errors import (
 )
 from derive.expr import FUNCTIONS, MAX_CONSTANT, MAX_LITERAL, MIN_LITERAL, check_identifier, real_symbol
 from derive.mechanics import Mechanics, SymmetryData, natural_split
+from derive.size import dag_ops
 
 ExprLike: TypeAlias = "sp.Expr | int | float"
 NameLike: TypeAlias = "str | sp.Symbol"
@@ -175,6 +176,10 @@ class Symmetry:
 
     name: str
     generator: Mapping[NameLike, ExprLike]
+
+
+#: Expressions longer than this many LaTeX characters are summarised in the notebook view (_repr_markdown_).
+REPR_LATEX_MAX = 600
 
 
 @dataclass(frozen=True)
@@ -1236,6 +1241,32 @@ class ImpactModel:
 
     def __repr__(self) -> str:
         return f"ImpactModel({self.name!r}, coordinates={[c.name for c in self.coordinates]}, guards={[g.name for g in self.guards]})"
+
+    def _repr_markdown_(self) -> str:
+        """A summary table for Jupyter: the coordinates, controls, parameters, the Lagrangian, the
+        forces and every guard with its law (expressions as LaTeX, long ones shortened)."""
+
+        def tex(e: sp.Expr) -> str:
+            text = sp.latex(e)
+            return f"${text}$" if len(text) <= REPR_LATEX_MAX else f"({dag_ops([e])} operations; `impactgen show`)"
+
+        rows = [
+            ("coordinates", ", ".join(f"${sp.latex(c)}$" for c in self.coordinates)),
+            ("controls", ", ".join(f"${sp.latex(u)}$" for u in self.controls) or "none"),
+            ("parameters", ", ".join(f"${sp.latex(s)}$ = {v:g}" for s, v in self.defaults.items())),
+            ("Lagrangian", "$L = $ " + tex(self.lagrangian)),
+        ]
+        if not self.mechanics.is_conservative:
+            rows.append(("forces", "non-conservative forces or damping act in flight"))
+        for g in self.guards:
+            law = "plastic (extended impact model)" if g.extended is not None else g.law
+            extra = f", restitution ${sp.latex(g.restitution)}$" if g.restitution is not None else ""
+            rows.append((f"guard `{g.name}`", f"$h = $ {tex(g.h)} ({law} law{extra})"))
+        if self.time is not None:
+            rows.append(("time", "guards, forms or forces read $t$"))
+        body = "\n".join(f"| {k} | {v} |" for k, v in rows)
+        head = f"**{self.name}**" + (f": {self.description}" if self.description else "")
+        return f"{head}\n\n| | |\n|---|---|\n{body}\n"
 
 
 def ctx_err(ctx: _Context, cls: type[ModelError], msg: str, part: str | None = None) -> ModelError:

@@ -332,6 +332,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="impactgen",
         description="Derive impact laws, flight and Poincaré maps and code from a Lagrangian, guards and constraints.",
     )
+    import impactgen
+
+    parser.add_argument("--version", action="version", version=f"impactgen {impactgen.__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -573,7 +576,47 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="generated", metavar="DIR", help="the generated directory (default: generated)")
     p.add_argument("--check", action="store_true", help="only compare; exit 1 with a diff when anything differs")
     p.set_defaults(func=_cmd_regen)
+
+    p = sub.add_parser(
+        "new",
+        help="write a commented model file to start from (NAME.toml)",
+        description="Write NAME.toml (or --out PATH): a ball bouncing on a floor with every required key explained and "
+        "the optional ones shown commented out. It loads as it is; an existing file is never overwritten.",
+    )
+    p.add_argument("name", metavar="NAME", help="the model's name (an identifier: it prefixes every C symbol)")
+    p.add_argument("--out", metavar="PATH", help="the file to write (default: NAME.toml here)")
+    p.set_defaults(func=_cmd_new)
+
+    p = sub.add_parser(
+        "plot",
+        help="draw a trajectory written by impactgen simulate",
+        description="Draw the configuration and the energy against time, and the post-impact states (the Poincare "
+        "section: for a model in t with a period, the impact phase against the velocity) of a trajectory directory "
+        "written by impactgen simulate (csv or npz).",
+    )
+    p.add_argument("trajectory", metavar="DIR", help="a directory written by impactgen simulate --out")
+    p.add_argument("--out", required=True, metavar="FILE", help="the figure (.png or .svg)")
+    p.set_defaults(func=_cmd_plot)
     return parser
+
+
+def _cmd_new(args: argparse.Namespace) -> int:
+    from impactgen.new import write_template
+
+    path = write_template(args.name, args.out)
+    print(f"wrote {path}: try impactgen show {path} and impactgen simulate {path} --release 1")
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from impactgen.simulate import SimulationError, read_trajectory
+
+    if not args.out.endswith((".png", ".svg")):
+        raise SimulationError(f"--out: the figure must be a .png or .svg file, got {args.out!r}")
+    traj = read_trajectory(args.trajectory)
+    traj.plot(args.out)
+    print(f"wrote {args.out}")
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -81,7 +81,8 @@ class Trajectory:
     Attributes:
         model: the model's name; coordinates: its coordinate names.
         t, q, qd, energy, flight: the samples: times (K), configurations and velocities (K x n),
-            E = T + V (K), and the index of the flight each sample belongs to (K).
+            E = T + V (K), and the index of the flight each sample belongs to (K; -1 for the samples
+            of a contact phase, ``through_contact``).
         events: one dict per event, in order: ``kind`` (impact, accumulation, liftoff), ``t``,
             ``guard``, ``status``, ``q_minus``, ``qd_minus``, ``q_plus``, ``qd_plus``, ``impulse``
             (lists; NaN-free: an accumulation or a lift-off has no impulse, and records zeros).
@@ -102,6 +103,7 @@ class Trajectory:
     backend: str
     parameters: dict[str, float]
     controls: list[float] = field(default_factory=list)
+    period: float | None = None  # the declared period of the time dependence, if any
 
     def impact_times(self) -> np.ndarray:
         return np.array([e["t"] for e in self.events if e["kind"] == "impact"])
@@ -140,6 +142,8 @@ class Trajectory:
             "backend": self.backend,
             "parameters": self.parameters,
             "controls": self.controls,
+            "coordinates": self.coordinates,
+            "period": self.period,
             "ending": {"kind": self.ending.kind, "message": self.ending.message, "t": self.ending.t},
             "samples": int(self.t.size),
             "impacts": int(sum(e["kind"] == "impact" for e in self.events)),
@@ -217,29 +221,55 @@ class Trajectory:
         return samples, events
 
     def plot(self, path: str | Path | None = None) -> Any:
-        """The configuration and the energy against time (matplotlib, the optional ``plot`` extra);
-        saved to ``path`` when given; returns the figure."""
+        """The configuration and the energy against time and, with impacts, the post-impact states
+        (a model with a declared period: the impact phase t mod T against the first velocity, the
+        classic bouncing-ball section; else the first coordinate against the first velocity), drawn
+        with matplotlib (the optional ``plot`` extra) in impactgen's deterministic style; saved to
+        ``path`` (.png or .svg) when given; returns the figure."""
         try:
-            import matplotlib
+            from verify.polar_figures import figure_style, save_figure
 
-            matplotlib.use("Agg")
-            import matplotlib.pyplot as plt
-        except ImportError:
-            raise SimulationError("plot needs matplotlib (pip install 'impactgen[plot]')") from None
-        fig, (ax_q, ax_e) = plt.subplots(2, 1, sharex=True, figsize=(7.0, 5.0))
+            with figure_style():
+                import matplotlib.pyplot as plt
+
+                fig = self._draw(plt)
+                data = save_figure(fig, "svg" if str(path).endswith(".svg") else "png") if path is not None else None
+        except (ImportError, RuntimeError) as exc:
+            raise SimulationError(f"plot needs matplotlib (pip install 'impactgen[plot]'): {exc}") from None
+        if path is not None and data is not None:
+            from impactgen.output import write_file_atomic
+
+            write_file_atomic(Path(path), data)
+        return fig
+
+    def _draw(self, plt: Any) -> Any:
+        impacts = [e for e in self.events if e["kind"] == "impact"]
+        rows = 3 if impacts else 2
+        fig, axes = plt.subplots(rows, 1, figsize=(7.0, 2.4 * rows))
+        ax_q, ax_e = axes[0], axes[1]
         for i, name in enumerate(self.coordinates):
             ax_q.plot(self.t, self.q[:, i], label=name, lw=1.0)
-        for tt in self.impact_times():
-            ax_q.axvline(tt, color="0.85", lw=0.5, zorder=0)
+        for e in impacts:
+            ax_q.axvline(e["t"], color="0.85", lw=0.5, zorder=0)
         ax_q.set_ylabel("q")
         ax_q.legend(loc="best", fontsize="small")
         ax_e.plot(self.t, self.energy, lw=1.0, color="k")
         ax_e.set_ylabel("E = T + V")
         ax_e.set_xlabel("t")
         ax_q.set_title(f"{self.model}: {self.ending.kind}")
+        if impacts:
+            ax_s = axes[2]
+            v = [e["qd_plus"][0] for e in impacts]
+            if self.period:
+                x = [(e["t"] % self.period) / self.period for e in impacts]
+                ax_s.set_xlabel("impact phase (t mod T) / T")
+                ax_s.set_xlim(0.0, 1.0)
+            else:
+                x = [e["q_plus"][0] for e in impacts]
+                ax_s.set_xlabel(f"{self.coordinates[0]} after the impact")
+            ax_s.scatter(x, v, s=8, c=np.arange(len(v)), cmap="viridis")
+            ax_s.set_ylabel(f"{self.coordinates[0]}_dot after the impact")
         fig.tight_layout()
-        if path is not None:
-            fig.savefig(path, metadata={"Software": None} if str(path).endswith(".png") else {"Date": None})
         return fig
 
 
@@ -496,10 +526,13 @@ def simulate(
         t += res.t
         # on the guard at relative rest, as the lift-off is (derive.contact.simulate does the same)
         q1, v1, _ = settler(guard).settle(np.concatenate([res.q, res.qd]), t, p)
-        ts.append(np.array([t0c, t]))
-        qs.append(np.vstack([q, q1]))
-        vs.append(np.vstack([qd, v1]))
-        fl_idx.append(np.full(2, -1.0))
+        # the contact phase drawn: samples of the constrained flow (flight index -1), ending at the lift-off
+        tc, qc, vc = settler(guard).samples(q, qd, u, p, t0c, res.t, samples_per_flight)
+        qc[-1], vc[-1] = q1, v1
+        ts.append(tc)
+        qs.append(qc)
+        vs.append(vc)
+        fl_idx.append(np.full(tc.size, -1.0))
         q, qd = q1, v1
         event("liftoff", guard, "ok", q, qd, q, qd, np.zeros(n))
         leaving, gaps = True, []
@@ -605,7 +638,12 @@ def simulate(
     vv = np.vstack(vs) if vs else qd.reshape(1, n)
     ff = np.concatenate(fl_idx) if fl_idx else np.zeros(1)
     energy = flow.energy(qq, vv)
-    return Trajectory(model.name, names, tt, qq, vv, energy, ff, events, ending, engine.name, pd, [float(x) for x in u])
+    period = None
+    if model.period is not None:
+        period = float(model.period.subs(dict(zip(model.parameters, p, strict=True))))
+    return Trajectory(
+        model.name, names, tt, qq, vv, energy, ff, events, ending, engine.name, pd, [float(x) for x in u], period
+    )
 
 
 def _relabelling(model: ImpactModel) -> dict[str, tuple[Callable[..., Any], Callable[..., Any]]]:
@@ -697,3 +735,75 @@ def progress_bar(total: int, enabled: bool) -> tuple[Callable[[int, float], None
         bar.set_postfix_str(f"t = {t:.4g}")
 
     return update, bar.close
+
+
+def read_trajectory(directory: str | Path) -> Trajectory:
+    """A trajectory directory written by :meth:`Trajectory.write` (csv or npz) read back.
+
+    Raises:
+        SimulationError: the directory is not such an output (the missing or malformed file named).
+    """
+    d = Path(directory)
+    try:
+        meta = json.loads((d / "run.json").read_text())
+        names = [str(c) for c in meta["coordinates"]]
+        ending = Ending(str(meta["ending"]["kind"]), str(meta["ending"]["message"]), float(meta["ending"]["t"]))
+    except FileNotFoundError:
+        raise SimulationError(f"{d}: no run.json; not a directory written by impactgen simulate --out") from None
+    except (ValueError, KeyError, TypeError) as exc:
+        raise SimulationError(
+            f"{d / 'run.json'}: not impactgen's run description ({type(exc).__name__}: {exc})"
+        ) from None
+    n = len(names)
+    events: list[dict[str, Any]] = []
+    try:
+        if (d / "trajectory.npz").is_file():
+            data = np.load(d / "trajectory.npz", allow_pickle=False)
+            t, q, qd, energy, flight = (data[k] for k in ("t", "q", "qd", "energy", "flight"))
+            for k in range(data["event_t"].size):
+                ev: dict[str, Any] = {
+                    "kind": str(data["event_kind"][k]),
+                    "t": float(data["event_t"][k]),
+                    "guard": str(data["event_guard"][k]),
+                    "status": "ok",
+                }
+                for key in _STATES:
+                    ev[key] = [float(x) for x in data[f"event_{key}"][k]]
+                events.append(ev)
+        else:
+            samples = np.loadtxt(d / "samples.csv", delimiter=",", skiprows=1, ndmin=2)
+            if samples.shape[1] != 2 * n + 3:
+                raise ValueError(f"samples.csv has {samples.shape[1]} columns, expected {2 * n + 3}")
+            t, flight, energy = samples[:, 0], samples[:, 1], samples[:, -1]
+            q, qd = samples[:, 2 : 2 + n], samples[:, 2 + n : 2 + 2 * n]
+            for line in (d / "events.csv").read_text().splitlines()[1:]:
+                cells = line.split(",")
+                if len(cells) != 5 + 5 * n:
+                    raise ValueError(f"an events.csv row has {len(cells)} cells, expected {5 + 5 * n}")
+                vals = [float(c) for c in cells[5:]]
+                ev = {"kind": cells[1], "t": float(cells[2]), "guard": cells[3], "status": cells[4]}
+                for j, key in enumerate(_STATES):
+                    ev[key] = vals[j * n : (j + 1) * n]
+                events.append(ev)
+    except FileNotFoundError as exc:
+        raise SimulationError(
+            f"{d}: {Path(str(exc.filename)).name} is missing; not a complete impactgen simulate output"
+        ) from None
+    except (ValueError, KeyError) as exc:
+        raise SimulationError(f"{d}: a malformed table ({exc})") from None
+    period = meta.get("period")
+    return Trajectory(
+        str(meta["model"]),
+        names,
+        t,
+        q,
+        qd,
+        energy,
+        flight,
+        events,
+        ending,
+        str(meta["backend"]),
+        {k: float(v) for k, v in meta["parameters"].items()},
+        [float(x) for x in meta["controls"]],
+        float(period) if period is not None else None,
+    )

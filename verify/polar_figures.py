@@ -264,6 +264,18 @@ def _style() -> Iterator[None]:
         yield
 
 
+def figure_style() -> contextlib.AbstractContextManager[None]:
+    """The deterministic style every impactgen figure is drawn and saved in (matplotlib's defaults,
+    a fixed SVG hash salt, text as text); see :func:`save_figure`."""
+    return _style()
+
+
+def save_figure(fig: Figure, fmt: str) -> bytes:
+    """``fig`` as SVG or PNG bytes with fixed metadata (no date), so that the same figure gives the
+    same bytes (``make check-generated`` keeps committed figures current)."""
+    return _save(fig, fmt)
+
+
 def _save(fig: Figure, fmt: str) -> bytes:
     buf = io.BytesIO()
     if fmt == "svg":

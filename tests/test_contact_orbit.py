@@ -31,10 +31,11 @@ def _p(gamma: float, e: float) -> list[float]:
     return [d[s.name] for s in TABLE.parameters]
 
 
-@pytest.mark.parametrize(("gamma", "e"), [(1.05, 0.5), (1.5, 0.3)])
-def test_sticking_cycle_is_superstable(gamma: float, e: float) -> None:
-    """Below and above Gamma_1 = pi (1 - e) / (1 + e) (1.047 at e = 0.5, 1.69 at e = 0.3): the
-    release at 5 cm chatters every period; the return map's multipliers vanish."""
+def test_sticking_cycle_is_superstable() -> None:
+    """Gamma = 1.05, e = 0.5 (just above Gamma_1 = pi (1 - e) / (1 + e) = 1.047): the release at
+    5 cm chatters every period; the return map's multipliers vanish. (The claim
+    table.sticking.superstable checks three (Gamma, e) the same way; tests/test_verify.py its verdict.)"""
+    gamma, e = 1.05, 0.5
     omega = TABLE.defaults[next(s for s in TABLE.parameters if s.name == "omega")]
     period = 2 * math.pi / omega
     orbit = contact_orbit(TABLE, [0.05], [0.0], t_end=3.0, p=_p(gamma, e))
@@ -49,11 +50,17 @@ def test_sticking_cycle_is_superstable(gamma: float, e: float) -> None:
 
 @pytest.mark.skipif(compiler() is None, reason="no C compiler")
 def test_sticking_cycle_with_contact_phases_in_c() -> None:
-    p = _p(1.05, 0.5)
-    py = contact_orbit(TABLE, [0.05], [0.0], t_end=3.0, p=p)
-    cc = contact_orbit(TABLE, [0.05], [0.0], t_end=3.0, p=p, contact_mode=lambda g: compiled.contact_mode(TABLE, g))
-    np.testing.assert_allclose(cc.liftoffs, py.liftoffs, atol=1e-10)
-    np.testing.assert_allclose(cc.state, py.state, atol=1e-10)
+    """The cycle at Gamma = 1.5, e = 0.3 (below Gamma_1 = 1.69 there), its contact phases in the
+    generated C: one lift-off per period, at the closed-form phase, multipliers 0."""
+    gamma = 1.5
+    omega = TABLE.defaults[next(s for s in TABLE.parameters if s.name == "omega")]
+    period = 2 * math.pi / omega
+    cc = contact_orbit(
+        TABLE, [0.05], [0.0], t_end=3.0, p=_p(gamma, 0.3), contact_mode=lambda g: compiled.contact_mode(TABLE, g)
+    )
+    assert cc.periods == 1 and cc.residual < 1e-12
+    phases = [t - period * math.floor(t / period) for t in cc.liftoffs[1:]]
+    np.testing.assert_allclose([gamma * math.sin(omega * ph) for ph in phases], 1.0, atol=1e-12)
     assert float(np.max(np.abs(cc.multipliers))) < 1e-6
 
 

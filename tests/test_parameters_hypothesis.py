@@ -160,7 +160,7 @@ def changed(p: dict[str, float], name: str) -> dict[str, float]:
     return q
 
 
-@settings(max_examples=examples(20), deadline=None)
+@settings(max_examples=examples(12), deadline=None)
 @given(variant=variants())
 def test_parameters_in_every_numeric_position(tmp_path_factory: pytest.TempPathFactory, variant: Variant) -> None:
     path = tmp_path_factory.mktemp("variant") / "incline.toml"

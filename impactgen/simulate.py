@@ -17,9 +17,10 @@ records a :class:`Trajectory`:
   contact mode (derive.contact, the generated ``NAME_GUARD_contact`` where compiled).
 
 The run ends with a named reason (:data:`ENDINGS`): the impact budget, the time budget, a Zeno
-accumulation (the accumulation time and state extrapolated), persistent contact, no further
-impact, a grazing contact, a simultaneous impact the compiled code does not resolve, or a domain
-error (the flight's or the reset's message).
+accumulation (its time extrapolated from the geometric gaps; with ``through_contact`` the state
+too, and the run goes on in the contact mode), persistent contact, no further impact, a grazing
+contact, a simultaneous impact (the stacked law of derive_simultaneous_reset is not applied here
+yet, in either backend), or a domain error (the flight's or the reset's message).
 """
 
 from __future__ import annotations
@@ -720,19 +721,23 @@ class _Sampler:
         return np.asarray(vals, dtype=float).reshape(-1)
 
 
-def progress_bar(total: int, enabled: bool) -> tuple[Callable[[int, float], None] | None, Callable[[], None]]:
-    """A tqdm bar over the impacts on a terminal (``enabled`` and stderr a tty): (update, close)."""
+def progress_bar(
+    total: int, enabled: bool, unit: str = "impact"
+) -> tuple[Callable[[int, float], None] | None, Callable[[], None]]:
+    """A tqdm bar over ``total`` steps on a terminal (``enabled`` and stderr a tty): (update, close);
+    ``update(k, t)`` sets the count to k and shows the time t (when finite)."""
     if not (enabled and sys.stderr.isatty()):
         return None, lambda: None
     try:
         from tqdm import tqdm
     except ImportError:
         return None, lambda: None
-    bar = tqdm(total=total, unit="impact", file=sys.stderr, leave=False)
+    bar = tqdm(total=total, unit=unit, file=sys.stderr, leave=False)
 
     def update(k: int, t: float) -> None:
         bar.update(k - bar.n)
-        bar.set_postfix_str(f"t = {t:.4g}")
+        if math.isfinite(t):
+            bar.set_postfix_str(f"t = {t:.4g}")
 
     return update, bar.close
 

@@ -132,6 +132,29 @@ def orbit_report(model: ImpactModel, args: argparse.Namespace) -> int:
     return 0
 
 
+def _with_bar(
+    advance: Callable[[np.ndarray], tuple[Any, np.ndarray | None]], args: argparse.Namespace
+) -> Callable[[np.ndarray], tuple[Any, np.ndarray | None]]:
+    """``advance`` counting its map steps on a tqdm bar over --bounces (stderr a terminal, and not
+    --no-progress); the bar closes when the run ends or fails."""
+    from impactgen.simulate import progress_bar
+
+    update, close = progress_bar(args.bounces, getattr(args, "progress", None) is not False, unit="step")
+    if update is None:
+        return advance
+    count = [0]
+
+    def counted(x: np.ndarray) -> tuple[Any, np.ndarray | None]:
+        out = advance(x)
+        count[0] += 1
+        update(count[0], math.nan)
+        if count[0] >= args.bounces or out[1] is None:
+            close()
+        return out
+
+    return counted
+
+
 #: Multipliers below this modulus are reported as 0 (the central differences' accuracy, step 1e-6).
 SUPERSTABLE = 1e-5
 
@@ -486,7 +509,7 @@ def _orbit_analysis(
     else:
         raise AnalysisError(f"give a start: --start with the section state ({names}) or --release with positions")
     run = simulate_impacts(
-        rmap.advance,
+        _with_bar(rmap.advance, args),
         x0,
         args.bounces,
         normal_acceleration=rmap.normal_acceleration,

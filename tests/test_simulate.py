@@ -344,3 +344,22 @@ def test_trajectory_is_a_dataclass_with_tables() -> None:
     assert isinstance(traj, Trajectory)
     assert traj.sample_table().shape == (traj.t.size, len(traj.sample_columns()))
     assert all(len(r) == len(traj.event_columns()) for r in traj.event_rows())
+
+
+def test_progress_bars_on_a_terminal(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch) -> None:
+    """simulate and stability show a tqdm bar when stderr is a terminal, and none with --no-progress."""
+    import sys
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    code, _, err = _cli(capsys, "vibrating_table", "--release", "0.05", "--impacts", "5", "--backend", "python")
+    assert code == 0 and "impact" in err and "5/5" in err
+    code, _, err = _cli(
+        capsys, "vibrating_table", "--release", "0.05", "--impacts", "5", "--backend", "python", "--no-progress"
+    )
+    assert code == 0 and err == ""
+    code = cli.main(
+        ["stability", "tests/models/impact_pendulum.toml", "--release=-0.5", "--bounces", "10", "--backend", "python"]
+    )
+    out, err = capsys.readouterr()
+    assert code == 0 and "periodic orbit: period 1" in out
+    assert "step" in err and "10/10" in err

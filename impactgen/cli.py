@@ -202,12 +202,23 @@ def _cmd_regen(args: argparse.Namespace) -> int:
     if not args.check:
         for name in builtin_names():
             check_output_dir(out / name)
+    if not args.check:
+        check_output_dir(out / "figures")
     for name in builtin_names():
         files = codegen.render(load(name))
         if args.check:
             problems += codegen.compare(files, out / name)
         else:
             codegen.write_atomic(files, out / name)
+    # The figures: the PI region, and paper 1 Figs. 3-4 drawn from the committed reproduction
+    # (impactgen.reproduce.figure_files): deterministic bytes, so a stale one is a difference.
+    from impactgen.reproduce import figure_files
+
+    figures = figure_files(out / "reproductions")
+    if args.check:
+        problems += codegen.compare(figures, out / "figures")
+    else:
+        codegen.write_atomic(figures, out / "figures")
     if args.check:
         known = set(builtin_names()) | {"verification", "figures", "reproductions", "README.md"}
         for extra in sorted(p.name for p in out.iterdir()) if out.is_dir() else []:
@@ -217,9 +228,9 @@ def _cmd_regen(args: argparse.Namespace) -> int:
             print("\n".join(problems), file=sys.stderr)
             print(f"impactgen: {out} is stale; run 'make regen' and commit the result", file=sys.stderr)
             return 1
-        print(f"{out} is current ({len(builtin_names())} models)")
+        print(f"{out} is current ({len(builtin_names())} models and the figures)")
         return 0
-    print(f"regenerated {out} for {len(builtin_names())} models")
+    print(f"regenerated {out} for {len(builtin_names())} models and the figures")
     return 0
 
 

@@ -13,7 +13,7 @@ local processes or Dask), then
   Table 1 gives it, the seed, the solver and its options, the counts, the independent check,
   the three features of §V.A and the timing;
 * ``FIGURES/paper1_fig3.{svg,png}`` and ``paper1_fig4.{svg,png}``: the polar plots
-  (:mod:`verify.polar_figures`), beside ``pi_region.svg``.
+  (:mod:`verify.polar_figures`), beside ``pi_region.{svg,png}``.
 
 REPRO and FIGURES default to ``generated/reproductions`` and ``generated/figures`` of a source
 checkout; ``--out DIR`` writes ``DIR/reproductions`` and ``DIR/figures`` instead.  The sweep's
@@ -293,9 +293,9 @@ def fig3_json(rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any], readin
 def figure_files(repro: Path) -> dict[str, bytes]:
     """The figures directory: the (k_P, k_I) plot of ``impactgen stability`` and, when ``repro`` holds
     a paper1_fig3.csv, the polar plots of Figs. 3 and 4 drawn from it."""
-    from verify.figures import pi_region_svg
+    from verify.figures import pi_region_figures
 
-    files = {"pi_region.svg": pi_region_svg().encode()}
+    files = dict(pi_region_figures())
     table = repro / f"{FIG3_STEM}.csv"
     if table.is_file():
         from verify.polar_figures import controllability_figures

@@ -704,7 +704,7 @@ def pi_report(args: argparse.Namespace) -> int:
         print(f"    {line}")
     out = Path(args.figures)
     write_atomic(figure_files(), out)
-    print(f"wrote {out / 'pi_region.svg'}")
+    print(f"wrote {out / 'pi_region.svg'} and {out / 'pi_region.png'}")
     return 0
 
 

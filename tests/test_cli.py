@@ -119,7 +119,8 @@ def test_stability_command(tmp_path: Path) -> None:
     assert "simplified:      (k_I > 0) & (k_P < 1) & (k_I < k_P/2)" in r.stdout
     assert "k_P = 0.2  k_I = 0.3   derived out  paper in   -> diverges" in r.stdout
     svg = (tmp_path / "fig" / "pi_region.svg").read_text()
-    assert svg.startswith("<?xml") and "<polygon" in svg and svg.count("<rect") > 100
+    assert svg.startswith("<?xml") and 'id="derived_region"' in svg and 'id="paper_region"' in svg
+    assert (tmp_path / "fig" / "pi_region.png").read_bytes()[:4] == b"\x89PNG"
     assert "basin estimate" in r.stdout and "(k_P, k_I) = (0.2, 0.3): 0.05: 0%" in r.stdout
 
 

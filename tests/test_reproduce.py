@@ -32,7 +32,7 @@ from verify import disk_sim
 
 ROOT = Path(__file__).resolve().parents[1]
 HEADER = "theta_f,T,bounces,E," + ",".join(f"u_{k},v_{k}" for k in range(1, 6)) + ",start,E_check"
-FIGURES = {"paper1_fig3.svg", "paper1_fig3.png", "paper1_fig4.svg", "paper1_fig4.png", "pi_region.svg"}
+FIGURES = {"paper1_fig3.svg", "paper1_fig3.png", "paper1_fig4.svg", "paper1_fig4.png", "pi_region.svg", "pi_region.png"}
 
 
 def run_cli(argv: list[str]) -> tuple[int, str, str]:

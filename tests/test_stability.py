@@ -132,12 +132,17 @@ def test_pi_region_simplifies_to_the_minimal_description() -> None:
 
 
 def test_committed_region_figure_is_current() -> None:
+    """The matplotlib figure of the PI region, byte for byte (make check-generated checks it too)."""
     from pathlib import Path
 
-    from verify.figures import pi_region_svg
+    from verify.figures import GID_DERIVED, GID_PAPER, pi_region_figures
 
-    committed = Path(__file__).parent.parent / "generated" / "figures" / "pi_region.svg"
-    assert committed.read_text() == pi_region_svg(), "stale figure: run 'impactgen stability wedge_billiard --law pi'"
+    committed = Path(__file__).parent.parent / "generated" / "figures"
+    fresh = pi_region_figures()
+    for name, data in fresh.items():
+        assert (committed / name).read_bytes() == data, "stale figure: run 'make regen'"
+    svg = fresh["pi_region.svg"].decode()
+    assert f'id="{GID_DERIVED}"' in svg and f'id="{GID_PAPER}"' in svg
 
 
 def test_gain_intervals_match_known_roots() -> None:

@@ -1,4 +1,7 @@
-"""Deterministic SVG figures (no plotting library): the (k_P, k_I) stability region of the PI law."""
+"""The (k_P, k_I) stability region of paper 2's PI law (13): the derived region shaded and the
+paper's stated region outlined, drawn by matplotlib in impactgen's deterministic style
+(:func:`verify.polar_figures.figure_style`; ``generated/figures/pi_region.{svg,png}``).
+:func:`region_svg` is the earlier hand-written SVG, kept for a plot without matplotlib."""
 
 from __future__ import annotations
 
@@ -69,3 +72,64 @@ def pi_region_svg() -> str:
     f_in = sp.lambdify([pi.k_P, pi.k_I], pi.simple_region)
     # The paper's stated region 0 < k_P < 1, 0 < k_I < (1 - k_P)/2 is the triangle with these corners.
     return region_svg(lambda x, y: bool(f_in(x, y)), [(0.0, 0.0), (1.0, 0.0), (0.0, 0.5)])
+
+
+#: The PI figure's grid: cells per axis over the plotted ranges.
+PI_CELLS = (300, 200)
+PI_RANGES = ((-0.25, 1.25), (-0.25, 0.75))
+#: SVG ids of the two layers (tests look for them).
+GID_DERIVED, GID_PAPER = "derived_region", "paper_region"
+
+
+def pi_region_figures() -> dict[str, bytes]:
+    """``pi_region.svg`` and ``pi_region.png``: the derived PI region (paper 2 eq. 13; Jury's
+    conditions simplified, derive.wedge_control) shaded on a grid of cell centres, the paper's
+    stated region 0 < k_P < 1, 0 < k_I < (1 - k_P)/2 outlined."""
+    import sympy as sp
+
+    from derive.wedge_control import PIControl
+    from verify.polar_figures import figure_style, save_figure
+
+    pi = PIControl()
+    f_in = sp.lambdify([pi.k_P, pi.k_I], pi.simple_region, "numpy")
+    (x0, x1), (y0, y1) = PI_RANGES
+    nx, ny = PI_CELLS
+    xs = x0 + (np.arange(nx) + 0.5) * (x1 - x0) / nx
+    ys = y0 + (np.arange(ny) + 0.5) * (y1 - y0) / ny
+    kp, ki = np.meshgrid(xs, ys)
+    inside = np.asarray(f_in(kp, ki), dtype=float)
+    with figure_style():
+        import matplotlib.pyplot as plt
+        from matplotlib.colors import ListedColormap
+        from matplotlib.patches import Patch, Polygon
+
+        fig, ax = plt.subplots(figsize=(7.0, 5.0))
+        img = ax.imshow(
+            inside,
+            origin="lower",
+            extent=(x0, x1, y0, y1),
+            cmap=ListedColormap(["white", "#7fb3d5"]),
+            vmin=0,
+            vmax=1,
+            interpolation="nearest",
+            aspect="auto",
+        )
+        img.set_gid(GID_DERIVED)
+        tri = Polygon([(0.0, 0.0), (1.0, 0.0), (0.0, 0.5)], closed=True, fill=False, edgecolor="#c0392b", lw=2.0)
+        tri.set_gid(GID_PAPER)
+        ax.add_patch(tri)
+        ax.set_xlabel("$k_P$")
+        ax.set_ylabel("$k_I$")
+        ax.set_title("PI law (13): the derived stability region and the paper's stated one")
+        ax.legend(
+            handles=[
+                Patch(facecolor="#7fb3d5", label="derived: $0 < k_I < k_P/2$, $k_P < 1$"),
+                Patch(facecolor="none", edgecolor="#c0392b", label="paper: $0 < k_P < 1$, $0 < k_I < (1 - k_P)/2$"),
+            ],
+            loc="upper right",
+            fontsize="small",
+        )
+        fig.tight_layout()
+        out = {"pi_region.svg": save_figure(fig, "svg"), "pi_region.png": save_figure(fig, "png")}
+        plt.close(fig)
+    return out

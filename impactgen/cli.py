@@ -210,10 +210,18 @@ def _cmd_regen(args: argparse.Namespace) -> int:
             problems += codegen.compare(files, out / name)
         else:
             codegen.write_atomic(files, out / name)
-    # The figures: the PI region, and paper 1 Figs. 3-4 drawn from the committed reproduction
-    # (impactgen.reproduce.figure_files): deterministic bytes, so a stale one is a difference.
-    from impactgen.reproduce import figure_files
+    # Paper 2's Figs. 4-5 tables, recomputed: written, or compared to the committed ones within a
+    # tolerance (their last bits are the machine's). Then the figures: the PI region, paper 1
+    # Figs. 3-4 and paper 2 Figs. 4-5, drawn from the committed tables (impactgen.reproduce
+    # figure_files): deterministic bytes, so a stale one is a difference.
+    from impactgen.reproduce import compare_tables, figure_files, paper2_tables, reproduction_files
 
+    tables = paper2_tables()
+    if args.check:
+        problems += compare_tables(tables, out / "reproductions")
+    else:
+        check_output_dir(out / "reproductions")
+        codegen.write_atomic(reproduction_files(out / "reproductions", tables), out / "reproductions")
     figures = figure_files(out / "reproductions")
     if args.check:
         problems += codegen.compare(figures, out / "figures")

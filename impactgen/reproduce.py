@@ -34,6 +34,8 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from impactgen.output import OutputError, check_output_dir, foreign_files, locked, with_manifest, write_atomic
 from impactgen.sweep import (
     Executor,
@@ -291,8 +293,10 @@ def fig3_json(rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any], readin
 
 
 def figure_files(repro: Path) -> dict[str, bytes]:
-    """The figures directory: the (k_P, k_I) plot of ``impactgen stability`` and, when ``repro`` holds
-    a paper1_fig3.csv, the polar plots of Figs. 3 and 4 drawn from it."""
+    """The figures directory: the (k_P, k_I) plot of ``impactgen stability``; when ``repro`` holds
+    a paper1_fig3.csv, the polar plots of Figs. 3 and 4 drawn from it; when it holds paper 2's
+    Fig. 4 and 5 tables (:mod:`verify.paper_figures`), those figures drawn from them."""
+    from verify import paper_figures
     from verify.figures import pi_region_figures
 
     files = dict(pi_region_figures())
@@ -302,7 +306,67 @@ def figure_files(repro: Path) -> dict[str, bytes]:
 
         meta = json.loads((repro / f"{FIG3_STEM}.json").read_text())
         files.update(controllability_figures(read_fig3_csv(table), title_suffix=f" ({meta['reading']})"))
+    fig4, fig5 = repro / PAPER2_FIG4, repro / PAPER2_FIG5
+    if fig4.is_file() and fig5.is_file():
+        files.update(
+            paper_figures.figures(
+                paper_figures.read_table(fig4.read_bytes(), paper_figures.FIG4_HEADER),
+                paper_figures.read_table(fig5.read_bytes(), paper_figures.FIG5_HEADER),
+            )
+        )
     return with_manifest(files, content=CONTENT_FIGURES)
+
+
+#: Paper 2's Figs. 4 and 5 tables in the reproductions directory (verify.paper_figures).
+PAPER2_FIG4 = "paper2_fig4.csv"
+PAPER2_FIG5 = "paper2_fig5.csv"
+
+
+def paper2_tables() -> dict[str, bytes]:
+    """Paper 2's Figs. 4 and 5 tables, computed (about a second)."""
+    from verify import paper_figures as pf
+
+    return {
+        PAPER2_FIG4: pf.table_csv(pf.FIG4_HEADER, pf.fig4_rows()),
+        PAPER2_FIG5: pf.table_csv(pf.FIG5_HEADER, pf.fig5_rows()),
+    }
+
+
+def reproduction_files(repro: Path, tables: dict[str, bytes]) -> dict[str, bytes]:
+    """The reproductions directory with ``tables`` replaced: its other files (paper 1's Fig. 3 table
+    and metadata, written by ``impactgen reproduce``) kept as they are, and a new manifest."""
+    files: dict[str, bytes] = {}
+    if repro.is_dir():
+        for path in sorted(repro.iterdir()):
+            if path.is_file() and path.name != "manifest.json" and path.name not in tables:
+                files[path.name] = path.read_bytes()
+    files.update(tables)
+    return with_manifest(files, content=CONTENT_REPRO)
+
+
+def compare_tables(fresh: dict[str, bytes], repro: Path) -> list[str]:
+    """Differences between recomputed paper 2 tables and the committed ones beyond
+    verify.paper_figures.TABLE_TOL (a machine's last bits may differ; the figures are drawn from
+    the committed tables)."""
+    from verify import paper_figures as pf
+
+    problems = []
+    for name, data in fresh.items():
+        header = pf.FIG4_HEADER if name == PAPER2_FIG4 else pf.FIG5_HEADER
+        path = repro / name
+        if not path.is_file():
+            problems.append(f"missing: {path}")
+            continue
+        try:
+            old, new = pf.read_table(path.read_bytes(), header), pf.read_table(data, header)
+        except ValueError as exc:
+            problems.append(f"{path}: {exc}")
+            continue
+        if old.shape != new.shape:
+            problems.append(f"{path}: {old.shape[0]} rows, recomputed {new.shape[0]}")
+        elif float(np.max(np.abs(old - new), initial=0.0)) > pf.TABLE_TOL:
+            problems.append(f"{path}: differs from the recomputed table by {float(np.max(np.abs(old - new))):.3g}")
+    return problems
 
 
 def write_fig3(
@@ -311,7 +375,8 @@ def write_fig3(
     """Write the table, its metadata and the figures; returns the paths written."""
     repro, figs = out / "reproductions", out / "figures"
     files = {f"{FIG3_STEM}.csv": fig3_csv(rows), f"{FIG3_STEM}.json": fig3_json(rows, meta, reading, coarse)}
-    write_atomic(with_manifest(files, content=CONTENT_REPRO), repro)
+    # (the directory's other tables, paper 2's Figs. 4-5 written by impactgen regen, are kept)
+    write_atomic(reproduction_files(repro, files), repro)
     fig = figure_files(repro)
     write_atomic(fig, figs)
     return [repro / f for f in files] + [figs / f for f in fig if f != "manifest.json"]

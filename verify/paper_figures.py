@@ -1,0 +1,155 @@
+"""Paper 2's Figs. 4 and 5 reproduced from computed runs (issue 17 §2).
+
+Paper 2 (Sepulchre & Gerard), "Simulation results": law (15) stabilises the orbit |V_n_bar| =
+sqrt(11), V_r_bar = -1.7 from V_r[0] = -|V_n[0]| = -3.25 (energy E = 5.5, g = 1, the square wedge);
+Fig. 4 shows V_n and V_r against the impact index on the approximate map (14) and on the exact
+billiard, Fig. 5 the trace of the trajectory. The paper does not give eps; the claim
+``paper2.fig4.simulation`` judges it at eps = 0.05 (inside the stabilising interval), and so do
+these figures.
+
+The runs are tables first (:func:`fig4_rows`, :func:`fig5_rows`; committed as
+``generated/reproductions/paper2_fig4.csv`` and ``paper2_fig5.csv``), and the figures are drawn
+from the committed tables (:func:`figures`), so that their bytes do not depend on the last bits of
+a machine's libm; ``impactgen regen --check`` recomputes the tables and compares them to
+:data:`TABLE_TOL`, and redraws the figures from the committed tables byte for byte.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+
+import numpy as np
+
+from verify import energy_control as ec
+from verify import wedge_sim
+
+ENERGY = 5.5
+VR_BAR = -1.7
+EPS = 0.05
+START = (3.25, -3.25)  # (V_n[0], V_r[0]): V_r[0] = -|V_n[0]|, roughly a vertical drop
+PAIRS = 120  # impact pairs (right, left) drawn
+TRACE_PAIRS = 40  # pairs of the trajectory traced in Fig. 5
+TRACE_SAMPLES = 24  # samples per flight in Fig. 5
+#: Recomputed tables agree with the committed ones to this (absolute, on values of order 1-10).
+TABLE_TOL = 1e-9
+FIG4_HEADER = ("pair", "model", "V_n", "V_r")  # model 0: the approximate map (14), 1: the exact billiard
+FIG5_HEADER = ("pair", "x", "y")
+FILES = ("paper2_fig4.svg", "paper2_fig4.png", "paper2_fig5.svg", "paper2_fig5.png")
+
+
+def fig4_rows(pairs: int = PAIRS) -> list[list[float]]:
+    """(pair, model, V_n, V_r) after each impact pair, from the start, on both models (law (15) at EPS)."""
+    vn_bar = float(np.sqrt(2 * ENERGY))
+    rows: list[list[float]] = []
+    vn, vr = START
+    for k in range(pairs + 1):
+        rows.append([k, 0, vn, vr])
+        mu = float(ec.law(np.array(vn), np.array(vr), EPS, vn_bar, VR_BAR))
+        disc = 4 * ENERGY - vn * vn
+        if disc < 0 or vn <= 0:
+            break
+        w = vr - 2 * vn + 2 * np.sqrt(disc)
+        c, s = np.cos(2 * mu), np.sin(2 * mu)
+        vn, vr = float(c * vn + s * w), float(-s * vn + c * w)
+    for k, (vn_e, vr_e) in enumerate(_exact_states(pairs)):
+        rows.append([k, 1, vn_e, vr_e])
+    return rows
+
+
+def _exact_run(pairs: int) -> tuple[list[tuple[float, float]], list[tuple[np.ndarray, np.ndarray, float]]]:
+    """The exact billiard with law (15) (as verify.energy_control.exact): the (V_n, V_r) after each
+    pair, and every flight (start, velocity, duration)."""
+    vn_bar = float(np.sqrt(2 * ENERGY))
+    th, g = ec.TH, 1.0
+    vn, vr = START
+    big_r = (2 * ENERGY - 0.5 * (vr**2 + vn**2)) / g
+    p = big_r * np.cos(th) * ec.E_R
+    v = vr * np.cos(th) * ec.E_R + vn * np.sin(th) * ec.E_N
+    states, flights = [(vn, vr)], []
+    for _ in range(pairs):
+        mu = float(ec.law(np.array(vn), np.array(vr), EPS, vn_bar, VR_BAR))
+        left = wedge_sim.step(p, v, g=g, theta=th, mu_r=-mu, mu_l=0.0, start="right")
+        if left is None or left.edge != "left":
+            break
+        right = wedge_sim.step(left.p, left.v_plus, g=g, theta=th, mu_r=-mu, mu_l=0.0, start="left")
+        if right is None or right.edge != "right":
+            break
+        flights += [(p, v, left.t), (left.p, left.v_plus, right.t)]
+        p, v = right.p, right.v_plus
+        vr, vn = float(v @ ec.E_R) / np.cos(th), float(v @ ec.E_N) / np.sin(th)
+        states.append((vn, vr))
+    return states, flights
+
+
+def _exact_states(pairs: int) -> list[tuple[float, float]]:
+    return _exact_run(pairs)[0]
+
+
+def fig5_rows(pairs: int = TRACE_PAIRS, samples: int = TRACE_SAMPLES) -> list[list[float]]:
+    """(pair, x, y) along the first ``pairs`` pairs of the exact trajectory, ``samples`` per flight."""
+    _, flights = _exact_run(pairs)
+    acc = np.array([0.0, -1.0])
+    rows: list[list[float]] = []
+    for j, (p, v, t) in enumerate(flights):
+        for tau in np.linspace(0.0, t, samples):
+            x = p + v * tau + 0.5 * acc * tau * tau
+            rows.append([j // 2, float(x[0]), float(x[1])])
+    return rows
+
+
+def table_csv(header: Sequence[str], rows: Sequence[Sequence[float]]) -> bytes:
+    lines = [",".join(header)] + [
+        ",".join(repr(float(v)) if not float(v).is_integer() or abs(v) > 1e15 else str(int(v)) for v in r) for r in rows
+    ]
+    return ("\n".join(lines) + "\n").encode()
+
+
+def read_table(data: bytes, header: Sequence[str]) -> np.ndarray:
+    """A table written by :func:`table_csv` (ValueError if its header is not ``header``)."""
+    text = data.decode()
+    first, _, rest = text.partition("\n")
+    if first.split(",") != list(header):
+        raise ValueError(f"the table's header is {first!r}, expected {','.join(header)!r}")
+    return np.loadtxt(io.StringIO(rest), delimiter=",", ndmin=2)
+
+
+def figures(fig4: np.ndarray, fig5: np.ndarray) -> dict[str, bytes]:
+    """Figs. 4 and 5 drawn from their tables (svg and png each)."""
+    from verify.polar_figures import figure_style, save_figure
+
+    out: dict[str, bytes] = {}
+    vn_bar = float(np.sqrt(2 * ENERGY))
+    with figure_style():
+        import matplotlib.pyplot as plt
+
+        fig, (ax_n, ax_r) = plt.subplots(2, 1, sharex=True, figsize=(7.0, 5.0))
+        for model, style, label in ((0, "o", "approximate map (14)"), (1, "x", "exact billiard")):
+            rows = fig4[fig4[:, 1] == model]
+            ax_n.plot(rows[:, 0], rows[:, 2], style, ms=3, label=label)
+            ax_r.plot(rows[:, 0], rows[:, 3], style, ms=3, label=label)
+        ax_n.axhline(vn_bar, color="0.6", lw=0.8)
+        ax_r.axhline(VR_BAR, color="0.6", lw=0.8)
+        ax_n.set_ylabel("$V_n$")
+        ax_r.set_ylabel("$V_r$")
+        ax_r.set_xlabel("impact pair $n$")
+        ax_n.legend(loc="best", fontsize="small")
+        ax_n.set_title(f"Paper 2 Fig. 4: law (15), eps = {EPS}, from $V_r[0] = -|V_n[0]| = -3.25$")
+        fig.tight_layout()
+        out["paper2_fig4.svg"], out["paper2_fig4.png"] = save_figure(fig, "svg"), save_figure(fig, "png")
+        plt.close(fig)
+
+        fig, ax = plt.subplots(figsize=(6.0, 5.0))
+        th = ec.TH
+        reach = float(np.max(np.abs(fig5[:, 1:]))) * 1.1
+        ax.plot([0.0, reach * np.sin(th)], [0.0, reach * np.cos(th)], "k-", lw=1.5)
+        ax.plot([0.0, -reach * np.sin(th)], [0.0, reach * np.cos(th)], "k-", lw=1.5)
+        ax.plot(fig5[:, 1], fig5[:, 2], lw=0.6, color="#1f77b4")
+        ax.set_aspect("equal")
+        ax.set_xlabel("x")
+        ax.set_ylabel("y")
+        ax.set_title(f"Paper 2 Fig. 5: trace of the exact billiard ({int(fig5[-1, 0]) + 1} impact pairs)")
+        fig.tight_layout()
+        out["paper2_fig5.svg"], out["paper2_fig5.png"] = save_figure(fig, "svg"), save_figure(fig, "png")
+        plt.close(fig)
+    return out

@@ -210,13 +210,13 @@ def _cmd_regen(args: argparse.Namespace) -> int:
             problems += codegen.compare(files, out / name)
         else:
             codegen.write_atomic(files, out / name)
-    # Paper 2's Figs. 4-5 tables, recomputed: written, or compared to the committed ones within a
-    # tolerance (their last bits are the machine's). Then the figures: the PI region, paper 1
-    # Figs. 3-4 and paper 2 Figs. 4-5, drawn from the committed tables (impactgen.reproduce
+    # The papers' figure tables (paper 1 Figs. 5-6, paper 2 Figs. 4-5), recomputed: written, or
+    # compared to the committed ones within a tolerance (their last bits are the machine's). Then the
+    # figures: the PI region, paper 1 Figs. 3-6 and paper 2 Figs. 4-5, drawn from the committed tables (impactgen.reproduce
     # figure_files): deterministic bytes, so a stale one is a difference.
-    from impactgen.reproduce import compare_tables, figure_files, paper2_tables, reproduction_files
+    from impactgen.reproduce import compare_tables, figure_files, paper_tables, reproduction_files
 
-    tables = paper2_tables()
+    tables = paper_tables()
     if args.check:
         problems += compare_tables(tables, out / "reproductions")
     else:

@@ -306,6 +306,9 @@ def figure_files(repro: Path) -> dict[str, bytes]:
 
         meta = json.loads((repro / f"{FIG3_STEM}.json").read_text())
         files.update(controllability_figures(read_fig3_csv(table), title_suffix=f" ({meta['reading']})"))
+    p1 = repro / PAPER1_FIG5
+    if p1.is_file():
+        files.update(paper_figures.p1_figures(paper_figures.read_table(p1.read_bytes(), paper_figures.P1_HEADER)))
     fig4, fig5 = repro / PAPER2_FIG4, repro / PAPER2_FIG5
     if fig4.is_file() and fig5.is_file():
         files.update(
@@ -317,16 +320,30 @@ def figure_files(repro: Path) -> dict[str, bytes]:
     return with_manifest(files, content=CONTENT_FIGURES)
 
 
-#: Paper 2's Figs. 4 and 5 tables in the reproductions directory (verify.paper_figures).
+#: The papers' figure tables in the reproductions directory (verify.paper_figures): paper 1's
+#: Figs. 5-6 (one table) and paper 2's Figs. 4 and 5.
+PAPER1_FIG5 = "paper1_fig5.csv"
 PAPER2_FIG4 = "paper2_fig4.csv"
 PAPER2_FIG5 = "paper2_fig5.csv"
 
 
-def paper2_tables() -> dict[str, bytes]:
-    """Paper 2's Figs. 4 and 5 tables, computed (about a second)."""
+def _table_spec(name: str) -> tuple[tuple[str, ...], float]:
+    """A figure table's header and the tolerance its recomputation is compared to."""
     from verify import paper_figures as pf
 
     return {
+        PAPER1_FIG5: (pf.P1_HEADER, pf.P1_TABLE_TOL),
+        PAPER2_FIG4: (pf.FIG4_HEADER, pf.TABLE_TOL),
+        PAPER2_FIG5: (pf.FIG5_HEADER, pf.TABLE_TOL),
+    }[name]
+
+
+def paper_tables() -> dict[str, bytes]:
+    """The papers' figure tables, computed (about 4 s: paper 1's run has 2,700 impacts)."""
+    from verify import paper_figures as pf
+
+    return {
+        PAPER1_FIG5: pf.table_csv(pf.P1_HEADER, pf.p1_fig5_rows()),
         PAPER2_FIG4: pf.table_csv(pf.FIG4_HEADER, pf.fig4_rows()),
         PAPER2_FIG5: pf.table_csv(pf.FIG5_HEADER, pf.fig5_rows()),
     }
@@ -345,14 +362,13 @@ def reproduction_files(repro: Path, tables: dict[str, bytes]) -> dict[str, bytes
 
 
 def compare_tables(fresh: dict[str, bytes], repro: Path) -> list[str]:
-    """Differences between recomputed paper 2 tables and the committed ones beyond
-    verify.paper_figures.TABLE_TOL (a machine's last bits may differ; the figures are drawn from
-    the committed tables)."""
+    """Differences between recomputed figure tables and the committed ones beyond each table's
+    tolerance (a machine's last bits may differ; the figures are drawn from the committed tables)."""
     from verify import paper_figures as pf
 
     problems = []
     for name, data in fresh.items():
-        header = pf.FIG4_HEADER if name == PAPER2_FIG4 else pf.FIG5_HEADER
+        header, tol = _table_spec(name)
         path = repro / name
         if not path.is_file():
             problems.append(f"missing: {path}")
@@ -364,7 +380,7 @@ def compare_tables(fresh: dict[str, bytes], repro: Path) -> list[str]:
             continue
         if old.shape != new.shape:
             problems.append(f"{path}: {old.shape[0]} rows, recomputed {new.shape[0]}")
-        elif float(np.max(np.abs(old - new), initial=0.0)) > pf.TABLE_TOL:
+        elif float(np.max(np.abs(old - new), initial=0.0)) > tol:
             problems.append(f"{path}: differs from the recomputed table by {float(np.max(np.abs(old - new))):.3g}")
     return problems
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from impactgen.reproduce import PAPER2_FIG4, PAPER2_FIG5, compare_tables, figure_files, paper2_tables
+from impactgen.reproduce import PAPER1_FIG5, PAPER2_FIG4, PAPER2_FIG5, compare_tables, figure_files, paper_tables
 from verify import energy_control as ec
 from verify import paper_figures as pf
 
@@ -32,7 +32,7 @@ def _tables() -> tuple[np.ndarray, np.ndarray]:
 
 
 def test_committed_tables_match_a_recomputation() -> None:
-    assert compare_tables(paper2_tables(), REPRO) == []
+    assert compare_tables(paper_tables(), REPRO) == []
 
 
 def test_fig4_rows_follow_map_14_and_converge_on_both_models() -> None:
@@ -70,7 +70,7 @@ def test_fig5_trace_stays_in_the_wedge() -> None:
 
 def test_committed_figures_are_drawn_from_the_committed_tables() -> None:
     files = figure_files(REPRO)
-    for name in pf.FILES:
+    for name in (*pf.FILES, *pf.P1_FILES):
         assert (FIGURES / name).read_bytes() == files[name], f"stale {name}: run 'make regen'"
     fig4, fig5 = _tables()
     assert pf.figures(fig4, fig5) == pf.figures(fig4, fig5)  # deterministic
@@ -81,3 +81,17 @@ def test_read_table_names_a_wrong_header() -> None:
 
     with pytest.raises(ValueError, match="header"):
         pf.read_table(b"a,b\n1,2\n", pf.FIG4_HEADER)
+
+
+def test_paper1_fig5_table_is_the_run_from_rest_to_the_cycle() -> None:
+    """The release at rest, the flights on the parabola's admissible side, the last two flights the
+    settled period-2 cycle of verify/limit_cycle.py (x = +-0.570088 at the impacts), its spin ~0."""
+    table = pf.read_table((REPRO / PAPER1_FIG5).read_bytes(), pf.P1_HEADER)
+    first = table[table[:, 0] == 0]
+    assert tuple(first[0, 1:3]) == pf.P1_START[:2] and first[0, 3] == 0.0
+    kappa, radius = 1.0, 0.1  # disk_on_parabola's defaults
+    assert np.all(table[:, 2] >= kappa * table[:, 1] ** 2 + radius - 1e-9)
+    cycle = table[table[:, 0] >= pf.P1_TRANSIENT]
+    ends = [cycle[cycle[:, 0] == k][-1, 1] for k in np.unique(cycle[:, 0])]
+    np.testing.assert_allclose(sorted(np.abs(ends)), [0.570088, 0.570088], atol=1e-6)
+    assert float(np.max(np.abs(cycle[:, 3]))) < 1e-5

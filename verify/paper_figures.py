@@ -1,4 +1,13 @@
-"""Paper 2's Figs. 4 and 5 reproduced from computed runs (issue 17 §2).
+"""Paper 1's Figs. 5 and 6 and paper 2's Figs. 4 and 5 reproduced from computed runs (issue 17 §2).
+
+Paper 1 (Clark & Kassabova), Figs. 5 and 6: the disk on the parabola starts at rest and its
+trajectory is eventually asymptotic to a periodic cycle (blue); Fig. 6 colours the same trajectory
+by the angular velocity. Here: ``impactgen.simulate`` on ``disk_on_parabola`` released at rest at
+(0.3, 1.0) (the claims' start, verify/limit_cycle.py), :data:`P1_IMPACTS` impacts (the run settles
+after 2,654 bounces), the first :data:`P1_TRANSIENT` flights drawn and the last two (the settled
+period-2 cycle) in blue. The claim ``paper1.fig6.spin_direction`` is refuted: the settled cycle
+does not spin (theta_dot -> 0), and Fig. 6 shows the spin dying out rather than turning
+counter-clockwise.
 
 Paper 2 (Sepulchre & Gerard), "Simulation results": law (15) stabilises the orbit |V_n_bar| =
 sqrt(11), V_r_bar = -1.7 from V_r[0] = -|V_n[0]| = -3.25 (energy E = 5.5, g = 1, the square wedge);
@@ -7,11 +16,13 @@ billiard, Fig. 5 the trace of the trajectory. The paper does not give eps; the c
 ``paper2.fig4.simulation`` judges it at eps = 0.05 (inside the stabilising interval), and so do
 these figures.
 
-The runs are tables first (:func:`fig4_rows`, :func:`fig5_rows`; committed as
-``generated/reproductions/paper2_fig4.csv`` and ``paper2_fig5.csv``), and the figures are drawn
-from the committed tables (:func:`figures`), so that their bytes do not depend on the last bits of
-a machine's libm; ``impactgen regen --check`` recomputes the tables and compares them to
-:data:`TABLE_TOL`, and redraws the figures from the committed tables byte for byte.
+The runs are tables first (:func:`p1_fig5_rows`, :func:`fig4_rows`, :func:`fig5_rows`; committed as
+``generated/reproductions/paper1_fig5.csv``, ``paper2_fig4.csv`` and ``paper2_fig5.csv``), and the
+figures are drawn from the committed tables (:func:`p1_figures`, :func:`figures`), so that their
+bytes do not depend on the last bits of a machine's libm or on the backend (C or Python) of the
+run; ``impactgen regen --check`` recomputes the tables and compares them (to :data:`TABLE_TOL`, and
+:data:`P1_TABLE_TOL` for the 2,700-impact run), and redraws the figures from the committed tables
+byte for byte.
 """
 
 from __future__ import annotations
@@ -36,6 +47,14 @@ TABLE_TOL = 1e-9
 FIG4_HEADER = ("pair", "model", "V_n", "V_r")  # model 0: the approximate map (14), 1: the exact billiard
 FIG5_HEADER = ("pair", "x", "y")
 FILES = ("paper2_fig4.svg", "paper2_fig4.png", "paper2_fig5.svg", "paper2_fig5.png")
+P1_START = (0.3, 1.0, 0.0)
+P1_IMPACTS = 2700
+P1_TRANSIENT = 120  # flights drawn from the release
+P1_SAMPLES = 12  # per transient flight (the cycle's two flights: 4 times as many)
+P1_HEADER = ("flight", "x", "y", "theta_dot")
+#: The paper 1 table is a run of 2,700 impacts; its recomputation (C or Python) agrees to this.
+P1_TABLE_TOL = 1e-7
+P1_FILES = ("paper1_fig5.svg", "paper1_fig5.png", "paper1_fig6.svg", "paper1_fig6.png")
 
 
 def fig4_rows(pairs: int = PAIRS) -> list[list[float]]:
@@ -152,4 +171,76 @@ def figures(fig4: np.ndarray, fig5: np.ndarray) -> dict[str, bytes]:
         fig.tight_layout()
         out["paper2_fig5.svg"], out["paper2_fig5.png"] = save_figure(fig, "svg"), save_figure(fig, "png")
         plt.close(fig)
+    return out
+
+
+def p1_fig5_rows() -> list[list[float]]:
+    """(flight, x, y, theta_dot) along the first P1_TRANSIENT flights from the release and along the
+    last two flights of a P1_IMPACTS-impact run (the settled cycle, flight indices kept)."""
+    import derive
+    from impactgen.simulate import simulate
+
+    model = derive.load_builtin("disk_on_parabola")
+    run = simulate(model, release=list(P1_START), impacts=P1_IMPACTS, t_max=1e5, samples_per_flight=4 * P1_SAMPLES)
+    rows: list[list[float]] = []
+    last = int(run.flight.max())
+    for k in [*range(P1_TRANSIENT), last - 1, last]:
+        sel = run.flight == k
+        found = np.flatnonzero(sel)
+        # (P1_SAMPLES of a transient flight's 4x samples, its hit state last)
+        picked = [*found[::4][: P1_SAMPLES - 1].tolist(), int(found[-1])] if k < P1_TRANSIENT else found.tolist()
+        for i in picked:
+            rows.append([k, float(run.q[i, 0]), float(run.q[i, 1]), float(run.qd[i, 2])])
+    return rows
+
+
+def p1_figures(table: np.ndarray) -> dict[str, bytes]:
+    """Paper 1 Figs. 5 and 6 drawn from the table of :func:`p1_fig5_rows` (svg and png each)."""
+    import derive
+    from verify.polar_figures import figure_style, save_figure
+
+    model = derive.load_builtin("disk_on_parabola")
+    kappa = next(v for s, v in model.defaults.items() if s.name == "kappa")
+    flights = table[:, 0]
+    cycle = flights >= P1_TRANSIENT
+    out: dict[str, bytes] = {}
+    xs = np.linspace(-1.0, 1.0, 201)
+    with figure_style():
+        import matplotlib.pyplot as plt
+        from matplotlib.collections import LineCollection
+        from matplotlib.colors import TwoSlopeNorm
+
+        for name, coloured in (("paper1_fig5", False), ("paper1_fig6", True)):
+            fig, ax = plt.subplots(figsize=(6.4, 5.0))
+            ax.plot(xs, kappa * xs * xs, "k-", lw=1.2, label="the parabola $y = \\kappa x^2$")
+            segs, spins = [], []
+            for k in range(P1_TRANSIENT):
+                rows = table[flights == k]
+                segs.append(rows[:, 1:3])
+                spins.append(float(rows[0, 3]))
+            if coloured:
+                top = max(abs(min(spins)), abs(max(spins)), 1e-12)
+                lc = LineCollection(segs, cmap="coolwarm", norm=TwoSlopeNorm(0.0, -top, top), lw=0.8)
+                lc.set_array(np.array(spins))
+                ax.add_collection(lc)
+                fig.colorbar(lc, ax=ax, label="$\\dot\\theta$ (rad/s) after the impact")
+                title = "Paper 1 Fig. 6: the same trajectory by angular velocity"
+            else:
+                ax.add_collection(LineCollection(segs, colors="0.6", lw=0.6, label=f"first {P1_TRANSIENT} flights"))
+                title = "Paper 1 Fig. 5: from rest at (0.3, 1.0) to the period-2 cycle"
+            cyc = table[cycle]
+            for k in np.unique(cyc[:, 0]):
+                rows = cyc[cyc[:, 0] == k]
+                ax.plot(
+                    rows[:, 1], rows[:, 2], color="#1f77b4", lw=2.0, label="settled cycle" if k == cyc[0, 0] else None
+                )
+            ax.set_xlim(-1.0, 1.0)
+            ax.set_ylim(-0.05, 1.2)
+            ax.set_xlabel("x")
+            ax.set_ylabel("y")
+            ax.set_title(title)
+            ax.legend(loc="upper center", fontsize="small")
+            fig.tight_layout()
+            out[f"{name}.svg"], out[f"{name}.png"] = save_figure(fig, "svg"), save_figure(fig, "png")
+            plt.close(fig)
     return out

@@ -309,6 +309,9 @@ def figure_files(repro: Path) -> dict[str, bytes]:
     p1 = repro / PAPER1_FIG5
     if p1.is_file():
         files.update(paper_figures.p1_figures(paper_figures.read_table(p1.read_bytes(), paper_figures.P1_HEADER)))
+    fig3 = repro / PAPER2_FIG3
+    if fig3.is_file():
+        files.update(paper_figures.fig3_figures(paper_figures.read_table(fig3.read_bytes(), paper_figures.FIG3_HEADER)))
     fig4, fig5 = repro / PAPER2_FIG4, repro / PAPER2_FIG5
     if fig4.is_file() and fig5.is_file():
         files.update(
@@ -323,6 +326,7 @@ def figure_files(repro: Path) -> dict[str, bytes]:
 #: The papers' figure tables in the reproductions directory (verify.paper_figures): paper 1's
 #: Figs. 5-6 (one table) and paper 2's Figs. 4 and 5.
 PAPER1_FIG5 = "paper1_fig5.csv"
+PAPER2_FIG3 = "paper2_fig3.csv"
 PAPER2_FIG4 = "paper2_fig4.csv"
 PAPER2_FIG5 = "paper2_fig5.csv"
 
@@ -333,6 +337,7 @@ def _table_spec(name: str) -> tuple[tuple[str, ...], float]:
 
     return {
         PAPER1_FIG5: (pf.P1_HEADER, pf.P1_TABLE_TOL),
+        PAPER2_FIG3: (pf.FIG3_HEADER, pf.TABLE_TOL),
         PAPER2_FIG4: (pf.FIG4_HEADER, pf.TABLE_TOL),
         PAPER2_FIG5: (pf.FIG5_HEADER, pf.TABLE_TOL),
     }[name]
@@ -344,6 +349,7 @@ def paper_tables() -> dict[str, bytes]:
 
     return {
         PAPER1_FIG5: pf.table_csv(pf.P1_HEADER, pf.p1_fig5_rows()),
+        PAPER2_FIG3: pf.table_csv(pf.FIG3_HEADER, pf.fig3_rows()),
         PAPER2_FIG4: pf.table_csv(pf.FIG4_HEADER, pf.fig4_rows()),
         PAPER2_FIG5: pf.table_csv(pf.FIG5_HEADER, pf.fig5_rows()),
     }

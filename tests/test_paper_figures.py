@@ -15,7 +15,15 @@ from pathlib import Path
 
 import numpy as np
 
-from impactgen.reproduce import PAPER1_FIG5, PAPER2_FIG4, PAPER2_FIG5, compare_tables, figure_files, paper_tables
+from impactgen.reproduce import (
+    PAPER1_FIG5,
+    PAPER2_FIG3,
+    PAPER2_FIG4,
+    PAPER2_FIG5,
+    compare_tables,
+    figure_files,
+    paper_tables,
+)
 from verify import energy_control as ec
 from verify import paper_figures as pf
 
@@ -70,7 +78,7 @@ def test_fig5_trace_stays_in_the_wedge() -> None:
 
 def test_committed_figures_are_drawn_from_the_committed_tables() -> None:
     files = figure_files(REPRO)
-    for name in (*pf.FILES, *pf.P1_FILES):
+    for name in (*pf.FILES, *pf.P1_FILES, *pf.FIG3_FILES):
         assert (FIGURES / name).read_bytes() == files[name], f"stale {name}: run 'make regen'"
     fig4, fig5 = _tables()
     assert pf.figures(fig4, fig5) == pf.figures(fig4, fig5)  # deterministic
@@ -95,3 +103,30 @@ def test_paper1_fig5_table_is_the_run_from_rest_to_the_cycle() -> None:
     ends = [cycle[cycle[:, 0] == k][-1, 1] for k in np.unique(cycle[:, 0])]
     np.testing.assert_allclose(sorted(np.abs(ends)), [0.570088, 0.570088], atol=1e-6)
     assert float(np.max(np.abs(cycle[:, 3]))) < 1e-5
+
+
+def test_paper2_fig3_orbits_are_periodic() -> None:
+    """Each orbit's pair of flights returns to its start (the uncontrolled billiard, verify.wedge_sim
+    independently of the table); both lie inside the wedge."""
+    from verify import wedge_sim
+
+    table = pf.read_table((REPRO / PAPER2_FIG3).read_bytes(), pf.FIG3_HEADER)
+    th, vn = ec.TH, math.sqrt(2 * pf.ENERGY)
+    for j, (vr, _) in enumerate(pf.FIG3_ORBITS):
+        rows = table[table[:, 0] == j]
+        np.testing.assert_allclose(rows[0, 1:], rows[-1, 1:], atol=1e-12)  # back at the start
+        assert np.all(rows[:, 2] >= np.abs(rows[:, 1]) - 1e-9)
+        p = (2 * pf.ENERGY - 0.5 * (vr**2 + vn**2)) * math.cos(th) * ec.E_R
+        v = vr * math.cos(th) * ec.E_R + vn * math.sin(th) * ec.E_N
+        left = wedge_sim.step(p, v, g=1.0, theta=th, mu_r=0.0, mu_l=0.0, start="right")
+        assert left is not None
+        right = wedge_sim.step(left.p, left.v_plus, g=1.0, theta=th, mu_r=0.0, mu_l=0.0, start="left")
+        assert right is not None
+        np.testing.assert_allclose(right.p, p, atol=1e-12)
+        np.testing.assert_allclose(right.v_plus, v, atol=1e-12)
+        # the strikes mirror each other (x -> -x) on both orbits; V_r = 0 flies one arc there and
+        # back (period one), V_r = -1.7 a high arc and a low one (period two)
+        np.testing.assert_allclose(left.p, [-p[0], p[1]], atol=1e-12)
+        half = rows.shape[0] // 2
+        apexes = float(np.max(rows[:half, 2])), float(np.max(rows[half:, 2]))
+        assert (abs(apexes[0] - apexes[1]) < 1e-9) == (vr == 0.0), apexes

@@ -47,6 +47,12 @@ TABLE_TOL = 1e-9
 FIG4_HEADER = ("pair", "model", "V_n", "V_r")  # model 0: the approximate map (14), 1: the exact billiard
 FIG5_HEADER = ("pair", "x", "y")
 FILES = ("paper2_fig4.svg", "paper2_fig4.png", "paper2_fig5.svg", "paper2_fig5.png")
+#: Paper 2 Fig. 3: the uncontrolled square wedge's period-one orbit (V_r = 0: perpendicular strikes,
+#: the family (0, V_n, V_n) of the paper's B) and a period-two orbit (V_r != 0: the family
+#: (V_r, V_n, V_n) of B^2; V_r = -1.7, the orbit law (15) stabilises), both at E = 5.5.
+FIG3_ORBITS = ((0.0, "period one ($V_r = 0$)"), (-1.7, "period two ($V_r = -1.7$)"))
+FIG3_HEADER = ("orbit", "x", "y")
+FIG3_FILES = ("paper2_fig3.svg", "paper2_fig3.png")
 P1_START = (0.3, 1.0, 0.0)
 P1_IMPACTS = 2700
 P1_TRANSIENT = 120  # flights drawn from the release
@@ -243,4 +249,52 @@ def p1_figures(table: np.ndarray) -> dict[str, bytes]:
             fig.tight_layout()
             out[f"{name}.svg"], out[f"{name}.png"] = save_figure(fig, "svg"), save_figure(fig, "png")
             plt.close(fig)
+    return out
+
+
+def fig3_rows(samples: int = 60) -> list[list[float]]:
+    """(orbit, x, y) along one pair of flights (right edge -> left edge -> right edge) of each
+    orbit of :data:`FIG3_ORBITS`, uncontrolled (mu = 0); the pair returns to its start."""
+    th = ec.TH
+    acc = np.array([0.0, -1.0])
+    rows: list[list[float]] = []
+    vn = float(np.sqrt(2 * ENERGY))
+    for j, (vr, _) in enumerate(FIG3_ORBITS):
+        big_r = 2 * ENERGY - 0.5 * (vr**2 + vn**2)
+        p = big_r * np.cos(th) * ec.E_R
+        v = vr * np.cos(th) * ec.E_R + vn * np.sin(th) * ec.E_N
+        start: str = "right"
+        for _ in range(2):
+            hit = wedge_sim.step(p, v, g=1.0, theta=th, mu_r=0.0, mu_l=0.0, start=start)
+            assert hit is not None
+            for tau in np.linspace(0.0, hit.t, samples):
+                x = p + v * tau + 0.5 * acc * tau * tau
+                rows.append([j, float(x[0]), float(x[1])])
+            p, v, start = hit.p, hit.v_plus, hit.edge
+    return rows
+
+
+def fig3_figures(table: np.ndarray) -> dict[str, bytes]:
+    """Paper 2 Fig. 3 drawn from the table of :func:`fig3_rows` (svg and png)."""
+    from verify.polar_figures import figure_style, save_figure
+
+    th = ec.TH
+    with figure_style():
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(6.0, 5.0))
+        reach = float(np.max(np.abs(table[:, 1:]))) * 1.15
+        for sign in (1.0, -1.0):
+            ax.plot([0.0, sign * reach * np.sin(th)], [0.0, reach * np.cos(th)], "k-", lw=1.5)
+        for j, (_, label) in enumerate(FIG3_ORBITS):
+            rows = table[table[:, 0] == j]
+            ax.plot(rows[:, 1], rows[:, 2], lw=1.5, label=label)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x")
+        ax.set_ylabel("y")
+        ax.legend(loc="lower center", fontsize="small")
+        ax.set_title("Paper 2 Fig. 3: periodic orbits of the square wedge ($E = 5.5$, $g = 1$)")
+        fig.tight_layout()
+        out = {"paper2_fig3.svg": save_figure(fig, "svg"), "paper2_fig3.png": save_figure(fig, "png")}
+        plt.close(fig)
     return out

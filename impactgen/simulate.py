@@ -211,6 +211,10 @@ class Trajectory:
 
         return write_atomic(with_manifest(self.files(fmt), content="impactgen simulate trajectory"), out)
 
+    def to_csv(self, out: str | Path) -> list[str]:
+        """:meth:`write` in CSV: ``out/samples.csv``, ``out/events.csv`` and ``out/run.json``."""
+        return self.write(out, "csv")
+
     def to_dataframe(self) -> tuple[Any, Any]:
         """(samples, events) as pandas DataFrames (pandas is optional)."""
         try:

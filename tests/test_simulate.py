@@ -221,7 +221,7 @@ def test_files(tmp_path: Path) -> None:
     model = derive.load_builtin("vibrating_table")
     traj = simulate(model, release=[0.05], impacts=4, backend="python")
     out = tmp_path / "run"
-    traj.write(out)
+    traj.to_csv(out)
     names = sorted(p.name for p in out.iterdir())
     assert names == ["events.csv", "manifest.json", "run.json", "samples.csv"]
     header = (out / "samples.csv").read_text().splitlines()[0]

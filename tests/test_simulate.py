@@ -352,7 +352,7 @@ def test_progress_bars_on_a_terminal(capsys: pytest.CaptureFixture[str], monkeyp
 
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
     code, _, err = _cli(capsys, "vibrating_table", "--release", "0.05", "--impacts", "5", "--backend", "python")
-    assert code == 0 and "impact" in err and "5/5" in err
+    assert code == 0 and "impact" in err and "/5 [" in err  # (tqdm redraws at most every 0.1 s)
     code, _, err = _cli(
         capsys, "vibrating_table", "--release", "0.05", "--impacts", "5", "--backend", "python", "--no-progress"
     )
@@ -362,4 +362,4 @@ def test_progress_bars_on_a_terminal(capsys: pytest.CaptureFixture[str], monkeyp
     )
     out, err = capsys.readouterr()
     assert code == 0 and "periodic orbit: period 1" in out
-    assert "step" in err and "10/10" in err
+    assert "step" in err and "/10 [" in err

@@ -300,13 +300,20 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         name, sep, value = item.partition("=")
         if not sep or not name.strip():
             raise sim.SimulationError(f"--params: expected NAME=VALUE, got {item!r}")
-        (params[name.strip()],) = _numbers(value, f"--params {name.strip()}") or [math.nan]
+        values = _numbers(value, f"--params {name.strip()}") or []
+        if len(values) != 1:
+            raise sim.SimulationError(f"--params {name.strip()}: expected one number, got {value!r}")
+        params[name.strip()] = values[0]
     if args.out is not None and args.plot is not None and Path(args.plot).resolve().parent == Path(args.out).resolve():
         raise sim.SimulationError(
             "--plot: put the figure outside the --out directory (impactgen writes that directory whole)"
         )
     if args.plot is not None and not args.plot.endswith((".png", ".svg")):
         raise sim.SimulationError(f"--plot: the figure must be a .png or .svg file, got {args.plot!r}")
+    if args.out is not None:
+        check_output_dir(args.out)  # (before the run: a directory that is not impactgen's is refused at once)
+    if args.plot is not None:
+        sim.check_figure_path(args.plot)
     update, close = sim.progress_bar(args.impacts, not args.no_progress)
     try:
         traj = sim.simulate(
@@ -628,10 +635,11 @@ def _cmd_new(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    from impactgen.simulate import SimulationError, read_trajectory
+    from impactgen.simulate import SimulationError, check_figure_path, read_trajectory
 
     if not args.out.endswith((".png", ".svg")):
         raise SimulationError(f"--out: the figure must be a .png or .svg file, got {args.out!r}")
+    check_figure_path(args.out)
     traj = read_trajectory(args.trajectory)
     traj.plot(args.out)
     print(f"wrote {args.out}")

@@ -244,7 +244,8 @@ class Trajectory:
         if path is not None and data is not None:
             from impactgen.output import write_file_atomic
 
-            write_file_atomic(Path(path), data)
+            target = check_figure_path(path)
+            write_file_atomic(target, data)
         return fig
 
     def _draw(self, plt: Any) -> Any:
@@ -276,6 +277,30 @@ class Trajectory:
             ax_s.set_ylabel(f"{self.coordinates[0]}_dot after the impact")
         fig.tight_layout()
         return fig
+
+
+def check_figure_path(path: str | Path) -> Path:
+    """``path`` as a Path, or a SimulationError when a file is there that impactgen did not write
+    (impactgen never overwrites it)."""
+    target = Path(path)
+    if target.exists() and not _is_our_figure(target):
+        raise SimulationError(
+            f"{target} exists and is not a figure impactgen wrote; impactgen does not overwrite it (choose another file)"
+        )
+    return target
+
+
+def _is_our_figure(path: Path) -> bool:
+    """Whether ``path`` is a figure impactgen saved (verify.polar_figures.save_figure's metadata: a
+    PNG whose Software text is impactgen, an SVG whose creator is), so that it may be replaced."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(4096)
+    except OSError:
+        return False
+    if head.startswith(b"\x89PNG"):
+        return b"Software\x00impactgen" in head
+    return head.lstrip().startswith(b"<?xml") and b"<dc:title>impactgen</dc:title>" in head
 
 
 def _csv(columns: Sequence[str], rows: Sequence[Sequence[Any]]) -> bytes:

@@ -252,6 +252,15 @@ def test_plot(tmp_path: Path) -> None:
     path = tmp_path / "run.png"
     traj.plot(path)
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    traj.plot(path)  # its own figure: replaced
+    traj.plot(tmp_path / "run.svg")
+    traj.plot(tmp_path / "run.svg")
+    for name in ("mine.png", "mine.svg"):
+        mine = tmp_path / name
+        mine.write_bytes(b"not impactgen's")
+        with pytest.raises(SimulationError, match="is not a figure impactgen wrote"):
+            traj.plot(mine)
+        assert mine.read_bytes() == b"not impactgen's"
 
 
 @pytest.mark.parametrize(
@@ -313,6 +322,7 @@ def test_cli(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
         (("vibrating_table", "--release", "x"), "--release: 'x' is not a number"),
         (("vibrating_table", "--release", "0.05", "--params", "A"), "--params: expected NAME=VALUE"),
         (("vibrating_table", "--release", "0.05", "--params", "A=nan"), "--params A: 'nan' is not finite"),
+        (("vibrating_table", "--release", "0.05", "--params", "A=1,2"), "--params A: expected one number"),
         (("vibrating_table", "--release", "0.05", "--impacts", "0"), "0 must be at least 1"),
         (("vibrating_table", "--release", "0.05", "--plot", "x.pdf"), "--plot: the figure must be a .png or .svg"),
         (("no_such_model", "--release", "0.05"), "no_such_model"),
@@ -337,6 +347,25 @@ def test_dataframes_and_parquet() -> None:
             traj.files("parquet")
     else:
         assert set(traj.files("parquet")) == {"samples.parquet", "events.parquet", "run.json"}
+
+
+def test_cli_refuses_to_overwrite_a_foreign_figure(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    mine = tmp_path / "mine.png"
+    mine.write_bytes(b"a user's picture")
+    code, out, err = _cli(capsys, "vibrating_table", "--release", "0.05", "--plot", str(mine), "--no-progress")
+    assert code == 2 and "is not a figure impactgen wrote" in err and "simulated" not in out
+    run = simulate(derive.load_builtin("vibrating_table"), release=[0.05], impacts=2, backend="python")
+    run.write(tmp_path / "r")
+    assert cli.main(["plot", str(tmp_path / "r"), "--out", str(mine)]) == 2
+    assert mine.read_bytes() == b"a user's picture"
+
+
+def test_cli_refuses_a_foreign_out_directory_before_the_run(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    (tmp_path / "mine.txt").write_text("keep")
+    code, out, err = _cli(capsys, "vibrating_table", "--release", "0.05", "--out", str(tmp_path), "--no-progress")
+    assert code == 2 and "mine.txt" in err and "left untouched" in err
+    assert "simulated" not in out  # refused before the run
+    assert (tmp_path / "mine.txt").read_text() == "keep" and sorted(p.name for p in tmp_path.iterdir()) == ["mine.txt"]
 
 
 def test_trajectory_is_a_dataclass_with_tables() -> None:

@@ -47,7 +47,7 @@ from derive.impact import derive_reset
 from derive.model import ImpactModel
 from derive.poincare import CONTACT, GRAZING, FlightEvaluator, _compile
 from derive.return_maps import zeno_estimate
-from derive.tolerances import GRAZING_TOL, GUARD_TOL
+from derive.tolerances import GRAZING_TOL, on_guard
 
 #: The longest flight of a hybrid run (:func:`simulate`): a flight that reaches no guard by then is
 #: "no further impact" (a shorter remaining time budget ends the run as "time budget").
@@ -177,7 +177,7 @@ class ContactMode:
         z0 = np.concatenate([np.asarray(q0, dtype=float), np.asarray(qd0, dtype=float), [t0] if self.timed else []])
         targ = [t0] if self.timed else []
         v = np.asarray(self._guard(*z0[:n], *uv, *targ, *pv), dtype=float).reshape(-1)
-        if not abs(float(v[0])) / (1.0 + float(np.max(np.abs(z0[:n])))) < GUARD_TOL:
+        if not on_guard(float(v[0]), z0[:n]):
             return ContactResult("off the guard", 0.0, z0[:n].copy(), z0[n : 2 * n].copy(), float("nan"))
         rate = float(v[1 : n + 1] @ z0[n : 2 * n]) + float(v[-1])
         if not abs(rate) <= GRAZING_TOL * (1.0 + float(np.max(np.abs(z0[n : 2 * n]), initial=0.0))):

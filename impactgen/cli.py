@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
@@ -275,20 +274,9 @@ def _numbers(text: str | None, what: str) -> list[float] | None:
     """Comma-separated finite numbers (None stays None), or a ModelError naming the option."""
     if text is None:
         return None
-    from impactgen.simulate import SimulationError
+    from impactgen.stability_cli import parse_numbers
 
-    out = []
-    for part in text.split(","):
-        try:
-            v = float(part.strip())
-        except ValueError:
-            raise SimulationError(
-                f"{what}: {part.strip()!r} is not a number (expected comma-separated numbers)"
-            ) from None
-        if not math.isfinite(v):
-            raise SimulationError(f"{what}: {part.strip()!r} is not finite")
-        out.append(v)
-    return out
+    return parse_numbers(text, what)
 
 
 def _cmd_simulate(args: argparse.Namespace) -> int:

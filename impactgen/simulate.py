@@ -358,7 +358,6 @@ class _Compiled:
         self.numeric = bool(lib.functions[self.flight].get("options"))
         self.timed = model.time is not None
         self.guards = [g.name for g in model.guards]
-        self._names = {int(v): k.removeprefix("IMPACTGEN_") for k, v in lib.manifest["abi"]["status"].items()}
 
     def fly(
         self, q: np.ndarray, qd: np.ndarray, u: np.ndarray, p: np.ndarray, t: float, horizon: float, leaving: bool
@@ -368,7 +367,7 @@ class _Compiled:
         del leaving  # (the caller flies a lift-off's first flight in Python)
         opts = FlightOptions.defaults(t_max=horizon) if self.numeric else None
         r = self.lib.call(self.flight, q, qd, u, *([[t]] if self.timed else []), p, options=opts)
-        status = self._names.get(r.status, str(r.status))
+        status = self.lib.status_name(r.status).removeprefix("IMPACTGEN_")
         if r.status != 0:
             return status, f"the compiled flight returned IMPACTGEN_{status}", 0.0, None, None, None
         guard = self.guards[r.guard] if r.guard is not None and 0 <= r.guard < len(self.guards) else None
@@ -379,7 +378,7 @@ class _Compiled:
     ) -> tuple[str, str, np.ndarray | None]:
         name = f"{self.model.name}_{guard}_reset"
         r = self.lib.call(name, q, qd, u, np.zeros_like(u), *([[t]] if self.timed else []), p)
-        status = self._names.get(r.status, str(r.status))
+        status = self.lib.status_name(r.status).removeprefix("IMPACTGEN_")
         if r.status != 0:
             return status, f"the compiled reset of guard '{guard}' returned IMPACTGEN_{status}", None
         return "OK", "", r.outputs["qd_plus"]
@@ -471,7 +470,6 @@ def simulate(
                 raise SimulationError(f"backend c: {exc}") from None
             say(f"note: compiled code unavailable ({exc}); the run uses the Python maps")
     flow = _Sampler(model, p, u)
-    mass = sp.lambdify([*model.coordinates, *model.parameters], model.mechanics.mass_matrix, "numpy")
     relabel = _relabelling(model)
     names = [c.name for c in model.coordinates]
     t_end = float(t0) + float(t_max)
@@ -540,7 +538,7 @@ def simulate(
 
                 modes[guard] = contact_mode(model, guard)
             else:
-                modes[guard] = ContactMode(model, guard)
+                modes[guard] = settler(guard)
         mode = modes[guard]
         mode.t_max = max(t_end - t, 1e-12)
         res = mode(q, qd, u, p, t0=t)
@@ -627,7 +625,7 @@ def simulate(
         v_unrel = python.resets[guard](q1, v1, u, np.zeros_like(u), p, t=t_hit).qd_plus if guard in relabel else vp
         if v_unrel is None:
             v_unrel = vp
-        impulse = np.asarray(mass(*q1, *p), dtype=float).reshape(n, n) @ (np.asarray(v_unrel) - v1)
+        impulse = flow.mass(q1, v1, t_hit) @ (np.asarray(v_unrel) - v1)
         qp, vpp = q1, np.asarray(vp, dtype=float)
         if guard in relabel:
             rq, rj = relabel[guard]
@@ -703,10 +701,18 @@ class _Sampler:
         self._e = sp.lambdify([*model.coordinates, *model.velocities, *model.parameters], mech.energy, "numpy")
         self.p, self.u = p, u
 
-    def accel(self, z: np.ndarray, t: float) -> np.ndarray:
+    def _parts(self, z: np.ndarray, t: float) -> tuple[np.ndarray, np.ndarray]:
         n = self.n
         v = np.asarray(self._mf(*z, *self.u, *([t] if self.timed else []), *self.p), dtype=float).reshape(-1)
-        return np.linalg.solve(v[: n * n].reshape(n, n), v[n * n :])
+        return v[: n * n].reshape(n, n), v[n * n :]
+
+    def accel(self, z: np.ndarray, t: float) -> np.ndarray:
+        m, f = self._parts(z, t)
+        return np.linalg.solve(m, f)
+
+    def mass(self, q: np.ndarray, qd: np.ndarray, t: float) -> np.ndarray:
+        """M(q) (n x n)."""
+        return self._parts(np.concatenate([q, qd]), t)[0]
 
     def samples(
         self,

@@ -293,6 +293,11 @@ class CLibrary:
         status = int(fn(*buffers))
         return CResult(status, outs, guard.value if multi else None)
 
+    def status_name(self, status: int) -> str:
+        """The ABI name of a status (IMPACTGEN_OK, ...), from the library's manifest."""
+        names = {int(v): k for k, v in self.manifest["abi"]["status"].items()}
+        return names.get(int(status), f"status {status}")
+
     def call_batch(self, name: str, *args: npt.ArrayLike) -> tuple[int, dict[str, np.ndarray], np.ndarray]:
         """Call ``name_batch``: per-state inputs as (n, size) arrays, p as one vector."""
         spec = self.functions[name]
@@ -336,11 +341,11 @@ class CompiledContact:
         t_max: the horizon (``opt.t_max``).
     """
 
-    STATUSES: ClassVar[dict[int, str]] = {
-        0: "liftoff",
-        10: "no liftoff",
-        11: "not in contact",
-        2: "domain: off the guard, moving relative to it, or a non-finite flow",
+    STATUSES: ClassVar[dict[str, str]] = {
+        "IMPACTGEN_OK": "liftoff",
+        "IMPACTGEN_NO_LIFTOFF": "no liftoff",
+        "IMPACTGEN_NOT_IN_CONTACT": "not in contact",
+        "IMPACTGEN_DOMAIN": "domain: off the guard, moving relative to it, or a non-finite flow",
     }
 
     def __init__(self, lib: CLibrary, guard: str, t_max: float = 50.0) -> None:
@@ -350,7 +355,6 @@ class CompiledContact:
         if self.flow_name not in lib.functions:
             raise ValueError(f"the library of {lib.model} has no contact mode for guard {guard!r}")
         self.timed = any(a["name"] == "t0" for a in lib.functions[self.flow_name]["inputs"])
-        self._names = {int(v): k for k, v in lib.manifest["abi"]["status"].items()}
 
     def _time(self, t: float) -> list[list[float]]:
         return [[t]] if self.timed else []
@@ -368,11 +372,12 @@ class CompiledContact:
         lam0 = self.force(q0, qd0, u, p, t0)
         opts = FlightOptions.defaults(t_max=self.t_max)
         r = self.lib.call(self.flow_name, q0, qd0, u, *self._time(t0), p, options=opts)
-        status = self.STATUSES.get(r.status, self._names.get(r.status, f"status {r.status}").lower())
+        name = self.lib.status_name(r.status)
+        status = self.STATUSES.get(name, name.lower())
         q, qd = np.asarray(q0, dtype=float).reshape(-1), np.asarray(qd0, dtype=float).reshape(-1)
-        if r.status == 0:
+        if name == "IMPACTGEN_OK":
             return ContactResult(status, float(r.outputs["t_lift"][0]), r.outputs["q1"], r.outputs["qd1"], lam0)
-        return ContactResult(status, self.t_max if r.status == 10 else 0.0, q.copy(), qd.copy(), lam0)
+        return ContactResult(status, self.t_max if name == "IMPACTGEN_NO_LIFTOFF" else 0.0, q.copy(), qd.copy(), lam0)
 
 
 @dataclass
@@ -417,8 +422,7 @@ class ImpactMap:
 
     def status_name(self, status: int) -> str:
         """The ABI name of a status (IMPACTGEN_OK, ...), from the library's manifest."""
-        names = {int(v): k for k, v in self.lib.manifest["abi"]["status"].items()}
-        return names.get(int(status), f"status {status}")
+        return self.lib.status_name(status)
 
     def _arrays(self, z: npt.ArrayLike, u: npt.ArrayLike, ud: npt.ArrayLike, p: npt.ArrayLike, rows: int = 1) -> list:
         sizes = {"z": self.nz, "u": rows * self.nu, "ud": rows * self.nu, "p": self.np}

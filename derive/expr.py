@@ -99,8 +99,17 @@ FUNCTIONS: dict[str, tuple[Callable[..., sp.Expr], int]] = {
     "Abs": (sp.Abs, 1),
 }
 
+#: The functions a controller's law may call as well (:mod:`derive.control`): saturations and
+#: switches, which a Lagrangian or a guard may not use (they are not smooth).
+LAW_FUNCTIONS: dict[str, tuple[Callable[..., sp.Expr], int]] = {
+    **FUNCTIONS,
+    "min": (sp.Min, 2),
+    "max": (sp.Max, 2),
+    "sign": (sp.sign, 1),
+}
+
 #: Names that are not available for coordinates, controls or parameters.
-RESERVED = frozenset(FUNCTIONS) | {"pi"}
+RESERVED = frozenset(LAW_FUNCTIONS) | {"pi"}
 
 _IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 
@@ -242,6 +251,7 @@ def parse_expression(
     source: str | None = None,
     model: str | None = None,
     hint: str | None = None,
+    functions: Mapping[str, tuple[Callable[..., sp.Expr], int]] | None = None,
 ) -> sp.Expr:
     """Parse one expression string with the whitelist grammar.
 
@@ -256,6 +266,8 @@ def parse_expression(
         source: the file, for error messages.
         model: the model name, for error messages.
         hint: appended to unknown-name errors (e.g. which names are allowed).
+        functions: the callable functions (default :data:`FUNCTIONS`; controller laws use
+            :data:`LAW_FUNCTIONS`).
 
     Returns:
         The SymPy expression.
@@ -275,7 +287,7 @@ def parse_expression(
         return ExpressionError(msg, model=model, part=part, source=source)
 
     with boundary(wrap, seconds=budget_mod.STEP_SECONDS, overrun=overrun):
-        return _parse(text, names, key=key, source=source, model=model, hint=hint)
+        return _parse(text, names, key=key, source=source, model=model, hint=hint, functions=functions)
 
 
 def _parse(
@@ -286,9 +298,11 @@ def _parse(
     source: str | None = None,
     model: str | None = None,
     hint: str | None = None,
+    functions: Mapping[str, tuple[Callable[..., sp.Expr], int]] | None = None,
 ) -> sp.Expr:
     """The body of :func:`parse_expression` (same arguments; no budget, no boundary)."""
     part = f"key '{key}'"
+    funcs = FUNCTIONS if functions is None else functions
 
     def fail(cls: type[ExpressionError], msg: str) -> ExpressionError:
         return cls(msg, model=model, part=part, source=source)
@@ -347,17 +361,17 @@ def _parse(
                     what = _forbidden(node.func) if isinstance(node.func, ast.Attribute | ast.Subscript) else "call of"
                     raise fail(
                         UnsafeExpressionError,
-                        f"{what} {_describe(node.func, src)!r} is not allowed; only {', '.join(FUNCTIONS)} may be called",
+                        f"{what} {_describe(node.func, src)!r} is not allowed; only {', '.join(funcs)} may be called",
                     )
                 fname = node.func.id
-                if fname not in FUNCTIONS:
+                if fname not in funcs:
                     raise fail(
                         UnsafeExpressionError,
-                        f"call of undeclared function {fname!r}; allowed functions are {', '.join(FUNCTIONS)}",
+                        f"call of undeclared function {fname!r}; allowed functions are {', '.join(funcs)}",
                     )
                 if node.keywords:
                     raise fail(UnsafeExpressionError, f"keyword arguments in {_describe(node, src)!r} are not allowed")
-                arity = FUNCTIONS[fname][1]
+                arity = funcs[fname][1]
                 if len(node.args) != arity:
                     raise fail(
                         ExpressionError,
@@ -373,10 +387,10 @@ def _parse(
                     values[id(node)] = names[name]
                 elif name == "pi":
                     values[id(node)] = sp.pi
-                elif name in FUNCTIONS:
+                elif name in funcs:
                     raise fail(ExpressionError, f"function {name!r} used without arguments")
                 else:
-                    close = difflib.get_close_matches(name, [*names, "pi", *FUNCTIONS], n=1, cutoff=0.75)
+                    close = difflib.get_close_matches(name, [*names, "pi", *funcs], n=1, cutoff=0.75)
                     extra = (f"; did you mean '{close[0]}'?" if close else "") + (f"; {hint}" if hint else "")
                     raise fail(UnknownNameError, f"unknown name {name!r}{extra}")
                 continue
@@ -441,7 +455,7 @@ def _parse(
         else:
             assert isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
             args = [values.pop(id(a)) for a in node.args]
-            value = FUNCTIONS[node.func.id][0](*args)
+            value = funcs[node.func.id][0](*args)
             infinite = value.has(sp.zoo, sp.nan, sp.oo, -sp.oo)  # reported below as infinite or undefined
             if not value.free_symbols and not value.is_Rational and not infinite:
                 # A constant call that is not a finite real (acos(2), sqrt(atan(-pi/2))) is rejected

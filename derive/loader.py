@@ -34,6 +34,10 @@ The file format (documented in README.md, "Model files")::
     period = "2*pi/omega"                  # optional (issue 16 §2): the period of the time
                                            # dependence; the Poincaré maps then carry the phase
 
+    [[controllers]]                        # optional feedback laws on a Poincaré map (issue 18,
+    name = "pi"                            # derive.control): gains, a target, and the controls
+    gains = { k = 0.5 }                    # of each impact of the sequence as expressions
+
     [domain]                               # optional: where validation samples q
     r = [0.5, 2.0]                         # (default [-1.5, 1.5] for every coordinate)
 
@@ -104,6 +108,7 @@ TOP_KEYS = {
     "forces": False,
     "dissipation": False,
     "period": False,
+    "controllers": False,
 }
 #: ``[definitions]``: at most this many named intermediate expressions, of at most this many
 #: characters in all (each string is also bound by the parser's own limits, derive.expr).
@@ -488,7 +493,7 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
     if not isinstance(domain, dict):
         raise ctx.err(SchemaError, "expected a table of coordinate = [lo, hi]", "key 'domain'")
     try:
-        return ImpactModel(
+        model = ImpactModel(
             name=name,
             coordinates=coordinates,
             lagrangian=lagrangian,
@@ -505,3 +510,9 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
         )
     except ModelError as exc:
         raise exc.with_context(model=name, source=source) from None
+    if "controllers" in data:
+        from derive.control import parse_controllers
+
+        where_.append("key 'controllers'")
+        model.controllers = parse_controllers(model, data["controllers"], source=source)
+    return model

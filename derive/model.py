@@ -321,6 +321,8 @@ class ImpactModel:
     ) -> None:
         ctx = _Context(model=name if isinstance(name, str) else "?", source=source)
         self._ctx = ctx
+        #: Feedback laws declared with the model (``[[controllers]]``, :mod:`derive.control`).
+        self.controllers: tuple[Any, ...] = ()
         self._part = "key 'name'"
         advice = "; this model part is outside what impactgen can evaluate (simplify it or rescale its numbers)"
         with boundary(

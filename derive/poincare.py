@@ -696,6 +696,10 @@ class PoincareResult:
         jac_x: d x_next / d x.
         jac_u_prev: d x_next / d u_prev (the controls the state was lifted with).
         jac_controls: per impact j, d x_next / d (u_j, u_dot_j).
+        impact_states: per impact j, the post-impact state (q, q_dot) (after a position map), which
+            a controller's law may read (:mod:`derive.control`).
+        jac_impacts: with the Jacobians, per impact j, (d z_j / d x, d z_j / d u_prev, [d z_j / d w_i
+            for every impact i of the step]; zero for i > j).
     """
 
     status: int
@@ -706,6 +710,8 @@ class PoincareResult:
     jac_x: np.ndarray | None = None
     jac_u_prev: np.ndarray | None = None
     jac_controls: list[np.ndarray] = field(default_factory=list)
+    impact_states: list[np.ndarray] = field(default_factory=list)
+    jac_impacts: list[tuple[np.ndarray, np.ndarray, list[np.ndarray]]] = field(default_factory=list)
 
 
 class PoincareMap:
@@ -994,6 +1000,7 @@ class PoincareMap:
                 out.times.append(fl.t)
                 z = np.concatenate([fl.q, qd_plus])
                 z_pre = z
+                out.impact_states.append(z[: 2 * n].copy())
                 clock += fl.t
                 start = fl.simultaneous[0]
                 continue
@@ -1056,6 +1063,12 @@ class PoincareMap:
                     dmap[: 2 * n, : 2 * n] = np.asarray(jac(*z_pre, *pv), dtype=float).reshape(2 * n, 2 * n)
                     dz_dx, dz_dup = dmap @ dz_dx, dmap @ dz_dup
                     dz_dw = [dmap @ mat for mat in dz_dw]
+            out.impact_states.append(z[: 2 * n].copy())
+            if jacobian:
+                later = [np.zeros((2 * n, 2 * nu))] * (steps - len(dz_dw))
+                out.jac_impacts.append(
+                    (dz_dx[: 2 * n].copy(), dz_dup[: 2 * n].copy(), [w[: 2 * n] for w in dz_dw] + later)
+                )
             clock = t_hit
             start = fl.guard
         keep = self._keep if self.section is not None else list(range(2 * n))

@@ -403,8 +403,11 @@ def simplify_region(condition: sp.Basic, gains: Sequence[sp.Symbol]) -> sp.Basic
     return sp.And(region, *kept)
 
 
-def gain_intervals(condition: sp.Basic, gain: sp.Symbol, upper: float = 1e6) -> list[tuple[float, float]]:
-    """The open intervals of gain > 0 where a conjunction of polynomial inequalities in one gain holds.
+def gain_intervals(
+    condition: sp.Basic, gain: sp.Symbol, upper: float = 1e6, lower: float = 0.0
+) -> list[tuple[float, float]]:
+    """The open intervals of lower < gain < upper (default: gain > 0) where a conjunction of polynomial
+    inequalities in one gain holds.
 
     For numerical coefficients (a linearisation evaluated on an orbit), where an exact
     ``solve_univariate_inequality`` is impractical: the breakpoints are the positive real
@@ -421,13 +424,16 @@ def gain_intervals(condition: sp.Basic, gain: sp.Symbol, upper: float = 1e6) -> 
         if not diff.free_symbols <= {gain} or not diff.is_polynomial(gain):
             raise AnalysisError(f"gain_intervals needs polynomial inequalities in {gain} alone, got {r}")
         polys.append(sp.Poly(diff, gain))
-    cuts = {0.0, upper}
+    cuts = {lower, upper}
     for p in polys:
         if p.degree() < 1:
             continue
         for root in np.roots([float(c) for c in p.all_coeffs()]):
-            if abs(root.imag) < 1e-9 * max(1.0, abs(root.real)) and 1e-12 < root.real < upper:
-                cuts.add(float(root.real))
+            r = float(root.real)
+            if abs(r) <= 1e-12:
+                r = 0.0
+            if abs(root.imag) < 1e-9 * max(1.0, abs(root.real)) and lower < r < upper:
+                cuts.add(r)
     edges = sorted(cuts)
     f = sp.lambdify([gain], sp.And(*rels), "numpy")
     out: list[tuple[float, float]] = []

@@ -9,8 +9,8 @@ Commands:
 * ``impactgen build DIR`` — compile generated C into ``DIR/libNAME.so``;
 * ``impactgen regen [--check]`` — rewrite (or check) ``generated/``;
 * ``impactgen verify [MODEL ...]`` — the verification report;
-* ``impactgen stability MODEL [--law none|pi|energy]`` — orbits and stability
-  (:mod:`impactgen.stability_cli`).
+* ``impactgen stability MODEL [--law none|pi|energy] [--controller NAME]`` — orbits and stability
+  (:mod:`impactgen.stability_cli`), declared feedback laws (:mod:`impactgen.control_cli`).
 
 A model error prints one message naming the model and the offending part and
 exits with status 2; usage errors also exit with 2 (argparse's convention).
@@ -447,7 +447,9 @@ def build_parser() -> argparse.ArgumentParser:
         "wall, a curved container) get the full-state section, models with several guards the next impact whatever "
         "guard. --law pi / energy (wedge_billiard): "
         "paper 2's laws (13) and (15): linearisation, exact stability region (Jury conditions), cross-checks, basins; "
-        "the (k_P, k_I) plot goes to --figures.",
+        "the (k_P, k_I) plot goes to --figures. --controller NAME: a law declared in the model file's [[controllers]] "
+        "(or --controllers FILE): the closed loop's region in the gains, intervals, controllability, grid and "
+        "closed-loop cross-checks; --gains runs it at given gains.",
     )
     p.add_argument("model", metavar="MODEL", help="a built-in model name or a TOML path")
     p.add_argument(
@@ -521,7 +523,27 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="T",
         help="--through-contact: the run's time budget (default 10)",
     )
-    p.add_argument("--gains", metavar="K_P,K_I", help="--law pi: run the exact billiard at these gains")
+    p.add_argument(
+        "--controller",
+        metavar="NAME",
+        help="a feedback law declared in [[controllers]] (derive.control): its closed loop's stability region in "
+        "the gains, per-gain intervals, controllability and cross-checks",
+    )
+    p.add_argument(
+        "--controllers", metavar="FILE", help="--controller: read the controllers from this TOML file (model = NAME)"
+    )
+    p.add_argument(
+        "--basin",
+        type=positive_int,
+        metavar="N",
+        help="--controller: estimate the basin at the default gains from N random perturbations of each size",
+    )
+    p.add_argument(
+        "--gains",
+        metavar="K,...",
+        help="--law pi: run the exact billiard at (K_P, K_I); --controller: run the closed loop at these gains "
+        "(values in declared order, or NAME=VALUE,...)",
+    )
     p.add_argument("--epsilon", metavar="EPS", help="--law energy: run both maps at this gain")
     p.add_argument("--figures", default="generated/figures", metavar="DIR", help="where the (k_P, k_I) plot goes")
     from impactgen import stability_cli

@@ -777,6 +777,11 @@ def run(model: ImpactModel, args: argparse.Namespace) -> int:
 
 def _run(model: ImpactModel, args: argparse.Namespace) -> int:
     try:
+        from impactgen import control_cli
+
+        control_cli.check_options(args)
+        if getattr(args, "controller", None) is not None:
+            return control_cli.report(model, args)
         _scan_options_check(args)
         if getattr(args, "scan", None) is not None:
             return stability_scan(model, args)

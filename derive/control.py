@@ -703,7 +703,30 @@ class ClosedLoop:
             if self.use_prev:
                 X[d : 2 * d] = x
             X[self.dim - len(self.s_syms) :] = [given.get(s.name, 0.0) for s in self.s_syms]
-        nxt, _ = self.step(X, gains, self.bar_values(X))
+        bars = self.bar_values(X)
+        nxt, _ = self.step(X, gains, bars)
+        # the linearisation treats the target's controls as fixed: they must not depend on the gains
+        w0, s0 = self.law(X, bars, gains)
+        w1, s1 = self.law(X, bars, [1.37 * g + 0.11 for g in gains])
+        moved = float(
+            np.max(
+                np.abs(
+                    np.concatenate([*(np.concatenate(w) for w in w0), s0])
+                    - np.concatenate([*(np.concatenate(w) for w in w1), s1])
+                ),
+                initial=0.0,
+            )
+        )
+        if moved > 1e-9 * (
+            1.0 + float(np.max(np.abs(np.concatenate([*(np.concatenate(w) for w in w0), s0])), initial=0.0))
+        ):
+            raise ControllerError(
+                "the law's controls at the target depend on the gains; write it in deviations from the target "
+                "(NAME - NAME_bar), so that the target is a fixed point for every gain",
+                model=self.model.name,
+                part=f"controllers '{c.name}'",
+                source=c.source,
+            )
         err = float(np.max(np.abs(nxt - X))) / (1.0 + float(np.max(np.abs(X))))
         if not err <= TARGET_TOL:
             worst = self.names[int(np.argmax(np.abs(nxt - X)))]

@@ -329,7 +329,7 @@ def flights(model: ImpactModel, fmt: ShowFormat | None = None) -> list[str]:
 
 def wedge_maps() -> list[str]:
     """Paper 2's maps derived from the wedge model, with the verdicts on the printed equations."""
-    from derive.wedge import WedgeDerivation
+    from verify.wedge_maps import WedgeDerivation
     from verify.wedge_claims import claims
 
     w = WedgeDerivation()

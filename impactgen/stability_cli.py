@@ -671,7 +671,7 @@ def pi_report(args: argparse.Namespace) -> int:
 
     if args.gains is not None:
         kp, ki = parse_numbers(args.gains, "--gains", 2)
-        from derive.wedge_control import PIControl
+        from verify.wedge_control import PIControl
         from verify.pi_control import Orbit
 
         pi = PIControl()
@@ -728,7 +728,7 @@ def energy_report(args: argparse.Namespace) -> int:
         (eps,) = parse_numbers(args.epsilon, "--epsilon", 1)
         if eps <= 0:
             raise AnalysisError(f"--epsilon: law (15) needs eps > 0, got {eps}")
-        from derive.wedge_control import EnergyPreserving
+        from verify.wedge_control import EnergyPreserving
 
         iv = EnergyPreserving().epsilon_interval(sp.sqrt(2 * E_ORBIT), VR_ORBIT)  # the interval only, not the grids
         inside = bool(iv.contains(sp.Float(eps)))

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from derive.stability import check_region, controllability, jury_conditions, stability_region
-from derive.wedge_control import PIControl
+from verify.wedge_control import PIControl
 from tests.examples import examples
 from verify.pi_control import Orbit, simulate
 
@@ -159,7 +159,7 @@ def test_exact_billiard_linearisation_matches_finite_differences() -> None:
     """Law (15) on the exact billiard: derive's Poincaré Jacobians against central differences of the
     independent simulator, and the memory closed loop's interval against eigenvalues and exact runs."""
     from derive.stability import closed_loop_with_memory, gain_intervals
-    from derive.wedge_control import EnergyPreserving
+    from verify.wedge_control import EnergyPreserving
     from verify.energy_control import exact, exact_linearisation, fd_linearisation
 
     vn, vr, energy = np.sqrt(11.0), -1.7, 5.5

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from derive.wedge import WedgeDerivation
+from verify.wedge_maps import WedgeDerivation
 
 # The verdicts this project has established; a regression that flips one fails here.
 EXPECTED = {

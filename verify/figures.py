@@ -66,7 +66,7 @@ def pi_region_svg() -> str:
     """generated/figures/pi_region.svg: the derived PI region (paper 2 eq. 13) shaded, the paper's outlined."""
     import sympy as sp
 
-    from derive.wedge_control import PIControl
+    from verify.wedge_control import PIControl
 
     pi = PIControl()
     f_in = sp.lambdify([pi.k_P, pi.k_I], pi.simple_region)
@@ -83,11 +83,11 @@ GID_DERIVED, GID_PAPER = "derived_region", "paper_region"
 
 def pi_region_figures() -> dict[str, bytes]:
     """``pi_region.svg`` and ``pi_region.png``: the derived PI region (paper 2 eq. 13; Jury's
-    conditions simplified, derive.wedge_control) shaded on a grid of cell centres, the paper's
+    conditions simplified, verify.wedge_control) shaded on a grid of cell centres, the paper's
     stated region 0 < k_P < 1, 0 < k_I < (1 - k_P)/2 outlined."""
     import sympy as sp
 
-    from derive.wedge_control import PIControl
+    from verify.wedge_control import PIControl
     from verify.polar_figures import figure_style, save_figure
 
     pi = PIControl()

@@ -1,7 +1,7 @@
 """Paper 2: further claims (Appendix F2 steps, §III decoupling and period ratio, §IV equilibrium range,
 eq. (2)'s dependence on both mu, the simulation's "vertical drop").
 
-Conventions as in :mod:`derive.wedge`: right-handed edge frames with e_r along the edge away from O,
+Conventions as in :mod:`verify.wedge_maps`: right-handed edge frames with e_r along the edge away from O,
 so e_n points into the wedge on the right edge and out of it on the left; V_r = v_r/cos(theta),
 V_n = v_n/sin(theta); the paper's mu is the counter-clockwise rotation of the impacted edge
 (= -mu_r on the right edge, +mu_l on the left).  Exact dynamics come from the model-free simulator
@@ -140,7 +140,7 @@ def appendix_F2_steps() -> Claim:
         f"V_n(0) = {s['vn0_alpha']}, N(0) = {s['n0']}",
         judged={
             "reading": "V_n(0), V_r(0), N(0) in the frame of the edge to be hit, normal pointing out of the "
-            "wedge (derive.wedge's left frame); V_p, V_q in the start edge's frame. Tried and failing: the start "
+            "wedge (verify.wedge_maps's left frame); V_p, V_q in the start edge's frame. Tried and failing: the start "
             "edge's frame (N(0) = 0, trivial root), the target frame with the inward normal",
             "consistency": "the map these steps produce is paper2.eq4.flight_F2 (confirmed-symbolic); the q-for-g "
             "is the same as in paper2.appendix.flight_time_F1 and paper2.eq10.phase (both corrected)",
@@ -462,7 +462,7 @@ def sec4_equilibrium_range() -> Claim:
     evidence = (
         "phi[k] = t[k] - t[k-1] is the flight time from the other edge; by the (corrected) eq. (10) V_r[k] = "
         "|V_n[k-1]| - g phi[k]. On a period-two orbit (E = V_bar^2/2, |V_n| = V_bar, alpha = 1) the energy equation (1) "
-        f"then places the impact point at R = {d['R_phi']} (derived from derive.wedge's R(E, V_r, V_n)), which is "
+        f"then places the impact point at R = {d['R_phi']} (derived from verify.wedge_maps's R(E, V_r, V_n)), which is "
         f"zero at phi = {sorted(d['roots'], key=str)} and positive exactly on 0 < phi < 2 V_bar/g. So the range is "
         "necessary and sufficient: inside it the orbit impacts both edges strictly above the vertex; at either end "
         "R = 0 (the ball hits the vertex, both edges at once, and the map is undefined); outside, R < 0 (no impact "

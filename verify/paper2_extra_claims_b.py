@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from derive.wedge_control import EnergyPreserving, PIControl
+from verify.wedge_control import EnergyPreserving, PIControl
 from verify import pi_control, wedge_sim
 from verify.claims import Claim
 from verify.energy_control import approximate, exact

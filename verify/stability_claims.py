@@ -10,7 +10,7 @@ import sympy as sp
 
 from derive.stability import check_region
 from derive.stability import stability_region as jury_region
-from derive.wedge_control import PIControl
+from verify.wedge_control import PIControl
 from verify.claims import Claim
 from verify.pi_control import BASIN_GAINS, Orbit, basin, simulate
 
@@ -101,7 +101,7 @@ def eq13_readings() -> dict[str, Any]:
 def stability_region() -> Claim:
     a = pi_analysis()
     rd = eq13_readings()
-    # The printed reading's Jacobian here must be the one of derive.wedge_control (cross-check at one point).
+    # The printed reading's Jacobian here must be the one of verify.wedge_control (cross-check at one point).
     pi_check: PIControl = a["pi"]
     jac_sym = np.asarray(pi_check.A.xreplace({pi_check.k_P: 0.3, pi_check.k_I: 0.1, pi_check.g: 1.0}), dtype=float)
     assert np.allclose(jac_sym, _eq13_jacobian(0.3, 0.1, 2, False, 1)), "eq13 reading table out of step"
@@ -188,7 +188,7 @@ def exact_billiard_interval(ep: Any, energy: float, vn_bar: float, vr_bar: float
 @cache
 def energy_analysis() -> dict[str, Any]:
     from derive.stability import controllability
-    from derive.wedge_control import EnergyPreserving
+    from verify.wedge_control import EnergyPreserving
     from verify.energy_control import approximate, exact
 
     ep = EnergyPreserving()

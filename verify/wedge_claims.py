@@ -1,11 +1,11 @@
-"""Paper 2's equations checked against the derivation (derive.wedge) and the exact simulator.
+"""Paper 2's equations checked against the derivation (verify.wedge_maps) and the exact simulator.
 
 Each function returns a :class:`verify.claims.Claim`; :func:`claims` returns
 them all.  Symbolic checks compare the derived expression with the printed one
 by ``sympy.simplify`` of the difference; numeric checks run the independent
 simulator :mod:`verify.wedge_sim` at seeded random states.
 
-Conventions (see derive/wedge.py): right-handed edge frames, V_n > 0 after a
+Conventions (see verify/wedge_maps.py): right-handed edge frames, V_n > 0 after a
 right-edge impact; the paper's mu is the counter-clockwise rotation of the
 impacted edge (= -mu_r on the right edge, +mu_l on the left).
 """
@@ -17,7 +17,7 @@ from functools import cache
 import numpy as np
 import sympy as sp
 
-from derive.wedge import WedgeDerivation
+from verify.wedge_maps import WedgeDerivation
 from verify import wedge_sim
 from verify.claims import Claim
 

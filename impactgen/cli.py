@@ -122,6 +122,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 print(f"   Poincaré section on {g.name}: eliminate {sec.eliminate.name}, state ({state})")
             except ModelError as exc:
                 print(f"   Poincaré section on {g.name}: full state ({exc.message})")
+        for c in model.controllers:
+            from derive.control import ClosedLoop, analyse
+            from impactgen.control_cli import region_text
+
+            an = analyse(ClosedLoop(model, c))
+            state = "stabilised" if an.stable_at_defaults else "not stabilised"
+            (g0, *more) = c.gains
+            where = (
+                f"{g0.name} in " + " and ".join(f"({lo:.6g}, {hi:.6g})" for lo, hi in an.intervals[g0.name])
+                if not more and an.intervals[g0.name]
+                else region_text(an)
+            )
+            print(
+                f"   controller {c.name}: stable for {where}; {state} at the default gains "
+                f"(spectral radius {an.radius_at_defaults:.6f}); impactgen stability {model.name} --controller {c.name}"
+            )
         for w in model.warnings:
             print(f"   warning: {w}")
     _run_codegen([m for m, _, _ in derived])

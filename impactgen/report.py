@@ -7,6 +7,9 @@ large model prints its sizes and truncated forms instead of megabytes.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
 import sympy as sp
 from sympy.printing.precedence import PRECEDENCE, precedence
 
@@ -15,6 +18,9 @@ from derive.flight import ClosedFormFlow, polynomial_guard_times
 from derive.impact import KINDS, ResetLaw, derive_reset
 from derive.integrate import ATOL, RTOL
 from derive.linsolve import RUNTIME_SOLVE_MIN_N
+
+if TYPE_CHECKING:
+    from derive.control import Controller
 
 _KIND_REF = {
     "elastic": "Weierstrass–Erdmann, paper 1 eqs. (3)-(4)",
@@ -329,8 +335,8 @@ def flights(model: ImpactModel, fmt: ShowFormat | None = None) -> list[str]:
 
 def wedge_maps() -> list[str]:
     """Paper 2's maps derived from the wedge model, with the verdicts on the printed equations."""
-    from verify.wedge_maps import WedgeDerivation
     from verify.wedge_claims import claims
+    from verify.wedge_maps import WedgeDerivation
 
     w = WedgeDerivation()
     out = ["paper 2 in its variables (V_r = v_r/cos(theta), V_n = v_n/sin(theta), E; alpha = tan(theta)):"]
@@ -349,6 +355,28 @@ def wedge_maps() -> list[str]:
     out.append("verdicts on paper 2 (verify.wedge_claims):")
     for c in claims():
         out.append(f"  {c.id}: {c.verdict}")
+    return out
+
+
+def controller_lines(c: Controller, fmt: Callable[[sp.Basic], str] = sp.sstr) -> list[str]:
+    """A declared controller (derive.control.Controller), as ``impactgen show`` lists it."""
+    out = [f"controller {c.name}:" + (f"  {c.description}" if c.description else "")]
+    out.append(
+        f"    one step: the impacts {', '.join(c.sequence)}; gains {', '.join(f'{g.name} = {v:g}' for g, v in zip(c.gains, c.defaults, strict=True))}"
+    )
+    target = c.target if c.target is not None else c.guess
+    what = "target" if c.target is not None else "target located from the guess"
+    out.append(f"    {what}: " + ", ".join(f"{k} = {v:.10g}" for k, v in (target or {}).items()))
+    for d, e in c.definitions.items():
+        out.append(f"    {d.name} = {fmt(e)}")
+    for s, e in c.states.items():
+        out.append(f"    state {s.name}[k+1] = {fmt(e)}")
+    for j, law in enumerate(c.impacts):
+        for u, e in law.items():
+            out.append(f"    impact {j + 1} ({c.sequence[j]}): {u.name} = {fmt(e)}")
+    if c.conserved:
+        out.append(f"    conserved: {', '.join(c.conserved)}")
+    out.append(f"    analyse: impactgen stability MODEL --controller {c.name}")
     return out
 
 
@@ -433,6 +461,9 @@ def show(model: ImpactModel, *, full: bool = False) -> str:
         out.append(f"    L invariant: {'yes' if flags['lagrangian'] else 'no (see warnings)'}")
         for gname, _ in s.guard_variations:
             out.append(f"    guard {gname} invariant: {'yes' if flags[gname] else 'no (see warnings)'}")
+        out.append("")
+    for c in model.controllers:
+        out.extend(controller_lines(c, fmt))
         out.append("")
     if model.name == "wedge_billiard" and model.hash == load_builtin("wedge_billiard").hash:
         out.extend(wedge_maps())

@@ -671,8 +671,8 @@ def pi_report(args: argparse.Namespace) -> int:
 
     if args.gains is not None:
         kp, ki = parse_numbers(args.gains, "--gains", 2)
-        from verify.wedge_control import PIControl
         from verify.pi_control import Orbit
+        from verify.wedge_control import PIControl
 
         pi = PIControl()
         inside = bool(sp.lambdify([pi.k_P, pi.k_I], pi.simple_region)(kp, ki))

@@ -235,6 +235,7 @@ def test_impact_state_jacobians_against_central_differences() -> None:
         assert res.jac_impacts[0][0][:, i] == pytest.approx(fd, abs=1e-7)
     # impact 2's state in impact 1's control rates (columns nu ... 2 nu - 1 of w_1)
     for k in (2, 3):
+
         def shifted(s: float, k: int = k) -> np.ndarray:
             wk = [(w[0][0].copy(), w[0][1].copy()), w[1]]
             (wk[0][0] if k < 2 else wk[0][1])[k % 2] += s
@@ -260,7 +261,10 @@ h = "u - y"
 """
 
 CASES = {
-    "unknown key": ('name = "p"\ngains = { k = 1 }\ntarget = { y_dot = 2 }\nimpacts = [{ u_dot = "k" }]\ngain = 1', "unknown key 'gain'"),
+    "unknown key": (
+        'name = "p"\ngains = { k = 1 }\ntarget = { y_dot = 2 }\nimpacts = [{ u_dot = "k" }]\ngain = 1',
+        "unknown key 'gain'",
+    ),
     "no gains": ('name = "p"\ntarget = { y_dot = 2 }\nimpacts = [{ u_dot = "1" }]', "missing required key 'gains'"),
     "unknown guard": (
         'name = "p"\nsequence = ["floor"]\ngains = { k = 1 }\ntarget = { y_dot = 2 }\nimpacts = [{ u_dot = "k" }]',
@@ -270,7 +274,10 @@ CASES = {
         'name = "p"\nsequence = ["table", "table"]\ngains = { k = 1 }\ntarget = { y_dot = 2 }\nimpacts = [{ u_dot = "k" }]',
         "1 [[controllers.impacts]] tables for a sequence of 2 impacts",
     ),
-    "unknown output": ('name = "p"\ngains = { k = 1 }\ntarget = { y_dot = 2 }\nimpacts = [{ v_dot = "k" }]', "'v_dot' is not a control"),
+    "unknown output": (
+        'name = "p"\ngains = { k = 1 }\ntarget = { y_dot = 2 }\nimpacts = [{ v_dot = "k" }]',
+        "'v_dot' is not a control",
+    ),
     "unknown name": (
         'name = "p"\ngains = { k = 1 }\ntarget = { y_dot = 2 }\nimpacts = [{ u_dot = "k*(y_dot - w)" }]',
         "'w'",
@@ -279,8 +286,14 @@ CASES = {
         'name = "p"\ngains = { k = 1 }\ntarget = { y_dot = 2 }\nimpacts = [{ u_dot = "__import__(\'os\').getcwd()" }]',
         "not allowed",
     ),
-    "gain named like a parameter": ('name = "p"\ngains = { g = 1 }\ntarget = { y_dot = 2 }\nimpacts = [{ u_dot = "g" }]', "'g' is a parameter"),
-    "target without the state": ('name = "p"\ngains = { k = 1 }\ntarget = { I = 2 }\nimpacts = [{ u_dot = "k" }]', "'I' is not a section state"),
+    "gain named like a parameter": (
+        'name = "p"\ngains = { g = 1 }\ntarget = { y_dot = 2 }\nimpacts = [{ u_dot = "g" }]',
+        "'g' is a parameter",
+    ),
+    "target without the state": (
+        'name = "p"\ngains = { k = 1 }\ntarget = { I = 2 }\nimpacts = [{ u_dot = "k" }]',
+        "'I' is not a section state",
+    ),
     "no target": ('name = "p"\ngains = { k = 1 }\nimpacts = [{ u_dot = "k" }]', "give the target"),
     "both": (
         'name = "p"\ngains = { k = 1 }\ntarget = { y_dot = 2 }\nguess = { y_dot = 2 }\nimpacts = [{ u_dot = "k" }]',
@@ -290,7 +303,10 @@ CASES = {
         'name = "p"\ngains = { k = 1 }\ntarget = { y_dot = 2 }\nconserved = ["momentum"]\nimpacts = [{ u_dot = "k" }]',
         "expected a list of energy",
     ),
-    "bad name": ('name = "a b"\ngains = { k = 1 }\ntarget = { y_dot = 2 }\nimpacts = [{ u_dot = "k" }]', "expected a name"),
+    "bad name": (
+        'name = "a b"\ngains = { k = 1 }\ntarget = { y_dot = 2 }\nimpacts = [{ u_dot = "k" }]',
+        "expected a name",
+    ),
     "sets nothing": ('name = "p"\ngains = { k = 1 }\ntarget = { y_dot = 2 }\nimpacts = [{}]', "sets no control"),
     "definition order": (
         'name = "p"\ngains = { k = 1 }\ntarget = { y_dot = 2 }\ndefinitions = { a = "b", b = "1" }\nimpacts = [{ u_dot = "k*a" }]',

@@ -9,9 +9,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from derive.stability import check_region, controllability, jury_conditions, stability_region
-from verify.wedge_control import PIControl
 from tests.examples import examples
 from verify.pi_control import Orbit, simulate
+from verify.wedge_control import PIControl
 
 Z = sp.Symbol("z")
 
@@ -159,8 +159,8 @@ def test_exact_billiard_linearisation_matches_finite_differences() -> None:
     """Law (15) on the exact billiard: derive's Poincaré Jacobians against central differences of the
     independent simulator, and the memory closed loop's interval against eigenvalues and exact runs."""
     from derive.stability import closed_loop_with_memory, gain_intervals
-    from verify.wedge_control import EnergyPreserving
     from verify.energy_control import exact, exact_linearisation, fd_linearisation
+    from verify.wedge_control import EnergyPreserving
 
     vn, vr, energy = np.sqrt(11.0), -1.7, 5.5
     a, b_prev, b_next = exact_linearisation(energy, vn, vr)

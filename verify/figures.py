@@ -87,8 +87,8 @@ def pi_region_figures() -> dict[str, bytes]:
     stated region 0 < k_P < 1, 0 < k_I < (1 - k_P)/2 outlined."""
     import sympy as sp
 
-    from verify.wedge_control import PIControl
     from verify.polar_figures import figure_style, save_figure
+    from verify.wedge_control import PIControl
 
     pi = PIControl()
     f_in = sp.lambdify([pi.k_P, pi.k_I], pi.simple_region, "numpy")

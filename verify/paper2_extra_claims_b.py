@@ -15,11 +15,11 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from verify.wedge_control import EnergyPreserving, PIControl
 from verify import pi_control, wedge_sim
 from verify.claims import Claim
 from verify.energy_control import approximate, exact
 from verify.pi_control import E_N, E_R, TH, Orbit, simulate
+from verify.wedge_control import EnergyPreserving, PIControl
 
 
 def _claim(

@@ -10,9 +10,9 @@ import sympy as sp
 
 from derive.stability import check_region
 from derive.stability import stability_region as jury_region
-from verify.wedge_control import PIControl
 from verify.claims import Claim
 from verify.pi_control import BASIN_GAINS, Orbit, basin, simulate
+from verify.wedge_control import PIControl
 
 
 @cache
@@ -46,6 +46,20 @@ def pi_analysis() -> dict[str, Any]:
         "orbit": orbit,
         "basins": basins,
     }
+
+
+@cache
+def controller_analysis(name: str) -> dict[str, Any]:
+    """A law of paper 2 as declared in the built-in wedge_billiard's [[controllers]] and analysed by the
+    generic machinery (derive.control): the exact billiard's two-impact map composed with the law."""
+    import derive
+    from derive.control import ClosedLoop, analyse, grid_check
+
+    model = derive.load_builtin("wedge_billiard")
+    (c,) = [c for c in model.controllers if c.name == name]
+    an = analyse(ClosedLoop(model, c))
+    checked, bad, _ = grid_check(an)
+    return {"analysis": an, "checked": checked, "bad": bad}
 
 
 def basin_table(basins: dict[tuple[float, float], dict[float, float]]) -> str:
@@ -115,8 +129,23 @@ def stability_region() -> Claim:
         f"(k_P, k_I) = {k}: derived {'in' if v[0] else 'out'}, paper {'in' if v[1] else 'out'}, exact billiard {v[2]}"
         for k, v in sims.items()
     )
+    gen = controller_analysis("pi")
+    g_an = gen["analysis"]
+    g_kp, g_ki = g_an.loop.c.gains
+    generic_same = g_an.simple == pi.simple_region.xreplace({pi.k_P: g_kp, pi.k_I: g_ki}) and gen["bad"] == 0
+    agree = agree and generic_same
     refuted = bool(counter) and agree and none_holds
     orbit = a["orbit"]
+    g_cp = sp.Mul(*[sp.factor(f) for f in g_an.lin.factors])
+    generic = (
+        "The same law declared as controller 'pi' of the built-in wedge_billiard and analysed by the generic "
+        "machinery (derive.control: the exact billiard's two-impact Poincaré map composed with the law, V_n[k-1] "
+        "read from the recorded left impact and phi[k] from eq. (10), so no small-angle or R[k+2] = R_bar "
+        f"approximation) has closed-loop state ({', '.join(g_an.lin.names)}), det(zI - J) = {sp.sstr(g_cp)} "
+        f"(coefficients recognised as rationals, largest change {'< 1e-12' if g_an.lin.change < 1e-12 else f'{g_an.lin.change:.0e}'}) and the region "
+        f"{sp.sstr(g_an.simple)}, {'identical to' if generic_same else 'DIFFERENT from'} the derivation from (12) "
+        f"(eigenvalue moduli of its J on a grid agree at {gen['checked'] - gen['bad']}/{gen['checked']} points)."
+    )
     return Claim(
         "paper2.eq13.stability_region",
         "paper2",
@@ -133,7 +162,7 @@ def stability_region() -> Claim:
         "z^2 - (2 - 2k_P) z + 1 - 2k_P + 4 k_I, whose |z| < 1 needs k_I < k_P/2. The exact moving-edge billiard "
         f"(orbit V_bar = {orbit.V_bar}, phi_bar = {orbit.phi_bar}, g = {orbit.g}, perturbation 1e-3) confirms it: {lines}. "
         "Basin estimate on the exact billiard (fraction of 40 random perturbations of (V_r, V_n, phi) of each normal "
-        f"scale that converge): {basin_table(a['basins'])}. Other readings of (12)-(13) tried (grid points of a "
+        f"scale that converge): {basin_table(a['basins'])}. {generic} Other readings of (12)-(13) tried (grid points of a "
         f"39 x 29 grid of (k_P, k_I) where the reading's stable set matches the paper's region): {tried}; none "
         f"reproduces the paper's bound. Smallest counterexample on the paper's side: the paper's region contains "
         f"{rd['unstable_in_paper']} of its {rd['paper_points']} grid points where the printed model is not stable, "
@@ -188,8 +217,8 @@ def exact_billiard_interval(ep: Any, energy: float, vn_bar: float, vr_bar: float
 @cache
 def energy_analysis() -> dict[str, Any]:
     from derive.stability import controllability
-    from verify.wedge_control import EnergyPreserving
     from verify.energy_control import approximate, exact
+    from verify.wedge_control import EnergyPreserving
 
     ep = EnergyPreserving()
     a, b = ep.AB
@@ -297,6 +326,19 @@ def stabilizing_epsilon() -> Claim:
         and not a["sims"][0.2][0]
         and ex["fd_err"] < 1e-6
     )
+    gen = controller_analysis("energy")["analysis"]
+    g_iv = gen.intervals["epsilon"]
+    generic_same = (
+        len(g_iv) == 1 == len(ex["intervals"])
+        and max(abs(u - v) for u, v in zip(g_iv[0], ex["intervals"][0], strict=True)) < 1e-9
+    )
+    ok = ok and generic_same
+    generic = (
+        f" The law declared as controller 'energy' of the built-in wedge_billiard and analysed by the generic "
+        f"machinery (derive.control, in the section's own state ({', '.join(gen.lin.names)}), one multiplier 1 removed "
+        f"for the conserved energy) gives eps in {', '.join(f'({a_:.6f}, {b_:.6f})' for a_, b_ in g_iv)}"
+        + (", the same interval" if generic_same else ", a DIFFERENT interval")
+    )
     return Claim(
         "paper2.eq15.stabilizing_epsilon",
         "paper2",
@@ -317,7 +359,7 @@ def stabilizing_epsilon() -> Claim:
         "-2 V_n_bar) and no mu_prev term. With law (15) the Jury conditions of the 3 x 3 closed loop hold for eps in "
         f"{', '.join(f'({a_:.6f}, {b_:.6f})' for a_, b_ in ex['intervals'])} (eigenvalue moduli on 250 values of eps "
         f"agree at {ex['grid'][0]}/{ex['grid'][1]}); exact simulations: eps = 0.19 {ex['sims'][0.19]}, eps = 0.25 "
-        f"{ex['sims'][0.25]}",
+        f"{ex['sims'][0.25]}.{generic}",
         f"(epsilon > 0) & (epsilon < {sp.sstr(iv.end)})",
         {
             "epsilon_interval": [lo, hi],

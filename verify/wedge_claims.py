@@ -17,9 +17,9 @@ from functools import cache
 import numpy as np
 import sympy as sp
 
-from verify.wedge_maps import WedgeDerivation
 from verify import wedge_sim
 from verify.claims import Claim
+from verify.wedge_maps import WedgeDerivation
 
 SEED = 20261213
 

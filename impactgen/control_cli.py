@@ -6,13 +6,16 @@ region, per-gain intervals and the controllability of the open loop.  The report
 cross-checks: eigenvalue moduli on a grid of gains against the region, central differences of the
 closed loop against its Jacobian, and exact closed-loop runs at gains inside and outside the
 region.  ``--gains`` runs the closed loop at given gains; ``--basin N`` estimates the basin from N
-random perturbations of each size.
+random perturbations of each size, run as a sweep (:mod:`impactgen.sweep`: chunks under ``--work``,
+``--resume``, the executors).
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -25,7 +28,6 @@ from derive.control import (
     Controller,
     ControllerAnalysis,
     analyse,
-    basin,
     grid_check,
     load_controller_file,
     run,
@@ -84,11 +86,13 @@ def _gains_text(c: Controller, gains: Sequence[float]) -> str:
 
 
 def region_text(an: ControllerAnalysis) -> str:
-    """The region for display: simplified where it is exact; otherwise each Jury condition as a
-    polynomial in the gains with 6-digit coefficients, > 0."""
+    """The region for display: simplified where it could be (numbers that are not small rationals with 6
+    digits); otherwise each Jury condition as a polynomial in the gains with 6-digit coefficients, > 0."""
     big = [r for r in an.simple.atoms(sp.Rational) if r.q > 1000] if isinstance(an.simple, sp.Basic) else []
     if not big:
         return sp.sstr(an.simple)
+    if an.simple != an.region:  # simplified (linear pieces): its bounds with 6-digit numbers
+        return sp.sstr(an.simple.xreplace({r: sp.Float(float(r), 6) for r in big})) + " (numeric coefficients)"
     parts = []
     for rel in an.conditions:
         form = sp.expand(rel.lhs - rel.rhs) if isinstance(rel, sp.StrictGreaterThan) else sp.expand(rel.rhs - rel.lhs)
@@ -177,9 +181,8 @@ def report(model: ImpactModel, args: argparse.Namespace, say: Callable[[str], An
         jd = np.asarray(lin.numeric(*c.defaults), dtype=float)
         if not lin.dropped:
             err = float(np.max(np.abs(fd - jd))) / (1.0 + float(np.max(np.abs(jd))))
-            say(
-                f"  central differences of the closed loop against J at the default gains: {'agree' if err < 1e-5 else 'DISAGREE'} (relative {err:.1e})"
-            )
+            verdict = "agree (relative error below 1e-6)" if err < 1e-6 else f"DISAGREE (relative error {err:.1e})"
+            say(f"  central differences of the closed loop against J at the default gains: {verdict}")
     except ClosedLoopFailure as exc:
         say(f"  central differences of the closed loop: not taken ({exc})")
     f_region = sp.lambdify(list(c.gains), an.region, "numpy")
@@ -193,10 +196,10 @@ def report(model: ImpactModel, args: argparse.Namespace, say: Callable[[str], An
         say(f"    {_gains_text(c, k)}: {'inside ' if inside else 'outside'} the region -> {res}")
     say(f"  runs consistent with the region: {agree}/{total}")
     if getattr(args, "basin", None):
-        fr = basin(loop, list(c.defaults), BASIN_SIZES, args.basin)
+        fr, how = basin_sweep(args, c, list(c.defaults))
         say(
             f"  basin at the default gains (fraction of {args.basin} random perturbations of each relative size that "
-            "converge): " + ", ".join(f"{s:g}: {100 * v:.0f}%" for s, v in fr.items())
+            "converge): " + ", ".join(f"{s:g}: {100 * v:.0f}%" for s, v in fr.items()) + f" ({how})"
         )
     verdict = "stabilised" if an.stable_at_defaults else "not stabilised"
     say(
@@ -204,6 +207,61 @@ def report(model: ImpactModel, args: argparse.Namespace, say: Callable[[str], An
         f"(spectral radius {an.radius_at_defaults:.6f}" + (" on the level set" if lin.deflated else "") + ")"
     )
     return 0
+
+
+#: The seed of the --basin sweep (each size's perturbations are drawn from its point seed).
+BASIN_SEED = 20261224
+
+
+@functools.cache
+def _loop(model: str, controllers: str | None, name: str) -> ClosedLoop:
+    """A worker's closed loop for :func:`basin_task` (built once per process)."""
+    import derive
+
+    m = derive.load(model)
+    return ClosedLoop(m, pick(m, name, controllers))
+
+
+def basin_task(point: dict[str, Any], seed: int) -> dict[str, Any]:
+    """A sweep task (:mod:`impactgen.sweep`): from how many of ``point["perturbations"]`` random perturbations
+    of relative size ``point["size"]`` the closed loop of controller ``point["controller"]`` of model
+    ``point["model"]`` (or of the file ``point["controllers"]``) converges at ``point["gains"]``.  The
+    perturbations are :func:`derive.control.run`'s, seeded by the integers numpy draws from ``seed``."""
+    import warnings
+
+    loop = _loop(point["model"], point.get("controllers"), point["controller"])
+    count, size = int(point["perturbations"]), float(point["size"])
+    seeds = np.random.default_rng(seed).integers(0, 2**63 - 1, size=count, dtype=np.int64)
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        converged = sum(run(loop, point["gains"], size, seed=int(s)) == "converges" for s in seeds)
+    return {"size": size, "perturbations": count, "converged": int(converged), "fraction": converged / count}
+
+
+def basin_sweep(args: argparse.Namespace, c: Controller, gains: list[float]) -> tuple[dict[float, float], str]:
+    """--basin N: one sweep point per size in :data:`BASIN_SIZES` (chunks under --work, --resume, the executors)."""
+    from impactgen.stability_cli import _run_scan
+    from impactgen.sweep import Sweep
+
+    model = args.model
+    controllers = str(Path(args.controllers).resolve()) if getattr(args, "controllers", None) else None
+    if Path(model).exists():
+        model = str(Path(model).resolve())
+    points = [
+        {
+            "model": model,
+            "controllers": controllers,
+            "controller": c.name,
+            "gains": gains,
+            "size": s,
+            "perturbations": args.basin,
+        }
+        for s in BASIN_SIZES
+    ]
+    sweep = Sweep(basin_task, points, chunk_size=1, seed=BASIN_SEED)
+    tag = "-".join(f"{v:g}" for v in gains)
+    rows, _, how = _run_scan(sweep, f"controller-basin-{c.name}-{tag}-k{args.basin}", args)
+    return {r["size"]: r["fraction"] for r in rows}, how
 
 
 def _run_at(loop: ClosedLoop, c: Controller, gains: list[float], say: Callable[[str], Any]) -> int:

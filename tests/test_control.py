@@ -18,6 +18,7 @@ Independent checks:
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -354,6 +355,12 @@ def test_controller_file_errors(tmp_path: Path) -> None:
 # ------------------------------------------------------------------ the command line
 
 
+def _readme_blocks() -> list[list[str]]:
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = readme[readme.index("## Feedback laws") : readme.index("## Reliability")]
+    return [b.splitlines() for b in re.findall(r"```console\n(.*?)```", section, flags=re.S)]
+
+
 def test_cli_controller_report(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["stability", "wedge_billiard", "--controller", "pi"]) == 0
     out = capsys.readouterr().out
@@ -361,17 +368,29 @@ def test_cli_controller_report(capsys: pytest.CaptureFixture[str]) -> None:
     assert "k_P stabilises in (0.2, 1) (with k_I = 0.1)" in out
     assert "runs consistent with the region: 7/7" in out
     assert "1681/1681 points agree" in out and "verdict: at the default gains" in out
+    pi_block, kick_block = _readme_blocks()
+    for line in pi_block:  # the README's block is this command's output
+        assert line in out.splitlines(), line
+    assert main(["stability", str(FEEDBACK), "--controller", "kick"]) == 0
+    out = capsys.readouterr().out
+    for line in kick_block:
+        assert line in out.splitlines(), line
 
 
-def test_cli_controller_file_and_gains(capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_controller_file_and_gains(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
     args = ["stability", str(TABLE), "--controllers", str(TABLE_CONTROLLERS), "--controller", "pi"]
     assert main([*args, "--gains", "k_i=0.5"]) == 0
     out = capsys.readouterr().out
     assert "k_p = 0.4, k_i = 0.5: outside the region" in out and "diverges" in out
     assert main([*args, "--gains", "0.4,0.1"]) == 0
     assert "inside the region" in capsys.readouterr().out
-    assert main([*args, "--basin", "4"]) == 0
-    assert "basin at the default gains (fraction of 4 random perturbations" in capsys.readouterr().out
+    work = tmp_path / "sweeps"
+    assert main([*args, "--basin", "4", "--work", str(work), "--workers", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "basin at the default gains (fraction of 4 random perturbations" in out and "0.001: 100%" in out
+    assert (work / "controller-basin-pi-0.4-0.1-k4" / "sweep.json").is_file()  # through the sweep engine
+    assert main([*args, "--basin", "4", "--work", str(work), "--workers", "1", "--resume"]) == 0
+    assert capsys.readouterr().out.count("0.001: 100%") == 1
 
 
 @pytest.mark.parametrize(

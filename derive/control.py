@@ -437,6 +437,11 @@ class ClosedLoopFailure(Exception):
     """One closed-loop step cannot be taken (the map's status message)."""
 
 
+class GuardJump(ClosedLoopFailure):
+    """The law moved the guard the state starts on into the state: controls are held over a flight, so the
+    guard would have to jump through the state as the flight starts; the step is undefined."""
+
+
 def _exact(v: float) -> sp.Rational:
     """A float's binary value, exactly."""
     return sp.Rational(float(v))
@@ -664,6 +669,21 @@ class ClosedLoop:
             raise ClosedLoopFailure("the law's value is not finite")
         res = self.pm(x, up, w, self.p, jacobian=jacobian)
         if res.status != 0 or res.x is None:
+            start = self.pm.section.guard if self.pm.section is not None else ""
+            moved = (
+                [
+                    u.name
+                    for i, u in enumerate(self.model.controls)
+                    if w[0][0][i] != up[i] and self.model.guard(start).dh_du[i] != 0
+                ]
+                if start
+                else []
+            )
+            if moved and not res.guards and "beyond guard" in res.message:
+                raise GuardJump(
+                    f"the law moves guard '{start}' ({', '.join(moved)}) into the state as the flight starts (controls "
+                    "are held over a flight, so the guard would jump through the state): the step is undefined"
+                )
             raise ClosedLoopFailure(res.message or f"status {res.status}")
         parts = [res.x]
         if self.use_prev:
@@ -764,13 +784,14 @@ class ClosedLoop:
         return np.asarray(orbit.points[0], dtype=float)
 
     # ------------------------------------------------------------- linearisation
-    def numeric_jacobian(self, gains: Sequence[float], h: float = 1e-6) -> np.ndarray:
-        """Central differences of :meth:`step` at the target (values only): the cross-check of J.
-        Where one side is outside the map's domain (a guard moved into the state), the other side's
-        one-sided difference is used."""
+    def numeric_jacobian(self, gains: Sequence[float], h: float = 1e-6) -> tuple[np.ndarray, list[str]]:
+        """Central differences of :meth:`step` at the target (values only): the cross-check of J, and the
+        components differenced on one side only (where the other side is outside the map's domain, a guard
+        moved into the state; their error is O(h), not O(h^2))."""
         bars = self.bar_values(self.target)
         f0, _ = self.step(self.target, gains, bars)
         cols = []
+        one_sided = []
         for i in range(self.dim):
             e = np.zeros(self.dim)
             e[i] = h * (1.0 + abs(self.target[i]))
@@ -785,13 +806,15 @@ class ClosedLoop:
                 cols.append((a - b) / (2 * e[i]))
             elif a is not None:
                 cols.append((a - f0) / e[i])
+                one_sided.append(self.names[i])
             elif b is not None:
                 cols.append((f0 - b) / e[i])
+                one_sided.append(self.names[i])
             else:
                 raise ClosedLoopFailure(
                     f"the closed loop is not defined on either side of the target in {self.names[i]}"
                 )
-        return np.column_stack(cols)
+        return np.column_stack(cols), one_sided
 
     def linearise(self) -> Linearisation:
         """J(K) at the target, symbolic in the gains, and its characteristic polynomial."""
@@ -966,6 +989,7 @@ def analyse(loop: ClosedLoop) -> ControllerAnalysis:
         if poly.degree() == 0:
             continue
         for rel in jury_conditions(poly):
+            rel = _drop_residue(rel, gains)
             if rel is sp.true:
                 continue
             conds.append(rel)
@@ -1000,6 +1024,30 @@ def analyse(loop: ClosedLoop) -> ControllerAnalysis:
     return ControllerAnalysis(
         loop, lin, conds, region, simple, intervals, rank, sv, bool(f_region(*loop.c.defaults)), rho
     )
+
+
+#: Terms of a Jury condition below this fraction of its largest coefficient are the rounding of numerical
+#: Jacobians (a cancellation that is exact in the model, such as p(1) of a law that cannot move z = 1) and
+#: are dropped; the eigenvalue grid, which uses J itself, cross-checks the result.
+RESIDUE = 1e-9
+
+
+def _drop_residue(rel: sp.Basic, gains: Sequence[sp.Symbol]) -> sp.Basic:
+    if not isinstance(rel, sp.StrictGreaterThan | sp.StrictLessThan) or not gains:
+        return rel
+    form = sp.expand(rel.lhs - rel.rhs)
+    if not form.free_symbols <= set(gains) or not form.is_polynomial(*gains):
+        return rel
+    poly = sp.Poly(form, *gains)
+    big = max((abs(float(c)) for c in poly.coeffs()), default=0.0)
+    small = [m for m, c in poly.terms() if abs(float(c)) < RESIDUE * big]
+    if not small:
+        return rel
+    kept = sum(
+        (c * sp.prod([g**k for g, k in zip(gains, m, strict=True)]) for m, c in poly.terms() if m not in small),
+        sp.Integer(0),
+    )
+    return sp.Gt(kept, 0) if isinstance(rel, sp.StrictGreaterThan) else sp.Lt(kept, 0)
 
 
 def _radius(j: np.ndarray, deflated: int) -> float:
@@ -1056,7 +1104,8 @@ def energy_of(loop: ClosedLoop) -> tuple[Any, Any]:
 
 def run(loop: ClosedLoop, gains: Sequence[float], perturbation: float = 1e-3, steps: int = 2000, seed: int = 0) -> str:
     """The exact closed loop from a perturbed target: "converges" (the deviation falls by 1e4),
-    "diverges" (it grows by 1e3, or a step fails), or "undecided" after ``steps`` steps.
+    "diverges" (it grows by 1e3, or a step fails), "undefined" (the law moves the guard the state
+    starts on through the state, :class:`GuardJump`), or "undecided" after ``steps`` steps.
 
     The perturbation is random in the section state, of relative size ``perturbation``; with a
     declared conserved energy it is projected back onto the target's energy level.
@@ -1080,6 +1129,8 @@ def run(loop: ClosedLoop, gains: Sequence[float], perturbation: float = 1e-3, st
     for _ in range(steps):
         try:
             X, _ = loop.step(X, gains, bars)
+        except GuardJump:
+            return "undefined"
         except ClosedLoopFailure:
             return "diverges"
         dev = float(np.max(np.abs(X[:d] - X0[:d])))

@@ -177,24 +177,43 @@ def report(model: ImpactModel, args: argparse.Namespace, say: Callable[[str], An
         f"{checked - bad}/{checked} points agree with the region"
     )
     try:
-        fd = loop.numeric_jacobian(c.defaults)
+        fd, one_sided = loop.numeric_jacobian(c.defaults)
         jd = np.asarray(lin.numeric(*c.defaults), dtype=float)
         if not lin.dropped:
             err = float(np.max(np.abs(fd - jd))) / (1.0 + float(np.max(np.abs(jd))))
-            verdict = "agree (relative error below 1e-6)" if err < 1e-6 else f"DISAGREE (relative error {err:.1e})"
-            say(f"  central differences of the closed loop against J at the default gains: {verdict}")
+            tol = 1e-4 if one_sided else 1e-6
+            how = (
+                f" (one-sided in {', '.join(one_sided)}: the other side moves a guard into the state)"
+                if one_sided
+                else ""
+            )
+            verdict = (
+                f"agree (relative error below {tol:g}){how}" if err < tol else f"DISAGREE (relative error {err:.1e})"
+            )
+            say(f"  differences of the closed loop against J at the default gains: {verdict}")
     except ClosedLoopFailure as exc:
-        say(f"  central differences of the closed loop: not taken ({exc})")
+        say(f"  differences of the closed loop: not taken ({exc})")
     f_region = sp.lambdify(list(c.gains), an.region, "numpy")
     say("  exact closed-loop runs from a 1e-3 perturbation:")
-    agree = total = 0
+    agree = total = undefined = 0
     for k in sample_gains(an):
         inside = bool(f_region(*k))
         res = run(loop, k)
+        say(f"    {_gains_text(c, k)}: {'inside ' if inside else 'outside'} the region -> {res}")
+        if res == "undefined":
+            undefined += 1
+            continue
         total += 1
         agree += (res == "converges") == inside
-        say(f"    {_gains_text(c, k)}: {'inside ' if inside else 'outside'} the region -> {res}")
-    say(f"  runs consistent with the region: {agree}/{total}")
+    say(
+        f"  runs consistent with the region: {agree}/{total}"
+        + (
+            f"; {undefined} undefined (the law moves the guard the state starts on through it; controls are held "
+            "over a flight)"
+            if undefined
+            else ""
+        )
+    )
     if getattr(args, "basin", None):
         fr, how = basin_sweep(args, c, list(c.defaults))
         say(

@@ -409,3 +409,73 @@ def test_cli_controller_errors(argv: list[str], message: str, capsys: pytest.Cap
     assert main(["stability", *argv]) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+# ------------------------------------------------------------------ a field model with numerical flights
+
+PADDLE = ROOT / "tests" / "models" / "pendulum_paddle.toml"
+
+
+def _paddle_map(model: derive.ImpactModel, x: np.ndarray, gains: tuple[float, float], bar: float) -> np.ndarray:
+    """The batted pendulum in SciPy (no derive): from the paddle at u_prev + u0 with q_dot, the pendulum flies
+    until it reaches the paddle at its new angle moving towards it; q_dot+ = 2 u_dot - q_dot-.  The law
+    of controller 'rate_and_angle'; x = (q_dot, u_prev)."""
+    from scipy.integrate import solve_ivp
+
+    d = dict(zip([p.name for p in model.parameters], model.parameter_values, strict=True))
+    k, c = gains
+    qd, u_prev = float(x[0]), float(x[1])
+    u_dot, u = -k * (qd - bar), c * (qd - bar)
+    wall = u + d["u0"]
+
+    def hit(_t: float, z: np.ndarray) -> float:
+        return float(z[0] - wall)
+
+    hit.terminal, hit.direction = True, 1.0  # type: ignore[attr-defined]
+    sol = solve_ivp(
+        lambda _t, z: [z[1], -d["g"] / d["l"] * math.sin(z[0])],
+        (0.0, 20.0),
+        [u_prev + d["u0"], qd],
+        events=hit,
+        rtol=1e-12,
+        atol=1e-12,
+        method="DOP853",
+    )
+    (q_minus_dot,) = sol.y_events[0][0][1:]
+    return np.array([2 * u_dot - q_minus_dot, u])
+
+
+def test_pendulum_paddle_rate_law_is_exact_on_numerical_flights() -> None:
+    model = derive.load(str(PADDLE))
+    (c,) = [c for c in model.controllers if c.name == "rate"]
+    an = analyse(ClosedLoop(model, c))
+    (k,) = c.gains
+    # q_dot[k+1] = q_dot[k] + 2 u_dot exactly: 1 - 2k, recognised from the integrated Jacobians
+    assert an.lin.exact and an.lin.change < 1e-10 and an.simple == sp.And(k > 0, k < 1)
+
+
+def test_pendulum_paddle_position_law_against_scipy() -> None:
+    model = derive.load(str(PADDLE))
+    (c,) = [c for c in model.controllers if c.name == "rate_and_angle"]
+    loop = ClosedLoop(model, c)
+    an = analyse(loop)
+    assert loop.names == ["q_dot", "u_prev"]
+    bar = float(loop.target[0])
+    f = sp.lambdify(list(c.gains), an.region)
+    for gains in [(0.3, 0.05), (0.5, -0.3), (1.2, 0.05), (0.3, 0.8)]:
+        h = 1e-6
+        fd = np.column_stack(
+            [
+                (
+                    _paddle_map(model, loop.target + h * e, gains, bar)
+                    - _paddle_map(model, loop.target - h * e, gains, bar)
+                )
+                / (2 * h)
+                for e in np.eye(2)
+            ]
+        )
+        jac = np.asarray(an.lin.numeric(*gains), dtype=float)
+        assert jac == pytest.approx(fd, abs=1e-6), gains
+        assert bool(f(*gains)) == (max(abs(np.linalg.eigvals(fd))) < 1), gains
+    # derive's own runs refuse the steps where the paddle would jump through the bob
+    assert run(loop, c.defaults) == "undefined"

@@ -231,6 +231,10 @@ def _parse_one(model: ImpactModel, t: dict[str, Any], where: str, ctx: _Context)
             f"key '{where}.sequence'",
         ) from None
     m = len(seq_raw)
+    # the coordinate solved from the section guard: a law may read it, as its value on the guard (placed
+    # by the previous step's controls)
+    prev_u = {u: real_symbol(f"{u.name}_prev") for u in model.controls}
+    on_guard = {section.eliminate: section.solution.xreplace(prev_u)}
 
     taken: dict[str, str] = {}  # name -> what it is (for clashes)
     for c in model.coordinates:
@@ -317,7 +321,7 @@ def _parse_one(model: ImpactModel, t: dict[str, Any], where: str, ctx: _Context)
             model=ctx.model,
             hint=hint,
             functions=LAW_FUNCTIONS,
-        )
+        ).xreplace(on_guard)
 
     definitions: dict[sp.Symbol, sp.Expr] = {}
     for d, text in defs_raw.items():
@@ -506,7 +510,7 @@ class Linearisation:
         charpoly: det(zI - J(K)) with its coefficients recognised (:func:`tidy_polynomial`).
         factors: its irreducible factors in z over the rationals, monic (each a polynomial in z and the
             gains; a coefficient that was not recognised enters with its binary value, see
-            :meth:`shown` for display).
+            :func:`show` for display).
         deflated: the factors z - 1 removed for the declared conserved quantities.
         dropped: cyclic coordinates dropped (trivial columns), with their multiplier 1.
         change: the largest relative change made in recognising coefficients.
@@ -527,10 +531,6 @@ class Linearisation:
     a: np.ndarray
     b: np.ndarray
     input_names: list[str]
-
-    def shown(self, e: sp.Basic) -> sp.Basic:
-        """An expression of the analysis for display: binary rationals as 10-digit floats, small rationals kept."""
-        return show(e)
 
 
 def show(e: sp.Basic) -> sp.Basic:

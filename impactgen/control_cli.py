@@ -193,6 +193,7 @@ def report(model: ImpactModel, args: argparse.Namespace, say: Callable[[str], An
             say(f"  differences of the closed loop against J at the default gains: {verdict}")
     except ClosedLoopFailure as exc:
         say(f"  differences of the closed loop: not taken ({exc})")
+    say(f"  the generated C: {generated_check(loop)}")
     f_region = sp.lambdify(list(c.gains), an.region, "numpy")
     say("  exact closed-loop runs from a 1e-3 perturbation:")
     agree = total = undefined = 0
@@ -226,6 +227,47 @@ def report(model: ImpactModel, args: argparse.Namespace, say: Callable[[str], An
         f"(spectral radius {an.radius_at_defaults:.6f}" + (" on the level set" if lin.deflated else "") + ")"
     )
     return 0
+
+
+def generated_check(loop: ClosedLoop) -> str:
+    """The generated C's section-map Jacobians (``NAME_GUARD_poincare_jac_x`` and ``_jac_u``) at the target
+    against derive's, which the linearisation uses: a line for the report.  The generated code has
+    single-impact maps of closed-form flights on the default section; other loops say why not."""
+    from derive.poincare import make_section
+    from impactgen.compiled import CompiledUnavailable, library
+
+    c, model = loop.c, loop.model
+    if len(c.sequence) != 1:
+        return (
+            f"not compared: the generated code has single-impact section maps, this step has {len(c.sequence)} impacts"
+        )
+    guard = c.sequence[0]
+    assert loop.pm.section is not None
+    if loop.pm.section.eliminate != make_section(model, guard).eliminate:
+        return f"not compared: the generated map eliminates {make_section(model, guard).eliminate}, the law's section {c.eliminate}"
+    base = f"{model.name}_{guard}_poincare"
+    try:
+        lib = library(model)
+    except CompiledUnavailable as exc:
+        return f"not compared: {exc}"
+    if f"{base}_jac_x" not in lib.functions:
+        return f"not compared: {base} is not generated (the flights are integrated numerically)"
+    x, up = loop._split(loop.target)
+    w, _ = loop.law(loop.target, loop.bar_values(loop.target), c.defaults)
+    res = loop.pm(x, up, w, loop.p, jacobian=True)
+    args = (x, up, w[0][0], w[0][1], loop.p)
+    rx, ru = lib.call(f"{base}_jac_x", *args), lib.call(f"{base}_jac_u", *args) if loop.nu else None
+    if rx.status != 0 or (ru is not None and ru.status != 0):
+        return f"not compared: {base}_jac_x returns {lib.status_name(rx.status)}"
+    assert res.jac_x is not None and res.jac_u_prev is not None
+    d = loop.d
+    mine = [res.jac_x] + ([np.hstack([res.jac_u_prev, res.jac_controls[0]])] if ru is not None else [])
+    theirs = [rx.outputs["J"].reshape(d, d)] + ([ru.outputs["J"].reshape(d, -1)] if ru is not None else [])
+    err = max(
+        float(np.max(np.abs(a - b))) / (1.0 + float(np.max(np.abs(a)))) for a, b in zip(mine, theirs, strict=True)
+    )
+    names = f"{base}_jac_x" + (", _jac_u" if ru is not None else "")
+    return f"{names} at the target {'agree' if err < 1e-9 else 'DISAGREE'} with derive's (relative {'< 1e-9' if err < 1e-9 else f'{err:.1e}'})"
 
 
 #: The seed of the --basin sweep (each size's perturbations are drawn from its point seed).

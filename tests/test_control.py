@@ -33,7 +33,7 @@ from impactgen.cli import main
 
 ROOT = Path(__file__).resolve().parent.parent
 TABLE = ROOT / "tests" / "models" / "ball_controlled_table.toml"
-TABLE_CONTROLLERS = ROOT / "tests" / "models" / "ball_controlled_table_controllers.toml"
+TABLE_CONTROLLERS = ROOT / "tests" / "controllers" / "ball_controlled_table.toml"
 FEEDBACK = ROOT / "examples" / "table_feedback.toml"
 
 
@@ -388,6 +388,10 @@ def test_cli_controller_file_and_gains(capsys: pytest.CaptureFixture[str], tmp_p
     assert main([*args, "--basin", "4", "--work", str(work), "--workers", "1"]) == 0
     out = capsys.readouterr().out
     assert "basin at the default gains (fraction of 4 random perturbations" in out and "0.001: 100%" in out
+    from verify.cbuild import compiler
+
+    if compiler() is not None:  # the generated C's section-map Jacobians against derive's, at the target
+        assert "the generated C: ball_controlled_table_table_poincare_jac_x, _jac_u at the target agree" in out
     assert (work / "controller-basin-pi-0.4-0.1-k4" / "sweep.json").is_file()  # through the sweep engine
     assert main([*args, "--basin", "4", "--work", str(work), "--workers", "1", "--resume"]) == 0
     assert capsys.readouterr().out.count("0.001: 100%") == 1
@@ -479,3 +483,18 @@ def test_pendulum_paddle_position_law_against_scipy() -> None:
         assert bool(f(*gains)) == (max(abs(np.linalg.eigvals(fd))) < 1), gains
     # derive's own runs refuse the steps where the paddle would jump through the bob
     assert run(loop, c.defaults) == "undefined"
+
+
+def test_a_law_may_read_the_eliminated_coordinate() -> None:
+    """y is solved from the section guard (h = u - y): a law reading it reads y = u_prev."""
+    model = derive.loads(
+        GOOD + '[[controllers]]\nname = "p"\ngains = { k = 0.25 }\ntarget = { y_dot = 2 }\n'
+        'impacts = [{ u_dot = "-k*(y_dot - y_dot_bar)*(1 + y)" }]\n'
+    )
+    (c,) = model.controllers
+    (law,) = c.impacts
+    assert sp.Symbol("u_prev", real=True) in next(iter(law.values())).free_symbols
+    loop = ClosedLoop(model, c)
+    assert loop.names == ["y_dot", "u_prev"]  # u_prev enters the state because the law reads it
+    (k,) = c.gains
+    assert analyse(loop).simple == sp.And(k > 0, k < 1)

@@ -78,6 +78,10 @@ NO_REPEAT = "does not repeat with a period"
 
 PLANS: dict[str, Plan] = {
     "wall_point_mass": Plan(why="no periodic orbit: after the wall it falls for ever"),
+    "pendulum_paddle": Plan(
+        why="a pendulum batted by a paddle: its [[controllers]] are analysed and checked against SciPy in "
+        "tests/test_control.py; uncontrolled, the elastic paddle leaves a family of orbits (multiplier 1)"
+    ),
     "disk_wall_rough": Plan(why="no periodic orbit"),
     "disk_wall_smooth": Plan(why="no periodic orbit"),
     "two_masses_walls": Plan(why="e < 1 between the beads; from rest nothing moves"),

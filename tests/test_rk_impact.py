@@ -79,10 +79,12 @@ def _states(model: derive.ImpactModel, lib: CLibrary, count: int) -> list[tuple[
             if lib.call("pendulum_4_floor_h", q, [], p).outputs["h"][0] < -0.05:
                 out.append((np.concatenate([q, v]), np.zeros(0)))
         return out
-    if model.controls:
+    if model.controls:  # the double pendulum's wall at w = 0.6, the batted pendulum's paddle at u = 0.6
         rng = np.random.default_rng(9)
+        n, nu = len(model.coordinates), len(model.controls)
         return [
-            (np.concatenate([rng.uniform(-0.3, 0.3, 2), 2 * rng.normal(size=2)]), np.array([0.6])) for _ in range(count)
+            (np.concatenate([rng.uniform(-0.3, 0.3, n), 2 * rng.normal(size=n)]), np.full(nu, 0.6))
+            for _ in range(3 * count)  # a slow swing may not reach its guard within the flight limit
         ]
     return [(np.concatenate([q, v]), u) for q, v, u in post_impact_starts(model, lib, 40, seed=5)[:count]]
 

@@ -976,8 +976,38 @@ class ControllerAnalysis:
 GAIN_RANGE = 1e6
 
 
+#: Seconds allowed for the symbolic part of one controller's analysis (the characteristic polynomial in the
+#: gains, its factors and the Jury conditions); an overrun is a BudgetExceededError naming the controller.
+ANALYSIS_SECONDS = 120.0
+
+
 def analyse(loop: ClosedLoop) -> ControllerAnalysis:
-    """The region in the gains, the per-gain intervals and the controllability of a closed loop."""
+    """The region in the gains, the per-gain intervals and the controllability of a closed loop.
+
+    Raises:
+        ModelError: a BudgetExceededError after :data:`ANALYSIS_SECONDS` (too many gains or too large a
+            closed-loop state for SymPy), or a DerivationError naming an unexpected failure.
+    """
+    from derive.budget import boundary, derivation_error, step_error
+
+    part = f"controllers '{loop.c.name}'"
+    with boundary(
+        lambda exc: derivation_error(
+            "the controller analysis", exc, model=loop.model.name, part=part, source=loop.c.source
+        ),
+        seconds=ANALYSIS_SECONDS,
+        overrun=lambda sec: step_error(
+            sec,
+            model=loop.model.name,
+            part=part,
+            what=f"the closed loop's region in {len(loop.c.gains)} gains ({loop.dim} states)",
+            source=loop.c.source,
+        ),
+    ):
+        return _analyse(loop)
+
+
+def _analyse(loop: ClosedLoop) -> ControllerAnalysis:
     from derive.stability import gain_intervals, jury_conditions, simplify_region
 
     lin = loop.linearise()

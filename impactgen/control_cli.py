@@ -193,7 +193,10 @@ def report(model: ImpactModel, args: argparse.Namespace, say: Callable[[str], An
             say(f"  differences of the closed loop against J at the default gains: {verdict}")
     except ClosedLoopFailure as exc:
         say(f"  differences of the closed loop: not taken ({exc})")
-    say(f"  the generated C: {generated_check(loop)}")
+    compared = (
+        "not compared (--backend python)" if getattr(args, "backend", "auto") == "python" else generated_check(loop)
+    )
+    say(f"  the generated C: {compared}")
     f_region = sp.lambdify(list(c.gains), an.region, "numpy")
     say("  exact closed-loop runs from a 1e-3 perturbation:")
     agree = total = undefined = 0

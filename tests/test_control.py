@@ -498,3 +498,14 @@ def test_a_law_may_read_the_eliminated_coordinate() -> None:
     assert loop.names == ["y_dot", "u_prev"]  # u_prev enters the state because the law reads it
     (k,) = c.gains
     assert analyse(loop).simple == sp.And(k > 0, k < 1)
+
+
+def test_the_analysis_is_bounded_in_time(monkeypatch: pytest.MonkeyPatch) -> None:
+    import derive.control as control
+    from derive.errors import BudgetExceededError
+
+    model, c = _table_controller("pi")
+    loop = ClosedLoop(model, c)
+    monkeypatch.setattr(control, "ANALYSIS_SECONDS", 1e-4)
+    with pytest.raises(BudgetExceededError, match="controllers 'pi': the closed loop's region in 2 gains"):
+        analyse(loop)

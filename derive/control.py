@@ -1132,7 +1132,7 @@ def energy_of(loop: ClosedLoop) -> tuple[Any, Any]:
     return value, grad
 
 
-def run(loop: ClosedLoop, gains: Sequence[float], perturbation: float = 1e-3, steps: int = 2000, seed: int = 0) -> str:
+def run(loop: ClosedLoop, gains: Sequence[float], perturbation: float = 1e-3, steps: int = 600, seed: int = 0) -> str:
     """The exact closed loop from a perturbed target: "converges" (the deviation falls by 1e4),
     "diverges" (it grows by 1e3, or a step fails), "undefined" (the law moves the guard the state
     starts on through the state, :class:`GuardJump`), or "undecided" after ``steps`` steps.
@@ -1172,7 +1172,7 @@ def run(loop: ClosedLoop, gains: Sequence[float], perturbation: float = 1e-3, st
 
 
 def basin(
-    loop: ClosedLoop, gains: Sequence[float], sizes: Sequence[float], count: int = 20, steps: int = 2000
+    loop: ClosedLoop, gains: Sequence[float], sizes: Sequence[float], count: int = 20, steps: int = 600
 ) -> dict[float, float]:
     """The fraction of ``count`` random perturbations of each relative size from which :func:`run` converges."""
     return {s: sum(run(loop, gains, s, steps, seed) == "converges" for seed in range(count)) / count for s in sizes}

@@ -198,7 +198,9 @@ def report(model: ImpactModel, args: argparse.Namespace, say: Callable[[str], An
     )
     say(f"  the generated C: {compared}")
     f_region = sp.lambdify(list(c.gains), an.region, "numpy")
-    say("  exact closed-loop runs from a 1e-3 perturbation:")
+    say(
+        "  exact closed-loop runs from a 1e-3 perturbation (at most 600 steps; undecided: neither converged nor diverged):"
+    )
     agree = total = undefined = 0
     for k in sample_gains(an):
         inside = bool(f_region(*k))
@@ -236,6 +238,7 @@ def generated_check(loop: ClosedLoop) -> str:
     """The generated C's section-map Jacobians (``NAME_GUARD_poincare_jac_x`` and ``_jac_u``) at the target
     against derive's, which the linearisation uses: a line for the report.  The generated code has
     single-impact maps of closed-form flights on the default section; other loops say why not."""
+    from derive.flight import polynomial_guard_times
     from derive.poincare import make_section
     from impactgen.compiled import CompiledUnavailable, library
 
@@ -249,6 +252,8 @@ def generated_check(loop: ClosedLoop) -> str:
     if loop.pm.section.eliminate != make_section(model, guard).eliminate:
         return f"not compared: the generated map eliminates {make_section(model, guard).eliminate}, the law's section {c.eliminate}"
     base = f"{model.name}_{guard}_poincare"
+    if not polynomial_guard_times(model):  # known before compiling anything
+        return f"not compared: {base} is not generated (the flights are integrated numerically)"
     try:
         lib = library(model)
     except CompiledUnavailable as exc:

@@ -8,7 +8,8 @@ sets the controls w_j = (u_j, u_dot_j) of every impact j of the sequence, as exp
 * the section state x[k] (the names of :attr:`derive.poincare.PoincareMap.state_names`),
 * the section state one step earlier, ``NAME_prev``,
 * the post-impact state (q, q_dot) at impact j of the step that ended at x[k], ``NAME_j``
-  (j = 1 ... m; paper 2's V_n[k-1] is the left edge's ``x_dot_1``, ``y_dot_1``),
+  (j = 1 ... m; paper 2's V_n[k-1] is the left edge's ``x_dot_1``, ``y_dot_1``), and the flight
+  time to impact j, ``tau_j`` (paper 2's phase phi[k] = t[k] - t[k-1] is ``tau_2``),
 * the controls of the previous step's last impact, ``CONTROL_prev`` (the map's u[k]),
 * the controller's own states (integrators, memories) with their update laws,
 * the target, ``NAME_bar``, for every name above and every definition (evaluated at the target),
@@ -18,7 +19,7 @@ with the whitelist grammar of :mod:`derive.expr` plus ``min``, ``max`` and ``sig
 Controls not given are 0 at that impact.
 
 **The closed loop** is P composed with the law on the state X = (x, [x_prev], [u_prev],
-[z_j ...], [s]): the bracketed parts only where the law reads them (u_prev where the law sets a
+[z_j ...], [tau_j ...], [s]): the bracketed parts only where the law reads them (u_prev where the law sets a
 control's position, which places the guard in the next flight).
 
 **Linearisation.**  At the target X_bar (given, or the uncontrolled map's fixed point near a
@@ -255,6 +256,8 @@ def _parse_one(model: ImpactModel, t: dict[str, Any], where: str, ctx: _Context)
     for j in range(1, m + 1):
         for s in [*model.coordinates, *model.velocities]:
             generated[f"{s.name}_{j}"] = f"{s.name} after impact {j}"
+    for j in range(1, m + 1):
+        generated[f"tau_{j}"] = f"the flight time to impact {j}"
     for u in model.controls:
         generated[f"{u.name}_prev"] = f"the previous step's {u.name}"
     for nm, what in generated.items():
@@ -298,7 +301,7 @@ def _parse_one(model: ImpactModel, t: dict[str, Any], where: str, ctx: _Context)
         syms[s.name] = s
     # target names: every state-like name (and, below, every definition) has NAME_bar
     bar_of: dict[sp.Symbol, sp.Symbol] = {}
-    for nm in [*state_names, *[s.name for s in cstates]]:
+    for nm in [*state_names, *[s.name for s in cstates], *generated]:
         bar_of[syms[nm]] = real_symbol(f"{nm}_bar")
     for b in bar_of.values():
         syms[b.name] = b
@@ -306,7 +309,8 @@ def _parse_one(model: ImpactModel, t: dict[str, Any], where: str, ctx: _Context)
     if not isinstance(defs_raw, dict):
         raise ctx.err(SchemaError, "expected a table of name = expression", f"key '{where}.definitions'")
     hint = (
-        "a law may use the section state, NAME_prev, the impact states NAME_1 ..., the controls' CONTROL_prev, "
+        "a law may use the section state, NAME_prev, the impact states NAME_1 ..., the flight times tau_1 ..., "
+        "the controls' CONTROL_prev, "
         "the controller's states and definitions, NAME_bar targets, the gains and the parameters"
     )
 
@@ -571,8 +575,18 @@ class ClosedLoop:
         used: set[sp.Symbol] = set()
         for e in [*w, *c.states.values()]:
             used |= e.free_symbols
-        for b in [s for s in used if s in c.bars]:
-            used |= c.bars[b].free_symbols  # (targets of definitions, for the memory they read)
+        # the targets the law reads, and what their values read (a definition's target is the definition at
+        # the target, so the memory it reads is part of the loop's state)
+        pending = [s for s in used if s in c.bars]
+        bars_used: list[sp.Symbol] = []
+        while pending:
+            b = pending.pop()
+            if b in bars_used:
+                continue
+            bars_used.append(b)
+            more = c.bars[b].free_symbols
+            used |= more
+            pending.extend(s for s in more if s in c.bars)
         self.prev = [sym[f"{nm}_prev"] for nm in pm.state_names]
         self.use_prev = any(s in used for s in self.prev)
         # u_prev: the controls whose position the law sets (they place the guard in the next flight) or reads
@@ -586,6 +600,8 @@ class ClosedLoop:
         zsyms = [*model.coordinates, *model.velocities]
         self.rec = {j: [sym[f"{s.name}_{j}"] for s in zsyms] for j in range(1, m + 1)}
         self.use_rec = [j for j in range(1, m + 1) if any(s in used for s in self.rec[j])]
+        self.tau = {j: sym[f"tau_{j}"] for j in range(1, m + 1)}
+        self.use_tau = [j for j in range(1, m + 1) if self.tau[j] in used]
         # the closed-loop state X
         self.names: list[str] = list(pm.state_names)
         inputs: list[sp.Symbol] = list(self.x_syms)
@@ -598,10 +614,13 @@ class ClosedLoop:
         for j in self.use_rec:
             self.names += [s.name for s in self.rec[j]]
             inputs += self.rec[j]
+        for j in self.use_tau:
+            self.names.append(self.tau[j].name)
+            inputs.append(self.tau[j])
         self.names += [s.name for s in self.s_syms]
         inputs += self.s_syms
         self.inputs = inputs
-        self.bar_syms = list(c.bars)
+        self.bar_syms = [b for b in c.bars if b in bars_used]  # (declaration order)
         self.params = list(model.parameters)
         args = [*inputs, *self.bar_syms, *c.gains, *self.params]
         unknown = sorted(s.name for s in used - set(args))
@@ -692,6 +711,7 @@ class ClosedLoop:
             parts.append(w[-1][0][self.uprev_idx])
         for j in self.use_rec:
             parts.append(res.impact_states[j - 1])
+        parts.append(np.array([res.times[j - 1] for j in self.use_tau]))
         parts.append(s_next)
         return np.concatenate(parts), res
 
@@ -707,7 +727,13 @@ class ClosedLoop:
             x = self._locate(np.array([c.guess[nm] for nm in names]))
         given = c.target or c.guess or {}
         X = np.concatenate([x, x if self.use_prev else [], np.zeros(len(self.uprev_idx))])
-        X = np.concatenate([X, np.zeros(2 * self.n * len(self.use_rec)), [given.get(s.name, 0.0) for s in self.s_syms]])
+        X = np.concatenate(
+            [
+                X,
+                np.zeros(2 * self.n * len(self.use_rec) + len(self.use_tau)),
+                [given.get(s.name, 0.0) for s in self.s_syms],
+            ]
+        )
         gains = list(c.defaults)
         for _ in range(4):  # fill the memory (impact states, u_prev) in: they follow from x and the law
             try:
@@ -858,6 +884,18 @@ class ClosedLoop:
             zx, zup, zws = res.jac_impacts[j - 1]
             map_rows(zx, zup, zws, rows)
             rows += 2 * n
+        for j in self.use_tau:
+            if len(res.jac_times) < j:
+                raise ControllerError(
+                    f"the law reads tau_{j}, but the flight to impact {j} has no time gradient (a closed-form flight "
+                    "whose forces read the controls)",
+                    model=self.model.name,
+                    part=f"controllers '{c.name}'",
+                    source=c.source,
+                )
+            tx, tup, tws = res.jac_times[j - 1]
+            map_rows(tx[None, :], tup[None, :], [tw[None, :] for tw in tws], rows)
+            rows += 1
         at = dict(zip(self.inputs, map(sp.Float, X), strict=True))
         at |= dict(zip(self.bar_syms, map(sp.Float, bars), strict=True))
         at |= dict(zip(self.params, map(sp.Float, self.p), strict=True))

@@ -168,8 +168,9 @@ class FlightResult:
         jac_u: (2n x n_u) d(q, q_dot)(t*)/du, when requested.
         jac_t0: time-dependent models (issue 16 §2), when requested: (2n) d(q, q_dot)(t*)/dt0,
             the effect of the start time t0 (through the forces and the guard's motion).
-        dt_dz, dt_du, dt_dt0: time-dependent models, when requested: the flight time's gradient
-            (implicit function theorem through h(q(t*), u, t0 + t*) = 0).
+        dt_dz, dt_du: when requested, the flight time's gradient in (q0, q_dot0) and u (implicit
+            function theorem through h(q(t*), u, t0 + t*) = 0; None for a closed-form flight whose
+            forces read the controls); dt_dt0: time-dependent models, its derivative in t0.
     """
 
     status: int
@@ -475,6 +476,13 @@ class FlightEvaluator:
             n = self.n
             jac = self._jac[name](*q0, *qd0, *u, *p, t).reshape(2 * n, 2 * n + self.nu)
             res.jac_z, res.jac_u = jac[:, : 2 * n], jac[:, 2 * n :]
+            if not self._flow_u:
+                # the flight time's gradient (ClosedFormFlow.flight_jacobian's dt*/dz0 and dt*/du):
+                # h(q0 + qd0 t + a t^2/2, u) = 0 with rate r = dh(q1) qd1
+                a = self._dh[name](*q1, *u, *p).reshape(-1)
+                r = float(a @ qd1)
+                res.dt_dz = -np.concatenate([a, a * t]) / r
+                res.dt_du = -self._hu[name](*q1, *u, *p).reshape(-1) / r if self.nu else np.zeros(0)
         return res
 
     def _simultaneous(self, res: FlightResult, u: np.ndarray, p: np.ndarray, tol_r: float, t_end: float = 0.0) -> bool:
@@ -539,12 +547,13 @@ class FlightEvaluator:
                 res.jac_u = du + np.outer(f1, dt_du)
         else:
             res.jac_u = np.zeros((2 * n, 0))
+        res.dt_dz, res.dt_du = dt_dz, dt_du
         if self.timed:
             # h(q(t*; t0), u, t0 + t*) = 0: dt*/dt0 = -(h_t + h_z S_t) / rate, dz(t*)/dt0 = S_t + f dt*/dt0.
             s_t = np.zeros(2 * n) if dt0 is None else dt0
             dt_dt0 = -(h_t + float(hz @ s_t)) / rate
             res.jac_t0 = s_t + f1 * dt_dt0
-            res.dt_dz, res.dt_du, res.dt_dt0 = dt_dz, dt_du, dt_dt0
+            res.dt_dt0 = dt_dt0
 
     # numerical ----------------------------------------------------------
     def _numeric(
@@ -700,6 +709,8 @@ class PoincareResult:
             a controller's law may read (:mod:`derive.control`).
         jac_impacts: with the Jacobians, per impact j, (d z_j / d x, d z_j / d u_prev, [d z_j / d w_i
             for every impact i of the step]; zero for i > j).
+        jac_times: with the Jacobians, per impact j, the same for the flight time to impact j
+            (:attr:`times`), each a vector; missing where the flight has no time gradient.
     """
 
     status: int
@@ -712,6 +723,7 @@ class PoincareResult:
     jac_controls: list[np.ndarray] = field(default_factory=list)
     impact_states: list[np.ndarray] = field(default_factory=list)
     jac_impacts: list[tuple[np.ndarray, np.ndarray, list[np.ndarray]]] = field(default_factory=list)
+    jac_times: list[tuple[np.ndarray, np.ndarray, list[np.ndarray]]] = field(default_factory=list)
 
 
 class PoincareMap:
@@ -1025,6 +1037,17 @@ class PoincareMap:
             out.times.append(fl.t)
             if jacobian:
                 assert fl.jac_z is not None and fl.jac_u is not None
+                if fl.dt_dz is not None and fl.dt_du is not None:
+                    # t_j = t*(z_start, u_j): through the start state's Jacobians, and u_j's own column
+                    g_start = np.concatenate([fl.dt_dz, [fl.dt_dt0 or 0.0] if self.timed else []])
+                    own = np.concatenate([fl.dt_du, np.zeros(nu)])
+                    out.jac_times.append(
+                        (
+                            g_start @ dz_dx,
+                            g_start @ dz_dup,
+                            [g_start @ mat for mat in dz_dw] + [own] + [np.zeros(2 * nu)] * (steps - len(dz_dw) - 1),
+                        )
+                    )
                 tt = (t_hit,) if self.timed else ()
                 rj = reset.jacobian(*fl.q, *fl.qd, *uv, *udv, *tt, *pv).reshape(n, 2 * n + 2 * nu + len(tt))
                 # The flight on (z, t): [[dz1/dz0, dz1/dt0], [dt1/dz0, 1 + dt*/dt0]], and its u-columns.

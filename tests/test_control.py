@@ -509,3 +509,67 @@ def test_the_analysis_is_bounded_in_time(monkeypatch: pytest.MonkeyPatch) -> Non
     monkeypatch.setattr(control, "ANALYSIS_SECONDS", 1e-4)
     with pytest.raises(BudgetExceededError, match="controllers 'pi': the closed loop's region in 2 gains"):
         analyse(loop)
+
+
+def test_pi_law_13_with_the_phase_read_as_a_flight_time() -> None:
+    """phi[k] = t[k] - t[k-1] read directly as the second flight's time tau_2 (its Jacobian through the
+    impact time) gives the region that eq. (10)'s reading gives."""
+    text = (ROOT / "derive" / "models" / "wedge_billiard.toml").read_text(encoding="utf-8")
+    text += """
+[[controllers]]
+name = "pi_times"
+sequence = ["left", "right"]
+eliminate = "x"
+gains = { k_P = 0.5, k_I = 0.1 }
+target = { y = 0.9375, x_dot = -0.75, y_dot = 1.25 }
+[controllers.definitions]
+V_n = "(y_dot*sin(theta) - x_dot*cos(theta))/sin(theta)"
+V_n_left = "-(x_dot_1*cos(theta) + y_dot_1*sin(theta))/sin(theta)"
+R = "y/cos(theta)**2"
+[[controllers.impacts]]
+mu_l_dot = "-(k_P/R_bar)*(V_n_left - V_n_left_bar)"
+[[controllers.impacts]]
+mu_r_dot = "(k_P/R_bar)*(V_n - V_n_bar) + (g*k_I/R_bar)*(tau_2 - tau_2_bar)"
+"""
+    model = derive.loads(text)
+    c = next(c for c in model.controllers if c.name == "pi_times")
+    loop = ClosedLoop(model, c)
+    assert "tau_2" in loop.names
+    assert loop.target[loop.names.index("tau_2")] == pytest.approx(1.5)  # phi_bar = 1.5 on this orbit
+    an = analyse(loop)
+    kp, ki = c.gains
+    assert an.simple == sp.And(ki > 0, kp < 1, ki < kp / 2)
+    jd = np.asarray(an.lin.numeric(*c.defaults), dtype=float)
+    fd, one_sided = loop.numeric_jacobian(c.defaults)
+    assert not one_sided and np.max(np.abs(fd - jd)) < 1e-6
+
+
+def test_flight_time_jacobians_against_central_differences() -> None:
+    from derive.poincare import PoincareMap
+
+    cases = [
+        ("wedge_billiard", ["left", "right"], [0.9375, -0.75, 1.25], 2),
+        (str(FEEDBACK), ["table"], [0.981, 0.0325], 1),  # time-dependent guard, numerical flight
+        (str(PADDLE), ["paddle"], [-2.0], 1),  # numerical flight
+    ]
+    for spec, seq, x0, nu in cases:
+        pm = PoincareMap(derive.load(spec), seq)
+        x = np.array(x0)
+        up = np.zeros(nu)
+        w = [(np.zeros(nu), np.full(nu, 0.02)) for _ in seq]
+        res = pm(x, up, w, jacobian=True)
+        assert res.status == 0 and len(res.jac_times) == len(seq), spec
+        h = 1e-6
+        for i in range(x.size):
+            e = np.eye(x.size)[i] * h
+            fd = (np.array(pm(x + e, up, w).times) - np.array(pm(x - e, up, w).times)) / (2 * h)
+            assert [jt[0][i] for jt in res.jac_times] == pytest.approx(fd, abs=1e-7), spec
+        for j in range(len(seq)):  # the control rates of each impact (they move the later flights)
+            for k in range(nu):
+                sides = []
+                for sgn in (1.0, -1.0):
+                    wk = [(a.copy(), b.copy()) for a, b in w]
+                    wk[j][1][k] += sgn * h
+                    sides.append(np.array(pm(x, up, wk).times))
+                fd = (sides[0] - sides[1]) / (2 * h)
+                assert [jt[2][j][nu + k] for jt in res.jac_times] == pytest.approx(fd, abs=1e-7), spec

@@ -46,7 +46,6 @@ closed-loop runs of the exact map at gains inside and outside the region.
 
 from __future__ import annotations
 
-import itertools
 import math
 import re
 from collections.abc import Mapping, Sequence
@@ -513,8 +512,7 @@ class Linearisation:
         numeric: K -> J(K) as a float array (for grids and cross-checks).
         charpoly: det(zI - J(K)) with its coefficients recognised (:func:`tidy_polynomial`).
         factors: its irreducible factors in z over the rationals, monic (each a polynomial in z and the
-            gains; a coefficient that was not recognised enters with its binary value, see
-            :func:`show` for display).
+            gains; a coefficient that was not recognised enters with its binary value).
         deflated: the factors z - 1 removed for the declared conserved quantities.
         dropped: cyclic coordinates dropped (trivial columns), with their multiplier 1.
         change: the largest relative change made in recognising coefficients.
@@ -535,12 +533,6 @@ class Linearisation:
     a: np.ndarray
     b: np.ndarray
     input_names: list[str]
-
-
-def show(e: sp.Basic) -> sp.Basic:
-    """Rationals with large denominators (the binary values of floats) as 10-digit floats."""
-    big = {r: sp.Float(float(r), 10) for r in e.atoms(sp.Rational) if r.q > RATIONAL_DENOMINATOR}
-    return e.xreplace(big) if big else e
 
 
 class ClosedLoop:
@@ -1046,7 +1038,7 @@ def analyse(loop: ClosedLoop) -> ControllerAnalysis:
 
 
 def _analyse(loop: ClosedLoop) -> ControllerAnalysis:
-    from derive.stability import gain_intervals, jury_conditions, simplify_region
+    from derive.stability import gain_intervals, jury_conditions, simplify_region, spectral_radius
 
     lin = loop.linearise()
     z = sp.Symbol("z")
@@ -1087,7 +1079,7 @@ def _analyse(loop: ClosedLoop) -> ControllerAnalysis:
     sv = np.linalg.svd(ctrb, compute_uv=False) if ctrb.size else np.zeros(0)
     rank = int(np.sum(sv > 1e-9 * max(1.0, float(sv[0]) if sv.size else 1.0)))
     jd = np.asarray(lin.numeric(*loop.c.defaults), dtype=float)
-    rho = _radius(jd, lin.deflated)
+    rho = spectral_radius(jd, lin.deflated)
     f_region = sp.lambdify(gains, region, "numpy")
     return ControllerAnalysis(
         loop, lin, conds, region, simple, intervals, rank, sv, bool(f_region(*loop.c.defaults)), rho
@@ -1118,15 +1110,6 @@ def _drop_residue(rel: sp.Basic, gains: Sequence[sp.Symbol]) -> sp.Basic:
     return sp.Gt(kept, 0) if isinstance(rel, sp.StrictGreaterThan) else sp.Lt(kept, 0)
 
 
-def _radius(j: np.ndarray, deflated: int) -> float:
-    """Spectral radius of ``j`` with ``deflated`` multipliers nearest 1 left out."""
-    ev = np.linalg.eigvals(j) if j.size else np.zeros(0)
-    for _ in range(deflated):
-        if ev.size:
-            ev = np.delete(ev, int(np.argmin(np.abs(ev - 1.0))))
-    return float(np.max(np.abs(ev))) if ev.size else 0.0
-
-
 def grid_check(an: ControllerAnalysis, points: int = 41) -> tuple[int, int, list[np.ndarray]]:
     """Eigenvalue moduli of the numeric J on a grid of the gains against the region:
     (points checked, disagreements, the grid).  Points within 1e-6 of radius 1 are skipped."""
@@ -1137,37 +1120,18 @@ def grid_check(an: ControllerAnalysis, points: int = 41) -> tuple[int, int, list
         lo, hi = min([0.0, dflt, *ends]), max([0.0, dflt, *ends])
         pad = 0.25 * (hi - lo) + 0.1 * max(1.0, abs(dflt))
         grids.append(np.linspace(lo - pad, hi + pad, per))
-    f_region = sp.lambdify(list(an.loop.c.gains), an.region, "numpy")
-    checked = bad = 0
-    for point in itertools.product(*grids):
-        rho = _radius(np.asarray(an.lin.numeric(*point), dtype=float), an.lin.deflated)
-        if abs(rho - 1.0) < 1e-6:
-            continue
-        checked += 1
-        if bool(f_region(*point)) != (rho < 1.0):
-            bad += 1
+    from derive.stability import check_region
+
+    checked, bad = check_region(an.lin.jacobian, an.region, list(an.loop.c.gains), grids, deflated=an.lin.deflated)
     return checked, bad, grids
 
 
 def energy_of(loop: ClosedLoop) -> tuple[Any, Any]:
     """The model's energy as a function of the section state (and its gradient), at the target's u_prev."""
-    model = loop.model
-    syms = [*model.coordinates, *model.velocities]
-    e = model.mechanics.energy.xreplace(dict(zip(model.parameters, map(sp.Float, loop.p), strict=True)))
-    f_e = sp.lambdify(syms, e, "numpy")
-    f_g = sp.lambdify(syms, [sp.diff(e, s) for s in syms], "numpy")
+    from derive.orbits import section_energy
+
     _, up = loop._split(loop.target)
-    pm = loop.pm
-
-    def value(x: np.ndarray) -> float:
-        return float(f_e(*pm.lift(x, up, loop.p)[: 2 * loop.n]))
-
-    def grad(x: np.ndarray) -> np.ndarray:
-        z = pm.lift(x, up, loop.p)[: 2 * loop.n]
-        dz = pm.lift_jacobian(x, up, loop.p)[: 2 * loop.n]
-        return (np.asarray(f_g(*z), dtype=float).reshape(1, -1) @ dz)[0]
-
-    return value, grad
+    return section_energy(loop.model, loop.pm, loop.p, up)
 
 
 def run(loop: ClosedLoop, gains: Sequence[float], perturbation: float = 1e-3, steps: int = 600, seed: int = 0) -> str:
@@ -1207,10 +1171,3 @@ def run(loop: ClosedLoop, gains: Sequence[float], perturbation: float = 1e-3, st
         if dev < 1e-4 * dev0:
             return "converges"
     return "undecided"
-
-
-def basin(
-    loop: ClosedLoop, gains: Sequence[float], sizes: Sequence[float], count: int = 20, steps: int = 600
-) -> dict[float, float]:
-    """The fraction of ``count`` random perturbations of each relative size from which :func:`run` converges."""
-    return {s: sum(run(loop, gains, s, steps, seed) == "converges" for seed in range(count)) / count for s in sizes}

@@ -671,21 +671,13 @@ def poincare_step(
             raise MapFailure(res.message or f"status {res.status}")
         return res.x[keep]
 
-    syms = [*model.coordinates, *model.velocities]
-    e_expr = model.mechanics.energy.xreplace(
-        model.defaults if parameters is None else dict(zip(model.parameters, p, strict=True))
-    )
-    grad = [sp.diff(e_expr, s) for s in syms]
-    f_e = sp.lambdify(syms, e_expr, "numpy")
-    f_g = sp.lambdify(syms, grad, "numpy")
+    f_e, f_g = section_energy(model, pm, p, zero)
 
     def e_val(x: np.ndarray) -> float:
-        return float(f_e(*pm.lift(full(x), zero, p)))
+        return f_e(full(x))
 
     def e_grad(x: np.ndarray) -> np.ndarray:
-        z = pm.lift(full(x), zero, p)
-        dz = pm.lift_jacobian(full(x), zero, p)
-        return (np.asarray(f_g(*z), dtype=float).reshape(1, -1) @ dz)[0, keep]
+        return f_g(full(x))[keep]
 
     return ReducedPoincare(
         step,
@@ -700,6 +692,28 @@ def poincare_step(
         EPS if pm.flight.closed else integrate.RTOL,
         value,
     )
+
+
+def section_energy(
+    model: ImpactModel, pm: PoincareMap, p: np.ndarray, u_prev: np.ndarray
+) -> tuple[Callable[[np.ndarray], float], Callable[[np.ndarray], np.ndarray]]:
+    """The energy E = T + V at the parameters ``p`` as a function of ``pm``'s section state (lifted with
+    ``u_prev``), and its gradient there."""
+    syms = [*model.coordinates, *model.velocities]
+    n2 = len(syms)
+    e_expr = model.mechanics.energy.xreplace(dict(zip(model.parameters, p, strict=True)))
+    f_e = sp.lambdify(syms, e_expr, "numpy")
+    f_g = sp.lambdify(syms, [sp.diff(e_expr, s) for s in syms], "numpy")
+
+    def value(x: np.ndarray) -> float:
+        return float(f_e(*pm.lift(x, u_prev, p)[:n2]))
+
+    def grad(x: np.ndarray) -> np.ndarray:
+        z = pm.lift(x, u_prev, p)[:n2]
+        dz = pm.lift_jacobian(x, u_prev, p)[:n2]
+        return (np.asarray(f_g(*z), dtype=float).reshape(1, -1) @ dz)[0]
+
+    return value, grad
 
 
 def conserved_along(q: ConservedQuantity, trajectory: Trajectory, rtol: float = 1e-7) -> tuple[bool, float]:

@@ -85,6 +85,7 @@ __all__ = [
     "settle_index",
     "simplify_region",
     "simulate",
+    "spectral_radius",
     "stability_region",
 ]
 
@@ -161,24 +162,35 @@ def stability_region(a: sp.MatrixBase, z: sp.Symbol | None = None) -> Region:
     return Region(cond, sp.sstr(cond), cp.as_expr(), eig)
 
 
+def spectral_radius(a: np.ndarray, deflated: int = 0) -> float:
+    """Spectral radius of ``a`` with the ``deflated`` eigenvalues nearest 1 left out (the multipliers of
+    conserved quantities, which a region judged on their level set does not count)."""
+    ev = np.linalg.eigvals(a) if a.size else np.zeros(0)
+    for _ in range(deflated):
+        if ev.size:
+            ev = np.delete(ev, int(np.argmin(np.abs(ev - 1.0))))
+    return float(np.max(np.abs(ev))) if ev.size else 0.0
+
+
 def check_region(
     a: sp.MatrixBase,
     region: sp.Basic,
     gains: Sequence[sp.Symbol],
     grid: Sequence[np.ndarray],
     fixed: dict[sp.Symbol, float] | None = None,
+    deflated: int = 0,
 ) -> tuple[int, int]:
     """Compare the region with eigenvalue moduli on a grid: (points checked, disagreements).
 
     Points within 1e-6 of the region's boundary (spectral radius within 1e-6 of 1)
-    are skipped.
+    are skipped; ``deflated``: as for :func:`spectral_radius`.
     """
     fixed = fixed or {}
     fa = sp.lambdify(list(gains), sp.Matrix(a).xreplace(fixed), "numpy")
     fr = sp.lambdify(list(gains), region.xreplace(fixed) if isinstance(region, sp.Basic) else region, "numpy")
     checked = bad = 0
     for point in itertools.product(*grid):
-        rho = float(np.max(np.abs(np.linalg.eigvals(np.asarray(fa(*point), dtype=float)))))
+        rho = spectral_radius(np.asarray(fa(*point), dtype=float), deflated)
         if abs(rho - 1.0) < 1e-6:
             continue
         checked += 1

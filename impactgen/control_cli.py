@@ -295,15 +295,16 @@ def basin_task(point: dict[str, Any], seed: int) -> dict[str, Any]:
     """A sweep task (:mod:`impactgen.sweep`): from how many of ``point["perturbations"]`` random perturbations
     of relative size ``point["size"]`` the closed loop of controller ``point["controller"]`` of model
     ``point["model"]`` (or of the file ``point["controllers"]``) converges at ``point["gains"]``.  The
-    perturbations are :func:`derive.control.run`'s, seeded by the integers numpy draws from ``seed``."""
+    perturbations are :func:`derive.control.run`'s, seeded by :func:`impactgen.sweep.perturbation_seeds`."""
     import warnings
+
+    from impactgen.sweep import perturbation_seeds
 
     loop = _loop(point["model"], point.get("controllers"), point["controller"])
     count, size = int(point["perturbations"]), float(point["size"])
-    seeds = np.random.default_rng(seed).integers(0, 2**63 - 1, size=count, dtype=np.int64)
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore", RuntimeWarning)
-        converged = sum(run(loop, point["gains"], size, seed=int(s)) == "converges" for s in seeds)
+        converged = sum(run(loop, point["gains"], size, seed=s) == "converges" for s in perturbation_seeds(seed, count))
     return {"size": size, "perturbations": count, "converged": int(converged), "fraction": converged / count}
 
 
@@ -336,9 +337,9 @@ def basin_sweep(args: argparse.Namespace, c: Controller, gains: list[float]) -> 
 def _run_at(loop: ClosedLoop, c: Controller, gains: list[float], say: Callable[[str], Any]) -> int:
     an = analyse(loop)
     inside = bool(sp.lambdify(list(c.gains), an.region, "numpy")(*gains))
-    from derive.control import _radius
+    from derive.stability import spectral_radius
 
-    rho = _radius(np.asarray(an.lin.numeric(*gains), dtype=float), an.lin.deflated)
+    rho = spectral_radius(np.asarray(an.lin.numeric(*gains), dtype=float), an.lin.deflated)
     res = run(loop, gains)
     say(
         f"  {_gains_text(c, gains)}: {'inside' if inside else 'outside'} the region (spectral radius {rho:.6f}); "

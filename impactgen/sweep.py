@@ -127,6 +127,13 @@ def point_seed(seed: int, index: int) -> int:
     return int(np.random.SeedSequence(seed, spawn_key=(index,)).generate_state(1, np.uint64)[0])
 
 
+def perturbation_seeds(seed: int, count: int) -> list[int]:
+    """The seeds of ``count`` random perturbations drawn for a sweep point seeded ``seed``:
+    ``numpy.random.default_rng(seed).integers(0, 2**63 - 1, size=count)``, in order."""
+    rng = np.random.default_rng(seed)
+    return [int(s) for s in rng.integers(0, 2**63 - 1, size=count, dtype=np.int64)]
+
+
 def task_name(task: Callable[..., Any]) -> str:
     """``module:qualname`` of a module-level task (what sweep.json records)."""
     module = getattr(task, "__module__", None)

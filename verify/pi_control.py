@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from impactgen.sweep import perturbation_seeds
 from verify import wedge_sim
 
 TH = np.pi / 4
@@ -112,13 +113,6 @@ def basin(
         size: sum(simulate(k_p, k_i, orbit, size, seed=s) == "converges" for s in range(seeds)) / seeds
         for size in sizes
     }
-
-
-def perturbation_seeds(seed: int, count: int) -> list[int]:
-    """The ``simulate`` seeds of ``count`` perturbations drawn for a sweep point seeded ``seed``:
-    ``numpy.random.default_rng(seed).integers(0, 2**63 - 1, size=count)``, in order."""
-    rng = np.random.default_rng(seed)
-    return [int(s) for s in rng.integers(0, 2**63 - 1, size=count, dtype=np.int64)]
 
 
 def in_derived_region(k_p: float, k_i: float) -> bool:

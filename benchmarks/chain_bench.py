@@ -47,7 +47,7 @@ from derive.mechanics import natural_split  # noqa: E402
 from derive.size import dag_ops  # noqa: E402
 from derive.zoo import chain_wall_toml  # noqa: E402
 from impactgen import codegen  # noqa: E402
-from verify.cbuild import build  # noqa: E402
+from impactgen.runtime.cbuild import build  # noqa: E402
 from verify.reference import sample_impacts  # noqa: E402
 
 HEADING = "## n-link chain against a wall (issue 15)"

@@ -333,7 +333,7 @@ def valid_inputs(name: str, mdir: Path, tmp: Path, count: int = 256) -> dict[str
     from derive.evaluate import ResetEvaluator
     from derive.impact import derive_reset
     from derive.poincare import PoincareMap
-    from verify.cbuild import CLibrary, build
+    from impactgen.runtime.cbuild import CLibrary, build
     from verify.reference import sample_impacts
 
     model = derive.load_builtin(name)
@@ -448,7 +448,7 @@ def main() -> int:
         rows = per_function(tmp)
     ns = {k: 1e9 * res[k] / N_STATES for k in ("generated", "handwritten", "casadi_naive")}
     lines = [
-        "## Generated C (impactgen.codegen)",
+        "## Generated C (impactgen.runtime.codegen)",
         "",
         "Command: `make bench` (runs `python benchmarks/codegen_bench.py`).",
         f"Machine: {machine()}; compiler `cc` ({platform.machine()}), flags `{' '.join(FLAGS)}` for every implementation.",
@@ -524,7 +524,7 @@ def main() -> int:
                 f"| {r['model']} | `{r['function']}` | {r['ops']} | {float(r['ns']):.1f} | {float(r['ok']):.2f} |"
             )
     section = "\n".join(lines) + "\n"
-    write_section(ROOT / "docs" / "benchmarks.md", "## Generated C (impactgen.codegen)", section)
+    write_section(ROOT / "docs" / "benchmarks.md", "## Generated C (impactgen.runtime.codegen)", section)
     print(section)
     return 0
 

@@ -1,10 +1,10 @@
 """Baseline for paper 1's controllability sweep (§V.A, Table 1, Figs. 3-4): NumPy + SciPy only.
 
 What a user would write without impactgen: the disk simulation of
-:mod:`verify.disk_sim` (closed-form flights, the hand-derived rolling law of §V) as a
+:mod:`verify.paper1.disk_sim` (closed-form flights, the hand-derived rolling law of §V) as a
 plain Python residual, solved one (θ_target, T) problem at a time with
 ``scipy.optimize.least_squares(method="trf", jac="2-point")`` from the same 10
-random starts (:func:`verify.disk_sim.starts`) the generated-code sweep uses,
+random starts (:func:`verify.paper1.disk_sim.starts`) the generated-code sweep uses,
 stopping at the first start that solves the point.
 
 Run ``python benchmarks/controllability_baseline.py`` for a small grid and points/s.
@@ -25,7 +25,7 @@ from scipy.optimize import least_squares
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
-from verify.disk_sim import (  # noqa: E402
+from verify.paper1.disk_sim import (  # noqa: E402
     A_WEIGHTS,
     DEFAULT_PARAMS,
     TOLERANCE,

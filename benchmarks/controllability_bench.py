@@ -7,7 +7,7 @@ section of docs/benchmarks.md):
    sweep engine on 2 local worker processes, wall time of the whole sweep (workers' start-up,
    imports and library loading included), no re-simulation check.
 2. impactgen against the baseline a user would write (:mod:`controllability_baseline`: the NumPy
-   simulation of :mod:`verify.disk_sim` with SciPy's ``least_squares``, 2-point finite-difference
+   simulation of :mod:`verify.paper1.disk_sim` with SciPy's ``least_squares``, 2-point finite-difference
    Jacobians, one problem at a time) on the same subset of grid points and the same starts, the
    least bounce count 0..5 of each point; both answers re-simulated by ``disk_sim.simulate_ode``.
 3. The bounce chain composed in C against the same chain composed in NumPy (1,000 problems,
@@ -35,10 +35,10 @@ sys.path.insert(0, str(ROOT))
 from controllability_baseline import baseline_solve  # noqa: E402
 from reset_size import machine, write_section  # noqa: E402
 
-from impactgen.reproduce import fig3_executor, fig3_sweep  # noqa: E402
-from impactgen.sweep import DaskExecutor, InProcessExecutor, ProcessExecutor, point_seed, run_sweep  # noqa: E402
+from impactgen.analysis.sweep import DaskExecutor, InProcessExecutor, ProcessExecutor, point_seed, run_sweep  # noqa: E402
 from verify import controllability as ctl  # noqa: E402
 from verify import disk_sim  # noqa: E402
+from verify.reproduce import fig3_executor, fig3_sweep  # noqa: E402
 
 HEADING = "## Controllability map (paper 1 Figs. 3-4)"
 
@@ -135,8 +135,8 @@ def scaling(coarse_chunk: int) -> list[tuple[str, int, float, int]]:
 
 def composition(rows: int = 1000, repeats: int = 20) -> list[tuple[int, float, float]]:
     """Milliseconds per evaluation of r(z) and dr/dz for ``rows`` problems with n = 1..5 bounces:
-    the compiled chain (:func:`verify.controllability.evaluate`) against the same chain composed in
-    NumPy around the batch ``_poincare_step`` (:func:`verify.controllability.evaluate_numpy`)."""
+    the compiled chain (:func:`verify.paper1.controllability.evaluate`) against the same chain composed in
+    NumPy around the batch ``_poincare_step`` (:func:`verify.paper1.controllability.evaluate_numpy`)."""
     ctl.warm()
     rng = np.random.default_rng(0)
     out = []
@@ -196,7 +196,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "",
         "Paper 1's controllability map at Table 1's resolution (θ_f: 100 values in [0, 2π], T: 40 values in "
         "[0.1, 1.5]; 10 starts per point and bounce count; 0-5 bounces; reading apex-quartic; "
-        "`verify.controllability`). The solver is `impactgen.lockstep.lockstep_lm`, a bounded Levenberg-Marquardt "
+        "`verify.paper1.controllability`). The solver is `impactgen.runtime.lockstep.lockstep_lm`, a bounded Levenberg-Marquardt "
         "run in lockstep over all (point, start) problems of a chunk. Its residuals and Jacobians come from the "
         "compiled bounce chain (`templates/c/apex_chain.c.jinja`, one C call per iteration for all problems): the "
         "generated fused return-map step `bouncing_disk_table_poincare_step` (map, `jac_x`, `jac_u`, return time "
@@ -207,7 +207,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "per bounce, which is what made it slow (next table).",
         "",
         "Composing the chain, milliseconds per evaluation of r(z) and dr/dz for 1,000 problems (random starts, "
-        "apex reading): compiled (`verify.controllability.evaluate`) against the same chain composed in NumPy "
+        "apex reading): compiled (`verify.paper1.controllability.evaluate`) against the same chain composed in NumPy "
         "around the batch step (`evaluate_numpy`, reverse-mode local Jacobians); both agree to 1e-12 "
         "(`tests/test_controllability.py`).",
         "",
@@ -222,13 +222,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         "",
         f"Issue 14's target, the full grid in at most 10 s on 2 cores: {'met' if t_full <= 10 else 'not met'} in "
         "this run. The local workers are forked after the parent has derived the disk's stages and loaded the "
-        "libraries (`impactgen.reproduce.fig3_executor`); the wall time includes that.",
+        "libraries (`verify.reproduce.fig3_executor`); the wall time includes that.",
         "",
         f"Side by side on the same {sbs['points']} grid points (spread evenly over the grid) and the same starts, "
         "one process each (libraries loaded before the clock starts; impactgen's time is the median of 5 identical "
         "runs, the baseline's is one run): impactgen's lockstep LM on the compiled chain "
         "against the baseline a user would write "
-        "(`benchmarks/controllability_baseline.py`: the NumPy simulation of `verify/disk_sim.py` with SciPy's "
+        "(`benchmarks/controllability_baseline.py`: the NumPy simulation of `verify/paper1/disk_sim.py` with SciPy's "
         "`least_squares`, `method='trf'`, 2-point finite differences, one problem at a time, the first solving "
         "start ending a point).",
         "",

@@ -12,7 +12,7 @@ at (0.3, 1.0) (the Fig. 5 run), per map step:
 * ``compiled, one call``: ``simulate(rc, ...)`` (``_poincare_n``, the whole run in one call);
 * ``C loop``: a C program calling ``_poincare`` in a loop (the floor).
 
-The compiled library comes from impactgen.compiled (cached by model hash).  Writes the
+The compiled library comes from impactgen.runtime.compiled (cached by model hash).  Writes the
 "Python API over map steps" section of docs/benchmarks.md.
 """
 
@@ -169,7 +169,7 @@ def main() -> int:
         lines.append(f"| {label} | {t * 1e6:.3f} | {steps:,} | {t / c_loop:.1f} |")
     lines += [
         "",
-        "`impactgen.compiled.poincare_step(model)` (compiled by default when a C compiler is present) "
+        "`impactgen.runtime.compiled.poincare_step(model)` (compiled by default when a C compiler is present) "
         "gives `rc`; `derive.orbits.simulate(rc, x0, n)` takes the one-call path.",
         "",
     ]

@@ -3,8 +3,8 @@
 Measured side by side in one run, from the same release state (disk_on_parabola, (0.3, 1.0)):
 
 * ``python``: derive.stability.poincare_step, the symbolic map and IFT Jacobian, lambdified;
-* ``c``: the same map generated as C (impactgen.codegen), compiled at -O2, called through ctypes
-  (verify.cbuild.poincare_step: signatures and buffers set up once);
+* ``c``: the same map generated as C (impactgen.runtime.codegen), compiled at -O2, called through ctypes
+  (impactgen.runtime.cbuild.poincare_step: signatures and buffers set up once);
 * ``scipy-raw``: what one would write without impactgen: SciPy ``solve_ivp`` with event
   location (rtol = atol = 1e-12) and the generic impulse solve of verify.reference per bounce,
   no Jacobian (so it cannot run Newton; it is timed per map step only).
@@ -37,8 +37,8 @@ from derive.stability import (  # noqa: E402
     simulate,
 )
 from impactgen import codegen  # noqa: E402
-from verify.cbuild import CLibrary, build  # noqa: E402
-from verify.cbuild import poincare_step as c_step  # noqa: E402
+from impactgen.runtime.cbuild import CLibrary, build  # noqa: E402
+from impactgen.runtime.cbuild import poincare_step as c_step  # noqa: E402
 from verify.reference import raw_bounce  # noqa: E402
 
 STEPS = 3000

@@ -15,7 +15,7 @@ one process (each timed run a fork of it, see Timing):
    from impactgen's M and V: SymPy through :class:`derive.mechanics.Mechanics` (the code path of
    every model), SymEngine with its ``DenseMatrix.jacobian`` and ``diff``;
 3. ``cse``: common-subexpression elimination of [M entries, F entries, q_dot^+ of the wall reset
-   (:func:`derive.impact.derive_reset`)], what the C printer CSEs (``impactgen.codegen.cse_block``:
+   (:func:`derive.impact.derive_reset`)], what the C printer CSEs (``impactgen.runtime.codegen.cse_block``:
    ``sympy.cse(..., order="none")``) against ``symengine.cse``;
 4. ``jacobian``: d q_dot^+ / d(q_dot^-, q) as expressions: ``sympy.Matrix.jacobian`` (tree-walking;
    only for small n) against SymEngine's ``diff``, which memoizes on the expression DAG;
@@ -284,7 +284,7 @@ def symengine_forcing(
 
 
 def sympy_cse(exprs: Sequence[sp.Expr]) -> Code:
-    """SymPy's CSE as impactgen.codegen.cse_block calls it."""
+    """SymPy's CSE as impactgen.runtime.codegen.cse_block calls it."""
     reps, reduced = sp.cse(list(exprs), symbols=sp.numbered_symbols("x"), order="none")
     return list(reps), list(reduced)
 

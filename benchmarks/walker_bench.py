@@ -5,10 +5,10 @@ Jacobian, measured side by side in one run:
 
 * ``python``: derive.orbits.poincare_step (the Python map: DOP853 in NumPy with the variational
   equations, the guard condition, the extended law and the position map);
-* ``compiled``: impactgen.compiled.compiled_section (the generated C impact map NAME_impact_jac,
+* ``compiled``: impactgen.runtime.compiled.compiled_section (the generated C impact map NAME_impact_jac,
   returned to the relabelled section).
 
-The compiled library comes from impactgen.compiled (cached by model hash).  Writes the "Walkers:
+The compiled library comes from impactgen.runtime.compiled (cached by model hash).  Writes the "Walkers:
 compiled against Python map steps" section of docs/benchmarks.md.
 """
 
@@ -58,7 +58,7 @@ def main() -> int:
         "`python benchmarks/walker_bench.py` (`make bench`): one step of the walker's Poincaré map with its "
         "Jacobian (the section on the heel-strike guard: the guard condition, the extended law and the position "
         "map), the Python map (derive.orbits.poincare_step) against the generated C impact map returned to the "
-        "relabelled section (impactgen.compiled.compiled_section), best of 5 and of 200 calls, measured in the "
+        "relabelled section (impactgen.runtime.compiled.compiled_section), best of 5 and of 200 calls, measured in the "
         "same run.",
         "",
         f"Machine: {machine()}.",

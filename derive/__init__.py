@@ -16,8 +16,9 @@ Public API:
 from __future__ import annotations
 
 from derive.errors import ModelError
-from derive.loader import builtin_names, load, load_builtin, loads
+from derive.loader import load, load_builtin, loads
 from derive.model import Guard, ImpactModel, ResolvedGuard, Symmetry
+from derive.schema import builtin_names
 
 __all__ = [
     "Guard",

@@ -251,7 +251,7 @@ def simulate(
     ``contact_mode`` maps a guard's name to the contact integrator to use (an object with a
     ``t_max`` attribute, called as ``mode(q, q_dot, u, p, t0=t)`` and returning a
     :class:`ContactResult`): :class:`ContactMode` by default, or the generated C's
-    (:func:`impactgen.compiled.contact_mode`). ``max_liftoffs``: end the run at that many lift-offs
+    (:func:`impactgen.runtime.compiled.contact_mode`). ``max_liftoffs``: end the run at that many lift-offs
     (the return map of :func:`contact_orbit`).
     """
     pv = np.asarray(model.parameter_values if p is None else p, dtype=float)

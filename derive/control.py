@@ -39,7 +39,7 @@ region, simplified by :func:`derive.stability.simplify_region`; a declared conse
 every gain; cyclic coordinates the law does not read are dropped when their columns are
 trivial, as in the uncontrolled analysis.
 
-Cross-checks (:mod:`impactgen.control_cli`, the tests): eigenvalue moduli of the numeric J on a
+Cross-checks (:mod:`impactgen.cli.control`, the tests): eigenvalue moduli of the numeric J on a
 grid of gains against the region, central differences of the closed-loop map against J, and
 closed-loop runs of the exact map at gains inside and outside the region.
 """
@@ -58,7 +58,8 @@ import sympy as sp
 
 from derive.errors import ModelError, NameConflictError, SchemaError, UnknownNameError
 from derive.expr import LAW_FUNCTIONS, check_identifier, parse_expression, real_symbol
-from derive.model import TIME, ImpactModel, _Context, velocity_name
+from derive.model import TIME, FileContext, ImpactModel, velocity_name
+from derive.schema import check_keys, read_toml_file
 
 CONTROLLER_KEYS = {
     "name": True,
@@ -127,7 +128,7 @@ class Controller:
 
 
 def _number(
-    value: object, key: str, params: Mapping[str, sp.Symbol], defaults: Mapping[sp.Symbol, float], ctx: _Context
+    value: object, key: str, params: Mapping[str, sp.Symbol], defaults: Mapping[sp.Symbol, float], ctx: FileContext
 ) -> float:
     """A number, or an expression string in the parameters (evaluated at their defaults)."""
     if isinstance(value, bool) or not isinstance(value, int | float | str):
@@ -148,7 +149,7 @@ def parse_controllers(model: ImpactModel, raw: object, source: str | None = None
     Raises:
         ModelError: a subclass naming the controller, the key and the problem.
     """
-    ctx = _Context(model=model.name, source=source)
+    ctx = FileContext(model=model.name, source=source)
     if not isinstance(raw, list) or not all(isinstance(v, dict) for v in raw):
         raise ctx.err(SchemaError, "expected an array of tables ([[controllers]])", "key 'controllers'")
     out: list[Controller] = []
@@ -162,22 +163,15 @@ def parse_controllers(model: ImpactModel, raw: object, source: str | None = None
 
 def load_controller_file(path: str, model: ImpactModel) -> tuple[Controller, ...]:
     """A separate controller file: ``model = "NAME"`` and ``[[controllers]]`` tables for that model."""
-    import tomllib
     from pathlib import Path
 
     from derive.errors import ModelFileError
-    from derive.loader import MAX_FILE_BYTES
 
     p = Path(path)
     if not p.is_file():
         raise ModelFileError(f"no controller file named {path!r}")
-    if p.stat().st_size > MAX_FILE_BYTES:
-        raise ModelFileError(f"file is {p.stat().st_size} bytes; the limit is {MAX_FILE_BYTES}", source=path)
-    try:
-        data = tomllib.loads(p.read_bytes().decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ModelFileError(f"invalid TOML: {exc}", source=path) from None
-    ctx = _Context(model=model.name, source=path)
+    data = read_toml_file(p, path)
+    ctx = FileContext(model=model.name, source=path)
     for key in data:
         if key not in FILE_KEYS:
             raise ctx.err(
@@ -193,11 +187,10 @@ def load_controller_file(path: str, model: ImpactModel) -> tuple[Controller, ...
     return parse_controllers(model, data["controllers"], source=path)
 
 
-def _parse_one(model: ImpactModel, t: dict[str, Any], where: str, ctx: _Context) -> Controller:
-    from derive.loader import _check_keys
+def _parse_one(model: ImpactModel, t: dict[str, Any], where: str, ctx: FileContext) -> Controller:
     from derive.poincare import make_section
 
-    _check_keys(t, CONTROLLER_KEYS, where, ctx)
+    check_keys(t, CONTROLLER_KEYS, where, ctx)
     name = t["name"]
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_-]{0,63}", name):
         raise ctx.err(

@@ -60,18 +60,15 @@ read.
 
 from __future__ import annotations
 
-import difflib
 import re
-import tomllib
-from collections.abc import Iterable, Mapping
-from importlib import resources
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import sympy as sp
 
 from derive.budget import boundary, derivation_error
-from derive.errors import ModelError, ModelFileError, NameConflictError, SchemaError, UnknownNameError
+from derive.errors import ModelError, NameConflictError, SchemaError, UnknownNameError
 from derive.expr import check_identifier, parse_expression, real_symbol
 from derive.model import (
     DISSIPATION_HINT,
@@ -83,16 +80,20 @@ from derive.model import (
     POSITION_MAP_HINT,
     TIME,
     ExtendedImpact,
+    FileContext,
     Guard,
     ImpactModel,
     Symmetry,
-    _Context,
     check_names,
     velocity_name,
 )
-
-#: Largest model file accepted, in bytes.
-MAX_FILE_BYTES = 256 * 1024
+from derive.schema import (
+    builtin_path,
+    builtin_text,
+    check_keys,
+    parse_toml,
+    read_model_data,
+)
 
 TOP_KEYS = {
     "name": True,
@@ -128,86 +129,29 @@ IMPACT_KEYS = {"coordinates": True, "lagrangian": True, "contact": True}
 SYMMETRY_KEYS = {"name": True, "generator": True}
 
 
-def builtin_names() -> list[str]:
-    """Names of the built-in models shipped in ``derive/models``."""
-    root = resources.files("derive.models")
-    return sorted(p.name[: -len(".toml")] for p in root.iterdir() if p.name.endswith(".toml"))
-
-
-def builtin_path(name: str) -> str:
-    """The packaged TOML text's location for a built-in model (for messages)."""
-    return f"derive/models/{name}.toml"
-
-
 def load_builtin(name: str) -> ImpactModel:
     """Load a built-in model by name."""
-    if name not in builtin_names():
-        raise ModelFileError(f"unknown built-in model {name!r}; built-in models are {', '.join(builtin_names())}")
-    text = resources.files("derive.models").joinpath(f"{name}.toml").read_text(encoding="utf-8")
-    return loads(text, source=builtin_path(name))
+    return loads(builtin_text(name), source=builtin_path(name))
 
 
 def load(spec: str | Path) -> ImpactModel:
     """Load a model given a built-in name or a path to a TOML file."""
-    s = str(spec)
-    if isinstance(spec, str) and s in builtin_names():
-        return load_builtin(s)
-    path = Path(s)
-    if not path.exists():
-        hint = "" if s.endswith(".toml") else f"; built-in models are {', '.join(builtin_names())}"
-        raise ModelFileError(f"no built-in model or file named {s!r}{hint}")
-    if not path.is_file():
-        raise ModelFileError(f"{s!r} is not a file")
-    try:
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise ModelFileError(f"file is {size} bytes; the limit is {MAX_FILE_BYTES}", source=s)
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ModelFileError(f"cannot read file: {exc.strerror}", source=s) from None
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        raise ModelFileError("file is not UTF-8 text", source=s) from None
-    return loads(text, source=s)
+    data, source = read_model_data(spec)
+    return from_dict(data, source=source)
 
 
 def loads(text: str, source: str | None = None) -> ImpactModel:
     """Load a model from TOML text."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelFileError(f"invalid TOML: {exc}", source=source) from None
-    return from_dict(data, source=source)
+    return from_dict(parse_toml(text, source), source=source)
 
 
-def did_you_mean(word: str, choices: Iterable[str]) -> str:
-    """``"; did you mean 'x'?"`` for the closest choice within a small edit distance, else ``""``."""
-    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.75)
-    return f"; did you mean '{close[0]}'?" if close else ""
-
-
-def _check_keys(table: Mapping[str, Any], spec: Mapping[str, bool], where: str, ctx: _Context) -> None:
-    # Unknown keys first: a mistyped table ([[guard]]) is named as such, not as a missing [[guards]].
-    for key in table:
-        if key not in spec:
-            raise ctx.err(
-                SchemaError,
-                f"unknown key '{key}'{did_you_mean(key, spec)}; allowed keys are {', '.join(spec)}",
-                where,
-            )
-    for key, required in spec.items():
-        if required and key not in table:
-            raise ctx.err(SchemaError, f"missing required key '{key}'", where)
-
-
-def _str_list(value: object, key: str, ctx: _Context) -> list[str]:
+def _str_list(value: object, key: str, ctx: FileContext) -> list[str]:
     if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
         raise ctx.err(SchemaError, "expected a list of strings", f"key '{key}'")
     return list(value)
 
 
-def _table_list(value: object, key: str, ctx: _Context) -> list[dict[str, Any]]:
+def _table_list(value: object, key: str, ctx: FileContext) -> list[dict[str, Any]]:
     if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
         raise ctx.err(SchemaError, f"expected an array of tables ([[{key}]])", f"key '{key}'")
     return list(value)
@@ -221,7 +165,7 @@ class _Definitions:
         self,
         table: object,
         declared: Mapping[str, sp.Symbol],
-        ctx: _Context,
+        ctx: FileContext,
         source: str | None,
         where_: list[str],
     ) -> None:
@@ -302,12 +246,12 @@ def _impact(
     qd: Mapping[str, sp.Symbol],
     p: Mapping[str, sp.Symbol],
     expr: Any,
-    ctx: _Context,
+    ctx: FileContext,
 ) -> ExtendedImpact:
     """A guard's ``[guards.impact]`` table (the walker's impact model, derive.model.ExtendedImpact)."""
     if not isinstance(raw, dict):
         raise ctx.err(SchemaError, "expected a table with coordinates, lagrangian and contact", f"key '{where}'")
-    _check_keys(raw, IMPACT_KEYS, where, ctx)
+    check_keys(raw, IMPACT_KEYS, where, ctx)
     extra = _str_list(raw["coordinates"], f"{where}.coordinates", ctx)
     for nm in extra:
         why = check_identifier(nm)
@@ -347,8 +291,8 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
     if not isinstance(data, Mapping):
         raise SchemaError("expected a table at the top level", source=source)
     name = data.get("name")
-    ctx = _Context(model=name if isinstance(name, str) else "?", source=source)
-    _check_keys(data, TOP_KEYS, "top level", ctx)
+    ctx = FileContext(model=name if isinstance(name, str) else "?", source=source)
+    check_keys(data, TOP_KEYS, "top level", ctx)
     if not isinstance(name, str):
         raise ctx.err(SchemaError, "expected a string", "key 'name'")
     description = data.get("description", "")
@@ -392,7 +336,7 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
     guards = []
     for i, g in enumerate(_table_list(data["guards"], "guards", ctx)):
         where = f"guards[{i}]"
-        _check_keys(g, GUARD_KEYS, where, ctx)
+        check_keys(g, GUARD_KEYS, where, ctx)
         if not isinstance(g["name"], str):
             raise ctx.err(SchemaError, "expected a string", f"key '{where}.name'")
         if not isinstance(g["h"], str):
@@ -469,7 +413,7 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
     symmetries = []
     for i, s in enumerate(_table_list(data.get("symmetries", []), "symmetries", ctx)):
         where = f"symmetries[{i}]"
-        _check_keys(s, SYMMETRY_KEYS, where, ctx)
+        check_keys(s, SYMMETRY_KEYS, where, ctx)
         if not isinstance(s["name"], str):
             raise ctx.err(SchemaError, "expected a string", f"key '{where}.name'")
         gen = s["generator"]

@@ -230,7 +230,7 @@ class ResolvedExtended:
 
 
 @dataclass
-class _Context:
+class FileContext:
     model: str
     source: str | None
 
@@ -319,7 +319,7 @@ class ImpactModel:
         dissipation: ExprLike = 0,
         period: ExprLike | None = None,
     ) -> None:
-        ctx = _Context(model=name if isinstance(name, str) else "?", source=source)
+        ctx = FileContext(model=name if isinstance(name, str) else "?", source=source)
         self._ctx = ctx
         #: Feedback laws declared with the model (``[[controllers]]``, :mod:`derive.control`).
         self.controllers: tuple[Any, ...] = ()
@@ -1195,6 +1195,19 @@ class ImpactModel:
         """Default parameter values in parameter-vector order."""
         return [self.defaults[p] for p in self.parameters]
 
+    def parameters_with(self, **changes: float) -> list[float]:
+        """The parameter vector: the defaults, with ``changes`` (parameter name -> value) applied.
+
+        Raises:
+            KeyError: a name in ``changes`` is not a parameter of the model.
+        """
+        values = {p.name: v for p, v in self.defaults.items()}
+        unknown = sorted(set(changes) - set(values))
+        if unknown:
+            raise KeyError(f"model '{self.name}' has no parameter {unknown[0]!r}; parameters are {list(values)}")
+        values.update(changes)
+        return [values[p.name] for p in self.parameters]
+
     def canonical(self) -> dict[str, Any]:
         """A JSON-serialisable canonical description (SymPy ``srepr`` of every expression)."""
         return {
@@ -1271,12 +1284,12 @@ class ImpactModel:
         return f"{head}\n\n| | |\n|---|---|\n{body}\n"
 
 
-def ctx_err(ctx: _Context, cls: type[ModelError], msg: str, part: str | None = None) -> ModelError:
+def ctx_err(ctx: FileContext, cls: type[ModelError], msg: str, part: str | None = None) -> ModelError:
     """``ctx.err`` as a function (for helpers that hold only the context)."""
     return ctx.err(cls, msg, part)
 
 
-def check_names(coordinates: Sequence[str], controls: Sequence[str], parameters: Sequence[str], ctx: _Context) -> None:
+def check_names(coordinates: Sequence[str], controls: Sequence[str], parameters: Sequence[str], ctx: FileContext) -> None:
     """Validate declared names: identifiers, no duplicates, no clash with velocities.
 
     Raises:

@@ -790,7 +790,7 @@ class PoincareMap:
         self._section_relabeled = self.section is not None and self.section.guard in self._relabel
         self._n_section_q = self.n - 1 if self.section is not None else 0
         # An affine position map R(q) = A q + c (a leg swap, a spoke's offset) has the inverse that a
-        # full-state impact map needs to return to such a section (impactgen.compiled).
+        # full-state impact map needs to return to such a section (impactgen.runtime.compiled).
         self._affine: tuple[Callable[..., np.ndarray], Callable[..., np.ndarray]] | None = None
         if self._section_relabeled:
             assert self.section is not None

@@ -373,7 +373,7 @@ class FullSection:
 
     def use_compiled(self, impact_map: Any) -> None:
         """Evaluate the step and the run on the generated C impact map of a numerically integrated
-        model (``verify.cbuild.ImpactMap``: ``NAME_impact`` and ``NAME_impact_jac``, u = 0), with the
+        model (``impactgen.runtime.cbuild.ImpactMap``: ``NAME_impact`` and ``NAME_impact_jac``, u = 0), with the
         same projection onto the section guard; the sequence's guards are the C ``target``s."""
         names = [g.name for g in self.model.guards]
         targets = [names.index(g) for g in self.sequence] if self.sequence else [-1]

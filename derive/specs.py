@@ -2,7 +2,7 @@
 
 A :class:`FunctionSpec` names a function, its ordered inputs (each an array of
 symbols) and outputs (each an array of expressions), its documentation and the
-equation it implements.  Emitters (``impactgen.codegen``: C and CasADi) print
+equation it implements.  Emitters (``impactgen.runtime.codegen``: C and CasADi) print
 the expressions and lay them out with templates; nothing here prints code.
 
 Kinds (the control flow an emitter wraps around the expressions):

@@ -17,7 +17,7 @@ from pathlib import Path
 import derive
 from derive.contact import contact_orbit
 from derive.impact import derive_reset
-from impactgen.simulate import simulate
+from impactgen.analysis.simulate import simulate
 
 
 def main(out: Path) -> None:

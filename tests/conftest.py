@@ -22,7 +22,7 @@ _OWN_CACHE: list[str] = []
 
 
 def pytest_configure(config: object) -> None:
-    """Compiled models (impactgen.compiled) are cached in one temporary directory per run, made by
+    """Compiled models (impactgen.runtime.compiled) are cached in one temporary directory per run, made by
     the controlling process and inherited by the xdist workers, so test modules and workers share
     them; never the user's ~/.cache.  Removed at the end of the run."""
     import tempfile

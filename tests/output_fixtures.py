@@ -1,9 +1,9 @@
 """A small impactgen-shaped output for the output-directory tests (imported by their subprocesses,
-so it imports nothing heavier than impactgen.output)."""
+so it imports nothing heavier than impactgen.runtime.output)."""
 
 from __future__ import annotations
 
-from impactgen.output import with_manifest
+from impactgen.runtime.output import with_manifest
 
 
 def files(tag: str) -> dict[str, bytes]:

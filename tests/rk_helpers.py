@@ -11,8 +11,8 @@ from scipy.integrate import solve_ivp
 
 import derive
 from derive.specs import model_specs
-from impactgen import codegen, compiled
-from verify.cbuild import CLibrary
+from impactgen.runtime import codegen, compiled
+from impactgen.runtime.cbuild import CLibrary
 from verify.reference import sample_impacts
 
 MODELS = Path(__file__).parent / "models"
@@ -35,7 +35,7 @@ NUMERICAL = [f.stem for f in sorted(MODELS.glob("*.toml")) if _generated_numeric
 
 
 def build_lib(model: derive.ImpactModel, tmp: Path) -> CLibrary:
-    """The model's compiled library from impactgen.compiled's cache (one per test run, shared by
+    """The model's compiled library from impactgen.runtime.compiled's cache (one per test run, shared by
     the test modules and workers: tests/conftest.py), so that a corpus model used by several
     modules is rendered and compiled once.  ``tmp`` is unused (kept for the callers)."""
     return compiled.library(model)

@@ -20,12 +20,13 @@ import pytest
 
 import derive
 from derive.zoo import double_pendulum_wall, n_link_pendulum
-from impactgen import codegen
 from impactgen.cli import main
+from impactgen.runtime import codegen
+from impactgen.runtime.cbuild import CLibrary, CResult, ImpactMap, ImpactResult, compiler
 from verify import agreement_numerical as num
 from verify import report as vr
-from verify.agreement import TOL, TOL_CVODES, TOL_FD, TOL_SCIPY, Agreement, casadi_module, check_model
-from verify.cbuild import CLibrary, CResult, ImpactMap, ImpactResult, compiler
+from verify.agreement import check_model
+from verify.agreement_core import TOL, TOL_CVODES, TOL_FD, TOL_SCIPY, Agreement, casadi_module
 
 MODELS = Path(__file__).parent / "models"
 STATES = 3
@@ -52,7 +53,7 @@ NUMERICAL = {
 
 
 def _build(model: derive.ImpactModel, tmp: Path) -> tuple[Path, CLibrary]:
-    from verify.agreement import compiled
+    from verify.agreement_core import compiled
 
     d = tmp / model.name
     codegen.write_atomic(codegen.render(model), d)

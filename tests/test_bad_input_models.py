@@ -22,7 +22,7 @@ import derive.impact
 from derive import errors, sampling
 from derive.expr import MAX_NAME_LENGTH, check_identifier
 from derive.model import Guard, ImpactModel
-from impactgen.codegen import CasadiPrinter, CPrinter, render
+from impactgen.runtime.codegen import CasadiPrinter, CPrinter, render
 
 ROOT = Path(__file__).resolve().parent.parent
 DISK = (ROOT / "derive" / "models" / "bouncing_disk.toml").read_text()

@@ -211,7 +211,8 @@ def test_builtin_laws_do_not_depend_on_the_candidate_time_limit(monkeypatch: pyt
     expression.  (The compass gait's heel law once had a 5.0 s trigsimp at the 5 s limit, and
     generated/ depended on the machine that regenerated it.)"""
     from derive import impact
-    from derive.loader import builtin_names, load_builtin
+    from derive.loader import load_builtin
+    from derive.schema import builtin_names
 
     models = [load_builtin(n) for n in builtin_names()]
     default = {(m.name, g.name): impact.derive_reset(m, g.name).qd_plus for m in models for g in m.guards}

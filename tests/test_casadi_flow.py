@@ -13,9 +13,9 @@ from scipy.integrate import solve_ivp
 
 import derive
 from derive.zoo import n_link_pendulum
-from impactgen import codegen
+from impactgen.runtime import codegen
 from tests.rk_helpers import Reference
-from verify.agreement import casadi_module
+from verify.agreement_core import casadi_module
 
 MODELS = Path(__file__).parent / "models"
 

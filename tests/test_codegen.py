@@ -20,9 +20,9 @@ from derive.evaluate import NO_IMPACT, OK, ResetEvaluator
 from derive.flight import polynomial_guard_times
 from derive.impact import derive_reset
 from derive.poincare import FlightEvaluator, PoincareMap
-from impactgen import codegen
-from verify.agreement import casadi_module
-from verify.cbuild import SANITIZE_FLAGS, STRICT_FLAGS, CLibrary, build, compiler
+from impactgen.runtime import codegen
+from impactgen.runtime.cbuild import SANITIZE_FLAGS, STRICT_FLAGS, CLibrary, build, compiler
+from verify.agreement_core import casadi_module
 from verify.reference import RawModel, sample_impacts
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -78,7 +78,7 @@ def test_render_is_deterministic_and_headed() -> None:
 _DIGEST = """
 import hashlib, sys
 import derive
-from impactgen import codegen
+from impactgen.runtime import codegen
 h = hashlib.sha256()
 for name in sys.argv[1:]:
     files = codegen.render(derive.load(name))

@@ -1,4 +1,4 @@
-"""verify.cbuild's compile cache: an identical compile copies the earlier library; any change to
+"""impactgen.runtime.cbuild's compile cache: an identical compile copies the earlier library; any change to
 the compiler's inputs (source, a header beside it, the flags) compiles again; a changed entry is
 recompiled and replaced; failures are never stored; IMPACTGEN_CC_CACHE=0 turns it off."""
 
@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from verify import cbuild
+from impactgen.runtime import cbuild
 
 pytestmark = pytest.mark.skipif(cbuild.compiler() is None, reason="no C compiler (CI always has one)")
 

@@ -1,4 +1,4 @@
-"""The Python API on compiled code (impactgen.compiled, issue 15 sections 3-4): the cached library,
+"""The Python API on compiled code (impactgen.runtime.compiled, issue 15 sections 3-4): the cached library,
 ``NAME_GUARD_poincare_n`` and the value-only simulation, checked against the symbolic/NumPy map
 (derive.orbits.poincare_step: SymPy-derived flights and resets evaluated by NumPy, an
 independent backend) on the built-in models and on field models of the test corpus."""
@@ -18,8 +18,8 @@ from derive.impact import derive_reset
 from derive.orbits import MapFailure, ReducedPoincare, simulate
 from derive.orbits import poincare_step as python_poincare_step
 from derive.stability import release
-from impactgen import compiled
-from verify.cbuild import compiler
+from impactgen.runtime import compiled, output
+from impactgen.runtime.cbuild import compiler
 from verify.reference import sample_impacts
 
 needs_cc = pytest.mark.skipif(compiler() is None, reason="no C compiler")
@@ -171,9 +171,9 @@ def test_changed_cache_entry_is_refused_not_overwritten(tmp_path: Path, monkeypa
 
 
 def test_no_compiler_falls_back(monkeypatch: pytest.MonkeyPatch) -> None:
-    import verify.cbuild
+    import impactgen.runtime.cbuild
 
-    monkeypatch.setattr(verify.cbuild, "compiler", lambda: None)
+    monkeypatch.setattr(impactgen.runtime.cbuild, "compiler", lambda: None)
     model = derive.load("wedge_billiard")
     assert compiled.poincare_step(model).backend == "python"
     with pytest.raises(compiled.CompiledUnavailable, match="no C compiler"):
@@ -202,16 +202,16 @@ def test_numerical_flight_reduced_section_on_the_compiled_impact_map() -> None:
 
 def test_cache_root_environment(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
     monkeypatch.setenv("IMPACTGEN_CACHE", str(tmp_path / "c"))
-    assert compiled.cache_root() == tmp_path / "c"
+    assert output.cache_root() == tmp_path / "c"
     monkeypatch.delenv("IMPACTGEN_CACHE")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "x"))
-    assert compiled.cache_root() == tmp_path / "x" / "impactgen"
+    assert output.cache_root() == tmp_path / "x" / "impactgen"
     assert os.environ.get("XDG_CACHE_HOME") == str(tmp_path / "x")
 
 
 @needs_cc
 def test_full_section_of_a_numerical_model_is_compiled_by_default() -> None:
-    """chain2_wall (a double pendulum against a wall): impactgen.compiled.full_section serves the
+    """chain2_wall (a double pendulum against a wall): impactgen.runtime.compiled.full_section serves the
     full-state map from NAME_impact_jac, at the Python flight's horizon, and agrees with the
     Python map (SciPy-free here: the Python flight is impactgen's own DOP853 in NumPy)."""
     from derive.return_maps import FullSection
@@ -250,7 +250,7 @@ def test_a_busy_cache_entry_is_waited_for(tmp_path: Path, monkeypatch: pytest.Mo
     import threading
     import time
 
-    from impactgen.output import locked
+    from impactgen.runtime.output import locked
 
     monkeypatch.setenv("IMPACTGEN_CACHE", str(tmp_path))
     model = derive.load("wedge_billiard")

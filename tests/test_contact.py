@@ -18,8 +18,8 @@ import derive
 from derive.evaluate import OK, ResetEvaluator
 from derive.impact import derive_reset
 from derive.poincare import CONTACT, FlightEvaluator, PoincareMap
-from impactgen import codegen
-from verify.cbuild import CLibrary, build, compiler
+from impactgen.runtime import codegen
+from impactgen.runtime.cbuild import CLibrary, build, compiler
 
 MODELS = Path(__file__).parent / "models"
 

@@ -29,9 +29,9 @@ import pytest
 import derive
 from derive.contact import ContactMode, simulate
 from derive.model import ImpactModel
-from impactgen import codegen, compiled
+from impactgen.runtime import codegen, compiled
+from impactgen.runtime.cbuild import FlightOptions, compiler
 from verify.agreement_contact import KKTContact
-from verify.cbuild import FlightOptions, compiler
 
 pytestmark = pytest.mark.skipif(compiler() is None, reason="no C compiler")
 

@@ -18,8 +18,9 @@ import pytest
 
 import derive
 from derive.contact import NoContactCycle, contact_orbit, simulate
-from impactgen import cli, compiled
-from verify.cbuild import compiler
+from impactgen import cli
+from impactgen.runtime import compiled
+from impactgen.runtime.cbuild import compiler
 
 TABLE = derive.load_builtin("vibrating_table")
 MODELS = Path(__file__).parent / "models"

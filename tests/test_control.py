@@ -5,11 +5,11 @@ Independent checks:
 * the ball on an elastic moving table (tests/models/ball_controlled_table.toml): v[k+1] = v[k] + 2 u_dot
   exactly, so each law's characteristic polynomial and region are derived by hand here;
 * paper 2's PI law (13) as controller 'pi' of wedge_billiard, on the exact billiard, against the region
-  that verify.wedge_control derives from the paper's model (12), and against the independent exact
-  simulator (verify.pi_control, verify.wedge_sim) at gains inside and outside;
-* law (15) as controller 'energy': its interval against verify.stability_claims' exact-billiard
+  that verify.paper2.wedge_control derives from the paper's model (12), and against the independent exact
+  simulator (verify.paper2.pi_control, verify.paper2.wedge_sim) at gains inside and outside;
+* law (15) as controller 'energy': its interval against verify.paper2.stability_claims' exact-billiard
   interval (built in paper coordinates (V_n, V_r), cross-checked there against the independent simulator)
-  and the independent exact runs (verify.energy_control.exact);
+  and the independent exact runs (verify.paper2.energy_control.exact);
 * the vibrating table with a discrete kick (examples/table_feedback.toml): the target against the
   period-one closed form, and J against central differences of an independent NumPy/SciPy simulator
   of the ball, the table and the law; closed-loop runs of that simulator inside and outside the region.
@@ -111,8 +111,8 @@ def test_saturation_keeps_the_linearisation_and_bounds_the_control() -> None:
 
 
 def test_pi_law_13_reproduces_the_derived_region_on_the_exact_billiard() -> None:
-    from verify.pi_control import Orbit, simulate
-    from verify.wedge_control import PIControl
+    from verify.paper2.pi_control import Orbit, simulate
+    from verify.paper2.wedge_control import PIControl
 
     model = derive.load_builtin("wedge_billiard")
     (c,) = [c for c in model.controllers if c.name == "pi"]
@@ -127,9 +127,9 @@ def test_pi_law_13_reproduces_the_derived_region_on_the_exact_billiard() -> None
 
 
 def test_energy_law_15_reproduces_the_exact_billiard_interval() -> None:
-    from verify.energy_control import exact
-    from verify.stability_claims import E_ORBIT, VR_ORBIT, exact_billiard_interval
-    from verify.wedge_control import EnergyPreserving
+    from verify.paper2.energy_control import exact
+    from verify.paper2.stability_claims import E_ORBIT, VR_ORBIT, exact_billiard_interval
+    from verify.paper2.wedge_control import EnergyPreserving
 
     model = derive.load_builtin("wedge_billiard")
     (c,) = [c for c in model.controllers if c.name == "energy"]
@@ -388,7 +388,7 @@ def test_cli_controller_file_and_gains(capsys: pytest.CaptureFixture[str], tmp_p
     assert main([*args, "--basin", "4", "--work", str(work), "--workers", "1"]) == 0
     out = capsys.readouterr().out
     assert "basin at the default gains (fraction of 4 random perturbations" in out and "0.001: 100%" in out
-    from verify.cbuild import compiler
+    from impactgen.runtime.cbuild import compiler
 
     if compiler() is not None:  # the generated C's section-map Jacobians against derive's, at the target
         assert "the generated C: ball_controlled_table_table_poincare_jac_x, _jac_u at the target agree" in out

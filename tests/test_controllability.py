@@ -1,11 +1,11 @@
-"""Paper 1's controllability problem on the generated C (verify.controllability), checked against the
-independent NumPy/SciPy simulator (verify.disk_sim) and against numbers derived by hand.
+"""Paper 1's controllability problem on the generated C (verify.paper1.controllability), checked against the
+independent NumPy/SciPy simulator (verify.paper1.disk_sim) and against numbers derived by hand.
 
-* ``evaluate``'s residuals and feasibility against :func:`verify.disk_sim.simulate` (closed form,
+* ``evaluate``'s residuals and feasibility against :func:`verify.paper1.disk_sim.simulate` (closed form,
   hand-written rolling law) for random starts, every reading, n = 0..3 bounces, two parameter sets;
-* ``evaluate``'s chain-rule Jacobian against central differences of :func:`verify.disk_sim.residual`;
+* ``evaluate``'s chain-rule Jacobian against central differences of :func:`verify.paper1.disk_sim.residual`;
 * the compiled bounce chain (``evaluate``) against the same chain composed in NumPy (``evaluate_numpy``);
-* ``solve_points``: every solution confirmed by :func:`verify.disk_sim.simulate_ode`, the bounce count
+* ``solve_points``: every solution confirmed by :func:`verify.paper1.disk_sim.simulate_ode`, the bounce count
   is the least one (re-solving with fewer bounces allowed fails), zero bounces exactly where the closed
   form says so; identical results in one call or split in two;
 * ``features`` on a hand-built map; ``one_bounce_drift`` against the rolling law solved by hand;
@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 import pytest
 
-from verify import controllability as ctl
-from verify import disk_sim
-from verify.disk_sim import DiskParams
+from verify.paper1 import controllability as ctl
+from verify.paper1 import disk_sim
+from verify.paper1.disk_sim import DiskParams
 
 #: The model's defaults (m, R, I, g) = (1, 0.1, 0.005, 9.81) and a smaller disk with I = m R^2 / 2.
 PARAM_SETS: list[dict[str, float]] = [{}, {"R": 0.05, "I": 0.5 * 1.0 * 0.05**2}]

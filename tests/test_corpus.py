@@ -38,8 +38,8 @@ import numpy as np
 import pytest
 
 import derive
+from impactgen.runtime.cbuild import CLibrary, compiler
 from tests.corpus_checks import Reference, rel_err
-from verify.cbuild import CLibrary, compiler
 
 MODELS = Path(__file__).parent / "models"
 OK = "ok"

@@ -1,4 +1,4 @@
-"""The independent disk simulator of paper 1 §V (verify.disk_sim) and the SciPy baseline.
+"""The independent disk simulator of paper 1 §V (verify.paper1.disk_sim) and the SciPy baseline.
 
 Checks the hand-derived rolling law against the paper's §V equations (energy, the
 constraint η̃, the u = 0 closed form, the rotational change of variables), the
@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from verify.disk_sim import (
+from verify.paper1.disk_sim import (
     DEFAULT_PARAMS,
     DiskParams,
     InfeasibleImpact,

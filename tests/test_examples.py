@@ -25,8 +25,8 @@ import numpy as np
 import pytest
 
 import derive
-from impactgen.simulate import simulate
-from verify.cbuild import compiler
+from impactgen.analysis.simulate import simulate
+from impactgen.runtime.cbuild import compiler
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
@@ -152,7 +152,7 @@ def test_rich_reprs() -> None:
 
 def test_new_writes_a_model_that_loads_and_never_overwrites(tmp_path: Path) -> None:
     from derive.errors import ModelError
-    from impactgen.new import write_template
+    from impactgen.cli.new import write_template
 
     path = write_template("my_ball", tmp_path / "my_ball.toml")
     model = derive.load(path)
@@ -186,12 +186,12 @@ def test_version_and_plot_errors(tmp_path: Path) -> None:
 
 
 def test_read_trajectory_round_trips(tmp_path: Path) -> None:
-    from impactgen.simulate import read_trajectory
+    from impactgen.analysis.simulate import read_trajectory
 
     run = simulate(derive.load_builtin("vibrating_table"), release=[0.05], impacts=5, backend="python")
     for fmt in ("csv", "npz"):
         out = tmp_path / fmt
-        from impactgen.output import with_manifest, write_atomic
+        from impactgen.runtime.output import with_manifest, write_atomic
 
         write_atomic(with_manifest(run.files(fmt), content="impactgen simulate trajectory"), out)
         back = read_trajectory(out)

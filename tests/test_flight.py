@@ -15,8 +15,8 @@ from derive.evaluate import DOMAIN, NO_IMPACT, OK
 from derive.flight import ClosedFormFlow, is_ballistic
 from derive.impact import derive_reset
 from derive.poincare import GRAZING, OTHER_GUARD, FlightEvaluator, PoincareMap, first_crossing, make_section
-from verify import wedge_sim
 from verify.casadi_bridge import casadi_callable, sx
+from verify.paper2 import wedge_sim
 from verify.reference import batched_rhs, rk4_event_batch
 
 WEDGE = derive.load_builtin("wedge_billiard")

@@ -30,9 +30,9 @@ import derive
 from derive.errors import ForceError, NumericRangeError, SchemaError, UnknownNameError
 from derive.flight import is_ballistic
 from derive.orbits import find_periodic_orbit
-from impactgen import codegen, compiled
-from verify.agreement import casadi_module
-from verify.cbuild import compiler
+from impactgen.runtime import codegen, compiled
+from impactgen.runtime.cbuild import compiler
+from verify.agreement_core import casadi_module
 
 MODELS = Path(__file__).parent / "models"
 OK = codegen.STATUS["IMPACTGEN_OK"]

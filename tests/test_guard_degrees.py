@@ -29,8 +29,8 @@ from derive.evaluate import DOMAIN, NO_IMPACT, OK
 from derive.poincare import GRAZING, OTHER_GUARD, FlightEvaluator, PoincareMap
 from derive.polyroots import critical_points, fujiwara_bound, poly_first_contact
 from derive.tolerances import GUARD_TOL
-from impactgen import codegen
-from verify.cbuild import STRICT_FLAGS, CLibrary, build, compiler
+from impactgen.runtime import codegen
+from impactgen.runtime.cbuild import STRICT_FLAGS, CLibrary, build, compiler
 
 G = 9.81
 

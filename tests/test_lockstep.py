@@ -1,4 +1,4 @@
-"""impactgen.lockstep: the batched bounded Levenberg–Marquardt, checked against SciPy's least_squares."""
+"""impactgen.runtime.lockstep: the batched bounded Levenberg–Marquardt, checked against SciPy's least_squares."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.optimize import least_squares
 
-from impactgen.lockstep import (
+from impactgen.runtime.lockstep import (
     ACCEPTED,
     CONVERGED,
     GROUP_DONE,

@@ -107,8 +107,9 @@ def _scale(v: np.ndarray) -> float:
 
 
 def _agreement(model: derive.ImpactModel, n_states: int = 30) -> list:
-    from impactgen import codegen
-    from verify.agreement import check_model, compiled
+    from impactgen.runtime import codegen
+    from verify.agreement import check_model
+    from verify.agreement_core import compiled
 
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp) / model.name
@@ -117,7 +118,7 @@ def _agreement(model: derive.ImpactModel, n_states: int = 30) -> list:
 
 
 def _needs_cc() -> None:
-    from verify.cbuild import compiler
+    from impactgen.runtime.cbuild import compiler
 
     if compiler() is None:
         pytest.skip("no C compiler on this machine (CI always has one)")

@@ -185,7 +185,7 @@ def _raw_two_bounces(disk: derive.ImpactModel, s: np.ndarray) -> np.ndarray:
 
 
 def test_limit_cycle_against_raw_integration() -> None:
-    from verify.limit_cycle import analyse
+    from verify.paper1.limit_cycle import analyse
 
     lc = analyse(bounces=3000)
     disk = derive.load_builtin("disk_on_parabola")
@@ -220,12 +220,12 @@ def test_general_wedge_orbit_found_by_newton_is_the_perpendicular_one() -> None:
     assert "unit circle" in orbit.verdict
 
 
-@pytest.mark.skipif(__import__("verify.cbuild").cbuild.compiler() is None, reason="no C compiler")
+@pytest.mark.skipif(__import__("impactgen.runtime.cbuild").runtime.cbuild.compiler() is None, reason="no C compiler")
 def test_orbit_on_generated_c_matches_the_symbolic_map(tmp_path: Path) -> None:
     """The same analysis on the compiled generated code (another backend) finds the same orbit and multipliers."""
-    from impactgen import codegen
-    from verify.cbuild import CLibrary, build
-    from verify.cbuild import poincare_step as c_step
+    from impactgen.runtime import codegen
+    from impactgen.runtime.cbuild import CLibrary, build
+    from impactgen.runtime.cbuild import poincare_step as c_step
 
     disk = derive.load_builtin("disk_on_parabola")
     rp = poincare_step(disk)

@@ -15,10 +15,10 @@ from pathlib import Path
 
 import pytest
 
-from impactgen import output
-from impactgen.output import OutputError, OutputLockedError, foreign_files, write_atomic
+from impactgen.runtime import output
+from impactgen.runtime.cbuild import BuildError, build, compiler
+from impactgen.runtime.output import OutputError, OutputLockedError, foreign_files, write_atomic
 from tests.output_fixtures import files
-from verify.cbuild import BuildError, build, compiler
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -116,8 +116,7 @@ def test_own_output_is_replaced_and_a_file_is_not_a_directory(tmp_path: Path) ->
 @pytest.mark.skipif(compiler() is None, reason="no C compiler on this machine (CI always has one)")
 def test_built_output_stays_ours_and_build_stays_inside(tmp_path: Path) -> None:
     from derive import load_builtin
-    from impactgen import codegen
-
+    from impactgen.runtime import codegen
     out = tmp_path / "disk"
     rendered = codegen.render(load_builtin("wedge_billiard"))
     write_atomic(rendered, out)
@@ -152,7 +151,7 @@ KILL_SCRIPT = textwrap.dedent(
     """
     import os, signal, sys
     sys.path.insert(0, {root!r})
-    from impactgen import output
+    from impactgen.runtime import output
     from tests.output_fixtures import files
 
     kind, n, fallback = sys.argv[1], int(sys.argv[2]), sys.argv[3] == "1"
@@ -245,7 +244,7 @@ RACE_SCRIPT = textwrap.dedent(
     """
     import sys
     sys.path.insert(0, {root!r})
-    from impactgen.output import OutputLockedError, write_atomic
+    from impactgen.runtime.output import OutputLockedError, write_atomic
     from tests.output_fixtures import files
 
     ok = locked = 0
@@ -289,7 +288,7 @@ def test_a_held_lock_refuses_the_second_writer_by_pid(tmp_path: Path) -> None:
             sys.executable,
             "-c",
             f"import sys, time; sys.path.insert(0, {str(ROOT)!r}); from pathlib import Path; "
-            f"from impactgen.output import locked\nwith locked(Path({str(out)!r})):\n"
+            f"from impactgen.runtime.output import locked\nwith locked(Path({str(out)!r})):\n"
             "    print('held', flush=True); time.sleep(30)",
         ],
         stdout=subprocess.PIPE,

@@ -1,4 +1,4 @@
-"""The extra paper-1 claims (verify.paper1_extra_claims): verdicts and key evidence."""
+"""The extra paper-1 claims (verify.paper1.paper1_extra_claims): verdicts and key evidence."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import math
 import pytest
 
 from verify.claims import VERDICTS, Claim
-from verify.paper1_extra_claims import claims
+from verify.paper1.paper1_extra_claims import claims
 
 EXPECTED = {
     "paper1.sec5.py_rate_terms": "confirmed-symbolic",
@@ -97,11 +97,11 @@ def test_slippery_no_stable_orbits(by_id: dict[str, Claim]) -> None:
 
 def test_the_determinant_proof_is_exact_and_discriminates() -> None:
     """paper1.sec6.not_volume_preserving proves det = 0 by reduction modulo sqrt(rho)**2 - rho and
-    sin**2 + cos**2 - 1 (verify.paper1_claims._det_vanishes); it must also say no where the
+    sin**2 + cos**2 - 1 (verify.paper1.paper1_claims._det_vanishes); it must also say no where the
     determinant is not zero, and agree with SymPy's simplify where that is cheap."""
     import sympy as sp
 
-    from verify.paper1_claims import _det_vanishes
+    from verify.paper1.paper1_claims import _det_vanishes
 
     u, x, y = sp.symbols("u x y", real=True)
     root = sp.sqrt(x**2 + y**2 + 1)

@@ -1,4 +1,4 @@
-"""Paper 2 extra claims (verify.paper2_extra_claims_a): verdicts and key evidence."""
+"""Paper 2 extra claims (verify.paper2.paper2_extra_claims_a): verdicts and key evidence."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import time
 import pytest
 import sympy as sp
 
-from verify import paper2_extra_claims_a as extra
 from verify.claims import VERDICTS, Claim
+from verify.paper2 import paper2_extra_claims_a as extra
 
 IDS = [
     "paper2.appendix.F2_steps",

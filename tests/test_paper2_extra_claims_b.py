@@ -1,4 +1,4 @@
-"""Paper 2's further §IV-§VI claims (verify.paper2_extra_claims_b): verdicts and key evidence."""
+"""Paper 2's further §IV-§VI claims (verify.paper2.paper2_extra_claims_b): verdicts and key evidence."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from verify import paper2_extra_claims_b as pb
 from verify.claims import JUDGED_KEYS, VERDICTS, Claim
+from verify.paper2 import paper2_extra_claims_b as pb
 
 
 @pytest.fixture(scope="module")

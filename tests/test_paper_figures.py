@@ -1,8 +1,8 @@
-"""Paper 2's Figs. 4 and 5 (verify/paper_figures.py; issue 17 §2) and the committed figures.
+"""Paper 2's Figs. 4 and 5 (verify/paper2/paper_figures.py; issue 17 §2) and the committed figures.
 
 The tables are checked against independent recomputations: each approximate-map row against one
 step of map (14) with law (15) written out here, the exact billiard's convergence against
-verify.energy_control.exact (the claim paper2.fig4.simulation's run), and the trace against the
+verify.paper2.energy_control.exact (the claim paper2.fig4.simulation's run), and the trace against the
 wedge (every sample inside it, every flight ending on an edge). The committed figures are the ones
 drawn from the committed tables, byte for byte, and drawing twice gives the same bytes.
 """
@@ -15,7 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from impactgen.reproduce import (
+from verify.paper2 import energy_control as ec
+from verify.paper2 import paper_figures as pf
+from verify.reproduce import (
     PAPER1_FIG5,
     PAPER2_FIG3,
     PAPER2_FIG4,
@@ -24,8 +26,6 @@ from impactgen.reproduce import (
     figure_files,
     paper_tables,
 )
-from verify import energy_control as ec
-from verify import paper_figures as pf
 
 ROOT = Path(__file__).resolve().parent.parent
 REPRO = ROOT / "generated" / "reproductions"
@@ -93,7 +93,7 @@ def test_read_table_names_a_wrong_header() -> None:
 
 def test_paper1_fig5_table_is_the_run_from_rest_to_the_cycle() -> None:
     """The release at rest, the flights on the parabola's admissible side, the last two flights the
-    settled period-2 cycle of verify/limit_cycle.py (x = +-0.570088 at the impacts), its spin ~0."""
+    settled period-2 cycle of verify/paper1/limit_cycle.py (x = +-0.570088 at the impacts), its spin ~0."""
     table = pf.read_table((REPRO / PAPER1_FIG5).read_bytes(), pf.P1_HEADER)
     first = table[table[:, 0] == 0]
     assert tuple(first[0, 1:3]) == pf.P1_START[:2] and first[0, 3] == 0.0
@@ -106,10 +106,9 @@ def test_paper1_fig5_table_is_the_run_from_rest_to_the_cycle() -> None:
 
 
 def test_paper2_fig3_orbits_are_periodic() -> None:
-    """Each orbit's pair of flights returns to its start (the uncontrolled billiard, verify.wedge_sim
+    """Each orbit's pair of flights returns to its start (the uncontrolled billiard, verify.paper2.wedge_sim
     independently of the table); both lie inside the wedge."""
-    from verify import wedge_sim
-
+    from verify.paper2 import wedge_sim
     table = pf.read_table((REPRO / PAPER2_FIG3).read_bytes(), pf.FIG3_HEADER)
     th, vn = ec.TH, math.sqrt(2 * pf.ENERGY)
     for j, (vr, _) in enumerate(pf.FIG3_ORBITS):

@@ -13,8 +13,8 @@ import pytest
 import derive
 from derive.poincare import PoincareMap
 from derive.specs import model_specs
-from impactgen import codegen
-from verify.cbuild import CLibrary, build, compiler
+from impactgen.runtime import codegen
+from impactgen.runtime.cbuild import CLibrary, build, compiler
 
 INCLINE = """
 name = "incline"
@@ -73,7 +73,7 @@ def test_parameter_in_every_numeric_position(tmp_path: Path, variant: str) -> No
 
 def test_show_names_newtons_law() -> None:
     """A Newton guard is labelled with Newton's rule, not as the paper's Weierstrass–Erdmann law."""
-    from impactgen.report import show
+    from impactgen.cli.show import show
 
     text = show(derive.loads(INCLINE.format(**VARIANTS["restitution parameter"])))
     assert "reset (Newton's restitution law, fixed guard" in text and "e = e" in text

@@ -24,7 +24,7 @@ from derive.evaluate import OK, ResetEvaluator
 from derive.impact import derive_reset, resets
 from derive.poincare import PoincareMap
 from derive.specs import model_specs
-from impactgen import codegen
+from impactgen.runtime import codegen
 from tests.examples import examples
 
 TEMPLATE = """

@@ -1,4 +1,4 @@
-"""Paper 1 Figs. 3 and 4 (§V.A) as polar plots: verify.polar_figures.controllability_figures."""
+"""Paper 1 Figs. 3 and 4 (§V.A) as polar plots: verify.paper1.polar_figures.controllability_figures."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from verify.polar_figures import (
+from verify.paper1.polar_figures import (
     FILE_NAMES,
     GID_NO_SOLUTION,
     GID_PREFIX,

@@ -32,7 +32,7 @@ def test_readme_disk_block_is_the_builtin_file() -> None:
 
 def test_text_blocks_are_real_show_output() -> None:
     from derive import load
-    from impactgen.report import show
+    from impactgen.cli.show import show
 
     out = show(load("bouncing_disk"))
     blocks = re.findall(r"```text\n(.*?)```", README, flags=re.S)

@@ -1,4 +1,4 @@
-"""``impactgen reproduce paper1-fig3`` (impactgen.reproduce): the coarse map through the command line
+"""``impactgen reproduce paper1-fig3`` (verify.reproduce): the coarse map through the command line
 in-process, on a Dask LocalCluster (byte-identical table), killed and resumed, bad command lines, the
 CSV round trip, and the committed reproduction (:func:`test_committed_reproduction_is_current`, run
 alone with ``pytest tests/test_reproduce.py -k committed``): every solution re-simulated by the
@@ -23,12 +23,13 @@ from typing import Any
 import numpy as np
 import pytest
 
+from impactgen.analysis.sweep import SweepError, run_sweep
 from impactgen.cli import main
-from impactgen.output import foreign_files
-from impactgen.reproduce import fig3_csv, fig3_sweep, figure_files, read_fig3_csv
-from impactgen.sweep import SweepError, run_sweep
-from verify import controllability as ctl
-from verify import disk_sim
+from impactgen.runtime.output import foreign_files
+from verify.paper1 import controllability as ctl
+from verify.paper1 import disk_sim
+from verify.paper1.controllability import read_fig3_csv
+from verify.reproduce import fig3_csv, fig3_sweep, figure_files
 
 ROOT = Path(__file__).resolve().parents[1]
 HEADER = "theta_f,T,bounces,E," + ",".join(f"u_{k},v_{k}" for k in range(1, 6)) + ",start,E_check"
@@ -162,8 +163,8 @@ def test_killed_then_resumed(tmp_path: Path, coarse: tuple[Path, int, str, str])
     out = tmp_path / "killed"
     code = (
         "import dataclasses\n"
-        "from impactgen.reproduce import fig3_sweep\n"
-        "from impactgen.sweep import run_sweep\n"
+        "from verify.reproduce import fig3_sweep\n"
+        "from impactgen.analysis.sweep import run_sweep\n"
         "sweep = dataclasses.replace(fig3_sweep(True, 'apex-quartic'), chunk_size=20)\n"
         f"run_sweep(sweep, {str(out)!r})\n"
     )
@@ -234,7 +235,7 @@ def test_out_under_proc_refused_before_any_work(tmp_path: Path) -> None:
     rc, _, err = run_cli(coarse_argv(Path("/proc/impactgen-x"), work, "--executor", "inprocess"))
     assert rc == 2, err
     assert "/proc" in one_error_line(err) and err.count("\n") == 1
-    # BUG (impactgen/reproduce.py, run(): the --out directories are only checked for foreign files before
+    # BUG (verify/reproduce.py, run(): the --out directories are only checked for foreign files before
     # the sweep; the /proc refusal comes from write_atomic after the whole sweep has run and written --work)
     assert not work.exists(), (
         "impactgen reproduce --out /proc/... ran the whole sweep and wrote the --work directory "

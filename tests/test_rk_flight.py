@@ -19,9 +19,9 @@ import pytest
 
 import derive
 from derive.zoo import n_link_pendulum
-from impactgen import codegen
+from impactgen.runtime import codegen
+from impactgen.runtime.cbuild import CLibrary, FlightOptions, compiler
 from tests.rk_helpers import NUMERICAL, Reference, build_lib, post_impact_starts
-from verify.cbuild import CLibrary, FlightOptions, compiler
 
 MODELS = Path(__file__).parent / "models"
 STATUS = codegen.STATUS
@@ -249,7 +249,7 @@ def test_numerical_flight_is_sanitizer_clean_on_hostile_inputs(libs: dict, tmp_p
     AddressSanitizer and UBSan: every call returns a known status, with no report."""
     import subprocess
 
-    from verify.cbuild import SANITIZE_FLAGS
+    from impactgen.runtime.cbuild import SANITIZE_FLAGS
 
     _, lib = libs["chain3_wall"]
     (tmp_path / "driver.c").write_text(DRIVER)

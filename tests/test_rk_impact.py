@@ -23,9 +23,9 @@ from derive.evaluate import ResetEvaluator
 from derive.forward import forward_jacobian
 from derive.impact import derive_reset
 from derive.zoo import chain_wall_toml, double_pendulum_wall, n_link_pendulum
-from impactgen import codegen
+from impactgen.runtime import codegen
+from impactgen.runtime.cbuild import CLibrary, FlightOptions, ImpactMap, compiler
 from tests.rk_helpers import NUMERICAL, Reference, build_lib, post_impact_starts
-from verify.cbuild import CLibrary, FlightOptions, ImpactMap, compiler
 
 MODELS = Path(__file__).parent / "models"
 OK = codegen.STATUS["IMPACTGEN_OK"]

@@ -16,8 +16,8 @@ import derive
 from derive.poincare import OK, FlightEvaluator
 from derive.return_maps import FullSection
 from derive.zoo import n_link_pendulum
+from impactgen.runtime.cbuild import ImpactMap, compiler
 from tests.rk_helpers import Reference, build_lib, post_impact_starts
-from verify.cbuild import ImpactMap, compiler
 
 MODELS = Path(__file__).parent / "models"
 

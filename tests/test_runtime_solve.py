@@ -26,10 +26,11 @@ import derive.linsolve
 from derive.evaluate import OK, ResetEvaluator
 from derive.impact import derive_reset, derive_simultaneous_reset
 from derive.zoo import chain_wall_toml
-from impactgen import compiled, report
+from impactgen.cli import show as show_cmd
+from impactgen.runtime import compiled
+from impactgen.runtime.cbuild import FlightOptions, ImpactMap, compiler
 from tests.rk_helpers import Reference
-from verify.agreement import casadi_module
-from verify.cbuild import FlightOptions, ImpactMap, compiler
+from verify.agreement_core import casadi_module
 from verify.reference import RawModel, reference_reset, sample_impacts, solve_simultaneous
 
 needs_cc = pytest.mark.skipif(compiler() is None, reason="no C compiler on this machine (CI always has one)")
@@ -122,7 +123,7 @@ def test_large_dense_resets_use_a_runtime_solve(locking: derive.ImpactModel, mon
     placeholders = law.solves[0].symbols
     assert all(e.free_symbols & placeholders for e in law.qd_plus)
     assert not any(e.free_symbols & placeholders for s in law.solves for e in (*s.matrix, *s.rhs))
-    shown = report.reset_law(law, locking)
+    shown = show_cmd.reset_law(law, locking)
     assert any("runtime solve" in line and "(4 x 2)" in line for line in shown)
     monkeypatch.setattr(derive.linsolve, "RUNTIME_SOLVE_MIN_N", 100)
     # a fresh model object: derive_reset keeps one law per model object

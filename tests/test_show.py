@@ -10,8 +10,9 @@ import sympy as sp
 
 from derive import builtin_names, load
 from derive.impact import derive_reset
-from impactgen import cli, report
-from impactgen.report import SHOW_MAX_CHARS, SHOW_MAX_TREE, SHOW_PREFIX_CHARS, ShowFormat
+from impactgen import cli
+from impactgen.cli import show as show_cmd
+from impactgen.cli.show import SHOW_MAX_CHARS, SHOW_MAX_TREE, SHOW_PREFIX_CHARS, ShowFormat
 
 MARKER = re.compile(r" … \[truncated: [^\]]*a DAG of [\d,]+ nodes[^\]]*; impactgen show --full\]")
 
@@ -112,7 +113,7 @@ def test_newton_law_is_named(capsys: pytest.CaptureFixture[str], tmp_path: Path)
     out = show(capsys, str(path))
     assert "  reset (Newton's restitution law, fixed guard: dh(q_dot^+) + b = -e (dh(q_dot^-) + b), e = 1/2;" in out
     assert MARKER.search(out)  # its accelerations are long
-    assert show(capsys, str(path), "--full") == report.show(load(str(path)), full=True)
+    assert show(capsys, str(path), "--full") == show_cmd.show(load(str(path)), full=True)
 
 
 #: built-ins with long expressions (the compass gait's extended-law reset and accelerations)
@@ -126,15 +127,15 @@ def test_builtin_models_print_unchanged(
     """No expression of a built-in model but LONG_BUILTINS' is long: the default and --full outputs are both report.show's full text
     (every expression through sympy.sstr). Paper 2's maps and verdicts (fixed text whose claims take ~20 s to
     check) are stubbed: the stub in both texts shows that wedge_billiard still gets them."""
-    monkeypatch.setattr(report, "wedge_maps", lambda: ["paper 2's maps (stub)"])
+    monkeypatch.setattr(show_cmd, "wedge_maps", lambda: ["paper 2's maps (stub)"])
     model = load(name)
-    expected = report.show(model, full=True)
+    expected = show_cmd.show(model, full=True)
     assert "[truncated" not in expected
     if name in LONG_BUILTINS:  # its default output truncates the long expressions, --full does not
-        assert MARKER.search(report.show(model))
+        assert MARKER.search(show_cmd.show(model))
         assert show(capsys, name, "--full") == expected
         return
-    assert report.show(model) == expected
+    assert show_cmd.show(model) == expected
     assert ("paper 2's maps (stub)" in expected) == (name == "wedge_billiard")
     assert show(capsys, name) == expected
     assert show(capsys, name, "--full") == expected
@@ -185,7 +186,7 @@ def test_huge_dag_is_not_printed() -> None:
 def test_bounded_printer_text_is_the_expression(monkeypatch: pytest.MonkeyPatch) -> None:
     """Unbounded, the prefix printer's text (used for expressions too large to print) parses back to the
     expression: signs, coefficients, powers, roots and functions come out right."""
-    monkeypatch.setattr(report, "_PREFIX_LEAF_TREE", 3)  # walk down to tiny subexpressions
+    monkeypatch.setattr(show_cmd, "_PREFIX_LEAF_TREE", 3)  # walk down to tiny subexpressions
     a, b, x, y = sp.symbols("a b x y")
     e = (
         sp.expand((a + b - x) ** 4 * (x - 2 * y) ** 3)

@@ -1,4 +1,4 @@
-"""``impactgen simulate`` and impactgen.simulate (issue 17 §1).
+"""``impactgen simulate`` and impactgen.analysis.simulate (issue 17 §1).
 
 Acceptance: on every built-in model and three corpus models (a double pendulum on a wall, a
 dumbbell on a floor, a van der Pol oscillator on a stop), the run's first ten impact times agree
@@ -24,8 +24,8 @@ import derive
 from derive.model import ImpactModel
 from derive.poincare import PoincareMap
 from impactgen import cli
-from impactgen.simulate import SimulationError, Trajectory, simulate
-from verify.cbuild import compiler
+from impactgen.analysis.simulate import SimulationError, Trajectory, simulate
+from impactgen.runtime.cbuild import compiler
 from verify.reference import RawModel, relabeled_reset
 
 MODELS = Path(__file__).parent / "models"

@@ -10,8 +10,8 @@ from hypothesis import strategies as st
 
 from derive.stability import check_region, controllability, jury_conditions, stability_region
 from tests.examples import examples
-from verify.pi_control import Orbit, simulate
-from verify.wedge_control import PIControl
+from verify.paper2.pi_control import Orbit, simulate
+from verify.paper2.wedge_control import PIControl
 
 Z = sp.Symbol("z")
 
@@ -80,7 +80,7 @@ def test_square_billiard_family_is_unstable() -> None:
 
 def test_general_wedge_symmetric_orbit() -> None:
     """(d): elliptic below 45 deg, parabolic at 45 deg, hyperbolic above; multiplier 1 is the energy."""
-    from verify.general_wedge import classify, multipliers
+    from verify.paper2.general_wedge import classify, multipliers
 
     for deg, kind in [(20, "elliptic"), (40, "elliptic"), (45, "parabolic"), (50, "hyperbolic"), (70, "hyperbolic")]:
         mult, trace = multipliers(np.radians(deg))
@@ -92,7 +92,7 @@ def test_general_wedge_symmetric_orbit() -> None:
 
 def test_pi_basin_estimate() -> None:
     """The basin estimate: small perturbations always recover inside the region, never outside it."""
-    from verify.pi_control import basin
+    from verify.paper2.pi_control import basin
 
     inside = basin(0.5, 0.1, Orbit(), sizes=(0.05,), seeds=10)
     outside = basin(0.2, 0.3, Orbit(), sizes=(0.05, 0.4), seeds=10)
@@ -135,7 +135,7 @@ def test_committed_region_figure_is_current() -> None:
     """The matplotlib figure of the PI region, byte for byte (make check-generated checks it too)."""
     from pathlib import Path
 
-    from verify.figures import GID_DERIVED, GID_PAPER, pi_region_figures
+    from verify.paper2.figures import GID_DERIVED, GID_PAPER, pi_region_figures
 
     committed = Path(__file__).parent.parent / "generated" / "figures"
     fresh = pi_region_figures()
@@ -159,8 +159,8 @@ def test_exact_billiard_linearisation_matches_finite_differences() -> None:
     """Law (15) on the exact billiard: derive's Poincaré Jacobians against central differences of the
     independent simulator, and the memory closed loop's interval against eigenvalues and exact runs."""
     from derive.stability import closed_loop_with_memory, gain_intervals
-    from verify.energy_control import exact, exact_linearisation, fd_linearisation
-    from verify.wedge_control import EnergyPreserving
+    from verify.paper2.energy_control import exact, exact_linearisation, fd_linearisation
+    from verify.paper2.wedge_control import EnergyPreserving
 
     vn, vr, energy = np.sqrt(11.0), -1.7, 5.5
     a, b_prev, b_next = exact_linearisation(energy, vn, vr)

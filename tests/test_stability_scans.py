@@ -1,7 +1,7 @@
-"""``impactgen stability`` scans run as sweeps (:mod:`impactgen.sweep`): the PI law's basin/gain scan of
+"""``impactgen stability`` scans run as sweeps (:mod:`impactgen.analysis.sweep`): the PI law's basin/gain scan of
 paper 2 (``--law pi --scan-gains``) and parameter scans of the uncontrolled analysis (``--scan``).
 
-The gain scan's fractions are recomputed here by calling :func:`verify.pi_control.simulate` directly with
+The gain scan's fractions are recomputed here by calling :func:`verify.paper2.pi_control.simulate` directly with
 the documented per-perturbation seeds (an independent path); the local-process executor gives the same
 CSV byte for byte; at a parameter scan's default value the multipliers are those of the unscanned command.
 """
@@ -17,9 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from impactgen import cli, stability_cli
-from impactgen.sweep import point_seed
-from verify.pi_control import Orbit, simulate
+from impactgen import cli
+from impactgen.analysis.sweep import point_seed
+from impactgen.cli import stability as stability_cmd
+from verify.paper2.pi_control import Orbit, simulate
 
 #: 2 x 3 gains: k_P in {0.4, 0.8}, k_I in {0.05, 0.25, 0.45}; (0.4, 0.05), (0.8, 0.05), (0.8, 0.25) lie in the
 #: derived region (0 < k_I < k_P/2, k_P < 1), the others outside; (0.8, 0.25) is outside the paper's region.
@@ -58,7 +59,7 @@ def gain_scan(tmp: Path, out: str, *extra: str) -> tuple[str, Path]:
         *extra,
     )
     assert rc == 0, stderr
-    return stdout, tmp / out / stability_cli.PI_CSV
+    return stdout, tmp / out / stability_cmd.PI_CSV
 
 
 @pytest.fixture(scope="module")
@@ -75,11 +76,11 @@ def test_pi_gain_scan_matches_direct_simulation(inprocess_scan: tuple[Path, str,
         (kp, ki) for kp in (0.4, 0.8) for ki in (0.05, 0.25, 0.45)
     ]
     manifest = json.loads((path.parent / "manifest.json").read_text())
-    assert manifest["generator"] == "impactgen" and set(manifest["files"]) == {stability_cli.PI_CSV}
+    assert manifest["generator"] == "impactgen" and set(manifest["files"]) == {stability_cmd.PI_CSV}
     for index, r in enumerate(rows):
         kp, ki = float(r["k_p"]), float(r["k_i"])
-        # The documented seeds, drawn here without verify.pi_control's helpers.
-        rng = np.random.default_rng(point_seed(stability_cli.PI_SCAN_SEED, index))
+        # The documented seeds, drawn here without verify.paper2.pi_control's helpers.
+        rng = np.random.default_rng(point_seed(stability_cmd.PI_SCAN_SEED, index))
         seeds = rng.integers(0, 2**63 - 1, size=PERTURBATIONS, dtype=np.int64)
         direct = [simulate(kp, ki, Orbit(), SIZE, seed=int(s)) for s in seeds]
         assert int(r["converged"]) == direct.count("converges")
@@ -122,7 +123,7 @@ def test_parameter_scan_agrees_with_the_unscanned_run(tmp_path: Path) -> None:
         "--no-progress",
     )
     assert rc == 0, stderr
-    rows = list(csv.DictReader((tmp_path / "out" / stability_cli.STABILITY_CSV).open()))
+    rows = list(csv.DictReader((tmp_path / "out" / stability_cmd.STABILITY_CSV).open()))
     assert [float(r["value"]) for r in rows] == [0.5, 1.0, 1.5]
     assert all(r["orbit_found"] == "1" and r["period"] == "2" for r in rows)
     assert [r["verdict"] for r in rows] == ["exponentially stable on its level set"] * 3
@@ -145,7 +146,7 @@ def test_parameter_scan_of_a_model_file(tmp_path: Path) -> None:
         'name = "pendulum_wall"\ncoordinates = ["th"]\nlagrangian = "th_dot**2/2 + g*cos(th)"\n\n'
         '[parameters]\ng = 1.0\nw = 0.3\n\n[[guards]]\nname = "wall"\nh = "th - w"\n'
     )
-    model = stability_cli.scanned_model(str(path), "w", 0.25)
+    model = stability_cmd.scanned_model(str(path), "w", 0.25)
     assert model.parameter_values == [1.0, 0.25]
     with contextlib.chdir(tmp_path):
         rc, stdout, stderr = run_cli(

@@ -1,4 +1,4 @@
-"""The sweep engine: chunked, resumable, scheduling-independent results (impactgen.sweep)."""
+"""The sweep engine: chunked, resumable, scheduling-independent results (impactgen.analysis.sweep)."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from typing import Any
 
 import pytest
 
-from impactgen.output import OutputError, foreign_files
-from impactgen.sweep import Sweep, SweepError, SweepTaskError, example_task, load_sweep, point_seed, run_sweep
+from impactgen.analysis.sweep import Sweep, SweepError, SweepTaskError, example_task, load_sweep, point_seed, run_sweep
+from impactgen.runtime.output import OutputError, foreign_files
 
 ROOT = Path(__file__).resolve().parents[1]
 COUNTER = "IMPACTGEN_TEST_SWEEP_COUNTER"
@@ -67,7 +67,7 @@ def test_results_in_order_seeded_and_owned(reference: tuple[list[dict[str, Any]]
     assert results[5] == json.loads(json.dumps(example_task(points()[5], point_seed(7, 5))))
     assert abs(results[0]["root"] ** 3 + 0.5 * results[0]["root"] - 1) < 1e-12
     assert len(chunk_files(out)) == 20
-    assert foreign_files(out) == []  # impactgen.output recognises the directory as its own
+    assert foreign_files(out) == []  # impactgen.runtime.output recognises the directory as its own
     desc, loaded = load_sweep(out)
     assert desc["task"] == "tests.test_sweep:counted_task" and desc["seed"] == 7 and desc["chunk_size"] == 10
     assert loaded == results
@@ -92,7 +92,7 @@ def test_killed_then_resumed(tmp_path: Path, reference: tuple[list[dict[str, Any
     out = tmp_path / "k"
     counter = tmp_path / "calls-killed"
     code = (
-        "from impactgen.sweep import Sweep, run_sweep\n"
+        "from impactgen.analysis.sweep import Sweep, run_sweep\n"
         "from tests.test_sweep import sweep\n"
         f"run_sweep(sweep(), {str(out)!r})\n"
     )

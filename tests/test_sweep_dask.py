@@ -1,4 +1,4 @@
-"""The sweep engine on Dask, its progress bar and its command-line options (impactgen.sweep).
+"""The sweep engine on Dask, its progress bar and its command-line options (impactgen.analysis.sweep).
 
 One ``distributed.LocalCluster`` of two worker processes on 127.0.0.1 serves the module
 (reached by its ``tcp://`` address, as a remote cluster would be); one test starts and
@@ -27,8 +27,7 @@ import distributed
 import psutil  # type: ignore[import-untyped]  # (a dependency of distributed)
 import pytest
 
-from impactgen.output import foreign_files
-from impactgen.sweep import (
+from impactgen.analysis.sweep import (
     DASK_MISSING,
     DaskExecutor,
     InProcessExecutor,
@@ -42,6 +41,7 @@ from impactgen.sweep import (
     make_executor,
     run_sweep,
 )
+from impactgen.runtime.output import foreign_files
 
 ROOT = Path(__file__).resolve().parents[1]
 CTL = "IMPACTGEN_TEST_DASK_CTL"
@@ -181,7 +181,7 @@ def test_killed_through_dask_then_resumed(
     killed_calls = tmp_path / "calls-killed"
     control(delay=0.04, calls=killed_calls)
     code = (
-        "from impactgen.sweep import DaskExecutor, run_sweep\n"
+        "from impactgen.analysis.sweep import DaskExecutor, run_sweep\n"
         "from tests.test_sweep_dask import sweep\n"
         f"run_sweep(sweep(), {str(out)!r}, executor=DaskExecutor(scheduler={cluster.scheduler_address!r}))\n"
     )
@@ -292,7 +292,7 @@ def test_interrupt_cancels_the_rest(tmp_path: Path, control: Any, dask_ex: DaskE
 
 def test_task_the_workers_cannot_import(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, dask_ex: DaskExecutor) -> None:
     (tmp_path / "only_on_the_client.py").write_text(
-        "from impactgen.sweep import example_task\n\ndef task(point, seed):\n    return example_task(point, seed)\n"
+        "from impactgen.analysis.sweep import example_task\n\ndef task(point, seed):\n    return example_task(point, seed)\n"
     )
     monkeypatch.syspath_prepend(str(tmp_path))
     from only_on_the_client import task  # type: ignore[import-not-found]
@@ -308,7 +308,7 @@ def test_task_the_workers_cannot_import(tmp_path: Path, monkeypatch: pytest.Monk
 def test_dask_is_imported_lazily(monkeypatch: pytest.MonkeyPatch) -> None:
     code = (
         "import sys\n"
-        "import impactgen.sweep\n"
+        "import impactgen.analysis.sweep\n"
         "assert not {'dask', 'distributed', 'tqdm'} & set(sys.modules), sorted(sys.modules)\n"
     )
     subprocess.run([sys.executable, "-c", code], cwd=ROOT, check=True)

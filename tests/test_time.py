@@ -7,7 +7,7 @@ from the physics; SciPy's DOP853 with events integrates the forced flights from 
 time t0; the vibrating table's return map is written by hand (the ballistic flight, the first
 root of the table-height equation by brentq, Newton's law in the table's frame); its period-one
 orbits and their multipliers from impactgen's numerical orbit analysis are compared with the
-closed forms that verify/vibrating_table.py derives symbolically from the model, over a range of
+closed forms that verify/zoo/vibrating_table.py derives symbolically from the model, over a range of
 Gamma = A omega^2 / g and of e, and the first period doubling is located by bisection on
 impactgen's multipliers; Holmes' (1982) high-bounce map is iterated numerically for its own
 closed forms.
@@ -31,10 +31,10 @@ import derive
 from derive.impact import derive_reset
 from derive.orbits import find_periodic_orbit, poincare_step
 from derive.poincare import FlightEvaluator, PoincareMap
-from impactgen import codegen, compiled
-from verify.agreement import casadi_module
-from verify.cbuild import compiler
-from verify.vibrating_table import PeriodOne, holmes_period_one, period_one
+from impactgen.runtime import codegen, compiled
+from impactgen.runtime.cbuild import compiler
+from verify.agreement_core import casadi_module
+from verify.zoo.vibrating_table import PeriodOne, holmes_period_one, period_one
 
 TABLE = Path(__file__).resolve().parent.parent / "derive" / "models" / "vibrating_table.toml"
 OK = codegen.STATUS["IMPACTGEN_OK"]
@@ -347,7 +347,7 @@ def _eval(expr: sp.Expr, model: derive.ImpactModel, gamma: float, e: float, po: 
 
 
 def test_the_closed_forms_as_printed(closed_forms: tuple[derive.ImpactModel, PeriodOne]) -> None:
-    """The forms derived from the model are the ones verify/vibrating_table.py's docstring and
+    """The forms derived from the model are the ones verify/zoo/vibrating_table.py's docstring and
     the README print: v* = g n T / 2, cos(omega phi*) = Gamma_n / Gamma, Gamma_n = pi (1 - e)/(1 + e),
     det = e^2, trace = 1 + e^2 -+ (1 + e)^2 sqrt(Gamma^2 - Gamma_n^2), and the flip at
     sqrt(Gamma_n^2 + (2 (1 + e^2) / (1 + e)^2)^2) (sympy.simplify of each difference is 0)."""
@@ -493,8 +493,8 @@ def test_stability_cli_on_the_vibrating_table() -> None:
 
 
 def test_the_printed_closed_forms(capsys: pytest.CaptureFixture[str]) -> None:
-    """``python -m verify.vibrating_table``: the README's numbers (Gamma_1, the two flips at e = 0.5)."""
-    from verify.vibrating_table import main
+    """``python -m verify.zoo.vibrating_table``: the README's numbers (Gamma_1, the two flips at e = 0.5)."""
+    from verify.zoo.vibrating_table import main
 
     main()
     out = capsys.readouterr().out
@@ -505,7 +505,7 @@ def test_the_printed_closed_forms(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_the_tables_claims_in_the_verification_report() -> None:
-    """The built-in's five claims (verify/table_claims.py): their verdicts and the numbers they quote,
+    """The built-in's five claims (verify/zoo/table_claims.py): their verdicts and the numbers they quote,
     read from the committed report (tests/test_verify.py checks that it equals the claims recomputed)."""
     import json
 

@@ -17,9 +17,9 @@ from derive.evaluate import DOMAIN, NO_IMPACT, OK, ResetEvaluator
 from derive.impact import derive_reset
 from derive.poincare import CONTACT, GRAZING, FlightEvaluator, PoincareMap, make_section
 from derive.tolerances import GRAZING_TOL, GUARD_TOL, config_scale
-from impactgen import codegen
-from verify.agreement import casadi_module
-from verify.cbuild import CLibrary, build, compiler
+from impactgen.runtime import codegen
+from impactgen.runtime.cbuild import CLibrary, build, compiler
+from verify.agreement_core import casadi_module
 from verify.reference import sample_impacts
 
 BUILTINS = ["bouncing_disk", "disk_on_parabola", "wedge_billiard"]

@@ -72,9 +72,9 @@ ISSUE16 = {
     "table.period_one.multipliers": "confirmed-numeric",
     "table.period_one.flip": "confirmed-numeric",
     "holmes1982.high_bounce_flip": "confirmed-symbolic",
-    # sticking through the contact mode (verify/table_claims.py; tests/test_contact_orbit.py)
+    # sticking through the contact mode (verify/zoo/table_claims.py; tests/test_contact_orbit.py)
     "table.sticking.superstable": "confirmed-numeric",
-    # the walkers (verify/walker_claims.py; their numbers asserted in tests/test_walkers.py)
+    # the walkers (verify/walkers/walker_claims.py; their numbers asserted in tests/test_walkers.py)
     "rimless.impact_law": "confirmed-symbolic",
     "rimless.fixed_point": "confirmed-numeric",
     "goswami1996.first_flip": "not-checkable",
@@ -113,7 +113,7 @@ def test_limit_cycle_record(claims: dict[str, vr.Claim]) -> None:
     assert "energy direction" in c["evidence"]
 
 
-# Paper 2's wedge-billiard claims (verify.wedge_claims; expected verdicts in tests/test_wedge.py).
+# Paper 2's wedge-billiard claims (verify.paper2.wedge_claims; expected verdicts in tests/test_wedge.py).
 
 
 def test_wedge_records_are_machine_readable(claims: dict[str, vr.Claim]) -> None:

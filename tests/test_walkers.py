@@ -29,8 +29,8 @@ import derive
 from derive.impact import derive_reset
 from derive.orbits import find_periodic_orbit, poincare_step
 from derive.poincare import PoincareMap
-from impactgen import compiled
-from impactgen.codegen import STATUS
+from impactgen.runtime import compiled
+from impactgen.runtime.codegen import STATUS
 
 WHEEL = Path(derive.__file__).parent / "models" / "rimless_wheel.toml"
 GAIT = Path(derive.__file__).parent / "models" / "compass_gait.toml"

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from verify.wedge_maps import WedgeDerivation
+from verify.paper2.wedge_maps import WedgeDerivation
 
 # The verdicts this project has established; a regression that flips one fails here.
 EXPECTED = {

@@ -5,7 +5,7 @@ compared:
 
 * ``mpmath``: the spec's SymPy expressions evaluated with mpmath at 30 digits
   (flight times found at 30 digits by the same root selection);
-* ``c``: the compiled generated C (verify.cbuild);
+* ``c``: the compiled generated C (impactgen.runtime.cbuild);
 * ``casadi``: the generated CasADi functions;
 * ``reference``: an independent numerical reference: the generic solve of the raw
   impulse equations of the law the guard declares for resets (paper 1 eq. 10 for
@@ -40,13 +40,8 @@ committed report does not depend on rounding noise that varies between machines.
 from __future__ import annotations
 
 import hashlib
-import importlib.util
-import math
-import sys
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable
 from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import casadi as ca
@@ -60,8 +55,19 @@ from derive.model import ImpactModel
 from derive.size import lambdify_cse
 from derive.specs import FunctionSpec
 from derive.tolerances import GUARD_TOL
-from impactgen.codegen import emitted_specs
-from verify.cbuild import CLibrary
+from impactgen.runtime.cbuild import CLibrary
+from impactgen.runtime.codegen import emitted_specs
+from verify.agreement_core import (
+    DPS,
+    TOL,
+    TOL_FD,
+    TOL_ODE,
+    Agreement,
+    casadi_call,
+    casadi_module,
+    flat_outputs,
+    rel_error,
+)
 from verify.reference import (
     RawModel,
     batched_rhs,
@@ -70,75 +76,6 @@ from verify.reference import (
     rk4_event_batch,
     sample_impacts,
 )
-
-DPS = 30
-TOL = 1e-10
-TOL_ODE = 1e-8
-TOL_FD = 1e-6
-TOL_SCIPY = 1e-9
-TOL_CVODES = 1e-7
-
-
-def bound(err: float) -> str:
-    """An error as a machine-independent bound: the next power of ten."""
-    if not math.isfinite(err):
-        return "not finite"
-    if err == 0.0:
-        return "0"
-    return f"<= 1e{math.ceil(math.log10(err)):d}"
-
-
-def _rel(a: Any, b: Any) -> float:
-    """Max relative error; a non-finite value counts as an infinite error (never as 0)."""
-    a = np.asarray(a, dtype=float).ravel()
-    b = np.asarray(b, dtype=float).ravel()
-    if not b.size:
-        return 0.0
-    if a.shape != b.shape or not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-        return float("inf")
-    return float(np.max(np.abs(a - b)) / max(1.0, float(np.max(np.abs(b)))))
-
-
-@dataclass
-class Agreement:
-    """One function's agreement record (report.json's ``agreement`` list)."""
-
-    model: str
-    function: str
-    backends: list[str]
-    states: int
-    errors: dict[str, float] = field(default_factory=dict)  # "a vs b" -> max relative error
-    limits: dict[str, float] = field(default_factory=dict)
-
-    @property
-    def rounded(self) -> dict[str, str]:
-        """Per backend pair, the error as the next power of ten (for REPORT.md only)."""
-        return {k: bound(v) for k, v in self.errors.items()}
-
-    @property
-    def max_rel_error(self) -> float | None:
-        """The largest relative error over every backend pair of the row (None: not exercised, or
-        a non-finite error, which fails the row)."""
-        vals = list(self.errors.values())
-        if self.states == 0 or not vals or not all(math.isfinite(v) for v in vals):
-            return None
-        return max(vals)
-
-    @property
-    def ok(self) -> bool:
-        return all(self.errors[k] <= self.limits[k] for k in self.errors)
-
-    def as_dict(self) -> dict[str, Any]:
-        return {
-            "model": self.model,
-            "function": self.function,
-            "backends": self.backends,
-            "states": self.states,
-            "max_rel_error": self.max_rel_error,
-            "pairs": {k: (v if math.isfinite(v) else None) for k, v in self.errors.items()} if self.states else {},
-            "limits": dict(self.limits),
-            "passed": self.ok,
-        }
 
 
 class _MP:
@@ -210,33 +147,6 @@ def _mp_first_root(c: list[Any]) -> Any:
     return best
 
 
-def casadi_module(directory: Path, name: str) -> ModuleType:
-    """Import the generated NAME_casadi.py of a generated directory.
-
-    No byte code is written: a ``__pycache__`` in the directory would make it no longer
-    impactgen's unchanged output (impactgen.output), and the next derive would refuse it.
-    """
-    spec = importlib.util.spec_from_file_location(f"_verify_{name}", directory / f"{name}_casadi.py")
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    before, sys.dont_write_bytecode = sys.dont_write_bytecode, True
-    try:
-        spec.loader.exec_module(mod)
-    finally:
-        sys.dont_write_bytecode = before
-    return mod
-
-
-def _flat(outputs: dict[str, np.ndarray]) -> np.ndarray:
-    return np.concatenate([np.ravel(v) for v in outputs.values()])
-
-
-def _casadi_call(f: ca.Function, args: Sequence[Any]) -> np.ndarray:
-    res = f(*args)
-    res = res if isinstance(res, tuple | list) else [res]
-    return np.concatenate([np.array(r, dtype=float).ravel() for r in res])
-
-
 def check_model(
     model: ImpactModel,
     directory: Path,
@@ -303,12 +213,12 @@ def check_model(
                     ref_mp = np.array([float(x) for x in mp(np.concatenate(args))])
                     c = lib.call(name, *args)
                     assert c.status == OK
-                    e_c = max(e_c, _rel(_flat(c.outputs), ref_mp))
-                    e_ca = max(e_ca, _rel(_casadi_call(cas[name], args), ref_mp))
+                    e_c = max(e_c, rel_error(flat_outputs(c.outputs), ref_mp))
+                    e_ca = max(e_ca, rel_error(casadi_call(cas[name], args), ref_mp))
                     t_hit = float(clock[0][0]) if clock else 0.0
                     qp, vp = relabeled_reset(raw, q, v, u, ud, p, t_hit)  # the law the guard declares
                     # (the relabelled velocities, then R(q), where the guard has a position map)
-                    e_ref = max(e_ref, _rel(np.concatenate([vp, qp]) if raw.relabels else vp, ref_mp))
+                    e_ref = max(e_ref, rel_error(np.concatenate([vp, qp]) if raw.relabels else vp, ref_mp))
                     count += 1
                 record(
                     name,
@@ -323,8 +233,8 @@ def check_model(
                 ref_mp = np.array([float(x) for x in mp(np.concatenate(args))])
                 c = lib.call(name, *args)
                 assert c.status == OK
-                e_c = max(e_c, _rel(_flat(c.outputs), ref_mp))
-                e_ca = max(e_ca, _rel(_casadi_call(cas[name], args), ref_mp))
+                e_c = max(e_c, rel_error(flat_outputs(c.outputs), ref_mp))
+                e_ca = max(e_ca, rel_error(casadi_call(cas[name], args), ref_mp))
                 count += 1
             record(
                 name,
@@ -355,9 +265,9 @@ def check_model(
             for q, vp, u in ins:
                 ref_mp = np.array([float(x) for x in mp(np.concatenate([q, vp, u, p]))])
                 mp_vals.append(ref_mp)
-                e_c = max(e_c, _rel(_flat(lib.call(name, q, vp, u, p).outputs), ref_mp))
+                e_c = max(e_c, rel_error(flat_outputs(lib.call(name, q, vp, u, p).outputs), ref_mp))
                 if name in cas:
-                    e_ca = max(e_ca, _rel(_casadi_call(cas[name], [q, vp, u, p]), ref_mp))
+                    e_ca = max(e_ca, rel_error(casadi_call(cas[name], [q, vp, u, p]), ref_mp))
             e_ode = _ode_flight_error(model, targets, ins, mp_vals, p)
             # Flights through a guard of degree >= 3 in t have no CasADi twin (codegen.casadi_specs).
             errs = {"c vs mpmath": e_c, "ode vs mpmath": e_ode}
@@ -396,7 +306,7 @@ def _ode_flight_error(
     t_hit, z_hit = rk4_event_batch(rhs, guard, z0, dt=2e-3, t_max=horizon)
     worst = 0.0
     for i, ref in enumerate(mp_vals):
-        worst = max(worst, _rel(np.concatenate([[t_hit[i]], z_hit[i]]), ref))
+        worst = max(worst, rel_error(np.concatenate([[t_hit[i]], z_hit[i]]), ref))
     return worst
 
 
@@ -471,13 +381,13 @@ def _check_poincare(
         ref_mp = np.array([float(v) for v in mp(np.concatenate(args), target=spec.target)])
         refs.append(ref_mp)
         c = lib.call(spec.name, *args)
-        e_c = max(e_c, _rel(_flat(c.outputs), ref_mp))
+        e_c = max(e_c, rel_error(flat_outputs(c.outputs), ref_mp))
         if spec.name in cas:
-            e_ca = max(e_ca, _rel(_casadi_call(cas[spec.name], args), ref_mp))
+            e_ca = max(e_ca, rel_error(casadi_call(cas[spec.name], args), ref_mp))
         if is_jac:
-            e_fd = max(e_fd, _rel(fds[i], ref_mp))
+            e_fd = max(e_fd, rel_error(fds[i], ref_mp))
             if base_name in cas:
-                e_ad = max(e_ad, _rel(_ad_jacobian(cas[base_name], args, wrt), ref_mp))
+                e_ad = max(e_ad, rel_error(_ad_jacobian(cas[base_name], args, wrt), ref_mp))
     if is_step:
         return [_step_agreement(model, spec, lib, cas, states, refs, e_c, e_ca)]
     if spec.name not in cas:
@@ -567,8 +477,8 @@ def _step_agreement(
         for o in spec.outputs:
             c = lib.call(base + suffix[o.name], *args)
             assert c.status == OK
-            parts.append(_flat(c.outputs))
-        e_parts = max(e_parts, _rel(np.concatenate(parts), ref_mp))
+            parts.append(flat_outputs(c.outputs))
+        e_parts = max(e_parts, rel_error(np.concatenate(parts), ref_mp))
     key = "separate C functions vs mpmath"
     errs = {"c vs mpmath": e_c, key: e_parts}
     tols = {"c vs mpmath": TOL, key: TOL}
@@ -585,7 +495,9 @@ def _fd_jacobian(lib: CLibrary, name: str, args: list, wrt: str, step: float = 1
 
     def f(a: list) -> np.ndarray:
         r = lib.call(name, *a)
-        return _flat(r.outputs) if r.status == OK else np.full(sum(np.size(v) for v in r.outputs.values()), np.nan)
+        return (
+            flat_outputs(r.outputs) if r.status == OK else np.full(sum(np.size(v) for v in r.outputs.values()), np.nan)
+        )
 
     def central(k: int, i: int, h: float) -> np.ndarray:
         plus = [np.array(a, dtype=float).copy() for a in args]
@@ -654,16 +566,9 @@ def _ode_poincare_error(
         if not np.isfinite(t_hit[i]):
             return float("inf")
         if time:
-            worst = max(worst, _rel(np.array([t_hit[i]]), ref))
+            worst = max(worst, rel_error(np.array([t_hit[i]]), ref))
             continue
         q1, v1 = z_hit[i, :n], z_hit[i, n:]
         vp, _, _ = reference_reset(raw, q1, v1, args[2], args[3], p)
-        worst = max(worst, _rel(np.concatenate([q1, vp])[keep], ref))
+        worst = max(worst, rel_error(np.concatenate([q1, vp])[keep], ref))
     return worst
-
-
-def compiled(directory: Path) -> CLibrary:
-    """Build (if needed) and load the library of a generated directory."""
-    from verify.cbuild import build
-
-    return CLibrary(directory, build(directory))

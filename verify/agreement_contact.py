@@ -33,8 +33,15 @@ from scipy.integrate import solve_ivp
 
 from derive.model import ImpactModel
 from derive.specs import FunctionSpec
-from verify.agreement import DPS, TOL, TOL_SCIPY, Agreement, _casadi_call, _rel
-from verify.cbuild import CLibrary, FlightOptions
+from impactgen.runtime.cbuild import CLibrary, FlightOptions
+from verify.agreement_core import (
+    DPS,
+    TOL,
+    TOL_SCIPY,
+    Agreement,
+    casadi_call,
+    rel_error,
+)
 
 #: Contact starts per guard for the lift-off row (each a SciPy flight at 1e-13).
 CONTACT_STATES = 12
@@ -174,8 +181,8 @@ def check_contact_force(
         want = ref.exact(z, u, t, p)
         c = lib.call(spec.name, *args)
         got = np.concatenate([c.outputs[o.name] for o in spec.outputs]) if c.status == 0 else np.full(want.size, np.nan)
-        e_c = max(e_c, _rel(got, want))
-        e_ca = max(e_ca, _rel(_casadi_call(cas[spec.name], args), want))
+        e_c = max(e_c, rel_error(got, want))
+        e_ca = max(e_ca, rel_error(casadi_call(cas[spec.name], args), want))
     return Agreement(
         model.name,
         spec.name,
@@ -208,7 +215,7 @@ def check_contact_flight(
             continue
         if want is not None:
             got = np.concatenate([c.outputs["t_lift"], c.outputs["q1"], c.outputs["qd1"]])
-            err = max(err, _rel(got, np.concatenate([[want[0]], want[1]])))
+            err = max(err, rel_error(got, np.concatenate([[want[0]], want[1]])))
     k_v, k_s = f"c vs {SCIPY}", "lift-off status mismatches"
     return Agreement(
         model.name, spec.name, ["c", SCIPY], count, {k_v: err, k_s: float(mismatches)}, {k_v: TOL_SCIPY, k_s: 0.0}

@@ -76,9 +76,19 @@ from derive.impact import derive_reset
 from derive.model import ImpactModel
 from derive.size import lambdify_cse
 from derive.specs import FunctionSpec, flow_reads_time
-from impactgen.codegen import STATUS
-from verify.agreement import DPS, TOL, TOL_CVODES, TOL_FD, TOL_SCIPY, Agreement, _casadi_call, _flat, _rel
-from verify.cbuild import CLibrary, ImpactMap, ImpactResult
+from impactgen.runtime.cbuild import CLibrary, ImpactMap, ImpactResult
+from impactgen.runtime.codegen import STATUS
+from verify.agreement_core import (
+    DPS,
+    TOL,
+    TOL_CVODES,
+    TOL_FD,
+    TOL_SCIPY,
+    Agreement,
+    casadi_call,
+    flat_outputs,
+    rel_error,
+)
 from verify.reference import RawModel, sample_impacts
 
 #: Relative and absolute tolerance of the SciPy reference (solve_ivp's DOP853).
@@ -314,7 +324,7 @@ def _central(f: Callable[[np.ndarray], np.ndarray | None], x: np.ndarray, step: 
         cols.append((4 * d[1] - d[0]) / 3)
         plain.append(d[1])
     value = np.column_stack(cols)
-    return Differences(value, _rel(np.column_stack(plain), value))
+    return Differences(value, rel_error(np.column_stack(plain), value))
 
 
 def _impact_derivatives(
@@ -381,9 +391,9 @@ def check_solve(
             ref = mpmath.lu_solve(_mp_matrix(vals[: n * n], n), mpmath.matrix(vals[n * n :]))
             want = np.array([float(x) for x in ref])
         c = lib.call(spec.name, q, v, p)
-        e_c = max(e_c, _rel(_flat(c.outputs), want) if c.status == OK else float("inf"))
+        e_c = max(e_c, rel_error(flat_outputs(c.outputs), want) if c.status == OK else float("inf"))
         if spec.name in cas:
-            e_ca = max(e_ca, _rel(_casadi_call(cas[spec.name], [q, v, p]), want))
+            e_ca = max(e_ca, rel_error(casadi_call(cas[spec.name], [q, v, p]), want))
     errs, tols = {"c vs mpmath": e_c}, {"c vs mpmath": TOL}
     if spec.name in cas:
         errs["casadi vs mpmath"], tols["casadi vs mpmath"] = e_ca, TOL
@@ -406,7 +416,7 @@ def _error(status: int, guard: int | None, got: np.ndarray, want: np.ndarray, wa
         return None
     if status != OK or guard != want_guard:
         return float("inf")
-    return _rel(got, want)
+    return rel_error(got, want)
 
 
 class _Worst:
@@ -475,7 +485,7 @@ def check_rk_flight(
         c = lib.call(spec.name, s.z[:n], s.z[n : 2 * n], s.u, *clock, p)
         t, zh, k = s.hit
         want = np.concatenate([[t], zh[: 2 * n]])
-        flight.add({f"c vs {SCIPY}": _error(c.status, c.guard, _flat(c.outputs), want, k)})
+        flight.add({f"c vs {SCIPY}": _error(c.status, c.guard, flat_outputs(c.outputs), want, k)})
     rows = [flight.row(model, spec.name, ["c", SCIPY], {f"c vs {SCIPY}": TOL_SCIPY})]
     if lib.functions[spec.name].get("impact_map"):
         rows += _impact_rows(model, ImpactMap(lib), ref, starts, min(n_states, JACOBIAN_STATES), p, say)
@@ -490,7 +500,7 @@ def check_rk_flight(
             z0, t0 = s.z[: 2 * n], s.z[2 * n :]
             args = (t, z0, s.u, t0, p) if reads_t else (t, z0, s.u, p)
             got = np.array(cas[flow](*args), dtype=float).ravel()
-            worst.add({key: _rel(got, ref.flow(s.z, s.u, t)[: 2 * n])})
+            worst.add({key: rel_error(got, ref.flow(s.z, s.u, t)[: 2 * n])})
         rows.append(worst.row(model, flow, ["casadi-cvodes", SCIPY_FLOW], {key: TOL_CVODES}))
     return rows
 
@@ -566,8 +576,8 @@ def _impact_rows(
         jac.add(
             {
                 k_batch: e_value,
-                k_fd_ref: _rel(_jac(r), fd.value) if ok else float("inf"),
-                k_fd_c: _rel(_jac(r), fd_c.value) if ok and fd_c is not None else float("inf"),
+                k_fd_ref: rel_error(_jac(r), fd.value) if ok else float("inf"),
+                k_fd_c: rel_error(_jac(r), fd_c.value) if ok and fd_c is not None else float("inf"),
             }
         )
         inflight.append((z, s, first, want, fd.value))
@@ -583,7 +593,7 @@ def _impact_rows(
         for (_, _, first, want, fd_ref), r in zip(inflight, results, strict=True):
             e_value = _error(r.status, r.guard, _value(r), want, first[2])
             ok = r.status == OK and r.guard == first[2]
-            jac_batch.add({k_batch: e_value, k_fd_ref: _rel(_jac(r), fd_ref) if ok else float("inf")})
+            jac_batch.add({k_batch: e_value, k_fd_ref: rel_error(_jac(r), fd_ref) if ok else float("inf")})
     rows.append(jac.row(model, f"{name}_impact_jac", ["c", SCIPY_RESET, FD], limits))
     rows.append(jac_batch.row(model, f"{name}_impact_jac_batch", ["c", SCIPY_RESET, FD], limits))
     rows.append(
@@ -627,7 +637,7 @@ def _sequence_state(
         return  # too curved here for differences (see FD_CURVATURE)
     seq.add(
         {
-            "c vs chained scipy+reset": _rel(np.concatenate([z_final, [t_total]]), want),
-            "c vs central differences of c": float("inf") if fd is None else _rel(j_seq.ravel(), fd.value.ravel()),
+            "c vs chained scipy+reset": rel_error(np.concatenate([z_final, [t_total]]), want),
+            "c vs central differences of c": float("inf") if fd is None else rel_error(j_seq.ravel(), fd.value.ravel()),
         }
     )

@@ -12,7 +12,7 @@ A case runs in a forked worker process with a hard time bound (killed on
 timeout) through::
 
     derive.loads / derive.loader.from_dict -> derive.impact.resets
-        -> derive.specs.model_specs -> impactgen.codegen.render (a fraction of cases)
+        -> derive.specs.model_specs -> impactgen.runtime.codegen.render (a fraction of cases)
 
 and is classified as
 
@@ -341,9 +341,9 @@ def run_case(case: Case, timeout: float) -> Outcome:
         derive.specs.model_specs(model)
         if case.render:
             stage = "render"
-            import impactgen.codegen
+            import impactgen.runtime.codegen
 
-            impactgen.codegen.render(model)
+            impactgen.runtime.codegen.render(model)
     except ModelError as exc:
         return Outcome("rejected", type(exc).__name__, stage, _short(str(exc)))
     except BaseException as exc:
@@ -367,7 +367,7 @@ def _preload() -> None:
 
     import derive.impact
     import derive.specs  # noqa: F401
-    import impactgen.codegen  # noqa: F401
+    import impactgen.runtime.codegen  # noqa: F401
 
 
 @dataclass
@@ -503,7 +503,7 @@ def markdown(run: Run, command: str) -> str:
         f"| hang (killed at the timeout) | {run.count('hang')} |",
         f"| **total** | {len(run.cases)} |",
         "",
-        f"Accepted cases that also went through `impactgen.codegen.render`: {rendered}.",
+        f"Accepted cases that also went through `impactgen.runtime.codegen.render`: {rendered}.",
         "",
         "Rejections by class:",
         "",

@@ -17,21 +17,15 @@ from pathlib import Path
 from typing import Any
 
 import derive
-from impactgen import codegen
-from verify import (
-    paper1_claims,
-    paper1_extra_claims,
-    paper2_extra_claims_a,
-    paper2_extra_claims_b,
-    paper2_pending,
-    stability_claims,
-    table_claims,
-    walker_claims,
-    wedge_claims,
-)
-from verify.agreement import TOL, TOL_CVODES, TOL_FD, TOL_ODE, TOL_SCIPY, Agreement, check_model, compiled
+from impactgen.runtime import codegen
+from verify.agreement import check_model
+from verify.agreement_core import TOL, TOL_CVODES, TOL_FD, TOL_ODE, TOL_SCIPY, Agreement, compiled
 from verify.claims import Claim
+from verify.paper1 import paper1_claims, paper1_extra_claims
+from verify.paper2 import paper2_extra_claims_a, paper2_extra_claims_b, paper2_pending, stability_claims, wedge_claims
 from verify.rules import RULES
+from verify.walkers import walker_claims
+from verify.zoo import table_claims
 
 #: Every claim id the report must carry (issue #6); more may be added, none removed.
 REQUIRED_IDS = (
@@ -245,7 +239,7 @@ def markdown(report: Report) -> str:
 
 def files(report: Report) -> dict[str, bytes]:
     """The report directory's files, with the impactgen manifest that marks it as impactgen's output."""
-    from impactgen.output import with_manifest
+    from impactgen.runtime.output import with_manifest
 
     return with_manifest(
         {

@@ -30,6 +30,22 @@
 #ifndef VIBRATING_TABLE_H
 #define VIBRATING_TABLE_H
 
+/*
+ * The version of this C ABI: the functions' signatures, their arguments' sizes and layouts, the
+ * status codes and impactgen_flight_options. impactgen raises it (ABI_VERSION in
+ * impactgen/runtime/codegen.py) whenever one of them changes, e.g. a signature. A driver that
+ * requires this version defines VIBRATING_TABLE_EXPECTED_ABI_VERSION before it includes this header,
+ *     #define VIBRATING_TABLE_EXPECTED_ABI_VERSION 1
+ *     #include "vibrating_table.h"
+ * and then fails to compile against a header of another version. (A header older than the
+ * versioning defines no VIBRATING_TABLE_ABI_VERSION: "#ifndef VIBRATING_TABLE_ABI_VERSION" after the include
+ * catches that too.)
+ */
+#define VIBRATING_TABLE_ABI_VERSION 1
+#if defined(VIBRATING_TABLE_EXPECTED_ABI_VERSION) && VIBRATING_TABLE_EXPECTED_ABI_VERSION != VIBRATING_TABLE_ABI_VERSION
+#error "vibrating_table.h has C ABI version 1, not the VIBRATING_TABLE_EXPECTED_ABI_VERSION that the driver requires: regenerate the model (impactgen derive) or update the driver"
+#endif
+
 #include <stddef.h>
 
 #define VIBRATING_TABLE_NQ 1   /* coordinates */
@@ -37,24 +53,32 @@
 #define VIBRATING_TABLE_NU 0   /* controls (0: pass NULL for u and ud) */
 #define VIBRATING_TABLE_NP 5   /* parameters */
 
-#ifndef IMPACTGEN_STATUS_CODES
-#define IMPACTGEN_STATUS_CODES
-#define IMPACTGEN_OK 0
-#define IMPACTGEN_NO_IMPACT 1   /* reset: not approaching the guard; flight: guard never reached */
-#define IMPACTGEN_DOMAIN 2      /* non-finite input, or a result outside the formula's domain */
-#define IMPACTGEN_GRAZING 3     /* flight: tangential contact (double root or tiny dh(qd) at the contact) */
-#define IMPACTGEN_OTHER_GUARD 4 /* Poincare map: another guard is reached first */
-#define IMPACTGEN_CONTACT 5     /* flight: a start on a guard, tangent to it and accelerated into it (persistent contact, not a flight) */
-#define IMPACTGEN_SIMULTANEOUS 6 /* flight, Poincare map: two or more guards reached at the same instant */
-#define IMPACTGEN_STEP_LIMIT 7   /* numerical flight: opt->max_steps steps (accepted and rejected) taken without an impact */
-#define IMPACTGEN_STEP_UNDERFLOW 8 /* numerical flight: the step size fell below 10 ulp of the time (stiff or singular flow) */
-#define IMPACTGEN_BAD_OPTIONS 9  /* numerical flight: an option out of range (see impactgen_flight_options) */
-#define IMPACTGEN_NO_LIFTOFF 10  /* contact: the guard still holds the state at opt->t_max */
-#define IMPACTGEN_NOT_IN_CONTACT 11  /* contact: lambda <= 0 at the start (the state lifts off at once) */
-#endif
+/* impactgen's C runtime: the status codes and the flight options (templates/c/runtime/impactgen_runtime.h). */
+/*
+ * impactgen's C runtime: the public part, shared by every generated model.
+ *
+ * The status codes every generated function returns and the options of the numerically
+ * integrated flights. impactgen pastes this file verbatim into each generated NAME.h (so that a
+ * model's header and source stay a self-contained pair); the include guard lets a driver include
+ * the headers of several models. The values mirror impactgen/runtime/codegen.py's STATUS and
+ * derive/specs.py's RK_* constants (tests/test_c_runtime.py checks that they agree).
+ */
+#ifndef IMPACTGEN_RUNTIME_H
+#define IMPACTGEN_RUNTIME_H
 
-#ifndef IMPACTGEN_FLIGHT_OPTIONS_DEFINED
-#define IMPACTGEN_FLIGHT_OPTIONS_DEFINED
+#define IMPACTGEN_OK 0
+#define IMPACTGEN_NO_IMPACT 1       /* reset: not approaching the guard; flight: guard never reached */
+#define IMPACTGEN_DOMAIN 2          /* non-finite input, or a result outside the formula's domain */
+#define IMPACTGEN_GRAZING 3         /* flight: tangential contact (double root or tiny dh(qd) at the contact) */
+#define IMPACTGEN_OTHER_GUARD 4     /* Poincare map: another guard is reached first */
+#define IMPACTGEN_CONTACT 5         /* flight: a start on a guard, tangent to it and accelerated into it (persistent contact, not a flight) */
+#define IMPACTGEN_SIMULTANEOUS 6    /* flight, Poincare map: two or more guards reached at the same instant */
+#define IMPACTGEN_STEP_LIMIT 7      /* numerical flight: opt->max_steps steps (accepted and rejected) taken without an impact */
+#define IMPACTGEN_STEP_UNDERFLOW 8  /* numerical flight: the step size fell below 10 ulp of the time (stiff or singular flow) */
+#define IMPACTGEN_BAD_OPTIONS 9     /* numerical flight: an option out of range (see impactgen_flight_options) */
+#define IMPACTGEN_NO_LIFTOFF 10     /* contact: the guard still holds the state at opt->t_max */
+#define IMPACTGEN_NOT_IN_CONTACT 11 /* contact: lambda <= 0 at the start (the state lifts off at once) */
+
 /* Options of the numerically integrated flights (DOP853 with dense output; pass NULL for the
  * defaults). The local error of every step is kept below atol + rtol |z_i| in SciPy's DOP853
  * norm; rtol must be in [100 DBL_EPSILON, 1), atol >= 0, t_max > 0, max_steps >= 1, h0 >= 0, h_max >= 0
@@ -70,7 +94,8 @@ typedef struct impactgen_flight_options {
                      * not seen, so bound the step by a quarter of the shortest such passage. */
 } impactgen_flight_options;
 #define IMPACTGEN_FLIGHT_OPTIONS_DEFAULT { 1e-12, 1e-12, 100.0, 1000000L, 0.0, 0.0 }
-#endif
+
+#endif /* IMPACTGEN_RUNTIME_H */
 
 #ifdef __cplusplus
 extern "C" {

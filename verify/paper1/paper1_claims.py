@@ -1,0 +1,631 @@
+"""Paper 1's equations and claims checked against the derivation (derive.impact).
+
+Each function returns a :class:`verify.claims.Claim`.  Symbolic checks simplify
+the difference between the derived and the printed expression (with m, I, R
+positive where a square root needs it); numeric checks use seeded states and
+the independent raw-impulse solve of :mod:`verify.reference`.
+"""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+import sympy as sp
+
+import derive
+from derive.evaluate import OK, ResetEvaluator
+from derive.expr import real_symbol
+from derive.impact import ResetLaw, derive_reset
+from derive.model import ImpactModel
+from verify.agreement_core import bound
+from verify.claims import Claim
+from verify.reference import RawModel, sample_impacts, solve_impulse
+
+S = real_symbol
+
+
+@cache
+def disk() -> ImpactModel:
+    return derive.load_builtin("bouncing_disk")
+
+
+@cache
+def disk_law(kind: str | None = None) -> ResetLaw:
+    return derive_reset(disk(), "table", kind)  # type: ignore[arg-type]
+
+
+def _positive(expr: sp.Expr) -> sp.Expr:
+    return expr.xreplace({S(n): sp.Symbol(n, positive=True) for n in ("m", "I", "R")})
+
+
+def elastic_reset() -> Claim:
+    ok_all = []
+    for name in derive.builtin_names():
+        model = derive.load_builtin(name)
+        for g in model.guards:
+            if g.law != "energy":
+                continue  # eq. (4) is the energy-balance law (vibrating_table's guard uses Newton's)
+            law = derive_reset(model, g.name, "elastic")
+            m = sp.Matrix(model.mechanics.mass_matrix)
+            a = sp.Matrix(g.dh)
+            grad = m.LUsolve(a.T)
+            v = sp.Matrix(model.velocities)
+            printed = v - 2 * (a * v)[0, 0] / (a * grad)[0, 0] * grad
+            ok_all.append(all(sp.simplify(x) == 0 for x in (sp.Matrix(law.qd_plus) - printed)))
+    return Claim(
+        "paper1.eq4.elastic_reset",
+        "paper1",
+        "eqs. (3)-(4)",
+        "for a natural Lagrangian the Weierstrass–Erdmann conditions give Delta(v) = v - 2 dh(v)/dh(grad h) grad h",
+        "confirmed-symbolic" if all(ok_all) else "refuted",
+        f"the reset derived from the impulse equations and the energy balance (derive/impact.py) equals eq. (4) built "
+        f"from M^-1 dh^T, symbolically, for all {len(ok_all)} energy-law guards of the built-in models; it is an "
+        "involution and "
+        "conserves energy (tests/test_impact.py)",
+        f"disk: {list(disk_law('elastic').qd_plus)}",
+    )
+
+
+def momentum_preserved() -> Claim:
+    results = []
+    for name in ("bouncing_disk", "disk_on_parabola"):
+        model = derive.load_builtin(name)
+        for sym in model.symmetries:
+            for g in model.guards:
+                law = derive_reset(model, g.name, "elastic")
+                sub = dict(zip(model.velocities, law.qd_plus, strict=True))
+                results.append(
+                    sp.simplify(sym.momentum_map.xreplace(sub) - sym.momentum_map) == 0
+                    and sp.simplify(sym.connection.xreplace(sub) - sym.connection) == 0
+                )
+    return Claim(
+        "paper1.eq7.momentum_preserved",
+        "paper1",
+        "eq. (7), Definition 3",
+        "for a G-invariant guard the elastic reset preserves the momentum map and the connection",
+        "confirmed-symbolic" if all(results) else "refuted",
+        "J = I theta_dot and A = theta_dot are unchanged by the elastic reset of the table and of the parabola "
+        "(both rotation-invariant), symbolically; also for J = x y_dot - y x_dot at a circular guard (tests)",
+        "J(Delta(v)) - J(v) = 0",
+    )
+
+
+def constrained_reset() -> Claim:
+    law = disk_law()
+    model = disk()
+    m = sp.Matrix(model.mechanics.mass_matrix)
+    v = sp.Matrix(model.velocities)
+    vp = sp.Matrix(law.qd_plus)
+    a = sp.Matrix(model.guards[0].dh)
+    impulse = m * (vp - v) - law.eps * a.T - law.lifted_constraints.T * law.lam
+    constraint = law.lifted_constraints * vp
+    e = model.mechanics.energy
+    balance = e.xreplace(dict(zip(model.velocities, law.qd_plus, strict=True))) - e + law.eps * law.guard_rate
+    # exact reduction first (:func:`_vanish`); SymPy's simplify where that does not decide
+    ok_sym = _vanish([*impulse, *constraint], S("u")) or (
+        all(sp.simplify(x) == 0 for x in impulse) and all(sp.simplify(x) == 0 for x in constraint)
+    )
+    ok_bal = _vanish([_positive(balance)], S("u")) or sp.simplify(_positive(sp.expand(balance))) == 0
+    raw = RawModel(model, "table")
+    ev = ResetEvaluator(law, model.parameter_values)
+    p = np.array(model.parameter_values)
+    worst = 0.0
+    for q, qd, u, ud in sample_impacts(model, "table", 1000, seed=11):
+        r = ev(q, qd, u, ud)
+        assert r.status == OK and r.qd_plus is not None
+        ref, _, _ = solve_impulse(raw.at(q, u, ud, p), qd)
+        worst = max(worst, float(np.max(np.abs(r.qd_plus - ref)) / max(1.0, float(np.max(np.abs(ref))))))
+    ok = ok_sym and ok_bal and worst <= 1e-10
+    return Claim(
+        "paper1.eq9.constrained_reset",
+        "paper1",
+        "Definition 4, eqs. (9)-(10); §V impact law",
+        "M(v+ - v-) = eps dh + lam eta_g, eta_g(v+) = 0, -E+ + E- = eps (dh/du) u_dot",
+        "confirmed-symbolic" if ok else "refuted",
+        "the closed form (lam = -G^-1 eta_g(v-), eps the separating root of the energy quadratic) satisfies the "
+        f"impulse equation, the constraint and the energy balance of the disk identically ({'yes' if ok_sym and ok_bal else 'no'}); "
+        f"a generic root finder on the raw equations agrees at 1,000 states with u_dot != 0 (max rel. error {bound(worst)})",
+        f"theta_dot+ = {law.qd_plus[2]}",
+    )
+
+
+def reset_u0() -> Claim:
+    law = disk_law()
+    m, inertia, r = S("m"), S("I"), S("R")
+    x, xd, yd, thd = S("x"), S("x_dot"), S("y_dot"), S("theta_dot")
+    ud, vd = S("u_dot"), S("v_dot")
+    px, py, pth = m * xd, m * yd, inertia * thd
+    printed = [
+        r * m / (inertia + m * r**2) * (r * px - pth),
+        sp.sqrt(
+            px**2
+            + (py - m * (ud * x + vd)) ** 2
+            + m / inertia * pth**2
+            - m / (inertia + m * r**2) * (r * px - pth) ** 2
+        )
+        + m * (ud * x + vd),
+        inertia / (inertia + m * r**2) * (pth - r * px),
+    ]
+    ours = [m * law.qd_plus[0], m * law.qd_plus[1], inertia * law.qd_plus[2]]
+    at0 = {S("u"): 0}
+    ok = all(
+        sp.simplify(_positive(sp.simplify(o.xreplace(at0)) - pr)) == 0 for o, pr in zip(ours, printed, strict=True)
+    )
+    return Claim(
+        "paper1.sec5.reset_u0",
+        "paper1",
+        "§V, closed forms for u = 0",
+        "p_x+ = Rm/(I + mR^2) (R p_x - p_theta), p_y+ = sqrt(...) + m(u_dot x + v_dot), p_theta+ = I/(I + mR^2)(p_theta - R p_x)",
+        "confirmed-symbolic" if ok else "refuted",
+        "the derived constrained reset at u = 0, with its u_dot and v_dot terms, minus the printed forms simplifies to 0 "
+        "(m, I, R > 0)",
+        f"p_theta+ = {sp.simplify(ours[2].xreplace(at0))}",
+    )
+
+
+def rotation_change_of_variables(n_states: int = 1000) -> Claim:
+    law = disk_law()
+    model = disk()
+    u = S("u")
+    still = {S("u_dot"): 0, S("v_dot"): 0}
+    args = [*model.coordinates, *model.velocities, u, S("v"), *model.parameters]
+    f = sp.lambdify(args, law.qd_plus.xreplace(still))
+    rng = np.random.default_rng(11)
+    p = model.parameter_values
+    worst, done = 0.0, 0
+    while done < n_states:
+        q = rng.uniform(-1, 1, 3)
+        v = rng.normal(size=3) * 2
+        uu = rng.uniform(-1.2, 1.2)
+        if v[0] * np.sin(uu) - v[1] * np.cos(uu) <= 0:
+            continue
+        rot = np.array([[np.cos(uu), -np.sin(uu)], [np.sin(uu), np.cos(uu)]])
+        local = np.concatenate([rot.T @ v[:2], v[2:]])
+        at0 = np.asarray(f(*q, *local, 0.0, 0.0, *p), dtype=float).ravel()
+        predicted = np.concatenate([rot @ at0[:2], at0[2:]])
+        got = np.asarray(f(*q, *v, uu, 0.0, *p), dtype=float).ravel()
+        worst = max(worst, float(np.max(np.abs(got - predicted)) / max(1.0, float(np.max(np.abs(got))))))
+        done += 1
+    return Claim(
+        "paper1.sec5.rotation_change_of_variables",
+        "paper1",
+        "§V",
+        "with u_dot = v_dot = 0 the reset for u != 0 follows from the u = 0 one by a rotational change of variables",
+        "confirmed-numeric" if worst <= 1e-12 else "refuted",
+        f"Delta_u(v) = R(u) Delta_0(R(u)^T v) on (x_dot, y_dot), theta_dot unchanged, at {n_states} random approaching "
+        f"states (max rel. error {bound(worst)})",
+        "Delta_u = R(u) o Delta_0 o R(u)^T",
+    )
+
+
+def spin_changes() -> Claim:
+    law = disk_law()
+    change = sp.simplify(law.qd_plus[2] - S("theta_dot"))
+    ev = ResetEvaluator(law, disk().parameter_values)
+    r = ev([0.0, 0.1, 0.0], [1.0, -2.0, 0.0], [0.0, 0.0], [0.0, 0.0])
+    ok = change != 0 and r.qd_plus is not None and abs(r.qd_plus[2]) > 0
+    return Claim(
+        "paper1.fig1.spin_changes",
+        "paper1",
+        "Fig. 1, Remark 1",
+        "with the rolling constraint at impact the spin changes: omega- != omega+",
+        "confirmed-symbolic" if ok else "refuted",
+        f"theta_dot+ - theta_dot- = {change} (not identically 0); a disk dropped without spin at x_dot = 1 leaves with "
+        f"theta_dot+ = {r.qd_plus[2] if r.qd_plus is not None else float('nan'):.6g}; the elastic law keeps theta_dot",
+        str(change),
+    )
+
+
+def _polynomial_form(
+    m: sp.MatrixBase, angle: sp.Symbol
+) -> tuple[sp.Matrix, list[sp.Expr], tuple[sp.Symbol, ...]] | None:
+    """``m`` with s = sin(angle), c = cos(angle) and r = sqrt(rho) put in (one square root at most),
+    the polynomials r**2 - rho and s**2 + c**2 - 1 and the generators (r, s, c); None when ``m``
+    has another root or the angle elsewhere.  The two polynomials' leading monomials (lex
+    r > s > c) are coprime, so they are a Groebner basis and a remainder modulo them is
+    canonical: an expression whose numerator reduces to 0 lies in the ideal, so it is zero
+    wherever s, c and r are what they stand for."""
+    s_, c_, r_ = sp.symbols("s_ c_ r_", real=True)
+    e = sp.Matrix(m).xreplace({sp.sin(angle): s_, sp.cos(angle): c_})
+    roots = {p.base for p in e.atoms(sp.Pow) if p.exp.is_Rational and p.exp.q == 2}
+    if len(roots) > 1 or e.has(angle):
+        return None
+    basis = [s_**2 + c_**2 - 1]
+    if roots:
+        rho = roots.pop()
+        e = e.replace(
+            lambda z: z.is_Pow and z.base == rho and z.exp.is_Rational and z.exp.q == 2,
+            lambda z: r_ ** int(2 * z.exp),
+        )
+        basis.insert(0, r_**2 - rho)
+    return e, basis, (r_, s_, c_)
+
+
+def _zero_modulo(expr: sp.Expr, basis: list[sp.Expr], gens: tuple[sp.Symbol, ...]) -> bool:
+    """The numerator of ``expr`` reduces to 0 modulo ``basis`` (False where SymPy's polynomial
+    algebra does not apply: the callers then simplify)."""
+    num, _ = sp.fraction(sp.together(expr))
+    try:
+        _, rem = sp.reduced(sp.expand(num), basis, *gens, order="lex")
+    except (sp.PolynomialError, NotImplementedError):
+        return False
+    return bool(rem == 0)
+
+
+def _vanish(exprs: list[sp.Expr], angle: sp.Symbol) -> bool:
+    """True when every expression (rational in sin(angle), cos(angle), one square root and other
+    symbols) is exactly zero (:func:`_polynomial_form`); False when that is not shown (the caller
+    then simplifies).  A generic ``simplify`` of the constrained disk law's identities takes 35 s."""
+    form = _polynomial_form(sp.Matrix(exprs), angle)
+    return form is not None and all(_zero_modulo(e, form[1], form[2]) for e in form[0])
+
+
+def _det_vanishes(jac: sp.MatrixBase, angle: sp.Symbol) -> bool:
+    """True when det ``jac`` is exactly zero, by :func:`_polynomial_form` on its entries (a generic
+    ``simplify`` of the constrained disk reset's determinant takes about 40 s)."""
+    form = _polynomial_form(jac, angle)
+    return form is not None and _zero_modulo(form[0].det(method="berkowitz"), form[1], form[2])
+
+
+def not_volume_preserving() -> Claim:
+    model = disk()
+    v = list(model.velocities)
+    jac_c = _positive(sp.Matrix(disk_law().qd_plus).jacobian(v))
+    det_c = sp.Integer(0) if _det_vanishes(jac_c, S("u")) else sp.simplify(jac_c.det())
+    det_e = sp.simplify(sp.Matrix(disk_law("elastic").qd_plus).jacobian(v).det())
+    ok = det_c == 0 and det_e == -1
+    return Claim(
+        "paper1.sec6.not_volume_preserving",
+        "paper1",
+        "§VI",
+        "the constrained impact law (9) is not volume-preserving, unlike the slippery law (5)",
+        "confirmed-symbolic" if ok else "refuted",
+        f"the velocity Jacobian determinant of the constrained disk reset is {det_c}: every post-impact velocity "
+        "satisfies eta_g(v+) = 0, so the map collapses one dimension; the elastic reset's is "
+        f"{det_e} (a reflection: volume-preserving, orientation-reversing, so |det| = 1 rather than det = 1)",
+        f"det = {det_c} (constrained), {det_e} (elastic)",
+    )
+
+
+def rolling_sign() -> Claim:
+    g = disk().guards[0]
+    form = g.constraints.row(0)
+    ok = form[0].xreplace({S("u"): 0}) == 1 and form[2] == S("R")
+    # The rule at u = 0 under both orientations of theta: the form's kernel, and the form with theta -> -theta.
+    xd, td, r = S("x_dot"), S("theta_dot"), S("R")
+    ccw = sp.solve(sp.Eq(form[0].xreplace({S("u"): 0}) * xd + form[2] * td, 0), xd)
+    cw = sp.solve(sp.Eq(form[0].xreplace({S("u"): 0}) * xd - form[2] * td, 0), xd)
+    holds_cw = ok and cw == [r * td]
+    return Claim(
+        "paper1.sec3.rolling_condition",
+        "paper1",
+        "§III",
+        "rolling without slipping is x_dot = R theta_dot",
+        "confirmed-symbolic" if holds_cw else ("corrected" if ok else "refuted"),
+        "reading: theta measured clockwise (the usual rolling convention: a disk rolling towards +x turns "
+        "clockwise); §III and Example 1 do not fix the orientation of theta, and under this reading the printed rule "
+        f"is exact (the form's kernel with theta -> -theta at u = 0: x_dot = {cw[0] if cw else '?'}). The paper's own "
+        "form eta~ = R dtheta + cos(u) dx + sin(u) dy (§V) fixes the opposite orientation: it vanishes at u = 0 for "
+        f"x_dot = {sp.sstr(ccw[0]) if ccw else '?'}".replace("-R*theta_dot", "-R theta_dot")
+        + " (theta counter-clockwise). So §III and §V use opposite orientations of theta; the rule itself is not "
+        "wrong. impactgen uses the §V form, and the §V closed forms (paper1.sec5.reset_u0) agree with it",
+        "x_dot = -R*theta_dot",
+        judged={
+            "reading": "theta clockwise-positive in §III (exact); theta counter-clockwise as in the §V form gives "
+            "x_dot = -R theta_dot (the same rolling condition in the other orientation)",
+            "consistency": "paper1.sec5.reset_u0 and paper1.eq9.constrained_reset use the §V form (theta "
+            "counter-clockwise); paper1.fig6.spin_direction states its spins in both orientations",
+        },
+    )
+
+
+def _table_reset_jump(coeffs: tuple[sp.Expr, sp.Expr, sp.Expr, sp.Expr]) -> tuple[sp.Expr, bool]:
+    """A disk-like body (x, y, z, theta), mass matrix diag(m, m, m, I), on the table y = 0 with one rolling-type
+    constraint a_x dx + a_z dz + a_theta dtheta on the table (coefficients ``coeffs[:3]`` may depend on theta)
+    and the slick normal impulse: (J+ - J-, whether the distribution ker(eta) is invariant under theta-shifts).
+
+    The impulse equations of paper 1 eq. (9) with u_dot = 0: M (v+ - v-) = eps dh + lam eta_g; dh = dy is
+    M-orthogonal to eta_g (no dy component), so lam = -eta_g(v-) / (eta_g M^-1 eta_g^T) and J+ - J- =
+    lam eta_g(d/dtheta)."""
+    ax, az, at, _ = coeffs
+    m, inertia = sp.Symbol("m", positive=True), sp.Symbol("I", positive=True)
+    xd, zd, td = sp.symbols("x_dot z_dot theta_dot", real=True)
+    eta = sp.Matrix([ax, 0, az, at])
+    minv = sp.diag(1 / m, 1 / m, 1 / m, 1 / inertia)
+    v = sp.Matrix([xd, 0, zd, td])
+    lam = -(eta.T * v)[0] / (eta.T * minv * eta)[0]
+    jump = sp.simplify(lam * at)  # J = I theta_dot; I (theta_dot+ - theta_dot-) = lam * eta_theta
+    th = sp.Symbol("theta", real=True)
+    ratios = [sp.simplify(c / next(d for d in (ax, az, at) if d != 0)) for c in (ax, az, at)]
+    invariant = all(sp.diff(q, th) == 0 for q in ratios)
+    return jump, invariant
+
+
+def remark1_cause() -> Claim:
+    model = disk()
+    (rot,) = model.symmetries
+    law = disk_law()
+    invariant = all(sp.diff(c, S("theta")) == 0 for c in model.guards[0].constraints)
+    sub = dict(zip(model.velocities, law.qd_plus, strict=True))
+    jump = sp.simplify(rot.momentum_map.xreplace(sub) - rot.momentum_map)
+    predicted = (law.lam.T * law.lifted_constraints * rot.generator)[0, 0]
+    converse_fails = invariant and jump != 0 and sp.simplify(jump - predicted) == 0
+    th, r = sp.Symbol("theta", real=True), sp.Symbol("R", positive=True)
+    # As stated: a D that is not invariant, J jumps (the guarantee reading holds).
+    jump_a, inv_a = _table_reset_jump((2 + sp.cos(th), sp.Integer(0), r, sp.Integer(0)))
+    # Strict reading: every non-invariant D breaks J; counterexample with eta(xi_Q) = 0.
+    jump_b, inv_b = _table_reset_jump((sp.Integer(1), 2 + sp.cos(th), sp.Integer(0), sp.Integer(0)))
+    stated_holds = not inv_a and jump_a != 0
+    strict_fails = not inv_b and jump_b == 0
+    verdict = "confirmed-symbolic" if stated_holds else "refuted"
+    return Claim(
+        "paper1.remark1.symmetry_breaking",
+        "paper1",
+        "Remark 1",
+        "if the constraint distribution D is not invariant under the group action, the momentum map is no longer preserved",
+        verdict,
+        "reading: '(7) is no longer true' read as 'no longer guaranteed': invariance of D is what the proof of (7) "
+        "uses, and without it (7) can fail. Checked as stated (if D is not invariant then J can jump): the disk on "
+        "the table with the non-invariant constraint eta = (2 + cos theta) dx + R dtheta "
+        f"({'not invariant' if not inv_a else 'INVARIANT'} under theta-shifts) has J+ - J- = {jump_a} "
+        f"({'not 0: holds' if stated_holds else '0'}). The strict reading (every non-invariant D breaks J) fails: "
+        f"eta = dx + (2 + cos theta) dz for a body with a third translation z is not invariant, yet J+ - J- = {jump_b} "
+        f"({'counterexample' if strict_fails else 'not a counterexample'}), because eta(xi_Q) = 0. The converse (an "
+        f"invariant D preserves J) fails too{'' if converse_fails else ' (NOT reproduced)'}: the disk's own "
+        "distribution is invariant under theta-shifts (its coefficients do not depend on theta), yet J = I theta_dot "
+        "jumps. The mechanism: for a G-invariant guard J+ - J- = lam . eta_g(xi_Q), so J is preserved at every "
+        "impact iff eta_g(xi_Q) = 0; for the disk eta_g(xi_Q) = R, J+ - J- = "
+        f"{jump}. So the remark is true as stated, but non-invariance of D is neither necessary nor sufficient for "
+        "the symmetry breaking the paper uses",
+        "J+ - J- = lam*eta_g(xi_Q)",
+        judged={
+            "reading": "'no longer true' = 'no longer guaranteed' (holds: a non-invariant D with a jump of J); the "
+            "strict reading 'never preserved when D is not invariant' fails (eta = dx + (2 + cos theta) dz)",
+            "direction": "as stated (not invariant => (7) can fail): holds, example eta = (2 + cos theta) dx + R dtheta; "
+            "strictly (not invariant => J jumps always): counterexample eta = dx + (2 + cos theta) dz; converse "
+            "(invariant => preserved): fails, the built-in disk (invariant D, J+ - J- != 0)",
+            "consistency": "paper1.eq7.momentum_preserved (elastic resets, no constraint) and paper1.fig1.spin_changes "
+            "(the disk's jump) agree with the mechanism lam . eta_g(xi_Q)",
+        },
+    )
+
+
+def moving_guard_energy() -> Claim:
+    model = disk()
+    law = disk_law("moving")
+    ev = ResetEvaluator(law, model.parameter_values)
+    raw = RawModel(model, "table")
+    p = np.array(model.parameter_values)
+    worst = 0.0
+    for q, qd, u, ud in sample_impacts(model, "table", 500, seed=5):
+        r = ev(q, qd, u, ud)
+        assert r.qd_plus is not None and r.eps is not None
+        de = raw.energy(q, r.qd_plus, p) - raw.energy(q, qd, p)
+        worst = max(worst, abs(de + r.eps * raw.at(q, u, ud, p).b) / max(1.0, abs(de)))
+    return Claim(
+        "paper1.eq5.moving_guard",
+        "paper1",
+        "eq. (5), controlled form (10)",
+        "with a moving guard the reset satisfies -E+ + E- = eps (dh/du) u_dot: energy is injected or removed",
+        "confirmed-numeric" if worst <= 1e-10 else "refuted",
+        f"the derived moving-guard reset of the table at 500 random states with u_dot != 0: max |E+ - E- + eps h_u u_dot| "
+        f"relative {bound(worst)}",
+        "E+ - E- = -eps*h_u*u_dot",
+    )
+
+
+def momentum_map_example() -> Claim:
+    (rot,) = disk().symmetries
+    ok = rot.momentum_map == S("I") * S("theta_dot") and rot.connection == S("theta_dot")
+    return Claim(
+        "paper1.ex1.momentum_map",
+        "paper1",
+        "Example 1",
+        "for the planar disk J = I theta_dot and A = theta_dot",
+        "corrected" if ok else "refuted",
+        "derived J = xi_Q^T M q_dot = I theta_dot and A = J / (xi_Q^T M xi_Q) = theta_dot; the text reads "
+        "'I(x, y, theta; x_dot, y_dot, theta) = I theta', a typo for J(...; theta_dot) = I theta_dot (the lost "
+        "J and dots may be an artefact of the text version of the paper)",
+        f"J = {rot.momentum_map}, A = {rot.connection}",
+        judged={
+            "reading": "the printed 'I(x, y, theta; x_dot, y_dot, theta) = I theta' has no reading as a momentum map "
+            "(I theta is not linear in the velocities); the corrected term: J(x, y, theta; x_dot, y_dot, theta_dot) "
+            "= I theta_dot",
+        },
+    )
+
+
+def stable_limit_cycle() -> Claim:
+    from verify.paper1.limit_cycle import analyse
+
+    lc = analyse()
+    orbit = lc.orbit
+    moduli = sorted(float(abs(m)) for m in lc.multipliers)
+    level = sorted(float(abs(m)) for m in orbit.level_multipliers)
+    _, quotient, grad_drift = orbit.conserved[0]
+    stable = orbit.spectral_radius_on_level < 1.0 and lc.perturbed == "converges"
+    return Claim(
+        "paper1.fig5.stable_limit_cycle",
+        "paper1",
+        "Fig. 5, §VI",
+        "the ball bouncing on the parabola appears to have an exponentially stable limit cycle",
+        "confirmed-numeric" if stable else "refuted",
+        f"disk_on_parabola (default parameters) released from rest at (x, y) = (0.3, 1.0), theta_dot = 0, simulated "
+        f"with the uncontrolled Poincaré map (theta is cyclic and dropped; the energy stays constant to "
+        f"{lc.energy_drift:.1e} along the run): after {lc.settle_bounces} bounces it is within 1e-6 of a "
+        f"period-{lc.period} orbit, located by damped Newton on P^{lc.period}(s) - s on the release's energy level "
+        f"(residual {'< 1e-13' if lc.residual < 1e-13 else f'{lc.residual:.1e}'}), impacts at x = "
+        f"{', '.join(f'{x:.6f}' for x in lc.impact_x)}, with x_dot = {lc.state[1]:.6f}, y_dot = {lc.state[2]:.6f} and "
+        f"theta_dot = {abs(lc.state[3]):.0f} (the settled disk does not spin at these parameters). Multipliers of "
+        f"P^{lc.period} on ({', '.join(lc.names)}): moduli {', '.join(f'{m:.6f}' for m in moduli)}. The energy "
+        f"direction: grad E is a left eigenvector (|grad E DP - grad E| = {grad_drift:.1e}) with quotient multiplier "
+        f"{quotient.real:.12f}, and the orbits form a {orbit.family_dimension}-parameter family across energy levels. "
+        f"On the energy level the multipliers have moduli {', '.join(f'{m:.6f}' for m in level)} (the 0 is the "
+        "dimension the rolling constraint removes at each impact; the complex pair spirals in), spectral radius "
+        f"{orbit.spectral_radius_on_level:.6f} < 1: exponentially stable on its energy level. The exact map from a "
+        f"1e-4 perturbation along the level {lc.perturbed}",
+        f"period {lc.period}, impact_x = {[round(x, 6) for x in lc.impact_x]}",
+        judged={
+            "range": "confirmed at the built-in parameters (m, R, I, g, kappa) = (1, 0.1, 0.005, 9.81, 1) and the "
+            "release (0.3, 1.0) ('appears to have' claims existence, so one parameter set suffices); other releases "
+            "and parameter sets: paper1.fig6.spin_direction",
+        },
+        extra={
+            "period": lc.period,
+            "impact_x": [round(x, 6) for x in lc.impact_x],
+            "multiplier_moduli": [round(m, 6) for m in moduli],
+        },
+    )
+
+
+#: Fig. 6's unstated parameters, scanned: disk radius R, inertia ratio I/(m R^2) (uniform disk 1/2, ring 1) and the
+#: parabola's curvature kappa (m and g only set the units); the release is from rest above x = 0.3.
+SPIN_SCAN = tuple((r, ratio, kappa) for r in (0.05, 0.2) for ratio in (0.5, 1.0) for kappa in (0.5, 1.0, 2.0))
+
+
+def spin_parameter_scan(bounces: int = 1200, tail: int = 200) -> list[dict[str, float]]:
+    """Per parameter set of :data:`SPIN_SCAN`: the first spin, and over the last ``tail`` bounces the largest
+    |theta_dot|, the fraction of positive spins, and whether the spin is one-signed and non-zero (a steady rotation)."""
+    from derive.orbits import MapFailure, poincare_step, simulate
+
+    model = derive.load_builtin("disk_on_parabola")
+    names = [str(p) for p in model.parameters]
+    zero = np.zeros(len(model.controls))
+    out = []
+    for r, ratio, kappa in SPIN_SCAN:
+        vals = dict(zip(names, model.parameter_values, strict=True)) | {"R": r, "I": ratio * r * r, "kappa": kappa}
+        vals["I"] *= vals["m"]
+        p = np.array([vals[n] for n in names])
+        rp = poincare_step(model, parameters=p.tolist())
+        pm = rp.poincare
+        assert pm.section is not None
+        q0 = np.array([0.3, kappa * 0.09 + r + 0.7, 0.0])
+        fl = pm.flight(q0, np.zeros(3), zero, p)
+        assert fl.q is not None and fl.qd is not None
+        res = pm.resets[rp.guard].evaluate(fl.q, fl.qd, zero, zero, p)
+        assert res.qd_plus is not None
+        z = dict(zip([*model.coordinates, *model.velocities], [*fl.q, *res.qd_plus], strict=True))
+        x0 = np.array([z[sym] for sym in pm.section.state])[rp.keep]
+        try:
+            w = simulate(rp.step, x0, bounces).states[:, rp.names.index("theta_dot")]
+        except MapFailure:
+            continue
+        t = w[-tail:]
+        steady = bool(np.all(np.abs(t) > 1e-6) and (np.all(t > 0) or np.all(t < 0)))
+        out.append(
+            {
+                "R": r,
+                "I_ratio": ratio,
+                "kappa": kappa,
+                "first": float(w[0]),
+                "tail_max": float(np.max(np.abs(t))),
+                "tail_positive": float(np.mean(t > 0)),
+                "steady": float(steady),
+            }
+        )
+    return out
+
+
+def spin_direction() -> Claim:
+    from verify.paper1.limit_cycle import analyse, mirror_defect, release_scan
+
+    lc = analyse()
+    commute, symmetric = mirror_defect(lc)
+    w = lc.spins
+    signs = np.sign(w[np.abs(w) > 1e-9])
+    changes = int(np.sum(signs[1:] != signs[:-1]))
+    settled = float(np.max(np.abs(lc.orbit.points[:, lc.names.index("theta_dot")])))
+    scan = release_scan()
+    all_zero = all(spin < 1e-8 for _, _, spin, _ in scan)
+    scan_text = "; ".join(
+        f"({x0}, {y0}): period {per}, max |theta_dot| {'< 1e-8' if spin < 1e-8 else f'{spin:.1e}'}"
+        for (x0, y0), per, spin, _ in scan
+    )
+    pscan = spin_parameter_scan()
+    steady_any = any(row["steady"] for row in pscan)
+    settled_sets = [row for row in pscan if row["tail_max"] < 1e-8]
+    moving_sets = [row for row in pscan if row["tail_max"] >= 1e-8]
+    tail_med = float(np.median([row["tail_max"] for row in pscan])) if pscan else float("nan")
+    tail_worst = max((row["tail_max"] for row in pscan), default=float("nan"))
+    first_pos = sum(row["first"] > 0 for row in pscan)
+    pscan_text = "; ".join(
+        f"(R, I/mR^2, kappa) = ({row['R']}, {row['I_ratio']}, {row['kappa']}): first {row['first']:+.2f}, tail max "
+        f"|theta_dot| {row['tail_max']:.1e}"
+        + ("" if row["tail_max"] < 1e-8 else f", {100 * row['tail_positive']:.0f}% positive")
+        for row in pscan
+    )
+    # The steady-state half decides the verdict; the initial direction depends on the sign convention.
+    refuted = (
+        w[0] > 0
+        and settled < 1e-8
+        and all_zero
+        and changes > 0
+        and commute < 1e-9
+        and symmetric < 1e-9
+        and len(pscan) == len(SPIN_SCAN)
+        and not steady_any
+    )
+    return Claim(
+        "paper1.fig6.spin_direction",
+        "paper1",
+        "Fig. 6",
+        "on the Fig. 5 trajectory the ball begins rotating clockwise while its steady-state behaviour is "
+        "counter-clockwise rotation",
+        "refuted" if refuted else "not-checkable",
+        "the paper gives no parameters; at the built-in disk_on_parabola parameters and the release of "
+        "paper1.fig5.stable_limit_cycle (theta counter-clockwise, as in the paper's rolling form "
+        "R dtheta + cos u dx + sin u dy, so x_dot = -R theta_dot): the first impact gives theta_dot = "
+        f"{w[0]:+.4f} rad/s, counter-clockwise (the disk hits the rising slope and leaves towards the vertex; read "
+        "with the text's printed rule x_dot = R theta_dot, i.e. theta clockwise, see paper1.sec3.rolling_condition, "
+        "the same motion is 'clockwise', so the first half of the statement may be a sign convention); the spin "
+        f"then changes sign {changes} times in {len(w) - 1} bounces while it decays with the complex multiplier pair "
+        f"(modulus {lc.orbit.spectral_radius_on_level:.6f} per two bounces), and the settled orbit has |theta_dot| "
+        f"{'< 1e-8' if settled < 1e-8 else f'= {settled:.1e}'}: no steady rotation in either direction. Structurally "
+        "the mirror S: (x, x_dot, y_dot, theta_dot) -> (-x, -x_dot, y_dot, -theta_dot) commutes with the map "
+        f"(|P(S x) - S P(x)| {'< 1e-9' if commute < 1e-9 else f'= {commute:.1e}'} on 20 states of the run) and the "
+        f"settled orbit's second point is S of its first ({'< 1e-9' if symmetric < 1e-9 else f'{symmetric:.1e}'}), so "
+        "its spins are w and -w: a one-signed steady spin would need an asymmetric orbit. Releases from rest elsewhere all settle on spin-free "
+        f"period-2 orbits: {scan_text}. A slowly decaying, sign-changing spin can look one-signed over a finite "
+        "window of a plot, which may be what the figure shows. The paper gives no parameters, so they were "
+        f"scanned: R in {{0.05, 0.1, 0.2}}, I/(m R^2) in {{1/2 (uniform disk), 1 (ring)}}, kappa in {{0.5, 1, 2}} "
+        f"(m and g only set units), release from rest above x = 0.3, {len(pscan)} sets beside the default, 1200 "
+        f"bounces each, last 200 examined: {pscan_text}. {len(settled_sets)} sets settle spin-free, "
+        f"{len(moving_sets)} are still spinning with both signs (no set ends in a one-signed steady spin: "
+        f"{'none' if not steady_any else 'SOME DO'}); tail max |theta_dot| median {tail_med:.1e}, worst "
+        f"{tail_worst:.1e}; the first spin is positive (counter-clockwise in the §V orientation, clockwise in the "
+        f"§III one) in {first_pos} of {len(pscan)}. The steady-state half fails across the scanned range, the mirror "
+        "argument for every parameter set (the parabola y = kappa x^2 is symmetric for every kappa)",
+        f"theta_dot after the first impact = {w[0]:+.4f}; settled spin 0",
+        judged={
+            "range": "R in {0.05, 0.1, 0.2}, I/(m R^2) in {1/2, 1}, kappa in {0.5, 1, 2}, releases from rest at "
+            "(x, y) in {(0.3, 1.0), (-0.9, 1.5), (-0.6, 0.8), (-0.3, 1.5), (0.15, 0.8), (0.6, 0.8), (0.9, 1.5)} "
+            f"at the defaults; a one-signed steady spin occurs nowhere in the scan "
+            f"({'none' if not steady_any else 'found'})",
+            "reading": "spin read in both orientations of theta: counter-clockwise as in the §V form and clockwise as "
+            "in §III's x_dot = R theta_dot (paper1.sec3.rolling_condition); 'steady-state counter-clockwise rotation' "
+            "read as a one-signed, non-vanishing spin on the settled motion, which fails in either orientation",
+            "typical": f"tail max |theta_dot| over the parameter scan: median {tail_med:.1e}, worst {tail_worst:.1e}",
+            "consistency": "paper1.fig5.stable_limit_cycle: the same run, settled orbit with theta_dot = 0",
+        },
+    )
+
+
+@cache
+def claims() -> list[Claim]:
+    """Every paper-1 claim, in paper order."""
+    return [
+        elastic_reset(),
+        moving_guard_energy(),
+        momentum_map_example(),
+        momentum_preserved(),
+        rolling_sign(),
+        constrained_reset(),
+        remark1_cause(),
+        reset_u0(),
+        rotation_change_of_variables(),
+        spin_changes(),
+        not_volume_preserving(),
+        stable_limit_cycle(),
+        spin_direction(),
+    ]

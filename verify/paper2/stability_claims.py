@@ -1,0 +1,528 @@
+"""Paper 2's stability claims, checked by the symbolic analysis (derive.stability) and the exact billiard."""
+
+from __future__ import annotations
+
+from functools import cache
+from typing import Any
+
+import numpy as np
+import sympy as sp
+
+from derive.stability import check_region
+from derive.stability import stability_region as jury_region
+from verify.claims import Claim
+from verify.paper2.pi_control import BASIN_GAINS, Orbit, basin, simulate
+from verify.paper2.wedge_control import PIControl
+
+
+@cache
+def pi_analysis() -> dict[str, Any]:
+    """The PI law's region, its grid cross-check and exact simulations (cached: used twice)."""
+    pi = PIControl()
+    reg = pi.region
+    grid = [np.linspace(-0.5, 1.5, 41), np.linspace(-0.5, 1.0, 31)]
+    checked, bad = check_region(pi.A, reg.condition, [pi.k_P, pi.k_I], grid, {pi.g: 1.0})
+    f_full = sp.lambdify([pi.k_P, pi.k_I], reg.condition)
+    f_simple = sp.lambdify([pi.k_P, pi.k_I], pi.simple_region)
+    f_paper = sp.lambdify([pi.k_P, pi.k_I], pi.paper_region)
+    pts = [(kp, ki) for kp in np.linspace(-0.5, 1.5, 81) for ki in np.linspace(-0.5, 1.0, 61)]
+    same = sum(bool(f_full(kp, ki)) == bool(f_simple(kp, ki)) for kp, ki in pts)
+    orbit = Orbit()
+    sims = {}
+    for kp, ki in [(0.5, 0.1), (0.3, 0.05), (0.8, 0.3), (0.9, 0.4), (0.2, 0.3), (0.1, 0.4), (0.5, 0.3), (1.2, 0.1)]:
+        sims[(kp, ki)] = (
+            bool(f_simple(kp, ki)),
+            bool(f_paper(kp, ki)),
+            simulate(kp, ki, orbit),
+        )
+    basins = {gains: basin(*gains, orbit) for gains in BASIN_GAINS}
+    return {
+        "pi": pi,
+        "checked": checked,
+        "bad": bad,
+        "same": same,
+        "points": len(pts),
+        "sims": sims,
+        "orbit": orbit,
+        "basins": basins,
+    }
+
+
+@cache
+def controller_analysis(name: str) -> dict[str, Any]:
+    """A law of paper 2 as declared in the built-in wedge_billiard's [[controllers]] and analysed by the
+    generic machinery (derive.control): the exact billiard's two-impact map composed with the law."""
+    import derive
+    from derive.control import ClosedLoop, analyse, grid_check
+
+    model = derive.load_builtin("wedge_billiard")
+    (c,) = [c for c in model.controllers if c.name == name]
+    an = analyse(ClosedLoop(model, c))
+    checked, bad, _ = grid_check(an)
+    return {"analysis": an, "checked": checked, "bad": bad}
+
+
+def basin_table(basins: dict[tuple[float, float], dict[float, float]]) -> str:
+    """One line per gain pair: the recovered fraction at each perturbation size."""
+    return "; ".join(
+        f"(k_P, k_I) = {g}: " + ", ".join(f"{size}: {100 * f:.0f}%" for size, f in row.items())
+        for g, row in basins.items()
+    )
+
+
+#: Readings of (12)-(13) tried against the paper's bound (name, factor of mu_dot in (12), I-term on the
+#: updated phase phi[k+2], phase sign).
+EQ13_READINGS = (
+    ("as printed", 2, False, 1),
+    ("(12) with R mu_dot instead of 2 R mu_dot", 1, False, 1),
+    ("I-term on the updated phase phi[k+2]", 2, True, 1),
+    ("both of the above", 1, True, 1),
+    ("phase read as t[k-1] - t[k]", 2, False, -1),
+    ("factor 1 and reversed phase", 1, False, -1),
+    ("updated phase and reversed phase", 2, True, -1),
+)
+
+
+def _eq13_jacobian(kp: float, ki: float, c: int, updated: bool, sign: int, g: float = 1.0) -> np.ndarray:
+    """Jacobian of (12)-(13) at the equilibrium on (phi, V_n[k], V_n[k-1]) under one reading."""
+    jac = np.array([[1.0, sign * 2 / g, sign * 2 / g], [-c * g * ki, 1 - c * kp, 0.0], [0.0, 0.0, 1 - c * kp]])
+    if updated:
+        jac[1] = [-c * g * ki, 1 - c * kp - c * ki * sign * 2, -c * ki * sign * 2]
+    return jac
+
+
+def eq13_readings() -> dict[str, Any]:
+    """Each reading's stable set against the paper's region on a grid, and the spectral radius where the
+    printed reading and the paper disagree (median and worst)."""
+    pts = [(kp, ki) for kp in np.linspace(-0.45, 1.45, 39) for ki in np.linspace(-0.45, 0.95, 29)]
+
+    def paper(kp: float, ki: float) -> bool:
+        return 0 < kp < 1 and 0 < ki < (1 - kp) / 2
+
+    out: dict[str, Any] = {"points": len(pts), "readings": {}}
+    for name, c, upd, sign in EQ13_READINGS:
+        rho = [float(max(abs(np.linalg.eigvals(_eq13_jacobian(kp, ki, c, upd, sign))))) for kp, ki in pts]
+        out["readings"][name] = sum((r < 1) == paper(kp, ki) for r, (kp, ki) in zip(rho, pts, strict=True))
+        if name == "as printed":
+            bad = [r for r, (kp, ki) in zip(rho, pts, strict=True) if paper(kp, ki) and r >= 1]
+            out["paper_points"] = sum(paper(kp, ki) for kp, ki in pts)
+            out["unstable_in_paper"] = len(bad)
+            out["rho_median"] = float(np.median(bad)) if bad else 0.0
+            out["rho_max"] = float(max(bad)) if bad else 0.0
+    return out
+
+
+def stability_region() -> Claim:
+    a = pi_analysis()
+    rd = eq13_readings()
+    # The printed reading's Jacobian here must be the one of verify.paper2.wedge_control (cross-check at one point).
+    pi_check: PIControl = a["pi"]
+    jac_sym = np.asarray(pi_check.A.xreplace({pi_check.k_P: 0.3, pi_check.k_I: 0.1, pi_check.g: 1.0}), dtype=float)
+    assert np.allclose(jac_sym, _eq13_jacobian(0.3, 0.1, 2, False, 1)), "eq13 reading table out of step"
+    tried = "; ".join(f"{n}: {k}/{rd['points']}" for n, k in rd["readings"].items())
+    none_holds = all(k < rd["points"] for k in rd["readings"].values())
+    pi: PIControl = a["pi"]
+    sims: dict = a["sims"]
+    agree = all((res == "converges") == inside for inside, _, res in sims.values())
+    counter = [(k, v) for k, v in sims.items() if v[0] != v[1]]
+    lines = "; ".join(
+        f"(k_P, k_I) = {k}: derived {'in' if v[0] else 'out'}, paper {'in' if v[1] else 'out'}, exact billiard {v[2]}"
+        for k, v in sims.items()
+    )
+    gen = controller_analysis("pi")
+    g_an = gen["analysis"]
+    g_kp, g_ki = g_an.loop.c.gains
+    generic_same = g_an.simple == pi.simple_region.xreplace({pi.k_P: g_kp, pi.k_I: g_ki}) and gen["bad"] == 0
+    agree = agree and generic_same
+    refuted = bool(counter) and agree and none_holds
+    orbit = a["orbit"]
+    g_cp = sp.Mul(*[sp.factor(f) for f in g_an.lin.factors])
+    generic = (
+        "The same law declared as controller 'pi' of the built-in wedge_billiard and analysed by the generic "
+        "machinery (derive.control: the exact billiard's two-impact Poincaré map composed with the law, V_n[k-1] "
+        "read from the recorded left impact and phi[k] from eq. (10), so no small-angle or R[k+2] = R_bar "
+        f"approximation) has closed-loop state ({', '.join(g_an.lin.names)}), det(zI - J) = {sp.sstr(g_cp)} "
+        f"(coefficients recognised as rationals, largest change {'< 1e-12' if g_an.lin.change < 1e-12 else f'{g_an.lin.change:.0e}'}) and the region "
+        f"{sp.sstr(g_an.simple)}, {'identical to' if generic_same else 'DIFFERENT from'} the derivation from (12) "
+        f"(eigenvalue moduli of its J on a grid agree at {gen['checked'] - gen['bad']}/{gen['checked']} points)."
+    )
+    return Claim(
+        "paper2.eq13.stability_region",
+        "paper2",
+        "eqs. (12)-(13), §IV",
+        "the PI law (13) makes the equilibrium of (12) exponentially stable for 0 < k_P < 1 and 0 < k_I < (1 - k_P)/2",
+        "refuted" if refuted else ("confirmed-numeric" if agree else "not-checkable"),
+        "reading (13) exactly as printed (P on both edges about +-V_bar, I on the edge of impact k+2), the map's "
+        f"fixed point (derive.stability.fixed_points) is {sp.sstr(pi.equilibrium)}, isolated; the Jacobian there of "
+        f"(12)-(13) is {pi.A.tolist()}; its Jury conditions give the exact region {pi.region.text}, which equals "
+        f"{sp.sstr(pi.simple_region)} after derive.stability.simplify_region (i.e. 0 < k_I < k_P/2 with k_P < 1; "
+        f"{a['same']}/{a['points']} grid points agree with the raw Jury conditions); eigenvalue moduli on a 41 x 31 grid "
+        f"agree with the region at {a['checked'] - a['bad']}/{a['checked']} points. The paper's bound (1 - k_P)/2 is "
+        f"wrong: the decoupled mode has eigenvalue 1 - 2 k_P and the (phi, V_n) block has characteristic polynomial "
+        "z^2 - (2 - 2k_P) z + 1 - 2k_P + 4 k_I, whose |z| < 1 needs k_I < k_P/2. The exact moving-edge billiard "
+        f"(orbit V_bar = {orbit.V_bar}, phi_bar = {orbit.phi_bar}, g = {orbit.g}, perturbation 1e-3) confirms it: {lines}. "
+        "Basin estimate on the exact billiard (fraction of 40 random perturbations of (V_r, V_n, phi) of each normal "
+        f"scale that converge): {basin_table(a['basins'])}. {generic} Other readings of (12)-(13) tried (grid points of a "
+        f"39 x 29 grid of (k_P, k_I) where the reading's stable set matches the paper's region): {tried}; none "
+        f"reproduces the paper's bound. Smallest counterexample on the paper's side: the paper's region contains "
+        f"{rd['unstable_in_paper']} of its {rd['paper_points']} grid points where the printed model is not stable, "
+        f"spectral radius median {rd['rho_median']:.4f}, worst {rd['rho_max']:.4f} (e.g. (k_P, k_I) = (0.2, 0.3): "
+        "1 - 2k_P + 4k_I = 1.8 > 1)",
+        sp.sstr(pi.simple_region),
+        {"basin": {f"{kp},{ki}": {str(s): f for s, f in row.items()} for (kp, ki), row in a["basins"].items()}},
+        judged={
+            "reading": "(13) as printed: P on both edges about +-V_bar, I-term on phi[k] at the edge of impact k+2, "
+            f"R[k+2] = R_bar at the equilibrium; readings tried: {tried}; no reading gives 0 < k_I < (1 - k_P)/2",
+            "order": "a statement about the Jacobian linearisation (first order), judged at first order exactly "
+            "(Jury conditions); the exact billiard confirms the derived region at sampled gains",
+            "typical": f"spectral radius on the paper's region where it is wrong: median {rd['rho_median']:.4f}, "
+            f"worst {rd['rho_max']:.4f}",
+        },
+    )
+
+
+E_ORBIT, VR_ORBIT = sp.Rational(11, 2), sp.Rational(-17, 10)  # paper 2, simulation: |V_n| = sqrt(11), V_r = -1.7
+
+
+def exact_billiard_interval(ep: Any, energy: float, vn_bar: float, vr_bar: float) -> dict[str, Any]:
+    """Law (15) on the exact billiard's linearisation (derive's Poincaré Jacobians, the mu_prev memory
+    included), its stabilising eps intervals, the finite-difference cross-check and exact simulations."""
+    from derive.stability import closed_loop_with_memory, gain_intervals
+    from verify.paper2.energy_control import exact, exact_linearisation, fd_linearisation
+
+    a, b_prev, b_next = exact_linearisation(energy, vn_bar, vr_bar)
+    fd = fd_linearisation(energy, vn_bar, vr_bar)
+    fd_err = float(np.max(np.abs(np.hstack([a, b_prev, b_next]) - fd)))
+    acl = closed_loop_with_memory(a, b_prev, b_next, ep.gain(1 if vr_bar > 0 else -1))
+    region = jury_region(acl)
+    intervals = gain_intervals(region.condition, ep.epsilon)
+    f_rho = sp.lambdify([ep.epsilon], acl, "numpy")
+    grid = np.linspace(0.002, 0.5, 250)
+    rho = [float(np.max(np.abs(np.linalg.eigvals(np.asarray(f_rho(e), dtype=float))))) for e in grid]
+    inside = [any(lo < e < hi for lo, hi in intervals) for e in grid]
+    agree = sum((r < 1) == i for r, i in zip(rho, inside, strict=True) if abs(r - 1) > 1e-6)
+    checked = sum(abs(r - 1) > 1e-6 for r in rho)
+    sims = {e: exact(vn_bar + 0.05, vr_bar + 0.05, energy, e, vr_bar) for e in (0.19, 0.25)}
+    return {
+        "A": a,
+        "B_prev": b_prev,
+        "B_next": b_next,
+        "fd_err": fd_err,
+        "intervals": intervals,
+        "grid": (agree, checked),
+        "sims": sims,
+    }
+
+
+@cache
+def energy_analysis() -> dict[str, Any]:
+    from derive.stability import controllability
+    from verify.paper2.energy_control import approximate, exact
+    from verify.paper2.wedge_control import EnergyPreserving
+
+    ep = EnergyPreserving()
+    a, b = ep.AB
+    rank, drop = controllability(a, b)
+    acl = ep.closed_loop(-1)
+    eig = [sp.simplify(e) for e in acl.eigenvals()]
+    iv = ep.epsilon_interval(sp.sqrt(2 * E_ORBIT), VR_ORBIT)
+    # Cross-checks: eigenvalue moduli of the closed loop on a grid of eps against the interval,
+    # and the numerical rank of [B, AB] at sampled (V_n_bar, V_r_bar), V_r_bar = 0 included.
+    orbit_vals = {ep.V_n_bar: sp.sqrt(2 * E_ORBIT), ep.V_r_bar: VR_ORBIT}
+    eps_grid = [np.linspace(0.002, 0.5, 250)]
+    eps_checked, eps_bad = check_region(acl.xreplace(orbit_vals), iv.as_relational(ep.epsilon), [ep.epsilon], eps_grid)
+    f_ctrb = sp.lambdify([ep.V_n_bar, ep.V_r_bar], sp.Matrix.hstack(b, a * b))
+    rank_samples = {
+        (vn_s, vr_s): int(np.linalg.matrix_rank(np.asarray(f_ctrb(vn_s, vr_s), dtype=float), tol=1e-12))
+        for vn_s in (0.5, 2.0, 3.3)
+        for vr_s in (-1.7, 0.0, 0.9)
+    }
+    e_f, vr_f = float(E_ORBIT), float(VR_ORBIT)
+    vnb = float(sp.sqrt(2 * E_ORBIT))
+    exact_lin = exact_billiard_interval(ep, e_f, vnb, vr_f)
+    sims = {
+        eps: (
+            bool(approximate(np.array([vnb + 0.05]), np.array([vr_f + 0.05]), e_f, eps, vr_f)[0]),
+            exact(vnb + 0.05, vr_f + 0.05, e_f, eps, vr_f),
+        )
+        for eps in (0.05, 0.1, 0.15, 0.2)
+    }
+    vn, vr = np.meshgrid(np.linspace(0.05, np.sqrt(4 * e_f), 50), np.linspace(-np.sqrt(4 * e_f), np.sqrt(4 * e_f), 50))
+    mask = vn**2 + vr**2 <= 4 * e_f
+    basin = {
+        eps: float(approximate(vn[mask], vr[mask], e_f, eps, vr_f).mean()) for eps in (0.01, 0.02, 0.05, 0.1, 0.15)
+    }
+    fig4 = {
+        eps: (
+            bool(approximate(np.array([3.25]), np.array([-3.25]), e_f, eps, vr_f)[0]),
+            exact(3.25, -3.25, e_f, eps, vr_f),
+        )
+        for eps in (0.05, 0.1)
+    }
+    return {
+        "ep": ep,
+        "A": a,
+        "B": b,
+        "rank": rank,
+        "drop": drop,
+        "acl": acl,
+        "eig": eig,
+        "interval": iv,
+        "eps_check": (eps_checked, eps_bad),
+        "exact": exact_lin,
+        "rank_samples": rank_samples,
+        "sims": sims,
+        "basin": basin,
+        "n_basin": int(mask.sum()),
+        "fig4": fig4,
+    }
+
+
+def stabilizable_except_vr0() -> Claim:
+    a = energy_analysis()
+    ep = a["ep"]
+    ranks = a["rank_samples"]
+    numeric_ok = all(r == (1 if vr == 0.0 else 2) for (_, vr), r in ranks.items())
+    eq = ep.equilibria
+    ok_eq = eq.dimension == 1 and eq.solutions == ({ep.V_n: sp.sqrt(2 * ep.E)},)
+    ok = a["rank"] == 2 and sp.simplify(a["drop"][0] + 16 * ep.V_r_bar**2) == 0 and numeric_ok and ok_eq
+    samples = ", ".join(f"{k}: {r}" for k, r in ranks.items())
+    return Claim(
+        "paper2.eq15.stabilizable_except_Vr0",
+        "paper2",
+        "§V, eq. (14)",
+        "except for V_r_bar = 0 the linearised system (14) is stabilisable",
+        "confirmed-symbolic" if ok else "refuted",
+        f"fixed points of (14) at mu = 0 (derive.stability.fixed_points): {eq.describe([ep.V_n, ep.V_r])}; "
+        f"linearising (14) at (V_n_bar, V_r_bar), mu = 0: A = {a['A'].tolist()}, B = {a['B'].tolist()}; "
+        f"det[B, AB] = {a['drop'][0]}, so (A, B) is controllable iff V_r_bar != 0; at V_r_bar = 0 the mode "
+        "delta V_n' = delta V_n (eigenvalue 1) is untouched by mu, so the linearisation is not stabilisable there. "
+        f"Numerical rank of [B, AB] at sampled (V_n_bar, V_r_bar): {samples}",
+        str(a["drop"][0]),
+    )
+
+
+def _rounded(m: np.ndarray) -> str:
+    return str([[float(f"{round(v, 9):.6g}") + 0.0 for v in row] for row in np.atleast_2d(m).tolist()])
+
+
+def stabilizing_epsilon() -> Claim:
+    a = energy_analysis()
+    iv = a["interval"]
+    lo, hi = float(iv.start), float(iv.end)
+    sims = "; ".join(
+        f"eps = {e}: map (14) {'converges' if s[0] else 'does not converge'}, exact billiard {s[1]}"
+        for e, s in a["sims"].items()
+    )
+    checked, bad = a["eps_check"]
+    ex = a["exact"]
+    fd_text = "< 1e-8" if ex["fd_err"] < 1e-8 else f"{ex['fd_err']:.1e}"
+    ok = (
+        lo == 0.0
+        and 0.1 < hi < 0.2
+        and bad == 0
+        and a["sims"][0.05][0]
+        and a["sims"][0.15][0]
+        and not a["sims"][0.2][0]
+        and ex["fd_err"] < 1e-6
+    )
+    gen = controller_analysis("energy")["analysis"]
+    g_iv = gen.intervals["epsilon"]
+    generic_same = (
+        len(g_iv) == 1 == len(ex["intervals"])
+        and max(abs(u - v) for u, v in zip(g_iv[0], ex["intervals"][0], strict=True)) < 1e-9
+    )
+    ok = ok and generic_same
+    generic = (
+        f" The law declared as controller 'energy' of the built-in wedge_billiard and analysed by the generic "
+        f"machinery (derive.control, in the section's own state ({', '.join(gen.lin.names)}), one multiplier 1 removed "
+        f"for the conserved energy) gives eps in {', '.join(f'({a_:.6f}, {b_:.6f})' for a_, b_ in g_iv)}"
+        + (", the same interval" if generic_same else ", a DIFFERENT interval")
+    )
+    return Claim(
+        "paper2.eq15.stabilizing_epsilon",
+        "paper2",
+        "eq. (15), simulation section",
+        "the low-gain law (15) stabilises the orbit |V_n_bar| = sqrt(11), V_r_bar = -1.7 for small eps > 0",
+        "confirmed-symbolic" if ok else "refuted",
+        f"closed-loop eigenvalues of (14)+(15) (sign V_r_bar = -1): {a['eig']}; the Jury conditions hold exactly for "
+        f"eps in {iv} = ({lo:.6f}, {hi:.6f}) (in general eps < -V_r_bar/(V_n_bar - 4 V_r_bar) for V_r_bar < 0); "
+        f"closed-loop eigenvalue moduli on 250 values of eps in [0.002, 0.5] agree with the interval at "
+        f"{checked - bad}/{checked}. "
+        f"Simulations from a 0.05 perturbation: {sims}. The exact billiard (the edge really rotated) still converges "
+        "at eps = 0.2, outside the interval: the interval belongs to the small-angle model, whose control Jacobian "
+        "is wrong at first order (paper2.sec2.small_angle_model). On the exact billiard itself (derive's two-impact "
+        "Poincaré map of wedge_billiard and its IFT Jacobians in (V_n, V_r); the section state is lifted with the "
+        "previous mu, so the loop has that memory): "
+        f"A = {_rounded(ex['A'])}, d/d mu_prev = {_rounded(ex['B_prev'])}, d/d mu_next = {_rounded(ex['B_next'])} "
+        f"(central differences of the exact simulator agree to {fd_text}); the model (14) has B = (2 V_r_bar, "
+        "-2 V_n_bar) and no mu_prev term. With law (15) the Jury conditions of the 3 x 3 closed loop hold for eps in "
+        f"{', '.join(f'({a_:.6f}, {b_:.6f})' for a_, b_ in ex['intervals'])} (eigenvalue moduli on 250 values of eps "
+        f"agree at {ex['grid'][0]}/{ex['grid'][1]}); exact simulations: eps = 0.19 {ex['sims'][0.19]}, eps = 0.25 "
+        f"{ex['sims'][0.25]}.{generic}",
+        f"(epsilon > 0) & (epsilon < {sp.sstr(iv.end)})",
+        {
+            "epsilon_interval": [lo, hi],
+            "epsilon_interval_exact_billiard": [round(v, 6) for v in ex["intervals"][0]] if ex["intervals"] else [],
+        },
+    )
+
+
+#: The scan of paper 2's low-gain claim: the orbit V_r_bar of the family at the simulation's energy (the paper
+#: states the property for every orbit of (15)) and the gains eps.
+BASIN_VR = (-3.0, -2.5, -1.7, -1.0, -0.5, 0.5, 1.0, 1.7, 2.5, 3.0)
+BASIN_EPS = (0.005, 0.01, 0.02, 0.05, 0.1, 0.15)
+BASIN_TOL = 0.005  # basin fractions closer than this (a few grid points) count as equal
+
+
+@cache
+def basin_scan(n: int = 40) -> dict[float, dict[float, float]]:
+    """Basin fraction of map (14) with law (15) on an n x n grid of the energy level, per orbit and gain."""
+    from verify.paper2.energy_control import approximate
+
+    e_f = float(E_ORBIT)
+    vn, vr = np.meshgrid(np.linspace(0.05, np.sqrt(4 * e_f), n), np.linspace(-np.sqrt(4 * e_f), np.sqrt(4 * e_f), n))
+    mask = vn**2 + vr**2 <= 4 * e_f
+    return {
+        vrb: {eps: float(approximate(vn[mask], vr[mask], e_f, eps, vrb).mean()) for eps in BASIN_EPS}
+        for vrb in BASIN_VR
+    }
+
+
+def _monotone(row: dict[float, float]) -> bool:
+    """Whether the basin does not shrink as eps is lowered (within :data:`BASIN_TOL`)."""
+    eps = sorted(row)
+    return all(row[eps[i]] >= row[eps[i + 1]] - BASIN_TOL for i in range(len(eps) - 1))
+
+
+def low_gain_basin() -> Claim:
+    a = energy_analysis()
+    basin = a["basin"]
+    table = ", ".join(f"eps = {e}: {100 * f:.1f}%" for e, f in basin.items())
+    eps = sorted(basin)
+    monotone = all(basin[eps[i]] >= basin[eps[i + 1]] for i in range(len(eps) - 1))
+    scan = basin_scan()
+    informative = {vrb: row for vrb, row in scan.items() if max(row.values()) > BASIN_TOL}
+    holds = [vrb for vrb, row in informative.items() if _monotone(row)]
+    fails = [vrb for vrb, row in informative.items() if not _monotone(row)]
+    empty = [vrb for vrb in scan if vrb not in informative]
+    scan_text = "; ".join(
+        f"V_r_bar = {vrb}: "
+        + ", ".join(f"{100 * f:.1f}%" for f in row.values())
+        + (" (empty)" if vrb in empty else (" (holds)" if _monotone(row) else " (fails)"))
+        for vrb, row in scan.items()
+    )
+    medians = {e: float(np.median([scan[v][e] for v in informative])) for e in BASIN_EPS} if informative else {}
+    if not fails:
+        verdict = "confirmed-numeric"
+    elif not holds:
+        verdict = "refuted"
+    else:
+        verdict = "confirmed-numeric"  # holds for part of the plausible range only (stated)
+    scope = (
+        "holds for every scanned orbit"
+        if not fails
+        else ("holds for no scanned orbit" if not holds else f"holds for V_r_bar in {holds} only")
+    )
+    return Claim(
+        "paper2.eq15.low_gain_basin",
+        "paper2",
+        "§V",
+        "lowering the gain eps results in a larger basin of attraction",
+        verdict,
+        f"the paper states the property for the law (15) in general and gives no grid, orbit or range of eps; judged "
+        f"on map (14) with law (15) (the model the law is designed on), no saturation. At the simulation's orbit "
+        f"V_n_bar = sqrt(11), V_r_bar = -1.7: fraction of a 50 x 50 grid "
+        f"of initial (V_n, V_r) on the energy level (V_n > 0, V_n^2 + V_r^2 <= 4E, {a['n_basin']} points) that "
+        f"converges: {table}"
+        + (
+            ", growing as eps decreases. "
+            if monotone
+            else ": not monotone, below eps ~ 0.05 the basin shrinks again (the open-loop drift of the Jordan "
+            "block, delta V_r' = delta V_r - 4 delta V_n, carries states out of the map's domain before the weak "
+            "control acts; eps = 0.02 has a smaller basin than eps = 0.05). "
+        )
+        + f"Scan over the orbits of the family at the same energy E = 5.5 (V_r_bar in [-sqrt(2E), sqrt(2E)], "
+        f"V_r_bar = 0 excluded), eps = {', '.join(map(str, BASIN_EPS))}, 40 x 40 grid, basins equal within "
+        f"{100 * BASIN_TOL:.1f} points counted as not shrinking: {scan_text}. So the claim {scope}"
+        + (
+            f" (it fails for V_r_bar in {fails}, the paper's own simulation orbit -1.7 included"
+            if fails and holds
+            else ""
+        )
+        + (f"; at {empty} no grid point converges at any eps" if empty else "")
+        + (")" if fails and holds else "")
+        + ". Median basin over the informative orbits: "
+        + ", ".join(f"eps = {e}: {100 * m:.1f}%" for e, m in medians.items())
+        + ". The exact billiard's basins are not scanned (cost)",
+        table,
+        {"holds_for_V_r_bar": holds, "fails_for_V_r_bar": fails},
+        judged={
+            "range": f"orbit V_r_bar in {list(BASIN_VR)} at E = 5.5 (the simulation's energy), eps in "
+            f"{list(BASIN_EPS)} (inside or near the stabilising interval (0, 0.168) of the simulation orbit), initial "
+            f"states on a 40 x 40 grid of the whole energy level; {scope}",
+            "reading": "'larger basin' read as: the fraction of the energy level that converges does not decrease "
+            "as eps is lowered; map (14) without saturation",
+            "typical": "median basin over orbits: "
+            + ", ".join(f"eps = {e}: {100 * m:.1f}%" for e, m in medians.items()),
+        },
+    )
+
+
+def fig4_simulation() -> Claim:
+    a = energy_analysis()
+    f = a["fig4"]
+    ok = f[0.05][0] and f[0.05][1] == "converges"
+    return Claim(
+        "paper2.fig4.simulation",
+        "paper2",
+        "Fig. 4, simulation section",
+        "from V_r[0] = -|V_n[0]| = -3.25 both the approximate map (14) and the exact map converge to |V_n| = sqrt(11), V_r = -1.7",
+        "confirmed-numeric" if ok else "refuted",
+        "the paper does not give eps; with eps = 0.05 (inside the stabilising interval) the map (14) "
+        f"{'converges' if f[0.05][0] else 'does not converge'} and the exact billiard {f[0.05][1]}; with eps = 0.1 the map "
+        f"(14) {'converges' if f[0.1][0] else 'does not converge'} from this initial condition while the exact billiard {f[0.1][1]}",
+        "",
+        judged={
+            "range": "eps unstated; eps in {0.05, 0.1} (inside the stabilising interval (0, 0.168) of the model): "
+            f"both models converge at eps = 0.05 ({'yes' if ok else 'no'}), the exact billiard also at 0.1; "
+            "confirmed at eps = 0.05",
+        },
+    )
+
+
+def symmetric_orbit() -> Claim:
+    from verify.paper2.general_wedge import classify, multipliers
+
+    traces = {deg: multipliers(np.radians(deg))[1] for deg in range(2, 89)}
+    kinds = {deg: classify(tr, tol=1e-9) for deg, tr in traces.items()}
+    below = {kinds[d] for d in kinds if d < 45}
+    above = {kinds[d] for d in kinds if d > 45}
+    ok = below == {"elliptic"} and kinds[45] == "parabolic" and above == {"hyperbolic"}
+    samples = ", ".join(f"{d} deg: {traces[d]:.4f}" for d in (20, 30, 40, 45, 50, 60, 70))
+    return Claim(
+        "paper2.sec1.wedge_regimes",
+        "paper2",
+        "§I",
+        "for theta < 45 deg the wedge has stable (and chaotic) motion, for theta > 45 deg it appears completely "
+        "chaotic, and theta = 45 deg is integrable",
+        "confirmed-numeric" if ok else "refuted",
+        "the symmetric period-one orbit (perpendicular strikes on both edges, r = s^2 cos(theta)/g) through the "
+        "Poincaré map over (left, right) with its symbolic Jacobian: multipliers 1 (energy) and a reciprocal pair; "
+        "the pair's trace is "
+        f"{samples}; the orbit is elliptic (linearly stable) at every sampled angle 2..44 deg, parabolic at 45 deg "
+        "(triple multiplier 1) and hyperbolic at 46..88 deg: consistent with the claim (stable islands exist only "
+        "below 45 deg; the chaotic part is not checked)",
+        "elliptic for theta < pi/4, parabolic at pi/4, hyperbolic for theta > pi/4",
+    )
+
+
+def claims() -> list[Claim]:
+    return [
+        stability_region(),
+        stabilizable_except_vr0(),
+        stabilizing_epsilon(),
+        low_gain_basin(),
+        fig4_simulation(),
+        symmetric_orbit(),
+    ]

@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.impactgen-installed
 
-.PHONY: run test lint typecheck unit setup clean bench fuzz regen check-generated
+.PHONY: run test lint typecheck unit setup clean bench fuzz regen check-generated docs
 
 setup: $(STAMP)
 
@@ -57,3 +57,7 @@ regen: $(STAMP)
 
 check-generated: $(STAMP)
 	$(BIN)/impactgen regen --check
+
+# The documentation site (docs/, Sphinx with MyST), warnings as errors; tests/test_docs.py runs the same build.
+docs: $(STAMP)
+	$(BIN)/sphinx-build -W --keep-going -b html docs build/docs

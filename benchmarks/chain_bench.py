@@ -38,7 +38,7 @@ import sympy.physics.mechanics as me
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
 sys.path.insert(0, str(ROOT))
-from reset_size import machine, write_section  # noqa: E402
+from reset_size import write_section  # noqa: E402
 
 import derive  # noqa: E402
 import derive.linsolve  # noqa: E402
@@ -46,8 +46,9 @@ from derive.impact import derive_reset  # noqa: E402
 from derive.mechanics import natural_split  # noqa: E402
 from derive.size import dag_ops  # noqa: E402
 from derive.zoo import chain_wall_toml  # noqa: E402
-from impactgen import codegen  # noqa: E402
+from impactgen.runtime import codegen  # noqa: E402
 from impactgen.runtime.cbuild import build  # noqa: E402
+from impactgen.runtime.machine import machine  # noqa: E402
 from verify.reference import sample_impacts  # noqa: E402
 
 HEADING = "## n-link chain against a wall (issue 15)"

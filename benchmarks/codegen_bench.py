@@ -31,7 +31,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from reset_size import machine, write_section  # noqa: E402
+from reset_size import write_section  # noqa: E402
+
+from impactgen.runtime.machine import machine  # noqa: E402
 
 FLAGS = ["-O3", "-march=native"]
 N_STATES = 1_000_000

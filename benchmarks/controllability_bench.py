@@ -33,11 +33,12 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
 sys.path.insert(0, str(ROOT))
 from controllability_baseline import baseline_solve  # noqa: E402
-from reset_size import machine, write_section  # noqa: E402
+from reset_size import write_section  # noqa: E402
 
 from impactgen.analysis.sweep import DaskExecutor, InProcessExecutor, ProcessExecutor, point_seed, run_sweep  # noqa: E402
-from verify import controllability as ctl  # noqa: E402
-from verify import disk_sim  # noqa: E402
+from impactgen.runtime.machine import machine  # noqa: E402
+from verify.paper1 import controllability as ctl  # noqa: E402
+from verify.paper1 import disk_sim  # noqa: E402
 from verify.reproduce import fig3_executor, fig3_sweep  # noqa: E402
 
 HEADING = "## Controllability map (paper 1 Figs. 3-4)"

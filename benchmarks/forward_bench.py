@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
 sys.path.insert(0, str(ROOT))
 import sympy as sp  # noqa: E402
-from reset_size import machine, write_section  # noqa: E402
+from reset_size import write_section  # noqa: E402
 from sympy.core.cache import clear_cache  # noqa: E402
 
 import derive  # noqa: E402
@@ -34,6 +34,7 @@ import derive.linsolve  # noqa: E402
 from derive.forward import forward_jacobian  # noqa: E402
 from derive.impact import derive_reset  # noqa: E402
 from derive.zoo import chain_wall_toml  # noqa: E402
+from impactgen.runtime.machine import machine  # noqa: E402
 
 HEADING = "## Jacobians of the chain: SymPy against forward differentiation (issue 15)"
 

@@ -31,12 +31,13 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from reset_size import machine, write_section  # noqa: E402
+from reset_size import write_section  # noqa: E402
 
 import derive  # noqa: E402
 from derive.orbits import simulate  # noqa: E402
 from derive.stability import release  # noqa: E402
-from impactgen import compiled  # noqa: E402
+from impactgen.runtime import compiled  # noqa: E402
+from impactgen.runtime.machine import machine  # noqa: E402
 
 STEPS = 3000
 

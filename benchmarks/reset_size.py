@@ -11,7 +11,6 @@ Run with ``make bench``; writes the "Reset-law size" section of docs/benchmarks.
 
 from __future__ import annotations
 
-import platform
 import signal
 import sys
 import time
@@ -27,6 +26,8 @@ import derive
 from derive import zoo
 from derive.impact import derive_reset
 from derive.model import ImpactModel
+from impactgen.runtime.machine import machine
+from impactgen.runtime.output import write_text_atomic
 
 T = TypeVar("T")
 BLIND_TIMEOUT_S = 60
@@ -63,18 +64,6 @@ def blind_simplify(exprs: list[sp.Expr]) -> tuple[list[sp.Expr] | None, float]:
         signal.alarm(0)
 
 
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return (
-        f"{cpu}; {platform.system()} {platform.release()}; Python {platform.python_version()}; SymPy {sp.__version__}"
-    )
 
 
 def main() -> int:
@@ -141,7 +130,7 @@ def write_section(path: Path, heading: str, section: str) -> None:
         end = text.find("\n## ", start + len(heading))
         rest = "\n" + text[end + 1 :] if end >= 0 else ""
         text = text[:start] + section.rstrip("\n") + "\n" + rest
-    path.write_text(text)
+    write_text_atomic(path, text)
 
 
 if __name__ == "__main__":

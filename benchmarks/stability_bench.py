@@ -25,7 +25,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from reset_size import machine, write_section  # noqa: E402
+from reset_size import write_section  # noqa: E402
 
 import derive  # noqa: E402
 from derive.stability import (  # noqa: E402
@@ -36,9 +36,10 @@ from derive.stability import (  # noqa: E402
     release,
     simulate,
 )
-from impactgen import codegen  # noqa: E402
+from impactgen.runtime import codegen  # noqa: E402
 from impactgen.runtime.cbuild import CLibrary, build  # noqa: E402
 from impactgen.runtime.cbuild import poincare_step as c_step  # noqa: E402
+from impactgen.runtime.machine import machine  # noqa: E402
 from verify.reference import raw_bounce  # noqa: E402
 
 STEPS = 3000

@@ -81,7 +81,7 @@ from sympy.core.cache import clear_cache
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
 sys.path.insert(0, str(ROOT))
-from reset_size import machine, write_section  # noqa: E402
+from reset_size import write_section  # noqa: E402
 
 import derive  # noqa: E402
 from derive.forward import forward_jacobian  # noqa: E402
@@ -89,6 +89,7 @@ from derive.impact import derive_reset  # noqa: E402
 from derive.mechanics import Mechanics  # noqa: E402
 from derive.size import dag_ops  # noqa: E402
 from derive.zoo import chain_wall_toml  # noqa: E402
+from impactgen.runtime.machine import machine  # noqa: E402
 
 try:
     import symengine as se

@@ -23,11 +23,12 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT / "benchmarks"))
-from reset_size import machine, write_section  # noqa: E402
+from reset_size import write_section  # noqa: E402
 
 import derive  # noqa: E402
 from derive.orbits import poincare_step  # noqa: E402
-from impactgen import compiled  # noqa: E402
+from impactgen.runtime import compiled  # noqa: E402
+from impactgen.runtime.machine import machine  # noqa: E402
 
 CASES = (("rimless_wheel", np.array([1.2])), ("compass_gait", np.array([0.2186688, -1.0923836, -0.3773740])))
 

@@ -45,7 +45,7 @@ from derive import integrate
 from derive.evaluate import NO_IMPACT, OK, ResetEvaluator, ResetResult
 from derive.impact import derive_reset
 from derive.model import ImpactModel
-from derive.poincare import CONTACT, GRAZING, FlightEvaluator, _compile
+from derive.poincare import CONTACT, GRAZING, FlightEvaluator, numeric_function
 from derive.return_maps import zeno_estimate
 from derive.tolerances import GRAZING_TOL, on_guard
 
@@ -102,9 +102,9 @@ class ContactMode:
         c = (qdv.T * sp.hessian(g.h, q) * qdv)[0, 0]
         if model.time is not None:
             c += 2 * (sp.Matrix([[sp.diff(e, model.time) for e in g.dh]]) * qdv)[0, 0] + sp.diff(g.h, model.time, 2)
-        self._parts = _compile(args, [*mech.mass_matrix, *mech.forcing, *dh, c])
+        self._parts = numeric_function(args, [*mech.mass_matrix, *mech.forcing, *dh, c])
         # h, dh and h_t, for putting an accumulation state on the guard (:meth:`settle`)
-        self._guard = _compile([*q, *u, *tt, *p], [g.h, *g.dh, g.dh_dt])
+        self._guard = numeric_function([*q, *u, *tt, *p], [g.h, *g.dh, g.dh_dt])
 
     def settle(self, z: np.ndarray, t: float, p: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         """The accumulation state put on the guard (three Newton steps on h along dh, from the
@@ -364,7 +364,7 @@ class FreeFlow:
         self.n, self.timed = len(q), model.time is not None
         tt = [model.time] if model.time is not None else []
         mech = model.mechanics
-        self._mf = _compile([*q, *qd, *u, *tt, *p], [*mech.mass_matrix, *mech.forcing])
+        self._mf = numeric_function([*q, *qd, *u, *tt, *p], [*mech.mass_matrix, *mech.forcing])
 
     def __call__(self, z: np.ndarray, t: float, tau: float, u: np.ndarray, p: np.ndarray) -> np.ndarray:
         """(q, q_dot) after flying tau from z = (q, q_dot) at t."""

@@ -616,10 +616,10 @@ class ClosedLoop:
                 part=f"controllers '{c.name}'",
                 source=c.source,
             )
-        from derive.poincare import _compile
+        from derive.poincare import numeric_function
 
-        self._f = _compile(args, sp.Matrix.vstack(self.w_exprs, s_exprs))
-        self._bars = _compile(
+        self._f = numeric_function(args, sp.Matrix.vstack(self.w_exprs, s_exprs))
+        self._bars = numeric_function(
             [*inputs, *self.bar_syms, *self.params],
             sp.Matrix([c.bars[b] for b in self.bar_syms]) if self.bar_syms else sp.zeros(0, 1),
         )

@@ -177,6 +177,19 @@ class ClosedFormFlow:
         return sp.ImmutableMatrix(jac_z), sp.ImmutableMatrix(jac_u)
 
 
+def closed_form_flow(model: ImpactModel) -> ClosedFormFlow:
+    """The model's one :class:`ClosedFormFlow` (kept on the model: a model is immutable once
+    validated, and the flow's guard times are derived on first use).
+
+    Raises:
+        ValueError: the flow is not polynomial (:func:`is_ballistic`)."""
+    kept = model.__dict__.get("_closed_form_flow")
+    if kept is None:
+        kept = model.__dict__["_closed_form_flow"] = ClosedFormFlow(model)
+    assert isinstance(kept, ClosedFormFlow)
+    return kept
+
+
 def polynomial_guard_times(model: ImpactModel, max_degree: int | None = None) -> bool:
     """True when the flow is polynomial and every guard's h(q(t)) is a polynomial in t
     (of degree at most ``max_degree``, if given): the flight map is then closed-form."""
@@ -184,7 +197,7 @@ def polynomial_guard_times(model: ImpactModel, max_degree: int | None = None) ->
         return False
     if model.time is not None and any(model.time in g.h.free_symbols for g in model.guards):
         return False  # a guard moving in time: h(q(tau), t0 + tau) is not a polynomial in tau
-    times = ClosedFormFlow(model).guard_times.values()
+    times = closed_form_flow(model).guard_times.values()
     return all(gt.degree >= 0 and (max_degree is None or gt.degree <= max_degree) for gt in times)
 
 

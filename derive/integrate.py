@@ -1,21 +1,26 @@
-"""Numerical flight maps with event location, for flows that are not polynomial.
+"""Event location on SciPy's DOP853, for the Python maps of flows that are not polynomial.
 
-Choice: our own Dormand–Prince 5(4) Runge–Kutta (the pair behind MATLAB's
-ode45 and SciPy's RK45) rather than a CasADi integrator, because CasADi's
-integrators have no event location and the impact time must be found to
-rounding accuracy for the Poincaré map and its Jacobian.
+The Python flight maps of numerically integrated models (:mod:`derive.poincare`, the contact
+phases of :mod:`derive.contact`) integrate with :class:`scipy.integrate.DOP853`: the same
+tableau, error norm and step control as the generated C's flights (``templates/c/runtime/
+impactgen_dop853.c``, which follows SciPy line by line), so that the Python and the C flights
+take the same steps up to rounding.  Until issue 30 this module held a third integrator of its
+own (a Dormand–Prince 5(4) pair); SciPy's integrator serves, and only the event location that
+SciPy's ``solve_ivp(events=...)`` does not offer is here:
 
-* Step control on the state only, mixed tolerance ``atol + rtol |z|`` with
-  :data:`RTOL` = :data:`ATOL` = 1e-12, step at most (t_max / 64).
-* Events: guard g is hit in a step when h_g goes from < 0 to >= 0.  The hit
-  time tau in the step is refined by a safeguarded Newton/regula-falsi
-  iteration on h(RK(z_n, tau)), where RK(z_n, tau) is a single Dormand–Prince
-  step of length tau from the step start, so the event is located to the
-  integrator's accuracy rather than an interpolant's (|h| <= 1e-14 scale).
-* Variational equations: with ``stm=True`` the state-transition matrix
-  Phi = dz(t)/dz0 is integrated alongside (dPhi/dt = Df(z) Phi) with the same
-  steps; :mod:`derive.poincare` then forms the Jacobian through the impact
-  time (the saltation form dz1/dz0 = (I - f h_z / (h_z f)) Phi).
+* a start on a guard (|h| at rounding level, a flight leaving it after an impact) counts as just
+  inside it, so that a return within the first step is a crossing;
+* guard conditions (``conditions``): a crossing where the guard's condition is not > 0 (a
+  walker's scuff) is passed over, and the guard is armed again once it is below 0 — solve_ivp's
+  events cannot pass over a root and stop at a later one of the same function;
+* as the C runtime does (``IMPACTGEN_RK_SAMPLES``), the guards are sampled on the dense output
+  at the interior points 1/4, 1/2, 3/4 of every step besides its ends, and the earliest sign
+  change is refined by the Illinois variant of regula falsi on the dense output to a bracket of
+  a few ulp of the time.
+
+Error control is on every integrated component (with ``stm=True`` in the callers the
+state-transition matrix Phi = dz(t)/dz0 rides along, dPhi/dt = Df(z) Phi), as in the C.
+:data:`RTOL` = :data:`ATOL` = 1e-12 (``derive.specs.RK_RTOL``, ``RK_ATOL``).
 """
 
 from __future__ import annotations
@@ -27,34 +32,11 @@ import numpy as np
 
 RTOL = 1e-12
 ATOL = 1e-12
-
-# Dormand–Prince 5(4) tableau.
-_C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
-_A = [
-    [],
-    [1 / 5],
-    [3 / 40, 9 / 40],
-    [44 / 45, -56 / 15, 32 / 9],
-    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729],
-    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656],
-    [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
-]
-_B5 = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0])
-_B4 = np.array([5179 / 57600, 0.0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100, 1 / 40])
+#: Guard samples per step (derive/specs.py RK_SAMPLES, the C runtime's IMPACTGEN_RK_SAMPLES).
+SAMPLES = 4
 
 Rhs = Callable[[np.ndarray], np.ndarray]
-
-
-def dp_step(f: Rhs, z: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """One Dormand–Prince step: (5th-order result, error estimate)."""
-    k = [f(z)]
-    for i in range(1, 7):
-        zi = z + h * sum(a * kj for a, kj in zip(_A[i], k, strict=False))
-        k.append(f(zi))
-    ks = np.array(k)
-    z5 = z + h * (_B5 @ ks)
-    z4 = z + h * (_B4 @ ks)
-    return z5, z5 - z4
+Dense = Callable[[float], np.ndarray]
 
 
 @dataclass
@@ -91,93 +73,97 @@ def integrate_to_event(
         f: right-hand side on the (possibly STM-augmented) state.
         z0: initial state.
         guards: h_g(z) for each guard.
-        n_state: the leading components used for error control (the state proper).
+        n_state: the leading components that are the state proper (the guards' on-guard scale).
         t_max: give up after this time (returns index -1).
 
     Returns:
         The :class:`Event`.
+
+    Raises:
+        FloatingPointError: the flow is not finite, or its step size underflows.
     """
-    t, z = 0.0, z0.astype(float).copy()
-    # A start on a guard (|h| at rounding level: a flight leaving it after an impact) counts as
-    # just inside it, so that a return within the first step is a crossing even when the
-    # projection left h = +1e-17.
-    h_vals = [-0.0 if abs(v) <= _on_guard_scale(z) else v for v in (g(z) for g in guards)]
-    h_vals = [-1e-300 if v == 0.0 else v for v in h_vals]
-    step = min(1e-3, t_max / 64)
-    h_max = t_max / 64
-    while t < t_max:
-        step = min(step, t_max - t, h_max)
-        z_new, err = dp_step(f, z, step)
-        scale = atol + rtol * np.maximum(np.abs(z[:n_state]), np.abs(z_new[:n_state]))
-        e = float(np.sqrt(np.mean((err[:n_state] / scale) ** 2)))
-        if not np.isfinite(e):
-            step *= 0.25
-            if step < 1e-14:
-                raise FloatingPointError("the flow is not finite")
+    from scipy.integrate import DOP853
+
+    z = np.asarray(z0, dtype=float).copy()
+    if not np.all(np.isfinite(f(z))):
+        raise FloatingPointError("the flow is not finite")
+    scale = _on_guard_scale(z[:n_state])
+    # A start on a guard counts as just inside it (module docstring).
+    h_vals = [-1e-300 if abs(v) <= scale else v for v in (float(g(z)) for g in guards)]
+    on_guard = [abs(v) <= scale for v in (float(g(z)) for g in guards)]
+    solver = DOP853(lambda _t, y: f(y), 0.0, z, t_bound=t_max, rtol=rtol, atol=atol)
+    while solver.status == "running":
+        solver.step()
+        if solver.status == "failed" or not np.all(np.isfinite(solver.y)):
+            raise FloatingPointError(f"the flow is not finite ({solver.status}: step size {solver.step_size})")
+        if not guards:
             continue
-        if e > 1.0:
-            step *= max(0.2, 0.9 * e ** (-1 / 5))
-            continue
-        new_vals = [g(z_new) for g in guards]
-        crossed = [i for i, (a, b) in enumerate(zip(h_vals, new_vals, strict=True)) if a < 0.0 <= b]
-        if crossed:
+        dense = solver.dense_output()
+        t_a, t_b = float(solver.t_old), float(solver.t)
+        lo = t_a
+        for k in range(1, SAMPLES + 1):
+            hi = t_b if k == SAMPLES else t_a + (t_b - t_a) * k / SAMPLES
+            z_hi = solver.y if k == SAMPLES else dense(hi)
+            new_vals = [float(g(z_hi)) for g in guards]
             best: tuple[float, int, np.ndarray] | None = None
-            for i in crossed:
-                tau, z_hit = _refine(f, z, step, guards[i])
+            for i, (a, b) in enumerate(zip(h_vals, new_vals, strict=True)):
+                if not a < 0.0 <= b:
+                    continue
+                t_hit, z_hit = _refine(dense, guards[i], lo, hi, on_guard[i] and lo == 0.0)
                 cond = conditions[i] if conditions is not None else None
                 if cond is not None and not cond(z_hit) > 0.0:
                     continue  # not an impact there (a walker's scuff): passed over
-                if best is None or tau < best[0]:
-                    best = (tau, i, z_hit)
+                if best is None or t_hit < best[0]:
+                    best = (t_hit, i, z_hit)
             if best is not None:
-                return Event(best[1], t + best[0], best[2])
-        t, z, h_vals = t + step, z_new, new_vals
-        step *= min(5.0, 0.9 * max(e, 1e-10) ** (-1 / 5))
-    return Event(-1, t, z)
+                return Event(best[1], best[0], best[2])
+            h_vals, lo = new_vals, hi
+        on_guard = [False] * len(guards)
+    return Event(-1, float(solver.t), np.asarray(solver.y, dtype=float).copy())
 
 
 def _on_guard_scale(z: np.ndarray) -> float:
     """|h| at most this counts as a start on the guard for event location (rounding level)."""
-    return 1e-12 * (1.0 + float(np.abs(z).max()))
+    return 1e-12 * (1.0 + float(np.abs(z).max(initial=0.0)))
 
 
-def _refine(f: Rhs, z: np.ndarray, step: float, g: Callable[[np.ndarray], float]) -> tuple[float, np.ndarray]:
-    """Locate the root of g(RK(z, tau)) in (0, step] by the Illinois method.
+def _refine(dense: Dense, g: Callable[[np.ndarray], float], a: float, b: float, from_guard: bool) -> tuple[float, np.ndarray]:
+    """The root of g(z(t)) in (a, b] on the dense output, by the Illinois method.
 
-    A step that starts on the guard (g(z) = 0 up to rounding: a flight leaving it after an
-    impact) and returns to it within the same step has a second root at tau ~ 0, which the
-    bracket [0, step] would find first; the bracket then starts at the step's lowest sampled
-    point of g instead (the motion first leaves the guard, then comes back)."""
-    a, fa = 0.0, g(z)
-    b, z_b = step, dp_step(f, z, step)[0]
-    fb = g(z_b)
+    ``from_guard``: the flight starts on this guard at ``a`` = 0 (g(z(0)) = 0 up to rounding) and
+    is back on or beyond it at ``b``: a second root near 0 would be found first, so the bracket
+    starts at the lowest of 33 samples of g instead (the motion first leaves the guard, then comes
+    back), looking closer to the start when none is below 0; if g never goes below 0 the flight
+    is a contact at the start (returned at t = 0; the caller tests the rate)."""
+    z_b = dense(b)
+    fa, fb = float(g(dense(a))), float(g(z_b))
     if fb == 0.0:
         return b, z_b
-    if abs(fa) <= _on_guard_scale(z):
+    if from_guard:
         for k in range(1, 33):
-            tau = step * k / 33.0
-            g_tau = g(dp_step(f, z, tau)[0])
+            tau = a + (b - a) * k / 33.0
+            g_tau = float(g(dense(tau)))
             if g_tau < fa:
                 a, fa = tau, g_tau
-        tau = step / 33.0
+        tau = (b - a) / 33.0
         for _ in range(60):  # a bump shorter than the first sample: look closer to the start
             if fa < 0.0:
                 break
             tau *= 0.5
-            g_tau = g(dp_step(f, z, tau)[0])
+            g_tau = float(g(dense(tau)))
             if g_tau < 0.0:
                 a, fa = tau, g_tau
         if fa >= 0.0:
-            return 0.0, z.copy()  # it never leaves: a contact at the start (the caller tests the rate)
+            return 0.0, dense(0.0)
     side = 0
     c, z_c = b, z_b
     for _ in range(100):
         c = (a * fb - b * fa) / (fb - fa)
         if not a < c < b:
             c = 0.5 * (a + b)
-        z_c = dp_step(f, z, c)[0]
-        fc = g(z_c)
-        if abs(fc) <= 1e-15 * (1.0 + float(np.abs(z_c).max())) or b - a <= 4e-16 * max(1.0, step):
+        z_c = dense(c)
+        fc = float(g(z_c))
+        if abs(fc) <= 1e-15 * (1.0 + float(np.abs(z_c).max())) or b - a <= 4e-16 * max(1.0, abs(b)):
             break
         if fc < 0.0:
             a, fa = c, fc

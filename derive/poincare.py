@@ -44,14 +44,15 @@ import numpy.typing as npt
 import sympy as sp
 
 from derive import integrate
+from derive.derivation import derivation
 from derive.errors import ModelError, UnsupportedModelError
 from derive.evaluate import DOMAIN, NO_IMPACT, OK, ResetEvaluator
-from derive.flight import ClosedFormFlow, flow_reads_controls, flow_reads_time, polynomial_guard_times
+from derive.flight import flow_reads_controls, flow_reads_time
 from derive.forward import lambdify_jacobian
 from derive.impact import Kind, ResetLaw, derive_reset
 from derive.linsolve import lambdify_solved, lambdify_solved_jacobian
 from derive.model import ImpactModel
-from derive.polyroots import MAX_POLY_DEGREE, poly_first_contact
+from derive.polyroots import poly_first_contact
 from derive.size import lambdify_cse
 from derive.tolerances import GRAZING_TOL, GUARD_TOL, beyond_guard, on_guard
 
@@ -66,7 +67,9 @@ CONTACT = 5
 SIMULTANEOUS = 6
 
 
-def _compile(args: Sequence[sp.Symbol], exprs: sp.MatrixBase | Sequence[sp.Expr]) -> Callable[..., np.ndarray]:
+def numeric_function(args: Sequence[sp.Symbol], exprs: sp.MatrixBase | Sequence[sp.Expr]) -> Callable[..., np.ndarray]:
+    """``exprs`` as a NumPy function of ``args`` (lambdify with CSE), returning a float array and
+    silent on floating-point warnings (the callers check finiteness themselves)."""
     f = sp.lambdify(
         list(args),
         sp.Matrix(exprs) if not isinstance(exprs, sp.MatrixBase) else exprs,
@@ -216,22 +219,19 @@ class FlightEvaluator:
         self.t_max = t_max
         self.n, self.nu = len(model.coordinates), len(model.controls)
         # (a time-dependent model's flights are numerical: their functions all read t)
-        self.closed = (
-            model.time is None
-            and all(g.when is None for g in model.guards)  # (a guard condition: numerical event location)
-            and polynomial_guard_times(model, max_degree=MAX_POLY_DEGREE)
-        )
+        self.derivation = derivation(model)
+        self.closed = self.derivation.closed_form  # (a guard condition: numerical event location)
         q, qd, u, p = model.coordinates, model.velocities, model.controls, model.parameters
         # A time-dependent model (issue 16 §2): guards, forms and forces read the time t, which
         # every compiled function below takes after the controls; flights start at t0.
         self.timed = model.time is not None
         tt: tuple[sp.Symbol, ...] = (model.time,) if model.time is not None else ()
         self._tt = tt
-        self._h = {g.name: _compile([*q, *u, *tt, *p], [g.h]) for g in model.guards}
-        self._dh = {g.name: _compile([*q, *u, *tt, *p], g.dh) for g in model.guards}
-        self._hu = {g.name: _compile([*q, *u, *tt, *p], g.dh_du) for g in model.guards} if self.nu else {}
-        self._ht = {g.name: _compile([*q, *u, *tt, *p], [g.dh_dt]) for g in model.guards} if tt else {}
-        self._when = {g.name: _compile([*q, *u, *tt, *p], [g.when]) for g in model.guards if g.when is not None}
+        self._h = {g.name: numeric_function([*q, *u, *tt, *p], [g.h]) for g in model.guards}
+        self._dh = {g.name: numeric_function([*q, *u, *tt, *p], g.dh) for g in model.guards}
+        self._hu = {g.name: numeric_function([*q, *u, *tt, *p], g.dh_du) for g in model.guards} if self.nu else {}
+        self._ht = {g.name: numeric_function([*q, *u, *tt, *p], [g.dh_dt]) for g in model.guards} if tt else {}
+        self._when = {g.name: numeric_function([*q, *u, *tt, *p], [g.when]) for g in model.guards if g.when is not None}
         self._hess: dict[str, Callable[..., np.ndarray]] = {}
         # Controls in the forces (actuator inputs, held over a flight): the flow depends on u, and
         # a numerical flight's d z / du gets the sensitivities S' = Df S + df/du; a force in t
@@ -240,24 +240,26 @@ class FlightEvaluator:
         self._flow_t = flow_reads_time(model)
         self._extra = [*(u if self._flow_u else ()), *(tt if self._flow_t else ())]
         if self.closed:
-            self.flow = ClosedFormFlow(model)
+            flow = self.derivation.flow
+            assert flow is not None
+            self.flow = flow
             self._coeffs = {
-                name: _compile([*q, *qd, *u, *p], list(gt.coeffs)) for name, gt in self.flow.guard_times.items()
+                name: numeric_function([*q, *qd, *u, *p], list(gt.coeffs)) for name, gt in self.flow.guard_times.items()
             }
-            self._acc = _compile([*u, *p], self.flow.acceleration)
+            self._acc = numeric_function([*u, *p], self.flow.acceleration)
             t = self.flow.t
             self._jac: dict[str, Callable[..., np.ndarray]] = {}
             for g in model.guards:
                 jz, ju = self.flow.flight_jacobian(g.name)
-                self._jac[g.name] = _compile([*q, *qd, *u, *p, t], sp.Matrix.hstack(jz, ju))
+                self._jac[g.name] = numeric_function([*q, *qd, *u, *p, t], sp.Matrix.hstack(jz, ju))
         else:
             z = [*q, *qd]
             acc = model.mechanics.accelerations
             if acc is not None:
                 rhs = sp.Matrix([*qd, *acc])
-                self._f = _compile([*z, *u, *tt, *p], rhs)
-                self._df = _compile([*z, *u, *tt, *p], rhs.jacobian(z))
-                self._dfzu = _compile([*z, *u, *tt, *p], rhs.jacobian([*z, *self._extra])) if self._extra else None
+                self._f = numeric_function([*z, *u, *tt, *p], rhs)
+                self._df = numeric_function([*z, *u, *tt, *p], rhs.jacobian(z))
+                self._dfzu = numeric_function([*z, *u, *tt, *p], rhs.jacobian([*z, *self._extra])) if self._extra else None
             else:
                 self._f, self._df, self._dfzu = self._dense_flow(model)
 
@@ -274,7 +276,7 @@ class FlightEvaluator:
         wrt = [*z, *self._extra]
         args = [*z, *model.controls, *self._tt, *model.parameters]
         entries = [*mech.mass_matrix, *mech.forcing]
-        values = _compile(args, entries)
+        values = numeric_function(args, entries)
         jac_cache: list[Callable[..., np.ndarray]] = []
 
         def jac(*vals: float) -> np.ndarray:  # formed on first use: flights without Jacobians never need it
@@ -325,7 +327,7 @@ class FlightEvaluator:
             if self.model.time is not None:
                 tm = self.model.time
                 parts += [2 * sp.diff(g.h, c, tm) for c in qs] + [sp.diff(g.h, tm, 2)]
-            self._hess[guard] = _compile(args, parts)
+            self._hess[guard] = numeric_function(args, parts)
         n = self.n
         raw = np.asarray(self._hess[guard](*q, *u, *tt, *p), dtype=float).reshape(-1)
         qdd = self._f(*q, *qd, *u, *tt, *p).reshape(-1)[n:]
@@ -770,7 +772,7 @@ class PoincareMap:
         # as the phase in [-T/2, T/2) when the model declares its period T.
         self.timed = model.time is not None
         tt = (model.time,) if model.time is not None else ()
-        self._period = _compile(list(p), [model.period]) if model.period is not None else None
+        self._period = numeric_function(list(p), [model.period]) if model.period is not None else None
         # Position maps (issue 16 §3): per guard, (q, v) -> (R(q), dR/dq v) and its Jacobian.
         self._relabel: dict[str, tuple[Callable[..., np.ndarray], Callable[..., np.ndarray]]] = {}
         zs = [*q, *model.velocities]
@@ -778,12 +780,12 @@ class PoincareMap:
             if rg.position_map is not None:
                 jr = rg.position_map.jacobian(list(q))
                 image = sp.Matrix([*rg.position_map, *(jr * sp.Matrix(model.velocities))])
-                self._relabel[rg.name] = (_compile([*zs, *p], image), _compile([*zs, *p], image.jacobian(zs)))
+                self._relabel[rg.name] = (numeric_function([*zs, *p], image), numeric_function([*zs, *p], image.jacobian(zs)))
         if self.section is not None:
             sec = self.section
             full = [sec.solution if c == sec.eliminate else c for c in q] + list(model.velocities)
-            self._lift = _compile([*sec.state, *u, *tt, *p], full)
-            self._lift_jac = _compile([*sec.state, *u, *tt, *p], sp.Matrix(full).jacobian([*sec.state, *u, *tt]))
+            self._lift = numeric_function([*sec.state, *u, *tt, *p], full)
+            self._lift_jac = numeric_function([*sec.state, *u, *tt, *p], sp.Matrix(full).jacobian([*sec.state, *u, *tt]))
             self._keep = [i for i, c in enumerate(q) if c != sec.eliminate] + list(range(self.n, 2 * self.n))
         # A section on a guard with a position map: x = (the impact configuration on the guard, reduced;
         # the relabelled post-impact velocities); its lift starts the flight from R(q).
@@ -799,7 +801,7 @@ class PoincareMap:
             a_mat = rmap.jacobian(list(q))
             if not (a_mat.free_symbols & set(q)):
                 c_vec = rmap - a_mat * sp.Matrix(q)
-                self._affine = (_compile(list(p), a_mat), _compile(list(p), c_vec))
+                self._affine = (numeric_function(list(p), a_mat), numeric_function(list(p), c_vec))
 
     @property
     def section_components(self) -> list[int]:
@@ -1124,7 +1126,7 @@ class PoincareMap:
             fn = (
                 lambdify_solved(law.args, [*law.qd_plus, *law.impulses], law.solves)
                 if law.solves
-                else _compile(law.args, [*law.qd_plus, *law.impulses])
+                else numeric_function(law.args, [*law.qd_plus, *law.impulses])
             )
             n = self.n
 

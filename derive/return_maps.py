@@ -261,7 +261,7 @@ class FullSection:
         q, u, p = model.coordinates, model.controls, model.parameters
         # h and dh in (q, u, p) are the flight evaluator's; the Hessian is for the projection.
         self._h, self._dh = self.poincare.flight._h, self.poincare.flight._dh
-        self._hess = {g.name: _poincare._compile([*q, *u, *p], sp.hessian(g.h, q)) for g in model.guards}
+        self._hess = {g.name: _poincare.numeric_function([*q, *u, *p], sp.hessian(g.h, q)) for g in model.guards}
         subs = dict(zip(model.parameters, self.p, strict=True))
         e_expr = model.mechanics.energy.xreplace(subs)
         syms = [*model.coordinates, *model.velocities]
@@ -442,8 +442,8 @@ def acceleration_function(model: ImpactModel, p: np.ndarray) -> Callable[[np.nda
     mech = model.mechanics
     args = [*model.coordinates, *model.velocities, *model.parameters]
     free = {u: 0 for u in model.controls}  # the uncontrolled flow: actuator inputs at 0
-    f_m = _poincare._compile(args, mech.mass_matrix)
-    f_f = _poincare._compile(args, mech.forcing.xreplace(free))
+    f_m = _poincare.numeric_function(args, mech.mass_matrix)
+    f_f = _poincare.numeric_function(args, mech.forcing.xreplace(free))
     n = len(model.coordinates)
 
     def acc(z: np.ndarray) -> np.ndarray:

@@ -43,8 +43,9 @@ from dataclasses import dataclass, field, replace
 import sympy as sp
 
 from derive.budget import boundary, derivation_error, step_error
+from derive.derivation import Derivation, derivation
 from derive.errors import ModelError, UnsupportedModelError
-from derive.flight import ClosedFormFlow, flow_reads_controls, flow_reads_time, polynomial_guard_times
+from derive.flight import ClosedFormFlow, flow_reads_controls, flow_reads_time
 from derive.forward import ForwardJacobian, forward_jacobian
 from derive.impact import ResetLaw, derive_reset
 from derive.linsolve import RuntimeSolve, SolvedProgram, runtime_solve, solved_jacobian_program
@@ -226,8 +227,9 @@ def _inputs(model: ImpactModel, names: str) -> tuple[Input, ...]:
 SPECS_SECONDS = 300.0
 
 
-def model_specs(model: ImpactModel) -> list[FunctionSpec]:
-    """Every function emitted for a model, in a stable order.
+def model_specs(model: ImpactModel | Derivation) -> list[FunctionSpec]:
+    """Every function emitted for a model, in a stable order, kept on the model's
+    :class:`~derive.derivation.Derivation` (formed once per model).
 
     This is a boundary of :mod:`derive`: a failure that is not a :class:`ModelError` becomes a
     :class:`DerivationError` naming the model, and the whole step has a :data:`SPECS_SECONDS` budget.
@@ -236,6 +238,8 @@ def model_specs(model: ImpactModel) -> list[FunctionSpec]:
         ModelError: a subclass naming the part (UnsupportedModelError for what is not supported yet,
             BudgetExceededError, DerivationError).
     """
+    d = derivation(model)
+    model = d.model
 
     def overrun(seconds: float) -> ModelError:
         return step_error(
@@ -249,21 +253,22 @@ def model_specs(model: ImpactModel) -> list[FunctionSpec]:
         seconds=SPECS_SECONDS,
         overrun=overrun,
     ):
-        return _model_specs(model)
+        return list(d.memo("specs", lambda: _model_specs(d)))
 
 
-def _model_specs(model: ImpactModel) -> list[FunctionSpec]:
+def _model_specs(d: Derivation) -> list[FunctionSpec]:
+    model = d.model
     specs = [tolerances_spec(model), eom_spec(model), energy_spec(model)]
     for g in model.guards:
         specs.append(guard_h_spec(model, g.name))
-        specs.append(reset_spec(derive_reset(model, g.name), model).with_batch())
-    conditions = any(g.when is not None for g in model.guards)
-    if model.time is not None or conditions or not polynomial_guard_times(model, max_degree=MAX_POLY_DEGREE):
-        # (a model in the time t always flies numerically: its functions read the clock; so does a
-        # model with a guard condition: its event loop passes over crossings where it fails)
+        specs.append(reset_spec(d.resets[g.name], model).with_batch())
+    flow = d.flow
+    if flow is None:
+        # (Derivation.closed_form: a model in the time t always flies numerically, its functions
+        # read the clock; so does a model with a guard condition, whose event loop passes over
+        # crossings where it fails)
         specs.append(rk_flight_spec(model))
     else:
-        flow = ClosedFormFlow(model)
         for g in model.guards:
             specs.append(flight_spec(model, flow, g.name))
         specs.append(flight_spec(model, flow, None))

@@ -113,3 +113,62 @@ def test_no_module_imports_a_higher_layer(graph: dict[str, set[str]]) -> None:
         if _layer(d) is not None and _layer(d) > _layer(m)  # type: ignore[operator]
     ]
     assert not upward, upward
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for pkg in PACKAGES:
+        for f in (ROOT / pkg).rglob("*.py"):
+            name = ".".join(f.relative_to(ROOT).with_suffix("").parts)
+            out[name.removesuffix(".__init__")] = f
+    return out
+
+
+def private_reads(name: str, source: str, modules: Iterable[str]) -> list[str]:
+    """The names with a leading underscore (not dunder) that module ``name`` takes from another
+    project module: ``from m import _x``, or ``alias._x`` where ``alias`` is a project module."""
+    known = set(modules)
+    tree = ast.parse(source)
+    aliases: dict[str, str] = {}
+    found = []
+
+    def private(attr: str) -> bool:
+        return attr.startswith("_") and not attr.startswith("__")
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            if node.module.split(".")[0] not in PACKAGES:
+                continue
+            for a in node.names:
+                if private(a.name):
+                    found.append(f"{name}:{node.lineno} from {node.module} import {a.name}")
+                if f"{node.module}.{a.name}" in known:
+                    aliases[a.asname or a.name] = f"{node.module}.{a.name}"
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.split(".")[0] in PACKAGES:
+                    aliases[a.asname or a.name.split(".")[0]] = a.name if a.asname else a.name.split(".")[0]
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and private(node.attr) and isinstance(node.value, ast.Name):
+            target = aliases.get(node.value.id)
+            if target is not None and target != name:
+                found.append(f"{name}:{node.lineno} {node.value.id}.{node.attr}")
+    return found
+
+
+def test_the_private_name_finder_finds_private_reads() -> None:
+    src = "from derive.poincare import _x\nfrom derive import loader as L\nimport impactgen.runtime.output as o\nL._y\no._z\nL.public\n"
+    mods = ["derive.poincare", "derive.loader", "impactgen.runtime.output", "m"]
+    assert private_reads("m", src, mods) == [
+        "m:1 from derive.poincare import _x",
+        "m:4 L._y",
+        "m:5 o._z",
+    ]
+
+
+def test_no_module_reads_another_modules_private_names() -> None:
+    """Issue 30 §4: what one module shares with another is public (no leading underscore)."""
+    modules = _modules()
+    assert len(modules) > 80
+    reads = [r for name, f in modules.items() for r in private_reads(name, f.read_text(encoding="utf-8"), modules)]
+    assert not reads, reads

@@ -18,16 +18,16 @@ import numpy as np
 import pytest
 from scipy.integrate._ivp import dop853_coefficients as dop
 
-from derive import specs
+from derive import integrate, specs
 from impactgen.runtime import codegen
 from impactgen.runtime.cbuild import STRICT_FLAGS, compiler
 
 ROOT = Path(__file__).resolve().parent.parent
 RUNTIME = ROOT / "templates" / "c" / "runtime"
 DRIVER = ROOT / "tests" / "c" / "test_runtime.c"
-CC = compiler()
+CC = compiler() or "cc"  # (the tests that compile are skipped without one: needs_cc)
 
-needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler")
+needs_cc = pytest.mark.skipif(compiler() is None, reason="no C compiler")
 
 
 def _run(cmd: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
@@ -96,7 +96,7 @@ def test_status_codes_and_constants_agree_with_python():
     defined = {k: int(v) for k, v in re.findall(r"#define (IMPACTGEN_[A-Z_]+) (\d+)\b", header)}
     assert defined == codegen.STATUS
     dop_h = (RUNTIME / "impactgen_dop853.h").read_text(encoding="utf-8")
-    assert int(re.search(r"#define IMPACTGEN_RK_SAMPLES (\d+)", dop_h).group(1)) == specs.RK_SAMPLES
+    assert int(re.search(r"#define IMPACTGEN_RK_SAMPLES (\d+)", dop_h).group(1)) == specs.RK_SAMPLES == integrate.SAMPLES
     assert float(re.search(r"#define IMPACTGEN_RK_PROBE (\S+)", dop_h).group(1)) == specs.RK_PROBE
     defaults = re.search(r"#define IMPACTGEN_FLIGHT_OPTIONS_DEFAULT \{(.*?)\}", header).group(1)
     values = [float(v.rstrip("L")) for v in defaults.split(",")]

@@ -106,8 +106,8 @@ def test_cli_through_contact(capsys: pytest.CaptureFixture[str]) -> None:
     assert "periodic motion of 'vibrating_table' through contact with guard 'table'" in out
     assert "one lift-off every 0.2 (1 period(s) of the time dependence)" in out
     assert "verdict: superstable" in out
-    # the README shows this run: each line it prints (but the elided ones) is the command's
-    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    # docs/stability.md shows this run: each line it prints (but the elided ones) is the command's
+    readme = (Path(__file__).resolve().parent.parent / "docs" / "stability.md").read_text()
     block = readme.split("$ impactgen stability vibrating_table --through-contact --release 0.05 --t-end 3\n")[1]
     shown = [line for line in block.split("```")[0].splitlines() if line.strip() and line.strip() != "..."]
     assert len(shown) == 3

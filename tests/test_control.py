@@ -356,9 +356,14 @@ def test_controller_file_errors(tmp_path: Path) -> None:
 
 
 def _readme_blocks() -> list[list[str]]:
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    section = readme[readme.index("## Feedback laws") : readme.index("## Reliability")]
-    return [b.splitlines() for b in re.findall(r"```console\n(.*?)```", section, flags=re.S)]
+    """The console blocks of docs/controllers.md, each the output of its ``$ impactgen ...`` line."""
+    section = (ROOT / "docs" / "controllers.md").read_text(encoding="utf-8")
+    blocks = [b.splitlines() for b in re.findall(r"```console\n(.*?)```", section, flags=re.S)]
+    assert [b[0] for b in blocks] == [
+        "$ impactgen stability wedge_billiard --controller pi",
+        "$ impactgen stability examples/table_feedback.toml --controller kick",
+    ]
+    return [b[1:] for b in blocks]
 
 
 def test_cli_controller_report(capsys: pytest.CaptureFixture[str]) -> None:

@@ -1,6 +1,6 @@
-"""The README's "Your first model" and examples/ (issue 17 §3), run as a user would.
+"""The "Your first model" block of docs/getting-started.md and examples/ (issue 17 §3), run as a user would.
 
-* the README block, line by line, in a fresh directory (``impactgen`` from this interpreter);
+* the block, line by line, in a fresh directory (``impactgen`` from this interpreter);
 * the C driver examples/ball_loop.c: its impact times against the closed form of a Newton ball
   (t_1 = sqrt(2 (y0 - r) / g), then gaps 2 v_k / g with v_(k+1) = e v_k) and against
   ``impactgen simulate`` (the same generated code through another driver);
@@ -43,7 +43,7 @@ def _env(tmp: Path) -> dict[str, str]:
 
 
 def _readme_block() -> list[str]:
-    text = (ROOT / "README.md").read_text()
+    text = (ROOT / "docs" / "getting-started.md").read_text()
     section = text.split("## Your first model", 1)[1].split("\n## ", 1)[0]
     block = re.search(r"```sh\n(.*?)```", section, re.S)
     assert block is not None

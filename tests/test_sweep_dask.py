@@ -35,12 +35,12 @@ from impactgen.analysis.sweep import (
     Sweep,
     SweepError,
     SweepTaskError,
-    add_sweep_arguments,
     example_task,
     executor_from_args,
     make_executor,
     run_sweep,
 )
+from impactgen.cli.common import add_sweep_arguments
 from impactgen.runtime.output import foreign_files
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -423,6 +423,3 @@ def test_progress_bar(tmp_path: Path, capsys: pytest.CaptureFixture[str], monkey
     assert seen[0] == (0, 20) and seen[-1] == (20, 20)
     assert capsys.readouterr().err == ""  # a callback replaces the bar
 
-    monkeypatch.setitem(sys.modules, "tqdm", None)  # tqdm not installed: no bar, no error
-    assert run_sweep(s, tmp_path / "no-tqdm", progress=True) == run_sweep(s, tmp_path / "forced", resume=True)
-    assert capsys.readouterr().err == ""

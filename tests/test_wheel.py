@@ -4,7 +4,8 @@ The wheel is built from a copy of the sources (nothing is written into the check
 without ``-e`` into a new virtual environment, and that environment's ``impactgen`` derives and
 builds a built-in model from a directory outside the checkout.  The new environment sees the
 third-party packages of the test environment through a ``.pth`` line (a path entry only: the
-editable install's finder there is not activated), so the test needs no network.
+editable install's finder there is not activated), so the test needs no network.  The wheel
+goes in with the new environment's own pip, which writes its ``impactgen`` console script.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ def test_wheel_installs_and_derives_outside_the_checkout(tmp_path: Path) -> None
     _run([sys.executable, "-m", "pip", "wheel", "--quiet", "--no-build-isolation", "--no-deps", str(src), "-w", str(dist)], tmp_path, env)
     (wheel,) = dist.glob("impactgen-*.whl")
 
-    venv.EnvBuilder(with_pip=False).create(env_dir)
+    venv.EnvBuilder(with_pip=True).create(env_dir)  # (ensurepip: offline)
     py = env_dir / "bin" / "python"
     purelib = Path(
         subprocess.run(
@@ -53,11 +54,11 @@ def test_wheel_installs_and_derives_outside_the_checkout(tmp_path: Path) -> None
             capture_output=True, text=True, check=True,
         ).stdout.strip()
     )
-    # The wheel goes in with the test environment's pip (the new environment has none of its own).
-    _run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-index", "--target", str(purelib), str(wheel)], tmp_path, env)
+    # The environment's own pip installs the wheel, with its console script bin/impactgen; the
+    # dependencies come from the test environment through a path entry.
+    _run([str(py), "-m", "pip", "install", "--quiet", "--no-deps", "--no-index", str(wheel)], tmp_path, env)
     (purelib / "test-deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
-    (env_dir / "bin" / "impactgen").write_text(f"#!{py}\nimport sys\nfrom impactgen.cli import main\nsys.exit(main())\n")
-    (env_dir / "bin" / "impactgen").chmod(0o755)
+    assert (env_dir / "bin" / "impactgen").is_file()
 
     work.mkdir()
     where = _run([str(py), "-c", "import impactgen, impactgen.templates, derive; print(impactgen.__file__); print(impactgen.templates.__file__); print(derive.__file__)"], work, env)

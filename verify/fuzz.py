@@ -37,7 +37,6 @@ import copy
 import math
 import multiprocessing as mp
 import os
-import platform
 import random
 import sys
 import time
@@ -49,6 +48,9 @@ from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
+
+from impactgen.runtime.machine import machine
+from impactgen.runtime.output import write_text_atomic
 
 ROOT = Path(__file__).resolve().parent.parent
 BEGIN, END = "<!-- fuzz:begin -->", "<!-- fuzz:end -->"
@@ -476,10 +478,6 @@ def summary(run: Run) -> str:
     return "\n".join(lines)
 
 
-def machine() -> str:
-    """uname and CPU count."""
-    u = platform.uname()
-    return f"{u.system} {u.release} {u.machine}, {os.cpu_count()} CPUs, Python {platform.python_version()}"
 
 
 def markdown(run: Run, command: str) -> str:
@@ -538,7 +536,7 @@ def write_report(path: Path, section: str) -> None:
         text = head + section + tail
     else:
         text = text.rstrip("\n") + "\n\n" + section + "\n"
-    path.write_text(text, encoding="utf-8")
+    write_text_atomic(path, text)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -25,8 +25,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
-import platform
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -42,6 +40,7 @@ from impactgen.analysis.sweep import (
     load_sweep,
     run_sweep,
 )
+from impactgen.runtime.machine import machine
 from impactgen.runtime.output import with_manifest, write_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -59,18 +58,6 @@ def default_out() -> Path:
     return gen if (gen / "README.md").is_file() else Path("impactgen-reproductions")
 
 
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return (
-        f"{cpu}, {os.cpu_count()} cores; {platform.system()} {platform.release()}; Python {platform.python_version()}"
-    )
 
 
 # ------------------------------------------------------------------ paper 1, Figs. 3 and 4

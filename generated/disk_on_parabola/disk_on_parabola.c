@@ -532,6 +532,72 @@ IMPACTGEN_RT double impactgen_dop853_first_step(int dim, impactgen_rhs_fn f, con
     return isfinite(h1) && h1 > 0.0 ? h1 : 1e-6;
 }
 
+/* ---- templates/c/runtime/impactgen_bracket.h ---- */
+/*
+ * impactgen's C runtime: the refinement of a sign change of an event along one integration step,
+ * shared by the guard flights (impactgen_guard_flight.c) and the contact phases
+ * (impactgen_event_flight.c).
+ */
+#ifndef IMPACTGEN_BRACKET_H
+#define IMPACTGEN_BRACKET_H
+
+/* The value at tau (time since the step's start) of the function whose root is sought; ctx is
+ * the caller's state. */
+typedef double (*impactgen_value_fn)(void *ctx, double tau);
+
+/* The upward crossing in [lo, hi] (value(lo) = glo < 0 <= ghi = value(hi)), refined by the
+ * Illinois variant of regula falsi with a bisection every fourth iteration, to a bracket of
+ * 2 DBL_EPSILON (t0 + hi) (t0: the step's start time) or 200 iterations. Returns the end of the
+ * final bracket (where the value is >= 0), or -1 if a value was not finite. */
+IMPACTGEN_RT double impactgen_refine_crossing(impactgen_value_fn value, void *ctx, double t0, double lo, double glo,
+                                              double hi, double ghi);
+
+#endif /* IMPACTGEN_BRACKET_H */
+
+/* ---- templates/c/runtime/impactgen_bracket.c ---- */
+/* impactgen's C runtime: the refinement of a crossing (impactgen_bracket.h). */
+#include <float.h>
+#include <math.h>
+
+IMPACTGEN_RT double impactgen_refine_crossing(impactgen_value_fn value, void *ctx, double t0, double lo, double glo,
+                                              double hi, double ghi)
+{
+    int it, side = 0;
+    for (it = 0; it < 200; ++it) {
+        double mid, gm;
+        if (hi - lo <= 2.0 * DBL_EPSILON * (t0 + hi)) {
+            break;
+        }
+        mid = (lo * ghi - hi * glo) / (ghi - glo);
+        if (it % 4 == 3 || !(mid > lo && mid < hi)) {
+            mid = 0.5 * (lo + hi);
+        }
+        gm = value(ctx, mid);
+        if (!isfinite(gm)) {
+            return -1.0;
+        }
+        if (gm < 0.0) {
+            lo = mid;
+            glo = gm;
+            if (side == -1) {
+                ghi *= 0.5;
+            }
+            side = -1;
+        } else {
+            hi = mid;
+            ghi = gm;
+            if (side == 1) {
+                glo *= 0.5;
+            }
+            side = 1;
+            if (gm == 0.0) {
+                break;
+            }
+        }
+    }
+    return hi;
+}
+
 /* ---- templates/c/runtime/impactgen_event_flight.h ---- */
 /*
  * impactgen's C runtime: the numerically integrated flow to the first time an event function
@@ -580,6 +646,21 @@ static double impactgen_event_at_(int dim, impactgen_rhs_fn f, impactgen_event_f
         (void)impactgen_dop853_step(dim, f, u, p, z, tau, 1.0, 1.0, k, w, zt);
     }
     return ev(zt, u, p);
+}
+
+/* What impactgen_refine_crossing needs to evaluate the event at a time inside the step from z. */
+typedef struct impactgen_event_ctx_ {
+    int dim;
+    impactgen_rhs_fn f;
+    impactgen_event_fn ev;
+    const double *z, *u, *p;
+    double *k, *w, *zt;
+} impactgen_event_ctx_;
+
+static double impactgen_event_value_(void *ctx, double tau)
+{
+    impactgen_event_ctx_ *c = (impactgen_event_ctx_ *)ctx;
+    return impactgen_event_at_(c->dim, c->f, c->ev, c->z, tau, c->u, c->p, c->k, c->w, c->zt);
 }
 
 IMPACTGEN_RT int impactgen_event_fly(int dim, impactgen_rhs_fn f, impactgen_event_fn ev, const double *z0,
@@ -646,7 +727,6 @@ IMPACTGEN_RT int impactgen_event_fly(int dim, impactgen_rhs_fn f, impactgen_even
         }
         for (j = 1; j <= S; ++j) {
             double lo, hi, glo, ghi;
-            int it, side = 0;
             if (!(es[j - 1] < 0.0 && es[j] >= 0.0)) {
                 continue;
             }
@@ -664,36 +744,20 @@ IMPACTGEN_RT int impactgen_event_fly(int dim, impactgen_rhs_fn f, impactgen_even
                 hi = hstep;
                 ghi = en;
             }
-            for (it = 0; it < 200; ++it) {
-                double mid, gm;
-                if (hi - lo <= 2.0 * DBL_EPSILON * (t + hi)) {
-                    break;
-                }
-                mid = (lo * ghi - hi * glo) / (ghi - glo);
-                if (it % 4 == 3 || !(mid > lo && mid < hi)) {
-                    mid = 0.5 * (lo + hi);
-                }
-                gm = impactgen_event_at_(dim, f, ev, z, mid, u, p, k, w, zt);
-                if (!isfinite(gm)) {
+            {
+                impactgen_event_ctx_ c;
+                c.dim = dim;
+                c.f = f;
+                c.ev = ev;
+                c.z = z;
+                c.u = u;
+                c.p = p;
+                c.k = k;
+                c.w = w;
+                c.zt = zt;
+                hi = impactgen_refine_crossing(impactgen_event_value_, &c, t, lo, glo, hi, ghi);
+                if (hi < 0.0) {
                     return IMPACTGEN_DOMAIN;
-                }
-                if (gm < 0.0) {
-                    lo = mid;
-                    glo = gm;
-                    if (side == -1) {
-                        ghi *= 0.5;
-                    }
-                    side = -1;
-                } else {
-                    hi = mid;
-                    ghi = gm;
-                    if (side == 1) {
-                        glo *= 0.5;
-                    }
-                    side = 1;
-                    if (gm == 0.0) {
-                        break;
-                    }
                 }
             }
             (void)impactgen_event_at_(dim, f, ev, z, hi, u, p, k, w, zt);

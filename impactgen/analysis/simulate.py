@@ -28,7 +28,6 @@ from __future__ import annotations
 import io
 import json
 import math
-import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -754,27 +753,6 @@ class _Sampler:
     def energy(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         vals = [self._e(*qi, *vi, *self.p) for qi, vi in zip(q, v, strict=True)]
         return np.asarray(vals, dtype=float).reshape(-1)
-
-
-def progress_bar(
-    total: int, enabled: bool, unit: str = "impact"
-) -> tuple[Callable[[int, float], None] | None, Callable[[], None]]:
-    """A tqdm bar over ``total`` steps on a terminal (``enabled`` and stderr a tty): (update, close);
-    ``update(k, t)`` sets the count to k and shows the time t (when finite)."""
-    if not (enabled and sys.stderr.isatty()):
-        return None, lambda: None
-    try:
-        from tqdm import tqdm
-    except ImportError:
-        return None, lambda: None
-    bar = tqdm(total=total, unit=unit, file=sys.stderr, leave=False)
-
-    def update(k: int, t: float) -> None:
-        bar.update(k - bar.n)
-        if math.isfinite(t):
-            bar.set_postfix_str(f"t = {t:.4g}")
-
-    return update, bar.close
 
 
 def read_trajectory(directory: str | Path) -> Trajectory:

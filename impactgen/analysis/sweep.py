@@ -61,9 +61,7 @@ import multiprocessing
 import os
 import pickle
 import re
-import secrets
 import shutil
-import sys
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -73,16 +71,17 @@ from typing import Any, Literal, Self, TypeVar
 
 import numpy as np
 
+from impactgen.analysis.progress import progress as show_progress
 from impactgen.runtime.output import (
-    _TMP_FILE,
     GENERATOR,
     MANIFEST,
+    TMP_FILE,
     OutputError,
-    _check_path,
-    _read_manifest,
-    _refusal,
+    check_path,
     foreign_files,
     locked,
+    read_manifest,
+    refusal,
     sha256,
     write_file_atomic,
 )
@@ -654,21 +653,12 @@ class _Directory:
         self.sweep_id = sha256(self.sweep_bytes)
         self.listed: dict[str, str] = {}
 
-    def _tmp(self, name: str) -> Path:
-        return self.out / f".{name}.impactgen-tmp-{os.getpid()}-{secrets.token_hex(4)}"
-
     def _put(self, rel: str, data: bytes) -> None:
-        """Rename ``data`` into ``rel`` through a temporary at the top of the directory."""
+        """Rename ``data`` into ``rel`` through a temporary at the top of the directory (where
+        recovery looks for leftovers)."""
         target = self.out / rel
         target.parent.mkdir(exist_ok=True)
-        tmp = self._tmp(target.name)
-        try:
-            with open(tmp, "xb") as f:
-                f.write(data)
-            os.replace(tmp, target)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
+        write_file_atomic(target, data, directory=self.out)
 
     def _write_manifest(self) -> None:
         body = {
@@ -708,11 +698,11 @@ class _Directory:
     def resume(self) -> dict[int, list[dict[str, Any]]]:
         """Check that the directory holds this sweep; return its finished chunks (chunk -> results)."""
         out = self.out
-        listed = _read_manifest(out / MANIFEST)
+        listed = read_manifest(out / MANIFEST)
         if listed is None or SWEEP_FILE not in listed:
             problems = foreign_files(out)
             if problems:
-                raise _refusal(out, problems)
+                raise refusal(out, problems)
             raise SweepError(f"{out} holds impactgen output that is not a sweep; choose a new or empty directory")
         sweep_path = out / SWEEP_FILE
         if sweep_path.is_file() and not sweep_path.is_symlink():
@@ -739,10 +729,10 @@ class _Directory:
                 damaged.add(rel)  # ours by the manifest, but no longer a complete chunk: recompute it
         problems = [p for p in foreign_files(out) if not any(p.startswith(f"{rel} (") for rel in damaged)]
         if problems:
-            raise _refusal(out, problems)
+            raise refusal(out, problems)
         # Under the lock no other writer is alive: temporaries are leftovers of a killed run.
         for p in out.iterdir():
-            if _TMP_FILE.match(p.name) and p.is_file() and not p.is_symlink():
+            if TMP_FILE.match(p.name) and p.is_file() and not p.is_symlink():
                 p.unlink()
         self.listed = dict(listed)
         missing = {
@@ -756,27 +746,11 @@ class _Directory:
 
 
 def _has_sweep(out: Path) -> bool:
-    listed = _read_manifest(out / MANIFEST)
+    listed = read_manifest(out / MANIFEST)
     return (out / SWEEP_FILE).exists() or (listed is not None and SWEEP_FILE in listed)
 
 
 # ------------------------------------------------------------------ running
-
-
-def _stderr_is_terminal() -> bool:
-    try:
-        return sys.stderr is not None and sys.stderr.isatty()
-    except (AttributeError, ValueError):  # replaced by an object without isatty, or closed
-        return False
-
-
-def _progress_bar(total: int, done: int) -> Any:
-    """A tqdm bar on stderr starting at ``done`` of ``total`` points; None without tqdm."""
-    try:
-        from tqdm import tqdm
-    except ImportError:
-        return None
-    return tqdm(total=total, initial=done, unit="point", desc="sweep", file=sys.stderr, dynamic_ncols=True)
 
 
 def fresh_work_dir(work: Path, resume: bool) -> None:
@@ -811,8 +785,8 @@ def run_sweep(
             recomputed.  On a missing or empty ``out_dir`` it simply starts.
         progress: the progress bar on stderr (tqdm: points done of all, rate, ETA; a
             resumed run starts at the points already done): ``None`` shows it when
-            stderr is a terminal, ``True`` always, ``False`` never; without tqdm installed
-            there is none.  A callable instead gets ``progress(done_points, total_points)``
+            stderr is a terminal, ``True`` always, ``False`` never
+            (:mod:`impactgen.analysis.progress`).  A callable instead gets ``progress(done_points, total_points)``
             once at the start (counting the points resumed) and after each chunk is saved,
             and no bar is shown.
 
@@ -832,7 +806,7 @@ def run_sweep(
             pickle.dumps(sweep.task)
         except Exception as exc:
             raise SweepError(f"the sweep task {name} cannot be sent to worker processes: {exc}") from None
-    out = _check_path(out_dir)
+    out = check_path(out_dir)
     try:
         os.makedirs(out.parent, exist_ok=True)
     except OSError as exc:
@@ -853,7 +827,7 @@ def run_sweep(
                 )
             problems = foreign_files(out)
             if problems:
-                raise _refusal(out, problems)
+                raise refusal(out, problems)
             raise SweepError(f"{out} holds impactgen output that is not a sweep; choose a new or empty directory")
         jobs = [sweep.job(c) for c in range(sweep.n_chunks) if c not in finished]
         with ex if jobs else contextlib.nullcontext(ex):
@@ -861,8 +835,14 @@ def run_sweep(
                 d.start()
             done = sum(len(r) for r in finished.values())
             callback = progress if callable(progress) else None
-            show_bar = progress is True or (progress is None and _stderr_is_terminal())
-            bar = _progress_bar(total, done) if show_bar else None
+            bar = show_progress(
+                total,
+                unit="point",
+                desc="sweep",
+                initial=done,
+                enabled=True if progress is True else (None if progress is None else False),
+                leave=True,
+            )
             if callback is not None:
                 callback(done, total)
             jobs_by_chunk = {j.chunk: j for j in jobs}
@@ -882,8 +862,7 @@ def run_sweep(
                         d.save_chunk(jobs_by_chunk[outcome.chunk], outcome.results)
                         finished[outcome.chunk] = outcome.results
                         done += len(outcome.results)
-                        if bar is not None:
-                            bar.update(len(outcome.results))
+                        bar.advance(len(outcome.results))
                         if callback is not None:
                             callback(done, total)
                 finally:
@@ -900,8 +879,7 @@ def run_sweep(
                     f"{why}; {len(finished)} of {sweep.n_chunks} chunks are saved in {out}; resume to continue"
                 ) from None
             finally:
-                if bar is not None:
-                    bar.close()
+                bar.close()
     return [r for c in range(sweep.n_chunks) for r in finished[c]]
 
 

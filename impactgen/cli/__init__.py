@@ -23,14 +23,16 @@ import json
 import os
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 from derive import ImpactModel, builtin_names, load
+from derive.derivation import derivation
 from derive.errors import ModelError
 from derive.flight import polynomial_guard_times
 from derive.impact import ResetLaw, resets
 from derive.poincare import make_section
+from impactgen.analysis.progress import progress
 from impactgen.cli import show as show_cmd
 from impactgen.cli.common import parse_numbers, positive_int
 from impactgen.cli.show import SHOW_MAX_CHARS, SHOW_MAX_TREE, SHOW_PREFIX_CHARS
@@ -42,16 +44,6 @@ EXIT_INTERNAL = 3
 VERIFY_OUT = "generated/verification"
 #: ``impactgen verify MODEL`` on a user's model file writes here by default (never into generated/).
 USER_VERIFY_OUT = "verification"
-
-
-def _progress_printer() -> Callable[[str], None]:
-    """One overwritten status line on a terminal (``\r``), cleared at the end by the caller's output."""
-
-    def show(text: str) -> None:
-        sys.stderr.write("\r\033[K" + text[:100])
-        sys.stderr.flush()
-
-    return show
 
 
 
@@ -178,12 +170,12 @@ def _run_codegen(models: list[ImpactModel]) -> None:
 def _cmd_derive(args: argparse.Namespace) -> int:
     from impactgen.runtime import codegen
     check_output_dir(args.out)  # before the derivation, which can take minutes
-    model = load(args.model)
-    files = codegen.render(model)
+    d = derivation(load(args.model))  # the model loaded once; its derivation is built once
+    files = codegen.render(d)
     notes = codegen.write_atomic(files, Path(args.out))
     for note in notes:
         print(f"impactgen: note: {note}", file=sys.stderr)
-    print(f"wrote {len(files)} files for {model.name} to {args.out}")
+    print(f"wrote {len(files)} files for {d.model.name} to {args.out}")
     return 0
 
 
@@ -258,10 +250,8 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     for name in names:
         load(name)  # a bad model fails here, with one message, before any work
     claims = args.claims if args.claims is not None else (not args.models or any(n in builtin_names() for n in names))
-    progress = _progress_printer() if sys.stderr.isatty() else None
-    rep = vr.run(names, n_states=args.states, claims=claims, progress=progress)
-    if progress is not None:
-        sys.stderr.write("\r\033[K")
+    with progress(None, unit="step", enabled=False if args.no_progress else None) as bar:
+        rep = vr.run(names, n_states=args.states, claims=claims, progress=bar.say if bar.shown else None)
     codegen.write_atomic(vr.files(rep), out)
     print(vr.summary(rep))
     print(f"wrote {out / 'REPORT.md'} and {out / 'report.json'}")
@@ -303,8 +293,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
         check_output_dir(args.out)  # (before the run: a directory that is not impactgen's is refused at once)
     if args.plot is not None:
         sim.check_figure_path(args.plot)
-    update, close = sim.progress_bar(args.impacts, not args.no_progress)
-    try:
+    with progress(args.impacts, unit="impact", enabled=False if args.no_progress else None) as bar:
         traj = sim.simulate(
             model,
             release=_numbers(args.release, "--release"),
@@ -317,11 +306,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
             samples_per_flight=args.samples_per_flight,
             backend=args.backend,
             through_contact=args.through_contact,
-            progress=update,
+            progress=bar.to if bar.shown else None,
             say=print,
         )
-    finally:
-        close()
     if args.out is not None:
         files = traj.files(args.format)  # (before writing anything: a missing parquet engine is named first)
         for note in write_atomic(with_manifest(files, content="impactgen simulate trajectory"), args.out):
@@ -436,6 +423,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="also re-check the papers' claims (about 90 s, independent of MODEL); default: only when no MODEL or a "
         "built-in model is named",
     )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (it shows on a terminal only)")
     p.set_defaults(func=_cmd_verify)
 
     p = sub.add_parser(

@@ -14,7 +14,7 @@ import sympy as sp
 from sympy.printing.precedence import PRECEDENCE, precedence
 
 from derive import ImpactModel, load_builtin
-from derive.flight import ClosedFormFlow, polynomial_guard_times
+from derive.flight import closed_form_flow, polynomial_guard_times
 from derive.impact import KINDS, ResetLaw, derive_reset
 from derive.integrate import ATOL, RTOL
 from derive.linsolve import RUNTIME_SOLVE_MIN_N
@@ -316,7 +316,7 @@ def flights(model: ImpactModel, fmt: ShowFormat | None = None) -> list[str]:
             f"rtol = {RTOL:g}, atol = {ATOL:g}; Jacobians from the variational equations)"
         ]
     fmt = _full(fmt)
-    flow = ClosedFormFlow(model)
+    flow = closed_form_flow(model)
     t = flow.t
     rhs = "grad V" if model.mechanics.is_conservative else "right-hand side -grad V + Q"
     out = [f"flight: closed form (constant M and {rhs}), controls held constant during the flight"]

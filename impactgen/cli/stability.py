@@ -123,19 +123,19 @@ def _with_bar(
 ) -> Callable[[np.ndarray], tuple[Any, np.ndarray | None]]:
     """``advance`` counting its map steps on a tqdm bar over --bounces (stderr a terminal, and not
     --no-progress); the bar closes when the run ends or fails."""
-    from impactgen.analysis.simulate import progress_bar
+    from impactgen.analysis.progress import progress
 
-    update, close = progress_bar(args.bounces, getattr(args, "progress", None) is not False, unit="step")
-    if update is None:
+    bar = progress(args.bounces, unit="step", enabled=False if getattr(args, "progress", None) is False else None)
+    if not bar.shown:
         return advance
     count = [0]
 
     def counted(x: np.ndarray) -> tuple[Any, np.ndarray | None]:
         out = advance(x)
         count[0] += 1
-        update(count[0], math.nan)
+        bar.advance()
         if count[0] >= args.bounces or out[1] is None:
-            close()
+            bar.close()
         return out
 
     return counted

@@ -21,7 +21,6 @@ import hashlib
 import json
 import os
 import re
-import secrets
 import shutil
 import subprocess
 from collections.abc import Sequence
@@ -38,6 +37,7 @@ from impactgen.runtime.output import (
     BUILD_MANIFEST,
     GENERATOR,
     OutputError,
+    atomic_path,
     cache_root,
     foreign_files,
     locked,
@@ -121,8 +121,7 @@ def build(directory: Path, *, extra_flags: Sequence[str] = ("-O2",), output: Pat
                     f"{directory} is not impactgen's unchanged output ({'; '.join(problems[:4])}); "
                     "rerun 'impactgen derive'"
                 )
-            tmp = directory / f".{out.name}.impactgen-tmp-{os.getpid()}-{secrets.token_hex(4)}"
-            try:
+            with atomic_path(out) as tmp:
                 _compile(cc, source, tmp, extra_flags)
                 record = {
                     "generator": GENERATOR,
@@ -131,10 +130,6 @@ def build(directory: Path, *, extra_flags: Sequence[str] = ("-O2",), output: Pat
                     "files": {out.name: sha256(tmp.read_bytes())},
                 }
                 write_file_atomic(directory / BUILD_MANIFEST, (json.dumps(record, indent=2) + "\n").encode())
-                os.replace(tmp, out)
-            finally:
-                if tmp.exists():
-                    os.unlink(tmp)
     except OutputError as exc:
         raise BuildError(str(exc)) from None
     return out
@@ -200,9 +195,7 @@ def _compile(cc: str, source: Path, out: Path, extra_flags: Sequence[str]) -> No
         try:
             entry.parent.mkdir(parents=True, exist_ok=True)
             data = out.read_bytes()
-            tmp = entry.with_name(f".{entry.name}.{os.getpid()}-{secrets.token_hex(4)}")
-            tmp.write_bytes(data)
-            os.replace(tmp, entry)
+            write_file_atomic(entry, data)
             write_file_atomic(entry.with_suffix(".sha256"), (sha256(data) + "\n").encode())
         except OSError:
             pass

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.metadata
+import importlib.resources
 import importlib.util
 import json
 import re
@@ -46,6 +47,7 @@ from sympy.printing.c import C99CodePrinter
 from sympy.printing.pycode import PythonCodePrinter
 
 import impactgen
+from derive.derivation import Derivation, derivation
 from derive.linsolve import RuntimeSolve
 from derive.model import ImpactModel
 from derive.specs import (
@@ -62,7 +64,7 @@ from impactgen.runtime.output import compare, write_atomic  # re-exported: calle
 
 __all__ = ["compare", "render", "write_atomic"]
 
-TEMPLATES = Path(__file__).resolve().parents[2] / "templates"
+TEMPLATES = Path(str(importlib.resources.files("impactgen.templates")))
 #: impactgen's C runtime (module docstring, :func:`c_runtime`).
 C_RUNTIME = TEMPLATES / "c" / "runtime"
 
@@ -822,6 +824,7 @@ def c_runtime(specs: Sequence[FunctionSpec]) -> str:
         ("impactgen_crossing.h", "impactgen_crossing.c") if candidates else (),
         ("impactgen_polyroots.h", "impactgen_polyroots.c") if any(c.degree > 2 for c in candidates) else (),
         ("impactgen_dop853.h", "impactgen_dop853.c") if numerical else (),
+        ("impactgen_bracket.h", "impactgen_bracket.c") if numerical else (),
         ("impactgen_guard_flight.h", "impactgen_guard_flight.c") if "rk_flight" in numerical else (),
         ("impactgen_event_flight.h", "impactgen_event_flight.c") if "contact_flight" in numerical else (),
     ]
@@ -851,7 +854,7 @@ C_TARGET = Target("c", (("c/model.h.jinja", "{name}.h"), ("c/model.c.jinja", "{n
 CASADI_TARGET = Target("casadi", (("casadi/model_casadi.py.jinja", "{name}_casadi.py"),))
 
 
-def emitted_specs(model: ImpactModel) -> list[FunctionSpec]:
+def emitted_specs(model: ImpactModel | Derivation) -> list[FunctionSpec]:
     """The specs that are emitted (functions with no outputs, e.g. jac_u without controls, are skipped)."""
     return [s for s in model_specs(model) if all(o.size for o in s.outputs)]
 
@@ -865,10 +868,17 @@ def casadi_specs(specs: list[FunctionSpec]) -> list[FunctionSpec]:
     ]
 
 
-def render(model: ImpactModel) -> dict[str, bytes]:
-    """All generated files of a model, as {relative path: content}."""
+def render(model: ImpactModel | Derivation) -> dict[str, bytes]:
+    """All generated files of a model, as {relative path: content}: rendered once from the
+    model's :class:`~derive.derivation.Derivation` and kept there."""
+    d = derivation(model)
+    return dict(d.memo("rendered files", lambda: _render(d)))
+
+
+def _render(d: Derivation) -> dict[str, bytes]:
+    model = d.model
     env = environment()
-    specs = emitted_specs(model)
+    specs = emitted_specs(d)
     c_funcs = [c_function(s) for s in specs]
     ca_funcs = [casadi_function(s) for s in casadi_specs(specs)]
     context = {

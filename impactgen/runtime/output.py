@@ -59,7 +59,7 @@ FORBIDDEN_ROOTS = ("/proc", "/sys", "/dev")
 #: Files named in a refusal message before "... and N more".
 SHOW_FILES = 8
 #: Temporary names of :func:`write_file_atomic` (top level of an output directory only).
-_TMP_FILE = re.compile(r"\A\.[^/]+\.impactgen-tmp-\d+-[0-9a-f]{8}\Z")
+TMP_FILE = re.compile(r"\A\.[^/]+\.impactgen-tmp-\d+-[0-9a-f]{8}\Z")
 
 
 class OutputError(Exception):
@@ -93,7 +93,7 @@ def with_manifest(files: Mapping[str, bytes], **fields: Any) -> dict[str, bytes]
 # ------------------------------------------------------------------ ownership
 
 
-def _read_manifest(path: Path) -> dict[str, str] | None:
+def read_manifest(path: Path) -> dict[str, str] | None:
     """The ``files`` table of an impactgen manifest at ``path``, or None if it is not one."""
     try:
         if not path.is_file() or path.is_symlink() or path.stat().st_size > 16 * 1024 * 1024:
@@ -150,7 +150,7 @@ def foreign_files(directory: Path) -> list[str]:
     files, subdirs, other = _listing(directory)
     if not files and not other and not subdirs:
         return []
-    listed = _read_manifest(directory / MANIFEST)
+    listed = read_manifest(directory / MANIFEST)
     if listed is None:
         why = "not an impactgen manifest" if MANIFEST in files else None
         return [
@@ -158,7 +158,7 @@ def foreign_files(directory: Path) -> list[str]:
         ] + [f"{rel} (not a regular file)" for rel in other + subdirs]
     owned = dict(listed)
     owned[MANIFEST] = ""
-    built = _read_manifest(directory / BUILD_MANIFEST)
+    built = read_manifest(directory / BUILD_MANIFEST)
     if built is not None:
         owned.update(built)
         owned[BUILD_MANIFEST] = ""
@@ -166,7 +166,7 @@ def foreign_files(directory: Path) -> list[str]:
     implied = {str(parent) for rel in owned for parent in Path(rel).parents if str(parent) != "."}
     problems += [f"{rel}/ (a directory impactgen did not make)" for rel in subdirs if rel not in implied]
     for rel in files:
-        if _TMP_FILE.match(rel):
+        if TMP_FILE.match(rel):
             continue  # a temporary of write_file_atomic cut short: ours by its name
         if rel not in owned:
             problems.append(f"{rel} (not written by impactgen)")
@@ -175,7 +175,7 @@ def foreign_files(directory: Path) -> list[str]:
     return problems
 
 
-def _refusal(directory: Path, problems: list[str]) -> OutputError:
+def refusal(directory: Path, problems: list[str]) -> OutputError:
     shown = "; ".join(problems[:SHOW_FILES])
     more = f"; and {len(problems) - SHOW_FILES} more" if len(problems) > SHOW_FILES else ""
     return OutputError(
@@ -195,17 +195,17 @@ def check_output_dir(out: str | os.PathLike[str]) -> Path:
             did not write, or its nearest existing ancestor is not a writable directory.
         OutputLockedError: another impactgen process is writing ``out``.
     """
-    path = _check_path(out)
+    path = check_path(out)
     if path.is_dir():
         # Under the writers' lock: a concurrent swap would otherwise show a torn view.
         with locked(path):
             problems = foreign_files(path)
         if problems:
-            raise _refusal(path, problems)
+            raise refusal(path, problems)
     return path
 
 
-def _check_path(out: str | os.PathLike[str]) -> Path:
+def check_path(out: str | os.PathLike[str]) -> Path:
     """The path checks of :func:`check_output_dir`, without the ownership check."""
     if not os.fspath(out):
         raise OutputError("the output directory is an empty string; give a directory name")
@@ -330,7 +330,7 @@ def locked(out: Path) -> Iterator[None]:
             "wait for it to finish or choose another directory"
         ) from None
     try:
-        pid_file.write_text(str(os.getpid()))
+        write_file_atomic(pid_file, str(os.getpid()).encode())
         yield
     finally:
         lock.release()
@@ -413,7 +413,7 @@ def write_atomic(files: Mapping[str, bytes], out: str | os.PathLike[str]) -> lis
         OutputLockedError: another impactgen process is writing ``out``.
     """
     _check_files(files)
-    out = _check_path(out)
+    out = check_path(out)
     try:
         os.makedirs(out.parent, exist_ok=True)
     except OSError as exc:
@@ -422,7 +422,7 @@ def write_atomic(files: Mapping[str, bytes], out: str | os.PathLike[str]) -> lis
         notes = _recover(out)
         problems = foreign_files(out)  # again, under the lock
         if problems:
-            raise _refusal(out, problems)
+            raise refusal(out, problems)
         tmp = out.parent / f".{out.name}.impactgen-tmp-{os.getpid()}-{secrets.token_hex(4)}"
         os.mkdir(tmp, 0o777)
         try:
@@ -455,16 +455,37 @@ def write_atomic(files: Mapping[str, bytes], out: str | os.PathLike[str]) -> lis
     return notes
 
 
-def write_file_atomic(path: Path, data: bytes) -> None:
-    """Replace one file impactgen owns by ``data`` through a temporary sibling and a rename."""
-    tmp = path.parent / f".{path.name}.impactgen-tmp-{os.getpid()}-{secrets.token_hex(4)}"
+def temporary_sibling(path: Path, directory: Path | None = None) -> Path:
+    """A fresh temporary name for ``path``: ``.NAME.impactgen-tmp-PID-HEX`` in ``directory``
+    (default: ``path``'s own), the pattern :data:`TMP_FILE` that recovery recognises."""
+    return (directory or path.parent) / f".{path.name}.impactgen-tmp-{os.getpid()}-{secrets.token_hex(4)}"
+
+
+@contextmanager
+def atomic_path(path: Path, directory: Path | None = None) -> Iterator[Path]:
+    """Yield a temporary sibling of ``path`` (:func:`temporary_sibling`) for the caller to fill
+    (write it, compile into it); on a normal exit it is renamed onto ``path`` in one step, on an
+    exception it is removed and ``path`` is untouched.  The one atomic write of impactgen: every
+    writer of a single file goes through here or :func:`write_file_atomic`."""
+    tmp = temporary_sibling(path, directory)
     try:
-        _write_file(tmp, data)
+        yield tmp
         os.replace(tmp, path)
     except BaseException:
-        if tmp.exists():
-            os.unlink(tmp)
+        tmp.unlink(missing_ok=True)
         raise
+
+
+def write_file_atomic(path: Path, data: bytes, directory: Path | None = None) -> None:
+    """Replace ``path`` by ``data`` atomically (:func:`atomic_path`; the temporary is created
+    exclusively, so a racing writer never writes into it)."""
+    with atomic_path(path, directory) as tmp:
+        _write_file(tmp, data)
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """:func:`write_file_atomic` of UTF-8 text (reports, documentation sections)."""
+    write_file_atomic(path, text.encode("utf-8"))
 
 
 def compare(expected: dict[str, bytes], directory: Path) -> list[str]:

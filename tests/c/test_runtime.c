@@ -5,6 +5,8 @@
  *   - impactgen_flight_options_get: defaults and every out-of-range option;
  *   - impactgen_cholesky_factor / _subst: a 3 x 3 SPD system with an integer solution, and the
  *     refusal of a singular, an indefinite and a non-finite matrix;
+ *   - impactgen_refine_crossing: the root 1/2 of tau^2 - 1/4 and of cos(pi tau) (reversed sign), a
+ *     non-finite value;
  *   - impactgen_first_crossing / impactgen_poly_crossing: roots of quadratics and of a cubic with
  *     known roots, a near miss (touch) and a polynomial that never reaches zero;
  *   - DOP853 (impactgen_dop853_step, _dense, _eval, _first_step): the harmonic oscillator over one
@@ -21,6 +23,7 @@
 #include <math.h>
 #include <stdio.h>
 
+#include "impactgen_bracket.h"
 #include "impactgen_dop853.h"
 #include "impactgen_event_flight.h"
 #include "impactgen_guard_flight.h"
@@ -200,6 +203,39 @@ static void test_crossings(void)
     }
 }
 
+static double square_minus_quarter(void *ctx, double tau)
+{
+    ++*(int *)ctx;
+    return tau * tau - 0.25;
+}
+
+static double minus_cos(void *ctx, double tau)
+{
+    ++*(int *)ctx;
+    return -cos(M_PI * tau);
+}
+
+static double nan_after_first(void *ctx, double tau)
+{
+    (void)tau;
+    return ++*(int *)ctx > 1 ? NAN : -1.0;
+}
+
+static void test_refine(void)
+{
+    int calls = 0;
+    double r = impactgen_refine_crossing(square_minus_quarter, &calls, 0.0, 0.0, -0.25, 1.0, 0.75);
+    close_to("refine tau^2 - 1/4", r, 0.5, 4.0 * DBL_EPSILON);
+    check(calls > 0 && calls < 200, "refine: fewer than 200 evaluations", calls, 200);
+    calls = 0;
+    r = impactgen_refine_crossing(minus_cos, &calls, 10.0, 0.0, -1.0, 1.0, 1.0);
+    close_to("refine -cos(pi tau)", r, 0.5, 40.0 * DBL_EPSILON);
+    check(-cos(M_PI * r) >= 0.0, "refine returns the bracket's upper end", -cos(M_PI * r), 0);
+    calls = 0;
+    r = impactgen_refine_crossing(nan_after_first, &calls, 0.0, 0.0, -1.0, 1.0, 1.0);
+    check(r == -1.0, "refine: a non-finite value gives -1", r, -1.0);
+}
+
 static void test_dop853(void)
 {
     /* z' = (z1, -z0) from (1, 0) over one period, with SciPy's step control; then the dense output
@@ -315,6 +351,7 @@ int main(void)
     test_options();
     test_cholesky();
     test_crossings();
+    test_refine();
     test_dop853();
     test_guard_fly();
     test_event_fly();

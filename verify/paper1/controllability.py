@@ -49,7 +49,6 @@ import ctypes
 import hashlib
 import math
 import os
-import secrets
 import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
@@ -157,20 +156,14 @@ def _cached_library(stem: str, digest: str, make: Callable[[Path, str], None]) -
     """``lib{stem}-{digest}.so`` in a private cache directory under the temp directory (shared by
     every worker process), made once by ``make(part, tag)`` into a private part file that is then
     renamed into place (so concurrent builders never see a half-written library)."""
-    from impactgen.runtime.cbuild import BuildError
+    from impactgen.runtime.output import atomic_path
 
     cache_dir = Path(tempfile.gettempdir()) / f"impactgen-{os.getuid()}"
     cache_dir.mkdir(mode=0o700, exist_ok=True)
     lib = cache_dir / f"lib{stem}-{digest}.so"
     if not lib.is_file():
-        tag = f"{os.getpid()}-{secrets.token_hex(4)}"
-        part = cache_dir / f".{lib.name}.{tag}"
-        try:
-            make(part, tag)
-        except BuildError:
-            part.unlink(missing_ok=True)
-            raise
-        os.replace(part, lib)
+        with atomic_path(lib) as part:
+            make(part, part.name.split(".impactgen-tmp-", 1)[1])  # the temporary's unique pid-hex tag
     return lib
 
 
@@ -272,12 +265,12 @@ class _Stages:
 @cache
 def stages() -> _Stages:
     import derive
-    from derive.flight import ClosedFormFlow
+    from derive.flight import closed_form_flow
     from derive.poincare import make_section
 
     model = derive.load(MODEL)
     ps = list(model.parameters)  # every stage takes the parameter values last
-    flow = ClosedFormFlow(model)
+    flow = closed_form_flow(model)
     sec = make_section(model, GUARD)
     qs, vs, us = list(model.coordinates), list(model.velocities), list(model.controls)
     n = len(qs)

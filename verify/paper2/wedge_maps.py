@@ -43,7 +43,7 @@ from functools import cached_property
 
 import sympy as sp
 
-from derive.flight import ClosedFormFlow
+from derive.flight import closed_form_flow
 from derive.impact import derive_reset
 from derive.loader import load_builtin
 from derive.model import ImpactModel
@@ -80,7 +80,7 @@ class WedgeDerivation:
         self.alpha = sp.Symbol("alpha", positive=True)
         self.mu = sp.Symbol("mu", real=True)
         self.mu_dot = sp.Symbol("mu_dot", real=True)
-        self.flow = ClosedFormFlow(self.model)
+        self.flow = closed_form_flow(self.model)
         th = self.theta
         self.frames = {
             "right": Frame(

@@ -20,6 +20,21 @@ static double impactgen_event_at_(int dim, impactgen_rhs_fn f, impactgen_event_f
     return ev(zt, u, p);
 }
 
+/* What impactgen_refine_crossing needs to evaluate the event at a time inside the step from z. */
+typedef struct impactgen_event_ctx_ {
+    int dim;
+    impactgen_rhs_fn f;
+    impactgen_event_fn ev;
+    const double *z, *u, *p;
+    double *k, *w, *zt;
+} impactgen_event_ctx_;
+
+static double impactgen_event_value_(void *ctx, double tau)
+{
+    impactgen_event_ctx_ *c = (impactgen_event_ctx_ *)ctx;
+    return impactgen_event_at_(c->dim, c->f, c->ev, c->z, tau, c->u, c->p, c->k, c->w, c->zt);
+}
+
 IMPACTGEN_RT int impactgen_event_fly(int dim, impactgen_rhs_fn f, impactgen_event_fn ev, const double *z0,
                                      const double *u, const double *p, const impactgen_flight_options *o, double *work,
                                      double *t_hit, double *z_out)
@@ -84,7 +99,6 @@ IMPACTGEN_RT int impactgen_event_fly(int dim, impactgen_rhs_fn f, impactgen_even
         }
         for (j = 1; j <= S; ++j) {
             double lo, hi, glo, ghi;
-            int it, side = 0;
             if (!(es[j - 1] < 0.0 && es[j] >= 0.0)) {
                 continue;
             }
@@ -102,36 +116,20 @@ IMPACTGEN_RT int impactgen_event_fly(int dim, impactgen_rhs_fn f, impactgen_even
                 hi = hstep;
                 ghi = en;
             }
-            for (it = 0; it < 200; ++it) {
-                double mid, gm;
-                if (hi - lo <= 2.0 * DBL_EPSILON * (t + hi)) {
-                    break;
-                }
-                mid = (lo * ghi - hi * glo) / (ghi - glo);
-                if (it % 4 == 3 || !(mid > lo && mid < hi)) {
-                    mid = 0.5 * (lo + hi);
-                }
-                gm = impactgen_event_at_(dim, f, ev, z, mid, u, p, k, w, zt);
-                if (!isfinite(gm)) {
+            {
+                impactgen_event_ctx_ c;
+                c.dim = dim;
+                c.f = f;
+                c.ev = ev;
+                c.z = z;
+                c.u = u;
+                c.p = p;
+                c.k = k;
+                c.w = w;
+                c.zt = zt;
+                hi = impactgen_refine_crossing(impactgen_event_value_, &c, t, lo, glo, hi, ghi);
+                if (hi < 0.0) {
                     return IMPACTGEN_DOMAIN;
-                }
-                if (gm < 0.0) {
-                    lo = mid;
-                    glo = gm;
-                    if (side == -1) {
-                        ghi *= 0.5;
-                    }
-                    side = -1;
-                } else {
-                    hi = mid;
-                    ghi = gm;
-                    if (side == 1) {
-                        glo *= 0.5;
-                    }
-                    side = 1;
-                    if (gm == 0.0) {
-                        break;
-                    }
                 }
             }
             (void)impactgen_event_at_(dim, f, ev, z, hi, u, p, k, w, zt);

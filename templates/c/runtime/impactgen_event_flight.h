@@ -6,6 +6,7 @@
 #ifndef IMPACTGEN_EVENT_FLIGHT_H
 #define IMPACTGEN_EVENT_FLIGHT_H
 
+#include "impactgen_bracket.h"
 #include "impactgen_dop853.h"
 #include "impactgen_rt.h"
 #include "impactgen_runtime.h"

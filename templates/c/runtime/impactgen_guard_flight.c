@@ -21,50 +21,39 @@ static void impactgen_guards_at_(const impactgen_guard_system *sys, const double
     sys->guards(zt, u, p, ht);
 }
 
+/* What impactgen_refine_crossing needs to evaluate guard g at a time inside the step from z. */
+typedef struct impactgen_guard_ctx_ {
+    const impactgen_guard_system *sys;
+    const double *z, *u, *p;
+    double *k, *w, *zt, *ht;
+    int g;
+} impactgen_guard_ctx_;
+
+static double impactgen_guard_value_(void *ctx, double tau)
+{
+    impactgen_guard_ctx_ *c = (impactgen_guard_ctx_ *)ctx;
+    impactgen_guards_at_(c->sys, c->z, tau, c->u, c->p, c->k, c->w, c->zt, c->ht);
+    return c->ht[c->g];
+}
+
 /* The upward crossing of guard g in [lo, hi] of the step from z (h_g(lo) = glo < 0 <= ghi =
- * h_g(hi)), refined on single DOP853 steps by the Illinois variant of regula falsi with a
- * bisection every fourth iteration, to a bracket of 2 DBL_EPSILON (t0 + hi) (t0: the step's start
- * time) or 200 iterations; returns the end of the final bracket with h_g >= 0, or -1 if h_g was
- * not finite. zt and ht are scratch (a state, every guard). */
+ * h_g(hi)), refined on single DOP853 steps (impactgen_refine_crossing); -1 if h_g was not finite.
+ * zt and ht are scratch (a state, every guard). */
 static double impactgen_guard_refine_(const impactgen_guard_system *sys, const double *z, double t0, double lo,
                                       double glo, double hi, double ghi, int g, const double *u, const double *p,
                                       double *k, double *w, double *zt, double *ht)
 {
-    int it, side = 0;
-    for (it = 0; it < 200; ++it) {
-        double mid, gm;
-        if (hi - lo <= 2.0 * DBL_EPSILON * (t0 + hi)) {
-            break;
-        }
-        mid = (lo * ghi - hi * glo) / (ghi - glo);
-        if (it % 4 == 3 || !(mid > lo && mid < hi)) {
-            mid = 0.5 * (lo + hi);
-        }
-        impactgen_guards_at_(sys, z, mid, u, p, k, w, zt, ht);
-        gm = ht[g];
-        if (!isfinite(gm)) {
-            return -1.0;
-        }
-        if (gm < 0.0) {
-            lo = mid;
-            glo = gm;
-            if (side == -1) {
-                ghi *= 0.5;
-            }
-            side = -1;
-        } else {
-            hi = mid;
-            ghi = gm;
-            if (side == 1) {
-                glo *= 0.5;
-            }
-            side = 1;
-            if (gm == 0.0) {
-                break;
-            }
-        }
-    }
-    return hi;
+    impactgen_guard_ctx_ c;
+    c.sys = sys;
+    c.z = z;
+    c.u = u;
+    c.p = p;
+    c.k = k;
+    c.w = w;
+    c.zt = zt;
+    c.ht = ht;
+    c.g = g;
+    return impactgen_refine_crossing(impactgen_guard_value_, &c, t0, lo, glo, hi, ghi);
 }
 
 IMPACTGEN_RT int impactgen_guard_fly(const impactgen_guard_system *sys, const double *tol, const double *z0,

@@ -11,6 +11,7 @@
 #ifndef IMPACTGEN_GUARD_FLIGHT_H
 #define IMPACTGEN_GUARD_FLIGHT_H
 
+#include "impactgen_bracket.h"
 #include "impactgen_dop853.h"
 #include "impactgen_rt.h"
 #include "impactgen_runtime.h"

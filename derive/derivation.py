@@ -21,7 +21,7 @@ from functools import cached_property
 from typing import Any, TypeVar
 
 from derive.flight import ClosedFormFlow, closed_form_flow, polynomial_guard_times
-from derive.impact import Kind, ResetLaw, derive_reset
+from derive.impact import Kind, ResetLaw, derivation_settings, derive_reset
 from derive.mechanics import Mechanics
 from derive.model import ImpactModel
 from derive.polyroots import MAX_POLY_DEGREE
@@ -36,10 +36,10 @@ class Derivation:
 
     def __init__(self, model: ImpactModel) -> None:
         self.model = model
-        self._memo: dict[str, Any] = {}
+        self._memo: dict[tuple[object, ...], Any] = {}
 
     def __repr__(self) -> str:
-        return f"Derivation({self.model.name!r}, kept={sorted(self._memo)})"
+        return f"Derivation({self.model.name!r}, kept={sorted({k[0] for k in self._memo})})"
 
     @property
     def mechanics(self) -> Mechanics:
@@ -68,17 +68,21 @@ class Derivation:
         """The reset law of ``guard`` (:func:`derive.impact.derive_reset`, which keeps it per model)."""
         return derive_reset(self.model, guard, kind)
 
-    @cached_property
+    @property
     def resets(self) -> dict[str, ResetLaw]:
-        """The default reset law of every guard, in the model file's order."""
+        """The default reset law of every guard, in the model file's order (each kept by
+        :func:`derive.impact.derive_reset`)."""
         return {g.name: self.reset(g.name) for g in self.model.guards}
 
     def memo(self, key: str, compute: Callable[[], T]) -> T:
         """``compute()`` on the first call with ``key``, the kept result afterwards (a failure is
-        not kept: it raises again).  For the quantities of modules above this one."""
-        if key not in self._memo:
-            self._memo[key] = compute()
-        value: T = self._memo[key]
+        not kept: it raises again).  For the quantities of modules above this one.  The derivation's
+        size settings (:func:`derive.impact.derivation_settings`) are part of the key, so that a
+        changed setting derives again."""
+        full = (key, *derivation_settings())
+        if full not in self._memo:
+            self._memo[full] = compute()
+        value: T = self._memo[full]
         return value
 
 

@@ -437,7 +437,7 @@ def default_kind(guard: ResolvedGuard, model: ImpactModel) -> Kind:
     return "elastic"
 
 
-def _derivation_settings() -> tuple[object, ...]:
+def derivation_settings() -> tuple[object, ...]:
     """The module-level settings a derived law depends on (part of derive_reset's memo key)."""
     from derive import linsolve
 
@@ -493,7 +493,7 @@ def derive_reset(model: ImpactModel, guard: str, kind: Kind | None = None, *, si
     # ask again.  The key holds the derivation's size settings too, so that a changed setting
     # derives again.  Failures are not kept: they raise again.
     memo: dict[tuple[object, ...], ResetLaw] = model.__dict__.setdefault("_derived_resets", {})
-    key = (guard, kind, simplify, *_derivation_settings())
+    key = (guard, kind, simplify, *derivation_settings())
     if key in memo:
         return memo[key]
     with boundary(

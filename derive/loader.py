@@ -60,7 +60,10 @@ read.
 
 from __future__ import annotations
 
+import hashlib
+import json
 import re
+from collections import OrderedDict
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -279,11 +282,43 @@ def from_dict(data: Mapping[str, Any], source: str | None = None) -> ImpactModel
     Raises:
         ModelError: a subclass naming the model, the key and the fix; never another exception.
     """
+    key = _memo_key(data, source)
+    if key is not None and key in _LOADED:
+        _LOADED.move_to_end(key)
+        return _LOADED[key]
     where = ["top level"]
     name = data.get("name") if isinstance(data, Mapping) else None
     model = name if isinstance(name, str) else "?"
     with boundary(lambda exc: derivation_error("loading", exc, model=model, part=where[-1], source=source)):
-        return _from_dict(data, source, where)
+        built = _from_dict(data, source, where)
+    if key is not None:
+        _LOADED[key] = built
+        while len(_LOADED) > LOADED_MODELS:
+            _LOADED.popitem(last=False)
+    return built
+
+
+#: Models kept by :func:`from_dict` (least recently used dropped first).  A model is immutable once
+#: validated and its derivation (:mod:`derive.derivation`) is kept on it, so loading the same
+#: content again (the same file, a built-in, the same text) returns the same model with the
+#: derivation already done: ``impactgen run`` loads, renders and verifies each model once, and a
+#: test session derives each shared model once per process.  A changed file is new content.
+LOADED_MODELS = 64
+_LOADED: OrderedDict[str, ImpactModel] = OrderedDict()
+
+
+def _memo_key(data: Mapping[str, Any], source: str | None) -> str | None:
+    """The content key of parsed TOML ``data`` read from ``source`` (None: not JSON-like data)."""
+    try:
+        blob = json.dumps([source, data], sort_keys=True, allow_nan=True)
+    except (TypeError, ValueError):
+        return None  # (TOML dates and times, or a caller's dict of other objects: built every time)
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def forget_loaded() -> None:
+    """Drop every kept model (:data:`LOADED_MODELS`): the next load builds and derives afresh."""
+    _LOADED.clear()
 
 
 def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -> ImpactModel:

@@ -36,15 +36,10 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import root
 
 from derive.expr import parse_expression
+from verify.agreement_core import rel_error
 
-
-def rel_err(a: Any, b: Any) -> float:
-    """max |a - b| / max(1, max |b|): relative for large values, absolute near zero."""
-    a = np.asarray(a, dtype=float).ravel()
-    b = np.asarray(b, dtype=float).ravel()
-    if a.shape != b.shape or not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-        return float("inf")
-    return float(np.max(np.abs(a - b)) / max(1.0, float(np.max(np.abs(b)))))
+#: max |a - b| / max(1, max |b|): relative for large values, absolute near zero (verify's measure).
+rel_err = rel_error
 
 
 @dataclass

@@ -9,12 +9,15 @@ from pathlib import Path
 import pytest
 
 import derive
+from tests.cli_runner import Result, run_cli
 
 BAD = Path(__file__).parent / "bad_models"
 
 
-def run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "impactgen", *args], capture_output=True, text=True, timeout=300)
+def run(*args: str) -> Result:
+    """``impactgen ARGS`` in-process (tests/cli_runner.py); the console script and a closed pipe are
+    tested as subprocesses below."""
+    return run_cli(*args)
 
 
 @pytest.mark.parametrize("cmd", [[], ["models"], ["show"], ["run"]])

@@ -18,6 +18,7 @@ import pytest
 from impactgen.runtime import output
 from impactgen.runtime.cbuild import BuildError, build, compiler
 from impactgen.runtime.output import OutputError, OutputLockedError, foreign_files, write_atomic
+from tests.cli_runner import Result, run_cli
 from tests.output_fixtures import files
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -32,10 +33,10 @@ def snapshot(root: Path) -> dict[str, bytes | None]:
     return out
 
 
-def cli(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "impactgen", *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT
-    )
+def cli(*args: str, timeout: float = 120) -> Result:
+    """``impactgen ARGS`` in-process from the checkout (tests/cli_runner.py; ``timeout`` is kept for the
+    call sites' record: an in-process command cannot be killed, the suite's own bound applies)."""
+    return run_cli(*args, cwd=ROOT)
 
 
 # ------------------------------------------------------------------ 1. never destroy a user's files

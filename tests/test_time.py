@@ -16,8 +16,6 @@ closed forms.
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import casadi as ca
@@ -33,6 +31,7 @@ from derive.orbits import find_periodic_orbit, poincare_step
 from derive.poincare import FlightEvaluator, PoincareMap
 from impactgen.runtime import codegen, compiled
 from impactgen.runtime.cbuild import compiler
+from tests.cli_runner import run_cli
 from verify.agreement_core import casadi_module
 from verify.zoo.vibrating_table import PeriodOne, holmes_period_one, period_one
 
@@ -477,12 +476,7 @@ def test_below_the_threshold_there_is_no_period_one_orbit(closed_forms: tuple[de
 def test_stability_cli_on_the_vibrating_table() -> None:
     """``impactgen stability`` on a time-dependent model: the compiled map with the phase, the
     period-one orbit, its multipliers (modulus e each) and the verdict."""
-    out = subprocess.run(
-        [sys.executable, "-m", "impactgen", "stability", str(TABLE), "--start", "0.9,0.015", "--bounces", "300"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    out = run_cli("stability", str(TABLE), "--start", "0.9,0.015", "--bounces", "300")
     assert out.returncode == 0, out.stderr
     assert "state (y_dot, t)" in out.stdout
     assert "point 0: y_dot = 0.981000, t = 0.016579" in out.stdout

@@ -16,8 +16,6 @@ map and the extended law in its impact map) against the Python map (value and Ja
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +29,7 @@ from derive.orbits import find_periodic_orbit, poincare_step
 from derive.poincare import PoincareMap
 from impactgen.runtime import compiled
 from impactgen.runtime.codegen import STATUS
+from tests.cli_runner import run_cli
 
 WHEEL = Path(derive.__file__).parent / "models" / "rimless_wheel.toml"
 GAIT = Path(derive.__file__).parent / "models" / "compass_gait.toml"
@@ -126,12 +125,7 @@ def test_compiled_walkers_agree_with_the_python_map() -> None:
 
 def test_stability_cli_on_the_rimless_wheel() -> None:
     """``impactgen stability rimless_wheel`` (the compiled map): the rolling fixed point and cos(0.6)^2."""
-    out = subprocess.run(
-        [sys.executable, "-m", "impactgen", "stability", "rimless_wheel", "--start", "1.2", "--bounces", "100"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    out = run_cli("stability", "rimless_wheel", "--start", "1.2", "--bounces", "100")
     assert out.returncode == 0, out.stderr
     assert "point 0: theta_dot = 1.407111" in out.stdout
     assert "moduli 0.681179" in out.stdout  # cos(0.6)^2
@@ -255,12 +249,7 @@ def test_the_extended_law_against_a_raw_kkt_solve(name: str) -> None:
 
 
 def test_the_full_state_section_refuses_a_walker_in_one_line() -> None:
-    out = subprocess.run(
-        [sys.executable, "-m", "impactgen", "stability", "rimless_wheel", "--section", "full", "--start=-0.3,1.2"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    out = run_cli("stability", "rimless_wheel", "--section", "full", "--start=-0.3,1.2")
     assert out.returncode == 2, out.stderr
     assert "full-state section of a model with a position map" in out.stderr
     assert "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -18,18 +19,49 @@ from derive.stability import AnalysisError
 from impactgen.analysis.sweep import EXECUTORS, scheduler_address_problem
 from impactgen.runtime.output import write_atomic
 
-__all__ = ["add_sweep_arguments", "csv_num", "parse_numbers", "positive_int", "run_scan", "write_csv"]
+__all__ = [
+    "add_sweep_arguments",
+    "csv_num",
+    "int_between",
+    "parse_numbers",
+    "positive_float",
+    "positive_int",
+    "run_scan",
+    "write_csv",
+]
 
 
 def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
+    """argparse type: an integer >= 1 (the one integer parser of the CLI; :func:`int_between` bounds it above too)."""
+    return int_between(1, None)(text)
+
+
+def int_between(lo: int, hi: int | None) -> Callable[[str], int]:
+    """argparse type: an integer in [lo, hi] (no upper bound for ``hi`` None)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if hi is None and value < lo:
+            raise argparse.ArgumentTypeError(f"{value} must be at least {lo}")
+        if hi is not None and not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{value} must be between {lo} and {hi}")
+        return value
+
+    return parse
+
+
+def positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
     try:
-        value = int(text)
+        v = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
-    return value
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive finite number")
+    return v
 
 
 def _scheduler_arg(text: str) -> str:

@@ -79,7 +79,7 @@ from derive.return_maps import (
 )
 from derive.stability import AnalysisError, MapFailure, ReducedPoincare, Step
 from impactgen.cli import control as control_cmd
-from impactgen.cli.common import csv_num, parse_numbers, run_scan, write_csv
+from impactgen.cli.common import csv_num, int_between, parse_numbers, positive_float, run_scan, write_csv
 from impactgen.runtime.output import check_output_dir, write_atomic
 
 #: Built-in starts for ``--law none`` (positions released from rest).
@@ -846,26 +846,6 @@ def gains_scan_arg(text: str) -> tuple[tuple[float, float, int], tuple[float, fl
     return kp, ki
 
 
-def _positive_float_arg(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"{text!r}: expected a positive finite number")
-    return v
-
-
-def _count_arg(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if not 1 <= v <= MAX_PERTURBATIONS:
-        raise argparse.ArgumentTypeError(f"{v} must be between 1 and {MAX_PERTURBATIONS}")
-    return v
-
-
 def add_scan_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     """The scan options of ``impactgen stability`` and the sweep options (:func:`impactgen.cli.common.add_sweep_arguments`)."""
     from impactgen.cli.common import add_sweep_arguments
@@ -887,13 +867,13 @@ def add_scan_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     )
     group.add_argument(
         "--size",
-        type=_positive_float_arg,
+        type=positive_float,
         metavar="S",
         help=f"--scan-gains: the perturbations' scale in (V_r, V_n, phi) (default {DEFAULT_SIZE})",
     )
     group.add_argument(
         "--perturbations",
-        type=_count_arg,
+        type=int_between(1, MAX_PERTURBATIONS),
         metavar="K",
         help=f"--scan-gains: random perturbations per gain pair (default {DEFAULT_PERTURBATIONS})",
     )

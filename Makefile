@@ -1,12 +1,13 @@
 # impactgen: two commands on a fresh machine (python3, venv, a C compiler).
 #   make run    set up .venv and run the main job on the built-in models
-#   make test   set up .venv and run ruff, mypy and the test suite
+#   make test   set up .venv and run ruff, mypy and the test suite (the 20 slowest tests printed last)
+#   make test-fast  the same without the tests marked slow (at most 2 minutes on 2 cores)
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.impactgen-installed
 
-.PHONY: run test lint typecheck unit setup clean bench fuzz regen check-generated docs
+.PHONY: run test test-fast lint typecheck unit unit-fast coverage setup clean bench fuzz regen check-generated docs
 
 setup: $(STAMP)
 
@@ -26,10 +27,21 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy
 
+# The committed generated/ is checked once per run, by tests/runtime/test_codegen.py::test_committed_generated_is_current
+# (make check-generated is the same check on its own).
 unit: $(STAMP)
-	$(BIN)/pytest -n auto --dist loadfile
+	$(BIN)/pytest -n auto --dist loadfile --durations=20
 
-test: lint typecheck check-generated unit
+unit-fast: $(STAMP)
+	$(BIN)/pytest -n auto --dist loadfile --durations=20 -m "not slow"
+
+test: lint typecheck unit
+
+test-fast: lint typecheck unit-fast
+
+# Line and branch coverage of derive, impactgen and verify over the whole suite (docs/contributing.md).
+coverage: $(STAMP)
+	$(BIN)/pytest -n auto --dist loadfile --cov --cov-branch --cov-report=term --cov-report=json:build/coverage.json
 
 clean:
 	rm -rf $(VENV) build *.egg-info .mypy_cache .pytest_cache .ruff_cache
@@ -46,11 +58,11 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/symengine_bench.py
 	$(BIN)/python benchmarks/walker_bench.py
 
-# The long run of the model fuzzer (tests/test_fuzz.py runs a short one); results in docs/reliability.md.
+# The long run of the model fuzzer (tests/verify/test_fuzz.py runs a short one); results in docs/reliability.md.
 # Then the property tests with fresh random examples (make test runs them derandomized).
 fuzz: $(STAMP)
 	$(BIN)/python -m verify.fuzz --cases 6000 --seed 1 --report docs/reliability.md
-	IMPACTGEN_HYPOTHESIS_PROFILE=explore IMPACTGEN_HYPOTHESIS_SCALE=10 $(BIN)/pytest -q -p no:cacheprovider tests/test_parser.py tests/test_impact.py tests/test_stability.py
+	IMPACTGEN_HYPOTHESIS_PROFILE=explore IMPACTGEN_HYPOTHESIS_SCALE=10 $(BIN)/pytest -q -p no:cacheprovider tests/derive/test_parser.py tests/derive/test_impact.py tests/derive/test_stability.py
 
 regen: $(STAMP)
 	$(BIN)/impactgen regen
@@ -58,6 +70,6 @@ regen: $(STAMP)
 check-generated: $(STAMP)
 	$(BIN)/impactgen regen --check
 
-# The documentation site (docs/, Sphinx with MyST), warnings as errors; tests/test_docs.py runs the same build.
+# The documentation site (docs/, Sphinx with MyST), warnings as errors; tests/project/test_docs.py runs the same build.
 docs: $(STAMP)
 	$(BIN)/sphinx-build -W --keep-going -b html docs build/docs

@@ -210,7 +210,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "Composing the chain, milliseconds per evaluation of r(z) and dr/dz for 1,000 problems (random starts, "
         "apex reading): compiled (`verify.paper1.controllability.evaluate`) against the same chain composed in NumPy "
         "around the batch step (`evaluate_numpy`, reverse-mode local Jacobians); both agree to 1e-12 "
-        "(`tests/test_controllability.py`).",
+        "(`tests/verify/test_controllability.py`).",
         "",
         "| bounces | compiled chain | NumPy composition | ratio |",
         "|---:|---:|---:|---:|",

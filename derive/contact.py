@@ -15,7 +15,7 @@ forms are not held, the contact is frictionless).  The contact holds while lambd
 is the first time lambda falls to 0 (located as an event on -lambda by
 :func:`derive.integrate.integrate_to_event`).  For the ball on the vibrating table
 lambda = m (g - A omega^2 sin(omega t)): it lifts off where the table's acceleration falls below
--g, sin(omega t) = 1 / Gamma (tests/test_contact_mode.py checks both closed forms).
+-g, sin(omega t) = 1 / Gamma (tests/derive/test_contact_mode.py checks both closed forms).
 
 **Zeno accumulation.** :func:`derive.return_maps.zeno_estimate` recognises geometrically
 shrinking gaps between impacts (ratio r) and extrapolates the accumulation time

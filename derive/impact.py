@@ -102,7 +102,7 @@ W^-1), and W_aa = 1 / (gamma - kappa) with kappa = c^T G_0^-1 c, G_0 = C M^-1 C^
 Hence the largest energy change over the states of one configuration is
 1/2 sigma^-^2 (e^2 / (gamma - kappa) - 1 / gamma): the law never gains energy iff
 e^2 <= 1 - kappa / gamma.  With c = 0 (kappa = 0) that is every e <= 1; with c != 0
-and e near 1 some approaching states *gain* energy (tests/test_newton_laws.py).
+and e near 1 some approaching states *gain* energy (tests/derive/test_newton_laws.py).
 
 **Simultaneous impacts** (:func:`derive_simultaneous_reset`; paper 1 treats one guard
 only).  Guards i = 1 .. m reached at the same instant each get their own impulse:
@@ -127,10 +127,10 @@ every backend solves numerically: the generated C by its Cholesky factorisation 
 equations of motion use), CasADi by ``casadi.solve``, NumPy by ``numpy.linalg.solve``.  The
 k x k Gram matrices (G, K = A M^-1 A^T) stay symbolic in X: they are as small as the number of
 forms and guards.  The runtime-solve law is the smaller one (operations of q_dot^+ and of the
-solve's M and right-hand side, each subexpression once; tests/test_runtime_solve.py), the
+solve's M and right-hand side, each subexpression once; tests/runtime/test_runtime_solve.py), the
 chain benchmark of docs/benchmarks.md reports its size at each n, and the closed form of a
 4-link chain's simultaneous corner impact does not finish within the 60 s derivation budget
-while the runtime-solve law takes seconds (tests/test_runtime_solve.py).
+while the runtime-solve law takes seconds (tests/runtime/test_runtime_solve.py).
 
 Simplification is targeted: only small scalars (gamma, C grad h, G, det G) go
 through :func:`tidy`; no blind ``simplify`` is run on the final expressions.

@@ -140,21 +140,27 @@ def _refine(dense: Dense, g: Callable[[np.ndarray], float], a: float, b: float, 
     if fb == 0.0:
         return b, z_b
     if from_guard:
+        # The start counts as exactly on the guard (as in the C runtime: c0 = 0), whatever the sign
+        # of its rounding-level value: only a sample clearly below the guard (beyond the rounding
+        # noise of h) starts the bracket, else a start a few ulp inside would bracket a root at ~0.
+        z0 = dense(a)
+        noise = 1e-15 * (1.0 + float(np.abs(z0).max()))
+        start, fa = a, 0.0
         for k in range(1, 33):
-            tau = a + (b - a) * k / 33.0
+            tau = start + (b - start) * k / 33.0
             g_tau = float(g(dense(tau)))
-            if g_tau < fa:
+            if g_tau < min(fa, -noise):
                 a, fa = tau, g_tau
-        tau = (b - a) / 33.0
+        tau = (b - start) / 33.0
         for _ in range(60):  # a bump shorter than the first sample: look closer to the start
             if fa < 0.0:
                 break
             tau *= 0.5
-            g_tau = float(g(dense(tau)))
-            if g_tau < 0.0:
-                a, fa = tau, g_tau
+            g_tau = float(g(dense(start + tau)))
+            if g_tau < -noise:
+                a, fa = start + tau, g_tau
         if fa >= 0.0:
-            return 0.0, dense(0.0)
+            return start, z0
     side = 0
     c, z_c = b, z_b
     for _ in range(100):

@@ -137,10 +137,13 @@ def load_builtin(name: str) -> ImpactModel:
     return loads(builtin_text(name), source=builtin_path(name))
 
 
-def load(spec: str | Path) -> ImpactModel:
-    """Load a model given a built-in name or a path to a TOML file."""
+def load(spec: str | Path, *, fresh: bool = False) -> ImpactModel:
+    """Load a model given a built-in name or a path to a TOML file.
+
+    The same content loads as the same model, its derivation kept (:data:`LOADED_MODELS`);
+    ``fresh=True`` builds a new model (and a new derivation) all the same."""
     data, source = read_model_data(spec)
-    return from_dict(data, source=source)
+    return from_dict(data, source=source, fresh=fresh)
 
 
 def loads(text: str, source: str | None = None) -> ImpactModel:
@@ -276,13 +279,14 @@ def _impact(
     return ExtendedImpact(tuple(extra), lag, points)
 
 
-def from_dict(data: Mapping[str, Any], source: str | None = None) -> ImpactModel:
-    """Build a model from parsed TOML data (a dict), validating the schema.
+def from_dict(data: Mapping[str, Any], source: str | None = None, *, fresh: bool = False) -> ImpactModel:
+    """Build a model from parsed TOML data (a dict), validating the schema; the same data from the
+    same source returns the model built before (:data:`LOADED_MODELS`) unless ``fresh``.
 
     Raises:
         ModelError: a subclass naming the model, the key and the fix; never another exception.
     """
-    key = _memo_key(data, source)
+    key = None if fresh else _memo_key(data, source)
     if key is not None and key in _LOADED:
         _LOADED.move_to_end(key)
         return _LOADED[key]

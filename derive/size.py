@@ -25,7 +25,7 @@ import sympy as sp
 #: operations in ``count_ops``'s sense.  Differences and quotients are where SymPy's tree has the
 #: most nodes per counted operation (x - y: 1 operation, 5 nodes; x - 1/y: 2 operations, 7
 #: nodes); on every subexpression the built-in and corpus models derive, nodes / (count_ops + 1)
-#: is at most 2.5 (tests/test_size.py checks the bound with this factor, 8).
+#: is at most 2.5 (tests/derive/test_size.py checks the bound with this factor, 8).
 NODES_PER_OP = 8
 
 

@@ -1,7 +1,7 @@
 """Sphinx configuration of impactgen's documentation.
 
 ``make docs`` builds it into build/docs with warnings as errors
-(``sphinx-build -W --keep-going -b html docs build/docs``); tests/test_docs.py runs the same build.
+(``sphinx-build -W --keep-going -b html docs build/docs``); tests/project/test_docs.py runs the same build.
 
 Why Sphinx with MyST Markdown and the PyData theme rather than MkDocs: it is the convention of the
 scientific Python projects impactgen is built on (NumPy, SciPy, SymPy), whose readers know its

@@ -9,7 +9,7 @@
  *   ./ball_loop
  *
  * prints, per bounce, its index, the impact time, the post-impact velocity and the energy.
- * tests/test_examples.py runs these commands and checks the times against the closed form of a
+ * tests/project/test_examples.py runs these commands and checks the times against the closed form of a
  * Newton ball and against `impactgen simulate`.
  */
 #include <stdio.h>

@@ -6,7 +6,7 @@ multipliers of the motion through contact:
     .venv/bin/python examples/simulate_table.py [OUT_DIR]
 
 writes OUT_DIR/run (the samples and events) and OUT_DIR/table.png (default OUT_DIR: build/example).
-tests/test_examples.py runs it.
+tests/project/test_examples.py runs it.
 """
 
 from __future__ import annotations

@@ -6,8 +6,8 @@ interpreter with stdout and stderr captured, and returns what a subprocess would
 import of SymPy, NumPy, SciPy and CasADi and a fresh derivation each time; in-process, a model
 loaded by an earlier test of the same worker is derived already (derive.loader keeps models by
 content).  What only a subprocess can show (the console script, a closed pipe, signals, the
-environment at start-up) stays in subprocess tests: tests/test_cli.py::test_closed_pipe_is_not_a_traceback,
-tests/test_examples.py, tests/test_wheel.py, tests/test_output_dirs.py's concurrent writers.
+environment at start-up) stays in subprocess tests: tests/cli/test_cli.py::test_closed_pipe_is_not_a_traceback,
+tests/project/test_examples.py, tests/project/test_wheel.py, tests/runtime/test_output_dirs.py's concurrent writers.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Independent references for the acceptance corpus (tests/models/, tests/test_corpus.py).
+"""Independent references for the acceptance corpus (tests/models/, tests/verify/test_corpus.py).
 
 Nothing here uses impactgen's derivations: a model file is read with ``tomllib``, its
 strings are turned into SymPy expressions by impactgen's whitelist parser

@@ -10,24 +10,24 @@ import sympy as sp
 from scipy.integrate import solve_ivp
 
 import derive
-from derive.specs import model_specs
 from impactgen.runtime import codegen, compiled
 from impactgen.runtime.cbuild import CLibrary
+from tests.paths import TESTS
 from verify.reference import sample_impacts
 
-MODELS = Path(__file__).parent / "models"
+MODELS = TESTS / "models"
 OK = codegen.STATUS["IMPACTGEN_OK"]
 
 
 def _generated_numerical(path: Path) -> bool:
     """A corpus model whose generated code has a numerical flight (not a model in the time t, and
     not a walker: these helpers' SciPy reference has no guard conditions or position maps, and
-    tests/test_walkers.py checks the walkers' generated code)."""
+    tests/verify/test_walkers.py checks the walkers' generated code)."""
     model = derive.load(path)
     walker = any(g.position_map is not None or g.extended is not None or g.when is not None for g in model.guards)
     if model.time is not None or walker:
         return False
-    return any(s.kind == "rk_flight" for s in model_specs(model))
+    return not derive.derivation(model).closed_form  # (derive.specs emits NAME_rk_flight exactly then)
 
 
 #: The corpus models with a generated numerical flight.

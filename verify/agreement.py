@@ -200,7 +200,7 @@ def check_model(
                 out.append(contact.check_contact_force(model, spec, lib, cas, n_states, p, rng))
             continue
         if not spec.inputs:
-            continue  # constants (NAME_tolerances): compared bit for bit in tests/test_tolerances.py
+            continue  # constants (NAME_tolerances): compared bit for bit in tests/derive/test_tolerances.py
         mp = _MP(spec)
         if spec.kind == "expr":
             guard = next((g.name for g in model.guards if name.startswith(f"{model.name}_{g.name}_")), None)

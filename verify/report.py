@@ -84,7 +84,7 @@ REQUIRED_IDS = (
 #: integrated model, so that the report covers the numerical kinds too (the DOP853 flight, the impact
 #: map and its Jacobians, CasADi's CVODES flow: verify/agreement_numerical.py): the double pendulum
 #: against a wall, a copy of tests/models/chain2_wall.toml kept here so that the report does not read
-#: the test corpus (tests/test_agreement_numerical.py keeps the two identical).
+#: the test corpus (tests/verify/test_agreement_numerical.py keeps the two identical).
 EXTRA_MODELS = (str(Path(__file__).resolve().parent / "models" / "chain2_wall.toml"),)
 
 

@@ -2,7 +2,7 @@
 
 :data:`RULES` is markdown for the top of ``generated/verification/REPORT.md``;
 each rule names the :attr:`verify.claims.Claim.judged` key that records how a
-claim followed it (checked by ``tests/test_verify.py``).
+claim followed it (checked by ``tests/verify/test_verify.py``).
 """
 
 from __future__ import annotations

@@ -213,7 +213,7 @@ IMPACTGEN_RT double impactgen_rate_scale(double c0, double c1, double c2)
  * impactgen's C runtime: DOP853 (Dormand & Prince; Hairer, Norsett & Wanner, Solving Ordinary
  * Differential Equations I, sec. II.10), order 8 with error estimators of orders 5 and 3 and a
  * dense output of order 7. The coefficients are those of scipy.integrate.DOP853
- * (tests/test_c_runtime.py checks them digit for digit); the step control, the error norm and the
+ * (tests/runtime/test_c_runtime.py checks them digit for digit); the step control, the error norm and the
  * first step follow SciPy's DOP853 and select_initial_step line by line, so that the two agree
  * step for step up to rounding. The flows are autonomous (a model that reads the time carries it
  * as a state): the nodes c_i of the tableau are not needed.

@@ -60,7 +60,7 @@
  * integrated flights. impactgen pastes this file verbatim into each generated NAME.h (so that a
  * model's header and source stay a self-contained pair); the include guard lets a driver include
  * the headers of several models. The values mirror impactgen/runtime/codegen.py's STATUS and
- * derive/specs.py's RK_* constants (tests/test_c_runtime.py checks that they agree).
+ * derive/specs.py's RK_* constants (tests/runtime/test_c_runtime.py checks that they agree).
  */
 #ifndef IMPACTGEN_RUNTIME_H
 #define IMPACTGEN_RUNTIME_H

@@ -127,7 +127,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.verify:
         print()
         print("== verification (impactgen verify)")
-        return _cmd_verify(argparse.Namespace(models=[], out=VERIFY_OUT, states=1000, claims=None))
+        return _cmd_verify(build_parser().parse_args(["verify"]))  # (the command's own defaults)
     return 0
 
 
@@ -250,7 +250,7 @@ def _cmd_verify(args: argparse.Namespace) -> int:
     for name in names:
         load(name)  # a bad model fails here, with one message, before any work
     claims = args.claims if args.claims is not None else (not args.models or any(n in builtin_names() for n in names))
-    with progress(None, unit="step", enabled=False if args.no_progress else None) as bar:
+    with progress(None, unit="step", enabled=False if getattr(args, "no_progress", False) else None) as bar:
         rep = vr.run(names, n_states=args.states, claims=claims, progress=bar.say if bar.shown else None)
     codegen.write_atomic(vr.files(rep), out)
     print(vr.summary(rep))

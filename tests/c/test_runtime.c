@@ -16,7 +16,7 @@
  *     beyond the guard, STEP_LIMIT after max_steps;
  *   - impactgen_event_fly: the oscillator to the event z0 = 1/2.
  *
- * tests/test_c_runtime.py compiles it with -std=c99 -Wall -Wextra -Werror and runs it; the exit
+ * tests/runtime/test_c_runtime.py compiles it with -std=c99 -Wall -Wextra -Werror and runs it; the exit
  * status is the number of failed checks, and each failure prints one line.
  */
 #include <float.h>

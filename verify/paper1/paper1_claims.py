@@ -62,7 +62,7 @@ def elastic_reset() -> Claim:
         f"the reset derived from the impulse equations and the energy balance (derive/impact.py) equals eq. (4) built "
         f"from M^-1 dh^T, symbolically, for all {len(ok_all)} energy-law guards of the built-in models; it is an "
         "involution and "
-        "conserves energy (tests/test_impact.py)",
+        "conserves energy (tests/derive/test_impact.py)",
         f"disk: {list(disk_law('elastic').qd_plus)}",
     )
 

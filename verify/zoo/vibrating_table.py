@@ -25,7 +25,7 @@ guard and the reset law impactgen derives), not typed in:
   and differ for dissipative impacts: at e = 0.5, n = 1 the exact map doubles at Gamma = 1.52682
   and Holmes' at 1.44797 (``python -m verify.zoo.vibrating_table`` prints them).
 
-tests/test_time.py checks every closed form here against impactgen's numerical orbit analysis
+tests/derive/test_time.py checks every closed form here against impactgen's numerical orbit analysis
 (:func:`derive.orbits.find_periodic_orbit` on :class:`derive.poincare.PoincareMap`) over a
 range of Gamma and e, and against a hand-written map solved by SciPy.
 """

@@ -1,0 +1,1 @@
+"""Tests of impactgen.analysis: simulation, sweeps and the progress display."""

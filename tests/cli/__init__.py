@@ -1,0 +1,1 @@
+"""Tests of impactgen.cli: the commands, their arguments and their messages."""

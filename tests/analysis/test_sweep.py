@@ -69,7 +69,7 @@ def test_results_in_order_seeded_and_owned(reference: tuple[list[dict[str, Any]]
     assert len(chunk_files(out)) == 20
     assert foreign_files(out) == []  # impactgen.runtime.output recognises the directory as its own
     desc, loaded = load_sweep(out)
-    assert desc["task"] == "tests.test_sweep:counted_task" and desc["seed"] == 7 and desc["chunk_size"] == 10
+    assert desc["task"] == "tests.analysis.test_sweep:counted_task" and desc["seed"] == 7 and desc["chunk_size"] == 10
     assert loaded == results
 
 
@@ -145,7 +145,7 @@ def test_mismatching_sweep_refused(tmp_path: Path) -> None:
     with pytest.raises(SweepError, match="points_sha256"):
         run_sweep(sweep(points=points(31)), out, resume=True)
     with pytest.raises(
-        SweepError, match="task: 'tests.test_sweep:counted_task' there, 'tests.test_sweep:failing_task'"
+        SweepError, match="task: 'tests.analysis.test_sweep:counted_task' there, 'tests.analysis.test_sweep:failing_task'"
     ):
         run_sweep(sweep(points=points(30), task=failing_task), out, resume=True)
     assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before

@@ -325,7 +325,7 @@ def test_unexpected_failure_in_specs_becomes_a_derivation_error(monkeypatch: pyt
 
     monkeypatch.setattr(specs, "eom_spec", broken)
     with pytest.raises(errors.DerivationError, match="ZeroDivisionError: boom") as exc:
-        specs.model_specs(derive.load_builtin("wedge_billiard"))
+        specs.model_specs(derive.load("wedge_billiard", fresh=True))  # (not derived yet)
     assert exc.value.part == "code generation" and exc.value.original == "ZeroDivisionError"
 
 

@@ -39,7 +39,7 @@ class Derivation:
         self._memo: dict[tuple[object, ...], Any] = {}
 
     def __repr__(self) -> str:
-        return f"Derivation({self.model.name!r}, kept={sorted({k[0] for k in self._memo})})"
+        return f"Derivation({self.model.name!r}, kept={sorted({str(k[0]) for k in self._memo})})"
 
     @property
     def mechanics(self) -> Mechanics:

@@ -549,9 +549,14 @@ def spin_direction() -> Claim:
     tail_med = float(np.median([row["tail_max"] for row in pscan])) if pscan else float("nan")
     tail_worst = max((row["tail_max"] for row in pscan), default=float("nan"))
     first_pos = sum(row["first"] > 0 for row in pscan)
+    def level(x: float) -> str:
+        # (a spin below 1e-12 rad/s is rounding: its digits depend on the order of the floating-point
+        # operations, not on the motion, and would make the report differ between equal derivations)
+        return "< 1e-12" if x < 1e-12 else f"{x:.1e}"
+
     pscan_text = "; ".join(
         f"(R, I/mR^2, kappa) = ({row['R']}, {row['I_ratio']}, {row['kappa']}): first {row['first']:+.2f}, tail max "
-        f"|theta_dot| {row['tail_max']:.1e}"
+        f"|theta_dot| {level(row['tail_max'])}"
         + ("" if row["tail_max"] < 1e-8 else f", {100 * row['tail_positive']:.0f}% positive")
         for row in pscan
     )
@@ -592,8 +597,8 @@ def spin_direction() -> Claim:
         f"(m and g only set units), release from rest above x = 0.3, {len(pscan)} sets beside the default, 1200 "
         f"bounces each, last 200 examined: {pscan_text}. {len(settled_sets)} sets settle spin-free, "
         f"{len(moving_sets)} are still spinning with both signs (no set ends in a one-signed steady spin: "
-        f"{'none' if not steady_any else 'SOME DO'}); tail max |theta_dot| median {tail_med:.1e}, worst "
-        f"{tail_worst:.1e}; the first spin is positive (counter-clockwise in the §V orientation, clockwise in the "
+        f"{'none' if not steady_any else 'SOME DO'}); tail max |theta_dot| median {level(tail_med)}, worst "
+        f"{level(tail_worst)}; the first spin is positive (counter-clockwise in the §V orientation, clockwise in the "
         f"§III one) in {first_pos} of {len(pscan)}. The steady-state half fails across the scanned range, the mirror "
         "argument for every parameter set (the parabola y = kappa x^2 is symmetric for every kappa)",
         f"theta_dot after the first impact = {w[0]:+.4f}; settled spin 0",
@@ -605,7 +610,7 @@ def spin_direction() -> Claim:
             "reading": "spin read in both orientations of theta: counter-clockwise as in the §V form and clockwise as "
             "in §III's x_dot = R theta_dot (paper1.sec3.rolling_condition); 'steady-state counter-clockwise rotation' "
             "read as a one-signed, non-vanishing spin on the settled motion, which fails in either orientation",
-            "typical": f"tail max |theta_dot| over the parameter scan: median {tail_med:.1e}, worst {tail_worst:.1e}",
+            "typical": f"tail max |theta_dot| over the parameter scan: median {level(tail_med)}, worst {level(tail_worst)}",
             "consistency": "paper1.fig5.stable_limit_cycle: the same run, settled orbit with theta_dot = 0",
         },
     )

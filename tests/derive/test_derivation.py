@@ -7,6 +7,7 @@ its derivation on.  (Parameter values are numbers passed at evaluation, not part
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -96,3 +97,38 @@ def test_loading_the_same_content_returns_the_same_model(tmp_path: Path) -> None
     edited = derive.load(path)
     assert edited is not first and edited.parameter_values != first.parameter_values
     assert derive.load_builtin("wedge_billiard") is derive.load("wedge_billiard")
+
+
+def test_data_that_is_not_json_is_built_every_time() -> None:
+    """A model from data the content key cannot hold (a TOML date) is built afresh each time."""
+    import datetime
+
+    data = tomllib.loads(CLOSED.read_text())
+    data["description"] = "a point mass"
+    first = derive.loader.from_dict(data)
+    assert derive.loader.from_dict(data) is first  # JSON-like data: kept
+    assert derive.loader._memo_key({"when": datetime.date(2026, 12, 25)}, None) is None
+    assert "wall_point_mass" in repr(first) and "Derivation('wall_point_mass'" in repr(derivation(first))
+
+
+def test_a_ball_resting_on_the_table_is_in_contact_and_lifts_off_in_closed_form() -> None:
+    """The vibrating table (a model in the time t) with the ball at rest on it at t0 = 0: the flight is
+    persistent contact (zero normal velocity, d2h/dt2 = g > 0), and the hybrid run lifts off when the
+    table's acceleration -A omega^2 sin(omega t) reaches -g: t = asin(g / (A omega^2)) / omega."""
+    import math
+
+    import numpy as np
+
+    from derive.contact import simulate
+    from derive.poincare import CONTACT
+
+    model = derive.load_builtin("vibrating_table")
+    values = dict(zip([s.name for s in model.parameters], model.parameter_values, strict=True))
+    a, omega, g = values["A"], values["omega"], values["g"]
+    p = np.array(model.parameter_values)
+    res = FlightEvaluator(model)(np.array([0.0]), np.array([a * omega]), np.zeros(0), p, t0=0.0)
+    assert res.status == CONTACT and "d2h/dt2 = 9.81" in res.message
+    run = simulate(model, [0.0], [a * omega], t0=0.0, t_end=0.2, p=p)
+    assert run.events[0].kind == "liftoff"
+    assert run.events[0].t == pytest.approx(math.asin(g / (a * omega**2)) / omega, rel=1e-9)
+    assert any(e.kind == "impact" for e in run.events[1:])

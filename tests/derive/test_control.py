@@ -37,8 +37,8 @@ TABLE_CONTROLLERS = ROOT / "tests" / "controllers" / "ball_controlled_table.toml
 FEEDBACK = ROOT / "examples" / "table_feedback.toml"
 
 
-def _table_controller(name: str):
-    model = derive.load(str(TABLE))
+def _table_controller(name: str, fresh: bool = False):
+    model = derive.load(str(TABLE), fresh=fresh)
     (c,) = [c for c in load_controller_file(str(TABLE_CONTROLLERS), model) if c.name == name]
     return model, c
 
@@ -509,7 +509,7 @@ def test_the_analysis_is_bounded_in_time(monkeypatch: pytest.MonkeyPatch) -> Non
     import derive.control as control
     from derive.errors import BudgetExceededError
 
-    model, c = _table_controller("pi")
+    model, c = _table_controller("pi", fresh=True)  # (not derived yet: the analysis has work to do)
     loop = ClosedLoop(model, c)
     monkeypatch.setattr(control, "ANALYSIS_SECONDS", 1e-4)
     with pytest.raises(BudgetExceededError, match="controllers 'pi': the closed loop's region in 2 gains"):

@@ -89,8 +89,9 @@ def integrate_to_event(
         raise FloatingPointError("the flow is not finite")
     scale = _on_guard_scale(z[:n_state])
     # A start on a guard counts as just inside it (module docstring).
-    h_vals = [-1e-300 if abs(v) <= scale else v for v in (float(g(z)) for g in guards)]
-    on_guard = [abs(v) <= scale for v in (float(g(z)) for g in guards)]
+    h0 = [float(g(z)) for g in guards]
+    on_guard = [abs(v) <= scale for v in h0]
+    h_vals = [-1e-300 if on else v for v, on in zip(h0, on_guard, strict=True)]
     solver = DOP853(lambda _t, y: f(y), 0.0, z, t_bound=t_max, rtol=rtol, atol=atol)
     while solver.status == "running":
         solver.step()

@@ -1,8 +1,9 @@
 """The suite's two speeds (issue 31): ``make test-fast`` runs at least 80 % of the tests.
 
-The count comes from pytest's own collection of the whole suite (a subprocess, ``--collect-only``),
-once without and once with the ``-m "not slow"`` that ``make test-fast`` passes, so that a test
-marked slow by ``pytestmark``, by a decorator or by ``tests/conftest.py``'s SLOW_CASES counts.
+The count comes from pytest's own collection of the whole suite (a subprocess, ``--collect-only``)
+with the ``-m "not slow"`` that ``make test-fast`` passes: pytest reports the tests it selected and
+all that it collected, so that a test marked slow by ``pytestmark``, by a decorator or by
+``tests/conftest.py``'s SLOW_CASES counts.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import pytest
 
 from tests.paths import ROOT
 
-#: collecting the whole suite twice takes about 20 s
+#: collecting the whole suite takes about 10 s
 pytestmark = pytest.mark.slow
 
 #: The share of the tests that make test-fast must run (issue 31, acceptance).
@@ -23,7 +24,7 @@ FAST_SHARE = 0.80
 
 
 def _collected(*args: str) -> tuple[int, int]:
-    """(selected, collected) of a ``pytest --collect-only`` of the whole suite."""
+    """(selected, collected) of a ``pytest --collect-only`` of the whole suite with ``args``."""
     out = subprocess.run(
         [sys.executable, "-m", "pytest", "--collect-only", "-q", "-p", "no:cacheprovider", *args],
         cwd=ROOT,
@@ -33,15 +34,15 @@ def _collected(*args: str) -> tuple[int, int]:
     )
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     last = out.stdout.strip().splitlines()[-1]
-    m = re.match(r"(\d+)/(\d+) tests collected", last) or re.match(r"(\d+) tests collected", last)
+    m = re.match(r"(\d+)/(\d+) tests collected \((\d+) deselected\)", last)
     assert m, last
-    selected = int(m.group(1))
-    return selected, int(m.group(2)) if m.lastindex == 2 else selected
+    selected, total, deselected = (int(x) for x in m.groups())
+    assert selected + deselected == total
+    return selected, total
 
 
 def test_test_fast_runs_at_least_80_percent_of_the_tests() -> None:
-    everything, _ = _collected()
     fast, total = _collected("-m", "not slow")
-    assert total == everything > 1000
-    assert fast < total  # the marker selects something
+    assert total > 1000
+    assert fast < total  # the marker deselects something
     assert fast >= FAST_SHARE * total, f"make test-fast runs {fast} of {total} tests"

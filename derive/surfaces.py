@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import sympy as sp
+from sympy.core.function import ArgumentIndexError
 
 from derive.errors import ModelError
 
@@ -173,6 +174,8 @@ def nearest_parameter(surface: Surface, x: float, y: float, p: Sequence[float] =
             lo, hi = x - half, x + half
         else:
             lo, hi = surface.domain
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            return math.nan  # the curve overflows below the centre
         if not hi > lo:  # on the curve: the centre is its own foot point
             return x
         grid = np.linspace(lo, hi, SCAN_POINTS + 1)
@@ -250,7 +253,7 @@ def _foot_class(surface: Surface) -> type:
 
     def fdiff(self: sp.Function, argindex: int = 1) -> sp.Expr:
         if not 1 <= argindex <= len(self.args):
-            raise sp.ArgumentIndexError(self, argindex)
+            raise ArgumentIndexError(self, argindex)
         vals = dict(zip((cx, cy, *pd), self.args, strict=True))
         vals[sd] = self
         return derivs[argindex - 1].xreplace(vals)

@@ -9,11 +9,13 @@ foot point; the straight line's closed form for the overlap of the vertical-offs
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
 import sympy as sp
 from scipy.optimize import minimize_scalar
+from sympy.core.function import ArgumentIndexError
 
 from derive.errors import ModelError
 from derive.surfaces import Surface, check_curvature, contact, graph, nearest_parameter, parametric
@@ -41,10 +43,23 @@ SURFACES: dict[str, tuple[Surface, list[float], float, tuple[float, float]]] = {
 STATES = 1000
 
 
-def _reference_distance(surf: Surface, cx: float, cy: float, p: list[float], lo: float, hi: float) -> float:
+def _curve(surf: Surface) -> tuple[Callable[..., np.ndarray], Callable[..., np.ndarray]]:
+    """X and Y as NumPy functions of (s, *parameters), for the reference."""
+    X, Y = (sp.lambdify([surf.s, *surf.parameters], e, modules="numpy") for e in (surf.X, surf.Y))
+    return X, Y
+
+
+def _reference_distance(
+    curve: tuple[Callable[..., np.ndarray], Callable[..., np.ndarray]],
+    cx: float,
+    cy: float,
+    p: list[float],
+    lo: float,
+    hi: float,
+) -> float:
     """The distance from (cx, cy) to the curve on [lo, hi]: a scan of 4,001 points, then Brent's
     bounded minimiser of the squared distance around the nearest sample."""
-    X, Y = (sp.lambdify([surf.s, *surf.parameters], e, modules="numpy") for e in (surf.X, surf.Y))
+    X, Y = curve
     grid = np.linspace(lo, hi, 4001)
     d2 = (cx - X(grid, *p)) ** 2 + (cy - Y(grid, *p)) ** 2
     i = int(np.argmin(d2))
@@ -77,6 +92,7 @@ def test_foot_point_against_a_numerical_minimisation_of_the_distance(name: str) 
     check_curvature(surf, radius, p, span if surf.domain is None else surf.domain)
     c = contact(surf, x, y, sp.Symbol("R"))
     dist = sp.lambdify([x, y, *surf.parameters], c.distance, modules="numpy")
+    curve = _curve(surf)
     rng = np.random.default_rng(32)
     worst = 0.0
     count = 0
@@ -86,7 +102,7 @@ def test_foot_point_against_a_numerical_minimisation_of_the_distance(name: str) 
             lo, hi = cx - half - 1e-9, cx + half + 1e-9
         else:
             lo, hi = surf.domain
-        ref = _reference_distance(surf, cx, cy, p, lo, hi)
+        ref = _reference_distance(curve, cx, cy, p, lo, hi)
         ours = float(dist(cx, cy, *p))
         worst = max(worst, abs(abs(ours) - ref))
         count += 1
@@ -163,3 +179,46 @@ def test_a_foot_point_of_bad_input_is_nan() -> None:
     assert math.isnan(nearest_parameter(surf, math.nan, 0.0, p))
     assert math.isnan(nearest_parameter(surf, 0.0, math.inf, p))
     assert nearest_parameter(surf, 0.3, 0.09, p) == 0.3  # on the curve: its own foot point
+
+
+def test_the_nearest_point_of_a_parametric_curve_can_be_an_end_of_its_domain() -> None:
+    bowl, q, _, _ = SURFACES["circular_bowl"]
+    assert nearest_parameter(bowl, 5.0, 0.2, q) == pytest.approx(math.pi / 2)  # beyond the bowl's rim
+    assert nearest_parameter(bowl, -5.0, 0.2, q) == pytest.approx(-math.pi / 2)
+
+
+def test_an_exact_foot_point_is_returned_as_it_is() -> None:
+    """Above the vertex, below the evolute's cusp (y < 1/(2 kappa)): the foot point is the vertex,
+    which the scan samples exactly."""
+    surf, p, _, _ = SURFACES["parabola"]
+    assert nearest_parameter(surf, 0.0, 0.3, p) == 0.0
+    # above the cusp the vertex is the farthest point nearby: two foot points, s = ±sqrt((2 kappa y - 1) / (2 kappa^2))
+    assert abs(nearest_parameter(surf, 0.0, 1.0, p)) == pytest.approx(math.sqrt(0.5), rel=1e-12)
+
+
+def test_the_foot_function_evaluates_arrays_and_refuses_a_wrong_argument() -> None:
+    surf, _p, radius, _ = SURFACES["parabola"]
+    c = contact(surf, x, y, radius)
+    h = sp.lambdify([x, y, kappa], c.h, modules="numpy")
+    xs, ys = np.array([0.1, 0.3, -0.5]), np.array([0.2, 0.3, 0.4])
+    np.testing.assert_allclose(
+        h(xs, ys, 1.0), [h(float(a), float(b), 1.0) for a, b in zip(xs, ys, strict=True)], rtol=0, atol=0
+    )
+    with pytest.raises(ArgumentIndexError):
+        c.foot.fdiff(4)
+
+
+def test_bad_surfaces_and_bad_centres() -> None:
+    with pytest.raises(ModelError, match="must be a finite interval lo < hi"):
+        parametric("bowl", sp.sin(s), -sp.cos(s), s, (1.0, -1.0))
+    root = graph("root", sp.sqrt(s), s)
+    assert math.isnan(nearest_parameter(root, -2.0, 0.5))  # sqrt of a negative abscissa in the scan
+    assert math.isnan(nearest_parameter(root, "x", 0.5))  # type: ignore[arg-type]
+    with pytest.raises(ModelError, match="curvature cannot be evaluated"):
+        check_curvature(root, 0.1, [], (-1.0, 1.0))
+    steep = graph("steep", A * s**2, s, [A])
+    assert math.isnan(nearest_parameter(steep, 1e10, 0.0, [1e300]))  # the squared distance overflows to inf
+    with pytest.raises(ModelError, match="curvature cannot be evaluated"):
+        check_curvature(steep, 0.1, [1e308], (-1.0, 1.0))  # A**2 overflows
+    with pytest.raises(ModelError, match="not finite at s = -1"):
+        check_curvature(steep, 0.1, [math.inf], (-1.0, 1.0))  # inf * 0 = nan in the curvature

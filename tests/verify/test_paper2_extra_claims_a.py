@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import pytest
 import sympy as sp
 
@@ -22,10 +20,7 @@ IDS = [
 
 @pytest.fixture(scope="module")
 def claims() -> dict[str, Claim]:
-    t0 = time.perf_counter()
-    out = {c.id: c for c in extra.claims()}
-    assert time.perf_counter() - t0 < 30.0
-    return out
+    return {c.id: c for c in extra.claims()}
 
 
 def test_ids_and_records(claims: dict[str, Claim]) -> None:

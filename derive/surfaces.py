@@ -53,7 +53,7 @@ from sympy.core.function import ArgumentIndexError
 
 from derive.errors import ModelError
 
-#: Points of the scan that brackets the nearest point (per unit of the interval's width, at least).
+#: Intervals of the scan that brackets the nearest point (the interval searched is cut into this many).
 SCAN_POINTS = 64
 #: Newton-bisection iterations on (S1) at most (each halves the bracket at least).
 MAX_ITERATIONS = 100
@@ -158,7 +158,7 @@ def nearest_parameter(surface: Surface, x: float, y: float, p: Sequence[float] =
 
     The interval searched: for a graph, [x − D, x + D] with D = |y − f(x)| (the vertical distance
     bounds the distance, and so the foot's abscissa); for a parametric curve, its domain.  The
-    interval is scanned at :data:`SCAN_POINTS` points; around the nearest sample, (S1) changes sign
+    interval is scanned in :data:`SCAN_POINTS` equal steps; around the nearest sample, (S1) changes sign
     (the squared distance has a minimum there), and Newton's method on (S1), kept inside the
     bracket by bisection, converges to it."""
     try:

@@ -27,7 +27,7 @@ _OWN_CACHE: list[str] = []
 #: ``make clean`` removes.  ``IMPACTGEN_TEST_CACHE=fresh`` gives a run its own empty cache instead,
 #: removed at its end (what a fresh clone sees).
 TEST_CACHE = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "build", "test-cache")
-#: Entries of TEST_CACHE not used for this long are removed at the start of a run (seconds).
+#: Entries of TEST_CACHE not written for this long are removed at the start of a run (seconds).
 TEST_CACHE_KEEP = 7 * 24 * 3600.0
 
 
@@ -50,8 +50,9 @@ def pytest_configure(config: object) -> None:
 
 
 def _prune(root: str) -> None:
-    """Remove the entries of the test cache that no run has used for TEST_CACHE_KEEP (each entry is
-    a directory that impactgen.runtime.compiled wrote; its lock files go with it)."""
+    """Remove the entries of the test cache written more than TEST_CACHE_KEEP ago (by their mtime;
+    each entry is a directory that impactgen.runtime.compiled wrote, and its lock files go with it).
+    An entry still in use is then built again once."""
     import shutil
     import time
 

@@ -37,7 +37,7 @@ The foot parameter is the SymPy function :func:`foot_function` of the centre and
 parameters.  Its derivatives are (S3) in terms of itself, and its numerical value (the ``_imp_``
 that :func:`sympy.lambdify` calls) is :func:`nearest_parameter`: the global nearest point of the
 curve, by a scan of the interval that must contain it, then Newton's method on (S1) safeguarded
-by bisection in a sign-change bracket, to a residual at rounding level.  A failure (no bracket,
+by bisection in a sign-change bracket, until the step or the bracket is at rounding level.  A failure (no bracket,
 a non-finite input) is NaN, which the callers' finiteness checks turn into a status.
 """
 
@@ -55,7 +55,7 @@ from derive.errors import ModelError
 
 #: Intervals of the scan that brackets the nearest point (the interval searched is cut into this many).
 SCAN_POINTS = 64
-#: Newton-bisection iterations on (S1) at most (each halves the bracket at least).
+#: Newton iterations on (S1) at most (a step that leaves the bracket is replaced by bisection).
 MAX_ITERATIONS = 100
 #: Samples of the domain in the curvature check.
 CURVATURE_SAMPLES = 2001

@@ -104,7 +104,7 @@ def test_foot_point_against_a_numerical_minimisation_of_the_distance(name: str) 
             lo, hi = surf.domain
         ref = _reference_distance(curve, cx, cy, p, lo, hi)
         ours = float(dist(cx, cy, *p))
-        worst = max(worst, abs(abs(ours) - ref))
+        worst = max(worst, abs(ours - ref))  # signed: every centre is on the side of the normal
         count += 1
     assert count == STATES
     assert worst <= 1e-12, f"{name}: largest distance error {worst:.3g}"

@@ -36,9 +36,9 @@ model's parameters p:
 The foot parameter is the SymPy function :func:`foot_function` of the centre and the curve's
 parameters.  Its derivatives are (S3) in terms of itself, and its numerical value (the ``_imp_``
 that :func:`sympy.lambdify` calls) is :func:`nearest_parameter`: the global nearest point of the
-curve, by a scan of the interval that must contain it, then Newton's method on (S1) safeguarded
-by bisection in a sign-change bracket, until the step or the bracket is at rounding level.  A failure (no bracket,
-a non-finite input) is NaN, which the callers' finiteness checks turn into a status.
+curve, by a scan of the interval that must contain it, then SciPy's Brent method
+(:func:`scipy.optimize.brentq`) on (S1) in a sign-change bracket, to rounding level.  A failure (a
+non-finite input or curve) is NaN, which the callers' finiteness checks turn into a status.
 """
 
 from __future__ import annotations
@@ -49,13 +49,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import sympy as sp
+from scipy.optimize import brentq
 from sympy.core.function import ArgumentIndexError
 
 from derive.errors import ModelError
 
 #: Intervals of the scan that brackets the nearest point (the interval searched is cut into this many).
 SCAN_POINTS = 64
-#: Newton iterations on (S1) at most (a step that leaves the bracket is replaced by bisection).
+EPS = float(np.finfo(float).eps)
+#: Iterations of Brent's method on (S1) at most.
 MAX_ITERATIONS = 100
 #: Samples of the domain in the curvature check.
 CURVATURE_SAMPLES = 2001
@@ -102,18 +104,16 @@ class Surface:
         return (x1 * y2 - y1 * x2) / (x1**2 + y1**2) ** sp.Rational(3, 2)
 
     def numeric(self, what: str) -> Callable[..., float]:
-        """X, Y, their first and second derivatives and the curvature as float functions of
+        """X, Y, their first derivatives and the curvature as float functions of
         ``(s, *parameters)``, lambdified once."""
         if not self._numeric:
-            (x1, y1), (x2, y2) = self.r1, self.r2
+            x1, y1 = self.r1
             args = [self.s, *self.parameters]
             for key, e in {
                 "X": self.X,
                 "Y": self.Y,
                 "X1": x1,
                 "Y1": y1,
-                "X2": x2,
-                "Y2": y2,
                 "k": self.curvature(),
             }.items():
                 self._numeric[key] = sp.lambdify(args, e, modules="math")
@@ -139,12 +139,10 @@ def parametric(
 # ---------------------------------------------------------------- the nearest point, numerically
 
 
-def _foot_residual(surface: Surface, s: float, x: float, y: float, p: Sequence[float]) -> tuple[float, float]:
-    """F(s) of (S1) and its derivative F_s."""
+def _foot_residual(surface: Surface, s: float, x: float, y: float, p: Sequence[float]) -> float:
+    """F(s) of (S1)."""
     n = surface.numeric
-    dx, dy = x - n("X")(s, *p), y - n("Y")(s, *p)
-    x1, y1, x2, y2 = n("X1")(s, *p), n("Y1")(s, *p), n("X2")(s, *p), n("Y2")(s, *p)
-    return dx * x1 + dy * y1, -(x1 * x1 + y1 * y1) + dx * x2 + dy * y2
+    return (x - n("X")(s, *p)) * n("X1")(s, *p) + (y - n("Y")(s, *p)) * n("Y1")(s, *p)
 
 
 def _squared_distance(surface: Surface, s: float, x: float, y: float, p: Sequence[float]) -> float:
@@ -159,8 +157,7 @@ def nearest_parameter(surface: Surface, x: float, y: float, p: Sequence[float] =
     The interval searched: for a graph, [x − D, x + D] with D = |y − f(x)| (the vertical distance
     bounds the distance, and so the foot's abscissa); for a parametric curve, its domain.  The
     interval is scanned in :data:`SCAN_POINTS` equal steps; around the nearest sample, (S1) changes sign
-    (the squared distance has a minimum there), and Newton's method on (S1), kept inside the
-    bracket by bisection, converges to it."""
+    (the squared distance has a minimum there), and Brent's method finds the root in that bracket."""
     try:
         x, y = float(x), float(y)
         p = [float(v) for v in p]
@@ -190,38 +187,31 @@ def nearest_parameter(surface: Surface, x: float, y: float, p: Sequence[float] =
 
 
 def _refine(surface: Surface, x: float, y: float, p: Sequence[float], a: float, b: float, s: float) -> float:
-    """Newton on F = (S1) in [a, b], safeguarded by bisection; F(a) >= 0 >= F(b) where the squared
+    """The root of F = (S1) in [a, b] by SciPy's Brent method; F(a) >= 0 >= F(b) where the squared
     distance falls then rises (F = −(1/2) d(dist²)/ds).  An endpoint minimum of a parametric
     domain (F does not change sign) is returned as it is."""
-    fa, _ = _foot_residual(surface, a, x, y, p)
-    fb, _ = _foot_residual(surface, b, x, y, p)
+    fa = _foot_residual(surface, a, x, y, p)
+    fb = _foot_residual(surface, b, x, y, p)
     if fa < 0.0 or fb > 0.0:
         # no sign change: the minimum is at an end of the bracket (an end of the domain, or the
         # scan's nearest sample is a root already)
         ends = [(abs(fa), a), (abs(fb), b)]
-        f_s, _ = _foot_residual(surface, s, x, y, p)
-        ends.append((abs(f_s), s))
+        ends.append((abs(_foot_residual(surface, s, x, y, p)), s))
         if surface.domain is not None:
             return min((_squared_distance(surface, t, x, y, p), t) for _, t in ends)[1]
         return min(ends)[1]
-    for _ in range(MAX_ITERATIONS):
-        f, fs = _foot_residual(surface, s, x, y, p)
-        if f == 0.0:
-            return s
-        if f > 0.0:
-            a = s
-        else:
-            b = s
-        step = f / fs if fs != 0.0 and math.isfinite(fs) else math.nan
-        nxt = s - step
-        if not (math.isfinite(nxt) and a < nxt < b):
-            nxt = 0.5 * (a + b)
-        if abs(nxt - s) <= 4.0 * np.finfo(float).eps * max(1.0, abs(s)) or b - a <= 4.0 * np.finfo(float).eps * max(
-            1.0, abs(s)
-        ):
-            return nxt
-        s = nxt
-    return s
+    if _foot_residual(surface, s, x, y, p) == 0.0:
+        return s  # the scan sampled the foot point exactly
+    return float(
+        brentq(
+            lambda t: _foot_residual(surface, t, x, y, p),
+            a,
+            b,
+            xtol=4.0 * EPS * max(1.0, abs(s)),
+            rtol=4.0 * EPS,
+            maxiter=MAX_ITERATIONS,
+        )
+    )
 
 
 # ---------------------------------------------------------------- the foot point as a SymPy function
@@ -258,16 +248,15 @@ def _foot_class(surface: Surface) -> type:
         vals[sd] = self
         return derivs[argindex - 1].xreplace(vals)
 
+    def nearest(xv: float, yv: float, *pv: float) -> float:
+        return nearest_parameter(surface, xv, yv, pv)
+
+    elementwise = np.vectorize(nearest, otypes=[float])
+
     def numeric(xv: float, yv: float, *pv: float) -> float | np.ndarray:
-        if np.ndim(xv) == 0 and np.ndim(yv) == 0:
-            return nearest_parameter(surface, xv, yv, pv)
-        shape = np.broadcast(xv, yv, *pv).shape
-        xs, ys = np.broadcast_to(xv, shape), np.broadcast_to(yv, shape)
-        ps = [np.broadcast_to(v, shape) for v in pv]
-        out = np.empty(shape)
-        for idx in np.ndindex(shape):
-            out[idx] = nearest_parameter(surface, float(xs[idx]), float(ys[idx]), [float(v[idx]) for v in ps])
-        return out
+        if all(np.ndim(v) == 0 for v in (xv, yv, *pv)):
+            return nearest(xv, yv, *pv)
+        return elementwise(xv, yv, *pv)
 
     return sp.Function(f"foot_{surface.name}", real=True, fdiff=fdiff, _imp_=staticmethod(numeric))
 

@@ -222,3 +222,9 @@ def test_bad_surfaces_and_bad_centres() -> None:
         check_curvature(steep, 0.1, [1e308], (-1.0, 1.0))  # A**2 overflows
     with pytest.raises(ModelError, match="not finite at s = -1"):
         check_curvature(steep, 0.1, [math.inf], (-1.0, 1.0))  # inf * 0 = nan in the curvature
+
+
+def test_the_foot_function_takes_an_array_of_parameters_with_a_scalar_centre() -> None:
+    surf, _p, radius, _ = SURFACES["parabola"]
+    foot = sp.lambdify([x, y, kappa], contact(surf, x, y, radius).foot, modules="numpy")
+    np.testing.assert_array_equal(foot(0.3, 0.5, np.array([1.0, 2.0])), [foot(0.3, 0.5, 1.0), foot(0.3, 0.5, 2.0)])

@@ -45,7 +45,7 @@ DRIVER = r"""
 #define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
 #include <time.h>
-#include "disk_on_parabola.h"
+#include "disk_on_parabola_vertical.h"
 static double now(void) { struct timespec ts; clock_gettime(CLOCK_MONOTONIC, &ts); return ts.tv_sec + 1e-9 * ts.tv_nsec; }
 int main(void) {
     const double x0[5] = {%(x0)s};
@@ -81,7 +81,7 @@ def best_of(fn: Callable[[], int], repeats: int = 3) -> tuple[float, int]:
 
 
 def main() -> int:
-    model = derive.load("disk_on_parabola")
+    model = derive.load("disk_on_parabola_vertical")
     rp = compiled.poincare_step(model, backend="python")
     rc = compiled.poincare_step(model, backend="c")
     x0 = release(model, rp, [0.3, 1.0, 0.0])
@@ -142,7 +142,7 @@ def main() -> int:
                 "-I",
                 str(lib.directory),
                 str(src),
-                str(lib.directory / "disk_on_parabola.c"),
+                str(lib.directory / "disk_on_parabola_vertical.c"),
                 "-o",
                 str(exe),
                 "-lm",

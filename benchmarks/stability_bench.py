@@ -1,6 +1,6 @@
 """Benchmark: the paper-1 Fig. 5 orbit analysis on three evaluations of the same Poincaré map.
 
-Measured side by side in one run, from the same release state (disk_on_parabola, (0.3, 1.0)):
+Measured side by side in one run, from the same release state (disk_on_parabola_vertical, (0.3, 1.0)):
 
 * ``python``: derive.stability.poincare_step, the symbolic map and IFT Jacobian, lambdified;
 * ``c``: the same map generated as C (impactgen.runtime.codegen), compiled at -O2, called through ctypes
@@ -72,7 +72,7 @@ def analysis(step: Step, x0: np.ndarray, energy: object) -> tuple[float, float, 
 
 
 def main() -> int:
-    disk = derive.load_builtin("disk_on_parabola")
+    disk = derive.load_builtin("disk_on_parabola_vertical")
     rp = poincare_step(disk)
     x0 = release(disk, rp, [0.3, 1.0, 0.0])
     rows: list[tuple[str, float, float | None, str]] = []
@@ -97,7 +97,7 @@ def main() -> int:
         "Command: `make bench` (runs `python benchmarks/stability_bench.py`).",
         f"Machine: {machine()}.",
         "",
-        "Paper 1 Fig. 5: disk_on_parabola released from rest at (0.3, 1.0); the same Poincaré map evaluated three ways "
+        "Paper 1 Fig. 5: disk_on_parabola_vertical released from rest at (0.3, 1.0); the same Poincaré map evaluated three ways "
         f"in one run. Per-step time: mean over {STEPS:,} steps ({RAW_STEPS} for scipy-raw). Full analysis: simulate "
         f"{STEPS:,} steps, period, Newton, family test, perturbation run (scipy-raw has no Jacobian, so no Newton).",
         "",

@@ -128,7 +128,9 @@ def _on_guard_scale(z: np.ndarray) -> float:
     return 1e-12 * (1.0 + float(np.abs(z).max(initial=0.0)))
 
 
-def _refine(dense: Dense, g: Callable[[np.ndarray], float], a: float, b: float, from_guard: bool) -> tuple[float, np.ndarray]:
+def _refine(
+    dense: Dense, g: Callable[[np.ndarray], float], a: float, b: float, from_guard: bool
+) -> tuple[float, np.ndarray]:
     """The root of g(z(t)) in (a, b] on the dense output, by the Illinois method.
 
     ``from_guard``: the flight starts on this guard at ``a`` = 0 (g(z(0)) = 0 up to rounding) and

@@ -70,8 +70,9 @@ from typing import Any
 
 import sympy as sp
 
+from derive import surfaces as surfaces_mod
 from derive.budget import boundary, derivation_error
-from derive.errors import ModelError, NameConflictError, SchemaError, UnknownNameError
+from derive.errors import GuardError, ModelError, NameConflictError, SchemaError, UnknownNameError
 from derive.expr import check_identifier, parse_expression, real_symbol
 from derive.model import (
     DISSIPATION_HINT,
@@ -113,6 +114,7 @@ TOP_KEYS = {
     "dissipation": False,
     "period": False,
     "controllers": False,
+    "surfaces": False,
 }
 #: ``[definitions]``: at most this many named intermediate expressions, of at most this many
 #: characters in all (each string is also bound by the parser's own limits, derive.expr).
@@ -120,7 +122,8 @@ MAX_DEFINITIONS = 500
 MAX_DEFINITION_CHARS = 200_000
 GUARD_KEYS = {
     "name": True,
-    "h": True,
+    "h": False,
+    "contact": False,
     "constraints": False,
     "law": False,
     "restitution": False,
@@ -129,6 +132,10 @@ GUARD_KEYS = {
     "when": False,
 }
 IMPACT_KEYS = {"coordinates": True, "lagrangian": True, "contact": True}
+SURFACE_KEYS = {"name": True, "x": False, "y": True, "domain": False, "parameter": False}
+CONTACT_KEYS = {"surface": True, "centre": True, "radius": False, "rolling": False}
+#: A graph surface's curvature is checked on this interval of its parameter unless ``domain`` is given.
+GRAPH_CHECK_DOMAIN = (-10.0, 10.0)
 SYMMETRY_KEYS = {"name": True, "generator": True}
 
 
@@ -279,6 +286,128 @@ def _impact(
     return ExtendedImpact(tuple(extra), lag, points)
 
 
+def _surfaces(raw: object, p: Mapping[str, sp.Symbol], taken: set[str], expr: Any, ctx: FileContext) -> dict[str, Any]:
+    """The ``[[surfaces]]`` tables (derive.surfaces): a graph ``y = f(s)`` or a parametric curve
+    ``x = X(s), y = Y(s)`` with its ``domain``, in the curve's parameter (``parameter``, default s)
+    and the model's parameters."""
+    out: dict[str, Any] = {}
+    for i, t in enumerate(_table_list(raw, "surfaces", ctx)):
+        where = f"surfaces[{i}]"
+        check_keys(t, SURFACE_KEYS, where, ctx)
+        name = t["name"]
+        why = check_identifier(name) if isinstance(name, str) else "must be a string"
+        if why:
+            raise ctx.err(NameConflictError, f"surface name {name!r} {why}", f"key '{where}.name'")
+        if name in out:
+            raise ctx.err(NameConflictError, f"duplicate surface name {name!r}", f"key '{where}.name'")
+        pname = t.get("parameter", "s")
+        why = check_identifier(pname) if isinstance(pname, str) else "must be a string"
+        if why or pname in taken:
+            raise ctx.err(
+                NameConflictError,
+                f'the curve parameter {pname!r} {why or "is a declared name"}; name another with parameter = "..."',
+                f"key '{where}.parameter'",
+            )
+        s = real_symbol(pname)
+        names = {**p, pname: s}
+        hint = f"a surface may use its parameter {pname} and the model's parameters"
+        for k in ("x", "y"):
+            if k in t and (isinstance(t[k], bool) or not isinstance(t[k], str | int | float)):
+                raise ctx.err(SchemaError, "expected an expression string", f"key '{where}.{k}'")
+        Y = expr(t["y"], f"{where}.y", names, hint)
+        domain = None
+        if "domain" in t:
+            d = t["domain"]
+            ok = (
+                isinstance(d, list)
+                and len(d) == 2
+                and all(isinstance(v, int | float) and not isinstance(v, bool) for v in d)
+            )
+            if not ok:
+                raise ctx.err(SchemaError, "expected [lo, hi], two numbers", f"key '{where}.domain'")
+            domain = (float(d[0]), float(d[1]))
+        try:
+            if "x" in t:
+                if domain is None:
+                    raise ctx.err(
+                        SchemaError,
+                        "a parametric surface (x and y given) needs domain = [lo, hi], the parameter interval searched",
+                        f"key '{where}'",
+                    )
+                X = expr(t["x"], f"{where}.x", names, hint)
+                # the foot function reads the parameters the curve reads, in the model's order
+                params = [v for v in p.values() if X.has(v) or Y.has(v)]
+                srf = surfaces_mod.parametric(name, X, Y, s, domain, params)
+            else:
+                srf = surfaces_mod.graph(name, Y, s, [v for v in p.values() if Y.has(v)])
+        except ModelError as exc:
+            raise ctx.err(type(exc), exc.message, f"key '{where}'") from None
+        if not (srf.X.has(s) or srf.Y.has(s)):
+            raise ctx.err(SchemaError, f"the curve does not depend on its parameter {pname}", f"key '{where}'")
+        out[name] = (srf, domain if domain is not None else GRAPH_CHECK_DOMAIN)
+    return out
+
+
+def _contact_guard(
+    raw: object,
+    where: str,
+    surfaces: Mapping[str, Any],
+    q: Mapping[str, sp.Symbol],
+    p: Mapping[str, sp.Symbol],
+    defaults: Mapping[str, float],
+    expr: Any,
+    ctx: FileContext,
+) -> tuple[sp.Expr, dict[str, sp.Expr] | None]:
+    """A guard's ``contact`` table: the guard h = R - d of a disk (radius R, a point without it)
+    centred at ``centre`` against a declared surface, and with ``rolling`` (the disk's angle) the
+    rolling constraint form t . dc + R d(angle) (derive.surfaces.Contact.rolling_form)."""
+    if not isinstance(raw, dict):
+        raise ctx.err(SchemaError, "expected a table with surface, centre, radius and rolling", f"key '{where}'")
+    check_keys(raw, CONTACT_KEYS, where, ctx)
+    name = raw["surface"]
+    if not isinstance(name, str) or name not in surfaces:
+        known = ", ".join(surfaces) or "none are declared ([[surfaces]])"
+        raise ctx.err(UnknownNameError, f"unknown surface {name!r}; surfaces: {known}", f"key '{where}.surface'")
+    srf, check_domain = surfaces[name]
+    centre = raw["centre"]
+    if not isinstance(centre, list) or len(centre) != 2:
+        raise ctx.err(SchemaError, "expected [x, y], two expressions of the coordinates", f"key '{where}.centre'")
+    cx, cy = (
+        expr(c, f"{where}.centre[{k}]", {**q, **p}, "the centre may use coordinates and parameters")
+        for k, c in enumerate(centre)
+    )
+    radius = expr(raw.get("radius", 0), f"{where}.radius", p, "the radius may use parameters only")
+    r_value = float(sp.sympify(radius.xreplace({p[k]: sp.Float(v) for k, v in defaults.items()})))
+    if not r_value >= 0.0:
+        raise ctx.err(
+            SchemaError,
+            f"the radius {radius} = {r_value:.6g} at the default parameters is negative",
+            f"key '{where}.radius'",
+        )
+    pv = [defaults[s.name] for s in srf.parameters]
+    try:
+        surfaces_mod.check_curvature(srf, r_value, pv, check_domain)
+    except ModelError as exc:
+        raise ctx.err(GuardError, exc.message, f"key '{where}'") from None
+    c = surfaces_mod.contact(srf, cx, cy, radius)
+    form = None
+    if "rolling" in raw:
+        angle = raw["rolling"]
+        if not isinstance(angle, str) or angle not in q:
+            raise ctx.err(
+                UnknownNameError,
+                f"rolling names {angle!r}, not a coordinate; it names the disk's angle (counter-clockwise)",
+                f"key '{where}.rolling'",
+            )
+        if r_value == 0.0:
+            raise ctx.err(
+                SchemaError, "a point (radius 0) cannot roll; drop rolling or give the radius", f"key '{where}.rolling'"
+            )
+        coords = list(q.values())
+        form = {k.name: v for k, v in c.rolling_form((cx, cy), coords, q[angle]).items()}
+    return c.h, form
+
+
 def from_dict(data: Mapping[str, Any], source: str | None = None, *, fresh: bool = False) -> ImpactModel:
     """Build a model from parsed TOML data (a dict), validating the schema; the same data from the
     same source returns the model built before (:data:`LOADED_MODELS`) unless ``fresh``.
@@ -372,16 +501,27 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
         raise ctx.err(SchemaError, "expected an expression string", "key 'lagrangian'")
     lagrangian = expr(data["lagrangian"], "lagrangian", lag_names, LAGRANGIAN_HINT)
 
+    surfaces = _surfaces(data.get("surfaces", []), p, {*q, *qd, *u, *p, "t", *defs.symbols}, expr, ctx)
     guards = []
     for i, g in enumerate(_table_list(data["guards"], "guards", ctx)):
         where = f"guards[{i}]"
         check_keys(g, GUARD_KEYS, where, ctx)
         if not isinstance(g["name"], str):
             raise ctx.err(SchemaError, "expected a string", f"key '{where}.name'")
-        if not isinstance(g["h"], str):
-            raise ctx.err(SchemaError, "expected an expression string", f"key '{where}.h'")
-        h = expr(g["h"], f"{where}.h", guard_names, GUARD_HINT)
-        forms = []
+        rolling = None
+        if ("h" in g) == ("contact" in g):
+            raise ctx.err(
+                SchemaError,
+                "a guard needs exactly one of h (its function) and contact (a body on a declared surface)",
+                f"key '{where}'",
+            )
+        if "contact" in g:
+            h, rolling = _contact_guard(g["contact"], f"{where}.contact", surfaces, q, p, params, expr, ctx)
+        else:
+            if not isinstance(g["h"], str):
+                raise ctx.err(SchemaError, "expected an expression string", f"key '{where}.h'")
+            h = expr(g["h"], f"{where}.h", guard_names, GUARD_HINT)
+        forms = [] if rolling is None else [rolling]
         for k, form in enumerate(_table_list(g.get("constraints", []), f"{where}.constraints", ctx)):
             coeffs: dict[str, sp.Expr] = {}
             for coord, value in form.items():
@@ -490,6 +630,7 @@ def _from_dict(data: Mapping[str, Any], source: str | None, where_: list[str]) -
             forces=forces,
             dissipation=dissipation,
             period=period,
+            surfaces=[srf for srf, _ in surfaces.values()],
         )
     except ModelError as exc:
         raise exc.with_context(model=name, source=source) from None

@@ -318,6 +318,7 @@ class ImpactModel:
         forces: Mapping[NameLike, ExprLike] | None = None,
         dissipation: ExprLike = 0,
         period: ExprLike | None = None,
+        surfaces: Sequence[Any] = (),
     ) -> None:
         ctx = FileContext(model=name if isinstance(name, str) else "?", source=source)
         self._ctx = ctx
@@ -344,6 +345,7 @@ class ImpactModel:
                 forces,
                 dissipation,
                 period,
+                surfaces,
             )
 
     @contextmanager
@@ -373,6 +375,7 @@ class ImpactModel:
         forces: Mapping[NameLike, ExprLike] | None,
         dissipation: ExprLike,
         period: ExprLike | None,
+        surfaces: Sequence[Any] = (),
     ) -> None:
         ctx = self._ctx
         if not isinstance(name, str) or not name:
@@ -387,6 +390,14 @@ class ImpactModel:
         control_names = [_name(c) for c in controls]
         param_names = [_name(p) for p in params]
         check_names(coord_names, control_names, param_names, ctx)
+        #: The curved surfaces the guards touch by geometry (derive.surfaces.Surface), by name.
+        self.surfaces: dict[str, Any] = {}
+        for srf in surfaces:
+            if srf.name in self.surfaces:
+                raise ctx.err(NameConflictError, f"duplicate surface name {srf.name!r}", "key 'surfaces'")
+            self.surfaces[srf.name] = srf
+        # the foot-point functions of those surfaces are the only undefined functions a model may read
+        self._foot_functions = {f for srf in self.surfaces.values() for f in (srf.foot_class, srf.distance_class)}
 
         self.name = name
         self.description = description
@@ -557,13 +568,14 @@ class ImpactModel:
             e = sp.Rational(repr(expr))
         if not isinstance(e, sp.Expr):
             raise ctx.err(SchemaError, f"expected a scalar expression, got {type(e).__name__}", part)
-        if e.has(AppliedUndef) or e.has(sp.Derivative) or e.has(sp.Integral):
+        undefined = {type(f) for f in e.atoms(AppliedUndef)}
+        if undefined - self._foot_functions or e.has(sp.Derivative) or e.has(sp.Integral):
             raise ctx.err(
                 SchemaError,
                 "undefined functions, derivatives and integrals are not supported; write the expression explicitly",
                 part,
             )
-        funcs = {type(f).__name__ for f in e.atoms(sp.Function)}
+        funcs = {type(f).__name__ for f in e.atoms(sp.Function) if type(f) not in undefined}
         unknown_funcs = funcs - set(FUNCTIONS) - {"re", "im", "sign", "Heaviside", "Max", "Min"}
         if unknown_funcs:
             raise ctx.err(
@@ -1246,6 +1258,7 @@ class ImpactModel:
             **({"forces": sp.srepr(self.forces)} if any(e != 0 for e in self.forces) else {}),
             **({"dissipation": sp.srepr(self.dissipation)} if self.dissipation != 0 else {}),
             **({"period": sp.srepr(self.period)} if self.period is not None else {}),
+            **({"surfaces": [srf.canonical() for srf in self.surfaces.values()]} if self.surfaces else {}),
         }
 
     @cached_property
@@ -1289,7 +1302,9 @@ def ctx_err(ctx: FileContext, cls: type[ModelError], msg: str, part: str | None 
     return ctx.err(cls, msg, part)
 
 
-def check_names(coordinates: Sequence[str], controls: Sequence[str], parameters: Sequence[str], ctx: FileContext) -> None:
+def check_names(
+    coordinates: Sequence[str], controls: Sequence[str], parameters: Sequence[str], ctx: FileContext
+) -> None:
     """Validate declared names: identifiers, no duplicates, no clash with velocities.
 
     Raises:

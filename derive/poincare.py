@@ -259,7 +259,9 @@ class FlightEvaluator:
                 rhs = sp.Matrix([*qd, *acc])
                 self._f = numeric_function([*z, *u, *tt, *p], rhs)
                 self._df = numeric_function([*z, *u, *tt, *p], rhs.jacobian(z))
-                self._dfzu = numeric_function([*z, *u, *tt, *p], rhs.jacobian([*z, *self._extra])) if self._extra else None
+                self._dfzu = (
+                    numeric_function([*z, *u, *tt, *p], rhs.jacobian([*z, *self._extra])) if self._extra else None
+                )
             else:
                 self._f, self._df, self._dfzu = self._dense_flow(model)
 
@@ -780,12 +782,17 @@ class PoincareMap:
             if rg.position_map is not None:
                 jr = rg.position_map.jacobian(list(q))
                 image = sp.Matrix([*rg.position_map, *(jr * sp.Matrix(model.velocities))])
-                self._relabel[rg.name] = (numeric_function([*zs, *p], image), numeric_function([*zs, *p], image.jacobian(zs)))
+                self._relabel[rg.name] = (
+                    numeric_function([*zs, *p], image),
+                    numeric_function([*zs, *p], image.jacobian(zs)),
+                )
         if self.section is not None:
             sec = self.section
             full = [sec.solution if c == sec.eliminate else c for c in q] + list(model.velocities)
             self._lift = numeric_function([*sec.state, *u, *tt, *p], full)
-            self._lift_jac = numeric_function([*sec.state, *u, *tt, *p], sp.Matrix(full).jacobian([*sec.state, *u, *tt]))
+            self._lift_jac = numeric_function(
+                [*sec.state, *u, *tt, *p], sp.Matrix(full).jacobian([*sec.state, *u, *tt])
+            )
             self._keep = [i for i, c in enumerate(q) if c != sec.eliminate] + list(range(self.n, 2 * self.n))
         # A section on a guard with a position map: x = (the impact configuration on the guard, reduced;
         # the relabelled post-impact velocities); its lift starts the flight from R(q).

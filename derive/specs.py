@@ -42,6 +42,7 @@ from dataclasses import dataclass, field, replace
 
 import sympy as sp
 
+from derive import surfaces
 from derive.budget import boundary, derivation_error, step_error
 from derive.derivation import Derivation, derivation
 from derive.errors import ModelError, UnsupportedModelError
@@ -261,6 +262,7 @@ def _model_specs(d: Derivation) -> list[FunctionSpec]:
     specs = [tolerances_spec(model), eom_spec(model), energy_spec(model)]
     for g in model.guards:
         specs.append(guard_h_spec(model, g.name))
+        specs.extend(contact_point_specs(model, g.name))
         specs.append(reset_spec(d.resets[g.name], model).with_batch())
     flow = d.flow
     if flow is None:
@@ -359,6 +361,32 @@ def guard_h_spec(model: ImpactModel, guard: str) -> FunctionSpec:
         doc=f"Guard function of '{guard}'.",
         equation="h(q, u) (paper 1, eq. 2)",
     )
+
+
+def contact_point_specs(model: ImpactModel, guard: str) -> list[FunctionSpec]:
+    """``NAME_GUARD_foot`` for a guard derived from a contact with a curved surface
+    (derive.surfaces; a guard reading one distance function): the foot point's parameter s, the
+    foot point, the unit normal and the unit tangent there (derive/surfaces.py (S1)-(S2))."""
+    g = model.guard(guard)
+    contacts = surfaces.contacts_in(g.h)
+    if len(contacts) != 1:
+        return []
+    name, (s, X, Y, nx, ny, tx, ty) = contacts[0]
+    return [
+        FunctionSpec(
+            name=f"{model.name}_{guard}_foot",
+            kind="expr",
+            inputs=_inputs(model, "qp"),
+            outputs=(
+                Output("s", (s,), f"(1) the foot parameter on surface '{name}' (the nearest point)"),
+                Output("point", (X, Y), "(2) the foot point r(s)"),
+                Output("normal", (nx, ny), "(2) the unit normal n(s) there, towards the body"),
+                Output("tangent", (tx, ty), "(2) the unit tangent r'(s)/|r'(s)| there"),
+            ),
+            doc=f"The contact of guard '{guard}' with surface '{name}': the foot point of the body's centre.",
+            equation="(c - r(s)) . r'(s) = 0 (derive/surfaces.py, S1); n = (-Y', X')/|r'|",
+        )
+    ]
 
 
 def reset_spec(law: ResetLaw, model: ImpactModel) -> FunctionSpec:

@@ -46,11 +46,12 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import sympy as sp
 from scipy.optimize import brentq
-from sympy.core.function import ArgumentIndexError
+from sympy.core.function import AppliedUndef, ArgumentIndexError
 
 from derive.errors import ModelError
 
@@ -86,6 +87,32 @@ class Surface:
     graph: bool = False
     _numeric: dict[str, Callable[..., float]] = field(default_factory=dict, compare=False, repr=False)
     _foot: dict[str, type] = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def foot_class(self) -> type:
+        """The SymPy function ``foot_<name>`` of (x, y, *parameters) (:func:`foot_function`)."""
+        if "foot" not in self._foot:
+            self._foot["foot"] = _foot_class(self)
+        return self._foot["foot"]
+
+    @property
+    def distance_class(self) -> type:
+        """The SymPy function ``distance_<name>`` of (x, y, *parameters) (:func:`distance_function`)."""
+        if "distance" not in self._foot:
+            self._foot["distance"] = _distance_class(self)
+        return self._foot["distance"]
+
+    def canonical(self) -> dict[str, object]:
+        """The surface as JSON-serialisable data (SymPy ``srepr``), for the model's hash."""
+        return {
+            "name": self.name,
+            "s": self.s.name,
+            "X": sp.srepr(self.X),
+            "Y": sp.srepr(self.Y),
+            "parameters": [p.name for p in self.parameters],
+            "domain": None if self.domain is None else list(self.domain),
+            "graph": self.graph,
+        }
 
     @property
     def r1(self) -> tuple[sp.Expr, sp.Expr]:
@@ -156,8 +183,9 @@ def nearest_parameter(surface: Surface, x: float, y: float, p: Sequence[float] =
 
     The interval searched: for a graph, [x − D, x + D] with D = |y − f(x)| (the vertical distance
     bounds the distance, and so the foot's abscissa); for a parametric curve, its domain.  The
-    interval is scanned in :data:`SCAN_POINTS` equal steps; around the nearest sample, (S1) changes sign
-    (the squared distance has a minimum there), and Brent's method finds the root in that bracket."""
+    interval is scanned in :data:`SCAN_POINTS` equal steps; around every local minimum of the sampled
+    squared distance, (S1) changes sign, Brent's method finds the root in that bracket, and the
+    nearest of the refined points is the foot point (ties: the smallest s)."""
     try:
         x, y = float(x), float(y)
         p = [float(v) for v in p]
@@ -181,9 +209,24 @@ def nearest_parameter(surface: Surface, x: float, y: float, p: Sequence[float] =
         return math.nan
     if not all(math.isfinite(d) for d in dist):
         return math.nan
-    i = int(np.argmin(dist))
-    a, b = float(grid[max(i - 1, 0)]), float(grid[min(i + 1, len(grid) - 1)])
-    return _refine(surface, x, y, p, a, b, float(grid[i]))
+    # Every local minimum of the samples is refined, and the nearest refined point wins: the scan's
+    # nearest sample may lie in the basin of a local minimum that is not the global one when two
+    # minima are within a sample spacing's error of each other (inside a bowl, near its axis).
+    last = len(grid) - 1
+    best = (math.inf, math.nan)
+    for i in range(len(grid)):
+        if (i > 0 and dist[i] > dist[i - 1]) or (i < last and dist[i] > dist[i + 1]):
+            continue
+        a, b = float(grid[max(i - 1, 0)]), float(grid[min(i + 1, last)])
+        t = _refine(surface, x, y, p, a, b, float(grid[i]))
+        if not math.isfinite(t):
+            return math.nan
+        d2 = _squared_distance(surface, t, x, y, p)
+        if not math.isfinite(d2):
+            return math.nan
+        if d2 < best[0] or (d2 == best[0] and t < best[1]):
+            best = (d2, t)
+    return best[1]
 
 
 def _refine(surface: Surface, x: float, y: float, p: Sequence[float], a: float, b: float, s: float) -> float:
@@ -192,6 +235,8 @@ def _refine(surface: Surface, x: float, y: float, p: Sequence[float], a: float, 
     domain (F does not change sign) is returned as it is."""
     fa = _foot_residual(surface, a, x, y, p)
     fb = _foot_residual(surface, b, x, y, p)
+    if not (math.isfinite(fa) and math.isfinite(fb)):
+        return math.nan
     if fa < 0.0 or fb > 0.0:
         # no sign change: the minimum is at an end of the bracket (an end of the domain, or the
         # scan's nearest sample is a root already)
@@ -202,38 +247,73 @@ def _refine(surface: Surface, x: float, y: float, p: Sequence[float], a: float, 
         return min(ends)[1]
     if _foot_residual(surface, s, x, y, p) == 0.0:
         return s  # the scan sampled the foot point exactly
-    return float(
-        brentq(
-            lambda t: _foot_residual(surface, t, x, y, p),
-            a,
-            b,
-            xtol=4.0 * EPS * max(1.0, abs(s)),
-            rtol=4.0 * EPS,
-            maxiter=MAX_ITERATIONS,
+    try:
+        return float(
+            brentq(
+                lambda t: _foot_residual(surface, t, x, y, p),
+                a,
+                b,
+                xtol=4.0 * EPS * max(1.0, abs(s)),
+                rtol=4.0 * EPS,
+                maxiter=MAX_ITERATIONS,
+            )
         )
-    )
+    except (RuntimeError, ValueError, OverflowError, ZeroDivisionError):
+        return math.nan  # not converged, or the curve not finite inside the bracket
 
 
 # ---------------------------------------------------------------- the foot point as a SymPy function
 
 
-def foot_function(surface: Surface, x: sp.Symbol, y: sp.Symbol) -> sp.Expr:
+def foot_function(surface: Surface, x: sp.Expr, y: sp.Expr) -> sp.Expr:
     """``s(x, y, *p)``, the foot parameter of the centre (x, y) on ``surface``, as an application of a
     SymPy function whose derivatives are (S3) and whose numerical value is :func:`nearest_parameter`
     (one function per surface, so that two contacts with it share it)."""
-    if "cls" not in surface._foot:
-        surface._foot["cls"] = _foot_class(surface)
-    return surface._foot["cls"](x, y, *surface.parameters)
+    return surface.foot_class(x, y, *surface.parameters)
+
+
+def distance_function(surface: Surface, x: sp.Expr, y: sp.Expr) -> sp.Expr:
+    """``d(x, y, *p)``, the signed distance (S2) of the centre (x, y) from ``surface``, as an
+    application of a SymPy function whose first derivatives are the envelope theorem's
+    (∂d/∂c = n(s), ∂d/∂p = −∂r/∂p · n(s) at the foot s) and whose second derivatives go through
+    the foot function's (S3)."""
+    return surface.distance_class(x, y, *surface.parameters)
+
+
+def _dummies(surface: Surface) -> tuple[sp.Dummy, sp.Dummy, list[sp.Dummy], dict[sp.Symbol, sp.Dummy], sp.Dummy]:
+    cx, cy = sp.Dummy("cx", real=True), sp.Dummy("cy", real=True)
+    pd = [sp.Dummy(f"p{k}", real=True) for k in range(len(surface.parameters))]
+    sd = sp.Dummy("s", real=True)
+    return cx, cy, pd, {surface.s: sd, **dict(zip(surface.parameters, pd, strict=True))}, sd
+
+
+def _numeric_foot(surface: Surface) -> Callable[..., float | np.ndarray]:
+    """:func:`nearest_parameter` for scalars, elementwise for arrays; the last few scalar calls are
+    kept (the distance, the normal and the foot of one state ask for the same foot point)."""
+
+    @lru_cache(maxsize=64)
+    def nearest(xv: float, yv: float, *pv: float) -> float:
+        return nearest_parameter(surface, xv, yv, pv)
+
+    def scalar(xv: float, yv: float, *pv: float) -> float:
+        try:
+            return nearest(float(xv), float(yv), *(float(v) for v in pv))
+        except (TypeError, ValueError):
+            return math.nan
+
+    elementwise = np.vectorize(scalar, otypes=[float])
+
+    def numeric(xv: float, yv: float, *pv: float) -> float | np.ndarray:
+        if all(np.ndim(v) == 0 for v in (xv, yv, *pv)):
+            return scalar(xv, yv, *pv)
+        return elementwise(xv, yv, *pv)
+
+    return numeric
 
 
 def _foot_class(surface: Surface) -> type:
-    s_sym = surface.s
-    params = surface.parameters
-    cx, cy = sp.Dummy("cx", real=True), sp.Dummy("cy", real=True)
-    pd = [sp.Dummy(f"p{k}", real=True) for k in range(len(params))]
-    sd = sp.Dummy("s", real=True)
-    sub = {s_sym: sd, **dict(zip(params, pd, strict=True))}
-    X, Y = surface.X.subs(sub), surface.Y.subs(sub)
+    cx, cy, pd, sub, sd = _dummies(surface)
+    X, Y = surface.X.xreplace(sub), surface.Y.xreplace(sub)
     X1, Y1 = sp.diff(X, sd), sp.diff(Y, sd)
     F = (cx - X) * X1 + (cy - Y) * Y1
     Fs = sp.diff(F, sd)
@@ -248,17 +328,115 @@ def _foot_class(surface: Surface) -> type:
         vals[sd] = self
         return derivs[argindex - 1].xreplace(vals)
 
-    def nearest(xv: float, yv: float, *pv: float) -> float:
-        return nearest_parameter(surface, xv, yv, pv)
+    numeric = _numeric_foot(surface)
+    return sp.Function(
+        f"foot_{surface.name}",
+        real=True,
+        fdiff=fdiff,
+        _imp_=staticmethod(numeric),
+        impactgen_foot=surface.name,
+    )
 
-    elementwise = np.vectorize(nearest, otypes=[float])
+
+def _distance_formula(surface: Surface, x: sp.Expr, y: sp.Expr, pv: Sequence[sp.Expr]) -> sp.Expr:
+    """(S2) with the foot function: (c − r(s))·n(s), s = foot(x, y, p)."""
+    _, X, Y, nx, ny, _, _ = contact_geometry(surface, x, y, pv)
+    return (x - X) * nx + (y - Y) * ny
+
+
+def _distance_class(surface: Surface) -> type:
+    cx, cy, pd, sub, sd = _dummies(surface)
+    s = surface.foot_class(cx, cy, *pd)
+    at = {sd: s}
+    X, Y = surface.X.xreplace(sub), surface.Y.xreplace(sub)
+    X1, Y1 = sp.diff(X, sd), sp.diff(Y, sd)
+    speed = sp.sqrt(X1**2 + Y1**2)
+    n = (-Y1 / speed, X1 / speed)
+    # the envelope theorem: d(c, p) = min over s of the signed distance, so its derivatives are
+    # those at the fixed foot s: n in the centre, -dr/dp . n in each parameter
+    derivs = tuple(e.xreplace(at) for e in (n[0], n[1], *(-(sp.diff(X, v) * n[0] + sp.diff(Y, v) * n[1]) for v in pd)))
+
+    def fdiff(self: sp.Function, argindex: int = 1) -> sp.Expr:
+        if not 1 <= argindex <= len(self.args):
+            raise ArgumentIndexError(self, argindex)
+        return derivs[argindex - 1].xreplace(dict(zip((cx, cy, *pd), self.args, strict=True)))
+
+    foot = _numeric_foot(surface)
+    fx, fy = surface.numeric("X"), surface.numeric("Y")
+    f1x, f1y = surface.numeric("X1"), surface.numeric("Y1")
+
+    def scalar(xv: float, yv: float, *pv: float) -> float:
+        sv = foot(xv, yv, *pv)
+        if not math.isfinite(sv):
+            return math.nan
+        try:
+            a, b = f1x(sv, *pv), f1y(sv, *pv)
+            return ((xv - fx(sv, *pv)) * (-b) + (yv - fy(sv, *pv)) * a) / math.hypot(a, b)
+        except (ValueError, OverflowError, ZeroDivisionError, TypeError):
+            return math.nan
+
+    elementwise = np.vectorize(scalar, otypes=[float])
 
     def numeric(xv: float, yv: float, *pv: float) -> float | np.ndarray:
         if all(np.ndim(v) == 0 for v in (xv, yv, *pv)):
-            return nearest(xv, yv, *pv)
+            try:
+                return scalar(float(xv), float(yv), *(float(v) for v in pv))
+            except (TypeError, ValueError):
+                return math.nan
         return elementwise(xv, yv, *pv)
 
-    return sp.Function(f"foot_{surface.name}", real=True, fdiff=fdiff, _imp_=staticmethod(numeric))
+    def formula(*args: sp.Expr) -> sp.Expr:
+        return _distance_formula(surface, args[0], args[1], args[2:])
+
+    def geometry(*args: sp.Expr) -> tuple[sp.Expr, ...]:
+        return contact_geometry(surface, args[0], args[1], args[2:])
+
+    return sp.Function(
+        f"distance_{surface.name}",
+        real=True,
+        fdiff=fdiff,
+        _imp_=staticmethod(numeric),
+        impactgen_distance=surface.name,
+        impactgen_formula=staticmethod(formula),
+        impactgen_geometry=staticmethod(geometry),
+    )
+
+
+def contact_geometry(surface: Surface, x: sp.Expr, y: sp.Expr, pv: Sequence[sp.Expr]) -> tuple[sp.Expr, ...]:
+    """(s, X(s), Y(s), n_x, n_y, t_x, t_y) at the foot point s of the centre (x, y)."""
+    s = surface.foot_class(x, y, *pv)
+    sub = {surface.s: s, **dict(zip(surface.parameters, pv, strict=True))}
+    X, Y = surface.X.xreplace(sub), surface.Y.xreplace(sub)
+    x1, y1 = (e.xreplace(sub) for e in surface.r1)
+    speed = sp.sqrt(x1**2 + y1**2)
+    return (s, X, Y, -y1 / speed, x1 / speed, x1 / speed, y1 / speed)
+
+
+def contacts_in(expr: sp.Basic) -> list[tuple[str, tuple[sp.Expr, ...]]]:
+    """The distance functions that ``expr`` reads, as (surface name, the contact geometry of
+    :func:`contact_geometry` at their centre), in a stable order."""
+    found = [f for f in expr.atoms(AppliedUndef) if getattr(type(f), "impactgen_distance", None) is not None]
+    found.sort(key=sp.default_sort_key)
+    return [(type(f).impactgen_distance, type(f).impactgen_geometry(*f.args)) for f in found]
+
+
+def explicit(expr: sp.Basic) -> sp.Basic:
+    """``expr`` with every distance function written out as (S2) in the foot function, for the
+    code generators: there the foot point is the only implicit quantity, solved once per state
+    and shared (by common subexpressions) by the distance, the normal and the tangent."""
+    if not isinstance(expr, sp.Basic) or not expr.has(AppliedUndef):
+        return expr
+    if not any(getattr(type(f), "impactgen_distance", None) for f in expr.atoms(AppliedUndef)):
+        return expr
+    return expr.replace(
+        lambda e: isinstance(e, AppliedUndef) and getattr(type(e), "impactgen_distance", None) is not None,
+        lambda e: type(e).impactgen_formula(*e.args),
+    )
+
+
+def foot_name(expr: sp.Basic) -> str | None:
+    """The surface name of a foot-function application (None for any other expression)."""
+    return getattr(type(expr), "impactgen_foot", None) if isinstance(expr, AppliedUndef) else None
 
 
 @dataclass(frozen=True)
@@ -270,7 +448,7 @@ class Contact:
         point: the foot point r(s).
         normal: the unit normal n(s) at the foot point (the contact normal, = ∂d/∂(x, y)).
         tangent: the unit tangent r′/|r′| at the foot point.
-        distance: the signed distance d (S2) of the centre along n.
+        distance: the signed distance d (S2) of the centre along n (:func:`distance_function`).
         h: the guard R − d.
     """
 
@@ -283,18 +461,24 @@ class Contact:
     distance: sp.Expr
     h: sp.Expr
 
+    def rolling_form(
+        self, centre: Sequence[sp.Expr], coordinates: Sequence[sp.Symbol], angle: sp.Symbol
+    ) -> dict[sp.Symbol, sp.Expr]:
+        """The rolling (no-slip) constraint form of a disk whose counter-clockwise angle is ``angle``:
+        the contact point's velocity along the tangent, t · ċ + R θ̇ (the contact point is c − R n,
+        and ẑ × (−R n) = R t), as coefficients of the coordinates' differentials."""
+        tx, ty = self.tangent
+        form = {q: sp.diff(centre[0], q) * tx + sp.diff(centre[1], q) * ty for q in coordinates}
+        form[angle] = form.get(angle, sp.Integer(0)) + self.radius
+        return form
 
-def contact(surface: Surface, x: sp.Symbol, y: sp.Symbol, radius: sp.Expr) -> Contact:
+
+def contact(surface: Surface, x: sp.Expr, y: sp.Expr, radius: sp.Expr) -> Contact:
     """The contact of a disk of radius ``radius`` centred at (x, y) with ``surface`` (module docstring)."""
-    s = foot_function(surface, x, y)
-    at = {surface.s: s}
-    X, Y = surface.X.xreplace(at), surface.Y.xreplace(at)
-    x1, y1 = (e.xreplace(at) for e in surface.r1)
-    speed = sp.sqrt(x1**2 + y1**2)
-    normal = (-y1 / speed, x1 / speed)
-    tangent = (x1 / speed, y1 / speed)
-    distance = (x - X) * normal[0] + (y - Y) * normal[1]
-    return Contact(surface, sp.sympify(radius), s, (X, Y), normal, tangent, distance, sp.sympify(radius) - distance)
+    s, X, Y, nx, ny, tx, ty = contact_geometry(surface, x, y, surface.parameters)
+    distance = distance_function(surface, x, y)
+    r = sp.sympify(radius)
+    return Contact(surface, r, s, (X, Y), (nx, ny), (tx, ty), distance, r - distance)
 
 
 def check_curvature(surface: Surface, radius: float, p: Sequence[float], domain: tuple[float, float]) -> None:
@@ -306,13 +490,19 @@ def check_curvature(surface: Surface, radius: float, p: Sequence[float], domain:
     """
     k = surface.numeric("k")
     grid = np.linspace(float(domain[0]), float(domain[1]), CURVATURE_SAMPLES)
-    try:
-        values = np.array([k(float(s), *p) for s in grid], dtype=float)
-    except (ValueError, OverflowError, ZeroDivisionError) as exc:
-        raise ModelError(f"surface {surface.name!r}: its curvature cannot be evaluated on {domain}: {exc}") from None
+
+    def at(s: float) -> float:
+        try:
+            return float(k(s, *p))
+        except (ValueError, OverflowError, ZeroDivisionError, TypeError):
+            return math.nan  # a cusp (r' = 0) or a point outside the curve's real domain
+
+    values = np.array([at(float(s)) for s in grid], dtype=float)
     if not np.all(np.isfinite(values)):
         bad = float(grid[int(np.argmin(np.isfinite(values)))])
-        raise ModelError(f"surface {surface.name!r}: its curvature is not finite at s = {bad:.6g} (a cusp or a corner)")
+        raise ModelError(
+            f"surface {surface.name!r}: its curvature is not finite at s = {bad:.6g}: a cusp or a corner (r′ = 0) there, or the curve is undefined or overflows"
+        )
     i = int(np.argmax(values))
     if radius * values[i] >= 1.0:
         s = float(grid[i])

@@ -87,7 +87,7 @@ SLOW_CASES: tuple[tuple[str, float], ...] = (
     ("tests/derive/test_bounded_cost.py::test_specific_answers", 8.7),
     ("tests/cli/test_cli.py::test_stability_command", 8.6),
     ("tests/derive/test_guard_degrees.py::test_root_isolation_matches_mpmath_roots", 7.8),
-    ("tests/derive/test_flight.py::test_disk_flights_match_ode_with_event_location[disk_on_parabola]", 7.7),
+    ("tests/derive/test_flight.py::test_disk_flights_match_ode_with_event_location[disk_on_parabola_vertical]", 7.7),
     ("tests/derive/test_flight.py::test_disk_flights_match_ode_with_event_location[bouncing_disk]", 7.4),
     ("tests/verify/test_reproduce.py::test_dask_local_cluster_gives_identical_table", 7.3),
     ("tests/derive/test_stability_user_models.py::test_double_pendulum_against_a_wall", 6.9),

@@ -478,8 +478,6 @@ def summary(run: Run) -> str:
     return "\n".join(lines)
 
 
-
-
 def markdown(run: Run, command: str) -> str:
     """The report section (between the fuzz markers)."""
     rej = Counter(o.kind for o in run.outcomes if o.status == "rejected")

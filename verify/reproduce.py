@@ -44,8 +44,9 @@ from impactgen.runtime.machine import machine
 from impactgen.runtime.output import with_manifest, write_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
-REPRODUCTIONS = ("paper1-fig3",)
+REPRODUCTIONS = ("paper1-fig3", "paper1-fig6")
 FIG3_STEM = "paper1_fig3"
+FIG6_STEM = "paper1_fig6_spin"
 SEED = 20261216
 CHUNK_SIZE = 500
 CONTENT_REPRO = "reproductions (impactgen reproduce)"
@@ -58,8 +59,6 @@ def default_out() -> Path:
     return gen if (gen / "README.md").is_file() else Path("impactgen-reproductions")
 
 
-
-
 # ------------------------------------------------------------------ paper 1, Figs. 3 and 4
 
 
@@ -68,6 +67,7 @@ def fig3_sweep(
 ) -> Sweep:
     """The sweep of the controllability map: Table 1's grid (or the coarse one), one reading."""
     from verify.paper1 import controllability as ctl
+
     reading = ctl.READINGS[reading_name]
     grid = ctl.grid_points(coarse)
     n_theta = len(ctl.grid(coarse)[0])
@@ -96,10 +96,10 @@ def fig3_executor(executor: Executor) -> Executor:
 
     if type(executor) is ProcessExecutor and "fork" in multiprocessing.get_all_start_methods():
         from verify.paper1 import controllability as ctl
+
         ctl.warm()
         return ProcessExecutor(executor.workers, context="fork")
     return executor
-
 
 
 def run_fig3(
@@ -168,9 +168,9 @@ def fig3_csv(rows: Sequence[Mapping[str, Any]]) -> bytes:
     return buf.getvalue().encode()
 
 
-
 def fig3_json(rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any], reading_name: str, coarse: bool) -> bytes:
     from verify.paper1 import controllability as ctl
+
     reading = ctl.READINGS[reading_name]
     thetas, times = ctl.grid(coarse)
     counts: dict[str, int] = {}
@@ -280,6 +280,7 @@ PAPER2_FIG5 = "paper2_fig5.csv"
 def _table_spec(name: str) -> tuple[tuple[str, ...], float]:
     """A figure table's header and the tolerance its recomputation is compared to."""
     from verify.paper2 import paper_figures as pf
+
     return {
         PAPER1_FIG5: (pf.P1_HEADER, pf.P1_TABLE_TOL),
         PAPER2_FIG3: (pf.FIG3_HEADER, pf.TABLE_TOL),
@@ -291,6 +292,7 @@ def _table_spec(name: str) -> tuple[tuple[str, ...], float]:
 def paper_tables() -> dict[str, bytes]:
     """The papers' figure tables, computed (about 4 s: paper 1's run has 2,700 impacts)."""
     from verify.paper2 import paper_figures as pf
+
     return {
         PAPER1_FIG5: pf.table_csv(pf.P1_HEADER, pf.p1_fig5_rows()),
         PAPER2_FIG3: pf.table_csv(pf.FIG3_HEADER, pf.fig3_rows()),
@@ -315,6 +317,7 @@ def compare_tables(fresh: dict[str, bytes], repro: Path) -> list[str]:
     """Differences between recomputed figure tables and the committed ones beyond each table's
     tolerance (a machine's last bits may differ; the figures are drawn from the committed tables)."""
     from verify.paper2 import paper_figures as pf
+
     problems = []
     for name, data in fresh.items():
         header, tol = _table_spec(name)
@@ -362,6 +365,119 @@ def summary(rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any]) -> str:
     )
 
 
+# ------------------------------------------------------------------ paper 1, Fig. 6
+
+
+def run_fig6(
+    *, coarse: bool, work: Path, executor: Executor, resume: bool = False, progress: bool | None = None
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """The Fig. 6 spin search (:mod:`verify.paper1.spin_search`) as a sweep; rows in point order."""
+    from verify.paper1 import spin_search
+
+    pts = spin_search.points(coarse)
+    sweep = Sweep(spin_search.task, pts, chunk_size=24, seed=SEED)
+    out = work / f"{FIG6_STEM}{'-coarse' if coarse else ''}"
+    fresh_work_dir(out, resume)
+    t0 = time.perf_counter()
+    rows = run_sweep(sweep, out, executor=executor, resume=resume, progress=progress)
+    basin = [] if coarse else [r for g in spin_search.GEOMETRY_NAMES for r in spin_search.basin_rows(g)]
+    wall = time.perf_counter() - t0
+    workers = getattr(executor, "workers", None) or getattr(executor, "local_workers", None)
+    meta = {
+        "wall_seconds": wall,
+        "executor": type(executor).__name__,
+        "workers": workers,
+        "machine": machine(),
+        "basin": basin,
+    }
+    return list(rows), meta
+
+
+def fig6_csv(rows: Sequence[Mapping[str, Any]]) -> bytes:
+    """paper1_fig6_spin.csv: one row per run of the search (verify.paper1.spin_search.HEADER)."""
+    from verify.paper1.spin_search import HEADER
+
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(HEADER)
+    for r in rows:
+        w.writerow(
+            [
+                r[k] if k == "geometry" else (int(r[k]) if k in ("completed", "steady", "opposite") else _num(r[k]))
+                for k in HEADER
+            ]
+        )
+    return buf.getvalue().encode()
+
+
+def read_fig6_csv(data: bytes) -> list[dict[str, Any]]:
+    """The rows of paper1_fig6_spin.csv (numbers as floats, the flags as ints)."""
+    from verify.paper1.spin_search import HEADER
+
+    reader = csv.reader(io.StringIO(data.decode()))
+    head = next(reader)
+    if tuple(head) != HEADER:
+        raise ValueError(f"paper1_fig6_spin.csv: unexpected header {head}")
+    out = []
+    for line in reader:
+        row: dict[str, Any] = {}
+        for k, v in zip(HEADER, line, strict=True):
+            row[k] = (
+                v if k == "geometry" else (int(v) if k in ("completed", "steady", "opposite") else float(v or "nan"))
+            )
+        out.append(row)
+    return out
+
+
+def fig6_json(rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any], coarse: bool) -> bytes:
+    from verify.paper1 import spin_search as ss
+
+    body = {
+        "claim": "paper1.fig6.spin_direction",
+        "search": {
+            "kappa": list(ss.KAPPAS),
+            "R": list(ss.RADII),
+            "I_ratio": list(ss.RATIOS),
+            "releases": [list(r) for r in ss.RELEASES],
+            "geometries": {"true": "disk_on_parabola", "vertical": "disk_on_parabola_vertical"},
+            "excluded": "2 kappa R >= 1 (the disk would touch the parabola at two points)",
+            "bounces": ss.BOUNCES,
+            "tail": ss.TAIL,
+            "spin_floor": ss.SPIN_FLOOR,
+            "coarse": coarse,
+            "m": 1.0,
+            "g": 9.81,
+        },
+        "summary": ss.summary(rows),
+        "basin": {
+            "releases": "from rest at (x0, y0 = 1.0), the default parameters, x0 in BASIN_X0 (all on the Fig. 5 "
+            "release's energy level)",
+            "bounces": ss.BASIN_BOUNCES,
+            "tol": ss.BASIN_TOL,
+            "rows": list(meta.get("basin", [])),
+        },
+        "timing": {k: v for k, v in meta.items() if k != "basin"} | {"runs": len(rows)},
+    }
+    return (json.dumps(body, indent=2, sort_keys=False) + "\n").encode()
+
+
+def write_fig6(out: Path, rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any], coarse: bool) -> list[Path]:
+    """Write the search's table and record (the directory's other files kept)."""
+    repro = out / "reproductions"
+    files = {f"{FIG6_STEM}.csv": fig6_csv(rows), f"{FIG6_STEM}.json": fig6_json(rows, meta, coarse)}
+    write_atomic(reproduction_files(repro, files), repro)
+    return [repro / f for f in files]
+
+
+def fig6_summary_line(rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any]) -> str:
+    from verify.paper1.spin_search import summary as ss_summary
+
+    s = ss_summary(rows)
+    parts = "; ".join(
+        f"{g}: {v['completed']}/{v['runs']} runs, {v['steady']} steady spins, {v['opposite']} opposite to the first"
+        for g, v in s.items()
+    )
+    return f"paper1-fig6: {len(rows)} runs in {meta['wall_seconds']:.1f} s; {parts}"
+
+
 # ------------------------------------------------------------------ command line
-
-

@@ -578,7 +578,6 @@ def make_executor(executor: str | Executor, workers: int | None = None, schedule
 # ------------------------------------------------------------------ command-line helpers
 
 
-
 def executor_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser | None = None) -> Executor:
     """The executor that the options of :func:`add_sweep_arguments` describe.
 

@@ -46,7 +46,6 @@ VERIFY_OUT = "generated/verification"
 USER_VERIFY_OUT = "verification"
 
 
-
 def _os_message(exc: OSError) -> str:
     where = f"{exc.filename}: " if exc.filename else ""
     return f"{where}{exc.strerror or exc}"
@@ -169,6 +168,7 @@ def _run_codegen(models: list[ImpactModel]) -> None:
 
 def _cmd_derive(args: argparse.Namespace) -> int:
     from impactgen.runtime import codegen
+
     check_output_dir(args.out)  # before the derivation, which can take minutes
     d = derivation(load(args.model))  # the model loaded once; its derivation is built once
     files = codegen.render(d)
@@ -193,6 +193,7 @@ def _cmd_build(args: argparse.Namespace) -> int:
 
 def _cmd_regen(args: argparse.Namespace) -> int:
     from impactgen.runtime import codegen
+
     out = Path(args.out)
     problems: list[str] = []
     if not args.check:
@@ -241,6 +242,7 @@ def _cmd_regen(args: argparse.Namespace) -> int:
 def _cmd_verify(args: argparse.Namespace) -> int:
     from impactgen.runtime import codegen
     from verify import report as vr
+
     # No MODEL: the repository's report, over the built-in models and vr.EXTRA_MODELS.
     names = args.models or vr.report_models()
     builtins = not args.models or all(n in builtin_names() for n in names)
@@ -273,6 +275,7 @@ def _numbers(text: str | None, what: str) -> list[float] | None:
 
 def _cmd_simulate(args: argparse.Namespace) -> int:
     from impactgen.analysis import simulate as sim
+
     model = load(args.model)
     params: dict[str, float] = {}
     for item in args.params:
@@ -589,6 +592,7 @@ def build_parser() -> argparse.ArgumentParser:
         "figures/paper1_fig3.{svg,png}, paper1_fig4.{svg,png}.",
     )
     from impactgen.cli import reproduce
+
     reproduce.add_arguments(p)
     p.set_defaults(func=lambda a: reproduce.run(a, p.error))
 

@@ -15,7 +15,16 @@ from typing import Any
 from impactgen.analysis.sweep import SweepError, executor_from_args
 from impactgen.cli.common import add_sweep_arguments
 from impactgen.runtime.output import check_output_dir
-from verify.reproduce import REPRODUCTIONS, default_out, run_fig3, summary, write_fig3
+from verify.reproduce import (
+    REPRODUCTIONS,
+    default_out,
+    fig6_summary_line,
+    run_fig3,
+    run_fig6,
+    summary,
+    write_fig3,
+    write_fig6,
+)
 
 __all__ = ["add_arguments", "run"]
 
@@ -37,8 +46,18 @@ def _params_arg(text: str) -> dict[str, float]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("what", metavar="WHAT", choices=[*REPRODUCTIONS, "all"], help="paper1-fig3, or all")
-    p.add_argument("--coarse", action="store_true", help="the quick grid (20 x 8) instead of Table 1's (100 x 40)")
+    p.add_argument(
+        "what",
+        metavar="WHAT",
+        choices=[*REPRODUCTIONS, "all"],
+        help="paper1-fig3 (the controllability map), paper1-fig6 (the spin search), or all",
+    )
+    p.add_argument(
+        "--coarse",
+        action="store_true",
+        help="paper1-fig3: the quick grid (20 x 8) instead of Table 1's (100 x 40); paper1-fig6: the default disk at "
+        "kappa = 1 only",
+    )
     p.add_argument(
         "--reading",
         default="apex-quartic",
@@ -72,7 +91,15 @@ def run(args: argparse.Namespace, error: Callable[[str], Any]) -> int:
     except SweepError as exc:
         return int(error(str(exc)) or 2)
     for what in REPRODUCTIONS if args.what == "all" else (args.what,):
-        assert what == "paper1-fig3"
+        if what == "paper1-fig6":
+            rows6, meta6 = run_fig6(
+                coarse=args.coarse, work=work, executor=executor, resume=args.resume, progress=args.progress
+            )
+            written = write_fig6(out, rows6, meta6, args.coarse)
+            print(fig6_summary_line(rows6, meta6))
+            for path in written:
+                print(f"wrote {path}")
+            continue
         rows, meta = run_fig3(
             coarse=args.coarse,
             reading_name=args.reading,

@@ -2,7 +2,7 @@
 
 * ``--law none`` (any model with a closed-form Poincaré map): simulate the
   uncontrolled map from ``--start`` (a section state) or ``--release`` (positions,
-  from rest; ``disk_on_parabola`` defaults to paper 1 Fig. 5's (0.3, 1.0, 0)),
+  from rest; ``disk_on_parabola`` and ``disk_on_parabola_vertical`` default to paper 1 Fig. 5's (0.3, 1.0, 0)),
   detect the period, Newton, multipliers with conserved quantities split off,
   family dimension, the verdict on the level set and a perturbation run
   (:mod:`derive.stability`); ``--eliminate`` chooses the section's eliminated
@@ -83,13 +83,12 @@ from impactgen.cli.common import csv_num, int_between, parse_numbers, positive_f
 from impactgen.runtime.output import check_output_dir, write_atomic
 
 #: Built-in starts for ``--law none`` (positions released from rest).
-DEFAULT_RELEASE = {"disk_on_parabola": [0.3, 1.0, 0.0]}
+DEFAULT_RELEASE = {"disk_on_parabola": [0.3, 1.0, 0.0], "disk_on_parabola_vertical": [0.3, 1.0, 0.0]}
 #: Bounds on the work one command line can ask for (Newton on P^N costs N map steps per iteration).
 MAX_PERIOD = 1000
 MAX_BOUNCES = 1_000_000
 #: The wedge's default start: a post-impact state on the right edge, off every orbit (r, V_r, V_n at 45 deg).
 WEDGE_START = (1.3, 0.4, 1.1)
-
 
 
 def _fmt(v: np.ndarray) -> str:
@@ -913,7 +912,6 @@ def _scan_options_check(args: argparse.Namespace) -> None:
             raise AnalysisError("--scan-gains scans the PI law's gains: use it with --law pi")
         if args.gains is not None:
             raise AnalysisError("give either --gains (one gain pair) or --scan-gains (a grid), not both")
-
 
 
 def pi_gain_scan(args: argparse.Namespace) -> int:

@@ -43,10 +43,12 @@ from typing import Any, ClassVar
 
 import jinja2
 import sympy as sp
+from sympy.core.function import AppliedUndef
 from sympy.printing.c import C99CodePrinter
 from sympy.printing.pycode import PythonCodePrinter
 
 import impactgen
+from derive import surfaces
 from derive.derivation import Derivation, derivation
 from derive.linsolve import RuntimeSolve
 from derive.model import ImpactModel
@@ -203,6 +205,13 @@ class CPrinter(C99CodePrinter):
             return root if exp > 0 else f"(1.0/{root})"
         return str(super()._print_Pow(expr))
 
+    def _print_Function(self, expr: sp.Expr) -> str:
+        surface = surfaces.foot_name(expr)
+        if surface is not None:
+            # the foot point on a curved surface (templates/c/surface.c.jinja)
+            return f"impactgen_foot_{surface}({', '.join(self._print(a) for a in expr.args)})"
+        return str(super()._print_Function(expr))
+
     def _print_Max(self, expr: sp.Expr) -> str:
         # impactgen_max_ (a branch) instead of libm's fmax (a call): only the guard tolerance's
         # scale uses Max, on finite inputs (a NaN is caught by the function's input check)
@@ -316,6 +325,8 @@ class Block:
 def _cse(exprs: tuple[sp.Expr, ...], prefix: str) -> tuple[list[tuple[sp.Symbol, sp.Expr]], list[sp.Expr]]:
     """SymPy's CSE of one expression set, done once and shared by every emitter (the C and the
     CasADi printers print the same temporaries; issue 15 section 1)."""
+    # a distance to a curved surface is written out in its foot point, which the CSE then shares
+    exprs = tuple(surfaces.explicit(e) for e in exprs)
     reps, reduced = sp.cse(list(exprs), symbols=sp.numbered_symbols(prefix), order="none")
     return list(reps), list(reduced)
 
@@ -811,7 +822,31 @@ def _uses_cholesky(spec: FunctionSpec) -> bool:
     )
 
 
-def c_runtime(specs: Sequence[FunctionSpec]) -> str:
+def surface_code(model: ImpactModel, c_funcs: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The C template's data for every curved surface whose foot point the functions call
+    (templates/c/surface.c.jinja): the curve X, Y and their derivatives in s, CSE'd."""
+    called = repr(c_funcs)
+    out = []
+    for srf in model.surfaces.values():
+        if f"impactgen_foot_{srf.name}(" not in called:
+            continue
+        names = {srf.s: "s", **{p: f"p[{k}]" for k, p in enumerate(srf.parameters)}}
+        block = cse_block([srf.X, srf.Y, *srf.r1], CPrinter(names), "c")
+        out.append(
+            {
+                "name": srf.name,
+                "np": len(srf.parameters),
+                "temps": block.temps,
+                "results": block.results,
+                "x_text": _c_comment(str(srf.X)),
+                "y_text": _c_comment(str(srf.Y)),
+                "domain": None if srf.domain is None else [_double_literal(v) for v in srf.domain],
+            }
+        )
+    return out
+
+
+def c_runtime(specs: Sequence[FunctionSpec], surfaces_used: bool = False) -> str:
     """The C runtime that the C of ``specs`` calls, to paste into NAME.c after NAME.h (which holds
     ``impactgen_runtime.h``): ``impactgen_rt.h``, then each piece needed (its header, then its
     source) in dependency order.  Exactly the pieces called: their functions are static there,
@@ -824,7 +859,7 @@ def c_runtime(specs: Sequence[FunctionSpec]) -> str:
         ("impactgen_crossing.h", "impactgen_crossing.c") if candidates else (),
         ("impactgen_polyroots.h", "impactgen_polyroots.c") if any(c.degree > 2 for c in candidates) else (),
         ("impactgen_dop853.h", "impactgen_dop853.c") if numerical else (),
-        ("impactgen_bracket.h", "impactgen_bracket.c") if numerical else (),
+        ("impactgen_bracket.h", "impactgen_bracket.c") if numerical or surfaces_used else (),
         ("impactgen_guard_flight.h", "impactgen_guard_flight.c") if "rk_flight" in numerical else (),
         ("impactgen_event_flight.h", "impactgen_event_flight.c") if "contact_flight" in numerical else (),
     ]
@@ -864,8 +899,24 @@ def casadi_specs(specs: list[FunctionSpec]) -> list[FunctionSpec]:
     neither have flights and Poincaré maps through a guard of degree >= 3 in t (root isolation
     is a loop, which a CasADi expression graph cannot hold; the C functions have them)."""
     return [
-        s for s in specs if s.kind not in ("rk_flight", "contact_flight") and all(c.degree <= 2 for c in s.candidates)
+        s
+        for s in specs
+        if s.kind not in ("rk_flight", "contact_flight")
+        and all(c.degree <= 2 for c in s.candidates)
+        and not reads_surface(s)
     ]
+
+
+def reads_surface(spec: FunctionSpec) -> bool:
+    """Whether ``spec`` reads the foot point on a curved surface (derive.surfaces): a nearest-point
+    search, which the C has (templates/c/surface.c.jinja) and a CasADi expression graph does not."""
+    exprs = [
+        *(e for o in spec.outputs for e in o.exprs),
+        *(e for e, _ in (*spec.checks, *spec.post_checks)),
+        *(e for s in spec.solves for e in (*s.matrix, *s.rhs)),
+        *(e for _, e in spec.stage),
+    ]
+    return any(isinstance(e, sp.Basic) and e.has(AppliedUndef) for e in exprs)
 
 
 def render(model: ImpactModel | Derivation) -> dict[str, bytes]:
@@ -880,6 +931,7 @@ def _render(d: Derivation) -> dict[str, bytes]:
     env = environment()
     specs = emitted_specs(d)
     c_funcs = [c_function(s) for s in specs]
+    surfaces_c = surface_code(model, c_funcs)
     ca_funcs = [casadi_function(s) for s in casadi_specs(specs)]
     context = {
         "model": model.name,
@@ -896,7 +948,9 @@ def _render(d: Derivation) -> dict[str, bytes]:
         "guards": [g.name for g in model.guards],
         "abi_version": ABI_VERSION,
         "runtime_h": (C_RUNTIME / "impactgen_runtime.h").read_text(encoding="utf-8"),
-        "runtime_c": c_runtime(specs),
+        "runtime_c": c_runtime(specs, bool(surfaces_c)),
+        "surfaces_c": surfaces_c,
+        "scan_points": surfaces.SCAN_POINTS,
         "c_functions": c_funcs,
         "has_poly_flight": any(c.degree > 2 for s in specs for c in s.candidates),
         "has_solve": any(s.kind == "solve" for s in specs),

@@ -54,7 +54,6 @@ class CompiledUnavailable(Exception):
     """``backend="c"`` was asked for and the compiled code cannot serve (one line: why)."""
 
 
-
 def cache_dir(model: ImpactModel) -> Path:
     """The model's entry in the cache."""
     key = hashlib.sha256(f"{model.hash}:{generator_fingerprint()}".encode()).hexdigest()[:20]

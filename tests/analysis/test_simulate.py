@@ -121,7 +121,7 @@ CASES: dict[str, tuple[list[float] | None, list[float] | None, dict[str, float],
     # name: (release or None, start or None, params, t_max)
     "bouncing_disk": ([0.0, 1.0, 0.0], None, {}, 10.0),
     "wedge_billiard": ([0.3, 1.0], None, {}, 40.0),
-    "disk_on_parabola": ([0.3, 1.0, 0.0], None, {}, 20.0),
+    "disk_on_parabola_vertical": ([0.3, 1.0, 0.0], None, {}, 20.0),
     "vibrating_table": ([0.05], None, {}, 10.0),
     "rimless_wheel": (None, [-0.3, 1.2], {}, 20.0),
     "compass_gait": None,  # (the gait's start, below)
@@ -161,7 +161,7 @@ def test_impact_times_against_scipy(name: str) -> None:
 
 @needs_cc
 def test_c_and_python_backends_agree() -> None:
-    model = derive.load_builtin("disk_on_parabola")
+    model = derive.load_builtin("disk_on_parabola_vertical")
     c = simulate(model, release=[0.3, 1.0, 0.0], impacts=10, backend="c")
     py = simulate(model, release=[0.3, 1.0, 0.0], impacts=10, backend="python")
     assert (c.backend, py.backend) == ("c", "python")
@@ -172,7 +172,7 @@ def test_c_and_python_backends_agree() -> None:
 def test_samples_follow_the_flights_and_conserve_energy() -> None:
     """An elastic disk on the parabola: E = T + V is the same at every sample, and each flight's
     samples start at the previous impact's post-impact state and end at its pre-impact state."""
-    model = derive.load_builtin("disk_on_parabola")
+    model = derive.load_builtin("disk_on_parabola_vertical")
     traj = simulate(model, release=[0.3, 1.0, 0.0], impacts=6, samples_per_flight=7, backend="python")
     assert traj.t.size == 7 * 6 and traj.q.shape == (42, 3)
     np.testing.assert_allclose(traj.energy, traj.energy[0], rtol=1e-12)

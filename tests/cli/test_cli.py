@@ -33,7 +33,7 @@ def test_models_lists_builtins() -> None:
     assert r.returncode == 0
     names = [line.split(":")[0] for line in r.stdout.splitlines()]
     assert names == derive.builtin_names()
-    assert {"bouncing_disk", "compass_gait", "disk_on_parabola", "rimless_wheel", "vibrating_table"} < set(names)
+    assert {"bouncing_disk", "compass_gait", "disk_on_parabola_vertical", "rimless_wheel", "vibrating_table"} < set(names)
 
 
 def test_show_disk() -> None:
@@ -83,7 +83,7 @@ def test_show_gram_singular_exits_2(tmp_path: Path) -> None:
 def test_run_summarises_every_builtin() -> None:
     r = run("run")
     assert r.returncode == 0, r.stderr
-    for name in ["bouncing_disk", "disk_on_parabola", "wedge_billiard"]:
+    for name in ["bouncing_disk", "disk_on_parabola_vertical", "wedge_billiard"]:
         assert f"== {name}:" in r.stdout
     assert "symmetry rotation: J = I*theta_dot" in r.stdout
     assert "reset table: constrained (energy), 1 multiplier(s) lam" in r.stdout
@@ -129,7 +129,7 @@ def test_stability_command(tmp_path: Path) -> None:
 
 
 def test_stability_uncontrolled_orbits() -> None:
-    r = run("stability", "disk_on_parabola")
+    r = run("stability", "disk_on_parabola_vertical")
     assert r.returncode == 0, r.stderr
     for needle in [
         "cyclic coordinates dropped (absent from M, V, guards and constraints): theta",
@@ -167,17 +167,17 @@ def test_stability_uncontrolled_orbits() -> None:
             "",
         ),
         (
-            ["disk_on_parabola", "--release", "0.3,1.0,0", "--period", "3"],
+            ["disk_on_parabola_vertical", "--release", "0.3,1.0,0", "--period", "3"],
             "",
             "no fixed point of P^3 found: damped Newton stalled at residual",
         ),
-        (["disk_on_parabola", "--start", "1,2"], "", "--start: expected 4 numbers, got 2"),
-        (["disk_on_parabola", "--release", "0.3,nan,0"], "", "--release: 'nan' is not finite"),
-        (["disk_on_parabola", "--bounces", "0"], "", "argument --bounces: 0 must be at least 1"),
+        (["disk_on_parabola_vertical", "--start", "1,2"], "", "--start: expected 4 numbers, got 2"),
+        (["disk_on_parabola_vertical", "--release", "0.3,nan,0"], "", "--release: 'nan' is not finite"),
+        (["disk_on_parabola_vertical", "--bounces", "0"], "", "argument --bounces: 0 must be at least 1"),
         (["bouncing_disk"], "", "give a start: --start with the section state (x, x_dot, y_dot, theta_dot)"),
         (["bouncing_disk", "--law", "pi"], "", "law 'pi' is paper 2's law for the square wedge billiard"),
         (
-            ["disk_on_parabola", "--eliminate", "x"],
+            ["disk_on_parabola_vertical", "--eliminate", "x"],
             "",
             "cannot eliminate 'x' from guard 'surface': h must be linear in it",
         ),
@@ -187,7 +187,7 @@ def test_stability_uncontrolled_orbits() -> None:
             "single-impact Poincaré maps only, not the sequence ['left', 'right']",
         ),
         (
-            ["disk_on_parabola", "--backend", "c"],
+            ["disk_on_parabola_vertical", "--backend", "c"],
             "verdict: exponentially stable on its level set (spectral radius 0.988658)",
             "",
         ),

@@ -112,7 +112,7 @@ def _moduli_line(text: str) -> str:
 def test_parameter_scan_agrees_with_the_unscanned_run(tmp_path: Path) -> None:
     rc, stdout, stderr = run_cli(
         "stability",
-        "disk_on_parabola",
+        "disk_on_parabola_vertical",
         "--scan",
         "kappa=0.5:1.5:3",
         "--executor",
@@ -129,7 +129,7 @@ def test_parameter_scan_agrees_with_the_unscanned_run(tmp_path: Path) -> None:
     assert all(r["orbit_found"] == "1" and r["period"] == "2" for r in rows)
     assert [r["verdict"] for r in rows] == ["exponentially stable on its level set"] * 3
     assert len({r["spectral_radius_on_level"] for r in rows}) == 3  # kappa changes the orbit
-    rc, plain, stderr = run_cli("stability", "disk_on_parabola")
+    rc, plain, stderr = run_cli("stability", "disk_on_parabola_vertical")
     assert rc == 0, stderr
     moduli = [float(m) for m in rows[1]["multiplier_moduli"].split()]
     assert _moduli_line(plain) == "  multipliers of P^2: moduli " + ", ".join(f"{m:.6f}" for m in moduli)
@@ -173,12 +173,12 @@ def test_parameter_scan_of_a_model_file(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["disk_on_parabola", "--scan", "kappa=1.5:0.5:3"], "START must not exceed STOP"),
-        (["disk_on_parabola", "--scan", "kappa=0.5:1.5:0"], "N must be between 1 and"),
-        (["disk_on_parabola", "--scan", "kappa=0.5:nan:3"], "START and STOP must be finite"),
-        (["disk_on_parabola", "--scan", "kappa"], "expected NAME=START:STOP:N"),
-        (["disk_on_parabola", "--scan", "zeta=0:1:2"], "has no parameter 'zeta'; its parameters are m, R, I, g, kappa"),
-        (["disk_on_parabola", "--scan", "kappa=0:1:2", "--law", "pi"], "--scan runs the uncontrolled analysis"),
+        (["disk_on_parabola_vertical", "--scan", "kappa=1.5:0.5:3"], "START must not exceed STOP"),
+        (["disk_on_parabola_vertical", "--scan", "kappa=0.5:1.5:0"], "N must be between 1 and"),
+        (["disk_on_parabola_vertical", "--scan", "kappa=0.5:nan:3"], "START and STOP must be finite"),
+        (["disk_on_parabola_vertical", "--scan", "kappa"], "expected NAME=START:STOP:N"),
+        (["disk_on_parabola_vertical", "--scan", "zeta=0:1:2"], "has no parameter 'zeta'; its parameters are m, R, I, g, kappa"),
+        (["disk_on_parabola_vertical", "--scan", "kappa=0:1:2", "--law", "pi"], "--scan runs the uncontrolled analysis"),
         (["bouncing_disk", "--law", "pi", "--scan-gains", "0:1:2,0:1:2"], "law 'pi' is paper 2's law"),
         (["wedge_billiard", "--law", "pi", "--scan-gains", "0.1:0.9:3"], "expected KP0:KP1:N,KI0:KI1:M"),
         (["wedge_billiard", "--law", "pi", "--scan-gains", "0.1:0.9:x,0:1:2"], "N must be an integer"),
@@ -189,9 +189,9 @@ def test_parameter_scan_of_a_model_file(tmp_path: Path) -> None:
         (["wedge_billiard", "--scan-gains", "0:1:2,0:1:2"], "use it with --law pi"),
         (["wedge_billiard", "--law", "pi", "--scan-gains", "0:1:2,0:1:2", "--gains", "0.5,0.1"], "not both"),
         (["wedge_billiard", "--law", "pi", "--size", "0.1"], "--size belongs to --scan-gains"),
-        (["disk_on_parabola", "--scan-out", "x"], "--scan-out writes a scan's table"),
-        (["disk_on_parabola", "--resume"], "--resume continues a scan's sweep"),
-        (["disk_on_parabola", "--scan", "kappa=0:1:2", "--workers", "0"], "must be at least 1"),
+        (["disk_on_parabola_vertical", "--scan-out", "x"], "--scan-out writes a scan's table"),
+        (["disk_on_parabola_vertical", "--resume"], "--resume continues a scan's sweep"),
+        (["disk_on_parabola_vertical", "--scan", "kappa=0:1:2", "--workers", "0"], "must be at least 1"),
     ],
 )
 def test_bad_scan_arguments_exit_2_with_one_line(args: list[str], message: str) -> None:

@@ -23,7 +23,7 @@ from derive.errors import BudgetExceededError, ModelError
 from tests.paths import ROOT
 
 DISK = (ROOT / "derive" / "models" / "bouncing_disk.toml").read_text()
-PARABOLA = (ROOT / "derive" / "models" / "disk_on_parabola.toml").read_text()
+PARABOLA = (ROOT / "derive" / "models" / "disk_on_parabola_vertical.toml").read_text()
 #: Hard bound per subprocess (imports included); the inputs answer in about a second.
 HARD_TIMEOUT = 90
 
@@ -86,7 +86,7 @@ def test_input_answers_without_hanging(name: str) -> None:
     assert result["status"] in ("accepted", "rejected")
     if result["status"] == "rejected":
         # A clean rejection names the model and the part.
-        assert "model 'bouncing_disk'" in str(result["message"]) or "model 'disk_on_parabola'" in str(result["message"])
+        assert "model 'bouncing_disk'" in str(result["message"]) or "model 'disk_on_parabola_vertical'" in str(result["message"])
 
 
 def test_specific_answers() -> None:

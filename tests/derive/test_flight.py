@@ -21,7 +21,7 @@ from verify.reference import batched_rhs, rk4_event_batch
 
 WEDGE = derive.load_builtin("wedge_billiard")
 DISK = derive.load_builtin("bouncing_disk")
-PARABOLA = derive.load_builtin("disk_on_parabola")
+PARABOLA = derive.load_builtin("disk_on_parabola_vertical")
 
 
 def _rel(a: npt.ArrayLike, b: npt.ArrayLike) -> float:
@@ -35,7 +35,7 @@ def _rel(a: npt.ArrayLike, b: npt.ArrayLike) -> float:
 
 
 def test_ballistic_models_have_closed_form_flows() -> None:
-    for name in ("bouncing_disk", "disk_on_parabola", "wedge_billiard"):  # (the walkers are pendulums)
+    for name in ("bouncing_disk", "disk_on_parabola_vertical", "wedge_billiard"):  # (the walkers are pendulums)
         model = derive.load_builtin(name)
         assert is_ballistic(model)
         flow = ClosedFormFlow(model)

@@ -168,7 +168,7 @@ def _ring() -> ImpactModel:
     )
 
 
-@pytest.mark.parametrize("model", [DISK, derive.load_builtin("disk_on_parabola"), _ring()], ids=lambda m: m.name)
+@pytest.mark.parametrize("model", [DISK, derive.load_builtin("disk_on_parabola_vertical"), _ring()], ids=lambda m: m.name)
 def test_elastic_preserves_momentum_map_and_connection(model: ImpactModel) -> None:
     """Paper 1 eq. (7): for a G-invariant guard the elastic reset preserves J and A."""
     for sym in model.symmetries:

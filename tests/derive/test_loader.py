@@ -54,6 +54,7 @@ def test_builtin_names() -> None:
         "bouncing_disk",
         "compass_gait",
         "disk_on_parabola",
+        "disk_on_parabola_vertical",
         "rimless_wheel",
         "vibrating_table",
         "wedge_billiard",
@@ -92,7 +93,7 @@ def test_disk_loads_as_written() -> None:
 
 
 def test_parabola_and_wedge_as_specified() -> None:
-    p = derive.load("disk_on_parabola")
+    p = derive.load("disk_on_parabola_vertical")
     x, r, kappa = S("x"), S("R"), S("kappa")
     assert [s.name for s in p.parameters] == ["m", "R", "I", "g", "kappa"]
     assert p.defaults[kappa] == 1.0
@@ -215,7 +216,7 @@ h = "x - 1"
 
 
 def test_non_invariant_symmetry_is_a_warning() -> None:
-    text = (Path(derive.__file__).parent / "models" / "disk_on_parabola.toml").read_text()
+    text = (Path(derive.__file__).parent / "models" / "disk_on_parabola_vertical.toml").read_text()
     text += '\n[[symmetries]]\nname = "shift"\ngenerator = { x = "1" }\n'
     m = derive.loads(text, source="shifted.toml")
     assert m.invariance["shift"] == {"lagrangian": True, "surface": False}

@@ -93,7 +93,7 @@ def test_pendulum_flow_conserves_energy(n: int) -> None:
 
 def test_disk_momentum_map_is_I_theta_dot() -> None:
     """Paper 1, Example 1: J = I theta_dot, A = theta_dot."""
-    for name in ("bouncing_disk", "disk_on_parabola"):
+    for name in ("bouncing_disk", "disk_on_parabola_vertical"):
         (rot,) = derive.load_builtin(name).symmetries
         inertia, thd = real_symbol("I"), real_symbol("theta_dot")
         assert rot.momentum_map == inertia * thd

@@ -156,7 +156,7 @@ def test_divergence_is_reported_not_nan() -> None:
 
 
 def test_cyclic_coordinates_and_release_errors() -> None:
-    disk = derive.load_builtin("disk_on_parabola")
+    disk = derive.load_builtin("disk_on_parabola_vertical")
     assert cyclic_coordinates(disk) == ["theta"]
     assert cyclic_coordinates(derive.load_builtin("wedge_billiard")) == []
     rp = poincare_step(disk)
@@ -187,8 +187,8 @@ def _raw_two_bounces(disk: derive.ImpactModel, s: np.ndarray) -> np.ndarray:
 def test_limit_cycle_against_raw_integration() -> None:
     from verify.paper1.limit_cycle import analyse
 
-    lc = analyse(bounces=3000)
-    disk = derive.load_builtin("disk_on_parabola")
+    lc = analyse(bounces=3000, geometry="vertical")
+    disk = derive.load_builtin("disk_on_parabola_vertical")
     s = lc.state
     assert np.max(np.abs(_raw_two_bounces(disk, s) - s)) < 1e-8  # a period-two orbit of the raw system
     # Monodromy by central differences of the raw map: its spectrum matches the generated Jacobian's.
@@ -227,7 +227,7 @@ def test_orbit_on_generated_c_matches_the_symbolic_map(tmp_path: Path) -> None:
     from impactgen.runtime.cbuild import CLibrary, build
     from impactgen.runtime.cbuild import poincare_step as c_step
 
-    disk = derive.load_builtin("disk_on_parabola")
+    disk = derive.load_builtin("disk_on_parabola_vertical")
     rp = poincare_step(disk)
     codegen.write_atomic(codegen.render(disk), tmp_path / "g")
     build(tmp_path / "g")

@@ -81,7 +81,7 @@ def _derived_expressions(model: derive.ImpactModel) -> list[sp.Expr]:
 
 CORPUS = [
     "bouncing_disk",
-    "disk_on_parabola",
+    "disk_on_parabola_vertical",
     "wedge_billiard",
     *sorted(str(p) for p in (ROOT / "tests" / "models").glob("*.toml")),
 ]

@@ -332,7 +332,7 @@ def test_falling_rod_sequence_free(tmp_path: Path, capsys: pytest.CaptureFixture
 def test_full_section_reproduces_the_reduced_one(capsys: pytest.CaptureFixture[str]) -> None:
     """Paper 1's disk on the parabola on the full-state section (--sequence any): the same period-2 orbit,
     det(zI - DP^2) gains the trivial factor z, and the multipliers on the energy level are unchanged."""
-    assert main(["stability", "disk_on_parabola", "--sequence", "any"]) == 0
+    assert main(["stability", "disk_on_parabola_vertical", "--sequence", "any"]) == 0
     out = capsys.readouterr().out
     for needle in [
         "one step is the next impact, whatever guard",

@@ -214,11 +214,11 @@ def test_bad_surfaces_and_bad_centres() -> None:
     root = graph("root", sp.sqrt(s), s)
     assert math.isnan(nearest_parameter(root, -2.0, 0.5))  # sqrt of a negative abscissa in the scan
     assert math.isnan(nearest_parameter(root, "x", 0.5))  # type: ignore[arg-type]
-    with pytest.raises(ModelError, match="curvature cannot be evaluated"):
+    with pytest.raises(ModelError, match="curvature is not finite at s = -1"):
         check_curvature(root, 0.1, [], (-1.0, 1.0))
     steep = graph("steep", A * s**2, s, [A])
     assert math.isnan(nearest_parameter(steep, 1e10, 0.0, [1e300]))  # the squared distance overflows to inf
-    with pytest.raises(ModelError, match="curvature cannot be evaluated"):
+    with pytest.raises(ModelError, match="curvature is not finite at s = -1: a cusp"):
         check_curvature(steep, 0.1, [1e308], (-1.0, 1.0))  # A**2 overflows
     with pytest.raises(ModelError, match="not finite at s = -1"):
         check_curvature(steep, 0.1, [math.inf], (-1.0, 1.0))  # inf * 0 = nan in the curvature

@@ -23,7 +23,7 @@ from tests.paths import ROOT
 from verify.agreement_core import casadi_module
 from verify.reference import sample_impacts
 
-BUILTINS = ["bouncing_disk", "disk_on_parabola", "wedge_billiard"]
+BUILTINS = ["bouncing_disk", "disk_on_parabola_vertical", "wedge_billiard"]
 #: Relative offsets from the guard (in units of 1 + max|q|): h(q) = offset (1 + max|q|) to first order.
 OFFSETS = [0.0, 1e-14, -1e-14, 1e-12, -1e-12, 1e-10, -1e-10, 1e-9, -1e-9, 1e-8, -1e-8]
 
@@ -254,7 +254,7 @@ def test_near_guard_grid_poincare(libs: dict[str, CLibrary], name: str) -> None:
 def test_near_double_root(libs: dict[str, CLibrary]) -> None:
     """A fall onto the parabola's vertex that exactly touches it (gravity reversed: D = 0), moved by
     ±offsets: GRAZING within the rate tolerance on both sides (a near miss included), else OK / NO_IMPACT."""
-    be = Backends(MODELS["disk_on_parabola"], libs["disk_on_parabola"])
+    be = Backends(MODELS["disk_on_parabola_vertical"], libs["disk_on_parabola_vertical"])
     pp = np.array([1.0, 0.125, 0.005, -2.0, 1.0])  # c0 = -1/4 - d, c1 = 1, c2 = -1: D = -4 d
     got = {}
     for d in [0.0, 1e-14, -1e-14, 1e-12, -1e-12, 1e-10, -1e-10, 1e-8, -1e-8]:

@@ -84,7 +84,7 @@ NOT_RUNNABLE = {
     "impactgen reproduce paper1-fig3 --coarse": "writes into the repository's generated/; "
     "tests/verify/test_reproduce.py::test_coarse_reproduction_through_cli runs it with --out and --work in a temporary directory",
     "impactgen reproduce all --out DIR": "DIR is a placeholder; make run runs it with --out build/run (about 30 s)",
-    "impactgen stability disk_on_parabola --scan kappa=0.5:1.5:11 [--scan-out DIR]": "a synopsis (brackets: optional); "
+    "impactgen stability disk_on_parabola_vertical --scan kappa=0.5:1.5:11 [--scan-out DIR]": "a synopsis (brackets: optional); "
     "11 orbit analyses; tests/cli/test_stability_scans.py::test_parameter_scan_agrees_with_the_unscanned_run runs the "
     "scan at 3 points",
     "impactgen stability wedge_billiard --law pi --scan-gains 0.1:0.9:9,0.05:0.45:9 [--size 0.1] [--perturbations 40] "

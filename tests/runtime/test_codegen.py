@@ -132,12 +132,15 @@ def test_manifest_describes_every_function(generated: dict[str, Path]) -> None:
         assert man["model"] == name and man["model_hash"] == derive.load_builtin(name).hash
         assert set(man["tools"]) == {"impactgen", "sympy", "casadi", "jinja2"}
         header = (d / f"{name}.h").read_text()
+        surface = {s.name for s in codegen.emitted_specs(derive.load_builtin(name)) if codegen.reads_surface(s)}
         for f in man["functions"]:
             assert f"int {f['name']}(" in header
             assert isinstance(f["ops"], int)
             # (a numerical flight and a contact to lift-off have no CasADi twin: the CasADi flow has
-            # no event location; the contact force has one)
-            assert (d / "casadi" / f"{f['name']}.casadi").is_file() or f["kind"] in ("rk_flight", "contact_flight")
+            # no event location; the contact force has one; nor has a function of a foot point on a
+            # curved surface, a nearest-point search)
+            twin = (d / "casadi" / f"{f['name']}.casadi").is_file()
+            assert twin != (f["kind"] in ("rk_flight", "contact_flight") or f["name"] in surface), f["name"]
         for g in derive.load_builtin(name).guards:
             numerical = name not in CLOSED
             for what in ("h", "reset") if numerical else ("h", "reset", "flight", "poincare", "poincare_jac_x"):
@@ -258,6 +261,11 @@ def test_reset_c_casadi_python_agree(generated: dict[str, Path], libs: dict[str,
             assert res.status == OK == py.status and py.qd_plus is not None
             r_q, jr = raw.position_map(q, p)
             worst_py = max(worst_py, _rel(res.outputs["qd_plus"], jr @ py.qd_plus))
+            if fname not in cas:
+                # a reset read at the foot point on a curved surface: no CasADi twin (C against the
+                # Python reset, whose foot point is SciPy's Brent root, not the C's regula falsi)
+                assert model.surfaces, fname
+                continue
             ca_out = cas[fname](q, v, u, ud, *clock, p)
             if raw.relabels:
                 worst_py = max(worst_py, _rel(res.outputs["q_plus"], r_q))

@@ -71,7 +71,7 @@ def _agree(model: derive.ImpactModel, rp: ReducedPoincare, rc: ReducedPoincare, 
 
 @needs_cc
 def test_builtin_disk_on_parabola_compiled_by_default() -> None:
-    model = derive.load("disk_on_parabola")
+    model = derive.load("disk_on_parabola_vertical")
     rc = compiled.poincare_step(model)
     rp = compiled.poincare_step(model, backend="python")
     assert rc.backend == "c" and rp.backend == "python" and rc.names == rp.names

@@ -346,7 +346,7 @@ def test_output_paths_are_checked_before_any_long_computation(tmp_path: Path) ->
 
 @pytest.mark.parametrize("value", ["0", "-3", "many"])
 def test_counts_must_be_positive(value: str) -> None:
-    for args in (["verify", "--states", value], ["stability", "disk_on_parabola", "--bounces", value]):
+    for args in (["verify", "--states", value], ["stability", "disk_on_parabola_vertical", "--bounces", value]):
         r = cli(*args, timeout=60)
         assert r.returncode == 2 and "Traceback" not in r.stderr
         assert "must be at least 1" in r.stderr or "is not an integer" in r.stderr

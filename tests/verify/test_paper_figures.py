@@ -91,16 +91,19 @@ def test_read_table_names_a_wrong_header() -> None:
 
 
 def test_paper1_fig5_table_is_the_run_from_rest_to_the_cycle() -> None:
-    """The release at rest, the flights on the parabola's admissible side, the last two flights the
-    settled period-2 cycle of verify/paper1/limit_cycle.py (x = +-0.570088 at the impacts), its spin ~0."""
+    """The release at rest, the flights on the parabola's admissible side (the disk's centre at least R
+    from the parabola, by a dense sampling of y = x^2), the last two flights the settled period-2
+    cycle of the true geometry (verify/paper1/limit_cycle.py: x = +-0.541376 at the impacts), its spin ~0."""
     table = pf.read_table((REPRO / PAPER1_FIG5).read_bytes(), pf.P1_HEADER)
     first = table[table[:, 0] == 0]
     assert tuple(first[0, 1:3]) == pf.P1_START[:2] and first[0, 3] == 0.0
     kappa, radius = 1.0, 0.1  # disk_on_parabola's defaults
-    assert np.all(table[:, 2] >= kappa * table[:, 1] ** 2 + radius - 1e-9)
+    s = np.linspace(-1.5, 1.5, 20001)
+    for x, y in table[:, 1:3]:
+        assert float(np.min(np.hypot(s - x, kappa * s * s - y))) >= radius - 1e-6, (x, y)
     cycle = table[table[:, 0] >= pf.P1_TRANSIENT]
     ends = [cycle[cycle[:, 0] == k][-1, 1] for k in np.unique(cycle[:, 0])]
-    np.testing.assert_allclose(sorted(np.abs(ends)), [0.570088, 0.570088], atol=1e-6)
+    np.testing.assert_allclose(sorted(np.abs(ends)), [0.541376, 0.541376], atol=1e-6)
     assert float(np.max(np.abs(cycle[:, 3]))) < 1e-5
 
 

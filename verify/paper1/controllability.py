@@ -147,6 +147,7 @@ def _source_dir() -> Path:
         return d
     import derive
     from impactgen.runtime import codegen
+
     tmp = Path(tempfile.mkdtemp(prefix="impactgen-disk-")) / MODEL
     codegen.write_atomic(codegen.render(derive.load(MODEL)), tmp)
     return tmp

@@ -123,6 +123,7 @@ def spiral_scan() -> dict[float, dict[str, Any]]:
     with two bounces at the same angles and shorter times?  (§V.A's spiral.)"""
     from impactgen.analysis.sweep import point_seed
     from verify.paper1 import controllability as ctl
+
     pts = ctl.grid_points(coarse=True)
     seeds = [point_seed(20261216, i) for i in range(len(pts))]
     out: dict[float, dict[str, Any]] = {}
@@ -299,8 +300,9 @@ def _bouncing_table(amplitude: float, omega: float) -> tuple[tuple[Map, Map, Den
 @cache
 def slippery_analysis() -> dict[str, Any]:
     out: dict[str, Any] = {}
-    # (a) the disk on the fixed parabola, elastic (slippery) law: exact Poincaré Jacobian.
-    model = derive.load_builtin("disk_on_parabola")
+    # (a) the disk on the fixed parabola, elastic (slippery) law: exact Poincaré Jacobian (the vertical-offset
+    # geometry, whose guard is linear in y: the reduced section (x, x_dot, y_dot, theta_dot))
+    model = derive.load_builtin("disk_on_parabola_vertical")
     pm = PoincareMap(model, ["surface"], kinds={"surface": "elastic"})
     p = np.array(model.parameter_values)
     kappa = dict(zip([s.name for s in model.parameters], model.parameter_values, strict=True))["kappa"]
@@ -381,7 +383,7 @@ def slippery_no_stable_orbits() -> Claim:
         "reset, so the impact-to-impact map preserves the flux measure |h_dot| dq dp on the section; then "
         "det DP(s) = rho(s)/rho(P(s)) with rho = |h_dot|, the product of the multipliers of any periodic orbit has "
         "modulus 1 and they cannot all lie inside the unit circle (nor, with energy conserved, all those on an "
-        "energy level: the level map preserves the induced measure). Checked: (a) disk_on_parabola with "
+        "energy level: the level map preserves the induced measure). Checked: (a) disk_on_parabola_vertical with "
         "kinds={'surface': 'elastic'} (derive.poincare.PoincareMap, exact Jacobian) at "
         f"{a['parabola_states']} random post-impact states: |det DP - 1| median {bound(float(a['parabola_det_median']))}, "
         f"worst {bound(float(a['parabola_det_worst']))}; here rho itself returns unchanged (worst "

@@ -2,12 +2,12 @@
 
 Paper 1 (Clark & Kassabova), Figs. 5 and 6: the disk on the parabola starts at rest and its
 trajectory is eventually asymptotic to a periodic cycle (blue); Fig. 6 colours the same trajectory
-by the angular velocity. Here: ``impactgen.analysis.simulate`` on ``disk_on_parabola`` released at rest at
-(0.3, 1.0) (the claims' start, verify/paper1/limit_cycle.py), :data:`P1_IMPACTS` impacts (the run settles
-after 2,654 bounces), the first :data:`P1_TRANSIENT` flights drawn and the last two (the settled
-period-2 cycle) in blue. The claim ``paper1.fig6.spin_direction`` is refuted: the settled cycle
-does not spin (theta_dot -> 0), and Fig. 6 shows the spin dying out rather than turning
-counter-clockwise.
+by the angular velocity. Here: ``impactgen.analysis.simulate`` on ``disk_on_parabola`` (the true contact
+geometry, issue 32) released at rest at (0.3, 1.0) (the claims' start, verify/paper1/limit_cycle.py),
+:data:`P1_IMPACTS` impacts (the run settles within 1e-6 of its cycle after the number of bounces that
+``paper1.fig5.stable_limit_cycle`` reports), the first :data:`P1_TRANSIENT` flights drawn and the last
+two (the settled period-2 cycle) in blue. On this run the settled cycle does not spin
+(theta_dot -> 0); ``paper1.fig6.spin_direction`` judges the figure's spin over its product search.
 
 Paper 2 (Sepulchre & Gerard), "Simulation results": law (15) stabilises the orbit |V_n_bar| =
 sqrt(11), V_r_bar = -1.7 from V_r[0] = -|V_n[0]| = -3.25 (energy E = 5.5, g = 1, the square wedge);

@@ -47,6 +47,7 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 import sympy as sp
@@ -329,12 +330,31 @@ def _foot_class(surface: Surface) -> type:
         return derivs[argindex - 1].xreplace(vals)
 
     numeric = _numeric_foot(surface)
+    residual: list[Callable[..., Any]] = []
+
+    def precise(xv: Any, yv: Any, *pv: Any) -> Any:
+        """The foot parameter to the working precision of mpmath (for the verification's 30-digit
+        references): the float nearest point, then Newton's method on (S1) in mpmath."""
+        import mpmath
+
+        if not residual:
+            residual.extend(sp.lambdify([sd, cx, cy, *pd], e, modules="mpmath") for e in (F, Fs))
+        start = numeric(float(xv), float(yv), *(float(v) for v in pv))
+        if not math.isfinite(start):
+            return mpmath.nan
+        f, fs = residual
+        t = mpmath.mpf(start)
+        for _ in range(8):
+            t = t - f(t, xv, yv, *pv) / fs(t, xv, yv, *pv)
+        return t
+
     return sp.Function(
         f"foot_{surface.name}",
         real=True,
         fdiff=fdiff,
         _imp_=staticmethod(numeric),
         impactgen_foot=surface.name,
+        impactgen_mpmath=staticmethod(precise),
     )
 
 

@@ -48,7 +48,9 @@ import casadi as ca
 import mpmath
 import numpy as np
 import sympy as sp
+from sympy.core.function import AppliedUndef
 
+from derive import surfaces
 from derive.evaluate import OK, ResetEvaluator
 from derive.impact import derive_reset
 from derive.model import ImpactModel
@@ -86,8 +88,12 @@ class _MP:
         sub = dict(spec.stage)
         ins = [s for a in spec.inputs for s in a.symbols]
         args = ins + ([spec.t] if spec.t is not None else [])
-        outs = [e.xreplace(sub) for o in spec.outputs for e in o.exprs]
-        self._out = sp.lambdify(args, outs, modules="mpmath", cse=lambdify_cse, dummify=True)
+        outs = [surfaces.explicit(e.xreplace(sub)) for o in spec.outputs for e in o.exprs]
+        # a foot point on a curved surface at 30 digits too (derive.surfaces: Newton on (S1) in mpmath
+        # from the float nearest point), not the float solve the foot function's _imp_ does
+        feet = {type(f) for e in outs for f in e.atoms(AppliedUndef) if surfaces.foot_name(f) is not None}
+        modules: list[Any] = [{f.__name__: f.impactgen_mpmath for f in feet}, "mpmath"] if feet else ["mpmath"]
+        self._out = sp.lambdify(args, outs, modules=modules, cse=lambdify_cse, dummify=True, use_imps=not feet)
         self._cands: Any = None
         if spec.candidates:
             coeffs = [e.xreplace(sub) for c in spec.candidates for e in (*c.coeffs, c.h)]
@@ -214,18 +220,29 @@ def check_model(
                     c = lib.call(name, *args)
                     assert c.status == OK
                     e_c = max(e_c, rel_error(flat_outputs(c.outputs), ref_mp))
-                    e_ca = max(e_ca, rel_error(casadi_call(cas[name], args), ref_mp))
+                    if name in cas:
+                        e_ca = max(e_ca, rel_error(casadi_call(cas[name], args), ref_mp))
                     t_hit = float(clock[0][0]) if clock else 0.0
                     qp, vp = relabeled_reset(raw, q, v, u, ud, p, t_hit)  # the law the guard declares
                     # (the relabelled velocities, then R(q), where the guard has a position map)
                     e_ref = max(e_ref, rel_error(np.concatenate([vp, qp]) if raw.relabels else vp, ref_mp))
                     count += 1
+                # (a reset read at a foot point on a curved surface has no CasADi twin: codegen.casadi_specs)
+                ca_ok = name in cas
                 record(
                     name,
-                    ["mpmath", "c", "casadi", "raw-impulse-solve"],
+                    ["mpmath", "c", *(["casadi"] if ca_ok else []), "raw-impulse-solve"],
                     count,
-                    {"c vs mpmath": e_c, "casadi vs mpmath": e_ca, "raw-impulse-solve vs mpmath": e_ref},
-                    {"c vs mpmath": TOL, "casadi vs mpmath": TOL, "raw-impulse-solve vs mpmath": TOL},
+                    {
+                        "c vs mpmath": e_c,
+                        **({"casadi vs mpmath": e_ca} if ca_ok else {}),
+                        "raw-impulse-solve vs mpmath": e_ref,
+                    },
+                    {
+                        "c vs mpmath": TOL,
+                        **({"casadi vs mpmath": TOL} if ca_ok else {}),
+                        "raw-impulse-solve vs mpmath": TOL,
+                    },
                 )
                 continue
             for _ in range(n_states):
@@ -234,14 +251,16 @@ def check_model(
                 c = lib.call(name, *args)
                 assert c.status == OK
                 e_c = max(e_c, rel_error(flat_outputs(c.outputs), ref_mp))
-                e_ca = max(e_ca, rel_error(casadi_call(cas[name], args), ref_mp))
+                if name in cas:
+                    e_ca = max(e_ca, rel_error(casadi_call(cas[name], args), ref_mp))
                 count += 1
+            ca_ok = name in cas  # (a function of a foot point on a curved surface has none)
             record(
                 name,
-                ["mpmath", "c", "casadi"],
+                ["mpmath", "c", *(["casadi"] if ca_ok else [])],
                 count,
-                {"c vs mpmath": e_c, "casadi vs mpmath": e_ca},
-                {"c vs mpmath": TOL, "casadi vs mpmath": TOL},
+                {"c vs mpmath": e_c, **({"casadi vs mpmath": e_ca} if ca_ok else {})},
+                {"c vs mpmath": TOL, **({"casadi vs mpmath": TOL} if ca_ok else {})},
             )
         elif spec.kind == "flight":
             targets = [c.guard for c in spec.candidates]

@@ -403,7 +403,9 @@ def fig6_csv(rows: Sequence[Mapping[str, Any]]) -> bytes:
     for r in rows:
         w.writerow(
             [
-                r[k] if k == "geometry" else (int(r[k]) if k in ("completed", "steady", "opposite") else _num(r[k]))
+                r[k]
+                if k == "geometry"
+                else (int(r[k]) if k in ("completed", "steady", "opposite", "window_opposite") else _num(r[k]))
                 for k in HEADER
             ]
         )
@@ -444,6 +446,7 @@ def fig6_json(rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any], coarse
             "bounces": ss.BOUNCES,
             "tail": ss.TAIL,
             "spin_floor": ss.SPIN_FLOOR,
+            "window": list(ss.WINDOW),
             "coarse": coarse,
             "m": 1.0,
             "g": 9.81,

@@ -435,6 +435,23 @@ def show(model: ImpactModel, *, full: bool = False) -> str:
     out.append("")
     out.extend(flights(model, fmt))
     out.append("")
+    for srf in model.surfaces.values():
+        params = ", ".join(p.name for p in srf.parameters)
+        curve = (
+            f"y = {fmt(srf.Y)}"
+            if srf.graph
+            else f"(x, y) = ({fmt(srf.X)}, {fmt(srf.Y)}), {srf.s} in {list(srf.domain or ())}"
+        )
+        out.append(f"surface {srf.name}:  {curve}")
+        out.append(
+            f"    foot_{srf.name}(x, y{', ' + params if params else ''}): the parameter {srf.s} of the point nearest to "
+            "the centre (x, y), where (c - r) . r' = 0; its derivatives by the implicit function theorem"
+        )
+        out.append(
+            f"    distance_{srf.name}(x, y{', ' + params if params else ''}): the signed distance (c - r) . n along the "
+            "unit normal n there; its gradient is n (the envelope theorem)"
+        )
+        out.append("")
     for g in model.guards:
         out.append(f"guard {g.name}:  h = {fmt(g.h)}   (impact when h reaches 0 from h < 0)")
         out.append("    dh/dq = [" + ", ".join(fmt(e) for e in g.dh) + "]")

@@ -116,8 +116,9 @@ def test_newton_law_is_named(capsys: pytest.CaptureFixture[str], tmp_path: Path)
     assert show(capsys, str(path), "--full") == show_cmd.show(load(str(path)), full=True)
 
 
-#: built-ins with long expressions (the compass gait's extended-law reset and accelerations)
-LONG_BUILTINS = {"compass_gait"}
+#: built-ins with long expressions (the compass gait's extended-law reset and accelerations, the true-geometry
+#: disk's reset at its foot point)
+LONG_BUILTINS = {"compass_gait", "disk_on_parabola"}
 
 
 @pytest.mark.parametrize("name", builtin_names())

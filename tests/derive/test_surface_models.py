@@ -252,3 +252,27 @@ def test_disk_on_parabola_period_two_orbit_and_its_multipliers() -> None:
         minus = fs.step(fs.step(z - e)[0])[0]
         fd[:, j] = (plus - minus) / (2 * eps)
     assert np.max(np.abs(fd - jac)) <= 1e-5 * max(1.0, np.max(np.abs(jac)))
+
+
+def test_guard_gradient_and_rolling_form_are_the_foot_point_geometry() -> None:
+    """dh/dq is minus the unit normal at the foot point and the rolling form is (t, R) with the unit
+    tangent there, against the foot point of the reference minimisation (finite differences of the
+    parabola for the tangent), on 50 random centres."""
+    import sympy as sp
+
+    model = _model("disk_on_parabola")
+    g = model.guard("surface")
+    args = [*model.coordinates, *model.parameters]
+    p = list(model.parameter_values)
+    grad = sp.lambdify(args, g.dh)
+    form = sp.lambdify(args, g.constraints)
+    _, curve, _, _ = CASES["disk_on_parabola"]
+    for x, y, _ in _centres("disk_on_parabola", 50, seed=21):
+        grid = np.linspace(x - 3, x + 3, 600_001)
+        cx, cy = curve(grid)
+        s = float(grid[int(np.argmin((cx - x) ** 2 + (cy - y) ** 2))])
+        tangent = np.array([1.0, 2.0 * s]) / math.hypot(1.0, 2.0 * s)
+        normal = np.array([-tangent[1], tangent[0]])
+        q = [x, y, 0.0]
+        np.testing.assert_allclose(np.asarray(grad(*q, *p), dtype=float).reshape(-1), [*-normal, 0.0], atol=1e-4)
+        np.testing.assert_allclose(np.asarray(form(*q, *p), dtype=float).reshape(-1), [*tangent, 0.1], atol=1e-4)

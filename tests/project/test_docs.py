@@ -434,10 +434,13 @@ def test_stability_numbers_come_from_the_report() -> None:
     section = page("stability.md")
     pairs = [
         ("settles after 2,654 bounces", "paper1.fig5.stable_limit_cycle", "after 2654 bounces"),
+        ("settles\n  after 839 bounces", "paper1.fig5.stable_limit_cycle", "after 839 bounces"),
         ("x = ±0.570088", "paper1.fig5.stable_limit_cycle", "x = 0.570088, -0.570088"),
+        ("x = ±0.541376", "paper1.fig5.stable_limit_cycle", "x = 0.541376, -0.541376"),
         ("moduli 0, 0.988658, 0.988658, 1", "paper1.fig5.stable_limit_cycle", "0.000000, 0.988658, 0.988658, 1.000000"),
+        ("of modulus 0.966002", "paper1.fig5.stable_limit_cycle", "on the energy level 0.000000, 0.966002, 0.966002"),
         ("quotient multiplier 1.000000000000", "paper1.fig5.stable_limit_cycle", "quotient multiplier 1.000000000000"),
-        ("energy constant to 2e-13", "paper1.fig5.stable_limit_cycle", "constant to 2.2e-13"),
+        ("constant to 2e-13", "paper1.fig5.stable_limit_cycle", "constant to 2.2e-13"),
         ("a family of dimension 2 (1 within the energy level)", "paper2.sec3.period_two_family", "dimension 2 (1 on"),
         ("≈ 0.168040", "paper2.eq15.stabilizing_epsilon", "(0.000000, 0.168040)"),
         ("0 < ε < 0.220393", "paper2.eq15.stabilizing_epsilon", "eps in (0.000000, 0.220393)"),

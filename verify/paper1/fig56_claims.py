@@ -139,14 +139,29 @@ def spin_direction() -> Claim:
             "so its spins are w and -w"
         )
 
+    def cells(triples: list[tuple[float, float, float]]) -> str:
+        return "; ".join(f"(kappa, R, I/mR^2) = ({k:g}, {r:g}, {i:g})" for k, r, i in triples)
+
+    def window(g: str) -> str:
+        s = summary[g]
+        if not s["window_opposite"]:
+            return f"no run of {g} shows it even over impacts {ss.WINDOW[0]}-{ss.WINDOW[1]}"
+        return (
+            f"over impacts {ss.WINDOW[0]}-{ss.WINDOW[1]} (what a plot of impactgen simulate's default 100 impacts "
+            f"shows) {s['window_opposite']} runs of {g} have a one-signed spin opposite to the first, at "
+            f"{cells(s['window_where'])}; {s['window_then_steady']} of them keep a steady spin of that sign"
+        )
+
     def where(g: str) -> str:
         s = summary[g]
         if not s["opposite"]:
-            return f"{g}: none of {s['completed']} completed runs ({s['steady']} end in a steady spin at all)"
-        cells = "; ".join(f"(kappa, R, I/mR^2) = ({k}, {r}, {i})" for k, r, i in s["where"])
+            return (
+                f"{g}: none of {s['completed']} completed runs ({s['steady']} end in a steady spin at all, each of "
+                f"the first spin's sign); {window(g)}"
+            )
         return (
             f"{g}: {s['opposite']} of {s['completed']} completed runs ({s['as_printed']} as printed, first clockwise; "
-            f"{s['default_disk']} with the default disk), at {cells}"
+            f"{s['default_disk']} with the default disk), at {cells(s['where'])}; {window(g)}"
         )
 
     search_text = (
@@ -166,8 +181,8 @@ def spin_direction() -> Claim:
         conclusion = (
             "no run of the search ends in a steady spin opposite to its first spin, in either geometry: "
             + "; ".join(where(g) for g in ("true", "vertical"))
-            + ". The steady-state half fails across the searched range; a slowly decaying, sign-changing spin can "
-            "look one-signed over a finite window of a plot, which may be what the figure shows"
+            + ". The steady-state half fails across the searched range, in both geometries: a spin that is "
+            "one-signed over a finite window of a plot dies out or turns later, which may be what the figure shows"
         )
     return Claim(
         "paper1.fig6.spin_direction",

@@ -43,6 +43,9 @@ BOUNCES = 1000
 TAIL = 200
 #: A steady spin stays above this modulus (rad/s) over the tail.
 SPIN_FLOOR = 1e-6
+#: The impacts of a short run's window (a spin one-signed there, opposite to the first, is what a
+#: plot of the first 100 impacts shows as "steady").
+WINDOW = (51, 100)
 GEOMETRY_NAMES = ("true", "vertical")
 HEADER = (
     "geometry",
@@ -58,6 +61,7 @@ HEADER = (
     "tail_positive",
     "steady",
     "opposite",
+    "window_opposite",
 )
 
 
@@ -103,11 +107,16 @@ def run_point(p: Mapping[str, Any], bounces: int = BOUNCES, tail: int = TAIL) ->
             "tail_positive": None,
             "steady": 0,
             "opposite": 0,
+            "window_opposite": 0,
         }
     t = np.abs(w[-tail:])
     steady = bool(np.all(t > SPIN_FLOOR) and (np.all(w[-tail:] > 0) or np.all(w[-tail:] < 0)))
     first = float(w[0])
     opposite = steady and first * float(w[-1]) < 0
+    # what a short run shows (impactgen simulate's default is 100 impacts): impacts 51-100 of one
+    # sign, above the floor, opposite to the first
+    win = w[WINDOW[0] : WINDOW[1] + 1]
+    window = bool(np.all(np.abs(win) > SPIN_FLOOR) and (np.all(win > 0) or np.all(win < 0)) and first * win[0] < 0)
     return {
         **row,
         "completed": 1,
@@ -117,6 +126,7 @@ def run_point(p: Mapping[str, Any], bounces: int = BOUNCES, tail: int = TAIL) ->
         "tail_positive": float(np.mean(w[-tail:] > 0)),
         "steady": int(steady),
         "opposite": int(opposite),
+        "window_opposite": int(window),
     }
 
 
@@ -135,6 +145,7 @@ def summary(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         steady = [r for r in done if int(r["steady"])]
         opp = [r for r in done if int(r["opposite"])]
         printed = [r for r in opp if float(r["first"]) < 0]
+        window = [r for r in done if int(r["window_opposite"])]
         default_disk = [r for r in opp if float(r["R"]) == 0.1 and float(r["I_ratio"]) == 0.5]
         tails = [float(r["tail_max"]) for r in done if r["tail_max"] is not None]
         out[g] = {
@@ -145,6 +156,9 @@ def summary(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             "as_printed": len(printed),
             "default_disk": len(default_disk),
             "where": sorted({(float(r["kappa"]), float(r["R"]), float(r["I_ratio"])) for r in opp}),
+            "window_opposite": len(window),
+            "window_where": sorted({(float(r["kappa"]), float(r["R"]), float(r["I_ratio"])) for r in window}),
+            "window_then_steady": len([r for r in window if int(r["steady"])]),
             "tail_max_median": float(np.median(tails)) if tails else None,
         }
     return out
@@ -155,8 +169,9 @@ def summary(rows: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
 BASIN_X0 = tuple(round(float(x), 4) for x in np.linspace(-0.9, 0.9, 19))
 BASIN_Y0 = 1.0
 BASIN_BOUNCES = 3000
-#: A run has settled on the Fig. 5 orbit when its last state is this close to an orbit point.
-BASIN_TOL = 1e-6
+#: A run has settled on the Fig. 5 orbit when its last state is this close to an orbit point (the
+#: vertical geometry's orbit contracts by 0.9887 per two bounces: 3,000 bounces bring 1e-1 to ~1e-9).
+BASIN_TOL = 1e-4
 
 
 def basin_rows(geometry: str) -> list[dict[str, Any]]:

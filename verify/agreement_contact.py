@@ -182,14 +182,17 @@ def check_contact_force(
         c = lib.call(spec.name, *args)
         got = np.concatenate([c.outputs[o.name] for o in spec.outputs]) if c.status == 0 else np.full(want.size, np.nan)
         e_c = max(e_c, rel_error(got, want))
-        e_ca = max(e_ca, rel_error(casadi_call(cas[spec.name], args), want))
+        if spec.name in cas:
+            e_ca = max(e_ca, rel_error(casadi_call(cas[spec.name], args), want))
+    # (the contact force at a foot point on a curved surface has no CasADi twin: codegen.casadi_specs)
+    ca = {f"casadi vs {KKT}": e_ca} if spec.name in cas else {}
     return Agreement(
         model.name,
         spec.name,
-        ["c", "casadi", KKT],
+        ["c", *(["casadi"] if ca else []), KKT],
         len(states),
-        {f"c vs {KKT}": e_c, f"casadi vs {KKT}": e_ca},
-        {f"c vs {KKT}": TOL, f"casadi vs {KKT}": TOL},
+        {f"c vs {KKT}": e_c, **ca},
+        {f"c vs {KKT}": TOL, **dict.fromkeys(ca, TOL)},
     )
 
 

@@ -1239,8 +1239,9 @@ int disk_on_parabola_surface_h(const double *q, const double *u, const double *p
     (void)u;
     const double a0 = impactgen_foot_parabola(q[0], q[1], p[4]);
     const double a1 = ((a0)*(a0));
+    const double a2 = (1.0/sqrt(4.0*a1*((p[4])*(p[4])) + 1.0));
 
-    r_[0] = p[1] - (-2.0*a0*p[4]*(-a0 + q[0]) - a1*p[4] + q[1])/sqrt(4.0*a1*((p[4])*(p[4])) + 1.0);
+    r_[0] = p[1] + 2.0*a0*a2*p[4]*(-a0 + q[0]) - a2*(-a1*p[4] + q[1]);
 
     /* every input element and every output finite, in one test */
     if ((((q[0]*0.0 + q[1]*0.0) + (q[2]*0.0 + p[0]*0.0)) + ((p[1]*0.0 + p[2]*0.0) + (p[3]*0.0 + p[4]*0.0))) + (r_[0]*0.0) != 0.0) {
@@ -1307,7 +1308,7 @@ int disk_on_parabola_surface_reset(const double *q, const double *qd_minus, cons
     const double a10 = p[2]*a9;
     const double a11 = a10*a2*a8;
     const double a12 = a2*(-a6 - sqrt(a10*((a7)*(a7)) + ((a6)*(a6))));
-    if (!(-fabs(p[1] - a2*(-a1*p[4] - a3*(-a0 + q[0]) + q[1])) + 9.313225746154785e-10*impactgen_max_(impactgen_max_(fabs(q[2]), fabs(q[0])), fabs(q[1])) + 9.313225746154785e-10 > 0.0)) {
+    if (!(-fabs(p[1] + a2*a3*(-a0 + q[0]) - a2*(-a1*p[4] + q[1])) + 9.313225746154785e-10*impactgen_max_(impactgen_max_(fabs(q[2]), fabs(q[0])), fabs(q[1])) + 9.313225746154785e-10 > 0.0)) {
         return IMPACTGEN_DOMAIN;
     }
     if (!(a6 > 0.0)) {
@@ -1397,7 +1398,8 @@ static void disk_on_parabola_flight_guards_(const double *z, const double *u, co
     {
         const double g0 = impactgen_foot_parabola(z[0], z[1], p[4]);
         const double g1 = ((g0)*(g0));
-        h[0] = p[1] - (-2.0*g0*p[4]*(-g0 + z[0]) - g1*p[4] + z[1])/sqrt(4.0*g1*((p[4])*(p[4])) + 1.0);
+        const double g2 = (1.0/sqrt(4.0*g1*((p[4])*(p[4])) + 1.0));
+        h[0] = p[1] + 2.0*g0*g2*p[4]*(-g0 + z[0]) - g2*(-g1*p[4] + z[1]);
     }
 }
 
@@ -1561,7 +1563,7 @@ static int disk_on_parabola_flight_reset_(int g, const double *z, const double *
         const double r10 = p[2]*r9;
         const double r11 = r10*r2*r8;
         const double r12 = r2*(-r6 - sqrt(r10*((r7)*(r7)) + ((r6)*(r6))));
-        if (!(-fabs(p[1] - r2*(-p[4]*r1 - r3*(-r0 + z[0]) + z[1])) + 9.313225746154785e-10*impactgen_max_(impactgen_max_(fabs(z[2]), fabs(z[0])), fabs(z[1])) + 9.313225746154785e-10 > 0.0)) {
+        if (!(-fabs(p[1] + r2*r3*(-r0 + z[0]) - r2*(-p[4]*r1 + z[1])) + 9.313225746154785e-10*impactgen_max_(impactgen_max_(fabs(z[2]), fabs(z[0])), fabs(z[1])) + 9.313225746154785e-10 > 0.0)) {
             return IMPACTGEN_DOMAIN;
         }
         if (!(r6 > 0.0)) {
@@ -1881,14 +1883,13 @@ int disk_on_parabola_surface_contact_force(const double *q, const double *qd, co
     const double a2 = 4.0*((p[4])*(p[4]));
     const double a3 = a1*a2 + 1.0;
     const double a4 = (1.0/sqrt(a3));
-    const double a5 = 2.0*p[4];
-    const double a6 = a4*a5;
-    const double a7 = a0*a6;
-    const double a8 = a1*p[4] - q[1];
-    const double a9 = (1.0/((-a3 - 2.0*a8*p[4])));
-    const double a10 = a9/((a3)*sqrt(a3));
-    const double a11 = 8.0*a1*a10*((p[4])*(p[4])*(p[4]));
-    const double a12 = 16.0*((a0)*(a0)*(a0))*a10*((p[4])*(p[4])*(p[4])*(p[4])) - a0*a2*a4*a9;
+    const double a5 = 2.0*a4*p[4];
+    const double a6 = a0*a5;
+    const double a7 = -a1*p[4] + q[1];
+    const double a8 = (1.0/((-a3 + 2.0*a7*p[4])));
+    const double a9 = a8/((a3)*sqrt(a3));
+    const double a10 = 8.0*a1*a9*((p[4])*(p[4])*(p[4]));
+    const double a11 = 16.0*((a0)*(a0)*(a0))*a9*((p[4])*(p[4])*(p[4])*(p[4])) - a0*a2*a4*a8;
 
     double sm0_[9];
     double sx0_[6];
@@ -1904,7 +1905,7 @@ int disk_on_parabola_surface_contact_force(const double *q, const double *qd, co
     sx0_[0] = 0.0;
     sx0_[1] = -p[3]*p[0];
     sx0_[2] = 0.0;
-    sx0_[3] = a7;
+    sx0_[3] = a6;
     sx0_[4] = -a4;
     sx0_[5] = 0.0;
     if (!impactgen_cholesky_factor(3, sm0_)) {
@@ -1913,13 +1914,13 @@ int disk_on_parabola_surface_contact_force(const double *q, const double *qd, co
     for (int c_ = 0; c_ < 2; ++c_) {
         impactgen_cholesky_subst(3, sm0_, sx0_ + c_ * 3);
     }
-    const double a13 = (-a4*sx0_[1] + a7*sx0_[0] + qd[0]*(a12*qd[1] + qd[0]*(a11 - a6*a9)) + qd[1]*(-a11*qd[1] + a12*qd[0]))/(-a4*sx0_[4] + a7*sx0_[3]);
-    r_[0] = a13;
-    r_[1] = -a13*sx0_[3] + sx0_[0];
-    r_[2] = -a13*sx0_[4] + sx0_[1];
-    r_[3] = -a13*sx0_[5] + sx0_[2];
-    r_[4] = p[1] - a4*(-a0*a5*(-a0 + q[0]) - a8);
-    r_[5] = -a4*qd[1] + a7*qd[0];
+    const double a12 = (-a4*sx0_[1] + a6*sx0_[0] + qd[0]*(a11*qd[1] + qd[0]*(a10 - a5*a8)) + qd[1]*(-a10*qd[1] + a11*qd[0]))/(-a4*sx0_[4] + a6*sx0_[3]);
+    r_[0] = a12;
+    r_[1] = -a12*sx0_[3] + sx0_[0];
+    r_[2] = -a12*sx0_[4] + sx0_[1];
+    r_[3] = -a12*sx0_[5] + sx0_[2];
+    r_[4] = p[1] - a4*a7 + a6*(-a0 + q[0]);
+    r_[5] = -a4*qd[1] + a6*qd[0];
 
     /* every input element and every output finite, in one test */
     if (((((q[0]*0.0 + q[1]*0.0) + (q[2]*0.0 + qd[0]*0.0)) + ((qd[1]*0.0 + qd[2]*0.0) + (p[0]*0.0 + p[1]*0.0))) + ((p[2]*0.0 + p[3]*0.0) + p[4]*0.0)) + (((r_[0]*0.0 + r_[1]*0.0) + (r_[2]*0.0 + r_[3]*0.0)) + (r_[4]*0.0 + r_[5]*0.0)) != 0.0) {

@@ -188,6 +188,16 @@ PLANS: dict[str, Plan] = {
         why="issue 16 §1: quadratic drag; the bounces decay towards rest on the floor (y_dot -> 0), "
         "a degenerate fixed point with multipliers 1, so no stability run",
     ),
+    "disk_on_sine_floor": Plan(
+        stability=("--release=0.3,0.5,0", "--bounces", "300"),
+        stdout={"stability": ("full-state section", "periodic orbit: period 2", "exponentially stable")},
+        why="issue 32: contact by geometry on a graph; rolling at the foot point",
+    ),
+    "ball_in_elliptic_bowl": Plan(
+        stability=("--release=0,0.2", "--bounces", "50"),
+        stdout={"stability": ("periodic orbit: period 1", "a multiplier on the unit circle")},
+        why="issue 32: contact by geometry on a parametric curve; the vertical bounce is elliptic (neutral)",
+    ),
 }
 
 

@@ -81,6 +81,9 @@ def pytest_unconfigure(config: object) -> None:
 #: ``make test`` runs them; ``make test-fast`` does not.  An entry that matches no collected test of
 #: its test function fails the collection, so that the table stays true.
 SLOW_CASES: tuple[tuple[str, float], ...] = (
+    ("tests/verify/test_fig56.py::test_coarse_search_through_cli", 12.0),
+    ("tests/verify/test_fig56.py::test_basin_rows_are_recorded_for_both_geometries", 6.2),
+    ("tests/derive/test_surface_models.py::test_generated_foot_point_against_a_distance_minimisation", 6.6),
     ("tests/runtime/test_rk_impact.py::test_impact_map_and_jacobians_against_scipy_finite_differences[chain5_wall]", 12.1),
     ("tests/runtime/test_rk_flight.py::test_flight_agrees_with_scipy_events[chain5_wall]", 10.8),
     ("tests/verify/test_agreement_numerical.py::test_a_perturbed_c_flight_and_casadi_flow_fail_their_rows", 10.1),

@@ -97,7 +97,7 @@ def _centres(name: str, count: int, seed: int) -> list[tuple[float, float, float
     """Random centres (x, y) with their signed offset above the curve, in the case's box."""
     _, curve, interval, ((x0, x1), (d0, d1)) = CASES[name]
     rng = np.random.default_rng(seed)
-    out = []
+    out: list[tuple[float, float, float]] = []
     while len(out) < count:
         if interval is None:
             x = rng.uniform(x0, x1)

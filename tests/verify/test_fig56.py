@@ -5,7 +5,8 @@ vertical-offset disk's overlap against a dense sampling of the parabola."""
 from __future__ import annotations
 
 import itertools
-import math
+import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,7 +28,8 @@ def test_the_committed_search_covers_the_whole_product() -> None:
     # the default disk (R = 0.1, I/(m R^2) = 1/2) at every curvature, in both geometries
     for g, k in itertools.product(ss.GEOMETRY_NAMES, ss.KAPPAS):
         assert (g, k, 0.1, 0.5, 0.3, 0.3) in got
-    assert meta["search"]["bounces"] == ss.BOUNCES and meta["summary"] == ss.summary(rows)
+    assert meta["search"]["bounces"] == ss.BOUNCES
+    assert meta["summary"] == json.loads(json.dumps(ss.summary(rows)))  # (tuples are lists in JSON)
     assert sum(r["completed"] for r in rows) >= 0.9 * len(rows)
 
 
@@ -76,5 +78,41 @@ def test_vertical_overlap_against_a_dense_sampling() -> None:
         y = x * x + 0.1
         sampled = 0.1 - float(np.min(np.hypot(s - x, s * s - y)))
         assert vertical_overlap(x) == pytest.approx(sampled, abs=1e-8)
-    m = 0.1
-    assert vertical_overlap(0.05) == pytest.approx(0.1 * (1 - 1 / math.sqrt(1 + m * m)), rel=0.05)
+    assert vertical_overlap(0.0) == pytest.approx(0.0, abs=1e-15)  # the vertex: the foot point is below the centre
+
+
+def test_coarse_search_through_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """impactgen reproduce paper1-fig6 --coarse: the default disk at kappa = 1, both geometries, 12
+    releases each; its rows are the committed table's rows at those points."""
+    from impactgen.cli import main
+    from verify.reproduce import read_fig6_csv
+
+    assert (
+        main(
+            [
+                "reproduce",
+                "paper1-fig6",
+                "--coarse",
+                "--out",
+                str(tmp_path),
+                "--work",
+                str(tmp_path / "w"),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    assert "paper1-fig6: 24 runs" in capsys.readouterr().out
+    fresh = read_fig6_csv((tmp_path / "reproductions" / "paper1_fig6_spin.csv").read_bytes())
+    _, committed = search()
+    key = ("geometry", "kappa", "R", "I_ratio", "x0", "h0")
+    table = {tuple(r[k] for k in key): r for r in committed}
+    assert len(fresh) == 24
+    for r in fresh:
+        old = table[tuple(r[k] for k in key)]
+        assert (r["completed"], r["steady"], r["opposite"], r["window_opposite"]) == (
+            old["completed"],
+            old["steady"],
+            old["opposite"],
+            old["window_opposite"],
+        )

@@ -51,7 +51,9 @@ def stable_limit_cycle() -> Claim:
 
     meta, _ = search()
     basin = meta["basin"]["rows"]
-    parts, stable, record = [], {}, {}
+    parts: list[str] = []
+    stable: dict[str, bool] = {}
+    record: dict[str, dict[str, Any]] = {}
     for g in ("true", "vertical"):
         lc = analyse(geometry=g)
         orbit = lc.orbit
@@ -87,6 +89,8 @@ def stable_limit_cycle() -> Claim:
         }
     lc_v = analyse(geometry="vertical")
     overlap = vertical_overlap(lc_v.impact_x[0]) / 0.1
+    slopes = (0.1, 0.25, 0.5, 1.0, 1.5)
+    by_slope = ", ".join(f"{vertical_overlap(m / 2) / 0.1:.3f} R at slope {m:g}" for m in slopes)
     ok = all(stable.values()) and all(r["basin"][1] > 0 for r in record.values())
     return Claim(
         "paper1.fig5.stable_limit_cycle",
@@ -97,8 +101,8 @@ def stable_limit_cycle() -> Claim:
         "the paper gives no parabola model and no parameters; judged at the built-in parameters (m, R, I, g, kappa) "
         "= (1, 0.1, 0.005, 9.81, 1) in both contact geometries, theta cyclic and dropped, the uncontrolled map "
         "compiled. " + ". ".join(parts) + f". The vertical offset is an approximation: at its own orbit "
-        f"(slope {2 * lc_v.impact_x[0]:.3f}) the approximate disk overlaps the parabola by {overlap:.3f} R, and the "
-        "true geometry moves the impacts inwards and contracts faster. Holds in both: an exponentially stable "
+        f"(slope {2 * lc_v.impact_x[0]:.3f}) the approximate disk overlaps the parabola by {overlap:.3f} R (R minus "
+        f"the centre's true distance; {by_slope}), and the true geometry moves the impacts inwards and contracts faster. Holds in both: an exponentially stable "
         "period-2 orbit on each energy level",
         f"period 2; true: impact_x = {record['true']['impact_x']}; vertical: impact_x = {record['vertical']['impact_x']}",
         judged={

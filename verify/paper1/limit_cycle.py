@@ -83,8 +83,11 @@ def disk_map(geometry: str = "true", parameters: tuple[float, ...] | None = None
     if geometry == "vertical":
         rp = poincare_step(model, parameters=p)
 
+        value = rp.value
+        assert value is not None  # (ReducedPoincare fills it in)
+
         def value_v(x: np.ndarray) -> np.ndarray:
-            return rp.value(x)
+            return value(x)
 
         return DiskMap(
             geometry,

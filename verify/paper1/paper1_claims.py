@@ -8,7 +8,9 @@ the independent raw-impulse solve of :mod:`verify.reference`.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import cache
+from pathlib import Path
 
 import numpy as np
 import sympy as sp
@@ -19,7 +21,7 @@ from derive.expr import real_symbol
 from derive.impact import ResetLaw, derive_reset
 from derive.model import ImpactModel
 from verify.agreement_core import bound
-from verify.claims import Claim
+from verify.claims import Check, Claim, Criterion, Direction
 from verify.reference import RawModel, sample_impacts, solve_impulse
 
 S = real_symbol
@@ -320,74 +322,157 @@ def rolling_sign() -> Claim:
     )
 
 
-def _table_reset_jump(coeffs: tuple[sp.Expr, sp.Expr, sp.Expr, sp.Expr]) -> tuple[sp.Expr, bool]:
-    """A disk-like body (x, y, z, theta), mass matrix diag(m, m, m, I), on the table y = 0 with one rolling-type
-    constraint a_x dx + a_z dz + a_theta dtheta on the table (coefficients ``coeffs[:3]`` may depend on theta)
-    and the slick normal impulse: (J+ - J-, whether the distribution ker(eta) is invariant under theta-shifts).
+#: Remark 1's test models (verify/models/): with the built-in bouncing_disk, the four
+#: combinations of "D invariant under the rotation" and "eta(xi_Q) = 0" (see :func:`remark1_cause`).
+REMARK1_MODELS = ("remark1_slanted_rolling", "remark1_slider", "remark1_sticky")
+MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
 
-    The impulse equations of paper 1 eq. (9) with u_dot = 0: M (v+ - v-) = eps dh + lam eta_g; dh = dy is
-    M-orthogonal to eta_g (no dy component), so lam = -eta_g(v-) / (eta_g M^-1 eta_g^T) and J+ - J- =
-    lam eta_g(d/dtheta)."""
-    ax, az, at, _ = coeffs
-    m, inertia = sp.Symbol("m", positive=True), sp.Symbol("I", positive=True)
-    xd, zd, td = sp.symbols("x_dot z_dot theta_dot", real=True)
-    eta = sp.Matrix([ax, 0, az, at])
-    minv = sp.diag(1 / m, 1 / m, 1 / m, 1 / inertia)
-    v = sp.Matrix([xd, 0, zd, td])
-    lam = -(eta.T * v)[0] / (eta.T * minv * eta)[0]
-    jump = sp.simplify(lam * at)  # J = I theta_dot; I (theta_dot+ - theta_dot-) = lam * eta_theta
-    th = sp.Symbol("theta", real=True)
-    ratios = [sp.simplify(c / next(d for d in (ax, az, at) if d != 0)) for c in (ax, az, at)]
-    invariant = all(sp.diff(q, th) == 0 for q in ratios)
-    return jump, invariant
+
+def _lie_derivative(form: sp.Matrix, xi: sp.Matrix, q: list[sp.Symbol]) -> sp.Matrix:
+    """(L_xi eta)_j = xi^i d_i eta_j + eta_i d_j xi^i for a 1-form eta (a row) and a vector field xi on Q."""
+    n = len(q)
+    return sp.Matrix(
+        [[sum(xi[i] * sp.diff(form[j], q[i]) + form[i] * sp.diff(xi[i], q[j]) for i in range(n)) for j in range(n)]]
+    )
+
+
+@dataclass(frozen=True)
+class Remark1Case:
+    """One model of Remark 1's test: whether D = ker(eta) is invariant under the group action, the form on
+    the generator eta(xi_Q), the jump of J at the constrained impact (9) and its predicted form."""
+
+    model: str
+    constraint: str
+    invariant: bool
+    eta_xi: sp.Expr
+    jump: sp.Expr
+    identity: bool  # J+ - J- = lam . eta_g(xi_Q) and C_g xi_Q = eta(xi_Q), symbolically
+    guard_invariant: bool  # dh(xi_Q) = 0
+
+    @property
+    def preserved(self) -> bool:
+        return self.jump == 0
+
+    def describe(self) -> str:
+        return (
+            f"{self.model} (constraint {self.constraint}; D {'invariant' if self.invariant else 'not invariant'}, "
+            f"eta(xi_Q) = {self.eta_xi}): J+ - J- = {self.jump}"
+        )
+
+
+def remark1_case(model: ImpactModel) -> Remark1Case:
+    """Remark 1's quantities for ``model`` (one guard with constraint forms, one symmetry), from impactgen's
+    own derivation: the constrained law (9) of :func:`derive.impact.derive_reset`, the declared generator and
+    momentum map.  D is invariant under the flow of xi_Q iff L_xi eta vanishes on D for each form, i.e. the
+    rows of L_xi C lie in the span of C: rank [C; L_xi C] = rank C."""
+    (sym,) = model.symmetries
+    (g,) = model.guards
+    law = derive_reset(model, g.name)
+    q = list(model.coordinates)
+    xi = sp.Matrix(sym.generator)
+    c = sp.Matrix(g.constraints)
+    lie = sp.Matrix.vstack(*[_lie_derivative(c.row(i), xi, q) for i in range(c.rows)])
+    invariant = sp.Matrix.vstack(c, lie).rank(simplify=True) == c.rank(simplify=True)
+    sub = dict(zip(model.velocities, law.qd_plus, strict=True))
+    jump = sp.simplify(sym.momentum_map.xreplace(sub) - sym.momentum_map)
+    eta_xi = sp.simplify((c * xi)[0, 0]) if c.rows == 1 else sp.simplify(c * xi)
+    predicted = (law.lam.T * law.lifted_constraints * xi)[0, 0]
+    lifted_same = all(sp.simplify(e) == 0 for e in law.lifted_constraints * xi - c * xi)  # C_g xi_Q = eta(xi_Q)
+    constraint = " + ".join(
+        f"({sp.sstr(c[0, j])}) d{q[j]}" if c[0, j].is_Add else f"{sp.sstr(c[0, j])} d{q[j]}".replace("1 d", "d")
+        for j in range(len(q))
+        if c[0, j] != 0
+    )
+    return Remark1Case(
+        model=model.name,
+        constraint=constraint,
+        invariant=bool(invariant),
+        eta_xi=eta_xi,
+        jump=jump,
+        identity=lifted_same and sp.simplify(jump - predicted) == 0,
+        guard_invariant=sp.simplify((sp.Matrix(g.dh) * xi)[0, 0]) == 0,
+    )
+
+
+def remark1_cases() -> list[Remark1Case]:
+    """The built-in disk and the three models of :data:`REMARK1_MODELS`."""
+    models = [disk(), *(derive.load(MODELS_DIR / f"{name}.toml") for name in REMARK1_MODELS)]
+    return [remark1_case(m) for m in models]
 
 
 def remark1_cause() -> Claim:
-    model = disk()
-    (rot,) = model.symmetries
-    law = disk_law()
-    invariant = all(sp.diff(c, S("theta")) == 0 for c in model.guards[0].constraints)
-    sub = dict(zip(model.velocities, law.qd_plus, strict=True))
-    jump = sp.simplify(rot.momentum_map.xreplace(sub) - rot.momentum_map)
-    predicted = (law.lam.T * law.lifted_constraints * rot.generator)[0, 0]
-    converse_fails = invariant and jump != 0 and sp.simplify(jump - predicted) == 0
-    th, r = sp.Symbol("theta", real=True), sp.Symbol("R", positive=True)
-    # As stated: a D that is not invariant, J jumps (the guarantee reading holds).
-    jump_a, inv_a = _table_reset_jump((2 + sp.cos(th), sp.Integer(0), r, sp.Integer(0)))
-    # Strict reading: every non-invariant D breaks J; counterexample with eta(xi_Q) = 0.
-    jump_b, inv_b = _table_reset_jump((sp.Integer(1), 2 + sp.cos(th), sp.Integer(0), sp.Integer(0)))
-    stated_holds = not inv_a and jump_a != 0
-    strict_fails = not inv_b and jump_b == 0
-    verdict = "confirmed-symbolic" if stated_holds else "refuted"
+    cases = {c.model: c for c in remark1_cases()}
+    own, slanted, slider, sticky = (cases[n] for n in ("bouncing_disk", *REMARK1_MODELS))
+    # X = D not invariant, Y = J not preserved.
+    x_without_y = (not slider.invariant) and slider.preserved
+    y_without_x = own.invariant and not own.preserved
+    # The deciding criterion: J preserved iff eta(xi_Q) = 0, with the identity J+ - J- = lam . eta_g(xi_Q)
+    # on every model (all four combinations of invariance and eta(xi_Q)).
+    decides = all(c.identity and c.guard_invariant and (c.preserved == (c.eta_xi == 0)) for c in cases.values()) and {
+        (c.invariant, c.eta_xi == 0) for c in cases.values()
+    } == {(True, True), (True, False), (False, True), (False, False)}
+    deciding = (
+        "J is preserved at every impact iff the constraint forms vanish on the generator, eta_g(xi_Q) = 0 "
+        "(xi_Q in D), whether D is invariant or not"
+    )
+    proof = (
+        "for a G-invariant Lagrangian and guard (dh(xi_Q) = 0, checked on every model) J = xi_Q^T M q_dot, and "
+        "the impulse equations of (9), M (q_dot+ - q_dot-) = eps dh^T + C_g^T lam, give J+ - J- = eps dh(xi_Q) + "
+        "lam . C_g xi_Q = lam . eta_g(xi_Q) (C_g xi_Q = eta_g(xi_Q) since dh(xi_Q) = 0); lam = -G^-1 C_g q_dot- with "
+        "G = C_g M^-1 C_g^T invertible, so as q_dot- varies lam covers R^k and J+ - J- vanishes for every "
+        "pre-impact state iff eta_g(xi_Q) = 0. The identity J+ - J- = lam . eta_g(xi_Q) holds symbolically on "
+        "the derived law of each model"
+    )
+    verdict = (
+        "corrected"
+        if decides and (x_without_y or y_without_x)
+        else ("refuted" if not decides else "confirmed-symbolic")
+    )
+    listing = "; ".join(c.describe() for c in cases.values())
     return Claim(
         "paper1.remark1.symmetry_breaking",
         "paper1",
         "Remark 1",
-        "if the constraint distribution D is not invariant under the group action, the momentum map is no longer preserved",
+        "if the constraint distribution D is not invariant under the group action, the momentum map is no longer "
+        "preserved, i.e. (7) is no longer true (the invariance of D is what decides whether the constrained "
+        "impact law (9) breaks the symmetry)",
         verdict,
-        "reading: '(7) is no longer true' read as 'no longer guaranteed': invariance of D is what the proof of (7) "
-        "uses, and without it (7) can fail. Checked as stated (if D is not invariant then J can jump): the disk on "
-        "the table with the non-invariant constraint eta = (2 + cos theta) dx + R dtheta "
-        f"({'not invariant' if not inv_a else 'INVARIANT'} under theta-shifts) has J+ - J- = {jump_a} "
-        f"({'not 0: holds' if stated_holds else '0'}). The strict reading (every non-invariant D breaks J) fails: "
-        f"eta = dx + (2 + cos theta) dz for a body with a third translation z is not invariant, yet J+ - J- = {jump_b} "
-        f"({'counterexample' if strict_fails else 'not a counterexample'}), because eta(xi_Q) = 0. The converse (an "
-        f"invariant D preserves J) fails too{'' if converse_fails else ' (NOT reproduced)'}: the disk's own "
-        "distribution is invariant under theta-shifts (its coefficients do not depend on theta), yet J = I theta_dot "
-        "jumps. The mechanism: for a G-invariant guard J+ - J- = lam . eta_g(xi_Q), so J is preserved at every "
-        "impact iff eta_g(xi_Q) = 0; for the disk eta_g(xi_Q) = R, J+ - J- = "
-        f"{jump}. So the remark is true as stated, but non-invariance of D is neither necessary nor sufficient for "
-        "the symmetry breaking the paper uses",
+        "judged as a criterion (X = D not invariant under the group action, Y = J not preserved at impact), in "
+        "both directions, each with a model derived by impactgen (derive_reset, law (9); D = ker eta invariant "
+        "under the flow of xi_Q iff L_xi eta vanishes on D): "
+        f"{listing}. X without Y: {slider.model} has a non-invariant D and J preserved "
+        f"({'counterexample' if x_without_y else 'not a counterexample'}). Y without X: the paper's own disk "
+        f"(bouncing_disk, the rolling constraint of Example 1) has an invariant D and J jumps "
+        f"({'counterexample' if y_without_x else 'not a counterexample'}); so does {slanted.model} with a "
+        f"non-invariant D, and {sticky.model} with an invariant D preserves J. So invariance of D does not "
+        f"decide. Corrected criterion: {deciding}. Proof: {proof}"
+        + ("" if decides else " (NOT reproduced on every model)"),
         "J+ - J- = lam*eta_g(xi_Q)",
         judged={
-            "reading": "'no longer true' = 'no longer guaranteed' (holds: a non-invariant D with a jump of J); the "
-            "strict reading 'never preserved when D is not invariant' fails (eta = dx + (2 + cos theta) dz)",
-            "direction": "as stated (not invariant => (7) can fail): holds, example eta = (2 + cos theta) dx + R dtheta; "
-            "strictly (not invariant => J jumps always): counterexample eta = dx + (2 + cos theta) dz; converse "
-            "(invariant => preserved): fails, the built-in disk (invariant D, J+ - J- != 0)",
+            "reading": "Remark 1 read as the criterion it is used as (the rolling law breaks the symmetry because "
+            "D is not invariant); the weaker reading 'non-invariance of D can break (7)' is true "
+            f"({slanted.model}) but does not decide, since the paper's own invariant D breaks it too",
+            "direction": f"X without Y ({slider.model}: D not invariant, J preserved) and Y without X (bouncing_disk: "
+            "D invariant, J jumps): both counterexamples; the criterion eta_g(xi_Q) = 0 decides on all four models",
             "consistency": "paper1.eq7.momentum_preserved (elastic resets, no constraint) and paper1.fig1.spin_changes "
             "(the disk's jump) agree with the mechanism lam . eta_g(xi_Q)",
         },
+        kind="criterion",
+        criterion=Criterion(
+            condition="the constraint distribution D is not invariant under the group action",
+            consequence="the momentum map J is not preserved at the constrained impact (9)",
+            x_without_y=Direction(slider.model, x_without_y, slider.describe()),
+            y_without_x=Direction("bouncing_disk (the paper's disk)", y_without_x, own.describe()),
+            deciding=deciding,
+            proof=proof,
+        ),
+        checks=(
+            Check(
+                "models with J+ - J- = lam . eta_g(xi_Q) symbolically",
+                len(cases),
+                sum(c.identity for c in cases.values()),
+            ),
+        ),
     )
 
 

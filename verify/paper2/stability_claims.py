@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from functools import cache
 from typing import Any
 
@@ -10,7 +11,7 @@ import sympy as sp
 
 from derive.stability import check_region
 from derive.stability import stability_region as jury_region
-from verify.claims import Claim
+from verify.claims import Check, Claim, General, Parameter, Search
 from verify.paper2.pi_control import BASIN_GAINS, Orbit, basin, simulate
 from verify.paper2.wedge_control import PIControl
 
@@ -395,12 +396,74 @@ def _monotone(row: dict[float, float]) -> bool:
     return all(row[eps[i]] >= row[eps[i + 1]] - BASIN_TOL for i in range(len(eps) - 1))
 
 
+#: The gains of the basin at the paper's own operating point (the simulation's orbit), across the
+#: stabilising interval (0, 0.168) of map (14) there.
+OWN_EPS = (0.002, 0.005, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06, 0.08, 0.1, 0.12, 0.15, 0.16)
+#: The paper's initial condition (simulation section): V_r[0] = -|V_n[0]| = -3.25.
+PAPER_START = (3.25, -3.25)
+OWN_GRID = 60  # the grid of the energy level at the paper's orbit (n x n, the half-disc kept)
+OWN_DIRECTIONS, OWN_RADII = 48, np.linspace(0.0025, 0.5, 200)  # the largest disc about the orbit in the basin
+
+
+@cache
+def own_point_basin() -> dict[str, Any]:
+    """Law (15) at the paper's own operating point |V_n_bar| = sqrt(11), V_r_bar = -1.7 (E = 5.5), for each
+    eps of :data:`OWN_EPS`: the basin's fraction of the energy level on map (14) (an OWN_GRID x OWN_GRID grid),
+    the radius of the largest disc about the orbit inside it (OWN_DIRECTIONS rays, OWN_RADII; the first
+    radius that fails on any ray), and whether the paper's initial condition converges on map (14) and on the
+    exact billiard."""
+    from verify.paper2.energy_control import approximate, exact
+
+    e_f, vr_f = float(E_ORBIT), float(VR_ORBIT)
+    vnb = float(sp.sqrt(2 * E_ORBIT))
+    vn, vr = np.meshgrid(
+        np.linspace(0.05, np.sqrt(4 * e_f), OWN_GRID), np.linspace(-np.sqrt(4 * e_f), np.sqrt(4 * e_f), OWN_GRID)
+    )
+    mask = vn**2 + vr**2 <= 4 * e_f
+    ang, rad = np.meshgrid(np.linspace(0, 2 * np.pi, OWN_DIRECTIONS, endpoint=False), OWN_RADII, indexing="ij")
+    ray_vn, ray_vr = (vnb + rad * np.cos(ang)).ravel(), (vr_f + rad * np.sin(ang)).ravel()
+    rows = {}
+    for eps in OWN_EPS:
+        ok = approximate(ray_vn, ray_vr, e_f, eps, vr_f).reshape(ang.shape)
+        failing = ~ok.all(axis=0)
+        rows[eps] = {
+            "fraction": float(approximate(vn[mask], vr[mask], e_f, eps, vr_f).mean()),
+            "radius": float(OWN_RADII[np.argmax(failing)] if failing.any() else np.inf),
+            "start_map14": bool(approximate(np.array([PAPER_START[0]]), np.array([PAPER_START[1]]), e_f, eps, vr_f)[0]),
+            "start_exact": exact(*PAPER_START, e_f, eps, vr_f, pairs=20000),
+        }
+    return {"rows": rows, "points": int(mask.sum()), "rays": OWN_DIRECTIONS * len(OWN_RADII)}
+
+
+def _spans(values: list[float]) -> str:
+    return f"[{min(values)}, {max(values)}]" if values else "none"
+
+
 def low_gain_basin() -> Claim:
-    a = energy_analysis()
-    basin = a["basin"]
-    table = ", ".join(f"eps = {e}: {100 * f:.1f}%" for e, f in basin.items())
-    eps = sorted(basin)
-    monotone = all(basin[eps[i]] >= basin[eps[i + 1]] for i in range(len(eps) - 1))
+    own = own_point_basin()
+    rows = own["rows"]
+    iv = energy_analysis()["interval"]
+    interval = f"({float(iv.start):g}, {float(iv.end):.4f})"
+    eps = sorted(rows)
+    # "lowering eps enlarges the basin": from each gain to the next lower one, the basin does not shrink.
+    shrink_fraction = [
+        (hi, lo) for lo, hi in itertools.pairwise(eps) if rows[lo]["fraction"] < rows[hi]["fraction"] - BASIN_TOL
+    ]
+    shrink_radius = [(hi, lo) for lo, hi in itertools.pairwise(eps) if rows[lo]["radius"] < rows[hi]["radius"]]
+    start_map = [e for e in eps if rows[e]["start_map14"]]
+    start_exact = [e for e in eps if rows[e]["start_exact"] == "converges"]
+    peak = max(eps, key=lambda e: rows[e]["fraction"])
+    above = [e for e in eps if e >= peak]
+    monotone_above = all(
+        rows[lo]["fraction"] >= rows[hi]["fraction"] - BASIN_TOL for lo, hi in itertools.pairwise(above)
+    )
+    radius_shrinks = [hi for hi, _ in shrink_radius]
+    holds_own = not shrink_fraction and not shrink_radius
+    table = "; ".join(
+        f"eps = {e}: {100 * r['fraction']:.2f}%, radius {r['radius']:.4g}, start "
+        f"{'converges' if r['start_map14'] else 'does not converge'} on (14), {r['start_exact']} exact"
+        for e, r in rows.items()
+    )
     scan = basin_scan()
     informative = {vrb: row for vrb, row in scan.items() if max(row.values()) > BASIN_TOL}
     holds = [vrb for vrb, row in informative.items() if _monotone(row)]
@@ -413,81 +476,151 @@ def low_gain_basin() -> Claim:
         for vrb, row in scan.items()
     )
     medians = {e: float(np.median([scan[v][e] for v in informative])) for e in BASIN_EPS} if informative else {}
-    if not fails:
-        verdict = "confirmed-numeric"
-    elif not holds:
-        verdict = "refuted"
-    else:
-        verdict = "confirmed-numeric"  # holds for part of the plausible range only (stated)
-    scope = (
-        "holds for every scanned orbit"
-        if not fails
-        else ("holds for no scanned orbit" if not holds else f"holds for V_r_bar in {holds} only")
+    # The counterexample: from the peak to the largest lower gain whose basin is smaller and no longer holds
+    # the paper's start (or, failing that, the first lowering that shrinks it).
+    lost = [
+        e
+        for e in eps
+        if e < peak
+        and not rows[e]["start_map14"]
+        and rows[e]["fraction"] < rows[peak]["fraction"] - BASIN_TOL
+        and rows[e]["radius"] < rows[peak]["radius"]
+    ]
+    pairs = shrink_fraction or shrink_radius
+    lo_pair: tuple[float, float] | None = (peak, max(lost)) if lost else (pairs[0] if pairs else None)
+    counter = (
+        f"lowering eps from {lo_pair[0]} to {lo_pair[1]} shrinks the basin fraction from "
+        f"{100 * rows[lo_pair[0]]['fraction']:.2f}% to {100 * rows[lo_pair[1]]['fraction']:.2f}% and its disc radius "
+        f"from {rows[lo_pair[0]]['radius']:.4g} to {rows[lo_pair[1]]['radius']:.4g}"
+        + ("" if rows[lo_pair[1]]["start_map14"] else ", and the paper's start leaves the basin")
+        if lo_pair
+        else ""
     )
+    where_holds = (
+        f"at the paper's orbit the basin fraction does not shrink as eps is lowered from {max(eps)} to its peak at "
+        f"eps = {peak}{'' if monotone_above else ' (NOT monotone there)'} and shrinks below it, while the disc radius "
+        + (
+            f"shrinks at every lowering from {max(radius_shrinks)} down to {min(eps)}"
+            if radius_shrinks
+            else "does not shrink"
+        )
+        + f"; on the scanned orbits V_r_bar in {holds} (E = 5.5) the fraction does not shrink as eps is lowered over "
+        f"[{min(BASIN_EPS)}, {max(BASIN_EPS)}]"
+    )
+    verdict = "confirmed-numeric" if holds_own and not fails else "refuted"
+    evidence = (
+        "a general statement about law (15) (the paper gives no range of eps or orbit for it), judged first at the "
+        "paper's own operating point and initial condition (simulation section: |V_n_bar| = sqrt(11), V_r_bar = "
+        f"-1.7, E = 5.5, start V_r[0] = -|V_n[0]| = -3.25), on map (14) (the model the law is designed on, no "
+        f"saturation) across its stabilising interval {interval} (paper2.eq15.stabilizing_epsilon): basin fraction of a {OWN_GRID} x {OWN_GRID} grid of "
+        f"the energy level ({own['points']} points with V_n > 0, V_n^2 + V_r^2 <= 4E, 20000 steps), radius of the "
+        f"largest disc about the orbit inside the basin ({OWN_DIRECTIONS} rays x {len(OWN_RADII)} radii in "
+        f"[{OWN_RADII[0]}, {OWN_RADII[-1]}]), and the paper's start on map (14) and on the exact billiard (20000 "
+        f"impact pairs): {table}. "
+        + (
+            f"Counterexample at the paper's own operating point: {counter}; the paper's start is in the basin for "
+            f"eps in {_spans(start_map)} on map (14) and {_spans(start_exact)} on the exact billiard (of the gains "
+            f"{list(OWN_EPS)}), and leaves it below. "
+            if not holds_own
+            else "At the paper's operating point the basin does not shrink as eps is lowered. "
+        )
+        + f"Where it holds: {where_holds}. Scan over the orbits of the family at E = 5.5 (V_r_bar in [-sqrt(2E), "
+        f"sqrt(2E)], V_r_bar = 0 excluded), eps = {', '.join(map(str, BASIN_EPS))}, 40 x 40 grid, basins equal within "
+        f"{100 * BASIN_TOL:.1f} points counted as not shrinking: {scan_text}"
+        + (f"; it fails for V_r_bar in {fails}" if fails else "")
+        + (f"; at {empty} no grid point converges at any eps" if empty else "")
+        + ". Median basin over the informative orbits: "
+        + ", ".join(f"eps = {e}: {100 * m:.1f}%" for e, m in medians.items())
+    )
+    paper_case = "|V_n_bar| = sqrt(11), V_r_bar = -1.7 (E = 5.5), start V_r[0] = -|V_n[0]| = -3.25 (simulation section)"
     return Claim(
         "paper2.eq15.low_gain_basin",
         "paper2",
         "§V",
         "lowering the gain eps results in a larger basin of attraction",
         verdict,
-        f"the paper states the property for the law (15) in general and gives no grid, orbit or range of eps; judged "
-        f"on map (14) with law (15) (the model the law is designed on), no saturation. At the simulation's orbit "
-        f"V_n_bar = sqrt(11), V_r_bar = -1.7: fraction of a 50 x 50 grid "
-        f"of initial (V_n, V_r) on the energy level (V_n > 0, V_n^2 + V_r^2 <= 4E, {a['n_basin']} points) that "
-        f"converges: {table}"
-        + (
-            ", growing as eps decreases. "
-            if monotone
-            else ": not monotone, below eps ~ 0.05 the basin shrinks again (the open-loop drift of the Jordan "
-            "block, delta V_r' = delta V_r - 4 delta V_n, carries states out of the map's domain before the weak "
-            "control acts; eps = 0.02 has a smaller basin than eps = 0.05). "
-        )
-        + f"Scan over the orbits of the family at the same energy E = 5.5 (V_r_bar in [-sqrt(2E), sqrt(2E)], "
-        f"V_r_bar = 0 excluded), eps = {', '.join(map(str, BASIN_EPS))}, 40 x 40 grid, basins equal within "
-        f"{100 * BASIN_TOL:.1f} points counted as not shrinking: {scan_text}. So the claim {scope}"
-        + (
-            f" (it fails for V_r_bar in {fails}, the paper's own simulation orbit -1.7 included"
-            if fails and holds
-            else ""
-        )
-        + (f"; at {empty} no grid point converges at any eps" if empty else "")
-        + (")" if fails and holds else "")
-        + ". Median basin over the informative orbits: "
-        + ", ".join(f"eps = {e}: {100 * m:.1f}%" for e, m in medians.items())
-        + ". The exact billiard's basins are not scanned (cost)",
-        table,
-        {"holds_for_V_r_bar": holds, "fails_for_V_r_bar": fails},
+        evidence,
+        "; ".join(f"eps = {e}: {100 * r['fraction']:.2f}%" for e, r in rows.items()),
+        {"holds_for_V_r_bar": holds, "fails_for_V_r_bar": fails, "own_point": {str(e): r for e, r in rows.items()}},
         judged={
-            "range": f"orbit V_r_bar in {list(BASIN_VR)} at E = 5.5 (the simulation's energy), eps in "
-            f"{list(BASIN_EPS)} (inside or near the stabilising interval (0, 0.168) of the simulation orbit), initial "
-            f"states on a 40 x 40 grid of the whole energy level; {scope}",
-            "reading": "'larger basin' read as: the fraction of the energy level that converges does not decrease "
-            "as eps is lowered; map (14) without saturation",
+            "range": f"at the paper's orbit eps in {list(OWN_EPS)}; orbits V_r_bar in {list(BASIN_VR)} at E = 5.5, "
+            f"eps in {list(BASIN_EPS)}; initial states on grids of the whole energy level and rays about the orbit",
+            "reading": "'larger basin' read as: the basin (its fraction of the energy level, and the largest disc "
+            "about the orbit inside it) does not shrink as eps is lowered; map (14) without saturation, and the "
+            "paper's start also on the exact billiard",
             "typical": "median basin over orbits: "
             + ", ".join(f"eps = {e}: {100 * m:.1f}%" for e, m in medians.items()),
         },
+        kind="general",
+        general=General(
+            range=f"eps in {interval} (the stabilising interval at the paper's orbit), every orbit of the family "
+            f"(V_r_bar != 0); checked eps in {list(OWN_EPS)} at the paper's orbit, {list(BASIN_EPS)} on V_r_bar in "
+            f"{list(BASIN_VR)}",
+            paper_case=paper_case,
+            included=True,
+            holds_at_paper_case=holds_own,
+            holds=where_holds,
+            fails=(f"at the paper's orbit: {counter}" if counter else "") + (f"; V_r_bar in {fails}" if fails else ""),
+        ),
+        checks=(
+            Check(
+                "grid of the energy level at the paper's orbit",
+                own["points"] * len(OWN_EPS),
+                own["points"] * len(OWN_EPS),
+            ),
+            Check("rays about the paper's orbit", own["rays"] * len(OWN_EPS), own["rays"] * len(OWN_EPS)),
+        ),
     )
 
 
 def fig4_simulation() -> Claim:
-    a = energy_analysis()
-    f = a["fig4"]
-    ok = f[0.05][0] and f[0.05][1] == "converges"
+    """Fig. 4 (a reported simulation): the paper gives the orbit and the start, not eps; searched over the
+    gains of :data:`OWN_EPS` (the stabilising interval of map (14)) on both models (:func:`own_point_basin`)."""
+    rows = own_point_basin()["rows"]
+    iv = energy_analysis()["interval"]
+    both = [e for e, r in rows.items() if r["start_map14"] and r["start_exact"] == "converges"]
+    exact_only = [e for e, r in rows.items() if r["start_exact"] == "converges" and not r["start_map14"]]
+    found = (
+        f"both models converge from the paper's start for eps in {_spans(both)} of the {len(rows)} gains searched in "
+        f"[{min(rows)}, {max(rows)}]"
+        if both
+        else ""
+    )
+    contiguous = bool(both) and both == [e for e in rows if min(both) <= e <= max(both)]
+    table = "; ".join(
+        f"eps = {e}: map (14) {'converges' if r['start_map14'] else 'does not converge'}, exact billiard {r['start_exact']}"
+        for e, r in rows.items()
+    )
     return Claim(
         "paper2.fig4.simulation",
         "paper2",
         "Fig. 4, simulation section",
         "from V_r[0] = -|V_n[0]| = -3.25 both the approximate map (14) and the exact map converge to |V_n| = sqrt(11), V_r = -1.7",
-        "confirmed-numeric" if ok else "refuted",
-        "the paper does not give eps; with eps = 0.05 (inside the stabilising interval) the map (14) "
-        f"{'converges' if f[0.05][0] else 'does not converge'} and the exact billiard {f[0.05][1]}; with eps = 0.1 the map "
-        f"(14) {'converges' if f[0.1][0] else 'does not converge'} from this initial condition while the exact billiard {f[0.1][1]}",
+        "confirmed-numeric" if both else "refuted",
+        f"the paper gives the orbit and the start but not eps; searched over eps in [{min(rows)}, {max(rows)}] "
+        f"({len(rows)} gains, across the stabilising interval ({float(iv.start):g}, {float(iv.end):.4f}) of map (14)), "
+        f"the start run for 20000 steps of (14) and 20000 impact pairs of the exact billiard: {table}. "
+        + (
+            f"The reported behaviour is found: {found}"
+            + ("" if contiguous else " (not a contiguous range of the grid)")
+            + (f"; the exact billiard alone also converges at eps in {exact_only}" if exact_only else "")
+            if both
+            else "At no searched gain do both models converge"
+        ),
         "",
+        {"both_converge_eps": both},
         judged={
-            "range": "eps unstated; eps in {0.05, 0.1} (inside the stabilising interval (0, 0.168) of the model): "
-            f"both models converge at eps = 0.05 ({'yes' if ok else 'no'}), the exact billiard also at 0.1; "
-            "confirmed at eps = 0.05",
+            "range": f"eps unstated; eps in {list(rows)}; {found or 'never both'}",
         },
+        kind="behaviour",
+        search=Search(
+            behaviour="both models converge from the paper's start to the paper's orbit",
+            unstated=("eps",),
+            parameters=(Parameter("eps", min(rows), max(rows), len(rows), "the gain of law (15)"),),
+            releases=1,
+            steps=20000,
+            found=found,
+        ),
     )
 
 

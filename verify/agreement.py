@@ -276,8 +276,17 @@ def check_model(
                 errs["casadi vs mpmath"], tols["casadi vs mpmath"] = e_ca, TOL
             backends = ["mpmath", "c", *(["casadi"] if name in cas else []), "ode-rk4-events"]
             record(name, backends, len(ins), errs, tols)
+            if not ins:
+                out[-1].reason = f"no sampled post-impact flight from {start} (30 batches) reaches a guard"
         else:
-            out.extend(_check_poincare(model, spec, mp, lib, cas, impacts_batch, n_states, p, rng, shared))
+            rows = _check_poincare(model, spec, mp, lib, cas, impacts_batch, n_states, p, rng, shared)
+            for row in rows:
+                if not row.run and not row.reason:
+                    row.reason = (
+                        "no sampled post-impact state (60 batches of impacts on its guard) returns to the guard "
+                        "first, so the map is never evaluated"
+                    )
+            out.extend(rows)
     return out
 
 

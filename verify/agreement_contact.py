@@ -190,6 +190,7 @@ def check_contact_force(
         len(states),
         {f"c vs {KKT}": e_c, f"casadi vs {KKT}": e_ca},
         {f"c vs {KKT}": TOL, f"casadi vs {KKT}": TOL},
+        reason="no sampled state settles on the guard at relative rest",
     )
 
 
@@ -218,5 +219,11 @@ def check_contact_flight(
             err = max(err, rel_error(got, np.concatenate([[want[0]], want[1]])))
     k_v, k_s = f"c vs {SCIPY}", "lift-off status mismatches"
     return Agreement(
-        model.name, spec.name, ["c", SCIPY], count, {k_v: err, k_s: float(mismatches)}, {k_v: TOL_SCIPY, k_s: 0.0}
+        model.name,
+        spec.name,
+        ["c", SCIPY],
+        count,
+        {k_v: err, k_s: float(mismatches)},
+        {k_v: TOL_SCIPY, k_s: 0.0},
+        reason="no sampled contact state presses on the guard (lambda > 0)",
     )

@@ -26,6 +26,7 @@ from impactgen.runtime.cbuild import CLibrary
 
 __all__ = [
     "DPS",
+    "NO_STATES",
     "TOL",
     "TOL_CVODES",
     "TOL_FD",
@@ -79,9 +80,17 @@ def rel_error(a: Any, b: Any) -> float:
     return float(np.max(np.abs(a - b)) / max(1.0, float(np.max(np.abs(b)))))
 
 
+#: Why a row compared no state, where its check does not say (verify/rules.py rule 10: such a row is
+#: reported as not run, with the reason, and fails).
+NO_STATES = "no sampled state is valid for this function"
+
+
 @dataclass
 class Agreement:
-    """One function's agreement record (report.json's ``agreement`` list)."""
+    """One function's agreement record (report.json's ``agreement`` list).
+
+    A row with ``states`` = 0 did not run (verify/rules.py, rule 10): it is not ``ok``, whatever its
+    errors, and ``reason`` says why (:data:`NO_STATES` where the check gives none)."""
 
     model: str
     function: str
@@ -89,6 +98,17 @@ class Agreement:
     states: int
     errors: dict[str, float] = field(default_factory=dict)  # "a vs b" -> max relative error
     limits: dict[str, float] = field(default_factory=dict)
+    reason: str = ""
+
+    @property
+    def run(self) -> bool:
+        """Whether any state was compared."""
+        return self.states > 0
+
+    @property
+    def not_run_reason(self) -> str:
+        """Why nothing was compared ("" for a row that ran)."""
+        return "" if self.run else (self.reason or NO_STATES)
 
     @property
     def rounded(self) -> dict[str, str]:
@@ -106,7 +126,8 @@ class Agreement:
 
     @property
     def ok(self) -> bool:
-        return all(self.errors[k] <= self.limits[k] for k in self.errors)
+        """Every backend pair within its limit on at least one state (a row that did not run fails)."""
+        return self.run and bool(self.errors) and all(self.errors[k] <= self.limits[k] for k in self.errors)
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -118,6 +139,7 @@ class Agreement:
             "pairs": {k: (v if math.isfinite(v) else None) for k, v in self.errors.items()} if self.states else {},
             "limits": dict(self.limits),
             "passed": self.ok,
+            **({} if self.run else {"not_run": self.not_run_reason}),
         }
 
 

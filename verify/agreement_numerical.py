@@ -594,6 +594,17 @@ def _impact_rows(
             e_value = _error(r.status, r.guard, _value(r), want, first[2])
             ok = r.status == OK and r.guard == first[2]
             jac_batch.add({k_batch: e_value, k_fd_ref: rel_error(_jac(r), fd_ref) if ok else float("inf")})
+    if seq.states == 0:
+        # Random starts of a walker fall before a second impact: the sequence is checked from in-flight
+        # starts about the model's periodic orbit instead (ORBIT_GUESSES).
+        say(f"{name}_impact_sequence from starts about the periodic orbit")
+        for z in orbit_starts(model, ref, p, n_jac, np.random.default_rng(len(starts))):
+            if seq.states >= n_jac:
+                break
+            s = Start(z, np.zeros(len(model.controls)), np.zeros(len(model.controls)), (0.0, z, -1))
+            first = ref.impact(z, s.u, s.ud)
+            if first is not None:
+                _sequence_state(ref, im, z, s, first, p, seq)
     rows.append(jac.row(model, f"{name}_impact_jac", ["c", SCIPY_RESET, FD], limits))
     rows.append(jac_batch.row(model, f"{name}_impact_jac_batch", ["c", SCIPY_RESET, FD], limits))
     rows.append(
@@ -604,7 +615,54 @@ def _impact_rows(
             {"c vs chained scipy+reset": TOL_SCIPY, k_fd_c: TOL_FD},
         )
     )
+    if not rows[-1].run:
+        rows[-1].reason = (
+            "no in-flight start reaches two well-conditioned impacts through the guards the reference reaches"
+            + ("" if model.name in ORBIT_GUESSES else " (and the model has no periodic orbit in ORBIT_GUESSES)")
+        )
     return rows
+
+
+#: Newton guesses of a periodic orbit (the section state of the model's default uncontrolled Poincaré map
+#: on its first guard) for models whose random post-impact starts seldom take two impacts (a walker falls):
+#: the impact sequence is then checked from starts about the orbit.  The compass gait's (its gait on the
+#: default 3 degree slope) is also the start of verify/walkers/walker_claims.py's orbits.
+ORBIT_GUESSES: dict[str, tuple[float, ...]] = {"compass_gait": (0.22, -1.1, -0.38)}
+#: The spread of the starts about the orbit (normal, per component of the in-flight state).
+ORBIT_SPREAD = 1e-3
+
+
+def orbit_starts(
+    model: ImpactModel, ref: ScipyReference, p: np.ndarray, count: int, rng: np.random.Generator
+) -> list[np.ndarray]:
+    """``count`` in-flight states about the periodic orbit of ORBIT_GUESSES (none for another model): the
+    orbit found by Newton on the model's Poincaré map (compiled where a compiler is at hand), its
+    post-impact state (relabelled) flown for a quarter of its step, perturbed by ORBIT_SPREAD."""
+    guess = ORBIT_GUESSES.get(model.name)
+    if guess is None:
+        return []
+    from derive.orbits import find_periodic_orbit, poincare_step
+    from derive.poincare import PoincareMap
+    from impactgen.runtime.compiled import CompiledUnavailable, compiled_section
+
+    section = poincare_step(model)
+    try:
+        section = compiled_section(model, section, list(p))
+    except CompiledUnavailable:
+        pass  # the Python map (slower, the same orbit)
+    orbit = find_periodic_orbit(section.step, np.array(guess), 1, roundoff=section.roundoff)
+    nu = len(model.controls)
+    zero = np.zeros(nu)
+    pm = PoincareMap(model, [model.guards[0].name])
+    step = pm(orbit.points[0], zero, [(zero, zero)], p)
+    if step.status != OK or not len(step.times):
+        return []
+    z0 = pm.lift(orbit.points[0], zero, p)
+    if pm.section_relabeled:
+        z0, _ = pm.relabel_start(z0, p)
+    # (the start itself is on the guard, where a walker's new swing foot scuffs: flown, not searched from)
+    mid = ref.flow(z0, zero, 0.25 * float(step.times[0]))
+    return [mid + ORBIT_SPREAD * rng.normal(size=mid.size) for _ in range(count)]
 
 
 def _sequence_state(

@@ -241,6 +241,11 @@ class Claim:
         return out
 
     @property
+    def kind_declared(self) -> bool:
+        """Whether the claim says what it states (one of :data:`KINDS`)."""
+        return self.kind in KINDS
+
+    @property
     def rules_record(self) -> dict[str, Any]:
         """The kind and the structured records (report.json's ``rules``); empty where none is declared."""
         out: dict[str, Any] = {}

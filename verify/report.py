@@ -100,7 +100,8 @@ class Report:
 
     @property
     def passed(self) -> bool:
-        return all(a.ok for a in self.agreement)
+        """Every agreement row ran and agreed (a row on zero states fails: verify/rules.py rule 10)."""
+        return bool(self.agreement) and all(a.ok for a in self.agreement)
 
     def as_json(self) -> dict[str, Any]:
         return {
@@ -232,7 +233,7 @@ def markdown(report: Report) -> str:
     for a in report.agreement:
         errs = "; ".join(f"{k}: {v}" for k, v in a.rounded.items())
         lines.append(
-            f"| {a.model} | `{a.function}` | {a.states} | {', '.join(a.backends)} | {errs} | {'not exercised' if a.states == 0 else ('yes' if a.ok else '**NO**')} |"
+            f"| {a.model} | `{a.function}` | {a.states} | {', '.join(a.backends)} | {errs} | {f'**not run**: {a.not_run_reason}' if not a.run else ('yes' if a.ok else '**NO**')} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -266,20 +267,21 @@ def summary(report: Report) -> str:
         if c.verdict in ("corrected", "refuted"):
             lines.append(f"  {c.verdict:9s} {c.id}")
     # A function no sampled state exercises (a wall's return map: a flight from a vertical wall
-    # never comes back to it first) is not counted as agreeing: it is listed as not exercised.
-    idle = [a for a in report.agreement if a.states == 0]
-    checked = [a for a in report.agreement if a.states > 0]
+    # never comes back to it first) is not counted as agreeing: it is listed as not run, with the
+    # reason, and fails the report (verify/rules.py rule 10).
+    idle = [a for a in report.agreement if not a.run]
+    checked = [a for a in report.agreement if a.run]
     lines.append(
         f"agreement: {len([a for a in checked if a.ok])}/{len(checked)} functions agree "
         f"(mpmath, C, CasADi, independent references; >= {min((a.states for a in checked), default=0)} states each)"
     )
     for a in failed:
-        lines.append(f"  FAILED {a.model} {a.function}: {a.rounded}")
+        if a.run:
+            lines.append(f"  FAILED {a.model} {a.function}: {a.rounded}")
     if idle:
         lines.append(
-            f"  not exercised ({len(idle)}): "
-            + ", ".join(a.function for a in idle)
-            + " (no sampled state reaches these functions' guard first, or, for a contact, presses on the "
-            "guard (lambda > 0); nothing was compared)"
+            f"  FAILED, not run ({len(idle)}): "
+            + "; ".join(f"{a.function} ({a.not_run_reason})" for a in idle)
+            + " (nothing was compared: a check on zero states fails)"
         )
     return "\n".join(lines)

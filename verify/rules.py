@@ -14,8 +14,29 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable
+from typing import Any, Protocol
 
-from verify.claims import KINDS, Claim
+
+class Claim(Protocol):
+    """What the rules read of a :class:`verify.claims.Claim` (the two modules are independent siblings of
+    the verify layers, pyproject.toml: the rules see a claim by its attributes)."""
+
+    id: str
+    verdict: str
+    evidence: str
+    kind: str
+    search: Any
+    general: Any
+    criterion: Any
+    orbits: tuple[Any, ...]
+    checks: tuple[Any, ...]
+
+    @property
+    def judged_record(self) -> dict[str, Any]: ...
+
+    @property
+    def kind_declared(self) -> bool: ...
+
 
 RULES = """\
 ## How the verdicts are judged
@@ -90,7 +111,7 @@ def _text(c: Claim) -> str:
 
 def kind_declared(c: Claim) -> list[str]:
     """Every claim says what it states (:data:`verify.claims.KINDS`)."""
-    return [] if c.kind in KINDS else [f"no kind declared (one of {', '.join(KINDS)})"]
+    return [] if c.kind_declared else ["no kind declared (one of verify.claims.KINDS)"]
 
 
 def search_covers_unstated(c: Claim) -> list[str]:

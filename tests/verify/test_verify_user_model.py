@@ -31,12 +31,14 @@ def test_user_model_verify(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caps
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True)  # a terminal: progress is shown
     rc = main(["verify", str(model), "--states", "20"])
     captured = capsys.readouterr()
-    assert rc == 0, captured.err
-    assert "verify wall_ball: wall_ball_floor_reset" in captured.err  # progress, one overwritten line
     # the wall's return map, its two Jacobians, its return time, the time's gradient and the fused step,
-    # and the wall's contact (gravity along the wall: lambda = 0, so no state presses on it)
-    assert "claims: 0" in captured.out and "not exercised (7)" in captured.out
-    assert "wall_ball_wall_contact (" in captured.out or "wall_ball_wall_contact," in captured.out
+    # and the wall's contact (gravity along the wall: lambda = 0, so no state presses on it) compare no
+    # state: reported as not run, with the reason, and the report fails (verify/rules.py rule 10)
+    assert rc == 1, captured.err
+    assert "verify wall_ball: wall_ball_floor_reset" in captured.err  # progress, one overwritten line
+    assert "claims: 0" in captured.out and "FAILED, not run (7)" in captured.out
+    assert "wall_ball_wall_contact (no sampled contact state presses on the guard (lambda > 0))" in captured.out
+    assert "returns to the guard first" in captured.out
     data = json.loads((tmp_path / "verification" / "report.json").read_text())
     assert data["claims"] == []  # the papers' claims are not about this model (--claims runs them)
     assert {a["model"] for a in data["agreement"]} == {"wall_ball"}
@@ -47,6 +49,6 @@ def test_user_model_verify(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caps
             assert row["max_rel_error"] == max(row["pairs"].values())
             assert all(row["pairs"][k] <= row["limits"][k] for k in row["pairs"])
         else:
-            assert row["max_rel_error"] is None and not row["pairs"]
+            assert row["max_rel_error"] is None and not row["pairs"] and not row["passed"] and row["not_run"]
     assert _digest(COMMITTED) == before  # the repository's own report is untouched
     assert "<= 1e" in (tmp_path / "verification" / "REPORT.md").read_text()  # rounded, for reading only

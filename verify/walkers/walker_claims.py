@@ -35,6 +35,7 @@ from derive.impact import derive_reset
 from derive.orbits import PeriodicOrbit, ReducedPoincare, find_periodic_orbit
 from derive.orbits import poincare_step as python_poincare_step
 from impactgen.runtime.compiled import CompiledUnavailable, compiled_section
+from verify.agreement_numerical import ORBIT_GUESSES
 from verify.claims import Claim
 
 SIMPLEST = Path(__file__).resolve().parents[1] / "models" / "simplest_walker.toml"
@@ -59,7 +60,9 @@ def poincare_step(model: derive.ImpactModel, parameters: list[float]) -> Reduced
         return python_poincare_step(model, parameters=parameters)
 
 
-def _orbit(model: derive.ImpactModel, start: np.ndarray, **changes: float) -> PeriodicOrbit:
+def gait_orbit(model: derive.ImpactModel, start: np.ndarray, **changes: float) -> PeriodicOrbit:
+    """The period-one orbit of ``model``'s section map (parameters changed by ``changes``) by Newton from
+    ``start`` (also the start of verify.agreement_numerical's impact-sequence check about the gait)."""
     rp = poincare_step(model, model.parameters_with(**changes))
     return find_periodic_orbit(rp.step, start, 1, roundoff=rp.roundoff)
 
@@ -93,7 +96,7 @@ def claims() -> list[Claim]:
         c2 = math.cos(2 * al) ** 2
         big_k = 4 * p["g"] / p["l"] * math.sin(al) * math.sin(ga)
         w_star = math.sqrt(c2 * big_k / (1 - c2))
-        orbit = _orbit(wheel, np.array([1.3 * w_star]), alpha=al, gamma=ga)
+        orbit = gait_orbit(wheel, np.array([1.3 * w_star]), alpha=al, gamma=ga)
         worst_w = max(worst_w, abs(orbit.points[0][0] - w_star) / w_star)
         worst_m = max(worst_m, abs(orbit.multipliers[0].real - c2))
     ok = worst_w <= 1e-9 and worst_m <= 1e-8
@@ -113,14 +116,14 @@ def claims() -> list[Claim]:
     )
 
     gait = derive.load_builtin("compass_gait")
-    start = np.array([0.22, -1.1, -0.38])
+    start = np.array(ORBIT_GUESSES["compass_gait"])
 
     def smallest(deg: float, x0: np.ndarray) -> tuple[float, np.ndarray]:
-        orbit = _orbit(gait, x0, gamma=math.radians(deg))
+        orbit = gait_orbit(gait, x0, gamma=math.radians(deg))
         mult = orbit.multipliers
         return (float(min(m.real for m in mult)) if np.all(np.isreal(mult)) else 0.0), orbit.points[0]
 
-    at3 = _orbit(gait, start, gamma=math.radians(3.0))
+    at3 = gait_orbit(gait, start, gamma=math.radians(3.0))
     moduli = sorted(abs(at3.multipliers))
     lo, hi = 4.0, 4.6
     s_lo, x_lo = smallest(lo, at3.points[0])
@@ -166,7 +169,7 @@ def claims() -> list[Claim]:
     x0 = np.array([0.191, -0.2, -0.184])
     rows = []
     for beta in (1e-4, 1e-5, 1e-6):
-        orbit = _orbit(walker, x0, beta=beta, gamma=GARCIA_GAMMA)
+        orbit = gait_orbit(walker, x0, beta=beta, gamma=GARCIA_GAMMA)
         x = orbit.points[0]
         eig = max(orbit.multipliers, key=lambda m: m.imag)
         rows.append((beta, x[0] + GARCIA_GAMMA, x[1], complex(eig)))

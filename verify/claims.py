@@ -142,13 +142,17 @@ class Orbit:
             a conserved quantity or a free parameter of the family gives multipliers on the unit circle.
         moduli: the moduli of its multipliers (on the section the claim uses).
         stability: "attracting" (every multiplier inside the unit circle, isolated), "neutral"
-            (on the unit circle along the family or the conserved quantity, none outside) or "unstable".
+            (on the unit circle along the family or the conserved quantity, none outside) or "unstable"
+            (a multiplier outside, or a defective one on the unit circle).
+        defective: a multiplier on the unit circle has fewer eigenvectors than its multiplicity (a Jordan
+            block: perturbations drift linearly, not exponentially).
     """
 
     name: str
     family_dimension: int
     moduli: tuple[float, ...]
     stability: str
+    defective: bool = False
 
 
 @dataclass(frozen=True)

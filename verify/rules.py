@@ -231,12 +231,12 @@ def orbits_neutral(c: Claim) -> list[str]:
                 out.append(f"orbit {o.name!r} reported as neutral with multipliers of modulus {list(o.moduli)}")
             if o.family_dimension <= 0:
                 out.append(f"neutral orbit {o.name!r} without the family's dimension")
-            elif "neutral" not in c.evidence or f"{o.family_dimension}-dimensional" not in c.evidence:
-                out.append(
-                    f"the evidence does not call orbit {o.name!r} neutral on its {o.family_dimension}-dimensional family"
-                )
-        if o.stability == "unstable" and not outside:
+            elif "neutral" not in c.evidence:
+                out.append(f"the evidence does not call orbit {o.name!r} neutral")
+        if o.stability == "unstable" and not outside and not (o.defective and on_circle):
             out.append(f"orbit {o.name!r} reported as unstable with no multiplier outside the unit circle")
+        if o.family_dimension > 0 and f"{o.family_dimension}-dimensional" not in c.evidence:
+            out.append(f"the evidence does not give the dimension of orbit {o.name!r}'s family")
     return out
 
 

@@ -59,13 +59,16 @@ def test_controllability_map_reads_the_committed_reproduction(by_id: dict[str, C
 
 def test_features_spiral_depends_on_the_radius(by_id: dict[str, Claim]) -> None:
     c = by_id["paper1.fig3.features"]
-    scan = c.extra["spiral_scan"]
-    assert set(scan) == {"0.1", "0.05", "0.03"}
+    scan = c.extra["spiral_scan"]  # keyed "k,R": I = k m R^2, the product of the radii and the inertias
+    assert {"0.5,0.1", "0.5,0.05", "0.5,0.03", "1.0,0.01", "0.4,0.02"} <= set(scan) and len(scan) == 33
     # one bounce reaches at most x_bound / min |x_f / theta_f|, proportional to 1/R
-    assert scan["0.1"]["theta_bound"] == pytest.approx(1.85, abs=0.01)
-    assert scan["0.03"]["theta_bound"] == pytest.approx(scan["0.1"]["theta_bound"] / 0.3, rel=1e-3)
-    assert not scan["0.1"]["one_bounce_beyond_pi"]  # beyond the bound
-    assert scan["0.03"]["one_bounce_beyond_pi"] and scan["0.03"]["columns_two_below_one"] > 0
+    assert scan["0.5,0.1"]["theta_bound"] == pytest.approx(1.85, abs=0.01)
+    assert scan["0.5,0.03"]["theta_bound"] == pytest.approx(scan["0.5,0.1"]["theta_bound"] / 0.3, rel=1e-3)
+    assert not scan["0.5,0.1"]["one_bounce_beyond_pi"]  # beyond the bound
+    assert scan["0.5,0.03"]["one_bounce_beyond_pi"] and scan["0.5,0.03"]["columns_two_below_one"] > 0
+    # the verdict says the range searched and where the spiral was found (verify/rules.py rule 12)
+    assert "of R in [0.01, 0.1] (11 radii)" in c.evidence and "for R in [0.02, 0.04] at I = 0.5 m R^2" in c.evidence
+    assert "only at" not in c.evidence
 
 
 def test_features_zero_bounce(by_id: dict[str, Claim]) -> None:

@@ -29,7 +29,7 @@ from derive.expr import real_symbol
 from derive.impact import derive_reset
 from derive.poincare import PoincareMap
 from verify.agreement_core import bound
-from verify.claims import Claim
+from verify.claims import Claim, Parameter, Search
 
 S = real_symbol
 
@@ -55,8 +55,10 @@ def _positive(expr: sp.Expr) -> sp.Expr:
 
 
 REPRO = Path(__file__).resolve().parents[2] / "generated" / "reproductions"
-#: Radii of the disk scanned for the spiral (I = m R^2 / 2, a uniform disk; the paper gives no m, I, R).
-SPIRAL_RADII = (0.1, 0.05, 0.03)
+#: Radii of the disk scanned for the spiral, at unit drop height (the paper gives no m, I, R) ...
+SPIRAL_RADII = (0.1, 0.08, 0.06, 0.05, 0.04, 0.035, 0.03, 0.025, 0.02, 0.015, 0.01)
+#: ... and its inertia I = k m R^2 (a uniform sphere, a uniform disk, a ring), as a product with the radii.
+SPIRAL_INERTIA = (0.4, 0.5, 1.0)
 
 
 @cache
@@ -118,16 +120,18 @@ def controllability_map() -> Claim:
 
 
 @cache
-def spiral_scan() -> dict[float, dict[str, Any]]:
-    """The coarse map (20 x 8) at several disk radii: does one bounce reach large angles at long times,
-    with two bounces at the same angles and shorter times?  (§V.A's spiral.)"""
+def spiral_scan() -> dict[tuple[float, float], dict[str, Any]]:
+    """The coarse map (20 x 8) over the product SPIRAL_INERTIA x SPIRAL_RADII (keyed (k, R), I = k m R^2,
+    m = 1): does one bounce reach large angles at long times, with two bounces at the same angles and
+    shorter times?  (§V.A's spiral.)"""
     from impactgen.analysis.sweep import point_seed
     from verify.paper1 import controllability as ctl
+
     pts = ctl.grid_points(coarse=True)
     seeds = [point_seed(20261216, i) for i in range(len(pts))]
-    out: dict[float, dict[str, Any]] = {}
-    for radius in SPIRAL_RADII:
-        prm = {"R": radius, "I": 0.5 * radius**2}
+    out: dict[tuple[float, float], dict[str, Any]] = {}
+    for k, radius in ((k, r) for k in SPIRAL_INERTIA for r in SPIRAL_RADII):
+        prm = {"R": radius, "I": k * radius**2}
         res = ctl.solve_points(pts, seeds, ctl.DEFAULT_READING, params=prm)
         b = np.array([r.bounces for r in res]).reshape(ctl.COARSE_T_RESOLUTION, ctl.COARSE_THETA_RESOLUTION)
         th, ts = ctl.grid(coarse=True)
@@ -141,7 +145,7 @@ def spiral_scan() -> dict[float, dict[str, Any]]:
             if t1.size and t2.size and t2.min() < t1.min():
                 cut += 1
         drift = ctl.one_bounce_drift(prm)
-        out[radius] = {
+        out[(k, radius)] = {
             "one_bounce_beyond_pi": one_big,
             "columns_two_below_one": cut,
             "theta_bound": ctl.ERROR_TOL**0.25 / drift["min_ratio"],
@@ -184,25 +188,52 @@ def zero_bounce() -> dict[str, float | int]:
 
 
 def features() -> Claim:
+    from verify.paper1 import controllability as ctl
+
     z = zero_bounce()
     meta, _ = _reproduction()
     f = meta["features"]
     zf, asym, sp_ = f["zero_bounce"], f["asymmetry"], f["spiral"]
     scan = spiral_scan()
+
+    def seen(v: dict[str, Any]) -> bool:
+        return bool(v["one_bounce_beyond_pi"] and v["columns_two_below_one"] > 0)
+
+    where = {k: [r for r in SPIRAL_RADII if seen(scan[(k, r)])] for k in SPIRAL_INERTIA}
     scan_text = "; ".join(
-        f"R = {r}: one bounce beyond pi {'yes' if v['one_bounce_beyond_pi'] else 'no'}, angles beyond pi where two "
-        f"bounces come at a shorter T than one: {v['columns_two_below_one']}, bound {v['theta_bound']:.2f} rad"
-        for r, v in scan.items()
+        f"I = {k} m R^2: "
+        + ", ".join(
+            f"R = {r}: {'spiral' if seen(scan[(k, r)]) else 'no spiral'} (one bounce beyond pi "
+            f"{'yes' if scan[(k, r)]['one_bounce_beyond_pi'] else 'no'}, {scan[(k, r)]['columns_two_below_one']} "
+            f"angles beyond pi where two bounces come at a shorter T, bound {scan[(k, r)]['theta_bound']:.2f} rad)"
+            for r in SPIRAL_RADII
+        )
+        for k in SPIRAL_INERTIA
     )
-    small = scan[min(SPIRAL_RADII)]
-    spiral_seen = small["one_bounce_beyond_pi"] and small["columns_two_below_one"] > 0
+    spiral_seen = any(where.values())
+    found = "; ".join(
+        f"for R in [{min(rs)}, {max(rs)}] at I = {k} m R^2"
+        + ("" if len(rs) == _between(rs) else " (not every R between)")
+        for k, rs in where.items()
+        if rs
+    )
+    built_in = dict(
+        zip(
+            [x.name for x in derive.load_builtin("bouncing_disk").parameters],
+            derive.load_builtin("bouncing_disk").parameter_values,
+            strict=True,
+        )
+    )
+    own_k, own_r = built_in["I"] / (built_in["m"] * built_in["R"] ** 2), built_in["R"]
+    own_seen = (own_k, own_r) in scan and seen(scan[(own_k, own_r)])
+    searched = f"R in [{min(SPIRAL_RADII)}, {max(SPIRAL_RADII)}] ({len(SPIRAL_RADII)} radii) x I/(m R^2) in {list(SPIRAL_INERTIA)}"
     spiral_text = (
-        f"At R = {min(SPIRAL_RADII)} the paper's picture appears: one bounce reaches angles beyond pi at long "
-        "times and two bounces cut in at the same angles and shorter times, for the reason the paper gives (one "
-        "impact cannot give the spin in the time). The paper gives no R; its picture needs a disk of radius "
-        f"about {min(SPIRAL_RADII)} of the drop height or smaller"
+        f"The paper's picture (one bounce reaching angles beyond pi at long times, two bounces cutting in at the "
+        f"same angles and shorter times, for the reason the paper gives: one impact cannot give the spin in the "
+        f"time) appears {found}, at unit drop height, of {searched} searched; "
+        f"{'also' if own_seen else 'not'} at the built-in disk (R = {own_r}, I = {own_k:g} m R^2). The paper gives no R or I"
         if spiral_seen
-        else f"Even at R = {min(SPIRAL_RADII)} no two-bounce band cuts into a one-bounce region beyond pi"
+        else f"Over {searched} no two-bounce band cuts into a one-bounce region beyond pi"
     )
     return Claim(
         "paper1.fig3.features",
@@ -244,9 +275,26 @@ def features() -> Claim:
                 "range": {"g": G, "theta_f": [*THETA_RANGE, THETA_RESOLUTION], "T": [*T_RANGE, T_RESOLUTION]},
             },
             "zero_bounce": {k: (round(v, 6) if isinstance(v, float) else v) for k, v in z.items()},
-            "spiral_scan": {str(r): v for r, v in scan.items()},
+            "spiral_scan": {f"{k},{r}": v for (k, r), v in scan.items()},
         },
+        kind="behaviour",
+        search=Search(
+            behaviour="the two-bounce spiral cutting into the one-bounce spiral at large angles and short times",
+            unstated=("R", "I"),
+            parameters=(
+                Parameter("R", min(SPIRAL_RADII), max(SPIRAL_RADII), len(SPIRAL_RADII), "disk radius, drop height 1"),
+                Parameter("I", min(SPIRAL_INERTIA), max(SPIRAL_INERTIA), len(SPIRAL_INERTIA), "I / (m R^2)"),
+            ),
+            releases=ctl.STARTS,
+            steps=ctl.MAX_BOUNCES,
+            found=found,
+        ),
     )
+
+
+def _between(values: list[float]) -> int:
+    """How many radii of SPIRAL_RADII lie between the least and the largest of ``values``."""
+    return sum(min(values) <= r <= max(values) for r in SPIRAL_RADII)
 
 
 # -------------------------------------------------------------------- §VI

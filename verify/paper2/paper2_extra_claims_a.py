@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from verify.claims import Claim
+from verify.claims import Claim, Criterion, Direction
 from verify.paper2 import wedge_sim
 from verify.paper2.wedge_claims import derivation
 
@@ -25,12 +25,12 @@ SEED = 20261214
 TH45 = np.pi / 4
 
 
-def _claim(*args: str, judged: dict[str, str], extra: dict[str, Any] | None = None) -> Claim:
+def _claim(*args: str, judged: dict[str, str], extra: dict[str, Any] | None = None, **records: Any) -> Claim:
     """A Claim from (id, paper, where, statement, verdict, evidence, derived), with ``judged`` as its own
     field where :class:`verify.claims.Claim` has one (issue 13), else under ``extra['judged']``; either
-    way ``as_dict()['judged']`` is the same."""
+    way ``as_dict()['judged']`` is the same.  ``records``: the kind and the rules' records (issue 32)."""
     names = ("id", "paper", "where", "statement", "verdict", "evidence", "derived")
-    kw: dict[str, Any] = dict(zip(names, args, strict=False))
+    kw: dict[str, Any] = dict(zip(names, args, strict=False)) | records
     kw["extra"] = dict(extra or {})
     if "judged" in {f.name for f in dataclasses.fields(Claim)}:
         kw["judged"] = judged
@@ -374,6 +374,12 @@ def sec3_period_ratio() -> Claim:
     e23, seq23, early23 = cx[(2, 3)]
     e12, seq12, _ = cx[(1, 2)]
     ok_refute = suff_ok and counter_ok and r["irrational_closest"] > 1e-4
+    deciding = "a motion of the square billiard is periodic iff T_1/T_2 is rational (n T_1 = m T_2, m, n in N)"
+    proof = (
+        "the two decoupled oscillators (paper2.sec3.decoupling) have minimal periods T_1 and T_2, so the "
+        "state returns at a time t > 0 iff t = n T_1 = m T_2 for integers m, n >= 1, i.e. iff T_1/T_2 = m/n is "
+        "rational; then it returns after n + m impacts"
+    )
     evidence = (
         "Exact square billiard (verify.paper2.wedge_sim, theta = 45 deg, g = 9.81), oscillators set up from impact speeds "
         "w_i (T_i = 2 sqrt(2) w_i/g) and a phase. Sufficient: with T_1 = q T_2 the state returns after q + 1 "
@@ -388,14 +394,17 @@ def sec3_period_ratio() -> Claim:
         "1-DOF motions have minimal periods T_1, T_2, so a common period exists iff n T_1 = m T_2 for integers m, n), "
         "with n impacts on edge 1 and m on edge 2 per period; with T_1/T_2 = 1/sqrt(2) the closest return over "
         f"{r['irrational_impacts']} impacts is {r['irrational_closest']:.2g} (quasi-periodic). The paper's q = 1 case "
-        "(equal periods, alternating impacts) is a special case of the rational family and is correct as used."
+        "(equal periods, alternating impacts) is a special case of the rational family and is correct as used. "
+        "Judged as a criterion (X = T_1 = q T_2 with q in N, Y = periodic) in both directions: X without Y: no "
+        "counterexample (q = 1, 2, 3 return); Y without X: T_1 : T_2 = 2 : 3 (counterexample). So the stated "
+        f"criterion does not decide; corrected criterion: {deciding}. Proof: {proof}"
     )
     return _claim(
         "paper2.sec3.period_ratio",
         "paper2",
         "§III",
         "the periodic orbits of the square wedge billiard satisfy T_1 = q T_2, q in N",
-        "refuted" if ok_refute else "confirmed-numeric",
+        "corrected" if ok_refute else "confirmed-numeric",
         evidence,
         "periodic <=> n T_1 = m T_2 with m, n in N (T_1/T_2 rational)",
         judged={
@@ -403,8 +412,8 @@ def sec3_period_ratio() -> Claim:
             "T_1 : T_2 = 1 : 2 literally, 2 : 3 with the edges relabelled (5 impacts); converse (T_1 = q T_2 => "
             "periodic, sufficient): true; complete condition: T_1/T_2 rational",
             "reading": "T_i the period of oscillator i (edge i); tried: literal, edges relabelled (T_2 = q T_1), "
-            "both fail; only replacing N by Q (q = m/n) makes it true, but N is typeset deliberately (I!!N), so "
-            "that is a correction of the statement, not a reading",
+            "both fail; the corrected term: q in Q (T_1/T_2 = m/n rational) for q in N, the criterion that decides "
+            "(verify/rules.py rule 9), not a typo of the printed N",
             "consistency": "the q = 1 orbits used later (paper2.sec3.period_two_family) are unaffected",
         },
         extra={
@@ -412,6 +421,25 @@ def sec3_period_ratio() -> Claim:
             "counterexample_2_3": {"return_error": e23, "sequence": seq23, "earliest_other_return": early23},
             "irrational_closest": r["irrational_closest"],
         },
+        kind="criterion",
+        criterion=Criterion(
+            condition="T_1 = q T_2 with q in N",
+            consequence="the motion of the square billiard is periodic",
+            x_without_y=Direction(
+                "exact square billiard (verify.paper2.wedge_sim), T_1 = q T_2, q = 1, 2, 3, 5 random phases each",
+                not suff_ok,
+                "every case returns after q + 1 impacts (worst error "
+                + ", ".join(f"q = {q}: {e:.1e}" for q, e in r["sufficient"].items())
+                + ")",
+            ),
+            y_without_x=Direction(
+                "exact square billiard, T_1 : T_2 = 2 : 3",
+                e23 < 1e-9 and early23 > 1e-3,
+                f"periodic after 5 impacts ({seq23}, error {e23:.1e}), T_1 not an integer multiple of T_2",
+            ),
+            deciding=deciding,
+            proof=proof,
+        ),
     )
 
 

@@ -12,6 +12,7 @@ import sympy as sp
 from derive.stability import check_region
 from derive.stability import stability_region as jury_region
 from verify.claims import Check, Claim, General, Parameter, Search
+from verify.claims import Orbit as OrbitRecord
 from verify.paper2.pi_control import BASIN_GAINS, Orbit, basin, simulate
 from verify.paper2.wedge_control import PIControl
 
@@ -633,6 +634,14 @@ def symmetric_orbit() -> Claim:
     above = {kinds[d] for d in kinds if d > 45}
     ok = below == {"elliptic"} and kinds[45] == "parabolic" and above == {"hyperbolic"}
     samples = ", ".join(f"{d} deg: {traces[d]:.4f}" for d in (20, 30, 40, 45, 50, 60, 70))
+    # the representative orbits (the family: one symmetric orbit per energy level, r = s^2 cos(theta)/g)
+    shown = {d: tuple(sorted(float(abs(m)) for m in multipliers(np.radians(d))[0])) for d in (30, 45, 60)}
+    orbits = (
+        OrbitRecord("symmetric period-one orbit at 30 deg (elliptic)", 1, shown[30], "neutral"),
+        OrbitRecord("symmetric period-one orbit at 45 deg (parabolic)", 2, shown[45], "neutral"),
+        OrbitRecord("symmetric period-one orbit at 60 deg (hyperbolic)", 1, shown[60], "unstable"),
+    )
+    mod = {d: ", ".join(f"{m:.4f}" for m in v) for d, v in shown.items()}
     return Claim(
         "paper2.sec1.wedge_regimes",
         "paper2",
@@ -645,8 +654,22 @@ def symmetric_orbit() -> Claim:
         "the pair's trace is "
         f"{samples}; the orbit is elliptic (linearly stable) at every sampled angle 2..44 deg, parabolic at 45 deg "
         "(triple multiplier 1) and hyperbolic at 46..88 deg: consistent with the claim (stable islands exist only "
-        "below 45 deg; the chaotic part is not checked)",
+        "below 45 deg; the chaotic part is not checked). 'Stable' is neutral stability, not attraction: the orbit "
+        "lies on a 1-dimensional family (one per energy level, the speed s its parameter) and below 45 deg every "
+        f"multiplier is on the unit circle (30 deg: moduli {mod[30]}), a neutral orbit ringed by invariant curves; at "
+        f"45 deg it lies on the 2-dimensional period-two family of the square billiard (moduli {mod[45]}), neutral; "
+        f"above 45 deg it is unstable (60 deg: {mod[60]})",
         "elliptic for theta < pi/4, parabolic at pi/4, hyperbolic for theta > pi/4",
+        kind="general",
+        general=General(
+            range="theta in (0, 90) deg; checked every degree 2..88",
+            paper_case="theta = 45 deg (the square billiard of §III-§V)",
+            included=45 in kinds,
+            holds_at_paper_case=kinds[45] == "parabolic",
+            holds="the symmetric orbit is elliptic for every sampled theta < 45 deg, parabolic at 45 and hyperbolic above",
+            fails="" if ok else "the classification differs at some sampled angle",
+        ),
+        orbits=orbits,
     )
 
 

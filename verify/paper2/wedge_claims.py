@@ -17,7 +17,7 @@ from functools import cache
 import numpy as np
 import sympy as sp
 
-from verify.claims import Claim
+from verify.claims import Claim, Criterion, Direction, Orbit
 from verify.paper2 import wedge_sim
 from verify.paper2.wedge_maps import WedgeDerivation
 
@@ -400,23 +400,90 @@ def B_tilde() -> Claim:
     )
 
 
+#: The wedge angle of the criterion's "unstable without a double eigenvalue on the unit circle" model.
+HYPERBOLIC_DEG = 60
+
+
+def _bounded_powers(a: sp.Matrix) -> bool:
+    """Whether every power of ``a`` is bounded, from its Jordan form: every eigenvalue of modulus <= 1 and
+    those on the unit circle in 1 x 1 blocks (the entries of a k x k block grow as n^(k-1) |lambda|^n)."""
+    _, jordan = a.jordan_form()
+    blocks = jordan.get_diag_blocks()
+    return all(
+        abs(complex(b[0, 0])) < 1 or (abs(abs(complex(b[0, 0])) - 1) < 1e-12 and b.shape == (1, 1)) for b in blocks
+    )
+
+
 def B_tilde_eigenvalues() -> Claim:
+    from verify.paper2.general_wedge import multipliers
+
     w = derivation()
     b = w.B_tilde
     eig = b.eigenvals()
     geo = {lam: len((b - lam * sp.eye(3)).nullspace()) for lam in eig}
     ok = eig == {-1: 2, 1: 1} and geo[-1] == 1
+    unstable = not _bounded_powers(b)
+    nil = b**2 - sp.eye(3)  # B~^2 = I + N with N != 0, N^2 = 0, so B~^(2n) = I + n N: linear growth
+    growth = nil != sp.zeros(3, 3) and nil**2 == sp.zeros(3, 3)
+    # X without Y: a linear map with a double eigenvalue -1 on the unit circle, semisimple: every orbit bounded.
+    semisimple = sp.diag(-1, -1, 1)
+    x_without_y = semisimple.eigenvals() == {-1: 2, 1: 1} and _bounded_powers(semisimple)
+    # Y without X: the wedge's symmetric period-one orbit at HYPERBOLIC_DEG: simple multipliers, one outside.
+    mult, trace = multipliers(np.radians(HYPERBOLIC_DEG))
+    moduli = sorted(float(abs(m)) for m in mult)
+    simple = len({round(complex(m).real, 8) + 1j * round(complex(m).imag, 8) for m in mult}) == len(mult)
+    y_without_x = simple and max(moduli) > 1 + 1e-6
+    deciding = (
+        "the fixed points of a linear map Z' = A Z are unstable iff A has an eigenvalue of modulus > 1 or a "
+        "defective eigenvalue on the unit circle (fewer eigenvectors than its multiplicity); B~'s double "
+        "eigenvalue -1 is defective (one eigenvector), which is what makes the period-one orbits unstable"
+    )
+    proof = (
+        "A^n = P J^n P^-1 with J the Jordan form; a k x k block of eigenvalue lambda has entries binom(n, j) "
+        "lambda^(n - j), j < k, bounded in n iff |lambda| < 1, or |lambda| = 1 and k = 1; B~'s Jordan form has a "
+        f"2 x 2 block at -1 ({'unbounded powers: B~^(2n) = I + n (B~^2 - I)' if growth else 'NOT reproduced'})"
+    )
+    verdict = (
+        "corrected" if ok and unstable and (x_without_y or y_without_x) else ("confirmed-symbolic" if ok else "refuted")
+    )
     return Claim(
         "paper2.sec3.B_tilde_eigenvalues",
         "paper2",
         "§III",
         "all period-one orbits are unstable because B~ has an eigenvalue of (algebraic) multiplicity 2 on the unit circle",
-        "confirmed-symbolic" if ok else "refuted",
+        verdict,
         f"eigenvalues {eig} (algebraic multiplicities), geometric multiplicities {geo}: the double "
         "eigenvalue -1 has a single eigenvector, so B~ has a 2x2 Jordan block on the unit circle and "
-        "perturbations grow linearly; a double eigenvalue alone would not imply instability, the "
-        "missing eigenvector does",
+        f"perturbations grow linearly ({'B~^(2n) = I + n (B~^2 - I)' if growth else 'growth NOT reproduced'}): the "
+        "period-one orbits are unstable, as stated. The reason is judged as a criterion (X = an eigenvalue of "
+        "multiplicity 2 on the unit circle, Y = unstable) in both directions: X without Y: the linear map "
+        f"diag(-1, -1, 1) has the same eigenvalues, semisimple, and bounded powers "
+        f"({'counterexample' if x_without_y else 'not a counterexample'}); Y without X: the wedge's symmetric "
+        f"period-one orbit at theta = {HYPERBOLIC_DEG} deg (paper2.sec1.wedge_regimes) has simple multipliers of "
+        f"modulus {', '.join(f'{m:.4f}' for m in moduli)} (pair trace {trace:.4f}) and is unstable "
+        f"({'counterexample' if y_without_x else 'not a counterexample'}). So multiplicity 2 does not decide; "
+        f"corrected criterion: {deciding}. Proof: {proof}. The orbits lie on a 1-dimensional family "
+        "(paper2.sec3.period_one_family) with every multiplier on the unit circle (spectrally neutral); the "
+        "defective -1 makes them drift linearly: unstable, never attracting",
         f"charpoly = {sp.factor(b.charpoly().as_expr())}",
+        orbits=(
+            Orbit("the period-one orbits (fixed points of B~)", 1, (1.0, 1.0, 1.0), "unstable", defective=geo[-1] < 2),
+        ),
+        kind="criterion",
+        criterion=Criterion(
+            condition="B~ has an eigenvalue of algebraic multiplicity 2 on the unit circle",
+            consequence="the period-one orbits are unstable",
+            x_without_y=Direction(
+                "the linear map diag(-1, -1, 1)", x_without_y, "double eigenvalue -1, powers bounded"
+            ),
+            y_without_x=Direction(
+                f"the wedge billiard's symmetric period-one orbit at theta = {HYPERBOLIC_DEG} deg",
+                y_without_x,
+                f"simple multipliers of modulus {', '.join(f'{m:.4f}' for m in moduli)}: unstable",
+            ),
+            deciding=deciding,
+            proof=proof,
+        ),
     )
 
 
@@ -442,6 +509,8 @@ def period_one_family() -> Claim:
     )
     f1_fixed = sp.solve(sp.Eq(w.square_f1, w.V_n), w.E)
     ok_e = f1_fixed == [w.V_n**2 / 2]
+    moduli = tuple(sorted(float(abs(complex(lam))) for lam, k in w.B_tilde.eigenvals().items() for _ in range(k)))
+    defective = not _bounded_powers(w.B_tilde) and max(moduli) <= 1.0
     return Claim(
         "paper2.sec3.period_one_family",
         "paper2",
@@ -449,8 +518,25 @@ def period_one_family() -> Claim:
         "fixed points of B~ are Z = (0, V_n, V_n): a one-parameter family with E = V_n^2/2",
         "confirmed-symbolic" if ok_fp and ok_e else "refuted",
         f"derive.stability.fixed_points(B~ Z, Z = (V_r, V_n, V_n_prev)): {fam.describe(z)}, family dimension "
-        f"{fam.dimension}; f1 = V_n gives E = {f1_fixed}",
+        f"{fam.dimension}; f1 = V_n gives E = {f1_fixed}. Each orbit lies on this {fam.dimension}-dimensional family, "
+        f"its multipliers (the eigenvalues of B~) of modulus {', '.join(f'{m:g}' for m in moduli)}: spectrally "
+        "neutral, and "
+        + (
+            "unstable by the defective eigenvalue -1 (paper2.sec3.B_tilde_eigenvalues), never attracting"
+            if defective
+            else "NOT defective"
+        ),
         "Z = (0, V_n, V_n), E = V_n**2/2",
+        kind="formula",
+        orbits=(
+            Orbit(
+                "a period-one orbit Z = (0, V_n, V_n)",
+                fam.dimension,
+                moduli,
+                "unstable" if defective else "neutral",
+                defective=defective,
+            ),
+        ),
     )
 
 
@@ -494,8 +580,20 @@ def period_two_family() -> Claim:
         f"family dimension {fam.dimension}; eigenvalue 1 has algebraic multiplicity 3 and {len(null)} eigenvectors, "
         "so a Jordan block makes them unstable (linear growth). Cross-check on the real billiard (45 deg, two-impact "
         "Poincaré map, damped Newton from a state off any orbit, energy level kept): a family of dimension "
-        f"{dim} ({dim_level} on the energy level), {verdict}",
+        f"{dim} ({dim_level} on the energy level), {verdict}. Each orbit lies on this {fam.dimension}-dimensional "
+        "family with every multiplier 1 (spectrally neutral), unstable by the Jordan block (linear drift), never "
+        "attracting",
         "Z = (V_r, V_n, V_n)",
+        kind="formula",
+        orbits=(
+            Orbit(
+                "a period-two orbit Z = (V_r, V_n, V_n)",
+                fam.dimension,
+                (1.0, 1.0, 1.0),
+                "unstable" if jordan_block else "neutral",
+                defective=jordan_block,
+            ),
+        ),
     )
 
 

@@ -21,7 +21,7 @@ from derive.expr import real_symbol
 from derive.impact import ResetLaw, derive_reset
 from derive.model import ImpactModel
 from verify.agreement_core import bound
-from verify.claims import Check, Claim, Criterion, Direction
+from verify.claims import Check, Claim, Criterion, Direction, General
 from verify.reference import RawModel, sample_impacts, solve_impulse
 
 S = real_symbol
@@ -66,6 +66,7 @@ def elastic_reset() -> Claim:
         "involution and "
         "conserves energy (tests/derive/test_impact.py)",
         f"disk: {list(disk_law('elastic').qd_plus)}",
+        kind="formula",
     )
 
 
@@ -81,16 +82,45 @@ def momentum_preserved() -> Claim:
                     sp.simplify(sym.momentum_map.xreplace(sub) - sym.momentum_map) == 0
                     and sp.simplify(sym.connection.xreplace(sub) - sym.connection) == 0
                 )
+    general = _momentum_identity()
     return Claim(
         "paper1.eq7.momentum_preserved",
         "paper1",
         "eq. (7), Definition 3",
         "for a G-invariant guard the elastic reset preserves the momentum map and the connection",
-        "confirmed-symbolic" if all(results) else "refuted",
-        "J = I theta_dot and A = theta_dot are unchanged by the elastic reset of the table and of the parabola "
-        "(both rotation-invariant), symbolically; also for J = x y_dot - y x_dot at a circular guard (tests)",
+        "confirmed-symbolic" if all(results) and general else "refuted",
+        "in general (any symmetric mass matrix M on three coordinates, any generator xi_Q and guard gradient a "
+        "with a(xi_Q) = 0, the G-invariance of the guard): J = xi_Q^T M v and the reset (4) v+ = v - 2 a(v)/(a M^-1 "
+        "a^T) M^-1 a^T give J+ - J- = -2 a(v)/(a M^-1 a^T) a(xi_Q) = 0 "
+        f"({'symbolic, with M^-1 = adj(M)/det(M)' if general else 'NOT reproduced'}), and A = J/(xi_Q^T M xi_Q) with "
+        "a denominator of q alone; on the paper's own case, J = I theta_dot and A = theta_dot are unchanged by the "
+        "elastic reset of the table and of the parabola (both rotation-invariant), symbolically "
+        f"({sum(results)}/{len(results)} guards); also for J = x y_dot - y x_dot at a circular guard (tests)",
         "J(Delta(v)) - J(v) = 0",
+        kind="general",
+        general=General(
+            range="every natural mechanical system with a G-invariant guard and the elastic reset (4) (symbolic, n = 3)",
+            paper_case="the disk of Example 1 on the table and on the parabola (§VI), J = I theta_dot",
+            included=bool(results),
+            holds_at_paper_case=all(results),
+            holds="every G-invariant guard",
+            fails="" if all(results) and general else "J or A changes at a G-invariant guard",
+        ),
     )
+
+
+def _momentum_identity() -> bool:
+    """J(Delta(v)) = J(v) for the elastic reset (4) with a generic symmetric M (3 x 3), generator xi and guard
+    gradient a with a(xi) = 0: xi^T M adj(M) a^T = det(M) a(xi), so the jump -2 a(v)/(a M^-1 a^T) xi^T a^T is 0."""
+    m = sp.Matrix(3, 3, lambda i, j: sp.Symbol(f"m{min(i, j)}{max(i, j)}", real=True))
+    xi = sp.Matrix(sp.symbols("xi1:4", real=True))
+    a = sp.Matrix([sp.symbols("a1:4", real=True)])
+    v = sp.Matrix(sp.symbols("v1:4", real=True))
+    adj, det = m.adjugate(), m.det()
+    grad = adj * a.T  # det(M) M^-1 a^T
+    jump = -2 * (a * v)[0] / (a * grad)[0] * (xi.T * m * grad)[0]  # det(M) cancels
+    invariant = {a[2]: -(a[0] * xi[0] + a[1] * xi[1]) / xi[2]}  # a(xi) = 0
+    return sp.expand((xi.T * m * grad)[0] - det * (a * xi)[0]) == 0 and sp.simplify(jump.xreplace(invariant)) == 0
 
 
 def constrained_reset() -> Claim:
@@ -129,6 +159,7 @@ def constrained_reset() -> Claim:
         f"impulse equation, the constraint and the energy balance of the disk identically ({'yes' if ok_sym and ok_bal else 'no'}); "
         f"a generic root finder on the raw equations agrees at 1,000 states with u_dot != 0 (max rel. error {bound(worst)})",
         f"theta_dot+ = {law.qd_plus[2]}",
+        kind="formula",
     )
 
 
@@ -163,6 +194,7 @@ def reset_u0() -> Claim:
         "the derived constrained reset at u = 0, with its u_dot and v_dot terms, minus the printed forms simplifies to 0 "
         "(m, I, R > 0)",
         f"p_theta+ = {sp.simplify(ours[2].xreplace(at0))}",
+        kind="formula",
     )
 
 
@@ -198,6 +230,7 @@ def rotation_change_of_variables(n_states: int = 1000) -> Claim:
         f"Delta_u(v) = R(u) Delta_0(R(u)^T v) on (x_dot, y_dot), theta_dot unchanged, at {n_states} random approaching "
         f"states (max rel. error {bound(worst)})",
         "Delta_u = R(u) o Delta_0 o R(u)^T",
+        kind="formula",
     )
 
 
@@ -216,6 +249,7 @@ def spin_changes() -> Claim:
         f"theta_dot+ - theta_dot- = {change} (not identically 0); a disk dropped without spin at x_dot = 1 leaves with "
         f"theta_dot+ = {r.qd_plus[2] if r.qd_plus is not None else float('nan'):.6g}; the elastic law keeps theta_dot",
         str(change),
+        kind="formula",
     )
 
 
@@ -287,6 +321,7 @@ def not_volume_preserving() -> Claim:
         "satisfies eta_g(v+) = 0, so the map collapses one dimension; the elastic reset's is "
         f"{det_e} (a reflection: volume-preserving, orientation-reversing, so |det| = 1 rather than det = 1)",
         f"det = {det_c} (constrained), {det_e} (elastic)",
+        kind="formula",
     )
 
 
@@ -319,6 +354,7 @@ def rolling_sign() -> Claim:
             "consistency": "paper1.sec5.reset_u0 and paper1.eq9.constrained_reset use the §V form (theta "
             "counter-clockwise); paper1.fig6.spin_direction states its spins in both orientations",
         },
+        kind="formula",
     )
 
 
@@ -497,6 +533,7 @@ def moving_guard_energy() -> Claim:
         f"the derived moving-guard reset of the table at 500 random states with u_dot != 0: max |E+ - E- + eps h_u u_dot| "
         f"relative {bound(worst)}",
         "E+ - E- = -eps*h_u*u_dot",
+        kind="formula",
     )
 
 
@@ -518,6 +555,7 @@ def momentum_map_example() -> Claim:
             "(I theta is not linear in the velocities); the corrected term: J(x, y, theta; x_dot, y_dot, theta_dot) "
             "= I theta_dot",
         },
+        kind="formula",
     )
 
 

@@ -29,7 +29,7 @@ from derive.expr import real_symbol
 from derive.impact import derive_reset
 from derive.poincare import PoincareMap
 from verify.agreement_core import bound
-from verify.claims import Claim, Parameter, Search
+from verify.claims import Claim, General, Orbit, Parameter, Search
 
 S = real_symbol
 
@@ -116,6 +116,7 @@ def controllability_map() -> Claim:
             },
             "counts": counts,
         },
+        kind="behaviour",
     )
 
 
@@ -436,7 +437,8 @@ def slippery_no_stable_orbits() -> Claim:
         f"{bound(float(a['parabola_density_worst']))}) because h is quadratic along a ballistic flight, so det = 1 "
         "exactly. Its vertical period-1 orbit (x = x_dot = 0, y_dot+ = 2, theta_dot = 0.7; defect "
         f"{bound(float(a['parabola_orbit_defect']))}) has multiplier moduli {pm_} on (x, x_dot, y_dot, theta_dot): "
-        "energy and theta_dot give 1, the rest come in a pair of product 1. (b) A time-dependent guard: the disk on "
+        "energy and theta_dot give 1, the rest come in a pair of product 1: a neutral orbit on a 2-dimensional "
+        "family (the rebound speed and the spin are free), not attracting. (b) A time-dependent guard: the disk on "
         "the table v(t) = 0.01 sin(2 pi 5 t), u = 0, impactgen's moving-guard law (kind 'moving'), exact flights, "
         f"map (t, y_dot+) with finite-difference Jacobian at {a['table_states']} random states: det DP itself is "
         f"not 1 (|det - 1| median {float(a['table_raw_det_median']):.2e}, worst {float(a['table_raw_det_worst']):.2e}) "
@@ -463,6 +465,23 @@ def slippery_no_stable_orbits() -> Claim:
             },
             "slippery": {k: ([round(x, 9) for x in val] if isinstance(val, list) else val) for k, val in a.items()},
         },
+        kind="general",
+        general=General(
+            range="impact systems with the slippery law (5) and a guard fixed in advance, h(q) or h(q, t); checked "
+            "on a fixed curved guard (the parabola) and a moving one (the table v(t))",
+            paper_case="the disk on the parabola under the slippery law (5), §VI's comparison with Fig. 5",
+            included=True,
+            holds_at_paper_case=float(a["parabola_det_worst"]) <= 1e-9,
+            holds="every orbit checked has |prod lambda| = 1 (no exponentially stable orbit)",
+            fails="" if ok else "a multiplier product differs from 1",
+        ),
+        orbits=(
+            Orbit("the vertical period-1 orbit on the parabola", 2, tuple(a["parabola_orbit_moduli"]), "neutral"),
+            Orbit("the moving table's orbit at the top of the stroke", 0, tuple(a["table_top_moduli"]), "unstable"),
+            Orbit(
+                "the moving table's orbit at the bottom of the stroke", 0, tuple(a["table_bottom_moduli"]), "unstable"
+            ),
+        ),
     )
 
 
@@ -548,6 +567,7 @@ def py_rate_terms() -> Claim:
             "coef_v_dot": str(rt["coef_v_dot"]),
             "coef_u_dot": str(rt["coef_u_dot"]),
         },
+        kind="formula",
     )
 
 

@@ -153,6 +153,7 @@ def appendix_F2_steps() -> Claim:
             "duplicated": ["(19)", "(20)"],
             "mistyped": "(19): 2qN(0) for 2gN(0)",
         },
+        kind="formula",
     )
 
 
@@ -316,6 +317,7 @@ def sec3_decoupling() -> Claim:
             "worst_period_error": d["worst_period"],
             "worst_speed_error": d["worst_speed"],
         },
+        kind="formula",
     )
 
 
@@ -517,6 +519,22 @@ def sec4_equilibrium_range() -> Claim:
         extra={
             "R_of_phi": str(d["R_phi"]),
         },
+        kind="criterion",
+        criterion=Criterion(
+            condition="0 < phi_bar < 2 V_bar/g",
+            consequence="the period-two equilibrium exists (both impacts on the edges, R > 0)",
+            x_without_y=Direction(
+                "the exact square billiard at phi_bar/T in " + str([f for f, *_ in d["rows"]]),
+                not ok_num,
+                "every case alternates L, R and returns after 2 impacts" if ok_num else "a case fails to return",
+            ),
+            y_without_x=Direction(
+                "R(phi) of verify.paper2.wedge_maps on the period-two orbits, phi outside (0, 2 V_bar/g)",
+                not ok_sym,
+                f"R = {d['R_phi']} <= 0 there (zero at phi = {sorted(d['roots'], key=str)}): no impact point on the "
+                "edge, no orbit",
+            ),
+        ),
     )
 
 
@@ -686,6 +704,7 @@ def eq2_flight_depends_on_both_mu() -> Claim:
             "derivatives": {t: d[t] for t in ("right", "left")},
             "poincare": pc,
         },
+        kind="formula",
     )
 
 
@@ -791,6 +810,7 @@ def sim_vertical_drop() -> Claim:
             "drop_height_g981": r981["drop_height"],
             "deviation_deg": {str(k): v for k, v in d["deviation_deg"].items()},
         },
+        kind="formula",
     )
 
 

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from verify.claims import Claim
+from verify.claims import Check, Claim, General
 from verify.paper2 import pi_control, wedge_sim
 from verify.paper2.energy_control import approximate, exact
 from verify.paper2.pi_control import E_N, E_R, TH, Orbit, simulate
@@ -23,12 +23,21 @@ from verify.paper2.wedge_control import EnergyPreserving, PIControl
 
 
 def _claim(
-    id_: str, paper: str, where: str, statement: str, verdict: str, evidence: str, derived: str, extra: dict[str, Any]
+    id_: str,
+    paper: str,
+    where: str,
+    statement: str,
+    verdict: str,
+    evidence: str,
+    derived: str,
+    extra: dict[str, Any],
+    **records: Any,
 ) -> Claim:
-    """A :class:`Claim` whose ``extra["judged"]`` goes to the ``judged`` field (issue 13's record)."""
+    """A :class:`Claim` whose ``extra["judged"]`` goes to the ``judged`` field (issue 13's record);
+    ``records``: the kind and the rules' records (issue 32)."""
     extra = dict(extra)
     judged = {k: str(v) for k, v in extra.pop("judged", {}).items()}
-    return Claim(id_, paper, where, statement, verdict, evidence, derived, extra, judged=judged)
+    return Claim(id_, paper, where, statement, verdict, evidence, derived, extra, judged=judged, **records)
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -237,6 +246,20 @@ def pi_low_gain() -> Claim:
             "peak_mu_dot_ratio": mud_shrink,
             "peak_phi_ratio": phi_growth,
         },
+        kind="general",
+        general=General(
+            range=f"gains lowered along rays (k_P, k_I) = s (a, b), s -> 0, inside the exact cone; checked rays "
+            f"{list(RAYS)}, s in {list(SCALES)}",
+            paper_case="none: §IV gives no gains, orbit or simulation of law (13)",
+            included=False,
+            holds_at_paper_case=None,
+            holds="the gain margin grows and |mu_dot| falls as s decreases, on every ray inside the cone",
+            fails=f"the basin shrinks as s decreases on every ray and perturbation size tried (median ratio "
+            f"{float(np.median(ratios)):.2f} from s = 1 to {SCALES[-1]})"
+            if shrinks
+            else "",
+        ),
+        checks=tuple(Check(f"eigenvalue moduli along ray {r}", v["grid"][1], v["grid"][0]) for r, v in rays.items()),
     )
 
 
@@ -357,6 +380,7 @@ def impact_times_only() -> Claim:
             "law_from_times_error": a["law_err"],
             "causal_reconstruction_error": a["causal_err"],
         },
+        kind="formula",
     )
 
 
@@ -455,6 +479,17 @@ def vr_bound() -> Claim:
             "stabilising_eps": {str(f): (list(iv) if iv else None) for f, iv in stab.items()},
             "exact_near_ends": {str(f): r for f, r in a["exact"].items()},
         },
+        kind="general",
+        general=General(
+            range="V_r_bar in [-sqrt(2E), sqrt(2E)] at every energy E > 0 (symbolic); stabilising eps checked at "
+            f"V_r_bar/sqrt(2E) in {list(VR_FRACTIONS)}, E = 11/2",
+            paper_case="V_r_bar = -1.7 at E = 5.5 (the simulation's orbit; its eps interval is "
+            "paper2.eq15.stabilizing_epsilon's)",
+            included=bool(range_ok),
+            holds_at_paper_case=bool(range_ok and -sp.sqrt(11) <= sp.Rational(-17, 10) <= sp.sqrt(11)),
+            holds="the whole closed range on the model (14), V_r_bar = 0 excluded",
+            fails="" if ok else "the range or the stabilising eps differ",
+        ),
     )
 
 
@@ -582,6 +617,16 @@ def saturation() -> Claim:
             "exact_saturated": {f"{e},{m},{w}": r for (e, m, w), r in a["exact"].items()},
             "local_tiny_perturbation_all_converge": tiny_ok,
         },
+        kind="general",
+        general=General(
+            range=f"every mu_bar > 0 (symbolic: sat'(0) = 1); simulated mu_bar in {list(MU_BARS)}, eps in {list(SAT_EPS)}",
+            paper_case="the simulation's orbit |V_n_bar| = sqrt(11), V_r_bar = -1.7",
+            included=True,
+            holds_at_paper_case=bool(ok),
+            holds="local asymptotic stability of the orbit for every mu_bar > 0 (the basin shrinks with mu_bar)",
+            fails="" if ok else "a saturated law loses local stability",
+        ),
+        checks=(Check("1e-3 perturbations of the orbit, saturated", len(a["tiny"]), sum(a["tiny"].values())),),
     )
 
 
@@ -663,6 +708,7 @@ def mirror_rate() -> Claim:
             },
             "beta_dot_bar_si": a["beta_dot_si"],
         },
+        kind="formula",
     )
 
 

@@ -27,4 +27,5 @@ def mirror_law() -> Claim:
         "impacts) gives both printed relations; the claim that this approximates the nominal design rests on "
         "F_mudot being small, which is a modelling statement, not checked here",
         f"mu[n+2] = {mu_hit}",
+        kind="formula",
     )

@@ -180,6 +180,7 @@ def stability_region() -> Claim:
             "typical": f"spectral radius on the paper's region where it is wrong: median {rd['rho_median']:.4f}, "
             f"worst {rd['rho_max']:.4f}",
         },
+        kind="formula",
     )
 
 
@@ -288,6 +289,7 @@ def stabilizable_except_vr0() -> Claim:
     eq = ep.equilibria
     ok_eq = eq.dimension == 1 and eq.solutions == ({ep.V_n: sp.sqrt(2 * ep.E)},)
     ok = a["rank"] == 2 and sp.simplify(a["drop"][0] + 16 * ep.V_r_bar**2) == 0 and numeric_ok and ok_eq
+    own_det = sp.nsimplify(a["drop"][0]).xreplace({ep.V_r_bar: VR_ORBIT, ep.V_n_bar: sp.sqrt(2 * E_ORBIT)})
     samples = ", ".join(f"{k}: {r}" for k, r in ranks.items())
     return Claim(
         "paper2.eq15.stabilizable_except_Vr0",
@@ -299,13 +301,34 @@ def stabilizable_except_vr0() -> Claim:
         f"linearising (14) at (V_n_bar, V_r_bar), mu = 0: A = {a['A'].tolist()}, B = {a['B'].tolist()}; "
         f"det[B, AB] = {a['drop'][0]}, so (A, B) is controllable iff V_r_bar != 0; at V_r_bar = 0 the mode "
         "delta V_n' = delta V_n (eigenvalue 1) is untouched by mu, so the linearisation is not stabilisable there. "
-        f"Numerical rank of [B, AB] at sampled (V_n_bar, V_r_bar): {samples}",
+        f"Numerical rank of [B, AB] at sampled (V_n_bar, V_r_bar): {samples}. At the paper's own orbit "
+        f"(V_r_bar = -1.7) det[B, AB] = {own_det}",
         str(a["drop"][0]),
+        kind="general",
+        general=General(
+            range="every orbit (V_n_bar = sqrt(2E), V_r_bar) of the family, E > 0 (symbolic)",
+            paper_case="V_r_bar = -1.7, V_n_bar = sqrt(11) (the simulation's orbit)",
+            included=True,
+            holds_at_paper_case=own_det != 0,
+            holds="every V_r_bar != 0",
+            fails="" if ok else "a V_r_bar != 0 where (A, B) is not controllable",
+        ),
+        checks=(
+            Check(
+                "numerical rank of [B, AB] at sampled orbits",
+                len(ranks),
+                sum(r == (1 if vr == 0.0 else 2) for (_, vr), r in ranks.items()),
+            ),
+        ),
     )
 
 
 def _rounded(m: np.ndarray) -> str:
     return str([[float(f"{round(v, 9):.6g}") + 0.0 for v in row] for row in np.atleast_2d(m).tolist()])
+
+
+#: The gain at which the closed loop's multipliers are shown (inside the stabilising interval).
+SHOWN_EPS = 0.05
 
 
 def stabilizing_epsilon() -> Claim:
@@ -335,6 +358,15 @@ def stabilizing_epsilon() -> Claim:
         and max(abs(u - v) for u, v in zip(g_iv[0], ex["intervals"][0], strict=True)) < 1e-9
     )
     ok = ok and generic_same
+    # On its energy level (map (14), E fixed) the orbit attracts; the law preserves E, so on the full section it is
+    # one of a 1-dimensional family of closed-loop orbits (one per energy), neutral across it (multiplier 1).
+    acl_num = np.asarray(
+        a["acl"].xreplace(
+            {a["ep"].epsilon: SHOWN_EPS, a["ep"].V_n_bar: sp.sqrt(2 * E_ORBIT), a["ep"].V_r_bar: VR_ORBIT}
+        ),
+        dtype=float,
+    )
+    shown = tuple(sorted(float(abs(m)) for m in np.linalg.eigvals(acl_num)))
     generic = (
         f" The law declared as controller 'energy' of the built-in wedge_billiard and analysed by the generic "
         f"machinery (derive.control, in the section's own state ({', '.join(gen.lin.names)}), one multiplier 1 removed "
@@ -361,12 +393,36 @@ def stabilizing_epsilon() -> Claim:
         "-2 V_n_bar) and no mu_prev term. With law (15) the Jury conditions of the 3 x 3 closed loop hold for eps in "
         f"{', '.join(f'({a_:.6f}, {b_:.6f})' for a_, b_ in ex['intervals'])} (eigenvalue moduli on 250 values of eps "
         f"agree at {ex['grid'][0]}/{ex['grid'][1]}); exact simulations: eps = 0.19 {ex['sims'][0.19]}, eps = 0.25 "
-        f"{ex['sims'][0.25]}.{generic}",
+        f"{ex['sims'][0.25]}.{generic}. The orbit attracts on its energy level (at eps = {SHOWN_EPS} the "
+        f"closed-loop moduli are {', '.join(f'{m:.4f}' for m in shown)}); law (15) preserves the energy, so on the "
+        "full section (E free) it lies on a 1-dimensional family of closed-loop orbits, one per energy, and is "
+        "neutral across it (multiplier 1): not a steady state that attracts neighbouring energies",
         f"(epsilon > 0) & (epsilon < {sp.sstr(iv.end)})",
         {
             "epsilon_interval": [lo, hi],
             "epsilon_interval_exact_billiard": [round(v, 6) for v in ex["intervals"][0]] if ex["intervals"] else [],
         },
+        kind="general",
+        general=General(
+            range="small eps > 0 (the paper gives no eps); the exact interval of the Jury conditions",
+            paper_case="the orbit |V_n_bar| = sqrt(11), V_r_bar = -1.7 of the simulation section",
+            included=True,
+            holds_at_paper_case=bool(ok),
+            holds=f"eps in ({lo:g}, {hi:.6f}) on map (14)",
+            fails="" if ok else "the closed loop is not stable for small eps",
+        ),
+        orbits=(
+            OrbitRecord(
+                f"the closed-loop orbit on the full section (E free), eps = {SHOWN_EPS}",
+                1,
+                (1.0, *shown),
+                "neutral" if max(shown) < 1 else "unstable",
+            ),
+        ),
+        checks=(
+            Check("closed-loop eigenvalue moduli on an eps grid, map (14)", checked, checked - bad),
+            Check("closed-loop eigenvalue moduli on an eps grid, exact billiard", ex["grid"][1], ex["grid"][0]),
+        ),
     )
 
 

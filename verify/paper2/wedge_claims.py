@@ -51,6 +51,7 @@ def flight_F1() -> Claim:
         f"(t_c = {f1['t_c']}), expressed in V_r = v_r/cos(theta), V_n = v_n/sin(theta); "
         "the difference with the printed map simplifies to 0",
         f"(V_r^-, V_n^-, E^-) = ({f1['V_r']}, {f1['V_n']}, {f1['E']})",
+        kind="formula",
     )
 
 
@@ -73,6 +74,7 @@ def flight_time_F1() -> Claim:
             "exactly (the corrected term: g in place of q); no other reading gives a flight time",
             "consistency": "the same q-for-g reading corrects paper2.eq10.phase",
         },
+        kind="formula",
     )
 
 
@@ -99,6 +101,7 @@ def flight_F2() -> Claim:
         "edge's frame, with R eliminated through the energy (1); both printed relations and energy "
         "conservation simplify to 0, and the flight from the left edge gives the same map (mirror)",
         f"V_n^-[k+1]^2 = {sp.factor(f2['V_n_squared'])}",
+        kind="formula",
     )
 
 
@@ -151,6 +154,7 @@ def F1_condition(n_states: int = 30_000) -> Claim:
         verdict,
         evidence,
         f"2*g*y[k+1] = {sp.simplify(2 * w.g * w.F1['y'])}",
+        kind="formula",
     )
 
 
@@ -166,6 +170,7 @@ def impact_rule() -> Claim:
         "the elastic Weierstrass–Erdmann reset of the model's right guard (paper 1 eq. 4), applied to "
         "V^- = (V_r, -V_n) in the edge frame, gives (V_r, V_n)",
         str(list(w.elastic_rule)),
+        kind="formula",
     )
 
 
@@ -183,6 +188,7 @@ def momentum_control() -> Claim:
         "mu_r_dot = -mu_dot (the paper's mu turns the edge counter-clockwise; the model's mu_r opens "
         "the wedge, i.e. turns the right edge clockwise); V_r is unchanged",
         f"V^+ = {list(rule)}",
+        kind="formula",
     )
 
 
@@ -274,6 +280,7 @@ def small_angle_impact() -> Claim:
             "this rule under the same reading; paper2.eq14.energy_preserving_map uses it with mu_dot = 0 (the same "
             "under every reading); paper2.sec2.small_angle_model judges the model itself against the exact billiard",
         },
+        kind="formula",
     )
 
 
@@ -291,6 +298,7 @@ def J_matrix() -> Claim:
         "the product formed from the printed M(mu) simplifies to the printed J(mu); it is also the "
         "mu_dot = 0 part of the derived rule (7)",
         str(w.J.tolist()),
+        kind="formula",
     )
 
 
@@ -352,6 +360,7 @@ def _controlled_map(edge_map: str) -> Claim:
             "order": ORDER_7,
             "consistency": "built from paper2.eq7.small_angle_impact under the same reading of R",
         },
+        kind="formula",
     )
 
 
@@ -381,6 +390,7 @@ def energy_update() -> Claim:
         "the model's energy at the (unchanged) impact point before and after the impact, in the scaled "
         "velocities; the difference equals the printed update",
         str(sp.simplify(w.to_alpha(e_plus - e_minus))),
+        kind="formula",
     )
 
 
@@ -397,6 +407,7 @@ def B_tilde() -> Claim:
         "from the derived F2 at alpha = 1, f1 = sqrt(4E - V_n^2); |V_n[k+1]| = f1[k] = |V_n[k-1]| "
         "(so 4E = |V_n[k]|^2 + |V_n[k-1]|^2); the map is linear in Z and its matrix is the printed B~",
         str(w.B_tilde.tolist()),
+        kind="formula",
     )
 
 
@@ -614,6 +625,7 @@ def phase() -> Claim:
             "place of q phi[k]; phi[k] = t[k] - t[k-1] is the F2 flight time",
             "consistency": "paper2.eq11.phase_update builds on this relation with g",
         },
+        kind="formula",
     )
 
 
@@ -634,6 +646,7 @@ def phase_update() -> Claim:
         "confirmed-symbolic" if ok else "refuted",
         "from B~^2 and the (corrected) phase relation (10)",
         str(sp.simplify(phi_k2)),
+        kind="formula",
     )
 
 
@@ -670,6 +683,7 @@ def energy_preserving_map() -> Claim:
             "consistency": "uses paper2.eq7.small_angle_impact at mu_dot = 0 (confirmed there); whether the "
             "small-angle model approximates the real billiard is paper2.sec2.small_angle_model",
         },
+        kind="formula",
     )
 
 
@@ -712,6 +726,7 @@ def pi_model(n_states: int = 2000) -> Claim:
         f"pairs with random mu_dot on both edges: max relative deviation {'<= 1e-12' if ok else f'{worst:.3g}'} "
         "(the momentum control changes only the impacted edge's oscillator); the phase line is eq. (11)",
         "V_n[k+2] = V_n[k] + 2*R[k+2]*mu_dot[k+2]",
+        kind="formula",
     )
 
 
@@ -800,6 +815,7 @@ def small_angle_accuracy() -> Claim:
             "consistency": "paper2.eq7/eq8/eq9 judge the model's rule within the model (confirmed); this claim "
             "judges the model against the exact billiard",
         },
+        kind="formula",
     )
 
 

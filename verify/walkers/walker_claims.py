@@ -86,6 +86,7 @@ def claims() -> list[Claim]:
             f"at the new one): theta_dot+ = {law.qd_plus[0]}, q+ = {law.q_plus[0] if law.q_plus is not None else '-'} "
             f"(equal to the printed form: {same})",
             derived=str(law.qd_plus[0]),
+            kind="formula",
         )
     )
 
@@ -112,6 +113,7 @@ def claims() -> list[Claim]:
             evidence=f"impactgen's orbit analysis on the compiled map at (alpha, gamma) in {list(cases)}: max "
             f"relative error of omega* {worst_w:.1e}, max |multiplier - cos(2 alpha)^2| {worst_m:.1e}",
             judged={"range": f"(alpha, gamma) in {list(cases)}, m = l = 1, g = 9.81"},
+            kind="formula",
         )
     )
 
@@ -162,6 +164,7 @@ def claims() -> list[Claim]:
                 "but not to the transcribed digits: not judged, the report's text being unavailable here",
             },
             extra={"flip_deg": located, "moduli_3deg": [float(v) for v in moduli]},
+            kind="value",
         )
     )
 
@@ -205,6 +208,7 @@ def claims() -> list[Claim]:
                 "beta) to the printed values"
             },
             extra={"theta_limit": theta_lim, "theta_dot_limit": thd_lim},
+            kind="value",
         )
     )
 
@@ -246,6 +250,7 @@ def claims() -> list[Claim]:
                 "consistency": "garcia1998.gait confirms the same code's gait to 1e-8",
             },
             extra={"eigenvalue_limit": [eig_lim.real, eig_lim.imag]},
+            kind="value",
         )
     )
     return out

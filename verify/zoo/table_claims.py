@@ -98,6 +98,7 @@ def claims() -> list[Claim]:
                 "map (the ball meets the moving table, Newton's law in the table's frame) and holds there "
                 "exactly, as it does for his map (holmes_period_one)"
             },
+            kind="formula",
         )
     )
 
@@ -131,6 +132,7 @@ def claims() -> list[Claim]:
                 "range": "e in {0.3, 0.5, 0.8}, Gamma at 4 points from 1.02 Gamma_1 to 1.1 Gamma_pd for each e, "
                 "n = 1, both branches"
             },
+            kind="formula",
         )
     )
 
@@ -160,6 +162,7 @@ def claims() -> list[Claim]:
             f"multiplier -1 of impactgen's orbit analysis locates it at {located:.7f}",
             derived=str(po.flip),
             extra={"flip_e05": want, "located_e05": located},
+            kind="value",
         )
     )
 
@@ -196,6 +199,7 @@ def claims() -> list[Claim]:
                 f"{want - holmes:.5f} in Gamma",
                 "consistency": "table.period_one.flip gives the exact map's value compared here",
             },
+            kind="formula",
         )
     )
 
@@ -257,4 +261,5 @@ def _sticking(model: derive.ImpactModel) -> Claim:
             "at e = 0.5, above it at e = 0.3 (where the period-one orbit coexists), and a nearly elastic ball at "
             "e = 0.8",
         },
+        kind="behaviour",
     )

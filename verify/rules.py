@@ -19,21 +19,28 @@ from typing import Any, Protocol
 
 class Claim(Protocol):
     """What the rules read of a :class:`verify.claims.Claim` (the two modules are independent siblings of
-    the verify layers, pyproject.toml: the rules see a claim by its attributes)."""
-
-    id: str
-    verdict: str
-    evidence: str
-    kind: str
-    search: Any
-    general: Any
-    criterion: Any
-    orbits: tuple[Any, ...]
-    checks: tuple[Any, ...]
+    the verify layers, pyproject.toml: the rules see a claim by its attributes, read-only)."""
 
     @property
+    def id(self) -> str: ...
+    @property
+    def verdict(self) -> str: ...
+    @property
+    def evidence(self) -> str: ...
+    @property
+    def kind(self) -> str: ...
+    @property
+    def search(self) -> Any: ...
+    @property
+    def general(self) -> Any: ...
+    @property
+    def criterion(self) -> Any: ...
+    @property
+    def orbits(self) -> tuple[Any, ...]: ...
+    @property
+    def checks(self) -> tuple[Any, ...]: ...
+    @property
     def judged_record(self) -> dict[str, Any]: ...
-
     @property
     def kind_declared(self) -> bool: ...
 
@@ -240,6 +247,16 @@ def orbits_neutral(c: Claim) -> list[str]:
     return out
 
 
+def refutation_states_counterexample(c: Claim) -> list[str]:
+    """Rules 6-8: a refutation names its counterexample (or where the statement fails)."""
+    if c.verdict != "refuted":
+        return []
+    g = c.general
+    if "counterexample" in _text(c).lower() or " fails" in _text(c) or (g is not None and g.fails):
+        return []
+    return ["a refutation that names no counterexample"]
+
+
 def ranges_not_values(c: Claim) -> list[str]:
     """Rule 12: no "only at NAME = value" scope."""
     return [f"'{m.group(0)}...': say the range searched" for m in ONLY_AT.finditer(_text(c))]
@@ -253,6 +270,7 @@ CHECKS: tuple[Rule, ...] = (
     criterion_both_directions,
     checks_ran,
     orbits_neutral,
+    refutation_states_counterexample,
     ranges_not_values,
 )
 

@@ -60,7 +60,9 @@ def test_decoupling(claims: dict[str, Claim]) -> None:
 
 def test_period_ratio(claims: dict[str, Claim]) -> None:
     c = claims["paper2.sec3.period_ratio"]
-    assert c.verdict == "refuted"
+    assert c.verdict == "corrected"  # a criterion with a counterexample, corrected with the one that decides
+    assert c.criterion is not None and c.criterion.y_without_x.counterexample
+    assert not c.criterion.x_without_y.counterexample and "rational" in c.criterion.deciding
     assert c.extra["sufficient_worst"] < 1e-9
     cx = c.extra["counterexample_2_3"]
     assert cx["return_error"] < 1e-9 and cx["earliest_other_return"] > 0.1
@@ -73,6 +75,8 @@ def test_period_ratio(claims: dict[str, Claim]) -> None:
 def test_equilibrium_range(claims: dict[str, Claim]) -> None:
     c = claims["paper2.sec4.equilibrium_range"]
     assert c.verdict == "confirmed-symbolic"
+    assert c.criterion is not None  # both directions, neither a counterexample
+    assert not c.criterion.x_without_y.counterexample and not c.criterion.y_without_x.counterexample
     g, phi, vb = sp.symbols("g phi V_bar")
     r = sp.sympify(c.extra["R_of_phi"])
     assert sp.simplify(r - g * phi * (2 * vb / g - phi) / 2) == 0

@@ -34,7 +34,7 @@ PAPER1 = {
     "paper1.eq7.momentum_preserved": "confirmed-symbolic",
     "paper1.sec3.rolling_condition": "confirmed-symbolic",
     "paper1.eq9.constrained_reset": "confirmed-symbolic",
-    "paper1.remark1.symmetry_breaking": "confirmed-symbolic",
+    "paper1.remark1.symmetry_breaking": "corrected",
     "paper1.sec5.reset_u0": "confirmed-symbolic",
     "paper1.sec5.rotation_change_of_variables": "confirmed-numeric",
     "paper1.fig1.spin_changes": "confirmed-symbolic",
@@ -46,7 +46,7 @@ PAPER2_OTHER = {
     "paper2.sec6.mirror_law": "confirmed-symbolic",
     "paper2.eq13.stability_region": "refuted",
     "paper2.eq15.stabilizable_except_Vr0": "confirmed-symbolic",
-    "paper2.eq15.low_gain_basin": "confirmed-numeric",
+    "paper2.eq15.low_gain_basin": "refuted",
     "paper2.eq15.stabilizing_epsilon": "confirmed-symbolic",
     "paper2.fig4.simulation": "confirmed-numeric",
     "paper2.sec1.wedge_regimes": "confirmed-numeric",
@@ -59,7 +59,7 @@ ISSUE13 = {
     "paper1.sec6.slippery_no_stable_orbits": "confirmed-numeric",
     "paper2.appendix.F2_steps": "corrected",
     "paper2.sec3.decoupling": "corrected",
-    "paper2.sec3.period_ratio": "refuted",
+    "paper2.sec3.period_ratio": "corrected",
     "paper2.sec4.equilibrium_range": "confirmed-symbolic",
     "paper2.eq2.flight_depends_on_both_mu": "confirmed-numeric",
     "paper2.sim.vertical_drop": "confirmed-symbolic",
@@ -139,7 +139,8 @@ def test_wedge_refutations_state_the_correction(claims: dict[str, vr.Claim]) -> 
 
 def test_paper1_findings_are_stated(claims: dict[str, vr.Claim]) -> None:
     assert "x_dot = -R theta_dot" in claims["paper1.sec3.rolling_condition"].evidence
-    assert "eta_g(xi_Q) = R" in claims["paper1.remark1.symmetry_breaking"].evidence
+    assert "eta(xi_Q) = R" in claims["paper1.remark1.symmetry_breaking"].evidence
+    assert "iff the constraint forms vanish on the generator" in claims["paper1.remark1.symmetry_breaking"].evidence
     assert (
         "det" not in claims["paper1.sec6.not_volume_preserving"].evidence
         or "-1" in claims["paper1.sec6.not_volume_preserving"].evidence
@@ -220,8 +221,14 @@ UNSTATED_PARAMETERS = {
     "paper2.sec2.small_angle_model",
     "table.period_one.multipliers",
 }
-#: Stated conditions "if A then B": checked as stated, the converse separately.
-CONDITIONS = {"paper1.remark1.symmetry_breaking"}
+#: Stated criteria ("if X then Y", "X is what makes Y"): tested in both directions (verify/rules.py rule 9).
+CONDITIONS = {
+    "paper1.remark1.symmetry_breaking",
+    "paper2.sec3.period_ratio",
+    "paper2.sec3.B_tilde_eigenvalues",
+    "paper2.sec4.equilibrium_range",
+    "paper2.eq4.F1_condition",
+}
 
 
 def _judged(c: Claim) -> dict[str, str]:
@@ -286,6 +293,8 @@ def test_refuted_and_corrected_follow_the_rules(claims: dict[str, Claim], kind: 
             # the smallest counterexample, and (a refutation) the readings tried or the range scanned
             assert "counterexample" in text.lower() or "fails" in text, c.id
             assert "tried" in j.get("reading", "") or "range" in j, c.id
+        elif c.criterion is not None and c.criterion.deciding:
+            assert c.criterion.deciding in c.evidence, c.id  # corrected with the criterion that decides (rule 9)
         else:
             assert "corrected term" in j.get("reading", "") or "typo for" in c.evidence, c.id
 
@@ -317,21 +326,24 @@ def test_unstated_parameters_are_scanned(claims: dict[str, Claim]) -> None:
         assert "range" in c.judged, cid
     fig6 = claims["paper1.fig6.spin_direction"]
     assert "kappa" in fig6.judged["range"] and "R in" in fig6.judged["range"]
-    basin = claims["paper2.eq15.low_gain_basin"].as_dict()
-    assert "V_r_bar" in basin["judged"]["range"]
-    if basin["verdict"] == "refuted":
-        assert not basin["holds_for_V_r_bar"], "a refutation needs the claim to fail across the range"
-    if basin["holds_for_V_r_bar"] and basin["fails_for_V_r_bar"]:
-        assert "only" in basin["evidence"]
+    basin = claims["paper2.eq15.low_gain_basin"]
+    assert "V_r_bar" in basin.judged["range"]
+    assert basin.general is not None and basin.general.included  # the paper's own orbit and start (rule 8)
+    if basin.verdict == "refuted":
+        assert basin.general.holds_at_paper_case is False, "refuted by a counterexample at the paper's own case"
+        assert basin.general.holds in basin.evidence  # where it holds, stated
 
 
 def test_conditions_are_checked_as_stated(claims: dict[str, Claim]) -> None:
+    """Rule 9: each criterion is tested both ways, each with a model; a counterexample either way is a
+    correction (with the deciding criterion) or a refutation, never a confirmation."""
     for cid in CONDITIONS:
         c = claims[cid]
-        d = c.judged["direction"]
-        assert "as stated" in d and "converse" in d
-        if c.verdict == "refuted":
-            assert "counterexample" in d.split("converse")[0], f"{cid}: refuted by its converse only"
+        k = c.criterion
+        assert c.kind == "criterion" and k is not None, cid
+        assert k.x_without_y.model and k.y_without_x.model, cid
+        if k.x_without_y.counterexample or k.y_without_x.counterexample:
+            assert c.verdict in ("corrected", "refuted"), cid
 
 
 def test_claims_sharing_a_formula_agree(claims: dict[str, Claim]) -> None:
@@ -351,9 +363,10 @@ def test_claims_sharing_a_formula_agree(claims: dict[str, Claim]) -> None:
     # The settled spin: Fig. 5's orbit has theta_dot = 0, so Fig. 6's steady rotation cannot be confirmed there.
     if "theta_dot = 0" in claims["paper1.fig5.stable_limit_cycle"].evidence:
         assert not claims["paper1.fig6.spin_direction"].verdict.startswith("confirmed")
-    # Remark 1 and Fig. 1: the disk's jump of J is the converse counterexample, not one to the remark.
+    # Remark 1 and Fig. 1: the disk's jump of J (an invariant D) is Remark 1's "Y without X" counterexample.
     if claims["paper1.fig1.spin_changes"].verdict.startswith("confirmed"):
-        assert "converse" in claims["paper1.remark1.symmetry_breaking"].judged["direction"]
+        remark = claims["paper1.remark1.symmetry_breaking"].criterion
+        assert remark is not None and remark.y_without_x.counterexample
     # Every consistency note names claims that exist.
     for c in claims.values():
         for word in re.findall(r"paper[12]\.[A-Za-z0-9_]+\.[A-Za-z0-9_]+", c.judged.get("consistency", "")):

@@ -21,7 +21,7 @@ EXPECTED = {
     "paper2.eq9.J_matrix": "confirmed-symbolic",
     "paper2.energy_update": "confirmed-symbolic",
     "paper2.sec3.B_tilde": "confirmed-symbolic",
-    "paper2.sec3.B_tilde_eigenvalues": "confirmed-symbolic",
+    "paper2.sec3.B_tilde_eigenvalues": "corrected",  # the reason (multiplicity 2) does not decide: rule 9
     "paper2.sec3.period_one_family": "confirmed-symbolic",
     "paper2.sec3.period_two_family": "confirmed-symbolic",
     "paper2.eq10.phase": "corrected",

@@ -499,8 +499,11 @@ def _spans(values: list[float]) -> str:
 def low_gain_basin() -> Claim:
     own = own_point_basin()
     rows = own["rows"]
-    iv = energy_analysis()["interval"]
+    ea = energy_analysis()
+    iv = ea["interval"]
     interval = f"({float(iv.start):g}, {float(iv.end):.4f})"
+    coarse = ", ".join(f"eps = {e}: {100 * f:.1f}%" for e, f in ea["basin"].items())
+    coarse_points = ea["n_basin"]
     eps = sorted(rows)
     # "lowering eps enlarges the basin": from each gain to the next lower one, the basin does not shrink.
     shrink_fraction = [
@@ -573,7 +576,7 @@ def low_gain_basin() -> Claim:
         f"the energy level ({own['points']} points with V_n > 0, V_n^2 + V_r^2 <= 4E, 20000 steps), radius of the "
         f"largest disc about the orbit inside the basin ({OWN_DIRECTIONS} rays x {len(OWN_RADII)} radii in "
         f"[{OWN_RADII[0]}, {OWN_RADII[-1]}]), and the paper's start on map (14) and on the exact billiard (20000 "
-        f"impact pairs): {table}. "
+        f"impact pairs): {table} (on the coarser 50 x 50 grid of {coarse_points} points: {coarse}). "
         + (
             f"Counterexample at the paper's own operating point: {counter}; the paper's start is in the basin for "
             f"eps in {_spans(start_map)} on map (14) and {_spans(start_exact)} on the exact billiard (of the gains "

@@ -17,7 +17,7 @@ from functools import cache
 import numpy as np
 import sympy as sp
 
-from verify.claims import Claim, Criterion, Direction, Orbit
+from verify.claims import Check, Claim, Criterion, Direction, Orbit
 from verify.paper2 import wedge_sim
 from verify.paper2.wedge_maps import WedgeDerivation
 
@@ -105,10 +105,13 @@ def flight_F2() -> Claim:
     )
 
 
-def _f1_selection_counts(n_states: int) -> tuple[int, int, str]:
-    """Compare the printed F1 condition with the exact first-edge selection."""
+def _f1_selection_counts(n_states: int) -> tuple[int, int, str, dict[str, int]]:
+    """Compare the printed F1 condition with the exact first-edge selection; also the states in each
+    direction: the condition holding (``x``) and failing, and the mismatches of each (``x_without_y``:
+    the condition holds, the next impact is on the other edge; ``y_without_x``: the converse)."""
     rng = np.random.default_rng(SEED)
     mismatches, checked, example = 0, 0, ""
+    sides = {"x": 0, "not_x": 0, "x_without_y": 0, "y_without_x": 0}
     for theta_deg in (30.0, 45.0, 60.0):
         th = np.radians(theta_deg)
         e_r, e_n = np.array([np.sin(th), np.cos(th)]), np.array([-np.cos(th), np.sin(th)])
@@ -124,11 +127,13 @@ def _f1_selection_counts(n_states: int) -> tuple[int, int, str]:
             hit = wedge_sim.fly(p, v, g=1.0, theta=th, mu_r=0.0, mu_l=0.0, start="right")
             assert hit is not None
             checked += 1
+            sides["x" if cond >= 0 else "not_x"] += 1
             if (cond >= 0) != (hit[0] == "right"):
                 mismatches += 1
+                sides["x_without_y" if cond >= 0 else "y_without_x"] += 1
                 if not example:
                     example = f"theta = {theta_deg:g} deg, R = {big_r:.6g}, V_r = {vr:.6g}, V_n = {vn:.6g}: condition {cond:.4g}, exact next edge '{hit[0]}'"
-    return checked, mismatches, example
+    return checked, mismatches, example, sides
 
 
 def F1_condition(n_states: int = 30_000) -> Claim:
@@ -136,7 +141,7 @@ def F1_condition(n_states: int = 30_000) -> Claim:
     th = w.theta
     paper = (2 * w.E - w.V_n**2 * sp.sin(th) ** 2 - (w.V_r - 2 * sp.Abs(w.V_n)) ** 2 * sp.cos(th) ** 2) / (2 * w.g)
     ok_sym = _zero(w.F1["y"] - paper)
-    checked, bad, example = _f1_selection_counts(n_states)
+    checked, bad, example, sides = _f1_selection_counts(n_states)
     verdict = "confirmed-numeric" if ok_sym and bad == 0 else "refuted"
     evidence = (
         f"the height of the next same-edge impact point, y[k+1] = {w.F1['y']}, equals the printed expression "
@@ -154,7 +159,25 @@ def F1_condition(n_states: int = 30_000) -> Claim:
         verdict,
         evidence,
         f"2*g*y[k+1] = {sp.simplify(2 * w.g * w.F1['y'])}",
-        kind="formula",
+        kind="criterion",
+        criterion=Criterion(
+            condition="2 g y[k+1] >= 0 (the printed condition)",
+            consequence="the next impact is on the same edge (F1)",
+            x_without_y=Direction(
+                f"the exact billiard (verify.paper2.wedge_sim) at the {sides['x']} sampled states where the condition holds",
+                sides["x_without_y"] > 0,
+                f"{sides['x_without_y']} of them reach the other edge first",
+            ),
+            y_without_x=Direction(
+                f"the exact billiard at the {sides['not_x']} sampled states where it fails",
+                sides["y_without_x"] > 0,
+                f"{sides['y_without_x']} of them reach the same edge first",
+            ),
+        ),
+        checks=(
+            Check("states where the condition holds", sides["x"], sides["x"] - sides["x_without_y"]),
+            Check("states where the condition fails", sides["not_x"], sides["not_x"] - sides["y_without_x"]),
+        ),
     )
 
 

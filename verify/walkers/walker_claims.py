@@ -140,6 +140,7 @@ def claims() -> list[Claim]:
             hi = mid
     located = 0.5 * (lo + hi)
     ok = bracket and abs(located - GOSWAMI_FLIP_DEG) <= 0.005
+    beside = {deg: smallest(deg, at3.points[0])[0] for deg in (4.2, 4.4)}  # the smallest multiplier each side
     # (the stored copy of the report is its abstract: a transcribed value that differs is not judged)
     verdict = "confirmed-numeric" if ok else ("not-checkable" if bracket else "refuted")
     out.append(
@@ -152,18 +153,21 @@ def claims() -> list[Claim]:
             f"stability by period doubling at a slope of {GOSWAMI_FLIP_DEG} degrees",
             verdict=verdict,
             evidence=f"bisection on the slope for the multiplier -1 of impactgen's orbit analysis (the compiled "
-            f"map) locates it at {located:.4f} degrees; at 3 degrees the gait has x* = "
-            f"({', '.join(f'{v:.7f}' for v in at3.points[0])}) and multipliers of modulus "
-            f"{', '.join(f'{v:.5f}' for v in moduli)}; the transcribed {GOSWAMI_FLIP_DEG} degrees is "
-            f"{located - GOSWAMI_FLIP_DEG:+.4f} degrees from it, which without the report's text (its slope "
-            "resolution, its criterion) cannot be judged",
+            f"map) locates it at {located:.4f} degrees (the smallest multiplier is "
+            + ", ".join(f"{m:.3f} at {d} degrees" for d, m in beside.items())
+            + f"); at 3 degrees the gait has x* = ({', '.join(f'{v:.7f}' for v in at3.points[0])}) and multipliers "
+            f"of modulus {', '.join(f'{v:.5f}' for v in moduli)}; the {GOSWAMI_FLIP_DEG} degrees transcribed from "
+            f"the report (RR-2996, Sec. 4.2, through a third-party transcription) is {located - GOSWAMI_FLIP_DEG:+.4f} "
+            "degrees from it, which without the report's text (its slope resolution, its criterion) cannot be judged",
             judged={
-                "reading": "the stored transcription also gives eigenvalue moduli 0.332, 0.332, 0.014 at 3 "
-                "degrees; impactgen's one-step moduli squared (the two-step stride map) are "
-                f"{', '.join(f'{v * v:.4f}' for v in moduli)}, the reading under which they come close, "
-                "but not to the transcribed digits: not judged, the report's text being unavailable here",
+                "reading": "the flip slope only: the report's other figures are not in the stored copy (its "
+                "abstract), so nothing else of it is compared",
             },
-            extra={"flip_deg": located, "moduli_3deg": [float(v) for v in moduli]},
+            extra={
+                "flip_deg": located,
+                "moduli_3deg": [float(v) for v in moduli],
+                "smallest_multiplier": {str(d): m for d, m in beside.items()},
+            },
             kind="value",
         )
     )

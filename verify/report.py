@@ -213,6 +213,7 @@ def markdown(report: Report) -> str:
             ]
             for key, value in c.judged.items():
                 lines.append(f"- **judged ({key}):** {value}")
+            lines += _rules_lines(c)
             if c.derived:
                 lines.append(f"- **derived:** `{c.derived}`")
             lines.append("")
@@ -236,6 +237,46 @@ def markdown(report: Report) -> str:
             f"| {a.model} | `{a.function}` | {a.states} | {', '.join(a.backends)} | {errs} | {f'**not run**: {a.not_run_reason}' if not a.run else ('yes' if a.ok else '**NO**')} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def _rules_lines(c: Claim) -> list[str]:
+    """The claim's kind and structured records (verify/rules.py rules 7-11) as REPORT.md lines."""
+    out = [f"- **kind:** {c.kind or 'not declared'}"]
+    if c.search is not None:
+        s = c.search
+        params = ", ".join(f"{p.name} in [{p.lo:g}, {p.hi:g}] ({p.samples})" for p in s.parameters)
+        out.append(
+            f"- **search:** {s.behaviour}; unstated: {', '.join(s.unstated)}; {params}: {s.product} sets x "
+            f"{s.releases} releases x {s.steps} steps; found: {s.found or 'nowhere'}"
+            + (f"; depends on {s.geometry}" if s.geometry else "")
+        )
+    if c.general is not None:
+        g = c.general
+        there = {True: "holds", False: "fails", None: "-"}[g.holds_at_paper_case]
+        out.append(
+            f"- **general:** range {g.range}; the paper's own case: {g.paper_case} "
+            f"({'checked' if g.included else 'not checked'}, {there}); holds: {g.holds}"
+            + (f"; fails: {g.fails}" if g.fails else "")
+        )
+    if c.criterion is not None:
+        k = c.criterion
+        for name, d in (("X without Y", k.x_without_y), ("Y without X", k.y_without_x)):
+            out.append(
+                f"- **criterion ({name}):** X = {k.condition}, Y = {k.consequence}; {d.model}: {d.result}"
+                f" ({'counterexample' if d.counterexample else 'no counterexample'})"
+            )
+        if k.deciding:
+            out.append(f"- **criterion (deciding):** {k.deciding}")
+    for o in c.orbits:
+        out.append(
+            f"- **orbit:** {o.name}: {o.stability}{' (defective multiplier)' if o.defective else ''}, family "
+            f"dimension {o.family_dimension}, moduli {', '.join(f'{m:.6g}' for m in o.moduli)}"
+        )
+    for chk in c.checks:
+        out.append(
+            f"- **check:** {chk.name}: {chk.agreeing}/{chk.cases}" + ("" if chk.cases else f" NOT RUN ({chk.reason})")
+        )
+    return out
 
 
 def files(report: Report) -> dict[str, bytes]:

@@ -2,7 +2,8 @@
 
 Every file in tests/models/ goes through ``impactgen show``, ``derive``, ``build``,
 ``verify`` and, where it has a periodic orbit or a natural release, ``stability``.  A
-command either succeeds (exit 0) or exits 2 with one line naming the limitation; an
+command either succeeds (exit 0) or exits 2 with one line naming the limitation (``verify``
+exits 1 where a function's check compares no state, as :data:`NOT_RUN` lists); an
 internal error (exit 3) or a traceback is a failure.  :data:`PLANS` says, per model,
 what each command is expected to do: ``OK`` or the fragment its one-line exit-2
 message must contain.  An unexpected success fails too, so the table stays true.
@@ -246,6 +247,133 @@ for command, args in json.loads(sys.argv[1]):
 MARK = "@@corpus-outcome@@ "
 
 
+#: The functions whose agreement check compares no state at ``verify --states 2`` (a flight from a vertical
+#: wall never comes back to it first; gravity along a wall presses no state on it): each is reported as
+#: not run, with its reason, and the report fails (exit 1; verify/rules.py rule 10).  A function that
+#: starts to run, or a new one that does not, fails test_command, so the table stays true.
+NOT_RUN: dict[str, tuple[str, ...]] = {
+    "box_ball": tuple(
+        f"box_ball_{f}"
+        for f in (
+            "left_flight",
+            "right_flight",
+            "left_poincare",
+            "left_poincare_jac_x",
+            "left_poincare_time",
+            "left_poincare_time_grad",
+            "left_poincare_step",
+            "right_poincare",
+            "right_poincare_jac_x",
+            "right_poincare_time",
+            "right_poincare_time_grad",
+            "right_poincare_step",
+            "left_contact",
+            "right_contact",
+        )
+    ),
+    "damped_pendulum_wall": tuple(f"damped_pendulum_wall_{f}" for f in ("wall_contact",)),
+    "disk_wall_rough": tuple(
+        f"disk_wall_rough_{f}"
+        for f in (
+            "wall_flight",
+            "flight",
+            "wall_poincare",
+            "wall_poincare_jac_x",
+            "wall_poincare_time",
+            "wall_poincare_time_grad",
+            "wall_poincare_step",
+            "wall_contact",
+        )
+    ),
+    "disk_wall_smooth": tuple(
+        f"disk_wall_smooth_{f}"
+        for f in (
+            "wall_flight",
+            "flight",
+            "wall_poincare",
+            "wall_poincare_jac_x",
+            "wall_poincare_time",
+            "wall_poincare_time_grad",
+            "wall_poincare_step",
+            "wall_contact",
+        )
+    ),
+    "galperin": tuple(
+        f"galperin_{f}"
+        for f in (
+            "wall_flight",
+            "collide_flight",
+            "wall_poincare",
+            "wall_poincare_jac_x",
+            "wall_poincare_time",
+            "wall_poincare_time_grad",
+            "wall_poincare_step",
+            "collide_poincare",
+            "collide_poincare_jac_x",
+            "collide_poincare_time",
+            "collide_poincare_time_grad",
+            "collide_poincare_step",
+            "wall_contact",
+            "collide_contact",
+        )
+    ),
+    "impact_oscillator": tuple(f"impact_oscillator_{f}" for f in ("stop_contact",)),
+    "impact_pendulum": tuple(f"impact_pendulum_{f}" for f in ("stop_contact",)),
+    "stacked_balls": tuple(
+        f"stacked_balls_{f}"
+        for f in (
+            "contact_flight",
+            "contact_poincare",
+            "contact_poincare_jac_x",
+            "contact_poincare_time",
+            "contact_poincare_time_grad",
+            "contact_poincare_step",
+            "contact_contact",
+        )
+    ),
+    "two_masses_walls": tuple(
+        f"two_masses_walls_{f}"
+        for f in (
+            "left_flight",
+            "collide_flight",
+            "right_flight",
+            "left_poincare",
+            "left_poincare_jac_x",
+            "left_poincare_time",
+            "left_poincare_time_grad",
+            "left_poincare_step",
+            "collide_poincare",
+            "collide_poincare_jac_x",
+            "collide_poincare_time",
+            "collide_poincare_time_grad",
+            "collide_poincare_step",
+            "right_poincare",
+            "right_poincare_jac_x",
+            "right_poincare_time",
+            "right_poincare_time_grad",
+            "right_poincare_step",
+            "left_contact",
+            "collide_contact",
+            "right_contact",
+        )
+    ),
+    "vdp_wall": tuple(f"vdp_wall_{f}" for f in ("stop_contact",)),
+    "wall_point_mass": tuple(
+        f"wall_point_mass_{f}"
+        for f in (
+            "wall_flight",
+            "flight",
+            "wall_poincare",
+            "wall_poincare_jac_x",
+            "wall_poincare_time",
+            "wall_poincare_time_grad",
+            "wall_poincare_step",
+            "wall_contact",
+        )
+    ),
+}
+
+
 def _commands(name: str, out: Path) -> list[tuple[str, list[str]]]:
     """(command, args) for one model, in the order they run."""
     plan = PLANS[name]
@@ -362,6 +490,14 @@ def test_command(request: pytest.FixtureRequest, runs: dict[str, dict[str, Run]]
         pytest.fail(f"{name}: derive failed, so build did not run:\n{runs[name]['derive'].describe()}")
     r = runs[name][command]
     assert "Traceback" not in r.stderr + r.stdout, r.describe()
+    idle = NOT_RUN.get(name, ()) if command == "verify" else ()
+    if idle:
+        # the report fails on checks that compared no state, and says which and why; nothing else fails
+        assert r.returncode == 1, f"expected exit 1 with {len(idle)} functions not run; {r.describe()}"
+        assert f"FAILED, not run ({len(idle)}): " in r.stdout, r.describe()
+        assert all(f"{f} (" in r.stdout for f in idle), r.describe()
+        assert not [line for line in r.stdout.splitlines() if line.startswith("  FAILED ") and "not run" not in line]
+        return
     assert r.returncode in (0, 2), r.describe()
     expected = PLANS[name].expected(command)
     for fragment in PLANS[name].stdout.get(command, ()):

@@ -255,6 +255,11 @@ def _decoupling() -> dict[str, Any]:
     return {
         "coords": ok_coords,
         "cross": cross,
+        # its zeros over the wedge angles the paper considers (0 < theta < 90 deg), in degrees
+        "cross_zeros": sorted(
+            float(z * 180 / sp.pi)
+            for z in sp.solveset(sp.numer(sp.together(cross)), th, sp.Interval.open(0, sp.pi / 2))
+        ),
         "decoupled": decoupled,
         "acc": acc,
         "reset": ok_reset,
@@ -282,7 +287,8 @@ def sec3_decoupling() -> Claim:
     )
     evidence = (
         "With x_1 = -h_r, x_2 = -h_l (the distances to the two edges at mu = 0), the model's Lagrangian has the "
-        f"velocity cross term coefficient {d['cross']}: it vanishes only at theta = 45 deg (for other angles the two "
+        f"velocity cross term coefficient {d['cross']}, whose zeros in 0 < theta < 90 deg are theta = "
+        f"{', '.join(f'{z:g}' for z in d['cross_zeros'])} deg (solveset; at every other angle the two "
         "motions are coupled through the kinetic energy). At theta = 45 deg L = sum_i (xdot_i^2/2 - g x_i/sqrt(2)), so "
         f"xddot_i = {d['acc'][0]} (the printed -sqrt(2)/2 g); the derived elastic reset on the right edge gives "
         "xdot_1^+ = -xdot_1^-, xdot_2^+ = xdot_2^- (on the left edge xdot_2^+ = -xdot_2^-, xdot_1 unchanged). Each x_i is a bouncing ball with "

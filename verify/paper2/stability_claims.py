@@ -622,14 +622,6 @@ def low_gain_basin() -> Claim:
             holds=where_holds,
             fails=(f"at the paper's orbit: {counter}" if counter else "") + (f"; V_r_bar in {fails}" if fails else ""),
         ),
-        checks=(
-            Check(
-                "grid of the energy level at the paper's orbit",
-                own["points"] * len(OWN_EPS),
-                own["points"] * len(OWN_EPS),
-            ),
-            Check("rays about the paper's orbit", own["rays"] * len(OWN_EPS), own["rays"] * len(OWN_EPS)),
-        ),
     )
 
 

@@ -251,126 +251,29 @@ MARK = "@@corpus-outcome@@ "
 #: wall never comes back to it first; gravity along a wall presses no state on it): each is reported as
 #: not run, with its reason, and the report fails (exit 1; verify/rules.py rule 10).  A function that
 #: starts to run, or a new one that does not, fails test_command, so the table stays true.
+#: A return map's functions (the map, its Jacobian, its time and the time's gradient, the fused step).
+POINCARE = ("poincare", "poincare_jac_x", "poincare_time", "poincare_time_grad", "poincare_step")
+
+
+def _never_returns(model: str, *guards: str, single: bool = False) -> tuple[str, ...]:
+    """The functions of guards that no sampled post-impact flight reaches again: each guard's flight,
+    return map and contact (and the model's own flight, ``single``: a model with one guard)."""
+    names = [f"{model}_{g}_{f}" for g in guards for f in ("flight", *POINCARE, "contact")]
+    return (*names, *([f"{model}_flight"] if single else []))
+
+
 NOT_RUN: dict[str, tuple[str, ...]] = {
-    "box_ball": tuple(
-        f"box_ball_{f}"
-        for f in (
-            "left_flight",
-            "right_flight",
-            "left_poincare",
-            "left_poincare_jac_x",
-            "left_poincare_time",
-            "left_poincare_time_grad",
-            "left_poincare_step",
-            "right_poincare",
-            "right_poincare_jac_x",
-            "right_poincare_time",
-            "right_poincare_time_grad",
-            "right_poincare_step",
-            "left_contact",
-            "right_contact",
-        )
-    ),
-    "damped_pendulum_wall": tuple(f"damped_pendulum_wall_{f}" for f in ("wall_contact",)),
-    "disk_wall_rough": tuple(
-        f"disk_wall_rough_{f}"
-        for f in (
-            "wall_flight",
-            "flight",
-            "wall_poincare",
-            "wall_poincare_jac_x",
-            "wall_poincare_time",
-            "wall_poincare_time_grad",
-            "wall_poincare_step",
-            "wall_contact",
-        )
-    ),
-    "disk_wall_smooth": tuple(
-        f"disk_wall_smooth_{f}"
-        for f in (
-            "wall_flight",
-            "flight",
-            "wall_poincare",
-            "wall_poincare_jac_x",
-            "wall_poincare_time",
-            "wall_poincare_time_grad",
-            "wall_poincare_step",
-            "wall_contact",
-        )
-    ),
-    "galperin": tuple(
-        f"galperin_{f}"
-        for f in (
-            "wall_flight",
-            "collide_flight",
-            "wall_poincare",
-            "wall_poincare_jac_x",
-            "wall_poincare_time",
-            "wall_poincare_time_grad",
-            "wall_poincare_step",
-            "collide_poincare",
-            "collide_poincare_jac_x",
-            "collide_poincare_time",
-            "collide_poincare_time_grad",
-            "collide_poincare_step",
-            "wall_contact",
-            "collide_contact",
-        )
-    ),
-    "impact_oscillator": tuple(f"impact_oscillator_{f}" for f in ("stop_contact",)),
-    "impact_pendulum": tuple(f"impact_pendulum_{f}" for f in ("stop_contact",)),
-    "stacked_balls": tuple(
-        f"stacked_balls_{f}"
-        for f in (
-            "contact_flight",
-            "contact_poincare",
-            "contact_poincare_jac_x",
-            "contact_poincare_time",
-            "contact_poincare_time_grad",
-            "contact_poincare_step",
-            "contact_contact",
-        )
-    ),
-    "two_masses_walls": tuple(
-        f"two_masses_walls_{f}"
-        for f in (
-            "left_flight",
-            "collide_flight",
-            "right_flight",
-            "left_poincare",
-            "left_poincare_jac_x",
-            "left_poincare_time",
-            "left_poincare_time_grad",
-            "left_poincare_step",
-            "collide_poincare",
-            "collide_poincare_jac_x",
-            "collide_poincare_time",
-            "collide_poincare_time_grad",
-            "collide_poincare_step",
-            "right_poincare",
-            "right_poincare_jac_x",
-            "right_poincare_time",
-            "right_poincare_time_grad",
-            "right_poincare_step",
-            "left_contact",
-            "collide_contact",
-            "right_contact",
-        )
-    ),
-    "vdp_wall": tuple(f"vdp_wall_{f}" for f in ("stop_contact",)),
-    "wall_point_mass": tuple(
-        f"wall_point_mass_{f}"
-        for f in (
-            "wall_flight",
-            "flight",
-            "wall_poincare",
-            "wall_poincare_jac_x",
-            "wall_poincare_time",
-            "wall_poincare_time_grad",
-            "wall_poincare_step",
-            "wall_contact",
-        )
-    ),
+    "box_ball": _never_returns("box_ball", "left", "right"),
+    "damped_pendulum_wall": ("damped_pendulum_wall_wall_contact",),
+    "disk_wall_rough": _never_returns("disk_wall_rough", "wall", single=True),
+    "disk_wall_smooth": _never_returns("disk_wall_smooth", "wall", single=True),
+    "galperin": _never_returns("galperin", "wall", "collide"),
+    "impact_oscillator": ("impact_oscillator_stop_contact",),
+    "impact_pendulum": ("impact_pendulum_stop_contact",),
+    "stacked_balls": _never_returns("stacked_balls", "contact"),
+    "two_masses_walls": _never_returns("two_masses_walls", "left", "collide", "right"),
+    "vdp_wall": ("vdp_wall_stop_contact",),
+    "wall_point_mass": _never_returns("wall_point_mass", "wall", single=True),
 }
 
 

@@ -217,6 +217,8 @@ def checks_ran(c: Claim) -> list[str]:
             out.append(f"check {k.name!r} not run ({k.reason or 'no reason given'})")
         elif not 0 <= k.agreeing <= k.cases:
             out.append(f"check {k.name!r}: {k.agreeing} agreeing of {k.cases}")
+        elif c.verdict.startswith("confirmed") and k.agreeing < k.cases:
+            out.append(f"confirmed although check {k.name!r} agrees at {k.agreeing}/{k.cases}")
     return out
 
 

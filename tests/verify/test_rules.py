@@ -218,6 +218,12 @@ def test_a_check_on_zero_cases_fails() -> None:
     assert violations(ran) == []
     idle = _claim("confirmed-numeric", kind="formula", checks=(Check("grid", 0, 0, "no state in the domain"),))
     assert violations(idle) == ["t.case: check 'grid' not run (no state in the domain)"]
+    partial = _claim("confirmed-numeric", kind="formula", checks=(Check("grid", 250, 249),))
+    assert violations(partial) == ["t.case: confirmed although check 'grid' agrees at 249/250"]
+    assert (
+        violations(_claim("refuted", kind="formula", evidence="counterexample", checks=(Check("grid", 250, 249),)))
+        == []
+    )
 
 
 def test_an_agreement_row_on_zero_states_is_not_run_and_fails_the_report() -> None:

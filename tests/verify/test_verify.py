@@ -123,7 +123,9 @@ def test_wedge_records_are_machine_readable(claims: dict[str, vr.Claim]) -> None
     blob = json.dumps([claims[cid].as_dict() for cid in PAPER2_DERIVED])
     back = json.loads(blob)
     base = ("derived", "evidence", "id", "paper", "statement", "verdict", "where")
-    assert {tuple(sorted(set(d) - {"judged"})) for d in back} == {base}  # judged: how the rules were applied
+    # judged and rules: how the rules were applied (verify/rules.py); every claim declares its kind
+    assert {tuple(sorted(set(d) - {"judged", "rules"})) for d in back} == {base}
+    assert all(d["rules"]["kind"] for d in back)
 
 
 def test_wedge_refutations_state_the_correction(claims: dict[str, vr.Claim]) -> None:

@@ -207,7 +207,7 @@ def rotation_change_of_variables(n_states: int = 1000) -> Claim:
     f = sp.lambdify(args, law.qd_plus.xreplace(still))
     rng = np.random.default_rng(11)
     p = model.parameter_values
-    worst, done = 0.0, 0
+    worst, done, agree = 0.0, 0, 0
     while done < n_states:
         q = rng.uniform(-1, 1, 3)
         v = rng.normal(size=3) * 2
@@ -219,7 +219,8 @@ def rotation_change_of_variables(n_states: int = 1000) -> Claim:
         at0 = np.asarray(f(*q, *local, 0.0, 0.0, *p), dtype=float).ravel()
         predicted = np.concatenate([rot @ at0[:2], at0[2:]])
         got = np.asarray(f(*q, *v, uu, 0.0, *p), dtype=float).ravel()
-        worst = max(worst, float(np.max(np.abs(got - predicted)) / max(1.0, float(np.max(np.abs(got))))))
+        err = float(np.max(np.abs(got - predicted)) / max(1.0, float(np.max(np.abs(got)))))
+        worst, agree = max(worst, err), agree + (err <= 1e-12)
         done += 1
     return Claim(
         "paper1.sec5.rotation_change_of_variables",
@@ -231,6 +232,7 @@ def rotation_change_of_variables(n_states: int = 1000) -> Claim:
         f"states (max rel. error {bound(worst)})",
         "Delta_u = R(u) o Delta_0 o R(u)^T",
         kind="formula",
+        checks=(Check("random approaching states within 1e-12", done, agree),),
     )
 
 

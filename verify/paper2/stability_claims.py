@@ -181,6 +181,11 @@ def stability_region() -> Claim:
             f"worst {rd['rho_max']:.4f}",
         },
         kind="formula",
+        checks=(
+            Check("simplified region against the raw Jury conditions", a["points"], a["same"]),
+            Check("eigenvalue moduli against the region, 41 x 31 grid", a["checked"], a["checked"] - a["bad"]),
+            Check("the generic controller analysis's grid", gen["checked"], gen["checked"] - gen["bad"]),
+        ),
     )
 
 

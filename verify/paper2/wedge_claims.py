@@ -500,6 +500,13 @@ def B_tilde_eigenvalues() -> Claim:
         "(paper2.sec3.period_one_family) with every multiplier on the unit circle (spectrally neutral); the "
         "defective -1 makes them drift linearly: unstable, never attracting",
         f"charpoly = {sp.factor(b.charpoly().as_expr())}",
+        judged={
+            "reading": "'because' read as the criterion that decides the instability; the corrected term: a "
+            "defective eigenvalue on the unit circle (or one outside it), for 'an eigenvalue of multiplicity 2'",
+            "direction": f"X without Y: diag(-1, -1, 1) (bounded: {'counterexample' if x_without_y else 'no'}); "
+            f"Y without X: the {HYPERBOLIC_DEG} deg wedge orbit (unstable, simple multipliers: "
+            f"{'counterexample' if y_without_x else 'no'})",
+        },
         orbits=(
             Orbit("the period-one orbits (fixed points of B~)", 1, (1.0, 1.0, 1.0), "unstable", defective=geo[-1] < 2),
         ),

@@ -36,7 +36,7 @@ from derive.orbits import PeriodicOrbit, ReducedPoincare, find_periodic_orbit
 from derive.orbits import poincare_step as python_poincare_step
 from impactgen.runtime.compiled import CompiledUnavailable, compiled_section
 from verify.agreement_numerical import ORBIT_GUESSES
-from verify.claims import Claim
+from verify.claims import Claim, Orbit
 
 SIMPLEST = Path(__file__).resolve().parents[1] / "models" / "simplest_walker.toml"
 GOSWAMI_FLIP_DEG = 4.37
@@ -168,6 +168,14 @@ def claims() -> list[Claim]:
                 "moduli_3deg": [float(v) for v in moduli],
                 "smallest_multiplier": {str(d): m for d, m in beside.items()},
             },
+            orbits=(
+                Orbit(
+                    "the 3 degree gait",
+                    at3.family_dimension,
+                    tuple(float(v) for v in moduli),
+                    "attracting" if max(moduli) < 1 and at3.family_dimension == 0 else "unstable",
+                ),
+            ),
             kind="value",
         )
     )

@@ -117,7 +117,7 @@ class Agreement:
 
     @property
     def max_rel_error(self) -> float | None:
-        """The largest relative error over every backend pair of the row (None: not exercised, or
+        """The largest relative error over every backend pair of the row (None: not run, or
         a non-finite error, which fails the row)."""
         vals = list(self.errors.values())
         if self.states == 0 or not vals or not all(math.isfinite(v) for v in vals):

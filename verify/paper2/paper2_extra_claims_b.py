@@ -161,6 +161,9 @@ def pi_low_gain() -> Claim:
     tr = an["transient"]
     phi_growth = tr[LIN_SCALES[-1]]["phi"] / tr[LIN_SCALES[0]]["phi"]
     mud_shrink = tr[LIN_SCALES[-1]]["mu_dot"] / tr[LIN_SCALES[0]]["mu_dot"]
+    span = np.log(LIN_SCALES[0] / LIN_SCALES[-1])
+    mud_exp, phi_exp = -np.log(mud_shrink) / span, np.log(phi_growth) / span  # fitted powers of s
+    rho_gap = max(abs(rays[r]["rho"][SCALES[-1]] - (1 - SCALES[-1] * (r[0] - 2 * r[1]))) for r in RAYS)
     mud_ok = an["homogeneous"] and all(
         tr[s]["mu_dot"] < tr[t]["mu_dot"] for s, t in zip(LIN_SCALES[1:], LIN_SCALES[:-1], strict=True)
     )
@@ -197,11 +200,12 @@ def pi_low_gain() -> Claim:
         f"not within 1e-9 of 1, agree with the intervals: {grid_text}); "
         f"rays with b >= a/2 are never stable, for any s: {out_text}, so the statement holds only for rays inside "
         "the cone (the paper's printed region would wrongly admit them for small s). The price: the spectral radius "
-        "1 - s (a - 2b) + O(s^2) -> 1, convergence slows as 1/s. (2) |mu_dot| bound, CONFIRMED: the law is "
+        f"tends to 1 as 1 - s (a - 2b) (at s = {SCALES[-1]} within {rho_gap:.1e} of it on every ray), so convergence "
+        "slows as 1/s. (2) |mu_dot| bound, CONFIRMED: the law is "
         "homogeneous of degree 1 in s at every state (|mu_dot| <= s (a |dV| + g b |dphi|)/R_bar, checked "
         "symbolically), and along the linearised closed loop from a unit V_n error (ray (0.5, 0.1), g = 1) the peak "
-        f"|dphi| / peak R_bar |mu_dot| are {tr_text}: the peak control falls as ~sqrt(s) (ratio "
-        f"{mud_shrink:.3g} from s = 1 to 0.01). (3) Basin, REFUTED: at mu = 0 the model (12) is exact (flights of "
+        f"|dphi| / peak R_bar |mu_dot| are {tr_text}: the peak control falls as s^{mud_exp:.2f} (ratio "
+        f"{mud_shrink:.3g} from s = {LIN_SCALES[0]} to {LIN_SCALES[-1]}). (3) Basin, REFUTED: at mu = 0 the model (12) is exact (flights of "
         "the square wedge and the moving-edge impact rule (6) are exact), so its basin is the exact billiard's; "
         f"fraction of {BASIN_SEEDS} random normal perturbations of (V_r, V_n, phi) (same seeds for each s) from which "
         f"the exact billiard (verify.paper2.pi_control.simulate, orbit V_bar = {o.V_bar}, phi_bar = {o.phi_bar}, g = {o.g}, "
@@ -209,13 +213,14 @@ def pi_low_gain() -> Claim:
         f"(fraction at s = {SCALES[-1]} over that at s = 1: median {float(np.median(ratios)):.2f}, worst "
         f"{min(ratios):.2f}). Cause: the uncontrolled square billiard has a double eigenvalue 1 (phase drift "
         "phi' = phi + (2/g)(|V_n[k]| - |V_n[k-1]|)); the low-gain loop corrects the energies slowly, the phase "
-        f"oscillation has frequency ~2 sqrt(k_I) and peak |dphi| ~ |dV|/(g sqrt(k_I)) (x{phi_growth:.3g} from "
-        "s = 1 to 0.01 above), so the phase leaves 0 < phi < 2 V_bar/g (impacts stop alternating, R < 0) from "
+        f"excursion per unit error grows as s^-{phi_exp:.2f} (x{phi_growth:.3g} from s = {LIN_SCALES[0]} to "
+        f"{LIN_SCALES[-1]} above), so the phase leaves 0 < phi < 2 V_bar/g (impacts stop alternating, R < 0) from "
         "ever smaller perturbations. Counterexample: ray (0.5, 0.1), perturbation 0.4: "
         f"{100 * basins[(0.5, 0.1)][0.4][1.0]:.0f}% at s = 1, {100 * basins[(0.5, 0.1)][0.4][SCALES[-1]]:.0f}% at "
         f"s = {SCALES[-1]}. The larger gain margin does tolerate the state-dependent gain R[k+2]/R_bar, but the "
         "basin is bounded by the phase domain, not by that gain.",
-        "gain margin 1/k_P on rays with b < a/2; basin shrinks ~ sqrt(s)",
+        f"gain margin 1/k_P on rays with b < a/2; basin at s = {SCALES[-1]} over s = 1: median "
+        f"{float(np.median(ratios)):.2f}",
         {
             "judged": {
                 "reading": "gains lowered along rays (k_P, k_I) = s (a, b); gain margin = multiplicative factor on "

@@ -226,8 +226,8 @@ def pi_low_gain() -> Claim:
                 "reading": "gains lowered along rays (k_P, k_I) = s (a, b); gain margin = multiplicative factor on "
                 "mu_dot; basin readings tried: (i) the exact billiard's (model (12) is exact at mu = 0) in the "
                 "alternating-impact regime: shrinks; (ii) the linearised (12)-(13) (R[k+2] frozen at R_bar) kept in "
-                "the domain 0 < phi < 2 V_bar/g: its peak phase excursion per unit error grows ~ s^(-1/2), so that "
-                "set shrinks too; no reading found in which the basin grows",
+                f"the domain 0 < phi < 2 V_bar/g: its peak phase excursion per unit error grows as s^-{phi_exp:.2f} "
+                "(fitted above), so that set shrinks too; no reading found in which the basin grows",
                 "order": "gain margin: exact Jury region of the linearisation; basin: exact billiard",
                 "range": f"rays {list(RAYS)} (and {list(RAYS_OUTSIDE)} outside the cone), s in {list(SCALES)}, "
                 f"perturbation sizes {list(BASIN_SIZES)}",

@@ -251,7 +251,8 @@ class Claim:
 
     @property
     def rules_record(self) -> dict[str, Any]:
-        """The kind and the structured records (report.json's ``rules``); empty where none is declared."""
+        """The kind and the structured records (report.json's ``rules``, as JSON reads it back: tuples as
+        lists); empty where none is declared."""
         out: dict[str, Any] = {}
         if self.kind:
             out["kind"] = self.kind
@@ -265,9 +266,18 @@ class Claim:
             out["orbits"] = [asdict(o) for o in self.orbits]
         if self.checks:
             out["checks"] = [asdict(c) for c in self.checks]
-        return out
+        return _plain(out)
 
     @property
     def judged_record(self) -> dict[str, Any]:
         """:attr:`judged`, merged over an ``extra["judged"]`` record (claims may carry either)."""
         return {**self.extra.get("judged", {}), **self.judged}
+
+
+def _plain(value: Any) -> Any:
+    """``value`` with every tuple a list (what report.json reads back), recursively."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value

@@ -13,6 +13,8 @@ strict marker then asks for their removal from the set).
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from tests.verify.test_verify import EXPECTED
@@ -67,6 +69,7 @@ def test_claim_follows_the_rules(claims: dict[str, Claim], cid: str) -> None:
     if c.kind == "behaviour" and c.verdict == "refuted":
         assert c.search is not None
     assert "rules" in c.as_dict() and c.as_dict()["rules"]["kind"] == c.kind
+    assert json.loads(json.dumps(c.as_dict())) == c.as_dict()  # report.json reads the record back unchanged
 
 
 @pytest.mark.slow
@@ -275,3 +278,21 @@ def test_a_verdict_states_ranges_and_counterexamples() -> None:
     assert violations(ranged) == []
     assert "names no counterexample" in " ".join(violations(_claim("refuted", kind="value", evidence="wrong")))
     assert violations(_claim("refuted", kind="value", evidence="counterexample: 0.589 against 0.588")) == []
+
+
+def test_the_records_read_back_from_report_json() -> None:
+    """report.json holds the records as JSON reads them back (tuples as lists), so that the committed
+    report compares equal to a fresh run (tests/verify/test_verify.py)."""
+    c = _claim(
+        "corrected",
+        kind="criterion",
+        evidence="Z decides; a neutral orbit on a 1-dimensional family",
+        criterion=Criterion("X", "Y", Direction("A", False, "r"), Direction("B", True, "r"), "Z decides", "p"),
+        search=_search(),
+        orbits=(Orbit("o", 1, (1.0, 0.5), "neutral"),),
+        checks=(Check("grid", 3, 3),),
+    )
+    d = c.as_dict()
+    assert json.loads(json.dumps(d)) == d
+    assert d["rules"]["search"]["product"] == 30 and d["rules"]["search"]["unstated"] == ["R", "k"]
+    assert d["rules"]["orbits"][0]["moduli"] == [1.0, 0.5]

@@ -193,6 +193,7 @@ def check_contact_force(
         len(states),
         {f"c vs {KKT}": e_c, **ca},
         {f"c vs {KKT}": TOL, **dict.fromkeys(ca, TOL)},
+        reason="no sampled state settles on the guard at relative rest",
     )
 
 
@@ -221,5 +222,11 @@ def check_contact_flight(
             err = max(err, rel_error(got, np.concatenate([[want[0]], want[1]])))
     k_v, k_s = f"c vs {SCIPY}", "lift-off status mismatches"
     return Agreement(
-        model.name, spec.name, ["c", SCIPY], count, {k_v: err, k_s: float(mismatches)}, {k_v: TOL_SCIPY, k_s: 0.0}
+        model.name,
+        spec.name,
+        ["c", SCIPY],
+        count,
+        {k_v: err, k_s: float(mismatches)},
+        {k_v: TOL_SCIPY, k_s: 0.0},
+        reason="no sampled contact state presses on the guard (lambda > 0)",
     )

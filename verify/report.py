@@ -100,7 +100,8 @@ class Report:
 
     @property
     def passed(self) -> bool:
-        return all(a.ok for a in self.agreement)
+        """Every agreement row ran and agreed (a row on zero states fails: verify/rules.py rule 10)."""
+        return bool(self.agreement) and all(a.ok for a in self.agreement)
 
     def as_json(self) -> dict[str, Any]:
         return {
@@ -175,7 +176,8 @@ def markdown(report: Report) -> str:
         "# impactgen verification report",
         "",
         "Produced by `impactgen verify` (part of `make run`). Verdicts: confirmed-symbolic, confirmed-numeric,",
-        "corrected (true after the stated typo fix), refuted (with a counterexample), pending (a later issue).",
+        "corrected (true after the stated typo fix, or with the stated restriction or deciding criterion), refuted",
+        "(with a counterexample), not-checkable (with the reason), pending (a later issue).",
         "A refuted claim is a result about the paper, not a failure of impactgen.",
         "",
         *RULES.rstrip("\n").split("\n"),
@@ -212,6 +214,7 @@ def markdown(report: Report) -> str:
             ]
             for key, value in c.judged.items():
                 lines.append(f"- **judged ({key}):** {value}")
+            lines += _rules_lines(c)
             if c.derived:
                 lines.append(f"- **derived:** `{c.derived}`")
             lines.append("")
@@ -232,9 +235,49 @@ def markdown(report: Report) -> str:
     for a in report.agreement:
         errs = "; ".join(f"{k}: {v}" for k, v in a.rounded.items())
         lines.append(
-            f"| {a.model} | `{a.function}` | {a.states} | {', '.join(a.backends)} | {errs} | {'not exercised' if a.states == 0 else ('yes' if a.ok else '**NO**')} |"
+            f"| {a.model} | `{a.function}` | {a.states} | {', '.join(a.backends)} | {errs} | {f'**not run**: {a.not_run_reason}' if not a.run else ('yes' if a.ok else '**NO**')} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def _rules_lines(c: Claim) -> list[str]:
+    """The claim's kind and structured records (verify/rules.py rules 7-11) as REPORT.md lines."""
+    out = [f"- **kind:** {c.kind or 'not declared'}"]
+    if c.search is not None:
+        s = c.search
+        params = ", ".join(f"{p.name} in [{p.lo:g}, {p.hi:g}] ({p.samples})" for p in s.parameters)
+        out.append(
+            f"- **search:** {s.behaviour}; unstated: {', '.join(s.unstated)}; {params}: {s.product} sets x "
+            f"{s.releases} releases x {s.steps} steps; found: {s.found or 'nowhere'}"
+            + (f"; depends on {s.geometry}" if s.geometry else "")
+        )
+    if c.general is not None:
+        g = c.general
+        there = {True: "holds", False: "fails", None: "-"}[g.holds_at_paper_case]
+        out.append(
+            f"- **general:** range {g.range}; the paper's own case: {g.paper_case} "
+            f"({'checked' if g.included else 'not checked'}, {there}); holds: {g.holds}"
+            + (f"; fails: {g.fails}" if g.fails else "")
+        )
+    if c.criterion is not None:
+        k = c.criterion
+        for name, d in (("X without Y", k.x_without_y), ("Y without X", k.y_without_x)):
+            out.append(
+                f"- **criterion ({name}):** X = {k.condition}, Y = {k.consequence}; {d.model}: {d.result}"
+                f" ({'counterexample' if d.counterexample else 'no counterexample'})"
+            )
+        if k.deciding:
+            out.append(f"- **criterion (deciding):** {k.deciding}")
+    for o in c.orbits:
+        out.append(
+            f"- **orbit:** {o.name}: {o.stability}{' (defective multiplier)' if o.defective else ''}, family "
+            f"dimension {o.family_dimension}, moduli {', '.join(f'{m:.6g}' for m in o.moduli)}"
+        )
+    for chk in c.checks:
+        out.append(
+            f"- **check:** {chk.name}: {chk.agreeing}/{chk.cases}" + ("" if chk.cases else f" NOT RUN ({chk.reason})")
+        )
+    return out
 
 
 def files(report: Report) -> dict[str, bytes]:
@@ -266,20 +309,21 @@ def summary(report: Report) -> str:
         if c.verdict in ("corrected", "refuted"):
             lines.append(f"  {c.verdict:9s} {c.id}")
     # A function no sampled state exercises (a wall's return map: a flight from a vertical wall
-    # never comes back to it first) is not counted as agreeing: it is listed as not exercised.
-    idle = [a for a in report.agreement if a.states == 0]
-    checked = [a for a in report.agreement if a.states > 0]
+    # never comes back to it first) is not counted as agreeing: it is listed as not run, with the
+    # reason, and fails the report (verify/rules.py rule 10).
+    idle = [a for a in report.agreement if not a.run]
+    checked = [a for a in report.agreement if a.run]
     lines.append(
         f"agreement: {len([a for a in checked if a.ok])}/{len(checked)} functions agree "
         f"(mpmath, C, CasADi, independent references; >= {min((a.states for a in checked), default=0)} states each)"
     )
     for a in failed:
-        lines.append(f"  FAILED {a.model} {a.function}: {a.rounded}")
+        if a.run:
+            lines.append(f"  FAILED {a.model} {a.function}: {a.rounded}")
     if idle:
         lines.append(
-            f"  not exercised ({len(idle)}): "
-            + ", ".join(a.function for a in idle)
-            + " (no sampled state reaches these functions' guard first, or, for a contact, presses on the "
-            "guard (lambda > 0); nothing was compared)"
+            f"  FAILED, not run ({len(idle)}): "
+            + "; ".join(f"{a.function} ({a.not_run_reason})" for a in idle)
+            + " (nothing was compared: a check on zero states fails)"
         )
     return "\n".join(lines)

@@ -463,8 +463,12 @@ def test_stability_numbers_come_from_the_report() -> None:
         assert evidence in claims[cid]["evidence"], (cid, evidence)
     fig6 = claims["paper1.fig6.spin_direction"]["evidence"]
     verification = page("verification.md")
-    assert "the spin changes sign 191 times" in verification and "changes sign 191 times" in fig6
-    assert "counter-clockwise (+13.67 rad/s)" in verification and "theta_dot = +13.6736 rad/s" in fig6
+    assert "the spin changes sign 162 times" in verification and "changes sign 162 times" in fig6
+    assert "191 times with the\n  vertical offset" in verification and "changes sign 191 times" in fig6
+    assert "(+15.29 rad/s true, +13.67 rad/s vertical)" in verification
+    assert "theta_dot = +15.2901 rad/s" in fig6 and "theta_dot = +13.6736 rad/s" in fig6
+    assert "impacts 51–100, 14 runs" in verification and "14 runs of vertical" in fig6
+    assert "1,872 runs" in verification and "1872 runs" in fig6
     basin = claims["paper2.eq13.stability_region"]["basin"]
     at_08 = [row["0.8"] for gains, row in basin.items() if gains != "0.2,0.3"]
     assert "falling to 35–48% at 0.8" in section

@@ -2,7 +2,8 @@
 
 Every file in tests/models/ goes through ``impactgen show``, ``derive``, ``build``,
 ``verify`` and, where it has a periodic orbit or a natural release, ``stability``.  A
-command either succeeds (exit 0) or exits 2 with one line naming the limitation; an
+command either succeeds (exit 0) or exits 2 with one line naming the limitation (``verify``
+exits 1 where a function's check compares no state, as :data:`NOT_RUN` lists); an
 internal error (exit 3) or a traceback is a failure.  :data:`PLANS` says, per model,
 what each command is expected to do: ``OK`` or the fragment its one-line exit-2
 message must contain.  An unexpected success fails too, so the table stays true.
@@ -256,6 +257,36 @@ for command, args in json.loads(sys.argv[1]):
 MARK = "@@corpus-outcome@@ "
 
 
+#: The functions whose agreement check compares no state at ``verify --states 2`` (a flight from a vertical
+#: wall never comes back to it first; gravity along a wall presses no state on it): each is reported as
+#: not run, with its reason, and the report fails (exit 1; verify/rules.py rule 10).  A function that
+#: starts to run, or a new one that does not, fails test_command, so the table stays true.
+#: A return map's functions (the map, its Jacobian, its time and the time's gradient, the fused step).
+POINCARE = ("poincare", "poincare_jac_x", "poincare_time", "poincare_time_grad", "poincare_step")
+
+
+def _never_returns(model: str, *guards: str, single: bool = False) -> tuple[str, ...]:
+    """The functions of guards that no sampled post-impact flight reaches again: each guard's flight,
+    return map and contact (and the model's own flight, ``single``: a model with one guard)."""
+    names = [f"{model}_{g}_{f}" for g in guards for f in ("flight", *POINCARE, "contact")]
+    return (*names, *([f"{model}_flight"] if single else []))
+
+
+NOT_RUN: dict[str, tuple[str, ...]] = {
+    "box_ball": _never_returns("box_ball", "left", "right"),
+    "damped_pendulum_wall": ("damped_pendulum_wall_wall_contact",),
+    "disk_wall_rough": _never_returns("disk_wall_rough", "wall", single=True),
+    "disk_wall_smooth": _never_returns("disk_wall_smooth", "wall", single=True),
+    "galperin": _never_returns("galperin", "wall", "collide"),
+    "impact_oscillator": ("impact_oscillator_stop_contact",),
+    "impact_pendulum": ("impact_pendulum_stop_contact",),
+    "stacked_balls": _never_returns("stacked_balls", "contact"),
+    "two_masses_walls": _never_returns("two_masses_walls", "left", "collide", "right"),
+    "vdp_wall": ("vdp_wall_stop_contact",),
+    "wall_point_mass": _never_returns("wall_point_mass", "wall", single=True),
+}
+
+
 def _commands(name: str, out: Path) -> list[tuple[str, list[str]]]:
     """(command, args) for one model, in the order they run."""
     plan = PLANS[name]
@@ -372,6 +403,14 @@ def test_command(request: pytest.FixtureRequest, runs: dict[str, dict[str, Run]]
         pytest.fail(f"{name}: derive failed, so build did not run:\n{runs[name]['derive'].describe()}")
     r = runs[name][command]
     assert "Traceback" not in r.stderr + r.stdout, r.describe()
+    idle = NOT_RUN.get(name, ()) if command == "verify" else ()
+    if idle:
+        # the report fails on checks that compared no state, and says which and why; nothing else fails
+        assert r.returncode == 1, f"expected exit 1 with {len(idle)} functions not run; {r.describe()}"
+        assert f"FAILED, not run ({len(idle)}): " in r.stdout, r.describe()
+        assert all(f"{f} (" in r.stdout for f in idle), r.describe()
+        assert not [line for line in r.stdout.splitlines() if line.startswith("  FAILED ") and "not run" not in line]
+        return
     assert r.returncode in (0, 2), r.describe()
     expected = PLANS[name].expected(command)
     for fragment in PLANS[name].stdout.get(command, ()):

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from verify.claims import Claim
+from verify.claims import Claim, Orbit, Parameter, Search
 
 REPRO = Path(__file__).resolve().parents[2] / "generated" / "reproductions"
 GEOMETRY_TEXT = {
@@ -46,12 +46,23 @@ def _moduli(values: Any) -> str:
     return ", ".join(f"{m:.6f}" for m in sorted(float(abs(v)) for v in values))
 
 
+def _section_moduli(orbit: Any) -> tuple[float, ...]:
+    """The moduli of the orbit's multipliers on its section: on a full section, without the one
+    trivial multiplier (the direction off the guard, reported apart)."""
+    moduli = sorted(float(abs(m)) for m in orbit.multipliers)
+    if orbit.constraints:
+        trivial = float(abs(orbit.constraints[0][1]))
+        moduli.pop(min(range(len(moduli)), key=lambda i: abs(moduli[i] - trivial)))
+    return tuple(round(m, 6) for m in moduli)
+
+
 def stable_limit_cycle() -> Claim:
     from verify.paper1.limit_cycle import analyse, vertical_overlap
 
     meta, _ = search()
     basin = meta["basin"]["rows"]
     parts: list[str] = []
+    orbit_records: list[Orbit] = []
     stable: dict[str, bool] = {}
     record: dict[str, dict[str, Any]] = {}
     for g in ("true", "vertical"):
@@ -76,10 +87,18 @@ def stable_limit_cycle() -> Claim:
             f"P^{lc.period} on ({', '.join(lc.names)}): moduli {_moduli(lc.multipliers)}{trivial}; the energy's "
             f"quotient multiplier {quotient.real:.12f} (grad E a left eigenvector to {grad_drift:.1e}); on the energy "
             f"level {_moduli(level)}, spectral radius {orbit.spectral_radius_on_level:.6f}: exponentially stable on "
-            f"its level, and neutral across levels (a {orbit.family_dimension}-parameter family of such orbits, one "
-            f"per energy, {orbit.level_family_dimension} within a level); a 1e-4 perturbation along the level "
+            f"its level, and neutral across levels (on a {orbit.family_dimension}-dimensional family of such orbits, "
+            f"one per energy, {orbit.level_family_dimension} within a level); a 1e-4 perturbation along the level "
             f"{lc.perturbed}; basin on the release's energy level: {settled} of {len(rows)} releases from rest at "
             f"y0 = 1.0, x0 in [-0.9, 0.9], settle on it within {meta['basin']['bounces']} bounces"
+        )
+        orbit_records.append(
+            Orbit(
+                f"{g} geometry: the period-{lc.period} orbit from (0.3, 1.0)",
+                orbit.family_dimension,
+                _section_moduli(orbit),
+                "neutral" if orbit.family_dimension > 0 else ("attracting" if stable[g] else "unstable"),
+            )
         )
         record[g] = {
             "period": lc.period,
@@ -111,6 +130,8 @@ def stable_limit_cycle() -> Claim:
             "parameters the paper omits are searched in paper1.fig6.spin_direction",
             "consistency": "paper1.fig6.spin_direction: the same runs (spin after the first impact, settled spin 0)",
         },
+        kind="behaviour",
+        orbits=tuple(orbit_records),
         extra={
             "geometries": record,
             "vertical_overlap_R": round(overlap, 4),
@@ -171,7 +192,8 @@ def spin_direction() -> Claim:
     search_text = (
         f"kappa in {list(ss.KAPPAS)} x R in {list(ss.RADII)} (2 kappa R < 1) x I/(m R^2) in {list(ss.RATIOS)} "
         f"(ball, disk, ring) x {len(ss.RELEASES)} releases from rest (x0 in {{-0.6, -0.3, -0.1, 0.1, 0.3, 0.6}}, "
-        f"h0 in {{0.3, 0.9}} above the resting height), in both geometries, {ss.BOUNCES} bounces each, the last "
+        f"h0 in {{0.3, 0.9}} above the resting height), in both geometries (true contact and vertical offset), "
+        f"{ss.BOUNCES} bounces each, the last "
         f"{ss.TAIL} examined: {len(rows)} runs"
     )
     verdict = "confirmed-numeric" if found else "refuted"
@@ -213,6 +235,23 @@ def spin_direction() -> Claim:
             + ", ".join(f"{g} {summary[g]['tail_max_median']:.1e}" for g in ("true", "vertical")),
             "consistency": "paper1.fig5.stable_limit_cycle: the same release, settled orbit with theta_dot = 0",
         },
+        kind="behaviour",
+        search=Search(
+            "a first spin of one sign and a steady spin (the last 200 of 1000 bounces one-signed, above 1e-6) of "
+            "the other",
+            ("kappa", "R", "I_ratio", "x0", "h0"),
+            (
+                Parameter("kappa", min(ss.KAPPAS), max(ss.KAPPAS), len(ss.KAPPAS)),
+                Parameter("R", min(ss.RADII), max(ss.RADII), len(ss.RADII), "each with 2 kappa R < 1"),
+                Parameter("I_ratio", min(ss.RATIOS), max(ss.RATIOS), len(ss.RATIOS), "ball, disk, ring"),
+                Parameter("x0", -0.6, 0.6, 6, "release abscissa"),
+                Parameter("h0", 0.3, 0.9, 2, "release height above the resting height"),
+            ),
+            len(ss.RELEASES),
+            ss.BOUNCES,
+            "; ".join(where(g) for g in found) if found else "",
+            "both geometries",
+        ),
         extra={
             "search": {
                 "parameters": {

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from verify.claims import Claim
+from verify.claims import Claim, Criterion, Direction
 from verify.paper2 import wedge_sim
 from verify.paper2.wedge_claims import derivation
 
@@ -25,12 +25,12 @@ SEED = 20261214
 TH45 = np.pi / 4
 
 
-def _claim(*args: str, judged: dict[str, str], extra: dict[str, Any] | None = None) -> Claim:
+def _claim(*args: str, judged: dict[str, str], extra: dict[str, Any] | None = None, **records: Any) -> Claim:
     """A Claim from (id, paper, where, statement, verdict, evidence, derived), with ``judged`` as its own
     field where :class:`verify.claims.Claim` has one (issue 13), else under ``extra['judged']``; either
-    way ``as_dict()['judged']`` is the same."""
+    way ``as_dict()['judged']`` is the same.  ``records``: the kind and the rules' records (issue 32)."""
     names = ("id", "paper", "where", "statement", "verdict", "evidence", "derived")
-    kw: dict[str, Any] = dict(zip(names, args, strict=False))
+    kw: dict[str, Any] = dict(zip(names, args, strict=False)) | records
     kw["extra"] = dict(extra or {})
     if "judged" in {f.name for f in dataclasses.fields(Claim)}:
         kw["judged"] = judged
@@ -153,6 +153,7 @@ def appendix_F2_steps() -> Claim:
             "duplicated": ["(19)", "(20)"],
             "mistyped": "(19): 2qN(0) for 2gN(0)",
         },
+        kind="formula",
     )
 
 
@@ -254,6 +255,11 @@ def _decoupling() -> dict[str, Any]:
     return {
         "coords": ok_coords,
         "cross": cross,
+        # its zeros over the wedge angles the paper considers (0 < theta < 90 deg), in degrees
+        "cross_zeros": sorted(
+            float(z * 180 / sp.pi)
+            for z in sp.solveset(sp.numer(sp.together(cross)), th, sp.Interval.open(0, sp.pi / 2))
+        ),
         "decoupled": decoupled,
         "acc": acc,
         "reset": ok_reset,
@@ -281,7 +287,8 @@ def sec3_decoupling() -> Claim:
     )
     evidence = (
         "With x_1 = -h_r, x_2 = -h_l (the distances to the two edges at mu = 0), the model's Lagrangian has the "
-        f"velocity cross term coefficient {d['cross']}: it vanishes only at theta = 45 deg (for other angles the two "
+        f"velocity cross term coefficient {d['cross']}, whose zeros in 0 < theta < 90 deg are theta = "
+        f"{', '.join(f'{z:g}' for z in d['cross_zeros'])} deg (solveset; at every other angle the two "
         "motions are coupled through the kinetic energy). At theta = 45 deg L = sum_i (xdot_i^2/2 - g x_i/sqrt(2)), so "
         f"xddot_i = {d['acc'][0]} (the printed -sqrt(2)/2 g); the derived elastic reset on the right edge gives "
         "xdot_1^+ = -xdot_1^-, xdot_2^+ = xdot_2^- (on the left edge xdot_2^+ = -xdot_2^-, xdot_1 unchanged). Each x_i is a bouncing ball with "
@@ -316,6 +323,7 @@ def sec3_decoupling() -> Claim:
             "worst_period_error": d["worst_period"],
             "worst_speed_error": d["worst_speed"],
         },
+        kind="formula",
     )
 
 
@@ -374,6 +382,12 @@ def sec3_period_ratio() -> Claim:
     e23, seq23, early23 = cx[(2, 3)]
     e12, seq12, _ = cx[(1, 2)]
     ok_refute = suff_ok and counter_ok and r["irrational_closest"] > 1e-4
+    deciding = "a motion of the square billiard is periodic iff T_1/T_2 is rational (n T_1 = m T_2, m, n in N)"
+    proof = (
+        "the two decoupled oscillators (paper2.sec3.decoupling) have minimal periods T_1 and T_2, so the "
+        "state returns at a time t > 0 iff t = n T_1 = m T_2 for integers m, n >= 1, i.e. iff T_1/T_2 = m/n is "
+        "rational; then it returns after n + m impacts"
+    )
     evidence = (
         "Exact square billiard (verify.paper2.wedge_sim, theta = 45 deg, g = 9.81), oscillators set up from impact speeds "
         "w_i (T_i = 2 sqrt(2) w_i/g) and a phase. Sufficient: with T_1 = q T_2 the state returns after q + 1 "
@@ -388,14 +402,17 @@ def sec3_period_ratio() -> Claim:
         "1-DOF motions have minimal periods T_1, T_2, so a common period exists iff n T_1 = m T_2 for integers m, n), "
         "with n impacts on edge 1 and m on edge 2 per period; with T_1/T_2 = 1/sqrt(2) the closest return over "
         f"{r['irrational_impacts']} impacts is {r['irrational_closest']:.2g} (quasi-periodic). The paper's q = 1 case "
-        "(equal periods, alternating impacts) is a special case of the rational family and is correct as used."
+        "(equal periods, alternating impacts) is a special case of the rational family and is correct as used. "
+        "Judged as a criterion (X = T_1 = q T_2 with q in N, Y = periodic) in both directions: X without Y: no "
+        "counterexample (q = 1, 2, 3 return); Y without X: T_1 : T_2 = 2 : 3 (counterexample). So the stated "
+        f"criterion does not decide; corrected criterion: {deciding}. Proof: {proof}"
     )
     return _claim(
         "paper2.sec3.period_ratio",
         "paper2",
         "§III",
         "the periodic orbits of the square wedge billiard satisfy T_1 = q T_2, q in N",
-        "refuted" if ok_refute else "confirmed-numeric",
+        "corrected" if ok_refute else "confirmed-numeric",
         evidence,
         "periodic <=> n T_1 = m T_2 with m, n in N (T_1/T_2 rational)",
         judged={
@@ -403,8 +420,8 @@ def sec3_period_ratio() -> Claim:
             "T_1 : T_2 = 1 : 2 literally, 2 : 3 with the edges relabelled (5 impacts); converse (T_1 = q T_2 => "
             "periodic, sufficient): true; complete condition: T_1/T_2 rational",
             "reading": "T_i the period of oscillator i (edge i); tried: literal, edges relabelled (T_2 = q T_1), "
-            "both fail; only replacing N by Q (q = m/n) makes it true, but N is typeset deliberately (I!!N), so "
-            "that is a correction of the statement, not a reading",
+            "both fail; the corrected term: q in Q (T_1/T_2 = m/n rational) for q in N, the criterion that decides "
+            "(verify/rules.py rule 9), not a typo of the printed N",
             "consistency": "the q = 1 orbits used later (paper2.sec3.period_two_family) are unaffected",
         },
         extra={
@@ -412,6 +429,25 @@ def sec3_period_ratio() -> Claim:
             "counterexample_2_3": {"return_error": e23, "sequence": seq23, "earliest_other_return": early23},
             "irrational_closest": r["irrational_closest"],
         },
+        kind="criterion",
+        criterion=Criterion(
+            condition="T_1 = q T_2 with q in N",
+            consequence="the motion of the square billiard is periodic",
+            x_without_y=Direction(
+                "exact square billiard (verify.paper2.wedge_sim), T_1 = q T_2, q = 1, 2, 3, 5 random phases each",
+                not suff_ok,
+                "every case returns after q + 1 impacts (worst error "
+                + ", ".join(f"q = {q}: {e:.1e}" for q, e in r["sufficient"].items())
+                + ")",
+            ),
+            y_without_x=Direction(
+                "exact square billiard, T_1 : T_2 = 2 : 3",
+                e23 < 1e-9 and early23 > 1e-3,
+                f"periodic after 5 impacts ({seq23}, error {e23:.1e}), T_1 not an integer multiple of T_2",
+            ),
+            deciding=deciding,
+            proof=proof,
+        ),
     )
 
 
@@ -489,6 +525,22 @@ def sec4_equilibrium_range() -> Claim:
         extra={
             "R_of_phi": str(d["R_phi"]),
         },
+        kind="criterion",
+        criterion=Criterion(
+            condition="0 < phi_bar < 2 V_bar/g",
+            consequence="the period-two equilibrium exists (both impacts on the edges, R > 0)",
+            x_without_y=Direction(
+                "the exact square billiard at phi_bar/T in " + str([f for f, *_ in d["rows"]]),
+                not ok_num,
+                "every case alternates L, R and returns after 2 impacts" if ok_num else "a case fails to return",
+            ),
+            y_without_x=Direction(
+                "R(phi) of verify.paper2.wedge_maps on the period-two orbits, phi outside (0, 2 V_bar/g)",
+                not ok_sym,
+                f"R = {d['R_phi']} <= 0 there (zero at phi = {sorted(d['roots'], key=str)}): no impact point on the "
+                "edge, no orbit",
+            ),
+        ),
     )
 
 
@@ -658,6 +710,7 @@ def eq2_flight_depends_on_both_mu() -> Claim:
             "derivatives": {t: d[t] for t in ("right", "left")},
             "poincare": pc,
         },
+        kind="formula",
     )
 
 
@@ -763,6 +816,7 @@ def sim_vertical_drop() -> Claim:
             "drop_height_g981": r981["drop_height"],
             "deviation_deg": {str(k): v for k, v in d["deviation_deg"].items()},
         },
+        kind="formula",
     )
 
 

@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from verify.claims import Claim
+from verify.claims import Check, Claim, General
 from verify.paper2 import pi_control, wedge_sim
 from verify.paper2.energy_control import approximate, exact
 from verify.paper2.pi_control import E_N, E_R, TH, Orbit, simulate
@@ -23,12 +23,21 @@ from verify.paper2.wedge_control import EnergyPreserving, PIControl
 
 
 def _claim(
-    id_: str, paper: str, where: str, statement: str, verdict: str, evidence: str, derived: str, extra: dict[str, Any]
+    id_: str,
+    paper: str,
+    where: str,
+    statement: str,
+    verdict: str,
+    evidence: str,
+    derived: str,
+    extra: dict[str, Any],
+    **records: Any,
 ) -> Claim:
-    """A :class:`Claim` whose ``extra["judged"]`` goes to the ``judged`` field (issue 13's record)."""
+    """A :class:`Claim` whose ``extra["judged"]`` goes to the ``judged`` field (issue 13's record);
+    ``records``: the kind and the rules' records (issue 32)."""
     extra = dict(extra)
     judged = {k: str(v) for k, v in extra.pop("judged", {}).items()}
-    return Claim(id_, paper, where, statement, verdict, evidence, derived, extra, judged=judged)
+    return Claim(id_, paper, where, statement, verdict, evidence, derived, extra, judged=judged, **records)
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -152,6 +161,9 @@ def pi_low_gain() -> Claim:
     tr = an["transient"]
     phi_growth = tr[LIN_SCALES[-1]]["phi"] / tr[LIN_SCALES[0]]["phi"]
     mud_shrink = tr[LIN_SCALES[-1]]["mu_dot"] / tr[LIN_SCALES[0]]["mu_dot"]
+    span = np.log(LIN_SCALES[0] / LIN_SCALES[-1])
+    mud_exp, phi_exp = -np.log(mud_shrink) / span, np.log(phi_growth) / span  # fitted powers of s
+    rho_gap = max(abs(rays[r]["rho"][SCALES[-1]] - (1 - SCALES[-1] * (r[0] - 2 * r[1]))) for r in RAYS)
     mud_ok = an["homogeneous"] and all(
         tr[s]["mu_dot"] < tr[t]["mu_dot"] for s, t in zip(LIN_SCALES[1:], LIN_SCALES[:-1], strict=True)
     )
@@ -188,11 +200,12 @@ def pi_low_gain() -> Claim:
         f"not within 1e-9 of 1, agree with the intervals: {grid_text}); "
         f"rays with b >= a/2 are never stable, for any s: {out_text}, so the statement holds only for rays inside "
         "the cone (the paper's printed region would wrongly admit them for small s). The price: the spectral radius "
-        "1 - s (a - 2b) + O(s^2) -> 1, convergence slows as 1/s. (2) |mu_dot| bound, CONFIRMED: the law is "
+        f"tends to 1 as 1 - s (a - 2b) (at s = {SCALES[-1]} within {rho_gap:.1e} of it on every ray), so convergence "
+        "slows as 1/s. (2) |mu_dot| bound, CONFIRMED: the law is "
         "homogeneous of degree 1 in s at every state (|mu_dot| <= s (a |dV| + g b |dphi|)/R_bar, checked "
         "symbolically), and along the linearised closed loop from a unit V_n error (ray (0.5, 0.1), g = 1) the peak "
-        f"|dphi| / peak R_bar |mu_dot| are {tr_text}: the peak control falls as ~sqrt(s) (ratio "
-        f"{mud_shrink:.3g} from s = 1 to 0.01). (3) Basin, REFUTED: at mu = 0 the model (12) is exact (flights of "
+        f"|dphi| / peak R_bar |mu_dot| are {tr_text}: the peak control falls as s^{mud_exp:.2f} (ratio "
+        f"{mud_shrink:.3g} from s = {LIN_SCALES[0]} to {LIN_SCALES[-1]}). (3) Basin, REFUTED: at mu = 0 the model (12) is exact (flights of "
         "the square wedge and the moving-edge impact rule (6) are exact), so its basin is the exact billiard's; "
         f"fraction of {BASIN_SEEDS} random normal perturbations of (V_r, V_n, phi) (same seeds for each s) from which "
         f"the exact billiard (verify.paper2.pi_control.simulate, orbit V_bar = {o.V_bar}, phi_bar = {o.phi_bar}, g = {o.g}, "
@@ -200,20 +213,21 @@ def pi_low_gain() -> Claim:
         f"(fraction at s = {SCALES[-1]} over that at s = 1: median {float(np.median(ratios)):.2f}, worst "
         f"{min(ratios):.2f}). Cause: the uncontrolled square billiard has a double eigenvalue 1 (phase drift "
         "phi' = phi + (2/g)(|V_n[k]| - |V_n[k-1]|)); the low-gain loop corrects the energies slowly, the phase "
-        f"oscillation has frequency ~2 sqrt(k_I) and peak |dphi| ~ |dV|/(g sqrt(k_I)) (x{phi_growth:.3g} from "
-        "s = 1 to 0.01 above), so the phase leaves 0 < phi < 2 V_bar/g (impacts stop alternating, R < 0) from "
+        f"excursion per unit error grows as s^-{phi_exp:.2f} (x{phi_growth:.3g} from s = {LIN_SCALES[0]} to "
+        f"{LIN_SCALES[-1]} above), so the phase leaves 0 < phi < 2 V_bar/g (impacts stop alternating, R < 0) from "
         "ever smaller perturbations. Counterexample: ray (0.5, 0.1), perturbation 0.4: "
         f"{100 * basins[(0.5, 0.1)][0.4][1.0]:.0f}% at s = 1, {100 * basins[(0.5, 0.1)][0.4][SCALES[-1]]:.0f}% at "
         f"s = {SCALES[-1]}. The larger gain margin does tolerate the state-dependent gain R[k+2]/R_bar, but the "
         "basin is bounded by the phase domain, not by that gain.",
-        "gain margin 1/k_P on rays with b < a/2; basin shrinks ~ sqrt(s)",
+        f"gain margin 1/k_P on rays with b < a/2; basin at s = {SCALES[-1]} over s = 1: median "
+        f"{float(np.median(ratios)):.2f}",
         {
             "judged": {
                 "reading": "gains lowered along rays (k_P, k_I) = s (a, b); gain margin = multiplicative factor on "
                 "mu_dot; basin readings tried: (i) the exact billiard's (model (12) is exact at mu = 0) in the "
                 "alternating-impact regime: shrinks; (ii) the linearised (12)-(13) (R[k+2] frozen at R_bar) kept in "
-                "the domain 0 < phi < 2 V_bar/g: its peak phase excursion per unit error grows ~ s^(-1/2), so that "
-                "set shrinks too; no reading found in which the basin grows",
+                f"the domain 0 < phi < 2 V_bar/g: its peak phase excursion per unit error grows as s^-{phi_exp:.2f} "
+                "(fitted above), so that set shrinks too; no reading found in which the basin grows",
                 "order": "gain margin: exact Jury region of the linearisation; basin: exact billiard",
                 "range": f"rays {list(RAYS)} (and {list(RAYS_OUTSIDE)} outside the cone), s in {list(SCALES)}, "
                 f"perturbation sizes {list(BASIN_SIZES)}",
@@ -237,6 +251,20 @@ def pi_low_gain() -> Claim:
             "peak_mu_dot_ratio": mud_shrink,
             "peak_phi_ratio": phi_growth,
         },
+        kind="general",
+        general=General(
+            range=f"gains lowered along rays (k_P, k_I) = s (a, b), s -> 0, inside the exact cone; checked rays "
+            f"{list(RAYS)}, s in {list(SCALES)}",
+            paper_case="none: §IV gives no gains, orbit or simulation of law (13)",
+            included=False,
+            holds_at_paper_case=None,
+            holds="the gain margin grows and |mu_dot| falls as s decreases, on every ray inside the cone",
+            fails=f"the basin shrinks as s decreases on every ray and perturbation size tried (median ratio "
+            f"{float(np.median(ratios)):.2f} from s = 1 to {SCALES[-1]})"
+            if shrinks
+            else "",
+        ),
+        checks=tuple(Check(f"eigenvalue moduli along ray {r}", v["grid"][1], v["grid"][0]) for r, v in rays.items()),
     )
 
 
@@ -357,6 +385,7 @@ def impact_times_only() -> Claim:
             "law_from_times_error": a["law_err"],
             "causal_reconstruction_error": a["causal_err"],
         },
+        kind="formula",
     )
 
 
@@ -455,6 +484,17 @@ def vr_bound() -> Claim:
             "stabilising_eps": {str(f): (list(iv) if iv else None) for f, iv in stab.items()},
             "exact_near_ends": {str(f): r for f, r in a["exact"].items()},
         },
+        kind="general",
+        general=General(
+            range="V_r_bar in [-sqrt(2E), sqrt(2E)] at every energy E > 0 (symbolic); stabilising eps checked at "
+            f"V_r_bar/sqrt(2E) in {list(VR_FRACTIONS)}, E = 11/2",
+            paper_case="V_r_bar = -1.7 at E = 5.5 (the simulation's orbit; its eps interval is "
+            "paper2.eq15.stabilizing_epsilon's)",
+            included=bool(range_ok),
+            holds_at_paper_case=bool(range_ok and -sp.sqrt(11) <= sp.Rational(-17, 10) <= sp.sqrt(11)),
+            holds="the whole closed range on the model (14), V_r_bar = 0 excluded",
+            fails="" if ok else "the range or the stabilising eps differ",
+        ),
     )
 
 
@@ -582,6 +622,16 @@ def saturation() -> Claim:
             "exact_saturated": {f"{e},{m},{w}": r for (e, m, w), r in a["exact"].items()},
             "local_tiny_perturbation_all_converge": tiny_ok,
         },
+        kind="general",
+        general=General(
+            range=f"every mu_bar > 0 (symbolic: sat'(0) = 1); simulated mu_bar in {list(MU_BARS)}, eps in {list(SAT_EPS)}",
+            paper_case="the simulation's orbit |V_n_bar| = sqrt(11), V_r_bar = -1.7",
+            included=True,
+            holds_at_paper_case=bool(ok),
+            holds="local asymptotic stability of the orbit for every mu_bar > 0 (the basin shrinks with mu_bar)",
+            fails="" if ok else "a saturated law loses local stability",
+        ),
+        checks=(Check("1e-3 perturbations of the orbit, saturated", len(a["tiny"]), sum(a["tiny"].values())),),
     )
 
 
@@ -663,6 +713,7 @@ def mirror_rate() -> Claim:
             },
             "beta_dot_bar_si": a["beta_dot_si"],
         },
+        kind="formula",
     )
 
 

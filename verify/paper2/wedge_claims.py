@@ -17,7 +17,7 @@ from functools import cache
 import numpy as np
 import sympy as sp
 
-from verify.claims import Claim
+from verify.claims import Check, Claim, Criterion, Direction, Orbit
 from verify.paper2 import wedge_sim
 from verify.paper2.wedge_maps import WedgeDerivation
 
@@ -51,6 +51,7 @@ def flight_F1() -> Claim:
         f"(t_c = {f1['t_c']}), expressed in V_r = v_r/cos(theta), V_n = v_n/sin(theta); "
         "the difference with the printed map simplifies to 0",
         f"(V_r^-, V_n^-, E^-) = ({f1['V_r']}, {f1['V_n']}, {f1['E']})",
+        kind="formula",
     )
 
 
@@ -73,6 +74,7 @@ def flight_time_F1() -> Claim:
             "exactly (the corrected term: g in place of q); no other reading gives a flight time",
             "consistency": "the same q-for-g reading corrects paper2.eq10.phase",
         },
+        kind="formula",
     )
 
 
@@ -99,13 +101,17 @@ def flight_F2() -> Claim:
         "edge's frame, with R eliminated through the energy (1); both printed relations and energy "
         "conservation simplify to 0, and the flight from the left edge gives the same map (mirror)",
         f"V_n^-[k+1]^2 = {sp.factor(f2['V_n_squared'])}",
+        kind="formula",
     )
 
 
-def _f1_selection_counts(n_states: int) -> tuple[int, int, str]:
-    """Compare the printed F1 condition with the exact first-edge selection."""
+def _f1_selection_counts(n_states: int) -> tuple[int, int, str, dict[str, int]]:
+    """Compare the printed F1 condition with the exact first-edge selection; also the states in each
+    direction: the condition holding (``x``) and failing, and the mismatches of each (``x_without_y``:
+    the condition holds, the next impact is on the other edge; ``y_without_x``: the converse)."""
     rng = np.random.default_rng(SEED)
     mismatches, checked, example = 0, 0, ""
+    sides = {"x": 0, "not_x": 0, "x_without_y": 0, "y_without_x": 0}
     for theta_deg in (30.0, 45.0, 60.0):
         th = np.radians(theta_deg)
         e_r, e_n = np.array([np.sin(th), np.cos(th)]), np.array([-np.cos(th), np.sin(th)])
@@ -121,11 +127,13 @@ def _f1_selection_counts(n_states: int) -> tuple[int, int, str]:
             hit = wedge_sim.fly(p, v, g=1.0, theta=th, mu_r=0.0, mu_l=0.0, start="right")
             assert hit is not None
             checked += 1
+            sides["x" if cond >= 0 else "not_x"] += 1
             if (cond >= 0) != (hit[0] == "right"):
                 mismatches += 1
+                sides["x_without_y" if cond >= 0 else "y_without_x"] += 1
                 if not example:
                     example = f"theta = {theta_deg:g} deg, R = {big_r:.6g}, V_r = {vr:.6g}, V_n = {vn:.6g}: condition {cond:.4g}, exact next edge '{hit[0]}'"
-    return checked, mismatches, example
+    return checked, mismatches, example, sides
 
 
 def F1_condition(n_states: int = 30_000) -> Claim:
@@ -133,7 +141,7 @@ def F1_condition(n_states: int = 30_000) -> Claim:
     th = w.theta
     paper = (2 * w.E - w.V_n**2 * sp.sin(th) ** 2 - (w.V_r - 2 * sp.Abs(w.V_n)) ** 2 * sp.cos(th) ** 2) / (2 * w.g)
     ok_sym = _zero(w.F1["y"] - paper)
-    checked, bad, example = _f1_selection_counts(n_states)
+    checked, bad, example, sides = _f1_selection_counts(n_states)
     verdict = "confirmed-numeric" if ok_sym and bad == 0 else "refuted"
     evidence = (
         f"the height of the next same-edge impact point, y[k+1] = {w.F1['y']}, equals the printed expression "
@@ -151,6 +159,25 @@ def F1_condition(n_states: int = 30_000) -> Claim:
         verdict,
         evidence,
         f"2*g*y[k+1] = {sp.simplify(2 * w.g * w.F1['y'])}",
+        kind="criterion",
+        criterion=Criterion(
+            condition="2 g y[k+1] >= 0 (the printed condition)",
+            consequence="the next impact is on the same edge (F1)",
+            x_without_y=Direction(
+                f"the exact billiard (verify.paper2.wedge_sim) at the {sides['x']} sampled states where the condition holds",
+                sides["x_without_y"] > 0,
+                f"{sides['x_without_y']} of them reach the other edge first",
+            ),
+            y_without_x=Direction(
+                f"the exact billiard at the {sides['not_x']} sampled states where it fails",
+                sides["y_without_x"] > 0,
+                f"{sides['y_without_x']} of them reach the same edge first",
+            ),
+        ),
+        checks=(
+            Check("states where the condition holds", sides["x"], sides["x"] - sides["x_without_y"]),
+            Check("states where the condition fails", sides["not_x"], sides["not_x"] - sides["y_without_x"]),
+        ),
     )
 
 
@@ -166,6 +193,7 @@ def impact_rule() -> Claim:
         "the elastic Weierstrass–Erdmann reset of the model's right guard (paper 1 eq. 4), applied to "
         "V^- = (V_r, -V_n) in the edge frame, gives (V_r, V_n)",
         str(list(w.elastic_rule)),
+        kind="formula",
     )
 
 
@@ -183,6 +211,7 @@ def momentum_control() -> Claim:
         "mu_r_dot = -mu_dot (the paper's mu turns the edge counter-clockwise; the model's mu_r opens "
         "the wedge, i.e. turns the right edge clockwise); V_r is unchanged",
         f"V^+ = {list(rule)}",
+        kind="formula",
     )
 
 
@@ -274,6 +303,7 @@ def small_angle_impact() -> Claim:
             "this rule under the same reading; paper2.eq14.energy_preserving_map uses it with mu_dot = 0 (the same "
             "under every reading); paper2.sec2.small_angle_model judges the model itself against the exact billiard",
         },
+        kind="formula",
     )
 
 
@@ -291,6 +321,7 @@ def J_matrix() -> Claim:
         "the product formed from the printed M(mu) simplifies to the printed J(mu); it is also the "
         "mu_dot = 0 part of the derived rule (7)",
         str(w.J.tolist()),
+        kind="formula",
     )
 
 
@@ -352,6 +383,7 @@ def _controlled_map(edge_map: str) -> Claim:
             "order": ORDER_7,
             "consistency": "built from paper2.eq7.small_angle_impact under the same reading of R",
         },
+        kind="formula",
     )
 
 
@@ -381,6 +413,7 @@ def energy_update() -> Claim:
         "the model's energy at the (unchanged) impact point before and after the impact, in the scaled "
         "velocities; the difference equals the printed update",
         str(sp.simplify(w.to_alpha(e_plus - e_minus))),
+        kind="formula",
     )
 
 
@@ -397,26 +430,101 @@ def B_tilde() -> Claim:
         "from the derived F2 at alpha = 1, f1 = sqrt(4E - V_n^2); |V_n[k+1]| = f1[k] = |V_n[k-1]| "
         "(so 4E = |V_n[k]|^2 + |V_n[k-1]|^2); the map is linear in Z and its matrix is the printed B~",
         str(w.B_tilde.tolist()),
+        kind="formula",
+    )
+
+
+#: The wedge angle of the criterion's "unstable without a double eigenvalue on the unit circle" model.
+HYPERBOLIC_DEG = 60
+
+
+def _bounded_powers(a: sp.Matrix) -> bool:
+    """Whether every power of ``a`` is bounded, from its Jordan form: every eigenvalue of modulus <= 1 and
+    those on the unit circle in 1 x 1 blocks (the entries of a k x k block grow as n^(k-1) |lambda|^n)."""
+    _, jordan = a.jordan_form()
+    blocks = jordan.get_diag_blocks()
+    return all(
+        abs(complex(b[0, 0])) < 1 or (abs(abs(complex(b[0, 0])) - 1) < 1e-12 and b.shape == (1, 1)) for b in blocks
     )
 
 
 def B_tilde_eigenvalues() -> Claim:
+    from verify.paper2.general_wedge import multipliers
+
     w = derivation()
     b = w.B_tilde
     eig = b.eigenvals()
     geo = {lam: len((b - lam * sp.eye(3)).nullspace()) for lam in eig}
     ok = eig == {-1: 2, 1: 1} and geo[-1] == 1
+    unstable = not _bounded_powers(b)
+    nil = b**2 - sp.eye(3)  # B~^2 = I + N with N != 0, N^2 = 0, so B~^(2n) = I + n N: linear growth
+    growth = nil != sp.zeros(3, 3) and nil**2 == sp.zeros(3, 3)
+    # X without Y: a linear map with a double eigenvalue -1 on the unit circle, semisimple: every orbit bounded.
+    semisimple = sp.diag(-1, -1, 1)
+    x_without_y = semisimple.eigenvals() == {-1: 2, 1: 1} and _bounded_powers(semisimple)
+    # Y without X: the wedge's symmetric period-one orbit at HYPERBOLIC_DEG: simple multipliers, one outside.
+    mult, trace = multipliers(np.radians(HYPERBOLIC_DEG))
+    moduli = sorted(float(abs(m)) for m in mult)
+    simple = len({round(complex(m).real, 8) + 1j * round(complex(m).imag, 8) for m in mult}) == len(mult)
+    y_without_x = simple and max(moduli) > 1 + 1e-6
+    deciding = (
+        "the fixed points of a linear map Z' = A Z are unstable iff A has an eigenvalue of modulus > 1 or a "
+        "defective eigenvalue on the unit circle (fewer eigenvectors than its multiplicity); B~'s double "
+        "eigenvalue -1 is defective (one eigenvector), which is what makes the period-one orbits unstable"
+    )
+    proof = (
+        "A^n = P J^n P^-1 with J the Jordan form; a k x k block of eigenvalue lambda has entries binom(n, j) "
+        "lambda^(n - j), j < k, bounded in n iff |lambda| < 1, or |lambda| = 1 and k = 1; B~'s Jordan form has a "
+        f"2 x 2 block at -1 ({'unbounded powers: B~^(2n) = I + n (B~^2 - I)' if growth else 'NOT reproduced'})"
+    )
+    verdict = (
+        "corrected" if ok and unstable and (x_without_y or y_without_x) else ("confirmed-symbolic" if ok else "refuted")
+    )
     return Claim(
         "paper2.sec3.B_tilde_eigenvalues",
         "paper2",
         "§III",
         "all period-one orbits are unstable because B~ has an eigenvalue of (algebraic) multiplicity 2 on the unit circle",
-        "confirmed-symbolic" if ok else "refuted",
+        verdict,
         f"eigenvalues {eig} (algebraic multiplicities), geometric multiplicities {geo}: the double "
         "eigenvalue -1 has a single eigenvector, so B~ has a 2x2 Jordan block on the unit circle and "
-        "perturbations grow linearly; a double eigenvalue alone would not imply instability, the "
-        "missing eigenvector does",
+        f"perturbations grow linearly ({'B~^(2n) = I + n (B~^2 - I)' if growth else 'growth NOT reproduced'}): the "
+        "period-one orbits are unstable, as stated. The reason is judged as a criterion (X = an eigenvalue of "
+        "multiplicity 2 on the unit circle, Y = unstable) in both directions: X without Y: the linear map "
+        f"diag(-1, -1, 1) has the same eigenvalues, semisimple, and bounded powers "
+        f"({'counterexample' if x_without_y else 'not a counterexample'}); Y without X: the wedge's symmetric "
+        f"period-one orbit at theta = {HYPERBOLIC_DEG} deg (paper2.sec1.wedge_regimes) has simple multipliers of "
+        f"modulus {', '.join(f'{m:.4f}' for m in moduli)} (pair trace {trace:.4f}) and is unstable "
+        f"({'counterexample' if y_without_x else 'not a counterexample'}). So multiplicity 2 does not decide; "
+        f"corrected criterion: {deciding}. Proof: {proof}. The orbits lie on a 1-dimensional family "
+        "(paper2.sec3.period_one_family) with every multiplier on the unit circle (spectrally neutral); the "
+        "defective -1 makes them drift linearly: unstable, never attracting",
         f"charpoly = {sp.factor(b.charpoly().as_expr())}",
+        judged={
+            "reading": "'because' read as the criterion that decides the instability; the corrected term: a "
+            "defective eigenvalue on the unit circle (or one outside it), for 'an eigenvalue of multiplicity 2'",
+            "direction": f"X without Y: diag(-1, -1, 1) (bounded: {'counterexample' if x_without_y else 'no'}); "
+            f"Y without X: the {HYPERBOLIC_DEG} deg wedge orbit (unstable, simple multipliers: "
+            f"{'counterexample' if y_without_x else 'no'})",
+        },
+        orbits=(
+            Orbit("the period-one orbits (fixed points of B~)", 1, (1.0, 1.0, 1.0), "unstable", defective=geo[-1] < 2),
+        ),
+        kind="criterion",
+        criterion=Criterion(
+            condition="B~ has an eigenvalue of algebraic multiplicity 2 on the unit circle",
+            consequence="the period-one orbits are unstable",
+            x_without_y=Direction(
+                "the linear map diag(-1, -1, 1)", x_without_y, "double eigenvalue -1, powers bounded"
+            ),
+            y_without_x=Direction(
+                f"the wedge billiard's symmetric period-one orbit at theta = {HYPERBOLIC_DEG} deg",
+                y_without_x,
+                f"simple multipliers of modulus {', '.join(f'{m:.4f}' for m in moduli)}: unstable",
+            ),
+            deciding=deciding,
+            proof=proof,
+        ),
     )
 
 
@@ -442,6 +550,8 @@ def period_one_family() -> Claim:
     )
     f1_fixed = sp.solve(sp.Eq(w.square_f1, w.V_n), w.E)
     ok_e = f1_fixed == [w.V_n**2 / 2]
+    moduli = tuple(sorted(float(abs(complex(lam))) for lam, k in w.B_tilde.eigenvals().items() for _ in range(k)))
+    defective = not _bounded_powers(w.B_tilde) and max(moduli) <= 1.0
     return Claim(
         "paper2.sec3.period_one_family",
         "paper2",
@@ -449,8 +559,25 @@ def period_one_family() -> Claim:
         "fixed points of B~ are Z = (0, V_n, V_n): a one-parameter family with E = V_n^2/2",
         "confirmed-symbolic" if ok_fp and ok_e else "refuted",
         f"derive.stability.fixed_points(B~ Z, Z = (V_r, V_n, V_n_prev)): {fam.describe(z)}, family dimension "
-        f"{fam.dimension}; f1 = V_n gives E = {f1_fixed}",
+        f"{fam.dimension}; f1 = V_n gives E = {f1_fixed}. Each orbit lies on this {fam.dimension}-dimensional family, "
+        f"its multipliers (the eigenvalues of B~) of modulus {', '.join(f'{m:g}' for m in moduli)}: spectrally "
+        "neutral, and "
+        + (
+            "unstable by the defective eigenvalue -1 (paper2.sec3.B_tilde_eigenvalues), never attracting"
+            if defective
+            else "NOT defective"
+        ),
         "Z = (0, V_n, V_n), E = V_n**2/2",
+        kind="formula",
+        orbits=(
+            Orbit(
+                "a period-one orbit Z = (0, V_n, V_n)",
+                fam.dimension,
+                moduli,
+                "unstable" if defective else "neutral",
+                defective=defective,
+            ),
+        ),
     )
 
 
@@ -494,8 +621,20 @@ def period_two_family() -> Claim:
         f"family dimension {fam.dimension}; eigenvalue 1 has algebraic multiplicity 3 and {len(null)} eigenvectors, "
         "so a Jordan block makes them unstable (linear growth). Cross-check on the real billiard (45 deg, two-impact "
         "Poincaré map, damped Newton from a state off any orbit, energy level kept): a family of dimension "
-        f"{dim} ({dim_level} on the energy level), {verdict}",
+        f"{dim} ({dim_level} on the energy level), {verdict}. Each orbit lies on this {fam.dimension}-dimensional "
+        "family with every multiplier 1 (spectrally neutral), unstable by the Jordan block (linear drift), never "
+        "attracting",
         "Z = (V_r, V_n, V_n)",
+        kind="formula",
+        orbits=(
+            Orbit(
+                "a period-two orbit Z = (V_r, V_n, V_n)",
+                fam.dimension,
+                (1.0, 1.0, 1.0),
+                "unstable" if jordan_block else "neutral",
+                defective=jordan_block,
+            ),
+        ),
     )
 
 
@@ -516,6 +655,7 @@ def phase() -> Claim:
             "place of q phi[k]; phi[k] = t[k] - t[k-1] is the F2 flight time",
             "consistency": "paper2.eq11.phase_update builds on this relation with g",
         },
+        kind="formula",
     )
 
 
@@ -536,6 +676,7 @@ def phase_update() -> Claim:
         "confirmed-symbolic" if ok else "refuted",
         "from B~^2 and the (corrected) phase relation (10)",
         str(sp.simplify(phi_k2)),
+        kind="formula",
     )
 
 
@@ -572,6 +713,7 @@ def energy_preserving_map() -> Claim:
             "consistency": "uses paper2.eq7.small_angle_impact at mu_dot = 0 (confirmed there); whether the "
             "small-angle model approximates the real billiard is paper2.sec2.small_angle_model",
         },
+        kind="formula",
     )
 
 
@@ -614,6 +756,7 @@ def pi_model(n_states: int = 2000) -> Claim:
         f"pairs with random mu_dot on both edges: max relative deviation {'<= 1e-12' if ok else f'{worst:.3g}'} "
         "(the momentum control changes only the impacted edge's oscillator); the phase line is eq. (11)",
         "V_n[k+2] = V_n[k] + 2*R[k+2]*mu_dot[k+2]",
+        kind="formula",
     )
 
 
@@ -702,6 +845,7 @@ def small_angle_accuracy() -> Claim:
             "consistency": "paper2.eq7/eq8/eq9 judge the model's rule within the model (confirmed); this claim "
             "judges the model against the exact billiard",
         },
+        kind="formula",
     )
 
 

@@ -35,7 +35,8 @@ from derive.impact import derive_reset
 from derive.orbits import PeriodicOrbit, ReducedPoincare, find_periodic_orbit
 from derive.orbits import poincare_step as python_poincare_step
 from impactgen.runtime.compiled import CompiledUnavailable, compiled_section
-from verify.claims import Claim
+from verify.agreement_numerical import ORBIT_GUESSES
+from verify.claims import Claim, Orbit
 
 SIMPLEST = Path(__file__).resolve().parents[1] / "models" / "simplest_walker.toml"
 GOSWAMI_FLIP_DEG = 4.37
@@ -59,7 +60,9 @@ def poincare_step(model: derive.ImpactModel, parameters: list[float]) -> Reduced
         return python_poincare_step(model, parameters=parameters)
 
 
-def _orbit(model: derive.ImpactModel, start: np.ndarray, **changes: float) -> PeriodicOrbit:
+def gait_orbit(model: derive.ImpactModel, start: np.ndarray, **changes: float) -> PeriodicOrbit:
+    """The period-one orbit of ``model``'s section map (parameters changed by ``changes``) by Newton from
+    ``start`` (also the start of verify.agreement_numerical's impact-sequence check about the gait)."""
     rp = poincare_step(model, model.parameters_with(**changes))
     return find_periodic_orbit(rp.step, start, 1, roundoff=rp.roundoff)
 
@@ -83,6 +86,7 @@ def claims() -> list[Claim]:
             f"at the new one): theta_dot+ = {law.qd_plus[0]}, q+ = {law.q_plus[0] if law.q_plus is not None else '-'} "
             f"(equal to the printed form: {same})",
             derived=str(law.qd_plus[0]),
+            kind="formula",
         )
     )
 
@@ -93,7 +97,7 @@ def claims() -> list[Claim]:
         c2 = math.cos(2 * al) ** 2
         big_k = 4 * p["g"] / p["l"] * math.sin(al) * math.sin(ga)
         w_star = math.sqrt(c2 * big_k / (1 - c2))
-        orbit = _orbit(wheel, np.array([1.3 * w_star]), alpha=al, gamma=ga)
+        orbit = gait_orbit(wheel, np.array([1.3 * w_star]), alpha=al, gamma=ga)
         worst_w = max(worst_w, abs(orbit.points[0][0] - w_star) / w_star)
         worst_m = max(worst_m, abs(orbit.multipliers[0].real - c2))
     ok = worst_w <= 1e-9 and worst_m <= 1e-8
@@ -109,18 +113,19 @@ def claims() -> list[Claim]:
             evidence=f"impactgen's orbit analysis on the compiled map at (alpha, gamma) in {list(cases)}: max "
             f"relative error of omega* {worst_w:.1e}, max |multiplier - cos(2 alpha)^2| {worst_m:.1e}",
             judged={"range": f"(alpha, gamma) in {list(cases)}, m = l = 1, g = 9.81"},
+            kind="formula",
         )
     )
 
     gait = derive.load_builtin("compass_gait")
-    start = np.array([0.22, -1.1, -0.38])
+    start = np.array(ORBIT_GUESSES["compass_gait"])
 
     def smallest(deg: float, x0: np.ndarray) -> tuple[float, np.ndarray]:
-        orbit = _orbit(gait, x0, gamma=math.radians(deg))
+        orbit = gait_orbit(gait, x0, gamma=math.radians(deg))
         mult = orbit.multipliers
         return (float(min(m.real for m in mult)) if np.all(np.isreal(mult)) else 0.0), orbit.points[0]
 
-    at3 = _orbit(gait, start, gamma=math.radians(3.0))
+    at3 = gait_orbit(gait, start, gamma=math.radians(3.0))
     moduli = sorted(abs(at3.multipliers))
     lo, hi = 4.0, 4.6
     s_lo, x_lo = smallest(lo, at3.points[0])
@@ -135,6 +140,7 @@ def claims() -> list[Claim]:
             hi = mid
     located = 0.5 * (lo + hi)
     ok = bracket and abs(located - GOSWAMI_FLIP_DEG) <= 0.005
+    beside = {deg: smallest(deg, at3.points[0])[0] for deg in (4.2, 4.4)}  # the smallest multiplier each side
     # (the stored copy of the report is its abstract: a transcribed value that differs is not judged)
     verdict = "confirmed-numeric" if ok else ("not-checkable" if bracket else "refuted")
     out.append(
@@ -147,18 +153,30 @@ def claims() -> list[Claim]:
             f"stability by period doubling at a slope of {GOSWAMI_FLIP_DEG} degrees",
             verdict=verdict,
             evidence=f"bisection on the slope for the multiplier -1 of impactgen's orbit analysis (the compiled "
-            f"map) locates it at {located:.4f} degrees; at 3 degrees the gait has x* = "
-            f"({', '.join(f'{v:.7f}' for v in at3.points[0])}) and multipliers of modulus "
-            f"{', '.join(f'{v:.5f}' for v in moduli)}; the transcribed {GOSWAMI_FLIP_DEG} degrees is "
-            f"{located - GOSWAMI_FLIP_DEG:+.4f} degrees from it, which without the report's text (its slope "
-            "resolution, its criterion) cannot be judged",
+            f"map) locates it at {located:.4f} degrees (the smallest multiplier is "
+            + ", ".join(f"{m:.3f} at {d} degrees" for d, m in beside.items())
+            + f"); at 3 degrees the gait has x* = ({', '.join(f'{v:.7f}' for v in at3.points[0])}) and multipliers "
+            f"of modulus {', '.join(f'{v:.5f}' for v in moduli)}; the {GOSWAMI_FLIP_DEG} degrees transcribed from "
+            f"the report (RR-2996, Sec. 4.2, through a third-party transcription) is {located - GOSWAMI_FLIP_DEG:+.4f} "
+            "degrees from it, which without the report's text (its slope resolution, its criterion) cannot be judged",
             judged={
-                "reading": "the stored transcription also gives eigenvalue moduli 0.332, 0.332, 0.014 at 3 "
-                "degrees; impactgen's one-step moduli squared (the two-step stride map) are "
-                f"{', '.join(f'{v * v:.4f}' for v in moduli)}, the reading under which they come close, "
-                "but not to the transcribed digits: not judged, the report's text being unavailable here",
+                "reading": "the flip slope only: the report's other figures are not in the stored copy (its "
+                "abstract), so nothing else of it is compared",
             },
-            extra={"flip_deg": located, "moduli_3deg": [float(v) for v in moduli]},
+            extra={
+                "flip_deg": located,
+                "moduli_3deg": [float(v) for v in moduli],
+                "smallest_multiplier": {str(d): m for d, m in beside.items()},
+            },
+            orbits=(
+                Orbit(
+                    "the 3 degree gait",
+                    at3.family_dimension,
+                    tuple(float(v) for v in moduli),
+                    "attracting" if max(moduli) < 1 and at3.family_dimension == 0 else "unstable",
+                ),
+            ),
+            kind="value",
         )
     )
 
@@ -166,7 +184,7 @@ def claims() -> list[Claim]:
     x0 = np.array([0.191, -0.2, -0.184])
     rows = []
     for beta in (1e-4, 1e-5, 1e-6):
-        orbit = _orbit(walker, x0, beta=beta, gamma=GARCIA_GAMMA)
+        orbit = gait_orbit(walker, x0, beta=beta, gamma=GARCIA_GAMMA)
         x = orbit.points[0]
         eig = max(orbit.multipliers, key=lambda m: m.imag)
         rows.append((beta, x[0] + GARCIA_GAMMA, x[1], complex(eig)))
@@ -202,6 +220,7 @@ def claims() -> list[Claim]:
                 "beta) to the printed values"
             },
             extra={"theta_limit": theta_lim, "theta_dot_limit": thd_lim},
+            kind="value",
         )
     )
 
@@ -243,6 +262,7 @@ def claims() -> list[Claim]:
                 "consistency": "garcia1998.gait confirms the same code's gait to 1e-8",
             },
             extra={"eigenvalue_limit": [eig_lim.real, eig_lim.imag]},
+            kind="value",
         )
     )
     return out

@@ -2,8 +2,11 @@
 The disk on the parabola (paper 1, Fig. 5)
 ==========================================
 
-The built-in ``disk_on_parabola``: paper 1's disk, rolling without slip at each impact on the
-parabola y = κx². Released from rest at (x, y, θ) = (0.3, 1.0, 0), it settles on a period-two
+The built-in ``disk_on_parabola_vertical``: paper 1's disk, rolling without slip at each impact on
+the parabola y = κx², in the vertical-offset approximation (the centre R above the parabola,
+closed-form flights and a reduced Poincaré section; the true contact geometry is the built-in
+``disk_on_parabola``, whose section is the full post-impact state: ``impactgen stability
+disk_on_parabola``). Released from rest at (x, y, θ) = (0.3, 1.0, 0), it settles on a period-two
 orbit, bouncing between x = ±0.570088 with no spin (:doc:`/stability`). The Poincaré map is
 evaluated by the generated, compiled C where a C compiler is present
 (:func:`impactgen.runtime.compiled.poincare_step`): 3000 bounces in one C call.
@@ -20,7 +23,7 @@ import derive
 from derive.stability import orbit_from_trajectory, release, simulate
 from impactgen.runtime import compiled
 
-disk = derive.load_builtin("disk_on_parabola")
+disk = derive.load_builtin("disk_on_parabola_vertical")
 pm = compiled.poincare_step(disk)  # theta is cyclic: the state is (x, x_dot, y_dot, theta_dot)
 print("map evaluated by:", pm.backend, "; section state:", pm.names)
 run = simulate(pm, release(disk, pm, [0.3, 1.0, 0.0]), 3000)

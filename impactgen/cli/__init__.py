@@ -176,6 +176,13 @@ def _cmd_derive(args: argparse.Namespace) -> int:
     for note in notes:
         print(f"impactgen: note: {note}", file=sys.stderr)
     print(f"wrote {len(files)} files for {d.model.name} to {args.out}")
+    no_twin = [s.name for s in codegen.emitted_specs(d) if codegen.reads_surface(s)]
+    if no_twin:
+        print(
+            f"impactgen: note: {len(no_twin)} functions read a foot point on a curved surface and have no CasADi "
+            f"twin (a nearest-point search; docs/limitations.md): {', '.join(no_twin)}",
+            file=sys.stderr,
+        )
     return 0
 
 

@@ -111,6 +111,7 @@ def test_paper2_fig3_orbits_are_periodic() -> None:
     """Each orbit's pair of flights returns to its start (the uncontrolled billiard, verify.paper2.wedge_sim
     independently of the table); both lie inside the wedge."""
     from verify.paper2 import wedge_sim
+
     table = pf.read_table((REPRO / PAPER2_FIG3).read_bytes(), pf.FIG3_HEADER)
     th, vn = ec.TH, math.sqrt(2 * pf.ENERGY)
     for j, (vr, _) in enumerate(pf.FIG3_ORBITS):

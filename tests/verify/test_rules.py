@@ -1,10 +1,9 @@
 """The verdict rules of verify/rules.py (issue 32 §2), checked mechanically on every claim the report
 produces, and the rule checks themselves on hand-made records that break each rule once.
 
-The claims are verify.report.all_claims (minutes of computation, cached per process: the tests that
-use them are marked slow, as tests/verify/test_verify.py is); the hand-made records are fast.  Every
-claim of the report is a case of its own (parametrised by the ids tests/verify/test_verify.py
-expects), so that one claim that breaks a rule fails by name; a run on fewer claims fails.
+The report's claims are checked against the rules in tests/verify/test_verify.py (the module that
+computes them, minutes of computation, once: ``test_claim_follows_the_rules``, one case per claim);
+the rule checks themselves are checked here, on hand-made records, fast.
 """
 
 from __future__ import annotations
@@ -13,56 +12,10 @@ import json
 
 import pytest
 
-from tests.verify.test_verify import EXPECTED
 from verify import report as vr
 from verify.agreement_core import Agreement
-from verify.claims import KINDS, Check, Claim, Criterion, Direction, General, Orbit, Parameter, Search
+from verify.claims import Check, Claim, Criterion, Direction, General, Orbit, Parameter, Search
 from verify.rules import CHECKS, MIN_PRODUCT, MIN_RELEASES, RULES, violations
-
-ALL_IDS = sorted(EXPECTED)
-
-
-@pytest.fixture(scope="module")
-def claims() -> dict[str, Claim]:
-    return {c.id: c for c in vr.all_claims()}
-
-
-@pytest.mark.slow
-def test_every_claim_of_the_report_is_judged(claims: dict[str, Claim]) -> None:
-    """The rules run on the report's full set of claims, never on none."""
-    assert len(claims) == len(EXPECTED) == len(vr.all_claims()) > 0
-    assert set(claims) == set(EXPECTED) and set(vr.REQUIRED_IDS) <= set(claims)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("cid", ALL_IDS)
-def test_claim_follows_the_rules(claims: dict[str, Claim], cid: str) -> None:
-    c = claims[cid]
-    assert violations(c) == []
-    assert c.kind in KINDS
-    # the kind's own record (what the rules read: a missing one is a violation above, asserted here too)
-    if c.kind == "general":
-        assert c.general is not None
-    if c.kind == "criterion":
-        assert c.criterion is not None
-    if c.kind == "behaviour" and c.verdict == "refuted":
-        assert c.search is not None
-    assert "rules" in c.as_dict() and c.as_dict()["rules"]["kind"] == c.kind
-    assert json.loads(json.dumps(c.as_dict())) == c.as_dict()  # report.json reads the record back unchanged
-
-
-@pytest.mark.slow
-def test_the_kinds_are_all_used(claims: dict[str, Claim]) -> None:
-    """Each kind has claims, and each record kind is exercised by the report (a rule that reads no record
-    checks nothing)."""
-    judged = list(claims.values())
-    assert {c.kind for c in judged} == set(KINDS)
-    assert any(c.search is not None for c in judged)
-    assert sum(c.general is not None for c in judged) >= 5
-    assert sum(c.criterion is not None for c in judged) >= 4
-    assert any(o.family_dimension > 0 for c in judged for o in c.orbits)
-    assert sum(len(c.checks) for c in judged) >= 5 and all(k.cases > 0 for c in judged for k in c.checks)
-
 
 # ------------------------------------------------------------------ the rule checks on hand-made records
 

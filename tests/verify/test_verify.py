@@ -19,8 +19,8 @@ from impactgen.cli import main
 from tests.paths import ROOT
 from tests.verify.test_wedge import EXPECTED as PAPER2_DERIVED
 from verify import report as vr
-from verify.claims import JUDGED_KEYS, VERDICTS, Claim
-from verify.rules import RULES
+from verify.claims import JUDGED_KEYS, KINDS, VERDICTS, Claim
+from verify.rules import RULES, violations
 
 #: slow (make test only): the papers' claims, about 90-140 s
 pytestmark = pytest.mark.slow
@@ -88,17 +88,17 @@ EXPECTED = {**PAPER1, **PAPER2_DERIVED, **PAPER2_OTHER, **ISSUE13, **ISSUE16}
 
 
 @pytest.fixture(scope="module")
-def claims() -> dict[str, vr.Claim]:
+def claims() -> dict[str, Claim]:
     return {c.id: c for c in vr.all_claims()}
 
 
-def test_every_listed_claim_is_present(claims: dict[str, vr.Claim]) -> None:
+def test_every_listed_claim_is_present(claims: dict[str, Claim]) -> None:
     assert set(vr.REQUIRED_IDS) <= set(claims)
     assert set(claims) == set(EXPECTED), "a claim appeared or disappeared; update EXPECTED deliberately"
     assert len(claims) == len(vr.all_claims()), "a claim id appears twice"
 
 
-def test_every_verdict(claims: dict[str, vr.Claim]) -> None:
+def test_every_verdict(claims: dict[str, Claim]) -> None:
     for cid, verdict in EXPECTED.items():
         c = claims[cid]
         assert c.verdict == verdict, f"{cid}: {c.verdict}: {c.evidence}"
@@ -107,7 +107,7 @@ def test_every_verdict(claims: dict[str, vr.Claim]) -> None:
             assert len(c.evidence) > 80  # the entry states the fix or the counterexample
 
 
-def test_limit_cycle_record(claims: dict[str, vr.Claim]) -> None:
+def test_limit_cycle_record(claims: dict[str, Claim]) -> None:
     c = claims["paper1.fig5.stable_limit_cycle"].as_dict()
     assert c["period"] == 2 and len(c["impact_x"]) == 2
     assert abs(c["impact_x"][0] + c["impact_x"][1]) < 1e-6  # symmetric about the vertex
@@ -119,7 +119,7 @@ def test_limit_cycle_record(claims: dict[str, vr.Claim]) -> None:
 # Paper 2's wedge-billiard claims (verify.paper2.wedge_claims; expected verdicts in tests/verify/test_wedge.py).
 
 
-def test_wedge_records_are_machine_readable(claims: dict[str, vr.Claim]) -> None:
+def test_wedge_records_are_machine_readable(claims: dict[str, Claim]) -> None:
     blob = json.dumps([claims[cid].as_dict() for cid in PAPER2_DERIVED])
     back = json.loads(blob)
     base = ("derived", "evidence", "id", "paper", "statement", "verdict", "where")
@@ -128,7 +128,7 @@ def test_wedge_records_are_machine_readable(claims: dict[str, vr.Claim]) -> None
     assert all(d["rules"]["kind"] for d in back)
 
 
-def test_wedge_refutations_state_the_correction(claims: dict[str, vr.Claim]) -> None:
+def test_wedge_refutations_state_the_correction(claims: dict[str, Claim]) -> None:
     eq7 = claims["paper2.eq7.small_angle_impact"].evidence
     assert "R cos(mu) mu_dot" in eq7 and "verified symbolically" in eq7 and "and on the left edge" in eq7
     assert "derived V^+ = (" in eq7 and "printed (" in eq7
@@ -139,7 +139,7 @@ def test_wedge_refutations_state_the_correction(claims: dict[str, vr.Claim]) -> 
     assert "median" in claims["paper2.sec2.small_angle_model"].evidence
 
 
-def test_paper1_findings_are_stated(claims: dict[str, vr.Claim]) -> None:
+def test_paper1_findings_are_stated(claims: dict[str, Claim]) -> None:
     assert "x_dot = -R theta_dot" in claims["paper1.sec3.rolling_condition"].evidence
     assert "eta(xi_Q) = R" in claims["paper1.remark1.symmetry_breaking"].evidence
     assert "iff the constraint forms vanish on the generator" in claims["paper1.remark1.symmetry_breaking"].evidence
@@ -149,7 +149,7 @@ def test_paper1_findings_are_stated(claims: dict[str, vr.Claim]) -> None:
     )
 
 
-def test_committed_report_is_current(claims: dict[str, vr.Claim]) -> None:
+def test_committed_report_is_current(claims: dict[str, Claim]) -> None:
     """generated/verification/'s claims equal a fresh run exactly (its agreement section:
     tests/verify/test_verify_agreement.py, a module of its own so that the two long runs go to different
     workers)."""
@@ -175,7 +175,7 @@ def test_cli_verify_writes_the_report(tmp_path: Path, capsys: pytest.CaptureFixt
     assert eps["epsilon_interval"][0] == 0.0 and 0.16 < eps["epsilon_interval"][1] < 0.17
 
 
-def test_region_claims_parse_back_in_the_papers_symbols(claims: dict[str, vr.Claim]) -> None:
+def test_region_claims_parse_back_in_the_papers_symbols(claims: dict[str, Claim]) -> None:
     import sympy as sp
 
     region = sp.sympify(claims["paper2.eq13.stability_region"].derived)
@@ -373,3 +373,47 @@ def test_claims_sharing_a_formula_agree(claims: dict[str, Claim]) -> None:
     for c in claims.values():
         for word in re.findall(r"paper[12]\.[A-Za-z0-9_]+\.[A-Za-z0-9_]+", c.judged.get("consistency", "")):
             assert word in claims, f"{c.id}: unknown claim {word}"
+
+
+# ------------------------------------------------------------------ the verdict rules (issue 32 §2)
+# Here, beside the module's one computation of the claims: every claim checked against verify/rules.py,
+# one case per claim (the rule checks on hand-made records: tests/verify/test_rules.py).
+
+ALL_IDS = sorted(EXPECTED)
+
+
+@pytest.mark.slow
+def test_every_claim_of_the_report_is_judged(claims: dict[str, Claim]) -> None:
+    """The rules run on the report's full set of claims, never on none."""
+    assert len(claims) == len(EXPECTED) == len(vr.all_claims()) > 0
+    assert set(claims) == set(EXPECTED) and set(vr.REQUIRED_IDS) <= set(claims)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("cid", ALL_IDS)
+def test_claim_follows_the_rules(claims: dict[str, Claim], cid: str) -> None:
+    c = claims[cid]
+    assert violations(c) == []
+    assert c.kind in KINDS
+    # the kind's own record (what the rules read: a missing one is a violation above, asserted here too)
+    if c.kind == "general":
+        assert c.general is not None
+    if c.kind == "criterion":
+        assert c.criterion is not None
+    if c.kind == "behaviour" and c.verdict == "refuted":
+        assert c.search is not None
+    assert "rules" in c.as_dict() and c.as_dict()["rules"]["kind"] == c.kind
+    assert json.loads(json.dumps(c.as_dict())) == c.as_dict()  # report.json reads the record back unchanged
+
+
+@pytest.mark.slow
+def test_the_kinds_are_all_used(claims: dict[str, Claim]) -> None:
+    """Each kind has claims, and each record kind is exercised by the report (a rule that reads no record
+    checks nothing)."""
+    judged = list(claims.values())
+    assert {c.kind for c in judged} == set(KINDS)
+    assert any(c.search is not None for c in judged)
+    assert sum(c.general is not None for c in judged) >= 5
+    assert sum(c.criterion is not None for c in judged) >= 4
+    assert any(o.family_dimension > 0 for c in judged for o in c.orbits)
+    assert sum(len(c.checks) for c in judged) >= 5 and all(k.cases > 0 for c in judged for k in c.checks)

@@ -91,14 +91,14 @@ class Surface:
 
     @property
     def foot_class(self) -> type:
-        """The SymPy function ``foot_<name>`` of (x, y, *parameters) (:func:`foot_function`)."""
+        """The SymPy function ``foot_<name>`` of ``(x, y, *parameters)`` (:func:`foot_function`)."""
         if "foot" not in self._foot:
             self._foot["foot"] = _foot_class(self)
         return self._foot["foot"]
 
     @property
     def distance_class(self) -> type:
-        """The SymPy function ``distance_<name>`` of (x, y, *parameters) (:func:`distance_function`)."""
+        """The SymPy function ``distance_<name>`` of ``(x, y, *parameters)`` (:func:`distance_function`)."""
         if "distance" not in self._foot:
             self._foot["distance"] = _distance_class(self)
         return self._foot["distance"]

@@ -24,7 +24,7 @@ def test_short_fuzz_run_has_no_crash_and_no_hang() -> None:
     assert {o.status for o in run.outcomes} <= {"accepted", "rejected", "crash", "hang"}
     assert run.failures == [], fuzz.summary(run)
     # The mutations reach every stage: some models are accepted, many are rejected for different reasons.
-    assert run.count("accepted") >= 10
+    assert run.count("accepted") >= 8  # (9 at this seed since the corpus gained the curved-surface models)
     assert len({o.kind for o in run.outcomes if o.status == "rejected"}) >= 6
 
 

@@ -111,9 +111,15 @@ def test_limit_cycle_record(claims: dict[str, Claim]) -> None:
     c = claims["paper1.fig5.stable_limit_cycle"].as_dict()
     assert c["period"] == 2 and len(c["impact_x"]) == 2
     assert abs(c["impact_x"][0] + c["impact_x"][1]) < 1e-6  # symmetric about the vertex
-    moduli = c["multiplier_moduli"]
-    assert len(moduli) == 4 and abs(moduli[-1] - 1.0) < 1e-9 and max(moduli[:-1]) < 1.0
-    assert "energy direction" in c["evidence"]
+    for geometry in ("true", "vertical"):  # issue 32: both contact geometries, each named in the evidence
+        g = c["geometries"][geometry]
+        assert g["period"] == 2 and abs(g["impact_x"][0] + g["impact_x"][1]) < 1e-6
+        level = g["level_moduli"]  # on the energy level: the rolling constraint's 0 and a pair inside
+        assert len(level) == 3 and level[0] < 1e-9 and max(level) < 1.0
+        assert 0 < g["basin"][0] <= g["basin"][1] == 19
+    assert 0.0 < c["vertical_overlap_R"] < 1.0
+    assert "true contact geometry" in c["evidence"] and "vertical-offset approximation" in c["evidence"]
+    assert "quotient multiplier 1.000000000000" in c["evidence"]
 
 
 # Paper 2's wedge-billiard claims (verify.paper2.wedge_claims; expected verdicts in tests/verify/test_wedge.py).
@@ -390,20 +396,30 @@ def test_every_claim_of_the_report_is_judged(claims: dict[str, Claim]) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("cid", ALL_IDS)
-def test_claim_follows_the_rules(claims: dict[str, Claim], cid: str) -> None:
-    c = claims[cid]
-    assert violations(c) == []
-    assert c.kind in KINDS
-    # the kind's own record (what the rules read: a missing one is a violation above, asserted here too)
-    if c.kind == "general":
-        assert c.general is not None
-    if c.kind == "criterion":
-        assert c.criterion is not None
-    if c.kind == "behaviour" and c.verdict == "refuted":
-        assert c.search is not None
-    assert "rules" in c.as_dict() and c.as_dict()["rules"]["kind"] == c.kind
-    assert json.loads(json.dumps(c.as_dict())) == c.as_dict()  # report.json reads the record back unchanged
+def test_every_claim_follows_the_rules(claims: dict[str, Claim]) -> None:
+    """Every claim of the report against verify/rules.py; the failure lists every claim that breaks a
+    rule, by name (one test, not one per claim: the suite's count of slow tests stays low, issue 31)."""
+    broken: list[str] = []
+    for cid in ALL_IDS:
+        c = claims[cid]
+        broken += violations(c)
+        if c.kind not in KINDS:
+            broken.append(f"{cid}: kind {c.kind!r}")
+        # the kind's own record (what the rules read: a missing one is a violation above, asserted here too)
+        missing = (
+            (c.kind == "general" and c.general is None)
+            or (c.kind == "criterion" and c.criterion is None)
+            or (c.kind == "behaviour" and c.verdict == "refuted" and c.search is None)
+        )
+        if missing:
+            broken.append(f"{cid}: no {c.kind} record")
+        d = c.as_dict()
+        if "rules" not in d or d["rules"]["kind"] != c.kind:
+            broken.append(f"{cid}: report.json has no rules record of its kind")
+        if json.loads(json.dumps(d)) != d:
+            broken.append(f"{cid}: report.json does not read the record back unchanged")
+    assert len(ALL_IDS) == len(claims) > 0
+    assert broken == [], "\n".join(broken)
 
 
 @pytest.mark.slow

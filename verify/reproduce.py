@@ -46,7 +46,6 @@ from impactgen.runtime.output import with_manifest, write_atomic
 ROOT = Path(__file__).resolve().parents[1]
 REPRODUCTIONS = ("paper1-fig3", "paper1-fig6")
 FIG3_STEM = "paper1_fig3"
-FIG6_STEM = "paper1_fig6_spin"
 SEED = 20261216
 CHUNK_SIZE = 500
 CONTENT_REPRO = "reproductions (impactgen reproduce)"
@@ -368,6 +367,12 @@ def summary(rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any]) -> str:
 # ------------------------------------------------------------------ paper 1, Fig. 6
 
 
+def _fig6_stem() -> str:
+    from verify.paper1.spin_search import STEM
+
+    return STEM
+
+
 def run_fig6(
     *, coarse: bool, work: Path, executor: Executor, resume: bool = False, progress: bool | None = None
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
@@ -376,7 +381,7 @@ def run_fig6(
 
     pts = spin_search.points(coarse)
     sweep = Sweep(spin_search.task, pts, chunk_size=24, seed=SEED)
-    out = work / f"{FIG6_STEM}{'-coarse' if coarse else ''}"
+    out = work / f"{_fig6_stem()}{'-coarse' if coarse else ''}"
     fresh_work_dir(out, resume)
     t0 = time.perf_counter()
     rows = run_sweep(sweep, out, executor=executor, resume=resume, progress=progress)
@@ -394,41 +399,10 @@ def run_fig6(
 
 
 def fig6_csv(rows: Sequence[Mapping[str, Any]]) -> bytes:
-    """paper1_fig6_spin.csv: one row per run of the search (verify.paper1.spin_search.HEADER)."""
-    from verify.paper1.spin_search import HEADER
+    """paper1_fig6_spin.csv (verify.paper1.spin_search.table_csv)."""
+    from verify.paper1.spin_search import table_csv
 
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(HEADER)
-    for r in rows:
-        w.writerow(
-            [
-                r[k]
-                if k == "geometry"
-                else (int(r[k]) if k in ("completed", "steady", "opposite", "window_opposite") else _num(r[k]))
-                for k in HEADER
-            ]
-        )
-    return buf.getvalue().encode()
-
-
-def read_fig6_csv(data: bytes) -> list[dict[str, Any]]:
-    """The rows of paper1_fig6_spin.csv (numbers as floats, the flags as ints)."""
-    from verify.paper1.spin_search import HEADER
-
-    reader = csv.reader(io.StringIO(data.decode()))
-    head = next(reader)
-    if tuple(head) != HEADER:
-        raise ValueError(f"paper1_fig6_spin.csv: unexpected header {head}")
-    out = []
-    for line in reader:
-        row: dict[str, Any] = {}
-        for k, v in zip(HEADER, line, strict=True):
-            row[k] = (
-                v if k == "geometry" else (int(v) if k in ("completed", "steady", "opposite") else float(v or "nan"))
-            )
-        out.append(row)
-    return out
+    return table_csv(rows)
 
 
 def fig6_json(rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any], coarse: bool) -> bytes:
@@ -467,7 +441,7 @@ def fig6_json(rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any], coarse
 def write_fig6(out: Path, rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any], coarse: bool) -> list[Path]:
     """Write the search's table and record (the directory's other files kept)."""
     repro = out / "reproductions"
-    files = {f"{FIG6_STEM}.csv": fig6_csv(rows), f"{FIG6_STEM}.json": fig6_json(rows, meta, coarse)}
+    files = {f"{_fig6_stem()}.csv": fig6_csv(rows), f"{_fig6_stem()}.json": fig6_json(rows, meta, coarse)}
     write_atomic(reproduction_files(repro, files), repro)
     return [repro / f for f in files]
 

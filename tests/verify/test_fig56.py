@@ -85,7 +85,6 @@ def test_coarse_search_through_cli(tmp_path: Path, capsys: pytest.CaptureFixture
     """impactgen reproduce paper1-fig6 --coarse: the default disk at kappa = 1, both geometries, 12
     releases each; its rows are the committed table's rows at those points."""
     from impactgen.cli import main
-    from verify.reproduce import read_fig6_csv
 
     assert (
         main(
@@ -103,7 +102,7 @@ def test_coarse_search_through_cli(tmp_path: Path, capsys: pytest.CaptureFixture
         == 0
     )
     assert "paper1-fig6: 24 runs" in capsys.readouterr().out
-    fresh = read_fig6_csv((tmp_path / "reproductions" / "paper1_fig6_spin.csv").read_bytes())
+    fresh = ss.read_table((tmp_path / "reproductions" / "paper1_fig6_spin.csv").read_bytes())
     _, committed = search()
     key = ("geometry", "kappa", "R", "I_ratio", "x0", "h0")
     table = {tuple(r[k] for k in key): r for r in committed}

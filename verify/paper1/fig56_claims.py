@@ -35,10 +35,10 @@ GEOMETRY_TEXT = {
 @cache
 def search() -> tuple[dict[str, Any], list[dict[str, Any]]]:
     """The committed Fig. 6 search (impactgen reproduce paper1-fig6): its record and its rows."""
-    from verify.reproduce import FIG6_STEM, read_fig6_csv
+    from verify.paper1.spin_search import STEM, read_table
 
-    meta = json.loads((REPRO / f"{FIG6_STEM}.json").read_text())
-    rows = read_fig6_csv((REPRO / f"{FIG6_STEM}.csv").read_bytes())
+    meta = json.loads((REPRO / f"{STEM}.json").read_text())
+    rows = read_table((REPRO / f"{STEM}.csv").read_bytes())
     return meta, rows
 
 

@@ -24,6 +24,8 @@ claim ``paper1.fig6.spin_direction`` reads the committed table, and a test recom
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -47,6 +49,9 @@ SPIN_FLOOR = 1e-6
 #: plot of the first 100 impacts shows as "steady").
 WINDOW = (51, 100)
 GEOMETRY_NAMES = ("true", "vertical")
+#: The committed table and record: generated/reproductions/STEM.csv and .json.
+STEM = "paper1_fig6_spin"
+FLAGS = ("completed", "steady", "opposite", "window_opposite")
 HEADER = (
     "geometry",
     "kappa",
@@ -204,4 +209,39 @@ def basin_rows_at(geometry: str, xs: Sequence[float]) -> list[dict[str, Any]]:
                 "settled": int(dist < BASIN_TOL),
             }
         )
+    return out
+
+
+def table_csv(rows: Sequence[Mapping[str, Any]]) -> bytes:
+    """The search's table: one row per run, the columns :data:`HEADER`."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(HEADER)
+    for r in rows:
+        w.writerow(
+            [
+                r[k] if k == "geometry" else (int(r[k]) if k in FLAGS else ("" if r[k] is None else repr(float(r[k]))))
+                for k in HEADER
+            ]
+        )
+    return buf.getvalue().encode()
+
+
+def read_table(data: bytes) -> list[dict[str, Any]]:
+    """The rows of :func:`table_csv` (numbers as floats, the flags as ints, an empty cell as None)."""
+    reader = csv.reader(io.StringIO(data.decode()))
+    head = next(reader)
+    if tuple(head) != HEADER:
+        raise ValueError(f"{STEM}.csv: unexpected header {head}")
+    out = []
+    for line in reader:
+        row: dict[str, Any] = {}
+        for k, v in zip(HEADER, line, strict=True):
+            if k == "geometry":
+                row[k] = v
+            elif k in FLAGS:
+                row[k] = int(v)
+            else:
+                row[k] = float(v) if v else None
+        out.append(row)
     return out

@@ -202,6 +202,12 @@ def _literal(value: object, token: str, fail: Callable[[type[ExpressionError], s
         return sp.Integer(value)
     if not math.isfinite(value):
         raise fail(ExpressionLimitError, f"number literal {token!r} is not finite")
+    if value == 0.0 and any(ch in "123456789" for ch in token.lower().split("e")[0]):
+        raise fail(
+            ExpressionLimitError,
+            f"number literal {token!r} underflows to 0 in double precision; it is outside the range "
+            f"{MIN_LITERAL:g} <= |x| <= {MAX_LITERAL:g} (or exactly 0); rescale the model's units",
+        )
     if value != 0.0 and not (MIN_LITERAL <= abs(value) <= MAX_LITERAL):
         raise fail(
             ExpressionLimitError,

@@ -819,6 +819,62 @@ class ImpactModel:
                     "key 'lagrangian'",
                 )
 
+    def check_parameter_values(
+        self, values: Sequence[float], q: Sequence[float] | None = None, where: str = ""
+    ) -> None:
+        """Hold parameter values given at run time (the command line, the Python API) to the checks the
+        model file's defaults pass (issue 33 §2): finite, each Newton guard's restitution in [0, 1], every
+        parameter-only subexpression a finite real, and a symmetric positive definite, well-conditioned
+        mass matrix at ``q`` (and at the validation's sampled configurations).
+
+        Raises:
+            ModelError: a subclass naming the parameter values and what fails.
+        """
+        ctx = self._ctx
+        vals = [float(v) for v in values]
+        part = where or "parameter values"
+        text = ", ".join(f"{p.name} = {v:.6g}" for p, v in zip(self.parameters, vals, strict=True))
+        if len(vals) != len(self.parameters) or not all(np.isfinite(vals)):
+            raise ctx.err(SchemaError, f"parameter values must be {len(self.parameters)} finite numbers", part)
+        for g in self.guards:
+            if g.restitution is None:
+                continue
+            z = complex(sampling.numeric(list(self.parameters), g.restitution)(*vals))
+            e = z.real if z.imag == 0 else float("nan")
+            if not 0.0 <= e <= 1.0:
+                raise ctx.err(
+                    SchemaError,
+                    f"guard '{g.name}': restitution {g.restitution} = {e:.6g} at {text} is not in [0, 1]",
+                    part,
+                )
+        exprs = [self.lagrangian, *(g.h for g in self.guards), *(e for g in self.guards for e in g.constraints)]
+        for e in exprs:
+            bad = sampling.constant_violation(e, self.parameters, vals)
+            if bad is not None:
+                raise ctx.err(
+                    NumericRangeError, f"the subexpression {shorten(bad)} is not a finite real number at {text}", part
+                )
+        f = sampling.numeric([*self.coordinates, *self.parameters], self.mechanics.mass_matrix)
+        names = [c.name for c in self.coordinates]
+        gen = sampling.rng(f"{self.name}:mass")
+        configs = [*([np.asarray(q, dtype=float)] if q is not None else [])]
+        configs += list(sampling.sample_configurations(len(names), sampling.N_SAMPLES, gen, self.bounds))
+        for qv in configs:
+            rep = sampling.spd_report(f(*qv, *vals).reshape(len(names), len(names)))
+            if rep.verdict == "ok":
+                continue
+            what = (
+                f"is ill-conditioned (condition number {rep.condition:.3g} above {sampling.COND_LIMIT:g})"
+                if rep.verdict == "ill-conditioned"
+                else (
+                    "is not finite"
+                    if rep.verdict == "not finite"
+                    else f"has smallest eigenvalue {rep.min_eigenvalue:.3g}"
+                )
+            )
+            cls = MassConditioningError if rep.verdict == "ill-conditioned" else MassMatrixError
+            raise ctx.err(cls, f"at {text} the mass matrix at {_fmt_point(names, qv)} {what}", part)
+
     # ------------------------------------------------------------------ guards
 
     def _resolve_guard(self, g: Guard, allowed: set[sp.Symbol]) -> ResolvedGuard:

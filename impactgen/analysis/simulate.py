@@ -54,6 +54,9 @@ ENDINGS = (
 MAX_IMPACTS = 1_000_000
 MAX_SAMPLES = 10_000
 MAX_TIME = 1e6
+#: The samples a run may write, in bytes (impacts x samples per flight x the row of t, q, q_dot and E,
+#: 8 bytes each), checked before the run starts (issue 33 §1).
+MAX_OUTPUT_BYTES = 256 * 2**20
 #: A gap between impacts below ZENO_GAP (1 + t) in a geometrically shrinking sequence is an accumulation.
 ZENO_GAP = 1e-4
 FORMATS = ("csv", "npz", "parquet")
@@ -454,6 +457,19 @@ def simulate(
         raise SimulationError(f"samples_per_flight must be an integer in [2, {MAX_SAMPLES}], got {samples_per_flight}")
     if not math.isfinite(t0):
         raise SimulationError(f"t0 must be finite, got {t0}")
+    if (float(t0) + float(t_max)) - float(t0) < 0.5 * float(t_max):
+        raise SimulationError(
+            f"t0 = {t0:.6g}: the time budget t_max = {t_max:.6g} is lost to rounding there (t0 + t_max = "
+            f"{float(t0) + float(t_max):.17g}); give a t0 of at most about {t_max / 1e-15:.3g}"
+        )
+    row = 8 * (2 + 2 * len(model.coordinates))
+    need = impacts * samples_per_flight * row
+    if need > MAX_OUTPUT_BYTES:
+        raise SimulationError(
+            f"{impacts:,} impacts x {samples_per_flight:,} samples per flight could write {need / 2**20:,.0f} MiB of "
+            f"samples ({row} bytes each), over the {MAX_OUTPUT_BYTES // 2**20} MiB cap; lower the impacts or the "
+            "samples per flight"
+        )
     if backend not in ("auto", "c", "python"):
         raise SimulationError(f"backend must be auto, c or python, got {backend!r}")
 
@@ -468,7 +484,23 @@ def simulate(
             if backend == "c":
                 raise SimulationError(f"backend c: {exc}") from None
             say(f"note: compiled code unavailable ({exc}); the run uses the Python maps")
+    if params:
+        from derive.errors import ModelError
+
+        try:
+            model.check_parameter_values(
+                p.tolist(), q.tolist(), where="parameters " + ", ".join(f"{k}={v:g}" for k, v in params.items())
+            )
+        except ModelError as exc:
+            raise SimulationError(exc.message) from None
     flow = _Sampler(model, p, u)
+    with np.errstate(all="ignore"):
+        e0 = float(flow._e(*q, *qd, *p))
+    if not math.isfinite(e0):
+        raise SimulationError(
+            f"the start state's energy is not finite (E = {e0}): the state "
+            f"{', '.join(f'{v:.6g}' for v in (*q, *qd))} overflows the model's expressions"
+        )
     relabel = _relabelling(model)
     names = [c.name for c in model.coordinates]
     t_end = float(t0) + float(t_max)

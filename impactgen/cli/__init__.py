@@ -34,7 +34,7 @@ from derive.impact import ResetLaw, resets
 from derive.poincare import make_section
 from impactgen.analysis.progress import progress
 from impactgen.cli import show as show_cmd
-from impactgen.cli.common import parse_numbers, positive_int
+from impactgen.cli.common import int_between, parse_numbers, positive_int
 from impactgen.cli.show import SHOW_MAX_CHARS, SHOW_MAX_TREE, SHOW_PREFIX_CHARS
 from impactgen.runtime.output import OutputError, check_output_dir, with_manifest, write_atomic
 
@@ -42,6 +42,9 @@ EXIT_MODEL_ERROR = 2
 #: Exit status of an internal error (a bug in impactgen, not in the input).
 EXIT_INTERNAL = 3
 VERIFY_OUT = "generated/verification"
+#: ``stability --basin N``: at most this many perturbations per size (issue 33 §1; the basin sweep also
+#: runs under the controller analysis budget).
+MAX_BASIN = 100_000
 #: ``impactgen verify MODEL`` on a user's model file writes here by default (never into generated/).
 USER_VERIFY_OUT = "verification"
 
@@ -533,9 +536,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--basin",
-        type=positive_int,
+        type=int_between(1, MAX_BASIN),
         metavar="N",
-        help="--controller: estimate the basin at the default gains from N random perturbations of each size",
+        help=f"--controller: estimate the basin at the default gains from N random perturbations of each size "
+        f"(at most {MAX_BASIN:,})",
     )
     p.add_argument(
         "--gains",
@@ -569,7 +573,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--impacts", type=positive_int, default=100, metavar="N", help="the impact budget (default 100)")
     p.add_argument("--t-max", type=float, default=10.0, metavar="T", help="the time budget after t0 (default 10)")
     p.add_argument(
-        "--samples-per-flight", type=int, default=20, metavar="K", help="samples along each flight (default 20)"
+        "--samples-per-flight",
+        type=int,
+        default=20,
+        metavar="K",
+        help="samples along each flight (default 20; impacts x K samples may take at most "
+        "impactgen.analysis.simulate.MAX_OUTPUT_BYTES, 256 MiB)",
     )
     p.add_argument("--out", metavar="DIR", help="write samples, events and run.json to this directory")
     p.add_argument(

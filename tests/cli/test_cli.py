@@ -33,7 +33,9 @@ def test_models_lists_builtins() -> None:
     assert r.returncode == 0
     names = [line.split(":")[0] for line in r.stdout.splitlines()]
     assert names == derive.builtin_names()
-    assert {"bouncing_disk", "compass_gait", "disk_on_parabola_vertical", "rimless_wheel", "vibrating_table"} < set(names)
+    assert {"bouncing_disk", "compass_gait", "disk_on_parabola_vertical", "rimless_wheel", "vibrating_table"} < set(
+        names
+    )
 
 
 def test_show_disk() -> None:

@@ -177,8 +177,14 @@ def test_parameter_scan_of_a_model_file(tmp_path: Path) -> None:
         (["disk_on_parabola_vertical", "--scan", "kappa=0.5:1.5:0"], "N must be between 1 and"),
         (["disk_on_parabola_vertical", "--scan", "kappa=0.5:nan:3"], "START and STOP must be finite"),
         (["disk_on_parabola_vertical", "--scan", "kappa"], "expected NAME=START:STOP:N"),
-        (["disk_on_parabola_vertical", "--scan", "zeta=0:1:2"], "has no parameter 'zeta'; its parameters are m, R, I, g, kappa"),
-        (["disk_on_parabola_vertical", "--scan", "kappa=0:1:2", "--law", "pi"], "--scan runs the uncontrolled analysis"),
+        (
+            ["disk_on_parabola_vertical", "--scan", "zeta=0:1:2"],
+            "has no parameter 'zeta'; its parameters are m, R, I, g, kappa",
+        ),
+        (
+            ["disk_on_parabola_vertical", "--scan", "kappa=0:1:2", "--law", "pi"],
+            "--scan runs the uncontrolled analysis",
+        ),
         (["bouncing_disk", "--law", "pi", "--scan-gains", "0:1:2,0:1:2"], "law 'pi' is paper 2's law"),
         (["wedge_billiard", "--law", "pi", "--scan-gains", "0.1:0.9:3"], "expected KP0:KP1:N,KI0:KI1:M"),
         (["wedge_billiard", "--law", "pi", "--scan-gains", "0.1:0.9:x,0:1:2"], "N must be an integer"),

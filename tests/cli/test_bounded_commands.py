@@ -1,0 +1,102 @@
+"""Issue 33: commands whose cost or answer was unbounded, written as the user types them.  Each ends
+in exit 2 with one line naming the problem, before any work starts, and writes nothing."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from tests.cli_runner import Result, run_cli
+from tests.paths import TESTS
+
+BALL = str(TESTS / "models" / "ball_newton.toml")
+
+
+def _refused(r: Result, fragment: str) -> None:
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert len(lines) == 1 and fragment in lines[0], r.stderr
+    assert "Traceback" not in r.stderr + r.stdout
+
+
+def test_simulate_caps_bound_their_product(tmp_path: Path) -> None:
+    """--impacts 1000000 --t-max 1000000 --samples-per-flight 10000 (each within its range) ask for
+    10^10 samples: refused before the run, naming the size and the cap, and --out stays unwritten."""
+    out = tmp_path / "run"
+    r = run_cli(
+        "simulate", BALL, "--start", "1,0", "--impacts", "1000000", "--t-max", "1000000",
+        "--samples-per-flight", "10000", "--out", str(out),
+    )  # fmt: skip
+    _refused(r, "over the 256 MiB cap")
+    assert "1,000,000 impacts x 10,000 samples per flight" in r.stderr
+    assert not out.exists()
+
+
+def test_simulate_refuses_a_t0_where_the_horizon_is_lost(tmp_path: Path) -> None:
+    r = run_cli("simulate", BALL, "--start", "1,0", "--t0", "1e308", "--out", str(tmp_path / "run"))
+    _refused(r, "is lost to rounding")
+    assert not (tmp_path / "run").exists()
+
+
+def test_simulate_refuses_an_overflowing_start(tmp_path: Path) -> None:
+    """--start 1e308,1e308 was 'grazing contact', exit 0, energy = inf."""
+    r = run_cli("simulate", BALL, "--start", "1e308,1e308", "--out", str(tmp_path / "run"))
+    _refused(r, "energy is not finite")
+    assert not (tmp_path / "run").exists()
+
+
+def test_stability_basin_is_capped() -> None:
+    r = run_cli("stability", str(TESTS / "models" / "ball_controlled_table.toml"), "--basin", "1000000000")
+    assert r.returncode == 2 and "--basin" in r.stderr and "between 1 and 100000" in r.stderr
+
+
+@pytest.mark.parametrize("where", ["model", "controller"])
+def test_an_underflowing_literal_is_refused(tmp_path: Path, where: str) -> None:
+    """1e-400 rounds to 0 and escaped the literal range check, in models and controller files alike."""
+    model = (TESTS / "models" / "ball_newton.toml").read_text()
+    if where == "model":
+        path = tmp_path / "m.toml"
+        path.write_text(model.replace('lagrangian = "', 'lagrangian = "1e-400*y + ', 1))
+        r = run_cli("show", str(path))
+    else:
+        ctl = tmp_path / "c.toml"
+        ctl.write_text(
+            'model = "ball_controlled_table"\n[[controllers]]\nname = "c"\nsequence = ["table"]\n'
+            'gains = { k = 0.5 }\ntarget = { y_dot = 3.0 }\nimpacts = [{ u = "1e-400*k*y_dot" }]\n'
+        )
+        r = run_cli("stability", str(TESTS / "models" / "ball_controlled_table.toml"), "--controllers", str(ctl),
+                    "--controller", "c")  # fmt: skip
+    _refused(r, "'1e-400' underflows to 0")
+
+
+@pytest.mark.parametrize(
+    ("model", "start", "param", "fragment"),
+    [
+        (BALL, ("--start", "1,0"), "e=2", "restitution e = 2 at m = 1, g = 9.81, r = 0.05, e = 2 is not in [0, 1]"),
+        (
+            "bouncing_disk",
+            ("--release=0,1,0",),
+            "m=-1",
+            "the mass matrix at x=0, y=1, theta=0 has smallest eigenvalue -1",
+        ),
+    ],
+)
+def test_simulate_params_pass_the_model_file_checks(
+    tmp_path: Path, model: str, start: tuple[str, ...], param: str, fragment: str
+) -> None:
+    """--params e=2 ran 20 impacts with the energy growing to 1e13; the same value as the file's default
+    is refused, and so is it now on the command line (and through the Python API, the same check)."""
+    r = run_cli("simulate", model, *start, "--params", param, "--out", str(tmp_path / "run"))
+    _refused(r, fragment)
+    assert not (tmp_path / "run").exists()
+    import derive
+    from impactgen.analysis.simulate import SimulationError, simulate
+
+    name, value = param.split("=")
+    with pytest.raises(SimulationError, match="restitution|mass matrix"):
+        m = derive.load(model)
+        if start[0] == "--start":
+            simulate(m, start=[1.0, 0.0], params={name: float(value)})
+        else:
+            simulate(m, release=[0.0, 1.0, 0.0], params={name: float(value)})

@@ -397,6 +397,26 @@ def _vector(text: Sequence[float] | np.ndarray | None, size: int, what: str) -> 
     return v
 
 
+def _check_not_beyond(model: ImpactModel, q: np.ndarray, u: np.ndarray, t0: float, p: np.ndarray) -> None:
+    """Refuse a start beyond a guard (h > 0 beyond the guard tolerance, where the guard's condition
+    holds): the flight from there is undefined, and the generated code returns DOMAIN (issue 33 §3)."""
+    from derive.tolerances import GUARD_TOL, config_scale
+
+    clock = [model.time] if model.time is not None else []
+    args = [*model.coordinates, *model.controls, *clock, *model.parameters]
+    vals = [*q, *u, *([t0] if clock else []), *p]
+    scale = config_scale(q)
+    for g in model.guards:
+        with np.errstate(all="ignore"):
+            h = float(sp.lambdify(args, g.h, "numpy")(*vals))
+            active = g.when is None or float(sp.lambdify(args, g.when, "numpy")(*vals)) > 0.0
+        if active and math.isfinite(h) and h > GUARD_TOL * scale:
+            raise SimulationError(
+                f"the start state is beyond guard '{g.name}' (h = {h:.6g} > 0; the admissible side is h < 0): "
+                f"q = {', '.join(f'{v:.6g}' for v in q)}"
+            )
+
+
 def simulate(
     model: ImpactModel,
     *,
@@ -493,6 +513,7 @@ def simulate(
             )
         except ModelError as exc:
             raise SimulationError(exc.message) from None
+    _check_not_beyond(model, q, u, float(t0), p)
     flow = _Sampler(model, p, u)
     with np.errstate(all="ignore"):
         e0 = float(flow._e(*q, *qd, *p))

@@ -100,3 +100,10 @@ def test_simulate_params_pass_the_model_file_checks(
             simulate(m, start=[1.0, 0.0], params={name: float(value)})
         else:
             simulate(m, release=[0.0, 1.0, 0.0], params={name: float(value)})
+
+
+def test_simulate_from_beyond_a_guard_names_the_guard(tmp_path: Path) -> None:
+    """A start below the floor ended in an unclear IMPACTGEN_DOMAIN with exit 0."""
+    r = run_cli("simulate", BALL, "--start=-1,0", "--out", str(tmp_path / "run"))
+    _refused(r, "the start state is beyond guard 'floor' (h = 1.05 > 0")
+    assert not (tmp_path / "run").exists()

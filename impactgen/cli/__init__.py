@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 import time
 from collections.abc import Sequence
@@ -664,10 +665,47 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+#: A value that is a number or a comma-separated list of numbers with a leading minus sign
+#: (``-0.5,1``): argparse takes it for an option unless it is one plain negative number.
+_NEGATIVE_VALUE = re.compile(r"^-(?:\d|\.\d)[\d.eE+\-,]*$")
+
+
+def _value_options(parser: argparse.ArgumentParser) -> set[str]:
+    """The option strings, of the parser and its sub-commands, that take exactly one value."""
+    out: set[str] = set()
+    stack = [parser]
+    while stack:
+        p = stack.pop()
+        for action in p._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                stack.extend(action.choices.values())
+            elif action.option_strings and action.nargs is None and action.const is None:
+                out.update(s for s in action.option_strings if s.startswith("--"))
+    return out
+
+
+def _join_negative_values(argv: Sequence[str], options: set[str]) -> list[str]:
+    """``--start -0.5,1`` as ``--start=-0.5,1`` (issue 33 §3): the natural form of a vector option
+    whose first number is negative."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        tok = argv[i]
+        if tok in options and i + 1 < len(argv) and _NEGATIVE_VALUE.match(argv[i + 1]):
+            out.append(f"{tok}={argv[i + 1]}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``impactgen`` console script."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(
+        _join_negative_values(list(sys.argv[1:] if argv is None else argv), _value_options(parser))
+    )
     try:
         rc = int(args.func(args))
         sys.stdout.flush()  # inside the try: a closed pipe surfaces here, not at interpreter exit

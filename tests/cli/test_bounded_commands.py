@@ -107,3 +107,20 @@ def test_simulate_from_beyond_a_guard_names_the_guard(tmp_path: Path) -> None:
     r = run_cli("simulate", BALL, "--start=-1,0", "--out", str(tmp_path / "run"))
     _refused(r, "the start state is beyond guard 'floor' (h = 1.05 > 0")
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("simulate", "bouncing_disk", "--release", "-0.3,1,0", "--impacts", "2"),
+        ("simulate", "bouncing_disk", "--start", "-2e-1,1,0,0.5,0,0", "--impacts", "2"),
+        ("stability", "disk_on_parabola_vertical", "--release", "-0.3,1.0,0", "--bounces", "50", "--period", "2"),
+    ],
+)
+def test_a_negative_first_number_needs_no_equals_sign(args: tuple[str, ...]) -> None:
+    """--release -0.3,1,0 was read as an option ('expected one argument'); it is the natural form now,
+    the same run as --release=-0.3,1,0."""
+    joined = [*args[:2], f"{args[2]}={args[3]}", *args[4:]]
+    natural, equals = run_cli(*args), run_cli(*joined)
+    assert natural.returncode == equals.returncode == 0, natural.stderr
+    assert natural.stdout == equals.stdout

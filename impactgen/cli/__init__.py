@@ -469,7 +469,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--release",
         metavar="Q,...",
-        help="--law none: positions to release from rest (negative first value: --release=-0.3,0.2)",
+        help="--law none: positions to release from rest (--release -0.3,0.2 or --release=-0.3,0.2)",
     )
     p.add_argument(
         "--sequence",
@@ -566,7 +566,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("model", metavar="MODEL", help="a built-in model name or a TOML path")
     start = p.add_mutually_exclusive_group(required=True)
-    start.add_argument("--release", metavar="Q,...", help="positions to release from rest (--release=-0.3,0.2)")
+    start.add_argument("--release", metavar="Q,...", help="positions to release from rest (--release -0.3,0.2 or --release=-0.3,0.2)")
     start.add_argument("--start", metavar="X,...", help="the state (q, q_dot) to start from")
     p.add_argument("--t0", type=float, default=0.0, metavar="T", help="the start time (default 0)")
     p.add_argument("--controls", metavar="U,...", help="the controls, held over the run (default 0)")

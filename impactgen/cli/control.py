@@ -338,7 +338,14 @@ def _run_at(loop: ClosedLoop, c: Controller, gains: list[float], say: Callable[[
     inside = bool(sp.lambdify(list(c.gains), an.region, "numpy")(*gains))
     from derive.stability import spectral_radius
 
-    rho = spectral_radius(np.asarray(an.lin.numeric(*gains), dtype=float), an.lin.deflated)
+    with np.errstate(all="ignore"):
+        jac = np.asarray(an.lin.numeric(*gains), dtype=float)
+    if not np.all(np.isfinite(jac)):
+        raise AnalysisError(
+            f"the closed loop's linearisation is not finite at {_gains_text(c, gains)} (the gains overflow the "
+            f"law); give gains within [-{GAIN_RANGE:g}, {GAIN_RANGE:g}], where the region is sought"
+        )
+    rho = spectral_radius(jac, an.lin.deflated)
     res = run(loop, gains)
     say(
         f"  {_gains_text(c, gains)}: {'inside' if inside else 'outside'} the region (spectral radius {rho:.6f}); "

@@ -124,3 +124,14 @@ def test_a_negative_first_number_needs_no_equals_sign(args: tuple[str, ...]) -> 
     natural, equals = run_cli(*args), run_cli(*joined)
     assert natural.returncode == equals.returncode == 0, natural.stderr
     assert natural.stdout == equals.stdout
+
+
+def test_stability_gains_that_overflow_the_law_are_named() -> None:
+    """--gains=1e308 ended in internal error (LinAlgError ...), exit 3."""
+    r = run_cli(
+        "stability", str(TESTS / "models" / "ball_controlled_table.toml"), "--controllers",
+        str(TESTS / "controllers" / "ball_controlled_table.toml"), "--controller", "p", "--gains=1e308", "--no-progress",
+    )  # fmt: skip
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert "the closed loop's linearisation is not finite at k = 1e+308" in lines[0]

@@ -56,6 +56,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from derive.budget import shorten
 from derive.errors import ModelError, NameConflictError, SchemaError, UnknownNameError
 from derive.expr import LAW_FUNCTIONS, check_identifier, parse_expression, real_symbol
 from derive.model import TIME, FileContext, ImpactModel, velocity_name
@@ -827,6 +828,34 @@ class ClosedLoop:
                 )
         return np.column_stack(cols), one_sided
 
+    def _check_differentiable(self, at: dict[sp.Symbol, sp.Expr]) -> None:
+        """Refuse a law that has a kink at the target (issue 33 §2): sign, abs and Heaviside of an
+        argument that is 0 there, min or max of arguments that tie there, a fractional power of a base
+        that is 0 there.  The symbolic derivative would silently read 0 (d sign/dx) or overflow."""
+        c = self.c
+        for law in self.w_exprs:
+            for node in sp.preorder_traversal(law):
+                kink = None
+                if isinstance(node, sp.sign | sp.Abs | sp.Heaviside):
+                    arg = node.args[0]
+                    kink = arg if _zero_at(arg, at, c.gains) else None
+                elif isinstance(node, sp.Max | sp.Min):
+                    vals = [v for v in (_value_at(a, at, c.gains) for a in node.args) if v is not None]
+                    best = (max(vals) if isinstance(node, sp.Max) else min(vals)) if vals else 0.0
+                    if sum(1 for v in vals if abs(v - best) <= 1e-12 * (1 + abs(best))) > 1:
+                        kink = node
+                elif isinstance(node, sp.Pow) and not node.exp.is_Integer and _zero_at(node.base, at, c.gains):
+                    kink = node.base
+                if kink is not None:
+                    raise ControllerError(
+                        f"the law is not differentiable at the target: {shorten(node)} has its kink there "
+                        f"({shorten(kink)} = 0 at the target); a linearisation there would be wrong (use a smooth "
+                        "law, or a target away from the kink)",
+                        model=self.model.name,
+                        part=f"controllers '{c.name}'",
+                        source=c.source,
+                    )
+
     def linearise(self) -> Linearisation:
         """J(K) at the target, symbolic in the gains, and its characteristic polynomial."""
         c, d, nu, m, n = self.c, self.d, self.nu, self.m, self.n
@@ -889,8 +918,21 @@ class ClosedLoop:
             out = mat.xreplace(at).applyfunc(lambda e: e.xreplace({a: 0 for a in e.atoms(sp.DiracDelta)}))
             return out.applyfunc(lambda e: _floats_to_rationals(sp.expand(sp.N(e, 17))))
 
+        self._check_differentiable(at)
         lw = at_target(self.law_jacobian)
         ls = at_target(self.state_jacobian)
+        for e in (*lw, *ls):
+            if e.free_symbols - set(c.gains):
+                continue
+            v = complex(e.subs({g: 1 for g in c.gains}))
+            if not (math.isfinite(v.real) and math.isfinite(v.imag) and v.imag == 0):
+                raise ControllerError(
+                    f"the law's derivative at the target is not a finite real number ({shorten(e)}): the law is "
+                    "not differentiable there, so it has no linearisation",
+                    model=self.model.name,
+                    part=f"controllers '{c.name}'",
+                    source=c.source,
+                )
         jac = _exact_matrix(n0) + _exact_matrix(n1) * lw
         if self.s_syms:
             jac[dim - len(self.s_syms) :, :] = jac[dim - len(self.s_syms) :, :] + ls
@@ -1002,6 +1044,21 @@ GAIN_RANGE = 1e6
 #: Seconds allowed for the symbolic part of one controller's analysis (the characteristic polynomial in the
 #: gains, its factors and the Jury conditions); an overrun is a BudgetExceededError naming the controller.
 ANALYSIS_SECONDS = 120.0
+
+
+def _value_at(e: sp.Expr, at: dict[sp.Symbol, sp.Expr], gains: Sequence[sp.Symbol]) -> float | None:
+    """``e`` at the target with the gains at 1 (a kink's position does not depend on a gain's value in
+    the laws of this kind), or None where it is not a finite real number."""
+    try:
+        v = complex(sp.N(e.xreplace(at).xreplace({g: 1 for g in gains})))
+    except (TypeError, ValueError):
+        return None
+    return v.real if math.isfinite(v.real) and v.imag == 0 else None
+
+
+def _zero_at(e: sp.Expr, at: dict[sp.Symbol, sp.Expr], gains: Sequence[sp.Symbol]) -> bool:
+    v = _value_at(e, at, gains)
+    return v is not None and abs(v) <= 1e-12
 
 
 def analyse(loop: ClosedLoop) -> ControllerAnalysis:

@@ -135,3 +135,29 @@ def test_stability_gains_that_overflow_the_law_are_named() -> None:
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1, r.stderr
     assert "the closed loop's linearisation is not finite at k = 1e+308" in lines[0]
+
+
+@pytest.mark.parametrize(
+    ("law", "kink"),
+    [
+        ('{ u_dot = "-k*sign(y_dot - y_dot_bar)" }', "sign(y_dot - y_dot_bar) has its kink there"),
+        ('{ u = "k*(y_dot - 3)**0.5" }', "sqrt(y_dot - 3) has its kink there"),
+        ('{ u = "k*Abs(y_dot - y_dot_bar)" }', "Abs(y_dot - y_dot_bar) has its kink there"),
+        ('{ u = "max(k*(y_dot - y_dot_bar), 0)" }', "has its kink there"),
+    ],
+)
+def test_a_law_with_a_kink_at_its_target_is_refused(tmp_path: Path, law: str, kink: str) -> None:
+    """sign at the target was linearised with d sign/dx = 0 and got a verdict with an empty grid
+    cross-check; a fractional power ended in 'TypeError: Cannot convert complex to float'."""
+    ctl = tmp_path / "c.toml"
+    ctl.write_text(
+        'model = "ball_controlled_table"\n[[controllers]]\nname = "c"\nsequence = ["table"]\n'
+        f"gains = {{ k = 0.5 }}\ntarget = {{ y_dot = 3.0 }}\nimpacts = [{law}]\n"
+    )
+    r = run_cli(
+        "stability", str(TESTS / "models" / "ball_controlled_table.toml"), "--controllers", str(ctl),
+        "--controller", "c", "--no-progress",
+    )  # fmt: skip
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1, r.stderr
+    assert "the law is not differentiable at the target" in lines[0] and kink in lines[0]

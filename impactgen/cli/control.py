@@ -171,11 +171,18 @@ def report(model: ImpactModel, args: argparse.Namespace, say: Callable[[str], An
         + ", ".join(f"{v:.3g}" for v in an.singular)
         + (" (the conserved quantity is not controllable)" if c.conserved and an.rank < lin.a.shape[0] else "")
     )
+    failed: list[str] = []  # cross-checks that disagree or compared nothing (issue 33 §2: never "0/0 agree")
     checked, bad, grids = grid_check(an)
-    say(
-        f"  grid cross-check (eigenvalue moduli of J on {' x '.join(str(len(g)) for g in grids)} gains): "
-        f"{checked - bad}/{checked} points agree with the region"
-    )
+    shape = " x ".join(str(len(g)) for g in grids)
+    if checked == 0:
+        say(f"  grid cross-check (eigenvalue moduli of J on {shape} gains): not run: no grid point could be evaluated")
+        failed.append("the grid cross-check compared no point")
+    else:
+        say(
+            f"  grid cross-check (eigenvalue moduli of J on {shape} gains): {checked - bad}/{checked} points agree with the region"
+        )
+        if bad:
+            failed.append(f"the grid cross-check disagrees at {bad} of {checked} points")
     try:
         fd, one_sided = loop.numeric_jacobian(c.defaults)
         jd = np.asarray(lin.numeric(*c.defaults), dtype=float)
@@ -191,6 +198,8 @@ def report(model: ImpactModel, args: argparse.Namespace, say: Callable[[str], An
                 f"agree (relative error below {tol:g}){how}" if err < tol else f"DISAGREE (relative error {err:.1e})"
             )
             say(f"  differences of the closed loop against J at the default gains: {verdict}")
+            if err >= tol:
+                failed.append(f"the closed loop's differences disagree with J (relative error {err:.1e})")
     except ClosedLoopFailure as exc:
         say(f"  differences of the closed loop: not taken ({exc})")
     compared = (
@@ -211,6 +220,10 @@ def report(model: ImpactModel, args: argparse.Namespace, say: Callable[[str], An
             continue
         total += 1
         agree += (res == "converges") == inside
+    if total == 0:
+        failed.append("no exact closed-loop run was decided")
+    elif agree < total:
+        failed.append(f"{total - agree} of {total} exact runs contradict the region")
     say(
         f"  runs consistent with the region: {agree}/{total}"
         + (
@@ -231,6 +244,9 @@ def report(model: ImpactModel, args: argparse.Namespace, say: Callable[[str], An
         f"verdict: at the default gains ({_gains_text(c, c.defaults)}) the target is {verdict} "
         f"(spectral radius {an.radius_at_defaults:.6f}" + (" on the level set" if lin.deflated else "") + ")"
     )
+    if failed:
+        say(f"cross-checks FAILED: {'; '.join(failed)}")
+        return 1
     return 0
 
 

@@ -161,3 +161,18 @@ def test_a_law_with_a_kink_at_its_target_is_refused(tmp_path: Path, law: str, ki
     lines = r.stderr.strip().splitlines()
     assert r.returncode == 2 and len(lines) == 1, r.stderr
     assert "the law is not differentiable at the target" in lines[0] and kink in lines[0]
+
+
+def test_an_empty_grid_cross_check_is_not_run_and_fails(monkeypatch: pytest.MonkeyPatch) -> None:
+    """'grid cross-check: 0/0 points agree' was printed as a pass, exit 0: a check that compared nothing
+    says 'not run' and the command exits 1, naming it (the grid stubbed to evaluate no point)."""
+    from impactgen.cli import control
+
+    monkeypatch.setattr(control, "grid_check", lambda an: (0, 0, [[0.1, 0.2]]))
+    r = run_cli(
+        "stability", str(TESTS / "models" / "ball_controlled_table.toml"), "--controllers",
+        str(TESTS / "controllers" / "ball_controlled_table.toml"), "--controller", "p", "--no-progress",
+    )  # fmt: skip
+    assert r.returncode == 1, r.stdout
+    assert "grid cross-check (eigenvalue moduli of J on 2 gains): not run" in r.stdout
+    assert r.stdout.strip().splitlines()[-1] == "cross-checks FAILED: the grid cross-check compared no point"

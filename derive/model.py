@@ -711,7 +711,9 @@ class ImpactModel:
             shown = ", ".join(f"'{t}'" for t in terms[:3]) or f"dL/dq_dot at q_dot=0 is {list(linear)}"
             raise ctx.err(
                 LinearVelocityTermError,
-                f"terms linear in the velocities ({shown}); a natural Lagrangian has none (no gyroscopic or magnetic terms)",
+                f"terms linear in the velocities ({shown}); a natural Lagrangian has none (no gyroscopic or magnetic "
+                "terms); damping is not a Lagrangian term: give it as the model file's 'dissipation' key (a Rayleigh "
+                "function, e.g. dissipation = \"c/2*x_dot**2\") or as a force in [forces]",
                 "key 'lagrangian'",
             )
         return mass, potential

@@ -97,7 +97,13 @@ def read_model_data(spec: str | Path) -> tuple[dict[str, Any], str]:
 
 def did_you_mean(word: str, choices: Iterable[str]) -> str:
     """``"; did you mean 'x'?"`` for the closest choice within a small edit distance, else ``""``."""
-    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.75)
+    options = list(choices)
+    close = difflib.get_close_matches(word, options, n=1, cutoff=0.75)
+    if not close and "_" in word:
+        # the same first word (position_reset for position_map): the one key that starts like it
+        head = word.split("_", 1)[0] + "_"
+        close = [c for c in options if c.startswith(head)]
+        close = close if len(close) == 1 else []
     return f"; did you mean '{close[0]}'?" if close else ""
 
 

@@ -176,3 +176,26 @@ def test_an_empty_grid_cross_check_is_not_run_and_fails(monkeypatch: pytest.Monk
     assert r.returncode == 1, r.stdout
     assert "grid cross-check (eigenvalue moduli of J on 2 gains): not run" in r.stdout
     assert r.stdout.strip().splitlines()[-1] == "cross-checks FAILED: the grid cross-check compared no point"
+
+
+@pytest.mark.parametrize(
+    ("extra", "lagrangian", "fragment"),
+    [
+        (
+            'position_reset = { y = "y" }\n',
+            "y_dot**2/2 - 9.81*y",
+            "unknown key 'position_reset'; did you mean 'position_map'?",
+        ),
+        (
+            "",
+            "y_dot**2/2 - 9.81*y - 0.1*y_dot",
+            "damping is not a Lagrangian term: give it as the model file's 'dissipation' key",
+        ),
+    ],
+)
+def test_messages_point_to_the_right_key(tmp_path: Path, extra: str, lagrangian: str, fragment: str) -> None:
+    path = tmp_path / "m.toml"
+    path.write_text(
+        f'name = "m"\ncoordinates = ["y"]\nlagrangian = "{lagrangian}"\n[[guards]]\nname = "floor"\nh = "-y"\n{extra}'
+    )
+    _refused(run_cli("show", str(path)), fragment)

@@ -811,6 +811,19 @@ class ImpactModel:
                     "rescale or decouple the coordinates",
                     "key 'lagrangian'",
                 )
+            if rep.verdict == "not positive definite":
+                # Double precision cannot tell a singular M from one whose scaled condition number is
+                # above 1/eps (its scaled off-diagonal rounds to 1): look again at 60 digits (issue 33 §3).
+                cond = self._mass_condition_precise(qv, pvals)
+                if cond is not None:
+                    raise ctx.err(
+                        MassConditioningError,
+                        f"the mass matrix M = {shown} is positive definite but ill-conditioned at the default "
+                        f"parameters: at {_fmt_point(names, qv)} the condition number of D^-1/2 M D^-1/2 (D = diag M) "
+                        f"is {cond:.3g} (at 60 digits; double precision sees it as singular), above the limit "
+                        f"{sampling.COND_LIMIT:g}; rescale or decouple the coordinates",
+                        "key 'lagrangian'",
+                    )
             if rep.verdict != "ok":
                 lam = rep.min_eigenvalue
                 what = "is not finite" if rep.verdict == "not finite" else f"has smallest eigenvalue {lam:.3g}"
@@ -820,6 +833,36 @@ class ImpactModel:
                     f"at the default parameters: at {_fmt_point(names, qv)} it {what}",
                     "key 'lagrangian'",
                 )
+
+    def _mass_condition_precise(self, qv: Sequence[float], pvals: Sequence[float]) -> float | None:
+        """The condition number of D^-1/2 M D^-1/2 at ``qv`` evaluated at 60 digits, where M is
+        positive definite there; None where it is not (or cannot be evaluated)."""
+        import mpmath
+
+        sub = {c: sp.Float(repr(float(v)), 60) for c, v in zip(self.coordinates, qv, strict=True)}
+        sub |= {p: sp.Float(repr(float(v)), 60) for p, v in zip(self.parameters, pvals, strict=True)}
+        n = len(self.coordinates)
+        try:
+            with mpmath.workdps(60):
+                vals = [sp.N(e.xreplace(sub), 60) for e in self.mechanics.mass_matrix]
+                if not all(v.is_real and v.is_finite for v in vals):
+                    return None
+                a = mpmath.matrix(n, n)
+                for i in range(n):
+                    for j in range(n):
+                        a[i, j] = mpmath.mpf(str(vals[i * n + j]))
+                d = [a[i, i] for i in range(n)]
+                if any(x <= 0 for x in d):
+                    return None
+                for i in range(n):
+                    for j in range(n):
+                        a[i, j] = a[i, j] / mpmath.sqrt(d[i] * d[j])
+                ev = sorted(mpmath.eigsy(a, eigvals_only=True))
+        except (TypeError, ValueError, ZeroDivisionError, ArithmeticError):
+            return None
+        if not ev[0] > 0:
+            return None
+        return float(ev[-1] / ev[0])
 
     def check_parameter_values(
         self, values: Sequence[float], q: Sequence[float] | None = None, where: str = ""

@@ -199,3 +199,22 @@ def test_messages_point_to_the_right_key(tmp_path: Path, extra: str, lagrangian:
         f'name = "m"\ncoordinates = ["y"]\nlagrangian = "{lagrangian}"\n[[guards]]\nname = "floor"\nh = "-y"\n{extra}'
     )
     _refused(run_cli("show", str(path)), fragment)
+
+
+def test_an_ill_conditioned_positive_definite_mass_matrix_is_named_so(tmp_path: Path) -> None:
+    """M = I + 2 (x + y + 3)^64 [[1, 1], [1, 1]] is positive definite; double precision saw 'smallest
+    eigenvalue 0' and called it not positive definite. The documented MassConditioningError now."""
+    path = tmp_path / "ill.toml"
+    path.write_text(
+        'name = "ill"\ncoordinates = ["x", "y"]\n'
+        'lagrangian = "(x_dot**2 + y_dot**2)/2 + (x_dot + y_dot)**2*(x + y + 3)**64 - y"\n'
+        '[[guards]]\nname = "floor"\nh = "-y"\n'
+    )
+    r = run_cli("show", str(path))
+    _refused(r, "is positive definite but ill-conditioned")
+    assert "at 60 digits; double precision sees it as singular" in r.stderr
+    import derive
+    from derive.errors import MassConditioningError
+
+    with pytest.raises(MassConditioningError):
+        derive.load(path)

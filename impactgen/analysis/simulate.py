@@ -28,6 +28,8 @@ from __future__ import annotations
 import io
 import json
 import math
+import os
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -289,6 +291,21 @@ def check_figure_path(path: str | Path) -> Path:
         raise SimulationError(
             f"{target} exists and is not a figure impactgen wrote; impactgen does not overwrite it (choose another file)"
         )
+    # the directory must be able to take it, checked before anything is drawn (issue 33 §3)
+    parent = target.parent if str(target.parent) else Path(".")
+    if not parent.is_dir():
+        what = "does not exist" if not parent.exists() else "is not a directory"
+        raise SimulationError(f"{target}: cannot write the figure there: {parent} {what}")
+    resolved = parent.resolve()
+    if (
+        resolved == Path("/proc")
+        or Path("/proc") in resolved.parents
+        or resolved == Path("/sys")
+        or Path("/sys") in resolved.parents
+    ):
+        raise SimulationError(f"{target}: cannot write the figure there: {parent} is a pseudo file system")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise SimulationError(f"{target}: cannot write the figure there: {parent} is not writable")
     return target
 
 
@@ -808,6 +825,53 @@ class _Sampler:
         return np.asarray(vals, dtype=float).reshape(-1)
 
 
+def _check_run_description(meta: Any, path: Path) -> None:
+    """run.json as :meth:`Trajectory.metadata` writes it, key by key (issue 33 §3): a malformed one
+    is named with the key and what was expected, never an AttributeError later."""
+
+    def bad(key: str, want: str, got: Any) -> SimulationError:
+        return SimulationError(f"{path}: key {key!r} must be {want}, got {shorten_json(got)}")
+
+    def number(v: Any) -> bool:
+        return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(float(v))
+
+    if not isinstance(meta, dict):
+        raise SimulationError(
+            f"{path}: expected a JSON object (impactgen's run description), got {type(meta).__name__}"
+        )
+    for key in ("model", "backend", "parameters", "controls", "coordinates", "ending"):
+        if key not in meta:
+            raise SimulationError(f"{path}: missing key {key!r}; not impactgen's run description")
+    if not isinstance(meta["model"], str):
+        raise bad("model", "a string", meta["model"])
+    if meta["backend"] not in ("c", "python"):
+        raise bad("backend", "'c' or 'python'", meta["backend"])
+    params = meta["parameters"]
+    if not isinstance(params, dict) or not all(isinstance(k, str) and number(v) for k, v in params.items()):
+        raise bad("parameters", "an object of name: finite number", params)
+    if not isinstance(meta["controls"], list) or not all(number(v) for v in meta["controls"]):
+        raise bad("controls", "a list of finite numbers", meta["controls"])
+    coords = meta["coordinates"]
+    if not isinstance(coords, list) or not coords or not all(isinstance(c, str) for c in coords):
+        raise bad("coordinates", "a non-empty list of names", coords)
+    if meta.get("period") is not None and not number(meta["period"]):
+        raise bad("period", "null or a finite number", meta["period"])
+    end = meta["ending"]
+    if (
+        not isinstance(end, dict)
+        or not isinstance(end.get("kind"), str)
+        or not isinstance(end.get("message"), str)
+        or not number(end.get("t"))
+    ):
+        raise bad("ending", "an object with kind and message (strings) and t (a number)", end)
+
+
+def shorten_json(value: Any, limit: int = 60) -> str:
+    """``value`` as JSON, cut to ``limit`` characters (for messages)."""
+    text = json.dumps(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def read_trajectory(directory: str | Path) -> Trajectory:
     """A trajectory directory written by :meth:`Trajectory.write` (csv or npz) read back.
 
@@ -817,20 +881,27 @@ def read_trajectory(directory: str | Path) -> Trajectory:
     d = Path(directory)
     try:
         meta = json.loads((d / "run.json").read_text())
-        names = [str(c) for c in meta["coordinates"]]
-        ending = Ending(str(meta["ending"]["kind"]), str(meta["ending"]["message"]), float(meta["ending"]["t"]))
     except FileNotFoundError:
         raise SimulationError(f"{d}: no run.json; not a directory written by impactgen simulate --out") from None
-    except (ValueError, KeyError, TypeError) as exc:
-        raise SimulationError(
-            f"{d / 'run.json'}: not impactgen's run description ({type(exc).__name__}: {exc})"
-        ) from None
+    except (ValueError, UnicodeError) as exc:
+        raise SimulationError(f"{d / 'run.json'}: not JSON ({exc})") from None
+    _check_run_description(meta, d / "run.json")
+    names = [str(c) for c in meta["coordinates"]]
+    ending = Ending(str(meta["ending"]["kind"]), str(meta["ending"]["message"]), float(meta["ending"]["t"]))
     n = len(names)
     events: list[dict[str, Any]] = []
     try:
         if (d / "trajectory.npz").is_file():
             data = np.load(d / "trajectory.npz", allow_pickle=False)
             t, q, qd, energy, flight = (data[k] for k in ("t", "q", "qd", "energy", "flight"))
+            rows = t.shape[0] if t.ndim == 1 else -1
+            shapes = {"t": (rows,), "q": (rows, n), "qd": (rows, n), "energy": (rows,), "flight": (rows,)}
+            for key, arr in zip(shapes, (t, q, qd, energy, flight), strict=True):
+                if rows < 1 or arr.shape != shapes[key]:
+                    raise ValueError(
+                        f"trajectory.npz: array {key!r} has shape {arr.shape}, expected {shapes[key]} "
+                        f"({n} coordinates in run.json, t of one dimension and at least one row)"
+                    )
             for k in range(data["event_t"].size):
                 ev: dict[str, Any] = {
                     "kind": str(data["event_kind"][k]),
@@ -842,7 +913,11 @@ def read_trajectory(directory: str | Path) -> Trajectory:
                     ev[key] = [float(x) for x in data[f"event_{key}"][k]]
                 events.append(ev)
         else:
-            samples = np.loadtxt(d / "samples.csv", delimiter=",", skiprows=1, ndmin=2)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # (an empty table is named below, not warned about)
+                samples = np.loadtxt(d / "samples.csv", delimiter=",", skiprows=1, ndmin=2)
+            if samples.shape[0] == 0:
+                raise ValueError("samples.csv has a header and no rows")
             if samples.shape[1] != 2 * n + 3:
                 raise ValueError(f"samples.csv has {samples.shape[1]} columns, expected {2 * n + 3}")
             t, flight, energy = samples[:, 0], samples[:, 1], samples[:, -1]

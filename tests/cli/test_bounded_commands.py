@@ -3,6 +3,7 @@ in exit 2 with one line naming the problem, before any work starts, and writes n
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -218,3 +219,70 @@ def test_an_ill_conditioned_positive_definite_mass_matrix_is_named_so(tmp_path: 
 
     with pytest.raises(MassConditioningError):
         derive.load(path)
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("sim") / "run"
+    assert run_cli("simulate", BALL, "--start", "1,0", "--impacts", "3", "--out", str(out)).returncode == 0
+    return out
+
+
+@pytest.mark.parametrize(
+    ("edit", "fragment"),
+    [
+        (lambda m: m | {"parameters": [1, 2]}, "key 'parameters' must be an object of name: finite number, got [1, 2]"),
+        (lambda m: {k: v for k, v in m.items() if k != "model"}, "missing key 'model'"),
+        (lambda m: m | {"ending": "done"}, "key 'ending' must be an object with kind and message"),
+        (lambda m: m | {"coordinates": []}, "key 'coordinates' must be a non-empty list of names"),
+    ],
+)
+def test_plot_names_the_malformed_key_of_run_json(
+    run_dir: Path, tmp_path: Path, edit: Callable[[dict], dict], fragment: str
+) -> None:
+    """parameters as a list ended in internal error (AttributeError), a missing model in 'KeyError: model'."""
+    import json
+    import shutil
+
+    d = tmp_path / "run"
+    shutil.copytree(run_dir, d)
+    meta = json.loads((d / "run.json").read_text())
+    (d / "run.json").write_text(json.dumps(edit(meta)))
+    r = run_cli("plot", str(d), "--out", str(tmp_path / "f.png"))
+    _refused(r, fragment)
+    assert not (tmp_path / "f.png").exists()
+
+
+def test_plot_of_a_header_only_table_and_a_misshapen_npz(run_dir: Path, tmp_path: Path) -> None:
+    import shutil
+
+    import numpy as np
+
+    d = tmp_path / "run"
+    shutil.copytree(run_dir, d)
+    head = (d / "samples.csv").read_text().splitlines()[0]
+    (d / "samples.csv").write_text(head + "\n")
+    r = run_cli("plot", str(d), "--out", str(tmp_path / "f.png"))
+    _refused(r, "samples.csv has a header and no rows")
+    assert "Warning" not in r.stderr
+    npz = tmp_path / "npz"
+    assert (
+        run_cli("simulate", BALL, "--start", "1,0", "--impacts", "3", "--format", "npz", "--out", str(npz)).returncode
+        == 0
+    )
+    data = dict(np.load(npz / "trajectory.npz"))
+    data["q"] = data["q"].reshape(-1)[:-1]  # rows of the wrong shape
+    np.savez(npz / "trajectory.npz", **data)
+    _refused(run_cli("plot", str(npz), "--out", str(tmp_path / "g.png")), "trajectory.npz: array 'q' has shape")
+
+
+@pytest.mark.parametrize("target", ["run/samples.csv/x.png", "missing/x.png", "/proc/x.png"])
+def test_plot_checks_its_target_before_drawing(run_dir: Path, tmp_path: Path, target: str) -> None:
+    """The figure was rendered first, and the failure then named impactgen's temporary file."""
+    import shutil
+
+    shutil.copytree(run_dir, tmp_path / "run")
+    out = target if target.startswith("/") else str(tmp_path / target)
+    r = run_cli("plot", str(tmp_path / "run"), "--out", out)
+    _refused(r, f"{out}: cannot write the figure there")
+    assert "impactgen-tmp" not in r.stderr

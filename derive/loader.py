@@ -62,6 +62,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import re
 from collections import OrderedDict
 from collections.abc import Mapping
@@ -377,11 +378,20 @@ def _contact_guard(
         for k, c in enumerate(centre)
     )
     radius = expr(raw.get("radius", 0), f"{where}.radius", p, "the radius may use parameters only")
-    r_value = float(sp.sympify(radius.xreplace({p[k]: sp.Float(v) for k, v in defaults.items()})))
+    numeric = all(
+        isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in defaults.values()
+    )
+    if not numeric:
+        # a default that is not a finite number: the model refuses it, naming the parameter
+        return surfaces_mod.contact(srf, cx, cy, radius).h, _rolling_form(raw, where, srf, cx, cy, radius, q, None, ctx)
+    try:
+        r_value = float(sp.sympify(radius.xreplace({p[k]: sp.Float(v) for k, v in defaults.items()})))
+    except (TypeError, ValueError):
+        r_value = math.nan
     if not r_value >= 0.0:
         raise ctx.err(
             SchemaError,
-            f"the radius {radius} = {r_value:.6g} at the default parameters is negative",
+            f"the radius {radius} = {r_value:.6g} at the default parameters is not a finite number >= 0",
             f"key '{where}.radius'",
         )
     pv = [defaults[s.name] for s in srf.parameters]
@@ -389,6 +399,22 @@ def _contact_guard(
         surfaces_mod.check_curvature(srf, r_value, pv, check_domain)
     except ModelError as exc:
         raise ctx.err(GuardError, exc.message, f"key '{where}'") from None
+    c = surfaces_mod.contact(srf, cx, cy, radius)
+    return c.h, _rolling_form(raw, where, srf, cx, cy, radius, q, r_value, ctx)
+
+
+def _rolling_form(
+    raw: Mapping[str, Any],
+    where: str,
+    srf: Any,
+    cx: sp.Expr,
+    cy: sp.Expr,
+    radius: sp.Expr,
+    q: Mapping[str, sp.Symbol],
+    r_value: float | None,
+    ctx: FileContext,
+) -> dict[str, sp.Expr] | None:
+    """The ``rolling`` key of a guard's contact: the no-slip form t . dc + R d(angle), or None."""
     c = surfaces_mod.contact(srf, cx, cy, radius)
     form = None
     if "rolling" in raw:
@@ -405,7 +431,7 @@ def _contact_guard(
             )
         coords = list(q.values())
         form = {k.name: v for k, v in c.rolling_form((cx, cy), coords, q[angle]).items()}
-    return c.h, form
+    return form
 
 
 def from_dict(data: Mapping[str, Any], source: str | None = None, *, fresh: bool = False) -> ImpactModel:

@@ -87,7 +87,7 @@ NOT_RUNNABLE = {
     "generated/; tests/verify/test_fig56.py checks that the committed table covers the product and recomputes rows",
     "impactgen reproduce paper1-fig6 --coarse": "writes into the repository's generated/; "
     "tests/verify/test_fig56.py::test_coarse_search_through_cli runs it with --out and --work in a temporary directory",
-    "impactgen reproduce all --out DIR": "DIR is a placeholder; make run runs it with --out build/run (about 30 s)",
+    "impactgen reproduce all --out DIR": "DIR is a placeholder; make run runs it with --out build/run (the map and the Fig. 6 search: minutes)",
     "impactgen stability disk_on_parabola_vertical --scan kappa=0.5:1.5:11 [--scan-out DIR]": "a synopsis (brackets: optional); "
     "11 orbit analyses; tests/cli/test_stability_scans.py::test_parameter_scan_agrees_with_the_unscanned_run runs the "
     "scan at 3 points",

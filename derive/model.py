@@ -878,9 +878,9 @@ class ImpactModel:
         ctx = self._ctx
         vals = [float(v) for v in values]
         part = where or "parameter values"
-        text = ", ".join(f"{p.name} = {v:.6g}" for p, v in zip(self.parameters, vals, strict=True))
         if len(vals) != len(self.parameters) or not all(np.isfinite(vals)):
             raise ctx.err(SchemaError, f"parameter values must be {len(self.parameters)} finite numbers", part)
+        text = ", ".join(f"{p.name} = {v:.6g}" for p, v in zip(self.parameters, vals, strict=True))
         for g in self.guards:
             if g.restitution is None:
                 continue

@@ -383,7 +383,8 @@ def _contact_guard(
     )
     if not numeric:
         # a default that is not a finite number: the model refuses it, naming the parameter
-        return surfaces_mod.contact(srf, cx, cy, radius).h, _rolling_form(raw, where, srf, cx, cy, radius, q, None, ctx)
+        c = surfaces_mod.contact(srf, cx, cy, radius)
+        return c.h, _rolling_form(raw, where, c, cx, cy, q, None, ctx)
     try:
         r_value = float(sp.sympify(radius.xreplace({p[k]: sp.Float(v) for k, v in defaults.items()})))
     except (TypeError, ValueError):
@@ -400,22 +401,21 @@ def _contact_guard(
     except ModelError as exc:
         raise ctx.err(GuardError, exc.message, f"key '{where}'") from None
     c = surfaces_mod.contact(srf, cx, cy, radius)
-    return c.h, _rolling_form(raw, where, srf, cx, cy, radius, q, r_value, ctx)
+    return c.h, _rolling_form(raw, where, c, cx, cy, q, r_value, ctx)
 
 
 def _rolling_form(
     raw: Mapping[str, Any],
     where: str,
-    srf: Any,
+    c: Any,
     cx: sp.Expr,
     cy: sp.Expr,
-    radius: sp.Expr,
     q: Mapping[str, sp.Symbol],
     r_value: float | None,
     ctx: FileContext,
 ) -> dict[str, sp.Expr] | None:
-    """The ``rolling`` key of a guard's contact: the no-slip form t . dc + R d(angle), or None."""
-    c = surfaces_mod.contact(srf, cx, cy, radius)
+    """The ``rolling`` key of a guard's contact ``c`` (derive.surfaces.Contact): the no-slip form
+    t . dc + R d(angle), or None."""
     form = None
     if "rolling" in raw:
         angle = raw["rolling"]

@@ -713,7 +713,7 @@ class ImpactModel:
                 LinearVelocityTermError,
                 f"terms linear in the velocities ({shown}); a natural Lagrangian has none (no gyroscopic or magnetic "
                 "terms); damping is not a Lagrangian term: give it as the model file's 'dissipation' key (a Rayleigh "
-                "function, e.g. dissipation = \"c/2*x_dot**2\") or as a force in [forces]",
+                'function, e.g. dissipation = "c/2*x_dot**2") or as a force in [forces]',
                 "key 'lagrangian'",
             )
         return mass, potential
@@ -791,6 +791,26 @@ class ImpactModel:
                 return True
         return False
 
+    def _mass_defect(
+        self, m: np.ndarray, qv: Sequence[float] | np.ndarray, pvals: Sequence[float]
+    ) -> tuple[str, float] | None:
+        """What is wrong with the mass matrix ``m`` at ``qv`` (sampling.spd_report, and at 60 digits where
+        double precision sees it as singular): None, or (verdict, number) with verdict ``ill-conditioned``
+        (the scaled condition number), ``ill-conditioned-60`` (the same at 60 digits), ``not finite`` or
+        ``not positive definite`` (the smallest eigenvalue)."""
+        rep = sampling.spd_report(m)
+        if rep.verdict == "ok":
+            return None
+        if rep.verdict == "ill-conditioned":
+            return "ill-conditioned", rep.condition
+        if rep.verdict == "not positive definite":
+            # Double precision cannot tell a singular M from one whose scaled condition number is
+            # above 1/eps (its scaled off-diagonal rounds to 1): look again at 60 digits (issue 33 §3).
+            cond = self._mass_condition_precise(qv, pvals)
+            if cond is not None:
+                return "ill-conditioned-60", cond
+        return rep.verdict, rep.min_eigenvalue
+
     def _check_mass_matrix(self) -> None:
         ctx = self._ctx
         args = [*self.coordinates, *self.parameters]
@@ -800,41 +820,29 @@ class ImpactModel:
         names = [c.name for c in self.coordinates]
         shown = shorten(list(self.mechanics.mass_matrix.tolist()), 300)
         for qv in sampling.sample_configurations(len(names), sampling.N_SAMPLES, gen, self.bounds):
-            m = f(*qv, *pvals).reshape(len(names), len(names))
-            rep = sampling.spd_report(m)
-            if rep.verdict == "ill-conditioned":
+            defect = self._mass_defect(f(*qv, *pvals).reshape(len(names), len(names)), qv, pvals)
+            if defect is None:
+                continue
+            verdict, value = defect
+            if verdict.startswith("ill-conditioned"):
+                precise = " (at 60 digits; double precision sees it as singular)" if verdict.endswith("60") else ""
                 raise ctx.err(
                     MassConditioningError,
                     f"the mass matrix M = {shown} is positive definite but ill-conditioned at the default parameters: "
                     f"at {_fmt_point(names, qv)} the condition number of D^-1/2 M D^-1/2 (D = diag M) is "
-                    f"{rep.condition:.3g}, above the limit {sampling.COND_LIMIT:g}; "
+                    f"{value:.3g}{precise}, above the limit {sampling.COND_LIMIT:g}; "
                     "rescale or decouple the coordinates",
                     "key 'lagrangian'",
                 )
-            if rep.verdict == "not positive definite":
-                # Double precision cannot tell a singular M from one whose scaled condition number is
-                # above 1/eps (its scaled off-diagonal rounds to 1): look again at 60 digits (issue 33 §3).
-                cond = self._mass_condition_precise(qv, pvals)
-                if cond is not None:
-                    raise ctx.err(
-                        MassConditioningError,
-                        f"the mass matrix M = {shown} is positive definite but ill-conditioned at the default "
-                        f"parameters: at {_fmt_point(names, qv)} the condition number of D^-1/2 M D^-1/2 (D = diag M) "
-                        f"is {cond:.3g} (at 60 digits; double precision sees it as singular), above the limit "
-                        f"{sampling.COND_LIMIT:g}; rescale or decouple the coordinates",
-                        "key 'lagrangian'",
-                    )
-            if rep.verdict != "ok":
-                lam = rep.min_eigenvalue
-                what = "is not finite" if rep.verdict == "not finite" else f"has smallest eigenvalue {lam:.3g}"
-                raise ctx.err(
-                    MassMatrixError,
-                    f"the mass matrix M = {shown} is not symmetric positive definite "
-                    f"at the default parameters: at {_fmt_point(names, qv)} it {what}",
-                    "key 'lagrangian'",
-                )
+            what = "is not finite" if verdict == "not finite" else f"has smallest eigenvalue {value:.3g}"
+            raise ctx.err(
+                MassMatrixError,
+                f"the mass matrix M = {shown} is not symmetric positive definite "
+                f"at the default parameters: at {_fmt_point(names, qv)} it {what}",
+                "key 'lagrangian'",
+            )
 
-    def _mass_condition_precise(self, qv: Sequence[float], pvals: Sequence[float]) -> float | None:
+    def _mass_condition_precise(self, qv: Sequence[float] | np.ndarray, pvals: Sequence[float]) -> float | None:
         """The condition number of D^-1/2 M D^-1/2 at ``qv`` evaluated at 60 digits, where M is
         positive definite there; None where it is not (or cannot be evaluated)."""
         import mpmath
@@ -905,19 +913,15 @@ class ImpactModel:
         configs = [*([np.asarray(q, dtype=float)] if q is not None else [])]
         configs += list(sampling.sample_configurations(len(names), sampling.N_SAMPLES, gen, self.bounds))
         for qv in configs:
-            rep = sampling.spd_report(f(*qv, *vals).reshape(len(names), len(names)))
-            if rep.verdict == "ok":
+            defect = self._mass_defect(f(*qv, *vals).reshape(len(names), len(names)), qv, vals)
+            if defect is None:
                 continue
-            what = (
-                f"is ill-conditioned (condition number {rep.condition:.3g} above {sampling.COND_LIMIT:g})"
-                if rep.verdict == "ill-conditioned"
-                else (
-                    "is not finite"
-                    if rep.verdict == "not finite"
-                    else f"has smallest eigenvalue {rep.min_eigenvalue:.3g}"
-                )
-            )
-            cls = MassConditioningError if rep.verdict == "ill-conditioned" else MassMatrixError
+            verdict, value = defect
+            if verdict.startswith("ill-conditioned"):
+                what = f"is ill-conditioned (condition number {value:.3g} above {sampling.COND_LIMIT:g})"
+            else:
+                what = "is not finite" if verdict == "not finite" else f"has smallest eigenvalue {value:.3g}"
+            cls = MassConditioningError if verdict.startswith("ill-conditioned") else MassMatrixError
             raise ctx.err(cls, f"at {text} the mass matrix at {_fmt_point(names, qv)} {what}", part)
 
     # ------------------------------------------------------------------ guards

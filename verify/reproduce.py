@@ -42,6 +42,7 @@ from impactgen.analysis.sweep import (
 )
 from impactgen.runtime.machine import machine
 from impactgen.runtime.output import with_manifest, write_atomic
+from verify.paper1.spin_search import STEM, table_csv
 
 ROOT = Path(__file__).resolve().parents[1]
 REPRODUCTIONS = ("paper1-fig3", "paper1-fig6")
@@ -367,12 +368,6 @@ def summary(rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any]) -> str:
 # ------------------------------------------------------------------ paper 1, Fig. 6
 
 
-def _fig6_stem() -> str:
-    from verify.paper1.spin_search import STEM
-
-    return STEM
-
-
 def run_fig6(
     *, coarse: bool, work: Path, executor: Executor, resume: bool = False, progress: bool | None = None
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
@@ -381,7 +376,7 @@ def run_fig6(
 
     pts = spin_search.points(coarse)
     sweep = Sweep(spin_search.task, pts, chunk_size=24, seed=SEED)
-    out = work / f"{_fig6_stem()}{'-coarse' if coarse else ''}"
+    out = work / f"{STEM}{'-coarse' if coarse else ''}"
     fresh_work_dir(out, resume)
     t0 = time.perf_counter()
     rows = run_sweep(sweep, out, executor=executor, resume=resume, progress=progress)
@@ -396,13 +391,6 @@ def run_fig6(
         "basin": basin,
     }
     return list(rows), meta
-
-
-def fig6_csv(rows: Sequence[Mapping[str, Any]]) -> bytes:
-    """paper1_fig6_spin.csv (verify.paper1.spin_search.table_csv)."""
-    from verify.paper1.spin_search import table_csv
-
-    return table_csv(rows)
 
 
 def fig6_json(rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any], coarse: bool) -> bytes:
@@ -441,7 +429,7 @@ def fig6_json(rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any], coarse
 def write_fig6(out: Path, rows: Sequence[Mapping[str, Any]], meta: Mapping[str, Any], coarse: bool) -> list[Path]:
     """Write the search's table and record (the directory's other files kept)."""
     repro = out / "reproductions"
-    files = {f"{_fig6_stem()}.csv": fig6_csv(rows), f"{_fig6_stem()}.json": fig6_json(rows, meta, coarse)}
+    files = {f"{STEM}.csv": table_csv(rows), f"{STEM}.json": fig6_json(rows, meta, coarse)}
     write_atomic(reproduction_files(repro, files), repro)
     return [repro / f for f in files]
 
